@@ -1,0 +1,212 @@
+"""The agent process: one robot's brain on the bus.
+
+It subscribes its ``sense`` (and ``link`` when its behavior uses the radio), builds an
+:class:`agents.behavior.Observation`, calls the behavior's pure ``step`` and publishes
+``status`` then ``cmd`` (and ``uplink`` / ``yield`` when the behavior asks). Zenoh's
+callbacks only queue payloads; all decoding and planning happens on the main thread.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from agents.behavior import Action, AgentContext, Observation, behavior_class
+from bus import keys
+from bus.messages import (
+    Cmd,
+    Control,
+    FormationHeading,
+    Link,
+    RejectCounter,
+    Sense,
+    Status,
+    Uplink,
+    YieldNotice,
+    encode,
+)
+from bus.proc import become_process
+from bus.scenario import scenario_from_dict
+from bus.session import BLOCK, BusConfig, zenoh_config
+
+__all__ = ["main", "observation_from", "make_behavior", "AgentIO"]
+
+LINK_WAIT_S = 0.5
+
+
+def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = None):
+    """Build the behavior of ``agent_id`` as the agent process does (used by replay too)."""
+    scenario = scenario_from_dict(scenario_dict)
+    ctx = AgentContext(agent_id=agent_id, scenario=scenario, group=scenario.agent_group(agent_id),
+                       cache_dir=cache_dir)
+    return behavior_class(ctx.group.behavior)(ctx)
+
+
+def observation_from(sense: Sense, link: Link | None, notices: list[YieldNotice], heading: float | None) -> Observation:
+    """The observation of tick ``sense.k`` from the messages that carry it.
+
+    Only yield notices sent at an earlier tick count: in lock-step they have all arrived
+    before ``sense k`` (the world published it after every ``cmd k-1``), so the same
+    inputs give the same observation in the run and in its replay.
+    """
+    yielding: dict[int, int] = {}
+    for n in notices:
+        if n.k < sense.k and n.until_k >= sense.k:
+            yielding[n.id] = max(n.until_k, yielding.get(n.id, -1))
+    return Observation(
+        k=sense.k,
+        t=sense.t,
+        pose=np.array(sense.pose, dtype=float),
+        velocity=np.array(sense.velocity, dtype=float),
+        neighbor_ids=np.array(sense.neighbor_ids, dtype=int),
+        neighbor_positions=np.array(sense.neighbor_positions, dtype=float).reshape(-1, 2),
+        neighbor_radii=np.array(sense.neighbor_radii, dtype=float),
+        link=link,
+        yielding=yielding,
+        heading=heading,
+    )
+
+
+class AgentIO:
+    """The agent's subscriptions and publishers; callbacks queue, the main thread works."""
+
+    def __init__(self, run: str, agent_id: int, session: zenoh.Session) -> None:
+        self.run = run
+        self.id = agent_id
+        self.session = session
+        self.rejected = RejectCounter()
+        self.senses: "queue.Queue[bytes]" = queue.Queue()
+        self.cond = threading.Condition()
+        self.links: dict[int, Link] = {}
+        self.notices: list[YieldNotice] = []
+        self.heading: float | None = None
+        self.radio_alive = False
+        self.stop = False
+        self.seq: dict[str, int] = {}
+        self.pub_cmd = session.declare_publisher(keys.cmd(run, agent_id), congestion_control=BLOCK)
+        self.pub_status = session.declare_publisher(keys.status(run, agent_id), congestion_control=BLOCK)
+        self.pub_uplink = session.declare_publisher(keys.uplink(run, agent_id), congestion_control=BLOCK)
+        self.pub_yield = session.declare_publisher(keys.yield_notice(run, agent_id), congestion_control=BLOCK)
+        prefix = keys.run_prefix(run)
+        self.subs = [
+            session.declare_subscriber(keys.sense(run, agent_id), lambda s: self.senses.put(s.payload.to_bytes())),
+            session.declare_subscriber(keys.link(run, agent_id), self._on_link),
+            session.declare_subscriber(f"{prefix}/agent/*/yield", self._on_yield),
+            session.declare_subscriber(keys.formation_heading(run), self._on_heading),
+            session.declare_subscriber(keys.control(run), self._on_control),
+            session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio, history=True),
+        ]
+
+    def _on_link(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), Link)
+        if msg is not None:
+            with self.cond:
+                self.links[msg.k] = msg
+                for old in [k for k in self.links if k < msg.k - 10]:
+                    del self.links[old]
+                self.cond.notify_all()
+
+    def _on_yield(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), YieldNotice)
+        if msg is not None and msg.id != self.id:
+            with self.cond:
+                self.notices = [n for n in self.notices if n.until_k >= msg.k - 1] + [msg]
+
+    def _on_heading(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), FormationHeading)
+        if msg is not None:
+            with self.cond:
+                self.heading = msg.alpha
+
+    def _on_control(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), Control)
+        if msg is not None and msg.command == "stop":
+            self.stop = True
+            self.senses.put(b"")
+
+    def _on_radio(self, sample: zenoh.Sample) -> None:
+        with self.cond:
+            self.radio_alive = sample.kind == zenoh.SampleKind.PUT
+            self.cond.notify_all()
+
+    def link_for(self, k: int, wait: bool) -> Link | None:
+        """The link message of tick k; with ``wait``, give the radio a moment to send it."""
+        deadline = time.monotonic() + LINK_WAIT_S
+        with self.cond:
+            while wait and self.radio_alive and k not in self.links and not self.stop:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                self.cond.wait(remaining)
+            return self.links.get(k)
+
+    def next_sense(self, timeout_s: float) -> Sense | None:
+        """The newest queued sense (older ones are skipped: act on the newest data)."""
+        try:
+            payload = self.senses.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+        while True:
+            try:
+                payload = self.senses.get_nowait() or payload
+            except queue.Empty:
+                break
+        if not payload:
+            return None
+        return self.rejected.decode(payload, Sense)
+
+    def _seq(self, name: str) -> int:
+        value = self.seq.get(name, 0)
+        self.seq[name] = value + 1
+        return value
+
+    def publish(self, sense: Sense, action: Action, behavior_name: str) -> None:
+        k = sense.k
+        self.pub_status.put(encode(Status(
+            seq=self._seq("status"), k=k, t=sense.t, id=self.id, behavior=behavior_name, mode=action.mode,
+            waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
+            lag_m=float(action.lag_m), extra=dict(action.extra),
+        )))
+        if action.uplink_bytes is not None:
+            self.pub_uplink.put(encode(Uplink(seq=self._seq("uplink"), k=k, id=self.id,
+                                              offered_bytes=int(action.uplink_bytes))))
+        if action.yield_until is not None:
+            self.pub_yield.put(encode(YieldNotice(seq=self._seq("yield"), k=k, id=self.id,
+                                                  until_k=int(action.yield_until))))
+        self.pub_cmd.put(encode(Cmd(seq=self._seq("cmd"), k=k, id=self.id, kind=action.cmd_kind,
+                                    u=(float(action.u[0]), float(action.u[1])))))
+
+    def close(self) -> None:
+        for sub in self.subs:
+            sub.undeclare()
+
+
+def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None) -> None:
+    """Run one agent until the run stops (control message, SIGTERM or router loss)."""
+    become_process("agent", agent_id, run)
+    behavior = make_behavior(agent_id, scenario_dict, cache_dir)
+    state: Any = behavior.initial_state()
+    with zenoh.open(zenoh_config(bus)) as session:
+        io = AgentIO(run, agent_id, session)
+        # The token comes last: whoever sees it may rely on our subscriptions existing.
+        token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
+        try:
+            while not io.stop:
+                sense = io.next_sense(0.5)
+                if sense is None:
+                    continue
+                with io.cond:
+                    notices = list(io.notices)
+                    heading = io.heading
+                link = io.link_for(sense.k, wait=behavior.needs_radio)
+                obs = observation_from(sense, link, notices, heading)
+                state, action = behavior.step(state, obs)
+                io.publish(sense, action, behavior.name)
+        finally:
+            token.undeclare()
+            io.close()

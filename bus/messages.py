@@ -1,0 +1,483 @@
+"""Every message of the bus: one frozen dataclass per key, encode and decode side by side.
+
+A payload is a msgpack map ``{"_t": <type>, "_v": <version>, <field>: <value>, ...}``.
+:func:`decode` checks the type tag, the version and every field's type; anything else
+raises :class:`bus.errors.MessageError`, which every receiving loop counts and drops
+(see :class:`RejectCounter`): a malformed payload never escapes a loop as an exception.
+
+Every message carries ``seq``, a per-publisher sequence number, so a recorder can tell
+messages lost in transport (a gap in ``seq``) from messages it failed to keep.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, ClassVar, Mapping
+
+import msgpack
+
+from bus.errors import MessageError
+
+__all__ = [
+    "Message",
+    "Clock",
+    "WorldState",
+    "Sense",
+    "Link",
+    "Uplink",
+    "Cmd",
+    "Status",
+    "Event",
+    "YieldNotice",
+    "FormationHeading",
+    "BaseReceived",
+    "Control",
+    "MESSAGE_TYPES",
+    "encode",
+    "decode",
+    "decode_as",
+    "RejectCounter",
+]
+
+Check = Callable[[Any, str], Any]
+
+
+def _fail(name: str, problem: str) -> MessageError:
+    return MessageError(f"field '{name}': {problem}")
+
+
+def _int(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _fail(name, f"expected an integer, got {type(value).__name__}")
+    return value
+
+
+def _float(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _fail(name, f"expected a number, got {type(value).__name__}")
+    value = float(value)
+    if math.isnan(value):
+        raise _fail(name, "is NaN")
+    return value
+
+
+def _str(value: Any, name: str) -> str:
+    if not isinstance(value, str):
+        raise _fail(name, f"expected a string, got {type(value).__name__}")
+    return value
+
+
+def _bool(value: Any, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise _fail(name, f"expected a boolean, got {type(value).__name__}")
+    return value
+
+
+def _optional(inner: Check) -> Check:
+    def check(value: Any, name: str) -> Any:
+        return None if value is None else inner(value, name)
+
+    return check
+
+
+def _list(inner: Check) -> Check:
+    def check(value: Any, name: str) -> tuple:
+        if not isinstance(value, (list, tuple)):
+            raise _fail(name, f"expected a list, got {type(value).__name__}")
+        return tuple(inner(v, f"{name}[{i}]") for i, v in enumerate(value))
+
+    return check
+
+
+def _vector(width: int) -> Check:
+    def check(value: Any, name: str) -> tuple[float, ...]:
+        if not isinstance(value, (list, tuple)) or len(value) != width:
+            raise _fail(name, f"expected a list of {width} numbers")
+        return tuple(_float(v, f"{name}[{i}]") for i, v in enumerate(value))
+
+    return check
+
+
+def _rows(width: int) -> Check:
+    return _list(_vector(width))
+
+
+def _scalars(value: Any, name: str) -> dict:
+    if not isinstance(value, dict):
+        raise _fail(name, f"expected a map, got {type(value).__name__}")
+    out = {}
+    for k, v in value.items():
+        _str(k, f"{name} key")
+        if isinstance(v, (bool, str)) or v is None:
+            out[k] = v
+        else:
+            out[k] = _float(v, f"{name}.{k}")
+    return out
+
+
+@dataclass(frozen=True)
+class Message:
+    """Base of all messages: ``seq`` is the publisher's sequence number on its key."""
+
+    TYPE: ClassVar[str] = ""
+    VERSION: ClassVar[int] = 1
+    SCHEMA: ClassVar[Mapping[str, Check]] = {}
+    DOC: ClassVar[str] = ""
+
+    def to_wire(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"_t": self.TYPE, "_v": self.VERSION}
+        for f in fields(self):
+            out[f.name] = _plain(getattr(self, f.name))
+        return out
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+@dataclass(frozen=True)
+class Clock(Message):
+    """The GPS-like clock (thesis §4.5.1): every agent plans from the same instant."""
+
+    TYPE: ClassVar[str] = "clock"
+    DOC: ClassVar[str] = "tick k and simulated time t [s] of the tick the world is about to integrate"
+    seq: int
+    k: int
+    t: float
+    dt: float
+    SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "k": _int, "t": _float, "dt": _float}
+
+
+@dataclass(frozen=True)
+class WorldState(Message):
+    """All bodies at tick k, and the world's own safety counts so far."""
+
+    TYPE: ClassVar[str] = "world_state"
+    DOC: ClassVar[str] = (
+        "ids; poses (x [m], y [m], theta [rad]); velocities (vx, vy [m/s], omega [rad/s]); "
+        "alive (token present); cumulative contact counts; smallest surface gap this tick [m]; "
+        "cumulative missed commands"
+    )
+    seq: int
+    k: int
+    t: float
+    ids: tuple[int, ...]
+    poses: tuple[tuple[float, float, float], ...]
+    velocities: tuple[tuple[float, float, float], ...]
+    alive: tuple[bool, ...]
+    contacts_agent_agent: int
+    contacts_agent_obstacle: int
+    min_gap_m: float
+    deadline_misses: int
+    SCHEMA: ClassVar[Mapping[str, Check]] = {
+        "seq": _int,
+        "k": _int,
+        "t": _float,
+        "ids": _list(_int),
+        "poses": _rows(3),
+        "velocities": _rows(3),
+        "alive": _list(_bool),
+        "contacts_agent_agent": _int,
+        "contacts_agent_obstacle": _int,
+        "min_gap_m": _float,
+        "deadline_misses": _int,
+    }
+
+
+@dataclass(frozen=True)
+class Sense(Message):
+    """What agent ``id`` senses at tick k: its own pose (GPS) and bodies within r_max."""
+
+    TYPE: ClassVar[str] = "sense"
+    DOC: ClassVar[str] = (
+        "own pose (x, y [m], theta [rad]) and velocity; ids, positions [m] and radii [m] "
+        "of the bodies within r_max"
+    )
+    seq: int
+    k: int
+    t: float
+    id: int
+    pose: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+    neighbor_ids: tuple[int, ...]
+    neighbor_positions: tuple[tuple[float, float], ...]
+    neighbor_radii: tuple[float, ...]
+    SCHEMA: ClassVar[Mapping[str, Check]] = {
+        "seq": _int,
+        "k": _int,
+        "t": _float,
+        "id": _int,
+        "pose": _vector(3),
+        "velocity": _vector(3),
+        "neighbor_ids": _list(_int),
+        "neighbor_positions": _rows(2),
+        "neighbor_radii": _list(_float),
+    }
+
+
+@dataclass(frozen=True)
+class Link(Message):
+    """The radio's view of agent ``id``'s link at tick k (only what it could measure)."""
+
+    TYPE: ClassVar[str] = "link"
+    DOC: ClassVar[str] = (
+        "measured RSSI [dBm, whole dB] (None: no link), SNR [dB], PRR, capacity [bit/s], "
+        "bytes delivered to the base station in the last tick"
+    )
+    seq: int
+    k: int
+    t: float
+    id: int
+    rssi_dbm: int | None
+    snr_db: float
+    prr: float
+    capacity_bps: float
+    delivered_bytes: int
+    SCHEMA: ClassVar[Mapping[str, Check]] = {
+        "seq": _int,
+        "k": _int,
+        "t": _float,
+        "id": _int,
+        "rssi_dbm": _optional(_int),
+        "snr_db": _float,
+        "prr": _float,
+        "capacity_bps": _float,
+        "delivered_bytes": _int,
+    }
+
+
+@dataclass(frozen=True)
+class Uplink(Message):
+    """Bytes agent ``id`` offers from its buffer at tick k."""
+
+    TYPE: ClassVar[str] = "uplink"
+    DOC: ClassVar[str] = "bytes offered from the agent's buffer this tick"
+    seq: int
+    k: int
+    id: int
+    offered_bytes: int
+    SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "k": _int, "id": _int, "offered_bytes": _int}
+
+
+CMD_KINDS = ("velocity", "unicycle", "car", "accel")
+
+
+def _cmd_kind(value: Any, name: str) -> str:
+    value = _str(value, name)
+    if value not in CMD_KINDS:
+        raise _fail(name, f"must be one of {CMD_KINDS}")
+    return value
+
+
+@dataclass(frozen=True)
+class Cmd(Message):
+    """Actuation of agent ``id`` for tick k.
+
+    ``kind`` says how ``u`` reads: ``velocity`` (vx, vy [m/s]), ``unicycle`` (v [m/s],
+    omega [rad/s]), ``car`` (v [m/s], steering [rad]), ``accel`` (a [m/s^2], steering [rad]).
+    """
+
+    TYPE: ClassVar[str] = "cmd"
+    DOC: ClassVar[str] = "kind (velocity|unicycle|car|accel) and the two inputs u for tick k"
+    seq: int
+    k: int
+    id: int
+    kind: str
+    u: tuple[float, float]
+    SCHEMA: ClassVar[Mapping[str, Check]] = {
+        "seq": _int,
+        "k": _int,
+        "id": _int,
+        "kind": _cmd_kind,
+        "u": _vector(2),
+    }
+
+
+@dataclass(frozen=True)
+class Status(Message):
+    """Behavior state of agent ``id`` after planning at tick k."""
+
+    TYPE: ClassVar[str] = "status"
+    DOC: ClassVar[str] = (
+        "behavior name, mode, waypoint [m] (None when not planning), safe region "
+        "(polygon vertices [m]), buffer [bytes], lag [m], and behavior-specific scalars"
+    )
+    seq: int
+    k: int
+    t: float
+    id: int
+    behavior: str
+    mode: str
+    waypoint: tuple[float, float] | None
+    safe_region: tuple[tuple[float, float], ...]
+    buffer_bytes: int
+    lag_m: float
+    extra: dict = field(default_factory=dict)
+    SCHEMA: ClassVar[Mapping[str, Check]] = {
+        "seq": _int,
+        "k": _int,
+        "t": _float,
+        "id": _int,
+        "behavior": _str,
+        "mode": _str,
+        "waypoint": _optional(_vector(2)),
+        "safe_region": _rows(2),
+        "buffer_bytes": _int,
+        "lag_m": _float,
+        "extra": _scalars,
+    }
+
+
+@dataclass(frozen=True)
+class Event(Message):
+    """Something the orchestrator did or saw: launch, death, kill, restart, end."""
+
+    TYPE: ClassVar[str] = "event"
+    DOC: ClassVar[str] = "wall time [s since run start], last tick seen, kind, target, details"
+    seq: int
+    wall_s: float
+    k: int
+    kind: str
+    target: str
+    detail: dict = field(default_factory=dict)
+    SCHEMA: ClassVar[Mapping[str, Check]] = {
+        "seq": _int,
+        "wall_s": _float,
+        "k": _int,
+        "kind": _str,
+        "target": _str,
+        "detail": _scalars,
+    }
+
+
+@dataclass(frozen=True)
+class YieldNotice(Message):
+    """Deadlock yielding (thesis §4.3.3): agent ``id`` stands still through tick ``until_k``."""
+
+    TYPE: ClassVar[str] = "yield"
+    DOC: ClassVar[str] = "the yielding agent and the last tick it stands still"
+    seq: int
+    k: int
+    id: int
+    until_k: int
+    SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "k": _int, "id": _int, "until_k": _int}
+
+
+@dataclass(frozen=True)
+class FormationHeading(Message):
+    """Operator steering of the linear weight (4.14): heading alpha [rad]."""
+
+    TYPE: ClassVar[str] = "formation_heading"
+    DOC: ClassVar[str] = "heading alpha [rad] of the formation's linear weight"
+    seq: int
+    alpha: float
+    SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "alpha": _float}
+
+
+@dataclass(frozen=True)
+class BaseReceived(Message):
+    """The base station's received byte totals per agent at tick k."""
+
+    TYPE: ClassVar[str] = "base_received"
+    DOC: ClassVar[str] = "agent ids and total bytes received from each"
+    seq: int
+    k: int
+    ids: tuple[int, ...]
+    total_bytes: tuple[int, ...]
+    SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "k": _int, "ids": _list(_int), "total_bytes": _list(_int)}
+
+
+@dataclass(frozen=True)
+class Control(Message):
+    """Orchestrator -> every process: ``stop`` ends the run."""
+
+    TYPE: ClassVar[str] = "control"
+    DOC: ClassVar[str] = "command (stop)"
+    seq: int
+    command: str
+    SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "command": _str}
+
+
+MESSAGE_TYPES: dict[str, type[Message]] = {
+    cls.TYPE: cls
+    for cls in (
+        Clock,
+        WorldState,
+        Sense,
+        Link,
+        Uplink,
+        Cmd,
+        Status,
+        Event,
+        YieldNotice,
+        FormationHeading,
+        BaseReceived,
+        Control,
+    )
+}
+
+_packer = msgpack.Packer(use_bin_type=True)
+
+
+def encode(message: Message) -> bytes:
+    """msgpack bytes of ``message``."""
+    return _packer.pack(message.to_wire())
+
+
+def decode(payload: bytes) -> Message:
+    """Decode and validate a payload; raise :class:`MessageError` on anything wrong."""
+    try:
+        raw = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several unrelated types on garbage
+        raise MessageError(f"not msgpack: {exc.__class__.__name__}") from None
+    if not isinstance(raw, dict):
+        raise MessageError(f"expected a map, got {type(raw).__name__}")
+    kind = raw.get("_t")
+    cls = MESSAGE_TYPES.get(kind) if isinstance(kind, str) else None
+    if cls is None:
+        raise MessageError(f"unknown message type {kind!r}")
+    if raw.get("_v") != cls.VERSION:
+        raise MessageError(f"{kind}: unsupported version {raw.get('_v')!r} (expected {cls.VERSION})")
+    values = {}
+    for name, check in cls.SCHEMA.items():
+        if name not in raw:
+            raise MessageError(f"{kind}: missing field '{name}'")
+        try:
+            values[name] = check(raw[name], name)
+        except MessageError as exc:
+            raise MessageError(f"{kind}: {exc}") from None
+    return cls(**values)
+
+
+def decode_as(payload: bytes, cls: type[Message]) -> Message:
+    """Decode and require the message to be of type ``cls``."""
+    message = decode(payload)
+    if not isinstance(message, cls):
+        raise MessageError(f"expected {cls.TYPE}, got {message.TYPE}")
+    return message
+
+
+class RejectCounter:
+    """Counts payloads a loop dropped, by reason (the first words of the error)."""
+
+    def __init__(self) -> None:
+        self.total = 0
+        self.by_reason: dict[str, int] = {}
+
+    def reject(self, error: Exception) -> None:
+        self.total += 1
+        reason = str(error).split(":")[0][:40]
+        self.by_reason[reason] = self.by_reason.get(reason, 0) + 1
+
+    def decode(self, payload: bytes, cls: type[Message]) -> Message | None:
+        """Decode as ``cls``, or count the rejection and return None."""
+        try:
+            return decode_as(payload, cls)
+        except MessageError as exc:
+            self.reject(exc)
+            return None

@@ -1,0 +1,44 @@
+"""What every commflock child process does first: name itself and die with its parent."""
+
+from __future__ import annotations
+
+import ctypes
+import signal
+import sys
+
+__all__ = ["become_process", "process_title"]
+
+PR_SET_PDEATHSIG = 1
+
+
+def process_title(role: str, ident: int | str, run: str) -> str:
+    """``commflock agent 7 run=<run>``: what ``ps`` and ``top`` show for the process."""
+    return f"commflock {role} {ident} run={run}"
+
+
+def become_process(role: str, ident: int | str, run: str) -> None:
+    """Set the process title and ask the kernel to SIGKILL us when our parent dies.
+
+    Children are forked from a pre-loaded launcher that itself exits with the
+    orchestrator, so no robot process can outlive its run, even after a SIGKILL of the
+    orchestrator. SIGINT is ignored: a Ctrl-C at the terminal reaches the whole process
+    group, and the orchestrator stops the children in order instead.
+    """
+    try:
+        import setproctitle
+
+        setproctitle.setproctitle(process_title(role, ident, run))
+    except ImportError:  # title is a convenience; the role is also in argv of the launcher
+        pass
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL("libc.so.6", use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        except OSError:
+            pass
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit_on_term)
+
+
+def _exit_on_term(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)

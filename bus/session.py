@@ -1,0 +1,83 @@
+"""Zenoh session setup shared by every process.
+
+Loopback by default, multicast scouting off, shared-memory transport off (a SIGKILLed
+publisher leaks its shared-memory segment in the router), and a short lease so that a
+frozen process is noticed in about a second (the lease is how long a silent session is
+kept alive; the default 10 s would hide a SIGSTOPped agent for 10 s).
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import zenoh
+
+__all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK"]
+
+BLOCK = zenoh.CongestionControl.BLOCK
+DEFAULT_LEASE_MS = 1000
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How one process joins the bus.
+
+    Attributes
+    ----------
+    mode : str
+        ``router``, ``client`` or ``peer``.
+    connect : tuple of str
+        Endpoints to connect to, e.g. ``("tcp/127.0.0.1:7447",)``.
+    listen : tuple of str
+        Endpoints to listen on (a router's default is a free loopback port).
+    lease_ms : int
+        Session lease [ms]: how soon a frozen peer is declared gone.
+    extra : tuple of (str, str)
+        Further ``(key, json5 value)`` settings, e.g. TLS or access control.
+    """
+
+    mode: str = "client"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    lease_ms: int = DEFAULT_LEASE_MS
+    extra: tuple[tuple[str, str], ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("router", "client", "peer"):
+            raise ValueError(f"mode must be router, client or peer, got {self.mode!r}")
+        if self.mode == "client" and not self.connect:
+            raise ValueError("a client needs at least one --connect endpoint")
+
+
+def zenoh_config(bus: BusConfig) -> zenoh.Config:
+    """A :class:`zenoh.Config` for ``bus``: never listens beyond what it is told."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(bus.mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false" if bus.mode == "client" else "true")
+    conf.insert_json5("transport/shared_memory/enabled", "false")
+    conf.insert_json5("transport/link/tx/lease", str(int(bus.lease_ms)))
+    conf.insert_json5("connect/endpoints", json.dumps(list(bus.connect)))
+    conf.insert_json5("listen/endpoints", json.dumps(list(bus.listen)))
+    for key, value in bus.extra:
+        conf.insert_json5(key, value)
+    return conf
+
+
+def free_loopback_endpoint() -> str:
+    """A TCP endpoint on 127.0.0.1 with a port that is free right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    return f"tcp/127.0.0.1:{port}"
+
+
+def split_endpoints(values: Sequence[str] | None) -> tuple[str, ...]:
+    """``["a,b", "c"]`` -> ``("a", "b", "c")`` (CLI options may repeat or use commas)."""
+    out: list[str] = []
+    for value in values or ():
+        out.extend(v.strip() for v in value.split(",") if v.strip())
+    return tuple(out)

@@ -1,0 +1,119 @@
+"""Starting robot processes fast: fork them from one pre-loaded launcher.
+
+Importing zenoh, numpy, scipy, shapely and pymunk costs about half a second per process;
+paid a hundred times on two cores that is most of a launch. A multiprocessing
+*forkserver* imports them once, in a fresh interpreter that has opened no zenoh session
+(forking after ``zenoh.open`` is unsafe), and forks every child from there. Each child
+names itself (``commflock agent 7 run=...``) and asks the kernel to kill it when the
+launcher dies; the launcher exits when the orchestrator does, so no child outlives a run.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+__all__ = ["Launcher", "Child", "PRELOAD"]
+
+PRELOAD = [
+    "numpy",
+    "scipy.spatial",
+    "shapely",
+    "pymunk",
+    "msgpack",
+    "zenoh",
+    "bus.messages",
+    "bus.scenario",
+    "agents.process",
+    "agents.simple",
+    "world.process",
+    "orchestrator.recorder",
+]
+
+_CONTEXT: Any = None
+
+
+def _context() -> Any:
+    global _CONTEXT
+    if _CONTEXT is None:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)
+        _CONTEXT = ctx
+    return _CONTEXT
+
+
+@dataclass
+class Child:
+    """One supervised process: its role, id, how to start it, and the running Process."""
+
+    role: str
+    ident: int | str
+    target: Callable[..., None]
+    args: tuple
+    kwargs: dict = field(default_factory=dict)
+    process: Any = None
+    starts: int = 0
+
+    @property
+    def name(self) -> str:
+        return f"{self.role}/{self.ident}"
+
+    @property
+    def pid(self) -> int | None:
+        return self.process.pid if self.process is not None else None
+
+    def alive(self) -> bool:
+        return self.process is not None and self.process.is_alive()
+
+
+class Launcher:
+    """Starts, signals and reaps the run's children."""
+
+    def __init__(self) -> None:
+        self.ctx = _context()
+        self.children: dict[str, Child] = {}
+
+    def add(self, child: Child) -> Child:
+        self.children[child.name] = child
+        return child
+
+    def start(self, child: Child) -> None:
+        proc = self.ctx.Process(target=child.target, args=child.args, kwargs=child.kwargs,
+                                name=f"commflock-{child.role}-{child.ident}", daemon=False)
+        proc.start()
+        child.process = proc
+        child.starts += 1
+
+    def signal(self, child: Child, signum: int) -> bool:
+        """Send ``signum`` to the child; False if it is not running."""
+        if child.process is None or child.process.pid is None or not child.alive():
+            return False
+        try:
+            os.kill(child.process.pid, signum)
+            return True
+        except ProcessLookupError:
+            return False
+
+    def stop_all(self, timeout_s: float = 5.0, roles: tuple[str, ...] | None = None) -> None:
+        """SIGCONT (a frozen child cannot exit), SIGTERM, wait, then SIGKILL what is left."""
+        chosen = [c for c in self.children.values() if roles is None or c.role in roles]
+        for child in chosen:
+            self.signal(child, signal.SIGCONT)
+            self.signal(child, signal.SIGTERM)
+        self.join(chosen, timeout_s)
+        for child in chosen:
+            if child.alive():
+                self.signal(child, signal.SIGKILL)
+        self.join(chosen, 2.0)
+
+    @staticmethod
+    def join(children: list[Child], timeout_s: float) -> None:
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        for child in children:
+            if child.process is not None:
+                child.process.join(max(0.0, deadline - time.monotonic()))

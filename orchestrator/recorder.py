@@ -1,0 +1,110 @@
+"""The recorder process: every message on ``commflock/<run>/**`` into ``log.mcap``.
+
+Zenoh's callback only stamps the wall time and queues the payload; the main thread
+writes. Loss is counted, never silent (as rosbag2 does): a gap in a publisher's ``seq``
+is a message lost in transport; a payload the recorder could not queue or write is lost
+in the recorder. Both counts go into the log's last ``events`` message and are read back
+by the summary.
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+from pathlib import Path
+
+import msgpack
+import zenoh
+
+from bus import keys
+from bus.log import LogWriter
+from bus.messages import Event, encode
+from bus.proc import become_process
+from bus.session import BusConfig, zenoh_config
+
+__all__ = ["main", "SequenceTracker"]
+
+QUEUE_LIMIT = 200_000
+
+
+class SequenceTracker:
+    """Counts gaps in per-publisher sequence numbers, per key."""
+
+    def __init__(self) -> None:
+        self.last: dict[str, int] = {}
+        self.lost = 0
+
+    def see(self, key: str, seq: int) -> None:
+        prev = self.last.get(key)
+        if prev is not None and seq > prev + 1:
+            self.lost += seq - prev - 1
+        # A restarted publisher starts again from 0: that is not a loss.
+        self.last[key] = seq
+
+
+def _times(payload: bytes) -> tuple[int, int, int]:
+    """(seq, k, sim time ns) from a payload, without full validation; -1s if unreadable."""
+    try:
+        raw = msgpack.unpackb(payload, raw=False)
+    except Exception:
+        return -1, -1, 0
+    if not isinstance(raw, dict):
+        return -1, -1, 0
+    seq = raw.get("seq", -1)
+    k = raw.get("k", -1)
+    t = raw.get("t")
+    seq = seq if isinstance(seq, int) and not isinstance(seq, bool) else -1
+    k = k if isinstance(k, int) and not isinstance(k, bool) else -1
+    if isinstance(t, (int, float)) and not isinstance(t, bool) and t >= 0:
+        t_ns = int(round(t * 1e9))
+    else:
+        t_ns = 0
+    return seq, k, t_ns
+
+
+def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict | None = None) -> None:
+    """Record until a ``stop`` arrives on the control key (then drain and finish the file)."""
+    become_process("recorder", 0, run)
+    pending: "queue.Queue[tuple[str, bytes, int]]" = queue.Queue(maxsize=QUEUE_LIMIT)
+    dropped = [0]
+    stop_key = keys.control(run)
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        try:
+            pending.put_nowait((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+        except queue.Full:
+            dropped[0] += 1
+
+    seqs = SequenceTracker()
+    stopping = False
+    with zenoh.open(zenoh_config(bus)) as session, LogWriter(Path(out_path), metadata=metadata) as log:
+        sub = session.declare_subscriber(keys.all_keys(run), on_sample)
+        token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
+        stop_seen_at = None
+        try:
+            while True:
+                try:
+                    key, payload, wall_ns = pending.get(timeout=0.2)
+                except queue.Empty:
+                    log.flush()
+                    if stopping:
+                        break
+                    continue
+                seq, k, t_ns = _times(payload)
+                if t_ns == 0 and k >= 0:
+                    t_ns = int(round(k * dt_s * 1e9))
+                if seq >= 0:
+                    seqs.see(key, seq)
+                log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
+                if key == stop_key and b"stop" in payload:
+                    stopping = True
+                    stop_seen_at = time.monotonic()
+                if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
+                    break
+        finally:
+            sub.undeclare()
+            final = Event(seq=0, wall_s=0.0, k=-1, kind="recorder_stats", target="recorder",
+                          detail={"lost_in_transport": seqs.lost, "lost_in_recorder": dropped[0] + pending.qsize(),
+                                  "recorded": log.count})
+            log.write(keys.events(run), encode(final), log_time_ns=time.time_ns(), publish_time_ns=0)
+            token.undeclare()

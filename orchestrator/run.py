@@ -1,0 +1,289 @@
+"""Running a scenario: open the router, launch the swarm, supervise it, write the outputs.
+
+Order of a run: the orchestrator opens a zenoh session in router mode on a free loopback
+port; starts the recorder and waits for its liveliness token (so nothing is published
+unrecorded); starts every agent, then the world, which waits for the agents' tokens and
+ticks. The orchestrator watches every token, publishes ``events`` (launches, deaths with
+their detection delay, faults, the end), shows progress, and when the world has
+finished (or on Ctrl-C / SIGTERM) stops the agents, then the recorder, and computes
+``summary.json`` and ``trajectories.csv`` from the log itself, so the summary can never
+disagree with what was recorded.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import zenoh
+
+from bus import keys
+from bus.messages import Clock, Control, Event, RejectCounter, decode_as, encode
+from bus.scenario import Scenario
+from bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
+from orchestrator.launcher import Child, Launcher
+
+__all__ = ["RunOptions", "RunResult", "run_scenario", "Supervisor"]
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run: output folder, progress display, bus endpoints."""
+
+    out_dir: Path
+    quiet: bool = False
+    listen: tuple[str, ...] = ()
+    run_name: str | None = None
+    launch_timeout_s: float = 120.0
+    progress: Callable[[dict], None] | None = None
+
+
+@dataclass
+class RunResult:
+    run: str
+    out_dir: Path
+    summary: dict[str, Any]
+    interrupted: bool = False
+
+
+@dataclass
+class TokenInfo:
+    present: bool
+    since_wall: float
+
+
+class Supervisor:
+    """Watches liveliness tokens of every role and records appearances and deaths."""
+
+    def __init__(self, run: str, t0: float) -> None:
+        self.run = run
+        self.t0 = t0
+        self.lock = threading.Condition()
+        self.tokens: dict[str, TokenInfo] = {}
+        self.deaths: list[tuple[str, float]] = []  # (role/id, wall time of disappearance)
+        self.appearances: list[tuple[str, float]] = []
+
+    def on_token(self, sample: zenoh.Sample) -> None:
+        try:
+            role, ident = keys.parse_alive(str(sample.key_expr))
+        except ValueError:
+            return
+        name = f"{role}/{ident}"
+        now = time.monotonic()
+        with self.lock:
+            present = sample.kind == zenoh.SampleKind.PUT
+            self.tokens[name] = TokenInfo(present, now)
+            (self.appearances if present else self.deaths).append((name, now))
+            self.lock.notify_all()
+
+    def present(self, name: str) -> bool:
+        with self.lock:
+            info = self.tokens.get(name)
+            return bool(info and info.present)
+
+    def wait_present(self, names: list[str], timeout_s: float, stop: threading.Event) -> bool:
+        deadline = time.monotonic() + timeout_s
+        with self.lock:
+            while not all(self.tokens.get(n, TokenInfo(False, 0)).present for n in names):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or stop.is_set():
+                    return False
+                self.lock.wait(min(remaining, 0.2))
+        return True
+
+    def count_present(self, role: str) -> int:
+        with self.lock:
+            return sum(1 for n, i in self.tokens.items() if i.present and n.startswith(role + "/"))
+
+    def take_deaths(self) -> list[tuple[str, float]]:
+        with self.lock:
+            out, self.deaths = self.deaths, []
+            return out
+
+
+class _Progress:
+    """Sim time, real-time factor, alive agents, collisions: rich on a TTY, lines otherwise."""
+
+    def __init__(self, scenario: Scenario, quiet: bool) -> None:
+        self.scenario = scenario
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self.k = 0
+        self.wall0 = time.monotonic()
+        self.last_print = 0.0
+        self.contacts = 0
+        self.live: Any = None
+        if not quiet and self.tty:
+            from rich.live import Live
+
+            self.live = Live(self._render(0), refresh_per_second=4, transient=False)
+            self.live.start()
+
+    def _line(self, alive: int) -> str:
+        t = self.k * self.scenario.dt_s
+        wall = max(1e-9, time.monotonic() - self.wall0)
+        return (f"{self.scenario.name}: t={t:7.1f}/{self.scenario.duration_s:.1f} s  tick {self.k}/"
+                f"{self.scenario.ticks}  RTF {t / wall:6.2f}  agents alive {alive}/{self.scenario.agent_count}"
+                f"  contacts {self.contacts}")
+
+    def _render(self, alive: int) -> Any:
+        from rich.text import Text
+
+        return Text(self._line(alive))
+
+    def update(self, alive: int) -> None:
+        if self.quiet:
+            return
+        if self.live is not None:
+            self.live.update(self._render(alive))
+        elif time.monotonic() - self.last_print > 2.0:
+            self.last_print = time.monotonic()
+            print(self._line(alive), file=sys.stderr, flush=True)
+
+    def close(self, alive: int) -> None:
+        if self.live is not None:
+            self.live.update(self._render(alive))
+            self.live.stop()
+        elif not self.quiet:
+            print(self._line(alive), file=sys.stderr, flush=True)
+
+
+def _run_name(scenario: Scenario, given: str | None) -> str:
+    if given:
+        return keys.validate_run_name(given)
+    safe = "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in scenario.name)[:32]
+    return f"{safe}-{secrets.token_hex(3)}"
+
+
+def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
+    """Run ``scenario`` end to end and write ``log.mcap``, ``summary.json``, ``trajectories.csv``."""
+    from agents.process import main as agent_main
+    from orchestrator.recorder import main as recorder_main
+    from orchestrator.summary import write_outputs
+    from world.process import main as world_main
+
+    t_start = time.monotonic()
+    out_dir = Path(options.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run = _run_name(scenario, options.run_name)
+    listen = options.listen or (free_loopback_endpoint(),)
+    router_bus = BusConfig(mode="router", listen=listen)
+    client_bus = BusConfig(mode="client", connect=tuple(_connectable(e) for e in listen))
+    scenario_dict = scenario.to_dict()
+    log_path = out_dir / "log.mcap"
+    stop = threading.Event()
+    interrupted = [False]
+
+    def on_signal(signum: int, frame: object) -> None:
+        interrupted[0] = True
+        stop.set()
+
+    old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    launcher = Launcher()
+    supervisor = Supervisor(run, t_start)
+    progress = _Progress(scenario, options.quiet)
+    timings: dict[str, float] = {}
+    try:
+        with zenoh.open(zenoh_config(router_bus)) as session:
+            events = _EventPublisher(session, run, t_start)
+            token_sub = session.liveliness().declare_subscriber(keys.alive_all(run), supervisor.on_token,
+                                                                history=True)
+            clock_state = {"k": 0}
+            rejected = RejectCounter()
+
+            def on_clock(sample: zenoh.Sample) -> None:
+                try:
+                    msg = decode_as(sample.payload.to_bytes(), Clock)
+                    clock_state["k"] = msg.k
+                    events.k = msg.k
+                except Exception as exc:  # counted, never raised on zenoh's thread
+                    rejected.reject(exc)
+
+            clock_sub = session.declare_subscriber(keys.clock(run), on_clock)
+            recorder = launcher.add(Child("recorder", 0, recorder_main, (run, str(log_path), client_bus),
+                                          {"dt_s": scenario.dt_s,
+                                           "metadata": {"scenario": scenario.name, "seed": scenario.seed,
+                                                        "run": run, "mode": scenario.mode}}))
+            launcher.start(recorder)
+            if not supervisor.wait_present(["recorder/0"], options.launch_timeout_s, stop):
+                raise RuntimeError("the recorder did not come up")
+            events.put("launch", "recorder/0", pid=recorder.pid)
+            agents = []
+            for i in range(scenario.agent_count):
+                child = launcher.add(Child("agent", i, agent_main, (run, i, scenario_dict, client_bus)))
+                launcher.start(child)
+                agents.append(child)
+            supervisor.wait_present([c.name for c in agents], options.launch_timeout_s, stop)
+            timings["launch_s"] = time.monotonic() - t_start
+            for child in agents:
+                events.put("launch", child.name, pid=child.pid)
+            world = launcher.add(Child("world", 0, world_main, (run, scenario_dict, client_bus)))
+            launcher.start(world)
+            events.put("launch", "world/0", pid=world.pid)
+            progress.wall0 = time.monotonic()
+            while not stop.is_set():
+                _report_deaths(supervisor, launcher, events, t_start)
+                progress.k = clock_state["k"]
+                progress.update(supervisor.count_present("agent"))
+                if not world.alive():
+                    break
+                time.sleep(0.05)
+            progress.k = clock_state["k"]
+            progress.update(supervisor.count_present("agent"))
+            _report_deaths(supervisor, launcher, events, t_start)
+            alive_at_end = supervisor.count_present("agent")
+            events.put("end", "run", interrupted=interrupted[0], k=clock_state["k"])
+            session.declare_publisher(keys.control(run), congestion_control=BLOCK).put(
+                encode(Control(seq=0, command="stop")))
+            launcher.stop_all(timeout_s=5.0, roles=("world", "agent", "radio"))
+            launcher.join([recorder], 15.0)
+            launcher.stop_all(timeout_s=5.0)
+            token_sub.undeclare()
+            clock_sub.undeclare()
+        timings["wall_s"] = time.monotonic() - progress.wall0
+    finally:
+        progress.close(locals().get("alive_at_end", supervisor.count_present("agent")))
+        launcher.stop_all(timeout_s=2.0)
+        for s, h in old_handlers.items():
+            signal.signal(s, h)
+    summary = write_outputs(scenario, out_dir, run=run, timings=timings, interrupted=interrupted[0])
+    return RunResult(run=run, out_dir=out_dir, summary=summary, interrupted=interrupted[0])
+
+
+def _report_deaths(supervisor: Supervisor, launcher: Launcher, events: "_EventPublisher", t_start: float) -> None:
+    """Publish an event per vanished token: ``exit`` when the process ended normally."""
+    for name, when in supervisor.take_deaths():
+        child = launcher.children.get(name)
+        detail: dict[str, Any] = {"at_s": when - t_start}
+        if child is not None and child.process is not None:
+            child.process.join(0.05)
+            if child.process.exitcode is not None:
+                detail["exitcode"] = child.process.exitcode
+        kind = "exit" if detail.get("exitcode") == 0 else "death"
+        events.put(kind, name, **detail)
+
+
+def _connectable(endpoint: str) -> str:
+    """A listen endpoint as clients connect to it (0.0.0.0 becomes loopback)."""
+    return endpoint.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]")
+
+
+class _EventPublisher:
+    def __init__(self, session: zenoh.Session, run: str, t0: float) -> None:
+        self.pub = session.declare_publisher(keys.events(run), congestion_control=BLOCK)
+        self.t0 = t0
+        self.seq = 0
+        self.k = 0
+
+    def put(self, kind: str, target: str, **detail: Any) -> None:
+        clean = {k: (v if isinstance(v, (bool, str)) or v is None else float(v)) for k, v in detail.items()}
+        self.pub.put(encode(Event(seq=self.seq, wall_s=time.monotonic() - self.t0, k=self.k, kind=kind,
+                                  target=target, detail=clean)))
+        self.seq += 1

@@ -1,0 +1,51 @@
+"""Finding scenarios: a path to a TOML file, or the name of a built-in one."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from bus.errors import ScenarioError
+from bus.scenario import Scenario, load_scenario_file, parse_scenario
+
+__all__ = ["DEFAULT_SCENARIO", "builtin_names", "builtin_descriptions", "resolve_scenario"]
+
+DEFAULT_SCENARIO = "crossing"
+
+
+def _builtin_dir():
+    return resources.files("scenarios")
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios (the TOML files shipped in the package)."""
+    return sorted(p.name[: -len(".toml")] for p in _builtin_dir().iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_descriptions() -> dict[str, str]:
+    out = {}
+    for name in builtin_names():
+        data = tomllib.loads((_builtin_dir() / f"{name}.toml").read_text())
+        out[name] = str(data.get("description", ""))
+    return out
+
+
+def resolve_scenario(spec: str | None) -> Scenario:
+    """Load ``spec``: an existing file path, else a built-in name; None is the default.
+
+    Raises
+    ------
+    ScenarioError
+        If it is neither, or the file is invalid.
+    """
+    spec = spec or DEFAULT_SCENARIO
+    path = Path(spec)
+    if path.suffix == ".toml" or path.exists():
+        if not path.exists():
+            raise ScenarioError(spec, "<file>", "no such file")
+        return load_scenario_file(path)
+    if spec in builtin_names():
+        resource = _builtin_dir() / f"{spec}.toml"
+        return parse_scenario(tomllib.loads(resource.read_text()), source=f"built-in:{spec}")
+    raise ScenarioError(spec, "<name>", f"not a file and not a built-in scenario; built-ins: {', '.join(builtin_names())}")

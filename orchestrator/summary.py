@@ -1,0 +1,159 @@
+"""``summary.json`` and ``trajectories.csv``, computed from the log and nothing else.
+
+The world's ``world/state`` messages carry every pose and the world's own contact
+counts; agents' ``cmd`` and ``status`` say what they did; ``events`` say what the
+orchestrator saw. Deriving the outputs from the log means a summary can never claim
+something the recording does not show.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bus import keys
+from bus.log import LogContents, read_log
+from bus.messages import Event, MessageError, WorldState, decode, decode_as
+from bus.scenario import Scenario
+
+__all__ = ["write_outputs", "summarize", "world_states"]
+
+
+def world_states(log: LogContents, run: str | None = None) -> list[WorldState]:
+    """Every decodable ``world/state`` message of the log, in tick order (last one wins)."""
+    by_k: dict[int, WorldState] = {}
+    for rec in log.iter_messages("commflock/*/world/state"):
+        try:
+            msg = decode_as(rec.payload, WorldState)
+        except MessageError:
+            continue
+        by_k[msg.k] = msg
+    return [by_k[k] for k in sorted(by_k)]
+
+
+def _events(log: LogContents) -> list[Event]:
+    out = []
+    for rec in log.iter_messages("commflock/*/events"):
+        try:
+            out.append(decode_as(rec.payload, Event))
+        except MessageError:
+            continue
+    return out
+
+
+def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[str, float] | None = None,
+              interrupted: bool = False) -> dict[str, Any]:
+    """The summary of a run from its log (see docs/architecture.md for each figure)."""
+    timings = timings or {}
+    states = world_states(log)
+    events = _events(log)
+    n = scenario.agent_count
+    last = states[-1] if states else None
+    ticks = last.k if last else 0
+    sim_time = ticks * scenario.dt_s
+    wall = float(timings.get("wall_s", math.nan))
+    rejected = 0
+    for rec in log.records:
+        try:
+            decode(rec.payload)
+        except MessageError:
+            rejected += 1
+    recorder_stats = next((e.detail for e in reversed(events) if e.kind == "recorder_stats"), {})
+    goal_radius = scenario.goal.radius_m
+    goals = [scenario.agent_goal(i) for i in range(n)]
+    reached_at = None
+    reached_final: list[bool] = [False] * n
+    if states and all(g is not None for g in goals):
+        g = np.array(goals, dtype=float)
+        for st in states:
+            p = np.array(st.poses)[:, :2]
+            dist = np.hypot(*(p - g).T)
+            alive = np.array(st.alive, dtype=bool)
+            considered = alive if alive.any() else np.ones(n, dtype=bool)
+            if reached_at is None and bool(np.all(dist[considered] <= goal_radius)):
+                reached_at = st.t
+        p = np.array(last.poses)[:, :2]
+        reached_final = [bool(d <= goal_radius) for d in np.hypot(*(p - g).T)]
+    min_gap = min((st.min_gap_m for st in states), default=math.inf)
+    faults = [
+        {"at_s": e.detail.get("at_s", e.wall_s), "action": e.detail.get("action", e.kind), "target": e.target,
+         **{k: v for k, v in e.detail.items() if k not in ("at_s", "action")}}
+        for e in events if e.kind in ("fault", "death", "restart")
+    ]
+    cmd_counts: dict[int, int] = {}
+    for rec in log.iter_messages("commflock/*/agent/*/cmd"):
+        agent = int(rec.key.split("/")[3])
+        cmd_counts[agent] = cmd_counts.get(agent, 0) + 1
+    key_counts = log.keys()
+    return {
+        "scenario": scenario.name,
+        "run": run,
+        "seed": scenario.seed,
+        "mode": scenario.mode,
+        "ticks": ticks,
+        "sim_time_s": sim_time,
+        "wall_time_s": wall,
+        "real_time_factor": sim_time / wall if wall and wall > 0 else None,
+        "launch_s": timings.get("launch_s"),
+        "peak_memory_mb": timings.get("peak_memory_mb"),
+        "interrupted": interrupted,
+        "agents": {
+            "total": n,
+            "alive_at_end": int(sum(last.alive)) if last else 0,
+            "commands": {str(k): v for k, v in sorted(cmd_counts.items())},
+        },
+        "collisions": {
+            "agent_agent": last.contacts_agent_agent if last else 0,
+            "agent_obstacle": last.contacts_agent_obstacle if last else 0,
+        },
+        "min_separation_m": min_gap if math.isfinite(min_gap) else None,
+        "goal": {
+            "position": list(scenario.goal.position) if scenario.goal.position else None,
+            "radius_m": goal_radius,
+            "reached": sum(reached_final),
+            "all_reached_at_s": reached_at,
+        },
+        "deadline_misses": last.deadline_misses if last else 0,
+        "messages": {
+            "count": len(log.records),
+            "bytes": sum(len(r.payload) for r in log.records),
+            "rejected": rejected,
+            "lost_in_transport": int(recorder_stats.get("lost_in_transport", 0)),
+            "lost_in_recorder": int(recorder_stats.get("lost_in_recorder", 0)),
+            "by_key_family": _families(key_counts),
+        },
+        "log": {"truncated": log.truncated, "problem": log.problem},
+        "faults": faults,
+    }
+
+
+def _families(key_counts: dict[str, tuple[int, int]]) -> dict[str, int]:
+    """Message counts per key with agent ids folded: ``agent/*/cmd`` etc."""
+    out: dict[str, int] = {}
+    for key, (count, _) in key_counts.items():
+        parts = key.split("/")[2:]
+        if parts and parts[0] == "agent" and len(parts) > 2:
+            parts[1] = "*"
+        name = "/".join(parts)
+        out[name] = out.get(name, 0) + count
+    return dict(sorted(out.items()))
+
+
+def write_outputs(scenario: Scenario, out_dir: Path, *, run: str, timings: dict[str, float],
+                  interrupted: bool) -> dict[str, Any]:
+    """Read ``out_dir/log.mcap``; write ``summary.json`` and ``trajectories.csv``; return the summary."""
+    log = read_log(out_dir / "log.mcap")
+    summary = summarize(scenario, log, run=run, timings=timings, interrupted=interrupted)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with open(out_dir / "trajectories.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["t_s", "agent", "x", "y", "theta"])
+        for st in world_states(log):
+            for agent, (x, y, th) in zip(st.ids, st.poses):
+                writer.writerow([f"{st.t:.6f}", agent, repr(x), repr(y), repr(th)])
+    return summary

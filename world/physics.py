@@ -1,0 +1,241 @@
+"""The pymunk world: one body per agent, static obstacles and walls, contact accounting.
+
+The world is the only source of truth for where bodies are. Each tick it integrates the
+commanded inputs over ``substeps`` pymunk steps, re-applying the vehicle model at every
+substep (so a car's heading turns while it drives), and counts every contact that begins
+between two agents or between an agent and an obstacle or wall from pymunk's collision
+callbacks. That count, not anything an agent says of itself, is the safety figure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+import shapely
+from scipy.spatial import cKDTree
+from shapely.geometry import Polygon, box
+
+from bus.scenario import Scenario
+
+__all__ = ["BodySpec", "World", "body_specs", "CMD_BRAKE"]
+
+AGENT = 1
+OBSTACLE = 2
+CMD_BRAKE = ("velocity", (0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    """A vehicle's body and limits, from its group in the scenario.
+
+    ``vehicle`` is disc, unicycle, kinematic-car or dynamic-car; cars are rectangles of
+    ``length`` x ``width`` [m] centred on the body position, with wheelbase [m].
+    ``radius`` [m] is the disc radius, or the circumradius of a car's rectangle.
+    """
+
+    vehicle: str
+    radius: float
+    v_max: float
+    length: float = 0.0
+    width: float = 0.0
+    wheelbase: float = 0.0
+    delta_max: float = 0.6
+    a_max: float = 1.0
+    omega_max: float = 2.0
+    drive_accel: float = 100.0
+
+
+def body_specs(scenario: Scenario) -> list[BodySpec]:
+    """One :class:`BodySpec` per agent id, in id order."""
+    out = []
+    for group in scenario.groups:
+        p = group.params
+        if group.vehicle in ("kinematic-car", "dynamic-car"):
+            length = float(p.get("length_m", 4.0 * group.radius_m))
+            width = float(p.get("width_m", 2.0 * group.radius_m))
+            spec = BodySpec(
+                vehicle=group.vehicle,
+                radius=0.5 * math.hypot(length, width),
+                v_max=group.v_max,
+                length=length,
+                width=width,
+                wheelbase=float(p.get("wheelbase_m", 0.6 * length)),
+                delta_max=float(p.get("delta_max_rad", 0.6)),
+                a_max=float(p.get("a_max", 1.0)),
+                drive_accel=float(p.get("drive_accel", 100.0)),
+            )
+        else:
+            spec = BodySpec(
+                vehicle=group.vehicle,
+                radius=group.radius_m,
+                v_max=group.v_max,
+                omega_max=float(p.get("omega_max", 2.0)),
+                drive_accel=float(p.get("drive_accel", 100.0)),
+            )
+        out.extend([spec] * group.count)
+    return out
+
+
+def _convex_pieces(polygon: Polygon) -> list[list[tuple[float, float]]]:
+    """Split a (possibly non-convex) polygon into triangles pymunk can collide with."""
+    if polygon.equals(polygon.convex_hull):
+        return [list(polygon.exterior.coords)[:-1]]
+    triangles = shapely.constrained_delaunay_triangles(polygon)
+    return [list(t.exterior.coords)[:-1] for t in shapely.get_parts(triangles)]
+
+
+class World:
+    """A pymunk space holding the agents' bodies and the static map.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Bounds, obstacles, substeps and the agents' groups.
+    starts : list of (x, y)
+        Start positions [m], one per agent id.
+    """
+
+    def __init__(self, scenario: Scenario, starts: list[tuple[float, float]]) -> None:
+        self.scenario = scenario
+        self.dt = scenario.dt_s
+        self.substeps = scenario.world.substeps
+        self.specs = body_specs(scenario)
+        self.space = pymunk.Space()
+        self.space.iterations = 20
+        # pymunk's default slop (0.1) is in world units: here metres, far too soft.
+        self.space.collision_slop = 1e-3
+        self.contacts_agent_agent = 0
+        self.contacts_agent_obstacle = 0
+        self.space.on_collision(AGENT, AGENT, begin=self._agent_agent)
+        self.space.on_collision(AGENT, OBSTACLE, begin=self._agent_obstacle)
+        self.obstacles = [Polygon(o.polygon) for o in scenario.world.obstacles]
+        self._add_static_map()
+        self.bodies: list[pymunk.Body] = []
+        self.drives: list[pymunk.Body] = []
+        self.speed = np.zeros(len(starts))  # dynamic-car speed state [m/s]
+        for spec, (x, y) in zip(self.specs, starts):
+            self.bodies.append(self._add_agent(spec, x, y, scenario.agent_group(len(self.bodies)).start.heading_rad))
+        self._obstacle_union = shapely.union_all(self.obstacles) if self.obstacles else None
+        xmin, ymin, xmax, ymax = scenario.world.bounds
+        self._frame = box(xmin, ymin, xmax, ymax).exterior if scenario.world.walls else None
+
+    # -- construction -----------------------------------------------------------------
+    def _add_static_map(self) -> None:
+        static = self.space.static_body
+        for poly in self.obstacles:
+            for piece in _convex_pieces(poly):
+                shape = pymunk.Poly(static, piece)
+                shape.collision_type = OBSTACLE
+                shape.friction = 0.0
+                self.space.add(shape)
+        if self.scenario.world.walls:
+            xmin, ymin, xmax, ymax = self.scenario.world.bounds
+            corners = [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
+            for a, b in zip(corners, corners[1:] + corners[:1]):
+                seg = pymunk.Segment(static, a, b, 0.0)
+                seg.collision_type = OBSTACLE
+                self.space.add(seg)
+
+    def _add_agent(self, spec: BodySpec, x: float, y: float, heading: float) -> pymunk.Body:
+        body = pymunk.Body(1.0, float("inf"))
+        body.position = (x, y)
+        body.angle = heading
+        if spec.vehicle in ("kinematic-car", "dynamic-car"):
+            hl, hw = spec.length / 2, spec.width / 2
+            shape: pymunk.Shape = pymunk.Poly(body, [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)])
+        else:
+            shape = pymunk.Circle(body, spec.radius)
+        shape.collision_type = AGENT
+        shape.friction = 0.0
+        shape.elasticity = 0.0
+        # The wheels: a kinematic "drive" body moves at the commanded velocity and pulls
+        # the robot with a bounded force (drive_accel [m/s^2] on a 1 kg body). Contacts
+        # are hard constraints and win, so robots push but never pass through each
+        # other or the map, and a blocked robot really stops.
+        drive = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        drive.position = (x, y)
+        joint = pymunk.PivotJoint(drive, body, (0, 0), (0, 0))
+        joint.max_bias = 0.0
+        joint.max_force = spec.drive_accel * body.mass
+        self.space.add(body, shape, drive, joint)
+        self.drives.append(drive)
+        return body
+
+    # -- contact accounting -----------------------------------------------------------
+    def _agent_agent(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.contacts_agent_agent += 1
+
+    def _agent_obstacle(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.contacts_agent_obstacle += 1
+
+    # -- stepping ---------------------------------------------------------------------
+    def step(self, commands: list[tuple[str, tuple[float, float]]]) -> None:
+        """Integrate one tick of ``dt`` with one command (kind, u) per agent id."""
+        h = self.dt / self.substeps
+        for _ in range(self.substeps):
+            for i, (body, spec, (kind, u)) in enumerate(zip(self.bodies, self.specs, commands)):
+                self._apply(i, body, self.drives[i], spec, kind, u, h)
+            self.space.step(h)
+
+    def _apply(self, i: int, body: pymunk.Body, drive: pymunk.Body, spec: BodySpec, kind: str,
+               u: tuple[float, float], h: float) -> None:
+        theta = body.angle
+        if kind == "velocity":
+            vx, vy = u
+            speed = math.hypot(vx, vy)
+            if speed > spec.v_max:
+                vx, vy = vx * spec.v_max / speed, vy * spec.v_max / speed
+            drive.velocity = (vx, vy)
+            body.angular_velocity = 0.0
+            return
+        if kind == "unicycle":
+            v = _clip(u[0], spec.v_max)
+            omega = _clip(u[1], spec.omega_max)
+        elif kind == "car":
+            v = _clip(u[0], spec.v_max)
+            omega = v / spec.wheelbase * math.tan(_clip(u[1], spec.delta_max)) if spec.wheelbase else 0.0
+        else:  # accel: the dynamic car, acceleration is the input, speed is bounded
+            self.speed[i] = _clip(self.speed[i] + _clip(u[0], spec.a_max) * h, spec.v_max)
+            v = float(self.speed[i])
+            omega = v / spec.wheelbase * math.tan(_clip(u[1], spec.delta_max)) if spec.wheelbase else 0.0
+        drive.velocity = (v * math.cos(theta), v * math.sin(theta))
+        body.angular_velocity = omega
+
+    # -- reading ----------------------------------------------------------------------
+    def poses(self) -> np.ndarray:
+        """(N, 3) array of x [m], y [m], theta [rad]."""
+        return np.array([(b.position.x, b.position.y, b.angle) for b in self.bodies], dtype=float).reshape(-1, 3)
+
+    def velocities(self) -> np.ndarray:
+        """(N, 3) array of vx, vy [m/s], omega [rad/s]."""
+        return np.array(
+            [(b.velocity.x, b.velocity.y, b.angular_velocity) for b in self.bodies], dtype=float
+        ).reshape(-1, 3)
+
+    def min_gap(self) -> float:
+        """Smallest surface gap [m] between two bodies or a body and the map (negative: overlap).
+
+        Bodies are measured by their radius (a car by its circumradius, which is
+        conservative); inf when there is nothing to measure.
+        """
+        pos = self.poses()[:, :2]
+        radii = np.array([s.radius for s in self.specs])
+        gap = math.inf
+        if len(pos) > 1:
+            tree = cKDTree(pos)
+            dist, idx = tree.query(pos, k=2)
+            gap = float(np.min(dist[:, 1] - radii - radii[idx[:, 1]]))
+        if len(pos):
+            points = shapely.points(pos)
+            if self._obstacle_union is not None:
+                gap = min(gap, float(np.min(shapely.distance(points, self._obstacle_union) - radii)))
+            if self._frame is not None:
+                gap = min(gap, float(np.min(shapely.distance(points, self._frame) - radii)))
+        return gap
+
+
+def _clip(value: float, limit: float) -> float:
+    return max(-limit, min(limit, float(value)))

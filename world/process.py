@@ -1,0 +1,234 @@
+"""The world process: owns the pymunk world, publishes the clock, state and senses, and
+paces the run (lock-step or real time).
+
+Lock-step (deterministic): at tick k the world publishes ``clock``, ``world/state`` and
+every agent's ``sense``; it then waits for ``cmd k`` from every agent whose liveliness
+token was present when tick k was published (and still is), up to ``deadline_s`` of wall
+time; a missing command means brake and is counted; then it integrates one tick.
+
+Real time: ticks are paced to the wall clock; the world never waits and integrates each
+agent's newest command (a command more than two ticks old means brake).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from bus import keys
+from bus.messages import Clock, Cmd, Control, RejectCounter, Sense, WorldState, encode
+from bus.scenario import Scenario, scenario_from_dict, start_positions
+from bus.proc import become_process
+from bus.session import BLOCK, BusConfig, zenoh_config
+from world.physics import CMD_BRAKE, World
+from world.sensing import neighbors_within
+
+__all__ = ["main", "WorldLoop"]
+
+STALE_TICKS = 2
+
+
+class WorldLoop:
+    """The world's side of the bus, separated from :func:`main` so tests can drive it."""
+
+    def __init__(self, run: str, scenario: Scenario, session: zenoh.Session, *, restore: dict | None = None) -> None:
+        self.run = run
+        self.scenario = scenario
+        self.session = session
+        starts = start_positions(scenario)
+        self.world = World(scenario, starts)
+        self.n = len(starts)
+        self.k0 = 0
+        if restore is not None:
+            self._restore(restore)
+        self.r_max = np.array([scenario.agent_group(i).r_max_m for i in range(self.n)])
+        self.radii = np.array([s.radius for s in self.world.specs])
+        self.rejected = RejectCounter()
+        self.deadline_misses = 0
+        self.cond = threading.Condition()
+        self.alive: set[int] = set()
+        self.latest: dict[int, Cmd] = {}
+        self.stop = False
+        self.k = self.k0
+        self.seq: dict[str, int] = {}
+        self.pubs: dict[str, Any] = {}
+
+    def _restore(self, state: dict) -> None:
+        """Resume from a recorded world/state: poses, velocities and counts."""
+        for body, pose, vel in zip(self.world.bodies, state["poses"], state["velocities"]):
+            body.position = (pose[0], pose[1])
+            body.angle = pose[2]
+            body.velocity = (vel[0], vel[1])
+        self.world.contacts_agent_agent = state["contacts_agent_agent"]
+        self.world.contacts_agent_obstacle = state["contacts_agent_obstacle"]
+        self.k0 = int(state["k"])
+
+    # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
+    def on_cmd(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), Cmd)
+        if msg is None or not (0 <= msg.id < self.n):
+            return
+        with self.cond:
+            prev = self.latest.get(msg.id)
+            if prev is None or msg.k >= prev.k:
+                self.latest[msg.id] = msg
+            self.cond.notify_all()
+
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        try:
+            _, ident = keys.parse_alive(str(sample.key_expr))
+            agent_id = int(ident)
+        except ValueError:
+            return
+        with self.cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(agent_id)
+            else:
+                self.alive.discard(agent_id)
+            self.cond.notify_all()
+
+    def on_control(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), Control)
+        if msg is not None and msg.command == "stop":
+            with self.cond:
+                self.stop = True
+                self.cond.notify_all()
+
+    # -- publishing ---------------------------------------------------------------------
+    def put(self, key: str, message_type: type, **fields: Any) -> None:
+        pub = self.pubs.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(key, congestion_control=BLOCK)
+            self.pubs[key] = pub
+        seq = self.seq.get(key, 0)
+        self.seq[key] = seq + 1
+        pub.put(encode(message_type(seq=seq, **fields)))
+
+    def publish_tick(self, k: int) -> set[int]:
+        """Publish clock, state and senses of tick k; return the agents expected to answer."""
+        t = k * self.scenario.dt_s
+        poses = self.world.poses()
+        vels = self.world.velocities()
+        with self.cond:
+            expected = set(self.alive)
+        alive_flags = tuple(i in expected for i in range(self.n))
+        self.put(keys.clock(self.run), Clock, k=k, t=t, dt=self.scenario.dt_s)
+        self.put(
+            keys.world_state(self.run),
+            WorldState,
+            k=k,
+            t=t,
+            ids=tuple(range(self.n)),
+            poses=tuple(map(tuple, poses.tolist())),
+            velocities=tuple(map(tuple, vels.tolist())),
+            alive=alive_flags,
+            contacts_agent_agent=self.world.contacts_agent_agent,
+            contacts_agent_obstacle=self.world.contacts_agent_obstacle,
+            min_gap_m=self.world.min_gap(),
+            deadline_misses=self.deadline_misses,
+        )
+        pos = poses[:, :2]
+        for i, near in enumerate(neighbors_within(pos, self.r_max)):
+            self.put(
+                keys.sense(self.run, i),
+                Sense,
+                k=k,
+                t=t,
+                id=i,
+                pose=tuple(poses[i].tolist()),
+                velocity=tuple(vels[i].tolist()),
+                neighbor_ids=tuple(near.tolist()),
+                neighbor_positions=tuple(map(tuple, pos[near].tolist())),
+                neighbor_radii=tuple(self.radii[near].tolist()),
+            )
+        return expected
+
+    def wait_for_commands(self, k: int, expected: set[int]) -> None:
+        """Lock-step: block until every expected, still-alive agent sent cmd k, or the deadline."""
+        deadline = time.monotonic() + self.scenario.deadline_s
+        with self.cond:
+            while not self.stop:
+                missing = [i for i in expected if i in self.alive and not self._has(i, k)]
+                remaining = deadline - time.monotonic()
+                if not missing or remaining <= 0:
+                    return
+                self.cond.wait(remaining)
+
+    def _has(self, agent_id: int, k: int) -> bool:
+        cmd = self.latest.get(agent_id)
+        return cmd is not None and cmd.k == k
+
+    def commands_for(self, k: int, expected: set[int]) -> list[tuple[str, tuple[float, float]]]:
+        """One (kind, u) per agent for tick k; brake where none came (counted if expected)."""
+        lockstep = self.scenario.mode == "lockstep"
+        out = []
+        with self.cond:
+            for i in range(self.n):
+                cmd = self.latest.get(i)
+                fresh = cmd is not None and (cmd.k == k if lockstep else k - cmd.k <= STALE_TICKS)
+                if fresh:
+                    out.append((cmd.kind, cmd.u))
+                else:
+                    out.append(CMD_BRAKE)
+                    if i in expected and (lockstep or i in self.alive):
+                        self.deadline_misses += 1
+        return out
+
+    def wait_for_agents(self, expected: set[int], timeout_s: float) -> bool:
+        """Before tick 0: wait until every expected agent's token is present."""
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while not self.stop and not expected <= self.alive:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self.cond.wait(remaining)
+        return True
+
+    def run_ticks(self) -> None:
+        ticks = self.scenario.ticks
+        realtime = self.scenario.mode == "realtime"
+        wall0 = time.monotonic()
+        for k in range(self.k0, ticks):
+            if self.stop:
+                return
+            self.k = k
+            expected = self.publish_tick(k)
+            if realtime:
+                target = wall0 + (k + 1 - self.k0) * self.scenario.dt_s
+                delay = target - time.monotonic()
+                if delay > 0:
+                    with self.cond:
+                        self.cond.wait_for(lambda: self.stop, timeout=delay)
+            else:
+                self.wait_for_commands(k, expected)
+            self.world.step(self.commands_for(k, expected))
+        self.k = ticks
+        self.publish_tick(ticks)
+
+
+def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float = 120.0,
+         restore: dict | None = None) -> None:
+    """Run the world process until the scenario's last tick or a stop command."""
+    become_process("world", 0, run)
+    scenario = scenario_from_dict(scenario_dict)
+    with zenoh.open(zenoh_config(bus)) as session:
+        loop = WorldLoop(run, scenario, session, restore=restore)
+        subs = [
+            session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/cmd", loop.on_cmd),
+            session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive, history=True),
+            session.declare_subscriber(keys.control(run), loop.on_control),
+        ]
+        token = session.liveliness().declare_token(keys.alive(run, "world", 0))
+        try:
+            # Best effort: an agent that never shows up is braked and counted, not waited on.
+            loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 5.0)
+            loop.run_ticks()
+        finally:
+            token.undeclare()
+            for sub in subs:
+                sub.undeclare()

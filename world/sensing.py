@@ -1,0 +1,39 @@
+"""Who senses whom: each agent gets the bodies within its sensing radius r_max, nothing else."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["neighbors_within"]
+
+
+def neighbors_within(positions: np.ndarray, r_max: np.ndarray) -> list[np.ndarray]:
+    """Indices of the bodies within ``r_max[i]`` of body ``i``, itself excluded.
+
+    Parameters
+    ----------
+    positions : (N, 2) ndarray
+        Body positions [m].
+    r_max : (N,) ndarray
+        Sensing radius of each body [m] (the thesis's R_max, §4.1).
+
+    Returns
+    -------
+    list of (M_i,) int ndarrays, sorted ascending.
+
+    Examples
+    --------
+    >>> [n.tolist() for n in neighbors_within(np.array([[0., 0.], [1., 0.], [5., 0.]]), np.array([2., 2., 2.]))]
+    [[1], [0], []]
+    """
+    positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+    n = len(positions)
+    if n == 0:
+        return []
+    tree = cKDTree(positions)
+    out = []
+    for i in range(n):
+        found = tree.query_ball_point(positions[i], float(r_max[i]))
+        out.append(np.array(sorted(j for j in found if j != i), dtype=int))
+    return out
