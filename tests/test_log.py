@@ -1,0 +1,64 @@
+"""The MCAP message log: round trip, filtering, and a file cut short by a crash."""
+
+import pytest
+
+from bus.errors import LogError
+from bus.log import LogWriter, key_matches, read_log
+from bus.messages import Clock, decode, encode
+
+
+def _write(path, n=50, flush_every_s=0.5):
+    with LogWriter(path, flush_every_s=flush_every_s, metadata={"scenario": "t"}) as log:
+        for k in range(n):
+            log.write("commflock/r/clock", encode(Clock(seq=k, k=k, t=k * 0.1, dt=0.1)),
+                      log_time_ns=1000 + k, publish_time_ns=k * 100_000_000, sequence=k)
+            log.write(f"commflock/r/agent/{k % 3}/cmd", b"\x80", log_time_ns=1000 + k, publish_time_ns=0)
+
+
+def test_round_trip_and_filters(tmp_path):
+    path = tmp_path / "log.mcap"
+    _write(path)
+    log = read_log(path)
+    assert not log.truncated and log.metadata == {"scenario": "t"}
+    clocks = list(log.iter_messages("commflock/*/clock"))
+    assert [decode(r.payload).k for r in clocks] == list(range(50))
+    assert len(list(log.iter_messages("commflock/r/agent/*/cmd"))) == 50
+    assert len(list(log.iter_messages(["commflock/r/agent/1/cmd"]))) == 17
+    assert len(list(log.iter_messages("commflock/**", start_ns=1010, end_ns=1020))) == 20
+    assert log.keys()["commflock/r/clock"][0] == 50
+
+
+def test_key_matching():
+    assert key_matches("commflock/r/agent/3/cmd", "commflock/*/agent/*/cmd")
+    assert key_matches("commflock/r/agent/3/cmd", "commflock/**")
+    assert key_matches("commflock/r/clock", "commflock/r/**/clock")
+    assert not key_matches("commflock/r/agent/3/cmd", "commflock/*/cmd")
+
+
+def test_truncated_file_keeps_complete_chunks(tmp_path):
+    path = tmp_path / "log.mcap"
+    writer = LogWriter(path, flush_every_s=0.0)
+    writer.__enter__()
+    for k in range(30):
+        writer.write("commflock/r/clock", encode(Clock(seq=k, k=k, t=k * 0.1, dt=0.1)),
+                     log_time_ns=k, publish_time_ns=k)
+    writer._file.flush()
+    size = path.stat().st_size
+    # Simulate a SIGKILL: the footer is never written, and the last chunk is cut in half.
+    data = path.read_bytes()
+    for cut in (20, 150, size // 2):
+        path.write_bytes(data[: size - cut])
+        log = read_log(path)
+        assert log.truncated and log.problem
+        assert [decode(r.payload).k for r in log.records] == list(range(len(log.records)))
+        assert len(log.records) >= 30 - cut // 60 - 2
+    assert len(log.records) < 30
+
+
+def test_not_mcap_is_a_clear_error(tmp_path):
+    path = tmp_path / "junk.mcap"
+    path.write_bytes(b"hello world, not a log")
+    with pytest.raises(LogError, match="not an MCAP file"):
+        read_log(path)
+    with pytest.raises(LogError, match="no such log"):
+        read_log(tmp_path / "missing.mcap")

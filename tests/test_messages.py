@@ -1,0 +1,117 @@
+"""Messages round-trip; every malformed payload is rejected with a counted error."""
+
+import msgpack
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from bus.errors import MessageError
+from bus.messages import (
+    MESSAGE_TYPES, BaseReceived, Clock, Cmd, Control, Event, FormationHeading, Link, RejectCounter, Sense, Status,
+    Uplink, WorldState, YieldNotice, decode, decode_as, encode,
+)
+
+EXAMPLES = [
+    Clock(seq=1, k=3, t=0.3, dt=0.1),
+    WorldState(seq=0, k=2, t=0.2, ids=(0, 1), poses=((0.0, 1.0, 0.5), (2.0, 3.0, -1.0)),
+               velocities=((0.1, 0.0, 0.0), (0.0, 0.0, 0.2)), alive=(True, False), contacts_agent_agent=4,
+               contacts_agent_obstacle=1, min_gap_m=0.25, deadline_misses=2),
+    Sense(seq=5, k=2, t=0.2, id=1, pose=(1.0, 2.0, 0.0), velocity=(0.0, 0.0, 0.0), neighbor_ids=(0, 3),
+          neighbor_positions=((0.0, 0.0), (1.5, 2.5)), neighbor_radii=(0.2, 0.3)),
+    Link(seq=0, k=1, t=0.1, id=2, rssi_dbm=-71, snr_db=9.5, prr=0.8, capacity_bps=15000.0, delivered_bytes=120),
+    Link(seq=0, k=1, t=0.1, id=2, rssi_dbm=None, snr_db=-20.0, prr=0.0, capacity_bps=0.0, delivered_bytes=0),
+    Uplink(seq=0, k=1, id=2, offered_bytes=50),
+    Cmd(seq=9, k=4, id=0, kind="velocity", u=(0.5, -0.5)),
+    Status(seq=1, k=4, t=0.4, id=0, behavior="goto", mode="driving", waypoint=(1.0, 1.0),
+           safe_region=((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), buffer_bytes=10, lag_m=-0.2, extra={"a": 1.5, "b": True}),
+    Status(seq=1, k=4, t=0.4, id=0, behavior="hold", mode="", waypoint=None, safe_region=(), buffer_bytes=0,
+           lag_m=0.0),
+    Event(seq=0, wall_s=1.5, k=10, kind="death", target="agent/3", detail={"at_s": 1.4}),
+    YieldNotice(seq=0, k=3, id=4, until_k=4),
+    FormationHeading(seq=0, alpha=1.2),
+    BaseReceived(seq=0, k=1, ids=(0, 1), total_bytes=(10, 20)),
+    Control(seq=0, command="stop"),
+]
+
+
+def test_every_message_type_has_an_example():
+    assert {type(m) for m in EXAMPLES} == set(MESSAGE_TYPES.values())
+
+
+@pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
+def test_round_trip(message):
+    assert decode(encode(message)) == message
+    assert decode_as(encode(message), type(message)) == message
+
+
+def _wire(message):
+    return message.to_wire()
+
+
+@pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
+def test_missing_field_rejected(message):
+    for name in message.SCHEMA:
+        raw = _wire(message)
+        del raw[name]
+        with pytest.raises(MessageError, match=f"missing field '{name}'"):
+            decode(msgpack.packb(raw))
+
+
+@pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
+def test_wrong_field_type_rejected(message):
+    for name, value in _wire(message).items():
+        if name.startswith("_") or value is None:
+            continue
+        raw = _wire(message)
+        raw[name] = {"not": "this"} if not isinstance(value, dict) else [1, 2]
+        with pytest.raises(MessageError, match=name):
+            decode(msgpack.packb(raw))
+
+
+def test_wrong_version_and_type_rejected():
+    raw = _wire(EXAMPLES[0])
+    raw["_v"] = 99
+    with pytest.raises(MessageError, match="version"):
+        decode(msgpack.packb(raw))
+    raw = _wire(EXAMPLES[0])
+    raw["_t"] = "nonsense"
+    with pytest.raises(MessageError, match="unknown message type"):
+        decode(msgpack.packb(raw))
+    with pytest.raises(MessageError, match="expected cmd"):
+        decode_as(encode(EXAMPLES[0]), Cmd)
+
+
+def test_nan_and_bool_are_not_numbers():
+    raw = _wire(Clock(seq=1, k=3, t=0.3, dt=0.1))
+    raw["t"] = float("nan")
+    with pytest.raises(MessageError, match="NaN"):
+        decode(msgpack.packb(raw))
+    raw["t"] = True
+    with pytest.raises(MessageError):
+        decode(msgpack.packb(raw))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200))
+def test_random_bytes_never_escape_as_other_exceptions(payload):
+    counter = RejectCounter()
+    result = counter.decode(payload, Sense)
+    assert result is None or isinstance(result, Sense)
+    assert counter.total == (0 if result is not None else 1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.recursive(st.none() | st.booleans() | st.integers(-2**63, 2**63 - 1) | st.floats() | st.text(max_size=5),
+                    lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=4), c, max_size=4),
+                    max_leaves=20))
+def test_wrong_schema_msgpack_is_counted(value):
+    counter = RejectCounter()
+    assert counter.decode(msgpack.packb(value), Cmd) is None
+    assert counter.total == 1
+
+
+def test_reject_counter_counts_by_reason():
+    counter = RejectCounter()
+    counter.decode(b"\xc1", Clock)
+    counter.decode(encode(EXAMPLES[0]), Cmd)
+    assert counter.total == 2
+    assert sum(counter.by_reason.values()) == 2

@@ -1,0 +1,103 @@
+"""Real runs: real zenoh sessions, real OS processes, a real pymunk world, real files."""
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+
+import pytest
+import zenoh
+
+from bus import keys
+from bus.log import read_log
+from bus.messages import Clock, Cmd, decode_as
+from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+from common import processes_of_run, read_trajectories, run, small_scenario
+
+pytestmark = pytest.mark.integration
+
+
+def test_six_agents_fifty_ticks(tmp_path):
+    scenario = small_scenario(agents=6, ticks=50, behavior="goto")
+    result = run(scenario, tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["ticks"] == 50 and summary["agents"]["total"] == 6
+    assert summary["agents"]["alive_at_end"] == 6
+    log = read_log(tmp_path / "log.mcap")
+    assert not log.truncated
+    for agent in range(6):
+        ticks = {decode_as(r.payload, Cmd).k for r in log.iter_messages(keys.cmd(result.run, agent))}
+        assert set(range(50)) <= ticks, f"agent {agent} missing cmd for ticks {set(range(50)) - ticks}"
+    assert summary["deadline_misses"] == 0
+    assert summary["messages"]["count"] == len(log.records)
+    assert summary["messages"]["lost_in_transport"] == 0 and summary["messages"]["rejected"] == 0
+    rows = read_trajectories(tmp_path / "trajectories.csv")
+    assert len(rows) == 51 * 6
+    assert {r["agent"] for r in rows} == {str(i) for i in range(6)}
+    last = [r for r in rows if float(r["t_s"]) == pytest.approx(5.0)]
+    # goto at 1 m/s for 5 s from (-3..-1, -3..-2) towards (4, 4): everyone has moved.
+    assert all(float(r["x"]) > -1.0 for r in last)
+    assert processes_of_run(result.run) == []
+
+
+def test_crossing_collides_and_hold_does_not(tmp_path):
+    crossing = run("crossing", tmp_path / "crossing", duration_s=8.0)
+    assert crossing.summary["collisions"]["agent_agent"] > 0
+    assert crossing.summary["min_separation_m"] < 0.05
+    hold = run("hold", tmp_path / "hold", duration_s=2.0)
+    assert hold.summary["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    assert hold.summary["min_separation_m"] > 0.5
+
+
+def test_lockstep_is_deterministic(tmp_path):
+    first = run("crossing", tmp_path / "a", duration_s=6.0)
+    second = run("crossing", tmp_path / "b", duration_s=6.0)
+    a = (tmp_path / "a" / "trajectories.csv").read_text()
+    b = (tmp_path / "b" / "trajectories.csv").read_text()
+    assert a == b
+    assert first.summary["collisions"] == second.summary["collisions"]
+
+
+def _open_when_up(endpoint, attempts=300):
+    """A client session, once the CLI's in-process router accepts connections."""
+    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
+    for _ in range(attempts):
+        try:
+            return zenoh.open(zenoh_config(conf))
+        except zenoh.ZError:
+            continue
+    raise AssertionError(f"no router at {endpoint}")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
+def test_interrupted_run_leaves_nothing_behind(tmp_path, signum):
+    endpoint = free_loopback_endpoint()
+    run_name = f"stopme-{signum}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "run", "hold", "--duration", "300", "--quiet",
+         "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+    )
+    ticking = threading.Event()
+
+    def on_clock(sample):
+        if decode_as(sample.payload.to_bytes(), Clock).k >= 5:
+            ticking.set()
+
+    try:
+        with _open_when_up(endpoint) as session:
+            sub = session.declare_subscriber(keys.clock(run_name), on_clock)
+            assert ticking.wait(60), "the run never started ticking"
+            assert len(processes_of_run(run_name)) >= 8  # recorder, world, 6 agents
+            proc.send_signal(signum)
+            proc.wait(60)
+            sub.undeclare()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, proc.stderr.read().decode()
+    assert processes_of_run(run_name) == []
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["ticks"] >= 5
+    assert not read_log(tmp_path / "log.mcap").truncated

@@ -1,0 +1,92 @@
+"""Scenario validation: every broken file gives one clear error naming the field."""
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from bus.errors import ScenarioError
+from bus.scenario import load_scenario_file, scenario_from_dict, start_positions
+from orchestrator.scenarios import builtin_names, resolve_scenario
+
+VALID = """
+name = "ok"
+duration_s = 2.0
+[world]
+bounds = [-5.0, -5.0, 5.0, 5.0]
+[goal]
+position = [4.0, 4.0]
+[[groups]]
+count = 3
+behavior = "goto"
+start = { kind = "line", origin = [-2.0, 0.0], spacing_m = 1.0 }
+"""
+
+BROKEN = [
+    ("no name", VALID.replace('name = "ok"', ""), "name", "required"),
+    ("bad toml", VALID + "\n[[groups\n", "<toml>", "not valid TOML"),
+    ("negative duration", VALID.replace("duration_s = 2.0", "duration_s = -1.0"), "duration_s", "must be >"),
+    ("string dt", VALID.replace("duration_s = 2.0", 'duration_s = 2.0\ndt_s = "fast"'), "dt_s", "finite number"),
+    ("unknown top field", "speed = 3\n" + VALID, "speed", "unknown field"),
+    ("bad mode", VALID.replace("duration_s = 2.0", 'duration_s = 2.0\nmode = "turbo"'), "mode", "one of"),
+    ("bounds order", VALID.replace("[-5.0, -5.0, 5.0, 5.0]", "[5.0, -5.0, -5.0, 5.0]"), "world.bounds", "xmin < xmax"),
+    ("goal outside", VALID.replace("[4.0, 4.0]", "[40.0, 4.0]"), "goal.position", "outside world.bounds"),
+    ("zero count", VALID.replace("count = 3", "count = 0"), "groups[0].count", ">= 1"),
+    ("typo in group", VALID.replace("behavior =", "behaviour ="), "groups[0].behaviour", "unknown field"),
+    ("bad vehicle", VALID.replace('behavior = "goto"', 'behavior = "goto"\nvehicle = "tank"'),
+     "groups[0].vehicle", "one of"),
+    ("bad point", VALID.replace("origin = [-2.0, 0.0]", "origin = [-2.0]"), "groups[0].start.origin", "point"),
+    ("start in obstacle", VALID.replace("[goal]", '[[world.obstacles]]\npolygon = [[-2.5, -0.5], [-1.5, -0.5], '
+                                        '[-1.5, 0.5], [-2.5, 0.5]]\n[goal]'), "groups[0].start", "inside obstacle"),
+    ("self-crossing obstacle", VALID.replace("[goal]", "[[world.obstacles]]\npolygon = [[0, 0], [1, 1], [1, 0], "
+                                             "[0, 1]]\n[goal]"), "world.obstacles[0].polygon", "simple polygon"),
+    ("overlapping starts", VALID.replace("spacing_m = 1.0", "spacing_m = 0.1"), "groups", "overlap"),
+    ("no groups", VALID.split("[[groups]]")[0], "groups", "at least one"),
+    ("fault without time", VALID + '\n[[faults]]\naction = "kill"\ntarget = "agent/1"\n', "faults[0].at_s",
+     "exactly one"),
+    ("fault bad target", VALID + '\n[[faults]]\naction = "kill"\ntarget = "moon"\nat_s = 1.0\n', "faults[0].target",
+     "must be"),
+]
+
+
+@pytest.mark.parametrize("label,text,field,problem", BROKEN, ids=[b[0] for b in BROKEN])
+def test_broken_file_names_field(tmp_path, label, text, field, problem):
+    path = tmp_path / "s.toml"
+    path.write_text(textwrap.dedent(text))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario_file(path)
+    assert info.value.field == field, str(info.value)
+    assert problem in info.value.problem
+    assert str(path) in str(info.value)
+
+
+def test_valid_file_parses(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(VALID)
+    s = load_scenario_file(path)
+    assert s.agent_count == 3 and s.ticks == 20
+    assert start_positions(s) == [(-2.0, 0.0), (-1.0, 0.0), (0.0, 0.0)]
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_builtins_are_valid_and_round_trip(name):
+    s = resolve_scenario(name)
+    assert scenario_from_dict(s.to_dict()) == s
+
+
+def test_overrides():
+    s = resolve_scenario("crossing").with_overrides(seed=7, agents=20, duration_s=3.0)
+    assert (s.seed, s.agent_count, s.duration_s) == (7, 20, 3.0)
+
+
+def test_cli_reports_error_without_traceback(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(VALID.replace("count = 3", "count = -2"))
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "validate", str(path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "groups[0].count" in proc.stderr and "Traceback" not in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", "no-such-scenario"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "built-in" in proc.stderr and "Traceback" not in proc.stderr
