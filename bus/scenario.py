@@ -30,6 +30,7 @@ __all__ = [
     "StartSpec",
     "GroupSpec",
     "FaultSpec",
+    "SupervisionSpec",
     "RadioSpec",
     "BaseStation",
     "Scenario",
@@ -133,6 +134,23 @@ class FaultSpec:
     seed: int | None = None
 
 
+RESTART_POLICIES = ("never", "on-failure")
+
+
+@dataclass(frozen=True)
+class SupervisionSpec:
+    """Restart policy per role (``never`` or ``on-failure``) and the back-off [s]."""
+
+    agent: str = "never"
+    world: str = "on-failure"
+    radio: str = "on-failure"
+    recorder: str = "never"
+    backoff_s: float = 0.5
+
+    def policy(self, role: str) -> str:
+        return getattr(self, role, "never")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole run's description (see docs/scenarios.md for every field)."""
@@ -149,6 +167,7 @@ class Scenario:
     groups: tuple[GroupSpec, ...] = ()
     radio: RadioSpec = field(default_factory=RadioSpec)
     faults: tuple[FaultSpec, ...] = ()
+    supervision: SupervisionSpec = field(default_factory=SupervisionSpec)
     source: str = "<scenario>"
 
     @property
@@ -447,6 +466,18 @@ def _fault(f: _Fields) -> FaultSpec:
     return FaultSpec(action=action, target=target, at_s=at_s, at_tick=at_tick, fraction=fraction, seed=seed)
 
 
+def _supervision(f: _Fields) -> SupervisionSpec:
+    spec = SupervisionSpec(
+        agent=f.text("agent", "never", choices=RESTART_POLICIES),
+        world=f.text("world", "on-failure", choices=RESTART_POLICIES),
+        radio=f.text("radio", "on-failure", choices=RESTART_POLICIES),
+        recorder=f.text("recorder", "never", choices=RESTART_POLICIES),
+        backoff_s=f.number("backoff_s", 0.5, lo=0.0),
+    )
+    f.done()
+    return spec
+
+
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
     """Validate a scenario table (as read from TOML) into a :class:`Scenario`.
 
@@ -473,6 +504,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         groups=tuple(_group(g) for g in f.tables("groups")),
         radio=_radio(f.table("radio")) if f.has("radio") else RadioSpec(),
         faults=tuple(_fault(x) for x in f.tables("faults")),
+        supervision=_supervision(f.table("supervision")),
         source=source,
     )
     f.done()
@@ -620,5 +652,6 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
             params=dict(radio["params"]),
         ),
         faults=tuple(FaultSpec(**f) for f in data["faults"]),
+        supervision=SupervisionSpec(**data["supervision"]),
         source=data["source"],
     )

@@ -25,10 +25,13 @@ from typing import Any, Callable
 import zenoh
 
 from bus import keys
-from bus.messages import Clock, Control, Event, RejectCounter, decode_as, encode
+from bus.messages import Clock, Control, Event, RejectCounter, WorldState, decode_as, encode
+from bus.scenario import FAULT_ACTIONS
 from bus.scenario import Scenario
 from bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
+from orchestrator.faults import resolve_faults
 from orchestrator.launcher import Child, Launcher
+from orchestrator.mission import Mission
 
 __all__ = ["RunOptions", "RunResult", "run_scenario", "Supervisor"]
 
@@ -105,6 +108,11 @@ class Supervisor:
     def take_deaths(self) -> list[tuple[str, float]]:
         with self.lock:
             out, self.deaths = self.deaths, []
+            return out
+
+    def take_appearances(self) -> list[tuple[str, float]]:
+        with self.lock:
+            out, self.appearances = self.appearances, []
             return out
 
 
@@ -207,6 +215,28 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                     rejected.reject(exc)
 
             clock_sub = session.declare_subscriber(keys.clock(run), on_clock)
+            latest_state: dict[str, Any] = {}
+
+            def on_state(sample: zenoh.Sample) -> None:
+                try:
+                    latest_state["state"] = decode_as(sample.payload.to_bytes(), WorldState).to_wire()
+                except Exception as exc:
+                    rejected.reject(exc)
+
+            live: list[tuple[str, str]] = []
+
+            def on_control(sample: zenoh.Sample) -> None:
+                try:
+                    msg = decode_as(sample.payload.to_bytes(), Control)
+                except Exception as exc:
+                    rejected.reject(exc)
+                    return
+                parts = msg.command.split()
+                if len(parts) == 3 and parts[0] == "fault" and parts[1] in FAULT_ACTIONS:
+                    live.append((parts[1], parts[2]))
+
+            state_sub = session.declare_subscriber(keys.world_state(run), on_state)
+            control_sub = session.declare_subscriber(keys.control(run), on_control)
             recorder = launcher.add(Child("recorder", 0, recorder_main, (run, str(log_path), client_bus),
                                           {"dt_s": scenario.dt_s,
                                            "metadata": {"scenario": scenario.name, "seed": scenario.seed,
@@ -224,27 +254,44 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             timings["launch_s"] = time.monotonic() - t_start
             for child in agents:
                 events.put("launch", child.name, pid=child.pid)
-            world = launcher.add(Child("world", 0, world_main, (run, scenario_dict, client_bus)))
+            plan = resolve_faults(scenario)
+            barriers = tuple(sorted({f.tick for f in plan})) if scenario.mode == "lockstep" else ()
+            world = launcher.add(Child("world", 0, world_main, (run, scenario_dict, client_bus),
+                                       {"barriers": barriers}))
             launcher.start(world)
             events.put("launch", "world/0", pid=world.pid)
+            supervisor.take_appearances()
+            control_pub = session.declare_publisher(keys.control(run), congestion_control=BLOCK)
+            mission = Mission(scenario, launcher, supervisor, events, t_start, plan,
+                              world_restore=lambda: latest_state.get("state"),
+                              resume=lambda k, dead: control_pub.put(encode(Control(
+                                  seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}"))))
             progress.wall0 = time.monotonic()
             while not stop.is_set():
-                _report_deaths(supervisor, launcher, events, t_start)
+                while live:
+                    mission.live_requests.append(live.pop(0))
+                mission.poll(clock_state["k"])
                 progress.k = clock_state["k"]
                 progress.update(supervisor.count_present("agent"))
-                if not world.alive():
+                if world.process.exitcode == 0 or (not world.alive() and "world/0" not in mission.restarts_due
+                                                   and scenario.supervision.world == "never"):
                     break
-                time.sleep(0.05)
+                time.sleep(0.02)
+            mission.stopping = True
             progress.k = clock_state["k"]
             progress.update(supervisor.count_present("agent"))
-            _report_deaths(supervisor, launcher, events, t_start)
+            mission.poll(clock_state["k"])
             alive_at_end = supervisor.count_present("agent")
+            timings["peak_memory_mb"] = max(mission.peak_memory_mb, mission.memory_mb())
+            for record in mission.summary():
+                events.put("fault_summary", record.pop("target"), **record)
             events.put("end", "run", interrupted=interrupted[0], k=clock_state["k"])
-            session.declare_publisher(keys.control(run), congestion_control=BLOCK).put(
-                encode(Control(seq=0, command="stop")))
+            control_pub.put(encode(Control(seq=0, command="stop")))
             launcher.stop_all(timeout_s=5.0, roles=("world", "agent", "radio"))
             launcher.join([recorder], 15.0)
             launcher.stop_all(timeout_s=5.0)
+            state_sub.undeclare()
+            control_sub.undeclare()
             token_sub.undeclare()
             clock_sub.undeclare()
         timings["wall_s"] = time.monotonic() - progress.wall0
@@ -255,19 +302,6 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             signal.signal(s, h)
     summary = write_outputs(scenario, out_dir, run=run, timings=timings, interrupted=interrupted[0])
     return RunResult(run=run, out_dir=out_dir, summary=summary, interrupted=interrupted[0])
-
-
-def _report_deaths(supervisor: Supervisor, launcher: Launcher, events: "_EventPublisher", t_start: float) -> None:
-    """Publish an event per vanished token: ``exit`` when the process ended normally."""
-    for name, when in supervisor.take_deaths():
-        child = launcher.children.get(name)
-        detail: dict[str, Any] = {"at_s": when - t_start}
-        if child is not None and child.process is not None:
-            child.process.join(0.05)
-            if child.process.exitcode is not None:
-                detail["exitcode"] = child.process.exitcode
-        kind = "exit" if detail.get("exitcode") == 0 else "death"
-        events.put(kind, name, **detail)
 
 
 def _connectable(endpoint: str) -> str:

@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from bus import keys
 from bus.log import LogContents, read_log
 from bus.messages import Event, MessageError, WorldState, decode, decode_as
 from bus.scenario import Scenario
@@ -80,11 +79,9 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         p = np.array(last.poses)[:, :2]
         reached_final = [bool(d <= goal_radius) for d in np.hypot(*(p - g).T)]
     min_gap = min((st.min_gap_m for st in states), default=math.inf)
-    faults = [
-        {"at_s": e.detail.get("at_s", e.wall_s), "action": e.detail.get("action", e.kind), "target": e.target,
-         **{k: v for k, v in e.detail.items() if k not in ("at_s", "action")}}
-        for e in events if e.kind in ("fault", "death", "restart")
-    ]
+    faults = [{"target": e.target, **e.detail} for e in events if e.kind == "fault_summary"]
+    unplanned_deaths = [{"target": e.target, **e.detail} for e in events
+                        if e.kind == "death" and "fault" not in e.detail]
     cmd_counts: dict[int, int] = {}
     for rec in log.iter_messages("commflock/*/agent/*/cmd"):
         agent = int(rec.key.split("/")[3])
@@ -129,6 +126,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         },
         "log": {"truncated": log.truncated, "problem": log.problem},
         "faults": faults,
+        "unplanned_deaths": unplanned_deaths,
     }
 
 

@@ -35,7 +35,8 @@ STALE_TICKS = 2
 class WorldLoop:
     """The world's side of the bus, separated from :func:`main` so tests can drive it."""
 
-    def __init__(self, run: str, scenario: Scenario, session: zenoh.Session, *, restore: dict | None = None) -> None:
+    def __init__(self, run: str, scenario: Scenario, session: zenoh.Session, *, restore: dict | None = None,
+                 barriers: frozenset[int] = frozenset()) -> None:
         self.run = run
         self.scenario = scenario
         self.session = session
@@ -43,16 +44,18 @@ class WorldLoop:
         self.world = World(scenario, starts)
         self.n = len(starts)
         self.k0 = 0
+        self.deadline_misses = 0
         if restore is not None:
             self._restore(restore)
         self.r_max = np.array([scenario.agent_group(i).r_max_m for i in range(self.n)])
         self.radii = np.array([s.radius for s in self.world.specs])
         self.rejected = RejectCounter()
-        self.deadline_misses = 0
         self.cond = threading.Condition()
         self.alive: set[int] = set()
         self.latest: dict[int, Cmd] = {}
         self.stop = False
+        self.barriers = barriers
+        self.resumed: dict[int, set[int]] = {}
         self.k = self.k0
         self.seq: dict[str, int] = {}
         self.pubs: dict[str, Any] = {}
@@ -66,6 +69,7 @@ class WorldLoop:
         self.world.contacts_agent_agent = state["contacts_agent_agent"]
         self.world.contacts_agent_obstacle = state["contacts_agent_obstacle"]
         self.k0 = int(state["k"])
+        self.deadline_misses = int(state["deadline_misses"])
 
     # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
     def on_cmd(self, sample: zenoh.Sample) -> None:
@@ -93,10 +97,33 @@ class WorldLoop:
 
     def on_control(self, sample: zenoh.Sample) -> None:
         msg = self.rejected.decode(sample.payload.to_bytes(), Control)
-        if msg is not None and msg.command == "stop":
-            with self.cond:
+        if msg is None:
+            return
+        parts = msg.command.split()
+        with self.cond:
+            if parts == ["stop"]:
                 self.stop = True
-                self.cond.notify_all()
+            elif len(parts) >= 2 and parts[0] == "resume":
+                dead = {int(x) for x in parts[2].split(",") if x} if len(parts) > 2 else set()
+                self.resumed[int(parts[1])] = dead
+            self.cond.notify_all()
+
+    def wait_at_barrier(self, k: int, timeout_s: float = 60.0) -> None:
+        """Lock-step fault barrier: let the orchestrator apply tick k's faults first.
+
+        The clock of tick k goes out, and the world waits for ``resume k`` carrying the
+        agents the orchestrator has seen die, so a planned kill lands at exactly this tick
+        in every run of the scenario.
+        """
+        self.put(keys.clock(self.run), Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while not self.stop and k not in self.resumed:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return
+                self.cond.wait(remaining)
+            self.alive -= self.resumed.get(k, set())
 
     # -- publishing ---------------------------------------------------------------------
     def put(self, key: str, message_type: type, **fields: Any) -> None:
@@ -108,7 +135,7 @@ class WorldLoop:
         self.seq[key] = seq + 1
         pub.put(encode(message_type(seq=seq, **fields)))
 
-    def publish_tick(self, k: int) -> set[int]:
+    def publish_tick(self, k: int, *, clock: bool = True) -> set[int]:
         """Publish clock, state and senses of tick k; return the agents expected to answer."""
         t = k * self.scenario.dt_s
         poses = self.world.poses()
@@ -116,7 +143,8 @@ class WorldLoop:
         with self.cond:
             expected = set(self.alive)
         alive_flags = tuple(i in expected for i in range(self.n))
-        self.put(keys.clock(self.run), Clock, k=k, t=t, dt=self.scenario.dt_s)
+        if clock:
+            self.put(keys.clock(self.run), Clock, k=k, t=t, dt=self.scenario.dt_s)
         self.put(
             keys.world_state(self.run),
             WorldState,
@@ -197,7 +225,10 @@ class WorldLoop:
             if self.stop:
                 return
             self.k = k
-            expected = self.publish_tick(k)
+            at_barrier = not realtime and k in self.barriers
+            if at_barrier:
+                self.wait_at_barrier(k)
+            expected = self.publish_tick(k, clock=not at_barrier)
             if realtime:
                 target = wall0 + (k + 1 - self.k0) * self.scenario.dt_s
                 delay = target - time.monotonic()
@@ -212,12 +243,12 @@ class WorldLoop:
 
 
 def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float = 120.0,
-         restore: dict | None = None) -> None:
+         restore: dict | None = None, barriers: tuple[int, ...] = ()) -> None:
     """Run the world process until the scenario's last tick or a stop command."""
     become_process("world", 0, run)
     scenario = scenario_from_dict(scenario_dict)
     with zenoh.open(zenoh_config(bus)) as session:
-        loop = WorldLoop(run, scenario, session, restore=restore)
+        loop = WorldLoop(run, scenario, session, restore=restore, barriers=frozenset(barriers))
         subs = [
             session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/cmd", loop.on_cmd),
             session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive, history=True),
@@ -226,7 +257,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
         token = session.liveliness().declare_token(keys.alive(run, "world", 0))
         try:
             # Best effort: an agent that never shows up is braked and counted, not waited on.
-            loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 5.0)
+            loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 1.0)
             loop.run_ticks()
         finally:
             token.undeclare()
