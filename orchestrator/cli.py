@@ -51,6 +51,45 @@ def build_parser() -> argparse.ArgumentParser:
                    description="List the built-in scenarios with one line each.",
                    epilog="example:\n  commflock scenarios", formatter_class=argparse.RawDescriptionHelpFormatter)
 
+    for action, text in (("kill", "SIGKILL"), ("term", "SIGTERM"), ("freeze", "SIGSTOP"), ("thaw", "SIGCONT"),
+                         ("restart", "kill if running, then start again under the same id")):
+        p = sub.add_parser(action, help=f"{action} a process of a live run ({text})",
+                           description=f"Ask a live run's orchestrator to {action} TARGET now ({text}); the fault "
+                                       "is recorded in the run's events and summary like a planned one.",
+                           epilog=f"example:\n  commflock {action} crossing-1a2b3c agent/3",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        p.add_argument("run", help="the run's name (see 'commflock ps')")
+        p.add_argument("target", help="agent/<id>, world, radio or recorder")
+        p.set_defaults(action=action)
+
+    p = sub.add_parser("inspect", help="what a log holds: duration, ticks, keys, events, losses",
+                       description="Summarise a log like 'ros2 bag info'; a log cut short by a crash is read up "
+                                   "to its last complete chunk and flagged as truncated.",
+                       epilog="example:\n  commflock inspect runs/crossing/log.mcap --json",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", type=Path)
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = sub.add_parser("replay", help="republish a log on zenoh, or --check it by re-executing the agents",
+                       description="Republish the recorded messages with their original timing scaled by "
+                                   "--rate, on a router of its own (or --connect); with --check, re-execute "
+                                   "every agent's step from its recorded inputs and compare bit for bit.",
+                       epilog="examples:\n  commflock replay runs/crossing/log.mcap --rate 4\n"
+                              "  commflock replay runs/crossing/log.mcap --check",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", type=Path)
+    p.add_argument("--check", action="store_true", help="re-execute and compare instead of publishing")
+    p.add_argument("--rate", type=float, default=1.0, help="speed-up factor (default 1)")
+    p.add_argument("--start", type=float, help="start at this many seconds into the log")
+    p.add_argument("--end", type=float, help="stop at this many seconds into the log")
+    p.add_argument("--keys", help="only keys matching this pattern, e.g. 'commflock/*/world/state'")
+    p.add_argument("--listen", action="append", help="router endpoint to publish on (default: free loopback port)")
+    p.add_argument("--connect", action="append", help="publish through an existing router instead")
+
+    sub.add_parser("ps", help="list the live runs on this machine and their processes",
+                   description="List live runs with their router endpoints and process ids.",
+                   epilog="example:\n  commflock ps", formatter_class=argparse.RawDescriptionHelpFormatter)
+
     p = sub.add_parser("reproduce", help="reproduce figures and propositions of the thesis",
                        description="Run registered reproductions; each writes DIR/<ID>.png, DIR/<ID>.json "
                                    "and, with a time series, DIR/<ID>.csv.",
@@ -146,7 +185,73 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _cmd_fault(args: argparse.Namespace) -> int:
+    from orchestrator.live import send_fault
+
+    send_fault(args.run, args.action, args.target)
+    print(f"asked run {args.run} to {args.action} {args.target}")
+    return 0
+
+
+def _cmd_ps(args: argparse.Namespace) -> int:
+    from orchestrator.live import list_runs
+
+    runs = list_runs()
+    if not runs:
+        print("no live runs")
+    for info in runs:
+        print(f"{info['run']}  router {', '.join(info['endpoints'])}  out {info['out_dir']}")
+        for name, pid in sorted(info["pids"].items()):
+            print(f"    {name:12s} pid {pid}")
+    return 0
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from orchestrator.inspect_log import format_inspection, inspect_log
+
+    info = inspect_log(args.log)
+    print(json.dumps(info, indent=2) if args.json else format_inspection(info))
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from bus.session import BusConfig, free_loopback_endpoint, split_endpoints, zenoh_config
+    from orchestrator.replay import check_log, replay_log
+
+    if args.check:
+        report = check_log(args.log)
+        for m in report.mismatches:
+            print(f"agent {m.agent}: first mismatch at tick {m.k} in {m.what}: recorded {m.recorded!r}, "
+                  f"recomputed {m.recomputed!r}")
+        verdict = "ok" if report.ok else "MISMATCH"
+        print(f"replay check {verdict}: {report.steps} steps of {report.agents} agents re-executed, "
+              f"{len(report.mismatches)} agent(s) differ")
+        return 0 if report.ok else 1
+    import zenoh
+
+    connect = split_endpoints(args.connect)
+    if connect:
+        conf = BusConfig(mode="client", connect=connect)
+    else:
+        listen = split_endpoints(args.listen) or (free_loopback_endpoint(),)
+        conf = BusConfig(mode="router", listen=listen)
+        print(f"replaying on router {', '.join(listen)}", file=sys.stderr)
+    with zenoh.open(zenoh_config(conf)) as session:
+        sent = replay_log(args.log, rate=args.rate, start_s=args.start, end_s=args.end, pattern=args.keys,
+                          session=session)
+    print(f"replayed {sent} messages")
+    return 0
+
+
 _COMMANDS = {
+    "inspect": _cmd_inspect,
+    "replay": _cmd_replay,
+    "kill": _cmd_fault,
+    "term": _cmd_fault,
+    "freeze": _cmd_fault,
+    "thaw": _cmd_fault,
+    "restart": _cmd_fault,
+    "ps": _cmd_ps,
     "run": _cmd_run,
     "validate": _cmd_validate,
     "scenarios": _cmd_scenarios,

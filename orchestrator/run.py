@@ -12,6 +12,7 @@ disagree with what was recorded.
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 import signal
@@ -31,6 +32,7 @@ from bus.scenario import Scenario
 from bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
 from orchestrator.faults import resolve_faults
 from orchestrator.launcher import Child, Launcher
+from orchestrator.live import register_run, unregister_run
 from orchestrator.mission import Mission
 
 __all__ = ["RunOptions", "RunResult", "run_scenario", "Supervisor"]
@@ -240,7 +242,8 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             recorder = launcher.add(Child("recorder", 0, recorder_main, (run, str(log_path), client_bus),
                                           {"dt_s": scenario.dt_s,
                                            "metadata": {"scenario": scenario.name, "seed": scenario.seed,
-                                                        "run": run, "mode": scenario.mode}}))
+                                                        "run": run, "mode": scenario.mode,
+                                                        "scenario_json": json.dumps(scenario_dict)}}))
             launcher.start(recorder)
             if not supervisor.wait_present(["recorder/0"], options.launch_timeout_s, stop):
                 raise RuntimeError("the recorder did not come up")
@@ -266,6 +269,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                               world_restore=lambda: latest_state.get("state"),
                               resume=lambda k, dead: control_pub.put(encode(Control(
                                   seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}"))))
+            register_run(run, listen, out_dir, {n: c.pid for n, c in launcher.children.items()})
             progress.wall0 = time.monotonic()
             while not stop.is_set():
                 while live:
@@ -296,6 +300,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             clock_sub.undeclare()
         timings["wall_s"] = time.monotonic() - progress.wall0
     finally:
+        unregister_run(run)
         progress.close(locals().get("alive_at_end", supervisor.count_present("agent")))
         launcher.stop_all(timeout_s=2.0)
         for s, h in old_handlers.items():

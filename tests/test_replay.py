@@ -1,0 +1,95 @@
+"""Replay: --check re-executes every agent bit for bit; a tampered log is caught; inspect."""
+
+import json
+import subprocess
+import sys
+import threading
+
+import pytest
+import zenoh
+
+from bus.log import LogWriter, read_log
+from bus.messages import Cmd, decode_as, encode
+from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+from common import run
+from orchestrator.inspect_log import inspect_log
+from orchestrator.replay import check_log, replay_log
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(scope="module")
+def crossing_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("crossing")
+    result = run("crossing", out, duration_s=5.0)
+    return result, out / "log.mcap"
+
+
+def test_lockstep_run_passes_check(crossing_run):
+    result, log = crossing_run
+    report = check_log(log)
+    assert report.ok, report.mismatches
+    assert report.steps == 10 * 51
+
+
+def test_tampered_command_is_caught(crossing_run, tmp_path):
+    _, log_path = crossing_run
+    log = read_log(log_path)
+    tampered = tmp_path / "log.mcap"
+    done = False
+    with LogWriter(tampered, metadata=log.metadata) as out:
+        for rec in log.records:
+            payload = rec.payload
+            if not done and rec.key.endswith("/agent/3/cmd"):
+                cmd = decode_as(payload, Cmd)
+                if cmd.k == 20:
+                    payload = encode(Cmd(seq=cmd.seq, k=cmd.k, id=cmd.id, kind=cmd.kind,
+                                         u=(cmd.u[0] + 1e-12, cmd.u[1])))
+                    done = True
+            out.write(rec.key, payload, log_time_ns=rec.log_time_ns, publish_time_ns=rec.publish_time_ns)
+    report = check_log(tampered)
+    assert not report.ok
+    assert [(m.agent, m.k, m.what) for m in report.mismatches] == [(3, 20, "cmd")]
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "replay", str(tampered), "--check"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 1 and "agent 3: first mismatch at tick 20" in proc.stdout
+
+
+def test_inspect(crossing_run):
+    result, log = crossing_run
+    info = inspect_log(log)
+    assert info["ticks"] == 51 and info["agents"] == 10 and not info["truncated"]
+    assert info["keys"][f"commflock/{result.run}/world/state"]["count"] == 51
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "inspect", str(log), "--json"],
+                          capture_output=True, text=True)
+    assert json.loads(proc.stdout)["messages"] == info["messages"]
+
+
+def test_replay_republishes_in_order(crossing_run):
+    result, log = crossing_run
+    endpoint = free_loopback_endpoint()
+    got = []
+    with zenoh.open(zenoh_config(BusConfig(mode="router", listen=(endpoint,)))) as router:
+        with zenoh.open(zenoh_config(BusConfig(mode="client", connect=(endpoint,)))) as viewer:
+            arrived = threading.Event()
+
+            def on_state(sample):
+                got.append(sample.payload.to_bytes())
+                if len(got) == 51:
+                    arrived.set()
+
+            sub = viewer.declare_subscriber(f"commflock/{result.run}/world/state", on_state)
+            # The viewer's token follows its subscription: once the router sees it, the
+            # subscription has arrived too, and replay may start.
+            token = viewer.liveliness().declare_token("viewer/ready")
+            seen = threading.Event()
+            watch = router.liveliness().declare_subscriber("viewer/ready", lambda s: seen.set(), history=True)
+            assert seen.wait(10)
+            sent = replay_log(log, rate=20.0, pattern="commflock/*/world/state", session=router)
+            assert sent == 51
+            assert arrived.wait(10)
+            sub.undeclare()
+            watch.undeclare()
+            token.undeclare()
+    recorded = [r.payload for r in read_log(log).iter_messages("commflock/*/world/state")]
+    assert got == recorded
