@@ -30,6 +30,7 @@ PRELOAD = [
     "agents.process",
     "agents.simple",
     "world.process",
+    "radio.process",
     "orchestrator.recorder",
 ]
 

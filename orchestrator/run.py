@@ -253,10 +253,18 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                 child = launcher.add(Child("agent", i, agent_main, (run, i, scenario_dict, client_bus)))
                 launcher.start(child)
                 agents.append(child)
+            if scenario.radio.enabled:
+                from radio.process import main as radio_main
+
+                radio = launcher.add(Child("radio", 0, radio_main, (run, scenario_dict, client_bus)))
+                launcher.start(radio)
             supervisor.wait_present([c.name for c in agents], options.launch_timeout_s, stop)
             timings["launch_s"] = time.monotonic() - t_start
             for child in agents:
                 events.put("launch", child.name, pid=child.pid)
+            if scenario.radio.enabled:
+                supervisor.wait_present(["radio/0"], options.launch_timeout_s, stop)
+                events.put("launch", "radio/0", pid=radio.pid)
             plan = resolve_faults(scenario)
             barriers = tuple(sorted({f.tick for f in plan})) if scenario.mode == "lockstep" else ()
             world = launcher.add(Child("world", 0, world_main, (run, scenario_dict, client_bus),

@@ -1,0 +1,173 @@
+"""The radio process: position-dependent RSSI and buffered throughput to the base station.
+
+On every ``world/state`` of tick k it evaluates the link budget (path loss, shadowing and
+static multipath fading of the scenario's environment, thesis §2.4) at each agent's
+position, and publishes to each agent its ``link``: the RSSI the CC2420 would measure
+there (whole dB, noisy), SNR, PRR and capacity, and the bytes of its buffer that reached
+the base station during the previous tick. Bytes an agent offers on ``uplink k`` are sent
+as frames of ``frame_bytes`` during tick k, no more than the nominal rate allows, each
+received with probability PRR.
+
+Every random draw is seeded by (scenario seed, tick, agent), and the field by the
+scenario seed alone, so a restarted radio serves the same field and the same draws.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Any
+
+import msgpack
+import numpy as np
+import zenoh
+
+from bus import keys
+from bus.messages import BaseReceived, Control, Link, RejectCounter, Uplink, WorldState, encode
+from bus.proc import become_process
+from bus.scenario import RadioSpec, Scenario, scenario_from_dict
+from bus.session import BLOCK, BusConfig, zenoh_config
+from radio.environments import make_field
+from radio.link import LinkBudget
+from radio.receiver import Receiver
+
+__all__ = ["main", "RadioModel"]
+
+
+class RadioModel:
+    """The radio's pure part: link figures and frame deliveries for one tick."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        spec: RadioSpec = scenario.radio
+        self.scenario = scenario
+        self.seed = int(spec.params.get("seed", scenario.seed))
+        field = make_field(spec.environment, seed=self.seed)
+        self.frame_bytes = int(spec.params.get("frame_bytes", 50))
+        self.nominal_bps = float(spec.params.get("nominal_bps", 19200.0))
+        self.budgets = [
+            LinkBudget(b.position, field=field, tx_power_dbm=b.tx_power_dbm, pl0_db=spec.pl0_db,
+                       exponent=spec.path_loss_exponent, noise_floor_dbm=spec.noise_floor_dbm,
+                       nominal_bps=self.nominal_bps, frame_bytes=self.frame_bytes)
+            for b in spec.base_stations
+        ]
+        self.receiver = Receiver(noise_floor_dbm=spec.noise_floor_dbm,
+                                 noise_std_db=float(spec.params.get("rssi_noise_db", 0.5)))
+
+    def link_figures(self, positions: np.ndarray, k: int) -> dict[str, np.ndarray]:
+        """Best base station per agent: true power, measured RSSI, SNR, PRR, capacity."""
+        states = [b.evaluate(positions) for b in self.budgets]
+        best = np.argmax(np.stack([s.snr_db for s in states]), axis=0)
+        pick = lambda name: np.choose(best, [getattr(s, name) for s in states])  # noqa: E731
+        power = pick("power_dbm")
+        rng = np.random.default_rng([self.seed, k, 0x4AD10])
+        rssi = self.receiver.measure(power, rng)
+        heard = self.receiver.received(power)
+        return {"power_dbm": power, "rssi_dbm": rssi, "heard": heard, "snr_db": pick("snr_db"),
+                "prr": pick("prr"), "capacity_bps": pick("capacity_bps")}
+
+    def deliver(self, agent: int, k: int, offered_bytes: int, prr: float) -> int:
+        """Bytes of ``offered_bytes`` that reach the base station during tick k."""
+        if offered_bytes <= 0:
+            return 0
+        per_tick = int(self.nominal_bps * self.scenario.dt_s / (8 * self.frame_bytes))
+        frames = min(math.ceil(offered_bytes / self.frame_bytes), per_tick)
+        rng = np.random.default_rng([self.seed, k, agent, 0xF4A])
+        received = int(np.count_nonzero(rng.random(frames) < prr))
+        return min(offered_bytes, received * self.frame_bytes)
+
+    def rssi_at(self, points: np.ndarray) -> np.ndarray:
+        """True received power [dBm] at points (no measurement noise): for maps and tools."""
+        return np.max(np.stack([b.received_power_dbm(points) for b in self.budgets]), axis=0)
+
+
+class RadioLoop:
+    def __init__(self, run: str, scenario: Scenario, session: zenoh.Session) -> None:
+        self.run = run
+        self.model = RadioModel(scenario)
+        self.session = session
+        self.n = scenario.agent_count
+        self.rejected = RejectCounter()
+        self.lock = threading.Lock()
+        self.offers: dict[tuple[int, int], int] = {}
+        self.delivered: dict[int, int] = {}
+        self.totals = np.zeros(self.n, dtype=np.int64)
+        self.last_prr = np.zeros(self.n)
+        self.pubs: dict[str, Any] = {}
+        self.seq: dict[str, int] = {}
+        self.stop = threading.Event()
+
+    def put(self, key: str, message: type, **fields: Any) -> None:
+        pub = self.pubs.get(key)
+        if pub is None:
+            pub = self.pubs[key] = self.session.declare_publisher(key, congestion_control=BLOCK)
+        seq = self.seq.get(key, 0)
+        self.seq[key] = seq + 1
+        pub.put(encode(message(seq=seq, **fields)))
+
+    def on_uplink(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), Uplink)
+        if msg is not None and 0 <= msg.id < self.n:
+            with self.lock:
+                self.offers[(msg.id, msg.k)] = max(0, msg.offered_bytes)
+
+    def on_state(self, sample: zenoh.Sample) -> None:
+        state = self.rejected.decode(sample.payload.to_bytes(), WorldState)
+        if state is None or len(state.poses) != self.n:
+            return
+        k = state.k
+        with self.lock:
+            offers = {key: v for key, v in self.offers.items() if key[1] == k - 1}
+            self.offers = {key: v for key, v in self.offers.items() if key[1] >= k - 1}
+        delivered = np.zeros(self.n, dtype=np.int64)
+        for (agent, k_offer), offered in offers.items():
+            delivered[agent] = self.model.deliver(agent, k_offer, offered, float(self.last_prr[agent]))
+        self.totals += delivered
+        positions = np.array(state.poses, dtype=float)[:, :2]
+        fig = self.model.link_figures(positions, k)
+        self.last_prr = fig["prr"]
+        for i in range(self.n):
+            self.put(keys.link(self.run, i), Link, k=k, t=state.t, id=i,
+                     rssi_dbm=int(fig["rssi_dbm"][i]) if fig["heard"][i] else None,
+                     snr_db=float(fig["snr_db"][i]), prr=float(fig["prr"][i]),
+                     capacity_bps=float(fig["capacity_bps"][i]), delivered_bytes=int(delivered[i]))
+        self.put(keys.base_received(self.run), BaseReceived, k=k, ids=tuple(range(self.n)),
+                 total_bytes=tuple(int(x) for x in self.totals))
+
+    def on_query(self, query: zenoh.Query) -> None:
+        """``radio/rssi``: payload ``{"points": [[x, y], ...]}`` -> ``{"power_dbm": [...]}``."""
+        try:
+            raw = msgpack.unpackb(query.payload.to_bytes() if query.payload else b"\x80")
+            points = np.asarray(raw.get("points", []), dtype=float).reshape(-1, 2)
+            reply = {"power_dbm": self.model.rssi_at(points).tolist() if len(points) else []}
+        except Exception as exc:  # a bad query gets an error reply, never a crash
+            self.rejected.reject(exc)
+            reply = {"error": f"bad query: {exc.__class__.__name__}; send {{'points': [[x, y], ...]}}"}
+        query.reply(query.key_expr, msgpack.packb(reply))
+
+    def on_control(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), Control)
+        if msg is not None and msg.command == "stop":
+            self.stop.set()
+
+
+def main(run: str, scenario_dict: dict, bus: BusConfig) -> None:
+    """Serve links until the run stops."""
+    become_process("radio", 0, run)
+    scenario = scenario_from_dict(scenario_dict)
+    with zenoh.open(zenoh_config(bus)) as session:
+        loop = RadioLoop(run, scenario, session)
+        prefix = keys.run_prefix(run)
+        subs = [
+            session.declare_subscriber(f"{prefix}/agent/*/uplink", loop.on_uplink),
+            session.declare_subscriber(keys.world_state(run), loop.on_state),
+            session.declare_subscriber(keys.control(run), loop.on_control),
+        ]
+        queryable = session.declare_queryable(keys.radio_rssi(run), loop.on_query)
+        token = session.liveliness().declare_token(keys.alive(run, "radio", 0))
+        try:
+            loop.stop.wait()
+        finally:
+            token.undeclare()
+            queryable.undeclare()
+            for sub in subs:
+                sub.undeclare()
