@@ -2,21 +2,25 @@
 
 from __future__ import annotations
 
+import importlib
+
 from agents.behavior import register_behavior
 
-__all__ = ["register_all"]
+__all__ = ["BUILTIN", "register_all"]
+
+#: behavior name -> "module:Class"
+BUILTIN = {
+    "hold": "agents.simple:Hold",
+    "goto": "agents.simple:GoTo",
+    "station": "agents.station_behavior:Station",
+}
+
+
+def _loader(path: str):
+    module, _, attr = path.partition(":")
+    return lambda: getattr(importlib.import_module(module), attr)
 
 
 def register_all() -> None:
-    def hold() -> type:
-        from agents.simple import Hold
-
-        return Hold
-
-    def goto() -> type:
-        from agents.simple import GoTo
-
-        return GoTo
-
-    register_behavior("hold", hold)
-    register_behavior("goto", goto)
+    for name, path in BUILTIN.items():
+        register_behavior(name, _loader(path))
