@@ -161,7 +161,7 @@ class WorldState(Message):
     DOC: ClassVar[str] = (
         "ids; poses (x [m], y [m], theta [rad]); velocities (vx, vy [m/s], omega [rad/s]); "
         "alive (token present); cumulative contact counts; smallest surface gap this tick [m]; "
-        "cumulative missed commands"
+        "cumulative missed commands; wall-clock timing of the previous tick [ms] (publish, wait, physics)"
     )
     seq: int
     k: int
@@ -174,6 +174,7 @@ class WorldState(Message):
     contacts_agent_obstacle: int
     min_gap_m: float
     deadline_misses: int
+    timing: dict = field(default_factory=dict)
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
@@ -186,6 +187,7 @@ class WorldState(Message):
         "contacts_agent_obstacle": _int,
         "min_gap_m": _float,
         "deadline_misses": _int,
+        "timing": _scalars,
     }
 
 

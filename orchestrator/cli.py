@@ -86,6 +86,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", action="append", help="router endpoint to publish on (default: free loopback port)")
     p.add_argument("--connect", action="append", help="publish through an existing router instead")
 
+    p = sub.add_parser("render", help="draw a run: final state (.png) or an animation (.gif, .mp4)",
+                       description="Draw obstacles, navigation-function contours, bodies, safe regions, "
+                                   "waypoints, the goal and killed agents from a log.",
+                       epilog="examples:\n  commflock render runs/fig4.7/log.mcap --out fig.png\n"
+                              "  commflock render runs/fig4.7/log.mcap --out run.gif",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", type=Path)
+    p.add_argument("--out", type=Path, required=True, help="output file: .png, .gif or .mp4")
+    p.add_argument("--max-frames", type=int, default=300, help="most animation frames")
+
     sub.add_parser("ps", help="list the live runs on this machine and their processes",
                    description="List live runs with their router endpoints and process ids.",
                    epilog="example:\n  commflock ps", formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -243,7 +253,25 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    from orchestrator.render import render_log
+
+    out = render_log(args.log, args.out, nav=_navigation_for(args.log), max_frames=args.max_frames)
+    print(f"wrote {out}")
+    return 0
+
+
+def _navigation_for(log: Path):
+    """The run's navigation function for contours, if its scenario has a goal and flocking exists."""
+    try:
+        from orchestrator.navcache import navigation_for_log
+    except ImportError:
+        return None
+    return navigation_for_log(log)
+
+
 _COMMANDS = {
+    "render": _cmd_render,
     "inspect": _cmd_inspect,
     "replay": _cmd_replay,
     "kill": _cmd_fault,

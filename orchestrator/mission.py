@@ -65,6 +65,8 @@ class Mission:
     restarts_due: dict[str, float] = field(default_factory=dict)
     stopping: bool = False
     peak_memory_mb: float = 0.0
+    measure_pss: bool = False
+    pss_mb: float | None = None
     _last_memory: float = 0.0
     _open_faults: dict[str, FaultRecord] = field(default_factory=dict)
 
@@ -84,6 +86,8 @@ class Mission:
         if now - self._last_memory > 1.0:
             self._last_memory = now
             self.peak_memory_mb = max(self.peak_memory_mb, self.memory_mb())
+        if self.measure_pss and self.pss_mb is None and k >= self.scenario.ticks // 2:
+            self.pss_mb = self.memory_mb(pss=True, roles=("agent",))
 
     # -- faults ---------------------------------------------------------------------------
     def _barrier(self, k: int) -> None:
@@ -184,13 +188,14 @@ class Mission:
         self.launcher.start(child)
         self.events.put("restart", name, pid=child.pid, starts=child.starts)
 
-    def memory_mb(self) -> float:
-        """Total resident memory [MB] of the run's live processes."""
+    def memory_mb(self, *, pss: bool = False, roles: tuple[str, ...] | None = None) -> float:
+        """Total resident (or proportional, ``pss``) memory [MB] of the run's live processes."""
         total = 0
         for child in self.launcher.children.values():
-            if child.alive() and child.pid:
+            if child.alive() and child.pid and (roles is None or child.role in roles):
                 try:
-                    total += psutil.Process(child.pid).memory_info().rss
+                    proc = psutil.Process(child.pid)
+                    total += proc.memory_full_info().pss if pss else proc.memory_info().rss
                 except psutil.Error:
                     continue
         return total / 2**20

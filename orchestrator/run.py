@@ -48,6 +48,7 @@ class RunOptions:
     run_name: str | None = None
     launch_timeout_s: float = 120.0
     progress: Callable[[dict], None] | None = None
+    measure_pss: bool = False
 
 
 @dataclass
@@ -275,6 +276,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             control_pub = session.declare_publisher(keys.control(run), congestion_control=BLOCK)
             mission = Mission(scenario, launcher, supervisor, events, t_start, plan,
                               world_restore=lambda: latest_state.get("state"),
+                              measure_pss=options.measure_pss,
                               resume=lambda k, dead: control_pub.put(encode(Control(
                                   seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}"))))
             register_run(run, listen, out_dir, {n: c.pid for n, c in launcher.children.items()})
@@ -295,6 +297,8 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             mission.poll(clock_state["k"])
             alive_at_end = supervisor.count_present("agent")
             timings["peak_memory_mb"] = max(mission.peak_memory_mb, mission.memory_mb())
+            if mission.pss_mb is not None:
+                timings["agents_pss_mb"] = mission.pss_mb
             for record in mission.summary():
                 events.put("fault_summary", record.pop("target"), **record)
             events.put("end", "run", interrupted=interrupted[0], k=clock_state["k"])

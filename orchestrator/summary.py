@@ -98,6 +98,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "real_time_factor": sim_time / wall if wall and wall > 0 else None,
         "launch_s": timings.get("launch_s"),
         "peak_memory_mb": timings.get("peak_memory_mb"),
+        "agents_pss_mb": timings.get("agents_pss_mb"),
         "interrupted": interrupted,
         "agents": {
             "total": n,

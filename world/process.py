@@ -55,6 +55,7 @@ class WorldLoop:
         self.latest: dict[int, Cmd] = {}
         self.stop = False
         self.barriers = barriers
+        self.timing: dict[str, float] = {}
         self.resumed: dict[int, set[int]] = {}
         self.k = self.k0
         self.seq: dict[str, int] = {}
@@ -158,6 +159,7 @@ class WorldLoop:
             contacts_agent_obstacle=self.world.contacts_agent_obstacle,
             min_gap_m=self.world.min_gap(),
             deadline_misses=self.deadline_misses,
+            timing=dict(self.timing),
         )
         pos = poses[:, :2]
         for i, near in enumerate(neighbors_within(pos, self.r_max)):
@@ -228,7 +230,9 @@ class WorldLoop:
             at_barrier = not realtime and k in self.barriers
             if at_barrier:
                 self.wait_at_barrier(k)
+            t0 = time.perf_counter()
             expected = self.publish_tick(k, clock=not at_barrier)
+            t1 = time.perf_counter()
             if realtime:
                 target = wall0 + (k + 1 - self.k0) * self.scenario.dt_s
                 delay = target - time.monotonic()
@@ -237,7 +241,10 @@ class WorldLoop:
                         self.cond.wait_for(lambda: self.stop, timeout=delay)
             else:
                 self.wait_for_commands(k, expected)
+            t2 = time.perf_counter()
             self.world.step(self.commands_for(k, expected))
+            self.timing = {"publish_ms": 1e3 * (t1 - t0), "wait_ms": 1e3 * (t2 - t1),
+                           "physics_ms": 1e3 * (time.perf_counter() - t2)}
         self.k = ticks
         self.publish_tick(ticks)
 
