@@ -40,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--listen", action="append", help="router listen endpoint (default: a free loopback port)")
     p.add_argument("--run-name", help="the run's name on the bus (default: <scenario>-<random>)")
+    p.add_argument("--remote-agents", help="agent ids (e.g. '4,5' or '10-19') that join from elsewhere with "
+                                           "'commflock agent' instead of being spawned here")
 
     p = sub.add_parser("validate", help="check a scenario file and print what it resolves to",
                        description="Validate a scenario; errors name the field and the problem.",
@@ -96,6 +98,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output file: .png, .gif or .mp4")
     p.add_argument("--max-frames", type=int, default=300, help="most animation frames")
 
+    p = sub.add_parser("router", help="run a standalone zenoh router (a 'site' for agents on other machines)",
+                       description="Run a zenoh router until Ctrl-C. Agents on this machine connect to it with "
+                                   "'commflock agent --connect'; --connect links it to another site's router.",
+                       epilog="example:\n  commflock router --listen tcp/127.0.0.1:7448 --connect tcp/127.0.0.1:7447",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--listen", action="append", required=True, help="endpoint to listen on")
+    p.add_argument("--connect", action="append", help="another router to link to")
+
+    p = sub.add_parser("agent", help="run one agent that joins a run from another machine",
+                       description="Run one agent process in the foreground, connected to a router, as part of a "
+                                   "run started with 'commflock run --remote-agents'.",
+                       epilog="example:\n  commflock agent --connect tcp/10.0.0.5:7447 --run field-1a2b3c --id 4 "
+                              "--scenario fig4.7",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--connect", action="append", required=True, help="router endpoint")
+    p.add_argument("--run", required=True, help="the run's name")
+    p.add_argument("--id", type=int, required=True, help="this agent's id")
+    p.add_argument("--scenario", required=True, help="the run's scenario (file or built-in name)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--agents", type=int)
+
     sub.add_parser("ps", help="list the live runs on this machine and their processes",
                    description="List live runs with their router endpoints and process ids.",
                    epilog="example:\n  commflock ps", formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -140,7 +163,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from bus.session import split_endpoints
 
     result = run_scenario(scenario, RunOptions(out_dir=out, quiet=args.quiet,
-                                               listen=split_endpoints(args.listen), run_name=args.run_name))
+                                               listen=split_endpoints(args.listen), run_name=args.run_name,
+                                               remote_agents=_id_list(args.remote_agents, scenario.agent_count)))
     s = result.summary
     print(f"run {result.run}: {s['ticks']} ticks, {s['sim_time_s']:.1f} s simulated in "
           f"{s['wall_time_s']:.1f} s (RTF {s['real_time_factor'] or 0:.2f}); agents alive "
@@ -148,6 +172,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"{s['collisions']['agent_agent']}, agent-obstacle {s['collisions']['agent_obstacle']}; "
           f"goal reached by {s['goal']['reached']}; outputs in {out}")
     return 130 if result.interrupted else 0
+
+
+def _id_list(text: str | None, n: int) -> tuple[int, ...]:
+    """'4,5,10-12' -> (4, 5, 10, 11, 12), each checked against the number of agents."""
+    if not text:
+        return ()
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                out.extend(range(lo, hi + 1))
+            elif part:
+                out.append(int(part))
+        except ValueError:
+            raise CommflockError(f"--remote-agents: {part!r} is not an id or a range like 4-7") from None
+    bad = [i for i in out if not 0 <= i < n]
+    if bad:
+        raise CommflockError(f"--remote-agents: ids {bad} are not agents of this scenario (0..{n - 1})")
+    return tuple(sorted(set(out)))
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -270,7 +315,42 @@ def _navigation_for(log: Path):
     return navigation_for_log(log)
 
 
+def _cmd_router(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    import zenoh
+
+    from bus.session import BusConfig, split_endpoints, zenoh_config
+
+    conf = BusConfig(mode="router", listen=split_endpoints(args.listen), connect=split_endpoints(args.connect))
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *a: done.set())
+    signal.signal(signal.SIGINT, lambda *a: done.set())
+    with zenoh.open(zenoh_config(conf)):
+        print(f"router listening on {', '.join(conf.listen)}" +
+              (f", linked to {', '.join(conf.connect)}" if conf.connect else ""), flush=True)
+        done.wait()
+    return 0
+
+
+def _cmd_agent(args: argparse.Namespace) -> int:
+    from agents.process import main as agent_main
+    from bus.keys import validate_run_name
+    from bus.session import BusConfig, split_endpoints
+    from orchestrator.scenarios import resolve_scenario
+
+    scenario = resolve_scenario(args.scenario).with_overrides(seed=args.seed, agents=args.agents)
+    if not 0 <= args.id < scenario.agent_count:
+        raise CommflockError(f"--id {args.id}: scenario {scenario.name!r} has agents 0..{scenario.agent_count - 1}")
+    agent_main(validate_run_name(args.run), args.id, scenario.to_dict(),
+               BusConfig(mode="client", connect=split_endpoints(args.connect)))
+    return 0
+
+
 _COMMANDS = {
+    "router": _cmd_router,
+    "agent": _cmd_agent,
     "render": _cmd_render,
     "inspect": _cmd_inspect,
     "replay": _cmd_replay,

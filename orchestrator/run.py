@@ -49,6 +49,7 @@ class RunOptions:
     launch_timeout_s: float = 120.0
     progress: Callable[[dict], None] | None = None
     measure_pss: bool = False
+    remote_agents: tuple[int, ...] = ()
 
 
 @dataclass
@@ -251,6 +252,8 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             events.put("launch", "recorder/0", pid=recorder.pid)
             agents = []
             for i in range(scenario.agent_count):
+                if i in options.remote_agents:
+                    continue  # joins from elsewhere with 'commflock agent'
                 child = launcher.add(Child("agent", i, agent_main, (run, i, scenario_dict, client_bus)))
                 launcher.start(child)
                 agents.append(child)
@@ -259,7 +262,11 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
 
                 radio = launcher.add(Child("radio", 0, radio_main, (run, scenario_dict, client_bus)))
                 launcher.start(radio)
-            supervisor.wait_present([c.name for c in agents], options.launch_timeout_s, stop)
+            if options.remote_agents and not options.quiet:
+                print(f"run {run}: waiting for remote agents {list(options.remote_agents)} on "
+                      f"{', '.join(listen)}", file=sys.stderr, flush=True)
+            supervisor.wait_present([c.name for c in agents] + [f"agent/{i}" for i in options.remote_agents],
+                                    options.launch_timeout_s, stop)
             timings["launch_s"] = time.monotonic() - t_start
             for child in agents:
                 events.put("launch", child.name, pid=child.pid)
