@@ -31,6 +31,7 @@ __all__ = [
     "register_behavior",
     "behavior_class",
     "behavior_names",
+    "prepare_run",
 ]
 
 
@@ -157,6 +158,24 @@ def behavior_class(name: str) -> type:
     if loader is None:
         raise KeyError(f"unknown behavior {name!r}; known: {', '.join(sorted(_BEHAVIORS))}, or 'module:Class'")
     return loader()
+
+
+def prepare_run(scenario: Scenario, cache_dir: str | None = None) -> None:
+    """Let each group's behavior do its one-off work before launch (e.g. build its map).
+
+    A behavior class may define ``prepare(ctx)``; it is called once per distinct group
+    and goal with the context of that group's first agent. Unknown behaviors raise here,
+    before any process starts.
+    """
+    first = 0
+    seen: set[tuple[int, Any]] = set()
+    for index, group in enumerate(scenario.groups):
+        cls = behavior_class(group.behavior)
+        ctx = AgentContext(agent_id=first, scenario=scenario, group=group, cache_dir=cache_dir)
+        if hasattr(cls, "prepare") and (index, ctx.goal) not in seen:
+            seen.add((index, ctx.goal))
+            cls.prepare(ctx)
+        first += group.count
 
 
 def _ensure_builtins() -> None:

@@ -13,6 +13,7 @@ BUILTIN = {
     "hold": "agents.simple:Hold",
     "goto": "agents.simple:GoTo",
     "station": "agents.station_behavior:Station",
+    "flocking": "agents.flocking_behavior:Flocking",
 }
 
 

@@ -8,6 +8,8 @@ Algorithm 2, lines 6–10.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
@@ -147,8 +149,15 @@ def regular_polygon(center: ArrayLike, radius: float, segments: int) -> NDArray[
     if segments < 3:
         raise ValueError(f"segments: need at least 3, got {segments!r}")
     c = np.asarray(center, dtype=float).reshape(2)
+    return c + radius * _unit_polygon(int(segments))
+
+
+@lru_cache(maxsize=32)
+def _unit_polygon(segments: int) -> NDArray[np.float64]:
     ang = 2.0 * np.pi * np.arange(segments) / segments
-    return c + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    out = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    out.setflags(write=False)
+    return out
 
 
 def box_halfplanes(bounds: ArrayLike, erosion: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -230,8 +239,8 @@ def clip_convex(
 ) -> NDArray[np.float64]:
     """Intersect a convex polygon with half-planes ``n_k·x <= c_k``.
 
-    Sutherland–Hodgman clipping, one half-plane at a time, vectorised over vertices.
-    Half-planes that do not cut the current polygon are skipped; the cutting ones are
+    Sutherland–Hodgman clipping, one half-plane at a time. A vertex on a boundary line
+    counts as inside. Half-planes that do not cut the current polygon are skipped; the cutting ones are
     applied nearest-first so the polygon shrinks early.
 
     Parameters
@@ -259,33 +268,33 @@ def clip_convex(
     c = np.asarray(offsets, dtype=float).reshape(-1)
     if n.shape[0] != c.shape[0]:
         raise ValueError(f"offsets: expected {n.shape[0]} values, got {c.shape[0]}")
-    if v.shape[0] < 3 or n.shape[0] == 0:
-        return v.copy() if v.shape[0] >= 3 else np.empty((0, 2))
+    if v.shape[0] < 3:
+        return np.empty((0, 2))
+    if n.shape[0] == 0:
+        return v.copy()
     excess = (v @ n.T - c).max(axis=0)  # how far each half-plane cuts into the polygon
     cutting = np.flatnonzero(excess > 0.0)
     if cutting.size == 0:
         return v.copy()
     order = cutting[np.argsort(-excess[cutting])]
-    for k in order:
-        nk = n[k]
-        d = v @ nk - c[k]
-        inside = d <= 0.0
-        if inside.all():
-            continue
-        if not inside.any():
+    pts = [tuple(p) for p in v.tolist()]
+    # Plain-float loop: for the few-vertex polygons met here it beats array calls.
+    for (nx, ny), ck in zip(n[order].tolist(), c[order].tolist()):
+        out = []
+        px, py = pts[-1]
+        pd = nx * px + ny * py - ck
+        for x, y in pts:
+            dd = nx * x + ny * y - ck
+            if (pd > 0.0 and dd < 0.0) or (pd < 0.0 and dd > 0.0):
+                t = pd / (pd - dd)
+                out.append((px + t * (x - px), py + t * (y - py)))
+            if dd <= 0.0:
+                out.append((x, y))
+            px, py, pd = x, y, dd
+        if len(out) < 3:
             return np.empty((0, 2))
-        d_next = np.roll(d, -1)
-        v_next = np.roll(v, -1, axis=0)
-        cross = (d < 0.0) & (d_next > 0.0) | (d > 0.0) & (d_next < 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tpar = np.where(cross, d / (d - d_next), 0.0)
-        hit = v + tpar[:, None] * (v_next - v)
-        both = np.stack([v, hit], axis=1).reshape(-1, 2)
-        keep = np.stack([inside, cross], axis=1).reshape(-1)
-        v = both[keep]
-        if v.shape[0] < 3:
-            return np.empty((0, 2))
-    return v
+        pts = out
+    return np.array(pts, dtype=float)
 
 
 def voronoi_cell(

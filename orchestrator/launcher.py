@@ -29,6 +29,8 @@ PRELOAD = [
     "bus.scenario",
     "agents.process",
     "agents.simple",
+    "agents.flocking_behavior",
+    "agents.station_behavior",
     "world.process",
     "radio.process",
     "orchestrator.recorder",

@@ -27,6 +27,7 @@ import zenoh
 
 from bus import keys
 from bus.messages import Clock, Control, Event, RejectCounter, WorldState, decode_as, encode
+from bus.errors import ScenarioError
 from bus.scenario import FAULT_ACTIONS
 from bus.scenario import Scenario
 from bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
@@ -181,7 +182,13 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     from orchestrator.summary import write_outputs
     from world.process import main as world_main
 
+    from agents.behavior import prepare_run
+
     t_start = time.monotonic()
+    try:
+        prepare_run(scenario)
+    except KeyError as exc:
+        raise ScenarioError(scenario.source, "groups.behavior", str(exc.args[0])) from None
     out_dir = Path(options.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     run = _run_name(scenario, options.run_name)

@@ -1,0 +1,853 @@
+"""One iteration of Voronoi flocking, Algorithm 2 of the thesis (§4.3.2), for bodies.
+
+The step, for agent i at q with sensed neighbours N_i:
+
+1. mirror all neighbours when q is not interior to their convex hull (lines 6–10);
+2. safe region ``W = V_i ∩ L_i ∩ S_i`` (line 11), with the Voronoi cell ``V_i`` of
+   eq. (4.1), the line-of-sight set ``L_i`` and the open sensing disc ``S_i`` of radius
+   ``R_max / 2`` (an inscribed regular polygon);
+3. weighted centroid ``c(W)`` of eq. (4.3), ``φ = exp(-k_φ NF)``;
+4. the waypoint ``q'`` closest to ``c(W)`` subject to (4.5)–(4.9), or ``q' = q``.
+
+Bodies. The thesis's agents are points. Here every agent is a disc of radius
+``body_radius`` and keeps ``margin`` spare, ``δ = body_radius + margin``. Constraints
+(4.6)–(4.8) use the *shrunk* safe region ``W_δ``: the Voronoi half-planes, world box and
+sensing disc moved inwards by δ (Minkowski erosion, exact for half-planes and discs),
+intersected with the line-of-sight set of the obstacles grown by δ. A waypoint in
+``W_δ`` is at least δ from every cell boundary, so two agents that sense each other end
+at least 2δ apart, and the straight path to it keeps the body δ clear of obstacles
+(the visibility is computed in configuration space, which also covers the swept disc).
+Agents that do not sense each other are farther than R_max apart and each moves less
+than ``R_max/2 - δ``. The centroid is taken over the unshrunk W, as in the thesis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+
+from agents.centroid import fan_triangles, quadrature_nodes, triangulate
+from agents.navigation import NavigationFunction
+from agents.visibility import ObstacleMap, as_obstacle_map, visible_part
+from agents.voronoi import (
+    bisector_halfplanes,
+    box_halfplanes,
+    clip_convex,
+    mirror_if_outside,
+    regular_polygon,
+)
+from agents.yielding import YieldState, next_yield_state, should_yield, yield_shares
+
+__all__ = [
+    "FlockingParams",
+    "FlockingStep",
+    "SafeRegion",
+    "SimulationResult",
+    "constrained_waypoint",
+    "flocking_step",
+    "region_centroid",
+    "safe_region",
+    "simulate_flocking",
+]
+
+
+@dataclass(frozen=True)
+class FlockingParams:
+    """Parameters of Algorithm 2 (lengths in metres).
+
+    Parameters
+    ----------
+    d : float
+        Mirror distance, the preferred inter-agent distance (Definition 4).
+    r_max : float
+        Sensing radius R_max; the sensing disc S_i has radius ``r_max / 2``.
+    k_phi : float
+        Weight exponent k_φ of ``φ = exp(-k_φ NF)``, 1/m; 0 gives the plain centroid.
+    epsilon : float
+        Minimum NF decrease ε of constraint (4.5), metres.
+    u_max : float
+        Step bound of constraint (4.9), metres.
+    body_radius : float
+        Agent body radius, metres.
+    margin : float
+        Extra clearance kept around the body, metres.
+    yielding : bool
+        Use the deadlock-yielding variant of §4.3.3, which drops constraint (4.5).
+    yield_share : float
+        Share of the distance taken towards a yielding neighbour (0.95 in the thesis).
+    disc_segments : int
+        Vertices of the polygons standing for the discs S_i and ``||q' - q|| < u_max``.
+    quad_max_edge : float or None
+        Centroid quadrature panel size; None means ``0.2 d``.
+    search_resolution : float or None
+        Coarse sample spacing of the waypoint search; None means ``u_max / 10``. The
+        search refines to an eighth of it.
+    """
+
+    d: float
+    r_max: float
+    k_phi: float
+    epsilon: float
+    u_max: float
+    body_radius: float
+    margin: float
+    yielding: bool = False
+    yield_share: float = 0.95
+    disc_segments: int = 64
+    quad_max_edge: float | None = None
+    search_resolution: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("d", "r_max", "u_max"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be positive and finite, got {v!r}")
+        for name in ("k_phi", "epsilon", "body_radius", "margin"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}: must be non-negative and finite, got {v!r}")
+        if not self.r_max / 2 > self.clearance:
+            raise ValueError(
+                f"r_max: r_max/2 = {self.r_max / 2} must exceed body_radius + margin = {self.clearance}"
+            )
+        if not 0.5 <= self.yield_share < 1.0:
+            raise ValueError(f"yield_share: must be in [0.5, 1), got {self.yield_share!r}")
+        if int(self.disc_segments) != self.disc_segments or self.disc_segments < 8:
+            raise ValueError(f"disc_segments: must be an integer >= 8, got {self.disc_segments!r}")
+        for name in ("quad_max_edge", "search_resolution"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be positive or None, got {v!r}")
+
+    @property
+    def clearance(self) -> float:
+        """δ = body_radius + margin, metres: the erosion of the safe region."""
+        return float(self.body_radius + self.margin)
+
+    @property
+    def panel(self) -> float:
+        """Centroid quadrature panel size, metres."""
+        return float(self.quad_max_edge) if self.quad_max_edge is not None else 0.2 * self.d
+
+    @property
+    def search_step(self) -> float:
+        """Coarse waypoint-search spacing, metres."""
+        return float(self.search_resolution) if self.search_resolution is not None else self.u_max / 10.0
+
+
+@dataclass(frozen=True)
+class SafeRegion:
+    """Safe region of Algorithm 2, line 11, with and without the body erosion.
+
+    Attributes
+    ----------
+    region : Polygon
+        ``W = V_i ∩ L_i ∩ S_i`` for a point agent, metres.
+    shrunk : Polygon
+        ``W_δ``: eroded half-planes and disc, configuration-space line of sight.
+    convex : bool
+        True when no obstacle is in view, so both are convex polygons.
+    region_xy, shrunk_xy : (K, 2) ndarray
+        Counter-clockwise vertices (unclosed) when ``convex``; else empty.
+    mirrored : bool
+        Whether mirror neighbours were used.
+    """
+
+    region: Polygon
+    shrunk: Polygon
+    convex: bool
+    region_xy: NDArray[np.float64] = field(repr=False)
+    shrunk_xy: NDArray[np.float64] = field(repr=False)
+    mirrored: bool
+
+
+@dataclass(frozen=True)
+class FlockingStep:
+    """Result of :func:`flocking_step`.
+
+    Attributes
+    ----------
+    waypoint : (2,) ndarray
+        q', metres.
+    safe_region : Polygon
+        Shrunk safe region ``W_δ`` that contains the waypoint.
+    region : Polygon
+        Unshrunk ``W``, over which the centroid is taken.
+    centroid : (2,) ndarray
+        c(W), metres (NaN when W is empty).
+    stayed : bool
+        No feasible point: ``q' = q``.
+    mirrored : bool
+        Mirror neighbours were used.
+    nf_increased : bool
+        ``NF(q') > NF(q)`` (possible only in the yielding variant).
+    nf_before, nf_after : float
+        NF(q) and NF(q'), metres.
+    method : str
+        ``"centroid"`` (the projection of c onto the feasible disc part satisfied all
+        constraints, exact optimum), ``"search"`` (sampled, see :func:`flocking_step`)
+        or ``"none"`` (stayed).
+    """
+
+    waypoint: NDArray[np.float64]
+    safe_region: Polygon
+    region: Polygon
+    centroid: NDArray[np.float64]
+    stayed: bool
+    mirrored: bool
+    nf_increased: bool
+    nf_before: float
+    nf_after: float
+    method: str
+
+
+# ---------------------------------------------------------------- helpers
+_INSIDE_TOL = 1e-10  # metres: boundary points (projections) count as inside
+
+
+def _edge_halfplanes(poly: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Half-planes ``n·x <= c`` (unit n) of a convex counter-clockwise polygon's edges."""
+    t = np.concatenate([poly[1:], poly[:1]]) - poly
+    length = np.hypot(t[:, 0], t[:, 1])
+    keep = length > 0.0
+    t, base = t[keep], poly[keep]
+    n = np.stack([t[:, 1], -t[:, 0]], axis=1) / length[keep, None]
+    return n, (n * base).sum(1)
+
+
+def _disc_cell(
+    q: NDArray[np.float64], radius: float, segments: int, normals: NDArray[np.float64], offsets: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Regular ``segments``-gon of circumradius ``radius`` about q, cut by half-planes.
+
+    The half-planes are applied to the square circumscribing the disc first (few
+    vertices); only if the result leaves the polygonal disc is the disc itself clipped
+    by the edges of that result.
+    """
+    if radius <= 0.0:
+        return np.empty((0, 2))
+    sq = q + radius * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    cell = clip_convex(sq, normals, offsets)
+    if cell.shape[0] < 3:
+        return cell
+    rel = cell - q
+    if np.max(rel[:, 0] ** 2 + rel[:, 1] ** 2) <= (radius * np.cos(np.pi / segments)) ** 2:
+        return cell
+    n, c = _edge_halfplanes(cell)
+    return clip_convex(regular_polygon(q, radius, segments), n, c)
+
+
+def _convex_centroid(poly: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Area centroid of a simple polygon given by vertices (shoelace)."""
+    x, y = poly[:, 0] - poly[0, 0], poly[:, 1] - poly[0, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cr = x * yn - xn * y
+    a = cr.sum()
+    if a == 0.0:
+        return poly.mean(axis=0)
+    return poly[0] + np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (3.0 * a)
+
+
+def _nearest_on_ring(ring: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Closest point to p on a closed polyline given by unclosed vertices."""
+    a = ring
+    t = np.concatenate([ring[1:], ring[:1]]) - a
+    tt = (t * t).sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lam = np.clip(np.where(tt > 0, ((p - a) * t).sum(1) / tt, 0.0), 0.0, 1.0)
+    c = a + lam[:, None] * t
+    k = int(np.argmin(((c - p) ** 2).sum(1)))
+    return c[k]
+
+
+def _polygon_parts(geom: BaseGeometry) -> list[Polygon]:
+    parts = shapely.get_parts(geom)
+    return [p for p in parts if p.geom_type == "Polygon" and not p.is_empty]
+
+
+def _part_near(geom: BaseGeometry, q: NDArray[np.float64]) -> Polygon:
+    """The polygonal part of ``geom`` nearest to q (the one containing q, if any)."""
+    if geom.geom_type == "Polygon":
+        return geom
+    parts = _polygon_parts(geom)
+    if not parts:
+        return Polygon()
+    if len(parts) == 1:
+        return parts[0]
+    dist = shapely.distance(np.asarray(parts, dtype=object), shapely.Point(q))
+    return parts[int(np.argmin(dist))]
+
+
+class _PolygonSet:
+    """Membership, projection and boundary sampling for a polygonal waypoint set D."""
+
+    def __init__(self, geom: Polygon) -> None:
+        self.geom = geom
+        shapely.prepare(geom)
+        self.rings = [np.asarray(r.coords)[:-1] for p in _polygon_parts(geom) for r in (p.exterior, *p.interiors)]
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        return tuple(shapely.bounds(self.geom).tolist())  # type: ignore[return-value]
+
+    def contains(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return shapely.intersects_xy(self.geom, pts[:, 0], pts[:, 1])
+
+    def project(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.contains(p[None])[0]:
+            return p.copy()
+        best = None
+        for ring in self.rings:
+            c = _nearest_on_ring(ring, p)
+            if best is None or ((c - p) ** 2).sum() < ((best - p) ** 2).sum():
+                best = c
+        return best
+
+    def boundary_paths(self, spacing: float) -> list[NDArray[np.float64]]:
+        return [_ring_samples(r, spacing) for r in self.rings]
+
+
+class _PolygonDiscSet:
+    """D = P ∩ B for a convex polygon P and the disc B of radius r about q, exactly.
+
+    The disc is the true circle (no polygon). The projection of a point c uses the
+    optimality conditions of a convex intersection: if the projection onto one set lies
+    in the other it is the answer; otherwise both boundaries are active and the answer
+    is the nearest crossing of the circle with an edge of P.
+    """
+
+    def __init__(self, poly: NDArray[np.float64], q: NDArray[np.float64], r: float) -> None:
+        self.poly = poly
+        self.q = q
+        self.r = r
+        self.n, self.c = _edge_halfplanes(poly)
+
+    def _in_poly(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return np.all(pts @ self.n.T - self.c <= _INSIDE_TOL, axis=1)
+
+    def _in_disc(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        d = pts - self.q
+        return d[:, 0] ** 2 + d[:, 1] ** 2 <= (self.r + _INSIDE_TOL) ** 2
+
+    def contains(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return self._in_poly(pts) & self._in_disc(pts)
+
+    def empty(self) -> bool:
+        pq = _nearest_on_ring(self.poly, self.q) if not self._in_poly(self.q[None])[0] else self.q
+        return not self._in_disc(pq[None])[0]
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        lo = np.maximum(self.poly.min(axis=0), self.q - self.r)
+        hi = np.minimum(self.poly.max(axis=0), self.q + self.r)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+    def project(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        pin = self._in_poly(p[None])[0]
+        if pin and self._in_disc(p[None])[0]:
+            return p.copy()
+        d = p - self.q
+        nd = float(np.hypot(d[0], d[1]))
+        if nd > 0.0:
+            pb = self.q + (self.r / nd) * d
+            if self._in_poly(pb[None])[0]:
+                return pb
+        pp = p.copy() if pin else _nearest_on_ring(self.poly, p)
+        if self._in_disc(pp[None])[0]:
+            return pp
+        cross = self._crossings()
+        if cross.shape[0] == 0:
+            return pp  # D is empty; callers check emptiness first
+        return cross[int(np.argmin(((cross - p) ** 2).sum(1)))]
+
+    def _crossings(self) -> NDArray[np.float64]:
+        a = self.poly
+        t = np.concatenate([a[1:], a[:1]]) - a
+        f = a - self.q
+        aa = (t * t).sum(1)
+        bb = 2.0 * (f * t).sum(1)
+        cc = (f * f).sum(1) - self.r * self.r
+        disc = bb * bb - 4.0 * aa * cc
+        ok = (disc >= 0.0) & (aa > 0.0)
+        root = np.sqrt(np.where(ok, disc, 0.0))
+        out = []
+        for sign in (-1.0, 1.0):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                lam = (-bb + sign * root) / (2.0 * aa)
+            sel = ok & (lam >= 0.0) & (lam <= 1.0)
+            out.append(a[sel] + lam[sel, None] * t[sel])
+        return np.concatenate(out)
+
+    def boundary_paths(self, spacing: float) -> list[NDArray[np.float64]]:
+        # D is convex, so the chord between any two of these points stays in D.
+        edge = _ring_samples(self.poly, spacing)
+        edge = edge[self._in_disc(edge)]
+        k = max(8, int(np.ceil(2.0 * np.pi * self.r / spacing)))
+        ang = 2.0 * np.pi * np.arange(k) / k
+        arc = self.q + self.r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        arc = arc[self._in_poly(arc)]
+        return [edge, arc, self._crossings()]
+
+
+def _ring_samples(ring: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
+    """Points every ``spacing`` (or closer) along a closed polyline, vertices included."""
+    t = np.concatenate([ring[1:], ring[:1]]) - ring
+    length = np.hypot(t[:, 0], t[:, 1])
+    k = np.maximum(1, np.ceil(length / spacing).astype(int))
+    seg = np.repeat(np.arange(ring.shape[0]), k)
+    start = np.cumsum(k) - k
+    frac = (np.arange(k.sum()) - np.repeat(start, k)) / np.repeat(k, k)
+    return ring[seg] + frac[:, None] * t[seg]
+
+
+def _closest_feasible(
+    pts: NDArray[np.float64], c: NDArray[np.float64], nav: NavigationFunction, bound: float
+) -> NDArray[np.float64] | None:
+    if pts.shape[0] == 0:
+        return None
+    ok = nav(pts) < bound
+    if not np.any(ok):
+        return None
+    cand = pts[ok]
+    return cand[int(np.argmin(((cand - c) ** 2).sum(1)))]
+
+
+def _search(
+    dom: _PolygonSet | _PolygonDiscSet,
+    q: NDArray[np.float64],
+    c: NDArray[np.float64],
+    p0: NDArray[np.float64],
+    nav: NavigationFunction,
+    bound: float,
+    h: float,
+) -> NDArray[np.float64] | None:
+    """Sampled minimiser of ||x - c|| over ``{x ∈ D : NF(x) < bound}`` (two passes)."""
+    x0, y0, x1, y1 = dom.bounds()
+    gx = q[0] + h * np.arange(np.floor((x0 - q[0]) / h), np.ceil((x1 - q[0]) / h) + 1)
+    gy = q[1] + h * np.arange(np.floor((y0 - q[1]) / h), np.ceil((y1 - q[1]) / h) + 1)
+    grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    grid = grid[dom.contains(grid)]
+    line = q + np.linspace(0.0, 1.0, 33)[:, None] * (p0 - q)
+    paths = [p for p in dom.boundary_paths(0.5 * h) if p.shape[0]]
+    pts = np.concatenate([grid, line, *paths])
+    best = _closest_feasible(pts, c, nav, bound)
+    if best is None:
+        return None
+    # Refine in a window of half-width h around the coarse optimum: a grid of spacing
+    # h/8 and every boundary piece near the window cut into eighths.
+    fine = h / 8.0
+    off = fine * np.arange(-8, 9)
+    win = np.stack(np.meshgrid(best[0] + off, best[1] + off, indexing="ij"), axis=-1).reshape(-1, 2)
+    win = win[dom.contains(win)]
+    extra = [win, best[None]]
+    frac = np.arange(1, 8)[None, :, None] / 8.0
+    for path in paths:
+        if path.shape[0] < 2:
+            continue
+        nxt = np.concatenate([path[1:], path[:1]])
+        near = (np.max(np.abs(path - best), axis=1) <= 1.5 * h) | (np.max(np.abs(nxt - best), axis=1) <= 1.5 * h)
+        if np.any(near):
+            a, b = path[near], nxt[near]
+            extra.append((a[:, None, :] + frac * (b - a)[:, None, :]).reshape(-1, 2))
+    better = _closest_feasible(np.concatenate(extra), c, nav, bound)
+    return best if better is None else better
+
+
+# ------------------------------------------------------------ safe region
+def safe_region(
+    position: ArrayLike,
+    neighbors: ArrayLike,
+    params: FlockingParams,
+    *,
+    bounds: ArrayLike,
+    obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None = None,
+    yielding_neighbors: ArrayLike | None = None,
+) -> SafeRegion:
+    """Safe region ``W = V_i ∩ L_i ∩ S_i`` and its body-shrunk version (Alg. 2, l. 6–11).
+
+    Parameters
+    ----------
+    position : (2,) array_like
+        q_i, metres.
+    neighbors : (M, 2) array_like
+        Sensed neighbours (within R_max), metres.
+    params : FlockingParams
+    bounds : (4,) array_like
+        World rectangle ``(xmin, ymin, xmax, ymax)``, metres; bodies stay inside it.
+    obstacles : ObstacleMap, Polygon, MultiPolygon, sequence or None
+        Obstacles; pass a prepared :class:`ObstacleMap` for speed.
+    yielding_neighbors : (M,) array_like of bool, optional
+        Neighbours currently yielding (§4.3.3); boundaries towards them are placed at
+        ``yield_share`` of the distance, keeping δ clear of their bodies.
+
+    Returns
+    -------
+    SafeRegion
+    """
+    q = np.asarray(position, dtype=float).reshape(-1)
+    if q.shape != (2,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"position: expected finite (x, y), got {position!r}")
+    nbrs = np.asarray(neighbors, dtype=float).reshape(-1, 2)
+    if not np.all(np.isfinite(nbrs)):
+        raise ValueError("neighbors: positions must be finite")
+    delta = params.clearance
+    m = nbrs.shape[0]
+    if yielding_neighbors is None:
+        shares = None
+    else:
+        ymask = np.asarray(yielding_neighbors, dtype=bool).reshape(-1)
+        if ymask.shape[0] != m:
+            raise ValueError(f"yielding_neighbors: expected {m} flags, got {ymask.shape[0]}")
+        dist = np.hypot(nbrs[:, 0] - q[0], nbrs[:, 1] - q[1])
+        shares = yield_shares(ymask, distances=dist, share=params.yield_share, clearance=delta)
+    mirrors, mirrored = mirror_if_outside(q, nbrs, params.d)
+    nv, cv = bisector_halfplanes(q, nbrs, shares)
+    if mirrors.shape[0]:
+        nm, cm = bisector_halfplanes(q, mirrors)
+        nv = np.concatenate([nv, nm])
+        cv = np.concatenate([cv, cm])
+    nb, cb = box_halfplanes(bounds)
+    normals = np.concatenate([nv, nb])
+    offsets = np.concatenate([cv, cb])
+    r_s = 0.5 * params.r_max
+    segs = int(params.disc_segments)
+    region_xy = _disc_cell(q, r_s, segs, normals, offsets)
+    shrunk_xy = _disc_cell(q, r_s - delta, segs, normals, offsets - delta)
+
+    omap = as_obstacle_map(obstacles)
+    grown = omap.dilated(delta)
+    in_view = not grown.empty and (
+        grown.edges_near(q, r_s).size > 0 or grown.union.intersects(shapely.Point(q))
+    )
+    if not in_view:
+        return SafeRegion(
+            region=Polygon(region_xy) if region_xy.shape[0] >= 3 else Polygon(),
+            shrunk=Polygon(shrunk_xy) if shrunk_xy.shape[0] >= 3 else Polygon(),
+            convex=True,
+            region_xy=region_xy,
+            shrunk_xy=shrunk_xy,
+            mirrored=mirrored,
+        )
+    empty = np.empty((0, 2))
+    region = _part_near(visible_part(q, region_xy, omap), q) if region_xy.shape[0] >= 3 else Polygon()
+    shrunk = _part_near(visible_part(q, shrunk_xy, grown), q) if shrunk_xy.shape[0] >= 3 else Polygon()
+    return SafeRegion(region=region, shrunk=shrunk, convex=False, region_xy=empty, shrunk_xy=empty, mirrored=mirrored)
+
+
+# --------------------------------------------------------------- centroid
+def region_centroid(
+    sr: SafeRegion, nav: NavigationFunction, params: FlockingParams
+) -> NDArray[np.float64]:
+    """Weighted centroid ``c(W)`` of eq. (4.3), ``φ = exp(-k_φ NF)``, over the unshrunk W.
+
+    NF is infinite (φ = 0) on cells that touch obstacles or are unreachable; W is cut
+    by :meth:`NavigationFunction.blocked_region` first so the quadrature never straddles
+    that jump, then integrated with :func:`agents.centroid.quadrature_nodes` at panel
+    size ``params.panel``. φ is scaled by ``exp(k_φ min NF)`` over the nodes to avoid
+    underflow (the centroid does not depend on the scale). With ``k_φ = 0`` the exact
+    area centroid is returned.
+
+    Parameters
+    ----------
+    sr : SafeRegion
+        From :func:`safe_region`.
+    nav : NavigationFunction
+    params : FlockingParams
+
+    Returns
+    -------
+    (2,) ndarray
+        c(W), metres; NaN when W is empty. If all of W has NF = inf, the area centroid.
+    """
+    w = sr.region
+    if w.is_empty or w.area <= 0.0:
+        return np.full(2, np.nan)
+    if params.k_phi == 0.0:
+        if sr.convex:
+            return _convex_centroid(sr.region_xy)
+        cc = w.centroid
+        return np.array([cc.x, cc.y])
+    # NF is inf (φ = 0) outside the usable grid cells: integrate over W minus that part,
+    # so the quadrature never straddles the jump.
+    gx0, gy0, gx1, gy1 = nav.bounds
+    x0, y0, x1, y1 = w.bounds
+    blocked = nav.blocked_region()
+    cut = not (x0 >= gx0 and y0 >= gy0 and x1 <= gx1 and y1 <= gy1)
+    if not cut and not blocked.is_empty:
+        cut = blocked.intersects(w)
+    if cut:
+        wc = w.intersection(shapely.box(gx0, gy0, gx1, gy1))
+        if not blocked.is_empty:
+            wc = wc.difference(blocked)
+        tris = triangulate(wc)
+    elif sr.convex:
+        tris = fan_triangles(sr.region_xy)
+    else:
+        tris = triangulate(w)
+    nodes, area = quadrature_nodes(tris, params.panel)
+    if nodes.shape[0] == 0:
+        cc = w.centroid
+        return np.array([cc.x, cc.y])
+    f = nav(nodes)
+    finite = np.isfinite(f)
+    if not np.any(finite):
+        cc = w.centroid
+        return np.array([cc.x, cc.y])
+    phi = np.where(finite, np.exp(-params.k_phi * (np.where(finite, f, 0.0) - f[finite].min())), 0.0)
+    wts = area * phi
+    return (wts @ nodes) / wts.sum()
+
+
+# ------------------------------------------------------------------- step
+def flocking_step(
+    position: ArrayLike,
+    neighbors: ArrayLike,
+    nav: NavigationFunction,
+    params: FlockingParams,
+    *,
+    obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None = None,
+    bounds: ArrayLike | None = None,
+    yielding_neighbors: ArrayLike | None = None,
+) -> FlockingStep:
+    """One iteration of Algorithm 2: waypoint from the constrained problem (4.4)–(4.9).
+
+    ``min ||q' - c(W)||²`` subject to ``NF(q') < NF(q) - ε`` (4.5), ``q' ∈ W_δ``
+    (4.6–4.8 with the body erosion, see the module docstring) and
+    ``||q' - q|| < u_max`` (4.9, a circle of radius ``u_max (1 - 1e-9)``; with obstacles
+    in view its inscribed ``disc_segments``-gon). Without a feasible point ``q' = q``.
+    The yielding variant (``params.yielding``) replaces (4.5) by ``NF(q') < inf``, so an
+    agent does not step into the band where NF is undefined (cells touching obstacles).
+
+    Method. Let ``D = W_δ ∩ {||x - q|| < u_max}`` and ``p0`` the point of D closest to
+    ``c(W)``, computed exactly (for convex D from the optimality conditions of a
+    polygon–disc intersection, otherwise by projection onto the polygon's rings). If
+    ``p0`` satisfies (4.5) it is the exact optimum (method ``"centroid"``). Otherwise the
+    non-convex constraint is handled by sampling (``"search"``): a grid of spacing
+    ``h = params.search_step`` (default ``u_max / 10``) aligned on q covering D, points
+    every h/2 along the boundary of D and 33 points on the segment q–p0; the feasible
+    sample closest to c is then refined with a 17 × 17 grid of spacing h/8 around it and
+    the nearby boundary cut into eighths. The result is always feasible. Its distance to
+    c exceeds the optimal distance by at most about ``h / √2`` after the coarse pass,
+    and by about ``h / 8`` after refinement when the optimum lies within h of the coarse
+    choice; a feasible sliver thinner than h can be missed (then the agent may stay).
+
+    Parameters
+    ----------
+    position : (2,) array_like
+        q_i, metres.
+    neighbors : (M, 2) array_like
+        Sensed neighbours (within R_max), metres.
+    nav : NavigationFunction
+        NF of the map.
+    params : FlockingParams
+    obstacles : ObstacleMap, Polygon, MultiPolygon, sequence or None
+        Obstacles; pass a prepared :class:`ObstacleMap` for speed.
+    bounds : (4,) array_like, optional
+        World rectangle, metres; default ``nav.bounds``.
+    yielding_neighbors : (M,) array_like of bool, optional
+        Neighbours currently yielding (§4.3.3).
+
+    Returns
+    -------
+    FlockingStep
+
+    Examples
+    --------
+    >>> nav = NavigationFunction.build(None, (0, 0, 10, 10), (9, 9), 0.25)
+    >>> p = FlockingParams(d=1, r_max=3, k_phi=1, epsilon=0.01, u_max=0.3, body_radius=0.1, margin=0.02)
+    >>> s = flocking_step([2, 2], [[3, 2], [2, 3]], nav, p)
+    >>> bool(s.nf_after < s.nf_before - p.epsilon), bool(np.hypot(*(s.waypoint - [2, 2])) < p.u_max)
+    (True, True)
+    """
+    q = np.asarray(position, dtype=float).reshape(-1)
+    b = nav.bounds if bounds is None else bounds
+    sr = safe_region(q, neighbors, params, bounds=b, obstacles=obstacles, yielding_neighbors=yielding_neighbors)
+    return constrained_waypoint(q, sr, region_centroid(sr, nav, params), nav, params)
+
+
+def constrained_waypoint(
+    position: ArrayLike,
+    sr: SafeRegion,
+    centroid: ArrayLike,
+    nav: NavigationFunction,
+    params: FlockingParams,
+) -> FlockingStep:
+    """Solve (4.4)–(4.9) for a given safe region and centroid (see :func:`flocking_step`).
+
+    Parameters
+    ----------
+    position : (2,) array_like
+        q_i, metres.
+    sr : SafeRegion
+        From :func:`safe_region` at ``position``.
+    centroid : (2,) array_like
+        The point to approach, c(W), metres.
+    nav : NavigationFunction
+    params : FlockingParams
+
+    Returns
+    -------
+    FlockingStep
+    """
+    q = np.asarray(position, dtype=float).reshape(-1)
+    c = np.asarray(centroid, dtype=float).reshape(-1)
+    nf_q = float(nav(q))
+
+    def stay() -> FlockingStep:
+        return FlockingStep(
+            waypoint=q.copy(), safe_region=sr.shrunk, region=sr.region, centroid=c, stayed=True,
+            mirrored=sr.mirrored, nf_increased=False, nf_before=nf_q, nf_after=nf_q, method="none",
+        )
+
+    if sr.shrunk.is_empty or not np.all(np.isfinite(c)):
+        return stay()
+    u_eff = params.u_max * (1.0 - 1e-9)
+    dom: _PolygonSet | _PolygonDiscSet
+    if sr.convex:
+        dom = _PolygonDiscSet(sr.shrunk_xy, q, u_eff)
+        if dom.empty():
+            return stay()
+    else:
+        move_disc = regular_polygon(q, u_eff, int(params.disc_segments))
+        dgeom = _part_near(sr.shrunk.intersection(Polygon(move_disc)), q)
+        if dgeom.is_empty:
+            return stay()
+        dom = _PolygonSet(dgeom)
+    p0 = dom.project(c)
+    if params.yielding and not np.isfinite(nf_q):
+        wp, method = p0, "centroid"  # already where NF is undefined: no NF constraint
+    else:
+        # (4.5); the yielding variant drops it but still keeps NF finite.
+        bound = np.inf if params.yielding else nf_q - params.epsilon
+        if nav(p0) < bound:
+            wp, method = p0, "centroid"
+        else:
+            found = _search(dom, q, c, p0, nav, bound, params.search_step)
+            if found is None:
+                return stay()
+            wp, method = found, "search"
+    nf_w = float(nav(wp))
+    return FlockingStep(
+        waypoint=wp, safe_region=sr.shrunk, region=sr.region, centroid=c, stayed=False,
+        mirrored=sr.mirrored, nf_increased=bool(nf_w > nf_q), nf_before=nf_q, nf_after=nf_w, method=method,
+    )
+
+
+# ------------------------------------------------------------- simulation
+@dataclass(frozen=True)
+class SimulationResult:
+    """Trajectory of :func:`simulate_flocking`.
+
+    Attributes
+    ----------
+    positions : (T+1, N, 2) ndarray
+        Positions after each iteration (index 0: start), metres.
+    min_separation : (T+1,) ndarray
+        Smallest centre distance between two agents, metres.
+    max_separation : (T+1,) ndarray
+        Largest centre distance between two agents, metres.
+    min_clearance : (T+1,) ndarray
+        Smallest distance from an agent centre to an obstacle, metres.
+    nf : (T+1, N) ndarray
+        NF of every agent, metres.
+    yielding : (T+1, N) ndarray of bool
+        Agents standing still for others in the following iteration.
+    """
+
+    positions: NDArray[np.float64]
+    min_separation: NDArray[np.float64]
+    max_separation: NDArray[np.float64]
+    min_clearance: NDArray[np.float64]
+    nf: NDArray[np.float64]
+    yielding: NDArray[np.bool_]
+
+
+def simulate_flocking(
+    initial: ArrayLike,
+    nav: NavigationFunction,
+    params: FlockingParams,
+    *,
+    iterations: int,
+    obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None = None,
+    bounds: ArrayLike | None = None,
+    ids: ArrayLike | None = None,
+    yield_period: int = 1,
+) -> SimulationResult:
+    """Synchronous multi-agent loop of Algorithm 2 (pure, no processes, no messages).
+
+    Every iteration each agent senses the others within ``r_max`` and computes its step
+    from the same snapshot; then all move. With ``params.yielding`` the §4.3.3 rule is
+    applied: yield announcements made in one iteration take effect in the next.
+
+    Parameters
+    ----------
+    initial : (N, 2) array_like
+        Start positions, metres.
+    nav : NavigationFunction
+    params : FlockingParams
+    iterations : int
+        Number of synchronous updates.
+    obstacles : ObstacleMap, Polygon, MultiPolygon, sequence or None
+    bounds : (4,) array_like, optional
+        World rectangle; default ``nav.bounds``.
+    ids : (N,) array_like of int, optional
+        Agent IDs for yielding; default ``0 .. N-1``.
+    yield_period : int
+        Iterations a yielding agent stands still.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    pos = np.array(initial, dtype=float).reshape(-1, 2)
+    n = pos.shape[0]
+    if iterations < 0:
+        raise ValueError(f"iterations: must be non-negative, got {iterations!r}")
+    agent_ids = np.arange(n) if ids is None else np.asarray(ids).reshape(-1)
+    if agent_ids.shape[0] != n:
+        raise ValueError(f"ids: expected {n} IDs, got {agent_ids.shape[0]}")
+    omap = as_obstacle_map(obstacles)
+    b = nav.bounds if bounds is None else bounds
+    states = [YieldState() for _ in range(n)]
+    hist = [pos.copy()]
+    yflags = [np.zeros(n, dtype=bool)]
+    for _ in range(iterations):
+        diff = pos[:, None, :] - pos[None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        now_yielding = np.array([s.yielding for s in states])
+        new = pos.copy()
+        decided = np.zeros(n, dtype=bool)
+        for i in range(n):
+            if params.yielding and now_yielding[i]:
+                continue
+            sense = (dist[i] < params.r_max) & (np.arange(n) != i)
+            step = flocking_step(
+                pos[i], pos[sense], nav, params, obstacles=omap, bounds=b,
+                yielding_neighbors=now_yielding[sense] if params.yielding else None,
+            )
+            new[i] = step.waypoint
+            if params.yielding:
+                decided[i] = should_yield(int(agent_ids[i]), agent_ids[sense], step.nf_before, step.nf_after)
+        states = [next_yield_state(s, decided=bool(dd), period=yield_period) for s, dd in zip(states, decided)]
+        pos = new
+        hist.append(pos.copy())
+        yflags.append(np.array([s.yielding for s in states]))
+    traj = np.stack(hist)
+    iu = np.triu_indices(n, 1)
+    d = np.hypot(*(traj[:, :, None, :] - traj[:, None, :, :]).transpose(3, 0, 1, 2))[:, iu[0], iu[1]]
+    if d.shape[1] == 0:  # a single agent
+        d = np.stack([np.full(traj.shape[0], np.inf), np.zeros(traj.shape[0])], axis=1)
+    clear = omap.distance(traj.reshape(-1, 2)).reshape(traj.shape[0], n).min(axis=1)
+    nfv = nav(traj.reshape(-1, 2)).reshape(traj.shape[0], n)
+    return SimulationResult(
+        positions=traj,
+        min_separation=d.min(axis=1),
+        max_separation=np.where(np.isfinite(d), d, 0.0).max(axis=1),
+        min_clearance=clear,
+        nf=nfv,
+        yielding=np.stack(yflags),
+    )
