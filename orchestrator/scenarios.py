@@ -11,7 +11,7 @@ from bus.scenario import Scenario, load_scenario_file, parse_scenario
 
 __all__ = ["DEFAULT_SCENARIO", "builtin_names", "builtin_descriptions", "resolve_scenario"]
 
-DEFAULT_SCENARIO = "crossing"
+DEFAULT_SCENARIO = "fig4.7"
 
 
 def _builtin_dir():
