@@ -47,17 +47,14 @@ def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = No
     return behavior_class(ctx.group.behavior)(ctx)
 
 
-def observation_from(sense: Sense, link: Link | None, notices: list[YieldNotice], heading: float | None) -> Observation:
+def observation_from(sense: Sense, link: Link | None, heading: float | None) -> Observation:
     """The observation of tick ``sense.k`` from the messages that carry it.
 
-    Only yield notices sent at an earlier tick count: in lock-step they have all arrived
-    before ``sense k`` (the world published it after every ``cmd k-1``), so the same
-    inputs give the same observation in the run and in its replay.
+    Which neighbours yield comes with the sense: the world relays the announcements that
+    rode on the commands of earlier ticks (see :meth:`world.process.WorldLoop.on_cmd`), so
+    the same inputs give the same observation in the run and in its replay.
     """
-    yielding: dict[int, int] = {}
-    for n in notices:
-        if n.k < sense.k and n.until_k >= sense.k:
-            yielding[n.id] = max(n.until_k, yielding.get(n.id, -1))
+    flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)
     return Observation(
         k=sense.k,
         t=sense.t,
@@ -67,7 +64,7 @@ def observation_from(sense: Sense, link: Link | None, notices: list[YieldNotice]
         neighbor_positions=np.array(sense.neighbor_positions, dtype=float).reshape(-1, 2),
         neighbor_radii=np.array(sense.neighbor_radii, dtype=float),
         link=link,
-        yielding=yielding,
+        yielding={i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag},
         heading=heading,
     )
 
@@ -83,7 +80,6 @@ class AgentIO:
         self.senses: "queue.Queue[bytes]" = queue.Queue()
         self.cond = threading.Condition()
         self.links: dict[int, Link] = {}
-        self.notices: list[YieldNotice] = []
         self.heading: float | None = None
         self.radio_alive = False
         self.stop = False
@@ -96,7 +92,6 @@ class AgentIO:
         self.subs = [
             session.declare_subscriber(keys.sense(run, agent_id), lambda s: self.senses.put(s.payload.to_bytes())),
             session.declare_subscriber(keys.link(run, agent_id), self._on_link),
-            session.declare_subscriber(f"{prefix}/agent/*/yield", self._on_yield),
             session.declare_subscriber(keys.formation_heading(run), self._on_heading),
             session.declare_subscriber(keys.control(run), self._on_control),
             session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio, history=True),
@@ -110,12 +105,6 @@ class AgentIO:
                 for old in [k for k in self.links if k < msg.k - 10]:
                     del self.links[old]
                 self.cond.notify_all()
-
-    def _on_yield(self, sample: zenoh.Sample) -> None:
-        msg = self.rejected.decode(sample.payload.to_bytes(), YieldNotice)
-        if msg is not None and msg.id != self.id:
-            with self.cond:
-                self.notices = [n for n in self.notices if n.until_k >= msg.k - 1] + [msg]
 
     def _on_heading(self, sample: zenoh.Sample) -> None:
         msg = self.rejected.decode(sample.payload.to_bytes(), FormationHeading)
@@ -180,7 +169,8 @@ class AgentIO:
             self.pub_yield.put(encode(YieldNotice(seq=self._seq("yield"), k=k, id=self.id,
                                                   until_k=int(action.yield_until))))
         self.pub_cmd.put(encode(Cmd(seq=self._seq("cmd"), k=k, id=self.id, kind=action.cmd_kind,
-                                    u=(float(action.u[0]), float(action.u[1])))))
+                                    u=(float(action.u[0]), float(action.u[1])),
+                                    yield_until=-1 if action.yield_until is None else int(action.yield_until))))
 
     def close(self) -> None:
         for sub in self.subs:
@@ -202,10 +192,9 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
                 if sense is None:
                     continue
                 with io.cond:
-                    notices = list(io.notices)
                     heading = io.heading
                 link = io.link_for(sense.k, wait=behavior.needs_radio)
-                obs = observation_from(sense, link, notices, heading)
+                obs = observation_from(sense, link, heading)
                 started = time.perf_counter()
                 state, action = behavior.step(state, obs)
                 io.publish(sense, action, behavior.name, compute_ms=1e3 * (time.perf_counter() - started))

@@ -198,7 +198,8 @@ class Sense(Message):
     TYPE: ClassVar[str] = "sense"
     DOC: ClassVar[str] = (
         "own pose (x, y [m], theta [rad]) and velocity; ids, positions [m] and radii [m] "
-        "of the bodies within r_max"
+        "of the bodies within r_max, and whether each is yielding (its yield notice of an "
+        "earlier tick covers this one)"
     )
     seq: int
     k: int
@@ -209,6 +210,7 @@ class Sense(Message):
     neighbor_ids: tuple[int, ...]
     neighbor_positions: tuple[tuple[float, float], ...]
     neighbor_radii: tuple[float, ...]
+    neighbor_yielding: tuple[bool, ...] = ()
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
@@ -219,6 +221,7 @@ class Sense(Message):
         "neighbor_ids": _list(_int),
         "neighbor_positions": _rows(2),
         "neighbor_radii": _list(_float),
+        "neighbor_yielding": _list(_bool),
     }
 
 
@@ -285,18 +288,23 @@ class Cmd(Message):
     """
 
     TYPE: ClassVar[str] = "cmd"
-    DOC: ClassVar[str] = "kind (velocity|unicycle|car|accel) and the two inputs u for tick k"
+    DOC: ClassVar[str] = (
+        "kind (velocity|unicycle|car|accel) and the two inputs u for tick k; yield_until: the last tick "
+        "the agent stands still yielding (§4.3.3), -1 if it does not yield"
+    )
     seq: int
     k: int
     id: int
     kind: str
     u: tuple[float, float]
+    yield_until: int = -1
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
         "id": _int,
         "kind": _cmd_kind,
         "u": _vector(2),
+        "yield_until": _int,
     }
 
 

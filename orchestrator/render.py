@@ -183,3 +183,35 @@ def render_log(log_path: Path, out: Path, *, nav: Callable | None = None, max_fr
                 a.remove()
     plt.close(fig)
     return out
+
+
+def render_snapshots(log_path: Path, out: Path, *, ticks: list[int] | None = None, nav: Callable | None = None,
+                     title: str | None = None) -> Path:
+    """The thesis's way of drawing a run: agent positions at a few ticks on the map.
+
+    Snapshots alternate stars and dots (as in Figs. 4.7–4.10); by default four, evenly
+    spaced from the first tick to the last.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    frames = load_frames(log_path)
+    if ticks is None:
+        chosen = np.linspace(0, len(frames.ticks) - 1, 4).astype(int)
+    else:
+        chosen = np.array([int(np.argmin(np.abs(frames.ticks - k))) for k in ticks])
+    xmin, ymin, xmax, ymax = frames.scenario.world.bounds
+    fig, ax = plt.subplots(figsize=(7, max(3.0, 7 * (ymax - ymin) / (xmax - xmin))))
+    _draw_map(ax, frames.scenario, nav)
+    for n, index in enumerate(chosen):
+        p = frames.poses[index]
+        marker = "*" if n % 2 == 0 else "."
+        ax.plot(p[:, 0], p[:, 1], marker, color=f"C{n}", ms=7 if marker == "*" else 6,
+                label=f"t = {frames.ticks[index] * frames.scenario.dt_s:.1f} s")
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title(title or frames.scenario.name)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return Path(out)

@@ -3,8 +3,9 @@
 :func:`check_log` is the determinism contract shipped as a function (the tests and
 ``commflock replay --check`` both call it): for every agent it rebuilds the behavior as
 the agent process did, feeds it the inputs it received (``sense``, ``link``, earlier
-``yield`` notices) in the order it answered them, and compares every output with the
-recorded ``cmd`` and ``status`` bit for bit. A restarted agent (its sequence numbers
+the yielding neighbours each ``sense`` reports) in the order it answered them, and compares every output with the
+recorded ``cmd`` and ``status`` bit for bit (which neighbours yield comes with each
+``sense``). A restarted agent (its sequence numbers
 start again from 0) is re-created at the tick it rejoined, as the real one was.
 """
 
@@ -17,7 +18,7 @@ from typing import Any
 
 from bus.errors import LogError
 from bus.log import LogContents, key_matches, read_log
-from bus.messages import Cmd, FormationHeading, Link, MessageError, Sense, Status, YieldNotice, decode, decode_as
+from bus.messages import Cmd, Link, MessageError, Sense, Status, decode_as
 
 __all__ = ["Mismatch", "CheckReport", "check_log", "replay_log"]
 
@@ -72,14 +73,8 @@ def check_log(path: Path) -> CheckReport:
     scenario_dict = _scenario_dict(log, run)
     n = sum(g["count"] for g in scenario_dict["groups"])
     report = CheckReport(agents=n)
-    notices: list[YieldNotice] = []
-    for rec in log.iter_messages(f"commflock/{run}/agent/*/yield"):
-        try:
-            notices.append(decode_as(rec.payload, YieldNotice))
-        except MessageError:
-            continue
     for agent in range(n):
-        mismatch = _check_agent(log, run, agent, scenario_dict, notices, report, make_behavior, observation_from)
+        mismatch = _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from)
         if mismatch is not None:
             report.mismatches.append(mismatch)
     return report
@@ -95,7 +90,7 @@ def _decoded(log: LogContents, key: str, cls: type) -> list:
     return out
 
 
-def _check_agent(log, run, agent, scenario_dict, notices, report, make_behavior, observation_from):
+def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from):
     prefix = f"commflock/{run}/agent/{agent}"
     senses: dict[int, list[Sense]] = {}
     for s in _decoded(log, f"{prefix}/sense", Sense):
@@ -106,7 +101,6 @@ def _check_agent(log, run, agent, scenario_dict, notices, report, make_behavior,
     heading = None
     behavior = state = None
     used: dict[int, int] = {}
-    others = [m for m in notices if m.id != agent]
     for index, cmd in enumerate(cmds):
         if cmd.seq == 0 or behavior is None:  # a new incarnation of the agent
             behavior = make_behavior(agent, scenario_dict)
@@ -117,7 +111,7 @@ def _check_agent(log, run, agent, scenario_dict, notices, report, make_behavior,
             return Mismatch(agent, cmd.k, "sense", "a cmd for this tick", "no recorded sense")
         used[cmd.k] = nth + 1
         sense = candidates[nth]
-        obs = observation_from(sense, links.get(cmd.k) if behavior.needs_radio else None, others, heading)
+        obs = observation_from(sense, links.get(cmd.k) if behavior.needs_radio else None, heading)
         state, action = behavior.step(state, obs)
         report.steps += 1
         recomputed = (action.cmd_kind, (float(action.u[0]), float(action.u[1])))

@@ -53,6 +53,7 @@ class WorldLoop:
         self.cond = threading.Condition()
         self.alive: set[int] = set()
         self.latest: dict[int, Cmd] = {}
+        self.yields: dict[int, tuple[int, int]] = {}  # agent -> (tick announced, last tick yielding)
         self.stop = False
         self.barriers = barriers
         self.timing: dict[str, float] = {}
@@ -81,7 +82,16 @@ class WorldLoop:
             prev = self.latest.get(msg.id)
             if prev is None or msg.k >= prev.k:
                 self.latest[msg.id] = msg
+            if msg.yield_until >= 0:
+                # The yield announcement rides on the command itself, so in lock-step the
+                # world has every announcement of tick k-1 before it publishes tick k.
+                self.yields[msg.id] = (msg.k, msg.yield_until)
             self.cond.notify_all()
+
+    def yielding_at(self, agent_id: int, k: int) -> bool:
+        """Whether the agent announced, at an earlier tick, that it yields through tick k (§4.3.3)."""
+        notice = self.yields.get(agent_id)
+        return notice is not None and notice[0] < k <= notice[1]
 
     def on_alive(self, sample: zenoh.Sample) -> None:
         try:
@@ -162,6 +172,8 @@ class WorldLoop:
             timing=dict(self.timing),
         )
         pos = poses[:, :2]
+        with self.cond:
+            yielding = [self.yielding_at(i, k) for i in range(self.n)]
         for i, near in enumerate(neighbors_within(pos, self.r_max)):
             self.put(
                 keys.sense(self.run, i),
@@ -174,6 +186,7 @@ class WorldLoop:
                 neighbor_ids=tuple(near.tolist()),
                 neighbor_positions=tuple(map(tuple, pos[near].tolist())),
                 neighbor_radii=tuple(self.radii[near].tolist()),
+                neighbor_yielding=tuple(yielding[j] for j in near.tolist()),
             )
         return expected
 
