@@ -128,7 +128,7 @@ def quadrature_nodes(
     nu = np.maximum(1, np.ceil(long_side / max_edge - 1e-9)).astype(np.int64)
     nv = np.maximum(1, np.ceil(lengths[idx, apex] / max_edge - 1e-9)).astype(np.int64)
     # Panels of all triangles at once: triangle t has nu[t] * nv[t] panels.
-    x, w = _gauss(gauss_points)
+    xa, xb, wab = _gauss_square(gauss_points)
     npan = nu * nv
     tri = np.repeat(np.arange(t.shape[0]), npan)
     first = np.cumsum(npan) - npan
@@ -138,9 +138,6 @@ def quadrature_nodes(
     iu = k // nv_p
     iv = k - iu * nv_p
     # Gauss nodes inside each panel: (panel, g*g).
-    xa = np.repeat(x, gauss_points)
-    xb = np.tile(x, gauss_points)
-    wab = np.repeat(w, gauss_points) * np.tile(w, gauss_points)
     u = (iu[:, None] + xa[None, :]) / nu_p[:, None]
     v = (iv[:, None] + xb[None, :]) / nv_p[:, None]
     wt = (2.0 * area[tri] / (nu_p * nv_p))[:, None] * u * wab[None, :]
@@ -150,14 +147,15 @@ def quadrature_nodes(
 
 
 @lru_cache(maxsize=8)
-def _gauss(g: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Gauss–Legendre nodes and weights on [0, 1]."""
+def _gauss_square(g: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Tensor Gauss–Legendre rule on [0, 1]²: node coordinates ``a``, ``b`` and weights."""
     x, w = np.polynomial.legendre.leggauss(g)
     x = 0.5 * (x + 1.0)
     w = 0.5 * w
-    x.setflags(write=False)
-    w.setflags(write=False)
-    return x, w
+    out = (np.repeat(x, g), np.tile(x, g), np.repeat(w, g) * np.tile(w, g))
+    for arr in out:
+        arr.setflags(write=False)
+    return out
 
 
 def weighted_centroid_from_nodes(

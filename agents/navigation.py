@@ -161,8 +161,8 @@ class NavigationFunction:
     ``m + ξ(s + t - 2st)`` with only a saddle. On a cell side it is linear with slope
     ±1, and every node with ``NF > 0`` has a neighbour one ξ lower along an edge of a free
     cell (step 2). Hence every point of finite NF other than the goal has points of lower
-    NF arbitrarily close by; level sets have measure zero except possibly the saddles'
-    ridges (the local maxima of thesis figure 4.3). Bilinear interpolation is a convex
+    NF arbitrarily close by. Local maxima (ridge points of saddle cells, as between the
+    two 9s of thesis figure 4.3) form a set of measure zero. Bilinear interpolation is a convex
     combination, so ``NF(x) >= ||x - goal||`` still holds between nodes (Prop. 4.3.3).
 
     Parameters
@@ -221,6 +221,11 @@ class NavigationFunction:
         )
         cv = np.where(ok[..., None], cv, np.inf)
         object.__setattr__(self, "_cell_vals", cv.reshape(-1, 4))
+
+    def __repr__(self) -> str:
+        nx, ny = self.shape
+        return (f"NavigationFunction(shape=({nx}, {ny}), xi={self.xi}, origin={self.origin.tolist()}, "
+                f"goal={self.goal.tolist()})")
 
     # ------------------------------------------------------------------ build
     @classmethod

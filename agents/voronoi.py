@@ -239,9 +239,10 @@ def clip_convex(
 ) -> NDArray[np.float64]:
     """Intersect a convex polygon with half-planes ``n_k·x <= c_k``.
 
-    Sutherland–Hodgman clipping, one half-plane at a time. A vertex on a boundary line
-    counts as inside. Half-planes that do not cut the current polygon are skipped; the cutting ones are
-    applied nearest-first so the polygon shrinks early.
+    Sutherland–Hodgman clipping, one half-plane at a time; a vertex on a boundary line
+    counts as inside. Half-planes that do not cut the input polygon are dropped with
+    one vectorised test; the others are applied deepest-first so the polygon shrinks
+    early.
 
     Parameters
     ----------
@@ -278,7 +279,8 @@ def clip_convex(
         return v.copy()
     order = cutting[np.argsort(-excess[cutting])]
     pts = [tuple(p) for p in v.tolist()]
-    # Plain-float loop: for the few-vertex polygons met here it beats array calls.
+    # Plain-float loop: for the few-vertex polygons met here it beats array calls
+    # (a half-plane that no longer cuts costs one pass over the vertices).
     for (nx, ny), ck in zip(n[order].tolist(), c[order].tolist()):
         out = []
         px, py = pts[-1]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import shapely
 from shapely.geometry import MultiPolygon, Polygon, box
 
 from agents.navigation import NavigationFunction, cache_key, local_minima_mask
@@ -152,11 +153,10 @@ def test_blocked_region_covers_obstacles(nav_obst):
     for ob in OBSTACLES:
         assert blocked.buffer(1e-9).contains(ob)
     pts = np.random.default_rng(5).uniform([0.01, 0.01], [11.99, 9.99], (3000, 2))
-    import shapely
-
     inside = shapely.contains_xy(blocked, pts[:, 0], pts[:, 1])
+    on_edge = shapely.intersects_xy(blocked.boundary, pts[:, 0], pts[:, 1])
     assert np.all(np.isinf(nav_obst(pts[inside])))
-    assert np.all(np.isfinite(nav_obst(pts[~inside & ~shapely.intersects_xy(blocked.boundary, pts[:, 0], pts[:, 1])])))
+    assert np.all(np.isfinite(nav_obst(pts[~inside & ~on_edge])))
 
 
 @pytest.mark.parametrize(

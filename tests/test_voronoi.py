@@ -39,7 +39,7 @@ def test_hexagonal_cell_for_six_neighbours():
 
 def test_cell_clipped_to_bounds_and_open_side():
     cell = voronoi_cell([1.0, 1.0], [[3.0, 1.0]], bounds=(0, 0, 4, 2))
-    assert cell.equals_exact(box(0, 0, 2, 2).normalize(), 1e-12) or cell.normalize().equals_exact(box(0, 0, 2, 2).normalize(), 1e-12)
+    assert cell.normalize().equals_exact(box(0, 0, 2, 2).normalize(), 1e-12)
 
 
 def test_shares_move_the_bisector():

@@ -1,0 +1,1133 @@
+"""Low-level controllers of the two-level architecture (thesis Fig. 4.4, §4.5.2, Fig. 4.18).
+
+The high level hands each agent a waypoint and a safe region ``W`` (a shapely Polygon)
+every planning period; the low level, called every control tick, drives the platform's
+reference point to the waypoint (final heading free) while the **whole footprint stays in
+W**. Every candidate motion is checked by sweeping the footprint along the predicted path
+(:func:`agents.vehicles.swept_violation`), and a per-tick guard re-checks the motion of the
+coming tick; when no motion is safe the vehicle stops (for the dynamic car: brakes as hard
+as it can, steering along the safest brake path).
+
+Controllers, chosen by the vehicle type
+---------------------------------------
+Holonomic disc
+    Straight towards the waypoint at bounded speed; the tick's step is shortened to the
+    last sample whose swept disc is inside W.
+Unicycle (differential drive)
+    Turn on the spot towards the waypoint, then drive along the arc through it (a straight
+    line up to the heading tolerance), shortened as for the holonomic disc.
+Kinematic and dynamic cars (§4.5.2)
+    The shortest paths with bounded curvature are made of minimum-radius arcs and straight
+    segments (Dubins), so the primary path turns towards the waypoint at ``r_min`` at a
+    slow speed (``turn_speed``) and then drives straight at full speed; on the straight
+    the car steers along the single arc through the waypoint, which closes the loop on
+    pose errors. When the waypoint is inside the minimum turning circle or that path would
+    leave W, the controller searches, cheapest first (time, plus ``gear_penalty`` per
+    change between forward and reverse), among
+
+    * the same turn-then-straight leg in reverse, or turning the other way;
+    * one or two prefix moves (forward or reverse; left, straight or right, up to a
+      quarter turn) followed by such a leg -- e.g. reversing with opposite steer until
+      the waypoint is reachable (Fig. 4.18 c), or a three-point turn;
+    * Dubins turn-straight-turn paths ending at the waypoint with a heading at which the
+      footprint fits there (needed when W is tight around the waypoint);
+    * a multi-point turn: alternate forward and reverse moves at opposite full steer,
+      each as long as W allows, until one of the above closes;
+
+    and commits to the first whose swept footprint stays in W. While committed, it
+    switches as soon as a direct leg from the current pose becomes feasible and cheaper
+    ("reverse until the waypoint is reachable, then go"). If nothing reaches the waypoint,
+    it follows the feasible part of the candidate ending closest to it, and stops
+    (``mode = "blocked"``) when no progress is possible, holding until a new waypoint or
+    W arrives. The dynamic car (acceleration input) follows the same geometric path (the
+    path of a car with instantaneous steering depends only on the distance driven) with a
+    speed profile bounded by ``a_max``: it brakes at ``brake_ratio * a_max`` to stop at
+    every change of gear and at the waypoint, and its guard requires that after the
+    coming tick a full brake at ``a_max`` along some constant steering still keeps the
+    footprint in W.
+
+Modes (:data:`MODES`): ``idle`` (nothing planned yet), ``drive`` (on the closing
+turn-then-straight leg), ``maneuver`` (committed moves first), ``approach`` (the waypoint
+cannot be reached: getting closer), ``arrived``, ``blocked`` (stopped; the disc robots
+re-evaluate every tick, the cars hold until a new waypoint or W).
+
+The controller is pure: :func:`lowlevel_step` maps ``(state, pose, waypoint, W, dt)`` to
+``(state, command)`` with a frozen :class:`ControllerState`, so a replay re-runs it
+exactly; :class:`LowLevelController` wraps it with ``plan`` / ``act``.
+
+Examples
+--------
+>>> from shapely.geometry import box
+>>> from agents.vehicles import KinematicCar, PoseState
+>>> car = KinematicCar(length=2.0, width=1.0, wheelbase=1.4, delta_max=0.6, v_max=1.0)
+>>> state, pose, W = initial_state(car), PoseState(0.0, 0.0, 0.0), box(-10, -10, 10, 10)
+>>> for _ in range(200):
+...     state, cmd = lowlevel_step(state, pose, (3.0, 4.0), W, 0.1)
+...     pose = car.step(pose, cmd, 0.1)
+>>> state.mode, math.hypot(pose.x - 3.0, pose.y - 4.0) <= state.params.goal_tol
+('arrived', True)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+from shapely.geometry import Polygon
+
+from agents.vehicles import (
+    DynamicCar,
+    Holonomic,
+    KinematicCar,
+    PoseState,
+    Unicycle,
+    Vehicle,
+    arc_displacement,
+    point_travel,
+    swept_violation,
+    wrap_angle,
+)
+
+__all__ = [
+    "LowLevelParams",
+    "Segment",
+    "ControllerState",
+    "initial_state",
+    "lowlevel_step",
+    "LowLevelController",
+    "turn_then_straight",
+    "sample_path",
+    "MODES",
+]
+
+MODES = ("idle", "drive", "maneuver", "approach", "arrived", "blocked")
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class LowLevelParams:
+    """Tuning of the low-level controllers.
+
+    Attributes
+    ----------
+    goal_tol : float
+        The waypoint counts as reached within this distance, metres.
+    turn_speed : float
+        Speed on minimum-radius arcs as a fraction of ``v_max`` (slow, "chosen not to give
+        slipping", §4.5.2), in (0, 1].
+    reverse_speed : float
+        Speed when reversing, fraction of ``v_max``, in (0, 1].
+    heading_tol : float
+        Unicycle: turn on the spot until the waypoint is within this bearing, radians.
+    resolution : float
+        Sweep sampling: the footprint is inflated by at most this much between samples
+        (a conservative margin), metres.
+    tol : float
+        Containment tolerance of the footprint in W, metres.
+    gear_penalty : float
+        Cost of each change between forward and reverse, seconds.
+    maneuver_steps : int
+        Number of prefix-move lengths tried, from ``r_min * pi/2 / maneuver_steps`` up to
+        a quarter turn ``r_min * pi/2``.
+    max_checks : int
+        At most this many candidate manoeuvres are swept per replanning.
+    shuffle_moves : int
+        Most moves of a multi-point turn in a tight region.
+    brake_ratio : float
+        Dynamic car: planned braking uses this fraction of ``a_max``, in (0, 1].
+    switch_margin : float
+        A committed manoeuvre is abandoned for a direct leg only if that saves this much
+        time, seconds (hysteresis).
+    """
+
+    goal_tol: float = 0.05
+    turn_speed: float = 0.4
+    reverse_speed: float = 0.25
+    heading_tol: float = 0.02
+    resolution: float = 0.02
+    tol: float = 1e-6
+    gear_penalty: float = 1.0
+    maneuver_steps: int = 8
+    max_checks: int = 120
+    shuffle_moves: int = 8
+    brake_ratio: float = 0.8
+    switch_margin: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("goal_tol", "resolution"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+        for name in ("turn_speed", "reverse_speed", "brake_ratio"):
+            value = getattr(self, name)
+            if not (0.0 < value <= 1.0):
+                raise ValueError(f"{name} must be in (0, 1], got {value!r}")
+        for name in ("heading_tol", "tol", "gear_penalty", "switch_margin"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be >= 0, got {value!r}")
+        for name in ("maneuver_steps", "max_checks", "shuffle_moves"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A piece of a car path: constant curvature in one gear.
+
+    Attributes
+    ----------
+    direction : int
+        +1 forward, -1 reverse.
+    curvature : float
+        Signed path curvature, 1/m (positive: centre of the turn on the car's left).
+    length : float
+        Length driven by the reference point, metres, >= 0.
+    end : tuple of float, optional
+        The pose ``(x, y, theta)`` where the segment ends, for committed segments.
+    """
+
+    direction: int
+    curvature: float
+    length: float
+    end: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """Everything the low level remembers between ticks (immutable).
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+        The platform model (selects the controller).
+    params : LowLevelParams
+    waypoint : tuple of float or None
+        The waypoint in force, metres.
+    region : shapely Polygon or None
+        The safe region W in force.
+    segments : tuple of Segment
+        Committed manoeuvre moves still to drive (cars), each with its end pose.
+    final : tuple of int or None
+        ``(direction, side)`` of the closing turn-then-straight leg (cars); recomputed
+        from the current pose once ``segments`` is empty. None while approaching a
+        waypoint that cannot be reached.
+    final_cost : float
+        Time cost of the closing leg from the end of ``segments`` when planned, seconds.
+    mode : str
+        One of :data:`MODES`.
+    replans : int
+        Number of full replannings so far (diagnostics).
+    last_command : tuple of float
+        The command returned last tick.
+    retry : bool
+        Blocked while still moving (dynamic car): plan again once at rest.
+    """
+
+    vehicle: Vehicle
+    params: LowLevelParams = field(default_factory=LowLevelParams)
+    waypoint: tuple[float, float] | None = None
+    region: Polygon | None = None
+    segments: tuple[Segment, ...] = ()
+    final: tuple[int, int] | None = None
+    final_cost: float = 0.0
+    mode: str = "idle"
+    replans: int = 0
+    last_command: tuple[float, float] = (0.0, 0.0)
+    retry: bool = False
+    _ready: Any = field(default=None, compare=False, repr=False)
+
+
+def initial_state(vehicle: Vehicle, params: LowLevelParams | None = None) -> ControllerState:
+    """A fresh controller state for ``vehicle`` (no waypoint yet)."""
+    if not isinstance(vehicle, (Holonomic, Unicycle, KinematicCar, DynamicCar)):
+        raise ValueError(f"vehicle must be one of the agents.vehicles models, got {type(vehicle).__name__}")
+    return ControllerState(vehicle=vehicle, params=params if params is not None else LowLevelParams())
+
+
+def lowlevel_step(ctrl_state: ControllerState, pose_state: PoseState, waypoint: ArrayLike,
+                  safe_region: Polygon, dt: float) -> tuple[ControllerState, tuple[float, float]]:
+    """One control tick of the low-level controller (pure).
+
+    Parameters
+    ----------
+    ctrl_state : ControllerState
+        From :func:`initial_state` or the previous tick.
+    pose_state : PoseState
+        The measured pose (and, for the dynamic car, speed).
+    waypoint : (2,) array_like
+        Target of the reference point, metres. A new value triggers replanning.
+    safe_region : shapely Polygon
+        The region W the footprint must stay in. A new value triggers replanning.
+    dt : float
+        Control tick, seconds, > 0.
+
+    Returns
+    -------
+    (ControllerState, command)
+        The command is the vehicle model's: ``(vx, vy)``, ``(v, omega)``, ``(v, delta)``
+        or ``(a, delta)``.
+    """
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+    wp = np.asarray(waypoint, dtype=float).reshape(-1)
+    if wp.shape != (2,) or not np.all(np.isfinite(wp)):
+        raise ValueError(f"waypoint must be two finite numbers, got {waypoint!r}")
+    if not hasattr(safe_region, "geom_type") or safe_region.is_empty:
+        raise ValueError("safe_region must be a non-empty shapely polygon")
+    st = _accept(ctrl_state, (float(wp[0]), float(wp[1])), safe_region)
+    vehicle = st.vehicle
+    if isinstance(vehicle, Holonomic):
+        st, cmd = _holonomic_step(st, pose_state, dt)
+    elif isinstance(vehicle, Unicycle):
+        st, cmd = _unicycle_step(st, pose_state, dt)
+    else:
+        st, cmd = _car_step(st, pose_state, dt)
+    cmd = (float(cmd[0]), float(cmd[1]))
+    return replace(st, last_command=cmd), cmd
+
+
+class LowLevelController:
+    """Stateful wrapper of :func:`lowlevel_step`: ``plan`` on a new waypoint, ``act`` per tick.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    params : LowLevelParams, optional
+    """
+
+    def __init__(self, vehicle: Vehicle, params: LowLevelParams | None = None) -> None:
+        self._state = initial_state(vehicle, params)
+        self._waypoint: tuple[float, float] | None = None
+        self._region: Polygon | None = None
+
+    @property
+    def state(self) -> ControllerState:
+        """The current (immutable) controller state."""
+        return self._state
+
+    def plan(self, pose_state: PoseState, waypoint: ArrayLike, safe_region: Polygon) -> None:
+        """Take a new waypoint and safe region (every planning period) and plan at once."""
+        wp = np.asarray(waypoint, dtype=float).reshape(2)
+        self._waypoint = (float(wp[0]), float(wp[1]))
+        self._region = safe_region
+        st = _accept(self._state, self._waypoint, safe_region)
+        if isinstance(st.vehicle, (KinematicCar, DynamicCar)) and st.mode == "idle":
+            st = _replan(st, pose_state)
+        self._state = st
+
+    def act(self, pose_state: PoseState, dt: float) -> tuple[float, float]:
+        """The command for the coming tick of ``dt`` seconds (stop before any ``plan``)."""
+        if self._waypoint is None:
+            return self._state.vehicle.stop_command(pose_state, dt)
+        self._state, cmd = lowlevel_step(self._state, pose_state, self._waypoint, self._region, dt)
+        return cmd
+
+
+# ---------------------------------------------------------------------------------------
+# bookkeeping
+# ---------------------------------------------------------------------------------------
+def _accept(st: ControllerState, wp: tuple[float, float], region: Polygon) -> ControllerState:
+    same = (st.waypoint == wp and st.region is not None
+            and (region is st.region or region.equals_exact(st.region, 0.0)))
+    if same:
+        return st
+    ready = region.buffer(st.params.tol) if st.params.tol > 0.0 else region
+    shapely.prepare(ready)
+    return replace(st, waypoint=wp, region=region, _ready=ready, segments=(), final=None,
+                   final_cost=0.0, mode="idle", retry=False)
+
+
+def _inside(st: ControllerState, poses: NDArray, margin: float = 0.0) -> int | None:
+    return swept_violation(st.vehicle, poses, st.region, margin=margin, region_prepared=st._ready)
+
+
+def _plan_inside(st: ControllerState, poses: NDArray) -> int | None:
+    """Check of a planned path: one ``resolution`` more clearance than the per-tick guard
+    needs, so that a guard (sampled differently) always accepts driving the plan."""
+    return _inside(st, poses, st.params.resolution)
+
+
+def _pose(p: PoseState) -> NDArray[np.float64]:
+    return np.array([p.x, p.y, p.theta], dtype=float)
+
+
+# ---------------------------------------------------------------------------------------
+# disc robots
+# ---------------------------------------------------------------------------------------
+def _line_samples(p: NDArray, d: NDArray, resolution: float) -> NDArray:
+    n = max(1, int(math.ceil(float(np.hypot(*d)) / (2.0 * resolution))))
+    f = np.linspace(0.0, 1.0, n + 1)
+    out = np.repeat(p[None, :], n + 1, axis=0)
+    out[:, 0] += f * d[0]
+    out[:, 1] += f * d[1]
+    return out
+
+
+def _safe_fraction(st: ControllerState, samples: NDArray) -> float:
+    bad = _inside(st, samples)
+    if bad is None:
+        return 1.0
+    if bad == 0:
+        return 0.0
+    return (bad - 1) / (samples.shape[0] - 1)
+
+
+def _holonomic_step(st: ControllerState, pose: PoseState, dt: float):
+    veh: Holonomic = st.vehicle
+    p = _pose(pose)
+    d = np.asarray(st.waypoint) - p[:2]
+    dist = float(np.hypot(*d))
+    if dist <= st.params.goal_tol:
+        return replace(st, mode="arrived"), (0.0, 0.0)
+    step = d * min(1.0, veh.v_max * dt / dist)
+    f = _safe_fraction(st, _line_samples(p, step, st.params.resolution))
+    if f <= 0.0:
+        return replace(st, mode="blocked"), (0.0, 0.0)
+    return replace(st, mode="drive"), (f * step[0] / dt, f * step[1] / dt)
+
+
+def _direct_arc(p: NDArray, target: tuple[float, float], direction: int) -> tuple[float, float, float]:
+    """Curvature, length and half-turn of the one arc (tangent to the heading) to target."""
+    dx, dy = target[0] - p[0], target[1] - p[1]
+    c, s = math.cos(p[2]), math.sin(p[2])
+    xt, yt = c * dx + s * dy, -s * dx + c * dy
+    d2 = xt * xt + yt * yt
+    kappa = 2.0 * yt / d2 if d2 > 0 else 0.0
+    beta = math.atan2(yt, direction * xt)          # bearing from the direction of travel
+    d = math.sqrt(d2)
+    if abs(beta) < 1e-9:
+        length = d
+    elif abs(math.sin(beta)) > 1e-12:
+        length = d * abs(beta) / abs(math.sin(beta))   # chord d subtends 2 beta
+    else:
+        length = math.inf                              # straight behind: no such arc
+    return kappa, length, beta
+
+
+def _arc_samples(p: NDArray, s_signed: float, kappa: float, spacing: float, s_from: float = 0.0) -> NDArray:
+    """Poses along one arc from signed distance s_from to s_signed."""
+    n = max(1, int(math.ceil(abs(s_signed - s_from) / spacing)))
+    s = np.linspace(s_from, s_signed, n + 1)
+    dth = kappa * s
+    dx, dy = arc_displacement(p[2], s, dth)
+    return np.stack([p[0] + dx, p[1] + dy, p[2] + dth], axis=1)
+
+
+def _unicycle_step(st: ControllerState, pose: PoseState, dt: float):
+    veh: Unicycle = st.vehicle
+    prm = st.params
+    p = _pose(pose)
+    tx, ty = st.waypoint
+    dist = math.hypot(tx - p[0], ty - p[1])
+    if dist <= prm.goal_tol:
+        return replace(st, mode="arrived"), (0.0, 0.0)
+    err = wrap_angle(math.atan2(ty - p[1], tx - p[0]) - p[2])
+    if abs(err) > prm.heading_tol:
+        # turning on the spot does not move a disc's footprint
+        return replace(st, mode="drive"), (0.0, float(np.clip(err / dt, -veh.omega_max, veh.omega_max)))
+    kappa, length, _ = _direct_arc(p, st.waypoint, +1)
+    v = min(veh.v_max, length / dt)
+    if abs(v * kappa) > veh.omega_max:
+        v = veh.omega_max / abs(kappa)
+    f = _safe_fraction(st, _arc_samples(p, v * dt, kappa, 2.0 * prm.resolution))
+    if f <= 0.0:
+        return replace(st, mode="blocked"), (0.0, 0.0)
+    return replace(st, mode="drive"), (f * v, f * v * kappa)
+
+
+# ---------------------------------------------------------------------------------------
+# cars: geometry of paths
+# ---------------------------------------------------------------------------------------
+def turn_then_straight(pose: ArrayLike, target: ArrayLike, r: float, direction: int,
+                       side: int) -> tuple[float, float] | None:
+    """The minimum-radius turn then straight line from a pose to a point (heading free).
+
+    Parameters
+    ----------
+    pose : (3,) array_like
+        ``x, y, theta`` of the reference point, metres and radians.
+    target : (2,) array_like
+        Metres.
+    r : float
+        Turning radius, metres.
+    direction : int
+        +1 driving forward, -1 reversing.
+    side : int
+        +1 turning about a centre on the car's left, -1 on its right.
+
+    Returns
+    -------
+    (arc, straight) or None
+        Lengths driven on the arc and on the line, metres; None when the target is
+        strictly inside that turning circle.
+
+    Examples
+    --------
+    >>> turn_then_straight((0, 0, 0), (1, 1), 1.0, +1, +1)      # a quarter circle
+    (1.5707963267948966, 0.0)
+    >>> [round(v, 6) for v in turn_then_straight((0, 0, 0), (-3, 0), 1.0, -1, +1)]
+    [0.0, 3.0]
+    """
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    tx, ty = float(target[0]), float(target[1])
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = tx - x, ty - y
+    X = direction * (c * dx + s * dy)
+    Y = side * (-s * dx + c * dy)
+    px, py = X, Y - r
+    rho2 = px * px + py * py
+    if rho2 < r * r * (1.0 - 1e-12):
+        return None
+    line = math.sqrt(max(rho2 - r * r, 0.0))
+    phi = (math.atan2(py, px) + math.atan2(r, line)) % (2.0 * math.pi)
+    if phi > 2.0 * math.pi - 1e-9:
+        phi = 0.0
+    return r * phi, line
+
+
+def _advance(p: NDArray, seg: Segment, s: float | None = None) -> NDArray:
+    """Pose after driving ``s`` (default all) of ``seg`` from ``p`` (scalar arc_displacement)."""
+    length = seg.length if s is None else s
+    ss = seg.direction * length
+    half = 0.5 * seg.curvature * ss
+    chord = ss * (math.sin(half) / half if abs(half) > 1e-8 else 1.0 - half * half / 6.0)
+    mid = p[2] + half
+    return np.array([p[0] + chord * math.cos(mid), p[1] + chord * math.sin(mid), p[2] + 2.0 * half])
+
+
+def _with_ends(p: NDArray, segs: list[Segment]) -> tuple[tuple[Segment, ...], NDArray]:
+    """Segments to commit to, with their end poses; arcs are split into pieces of at most a
+    quarter turn so that the remaining part can be read off the heading unambiguously."""
+    out = []
+    for seg in segs:
+        turn = abs(seg.curvature) * seg.length
+        pieces = max(1, math.ceil(turn / (math.pi / 2.0) - 1e-9))
+        for _ in range(pieces):
+            piece = replace(seg, length=seg.length / pieces)
+            p = _advance(p, piece)
+            out.append(replace(piece, end=(float(p[0]), float(p[1]), float(p[2]))))
+    return tuple(out), p
+
+
+def _leg(p: NDArray, target, r: float, direction: int, side: int) -> list[Segment] | None:
+    cs = turn_then_straight(p, target, r, direction, side)
+    if cs is None:
+        return None
+    arc, line = cs
+    segs = []
+    if arc > _EPS:
+        segs.append(Segment(direction, side / r, arc))
+    if line > _EPS:
+        segs.append(Segment(direction, 0.0, line))
+    return segs
+
+
+def sample_path(vehicle: Vehicle, pose: ArrayLike, segments, resolution: float):
+    """Poses along a car path, spaced so that no footprint point moves more than 2·resolution.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    pose : (3,) array_like
+        Start pose, metres and radians.
+    segments : sequence of Segment
+    resolution : float
+        Metres.
+
+    Returns
+    -------
+    poses : (N, 3) ndarray
+        Including the start pose.
+    seg_index : (N,) ndarray of int
+        Which segment each sample lies on (-1 for the start).
+    seg_s : (N,) ndarray
+        Distance driven along that segment, metres.
+    """
+    p = np.asarray(pose, dtype=float).reshape(3)
+    chunks, idx, ss = [p[None, :]], [np.array([-1])], [np.array([0.0])]
+    reach = vehicle.reach
+    for i, seg in enumerate(segments):
+        if seg.length <= 0.0:
+            continue
+        spacing = 2.0 * resolution / (1.0 + reach * abs(seg.curvature))
+        n = max(1, int(math.ceil(seg.length / spacing)))
+        s = np.linspace(0.0, seg.length, n + 1)[1:]
+        sd = seg.direction * s
+        dth = seg.curvature * sd
+        dx, dy = arc_displacement(p[2], sd, dth)
+        chunk = np.stack([p[0] + dx, p[1] + dy, p[2] + dth], axis=1)
+        chunks.append(chunk)
+        idx.append(np.full(n, i))
+        ss.append(s)
+        p = chunk[-1]
+    return np.concatenate(chunks), np.concatenate(idx), np.concatenate(ss)
+
+
+def _speed_cap(veh: Vehicle, prm: LowLevelParams, seg: Segment) -> float:
+    frac = 1.0
+    if abs(seg.curvature) > _EPS:
+        frac = prm.turn_speed
+    if seg.direction < 0:
+        frac = min(frac, prm.reverse_speed)
+    return frac * veh.v_max
+
+
+def _cost(veh: Vehicle, prm: LowLevelParams, segs, gear: int) -> float:
+    """Time to drive ``segs`` starting in gear ``gear`` (0: standing), seconds."""
+    t = 0.0
+    for seg in segs:
+        if seg.length <= 0.0:
+            continue
+        if gear != 0 and seg.direction != gear:
+            t += prm.gear_penalty
+        gear = seg.direction
+        t += seg.length / _speed_cap(veh, prm, seg)
+    return t
+
+
+def _remaining(seg: Segment, p: NDArray) -> float:
+    ex, ey, eth = seg.end
+    if abs(seg.curvature) > _EPS:
+        return wrap_angle(eth - p[2]) / (seg.curvature * seg.direction)
+    return seg.direction * ((ex - p[0]) * math.cos(p[2]) + (ey - p[1]) * math.sin(p[2]))
+
+
+def _gear(veh: Vehicle, pose: PoseState) -> int:
+    if isinstance(veh, DynamicCar) and abs(pose.speed) > 1e-6:
+        return 1 if pose.speed > 0 else -1
+    return 0
+
+
+# ---------------------------------------------------------------------------------------
+# cars: planning
+# ---------------------------------------------------------------------------------------
+def _dubins_csc(p: NDArray, goal: NDArray, r: float, direction: int) -> list[list[Segment]]:
+    """Turn-straight-turn paths (Dubins' LSL, RSR, LSR, RSL) from pose p to pose goal.
+
+    For ``direction = -1`` the car reverses along the path: it is planned forward for the
+    car turned around, and each arc's curvature flips sign in the car's frame.
+    """
+    th0, th1 = p[2], goal[2]
+    if direction < 0:
+        th0, th1 = th0 + math.pi, th1 + math.pi
+    out = []
+    two_pi = 2.0 * math.pi
+    for s1 in (1, -1):
+        c1 = (p[0] - s1 * r * math.sin(th0), p[1] + s1 * r * math.cos(th0))
+        for s2 in (1, -1):
+            c2 = (goal[0] - s2 * r * math.sin(th1), goal[1] + s2 * r * math.cos(th1))
+            dx, dy = c2[0] - c1[0], c2[1] - c1[1]
+            dist = math.hypot(dx, dy)
+            phi = math.atan2(dy, dx)
+            if s1 == s2:
+                psi, line = phi, dist
+            else:
+                if dist < 2.0 * r:
+                    continue
+                psi = phi + s1 * math.asin(2.0 * r / dist)
+                line = math.sqrt(max(dist * dist - 4.0 * r * r, 0.0))
+            a1 = (s1 * (psi - th0)) % two_pi
+            a2 = (s2 * (th1 - psi)) % two_pi
+            segs = []
+            for length, kappa in ((r * a1, s1 / r), (line, 0.0), (r * a2, s2 / r)):
+                if length > _EPS:
+                    segs.append(Segment(direction, kappa * direction, length))
+            out.append(segs)
+    return out
+
+
+def _candidates(veh, prm, p: NDArray, target, gear: int, lead: tuple[Segment, ...] = (),
+                goal_headings=()):
+    """All manoeuvre candidates from pose p: (cost, prefix, final, final_segments, final_cost).
+
+    Besides turn-then-straight legs (after zero, one or two prefix moves), Dubins
+    turn-straight-turn paths to the waypoint with each heading of ``goal_headings`` are
+    included (as committed moves, ``final = None``): they matter where only some headings
+    fit the footprint at the waypoint.
+    """
+    r = veh.r_min
+    km = 1.0 / r
+    out = []
+
+    def add(prefix: tuple[Segment, ...], q: NDArray) -> None:
+        for d in (1, -1):
+            for side in (1, -1):
+                fin = _leg(q, target, r, d, side)
+                if fin is None:
+                    continue
+                fc = _cost(veh, prm, fin, prefix[-1].direction if prefix else gear)
+                # a small tie-break prefers fewer moves among equally fast paths
+                total = _cost(veh, prm, prefix, gear) + fc + 1e-3 * len(prefix)
+                out.append((total, prefix, (d, side), fin, fc))
+
+    base = lead
+    q0 = np.array(lead[-1].end) if lead else p
+    add(base, q0)
+    for h in goal_headings:
+        goal = np.array([target[0], target[1], h])
+        for d in (1, -1):
+            for path in _dubins_csc(q0, goal, r, d):
+                segs, _ = _with_ends(q0, path)
+                total = _cost(veh, prm, base + segs, gear) + 1e-3 * (len(segs) + 1)
+                out.append((total, base + segs, None, [], 0.0))
+    k = prm.maneuver_steps
+    lengths = [r * (math.pi / 2.0) * (i + 1) / k for i in range(k)]
+    coarse = lengths[1::2] if k > 1 else lengths
+    for d1 in (1, -1):
+        for k1 in (km, 0.0, -km):
+            for l1 in lengths:
+                s1, q1 = _with_ends(q0, [Segment(d1, k1, l1)])
+                add(base + s1, q1)
+        for k1 in (km, -km):
+            for l1 in coarse:
+                s1, q1 = _with_ends(q0, [Segment(d1, k1, l1)])
+                for k2 in (km, 0.0, -km):
+                    for l2 in coarse:
+                        s2, q2 = _with_ends(q1, [Segment(-d1, k2, l2)])
+                        add(base + s1 + s2, q2)
+    return out
+
+
+def _first_run(segs) -> float:
+    """Length driven before the first change of gear."""
+    total, gear = 0.0, None
+    for seg in segs:
+        if gear is not None and seg.direction != gear:
+            break
+        gear = seg.direction
+        total += seg.length
+    return total
+
+
+def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
+    """Full replanning from the current pose (cars)."""
+    veh, prm = st.vehicle, st.params
+    p = _pose(pose)
+    target = st.waypoint
+    gear = _gear(veh, pose)
+    headings = _fitting_headings(st, target)
+    cands = []
+    if isinstance(veh, DynamicCar) and gear != 0:
+        stop_len = veh.braking_distance(pose.speed)
+        for c in _candidates(veh, prm, p, target, gear, goal_headings=headings):
+            segs = list(c[1]) + c[3]
+            if segs and segs[0].direction == gear and _first_run(segs) >= stop_len:
+                cands.append(c)
+        kappa_now = veh.curvature_of(st.last_command[1])
+        brake_len = veh.braking_distance(pose.speed, prm.brake_ratio * veh.a_max)
+        lead, _ = _with_ends(p, [Segment(gear, kappa_now, brake_len)])
+        cands += _candidates(veh, prm, p, target, gear, lead, goal_headings=headings)
+    else:
+        cands = _candidates(veh, prm, p, target, gear, goal_headings=headings)
+    cands.sort(key=lambda c: c[0])
+
+    # cheap necessary test first: the footprint where each candidate ends must be in W
+    ok = np.zeros(0, dtype=bool)
+    if cands:
+        ends = np.array([_end_pose(p, c) for c in cands])
+        ok = shapely.covers(st._ready, veh.footprints(ends))
+    checked = 0
+    tried = []
+    for c, good in zip(cands, ok):
+        if not good:
+            continue
+        if checked >= prm.max_checks:
+            break
+        checked += 1
+        segs = list(c[1]) + c[3]
+        poses, seg_idx, seg_s = sample_path(veh, p, segs, prm.resolution)
+        bad = _plan_inside(st, poses)
+        if bad is None:
+            mode = "maneuver" if c[1] else "drive"
+            return replace(st, segments=c[1], final=c[2], final_cost=c[4], mode=mode,
+                           replans=st.replans + 1)
+        tried.append((c, segs, poses, seg_idx, seg_s, bad))
+    # in tight regions: a multi-point turn (shuffle) until a closing leg fits
+    if gear == 0:
+        found = _shuffle(st, p, target, headings)
+        if found is not None:
+            moves, final, fcost = found
+            return replace(st, segments=moves, final=final, final_cost=fcost, mode="maneuver",
+                           replans=st.replans + 1)
+    # nothing reaches the waypoint: follow the feasible part that ends closest to it
+    # (also the cheapest candidates whose end is outside W)
+    for c in [c for c, good in zip(cands, ok) if not good][:12]:
+        segs = list(c[1]) + c[3]
+        poses, seg_idx, seg_s = sample_path(veh, p, segs, prm.resolution)
+        bad = _plan_inside(st, poses)
+        if bad is not None:
+            tried.append((c, segs, poses, seg_idx, seg_s, bad))
+    dist_now = math.hypot(target[0] - p[0], target[1] - p[1])
+    best, best_d = None, dist_now - prm.goal_tol
+    for c, segs, poses, seg_idx, seg_s, bad in tried:
+        if bad <= 1:
+            continue
+        last = bad - 1
+        trunc = list(segs[: seg_idx[last]])
+        trunc.append(replace(segs[seg_idx[last]], length=float(seg_s[last])))
+        if isinstance(veh, DynamicCar) and gear != 0 and _first_run(trunc) < veh.braking_distance(pose.speed):
+            continue
+        d = math.hypot(target[0] - poses[last, 0], target[1] - poses[last, 1])
+        if d < best_d:
+            best, best_d = trunc, d
+    if best is None:
+        return replace(st, segments=(), final=None, mode="blocked", replans=st.replans + 1)
+    segs, _ = _with_ends(p, best)
+    return replace(st, segments=segs, final=None, final_cost=0.0, mode="approach",
+                   replans=st.replans + 1)
+
+
+def _fitting_headings(st: ControllerState, target, count: int = 24) -> list[float]:
+    """Headings (of ``count`` evenly spaced) at which the footprint fits at the waypoint,
+    when some but not all do; empty otherwise (then the plain legs suffice or nothing fits)."""
+    veh = st.vehicle
+    hs = np.linspace(-math.pi, math.pi, count, endpoint=False)
+    poses = np.column_stack([np.full(count, target[0]), np.full(count, target[1]), hs])
+    ok = shapely.covers(st._ready, veh.footprints(poses, st.params.resolution))
+    if ok.all() or not ok.any():
+        return []
+    return [float(h) for h in hs[ok]]
+
+
+def _longest_move(st: ControllerState, q: NDArray, seg: Segment) -> float:
+    """Longest feasible part of ``seg`` driven from ``q``, metres."""
+    poses, _, seg_s = sample_path(st.vehicle, q, [seg], st.params.resolution)
+    bad = _plan_inside(st, poses)
+    if bad is None:
+        return seg.length
+    return float(seg_s[bad - 1]) if bad > 1 else 0.0
+
+
+def _paths_ok(st: ControllerState, q: NDArray, paths) -> NDArray[np.bool_]:
+    """Which of several paths from pose ``q`` keep the swept footprint in W (one query)."""
+    veh, prm = st.vehicle, st.params
+    if not paths:
+        return np.zeros(0, dtype=bool)
+    chunks, grows, owner = [], [], []
+    for i, path in enumerate(paths):
+        poses, _, _ = sample_path(veh, q, path, prm.resolution)
+        travel = point_travel(veh, poses)
+        half = np.full(poses.shape[0], prm.resolution)
+        half[:-1] += 0.5 * travel
+        half[1:] = np.maximum(half[1:], prm.resolution + 0.5 * travel)
+        chunks.append(poses)
+        grows.append(half)
+        owner.append(np.full(poses.shape[0], i))
+    ok = shapely.covers(st._ready, veh.footprints(np.concatenate(chunks), np.concatenate(grows)))
+    bad = np.zeros(len(paths), dtype=bool)
+    np.logical_or.at(bad, np.concatenate(owner), ~ok)
+    return ~bad
+
+
+def _shuffle(st: ControllerState, p: NDArray, target, goal_headings=()):
+    """A multi-point turn: alternate forward and reverse moves at full, opposite steer.
+
+    Each move turns the heading the same way and is driven as far as W allows (at most a
+    quarter turn); from a third, two thirds and the end of each move the closing legs (and
+    Dubins paths to the fitting ``goal_headings``) are tried, cheapest first. Returns
+    ``(moves, final, final_cost)`` or None.
+    """
+    veh, prm = st.vehicle, st.params
+    r = veh.r_min
+    bearing = wrap_angle(math.atan2(target[1] - p[1], target[0] - p[0]) - p[2])
+    senses = (1, -1) if bearing >= 0 else (-1, 1)
+    min_move = 4.0 * prm.resolution
+    best = None
+    for sense in senses:
+        for first in (1, -1):
+            q, moves, gear = p, (), first
+            for _ in range(prm.shuffle_moves):
+                move = Segment(gear, sense * gear / r, r * math.pi / 2.0)
+                length = _longest_move(st, q, move)
+                if length < min_move:
+                    break
+                for frac in (1.0 / 3.0, 2.0 / 3.0, 1.0):
+                    part, qq = _with_ends(q, [replace(move, length=frac * length)])
+                    found = _closing(st, qq, target, gear, goal_headings, moves + part)
+                    if found is not None and (best is None or found[0] < best[0]):
+                        best = found
+                        break
+                if best is not None:
+                    break
+                seg, q = _with_ends(q, [replace(move, length=length)])
+                moves = moves + seg
+                gear = -gear
+            if best is not None:
+                break
+        if best is not None:
+            break
+    return None if best is None else best[1:]
+
+
+def _closing(st: ControllerState, q: NDArray, target, gear: int, goal_headings, moves):
+    """Cheapest feasible closing path from q after ``moves``: (cost, segments, final, final_cost)."""
+    veh, prm = st.vehicle, st.params
+    r = veh.r_min
+    closing = []
+    for d in (1, -1):
+        for side in (1, -1):
+            fin = _leg(q, target, r, d, side)
+            if fin is not None:
+                closing.append((_cost(veh, prm, fin, gear), (d, side), fin))
+    for h in goal_headings:
+        for d in (1, -1):
+            for path in _dubins_csc(q, np.array([target[0], target[1], h]), r, d):
+                closing.append((_cost(veh, prm, path, gear), None, path))
+    if not closing:
+        return None
+    closing.sort(key=lambda c: c[0])
+    closing = closing[:12]
+    ok = _paths_ok(st, q, [c[2] for c in closing])
+    for (fcost, final, fin), good in zip(closing, ok):
+        if good:
+            total = _cost(veh, prm, list(moves) + fin, 0)
+            if final is None:
+                path, _ = _with_ends(q, fin)
+                return (total, moves + path, None, 0.0)
+            return (total, moves, final, fcost)
+    return None
+
+
+def _end_pose(p: NDArray, c) -> NDArray:
+    q = np.array(c[1][-1].end) if c[1] else p
+    for seg in c[3]:
+        q = _advance(q, seg)
+    return q
+
+
+# ---------------------------------------------------------------------------------------
+# cars: execution
+# ---------------------------------------------------------------------------------------
+def _current_plan(st: ControllerState, p: NDArray) -> tuple[ControllerState, list[Segment] | None]:
+    """Remaining segments from the current pose; None when the closing leg is lost."""
+    veh, prm = st.vehicle, st.params
+    # a segment counts as driven this close to its end (the kinematic car lands on it
+    # exactly unless disturbed; the dynamic one stops within a fraction of a tick)
+    done_tol = (0.02 if isinstance(veh, KinematicCar) else 0.2) * prm.goal_tol
+    segs = list(st.segments)
+    remaining: list[Segment] = []
+    while segs:
+        rem = _remaining(segs[0], p)
+        if rem > done_tol:
+            break
+        segs.pop(0)
+    if segs:
+        remaining.append(replace(segs[0], length=_remaining(segs[0], p)))
+        remaining.extend(segs[1:])
+    st = replace(st, segments=tuple(segs))
+    if not segs and st.final is not None and st.mode == "maneuver":
+        st = replace(st, mode="drive")
+    if st.final is None:
+        return st, remaining
+    q = np.array(segs[-1].end) if segs else p
+    d, side = st.final
+    fin = _leg(q, st.waypoint, veh.r_min, d, side)
+    if fin is None:
+        return st, None
+    if not segs:
+        # the shorter turning side is free to take over near alignment
+        other = _leg(q, st.waypoint, veh.r_min, d, -side)
+        if other is not None and _arc_of(other) < _arc_of(fin) and _arc_of(other) < 2 * prm.resolution:
+            fin, st = other, replace(st, final=(d, -side))
+    return st, remaining + fin
+
+
+def _arc_of(segs: list[Segment]) -> float:
+    return segs[0].length if segs and abs(segs[0].curvature) > _EPS else 0.0
+
+
+def _try_switch(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Segment]) -> ControllerState:
+    """Adopt a direct leg from here if it is feasible and clearly cheaper."""
+    veh, prm = st.vehicle, st.params
+    gear = plan[0].direction if plan else _gear(veh, pose)
+    now = _cost(veh, prm, plan, gear) if st.mode != "approach" else math.inf
+    options = []
+    for d in (1, -1):
+        for side in (1, -1):
+            if st.final == (d, side) and not st.segments:
+                continue
+            fin = _leg(p, st.waypoint, veh.r_min, d, side)
+            if fin is None:
+                continue
+            cost = _cost(veh, prm, fin, gear)
+            if cost < now - prm.switch_margin:
+                options.append((cost, d, side, fin))
+    options.sort(key=lambda o: o[0])
+    moving = _gear(veh, pose)
+    for cost, d, side, fin in options:
+        if moving and (fin[0].direction != moving
+                       or _first_run(fin) < veh.braking_distance(pose.speed)):
+            continue                   # a moving dynamic car cannot take this leg now
+        poses, _, _ = sample_path(veh, p, fin, prm.resolution)
+        if _plan_inside(st, poses) is None:
+            return replace(st, segments=(), final=(d, side), final_cost=cost, mode="drive")
+    return st
+
+
+def _car_step(st: ControllerState, pose: PoseState, dt: float):
+    veh, prm = st.vehicle, st.params
+    p = _pose(pose)
+    tx, ty = st.waypoint
+    dist = math.hypot(tx - p[0], ty - p[1])
+    moving = abs(pose.speed) > 1e-6 and isinstance(veh, DynamicCar)
+    if dist <= prm.goal_tol or (st.mode == "arrived" and dist <= 2.0 * prm.goal_tol):
+        st = replace(st, segments=(), final=None, mode="arrived")
+        return st, _brake(st, pose, dt)
+    if st.mode == "blocked":
+        if not (st.retry and not moving):
+            return st, _brake(st, pose, dt)
+        st = replace(st, mode="idle", retry=False)     # blocked while moving: look again at rest
+    if st.mode in ("idle", "arrived"):
+        st = _replan(st, pose)
+        if st.mode == "blocked":
+            return _blocked(st, pose, dt)
+    for attempt in (0, 1):
+        st, plan = _current_plan(st, p)
+        if plan is not None and (st.segments or st.final is None):
+            st = _try_switch(st, pose, p, plan)
+            st, plan = _current_plan(st, p)
+        if plan:
+            cmd = _command_for(st, pose, p, plan, dt)
+            if _guard(st, pose, cmd, dt):
+                return st, cmd
+        if attempt == 0:
+            # the closing leg was lost, the approach is over, or the tick is unsafe
+            st = _replan(st, pose)
+            if st.mode == "blocked":
+                return _blocked(st, pose, dt)
+    return _blocked(st, pose, dt)
+
+
+def _blocked(st: ControllerState, pose: PoseState, dt: float):
+    """Stop and hold until a new waypoint or W (a dynamic car still moving looks again at rest)."""
+    moving = isinstance(st.vehicle, DynamicCar) and abs(pose.speed) > 1e-6
+    st = replace(st, segments=(), final=None, mode="blocked", retry=moving)
+    return st, _brake(st, pose, dt)
+
+
+def _command_for(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Segment], dt: float):
+    veh, prm = st.vehicle, st.params
+    seg = plan[0]
+    kappa = seg.curvature
+    cap = _speed_cap(veh, prm, seg)
+    closing = not st.segments and st.final is not None
+    if closing:
+        # straight phase: (almost) no arc left -> the one arc through the waypoint at
+        # full speed, the closed-loop form of "then straight" (a line when aligned)
+        d = st.final[0]
+        arc = _arc_of(plan)
+        fast = veh.v_max * (1.0 if d > 0 else prm.reverse_speed)
+        # the kinematic car ends its arcs exactly on a tick (each arc tick covers more
+        # than half a tick at the turning speed), so only a deviation leaves less; the
+        # dynamic car may overshoot an arc by up to a tick
+        if isinstance(veh, KinematicCar):
+            near = min(0.5 * veh.v_max * prm.turn_speed * dt, 2.0 * prm.resolution)
+        else:
+            near = min(fast * dt, 2.0 * prm.resolution)
+        if arc <= near:
+            k_direct, length, beta = _direct_arc(p, st.waypoint, d)
+            if abs(k_direct) <= veh.kappa_max * (1 + 1e-9) and abs(beta) < math.pi / 2:
+                kappa = k_direct
+                cap = fast
+                plan = [Segment(d, kappa, length)]
+                seg = plan[0]
+    delta = veh.steer_for(kappa)
+    if isinstance(veh, KinematicCar):
+        # a whole number of ticks, each slightly slower than the cap, ends the segment exactly
+        ticks = max(1, math.ceil(seg.length / (cap * dt) - 1e-9))
+        return (seg.direction * seg.length / (ticks * dt), delta)
+    return (_accel(veh, prm, pose, plan, cap, dt), delta)
+
+
+def _accel(veh: DynamicCar, prm: LowLevelParams, pose: PoseState, plan: list[Segment],
+           cap0: float, dt: float) -> float:
+    """Acceleration tracking the speed profile along the remaining plan."""
+    d = plan[0].direction
+    v = pose.speed
+    if v * d < -1e-9:                       # moving the wrong way: brake first
+        return float(np.clip(-v / dt, -veh.a_max, veh.a_max))
+    u = abs(v)
+    ab = prm.brake_ratio * veh.a_max
+    # distance to the next stop (change of gear or the end) and speed caps on the way
+    s_stop, allow, ahead = 0.0, cap0, 0.0
+    for i, seg in enumerate(plan):
+        if seg.direction != d:
+            break
+        if i > 0:
+            reach = max(ahead - u * dt, 0.0)
+            allow = min(allow, math.sqrt(_speed_cap(veh, prm, seg) ** 2 + 2.0 * ab * reach))
+        ahead += seg.length
+        s_stop = ahead
+    rest = s_stop - 0.5 * u * dt
+    if rest <= 0.0:
+        v1 = 0.0
+    else:
+        v1 = 0.5 * (-ab * dt + math.sqrt((ab * dt) ** 2 + 8.0 * ab * rest))
+    v1 = max(0.0, min(v1, allow, veh.v_max))
+    return float(np.clip(d * (v1 - u) / dt, -veh.a_max, veh.a_max))
+
+
+def _tick_arc(veh: Vehicle, pose: PoseState, cmd, dt: float):
+    """Signed-distance interval swept along the commanded arc this tick, and its curvature."""
+    if isinstance(veh, KinematicCar):
+        v, delta = veh.clip_command(cmd)
+        return min(0.0, v * dt), max(0.0, v * dt), veh.curvature_of(delta)
+    a, delta = veh.clip_command(cmd)
+    s_end, _ = veh.travel(pose.speed, a, dt)
+    v0 = float(np.clip(pose.speed, -veh.v_max, veh.v_max))
+    pts = [0.0, s_end]
+    if a != 0.0 and 0.0 < -v0 / a < dt:          # the speed changes sign within the tick
+        t0 = -v0 / a
+        pts.append(v0 * t0 + 0.5 * a * t0 * t0)
+    return min(pts), max(pts), veh.curvature_of(delta)
+
+
+def _arc_ok(st: ControllerState, p: NDArray, lo: float, hi: float, kappa: float) -> bool:
+    if hi - lo <= 0.0:
+        return True
+    spacing = st.params.resolution / (1.0 + st.vehicle.reach * abs(kappa))
+    return _inside(st, _arc_samples(p, hi, kappa, spacing, s_from=lo)) is None
+
+
+def _brake_steer(st: ControllerState, pose: PoseState, dt: float, prefer=()) -> float | None:
+    """A steering angle along which a full brake from ``pose`` keeps the footprint in W."""
+    veh: DynamicCar = st.vehicle
+    v = float(np.clip(pose.speed, -veh.v_max, veh.v_max))
+    # discrete braking (a = -v/dt in the last tick) runs at most a_max dt^2 / 8 further
+    dist = veh.braking_distance(v) + veh.a_max * dt * dt / 8.0 if v != 0.0 else 0.0
+    s = math.copysign(dist, v)
+    p = _pose(pose)
+    for delta in (*prefer, 0.0, veh.delta_max, -veh.delta_max):
+        if _arc_ok(st, p, min(0.0, s), max(0.0, s), veh.curvature_of(delta)):
+            return delta
+    return None
+
+
+def _guard(st: ControllerState, pose: PoseState, cmd, dt: float) -> bool:
+    """Whether the coming tick stays in W (and, for the dynamic car, whether after it some
+    full brake at constant steering still keeps the footprint in W)."""
+    veh = st.vehicle
+    lo, hi, kappa = _tick_arc(veh, pose, cmd, dt)
+    if not _arc_ok(st, _pose(pose), lo, hi, kappa):
+        return False
+    if isinstance(veh, KinematicCar):
+        return True
+    after = veh.step(pose, cmd, dt)
+    return _brake_steer(st, after, dt, prefer=(veh.clip_command(cmd)[1],)) is not None
+
+
+def _brake(st: ControllerState, pose: PoseState, dt: float) -> tuple[float, float]:
+    """Stop; the dynamic car brakes along a steering whose brake path stays in W."""
+    veh = st.vehicle
+    if not isinstance(veh, DynamicCar) or abs(pose.speed) < 1e-12:
+        return veh.stop_command(pose, dt)
+    a = veh.stop_command(pose, dt)[0]
+    last = st.last_command[1]
+    delta = _brake_steer(st, pose, dt, prefer=(last,))
+    return (a, last if delta is None else delta)

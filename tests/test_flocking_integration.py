@@ -1,0 +1,58 @@
+"""Voronoi flocking over real processes: safety, Prop. 4.3.3, goal convergence, lattice (§4.3)."""
+
+from dataclasses import replace
+
+import pytest
+
+from common import processes_of_run, run
+from orchestrator.flock_metrics import (
+    convergence_tick,
+    flocking_bound_violations,
+    load_trajectories,
+    nearest_neighbour_stats,
+)
+from orchestrator.replay import check_log
+from orchestrator.scenarios import resolve_scenario
+
+pytestmark = pytest.mark.integration
+
+
+def test_fig4_7_is_safe_flocks_and_converges(tmp_path):
+    scenario = resolve_scenario("fig4.7").with_overrides(duration_s=45.0)
+    result = run(scenario, tmp_path)
+    tr = load_trajectories(tmp_path / "log.mcap")
+    # Proposition 4.3.1: no contacts at all, in the world's own count, with bodies of real size.
+    assert tr.contacts == (0, 0)
+    assert tr.min_gap_m > 0.0
+    # Proposition 4.3.3: the spread stays within 2 max NF of the start, at every tick.
+    violations, worst, bound = flocking_bound_violations(tr)
+    assert violations == 0 and worst <= bound
+    # Proposition 4.3.2 and the thesis's simulations: every agent reaches the goal region.
+    k = convergence_tick(tr, scenario.goal.radius_m, scenario.goal.position)
+    assert k is not None and k < 450
+    assert result.summary["goal"]["reached"] == 20
+    assert check_log(tmp_path / "log.mcap").ok
+    assert processes_of_run(result.run) == []
+
+
+def test_open_field_settles_near_d(tmp_path):
+    scenario = resolve_scenario("fig4.9").with_overrides(duration_s=60.0)
+    run(scenario, tmp_path)
+    tr = load_trajectories(tmp_path / "log.mcap")
+    assert tr.contacts == (0, 0)
+    mean, std = nearest_neighbour_stats(tr.positions[-1])
+    d = scenario.groups[0].params["d"]
+    assert abs(mean - d) < 0.15 * d, (mean, std)
+    assert std < 0.2 * d
+
+
+def test_yielding_variant_is_safe_and_deterministic(tmp_path):
+    base = resolve_scenario("passage").with_overrides(duration_s=20.0)
+    group = base.groups[0]
+    scenario = replace(base, groups=(replace(group, params={**group.params, "yielding": True}),))
+    first = run(scenario, tmp_path / "a")
+    second = run(scenario, tmp_path / "b")
+    assert first.summary["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    assert first.summary["messages"]["by_key_family"].get("agent/*/yield", 0) > 0
+    assert (tmp_path / "a" / "trajectories.csv").read_text() == (tmp_path / "b" / "trajectories.csv").read_text()
+    assert check_log(tmp_path / "a" / "log.mcap").ok
