@@ -14,6 +14,7 @@ BUILTIN = {
     "goto": "agents.simple:GoTo",
     "station": "agents.station_behavior:Station",
     "flocking": "agents.flocking_behavior:Flocking",
+    "formation": "agents.formation_behavior:Formation",
 }
 
 

@@ -154,13 +154,15 @@ class AgentIO:
         self.seq[name] = value + 1
         return value
 
-    def publish(self, sense: Sense, action: Action, behavior_name: str, compute_ms: float = 0.0) -> None:
+    def publish(self, sense: Sense, action: Action, behavior_name: str, compute_ms: float = 0.0,
+                heading: float | None = None) -> None:
         """Status, uplink, yield, then the command (the world moves on once it has that)."""
         k = sense.k
         self.pub_status.put(encode(Status(
             seq=self._seq("status"), k=k, t=sense.t, id=self.id, behavior=behavior_name, mode=action.mode,
             waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
-            lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms},
+            lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms,
+                                              **({"heading_in": heading} if heading is not None else {})},
         )))
         if action.uplink_bytes is not None:
             self.pub_uplink.put(encode(Uplink(seq=self._seq("uplink"), k=k, id=self.id,
@@ -197,7 +199,8 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
                 obs = observation_from(sense, link, heading)
                 started = time.perf_counter()
                 state, action = behavior.step(state, obs)
-                io.publish(sense, action, behavior.name, compute_ms=1e3 * (time.perf_counter() - started))
+                io.publish(sense, action, behavior.name, compute_ms=1e3 * (time.perf_counter() - started),
+                           heading=heading)
         finally:
             token.undeclare()
             io.close()

@@ -42,7 +42,7 @@ __all__ = [
 
 MODES = ("lockstep", "realtime")
 VEHICLES = ("disc", "unicycle", "kinematic-car", "dynamic-car")
-START_KINDS = ("grid", "line", "explicit", "random")
+START_KINDS = ("grid", "line", "explicit", "random", "hex")
 FAULT_ACTIONS = ("kill", "term", "freeze", "thaw", "restart")
 
 
@@ -561,6 +561,8 @@ def start_positions(scenario: Scenario) -> list[tuple[float, float]]:
         s = group.start
         if s.kind == "explicit":
             out.extend(s.positions[: group.count])
+        elif s.kind == "hex":
+            out.extend(hex_patch(group.count, s.spacing_m, s.origin, s.direction_rad))
         elif s.kind in ("grid", "line"):
             cols = s.columns if s.kind == "grid" else group.count
             c, sn = math.cos(s.direction_rad), math.sin(s.direction_rad)
@@ -571,6 +573,23 @@ def start_positions(scenario: Scenario) -> list[tuple[float, float]]:
         else:
             out.extend(_random_start(s, group.count, rng, scenario.source, gi))
     return out
+
+
+def hex_patch(n: int, spacing: float, origin: tuple[float, float], rotation: float = 0.0):
+    """The ``n`` points of a hexagonal lattice of side ``spacing`` [m] nearest ``origin``.
+
+    Ties in distance are broken by angle, so a patch grows ring by ring, deterministically.
+    """
+    rings = int(math.ceil(math.sqrt(n))) + 2
+    pts = []
+    for row in range(-rings, rings + 1):
+        for col in range(-rings, rings + 1):
+            x = (col + 0.5 * (row % 2)) * spacing
+            y = row * spacing * math.sqrt(3) / 2
+            pts.append((x, y))
+    pts.sort(key=lambda p: (round(math.hypot(*p), 9), round(math.atan2(p[1], p[0]) % (2 * math.pi), 9)))
+    c, s = math.cos(rotation), math.sin(rotation)
+    return [(origin[0] + c * x - s * y, origin[1] + s * x + c * y) for x, y in pts[:n]]
 
 
 def _random_start(s: StartSpec, n: int, rng: np.random.Generator, source: str, gi: int):

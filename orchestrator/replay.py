@@ -98,7 +98,6 @@ def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observat
     links = {m.k: m for m in _decoded(log, f"{prefix}/link", Link)}
     cmds = _decoded(log, f"{prefix}/cmd", Cmd)
     statuses = _decoded(log, f"{prefix}/status", Status)
-    heading = None
     behavior = state = None
     used: dict[int, int] = {}
     for index, cmd in enumerate(cmds):
@@ -111,6 +110,10 @@ def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observat
             return Mismatch(agent, cmd.k, "sense", "a cmd for this tick", "no recorded sense")
         used[cmd.k] = nth + 1
         sense = candidates[nth]
+        if index < len(statuses) and "heading_in" in statuses[index].extra:
+            heading = float(statuses[index].extra["heading_in"])  # the operator's input it had
+        else:
+            heading = None
         obs = observation_from(sense, links.get(cmd.k) if behavior.needs_radio else None, heading)
         state, action = behavior.step(state, obs)
         report.steps += 1
