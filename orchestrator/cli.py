@@ -119,6 +119,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int)
     p.add_argument("--agents", type=int)
 
+    p = sub.add_parser("steer", help="steer a running formation: set the heading of its linear weight",
+                       description="Publish the heading alpha of the linear weight (4.14) to a live run; every "
+                                   "agent with the formation behavior and weight 'linear' follows it from its "
+                                   "next step.",
+                       epilog="example:\n  commflock steer fig4-14-1a2b3c 90 --degrees",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run")
+    p.add_argument("alpha", type=float, help="heading (radians, or degrees with --degrees)")
+    p.add_argument("--degrees", action="store_true")
+
     sub.add_parser("ps", help="list the live runs on this machine and their processes",
                    description="List live runs with their router endpoints and process ids.",
                    epilog="example:\n  commflock ps", formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -353,7 +363,19 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_steer(args: argparse.Namespace) -> int:
+    import math
+
+    from orchestrator.live import send_heading
+
+    alpha = math.radians(args.alpha) if args.degrees else args.alpha
+    send_heading(args.run, alpha)
+    print(f"run {args.run}: formation heading set to {alpha:.4f} rad")
+    return 0
+
+
 _COMMANDS = {
+    "steer": _cmd_steer,
     "router": _cmd_router,
     "agent": _cmd_agent,
     "render": _cmd_render,

@@ -20,7 +20,7 @@ from bus.messages import Control, encode
 from bus.scenario import FAULT_ACTIONS
 from bus.session import BLOCK, BusConfig, zenoh_config
 
-__all__ = ["state_dir", "register_run", "unregister_run", "find_run", "send_fault", "list_runs"]
+__all__ = ["state_dir", "register_run", "unregister_run", "find_run", "send_fault", "send_heading", "list_runs"]
 
 
 def state_dir() -> Path:
@@ -72,13 +72,26 @@ def find_run(run: str) -> dict:
     raise CommflockError(f"no live run named {run!r} on this machine (live runs: {names})")
 
 
+def _client(run: str) -> "zenoh.Session":
+    info = find_run(run)
+    conf = BusConfig(mode="client", connect=tuple(e.replace("0.0.0.0", "127.0.0.1") for e in info["endpoints"]))
+    return zenoh.open(zenoh_config(conf))
+
+
+def send_heading(run: str, alpha: float) -> None:
+    """Steer a running formation: publish the linear weight's heading alpha [rad] (eq. 4.14)."""
+    from bus.messages import FormationHeading
+
+    with _client(run) as session:
+        pub = session.declare_publisher(keys.formation_heading(run), congestion_control=BLOCK)
+        pub.put(encode(FormationHeading(seq=0, alpha=float(alpha))))
+
+
 def send_fault(run: str, action: str, target: str) -> None:
     """Ask the orchestrator of ``run`` to apply ``action`` to ``target`` now."""
     if action not in FAULT_ACTIONS:
         raise CommflockError(f"unknown action {action!r}; use one of {', '.join(FAULT_ACTIONS)}")
     name = target if "/" in target else f"{target}/0"
-    info = find_run(run)
-    conf = BusConfig(mode="client", connect=tuple(e.replace("0.0.0.0", "127.0.0.1") for e in info["endpoints"]))
-    with zenoh.open(zenoh_config(conf)) as session:
+    with _client(run) as session:
         pub = session.declare_publisher(keys.control(run), congestion_control=BLOCK)
         pub.put(encode(Control(seq=0, command=f"fault {action} {name}")))

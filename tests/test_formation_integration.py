@@ -26,3 +26,51 @@ def test_fig4_14_steers_around_obstacles_without_contacts(tmp_path):
     assert (m["contacts_agent_agent"], m["contacts_agent_obstacle"]) == (0, 0)
     assert m["min_center_distance_m"] > 0.2
     assert m["travel_m"] > 15.0
+
+
+def test_operator_steers_a_live_formation(tmp_path):
+    """`commflock steer` from another terminal turns the formation; the replay still matches."""
+    import subprocess
+    import sys
+    import threading
+
+    import zenoh
+
+    from bus import keys
+    from bus.log import read_log
+    from bus.messages import Clock, Status, decode_as
+    from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+
+    endpoint = free_loopback_endpoint()
+    run_name = "steer-test"
+    env_dir = tmp_path / "state"
+    import os
+
+    env = {**os.environ, "COMMFLOCK_STATE_DIR": str(env_dir)}
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", "fig4.14", "--duration", "40",
+                             "--quiet", "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    ticking = threading.Event()
+    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
+    session = None
+    for _ in range(300):
+        try:
+            session = zenoh.open(zenoh_config(conf))
+            break
+        except zenoh.ZError:
+            continue
+    assert session is not None
+    with session:
+        sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
+            s.payload.to_bytes(), Clock).k >= 10 and ticking.set())
+        assert ticking.wait(60)
+        steer = subprocess.run([sys.executable, "-m", "orchestrator.cli", "steer", run_name, "180", "--degrees"],
+                               env=env, capture_output=True, text=True)
+        assert steer.returncode == 0, steer.stderr
+        sub.undeclare()
+    assert proc.wait(120) == 0, proc.stderr.read().decode()
+    log = read_log(tmp_path / "out" / "log.mcap")
+    alphas = [decode_as(r.payload, Status).extra.get("heading_in") for r in log.iter_messages(
+        f"commflock/{run_name}/agent/0/status")]
+    assert alphas[0] is None and alphas[-1] == pytest.approx(np.pi)
+    assert check_log(tmp_path / "out" / "log.mcap").ok
