@@ -30,7 +30,7 @@ from bus.messages import (
     YieldNotice,
     encode,
 )
-from bus.proc import become_process
+from bus.proc import become_process, publish_stats
 from bus.scenario import scenario_from_dict
 from bus.session import BLOCK, BusConfig, zenoh_config
 
@@ -135,19 +135,28 @@ class AgentIO:
             return self.links.get(k)
 
     def next_sense(self, timeout_s: float) -> Sense | None:
-        """The newest queued sense (older ones are skipped: act on the newest data)."""
+        """The newest valid sense queued (older ones are skipped: act on the newest data).
+
+        Every queued payload is decoded, so a malformed one is counted and can never hide
+        the valid sense that came before it.
+        """
         try:
-            payload = self.senses.get(timeout=timeout_s)
+            payloads = [self.senses.get(timeout=timeout_s)]
         except queue.Empty:
             return None
         while True:
             try:
-                payload = self.senses.get_nowait() or payload
+                payloads.append(self.senses.get_nowait())
             except queue.Empty:
                 break
-        if not payload:
-            return None
-        return self.rejected.decode(payload, Sense)
+        newest: Sense | None = None
+        for payload in payloads:
+            if not payload:  # the stop marker
+                continue
+            sense = self.rejected.decode(payload, Sense)
+            if sense is not None and sense.id == self.id and (newest is None or sense.k >= newest.k):
+                newest = sense
+        return newest
 
     def _seq(self, name: str) -> int:
         value = self.seq.get(name, 0)
@@ -202,5 +211,6 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
                 io.publish(sense, action, behavior.name, compute_ms=1e3 * (time.perf_counter() - started),
                            heading=heading)
         finally:
+            publish_stats(session, run, "agent", agent_id, io.rejected)
             token.undeclare()
             io.close()

@@ -25,6 +25,7 @@ __all__ = [
     "radio_rssi",
     "base_received",
     "control",
+    "stats",
     "alive",
     "alive_all",
     "alive_role",
@@ -107,6 +108,11 @@ def base_received(run: str) -> str:
 def control(run: str) -> str:
     """Orchestrator -> processes: stop the run."""
     return f"{ROOT}/{run}/control"
+
+
+def stats(run: str, role: str, ident: int | str) -> str:
+    """A process's own counts, published when it stops (e.g. payloads it rejected)."""
+    return f"{ROOT}/{run}/stats/{role}/{ident}"
 
 
 def alive(run: str, role: str, ident: int | str) -> str:

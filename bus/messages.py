@@ -33,6 +33,7 @@ __all__ = [
     "FormationHeading",
     "BaseReceived",
     "Control",
+    "ProcessStats",
     "MESSAGE_TYPES",
     "encode",
     "decode",
@@ -413,6 +414,21 @@ class Control(Message):
     SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "command": _str}
 
 
+@dataclass(frozen=True)
+class ProcessStats(Message):
+    """What a process counted, sent once as it stops."""
+
+    TYPE: ClassVar[str] = "process_stats"
+    DOC: ClassVar[str] = "role, id, payloads rejected (did not decode or validate) by reason"
+    seq: int
+    role: str
+    ident: str
+    rejected: int
+    by_reason: dict = field(default_factory=dict)
+    SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "role": _str, "ident": _str, "rejected": _int,
+                                             "by_reason": _scalars}
+
+
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.TYPE: cls
     for cls in (
@@ -428,6 +444,7 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         FormationHeading,
         BaseReceived,
         Control,
+        ProcessStats,
     )
 }
 
@@ -473,16 +490,29 @@ def decode_as(payload: bytes, cls: type[Message]) -> Message:
 
 
 class RejectCounter:
-    """Counts payloads a loop dropped, by reason (the first words of the error)."""
+    """Counts payloads a loop dropped, by reason (the first words of the error).
+
+    Counting happens on zenoh's callback threads, so the counter takes a lock.
+    """
 
     def __init__(self) -> None:
+        import threading
+
         self.total = 0
         self.by_reason: dict[str, int] = {}
+        self._lock = threading.Lock()
 
     def reject(self, error: Exception) -> None:
-        self.total += 1
         reason = str(error).split(":")[0][:40]
-        self.by_reason[reason] = self.by_reason.get(reason, 0) + 1
+        with self._lock:
+            self.total += 1
+            self.by_reason[reason] = self.by_reason.get(reason, 0) + 1
+
+    def report(self, role: str, ident: int | str) -> "ProcessStats":
+        """The counts as a :class:`ProcessStats` message."""
+        with self._lock:
+            return ProcessStats(seq=0, role=role, ident=str(ident), rejected=self.total,
+                                by_reason=dict(self.by_reason))
 
     def decode(self, payload: bytes, cls: type[Message]) -> Message | None:
         """Decode as ``cls``, or count the rejection and return None."""

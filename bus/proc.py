@@ -6,7 +6,7 @@ import ctypes
 import signal
 import sys
 
-__all__ = ["become_process", "process_title"]
+__all__ = ["become_process", "process_title", "publish_stats"]
 
 PR_SET_PDEATHSIG = 1
 
@@ -42,3 +42,14 @@ def become_process(role: str, ident: int | str, run: str) -> None:
 
 def _exit_on_term(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
+
+
+def publish_stats(session: object, run: str, role: str, ident: int | str, counter: object) -> None:
+    """Publish a process's reject counts on ``stats/<role>/<id>`` as it stops (best effort)."""
+    from bus import keys
+    from bus.messages import encode
+
+    try:
+        session.put(keys.stats(run, role, ident), encode(counter.report(role, ident)))  # type: ignore[attr-defined]
+    except Exception:  # the router may already be gone at the end of a run
+        pass

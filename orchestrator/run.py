@@ -211,7 +211,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     timings: dict[str, float] = {}
     try:
         with zenoh.open(zenoh_config(router_bus)) as session:
-            events = _EventPublisher(session, run, t_start)
+            events = _EventPublisher(session, run, t_start, out_dir)
             token_sub = session.liveliness().declare_subscriber(keys.alive_all(run), supervisor.on_token,
                                                                 history=True)
             clock_state = {"k": 0}
@@ -322,6 +322,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             launcher.stop_all(timeout_s=5.0)
             state_sub.undeclare()
             control_sub.undeclare()
+            events.close()
             token_sub.undeclare()
             clock_sub.undeclare()
         timings["wall_s"] = time.monotonic() - progress.wall0
@@ -341,14 +342,26 @@ def _connectable(endpoint: str) -> str:
 
 
 class _EventPublisher:
-    def __init__(self, session: zenoh.Session, run: str, t0: float) -> None:
+    """Publishes ``events`` and appends each to ``events.jsonl`` beside the log.
+
+    The file is the orchestrator's own record: it survives a dead recorder, and the
+    summary lists faults from it (see orchestrator/summary.py).
+    """
+
+    def __init__(self, session: zenoh.Session, run: str, t0: float, out_dir: Path) -> None:
         self.pub = session.declare_publisher(keys.events(run), congestion_control=BLOCK)
         self.t0 = t0
         self.seq = 0
         self.k = 0
+        self.file = open(out_dir / "events.jsonl", "w", buffering=1)
 
     def put(self, kind: str, target: str, **detail: Any) -> None:
         clean = {k: (v if isinstance(v, (bool, str)) or v is None else float(v)) for k, v in detail.items()}
-        self.pub.put(encode(Event(seq=self.seq, wall_s=time.monotonic() - self.t0, k=self.k, kind=kind,
-                                  target=target, detail=clean)))
+        event = Event(seq=self.seq, wall_s=time.monotonic() - self.t0, k=self.k, kind=kind, target=target,
+                      detail=clean)
+        self.pub.put(encode(event))
+        self.file.write(json.dumps({"wall_ns": time.time_ns(), **event.to_wire()}) + "\n")
         self.seq += 1
+
+    def close(self) -> None:
+        self.file.close()

@@ -17,7 +17,9 @@ from typing import Any
 import numpy as np
 
 from bus.log import LogContents, read_log
-from bus.messages import Event, MessageError, WorldState, decode, decode_as
+import msgpack
+
+from bus.messages import Event, MessageError, ProcessStats, WorldState, decode, decode_as
 from bus.scenario import Scenario
 
 __all__ = ["write_outputs", "summarize", "world_states"]
@@ -45,12 +47,48 @@ def _events(log: LogContents) -> list[Event]:
     return out
 
 
+def _events_file(path: Path) -> list[Event]:
+    out = []
+    try:
+        lines = path.read_text().splitlines()
+    except OSError:
+        return out
+    for line in lines:
+        try:
+            raw = json.loads(line)
+            raw.pop("wall_ns", None)
+            out.append(decode_as(msgpack.packb(raw), Event))
+        except (ValueError, MessageError):
+            continue
+    return out
+
+
+def _process_stats(log: LogContents) -> tuple[int, dict[str, int]]:
+    total = 0
+    by_process: dict[str, int] = {}
+    for rec in log.iter_messages("commflock/*/stats/**"):
+        try:
+            msg = decode_as(rec.payload, ProcessStats)
+        except MessageError:
+            continue
+        by_process[f"{msg.role}/{msg.ident}"] = by_process.get(f"{msg.role}/{msg.ident}", 0) + msg.rejected
+        total += msg.rejected
+    return total, by_process
+
+
 def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[str, float] | None = None,
-              interrupted: bool = False) -> dict[str, Any]:
-    """The summary of a run from its log (see docs/architecture.md for each figure)."""
+              interrupted: bool = False, events_path: Path | None = None) -> dict[str, Any]:
+    """The summary of a run from its log (see docs/architecture.md for each figure).
+
+    Faults and deaths come from the orchestrator's ``events.jsonl`` when it exists (it
+    survives a killed recorder), otherwise from the log's ``events``.
+    """
     timings = timings or {}
     states = world_states(log)
     events = _events(log)
+    if events_path is not None and events_path.exists():
+        recorder_events = [e for e in events if e.kind == "recorder_stats"]
+        events = _events_file(events_path) + recorder_events
     n = scenario.agent_count
     last = states[-1] if states else None
     ticks = last.k if last else 0
@@ -87,6 +125,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         agent = int(rec.key.split("/")[3])
         cmd_counts[agent] = cmd_counts.get(agent, 0) + 1
     key_counts = log.keys()
+    process_rejected, rejected_by_process = _process_stats(log)
     return {
         "scenario": scenario.name,
         "run": run,
@@ -121,6 +160,8 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
             "count": len(log.records),
             "bytes": sum(len(r.payload) for r in log.records),
             "rejected": rejected,
+            "rejected_by_processes": process_rejected,
+            "rejected_by_process": rejected_by_process,
             "lost_in_transport": int(recorder_stats.get("lost_in_transport", 0)),
             "lost_in_recorder": int(recorder_stats.get("lost_in_recorder", 0)),
             "by_key_family": _families(key_counts),
@@ -138,6 +179,8 @@ def _families(key_counts: dict[str, tuple[int, int]]) -> dict[str, int]:
         parts = key.split("/")[2:]
         if parts and parts[0] == "agent" and len(parts) > 2:
             parts[1] = "*"
+        elif parts and parts[0] == "stats" and len(parts) > 2:
+            parts[2] = "*"
         name = "/".join(parts)
         out[name] = out.get(name, 0) + count
     return dict(sorted(out.items()))
@@ -147,7 +190,8 @@ def write_outputs(scenario: Scenario, out_dir: Path, *, run: str, timings: dict[
                   interrupted: bool) -> dict[str, Any]:
     """Read ``out_dir/log.mcap``; write ``summary.json`` and ``trajectories.csv``; return the summary."""
     log = read_log(out_dir / "log.mcap")
-    summary = summarize(scenario, log, run=run, timings=timings, interrupted=interrupted)
+    summary = summarize(scenario, log, run=run, timings=timings, interrupted=interrupted,
+                        events_path=out_dir / "events.jsonl")
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     with open(out_dir / "trajectories.csv", "w", newline="") as fh:
         writer = csv.writer(fh)

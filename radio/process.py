@@ -24,7 +24,7 @@ import zenoh
 
 from bus import keys
 from bus.messages import BaseReceived, Control, Link, RejectCounter, Uplink, WorldState, encode
-from bus.proc import become_process
+from bus.proc import become_process, publish_stats
 from bus.scenario import RadioSpec, Scenario, scenario_from_dict
 from bus.session import BLOCK, BusConfig, zenoh_config
 from radio.environments import make_field
@@ -167,6 +167,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig) -> None:
         try:
             loop.stop.wait()
         finally:
+            publish_stats(session, run, "radio", 0, loop.rejected)
             token.undeclare()
             queryable.undeclare()
             for sub in subs:

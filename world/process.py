@@ -22,7 +22,7 @@ import zenoh
 from bus import keys
 from bus.messages import Clock, Cmd, Control, RejectCounter, Sense, WorldState, encode
 from bus.scenario import Scenario, scenario_from_dict, start_positions
-from bus.proc import become_process
+from bus.proc import become_process, publish_stats
 from bus.session import BLOCK, BusConfig, zenoh_config
 from world.physics import CMD_BRAKE, World
 from world.sensing import neighbors_within
@@ -280,6 +280,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
             loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 1.0)
             loop.run_ticks()
         finally:
+            publish_stats(session, run, "world", 0, loop.rejected)
             token.undeclare()
             for sub in subs:
                 sub.undeclare()

@@ -1,0 +1,101 @@
+"""Garbage on every key a process subscribes to is dropped and counted, never a crash."""
+
+import json
+import os
+import subprocess
+import sys
+import threading
+
+import msgpack
+import numpy as np
+import pytest
+import zenoh
+
+from bus import keys
+from bus.messages import Clock, decode_as, encode
+from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+from common import processes_of_run
+
+pytestmark = pytest.mark.integration
+
+SCENARIO = """
+name = "fuzzed"
+seed = 1
+duration_s = 6.0
+deadline_s = 2.0
+[world]
+bounds = [-5.0, -5.0, 5.0, 5.0]
+[radio]
+environment = "lab"
+base_stations = [{ position = [4.0, 4.0] }]
+[[groups]]
+count = 3
+behavior = "station"
+radius_m = 0.05
+v_max = 0.2
+params = { n_samples = 4, spacing_m = 0.05, allowed_deviation_m = 0.1 }
+start = { kind = "line", origin = [-1.0, 0.0], spacing_m = 1.0 }
+"""
+
+
+def _garbage(rng):
+    """Random bytes, wrong-schema msgpack and a valid message of the wrong type, in turn."""
+    yield bytes(rng.integers(0, 256, size=int(rng.integers(0, 64)), dtype=np.uint8))
+    yield msgpack.packb({"_t": "sense", "_v": 1, "seq": "x"})
+    yield msgpack.packb([1, 2, {"a": None}])
+    yield encode(Clock(seq=0, k=-5, t=0.0, dt=0.1))
+    yield msgpack.packb({"_t": "cmd", "_v": 99})
+
+
+def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
+    path = tmp_path / "fuzzed.toml"
+    path.write_text(SCENARIO)
+    endpoint = free_loopback_endpoint()
+    run_name = "fuzzed-run"
+    env = {**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")}
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet", "--listen",
+                             endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
+    session = None
+    for _ in range(300):
+        try:
+            session = zenoh.open(zenoh_config(conf))
+            break
+        except zenoh.ZError:
+            continue
+    assert session is not None
+    targets = {
+        "agent": [keys.sense(run_name, i) for i in range(3)] + [keys.link(run_name, i) for i in range(3)]
+        + [keys.formation_heading(run_name)],
+        "world": [keys.cmd(run_name, i) for i in range(3)],
+        "radio": [keys.world_state(run_name)] + [keys.uplink(run_name, i) for i in range(3)],
+    }
+    sent = {role: 0 for role in targets}
+    ticking = threading.Event()
+    rng = np.random.default_rng(0)
+    with session:
+        sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
+            s.payload.to_bytes(), Clock).k >= 5 and ticking.set())
+        assert ticking.wait(60), "the run never started"
+        for _ in range(20):
+            for role, key_list in targets.items():
+                for key in key_list:
+                    for payload in _garbage(rng):
+                        session.put(key, payload)
+                        sent[role] += 1
+        for payload in _garbage(rng):
+            session.put(keys.control(run_name), payload)
+        sub.undeclare()
+    assert proc.wait(120) == 0, proc.stderr.read().decode()
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["agents"]["alive_at_end"] == 3
+    assert summary["unplanned_deaths"] == [] and summary["deadline_misses"] == 0
+    assert summary["ticks"] == 60
+    by = summary["messages"]["rejected_by_process"]
+    # Each agent got its own share of sense and link garbage, plus every heading and control one.
+    assert sum(v for k, v in by.items() if k.startswith("agent/")) >= sent["agent"] - 3 * 5
+    assert by["world/0"] >= sent["world"]
+    assert by["radio/0"] >= sent["radio"]
+    assert summary["messages"]["rejected"] > 0  # the recorder kept the garbage, counted as such
+    assert processes_of_run(run_name) == []
