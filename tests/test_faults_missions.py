@@ -1,0 +1,63 @@
+"""Missions under faults: a third of the flock SIGKILLed at random ticks (issue: fault injection)."""
+
+import numpy as np
+import pytest
+
+from bus.scenario import parse_scenario
+from common import processes_of_run, run
+from orchestrator.faults import random_kill_plan
+from orchestrator.flock_metrics import load_trajectories
+from orchestrator.scenarios import resolve_scenario
+
+pytestmark = pytest.mark.integration
+
+
+def _open_field(seed: int):
+    kills = random_kill_plan(18, 1 / 3, 5, 60, seed=seed)
+    return parse_scenario({
+        "name": "open-faults", "seed": seed, "duration_s": 100.0, "dt_s": 0.5,
+        "world": {"bounds": [0.0, 0.0, 24.0, 24.0]},
+        "goal": {"position": [16.0, 16.0], "radius_m": 3.5},
+        "groups": [{"count": 18, "behavior": "flocking", "radius_m": 0.1, "v_max": 2.0, "r_max_m": 3.0,
+                    "params": {"d": 1.0, "k_phi": 1.0, "xi": 0.25, "yielding": True},
+                    "start": {"kind": "grid", "origin": [3.0, 3.0], "spacing_m": 1.0, "columns": 6}}],
+        "faults": kills,
+    }, source="test:open-faults")
+
+
+@pytest.mark.parametrize("seed", [3])
+def test_a_third_killed_survivors_reach_the_goal(tmp_path, seed):
+    scenario = _open_field(seed)
+    result = run(scenario, tmp_path)
+    s = result.summary
+    killed = {f["target"] for f in s["faults"] if f["action"] == "kill"}
+    assert len(killed) == 6
+    assert s["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    # Every death is detected, fast (loopback, SIGKILL closes the socket at once).
+    delays = [f["detected_after_s"] for f in s["faults"]]
+    assert all(d is not None for d in delays) and max(delays) < 1.0
+    tr = load_trajectories(tmp_path / "log.mcap")
+    survivors = [i for i in range(18) if f"agent/{i}" not in killed]
+    final = tr.positions[-1][survivors]
+    assert np.all(np.hypot(*(final - scenario.goal.position).T) <= scenario.goal.radius_m)
+    # The dead stay where they died.
+    for name in killed:
+        i = int(name.split("/")[1])
+        tick = next(f["tick"] for f in s["faults"] if f["target"] == name)
+        assert np.ptp(tr.positions[int(tick) + 1:, i], axis=0).max() < 1e-6
+    assert processes_of_run(result.run) == []
+
+
+def test_faults_scenario(tmp_path):
+    scenario = resolve_scenario("faults")
+    result = run(scenario, tmp_path)
+    s = result.summary
+    assert s["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    by_target = {(f["target"], f["action"]): f for f in s["faults"]}
+    assert all(f["detected_after_s"] is not None and f["detected_after_s"] < 1.0
+               for f in s["faults"] if f["action"] == "kill")
+    assert by_target[("radio/0", "kill")]["back_after_s"] is not None
+    assert by_target[("agent/13", "restart")]["back_after_s"] is not None
+    assert s["agents"]["alive_at_end"] == 14
+    assert s["unplanned_deaths"] == []
+    assert s["ticks"] == scenario.ticks
