@@ -140,7 +140,9 @@ class Mission:
             if action in ("kill", "term", "freeze"):
                 self._open_faults[target] = record
             self.launcher.signal(child, SIGNALS[action])
-        self.events.put("fault", target, action=action, at_s=record.at_s, tick=k, pid=record.pid)
+        me = psutil.Process()  # the orchestrator holds the run's router: watch it for leaks
+        self.events.put("fault", target, action=action, at_s=record.at_s, tick=k, pid=record.pid,
+                        router_fds=me.num_fds(), router_rss_mb=me.memory_info().rss / 2**20)
 
     # -- deaths and restarts ------------------------------------------------------------
     def _deaths(self, now: float) -> None:

@@ -1,0 +1,152 @@
+"""More faults: an outside kill -9, a killed recorder, a restarted radio, and leak checks."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import psutil
+import pytest
+import zenoh
+
+from bus import keys
+from bus.log import read_log
+from bus.messages import Clock, Link, decode_as
+from bus.scenario import parse_scenario
+from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+from common import processes_of_run, run
+from orchestrator.inspect_log import inspect_log
+
+pytestmark = pytest.mark.integration
+
+HOLD = """
+name = "{name}"
+seed = 1
+duration_s = {duration}
+[world]
+bounds = [-5.0, -5.0, 5.0, 5.0]
+[[groups]]
+count = 4
+behavior = "hold"
+start = {{ kind = "grid", origin = [-1.0, -1.0], spacing_m = 1.0, columns = 2 }}
+{extra}
+"""
+
+
+def _client(endpoint):
+    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
+    for _ in range(300):
+        try:
+            return zenoh.open(zenoh_config(conf))
+        except zenoh.ZError:
+            continue
+    raise AssertionError("router never came up")
+
+
+def _start_cli(tmp_path, text, run_name):
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    endpoint = free_loopback_endpoint()
+    env = {**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")}
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet", "--listen",
+                             endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return proc, endpoint
+
+
+def _wait_tick(session, run_name, k):
+    seen = threading.Event()
+    sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
+        s.payload.to_bytes(), Clock).k >= k and seen.set())
+    assert seen.wait(60), f"tick {k} never came"
+    sub.undeclare()
+
+
+def test_outside_kill_minus_nine_is_detected(tmp_path):
+    run_name = "outside-kill"
+    proc, endpoint = _start_cli(tmp_path, HOLD.format(name="outside", duration=8.0, extra=""), run_name)
+    with _client(endpoint) as session:
+        _wait_tick(session, run_name, 10)
+        victim = next(p for p in processes_of_run(run_name) if "commflock agent 2 " in " ".join(p.cmdline()))
+        os.kill(victim.pid, signal.SIGKILL)  # as a person would, by pid from `ps`
+    assert proc.wait(120) == 0, proc.stderr.read().decode()
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    deaths = summary["unplanned_deaths"]
+    assert [d["target"] for d in deaths] == ["agent/2"]
+    assert summary["agents"]["alive_at_end"] == 3 and summary["ticks"] == 80
+    assert processes_of_run(run_name) == []
+
+
+def test_killed_recorder_leaves_a_readable_log(tmp_path):
+    extra = '[[faults]]\naction = "kill"\ntarget = "recorder"\nat_tick = 40\n'
+    scenario_text = HOLD.format(name="recorder-kill", duration=8.0, extra=extra).replace(
+        "duration_s = 8.0", "duration_s = 8.0\nmode = \"realtime\"")
+    run_name = "recorder-kill"
+    proc, endpoint = _start_cli(tmp_path, scenario_text, run_name)
+    assert proc.wait(120) == 0, proc.stderr.read().decode()
+    out = tmp_path / "out"
+    info = inspect_log(out / "log.mcap")
+    assert info["truncated"]
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    kill = next(e for e in events if e["kind"] == "fault" and e["target"] == "recorder/0")
+    last_logged = max(r.log_time_ns for r in read_log(out / "log.mcap").records)
+    # At most the last second before the kill is lost (the writer flushes every 0.5 s).
+    assert kill["wall_ns"] - last_logged < 1.0e9
+    proc2 = subprocess.run([sys.executable, "-m", "orchestrator.cli", "inspect", str(out / "log.mcap")],
+                           capture_output=True, text=True)
+    assert proc2.returncode == 0 and "TRUNCATED" in proc2.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["log"]["truncated"] is True
+    assert any(f["target"] == "recorder/0" for f in summary["faults"])
+
+
+def test_restarted_radio_serves_the_same_field(tmp_path):
+    scenario = parse_scenario({
+        "name": "radio-restart", "seed": 4, "duration_s": 6.0, "mode": "realtime",
+        "world": {"bounds": [-5.0, -5.0, 5.0, 5.0]},
+        "radio": {"environment": "lab", "base_stations": [{"position": [4.0, 4.0]}]},
+        "groups": [{"count": 3, "behavior": "hold", "start": {"kind": "line", "origin": [-1.0, 0.0],
+                                                              "spacing_m": 1.0}}],
+        "faults": [{"action": "kill", "target": "radio", "at_tick": 15}],
+    }, source="test:radio-restart")
+    result = run(scenario, tmp_path)
+    assert result.summary["agents"]["alive_at_end"] == 3 and result.summary["ticks"] == 60
+    fault = result.summary["faults"][0]
+    assert fault["back_after_s"] is not None
+    log = read_log(tmp_path / "log.mcap")
+    for agent in range(3):
+        links = {decode_as(r.payload, Link).k: decode_as(r.payload, Link)
+                 for r in log.iter_messages(keys.link(result.run, agent))}
+        assert 16 not in links  # no link while the radio was down (real time: ticks go on)
+        before, after = links[5], links[max(links)]
+        assert max(links) > 40
+        assert before.snr_db == after.snr_db  # a static field, the same seed: the same value
+
+
+def test_kill_restart_cycles_leave_the_router_flat(tmp_path):
+    cycles = 60
+    faults = [{"action": "restart", "target": "agent/0", "at_tick": 5 + 2 * i} for i in range(cycles)]
+    scenario = parse_scenario({
+        "name": "cycles", "seed": 1, "duration_s": (10 + 2 * cycles) * 0.1,
+        "world": {"bounds": [-5.0, -5.0, 5.0, 5.0]},
+        "groups": [{"count": 2, "behavior": "hold", "start": {"kind": "line", "origin": [0.0, 0.0]}}],
+        "faults": faults,
+    }, source="test:cycles")
+    shm_before = set(os.listdir("/dev/shm"))
+    me = psutil.Process()
+    result = run(scenario, tmp_path)
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    samples = [(e["detail"]["router_fds"], e["detail"]["router_rss_mb"]) for e in events
+               if e["kind"] == "fault" and "router_fds" in e["detail"]]
+    assert len(samples) == cycles
+    early, late = samples[10], samples[-1]
+    assert late[0] <= early[0] + 2, f"router file descriptors grew: {early[0]} -> {late[0]}"
+    assert late[1] - early[1] < 20.0, f"router memory grew: {early[1]:.1f} -> {late[1]:.1f} MB"
+    assert set(os.listdir("/dev/shm")) - shm_before == set()
+    restarts = [f for f in result.summary["faults"] if f["action"] == "restart"]
+    assert len(restarts) == cycles and all(f["back_after_s"] is not None for f in restarts)
+    assert me.num_fds() < 1000
