@@ -52,6 +52,11 @@ class AgentContext:
     def dt(self) -> float:
         return self.scenario.dt_s
 
+    @property
+    def plan_period(self) -> float:
+        """How often the high level replans [s] (``params.plan_period_s``; default every tick)."""
+        return float(self.group.params.get("plan_period_s", self.scenario.dt_s))
+
     def rng(self, stream: int = 0) -> np.random.Generator:
         """A generator seeded by (scenario seed, agent id, stream): reproducible per agent."""
         return np.random.default_rng([self.scenario.seed, self.agent_id, stream])
@@ -110,6 +115,7 @@ class Action:
     extra: dict[str, Any] = field(default_factory=dict)
     uplink_bytes: int | None = None
     yield_until: int | None = None
+    extra_region: tuple[tuple[float, float], ...] = ()
 
 
 class Behavior(Protocol):

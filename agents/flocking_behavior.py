@@ -71,7 +71,7 @@ class Flocking:
             r_max=g.r_max_m,
             k_phi=float(p.get("k_phi", 1.0)),
             epsilon=float(p.get("epsilon", 0.01 * d)),
-            u_max=float(p.get("u_max", g.v_max * ctx.dt)),
+            u_max=float(p.get("u_max", g.v_max * ctx.plan_period)),
             body_radius=g.radius_m,
             margin=float(p.get("margin_m", 0.05 * d)),
             yielding=bool(p.get("yielding", False)),
@@ -119,5 +119,6 @@ class Flocking:
             "velocity", (float(step[0]), float(step[1])), mode=mode,
             waypoint=(float(res.waypoint[0]), float(res.waypoint[1])),
             safe_region=polygon_vertices(res.safe_region), extra=extra,
+            extra_region=polygon_vertices(res.region),
             yield_until=obs.k + self.yield_ticks if decided else None,
         )

@@ -96,7 +96,7 @@ class Formation:
         self.schedule = [(float(t), float(a)) for t, a in p.get("heading_schedule", [[0.0, 0.0]])]
         noise = p.get("noise")
         self.noise = (float(noise[0]), float(noise[1])) if noise is not None else None
-        self.u_max = float(p.get("u_max", g.v_max * ctx.dt))
+        self.u_max = float(p.get("u_max", g.v_max * ctx.plan_period))
         self.rules = str(p.get("rules", "extended"))
         self.weight_nf = None
         if self.kind == "navigation":
@@ -151,4 +151,5 @@ class Formation:
             extra["alpha"] = float(alpha)
         return state, Action("velocity", (float(step[0]), float(step[1])), mode=str(res.mirror_rule),
                              waypoint=(float(waypoint[0]), float(waypoint[1])),
-                             safe_region=polygon_vertices(sr.shrunk), extra=extra)
+                             safe_region=polygon_vertices(sr.shrunk), extra=extra,
+                             extra_region=polygon_vertices(sr.region))

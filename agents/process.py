@@ -44,7 +44,10 @@ def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = No
     scenario = scenario_from_dict(scenario_dict)
     ctx = AgentContext(agent_id=agent_id, scenario=scenario, group=scenario.agent_group(agent_id),
                        cache_dir=cache_dir)
-    return behavior_class(ctx.group.behavior)(ctx)
+    behavior = behavior_class(ctx.group.behavior)(ctx)
+    from agents.twolevel import TwoLevel, needs_two_levels
+
+    return TwoLevel(ctx, behavior) if needs_two_levels(ctx) else behavior
 
 
 def observation_from(sense: Sense, link: Link | None, heading: float | None) -> Observation:

@@ -98,13 +98,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output file: .png, .gif or .mp4")
     p.add_argument("--max-frames", type=int, default=300, help="most animation frames")
 
+    p = sub.add_parser("export", help="convert a log for other tools: --foxglove writes a Foxglove scene",
+                       description="Write the run recorded in LOG as a Foxglove 3D/2D scene: an MCAP file of "
+                                   "foxglove.SceneUpdate messages (JSON, with Foxglove's JSON schemas) on "
+                                   "/scene/obstacles, /scene/goal, /scene/bodies and /scene/regions, stamped "
+                                   "with the simulated time of each tick. Open it in Foxglove Studio and add "
+                                   "a 3D panel.",
+                       epilog="example:\n  commflock export runs/crossing/log.mcap --foxglove crossing-scene.mcap",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", type=Path, help="a run's log.mcap")
+    p.add_argument("--foxglove", type=Path, required=True, metavar="OUT.mcap",
+                   help="write the Foxglove scene to this .mcap file")
+
+    p = sub.add_parser("watch", help="watch a live run: a window, or a self-refreshing PNG and HTML page",
+                       description="Subscribe to a live run's world/state and agent statuses and redraw the "
+                                   "bodies, safe regions and waypoints: in a window when a display is "
+                                   "available, else DIR/watch.png (re-rendered at most every --interval "
+                                   "seconds) and DIR/watch.html, a page that reloads itself. Ends when the "
+                                   "run ends or on Ctrl-C.",
+                       epilog="examples:\n  commflock watch crossing-1a2b3c --scenario crossing\n"
+                              "  commflock watch crossing-1a2b3c --once --out /tmp/look\n"
+                              "  commflock watch field-1a2b3c --connect tcp/10.0.0.5:7447 --out watch",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run", help="the run's name (see 'commflock ps')")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="folder for watch.png and watch.html (default: the run's output folder + /watch; with "
+                        "--connect to a run not listed here, ./watch-RUN)")
+    p.add_argument("--interval", type=float, default=1.0, metavar="S",
+                   help="shortest time between redraws [s] (default 1)")
+    p.add_argument("--once", action="store_true", help="write one frame after the first state arrives, then exit")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="the run's router endpoint (skips the lookup of live runs)")
+    p.add_argument("--scenario", metavar="NAME_OR_FILE",
+                   help="the run's scenario (file or built-in name) to draw the map and body shapes; without it "
+                        "bodies are dots on a plain axis")
+
     p = sub.add_parser("router", help="run a standalone zenoh router (a 'site' for agents on other machines)",
                        description="Run a zenoh router until Ctrl-C. Agents on this machine connect to it with "
-                                   "'commflock agent --connect'; --connect links it to another site's router.",
-                       epilog="example:\n  commflock router --listen tcp/127.0.0.1:7448 --connect tcp/127.0.0.1:7447",
+                                   "'commflock agent --connect'; --connect links it to another site's router. "
+                                   "TLS, logins and access control: see docs/security.md.",
+                       epilog="examples:\n  commflock router --listen tcp/127.0.0.1:7448 --connect tcp/127.0.0.1:7447\n"
+                              "  commflock router --listen tls/0.0.0.0:7448 --connect tls/site-a.lan:7447 "
+                              "--tls-ca ca.pem --tls-cert site-b.pem --tls-key site-b.key --usrpwd-dict usrpwd.txt "
+                              "--acl-run field-1 --acl-agents 4,5 --acl-routers site-a",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--listen", action="append", required=True, help="endpoint to listen on")
     p.add_argument("--connect", action="append", help="another router to link to")
+    _add_security_args(p, router=True)
 
     p = sub.add_parser("agent", help="run one agent that joins a run from another machine",
                        description="Run one agent process in the foreground, connected to a router, as part of a "
@@ -118,6 +158,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, help="the run's scenario (file or built-in name)")
     p.add_argument("--seed", type=int)
     p.add_argument("--agents", type=int)
+    _add_security_args(p, router=False)
+
+    p = sub.add_parser("security-init", help="write a throwaway CA, certificates and passwords for a first try",
+                       description="Write DIR/ca.pem, a certificate and key per site and agent, DIR/passwords/<name> "
+                                   "and DIR/usrpwd.txt, for the TLS + login + access-control setup of "
+                                   "docs/security.md. For production, use your own CA.",
+                       epilog="example:\n  commflock security-init secrets --agents 4,5 --sites site-a,site-b "
+                              "--hosts localhost,127.0.0.1",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("dir", type=Path)
+    p.add_argument("--agents", required=True, help="agent ids, e.g. 4,5 or 10-19")
+    p.add_argument("--sites", default="site-a,site-b", help="router names (certificate common names)")
+    p.add_argument("--hosts", default="localhost,127.0.0.1",
+                   help="host names / addresses the routers are reached at (in every certificate)")
+    p.add_argument("--days", type=int, default=30, help="certificate validity (default 30)")
 
     p = sub.add_parser("steer", help="steer a running formation: set the heading of its linear weight",
                        description="Publish the heading alpha of the linear weight (4.14) to a live run; every "
@@ -143,6 +198,44 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("reproductions"), help="output folder")
     p.add_argument("--list", action="store_true", help="list the registered reproductions")
     return parser
+
+
+def _add_security_args(p: argparse.ArgumentParser, *, router: bool) -> None:
+    g = p.add_argument_group("security (docs/security.md; all off by default)")
+    g.add_argument("--tls-ca", type=Path, metavar="FILE",
+                   help="CA certificate that signed the other side's certificate" +
+                        (" (a router with tls/ --listen then requires client certificates: mTLS)" if router else ""))
+    g.add_argument("--tls-cert", type=Path, metavar="FILE", help="this node's certificate (PEM)")
+    g.add_argument("--tls-key", type=Path, metavar="FILE", help="this node's private key (PEM)")
+    g.add_argument("--user", metavar="NAME", help="login user name" + (" towards the router it connects to" if router
+                                                                      else " (agent-<id> for the access control)"))
+    g.add_argument("--password-file", type=Path, metavar="FILE", help="file with the password on its first line")
+    if router:
+        g.add_argument("--usrpwd-dict", type=Path, metavar="FILE", help="admit only the user:password lines of FILE")
+        g.add_argument("--acl-run", metavar="RUN", help="enforce the run's access control: each agent publishes "
+                                                        "only on its own keys")
+        g.add_argument("--acl-agents", metavar="IDS", help="the agents that connect to this router, e.g. 4,5 or 10-19")
+        g.add_argument("--acl-routers", metavar="NAMES",
+                       help="certificate common names of the linked routers (other sites), e.g. site-a")
+        g.add_argument("--acl-match", choices=("username", "cert", "both"), default="username",
+                       help="recognise agents by login user name (default), certificate common name, or both")
+
+
+def _security_options(args: argparse.Namespace):
+    from orchestrator.security_setup import SecurityOptions, parse_ids, parse_names
+
+    return SecurityOptions(
+        tls_ca=args.tls_ca, tls_cert=args.tls_cert, tls_key=args.tls_key, user=args.user,
+        password_file=args.password_file, usrpwd_dict=getattr(args, "usrpwd_dict", None),
+        acl_run=getattr(args, "acl_run", None), acl_agents=parse_ids(getattr(args, "acl_agents", None)),
+        acl_routers=parse_names(getattr(args, "acl_routers", None)), acl_match=getattr(args, "acl_match", "username"))
+
+
+def _report_security(setup) -> None:
+    for line in setup.summary:
+        print(f"security: {line}", flush=True)
+    for line in setup.warnings:
+        print(f"commflock: warning: {line}", file=sys.stderr, flush=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -330,6 +423,29 @@ def _navigation_for(log: Path):
     return navigation_for_log(log)
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from orchestrator.foxglove import export_foxglove
+
+    result = export_foxglove(args.log, args.foxglove)
+    print(f"wrote {result.out}: {result.ticks} ticks of {result.agents} agents as foxglove.SceneUpdate on "
+          f"{', '.join(f'{t} ({n})' for t, n in result.messages.items())}")
+    return 0
+
+
+def _cmd_watch(args: argparse.Namespace) -> int:
+    from bus.session import split_endpoints
+    from orchestrator.watch import WatchOptions, watch_run
+
+    if not args.interval > 0:
+        raise CommflockError(f"--interval must be > 0 seconds, got {args.interval}")
+    result = watch_run(args.run, WatchOptions(out_dir=args.out, interval_s=args.interval, once=args.once,
+                                              connect=split_endpoints(args.connect), scenario=args.scenario))
+    where = f"; last frame in {result.png}" if result.png else ""
+    print(f"watch {args.run}: {result.frames} frame(s), last tick {result.last_tick}, "
+          f"{result.rejected} payload(s) rejected; {result.reason}{where}")
+    return 130 if result.reason == "interrupted" else 0
+
+
 def _cmd_router(args: argparse.Namespace) -> int:
     import signal
     import threading
@@ -338,13 +454,25 @@ def _cmd_router(args: argparse.Namespace) -> int:
 
     from bus.session import BusConfig, split_endpoints, zenoh_config
 
-    conf = BusConfig(mode="router", listen=split_endpoints(args.listen), connect=split_endpoints(args.connect))
+    from orchestrator.security_setup import router_setup
+
+    listen, connect = split_endpoints(args.listen), split_endpoints(args.connect)
+    setup = router_setup(_security_options(args), listen, connect)
+    conf = BusConfig(mode="router", listen=listen, connect=connect, extra=setup.extra)
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *a: done.set())
     signal.signal(signal.SIGINT, lambda *a: done.set())
-    with zenoh.open(zenoh_config(conf)):
+    try:
+        session = zenoh.open(zenoh_config(conf))
+    except zenoh.ZError as exc:
+        if not setup.extra:
+            raise
+        raise CommflockError(f"the router did not start: {exc}; check the --tls-* files (PEM certificate and "
+                             "its key) and that the --listen ports are free") from None
+    with session:
         print(f"router listening on {', '.join(conf.listen)}" +
               (f", linked to {', '.join(conf.connect)}" if conf.connect else ""), flush=True)
+        _report_security(setup)
         done.wait()
     return 0
 
@@ -358,8 +486,35 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     scenario = resolve_scenario(args.scenario).with_overrides(seed=args.seed, agents=args.agents)
     if not 0 <= args.id < scenario.agent_count:
         raise CommflockError(f"--id {args.id}: scenario {scenario.name!r} has agents 0..{scenario.agent_count - 1}")
-    agent_main(validate_run_name(args.run), args.id, scenario.to_dict(),
-               BusConfig(mode="client", connect=split_endpoints(args.connect)))
+    from orchestrator.security_setup import client_setup
+
+    connect = split_endpoints(args.connect)
+    setup = client_setup(_security_options(args), connect)
+    _report_security(setup)
+    import zenoh
+
+    try:
+        agent_main(validate_run_name(args.run), args.id, scenario.to_dict(),
+                   BusConfig(mode="client", connect=connect, extra=setup.extra))
+    except zenoh.ZError as exc:
+        if not setup.extra:
+            raise
+        raise CommflockError(f"agent {args.id} could not join {', '.join(connect)}: {exc}; check that --tls-ca is "
+                             "the CA that signed the router's certificate and that the certificate names the host "
+                             "in --connect, that the router demands no client certificate you did not give "
+                             "(--tls-cert/--tls-key), and --user/--password-file") from None
+    return 0
+
+
+def _cmd_security_init(args: argparse.Namespace) -> int:
+    from orchestrator.security_setup import parse_ids, parse_names, security_init
+
+    agents = parse_ids(args.agents, "--agents")
+    sites = parse_names(args.sites)
+    written = security_init(args.dir, agents=agents, sites=sites, hosts=parse_names(args.hosts), days=args.days)
+    print(f"wrote CA {written['ca']}, certificates for {', '.join(sites)} and agents {list(agents)}, passwords in "
+          f"{written['passwords']}/ and the routers' dictionary {written['dictionary']}. Keep {args.dir}/ca.key off "
+          "the robots; see docs/security.md for the commands.")
     return 0
 
 
@@ -378,7 +533,10 @@ _COMMANDS = {
     "steer": _cmd_steer,
     "router": _cmd_router,
     "agent": _cmd_agent,
+    "security-init": _cmd_security_init,
     "render": _cmd_render,
+    "export": _cmd_export,
+    "watch": _cmd_watch,
     "inspect": _cmd_inspect,
     "replay": _cmd_replay,
     "kill": _cmd_fault,

@@ -11,8 +11,12 @@ from bus.messages import Event, MessageError, WorldState, decode, decode_as
 __all__ = ["inspect_log", "format_inspection"]
 
 
-def inspect_log(path: Path) -> dict[str, Any]:
-    """Duration, ticks, agents, per-key counts and sizes, events, rejected and lost messages."""
+def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]:
+    """Duration, ticks, agents, per-key counts and sizes, events, rejected and lost messages.
+
+    ``footprints`` checks every vehicle footprint against its published safe region
+    (:func:`orchestrator.checks.footprint_violations`); by default only for runs with cars.
+    """
     log = read_log(path)
     times = [r.log_time_ns for r in log.records]
     rejected = 0
@@ -35,7 +39,20 @@ def inspect_log(path: Path) -> dict[str, Any]:
             elif msg.kind != "launch":
                 events.append({"wall_s": round(msg.wall_s, 4), "k": msg.k, "kind": msg.kind, "target": msg.target,
                                "detail": dict(msg.detail)})
+    footprint: dict[str, Any] | None = None
+    text = log.metadata.get("scenario_json")
+    if footprints is None and text:
+        import json
+
+        footprints = any(g["vehicle"] in ("kinematic-car", "dynamic-car") for g in json.loads(text)["groups"])
+    if footprints and text and not log.truncated:
+        from orchestrator.checks import footprint_violations
+
+        checks, bad = footprint_violations(path)
+        footprint = {"checks": checks, "violations": len(bad),
+                     "first": [{"agent": v.agent, "k": v.k, "margin_m": v.margin_m} for v in bad[:5]]}
     return {
+        "footprints": footprint,
         "path": str(path),
         "truncated": log.truncated,
         "problem": log.problem,
@@ -61,7 +78,13 @@ def format_inspection(info: dict[str, Any]) -> str:
         f"duration:   {info['duration_s']:.3f} s wall, {info['ticks']} ticks, {info['agents']} agents",
         f"messages:   {info['messages']} ({info['bytes'] / 1024:.1f} KiB), rejected {info['rejected']}, "
         f"lost in transport {info['lost_in_transport']}, lost in recorder {info['lost_in_recorder']}",
-        "keys:",
+    ]
+    if info.get("footprints"):
+        fp = info["footprints"]
+        lines.append(f"footprints: {fp['checks']} checks against the published safe regions, "
+                     f"{fp['violations']} outside" + (f" (first: {fp['first'][0]})" if fp["first"] else ""))
+    lines.append("keys:")
+    lines += [
     ]
     width = max((len(k) for k in info["keys"]), default=10)
     for key, entry in info["keys"].items():

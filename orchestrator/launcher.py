@@ -19,6 +19,7 @@ from typing import Any, Callable
 __all__ = ["Launcher", "Child", "PRELOAD"]
 
 PRELOAD = [
+    "orchestrator.forkserver_guard",
     "numpy",
     "scipy.spatial",
     "shapely",
@@ -31,6 +32,8 @@ PRELOAD = [
     "agents.simple",
     "agents.flocking_behavior",
     "agents.station_behavior",
+    "agents.formation_behavior",
+    "agents.twolevel",
     "world.process",
     "radio.process",
     "orchestrator.recorder",
@@ -42,6 +45,7 @@ _CONTEXT: Any = None
 def _context() -> Any:
     global _CONTEXT
     if _CONTEXT is None:
+        os.environ["COMMFLOCK_FORKSERVER_PARENT"] = str(os.getpid())
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(PRELOAD)
         _CONTEXT = ctx

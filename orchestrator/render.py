@@ -13,7 +13,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from bus.log import read_log
 from bus.messages import MessageError, Status, WorldState, decode_as
 from bus.scenario import Scenario, scenario_from_dict
 
-__all__ = ["RunFrames", "load_frames", "render_log"]
+__all__ = ["RunFrames", "load_frames", "render_log", "draw_map", "draw_state"]
 
 
 @dataclass
@@ -65,7 +65,18 @@ def load_frames(log_path: Path) -> RunFrames:
     return RunFrames(scenario, ks, poses, alive, statuses)
 
 
-def _draw_map(ax: Any, scenario: Scenario, nav: Callable | None) -> None:
+def draw_map(ax: Any, scenario: Scenario, nav: Callable | None = None) -> None:
+    """Draw ``scenario``'s map on ``ax``: obstacles, world bounds, goals and their radius.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Where to draw; its limits are set to the world bounds, aspect equal.
+    scenario : Scenario
+        The run's scenario.
+    nav : callable, optional
+        A navigation function on (M, 2) points [m] whose contours are drawn underneath.
+    """
     from matplotlib.patches import Circle, Polygon as PatchPolygon
 
     xmin, ymin, xmax, ymax = scenario.world.bounds
@@ -88,30 +99,58 @@ def _draw_map(ax: Any, scenario: Scenario, nav: Callable | None) -> None:
     ax.set_aspect("equal")
 
 
-def _draw_bodies(ax: Any, frames: RunFrames, index: int) -> list:
+
+def draw_state(ax: Any, scenario: Scenario | None, poses: Any, alive: Any,
+               statuses: Mapping[int, Status | None]) -> list:
+    """Draw the bodies of one tick, with each living agent's safe region and waypoint.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    scenario : Scenario or None
+        Gives each body's shape (disc radius, or a car's length and width); without it
+        every body is a dot of fixed screen size.
+    poses : array_like, shape (N, 3)
+        x [m], y [m], theta [rad] of agent ``i`` in row ``i``.
+    alive : array_like of bool, shape (N,)
+        Killed agents are grey and crossed out, and their regions are not drawn.
+    statuses : mapping of int to Status
+        The newest status of each agent (missing or None: nothing drawn for it).
+
+    Returns
+    -------
+    list
+        The artists added, so an animation can remove them before the next frame.
+    """
     from matplotlib.patches import Circle, Polygon as PatchPolygon
 
-    from world.physics import body_specs
-
     artists = []
-    specs = body_specs(frames.scenario)
-    k = int(frames.ticks[index])
-    for i, (x, y, th) in enumerate(frames.poses[index]):
-        spec = specs[i]
-        dead = not frames.alive[index, i]
+    specs = None
+    if scenario is not None:
+        from world.physics import body_specs
+
+        specs = body_specs(scenario)
+    for i, (x, y, th) in enumerate(np.asarray(poses, dtype=float)):
+        dead = not bool(alive[i])
         color = "0.5" if dead else f"C{i % 10}"
-        if spec.vehicle in ("kinematic-car", "dynamic-car"):
-            c, s = math.cos(th), math.sin(th)
-            hl, hw = spec.length / 2, spec.width / 2
-            corners = [(x + c * a - s * b, y + s * a + c * b) for a, b in ((-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw))]
-            patch = PatchPolygon(corners, closed=True, color=color, alpha=0.8)
-            artists.append(ax.plot([x, x + c * hl], [y, y + s * hl], color="k", lw=0.8)[0])
+        spec = specs[i] if specs is not None and i < len(specs) else None
+        if spec is None:
+            artists.append(ax.plot(x, y, marker="o", ms=7, color=color, alpha=0.8, ls="none")[0])
         else:
-            patch = Circle((x, y), spec.radius, color=color, alpha=0.8)
-        artists.append(ax.add_patch(patch))
+            if spec.vehicle in ("kinematic-car", "dynamic-car"):
+                c, s = math.cos(th), math.sin(th)
+                hl, hw = spec.length / 2, spec.width / 2
+                corners = [(x + c * a - s * b, y + s * a + c * b)
+                           for a, b in ((-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw))]
+                patch = PatchPolygon(corners, closed=True, color=color, alpha=0.8)
+                artists.append(ax.plot([x, x + c * hl], [y, y + s * hl], color="k", lw=0.8)[0])
+            else:
+                patch = Circle((x, y), spec.radius, color=color, alpha=0.8)
+            artists.append(ax.add_patch(patch))
         if dead:
             artists.append(ax.plot(x, y, marker="x", color="k", ms=8)[0])
-        status = _last_status(frames.statuses.get(i, {}), k)
+        status = statuses.get(i)
         if status is not None and not dead:
             if len(status.safe_region) >= 3:
                 artists.append(ax.add_patch(PatchPolygon(status.safe_region, closed=True, fill=False,
@@ -119,6 +158,12 @@ def _draw_bodies(ax: Any, frames: RunFrames, index: int) -> list:
             if status.waypoint is not None:
                 artists.append(ax.plot(*status.waypoint, marker=".", color=color, ms=4)[0])
     return artists
+
+
+def _draw_bodies(ax: Any, frames: RunFrames, index: int) -> list:
+    k = int(frames.ticks[index])
+    statuses = {i: _last_status(frames.statuses.get(i, {}), k) for i in range(frames.poses.shape[1])}
+    return draw_state(ax, frames.scenario, frames.poses[index], frames.alive[index], statuses)
 
 
 def _last_status(by_k: dict[int, Status], k: int) -> Status | None:
@@ -152,7 +197,7 @@ def render_log(log_path: Path, out: Path, *, nav: Callable | None = None, max_fr
     xmin, ymin, xmax, ymax = frames.scenario.world.bounds
     aspect = (ymax - ymin) / (xmax - xmin)
     fig, ax = plt.subplots(figsize=(7, max(3.0, 7 * aspect)))
-    _draw_map(ax, frames.scenario, nav)
+    draw_map(ax, frames.scenario, nav)
     ax.set_title(f"{frames.scenario.name}: t = {frames.ticks[-1] * frames.scenario.dt_s:.1f} s")
     if suffix == ".png":
         if trail:
@@ -204,7 +249,7 @@ def render_snapshots(log_path: Path, out: Path, *, ticks: list[int] | None = Non
         chosen = np.array([int(np.argmin(np.abs(frames.ticks - k))) for k in ticks])
     xmin, ymin, xmax, ymax = frames.scenario.world.bounds
     fig, ax = plt.subplots(figsize=(7, max(3.0, 7 * (ymax - ymin) / (xmax - xmin))))
-    _draw_map(ax, frames.scenario, nav)
+    draw_map(ax, frames.scenario, nav)
     for n, index in enumerate(chosen):
         p = frames.poses[index]
         marker = "*" if n % 2 == 0 else "."

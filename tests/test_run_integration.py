@@ -101,3 +101,30 @@ def test_interrupted_run_leaves_nothing_behind(tmp_path, signum):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["interrupted"] is True and summary["ticks"] >= 5
     assert not read_log(tmp_path / "log.mcap").truncated
+
+
+def test_sigkilled_orchestrator_takes_the_swarm_with_it(tmp_path):
+    """A SIGKILL cannot be caught; the kernel must still take every robot process down."""
+    import os
+    import time
+
+    endpoint = free_loopback_endpoint()
+    run_name = "killed-orchestrator"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "run", "hold", "--duration", "300", "--realtime", "--quiet",
+         "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+    ticking = threading.Event()
+    with _open_when_up(endpoint) as session:
+        sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
+            s.payload.to_bytes(), Clock).k >= 3 and ticking.set())
+        assert ticking.wait(60)
+        assert len(processes_of_run(run_name)) >= 8
+        proc.kill()
+        proc.wait(10)
+        sub.undeclare()
+    deadline = time.monotonic() + 10
+    while processes_of_run(run_name) and time.monotonic() < deadline:
+        time.sleep(0.1)  # the kernel delivers the death signals asynchronously
+    assert processes_of_run(run_name) == []

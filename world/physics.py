@@ -46,6 +46,7 @@ class BodySpec:
     a_max: float = 1.0
     omega_max: float = 2.0
     drive_accel: float = 100.0
+    rear_overhang: float = 0.0
 
 
 def body_specs(scenario: Scenario) -> list[BodySpec]:
@@ -56,13 +57,17 @@ def body_specs(scenario: Scenario) -> list[BodySpec]:
         if group.vehicle in ("kinematic-car", "dynamic-car"):
             length = float(p.get("length_m", 4.0 * group.radius_m))
             width = float(p.get("width_m", 2.0 * group.radius_m))
+            wheelbase = float(p.get("wheelbase_m", 0.6 * length))
+            overhang = (length - wheelbase) / 2
             spec = BodySpec(
                 vehicle=group.vehicle,
-                radius=0.5 * math.hypot(length, width),
+                # The body's position is the rear-axle midpoint, the reference point of (4.16).
+                radius=math.hypot(max(length - overhang, overhang), width / 2),
+                rear_overhang=overhang,
                 v_max=group.v_max,
                 length=length,
                 width=width,
-                wheelbase=float(p.get("wheelbase_m", 0.6 * length)),
+                wheelbase=wheelbase,
                 delta_max=float(p.get("delta_max_rad", 0.6)),
                 a_max=float(p.get("a_max", 1.0)),
                 drive_accel=float(p.get("drive_accel", 100.0)),
@@ -144,8 +149,8 @@ class World:
         body.position = (x, y)
         body.angle = heading
         if spec.vehicle in ("kinematic-car", "dynamic-car"):
-            hl, hw = spec.length / 2, spec.width / 2
-            shape: pymunk.Shape = pymunk.Poly(body, [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)])
+            back, front, hw = -spec.rear_overhang, spec.length - spec.rear_overhang, spec.width / 2
+            shape: pymunk.Shape = pymunk.Poly(body, [(back, -hw), (front, -hw), (front, hw), (back, hw)])
         else:
             shape = pymunk.Circle(body, spec.radius)
         shape.collision_type = AGENT

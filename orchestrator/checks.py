@@ -1,0 +1,67 @@
+"""Checks on a recorded run that the tests and ``commflock inspect`` share.
+
+:func:`footprint_violations`: every vehicle's footprint, at the pose the world recorded,
+must lie inside the safe region the agent last published (the two-level architecture's
+promise, §4.2.4). The region published at tick k is the one its low level drives in from
+tick k on, so the footprint at ticks k and k+1 is checked against it.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from shapely.geometry import Polygon
+
+from bus.log import read_log
+from bus.messages import MessageError, Status, decode_as
+from bus.scenario import scenario_from_dict
+from orchestrator.summary import world_states
+
+__all__ = ["FootprintViolation", "footprint_violations"]
+
+
+@dataclass(frozen=True)
+class FootprintViolation:
+    agent: int
+    k: int
+    margin_m: float  # signed distance of the footprint to the region's boundary (negative: outside)
+
+
+def footprint_violations(log_path: Path, *, tol: float = 1e-3, max_report: int = 20) -> tuple[int, list]:
+    """Count footprint-outside-region events; return (checks made, first violations).
+
+    Only agents that publish a safe region are checked (a region of fewer than three
+    vertices, e.g. a ``hold`` agent, is skipped), and dead agents are not checked.
+    """
+    from agents.behavior import AgentContext
+    from agents.twolevel import vehicle_model
+    from agents.vehicles import PoseState, footprint_margin
+
+    log = read_log(log_path)
+    scenario = scenario_from_dict(json.loads(log.metadata["scenario_json"]))
+    models = [vehicle_model(AgentContext(i, scenario, scenario.agent_group(i))) for i in range(scenario.agent_count)]
+    states = {st.k: st for st in world_states(log)}
+    regions: dict[int, dict[int, Polygon]] = {}
+    for rec in log.iter_messages("commflock/*/agent/*/status"):
+        try:
+            st = decode_as(rec.payload, Status)
+        except MessageError:
+            continue
+        if len(st.safe_region) >= 3:
+            regions.setdefault(st.id, {})[st.k] = Polygon(st.safe_region)
+    checks = 0
+    violations: list[FootprintViolation] = []
+    for agent, by_k in regions.items():
+        for k, region in by_k.items():
+            for kk in (k, k + 1):
+                state = states.get(kk)
+                if state is None or not state.alive[agent]:
+                    continue
+                x, y, theta = state.poses[agent]
+                margin = footprint_margin(models[agent].footprint(PoseState(x, y, theta)), region)
+                checks += 1
+                if margin < -tol and len(violations) < max_report:
+                    violations.append(FootprintViolation(agent, kk, margin))
+    return checks, violations
