@@ -15,6 +15,7 @@ BUILTIN = {
     "station": "agents.station_behavior:Station",
     "flocking": "agents.flocking_behavior:Flocking",
     "formation": "agents.formation_behavior:Formation",
+    "track": "agents.track_behavior:Track",
 }
 
 

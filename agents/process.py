@@ -47,7 +47,8 @@ def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = No
     behavior = behavior_class(ctx.group.behavior)(ctx)
     from agents.twolevel import TwoLevel, needs_two_levels
 
-    return TwoLevel(ctx, behavior) if needs_two_levels(ctx) else behavior
+    drives_itself = getattr(behavior, "drives_itself", False)
+    return TwoLevel(ctx, behavior) if needs_two_levels(ctx) and not drives_itself else behavior
 
 
 def observation_from(sense: Sense, link: Link | None, heading: float | None) -> Observation:
@@ -184,7 +185,8 @@ class AgentIO:
                                                   until_k=int(action.yield_until))))
         self.pub_cmd.put(encode(Cmd(seq=self._seq("cmd"), k=k, id=self.id, kind=action.cmd_kind,
                                     u=(float(action.u[0]), float(action.u[1])),
-                                    yield_until=-1 if action.yield_until is None else int(action.yield_until))))
+                                    yield_until=-1 if action.yield_until is None else int(action.yield_until),
+                                    offered_bytes=int(action.uplink_bytes or 0))))
 
     def close(self) -> None:
         for sub in self.subs:

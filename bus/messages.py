@@ -162,7 +162,8 @@ class WorldState(Message):
     DOC: ClassVar[str] = (
         "ids; poses (x [m], y [m], theta [rad]); velocities (vx, vy [m/s], omega [rad/s]); "
         "alive (token present); cumulative contact counts; smallest surface gap this tick [m]; "
-        "cumulative missed commands; wall-clock timing of the previous tick [ms] (publish, wait, physics)"
+        "cumulative missed commands; wall-clock timing of the previous tick [ms] (publish, wait, physics); "
+        "bytes each agent offered the radio during the previous tick (relayed from its cmd)"
     )
     seq: int
     k: int
@@ -176,6 +177,7 @@ class WorldState(Message):
     min_gap_m: float
     deadline_misses: int
     timing: dict = field(default_factory=dict)
+    offered_bytes: tuple[int, ...] = ()
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
@@ -189,6 +191,7 @@ class WorldState(Message):
         "min_gap_m": _float,
         "deadline_misses": _int,
         "timing": _scalars,
+        "offered_bytes": _list(_int),
     }
 
 
@@ -291,7 +294,8 @@ class Cmd(Message):
     TYPE: ClassVar[str] = "cmd"
     DOC: ClassVar[str] = (
         "kind (velocity|unicycle|car|accel) and the two inputs u for tick k; yield_until: the last tick "
-        "the agent stands still yielding (§4.3.3), -1 if it does not yield"
+        "the agent stands still yielding (§4.3.3), -1 if it does not yield; offered_bytes: what it "
+        "offers the radio from its buffer during the tick (also on uplink)"
     )
     seq: int
     k: int
@@ -299,6 +303,7 @@ class Cmd(Message):
     kind: str
     u: tuple[float, float]
     yield_until: int = -1
+    offered_bytes: int = 0
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
@@ -306,6 +311,7 @@ class Cmd(Message):
         "kind": _cmd_kind,
         "u": _vector(2),
         "yield_until": _int,
+        "offered_bytes": _int,
     }
 
 

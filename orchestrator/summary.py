@@ -19,7 +19,7 @@ import numpy as np
 from bus.log import LogContents, read_log
 import msgpack
 
-from bus.messages import Event, MessageError, ProcessStats, WorldState, decode, decode_as
+from bus.messages import Event, MessageError, ProcessStats, Status, WorldState, decode, decode_as
 from bus.scenario import Scenario
 
 __all__ = ["write_outputs", "summarize", "world_states"]
@@ -118,6 +118,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         reached_final = [bool(d <= goal_radius) for d in np.hypot(*(p - g).T)]
     min_gap = min((st.min_gap_m for st in states), default=math.inf)
     faults = [{"target": e.target, **e.detail} for e in events if e.kind == "fault_summary"]
+    _buffer_losses(log, faults)
     unplanned_deaths = [{"target": e.target, **e.detail} for e in events
                         if e.kind == "death" and "fault" not in e.detail]
     cmd_counts: dict[int, int] = {}
@@ -170,6 +171,23 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "faults": faults,
         "unplanned_deaths": unplanned_deaths,
     }
+
+
+def _buffer_losses(log: LogContents, faults: list[dict[str, Any]]) -> None:
+    """Add ``buffer_lost_bytes`` to agent kills: what the agent's last status said it held."""
+    for fault in faults:
+        if fault.get("action") not in ("kill", "restart") or not str(fault["target"]).startswith("agent/"):
+            continue
+        agent = fault["target"].split("/")[1]
+        held = 0
+        for rec in log.iter_messages(f"commflock/*/agent/{agent}/status"):
+            try:
+                st = decode_as(rec.payload, Status)
+            except MessageError:
+                continue
+            if st.k <= fault.get("tick", -1):
+                held = st.buffer_bytes
+        fault["buffer_lost_bytes"] = held
 
 
 def _families(key_counts: dict[str, tuple[int, int]]) -> dict[str, int]:

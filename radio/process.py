@@ -69,7 +69,10 @@ class RadioModel:
         """Bytes of ``offered_bytes`` that reach the base station during tick k."""
         if offered_bytes <= 0:
             return 0
-        per_tick = int(self.nominal_bps * self.scenario.dt_s / (8 * self.frame_bytes))
+        # Frames the nominal rate allows in tick k: floor((k+1) f) - floor(k f), so the
+        # long-run rate is exactly nominal even when f = rate * dt / frame bits is fractional.
+        f = self.nominal_bps * self.scenario.dt_s / (8 * self.frame_bytes)
+        per_tick = int(math.floor((k + 1) * f) - math.floor(k * f))
         frames = min(math.ceil(offered_bytes / self.frame_bytes), per_tick)
         rng = np.random.default_rng([self.seed, k, agent, 0xF4A])
         received = int(np.count_nonzero(rng.random(frames) < prr))
@@ -105,22 +108,20 @@ class RadioLoop:
         pub.put(encode(message(seq=seq, **fields)))
 
     def on_uplink(self, sample: zenoh.Sample) -> None:
-        msg = self.rejected.decode(sample.payload.to_bytes(), Uplink)
-        if msg is not None and 0 <= msg.id < self.n:
-            with self.lock:
-                self.offers[(msg.id, msg.k)] = max(0, msg.offered_bytes)
+        """Uplink messages are the log's record; only malformed ones matter here (counted)."""
+        self.rejected.decode(sample.payload.to_bytes(), Uplink)
 
     def on_state(self, sample: zenoh.Sample) -> None:
         state = self.rejected.decode(sample.payload.to_bytes(), WorldState)
         if state is None or len(state.poses) != self.n:
             return
         k = state.k
-        with self.lock:
-            offers = {key: v for key, v in self.offers.items() if key[1] == k - 1}
-            self.offers = {key: v for key, v in self.offers.items() if key[1] >= k - 1}
+        # The offers of tick k-1 come relayed in this state (the world took them from each
+        # agent's cmd), so they are complete and the same in every run; the agents' own
+        # uplink messages are the record of them.
         delivered = np.zeros(self.n, dtype=np.int64)
-        for (agent, k_offer), offered in offers.items():
-            delivered[agent] = self.model.deliver(agent, k_offer, offered, float(self.last_prr[agent]))
+        for agent, offered in enumerate(state.offered_bytes[: self.n]):
+            delivered[agent] = self.model.deliver(agent, k - 1, int(offered), float(self.last_prr[agent]))
         self.totals += delivered
         positions = np.array(state.poses, dtype=float)[:, :2]
         fig = self.model.link_figures(positions, k)

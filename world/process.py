@@ -53,7 +53,8 @@ class WorldLoop:
         self.cond = threading.Condition()
         self.alive: set[int] = set()
         self.latest: dict[int, Cmd] = {}
-        self.yields: dict[int, tuple[int, int]] = {}  # agent -> (tick announced, last tick yielding)
+        self.yields: dict[int, tuple[int, int]] = {}
+        self.offered = [0] * self.n  # bytes offered during the tick last integrated  # agent -> (tick announced, last tick yielding)
         self.stop = False
         self.barriers = barriers
         self.timing: dict[str, float] = {}
@@ -170,6 +171,7 @@ class WorldLoop:
             min_gap_m=self.world.min_gap(),
             deadline_misses=self.deadline_misses,
             timing=dict(self.timing),
+            offered_bytes=tuple(self.offered),
         )
         pos = poses[:, :2]
         with self.cond:
@@ -206,13 +208,19 @@ class WorldLoop:
         return cmd is not None and cmd.k == k
 
     def commands_for(self, k: int, expected: set[int]) -> list[tuple[str, tuple[float, float]]]:
-        """One (kind, u) per agent for tick k; brake where none came (counted if expected)."""
+        """One (kind, u) per agent for tick k; brake where none came (counted if expected).
+
+        The bytes each command offers the radio are kept and relayed in the next
+        ``world/state``: the radio then serves exactly the offers of the tick it follows,
+        in the run and in any rerun of it.
+        """
         lockstep = self.scenario.mode == "lockstep"
         out = []
         with self.cond:
             for i in range(self.n):
                 cmd = self.latest.get(i)
                 fresh = cmd is not None and (cmd.k == k if lockstep else k - cmd.k <= STALE_TICKS)
+                self.offered[i] = max(0, cmd.offered_bytes) if fresh else 0
                 if fresh:
                     out.append((cmd.kind, cmd.u))
                 else:
