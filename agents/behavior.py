@@ -99,6 +99,7 @@ class Observation:
     link: Link | None = None
     yielding: dict[int, int] = field(default_factory=dict)
     heading: float | None = None
+    neighbor_headings: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -70,6 +70,7 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None) -> 
         link=link,
         yielding={i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag},
         heading=heading,
+        neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
     )
 
 

@@ -80,6 +80,9 @@ class TwoLevel:
         period = float(ctx.group.params.get("plan_period_s", ctx.scenario.dt_s))
         self.plan_every = max(1, int(round(period / ctx.scenario.dt_s)))
         self._polygons: dict[tuple, Polygon] = {}
+        self.margin = float(ctx.group.params.get("footprint_margin_m", 0.05))
+        n = ctx.scenario.agent_count
+        self.models = [vehicle_model(AgentContext(i, ctx.scenario, ctx.scenario.agent_group(i))) for i in range(n)]
 
     def initial_state(self) -> TwoLevelMemory:
         return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle))
@@ -92,12 +95,43 @@ class TwoLevel:
             poly = self._polygons[coords] = Polygon(coords) if len(coords) >= 3 else Polygon()
         return poly
 
+    def _own_region(self, coords: tuple[tuple[float, float], ...], obs: Observation) -> tuple:
+        """The high level's W, made to hold our footprint and none of our neighbours'.
+
+        The high level sees points (rear axles); vehicles have extent. W' = (W ∪ own
+        footprint) minus every sensed neighbour's footprint grown by a margin. As all
+        agents plan at the same tick from the same instant, the regions stay disjoint:
+        what one adds (its own footprint) is what every neighbour removes.
+        """
+        if len(coords) < 3 or isinstance(self.vehicle, Holonomic):
+            return coords
+        from shapely import union_all
+
+        x, y, theta = (float(v) for v in obs.pose)
+        region = Polygon(coords).union(self.vehicle.footprint(PoseState(x, y, theta)).buffer(self.margin))
+        others = []
+        headings = obs.neighbor_headings
+        for j, (nid, pos) in enumerate(zip(obs.neighbor_ids, obs.neighbor_positions)):
+            th = float(headings[j]) if headings is not None and j < len(headings) else 0.0
+            model = self.models[int(nid)] if 0 <= int(nid) < len(self.models) else self.vehicle
+            others.append(model.footprint(PoseState(float(pos[0]), float(pos[1]), th)).buffer(self.margin))
+        if others:
+            region = region.difference(union_all(others))
+        if region.geom_type != "Polygon":
+            parts = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
+            mine = Polygon(self.vehicle.footprint(PoseState(x, y, theta)))
+            parts.sort(key=lambda g: (not g.intersects(mine), -g.area))
+            region = parts[0] if parts else Polygon()
+        if region.is_empty:
+            return ()
+        return tuple((float(a), float(b)) for a, b in list(region.exterior.coords)[:-1])
+
     def step(self, state: TwoLevelMemory, obs: Observation) -> tuple[TwoLevelMemory, Action]:
         replan = state.waypoint is None or obs.k % self.plan_every == 0
         if replan:
             high_state, plan = self.high.step(state.high, obs)
             waypoint = plan.waypoint if plan.waypoint is not None else (float(obs.pose[0]), float(obs.pose[1]))
-            region = plan.extra_region or plan.safe_region
+            region = self._own_region(plan.extra_region or plan.safe_region, obs)
             state = TwoLevelMemory(high=high_state, low=state.low, waypoint=waypoint, region=region, status=plan)
         x, y, theta = (float(v) for v in obs.pose)
         speed = math.hypot(float(obs.velocity[0]), float(obs.velocity[1]))

@@ -202,8 +202,8 @@ class Sense(Message):
     TYPE: ClassVar[str] = "sense"
     DOC: ClassVar[str] = (
         "own pose (x, y [m], theta [rad]) and velocity; ids, positions [m] and radii [m] "
-        "of the bodies within r_max, and whether each is yielding (its yield notice of an "
-        "earlier tick covers this one)"
+        "of the bodies within r_max, whether each is yielding (its yield notice of an "
+        "earlier tick covers this one) and their headings [rad] (a car's extent is seen)"
     )
     seq: int
     k: int
@@ -215,6 +215,7 @@ class Sense(Message):
     neighbor_positions: tuple[tuple[float, float], ...]
     neighbor_radii: tuple[float, ...]
     neighbor_yielding: tuple[bool, ...] = ()
+    neighbor_headings: tuple[float, ...] = ()
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
@@ -226,6 +227,7 @@ class Sense(Message):
         "neighbor_positions": _rows(2),
         "neighbor_radii": _list(_float),
         "neighbor_yielding": _list(_bool),
+        "neighbor_headings": _list(_float),
     }
 
 
@@ -462,6 +464,21 @@ def encode(message: Message) -> bytes:
     return _packer.pack(message.to_wire())
 
 
+_DEFAULTS: dict[type, frozenset[str]] = {}
+
+
+def _defaults(cls: type[Message]) -> frozenset[str]:
+    """Fields of ``cls`` that have a default (and so may be missing from a payload)."""
+    names = _DEFAULTS.get(cls)
+    if names is None:
+        from dataclasses import MISSING
+
+        names = frozenset(f.name for f in fields(cls)
+                          if f.default is not MISSING or f.default_factory is not MISSING)
+        _DEFAULTS[cls] = names
+    return names
+
+
 def decode(payload: bytes) -> Message:
     """Decode and validate a payload; raise :class:`MessageError` on anything wrong."""
     try:
@@ -477,8 +494,11 @@ def decode(payload: bytes) -> Message:
     if raw.get("_v") != cls.VERSION:
         raise MessageError(f"{kind}: unsupported version {raw.get('_v')!r} (expected {cls.VERSION})")
     values = {}
+    optional = _defaults(cls)
     for name, check in cls.SCHEMA.items():
         if name not in raw:
+            if name in optional:  # added later with a default: older payloads lack it
+                continue
             raise MessageError(f"{kind}: missing field '{name}'")
         try:
             values[name] = check(raw[name], name)

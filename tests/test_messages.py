@@ -6,7 +6,8 @@ from hypothesis import given, settings, strategies as st
 
 from bus.errors import MessageError
 from bus.messages import (
-    MESSAGE_TYPES, BaseReceived, Clock, Cmd, Control, Event, FormationHeading, Link, RejectCounter, Sense, Status,
+    MESSAGE_TYPES, BaseReceived, Clock, Cmd, Control, Event, FormationHeading, Link, ProcessStats, RejectCounter,
+    Sense, Status,
     Uplink, WorldState, YieldNotice, decode, decode_as, encode,
 )
 
@@ -30,6 +31,7 @@ EXAMPLES = [
     FormationHeading(seq=0, alpha=1.2),
     BaseReceived(seq=0, k=1, ids=(0, 1), total_bytes=(10, 20)),
     Control(seq=0, command="stop"),
+    ProcessStats(seq=0, role="agent", ident="3", rejected=2, by_reason={"sense": 2.0}),
 ]
 
 
@@ -49,9 +51,18 @@ def _wire(message):
 
 @pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
 def test_missing_field_rejected(message):
+    from dataclasses import MISSING, fields
+
+    optional = {f.name for f in fields(message) if f.default is not MISSING or f.default_factory is not MISSING}
     for name in message.SCHEMA:
         raw = _wire(message)
         del raw[name]
+        if name in optional:
+            # A field added later with a default: older payloads without it decode to the default.
+            default = next(f for f in fields(message) if f.name == name)
+            expected = default.default if default.default is not MISSING else default.default_factory()
+            assert getattr(decode(msgpack.packb(raw)), name) == expected
+            continue
         with pytest.raises(MessageError, match=f"missing field '{name}'"):
             decode(msgpack.packb(raw))
 

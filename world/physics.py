@@ -16,7 +16,7 @@ import numpy as np
 import pymunk
 import shapely
 from scipy.spatial import cKDTree
-from shapely.geometry import Polygon, box
+from shapely.geometry import Point, Polygon, box
 
 from bus.scenario import Scenario
 
@@ -220,12 +220,26 @@ class World:
             [(b.velocity.x, b.velocity.y, b.angular_velocity) for b in self.bodies], dtype=float
         ).reshape(-1, 3)
 
+    def footprints(self) -> list[Polygon]:
+        """Each car's rectangle as a shapely polygon in world coordinates [m]."""
+        out = []
+        for body in self.bodies:
+            shape = next(iter(body.shapes))
+            if isinstance(shape, pymunk.Poly):
+                out.append(Polygon([body.local_to_world(v) for v in shape.get_vertices()]))
+            else:
+                out.append(Point(body.position.x, body.position.y).buffer(shape.radius, 32))
+        return out
+
     def min_gap(self) -> float:
         """Smallest surface gap [m] between two bodies or a body and the map (negative: overlap).
 
-        Bodies are measured by their radius (a car by its circumradius, which is
-        conservative); inf when there is nothing to measure.
+        Discs are measured exactly by their radii; with cars in the world the footprints
+        are compared as polygons (overlaps then read as 0, contacts are counted apart).
+        Inf when there is nothing to measure.
         """
+        if any(spec.vehicle in ("kinematic-car", "dynamic-car") for spec in self.specs):
+            return self._min_gap_polygons()
         pos = self.poses()[:, :2]
         radii = np.array([s.radius for s in self.specs])
         gap = math.inf
@@ -239,6 +253,22 @@ class World:
                 gap = min(gap, float(np.min(shapely.distance(points, self._obstacle_union) - radii)))
             if self._frame is not None:
                 gap = min(gap, float(np.min(shapely.distance(points, self._frame) - radii)))
+        return gap
+
+
+    def _min_gap_polygons(self) -> float:
+        shapes = self.footprints()
+        pos = self.poses()[:, :2]
+        gap = math.inf
+        reach = 2 * max(s.radius for s in self.specs)
+        if len(pos) > 1:
+            for i, j in cKDTree(pos).query_pairs(reach + 5.0):
+                gap = min(gap, float(shapes[i].distance(shapes[j])))
+        for shape in shapes:
+            if self._obstacle_union is not None:
+                gap = min(gap, float(shape.distance(self._obstacle_union)))
+            if self._frame is not None:
+                gap = min(gap, float(shape.exterior.distance(self._frame)))
         return gap
 
 

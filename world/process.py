@@ -189,6 +189,7 @@ class WorldLoop:
                 neighbor_positions=tuple(map(tuple, pos[near].tolist())),
                 neighbor_radii=tuple(self.radii[near].tolist()),
                 neighbor_yielding=tuple(yielding[j] for j in near.tolist()),
+                neighbor_headings=tuple(poses[near, 2].tolist()),
             )
         return expected
 

@@ -1,0 +1,37 @@
+"""Cars under two-level control (§4.2.4, §4.5): footprints stay in their safe regions."""
+
+import pytest
+
+from bus.scenario import parse_scenario
+from common import run
+from orchestrator.checks import footprint_violations
+from orchestrator.replay import check_log
+
+pytestmark = pytest.mark.integration
+
+
+def _cars(vehicle: str, behavior: str, params: dict):
+    return parse_scenario({
+        "name": f"cars-{vehicle}", "seed": 2, "duration_s": 25.0, "dt_s": 0.1,
+        "world": {"bounds": [0.0, 0.0, 60.0, 60.0]},
+        "goal": {"position": [50.0, 50.0], "radius_m": 6.0},
+        "groups": [{"count": 5, "behavior": behavior, "vehicle": vehicle, "radius_m": 1.0, "v_max": 1.0,
+                    "r_max_m": 15.0, "start": {"kind": "hex", "origin": [12.0, 12.0], "spacing_m": 5.0},
+                    "params": {"d": 5.0, "plan_period_s": 3.0, "length_m": 2.5, "width_m": 1.2,
+                               "wheelbase_m": 1.6, "delta_max_rad": 0.6, "a_max": 0.5, **params}}],
+    }, source=f"test:cars-{vehicle}")
+
+
+@pytest.mark.parametrize("vehicle,behavior,params", [
+    ("kinematic-car", "flocking", {"k_phi": 0.2, "xi": 1.0}),
+    ("dynamic-car", "formation", {"weight": "linear", "slope": 0.2, "heading_schedule": [[0.0, 0.785]]}),
+])
+def test_cars_stay_in_their_regions(tmp_path, vehicle, behavior, params):
+    result = run(_cars(vehicle, behavior, params), tmp_path)
+    assert result.summary["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    assert result.summary["min_separation_m"] > 0.0
+    checks, bad = footprint_violations(tmp_path / "log.mcap")
+    assert checks > 1000 and bad == []
+    moved = result.summary["min_separation_m"]
+    assert moved is not None
+    assert check_log(tmp_path / "log.mcap").ok
