@@ -83,6 +83,16 @@ class Launcher:
         self.ctx = _context()
         self.children: dict[str, Child] = {}
 
+    @staticmethod
+    def warm_up() -> None:
+        """Start the forkserver now (it imports the preload list), without waiting for it."""
+        import threading
+
+        _context()
+        from multiprocessing import forkserver
+
+        threading.Thread(target=forkserver.ensure_running, daemon=True).start()
+
     def add(self, child: Child) -> Child:
         self.children[child.name] = child
         return child

@@ -185,6 +185,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     from agents.behavior import prepare_run
 
     t_start = time.monotonic()
+    Launcher.warm_up()  # the pre-loaded forkserver starts importing while we prepare
     try:
         prepare_run(scenario)
     except KeyError as exc:
@@ -254,9 +255,6 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                                                         "run": run, "mode": scenario.mode,
                                                         "scenario_json": json.dumps(scenario_dict)}}))
             launcher.start(recorder)
-            if not supervisor.wait_present(["recorder/0"], options.launch_timeout_s, stop):
-                raise RuntimeError("the recorder did not come up")
-            events.put("launch", "recorder/0", pid=recorder.pid)
             agents = []
             for i in range(scenario.agent_count):
                 if i in options.remote_agents:
@@ -272,9 +270,14 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             if options.remote_agents and not options.quiet:
                 print(f"run {run}: waiting for remote agents {list(options.remote_agents)} on "
                       f"{', '.join(listen)}", file=sys.stderr, flush=True)
+            # The recorder comes up while the agents do; the world, which publishes first,
+            # starts only when both are there, so nothing goes out unrecorded.
+            if not supervisor.wait_present(["recorder/0"], options.launch_timeout_s, stop):
+                raise RuntimeError("the recorder did not come up")
             supervisor.wait_present([c.name for c in agents] + [f"agent/{i}" for i in options.remote_agents],
                                     options.launch_timeout_s, stop)
             timings["launch_s"] = time.monotonic() - t_start
+            events.put("launch", "recorder/0", pid=recorder.pid)
             for child in agents:
                 events.put("launch", child.name, pid=child.pid)
             if scenario.radio.enabled:
