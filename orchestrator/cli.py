@@ -473,7 +473,10 @@ def _cmd_router(args: argparse.Namespace) -> int:
         print(f"router listening on {', '.join(conf.listen)}" +
               (f", linked to {', '.join(conf.connect)}" if conf.connect else ""), flush=True)
         _report_security(setup)
-        done.wait()
+        # a timed wait: a SIGTERM that lands on one of zenoh's threads only sets Python's
+        # pending flag, which an untimed wait in the main thread would never look at
+        while not done.wait(0.5):
+            pass
     return 0
 
 
