@@ -18,7 +18,7 @@ import zenoh
 __all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
-DEFAULT_LEASE_MS = 1000
+DEFAULT_LEASE_MS = 800
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ import numpy as np
 from bus.log import LogContents, read_log
 import msgpack
 
-from bus.messages import Event, MessageError, ProcessStats, Status, WorldState, decode, decode_as
+from bus.messages import BaseReceived, Event, MessageError, ProcessStats, Status, WorldState, decode, decode_as
 from bus.scenario import Scenario
 
 __all__ = ["write_outputs", "summarize", "world_states"]
@@ -125,6 +125,13 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
     for rec in log.iter_messages("commflock/*/agent/*/cmd"):
         agent = int(rec.key.split("/")[3])
         cmd_counts[agent] = cmd_counts.get(agent, 0) + 1
+    base_totals: dict[str, int] = {}
+    for rec in log.iter_messages("commflock/*/radio/base"):
+        try:
+            base = decode_as(rec.payload, BaseReceived)
+        except MessageError:
+            continue
+        base_totals = {str(i): int(b) for i, b in zip(base.ids, base.total_bytes)}
     key_counts = log.keys()
     process_rejected, rejected_by_process = _process_stats(log)
     return {
@@ -168,6 +175,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
             "by_key_family": _families(key_counts),
         },
         "log": {"truncated": log.truncated, "problem": log.problem},
+        "radio": {"base_received_bytes": base_totals},
         "faults": faults,
         "unplanned_deaths": unplanned_deaths,
     }

@@ -150,3 +150,63 @@ def test_kill_restart_cycles_leave_the_router_flat(tmp_path):
     restarts = [f for f in result.summary["faults"] if f["action"] == "restart"]
     assert len(restarts) == cycles and all(f["back_after_s"] is not None for f in restarts)
     assert me.num_fds() < 1000
+
+
+def test_radio_queryable_and_base_totals(tmp_path):
+    import msgpack
+
+    scenario = parse_scenario({
+        "name": "radio-query", "seed": 4, "duration_s": 40.0, "mode": "realtime",
+        "world": {"bounds": [-5.0, -5.0, 5.0, 5.0]},
+        "radio": {"environment": "lab", "base_stations": [{"position": [4.0, 4.0]}]},
+        "groups": [{"count": 1, "behavior": "track", "vehicle": "unicycle", "radius_m": 0.1, "v_max": 1.5,
+                    "params": {"policy": "never-stop", "rate_bps": 4000.0, "omega_amp": 0.5},
+                    "start": {"kind": "explicit", "positions": [[-4.0, -4.0]]}}],
+    }, source="test:radio-query")
+    run_name = "radio-query"
+    endpoint = free_loopback_endpoint()
+    from orchestrator.run import RunOptions, run_scenario
+
+    answers = []
+
+    def ask():
+        with _client(endpoint) as session:
+            _wait_tick(session, run_name, 5)
+            replies = session.get(keys.radio_rssi(run_name), payload=msgpack.packb({"points": [[0.0, 0.0], [1.0, 1.0]]}))
+            for reply in replies:
+                answers.append(msgpack.unpackb(reply.ok.payload.to_bytes()))
+            bad = session.get(keys.radio_rssi(run_name), payload=b"\xc1garbage")
+            for reply in bad:
+                answers.append(msgpack.unpackb(reply.ok.payload.to_bytes()))
+    asker = threading.Thread(target=ask)
+    asker.start()
+    # The tracking agent is killed at 3 s: what its buffer held is lost, and counted.
+    scenario = scenario.with_overrides(duration_s=4.0)
+    faults_scenario = parse_scenario({**_as_table(scenario), "faults": [{"action": "kill", "target": "agent/0",
+                                                                         "at_s": 3.0}]}, source="test")
+    result = run_scenario(faults_scenario, RunOptions(out_dir=tmp_path, quiet=True, listen=(endpoint,),
+                                                      run_name=run_name))
+    asker.join(30)
+    assert len(answers) == 2
+    assert len(answers[0]["power_dbm"]) == 2 and all(-120 < p < 0 for p in answers[0]["power_dbm"])
+    assert "error" in answers[1]
+    totals = result.summary["radio"]["base_received_bytes"]
+    assert int(totals["0"]) > 0
+    kill = result.summary["faults"][0]
+    assert kill["buffer_lost_bytes"] >= 0
+    generated = 4000 / 8 * 3.0
+    assert int(totals["0"]) + kill["buffer_lost_bytes"] == pytest.approx(generated, rel=0.1)
+
+
+def _as_table(scenario):
+    d = scenario.to_dict()
+    return {
+        "name": d["name"], "seed": d["seed"], "duration_s": d["duration_s"], "dt_s": d["dt_s"], "mode": d["mode"],
+        "world": {"bounds": list(d["world"]["bounds"])},
+        "radio": {"environment": d["radio"]["environment"],
+                  "base_stations": [{"position": list(b["position"])} for b in d["radio"]["base_stations"]]},
+        "groups": [{"count": g["count"], "behavior": g["behavior"], "vehicle": g["vehicle"],
+                    "radius_m": g["radius_m"], "v_max": g["v_max"], "params": g["params"],
+                    "start": {"kind": "explicit", "positions": [list(p) for p in g["start"]["positions"]]}}
+                   for g in d["groups"]],
+    }

@@ -56,3 +56,13 @@ def test_yielding_variant_is_safe_and_deterministic(tmp_path):
     assert first.summary["messages"]["by_key_family"].get("agent/*/yield", 0) > 0
     assert (tmp_path / "a" / "trajectories.csv").read_text() == (tmp_path / "b" / "trajectories.csv").read_text()
     assert check_log(tmp_path / "a" / "log.mcap").ok
+
+
+@pytest.mark.parametrize("name,duration", [("fig4.8", 30.0), ("fig4.10", 40.0)])
+def test_k_phi_zero_runs_are_safe(tmp_path, name, duration):
+    """Proposition 4.3.1 holds with k_phi = 0 too (the thesis's Figs. 4.8 and 4.10)."""
+    run(resolve_scenario(name).with_overrides(duration_s=duration), tmp_path)
+    tr = load_trajectories(tmp_path / "log.mcap")
+    assert tr.contacts == (0, 0)
+    violations, _, _ = flocking_bound_violations(tr)
+    assert violations == 0

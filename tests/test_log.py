@@ -62,3 +62,20 @@ def test_not_mcap_is_a_clear_error(tmp_path):
         read_log(path)
     with pytest.raises(LogError, match="no such log"):
         read_log(tmp_path / "missing.mcap")
+
+
+def test_corrupt_middle_keeps_what_can_be_read(tmp_path):
+    path = tmp_path / "log.mcap"
+    writer = LogWriter(path, flush_every_s=0.0)
+    with writer:
+        for k in range(40):
+            writer.write("commflock/r/clock", encode(Clock(seq=k, k=k, t=k * 0.1, dt=0.1)),
+                         log_time_ns=k, publish_time_ns=k)
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 40] = b"\xff" * 40  # a scribbled stretch in the middle
+    path.write_bytes(bytes(data))
+    log = read_log(path)
+    assert log.truncated and log.problem
+    assert 5 <= len(log.records) < 40
+    assert [decode(r.payload).k for r in log.records] == list(range(len(log.records)))
