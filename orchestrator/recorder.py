@@ -63,7 +63,11 @@ def _times(payload: bytes) -> tuple[int, int, int]:
 
 
 def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict | None = None) -> None:
-    """Record until a ``stop`` arrives on the control key (then drain and finish the file)."""
+    """Record until ``stop-recorder`` arrives on the control key (then drain and finish the file).
+
+    The orchestrator sends it only after every other process has stopped, so their last
+    words (e.g. their reject counts) are in the log.
+    """
     become_process("recorder", 0, run)
     pending: "queue.Queue[tuple[str, bytes, int]]" = queue.Queue(maxsize=QUEUE_LIMIT)
     dropped = [0]
@@ -96,7 +100,7 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
                 if seq >= 0:
                     seqs.see(key, seq)
                 log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
-                if key == stop_key and b"stop" in payload:
+                if key == stop_key and b"stop-recorder" in payload:
                     stopping = True
                     stop_seen_at = time.monotonic()
                 if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
