@@ -127,18 +127,21 @@ class Message:
     DOC: ClassVar[str] = ""
 
     def to_wire(self) -> dict[str, Any]:
+        """The payload as a plain map (msgpack packs tuples as arrays: no conversion needed)."""
         out: dict[str, Any] = {"_t": self.TYPE, "_v": self.VERSION}
-        for f in fields(self):
-            out[f.name] = _plain(getattr(self, f.name))
+        for name in _field_names(type(self)):
+            out[name] = getattr(self, name)
         return out
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    return value
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _field_names(cls: type) -> tuple[str, ...]:
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(cls))
+    return names
 
 
 @dataclass(frozen=True)

@@ -230,10 +230,17 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             latest_state: dict[str, Any] = {}
 
             def on_state(sample: zenoh.Sample) -> None:
+                latest_state["payload"] = sample.payload.to_bytes()  # decoded only if the world dies
+
+            def last_state() -> dict | None:
+                payload = latest_state.get("payload")
+                if payload is None:
+                    return None
                 try:
-                    latest_state["state"] = decode_as(sample.payload.to_bytes(), WorldState).to_wire()
+                    return decode_as(payload, WorldState).to_wire()
                 except Exception as exc:
                     rejected.reject(exc)
+                    return None
 
             live: list[tuple[str, str]] = []
 
@@ -292,7 +299,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             supervisor.take_appearances()
             control_pub = session.declare_publisher(keys.control(run), congestion_control=BLOCK)
             mission = Mission(scenario, launcher, supervisor, events, t_start, plan,
-                              world_restore=lambda: latest_state.get("state"),
+                              world_restore=last_state,
                               measure_pss=options.measure_pss,
                               resume=lambda k, dead: control_pub.put(encode(Control(
                                   seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}"))))

@@ -32,8 +32,5 @@ def neighbors_within(positions: np.ndarray, r_max: np.ndarray) -> list[np.ndarra
     if n == 0:
         return []
     tree = cKDTree(positions)
-    out = []
-    for i in range(n):
-        found = tree.query_ball_point(positions[i], float(r_max[i]))
-        out.append(np.array(sorted(j for j in found if j != i), dtype=int))
-    return out
+    found = tree.query_ball_point(positions, np.asarray(r_max, dtype=float), return_sorted=True)
+    return [np.array([j for j in near if j != i], dtype=int) for i, near in enumerate(found)]
