@@ -34,7 +34,10 @@ Kinematic and dynamic cars (§4.5.2)
     * a multi-point turn: alternate forward and reverse moves at opposite full steer,
       each as long as W allows, until one of the above closes;
 
-    and commits to the first whose swept footprint stays in W. While committed, it
+    and commits to the first whose swept footprint stays in W (the sweeps of many
+    candidates are checked at once, coarse samples first, by
+    :class:`agents.vehicles.FootprintCheck`: the decisions are those of sweeping every
+    sample of each candidate in turn, at a small fraction of the cost). While committed, it
     switches as soon as a direct leg from the current pose becomes feasible and cheaper
     ("reverse until the waypoint is reachable, then go"). If nothing reaches the waypoint,
     it follows the feasible part of the candidate ending closest to it, and stops
@@ -75,19 +78,18 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-import shapely
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 
 from agents.vehicles import (
     DynamicCar,
+    FootprintCheck,
     Holonomic,
     KinematicCar,
     PoseState,
     Unicycle,
     Vehicle,
     arc_displacement,
-    point_travel,
     swept_violation,
     wrap_angle,
 )
@@ -337,14 +339,13 @@ def _accept(st: ControllerState, wp: tuple[float, float], region: Polygon) -> Co
             and (region is st.region or region.equals_exact(st.region, 0.0)))
     if same:
         return st
-    ready = region.buffer(st.params.tol) if st.params.tol > 0.0 else region
-    shapely.prepare(ready)
+    ready = FootprintCheck(st.vehicle, region, st.params.tol)
     return replace(st, waypoint=wp, region=region, _ready=ready, segments=(), final=None,
                    final_cost=0.0, mode="idle", retry=False)
 
 
 def _inside(st: ControllerState, poses: NDArray, margin: float = 0.0) -> int | None:
-    return swept_violation(st.vehicle, poses, st.region, margin=margin, region_prepared=st._ready)
+    return swept_violation(st.vehicle, poses, st.region, margin=margin, check=st._ready)
 
 
 def _plan_inside(st: ControllerState, poses: NDArray) -> int | None:
@@ -491,27 +492,28 @@ def turn_then_straight(pose: ArrayLike, target: ArrayLike, r: float, direction: 
     return r * phi, line
 
 
-def _advance(p: NDArray, seg: Segment, s: float | None = None) -> NDArray:
+def _advance(p, seg: Segment, s: float | None = None) -> tuple[float, float, float]:
     """Pose after driving ``s`` (default all) of ``seg`` from ``p`` (scalar arc_displacement)."""
     length = seg.length if s is None else s
     ss = seg.direction * length
     half = 0.5 * seg.curvature * ss
     chord = ss * (math.sin(half) / half if abs(half) > 1e-8 else 1.0 - half * half / 6.0)
     mid = p[2] + half
-    return np.array([p[0] + chord * math.cos(mid), p[1] + chord * math.sin(mid), p[2] + 2.0 * half])
+    return (p[0] + chord * math.cos(mid), p[1] + chord * math.sin(mid), p[2] + 2.0 * half)
 
 
-def _with_ends(p: NDArray, segs: list[Segment]) -> tuple[tuple[Segment, ...], NDArray]:
+def _with_ends(p, segs: list[Segment]) -> tuple[tuple[Segment, ...], tuple[float, float, float]]:
     """Segments to commit to, with their end poses; arcs are split into pieces of at most a
     quarter turn so that the remaining part can be read off the heading unambiguously."""
     out = []
+    p = (float(p[0]), float(p[1]), float(p[2]))
     for seg in segs:
         turn = abs(seg.curvature) * seg.length
         pieces = max(1, math.ceil(turn / (math.pi / 2.0) - 1e-9))
+        piece = Segment(seg.direction, seg.curvature, seg.length / pieces)
         for _ in range(pieces):
-            piece = replace(seg, length=seg.length / pieces)
             p = _advance(p, piece)
-            out.append(replace(piece, end=(float(p[0]), float(p[1]), float(p[2]))))
+            out.append(Segment(piece.direction, piece.curvature, piece.length, p))
     return tuple(out), p
 
 
@@ -549,24 +551,79 @@ def sample_path(vehicle: Vehicle, pose: ArrayLike, segments, resolution: float):
     seg_s : (N,) ndarray
         Distance driven along that segment, metres.
     """
-    p = np.asarray(pose, dtype=float).reshape(3)
-    chunks, idx, ss = [p[None, :]], [np.array([-1])], [np.array([0.0])]
-    reach = vehicle.reach
-    for i, seg in enumerate(segments):
-        if seg.length <= 0.0:
-            continue
-        spacing = 2.0 * resolution / (1.0 + reach * abs(seg.curvature))
-        n = max(1, int(math.ceil(seg.length / spacing)))
-        s = np.linspace(0.0, seg.length, n + 1)[1:]
-        sd = seg.direction * s
-        dth = seg.curvature * sd
-        dx, dy = arc_displacement(p[2], sd, dth)
-        chunk = np.stack([p[0] + dx, p[1] + dy, p[2] + dth], axis=1)
-        chunks.append(chunk)
-        idx.append(np.full(n, i))
-        ss.append(s)
-        p = chunk[-1]
-    return np.concatenate(chunks), np.concatenate(idx), np.concatenate(ss)
+    table = _PathTable(vehicle.reach, [pose], [segments], resolution)
+    return table.rows(np.arange(table.bounds[-1]))
+
+
+class _PathTable:
+    """The samples of many car paths (each as :func:`sample_path` has it), computed for
+    any chosen rows only. Path j has rows ``bounds[j]:bounds[j + 1]``, its start first."""
+
+    def __init__(self, reach: float, starts, paths, resolution: float) -> None:
+        flat = [(j, i, seg.direction, seg.curvature, seg.length)
+                for j, segments in enumerate(paths) for i, seg in enumerate(segments)]
+        table = np.array(flat, dtype=float).reshape(-1, 5)
+        table = table[table[:, 4] > 0.0]
+        self.owner = table[:, 0].astype(np.int64)
+        self.index = table[:, 1].astype(np.int64)
+        self.sign, self.kappa, self.length = table[:, 2], table[:, 3], table[:, 4]
+        # samples per segment: as many as keep them 2 resolution apart for every point
+        spacing = 2.0 * resolution / (1.0 + reach * np.abs(self.kappa))
+        self.count = np.maximum(np.ceil(self.length / spacing), 1.0).astype(np.int64)
+        self.step = self.length / self.count
+        self.start = np.array([(q[0], q[1], q[2]) for q in starts], dtype=float).reshape(-1, 3)
+        self.bounds = np.zeros(len(paths) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(self.owner, weights=self.count, minlength=len(paths)).astype(np.int64) + 1,
+                  out=self.bounds[1:])
+        # absolute row of each segment's first sample (its start is the row before), and
+        # the rank of each segment on its path
+        before = np.cumsum(self.count) - self.count
+        at_path_start = np.searchsorted(self.owner, self.owner, side="left")
+        self.first = self.bounds[self.owner] + 1 + before - before[at_path_start]
+        rank = np.arange(self.owner.size) - at_path_start
+        # the pose each segment starts from: the last sample of the one before
+        self.seg_start = np.empty((self.owner.size, 3))
+        here = self.start.copy()
+        for r in range(int(rank.max()) + 1 if rank.size else 0):
+            sel = np.flatnonzero(rank == r)
+            self.seg_start[sel] = here[self.owner[sel]]
+            here[self.owner[sel]] = self._along(sel, self.length[sel])
+
+    def _along(self, seg: NDArray, s: NDArray) -> NDArray:
+        """Poses at unsigned distances s along segments seg from their starts."""
+        q = self.seg_start[seg]
+        sd = self.sign[seg] * s
+        dth = self.kappa[seg] * sd
+        chord = sd * np.sinc(dth / (2.0 * np.pi))           # as arc_displacement
+        mid = q[:, 2] + 0.5 * dth
+        return np.stack([q[:, 0] + chord * np.cos(mid), q[:, 1] + chord * np.sin(mid), q[:, 2] + dth], axis=1)
+
+    def locate(self, rows: NDArray):
+        """Segment (-1 for a path start) and sample number k >= 1 on it of each row."""
+        if self.owner.size == 0:
+            return np.full(rows.shape, -1, dtype=np.int64), np.zeros(rows.shape, dtype=np.int64)
+        seg = np.searchsorted(self.first, rows, side="right") - 1
+        at = np.maximum(seg, 0)
+        k = rows - self.first[at] + 1
+        return np.where((seg < 0) | (k > self.count[at]), -1, seg), k
+
+    def rows(self, rows: NDArray):
+        """``sample_path``'s ``(poses, seg_index, seg_s)`` at the given absolute rows."""
+        seg, k = self.locate(rows)
+        on = seg >= 0
+        poses = np.empty((rows.size, 3))
+        seg_index = np.full(rows.size, -1, dtype=np.int64)
+        seg_s = np.zeros(rows.size)
+        if not on.all():
+            path = np.searchsorted(self.bounds, rows[~on], side="right") - 1
+            poses[~on] = self.start[path]
+        if on.any():
+            sg, kk = seg[on], k[on]
+            s = np.where(kk == self.count[sg], self.length[sg], kk.astype(float) * self.step[sg])
+            poses[on] = self._along(sg, s)
+            seg_index[on] = self.index[sg]
+            seg_s[on] = s
+        return poses, seg_index, seg_s
 
 
 def _speed_cap(veh: Vehicle, prm: LowLevelParams, seg: Segment) -> float:
@@ -581,13 +638,19 @@ def _speed_cap(veh: Vehicle, prm: LowLevelParams, seg: Segment) -> float:
 def _cost(veh: Vehicle, prm: LowLevelParams, segs, gear: int) -> float:
     """Time to drive ``segs`` starting in gear ``gear`` (0: standing), seconds."""
     t = 0.0
+    turn, back, v_max = prm.turn_speed, prm.reverse_speed, veh.v_max
     for seg in segs:
-        if seg.length <= 0.0:
+        length = seg.length
+        if length <= 0.0:
             continue
-        if gear != 0 and seg.direction != gear:
+        direction = seg.direction
+        if gear != 0 and direction != gear:
             t += prm.gear_penalty
-        gear = seg.direction
-        t += seg.length / _speed_cap(veh, prm, seg)
+        gear = direction
+        frac = turn if abs(seg.curvature) > _EPS else 1.0        # as _speed_cap
+        if direction < 0:
+            frac = min(frac, back)
+        t += length / (frac * v_max)
     return t
 
 
@@ -613,32 +676,71 @@ def _dubins_csc(p: NDArray, goal: NDArray, r: float, direction: int) -> list[lis
     For ``direction = -1`` the car reverses along the path: it is planned forward for the
     car turned around, and each arc's curvature flips sign in the car's frame.
     """
-    th0, th1 = p[2], goal[2]
-    if direction < 0:
-        th0, th1 = th0 + math.pi, th1 + math.pi
-    out = []
+    words = _dubins_words_to(p, goal[:2], (goal[2],), r, direction)[0]
+    return [_dubins_segments(word, r, direction) for word in words]
+
+
+def _dubins_words_to(p, target, headings, r: float, direction: int) -> list[list[tuple]]:
+    """For each of ``headings``: ``(s1, s2, turn1, line, turn2)`` of each path of
+    :func:`_dubins_csc` from p to ``target`` with that heading, in its order (the turning
+    senses, the two turns in radians, the straight in metres)."""
+    th0 = p[2] + math.pi if direction < 0 else p[2]
     two_pi = 2.0 * math.pi
-    for s1 in (1, -1):
-        c1 = (p[0] - s1 * r * math.sin(th0), p[1] + s1 * r * math.cos(th0))
-        for s2 in (1, -1):
-            c2 = (goal[0] - s2 * r * math.sin(th1), goal[1] + s2 * r * math.cos(th1))
-            dx, dy = c2[0] - c1[0], c2[1] - c1[1]
-            dist = math.hypot(dx, dy)
-            phi = math.atan2(dy, dx)
-            if s1 == s2:
-                psi, line = phi, dist
-            else:
-                if dist < 2.0 * r:
-                    continue
-                psi = phi + s1 * math.asin(2.0 * r / dist)
-                line = math.sqrt(max(dist * dist - 4.0 * r * r, 0.0))
-            a1 = (s1 * (psi - th0)) % two_pi
-            a2 = (s2 * (th1 - psi)) % two_pi
-            segs = []
-            for length, kappa in ((r * a1, s1 / r), (line, 0.0), (r * a2, s2 / r)):
-                if length > _EPS:
-                    segs.append(Segment(direction, kappa * direction, length))
-            out.append(segs)
+    starts = [(s1, (p[0] - s1 * r * math.sin(th0), p[1] + s1 * r * math.cos(th0))) for s1 in (1, -1)]
+    words = []
+    for h in headings:
+        th1 = h + math.pi if direction < 0 else h
+        sin1, cos1 = math.sin(th1), math.cos(th1)
+        ends = [(s2, (target[0] - s2 * r * sin1, target[1] + s2 * r * cos1)) for s2 in (1, -1)]
+        out = []
+        for s1, c1 in starts:
+            for s2, c2 in ends:
+                dx, dy = c2[0] - c1[0], c2[1] - c1[1]
+                dist = math.hypot(dx, dy)
+                phi = math.atan2(dy, dx)
+                if s1 == s2:
+                    psi, line = phi, dist
+                else:
+                    if dist < 2.0 * r:
+                        continue
+                    psi = phi + s1 * math.asin(2.0 * r / dist)
+                    line = math.sqrt(max(dist * dist - 4.0 * r * r, 0.0))
+                out.append((s1, s2, (s1 * (psi - th0)) % two_pi, line, (s2 * (th1 - psi)) % two_pi))
+        words.append(out)
+    return words
+
+
+def _dubins_segments(word, r: float, direction: int) -> list[Segment]:
+    s1, s2, a1, line, a2 = word
+    return [Segment(direction, kappa * direction, length)
+            for length, kappa in ((r * a1, s1 / r), (line, 0.0), (r * a2, s2 / r)) if length > _EPS]
+
+
+def _dubins_costs(veh: Vehicle, prm: LowLevelParams, q, target, headings, r: float, gear: int) -> list:
+    """``(cost, word, direction)`` of the Dubins paths from q to ``target`` with each of
+    ``headings`` (for each heading forward then reverse, each in :func:`_dubins_csc`'s
+    order), the cost ``_cost`` of ``_dubins_segments(word, r, direction)``, the same sums."""
+    words = {d: _dubins_words_to(q, target, headings, r, d) for d in (1, -1)}
+    rates = {}
+    for d in (1, -1):                                  # as _speed_cap on arcs and straights
+        arc = prm.turn_speed if 1.0 / r > _EPS else 1.0
+        line = 1.0
+        if d < 0:
+            arc, line = min(arc, prm.reverse_speed), min(line, prm.reverse_speed)
+        rates[d] = (arc * veh.v_max, line * veh.v_max, gear != 0 and d != gear)
+    out = []
+    for k in range(len(headings)):
+        for d in (1, -1):
+            arc, line, shift = rates[d]
+            for word in words[d][k]:
+                t, owe = 0.0, shift
+                for length, rate in ((r * word[2], arc), (word[3], line), (r * word[4], arc)):
+                    if length > _EPS:
+                        if owe:
+                            t += prm.gear_penalty
+                            owe = False
+                        t += length / rate
+                out.append((t, word, d))
     return out
 
 
@@ -655,15 +757,17 @@ def _candidates(veh, prm, p: NDArray, target, gear: int, lead: tuple[Segment, ..
     km = 1.0 / r
     out = []
 
-    def add(prefix: tuple[Segment, ...], q: NDArray) -> None:
+    def add(prefix: tuple[Segment, ...], q) -> None:
+        before = _cost(veh, prm, prefix, gear)
+        g = prefix[-1].direction if prefix else gear
         for d in (1, -1):
             for side in (1, -1):
                 fin = _leg(q, target, r, d, side)
                 if fin is None:
                     continue
-                fc = _cost(veh, prm, fin, prefix[-1].direction if prefix else gear)
+                fc = _cost(veh, prm, fin, g)
                 # a small tie-break prefers fewer moves among equally fast paths
-                total = _cost(veh, prm, prefix, gear) + fc + 1e-3 * len(prefix)
+                total = before + fc + 1e-3 * len(prefix)
                 out.append((total, prefix, (d, side), fin, fc))
 
     base = lead
@@ -731,23 +835,24 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
     ok = np.zeros(0, dtype=bool)
     if cands:
         ends = np.array([_end_pose(p, c) for c in cands])
-        ok = shapely.covers(st._ready, veh.footprints(ends))
-    checked = 0
+        ok = st._ready.inside(ends)
+    # the cheapest candidates first, a few at a time (each batch swept coarse samples
+    # first): the first feasible one in cost order is the plan
+    good = [c for c, g in zip(cands, ok) if g][:prm.max_checks]
     tried = []
-    for c, good in zip(cands, ok):
-        if not good:
-            continue
-        if checked >= prm.max_checks:
-            break
-        checked += 1
-        segs = list(c[1]) + c[3]
-        poses, seg_idx, seg_s = sample_path(veh, p, segs, prm.resolution)
-        bad = _plan_inside(st, poses)
-        if bad is None:
+    done, batch = 0, 1
+    while done < len(good):
+        part = good[done:done + batch]
+        sweeps = _Sweeps(st, [p] * len(part), [list(c[1]) + c[3] for c in part])
+        j = sweeps.first_feasible(range(len(part)))
+        if j is not None:
+            c = part[j]
             mode = "maneuver" if c[1] else "drive"
             return replace(st, segments=c[1], final=c[2], final_cost=c[4], mode=mode,
                            replans=st.replans + 1)
-        tried.append((c, segs, poses, seg_idx, seg_s, bad))
+        tried += [(c, sweeps, j) for j, c in enumerate(part)]
+        done += len(part)
+        batch = min(4 * batch, 32)
     # in tight regions: a multi-point turn (shuffle) until a closing leg fits
     if gear == 0:
         found = _shuffle(st, p, target, headings)
@@ -757,17 +862,37 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
                            replans=st.replans + 1)
     # nothing reaches the waypoint: follow the feasible part that ends closest to it
     # (also the cheapest candidates whose end is outside W)
-    for c in [c for c, good in zip(cands, ok) if not good][:12]:
-        segs = list(c[1]) + c[3]
-        poses, seg_idx, seg_s = sample_path(veh, p, segs, prm.resolution)
-        bad = _plan_inside(st, poses)
-        if bad is not None:
-            tried.append((c, segs, poses, seg_idx, seg_s, bad))
-    dist_now = math.hypot(target[0] - p[0], target[1] - p[1])
-    best, best_d = None, dist_now - prm.goal_tol
-    for c, segs, poses, seg_idx, seg_s, bad in tried:
+    rest = [c for c, g in zip(cands, ok) if not g][:12]
+    if rest:
+        sweeps = _Sweeps(st, [p] * len(rest), [list(c[1]) + c[3] for c in rest])
+        sweeps.settle([j for j in range(len(rest)) if sweeps.coarse_bad[j] < 0])
+        tried += [(c, sweeps, j) for j, c in enumerate(rest) if not sweeps.feasible(j)]
+    best = _closest_truncation(st, pose, p, tried)
+    if best is None:
+        return replace(st, segments=(), final=None, mode="blocked", replans=st.replans + 1)
+    segs, _ = _with_ends(p, best)
+    return replace(st, segments=segs, final=None, final_cost=0.0, mode="approach",
+                   replans=st.replans + 1)
+
+
+def _closest_truncation(st: ControllerState, pose: PoseState, p: NDArray, tried) -> list[Segment] | None:
+    """Of the infeasible candidates ``tried`` (``(candidate, sweeps, j)`` in order), the
+    feasible part that ends closest to the waypoint (the first of equals), if that is
+    closer than now by ``goal_tol``."""
+    veh, prm = st.vehicle, st.params
+    target = st.waypoint
+    gear = _gear(veh, pose)
+    groups: dict[int, tuple] = {}
+    for _, sweeps, j in tried:
+        groups.setdefault(id(sweeps), (sweeps, []))[1].append(j)
+    _settle(list(groups.values()))              # all first violations, one query
+    best, best_d = None, math.hypot(target[0] - p[0], target[1] - p[1]) - prm.goal_tol
+    for c, sweeps, j in tried:
+        bad = sweeps.first_bad(j)
         if bad <= 1:
             continue
+        segs = list(c[1]) + c[3]
+        poses, seg_idx, seg_s = sweeps.prefix(j, bad)
         last = bad - 1
         trunc = list(segs[: seg_idx[last]])
         trunc.append(replace(segs[seg_idx[last]], length=float(seg_s[last])))
@@ -776,20 +901,15 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
         d = math.hypot(target[0] - poses[last, 0], target[1] - poses[last, 1])
         if d < best_d:
             best, best_d = trunc, d
-    if best is None:
-        return replace(st, segments=(), final=None, mode="blocked", replans=st.replans + 1)
-    segs, _ = _with_ends(p, best)
-    return replace(st, segments=segs, final=None, final_cost=0.0, mode="approach",
-                   replans=st.replans + 1)
+    return best
 
 
 def _fitting_headings(st: ControllerState, target, count: int = 24) -> list[float]:
     """Headings (of ``count`` evenly spaced) at which the footprint fits at the waypoint,
     when some but not all do; empty otherwise (then the plain legs suffice or nothing fits)."""
-    veh = st.vehicle
     hs = np.linspace(-math.pi, math.pi, count, endpoint=False)
     poses = np.column_stack([np.full(count, target[0]), np.full(count, target[1]), hs])
-    ok = shapely.covers(st._ready, veh.footprints(poses, st.params.resolution))
+    ok = st._ready.inside(poses, st.params.resolution)
     if ok.all() or not ok.any():
         return []
     return [float(h) for h in hs[ok]]
@@ -804,25 +924,163 @@ def _longest_move(st: ControllerState, q: NDArray, seg: Segment) -> float:
     return float(seg_s[bad - 1]) if bad > 1 else 0.0
 
 
-def _paths_ok(st: ControllerState, q: NDArray, paths) -> NDArray[np.bool_]:
-    """Which of several paths from pose ``q`` keep the swept footprint in W (one query)."""
-    veh, prm = st.vehicle, st.params
-    if not paths:
-        return np.zeros(0, dtype=bool)
-    chunks, grows, owner = [], [], []
-    for i, path in enumerate(paths):
-        poses, _, _ = sample_path(veh, q, path, prm.resolution)
-        travel = point_travel(veh, poses)
-        half = np.full(poses.shape[0], prm.resolution)
-        half[:-1] += 0.5 * travel
-        half[1:] = np.maximum(half[1:], prm.resolution + 0.5 * travel)
-        chunks.append(poses)
-        grows.append(half)
-        owner.append(np.full(poses.shape[0], i))
-    ok = shapely.covers(st._ready, veh.footprints(np.concatenate(chunks), np.concatenate(grows)))
-    bad = np.zeros(len(paths), dtype=bool)
-    np.logical_or.at(bad, np.concatenate(owner), ~ok)
-    return ~bad
+#: the swept check of a planned path looks at every COARSE-th sample first (of the first
+#: EARLY of them, where violations mostly are, then of the rest): a violation there
+#: settles the path at a fraction of the cost of all samples
+_COARSE = 16
+_EARLY = 8
+
+
+def _ranges(lo: NDArray, hi: NDArray, step: int = 1) -> tuple[NDArray, NDArray]:
+    """``np.arange(lo[i], hi[i], step)`` of all i, concatenated, and the i of each."""
+    counts = np.maximum(-((lo - hi) // step), 0)
+    group = np.repeat(np.arange(lo.size), counts)
+    first = np.cumsum(counts) - counts
+    return lo[group] + step * (np.arange(group.size) - first[group]), group
+
+
+class _Sweeps:
+    """Paths from given poses, checked as :func:`_plan_inside` checks their samples, lazily.
+
+    First every ``_COARSE``-th sample of all paths (of their first ``_EARLY`` such
+    samples in one query, then of the rest of the paths still clear), each footprint
+    inflated by less than the swept check does (by the least travel over one sample
+    interval on the path, in closed form, less far more than rounding): a violation
+    there is one of the swept check too. Then, as asked (:meth:`settle`, :func:`_settle`:
+    many paths in one query), the samples exactly as ``_plan_inside(st,
+    sample_path(...)[0])`` has them, up to the first coarse violation: ``feasible(j)`` is
+    that check passing for path j and ``first_bad(j)`` its result.
+    """
+
+    def __init__(self, st: ControllerState, starts, paths) -> None:
+        veh, prm = st.vehicle, st.params
+        self.check, self.reach, self.margin = st._ready, veh.reach, prm.resolution
+        self.table = t = _PathTable(veh.reach, starts, paths, prm.resolution)
+        n = len(paths)
+        self.bad = np.full(n, -2, dtype=np.int64)       # -2 unknown, -1 feasible, else index
+        self.samples: dict[int, tuple] = {}             # j -> sample_path's arrays (a prefix)
+        # each sample's footprint grows by margin plus half the travel to a neighbour; the
+        # travel over one sample interval of a segment is step (1 + reach |kappa|), so the
+        # least of these on the path (less far more than rounding) bounds it from below
+        self.grow = np.full(n, self.margin)
+        if t.owner.size:
+            travel = t.step * (1.0 + veh.reach * np.abs(t.kappa))
+            travel = np.maximum(travel * (1.0 - 1e-7) - 1e-9, 0.0)
+            firsts = np.flatnonzero(np.diff(t.owner, prepend=-1))
+            self.grow[t.owner[firsts]] += 0.5 * np.minimum.reduceat(travel, firsts)
+        # first coarse violation (absolute row) per path, -1 if none
+        self.coarse_bad = np.full(n, -1, dtype=np.int64)
+        lo, hi = t.bounds[:-1], t.bounds[1:]
+        early = lo + _EARLY * _COARSE
+        short = early >= hi
+        self._coarse(lo, np.where(short, hi + _COARSE - 1, early), np.arange(n))
+        later = np.flatnonzero((self.coarse_bad < 0) & ~short)
+        self._coarse(early[later], hi[later] + _COARSE - 1, later)
+
+    def _coarse(self, lo: NDArray, hi: NDArray, paths: NDArray) -> None:
+        """Check every ``_COARSE``-th row of ``lo[i]:hi[i]`` of paths ``paths`` (a row at or
+        past the end of its path made its last) and note the first violation of each."""
+        if paths.size == 0:
+            return
+        rows, group = _ranges(lo, hi, _COARSE)
+        path = paths[group]
+        rows = np.minimum(rows, self.table.bounds[path + 1] - 1)
+        fail = ~self.check.inside(self.table.rows(rows)[0], self.grow[path])
+        owners, at_first = np.unique(path[fail], return_index=True)
+        self.coarse_bad[owners] = rows[fail][at_first]
+
+    def settle(self, js) -> None:
+        """Find the first violation of each path of ``js``, in one query."""
+        _settle([(self, js)])
+
+    def _to_settle(self, js):
+        """The poses and inflations that settle the paths ``js`` not settled yet, and the
+        function taking their check's result; None if there are none."""
+        js = np.array([j for j in js if self.bad[j] == -2], dtype=np.int64)
+        if js.size == 0:
+            return None
+        lo, hi = self.table.bounds[js], self.table.bounds[js + 1]
+        cb = self.coarse_bad[js]
+        stop = np.where(cb >= 0, cb, hi)                  # check rows lo:stop
+        end = np.minimum(hi, stop + 1)                    # sample one more: the travel after
+        rows, group = _ranges(lo, end)
+        poses, seg_index, seg_s = self.table.rows(rows)
+        bounds = np.zeros(js.size + 1, dtype=np.int64)
+        np.cumsum(end - lo, out=bounds[1:])
+        half = _inflation(self.reach, poses, bounds, self.margin)
+        look = np.flatnonzero(rows < stop[group])
+
+        def settled(ok: NDArray) -> None:
+            bad = look[~ok]
+            first = np.full(js.size, -1, dtype=np.int64)
+            owners, at = np.unique(group[bad], return_index=True)
+            first[owners] = rows[bad[at]] - lo[owners]
+            for i, j in enumerate(js.tolist()):
+                if first[i] >= 0:
+                    self.bad[j] = first[i]
+                else:                                     # the coarse violation, or none
+                    self.bad[j] = cb[i] - lo[i] if cb[i] >= 0 else -1
+                sl = slice(bounds[i], bounds[i + 1])
+                self.samples[j] = (poses[sl], seg_index[sl], seg_s[sl])
+
+        return poses[look], half[look], settled
+
+    def prefix(self, j: int, n: int):
+        """``sample_path``'s ``(poses, seg_index, seg_s)`` of path ``j``, first n samples."""
+        have = self.samples.get(j)
+        if have is None or have[0].shape[0] < n:
+            a = int(self.table.bounds[j])
+            have = self.table.rows(np.arange(a, a + n))
+        return tuple(x[:n] for x in have)
+
+    def first_bad(self, j: int) -> int | None:
+        """Index (into path j's samples) of the first violation, or None."""
+        self.settle([j])
+        return None if self.bad[j] == -1 else int(self.bad[j])
+
+    def feasible(self, j: int) -> bool:
+        """Whether path j keeps the swept footprint in W."""
+        if self.coarse_bad[j] >= 0:
+            return False
+        return self.first_bad(j) is None
+
+    def first_feasible(self, js) -> int | None:
+        """The first path of ``js`` (in that order) that is feasible, or None; the paths
+        that pass the coarse check are settled together."""
+        survivors = [j for j in js if self.coarse_bad[j] < 0]
+        self.settle(survivors)
+        return next((j for j in survivors if self.bad[j] == -1), None)
+
+
+def _settle(pairs) -> None:
+    """:meth:`_Sweeps.settle` of several sweeps (of one controller state), in one query."""
+    works = [w for w in (sw._to_settle(js) for sw, js in pairs) if w is not None]
+    if not works:
+        return
+    ok = pairs[0][0].check.inside(np.concatenate([w[0] for w in works]),
+                                  np.concatenate([w[1] for w in works]))
+    at = 0
+    for poses, _, settled in works:
+        settled(ok[at:at + poses.shape[0]])
+        at += poses.shape[0]
+
+
+def _inflation(reach: float, poses: NDArray, bounds: NDArray, margin: float) -> NDArray:
+    """:func:`agents.vehicles.swept_inflation` of each path ``bounds[j]:bounds[j + 1]`` of
+    ``poses`` (the same sums)."""
+    total = poses.shape[0]
+    left = np.full(total, float(margin))
+    right = np.full(total, float(margin))
+    if total >= 2:
+        chord = np.hypot(np.diff(poses[:, 0]), np.diff(poses[:, 1]))
+        dth = np.abs(np.diff(poses[:, 2]))
+        arc = chord / np.sinc(np.minimum(dth, 1.9 * np.pi) / (2.0 * np.pi))
+        grow = margin + 0.5 * (arc + reach * dth)
+        left[:-1] = grow
+        right[1:] = grow
+        left[bounds[1:] - 1] = margin              # no interval across two paths
+        right[bounds[:-1]] = margin
+    return np.maximum(left, right)
 
 
 def _shuffle(st: ControllerState, p: NDArray, target, goal_headings=()):
@@ -838,35 +1096,50 @@ def _shuffle(st: ControllerState, p: NDArray, target, goal_headings=()):
     bearing = wrap_angle(math.atan2(target[1] - p[1], target[0] - p[0]) - p[2])
     senses = (1, -1) if bearing >= 0 else (-1, 1)
     min_move = 4.0 * prm.resolution
-    best = None
     for sense in senses:
         for first in (1, -1):
             q, moves, gear = p, (), first
-            for _ in range(prm.shuffle_moves):
-                move = Segment(gear, sense * gear / r, r * math.pi / 2.0)
-                length = _longest_move(st, q, move)
-                if length < min_move:
-                    break
-                for frac in (1.0 / 3.0, 2.0 / 3.0, 1.0):
-                    part, qq = _with_ends(q, [replace(move, length=frac * length)])
-                    found = _closing(st, qq, target, gear, goal_headings, moves + part)
-                    if found is not None and (best is None or found[0] < best[0]):
-                        best = found
+            done, blocked = 0, False
+            while done < prm.shuffle_moves and not blocked:
+                # a few moves ahead, then the closing paths from a third, two thirds and
+                # the end of each, swept together (the first feasible in that order wins)
+                starts = []
+                for _ in range(min(_SHUFFLE_AHEAD, prm.shuffle_moves - done)):
+                    done += 1
+                    move = Segment(gear, sense * gear / r, r * math.pi / 2.0)
+                    length = _longest_move(st, q, move)
+                    if length < min_move:
+                        blocked = True
                         break
-                if best is not None:
-                    break
-                seg, q = _with_ends(q, [replace(move, length=length)])
-                moves = moves + seg
-                gear = -gear
-            if best is not None:
-                break
-        if best is not None:
-            break
-    return None if best is None else best[1:]
+                    for frac in (1.0 / 3.0, 2.0 / 3.0, 1.0):
+                        part, qq = _with_ends(q, [replace(move, length=frac * length)])
+                        starts.append((moves + part, qq, _closings(st, qq, target, gear, goal_headings)))
+                    seg, q = _with_ends(q, [replace(move, length=length)])
+                    moves = moves + seg
+                    gear = -gear
+                paths = [(i, c) for i, (_, _, closing) in enumerate(starts) for c in closing]
+                if not paths:
+                    continue
+                sweeps = _Sweeps(st, [starts[i][1] for i, _ in paths], [c[2] for _, c in paths])
+                found = sweeps.first_feasible(range(len(paths)))
+                if found is not None:
+                    i, (fcost, final, fin) = paths[found]
+                    before, qq, _ = starts[i]
+                    if final is None:
+                        path, _ = _with_ends(qq, fin)
+                        return before + path, None, 0.0
+                    return before, final, fcost
+    return None
 
 
-def _closing(st: ControllerState, q: NDArray, target, gear: int, goal_headings, moves):
-    """Cheapest feasible closing path from q after ``moves``: (cost, segments, final, final_cost)."""
+#: shuffle moves planned ahead before their closing paths are swept together
+_SHUFFLE_AHEAD = 4
+
+
+def _closings(st: ControllerState, q, target, gear: int, goal_headings) -> list[tuple]:
+    """The 12 cheapest closing paths from q, ``(cost, final, segments)`` by cost: the
+    turn-then-straight legs (``final = (direction, side)``) and the Dubins paths to the
+    fitting ``goal_headings`` (``final = None``)."""
     veh, prm = st.vehicle, st.params
     r = veh.r_min
     closing = []
@@ -875,27 +1148,16 @@ def _closing(st: ControllerState, q: NDArray, target, gear: int, goal_headings, 
             fin = _leg(q, target, r, d, side)
             if fin is not None:
                 closing.append((_cost(veh, prm, fin, gear), (d, side), fin))
-    for h in goal_headings:
-        for d in (1, -1):
-            for path in _dubins_csc(q, np.array([target[0], target[1], h]), r, d):
-                closing.append((_cost(veh, prm, path, gear), None, path))
-    if not closing:
-        return None
+    if goal_headings:
+        closing += [(cost, None, (word, d))
+                    for cost, word, d in _dubins_costs(veh, prm, q, target, goal_headings, r, gear)]
     closing.sort(key=lambda c: c[0])
-    closing = closing[:12]
-    ok = _paths_ok(st, q, [c[2] for c in closing])
-    for (fcost, final, fin), good in zip(closing, ok):
-        if good:
-            total = _cost(veh, prm, list(moves) + fin, 0)
-            if final is None:
-                path, _ = _with_ends(q, fin)
-                return (total, moves + path, None, 0.0)
-            return (total, moves, final, fcost)
-    return None
+    return [c if c[1] is not None else (c[0], None, _dubins_segments(c[2][0], r, c[2][1]))
+            for c in closing[:12]]
 
 
-def _end_pose(p: NDArray, c) -> NDArray:
-    q = np.array(c[1][-1].end) if c[1] else p
+def _end_pose(p, c) -> tuple[float, float, float]:
+    q = c[1][-1].end if c[1] else (p[0], p[1], p[2])
     for seg in c[3]:
         q = _advance(q, seg)
     return q
@@ -960,14 +1222,17 @@ def _try_switch(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Seg
                 options.append((cost, d, side, fin))
     options.sort(key=lambda o: o[0])
     moving = _gear(veh, pose)
-    for cost, d, side, fin in options:
-        if moving and (fin[0].direction != moving
-                       or _first_run(fin) < veh.braking_distance(pose.speed)):
-            continue                   # a moving dynamic car cannot take this leg now
-        poses, _, _ = sample_path(veh, p, fin, prm.resolution)
-        if _plan_inside(st, poses) is None:
-            return replace(st, segments=(), final=(d, side), final_cost=cost, mode="drive")
-    return st
+    if moving:                         # a moving dynamic car cannot take these legs now
+        options = [o for o in options if o[3][0].direction == moving
+                   and _first_run(o[3]) >= veh.braking_distance(pose.speed)]
+    if not options:
+        return st
+    sweeps = _Sweeps(st, [p] * len(options), [o[3] for o in options])
+    j = sweeps.first_feasible(range(len(options)))
+    if j is None:
+        return st
+    cost, d, side, _ = options[j]
+    return replace(st, segments=(), final=(d, side), final_cost=cost, mode="drive")
 
 
 def _car_step(st: ControllerState, pose: PoseState, dt: float):

@@ -34,7 +34,7 @@ from bus.proc import become_process, publish_stats
 from bus.scenario import scenario_from_dict
 from bus.session import BLOCK, BusConfig, zenoh_config
 
-__all__ = ["main", "observation_from", "make_behavior", "AgentIO"]
+__all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO"]
 
 LINK_WAIT_S = 0.5
 
@@ -49,6 +49,28 @@ def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = No
 
     drives_itself = getattr(behavior, "drives_itself", False)
     return TwoLevel(ctx, behavior) if needs_two_levels(ctx) and not drives_itself else behavior
+
+
+_BRAKE = {"disc": ("velocity", (0.0, 0.0)), "unicycle": ("unicycle", (0.0, 0.0)),
+          "kinematic-car": ("car", (0.0, 0.0))}
+
+
+def safe_step(behavior: Any, state: Any, obs: Observation, vehicle: str) -> tuple[Any, Action]:
+    """``behavior.step``, but a behavior that raises brakes instead of killing the robot.
+
+    The robot stops (a dynamic car brakes as hard as it may), keeps its state, and its
+    status says ``error`` with the exception's type and message, so the failure is in the
+    log and the run goes on. The replay checker calls this same function.
+    """
+    try:
+        return behavior.step(state, obs)
+    except Exception as exc:  # a robot's brain must never take its process down
+        if vehicle == "dynamic-car":
+            v = float(np.hypot(obs.velocity[0], obs.velocity[1]))
+            kind, u = "accel", (-1e3 if v > 1e-6 else 0.0, 0.0)  # the world clips to a_max
+        else:
+            kind, u = _BRAKE.get(vehicle, ("velocity", (0.0, 0.0)))
+        return state, Action(kind, u, mode="error", extra={"error": f"{type(exc).__name__}: {exc}"[:200]})
 
 
 def observation_from(sense: Sense, link: Link | None, heading: float | None) -> Observation:
@@ -198,6 +220,7 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
     """Run one agent until the run stops (control message, SIGTERM or router loss)."""
     become_process("agent", agent_id, run)
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
+    vehicle = scenario_from_dict(scenario_dict).agent_group(agent_id).vehicle
     state: Any = behavior.initial_state()
     with zenoh.open(zenoh_config(bus)) as session:
         io = AgentIO(run, agent_id, session)
@@ -213,7 +236,7 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
                 link = io.link_for(sense.k, wait=behavior.needs_radio)
                 obs = observation_from(sense, link, heading)
                 started = time.perf_counter()
-                state, action = behavior.step(state, obs)
+                state, action = safe_step(behavior, state, obs, vehicle)
                 io.publish(sense, action, behavior.name, compute_ms=1e3 * (time.perf_counter() - started),
                            heading=heading)
         finally:

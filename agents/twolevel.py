@@ -95,6 +95,12 @@ class TwoLevel:
             poly = self._polygons[coords] = Polygon(coords) if len(coords) >= 3 else Polygon()
         return poly
 
+    def _stop(self, pose: PoseState) -> tuple[float, float]:
+        stop = getattr(self.vehicle, "stop_command", None)
+        if stop is not None:
+            return tuple(float(c) for c in stop(pose, self.ctx.dt))
+        return (0.0, 0.0)
+
     def _own_region(self, coords: tuple[tuple[float, float], ...], obs: Observation) -> tuple:
         """The high level's W, made to hold our footprint and none of our neighbours'.
 
@@ -139,7 +145,13 @@ class TwoLevel:
             speed = -speed
         pose = PoseState(x, y, theta, speed)
         region_poly = self._polygon(state.region)
-        low, command = lowlevel_step(state.low, pose, state.waypoint, region_poly, self.ctx.dt)
+        if region_poly.is_empty or not region_poly.is_valid:
+            # No region to move in (the high level found none, or neighbours' footprints
+            # cover it): stand, braking as the vehicle can.
+            low = state.low
+            command = self._stop(pose)
+        else:
+            low, command = lowlevel_step(state.low, pose, state.waypoint, region_poly, self.ctx.dt)
         plan = state.status
         extra = {**(plan.extra if plan else {}), "low_mode": low.mode, "planned": replan}
         action = Action(self.kind, (float(command[0]), float(command[1])), mode=plan.mode if plan else "",

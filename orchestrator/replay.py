@@ -66,7 +66,7 @@ def _scenario_dict(log: LogContents, run: str) -> dict:
 
 def check_log(path: Path) -> CheckReport:
     """Re-execute every agent's steps from the log and compare with what it published."""
-    from agents.process import make_behavior, observation_from
+    from agents.process import make_behavior, observation_from, safe_step
 
     log = read_log(path)
     run = _run_of(log)
@@ -74,7 +74,9 @@ def check_log(path: Path) -> CheckReport:
     n = sum(g["count"] for g in scenario_dict["groups"])
     report = CheckReport(agents=n)
     for agent in range(n):
-        mismatch = _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from)
+        vehicle = _vehicle_of(scenario_dict, agent)
+        step = lambda b, s, o, v=vehicle: safe_step(b, s, o, v)  # noqa: E731
+        mismatch = _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from, step)
         if mismatch is not None:
             report.mismatches.append(mismatch)
     return report
@@ -90,7 +92,16 @@ def _decoded(log: LogContents, key: str, cls: type) -> list:
     return out
 
 
-def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from):
+def _vehicle_of(scenario_dict: dict, agent: int) -> str:
+    first = 0
+    for g in scenario_dict["groups"]:
+        if agent < first + g["count"]:
+            return g["vehicle"]
+        first += g["count"]
+    return "disc"
+
+
+def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from, step):
     prefix = f"commflock/{run}/agent/{agent}"
     senses: dict[int, list[Sense]] = {}
     for s in _decoded(log, f"{prefix}/sense", Sense):
@@ -115,7 +126,7 @@ def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observat
         else:
             heading = None
         obs = observation_from(sense, links.get(cmd.k) if behavior.needs_radio else None, heading)
-        state, action = behavior.step(state, obs)
+        state, action = step(behavior, state, obs)
         report.steps += 1
         recomputed = (action.cmd_kind, (float(action.u[0]), float(action.u[1])))
         if (cmd.kind, cmd.u) != recomputed:

@@ -6,13 +6,16 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from shapely.geometry import Point, Polygon, box
+from shapely.affinity import rotate
+from shapely.geometry import MultiPolygon, Point, Polygon, box
 
 from agents.vehicles import (
     BodyVelocity,
     DynamicCar,
+    FootprintCheck,
     GroundNoise,
     Holonomic,
     KinematicCar,
@@ -23,6 +26,7 @@ from agents.vehicles import (
     footprint_margin,
     path_inside,
     point_travel,
+    swept_inflation,
     swept_violation,
     wrap_angle,
 )
@@ -303,3 +307,164 @@ def test_car_validation():
         CAR.step(PoseState(0, 0, 0), (1.0, float("nan")), 0.1)
     with pytest.raises(ValueError, match="position_std"):
         GroundNoise(-1.0, 0.0)
+
+
+# --- the closed-form containment check ----------------------------------------------------
+def _reference(vehicle, region, poses, inflate, tol):
+    """What FootprintCheck.inside must say: shapely on polygons, in the prepared region W
+    buffered by tol (prepared geometry may decide touching cases apart from unprepared)."""
+    grown = region.buffer(tol) if tol > 0 else region
+    shapely.prepare(grown)
+    return shapely.covers(grown, vehicle.footprints(poses, inflate))
+
+
+def _star(rng, n, r_lo, r_hi):
+    ang = 2.0 * math.pi * (np.arange(n) + rng.uniform(0.1, 0.9, n)) / n
+    rad = rng.uniform(r_lo, r_hi, n)
+    return Polygon(np.column_stack([rad * np.cos(ang), rad * np.sin(ang)]))
+
+
+def _region(kind: str, rng) -> Polygon:
+    """A safe region: convex, or with pockets, holes and the round arcs of buffers."""
+    car = KinematicCar(2.5, 1.2, 1.6, 0.6, 1.0)
+    if kind == "convex":
+        return shapely.convex_hull(shapely.multipoints(rng.uniform(-5, 5, (rng.integers(3, 12), 2))))
+    if kind == "star":
+        return _star(rng, int(rng.integers(5, 14)), 1.5, 5.0)
+    if kind == "hole":
+        outer = box(-5, -4, 5, 4)
+        hole = Point(rng.uniform(-2, 2, 2)).buffer(rng.uniform(0.3, 1.2), quad_segs=int(rng.integers(1, 8)))
+        return outer.difference(hole)
+    if kind == "notch":                       # a slit, narrower than a footprint
+        x = rng.uniform(-2, 2)
+        return box(-5, -4, 5, 4).difference(box(x - 0.05, rng.uniform(-3, 0), x + 0.05, 5))
+    if kind == "union":                       # a cell holding its car's own footprint (TwoLevel)
+        cell = shapely.convex_hull(shapely.multipoints(rng.uniform(-3, 3, (8, 2))))
+        centre = cell.centroid
+        pose = (centre.x + rng.uniform(-0.5, 0.5), centre.y + rng.uniform(-0.5, 0.5), rng.uniform(-math.pi, math.pi))
+        return cell.union(car.footprint(pose).buffer(0.05))
+    # "bite": a cell without a neighbour's (grown) footprint
+    cell = box(-4, -3, 4, 3)
+    pose = (rng.uniform(-4, 4), rng.uniform(-3, 3), rng.uniform(-math.pi, math.pi))
+    part = cell.difference(car.footprint(pose).buffer(0.05))
+    return part if part.geom_type == "Polygon" else max(part.geoms, key=lambda g: g.area)
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(["convex", "star", "hole", "notch", "union", "bite"]),
+    length=st.floats(1.0, 3.0), width=st.floats(0.5, 1.5), overhang=st.floats(0.0, 1.0),
+    tol=st.sampled_from([1e-6, 1e-4, 1e-2]),
+)
+def test_footprint_check_agrees_with_shapely_covers(seed, kind, length, width, overhang, tol):
+    rng = np.random.default_rng(seed)
+    car = KinematicCar(length, width, 0.8 * length, 0.6, 1.0, rear_overhang=overhang * length)
+    region = _region(kind, rng)
+    n = 300
+    b = region.bounds
+    poses = np.column_stack([rng.uniform(b[0] - 1, b[2] + 1, n), rng.uniform(b[1] - 1, b[3] + 1, n),
+                             rng.uniform(-4.0, 4.0, n)])
+    inflate = np.where(rng.uniform(size=n) < 0.3, 0.0, rng.uniform(0.0, 0.3, n))
+    check = FootprintCheck(car, region, tol)
+    assert check.closed_form == (region.geom_type == "Polygon" and region.is_valid)
+    got = check.inside(poses, inflate)
+    assert np.array_equal(got, _reference(car, region, poses, inflate, tol))
+    assert np.array_equal(check.inside(poses), _reference(car, region, poses, 0.0, tol))
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(["convex", "star", "hole", "notch", "union", "bite"]),
+    excess=st.sampled_from([-2.0, -1.0, -1e-3, 0.0, 1e-3, 0.5, 1.0, 1.0 + 1e-6, 1.5, 2.0]),
+)
+def test_footprint_check_agrees_on_footprints_touching_the_boundary(seed, kind, excess):
+    # footprints pushed against a boundary segment or corner of W until they stick out
+    # by ``excess * tol``: they touch W, W buffered by tol, or lie in between
+    rng = np.random.default_rng(seed)
+    car = KinematicCar(2.5, 1.2, 1.6, 0.6, 1.0)
+    tol = 1e-6
+    region = _region(kind, rng)
+    rings = [region.exterior, *region.interiors]
+    xy = np.concatenate([np.asarray(r.coords)[:-1] for r in rings])
+    nxt = np.concatenate([np.roll(np.asarray(r.coords)[:-1], -1, axis=0) for r in rings])
+    poses, inflate = [], []
+    for _ in range(60):
+        k = rng.integers(xy.shape[0])
+        a, b = xy[k], nxt[k]
+        d = b - a
+        if not np.hypot(*d) > 1e-9:
+            continue
+        normal = np.array([d[1], -d[0]]) / np.hypot(*d)       # outward on the exterior ring
+        if region.exterior.is_ccw is False:
+            normal = -normal
+        base = a + rng.uniform(0.0, 1.0) * d
+        if rng.uniform() < 0.4:                               # into the corner at b
+            e = nxt[(k + 1) % xy.shape[0]] - b
+            if np.hypot(*e) > 1e-9:
+                other = np.array([e[1], -e[0]]) / np.hypot(*e) * (1 if region.exterior.is_ccw else -1)
+                if np.hypot(*(normal + other)) > 1e-6:
+                    normal = (normal + other) / np.hypot(*(normal + other))
+                    base = b
+        th = rng.uniform(-math.pi, math.pi) if rng.uniform() < 0.7 else math.atan2(d[1], d[0])
+        grow = 0.0 if rng.uniform() < 0.5 else rng.uniform(0.0, 0.1)
+        fp = car.footprint_coords([(0.0, 0.0, th)], grow)[0]
+        reach = np.max(fp @ normal)                           # support along the normal
+        shift = base + (excess * tol - reach) * normal
+        poses.append((shift[0], shift[1], th))
+        inflate.append(grow)
+    poses, inflate = np.array(poses), np.array(inflate)
+    check = FootprintCheck(car, region, tol)
+    assert np.array_equal(check.inside(poses, inflate), _reference(car, region, poses, inflate, tol))
+
+
+def test_footprint_check_exact_touching_cases():
+    # axis-aligned, exactly representable: footprints flush with W, with W buffered by
+    # tol (which lies tol out, up to the buffer's rounding), and a hair beyond either
+    car = KinematicCar(2.0, 1.0, 1.0, 0.6, 1.0, rear_overhang=0.5)      # x in [-0.5, 1.5]
+    W = box(0.0, 0.0, 4.0, 2.0)
+    tol = 2.0 ** -20
+    for front in (4.0, 4.0 - 2.0 ** -30, 4.0 + tol / 2, 4.0 + tol, 4.0 + tol * (1 + 2.0 ** -20), 4.0 + 2 * tol):
+        for y in (0.5, 1.5, 1.5 + tol, 0.5 - tol / 2):
+            poses = np.array([[front - 1.5, y, 0.0]])
+            check = FootprintCheck(car, W, tol)
+            for grow in (0.0, 2.0 ** -10):
+                p = poses - [[grow, 0.0, 0.0]]
+                assert check.inside(p, grow)[0] == _reference(car, W, p, grow, tol)[0]
+
+
+def test_footprint_check_falls_back_to_shapely():
+    W = box(-3, -3, 3, 3)
+    assert FootprintCheck(CAR, W).closed_form
+    assert not FootprintCheck(UNI, W).closed_form                   # discs
+    assert not FootprintCheck(CAR, W, tol=0.0).closed_form
+    two = MultiPolygon([box(-3, -3, 0, 3), box(1, -3, 4, 3)])
+    assert not FootprintCheck(CAR, two).closed_form
+    rng = np.random.default_rng(3)
+    poses = np.column_stack([rng.uniform(-3, 4, 200), rng.uniform(-3, 3, 200), rng.uniform(-3, 3, 200)])
+    for veh, region, tol in ((UNI, W, 1e-6), (CAR, W, 0.0), (CAR, two, 1e-6), (HOL, rotate(W, 0.3), 1e-6)):
+        got = FootprintCheck(veh, region, tol).inside(poses, 0.05)
+        assert np.array_equal(got, _reference(veh, region, poses, 0.05, tol))
+    with pytest.raises(ValueError, match="tol"):
+        FootprintCheck(CAR, W, tol=-1.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["convex", "star", "union", "bite"]),
+       margin=st.sampled_from([0.0, 0.02]))
+def test_swept_violation_with_check_is_the_shapely_sweep(seed, kind, margin):
+    rng = np.random.default_rng(seed)
+    region = _region(kind, rng)
+    car = KinematicCar(2.5, 1.2, 1.6, 0.6, 1.0)
+    start = np.array([rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-3, 3)])
+    s = np.linspace(0.0, rng.uniform(1, 6), 80) * rng.choice([-1, 1])
+    kappa = rng.uniform(-0.43, 0.43)
+    dx, dy = arc_displacement(start[2], s, kappa * s)
+    poses = np.column_stack([start[0] + dx, start[1] + dy, start[2] + kappa * s])
+    half = swept_inflation(car, poses, margin)
+    ok = _reference(car, region, poses, half, 1e-6)
+    want = int(np.flatnonzero(~ok)[0]) if not ok.all() else None
+    assert swept_violation(car, poses, region, margin=margin) == want
+    check = FootprintCheck(car, region, 1e-6)
+    assert swept_violation(car, poses, region, margin=margin, check=check) == want
