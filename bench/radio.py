@@ -85,7 +85,40 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  naive Python loop ({len(small)} points): {naive:10.0f} points/s")
     for n, rate in vectorised.items():
         print(f"  speed-up at {n:>7d} points: x{rate / naive:.0f}")
+    radio_tick(args.repeats)
     return 0
+
+
+def radio_tick(repeats: int) -> None:
+    """The radio process's work per tick (link figures for every agent, frame deliveries)."""
+    import time
+
+    from bus.scenario import parse_scenario
+    from radio.process import RadioModel
+
+    print("radio process work per tick (lab field, one base station), median over ticks")
+    base = None
+    for n in (20, 100):
+        scenario = parse_scenario({
+            "name": "bench", "world": {"bounds": [0.0, 0.0, 100.0, 100.0]},
+            "radio": {"environment": "lab", "base_stations": [{"position": [50.0, 50.0]}]},
+            "groups": [{"count": n, "start": {"kind": "grid", "origin": [10.0, 10.0], "spacing_m": 2.0,
+                                              "columns": 10}}],
+        }, source="bench")
+        model = RadioModel(scenario)
+        rng = np.random.default_rng(1)
+        times = []
+        for k in range(max(20, repeats * 10)):
+            pts = rng.uniform(0.0, 100.0, (n, 2))
+            t0 = time.perf_counter()
+            fig = model.link_figures(pts, k)
+            for i in range(n):
+                model.deliver(i, k, 400, float(fig["prr"][i]))
+            times.append(time.perf_counter() - t0)
+        med = float(np.median(times)) * 1e3
+        base = base or med / n
+        print(f"  {n:>4d} agents: {med:7.2f} ms per tick ({med / n * 1e3:6.1f} us per agent, "
+              f"x{(med / n) / base:.2f} of the 20-agent cost per agent)")
 
 
 if __name__ == "__main__":
