@@ -75,7 +75,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -494,9 +494,12 @@ def turn_then_straight(pose: ArrayLike, target: ArrayLike, r: float, direction: 
 
 def _advance(p, seg: Segment, s: float | None = None) -> tuple[float, float, float]:
     """Pose after driving ``s`` (default all) of ``seg`` from ``p`` (scalar arc_displacement)."""
-    length = seg.length if s is None else s
-    ss = seg.direction * length
-    half = 0.5 * seg.curvature * ss
+    return _advance_by(p, seg.direction, seg.curvature, seg.length if s is None else s)
+
+
+def _advance_by(p, direction: int, curvature: float, length: float) -> tuple[float, float, float]:
+    ss = direction * length
+    half = 0.5 * curvature * ss
     chord = ss * (math.sin(half) / half if abs(half) > 1e-8 else 1.0 - half * half / 6.0)
     mid = p[2] + half
     return (p[0] + chord * math.cos(mid), p[1] + chord * math.sin(mid), p[2] + 2.0 * half)
@@ -519,15 +522,51 @@ def _with_ends(p, segs: list[Segment]) -> tuple[tuple[Segment, ...], tuple[float
 
 def _leg(p: NDArray, target, r: float, direction: int, side: int) -> list[Segment] | None:
     cs = turn_then_straight(p, target, r, direction, side)
-    if cs is None:
-        return None
-    arc, line = cs
-    segs = []
-    if arc > _EPS:
-        segs.append(Segment(direction, side / r, arc))
-    if line > _EPS:
-        segs.append(Segment(direction, 0.0, line))
-    return segs
+    return None if cs is None else _Leg(direction, side / r, *cs).segments()
+
+
+class _Leg(NamedTuple):
+    """A turn-then-straight leg by its lengths (its segments made only when needed)."""
+
+    direction: int
+    curvature: float
+    arc: float
+    line: float
+
+    def segments(self) -> list[Segment]:
+        segs = []
+        if self.arc > _EPS:
+            segs.append(Segment(self.direction, self.curvature, self.arc))
+        if self.line > _EPS:
+            segs.append(Segment(self.direction, 0.0, self.line))
+        return segs
+
+    def cost(self, veh: Vehicle, prm: LowLevelParams, gear: int) -> float:
+        """``_cost(veh, prm, self.segments(), gear)``, the same sums."""
+        t, owe = 0.0, gear != 0 and self.direction != gear
+        for length, kappa in ((self.arc, self.curvature), (self.line, 0.0)):
+            if length > _EPS:
+                if owe:
+                    t += prm.gear_penalty
+                    owe = False
+                frac = prm.turn_speed if abs(kappa) > _EPS else 1.0        # as _speed_cap
+                if self.direction < 0:
+                    frac = min(frac, prm.reverse_speed)
+                t += length / (frac * veh.v_max)
+        return t
+
+    def end(self, p) -> tuple[float, float, float]:
+        """The pose at its end from ``p``, as ``_advance`` over its segments."""
+        if self.arc > _EPS:
+            p = _advance_by(p, self.direction, self.curvature, self.arc)
+        if self.line > _EPS:
+            p = _advance_by(p, self.direction, 0.0, self.line)
+        return p
+
+
+def _final_segments(c) -> list[Segment]:
+    """The segments after the prefix of a candidate of :func:`_candidates`."""
+    return c[3].segments() if isinstance(c[3], _Leg) else c[3]
 
 
 def sample_path(vehicle: Vehicle, pose: ArrayLike, segments, resolution: float):
@@ -746,7 +785,8 @@ def _dubins_costs(veh: Vehicle, prm: LowLevelParams, q, target, headings, r: flo
 
 def _candidates(veh, prm, p: NDArray, target, gear: int, lead: tuple[Segment, ...] = (),
                 goal_headings=()):
-    """All manoeuvre candidates from pose p: (cost, prefix, final, final_segments, final_cost).
+    """All manoeuvre candidates from pose p: (cost, prefix, final, fin, final_cost), ``fin``
+    the closing leg (a :class:`_Leg`) or none (``[]``), see :func:`_final_segments`.
 
     Besides turn-then-straight legs (after zero, one or two prefix moves), Dubins
     turn-straight-turn paths to the waypoint with each heading of ``goal_headings`` are
@@ -762,10 +802,11 @@ def _candidates(veh, prm, p: NDArray, target, gear: int, lead: tuple[Segment, ..
         g = prefix[-1].direction if prefix else gear
         for d in (1, -1):
             for side in (1, -1):
-                fin = _leg(q, target, r, d, side)
-                if fin is None:
+                cs = turn_then_straight(q, target, r, d, side)
+                if cs is None:
                     continue
-                fc = _cost(veh, prm, fin, g)
+                fin = _Leg(d, side / r, *cs)
+                fc = fin.cost(veh, prm, g)
                 # a small tie-break prefers fewer moves among equally fast paths
                 total = before + fc + 1e-3 * len(prefix)
                 out.append((total, prefix, (d, side), fin, fc))
@@ -820,7 +861,7 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
     if isinstance(veh, DynamicCar) and gear != 0:
         stop_len = veh.braking_distance(pose.speed)
         for c in _candidates(veh, prm, p, target, gear, goal_headings=headings):
-            segs = list(c[1]) + c[3]
+            segs = list(c[1]) + _final_segments(c)
             if segs and segs[0].direction == gear and _first_run(segs) >= stop_len:
                 cands.append(c)
         kappa_now = veh.curvature_of(st.last_command[1])
@@ -843,7 +884,7 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
     done, batch = 0, 1
     while done < len(good):
         part = good[done:done + batch]
-        sweeps = _Sweeps(st, [p] * len(part), [list(c[1]) + c[3] for c in part])
+        sweeps = _Sweeps(st, [p] * len(part), [list(c[1]) + _final_segments(c) for c in part])
         j = sweeps.first_feasible(range(len(part)))
         if j is not None:
             c = part[j]
@@ -864,7 +905,7 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
     # (also the cheapest candidates whose end is outside W)
     rest = [c for c, g in zip(cands, ok) if not g][:12]
     if rest:
-        sweeps = _Sweeps(st, [p] * len(rest), [list(c[1]) + c[3] for c in rest])
+        sweeps = _Sweeps(st, [p] * len(rest), [list(c[1]) + _final_segments(c) for c in rest])
         sweeps.settle([j for j in range(len(rest)) if sweeps.coarse_bad[j] < 0])
         tried += [(c, sweeps, j) for j, c in enumerate(rest) if not sweeps.feasible(j)]
     best = _closest_truncation(st, pose, p, tried)
@@ -891,7 +932,7 @@ def _closest_truncation(st: ControllerState, pose: PoseState, p: NDArray, tried)
         bad = sweeps.first_bad(j)
         if bad <= 1:
             continue
-        segs = list(c[1]) + c[3]
+        segs = list(c[1]) + _final_segments(c)
         poses, seg_idx, seg_s = sweeps.prefix(j, bad)
         last = bad - 1
         trunc = list(segs[: seg_idx[last]])
@@ -1158,6 +1199,8 @@ def _closings(st: ControllerState, q, target, gear: int, goal_headings) -> list[
 
 def _end_pose(p, c) -> tuple[float, float, float]:
     q = c[1][-1].end if c[1] else (p[0], p[1], p[2])
+    if isinstance(c[3], _Leg):
+        return c[3].end(q)
     for seg in c[3]:
         q = _advance(q, seg)
     return q

@@ -9,16 +9,21 @@ from git at ``--baseline-rev`` under other module names, so both run side by sid
   ticks) that did not replan; ticks that replanned inside the loop are counted apart;
 * whether both implementations give the **same commands** along the whole closed loop.
 
+Times are milliseconds of CPU time of this process by default (``--clock wall`` for
+wall-clock time): on a shared machine they vary far less. The last lines give the median
+and p95 of the replans over the hexagonal-cell cases and over all cases.
+
 Cases: the 2.5 m x 1.2 m kinematic car (wheelbase 1.6 m, delta_max 0.6 rad, 1 m/s,
 dt 0.1 s) in a hexagonal Voronoi cell of a d = 5 m formation (side 2.89 m) with waypoints
-ahead, to the side, behind and inside the turning circle, also turned and with the car
+ahead (near, and 1.5 m: the front would leave the cell, so the car gets as close as it
+can), to the side, behind and inside the turning circle, also turned and with the car
 sticking out of its cell (W = cell ∪ own footprint, non-convex, as
 :meth:`agents.twolevel.TwoLevel._own_region` builds it); a narrow corridor; the three
 Fig. 4.18 scenarios (dynamic car, dt 0.05 s).
 
 Usage::
 
-    .venv/bin/python bench/lowlevel.py [--repeats 5] [--ticks 150] [--json out.json]
+    .venv/bin/python bench/lowlevel.py [--repeats 5] [--ticks 150] [--only hex] [--json out.json]
 """
 
 from __future__ import annotations
@@ -62,7 +67,8 @@ def load_baseline(rev: str) -> tuple[ModuleType, ModuleType]:
         return module
 
     vehicles = load("_baseline_vehicles", source("agents/vehicles.py"))
-    code = source("agents/lowlevel.py").replace("from agents.vehicles import", "from _baseline_vehicles import")
+    code = source("agents/lowlevel.py").replace("from agents.vehicles import",
+                                                "from _baseline_vehicles import")
     lowlevel = load("_baseline_lowlevel", code)
     return vehicles, lowlevel
 
@@ -102,8 +108,8 @@ def cases() -> list[Case]:
     cell = hexagon()
     out = []
     for tag, pose in (("", (0.0, 0.0, 0.0)), (" turned", (-0.3, 0.2, 0.7))):
-        for where, wp in (("ahead", (1.5, 0.3)), ("side", (0.3, 1.5)), ("behind", (-1.5, -0.3)),
-                          ("close", (0.8, 0.6))):
+        for where, wp in (("near", (0.4, 0.05)), ("ahead", (1.5, 0.3)), ("side", (0.3, 1.5)),
+                          ("behind", (-1.5, -0.3)), ("close", (0.8, 0.6))):
             out.append(Case(f"hex {where}{tag}", "hex", False, pose, wp, cell, 0.1))
     pose = (0.8, 0.2, 0.3)                    # the front sticks out of the cell
     for where, wp in (("ahead", (1.2, 1.0)), ("behind", (-1.5, 0.5))):
@@ -114,7 +120,8 @@ def cases() -> list[Case]:
     from orchestrator.reproductions.lowlevel import DT as FIG_DT, SCENARIOS
 
     for name, (start, wp, region, _) in SCENARIOS.items():
-        out.append(Case(f"fig4.18 {name}", "fig4.18", True, (start.x, start.y, start.theta), wp, region, FIG_DT))
+        out.append(Case(f"fig4.18 {name}", "fig4.18", True, (start.x, start.y, start.theta), wp, region,
+                        FIG_DT))
     return out
 
 
@@ -217,8 +224,8 @@ def main(argv: list[str] | None = None) -> int:
         if len(impls) > 1:
             row["ratio"] = statistics.median(times["old"]) / statistics.median(times["new"])
             ratio = f" {row['ratio']:6.1f}"
-        rep = " ".join(f"{row[f'replan_{i.name}_ms'][0]:10.1f} /{row[f'replan_{i.name}_ms'][1]:9.1f}" for i in impls)
-        tick = " ".join(f"{row[f'tick_{i.name}_ms'][0]:7.2f} /{row[f'tick_{i.name}_ms'][1]:7.2f}" for i in impls)
+        rep = " ".join("{:10.1f} /{:9.1f}".format(*row[f"replan_{i.name}_ms"]) for i in impls)
+        tick = " ".join("{:7.2f} /{:7.2f}".format(*row[f"tick_{i.name}_ms"]) for i in impls)
         print(f"{case.name:<20} {modes['new']:<9} {rep}{ratio} {tick} {row['loop_ticks']:>6} "
               f"{'yes' if same else 'NO':>5}", flush=True)
         results.append(row)

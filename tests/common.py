@@ -55,3 +55,18 @@ def small_scenario(name: str = "six", *, agents: int = 6, ticks: int = 50, behav
     if extra:
         data.update(extra)
     return parse_scenario(data, source=f"test:{name}")
+
+
+def open_client(endpoint: str, attempts: int = 300):
+    """A zenoh client session, once the router at ``endpoint`` (a run's, in a subprocess) is up."""
+    import zenoh
+
+    from bus.session import BusConfig, zenoh_config
+
+    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
+    for _ in range(attempts):
+        try:
+            return zenoh.open(zenoh_config(conf))
+        except zenoh.ZError:
+            continue
+    raise AssertionError(f"no router at {endpoint}")

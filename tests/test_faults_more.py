@@ -11,14 +11,13 @@ import time
 import numpy as np
 import psutil
 import pytest
-import zenoh
 
 from bus import keys
 from bus.log import read_log
 from bus.messages import Clock, Link, decode_as
 from bus.scenario import parse_scenario
-from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-from common import processes_of_run, run
+from bus.session import free_loopback_endpoint
+from common import open_client, processes_of_run, run
 from orchestrator.inspect_log import inspect_log
 
 pytestmark = pytest.mark.integration
@@ -35,16 +34,6 @@ behavior = "hold"
 start = {{ kind = "grid", origin = [-1.0, -1.0], spacing_m = 1.0, columns = 2 }}
 {extra}
 """
-
-
-def _client(endpoint):
-    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
-    for _ in range(300):
-        try:
-            return zenoh.open(zenoh_config(conf))
-        except zenoh.ZError:
-            continue
-    raise AssertionError("router never came up")
 
 
 def _start_cli(tmp_path, text, run_name):
@@ -69,7 +58,7 @@ def _wait_tick(session, run_name, k):
 def test_outside_kill_minus_nine_is_detected(tmp_path):
     run_name = "outside-kill"
     proc, endpoint = _start_cli(tmp_path, HOLD.format(name="outside", duration=8.0, extra=""), run_name)
-    with _client(endpoint) as session:
+    with open_client(endpoint) as session:
         _wait_tick(session, run_name, 10)
         victim = next(p for p in processes_of_run(run_name) if "commflock agent 2 " in " ".join(p.cmdline()))
         os.kill(victim.pid, signal.SIGKILL)  # as a person would, by pid from `ps`
@@ -170,7 +159,7 @@ def test_radio_queryable_and_base_totals(tmp_path):
     answers = []
 
     def ask():
-        with _client(endpoint) as session:
+        with open_client(endpoint) as session:
             _wait_tick(session, run_name, 5)
             replies = session.get(keys.radio_rssi(run_name), payload=msgpack.packb({"points": [[0.0, 0.0], [1.0, 1.0]]}))
             for reply in replies:
@@ -181,7 +170,7 @@ def test_radio_queryable_and_base_totals(tmp_path):
     asker = threading.Thread(target=ask)
     asker.start()
     # The tracking agent is killed at 3 s: what its buffer held is lost, and counted.
-    scenario = scenario.with_overrides(duration_s=4.0)
+    scenario = scenario.with_overrides(duration_s=8.0)
     faults_scenario = parse_scenario({**_as_table(scenario), "faults": [{"action": "kill", "target": "agent/0",
                                                                          "at_s": 3.0}]}, source="test")
     result = run_scenario(faults_scenario, RunOptions(out_dir=tmp_path, quiet=True, listen=(endpoint,),

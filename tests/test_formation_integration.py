@@ -34,12 +34,11 @@ def test_operator_steers_a_live_formation(tmp_path):
     import sys
     import threading
 
-    import zenoh
 
     from bus import keys
     from bus.log import read_log
     from bus.messages import Clock, Status, decode_as
-    from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+    from bus.session import free_loopback_endpoint
 
     endpoint = free_loopback_endpoint()
     run_name = "steer-test"
@@ -51,15 +50,9 @@ def test_operator_steers_a_live_formation(tmp_path):
                              "--quiet", "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     ticking = threading.Event()
-    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
-    session = None
-    for _ in range(300):
-        try:
-            session = zenoh.open(zenoh_config(conf))
-            break
-        except zenoh.ZError:
-            continue
-    assert session is not None
+    from common import open_client
+
+    session = open_client(endpoint)
     with session:
         sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
             s.payload.to_bytes(), Clock).k >= 10 and ticking.set())

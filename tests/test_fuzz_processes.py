@@ -9,12 +9,11 @@ import threading
 import msgpack
 import numpy as np
 import pytest
-import zenoh
 
 from bus import keys
 from bus.messages import Clock, decode_as, encode
-from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-from common import processes_of_run
+from bus.session import free_loopback_endpoint
+from common import open_client, processes_of_run
 
 pytestmark = pytest.mark.integration
 
@@ -56,15 +55,7 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet", "--listen",
                              endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
-    session = None
-    for _ in range(300):
-        try:
-            session = zenoh.open(zenoh_config(conf))
-            break
-        except zenoh.ZError:
-            continue
-    assert session is not None
+    session = open_client(endpoint)
     targets = {
         "agent": [keys.sense(run_name, i) for i in range(3)] + [keys.link(run_name, i) for i in range(3)]
         + [keys.formation_heading(run_name)],

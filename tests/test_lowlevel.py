@@ -7,8 +7,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
+from agents import lowlevel
 from agents.lowlevel import (
     LowLevelController,
     LowLevelParams,
@@ -25,8 +28,10 @@ from agents.vehicles import (
     KinematicCar,
     PoseState,
     Unicycle,
+    arc_displacement,
     footprint_inside,
     footprint_margin,
+    swept_inflation,
 )
 
 CAR = KinematicCar(length=2.0, width=1.0, wheelbase=1.4, delta_max=0.6, v_max=1.0)
@@ -306,3 +311,83 @@ def test_fig4_18_reproduction(tmp_path):
     assert result.figures["b"]["reversed"] and not result.figures["b"]["direct_turn_stays_in_W"]
     assert result.figures["c"]["reversed"] and result.figures["c"]["inside_turning_circle"]
     assert (tmp_path / "fig4.18.png").exists() and (tmp_path / "fig4.18.json").exists()
+
+
+# --- the planner's sweeps ------------------------------------------------------------------
+def _reference_samples(vehicle, pose, segments, resolution):
+    """sample_path as it was written first: np.linspace and arc_displacement per segment."""
+    p = np.asarray(pose, dtype=float)
+    chunks, idx, ss = [p[None, :]], [np.array([-1])], [np.array([0.0])]
+    for i, seg in enumerate(segments):
+        if seg.length <= 0.0:
+            continue
+        spacing = 2.0 * resolution / (1.0 + vehicle.reach * abs(seg.curvature))
+        n = max(1, int(math.ceil(seg.length / spacing)))
+        s = np.linspace(0.0, seg.length, n + 1)[1:]
+        sd = seg.direction * s
+        dth = seg.curvature * sd
+        dx, dy = arc_displacement(p[2], sd, dth)
+        chunk = np.stack([p[0] + dx, p[1] + dy, p[2] + dth], axis=1)
+        chunks.append(chunk)
+        idx.append(np.full(n, i))
+        ss.append(s)
+        p = chunk[-1]
+    return np.concatenate(chunks), np.concatenate(idx), np.concatenate(ss)
+
+
+_SEG = st.builds(
+    Segment, st.sampled_from([1, -1]),
+    st.one_of(st.just(0.0), st.sampled_from([1 / CAR.r_min, -1 / CAR.r_min]), st.floats(-0.5, 0.5)),
+    st.one_of(st.just(0.0), st.floats(1e-9, 1e-3), st.floats(0.0, 9.0)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(pose=st.tuples(st.floats(-60, 60), st.floats(-60, 60), st.floats(-7, 7)),
+       segments=st.lists(_SEG, max_size=5), resolution=st.sampled_from([0.02, 0.05]))
+def test_sample_path_samples_are_bit_exact(pose, segments, resolution):
+    got = sample_path(CAR, pose, segments, resolution)
+    want = _reference_samples(CAR, pose, segments, resolution)
+    for a, b in zip(got, want):
+        assert a.shape == b.shape and np.array_equal(a, b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), tight=st.booleans())
+def test_lazy_sweeps_agree_with_the_plain_swept_check(seed, tight):
+    # the coarse-first, batched sweeps of the planner decide each path (and find its
+    # first violation) exactly as the swept check of all its samples does
+    rng = np.random.default_rng(seed)
+    car = KinematicCar(length=2.5, width=1.2, wheelbase=1.6, delta_max=0.6, v_max=1.0)
+    r = 2.9 if tight else 6.0
+    cell = Polygon([(r * math.cos(a), r * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 7)[:-1] + 0.5])
+    region = cell.union(car.footprint((0.5, 0.0, 0.3)).buffer(0.05)) if rng.uniform() < 0.5 else cell
+    state = lowlevel._accept(initial_state(car), (0.0, 0.0), region)
+    starts, paths = [], []
+    for _ in range(int(rng.integers(1, 25))):
+        starts.append((rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-math.pi, math.pi)))
+        kappas = [0.0, 1 / car.r_min, -1 / car.r_min]
+        paths.append([Segment(int(rng.choice([-1, 1])), float(rng.choice(kappas)), float(rng.uniform(0.0, 6.0)))
+                      for _ in range(int(rng.integers(0, 4)))])
+    want = []
+    for q, path in zip(starts, paths):
+        poses, _, _ = sample_path(car, q, path, state.params.resolution)
+        want.append(lowlevel._plan_inside(state, poses))
+    sweeps = lowlevel._Sweeps(state, starts, paths)
+    assert [sweeps.feasible(j) for j in range(len(paths))] == [w is None for w in want]
+    first = next((j for j, w in enumerate(want) if w is None), None)
+    assert lowlevel._Sweeps(state, starts, paths).first_feasible(range(len(paths))) == first
+    other = lowlevel._Sweeps(state, starts, paths)
+    lowlevel._settle([(other, range(len(paths)))])
+    assert [other.first_bad(j) for j in range(len(paths))] == want
+    for j, w in enumerate(want):
+        if w:
+            full = sample_path(car, starts[j], paths[j], state.params.resolution)
+            for a, b in zip(other.prefix(j, w), full):
+                assert np.array_equal(a, b[:w])
+
+
+def test_swept_inflation_is_half_the_larger_neighbouring_travel():
+    poses = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.4, 0.0, 0.0], [0.5, 0.0, 0.2]])
+    half = swept_inflation(CAR, poses, 0.02)
+    t = [0.1, 0.3, 0.1 / np.sinc(0.2 / (2 * np.pi)) + CAR.reach * 0.2]   # the arc, its points
+    assert half == pytest.approx(0.02 + 0.5 * np.array([t[0], max(t[0], t[1]), max(t[1], t[2]), t[2]]))

@@ -7,13 +7,12 @@ import sys
 import threading
 
 import pytest
-import zenoh
 
 from bus import keys
 from bus.log import read_log
 from bus.messages import Clock, Cmd, decode_as
-from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-from common import processes_of_run, read_trajectories, run, small_scenario
+from bus.session import free_loopback_endpoint
+from common import open_client, processes_of_run, read_trajectories, run, small_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -59,17 +58,6 @@ def test_lockstep_is_deterministic(tmp_path):
     assert first.summary["collisions"] == second.summary["collisions"]
 
 
-def _open_when_up(endpoint, attempts=300):
-    """A client session, once the CLI's in-process router accepts connections."""
-    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
-    for _ in range(attempts):
-        try:
-            return zenoh.open(zenoh_config(conf))
-        except zenoh.ZError:
-            continue
-    raise AssertionError(f"no router at {endpoint}")
-
-
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
 def test_interrupted_run_leaves_nothing_behind(tmp_path, signum):
     endpoint = free_loopback_endpoint()
@@ -86,7 +74,7 @@ def test_interrupted_run_leaves_nothing_behind(tmp_path, signum):
             ticking.set()
 
     try:
-        with _open_when_up(endpoint) as session:
+        with open_client(endpoint) as session:
             sub = session.declare_subscriber(keys.clock(run_name), on_clock)
             assert ticking.wait(60), "the run never started ticking"
             assert len(processes_of_run(run_name)) >= 8  # recorder, world, 6 agents
@@ -116,7 +104,7 @@ def test_sigkilled_orchestrator_takes_the_swarm_with_it(tmp_path):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )
     ticking = threading.Event()
-    with _open_when_up(endpoint) as session:
+    with open_client(endpoint) as session:
         sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
             s.payload.to_bytes(), Clock).k >= 3 and ticking.set())
         assert ticking.wait(60)

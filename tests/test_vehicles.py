@@ -341,7 +341,8 @@ def _region(kind: str, rng) -> Polygon:
     if kind == "union":                       # a cell holding its car's own footprint (TwoLevel)
         cell = shapely.convex_hull(shapely.multipoints(rng.uniform(-3, 3, (8, 2))))
         centre = cell.centroid
-        pose = (centre.x + rng.uniform(-0.5, 0.5), centre.y + rng.uniform(-0.5, 0.5), rng.uniform(-math.pi, math.pi))
+        pose = (centre.x + rng.uniform(-0.5, 0.5), centre.y + rng.uniform(-0.5, 0.5),
+                rng.uniform(-math.pi, math.pi))
         return cell.union(car.footprint(pose).buffer(0.05))
     # "bite": a cell without a neighbour's (grown) footprint
     cell = box(-4, -3, 4, 3)
@@ -425,7 +426,8 @@ def test_footprint_check_exact_touching_cases():
     car = KinematicCar(2.0, 1.0, 1.0, 0.6, 1.0, rear_overhang=0.5)      # x in [-0.5, 1.5]
     W = box(0.0, 0.0, 4.0, 2.0)
     tol = 2.0 ** -20
-    for front in (4.0, 4.0 - 2.0 ** -30, 4.0 + tol / 2, 4.0 + tol, 4.0 + tol * (1 + 2.0 ** -20), 4.0 + 2 * tol):
+    fronts = (4.0, 4.0 - 2.0 ** -30, 4.0 + tol / 2, 4.0 + tol, 4.0 + tol * (1 + 2.0 ** -20), 4.0 + 2 * tol)
+    for front in fronts:
         for y in (0.5, 1.5, 1.5 + tol, 0.5 - tol / 2):
             poses = np.array([[front - 1.5, y, 0.0]])
             check = FootprintCheck(car, W, tol)
