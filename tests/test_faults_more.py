@@ -183,7 +183,8 @@ def test_radio_queryable_and_base_totals(tmp_path):
     assert int(totals["0"]) > 0
     kill = result.summary["faults"][0]
     assert kill["buffer_lost_bytes"] >= 0
-    generated = 4000 / 8 * 3.0
+    # In real time the kill lands when the orchestrator sees the clock pass 3 s: use its tick.
+    generated = 4000 / 8 * (kill["tick"] + 1) * scenario.dt_s
     assert int(totals["0"]) + kill["buffer_lost_bytes"] == pytest.approx(generated, rel=0.1)
 
 
