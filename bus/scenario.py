@@ -214,6 +214,7 @@ class Scenario:
             if agents < 1:
                 raise ScenarioError(self.source, "groups", f"--agents must be >= 1, got {agents}")
             out = replace(out, groups=_rescale_groups(out.groups, agents, self.source))
+            _check_starts(out)  # more agents may not fit where the scenario starts them
         return out
 
 

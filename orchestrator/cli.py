@@ -97,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", type=Path)
     p.add_argument("--out", type=Path, required=True, help="output file: .png, .gif or .mp4")
     p.add_argument("--max-frames", type=int, default=300, help="most animation frames")
+    p.add_argument("--radio", action="store_true", help="shade the received power around the base stations")
+    p.add_argument("--plots", help="also write time series as PNGs beside OUT: a comma list of "
+                                   "buffer,lag,mode,rssi,distances")
 
     p = sub.add_parser("export", help="convert a log for other tools: --foxglove writes a Foxglove scene",
                        description="Write the run recorded in LOG as a Foxglove 3D/2D scene: an MCAP file of "
@@ -338,9 +341,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if unknown:
         raise CommflockError(f"unknown reproduction(s) {', '.join(unknown)}; see 'commflock reproduce --list'")
     failed = 0
-    for rid in ids:
-        result = run_reproduction(reg[rid], args.out)
-        print(f"{rid:12s} {result.verdict:10s} {result.note}")
+    with _progress_bar("reproducing") as tick:
+        for rid in ids:
+            result = run_reproduction(reg[rid], args.out)
+            print(f"{rid:12s} {result.verdict:10s} {result.note}")
+            tick(len(ids))
     from orchestrator.report import write_report
 
     if args.ids == ["all"]:
@@ -409,9 +414,46 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     from orchestrator.render import render_log
 
-    out = render_log(args.log, args.out, nav=_navigation_for(args.log), max_frames=args.max_frames)
+    with _progress_bar("rendering", quiet=args.out.suffix.lower() == ".png") as tick:
+        out = render_log(args.log, args.out, nav=_navigation_for(args.log), max_frames=args.max_frames,
+                         radio=args.radio, progress=tick)
     print(f"wrote {out}")
+    if args.plots:
+        from orchestrator.plots import write_plots
+
+        series = [s.strip() for s in args.plots.split(",") if s.strip()]
+        for path in write_plots(args.log, args.out.parent, series):
+            print(f"wrote {path}")
     return 0
+
+
+class _progress_bar:
+    """A rich progress bar on a terminal (nothing otherwise); ``tick(total)`` advances it by one."""
+
+    def __init__(self, label: str, *, quiet: bool = False) -> None:
+        self.label = label
+        self.quiet = quiet or not sys.stderr.isatty()
+        self.progress = None
+        self.task = None
+
+    def __enter__(self):
+        if not self.quiet:
+            from rich.progress import Progress
+
+            self.progress = Progress(transient=True)
+            self.progress.start()
+        return self.tick
+
+    def tick(self, total: int) -> None:
+        if self.progress is None:
+            return
+        if self.task is None:
+            self.task = self.progress.add_task(self.label, total=total)
+        self.progress.advance(self.task)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.progress is not None:
+            self.progress.stop()
 
 
 def _navigation_for(log: Path):

@@ -174,7 +174,7 @@ def _last_status(by_k: dict[int, Status], k: int) -> Status | None:
 
 
 def render_log(log_path: Path, out: Path, *, nav: Callable | None = None, max_frames: int = 300,
-               fps: int = 15, trail: bool = True) -> Path:
+               fps: int = 15, trail: bool = True, radio: bool = False, progress: Callable | None = None) -> Path:
     """Draw ``log_path`` to ``out`` (``.png``, ``.gif`` or ``.mp4``).
 
     Parameters
@@ -197,6 +197,10 @@ def render_log(log_path: Path, out: Path, *, nav: Callable | None = None, max_fr
     xmin, ymin, xmax, ymax = frames.scenario.world.bounds
     aspect = (ymax - ymin) / (xmax - xmin)
     fig, ax = plt.subplots(figsize=(7, max(3.0, 7 * aspect)))
+    if radio:
+        from orchestrator.plots import draw_radio_map
+
+        draw_radio_map(ax, frames.scenario)
     draw_map(ax, frames.scenario, nav)
     ax.set_title(f"{frames.scenario.name}: t = {frames.ticks[-1] * frames.scenario.dt_s:.1f} s")
     if suffix == ".png":
@@ -224,6 +228,8 @@ def render_log(log_path: Path, out: Path, *, nav: Callable | None = None, max_fr
                 line.set_data(frames.poses[: index + 1, i, 0], frames.poses[: index + 1, i, 1])
             ax.set_title(f"{frames.scenario.name}: t = {frames.ticks[index] * frames.scenario.dt_s:.1f} s")
             writer.grab_frame()
+            if progress is not None:
+                progress(len(indices))
             for a in artists:
                 a.remove()
     plt.close(fig)

@@ -76,8 +76,8 @@ def test_builtins_are_valid_and_round_trip(name):
 
 
 def test_overrides():
-    s = resolve_scenario("crossing").with_overrides(seed=7, agents=20, duration_s=3.0)
-    assert (s.seed, s.agent_count, s.duration_s) == (7, 20, 3.0)
+    s = resolve_scenario("crossing").with_overrides(seed=7, agents=8, duration_s=3.0)
+    assert (s.seed, s.agent_count, s.duration_s) == (7, 8, 3.0)
 
 
 def test_cli_reports_error_without_traceback(tmp_path):
@@ -90,3 +90,8 @@ def test_cli_reports_error_without_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", "no-such-scenario"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "built-in" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_more_agents_than_fit_is_a_clear_error():
+    with pytest.raises(ScenarioError, match="outside world.bounds"):
+        resolve_scenario("hold").with_overrides(agents=20)
