@@ -54,7 +54,7 @@ import os
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -997,6 +997,7 @@ def relaxed_value_iteration(
     sample_test: bool = True,
     sdp_backend: str = "clarabel",
     seed: int = 0,
+    progress: Callable[[int, int, int], None] | None = None,
 ) -> RDPResult:
     """Relaxed value iteration, Algorithm 1 of the thesis (Lincoln and Rantzer, 2006).
 
@@ -1108,6 +1109,8 @@ def _iterate(
     crit_ratio: list[tuple[float, float]] = []
 
     for k in range(1, iterations + 2):
+        if progress is not None:
+            progress(k, iterations + 1, len(kept))
         low, gains = _prop(kept, checked, q, r, lam, alpha_low)  # step 4
         up, _ = _prop(kept, checked, q, r, lam, alpha_high)
         if k > 1:  # (3.10) for V_{k-1}: its own propagations bracket it

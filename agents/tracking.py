@@ -485,6 +485,7 @@ def synthesise(
         alpha_high=params.alpha,
         discount=params.discount,
         iterations=params.iterations,
+        progress=_synthesis_progress(),
     )
     return controller_from_result(result, params, policy=policy), result
 
@@ -516,6 +517,21 @@ def cache_key(params: TrackingParams) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def _synthesis_progress():
+    """A progress line on a terminal while relaxed DP runs (it takes seconds; cached after)."""
+    import sys
+
+    if not sys.stderr.isatty():
+        return None
+
+    def show(k: int, total: int, kept: int) -> None:
+        end = "\n" if k >= total else ""
+        sys.stderr.write(f"\rsynthesising the tracking controller (relaxed DP): iteration {k}/{total}{end}")
+        sys.stderr.flush()
+
+    return show
+
+
 def rdp_or_load(params: TrackingParams = THESIS_PARAMS, cache_dir: str | Path | None = None) -> RDPResult:
     """The relaxed-value-iteration result for ``params``: from ``cache_dir`` when computed
     before (file ``rdp-<hash>.npz``), otherwise computed now and saved there.
@@ -542,6 +558,7 @@ def rdp_or_load(params: TrackingParams = THESIS_PARAMS, cache_dir: str | Path | 
         alpha_high=params.alpha,
         discount=params.discount,
         iterations=params.iterations,
+        progress=_synthesis_progress(),
     )
     directory.mkdir(parents=True, exist_ok=True)
     tmp = directory / f".rdp-{cache_key(params)}.{os.getpid()}.tmp"
