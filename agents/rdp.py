@@ -1046,6 +1046,8 @@ def relaxed_value_iteration(
         overhead per solve) or through cvxpy (the reference; same answers).
     seed : int, optional
         Seed of the random directions.
+    progress : callable, optional
+        Called as ``progress(k, total, kept)`` at the start of each iteration (a display).
 
     Returns
     -------
@@ -1082,7 +1084,7 @@ def relaxed_value_iteration(
     pruner = _Pruner(n, _sample_states(n, n_samples, rng), tol, pairwise, warm, sdp_backend, sample_test)
 
     with _single_threaded_blas():
-        return _iterate(checked, q, r, lam, alpha_low, alpha_high, iterations, tol, crit_w, pruner)
+        return _iterate(checked, q, r, lam, alpha_low, alpha_high, iterations, tol, crit_w, pruner, progress)
 
 
 def _iterate(
@@ -1096,6 +1098,7 @@ def _iterate(
     tol: float,
     crit_w: NDArray[np.float64],
     pruner: "_Pruner",
+    progress: Callable[[int, int, int], None] | None = None,
 ) -> RDPResult:
     """The loop of Algorithm 1 (arguments validated by :func:`relaxed_value_iteration`)."""
     n = checked[0][0].shape[0]
