@@ -173,6 +173,21 @@ def _last_status(by_k: dict[int, Status], k: int) -> Status | None:
     return by_k[max(earlier)] if earlier else None
 
 
+def _use_bundled_ffmpeg() -> None:
+    """Point matplotlib at the ffmpeg that the imageio-ffmpeg wheel ships, when there is no other."""
+    import shutil
+
+    import matplotlib
+
+    if shutil.which(str(matplotlib.rcParams["animation.ffmpeg_path"])):
+        return
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return
+    matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+
+
 def render_log(log_path: Path, out: Path, *, nav: Callable | None = None, max_frames: int = 300,
                fps: int = 15, trail: bool = True, radio: bool = False, progress: Callable | None = None) -> Path:
     """Draw ``log_path`` to ``out`` (``.png``, ``.gif`` or ``.mp4``).
@@ -215,6 +230,7 @@ def render_log(log_path: Path, out: Path, *, nav: Callable | None = None, max_fr
 
     indices = np.unique(np.linspace(0, len(frames.ticks) - 1, min(max_frames, len(frames.ticks))).astype(int))
     if suffix == ".mp4":
+        _use_bundled_ffmpeg()
         if not FFMpegWriter.isAvailable():
             raise CommflockError("writing .mp4 needs ffmpeg on the PATH (apt-get install ffmpeg); or use .gif")
         writer: Any = FFMpegWriter(fps=fps)

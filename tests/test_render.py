@@ -25,10 +25,14 @@ def test_render_png_gif_radio_and_plots(tmp_path):
     run(scenario, tmp_path)
     log = tmp_path / "log.mcap"
     for out, extra in ((tmp_path / "final.png", ["--radio", "--plots", "rssi,distances,mode,buffer,lag"]),
-                       (tmp_path / "anim.gif", ["--max-frames", "10"])):
+                       (tmp_path / "anim.gif", ["--max-frames", "10"]),
+                       (tmp_path / "anim.mp4", ["--max-frames", "10"])):
         proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "render", str(log), "--out", str(out),
                                *extra], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
+        if out.suffix == ".mp4":
+            assert out.read_bytes()[4:8] == b"ftyp" and out.stat().st_size > 5000
+            continue
         assert Image.open(out).size[0] > 300
     assert Image.open(tmp_path / "anim.gif").n_frames == 10
     for name in ("rssi", "distances", "mode", "buffer", "lag"):
