@@ -151,6 +151,19 @@ class LogContents:
                 continue
             yield rec
 
+    def decoded(self, keys: Sequence[str] | str | None, cls: type) -> Iterator:
+        """The messages of type ``cls`` on matching keys, decoded; malformed ones are skipped.
+
+        Analyses use this; a count of what did not decode is ``summary.messages.rejected``.
+        """
+        from bus.messages import MessageError, decode_as
+
+        for rec in self.iter_messages(keys):
+            try:
+                yield decode_as(rec.payload, cls)
+            except MessageError:
+                continue
+
     def keys(self) -> dict[str, tuple[int, int]]:
         """Per key: (message count, payload bytes)."""
         out: dict[str, list[int]] = {}

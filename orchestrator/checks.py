@@ -15,7 +15,7 @@ from pathlib import Path
 from shapely.geometry import Polygon
 
 from bus.log import read_log
-from bus.messages import MessageError, Status, decode_as
+from bus.messages import Status
 from bus.scenario import scenario_from_dict
 from orchestrator.summary import world_states
 
@@ -44,11 +44,7 @@ def footprint_violations(log_path: Path, *, tol: float = 1e-3, max_report: int =
     models = [vehicle_model(AgentContext(i, scenario, scenario.agent_group(i))) for i in range(scenario.agent_count)]
     states = {st.k: st for st in world_states(log)}
     regions: dict[int, dict[int, Polygon]] = {}
-    for rec in log.iter_messages("commflock/*/agent/*/status"):
-        try:
-            st = decode_as(rec.payload, Status)
-        except MessageError:
-            continue
+    for st in log.decoded("commflock/*/agent/*/status", Status):
         if len(st.safe_region) >= 3:
             regions.setdefault(st.id, {})[st.k] = Polygon(st.safe_region)
     checks = 0

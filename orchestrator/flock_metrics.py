@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
 from bus.log import read_log
-from bus.messages import MessageError, Status, decode_as
+from bus.messages import Status
 from bus.scenario import Scenario, scenario_from_dict
 from orchestrator.summary import world_states
 
@@ -46,11 +46,7 @@ def load_trajectories(log_path: Path) -> Trajectories:
     alive = np.array([s.alive for s in states], dtype=bool)
     index = {int(k): i for i, k in enumerate(ticks)}
     nf = np.full(positions.shape[:2], np.nan)
-    for rec in log.iter_messages("commflock/*/agent/*/status"):
-        try:
-            st = decode_as(rec.payload, Status)
-        except MessageError:
-            continue
+    for st in log.decoded("commflock/*/agent/*/status", Status):
         if st.k in index and "nf" in st.extra:
             nf[index[st.k], st.id] = float(st.extra["nf"])
     last = states[-1]

@@ -17,7 +17,7 @@ import numpy as np
 
 from bus.errors import CommflockError
 from bus.log import read_log
-from bus.messages import Link, MessageError, Status, decode_as
+from bus.messages import Link, Status
 from bus.scenario import Scenario, scenario_from_dict
 
 __all__ = ["SERIES", "write_plots", "draw_radio_map"]
@@ -27,11 +27,7 @@ SERIES = ("buffer", "lag", "mode", "rssi", "distances")
 
 def _statuses(log, key: str) -> dict[int, list[Status]]:
     out: dict[int, list[Status]] = {}
-    for rec in log.iter_messages(key):
-        try:
-            st = decode_as(rec.payload, Status)
-        except MessageError:
-            continue
+    for st in log.decoded(key, Status):
         out.setdefault(st.id, []).append(st)
     return out
 
@@ -64,11 +60,7 @@ def write_plots(log_path: Path, out_dir: Path, series: list[str]) -> list[Path]:
             ax.set_yticks(range(len(modes)), modes)
         elif name == "rssi":
             by_agent: dict[int, list[Link]] = {}
-            for rec in log.iter_messages("commflock/*/agent/*/link"):
-                try:
-                    link = decode_as(rec.payload, Link)
-                except MessageError:
-                    continue
+            for link in log.decoded("commflock/*/agent/*/link", Link):
                 by_agent.setdefault(link.id, []).append(link)
             for agent, links in sorted(by_agent.items()):
                 ax.plot([lk.t for lk in links], [np.nan if lk.rssi_dbm is None else lk.rssi_dbm for lk in links],

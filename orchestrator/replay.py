@@ -18,7 +18,7 @@ from typing import Any
 
 from bus.errors import LogError
 from bus.log import LogContents, key_matches, read_log
-from bus.messages import Cmd, Link, MessageError, Sense, Status, decode_as
+from bus.messages import Cmd, Link, Sense, Status
 
 __all__ = ["Mismatch", "CheckReport", "check_log", "replay_log"]
 
@@ -83,13 +83,7 @@ def check_log(path: Path) -> CheckReport:
 
 
 def _decoded(log: LogContents, key: str, cls: type) -> list:
-    out = []
-    for rec in log.iter_messages(key):
-        try:
-            out.append(decode_as(rec.payload, cls))
-        except MessageError:
-            continue
-    return out
+    return list(log.decoded(key, cls))
 
 
 def _vehicle_of(scenario_dict: dict, agent: int) -> str:

@@ -27,24 +27,12 @@ __all__ = ["write_outputs", "summarize", "world_states"]
 
 def world_states(log: LogContents, run: str | None = None) -> list[WorldState]:
     """Every decodable ``world/state`` message of the log, in tick order (last one wins)."""
-    by_k: dict[int, WorldState] = {}
-    for rec in log.iter_messages("commflock/*/world/state"):
-        try:
-            msg = decode_as(rec.payload, WorldState)
-        except MessageError:
-            continue
-        by_k[msg.k] = msg
+    by_k = {msg.k: msg for msg in log.decoded("commflock/*/world/state", WorldState)}
     return [by_k[k] for k in sorted(by_k)]
 
 
 def _events(log: LogContents) -> list[Event]:
-    out = []
-    for rec in log.iter_messages("commflock/*/events"):
-        try:
-            out.append(decode_as(rec.payload, Event))
-        except MessageError:
-            continue
-    return out
+    return list(log.decoded("commflock/*/events", Event))
 
 
 def _events_file(path: Path) -> list[Event]:
@@ -66,11 +54,7 @@ def _events_file(path: Path) -> list[Event]:
 def _process_stats(log: LogContents) -> tuple[int, dict[str, int]]:
     total = 0
     by_process: dict[str, int] = {}
-    for rec in log.iter_messages("commflock/*/stats/**"):
-        try:
-            msg = decode_as(rec.payload, ProcessStats)
-        except MessageError:
-            continue
+    for msg in log.decoded("commflock/*/stats/**", ProcessStats):
         by_process[f"{msg.role}/{msg.ident}"] = by_process.get(f"{msg.role}/{msg.ident}", 0) + msg.rejected
         total += msg.rejected
     return total, by_process
@@ -126,11 +110,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         agent = int(rec.key.split("/")[3])
         cmd_counts[agent] = cmd_counts.get(agent, 0) + 1
     base_totals: dict[str, int] = {}
-    for rec in log.iter_messages("commflock/*/radio/base"):
-        try:
-            base = decode_as(rec.payload, BaseReceived)
-        except MessageError:
-            continue
+    for base in log.decoded("commflock/*/radio/base", BaseReceived):
         base_totals = {str(i): int(b) for i, b in zip(base.ids, base.total_bytes)}
     key_counts = log.keys()
     process_rejected, rejected_by_process = _process_stats(log)
@@ -183,19 +163,16 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
 
 def _buffer_losses(log: LogContents, faults: list[dict[str, Any]]) -> None:
     """Add ``buffer_lost_bytes`` to agent kills: what the agent's last status said it held."""
-    for fault in faults:
-        if fault.get("action") not in ("kill", "restart") or not str(fault["target"]).startswith("agent/"):
-            continue
+    hits = [f for f in faults
+            if f.get("action") in ("kill", "restart") and str(f["target"]).startswith("agent/")]
+    history: dict[str, list[tuple[int, int]]] = {}  # each agent's statuses, read once
+    for fault in hits:
         agent = fault["target"].split("/")[1]
-        held = 0
-        for rec in log.iter_messages(f"commflock/*/agent/{agent}/status"):
-            try:
-                st = decode_as(rec.payload, Status)
-            except MessageError:
-                continue
-            if st.k <= fault.get("tick", -1):
-                held = st.buffer_bytes
-        fault["buffer_lost_bytes"] = held
+        if agent not in history:
+            history[agent] = [(st.k, st.buffer_bytes)
+                              for st in log.decoded(f"commflock/*/agent/{agent}/status", Status)]
+        tick = fault.get("tick", -1)
+        fault["buffer_lost_bytes"] = next((b for k, b in reversed(history[agent]) if k <= tick), 0)
 
 
 def _families(key_counts: dict[str, tuple[int, int]]) -> dict[str, int]:

@@ -23,10 +23,11 @@ import numpy as np
 import zenoh
 
 from bus import keys
-from bus.messages import BaseReceived, Control, Link, RejectCounter, Uplink, WorldState, encode
+from bus.messages import BaseReceived, Control, Link, RejectCounter, Uplink, WorldState
 from bus.proc import become_process, publish_stats
+from bus.publish import SequencedPublishers
 from bus.scenario import RadioSpec, Scenario, scenario_from_dict
-from bus.session import BLOCK, BusConfig, zenoh_config
+from bus.session import BusConfig, zenoh_config
 from radio.environments import make_field
 from radio.link import LinkBudget
 from radio.receiver import Receiver
@@ -90,22 +91,14 @@ class RadioLoop:
         self.session = session
         self.n = scenario.agent_count
         self.rejected = RejectCounter()
-        self.lock = threading.Lock()
-        self.offers: dict[tuple[int, int], int] = {}
         self.delivered: dict[int, int] = {}
         self.totals = np.zeros(self.n, dtype=np.int64)
         self.last_prr = np.zeros(self.n)
-        self.pubs: dict[str, Any] = {}
-        self.seq: dict[str, int] = {}
+        self.publishers = SequencedPublishers(session)
         self.stop = threading.Event()
 
     def put(self, key: str, message: type, **fields: Any) -> None:
-        pub = self.pubs.get(key)
-        if pub is None:
-            pub = self.pubs[key] = self.session.declare_publisher(key, congestion_control=BLOCK)
-        seq = self.seq.get(key, 0)
-        self.seq[key] = seq + 1
-        pub.put(encode(message(seq=seq, **fields)))
+        self.publishers.put(key, message, **fields)
 
     def on_uplink(self, sample: zenoh.Sample) -> None:
         """Uplink messages are the log's record; only malformed ones matter here (counted)."""

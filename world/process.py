@@ -20,10 +20,11 @@ import numpy as np
 import zenoh
 
 from bus import keys
-from bus.messages import Clock, Cmd, Control, RejectCounter, Sense, WorldState, encode
+from bus.messages import Clock, Cmd, Control, RejectCounter, Sense, WorldState
 from bus.scenario import Scenario, scenario_from_dict, start_positions
 from bus.proc import become_process, publish_stats
-from bus.session import BLOCK, BusConfig, zenoh_config
+from bus.publish import SequencedPublishers
+from bus.session import BusConfig, zenoh_config
 from world.physics import CMD_BRAKE, World
 from world.sensing import neighbors_within
 
@@ -60,8 +61,7 @@ class WorldLoop:
         self.timing: dict[str, float] = {}
         self.resumed: dict[int, set[int]] = {}
         self.k = self.k0
-        self.seq: dict[str, int] = {}
-        self.pubs: dict[str, Any] = {}
+        self.publishers = SequencedPublishers(session)
 
     def _restore(self, state: dict) -> None:
         """Resume from a recorded world/state: poses, velocities and counts."""
@@ -139,13 +139,7 @@ class WorldLoop:
 
     # -- publishing ---------------------------------------------------------------------
     def put(self, key: str, message_type: type, **fields: Any) -> None:
-        pub = self.pubs.get(key)
-        if pub is None:
-            pub = self.session.declare_publisher(key, congestion_control=BLOCK)
-            self.pubs[key] = pub
-        seq = self.seq.get(key, 0)
-        self.seq[key] = seq + 1
-        pub.put(encode(message_type(seq=seq, **fields)))
+        self.publishers.put(key, message_type, **fields)
 
     def publish_tick(self, k: int, *, clock: bool = True) -> set[int]:
         """Publish clock, state and senses of tick k; return the agents expected to answer."""

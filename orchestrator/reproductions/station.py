@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from bus.log import read_log
-from bus.messages import Link, MessageError, decode_as
+from bus.messages import Link
 from bus.scenario import Scenario, parse_scenario
 from orchestrator.reproduce import ReproductionResult, register, save_figure
 
@@ -67,14 +67,8 @@ def _final_gains(scenario: Scenario, out_dir: Path) -> np.ndarray:
     disc = np.column_stack([r * np.cos(a), r * np.sin(a)])
     gains = np.full(n, np.nan)
     for i in range(n):
-        readings = []
-        for rec in log.iter_messages(f"commflock/*/agent/{i}/link"):
-            try:
-                msg = decode_as(rec.payload, Link)
-            except MessageError:
-                continue
-            if msg.k > last_k - 10 and msg.rssi_dbm is not None:
-                readings.append(msg.rssi_dbm)
+        readings = [msg.rssi_dbm for msg in log.decoded(f"commflock/*/agent/{i}/link", Link)
+                    if msg.k > last_k - 10 and msg.rssi_dbm is not None]
         local = float(np.mean(model.rssi_at(final[i] + disc)))
         if readings:
             gains[i] = float(np.mean(readings)) - local

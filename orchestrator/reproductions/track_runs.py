@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from bus.log import read_log
-from bus.messages import BaseReceived, MessageError, Status, decode_as
+from bus.messages import BaseReceived, Status
 from orchestrator.reproduce import ReproductionResult, register, save_figure
 
 __all__ = ["run_policy"]
@@ -24,18 +24,10 @@ def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None) -
     scenario = replace(base, groups=(replace(group, params={**group.params, "policy": policy}),))
     run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True))
     log = read_log(out_dir / "log.mcap")
-    statuses = []
-    for rec in log.iter_messages("commflock/*/agent/0/status"):
-        try:
-            statuses.append(decode_as(rec.payload, Status))
-        except MessageError:
-            continue
+    statuses = list(log.decoded("commflock/*/agent/0/status", Status))
     received = 0
-    for rec in log.iter_messages("commflock/*/radio/base"):
-        try:
-            received = decode_as(rec.payload, BaseReceived).total_bytes[0]
-        except MessageError:
-            continue
+    for base in log.decoded("commflock/*/radio/base", BaseReceived):
+        received = base.total_bytes[0]
     buf = np.array([s.buffer_bytes for s in statuses], dtype=float)
     lag = np.array([s.lag_m for s in statuses])
     t = np.array([s.t for s in statuses])
