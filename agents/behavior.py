@@ -87,6 +87,11 @@ class Observation:
         before tick k.
     heading : float or None
         The operator's formation heading alpha [rad], if one was sent.
+    neighbor_headings : (M,) ndarray or None
+        Their headings [rad], when the world sends them.
+    neighbor_silent : (M,) bool ndarray
+        Which of them are silent: their robot stopped announcing itself (dead, or frozen
+        past the lease), so their bodies stand still.
     """
 
     k: int
@@ -100,6 +105,7 @@ class Observation:
     yielding: dict[int, int] = field(default_factory=dict)
     heading: float | None = None
     neighbor_headings: np.ndarray | None = None
+    neighbor_silent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
 @dataclass(frozen=True)

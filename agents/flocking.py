@@ -520,6 +520,8 @@ def safe_region(
 
     omap = as_obstacle_map(obstacles)
     grown = omap.dilated(delta)
+    if not grown.empty and grown.union.intersects(shapely.Point(q)):
+        grown = omap.dilated(omap.clearance_room(q, delta), cache=False)
     in_view = not grown.empty and (
         grown.edges_near(q, r_s).size > 0 or grown.union.intersects(shapely.Point(q))
     )
@@ -621,6 +623,7 @@ def flocking_step(
     in view its inscribed ``disc_segments``-gon). Without a feasible point ``q' = q``.
     The yielding variant (``params.yielding``) replaces (4.5) by ``NF(q') < inf``, so an
     agent does not step into the band where NF is undefined (cells touching obstacles).
+    An agent already in that band has no (4.5) to keep and steps towards ``c(W)``.
 
     Method. Let ``D = W_δ ∩ {||x - q|| < u_max}`` and ``p0`` the point of D closest to
     ``c(W)``, computed exactly (for convex D from the optimality conditions of a
@@ -718,8 +721,11 @@ def constrained_waypoint(
             return stay()
         dom = _PolygonSet(dgeom)
     p0 = dom.project(c)
-    if params.yielding and not np.isfinite(nf_q):
-        wp, method = p0, "centroid"  # already where NF is undefined: no NF constraint
+    if not np.isfinite(nf_q):
+        # Already in the band where NF is undefined (a body may stop up to one cell from
+        # an obstacle): there is no (4.5) to keep, and a step of u_max may not reach a
+        # cell with a value. The centroid, weighted by the finite NF around, leads out.
+        wp, method = p0, "centroid"
     else:
         # (4.5); the yielding variant drops it but still keeps NF finite.
         bound = np.inf if params.yielding else nf_q - params.epsilon

@@ -11,7 +11,23 @@ with a lower id is in sensing range announces on the bus that it stands still fo
 Group parameters (``[groups.params]``): ``d`` (m), ``k_phi`` (1/m), ``epsilon`` (m),
 ``u_max`` (m per tick; default ``v_max · dt``), ``margin_m`` (default 0.05 d), ``xi``
 (navigation grid spacing, m; default d/4), ``yielding`` (bool), ``yield_share`` (0.95),
-``yield_ticks`` (1). R_max is the group's ``r_max_m``, the body radius its ``radius_m``.
+``yield_ticks`` (1), ``silent_as_obstacles`` (true). R_max is the group's ``r_max_m``,
+the body radius its ``radius_m``.
+
+Silent neighbours. The navigation function is computed before launch from the map; a
+robot that dies stays where it stopped. Treated as a flockmate, a dead body anchors the
+living (Voronoi cohesion and mirroring keep them around it, and the yielding rule makes
+them wait for it forever); in a gap the map leaves open it becomes a trap, as NF keeps
+pointing through the gap. So the agent remembers every body the world reports as
+*silent* — its robot's liveliness token is gone: the robot stopped announcing itself —
+and treats it as an obstacle: a disc of its radius for the line of sight and the
+body-shrunk region, and a disc of its radius plus the agent's clearance in the navigation
+function, rebuilt whenever the set changes (cached on disk by content, like the map's,
+so agents that know the same dead share one file). This is safe because the world brakes
+a silent robot: it also ignores commands from agents that were not alive when the tick
+was published, so a robot that comes back moves only once everyone sees it alive again,
+and from then on it is a Voronoi neighbour as before. ``silent_as_obstacles = false``
+keeps the thesis's plain Algorithm 2 (the dead stay neighbours).
 """
 
 from __future__ import annotations
@@ -21,22 +37,46 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from shapely.geometry import Polygon
+from shapely.geometry import Point, Polygon
 
 from agents.behavior import Action, AgentContext, Observation
 from agents.flocking import FlockingParams, flocking_step
-from agents.navcache import scenario_navigation
+from agents.navcache import cached_navigation, scenario_navigation
+from agents.navigation import NavigationFunction
 from agents.visibility import ObstacleMap
 from agents.yielding import YieldState, next_yield_state, should_yield
 
-__all__ = ["Flocking", "FlockingMemory", "polygon_vertices"]
+__all__ = ["Flocking", "FlockingMemory", "polygon_vertices", "remembered_silent"]
 
 
 @dataclass(frozen=True)
 class FlockingMemory:
-    """What the agent remembers: only its yielding timer (Algorithm 2 is memoryless)."""
+    """What the agent remembers: its yielding timer and the silent bodies it has sensed.
+
+    Algorithm 2 itself is memoryless; ``silent`` holds ``(id, x [m], y [m], radius [m])``
+    of each body last reported silent, sorted by id.
+    """
 
     yield_state: YieldState = YieldState()
+    silent: tuple[tuple[int, float, float, float], ...] = ()
+
+
+def remembered_silent(known: tuple[tuple[int, float, float, float], ...],
+                      obs: Observation) -> tuple[tuple[int, float, float, float], ...]:
+    """Update the silent bodies remembered with what tick ``obs.k`` senses.
+
+    A neighbour reported silent is added (positions rounded to a millimetre, so agents
+    that see the same body agree on it exactly); one reported alive is removed; bodies out
+    of range are kept, as a dead body does not move.
+    """
+    table = {entry[0]: entry for entry in known}
+    for j, pos, radius, silent in zip(obs.neighbor_ids.tolist(), obs.neighbor_positions.tolist(),
+                                      obs.neighbor_radii.tolist(), obs.neighbor_silent.tolist()):
+        if silent:
+            table[j] = (j, round(pos[0], 3), round(pos[1], 3), float(radius))
+        else:
+            table.pop(j, None)
+    return tuple(table[j] for j in sorted(table))
 
 
 def polygon_vertices(poly: Polygon, *, limit: int = 96) -> tuple[tuple[float, float], ...]:
@@ -78,9 +118,12 @@ class Flocking:
             yield_share=float(p.get("yield_share", 0.95)),
         )
         self.yield_ticks = int(p.get("yield_ticks", 1))
-        xi = float(p.get("xi", d / 4))
-        self.nav = scenario_navigation(ctx.scenario, ctx.goal, xi, ctx.cache_dir)
-        self.obstacles = ObstacleMap.from_geometries([Polygon(o.polygon) for o in ctx.scenario.world.obstacles])
+        self.xi = float(p.get("xi", d / 4))
+        self.nav = scenario_navigation(ctx.scenario, ctx.goal, self.xi, ctx.cache_dir)
+        self.silent_as_obstacles = bool(p.get("silent_as_obstacles", True))
+        self.map_obstacles = [Polygon(o.polygon) for o in ctx.scenario.world.obstacles]
+        self.obstacles = ObstacleMap.from_geometries(self.map_obstacles)
+        self._surroundings: dict[tuple, tuple[NavigationFunction, ObstacleMap]] = {(): (self.nav, self.obstacles)}
         self.bounds = ctx.scenario.world.bounds
         self.v_max = g.v_max
 
@@ -93,20 +136,49 @@ class Flocking:
     def initial_state(self) -> FlockingMemory:
         return FlockingMemory()
 
+    def surroundings(self, silent: tuple[tuple[int, float, float, float], ...],
+                     q: np.ndarray) -> tuple[NavigationFunction, ObstacleMap]:
+        """Navigation function and obstacles of the map plus the silent bodies.
+
+        Each silent body is a disc obstacle of its own radius for the line of sight and
+        the body-shrunk region, and a disc of its radius plus this agent's clearance for
+        the navigation function (the centres this agent cannot take). If the silent bodies
+        wall the agent off from the goal (NF infinite at ``q``), the map's navigation
+        function is used: standing still behind them would be no better.
+        """
+        discs = tuple((x, y, r) for _, x, y, r in silent) if self.silent_as_obstacles else ()
+        hit = self._surroundings.get(discs)
+        if hit is None:
+            bodies = [Point(x, y).buffer(r, quad_segs=8) for x, y, r in discs]
+            grown = [Point(x, y).buffer(r + self.params.clearance, quad_segs=8) for x, y, r in discs]
+            nav = cached_navigation(self.map_obstacles + grown, self.bounds, self.ctx.goal, self.xi,
+                                    self.ctx.cache_dir)
+            hit = (nav, ObstacleMap.from_geometries(self.map_obstacles + bodies))
+            self._surroundings[discs] = hit
+        nav, omap = hit
+        if discs and not np.isfinite(nav(q.reshape(1, 2))[0]):
+            return self.nav, omap
+        return nav, omap
+
     def step(self, state: FlockingMemory, obs: Observation) -> tuple[FlockingMemory, Action]:
         q = obs.pose[:2]
+        silent = remembered_silent(state.silent, obs)
+        nav, obstacles = self.surroundings(silent, q)
         if state.yield_state.yielding:
             nxt = next_yield_state(state.yield_state, decided=False, period=self.yield_ticks)
-            nf = float(self.nav(q.reshape(1, 2))[0])
-            return FlockingMemory(nxt), Action("velocity", (0.0, 0.0), mode="yielding",
+            nf = float(nav(q.reshape(1, 2))[0])
+            return FlockingMemory(nxt, silent), Action("velocity", (0.0, 0.0), mode="yielding",
                                                waypoint=(float(q[0]), float(q[1])), extra={"nf": nf})
+        # Silent bodies are obstacles now, not flockmates: no Voronoi share, no mirror
+        # cohesion towards them, and nobody yields to the dead.
+        live = ~obs.neighbor_silent if self.silent_as_obstacles else np.ones(len(obs.neighbor_ids), dtype=bool)
+        ids = obs.neighbor_ids[live]
         yielding_mask = None
         if self.params.yielding and obs.yielding:
-            yielding_mask = np.array([int(i) in obs.yielding for i in obs.neighbor_ids], dtype=bool)
-        res = flocking_step(q, obs.neighbor_positions, self.nav, self.params, obstacles=self.obstacles,
+            yielding_mask = np.array([int(i) in obs.yielding for i in ids], dtype=bool)
+        res = flocking_step(q, obs.neighbor_positions[live], nav, self.params, obstacles=obstacles,
                             bounds=self.bounds, yielding_neighbors=yielding_mask)
-        decided = self.params.yielding and should_yield(self.ctx.agent_id, obs.neighbor_ids, res.nf_before,
-                                                        res.nf_after)
+        decided = self.params.yielding and should_yield(self.ctx.agent_id, ids, res.nf_before, res.nf_after)
         nxt = next_yield_state(state.yield_state, decided=decided, period=self.yield_ticks)
         step = (res.waypoint - q) / self.ctx.dt
         speed = math.hypot(step[0], step[1])
@@ -114,8 +186,8 @@ class Flocking:
             step *= self.v_max / speed
         mode = "stayed" if res.stayed else ("mirrored" if res.mirrored else "moving")
         extra: dict[str, Any] = {"nf": float(res.nf_before), "nf_next": float(res.nf_after),
-                                 "method": res.method}
-        return FlockingMemory(nxt), Action(
+                                 "method": res.method, "silent": len(silent)}
+        return FlockingMemory(nxt, silent), Action(
             "velocity", (float(step[0]), float(step[1])), mode=mode,
             waypoint=(float(res.waypoint[0]), float(res.waypoint[1])),
             safe_region=polygon_vertices(res.safe_region), extra=extra,

@@ -93,6 +93,7 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None) -> 
         yielding={i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag},
         heading=heading,
         neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
+        neighbor_silent=np.array(sense.neighbor_silent or (False,) * len(sense.neighbor_ids), dtype=bool),
     )
 
 

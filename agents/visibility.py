@@ -97,17 +97,20 @@ class ObstacleMap:
         """True when the map holds no obstacle."""
         return len(self.polygons) == 0
 
-    def dilated(self, delta: float) -> ObstacleMap:
+    def dilated(self, delta: float, *, cache: bool = True) -> ObstacleMap:
         """Obstacles grown by ``delta`` (configuration space of a disc of radius delta).
 
         The buffer polygon is circumscribed about the true offset curve (its radius is
         enlarged by ``1/cos(π/(4·8))``, 8 segments per quarter circle), so it contains
-        every point within ``delta`` of an obstacle. Results are cached per ``delta``.
+        every point within ``delta`` of an obstacle. Results are cached per ``delta``
+        unless ``cache`` is false (for one-off values that would only fill the cache).
 
         Parameters
         ----------
         delta : float
             Growth distance, metres (>= 0).
+        cache : bool
+            Keep the result for the next call with the same ``delta``.
         """
         if not delta >= 0.0:
             raise ValueError(f"delta: must be non-negative, got {delta!r}")
@@ -123,8 +126,22 @@ class ObstacleMap:
                 shapely.buffer(np.asarray(self.polygons, dtype=object), grow, quad_segs=_BUFFER_QUAD_SEGS)
             )
             out = ObstacleMap(tuple(shapely.get_parts(merged)))
-        self._dilated[key] = out
+        if cache:
+            self._dilated[key] = out
         return out
+
+    def clearance_room(self, position: ArrayLike, delta: float) -> float:
+        """The largest growth ``<= delta`` whose dilation leaves ``position`` outside, metres.
+
+        A body driven to the edge of its clearance can end a hair inside it (the physics
+        integrates a pull, not a teleport); growing the obstacles by the full ``delta``
+        would then swallow the body's own position and leave it no region at all. The
+        room it still has keeps it where it is and lets no step take it closer.
+        """
+        if self.empty:
+            return float(delta)
+        room = float(self.distance(position)[0]) * np.cos(np.pi / (4 * _BUFFER_QUAD_SEGS)) * (1.0 - 1e-6)
+        return float(min(delta, max(room, 0.0)))
 
     def distance(self, points: ArrayLike) -> NDArray[np.float64]:
         """Distance from each point to the nearest obstacle (0 inside), metres."""

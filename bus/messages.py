@@ -206,7 +206,9 @@ class Sense(Message):
     DOC: ClassVar[str] = (
         "own pose (x, y [m], theta [rad]) and velocity; ids, positions [m] and radii [m] "
         "of the bodies within r_max, whether each is yielding (its yield notice of an "
-        "earlier tick covers this one) and their headings [rad] (a car's extent is seen)"
+        "earlier tick covers this one), their headings [rad] (a car's extent is seen) and "
+        "whether each is silent: its robot's liveliness token was gone when the tick was "
+        "published (dead, or frozen past the lease), so its body will not move"
     )
     seq: int
     k: int
@@ -219,6 +221,7 @@ class Sense(Message):
     neighbor_radii: tuple[float, ...]
     neighbor_yielding: tuple[bool, ...] = ()
     neighbor_headings: tuple[float, ...] = ()
+    neighbor_silent: tuple[bool, ...] = ()
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
@@ -231,6 +234,7 @@ class Sense(Message):
         "neighbor_radii": _list(_float),
         "neighbor_yielding": _list(_bool),
         "neighbor_headings": _list(_float),
+        "neighbor_silent": _list(_bool),
     }
 
 

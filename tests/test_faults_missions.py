@@ -61,3 +61,9 @@ def test_faults_scenario(tmp_path):
     assert s["agents"]["alive_at_end"] == 14
     assert s["unplanned_deaths"] == []
     assert s["ticks"] == scenario.ticks
+    # Every survivor reaches the goal: the dead are obstacles to them, not flockmates.
+    dead = {f["target"] for f in s["faults"] if f["action"] == "kill"} - {"agent/13", "radio/0"}
+    survivors = [i for i in range(20) if f"agent/{i}" not in dead]
+    assert len(survivors) == 14
+    final = load_trajectories(tmp_path / "log.mcap").positions[-1][survivors]
+    assert np.all(np.hypot(*(final - scenario.goal.position).T) <= scenario.goal.radius_m)

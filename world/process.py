@@ -184,6 +184,7 @@ class WorldLoop:
                 neighbor_radii=tuple(self.radii[near].tolist()),
                 neighbor_yielding=tuple(yielding[j] for j in near.tolist()),
                 neighbor_headings=tuple(poses[near, 2].tolist()),
+                neighbor_silent=tuple(not alive_flags[j] for j in near.tolist()),
             )
         return expected
 
@@ -205,6 +206,8 @@ class WorldLoop:
     def commands_for(self, k: int, expected: set[int]) -> list[tuple[str, tuple[float, float]]]:
         """One (kind, u) per agent for tick k; brake where none came (counted if expected).
 
+        Only agents in ``expected`` (alive when the tick was published) may move.
+
         The bytes each command offers the radio are kept and relayed in the next
         ``world/state``: the radio then serves exactly the offers of the tick it follows,
         in the run and in any rerun of it.
@@ -214,7 +217,11 @@ class WorldLoop:
         with self.cond:
             for i in range(self.n):
                 cmd = self.latest.get(i)
-                fresh = cmd is not None and (cmd.k == k if lockstep else k - cmd.k <= STALE_TICKS)
+                # An agent that was not alive when tick k went out is silent in every
+                # neighbour's sense of tick k, so it is braked for the tick even if its
+                # command arrives: neighbours may treat its body as standing still.
+                fresh = cmd is not None and i in expected and (
+                    cmd.k == k if lockstep else k - cmd.k <= STALE_TICKS)
                 self.offered[i] = max(0, cmd.offered_bytes) if fresh else 0
                 if fresh:
                     out.append((cmd.kind, cmd.u))
