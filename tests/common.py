@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import csv
+import os
+import subprocess
+import sys
+import threading
 from pathlib import Path
 
 import psutil
 
+from bus import keys
+from bus.messages import Clock, decode_as
 from bus.scenario import Scenario, parse_scenario
+from bus.session import free_loopback_endpoint
 from orchestrator.run import RunOptions, RunResult, run_scenario
 from orchestrator.scenarios import resolve_scenario
 
@@ -70,3 +77,24 @@ def open_client(endpoint: str, attempts: int = 300):
         except zenoh.ZError:
             continue
     raise AssertionError(f"no router at {endpoint}")
+
+
+def start_cli_run(tmp_path: Path, text: str, run_name: str):
+    """Start ``commflock run`` on scenario ``text`` in a subprocess; return it and its router endpoint."""
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    endpoint = free_loopback_endpoint()
+    env = {**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")}
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet", "--listen",
+                             endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return proc, endpoint
+
+
+def wait_tick(session, run_name: str, k: int) -> None:
+    """Block until the run's clock reaches tick ``k`` (60 s at most)."""
+    seen = threading.Event()
+    sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
+        s.payload.to_bytes(), Clock).k >= k and seen.set())
+    assert seen.wait(60), f"tick {k} never came"
+    sub.undeclare()

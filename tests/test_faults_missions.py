@@ -67,3 +67,59 @@ def test_faults_scenario(tmp_path):
     assert len(survivors) == 14
     final = load_trajectories(tmp_path / "log.mcap").positions[-1][survivors]
     assert np.all(np.hypot(*(final - scenario.goal.position).T) <= scenario.goal.radius_m)
+
+
+OPEN_FIELD_TOML = """
+name = "outside-kills"
+seed = 5
+duration_s = 100.0
+dt_s = 0.5
+[world]
+bounds = [0.0, 0.0, 24.0, 24.0]
+[goal]
+position = [16.0, 16.0]
+radius_m = 3.5
+[[groups]]
+count = 12
+behavior = "flocking"
+radius_m = 0.1
+v_max = 2.0
+r_max_m = 3.0
+params = { d = 1.0, k_phi = 1.0, xi = 0.25, yielding = true }
+start = { kind = "grid", origin = [3.0, 3.0], spacing_m = 1.0, columns = 4 }
+"""
+
+
+def test_outside_kill_minus_nine_mid_mission(tmp_path):
+    """A third of a flock killed by pid from outside while `commflock run` goes on."""
+    import json
+    import os
+    import signal
+    import time
+
+    from common import open_client, start_cli_run, wait_tick
+
+    run_name = "outside-kills"
+    proc, endpoint = start_cli_run(tmp_path, OPEN_FIELD_TOML, run_name)
+    victims = {10: 5, 20: 6, 30: 9, 40: 2}  # tick -> agent, as a person would pick them from `ps`
+    killed_ns: dict[str, int] = {}
+    with open_client(endpoint) as session:
+        for tick, agent in victims.items():
+            wait_tick(session, run_name, tick)
+            pid = next(p.pid for p in processes_of_run(run_name)
+                       if f"commflock agent {agent} " in " ".join(p.cmdline()))
+            killed_ns[f"agent/{agent}"] = time.time_ns()
+            os.kill(pid, signal.SIGKILL)
+    assert proc.wait(300) == 0, proc.stderr.read().decode()
+    out = tmp_path / "out"
+    s = json.loads((out / "summary.json").read_text())
+    assert sorted(d["target"] for d in s["unplanned_deaths"]) == sorted(f"agent/{a}" for a in victims.values())
+    # The orchestrator cannot know when an outside kill happened; the test does.
+    deaths = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    detected_ns = {e["target"]: e["wall_ns"] for e in deaths if e.get("kind") == "death"}
+    assert all(0 < detected_ns[t] - killed_ns[t] < 1e9 for t in killed_ns)
+    assert s["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    final = load_trajectories(out / "log.mcap").positions[-1]
+    survivors = [i for i in range(12) if i not in victims.values()]
+    assert np.all(np.hypot(*(final[survivors] - [16.0, 16.0]).T) <= 3.5)
+    assert processes_of_run(run_name) == []

@@ -14,10 +14,10 @@ import pytest
 
 from bus import keys
 from bus.log import read_log
-from bus.messages import Clock, Link, decode_as
+from bus.messages import Link, decode_as
 from bus.scenario import parse_scenario
 from bus.session import free_loopback_endpoint
-from common import open_client, processes_of_run, run
+from common import open_client, processes_of_run, run, start_cli_run, wait_tick
 from orchestrator.inspect_log import inspect_log
 
 pytestmark = pytest.mark.integration
@@ -36,30 +36,11 @@ start = {{ kind = "grid", origin = [-1.0, -1.0], spacing_m = 1.0, columns = 2 }}
 """
 
 
-def _start_cli(tmp_path, text, run_name):
-    path = tmp_path / "s.toml"
-    path.write_text(text)
-    endpoint = free_loopback_endpoint()
-    env = {**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")}
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet", "--listen",
-                             endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    return proc, endpoint
-
-
-def _wait_tick(session, run_name, k):
-    seen = threading.Event()
-    sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
-        s.payload.to_bytes(), Clock).k >= k and seen.set())
-    assert seen.wait(60), f"tick {k} never came"
-    sub.undeclare()
-
-
 def test_outside_kill_minus_nine_is_detected(tmp_path):
     run_name = "outside-kill"
-    proc, endpoint = _start_cli(tmp_path, HOLD.format(name="outside", duration=8.0, extra=""), run_name)
+    proc, endpoint = start_cli_run(tmp_path, HOLD.format(name="outside", duration=8.0, extra=""), run_name)
     with open_client(endpoint) as session:
-        _wait_tick(session, run_name, 10)
+        wait_tick(session, run_name, 10)
         victim = next(p for p in processes_of_run(run_name) if "commflock agent 2 " in " ".join(p.cmdline()))
         os.kill(victim.pid, signal.SIGKILL)  # as a person would, by pid from `ps`
     assert proc.wait(120) == 0, proc.stderr.read().decode()
@@ -75,7 +56,7 @@ def test_killed_recorder_leaves_a_readable_log(tmp_path):
     scenario_text = HOLD.format(name="recorder-kill", duration=8.0, extra=extra).replace(
         "duration_s = 8.0", "duration_s = 8.0\nmode = \"realtime\"")
     run_name = "recorder-kill"
-    proc, endpoint = _start_cli(tmp_path, scenario_text, run_name)
+    proc, endpoint = start_cli_run(tmp_path, scenario_text, run_name)
     assert proc.wait(120) == 0, proc.stderr.read().decode()
     out = tmp_path / "out"
     info = inspect_log(out / "log.mcap")
@@ -160,7 +141,7 @@ def test_radio_queryable_and_base_totals(tmp_path):
 
     def ask():
         with open_client(endpoint) as session:
-            _wait_tick(session, run_name, 5)
+            wait_tick(session, run_name, 5)
             replies = session.get(keys.radio_rssi(run_name), payload=msgpack.packb({"points": [[0.0, 0.0], [1.0, 1.0]]}))
             for reply in replies:
                 answers.append(msgpack.unpackb(reply.ok.payload.to_bytes()))
