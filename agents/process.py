@@ -8,6 +8,7 @@ callbacks only queue payloads; all decoding and planning happens on the main thr
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 import time
@@ -218,7 +219,26 @@ class AgentIO:
 
 
 def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None) -> None:
-    """Run one agent until the run stops (control message, SIGTERM or router loss)."""
+    """Run one agent until the run stops (control message, SIGTERM or router loss).
+
+    With ``$COMMFLOCK_PROFILE_DIR`` set, the agent runs under cProfile (CPU time of its
+    main thread) and writes ``agent-<id>.prof`` there as it stops: where an agent's time
+    goes, without the wall-clock noise of other processes.
+    """
+    folder = os.environ.get("COMMFLOCK_PROFILE_DIR")
+    if not folder:
+        _main(run, agent_id, scenario_dict, bus, cache_dir=cache_dir)
+        return
+    import cProfile
+
+    profiler = cProfile.Profile(time.thread_time)
+    try:
+        profiler.runcall(_main, run, agent_id, scenario_dict, bus, cache_dir=cache_dir)
+    finally:
+        profiler.dump_stats(os.path.join(folder, f"agent-{agent_id}.prof"))
+
+
+def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None) -> None:
     become_process("agent", agent_id, run)
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
     vehicle = scenario_from_dict(scenario_dict).agent_group(agent_id).vehicle

@@ -12,6 +12,7 @@ messages lost in transport (a gap in ``seq``) from messages it failed to keep.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, ClassVar, Mapping
 
@@ -434,14 +435,16 @@ class ProcessStats(Message):
     """What a process counted, sent once as it stops."""
 
     TYPE: ClassVar[str] = "process_stats"
-    DOC: ClassVar[str] = "role, id, payloads rejected (did not decode or validate) by reason"
+    DOC: ClassVar[str] = ("role, id, payloads rejected (did not decode or validate) by reason, and "
+                          "the CPU time the process used [s] (all its threads, zenoh's included)")
     seq: int
     role: str
     ident: str
     rejected: int
     by_reason: dict = field(default_factory=dict)
+    cpu_s: float = 0.0
     SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "role": _str, "ident": _str, "rejected": _int,
-                                             "by_reason": _scalars}
+                                             "by_reason": _scalars, "cpu_s": _float}
 
 
 MESSAGE_TYPES: dict[str, type[Message]] = {
@@ -545,7 +548,7 @@ class RejectCounter:
         """The counts as a :class:`ProcessStats` message."""
         with self._lock:
             return ProcessStats(seq=0, role=role, ident=str(ident), rejected=self.total,
-                                by_reason=dict(self.by_reason))
+                                by_reason=dict(self.by_reason), cpu_s=time.process_time())
 
     def decode(self, payload: bytes, cls: type[Message]) -> Message | None:
         """Decode as ``cls``, or count the rejection and return None."""

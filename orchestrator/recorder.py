@@ -109,6 +109,6 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
             sub.undeclare()
             final = Event(seq=0, wall_s=0.0, k=-1, kind="recorder_stats", target="recorder",
                           detail={"lost_in_transport": seqs.lost, "lost_in_recorder": dropped[0] + pending.qsize(),
-                                  "recorded": log.count})
+                                  "recorded": log.count, "recorder_cpu_s": time.process_time()})
             log.write(keys.events(run), encode(final), log_time_ns=time.time_ns(), publish_time_ns=0)
             token.undeclare()

@@ -185,6 +185,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     from agents.behavior import prepare_run
 
     t_start = time.monotonic()
+    cpu_start = time.process_time()  # the orchestrator's CPU, the in-process router's included
     Launcher.warm_up()  # the pre-loaded forkserver starts importing while we prepare
     try:
         prepare_run(scenario)
@@ -338,6 +339,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             token_sub.undeclare()
             clock_sub.undeclare()
         timings["wall_s"] = time.monotonic() - progress.wall0
+        timings["orchestrator_cpu_s"] = time.process_time() - cpu_start
     finally:
         unregister_run(run)
         progress.close(locals().get("alive_at_end", supervisor.count_present("agent")))

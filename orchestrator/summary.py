@@ -51,13 +51,16 @@ def _events_file(path: Path) -> list[Event]:
     return out
 
 
-def _process_stats(log: LogContents) -> tuple[int, dict[str, int]]:
+def _process_stats(log: LogContents) -> tuple[int, dict[str, int], dict[str, float]]:
+    """Rejects in all, rejects per process, and CPU seconds per role (summed over its processes)."""
     total = 0
     by_process: dict[str, int] = {}
+    cpu: dict[str, float] = {}
     for msg in log.decoded("commflock/*/stats/**", ProcessStats):
         by_process[f"{msg.role}/{msg.ident}"] = by_process.get(f"{msg.role}/{msg.ident}", 0) + msg.rejected
         total += msg.rejected
-    return total, by_process
+        cpu[msg.role] = cpu.get(msg.role, 0.0) + msg.cpu_s
+    return total, by_process, cpu
 
 
 def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[str, float] | None = None,
@@ -113,7 +116,11 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
     for base in log.decoded("commflock/*/radio/base", BaseReceived):
         base_totals = {str(i): int(b) for i, b in zip(base.ids, base.total_bytes)}
     key_counts = log.keys()
-    process_rejected, rejected_by_process = _process_stats(log)
+    process_rejected, rejected_by_process, cpu_by_role = _process_stats(log)
+    if "recorder_cpu_s" in recorder_stats:
+        cpu_by_role["recorder"] = float(recorder_stats["recorder_cpu_s"])
+    if "orchestrator_cpu_s" in timings:
+        cpu_by_role["orchestrator"] = float(timings["orchestrator_cpu_s"])
     return {
         "scenario": scenario.name,
         "run": run,
@@ -126,6 +133,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "launch_s": timings.get("launch_s"),
         "peak_memory_mb": timings.get("peak_memory_mb"),
         "agents_pss_mb": timings.get("agents_pss_mb"),
+        "cpu_s": {role: round(v, 3) for role, v in sorted(cpu_by_role.items())},
         "interrupted": interrupted,
         "agents": {
             "total": n,
