@@ -24,7 +24,7 @@ than ``R_max/2 - δ``. The centroid is taken over the unshrunk W, as in the thes
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import shapely
@@ -51,6 +51,7 @@ __all__ = [
     "SimulationResult",
     "constrained_waypoint",
     "flocking_step",
+    "retreat_step",
     "region_centroid",
     "safe_region",
     "simulate_flocking",
@@ -81,6 +82,11 @@ class FlockingParams:
         Use the deadlock-yielding variant of §4.3.3, which drops constraint (4.5).
     yield_share : float
         Share of the distance taken towards a yielding neighbour (0.95 in the thesis).
+    yield_on_stall : bool
+        Also yield when blocked — a step shorter than ``u_max / 10`` that fails to lower
+        NF by ε — not only after a step that raises NF (see
+        :func:`agents.yielding.should_yield`); the blocked agent steps back first
+        (:func:`retreat_step`).
     disc_segments : int
         Vertices of the polygons standing for the discs S_i and ``||q' - q|| < u_max``.
     quad_max_edge : float or None
@@ -99,6 +105,7 @@ class FlockingParams:
     margin: float
     yielding: bool = False
     yield_share: float = 0.95
+    yield_on_stall: bool = True
     disc_segments: int = 64
     quad_max_edge: float | None = None
     search_resolution: float | None = None
@@ -124,6 +131,17 @@ class FlockingParams:
             v = getattr(self, name)
             if v is not None and not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: must be positive or None, got {v!r}")
+
+    def yield_stall(self, position: ArrayLike, waypoint: ArrayLike) -> float:
+        """The ``stall`` of :func:`agents.yielding.should_yield` for a step, metres.
+
+        ε when ``yield_on_stall`` and the step is shorter than a tenth of ``u_max`` (the
+        agent is blocked, not merely slowed by the flock ahead), else 0: the thesis's
+        trigger alone.
+        """
+        step = np.asarray(waypoint, dtype=float) - np.asarray(position, dtype=float)
+        blocked = float(np.hypot(step[0], step[1])) < 0.1 * self.u_max
+        return float(self.epsilon) if self.yield_on_stall and blocked else 0.0
 
     @property
     def clearance(self) -> float:
@@ -191,8 +209,9 @@ class FlockingStep:
         NF(q) and NF(q'), metres.
     method : str
         ``"centroid"`` (the projection of c onto the feasible disc part satisfied all
-        constraints, exact optimum), ``"search"`` (sampled, see :func:`flocking_step`)
-        or ``"none"`` (stayed).
+        constraints, exact optimum), ``"search"`` (sampled, see :func:`flocking_step`),
+        ``"retreat"`` (a blocked agent's step back, :func:`retreat_step`) or ``"none"``
+        (stayed).
     """
 
     waypoint: NDArray[np.float64]
@@ -520,7 +539,7 @@ def safe_region(
 
     omap = as_obstacle_map(obstacles)
     grown = omap.dilated(delta)
-    if not grown.empty and grown.union.intersects(shapely.Point(q)):
+    if grown.contains_inside(q, 1e-7):
         grown = omap.dilated(omap.clearance_room(q, delta), cache=False)
     in_view = not grown.empty and (
         grown.edges_near(q, r_s).size > 0 or grown.union.intersects(shapely.Point(q))
@@ -743,6 +762,53 @@ def constrained_waypoint(
     )
 
 
+def retreat_step(position: ArrayLike, step: FlockingStep, nav: NavigationFunction,
+                 params: FlockingParams) -> FlockingStep:
+    """Give way (§4.3.3): the point of the step's feasible set with the highest NF.
+
+    The thesis's agents "take one step back and then stand still" before a narrow
+    passage; an agent that yields because it is blocked (see ``yield_on_stall``) has
+    taken no step, and standing in the passage's mouth it would leave its lower-ID
+    neighbour no room to pass. So its yielding step is a step back: within its own safe
+    region and ``u_max`` (so as safe as any step), to the sampled point of highest finite
+    NF. Without a point above ``NF(q)`` the step is returned unchanged.
+
+    Parameters
+    ----------
+    position : (2,) array_like
+        q_i, metres.
+    step : FlockingStep
+        The step computed at ``position`` (its ``safe_region`` bounds the retreat).
+    nav : NavigationFunction
+    params : FlockingParams
+
+    Returns
+    -------
+    FlockingStep
+    """
+    q = np.asarray(position, dtype=float).reshape(-1)
+    if step.safe_region.is_empty or not np.isfinite(step.nf_before):
+        return step
+    disc = Polygon(regular_polygon(q, params.u_max * (1.0 - 1e-9), int(params.disc_segments)))
+    part = _part_near(step.safe_region.intersection(disc), q)
+    if part.is_empty:
+        return step
+    dom = _PolygonSet(part)
+    h = params.search_step
+    x0, y0, x1, y1 = dom.bounds()
+    gx = q[0] + h * np.arange(np.floor((x0 - q[0]) / h), np.ceil((x1 - q[0]) / h) + 1)
+    gy = q[1] + h * np.arange(np.floor((y0 - q[1]) / h), np.ceil((y1 - q[1]) / h) + 1)
+    grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    pts = np.concatenate([grid[dom.contains(grid)], *dom.boundary_paths(0.5 * h)])
+    values = nav(pts) if pts.shape[0] else np.empty(0)
+    finite = np.isfinite(values)
+    if not np.any(finite) or values[finite].max() <= step.nf_before:
+        return step
+    best = int(np.flatnonzero(finite)[np.argmax(values[finite])])
+    return replace(step, waypoint=pts[best].copy(), stayed=False, nf_increased=True,
+                   nf_after=float(values[best]), method="retreat")
+
+
 # ------------------------------------------------------------- simulation
 @dataclass(frozen=True)
 class SimulationResult:
@@ -837,7 +903,11 @@ def simulate_flocking(
             )
             new[i] = step.waypoint
             if params.yielding:
-                decided[i] = should_yield(int(agent_ids[i]), agent_ids[sense], step.nf_before, step.nf_after)
+                decided[i] = should_yield(int(agent_ids[i]), agent_ids[sense], step.nf_before, step.nf_after,
+                                          stall=params.yield_stall(pos[i], step.waypoint))
+                if decided[i] and not step.nf_after > step.nf_before:
+                    step = retreat_step(pos[i], step, nav, params)  # blocked: step back to give way
+                new[i] = step.waypoint
         states = [next_yield_state(s, decided=bool(dd), period=yield_period) for s, dd in zip(states, decided)]
         pos = new
         hist.append(pos.copy())

@@ -11,7 +11,8 @@ with a lower id is in sensing range announces on the bus that it stands still fo
 Group parameters (``[groups.params]``): ``d`` (m), ``k_phi`` (1/m), ``epsilon`` (m),
 ``u_max`` (m per tick; default ``v_max · dt``), ``margin_m`` (default 0.05 d), ``xi``
 (navigation grid spacing, m; default d/4), ``yielding`` (bool), ``yield_share`` (0.95),
-``yield_ticks`` (1), ``silent_as_obstacles`` (true). R_max is the group's ``r_max_m``,
+``yield_ticks`` (1), ``yield_on_stall`` (true: a blocked agent yields too, stepping
+back first, see :func:`agents.yielding.should_yield` and :func:`agents.flocking.retreat_step`), ``silent_as_obstacles`` (true). R_max is the group's ``r_max_m``,
 the body radius its ``radius_m``.
 
 Silent neighbours. The navigation function is computed before launch from the map; a
@@ -40,7 +41,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from agents.behavior import Action, AgentContext, Observation
-from agents.flocking import FlockingParams, flocking_step
+from agents.flocking import FlockingParams, flocking_step, retreat_step
 from agents.navcache import cached_navigation, scenario_navigation
 from agents.navigation import NavigationFunction
 from agents.visibility import ObstacleMap
@@ -116,6 +117,7 @@ class Flocking:
             margin=float(p.get("margin_m", 0.05 * d)),
             yielding=bool(p.get("yielding", False)),
             yield_share=float(p.get("yield_share", 0.95)),
+            yield_on_stall=bool(p.get("yield_on_stall", True)),
         )
         self.yield_ticks = int(p.get("yield_ticks", 1))
         self.xi = float(p.get("xi", d / 4))
@@ -178,7 +180,10 @@ class Flocking:
             yielding_mask = np.array([int(i) in obs.yielding for i in ids], dtype=bool)
         res = flocking_step(q, obs.neighbor_positions[live], nav, self.params, obstacles=obstacles,
                             bounds=self.bounds, yielding_neighbors=yielding_mask)
-        decided = self.params.yielding and should_yield(self.ctx.agent_id, ids, res.nf_before, res.nf_after)
+        decided = self.params.yielding and should_yield(self.ctx.agent_id, ids, res.nf_before, res.nf_after,
+                                                        stall=self.params.yield_stall(q, res.waypoint))
+        if decided and not res.nf_after > res.nf_before:
+            res = retreat_step(q, res, nav, self.params)  # blocked: step back to give way
         nxt = next_yield_state(state.yield_state, decided=decided, period=self.yield_ticks)
         step = (res.waypoint - q) / self.ctx.dt
         speed = math.hypot(step[0], step[1])

@@ -130,6 +130,17 @@ class ObstacleMap:
             self._dilated[key] = out
         return out
 
+    def contains_inside(self, position: ArrayLike, tolerance: float = 1e-9) -> bool:
+        """Whether ``position`` lies inside an obstacle by more than ``tolerance`` metres.
+
+        A point on an obstacle's boundary (where a waypoint projected onto a grown
+        obstacle lands) is outside: it still sees, edge-on, along that boundary.
+        """
+        if self.empty:
+            return False
+        point = shapely.Point(np.asarray(position, dtype=float).reshape(2))
+        return bool(self.union.contains(point) and self.union.boundary.distance(point) > tolerance)
+
     def clearance_room(self, position: ArrayLike, delta: float) -> float:
         """The largest growth ``<= delta`` whose dilation leaves ``position`` outside, metres.
 
@@ -140,7 +151,9 @@ class ObstacleMap:
         """
         if self.empty:
             return float(delta)
-        room = float(self.distance(position)[0]) * np.cos(np.pi / (4 * _BUFFER_QUAD_SEGS)) * (1.0 - 1e-6)
+        # 0.1 mm of true room: with the viewpoint closer than that to a grown edge the
+        # shadows of nearly collinear edges degenerate and hide nothing (measured).
+        room = float(self.distance(position)[0]) * np.cos(np.pi / (4 * _BUFFER_QUAD_SEGS)) - 1e-4
         return float(min(delta, max(room, 0.0)))
 
     def distance(self, points: ArrayLike) -> NDArray[np.float64]:
@@ -212,7 +225,8 @@ def visibility_polygon(
     -------
     shapely.geometry.Polygon
         The visible set, star-shaped with respect to ``position``; empty when
-        ``position`` is inside or on the boundary of an obstacle.
+        ``position`` is inside an obstacle (by more than 1e-9 m; on a boundary it sees
+        along it).
 
     Examples
     --------
@@ -230,7 +244,7 @@ def visibility_polygon(
     disc = Polygon(regular_polygon(q, radius, segments))
     if omap.empty:
         return disc
-    if omap.union.intersects(shapely.Point(q)):
+    if omap.contains_inside(q):
         return Polygon()
     near = omap.edges_near(q, radius)
     if near.size == 0:
@@ -297,7 +311,8 @@ def visible_part(
     -------
     shapely.geometry.Polygon
         The visible part (the polygonal part containing ``position``); empty when
-        ``position`` is inside or on an obstacle, or the polygon is degenerate.
+        ``position`` is inside an obstacle (by more than 1e-9 m), or the polygon is
+        degenerate.
 
     Examples
     --------
@@ -316,10 +331,15 @@ def visible_part(
     region = Polygon(poly)
     if omap.edge_a.shape[0] == 0:
         return region
-    if omap.union.intersects(shapely.Point(q)):
+    if omap.contains_inside(q):
         return Polygon()
     a, b, n = omap.edge_a, omap.edge_b, omap.edge_n
-    facing = ((q - a) * n).sum(1) > 1e-12
+    side = ((q - a) * n).sum(1)
+    facing = side > 1e-12
+    # A viewpoint on an edge's line (a waypoint projected onto the boundary of the grown
+    # obstacles lands exactly there) sees that edge edge-on: it casts no shadow, and the
+    # obstacle behind it would stay in the region. Then the obstacles are cut out too.
+    grazing = bool(np.any(np.abs(side) <= 1e-9))
     idx = np.flatnonzero(facing)
     if idx.size:
         # Sight lines from q to the polygon lie in conv(polygon ∪ {q}).
@@ -329,9 +349,11 @@ def visible_part(
             hull = hull if shapely.LinearRing(hull).is_ccw else hull[::-1]
         idx = idx[_edges_meeting_convex(a[idx], b[idx], hull)]
     if idx.size == 0:
-        return region
+        return region.difference(omap.union) if grazing else region
     reach = float(np.sqrt(((poly - q) ** 2).sum(1).max()))
     shadows = _shadows(q, a[idx], b[idx], reach)
+    if grazing:
+        shadows = np.append(shadows, omap.union)
     cover = shadows[0] if shadows.size == 1 else shapely.union_all(shadows)
     visible = region.difference(cover)
     if visible.geom_type == "Polygon":

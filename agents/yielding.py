@@ -23,8 +23,15 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = ["YieldState", "next_yield_state", "should_yield", "yield_shares"]
 
 
-def should_yield(my_id: int, neighbor_ids: ArrayLike, nf_before: float, nf_after: float) -> bool:
+def should_yield(my_id: int, neighbor_ids: ArrayLike, nf_before: float, nf_after: float, *,
+                 stall: float = 0.0) -> bool:
     """Whether an agent must announce that it yields.
+
+    The thesis's trigger is a step that increases NF. A deadlock like Fig. 4.6a never
+    fires it: two agents pressed against a corner, each with the centroid ahead, stand
+    still with NF unchanged, forever (measured: two agents before a gap one body wide
+    never pass). With ``stall = ε`` a step that fails to lower NF by ε — what the
+    dropped constraint (4.5) demanded — also counts, so a blocked agent gives way.
 
     Parameters
     ----------
@@ -34,11 +41,14 @@ def should_yield(my_id: int, neighbor_ids: ArrayLike, nf_before: float, nf_after
         IDs of the neighbours within sensing radius R_max.
     nf_before, nf_after : float
         NF at the current position and at the waypoint just chosen, metres.
+    stall : float
+        A step counts when ``nf_after > nf_before - stall``, metres; 0 is the
+        thesis's rule (NF increases).
 
     Returns
     -------
     bool
-        True when the step increases NF and some neighbour has a lower ID.
+        True when the step counts and some neighbour has a lower ID.
 
     Examples
     --------
@@ -46,9 +56,11 @@ def should_yield(my_id: int, neighbor_ids: ArrayLike, nf_before: float, nf_after
     True
     >>> should_yield(2, [7, 3], nf_before=10.0, nf_after=10.2)
     False
+    >>> should_yield(5, [7, 3], nf_before=10.0, nf_after=10.0), should_yield(5, [3], 10.0, 10.0, stall=0.01)
+    (False, True)
     """
     ids = np.asarray(neighbor_ids).reshape(-1)
-    if not nf_after > nf_before:
+    if not nf_after > nf_before - stall:
         return False
     return bool(ids.size and np.any(ids < my_id))
 

@@ -66,3 +66,19 @@ def test_k_phi_zero_runs_are_safe(tmp_path, name, duration):
     assert tr.contacts == (0, 0)
     violations, _, _ = flocking_bound_violations(tr)
     assert violations == 0
+
+
+def test_fig4_6_blocking_and_yielding_giving_way(tmp_path):
+    """Two agents before a gap one body wide: blocked for good, unless one yields (§4.3.3)."""
+    base = resolve_scenario("fig4.6").with_overrides(duration_s=20.0)
+    group = base.groups[0]
+    ends = {}
+    for flag in (False, True):
+        scenario = replace(base, groups=(replace(group, params={**group.params, "yielding": flag}),))
+        result = run(scenario, tmp_path / str(flag))
+        assert result.summary["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+        ends[flag] = load_trajectories(tmp_path / str(flag) / "log.mcap").positions
+    blocked, yielding = ends[False], ends[True]
+    assert (blocked[-1][:, 1] < 6.0).all()  # nobody past the wall ...
+    assert abs(blocked[-1] - blocked[len(blocked) // 2]).max() < 1e-3  # ... and nobody moving any more
+    assert (yielding[-1][:, 1] > 6.4).all()  # both through the gap

@@ -162,6 +162,38 @@ def test_params_validation():
 
 
 # ---------------------------------------------------------------- yielding
+def test_a_blocked_agent_yields_only_with_the_stall_rule():
+    params = replace(PARAMS, yielding=True)
+    assert params.yield_stall([0.0, 0.0], [0.0, 0.001]) == params.epsilon  # blocked: barely moved
+    assert params.yield_stall([0.0, 0.0], [0.0, 0.2]) == 0.0  # moving: the thesis's rule alone
+    assert replace(params, yield_on_stall=False).yield_stall([0.0, 0.0], [0.0, 0.0]) == 0.0
+    assert should_yield(4, [2], 5.0, 5.0, stall=0.01) and not should_yield(4, [2], 5.0, 4.98, stall=0.01)
+
+
+GAP_WALLS = [box(0, 6.0, 5.75, 6.4), box(6.25, 6.0, 12, 6.4)]  # a gap of 0.5 m: one body at a time
+
+
+@pytest.fixture(scope="module")
+def gap_course():
+    return NavigationFunction.build(GAP_WALLS, (0, 0, 12, 12), (6.0, 10.0), 0.1), ObstacleMap.from_geometries(GAP_WALLS)
+
+
+@pytest.mark.parametrize("yielding", [False, True])
+def test_two_agents_before_a_one_body_gap(gap_course, yielding):
+    """Fig. 4.6a: blocked for good without yielding; with it the higher id steps back."""
+    nav, omap = gap_course
+    params = FlockingParams(d=1.0, r_max=3.0, k_phi=1.0, epsilon=0.01, u_max=0.1, body_radius=0.1, margin=0.05,
+                            yielding=yielding)
+    res = simulate_flocking([[5.5, 4.0], [6.5, 4.0]], nav, params, iterations=120, obstacles=omap,
+                            bounds=(0, 0, 12, 12))
+    # Safety holds to the margin, also where waypoints land on the grown walls' boundary
+    # (before a fix the region then reached through the wall: clearance 0.071 m).
+    assert res.min_clearance.min() >= params.clearance - 1e-9
+    assert res.min_separation.min() >= 2 * params.clearance - 1e-9
+    through = (res.positions[-1][:, 1] > 6.4).sum()
+    assert through == (2 if yielding else 0)
+
+
 def test_yield_decision():
     assert should_yield(4, [9, 2], 5.0, 5.1)
     assert not should_yield(1, [9, 2], 5.0, 5.1)  # lowest ID never yields

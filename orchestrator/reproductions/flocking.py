@@ -153,6 +153,43 @@ def fig4_10(out_dir: Path) -> ReproductionResult:
     return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
 
 
+def _with_yielding(scenario: Scenario, flag: bool) -> Scenario:
+    group = scenario.groups[0]
+    return replace(scenario, groups=(replace(group, params={**group.params, "yielding": flag}),))
+
+
+@register("fig4.6", title="The blocking of Fig. 4.6a, and the yielding variant giving way",
+          thesis="Two agents whose NF is less than ε above that at the corner both stop moving (Fig. 4.6a); "
+                 "with the yielding variant one gives way and both pass.")
+def fig4_6(out_dir: Path) -> ReproductionResult:
+    from orchestrator.scenarios import resolve_scenario
+
+    base = resolve_scenario("fig4.6")
+    wall_top = max(y for o in base.world.obstacles for _, y in o.polygon)
+    figures: dict[str, Any] = {}
+    for flag in (False, True):
+        tag = "on" if flag else "off"
+        m = run_and_measure(_with_yielding(base, flag), out_dir / f"fig4.6-{tag}")
+        tr = load_trajectories(Path(m["log"]))
+        m["through_at_end"] = int((tr.positions[-1][:, 1] > wall_top).sum())
+        m["moved_last_half_m"] = float(np.abs(tr.positions[-1] - tr.positions[len(tr.positions) // 2]).max())
+        figures[tag] = m
+    _snapshots(figures["on"]["log"], out_dir, "fig4.6", "fig4.6: two agents before a gap one body wide, yielding on")
+    off, on = figures["off"], figures["on"]
+    safe = all(v["contacts_agent_agent"] == 0 and v["contacts_agent_obstacle"] == 0 for v in figures.values())
+    blocked = off["through_at_end"] == 0 and off["converged_tick"] is None and off["moved_last_half_m"] < 1e-3
+    resolved = on["through_at_end"] == base.agent_count and on["converged_tick"] is not None
+    note = (f"without yielding both stop before the gap for good ({off['through_at_end']} of {base.agent_count} "
+            f"through after {base.ticks} iterations, largest move in the second half "
+            f"{off['moved_last_half_m']:.1e} m); with yielding the higher id steps back and gives way: "
+            f"{on['through_at_end']} through, all at the goal after {on['converged_tick']} iterations; "
+            f"{'no contacts' if safe else 'CONTACTS'}")
+    return ReproductionResult(figures={k: {kk: v[kk] for kk in ("converged_tick", "through_at_end", "moved_last_half_m",
+                                                                "contacts_agent_agent", "contacts_agent_obstacle")}
+                                       for k, v in figures.items()},
+                              verdict="reproduced" if blocked and resolved and safe else "differs", note=note)
+
+
 @register("yielding", title="Deadlock yielding (§4.3.3): iterations to goal convergence with and without",
           thesis="On the Fig. 4.7 course, yielding cut the iterations to goal convergence from about 500 to 200.")
 def yielding(out_dir: Path) -> ReproductionResult:
@@ -169,8 +206,7 @@ def yielding(out_dir: Path) -> ReproductionResult:
     for name in ("fig4.7", "passage"):
         base = resolve_scenario(name)
         for flag in (False, True):
-            group = base.groups[0]
-            scenario = replace(base, groups=(replace(group, params={**group.params, "yielding": flag}),))
+            scenario = _with_yielding(base, flag)
             m = run_and_measure(scenario, out_dir / f"yielding-{name}-{'on' if flag else 'off'}")
             results[f"{name}_{'on' if flag else 'off'}"] = m
             tr = load_trajectories(Path(m["log"]))
@@ -189,5 +225,6 @@ def yielding(out_dir: Path) -> ReproductionResult:
     faster = off is not None and on is not None and on < off
     note = (f"fig4.7 course: {off} iterations without yielding, {on} with (thesis ~500 -> ~200); passage: "
             f"{results['passage_off']['converged_tick']} -> {results['passage_on']['converged_tick']}; "
-            f"{'no contacts' if safe else 'CONTACTS'}")
+            f"{'no contacts' if safe else 'CONTACTS'}. Where agents block each other for good (fig4.6) "
+            "yielding is what lets them through")
     return ReproductionResult(figures=figures, verdict="reproduced" if faster and safe else "differs", note=note)
