@@ -60,7 +60,8 @@ def _snapshots(log: str, out_dir: Path, repro_id: str, title: str) -> None:
     render_snapshots(Path(log), out_dir / f"{repro_id}.png", nav=navigation_for_log(Path(log)), title=title)
 
 
-def _course(repro_id: str, out_dir: Path, *, expect_wide: bool) -> ReproductionResult:
+def _course(repro_id: str, out_dir: Path, *, against: str | None = None) -> ReproductionResult:
+    """Run a Fig. 4.7-course scenario; with ``against``, compare with that run (same out dir)."""
     from orchestrator.scenarios import resolve_scenario
 
     scenario = resolve_scenario(repro_id)
@@ -79,6 +80,23 @@ def _course(repro_id: str, out_dir: Path, *, expect_wide: bool) -> ReproductionR
     else:
         note += "; did not converge within the run"
     note += f"; spacing in the corridor {corridor:.2f} m"
+    if against is not None:
+        # The thesis's claims for k_phi = 0 are relative to its k_phi = 1 run: slower, and
+        # wider in the corridor. The other run is reused when `reproduce all` made it.
+        other_log = out_dir / f"{against}-run" / "log.mcap"
+        if not other_log.exists():
+            run_and_measure(resolve_scenario(against), out_dir / f"{against}-run")
+        other = load_trajectories(other_log)
+        other_scenario = resolve_scenario(against)
+        other_tick = convergence_tick(other, other_scenario.goal.radius_m, other_scenario.agent_goal(0))
+        other_corridor = _corridor_spacing(other)
+        m[f"{against}_converged_tick"] = other_tick
+        m[f"{against}_corridor_nn_mean_m"] = other_corridor
+        slower = other_tick is not None and (m["converged_tick"] is None or m["converged_tick"] > other_tick)
+        wider = corridor > other_corridor
+        ok = ok and slower and wider
+        note += (f" against {other_corridor:.2f} m with {against} ({'wider' if wider else 'NOT wider'}); "
+                 f"{m['converged_tick']} iterations against {other_tick} ({'slower' if slower else 'NOT slower'})")
     return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
 
 
@@ -96,13 +114,13 @@ def _corridor_spacing(tr) -> float:
           thesis="20 agents split and rejoin around obstacles, squeeze through the corridor and gather at the goal; "
                  "no collisions; fastest convergence (about 500 iterations without yielding, §4.3.3).")
 def fig4_7(out_dir: Path) -> ReproductionResult:
-    return _course("fig4.7", out_dir, expect_wide=False)
+    return _course("fig4.7", out_dir)
 
 
 @register("fig4.8", title="The same course with k_phi = 0",
           thesis="Only constraint (4.5) drives the agents: much slower, wider spacing in the corridor.")
 def fig4_8(out_dir: Path) -> ReproductionResult:
-    return _course("fig4.8", out_dir, expect_wide=True)
+    return _course("fig4.8", out_dir, against="fig4.7")
 
 
 def _field(repro_id: str, out_dir: Path) -> dict[str, Any]:
