@@ -3,8 +3,11 @@
 For N agent processes flocking (or another behavior) in an open field in lock-step, one
 planning round per tick (dt = 0.1 s), this prints the real-time factor (median over
 repeats), the launch time until every agent's token is present, memory (peak total RSS
-of the run and the agents' PSS at mid-run), and where a round's time goes: the world's
-publishing and physics, the slowest agent's step, and the rest of the wait (the bus).
+of the run and the agents' PSS at mid-run), where a round's time goes (the world's
+publishing and physics, the slowest agent's step, the rest of the wait: the bus), the CPU
+each role used per tick (from the processes' own reports: robust on a loaded machine),
+and a same-process baseline: the same N with a behavior that computes nothing (``hold``),
+so the ratio of the two real-time factors is what the control computation costs.
 
     python bench/scale.py --sizes 10 20 50 100 --repeats 3 --duration 10
 """
@@ -64,34 +67,56 @@ def breakdown(log_path: Path) -> dict[str, float]:
     return out
 
 
+def _cpu_per_tick(summary: dict) -> dict[str, float]:
+    """CPU milliseconds per tick by role (agents summed), from the processes' own reports."""
+    ticks = max(1, int(summary["ticks"]))
+    return {role: 1e3 * v / ticks for role, v in summary.get("cpu_s", {}).items()}
+
+
+def measure(n: int, behavior: str, duration_s: float, repeats: int) -> dict[str, float]:
+    """Medians over ``repeats`` runs of N agents with ``behavior``."""
+    rtfs, launches, rss, pss, parts, cpus = [], [], [], [], [], []
+    for r in range(repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            s = run_scenario(open_field(n, behavior, duration_s, seed=r),
+                             RunOptions(out_dir=Path(tmp), quiet=True, measure_pss=True)).summary
+            rtfs.append(s["real_time_factor"])
+            launches.append(s["launch_s"])
+            rss.append(s["peak_memory_mb"])
+            pss.append(s["agents_pss_mb"] or float("nan"))
+            parts.append(breakdown(Path(tmp) / "log.mcap"))
+            cpus.append(_cpu_per_tick(s))
+    out = {k: statistics.median(p[k] for p in parts) for k in parts[0]}
+    out.update(rtf=statistics.median(rtfs), launch_s=statistics.median(launches), rss_mb=statistics.median(rss),
+               pss_mb=statistics.median(pss))
+    for role in ("agent", "world", "recorder", "orchestrator"):
+        out[f"cpu_{role}"] = statistics.median(c.get(role, float("nan")) for c in cpus)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 50, 100])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
     parser.add_argument("--behavior", default="flocking")
+    parser.add_argument("--baseline", default="hold",
+                        help="behavior of the same-process baseline run at each N (the messaging floor)")
     args = parser.parse_args()
-    print(f"behavior {args.behavior}, dt 0.1 s, {args.duration} s simulated, {args.repeats} repeats")
-    print(f"{'N':>5} {'RTF':>7} {'launch s':>9} {'RSS MB':>8} {'PSS MB':>8} {'publish':>8} {'physics':>8} "
-          f"{'slowest':>8} {'bus':>8}   (medians; per-tick ms)")
-    baseline = None
+    print(f"behavior {args.behavior} (baseline {args.baseline}), dt 0.1 s, {args.duration} s simulated, "
+          f"{args.repeats} repeats; medians")
+    print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'PSS MB':>8} "
+          f"{'publish':>8} {'physics':>8} {'slowest':>8} {'bus':>8} | CPU ms/tick: {'agents':>7} {'/agent':>7} "
+          f"{'world':>6} {'rec':>6} {'orch':>6}")
     for n in args.sizes:
-        rtfs, launches, rss, pss, parts = [], [], [], [], []
-        for r in range(args.repeats):
-            with tempfile.TemporaryDirectory() as tmp:
-                s = run_scenario(open_field(n, args.behavior, args.duration, seed=r),
-                                 RunOptions(out_dir=Path(tmp), quiet=True, measure_pss=True)).summary
-                rtfs.append(s["real_time_factor"])
-                launches.append(s["launch_s"])
-                rss.append(s["peak_memory_mb"])
-                pss.append(s["agents_pss_mb"] or float("nan"))
-                parts.append(breakdown(Path(tmp) / "log.mcap"))
-        med = {k: statistics.median(p[k] for p in parts) for k in parts[0]}
-        rtf = statistics.median(rtfs)
-        baseline = baseline or rtf * n
-        print(f"{n:5d} {rtf:7.2f} {statistics.median(launches):9.2f} {statistics.median(rss):8.0f} "
-              f"{statistics.median(pss):8.0f} {med['publish_ms']:8.2f} {med['physics_ms']:8.2f} "
-              f"{med['slowest_agent_ms']:8.2f} {med['bus_ms']:8.2f}")
+        m = measure(n, args.behavior, args.duration, args.repeats)
+        base = measure(n, args.baseline, args.duration, args.repeats)
+        print(f"{n:5d} {m['rtf']:7.2f} {base['rtf']:8.2f} {base['rtf'] / m['rtf']:6.2f} {m['launch_s']:9.2f} "
+              f"{m['rss_mb']:8.0f} {m['pss_mb']:8.0f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
+              f"{m['slowest_agent_ms']:8.2f} {m['bus_ms']:8.2f} | {'':13}{m['cpu_agent']:7.1f} "
+              f"{m['cpu_agent'] / n:7.2f} {m['cpu_world']:6.1f} {m['cpu_recorder']:6.1f} {m['cpu_orchestrator']:6.1f}",
+              flush=True)
+    print("ratio: baseline RTF / behavior RTF (what the behavior's computation costs over the messaging floor)")
     print("targets: N=20 RTF >= 10, N=100 RTF >= 1, N=200 RTF >= 0.5, 100 agents alive < 3 s, 100 agents < 2 GB PSS")
 
 
