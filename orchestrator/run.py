@@ -270,6 +270,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                 child = launcher.add(Child("agent", i, agent_main, (run, i, scenario_dict, client_bus)))
                 launcher.start(child)
                 agents.append(child)
+            timings["spawn_s"] = time.monotonic() - t_start  # every agent process forked
             if scenario.radio.enabled:
                 from radio.process import main as radio_main
 
