@@ -9,7 +9,9 @@ reference spacings are timed, each the coarsest d/2^k meeting an accuracy on eve
 configuration (errors against a grid of spacing d/2000): the 1e-3 d target ("ref@1e-3"),
 and the error the quadrature actually achieves ("ref@equal"). Times are medians per
 call, wall clock and process CPU (CPU time is less affected by other load on a shared
-machine); ratios use CPU time.
+machine); ratios use CPU time. A last table gives the CPU median of the agent behavior's
+whole planning step, :meth:`agents.flocking_behavior.Flocking.step` (observation in,
+action with both status polygons out), on the same configurations.
 
 Run: ``.venv/bin/python bench/flocking_step.py [--repeats N]``
 """
@@ -17,12 +19,14 @@ Run: ``.venv/bin/python bench/flocking_step.py [--repeats N]``
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 
 import numpy as np
 import shapely
 from shapely.geometry import Polygon, box
 
+from agents.behavior import AgentContext, Observation
 from agents.flocking import (
     FlockingParams,
     constrained_waypoint,
@@ -30,14 +34,42 @@ from agents.flocking import (
     region_centroid,
     safe_region,
 )
+from agents.flocking_behavior import Flocking
 from agents.navigation import NavigationFunction
 from agents.visibility import ObstacleMap
+from bus.scenario import parse_scenario
 
 BOUNDS = (0.0, 0.0, 20.0, 20.0)
 OBSTACLES = [box(5.0, 2.0, 6.0, 9.0), Polygon([(7.0, 6.0), (9.0, 6.5), (8.0, 9.0)])]
 GOAL = (18.0, 18.0)
 PARAMS = FlockingParams(d=1.0, r_max=3.0, k_phi=1.0, epsilon=0.01, u_max=0.3, body_radius=0.15, margin=0.03)
 SITES = {"open": (13.0, 4.0), "obstacles": (6.62, 5.0)}
+
+
+def flocking_behavior(cache_dir: str) -> Flocking:
+    """The ``flocking`` behavior of agent 0 on the benchmark map, with ``PARAMS``."""
+    scenario = parse_scenario({
+        "name": "bench-flocking-step", "seed": 1, "duration_s": 1.0, "dt_s": 0.1,
+        "world": {"bounds": list(BOUNDS),
+                  "obstacles": [{"polygon": [list(p) for p in o.exterior.coords[:-1]]} for o in OBSTACLES]},
+        "goal": {"position": list(GOAL), "radius_m": 0.5},
+        "groups": [{"count": 1, "behavior": "flocking", "radius_m": PARAMS.body_radius, "v_max": 3.0,
+                    "r_max_m": PARAMS.r_max,
+                    "params": {"d": PARAMS.d, "k_phi": PARAMS.k_phi, "epsilon": PARAMS.epsilon,
+                               "u_max": PARAMS.u_max, "margin_m": PARAMS.margin, "xi": 0.1},
+                    "start": {"kind": "explicit", "positions": [list(GOAL)]}}],
+    }, source="bench:flocking_step")
+    behavior = Flocking(AgentContext(agent_id=0, scenario=scenario, group=scenario.groups[0], cache_dir=cache_dir))
+    if behavior.params != PARAMS:
+        raise RuntimeError(f"behavior parameters {behavior.params} differ from {PARAMS}")
+    return behavior
+
+
+def observation(q: np.ndarray, nbrs: np.ndarray) -> Observation:
+    m = nbrs.shape[0]
+    return Observation(k=1, t=0.1, pose=np.array([q[0], q[1], 0.0]), velocity=np.zeros(3),
+                       neighbor_ids=np.arange(1, m + 1), neighbor_positions=nbrs,
+                       neighbor_radii=np.full(m, PARAMS.body_radius), neighbor_silent=np.zeros(m, dtype=bool))
 
 
 def lattice_neighbours(q: np.ndarray, count: int, d: float, rng: np.random.Generator) -> np.ndarray:
@@ -134,6 +166,16 @@ def main() -> None:
             line += f" {1e3 * eq[1]:9.1f} {eq[1] / fast[1]:5.0f}x"
         print(line)
     print("\n(ms columns after 'method' are CPU medians; ratios are reference / step)")
+
+    print()
+    print(f"{'neighbours':>10} {'view':>9} | {'Flocking.step cpu ms':>20}   (behavior: observation -> action)")
+    with tempfile.TemporaryDirectory() as cache:
+        agent = flocking_behavior(cache)
+        memory = agent.initial_state()
+        for m, label, q, nb in cases:
+            obs = observation(q, nb)
+            behav = timed(lambda: agent.step(memory, obs), args.repeats)
+            print(f"{m:>10} {label:>9} | {1e3 * behav[1]:20.3f}")
 
 
 if __name__ == "__main__":
