@@ -46,8 +46,12 @@ def fan_triangles(vertices: ArrayLike) -> NDArray[np.float64]:
     v = np.asarray(vertices, dtype=float).reshape(-1, 2)
     if v.shape[0] < 3:
         return np.empty((0, 3, 2))
-    m = v.mean(axis=0)
-    return np.stack([np.broadcast_to(m, v.shape), v, np.roll(v, -1, axis=0)], axis=1)
+    out = np.empty((v.shape[0], 3, 2))
+    out[:, 0] = v.mean(axis=0)
+    out[:, 1] = v
+    out[:-1, 2] = v[1:]
+    out[-1, 2] = v[0]
+    return out
 
 
 def triangulate(region: BaseGeometry) -> NDArray[np.float64]:
@@ -115,35 +119,54 @@ def quadrature_nodes(
     t = np.asarray(triangles, dtype=float).reshape(-1, 3, 2)
     if t.shape[0] == 0:
         return np.empty((0, 2)), np.empty(0)
-    # Side k is opposite vertex k.
-    sides = np.stack([t[:, 2] - t[:, 1], t[:, 0] - t[:, 2], t[:, 1] - t[:, 0]], axis=1)
+    # Side k is opposite vertex k: (C - B, A - C, B - A).
+    sides = t[:, _NEXT2] - t[:, _NEXT1]
     lengths = np.hypot(sides[..., 0], sides[..., 1])
-    apex = np.argmin(lengths, axis=1)
+    apex = lengths.argmin(axis=1)
     idx = np.arange(t.shape[0])
     a = t[idx, apex]
-    ab = t[idx, (apex + 1) % 3] - a
+    after = _NEXT1[apex]
+    ab = t[idx, after] - a
     bc = sides[idx, apex]
     area = 0.5 * np.abs(ab[:, 0] * bc[:, 1] - ab[:, 1] * bc[:, 0])
-    long_side = np.maximum(lengths[idx, (apex + 1) % 3], lengths[idx, (apex + 2) % 3])
+    long_side = np.maximum(lengths[idx, after], lengths[idx, _NEXT2[apex]])
     nu = np.maximum(1, np.ceil(long_side / max_edge - 1e-9)).astype(np.int64)
     nv = np.maximum(1, np.ceil(lengths[idx, apex] / max_edge - 1e-9)).astype(np.int64)
-    # Panels of all triangles at once: triangle t has nu[t] * nv[t] panels.
-    xa, xb, wab = _gauss_square(gauss_points)
-    npan = nu * nv
-    tri = np.repeat(np.arange(t.shape[0]), npan)
-    first = np.cumsum(npan) - npan
-    k = np.arange(tri.size) - first[tri]
-    nv_p = nv[tri]
-    nu_p = nu[tri]
-    iu = k // nv_p
-    iv = k - iu * nv_p
-    # Gauss nodes inside each panel: (panel, g*g).
-    u = (iu[:, None] + xa[None, :]) / nu_p[:, None]
-    v = (iv[:, None] + xb[None, :]) / nv_p[:, None]
-    wt = (2.0 * area[tri] / (nu_p * nv_p))[:, None] * u * wab[None, :]
-    uv = u * v
-    nodes = a[tri][:, None, :] + u[..., None] * ab[tri][:, None, :] + uv[..., None] * bc[tri][:, None, :]
-    return nodes.reshape(-1, 2), wt.reshape(-1)
+    # Triangle t has nu[t] * nv[t] panels of gauss_points² nodes; the nodes' collapsed
+    # coordinates depend only on (nu, nv), so they come from a cache, in triangle order.
+    rules = [_panel_rule(i, j, gauss_points) for i, j in zip(nu.tolist(), nv.tolist())]
+    count = [r[0].shape[0] for r in rules]
+    u = np.concatenate([r[0] for r in rules])
+    uv = np.concatenate([r[1] for r in rules])
+    wab = np.concatenate([r[2] for r in rules])
+    scale = np.repeat(2.0 * area / (nu * nv), count)
+    wt = scale * u * wab
+    nodes = np.repeat(a, count, axis=0) + u[:, None] * np.repeat(ab, count, axis=0)
+    nodes += uv[:, None] * np.repeat(bc, count, axis=0)
+    return nodes, wt
+
+
+_NEXT1 = np.array([1, 2, 0])  # vertex after k
+_NEXT2 = np.array([2, 0, 1])  # vertex after that
+
+
+@lru_cache(maxsize=256)
+def _panel_rule(nu: int, nv: int, g: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Collapsed coordinates ``u``, ``u v`` and Gauss weights of a triangle's nu × nv panels.
+
+    Panel ``k`` is ``(iu, iv) = divmod(k, nv)``; its nodes are ``u = (iu + a) / nu``,
+    ``v = (iv + b) / nv`` for the tensor Gauss rule ``(a, b)`` of :func:`_gauss_square`.
+    """
+    xa, xb, wab = _gauss_square(g)
+    k = np.arange(nu * nv)
+    iu = k // nv
+    iv = k - iu * nv
+    u = (iu[:, None] + xa[None, :]) / nu
+    v = (iv[:, None] + xb[None, :]) / nv
+    out = (u.reshape(-1), (u * v).reshape(-1), np.broadcast_to(wab, u.shape).reshape(-1))
+    for arr in out:
+        arr.setflags(write=False)
+    return out
 
 
 @lru_cache(maxsize=8)

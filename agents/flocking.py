@@ -23,8 +23,10 @@ than ``R_max/2 - δ``. The centroid is taken over the unshrunk W, as in the thes
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 import shapely
@@ -39,6 +41,7 @@ from agents.voronoi import (
     bisector_halfplanes,
     box_halfplanes,
     clip_convex,
+    clip_points,
     mirror_if_outside,
     regular_polygon,
 )
@@ -228,6 +231,8 @@ class FlockingStep:
 
 # ---------------------------------------------------------------- helpers
 _INSIDE_TOL = 1e-10  # metres: boundary points (projections) count as inside
+_TOUCH_TOL = 1e-9  # metres: a half-plane with a cell vertex this close to its line bounds the cell
+_FEW_HALFPLANES = 8  # up to this many, clip without the vectorised pre-test of clip_convex
 
 
 def _edge_halfplanes(poly: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -240,26 +245,97 @@ def _edge_halfplanes(poly: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
     return n, (n * base).sum(1)
 
 
-def _disc_cell(
-    q: NDArray[np.float64], radius: float, segments: int, normals: NDArray[np.float64], offsets: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Regular ``segments``-gon of circumradius ``radius`` about q, cut by half-planes.
+def _edge_lines(poly: list[list[float]]) -> list[tuple[float, float, float]]:
+    """:func:`_edge_halfplanes` on plain floats: ``(nx, ny, c)`` per edge of non-zero length."""
+    out = []
+    for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1]):
+        tx, ty = x1 - x0, y1 - y0
+        length = math.hypot(tx, ty)
+        if length > 0.0:
+            nx, ny = ty / length, -tx / length
+            out.append((nx, ny, nx * x0 + ny * y0))
+    return out
 
-    The half-planes are applied to the square circumscribing the disc first (few
-    vertices); only if the result leaves the polygonal disc is the disc itself clipped
-    by the edges of that result.
+
+def _disc_cells(
+    q: NDArray[np.float64],
+    radius: float,
+    delta: float,
+    segments: int,
+    normals: NDArray[np.float64],
+    offsets: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The polygons of W and W_δ before the line of sight, in one pass over the half-planes.
+
+    W's is the regular ``segments``-gon of circumradius ``radius`` about q cut by the
+    half-planes ``n·x <= c``; W_δ's is the ``segments``-gon of circumradius
+    ``radius - δ`` cut by the same half-planes moved inwards by δ. Each is clipped from
+    the square circumscribing its disc first (few vertices); only if the result leaves
+    the polygonal disc is the disc itself clipped. Erosion distributes over
+    intersection, ``(A ∩ B) ⊖ D = (A ⊖ D) ∩ (B ⊖ D)``, and W's square cell is the
+    intersection of its square with the half-planes it has a vertex on, so W_δ is cut by
+    those alone (a handful of all), offset by δ.
     """
+    region = clip_convex(_square(q, radius), normals, offsets) if radius > 0.0 else np.empty((0, 2))
+    if region.shape[0] < 3:
+        return region, np.empty((0, 2))
+    touching = (region @ normals.T - offsets).max(axis=0) >= -_TOUCH_TOL
+    n_t = normals[touching]
+    c_t = offsets[touching] - delta
+    shrunk = _square_cell(q, radius - delta, n_t, c_t)
+    if shrunk.shape[0] >= 3 and not _inside_disc(shrunk, q, radius - delta, segments):
+        shrunk = clip_convex(regular_polygon(q, radius - delta, segments), n_t, c_t)
+    if not _inside_disc(region, q, radius, segments):
+        # By the edges of the square cell, as ever: W's vertices fix its triangulation,
+        # hence the centroid's quadrature nodes.
+        region = clip_convex(regular_polygon(q, radius, segments), *_edge_halfplanes(region))
+    return region, shrunk
+
+
+@lru_cache(maxsize=16)
+def _box_halfplanes(bounds: tuple[float, ...]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`agents.voronoi.box_halfplanes` of a world rectangle, cached (read-only arrays)."""
+    out = box_halfplanes(bounds)
+    for arr in out:
+        arr.setflags(write=False)
+    return out
+
+
+def _square(q: NDArray[np.float64], radius: float) -> list[list[float]]:
+    """Counter-clockwise corners of the square circumscribing the disc of ``radius`` about q."""
+    x, y = float(q[0]), float(q[1])
+    return [[x - radius, y - radius], [x + radius, y - radius], [x + radius, y + radius], [x - radius, y + radius]]
+
+
+def _square_cell(
+    q: NDArray[np.float64], radius: float, normals: NDArray[np.float64], offsets: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The square circumscribing the disc of ``radius`` about q, cut by a few half-planes."""
     if radius <= 0.0:
         return np.empty((0, 2))
-    sq = q + radius * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-    cell = clip_convex(sq, normals, offsets)
-    if cell.shape[0] < 3:
-        return cell
+    if normals.shape[0] > _FEW_HALFPLANES:
+        return clip_convex(_square(q, radius), normals, offsets)
+    pts = clip_points(_square(q, radius), zip(normals.tolist(), offsets.tolist()))
+    return np.array(pts) if pts else np.empty((0, 2))
+
+
+def _inside_disc(cell: NDArray[np.float64], q: NDArray[np.float64], radius: float, segments: int) -> bool:
+    """Whether ``cell`` lies in the inscribed circle of the ``segments``-gon of ``radius`` about q."""
     rel = cell - q
-    if np.max(rel[:, 0] ** 2 + rel[:, 1] ** 2) <= (radius * np.cos(np.pi / segments)) ** 2:
-        return cell
-    n, c = _edge_halfplanes(cell)
-    return clip_convex(regular_polygon(q, radius, segments), n, c)
+    return bool((rel[:, 0] ** 2 + rel[:, 1] ** 2).max() <= (radius * np.cos(np.pi / segments)) ** 2)
+
+
+def _polygons(a: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[Polygon, Polygon]:
+    """``Polygon(a), Polygon(b)`` (empty below 3 vertices), in one shapely call when both have area."""
+    if a.shape[0] < 3 or b.shape[0] < 3:
+        return (Polygon(a) if a.shape[0] >= 3 else Polygon(), Polygon(b) if b.shape[0] >= 3 else Polygon())
+    ka, kb = a.shape[0] + 1, b.shape[0] + 1
+    coords = np.concatenate([a, a[:1], b, b[:1]])
+    pa, pb = shapely.from_ragged_array(shapely.GeometryType.POLYGON, coords, (np.array([0, ka, ka + kb]), _TWO_RINGS))
+    return pa, pb
+
+
+_TWO_RINGS = np.array([0, 1, 2])  # ring offsets of two polygons without holes
 
 
 def _convex_centroid(poly: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -344,21 +420,40 @@ class _PolygonDiscSet:
         self.poly = poly
         self.q = q
         self.r = r
-        self.n, self.c = _edge_halfplanes(poly)
+        # The single-point tests (emptiness, projection) run on plain floats: a cell has
+        # a handful of edges, where array calls cost more than the arithmetic.
+        self._qx, self._qy = q.tolist()
+        self._lines = _edge_lines(poly.tolist())
+        self._arrays: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+
+    def _halfplanes(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        if self._arrays is None:
+            lines = np.array(self._lines).reshape(-1, 3)
+            self._arrays = (lines[:, :2], lines[:, 2])
+        return self._arrays
 
     def _in_poly(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
-        return np.all(pts @ self.n.T - self.c <= _INSIDE_TOL, axis=1)
+        n, c = self._halfplanes()
+        return np.all(pts @ n.T - c <= _INSIDE_TOL, axis=1)
 
     def _in_disc(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
         d = pts - self.q
         return d[:, 0] ** 2 + d[:, 1] ** 2 <= (self.r + _INSIDE_TOL) ** 2
 
+    def _point_in_poly(self, x: float, y: float) -> bool:
+        return all(nx * x + ny * y - c <= _INSIDE_TOL for nx, ny, c in self._lines)
+
+    def _point_in_disc(self, x: float, y: float) -> bool:
+        dx, dy = x - self._qx, y - self._qy
+        return dx * dx + dy * dy <= (self.r + _INSIDE_TOL) ** 2
+
     def contains(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
         return self._in_poly(pts) & self._in_disc(pts)
 
     def empty(self) -> bool:
-        pq = _nearest_on_ring(self.poly, self.q) if not self._in_poly(self.q[None])[0] else self.q
-        return not self._in_disc(pq[None])[0]
+        if self._point_in_poly(self._qx, self._qy):
+            return not self._point_in_disc(self._qx, self._qy)
+        return not self._point_in_disc(*_nearest_on_ring(self.poly, self.q).tolist())
 
     def bounds(self) -> tuple[float, float, float, float]:
         lo = np.maximum(self.poly.min(axis=0), self.q - self.r)
@@ -366,17 +461,19 @@ class _PolygonDiscSet:
         return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
     def project(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        pin = self._in_poly(p[None])[0]
-        if pin and self._in_disc(p[None])[0]:
+        px, py = p.tolist()
+        pin = self._point_in_poly(px, py)
+        if pin and self._point_in_disc(px, py):
             return p.copy()
-        d = p - self.q
-        nd = float(np.hypot(d[0], d[1]))
+        dx, dy = px - self._qx, py - self._qy
+        nd = math.hypot(dx, dy)
         if nd > 0.0:
-            pb = self.q + (self.r / nd) * d
-            if self._in_poly(pb[None])[0]:
-                return pb
+            k = self.r / nd
+            bx, by = self._qx + k * dx, self._qy + k * dy
+            if self._point_in_poly(bx, by):
+                return np.array([bx, by])
         pp = p.copy() if pin else _nearest_on_ring(self.poly, p)
-        if self._in_disc(pp[None])[0]:
+        if self._point_in_disc(*pp.tolist()):
             return pp
         cross = self._crossings()
         if cross.shape[0] == 0:
@@ -508,10 +605,10 @@ def safe_region(
     SafeRegion
     """
     q = np.asarray(position, dtype=float).reshape(-1)
-    if q.shape != (2,) or not np.all(np.isfinite(q)):
+    if q.shape != (2,) or not np.isfinite(q).all():
         raise ValueError(f"position: expected finite (x, y), got {position!r}")
     nbrs = np.asarray(neighbors, dtype=float).reshape(-1, 2)
-    if not np.all(np.isfinite(nbrs)):
+    if not np.isfinite(nbrs).all():
         raise ValueError("neighbors: positions must be finite")
     delta = params.clearance
     m = nbrs.shape[0]
@@ -525,29 +622,32 @@ def safe_region(
         shares = yield_shares(ymask, distances=dist, share=params.yield_share, clearance=delta)
     mirrors, mirrored = mirror_if_outside(q, nbrs, params.d)
     nv, cv = bisector_halfplanes(q, nbrs, shares)
+    nb, cb = _box_halfplanes(tuple(np.asarray(bounds, dtype=float).reshape(-1).tolist()))
     if mirrors.shape[0]:
         nm, cm = bisector_halfplanes(q, mirrors)
-        nv = np.concatenate([nv, nm])
-        cv = np.concatenate([cv, cm])
-    nb, cb = box_halfplanes(bounds)
-    normals = np.concatenate([nv, nb])
-    offsets = np.concatenate([cv, cb])
+        normals = np.concatenate([nv, nm, nb])
+        offsets = np.concatenate([cv, cm, cb])
+    else:
+        normals = np.concatenate([nv, nb])
+        offsets = np.concatenate([cv, cb])
     r_s = 0.5 * params.r_max
     segs = int(params.disc_segments)
-    region_xy = _disc_cell(q, r_s, segs, normals, offsets)
-    shrunk_xy = _disc_cell(q, r_s - delta, segs, normals, offsets - delta)
+    region_xy, shrunk_xy = _disc_cells(q, r_s, delta, segs, normals, offsets)
 
     omap = as_obstacle_map(obstacles)
     grown = omap.dilated(delta)
-    if grown.contains_inside(q, 1e-7):
-        grown = omap.dilated(omap.clearance_room(q, delta), cache=False)
-    in_view = not grown.empty and (
-        grown.edges_near(q, r_s).size > 0 or grown.union.intersects(shapely.Point(q))
-    )
+    in_view = False
+    if not grown.far_from(q, r_s):  # else nothing within r_s, q outside: as below, cheaply
+        if grown.contains_inside(q, 1e-7):
+            grown = omap.dilated(omap.clearance_room(q, delta), cache=False)
+        in_view = not grown.empty and (
+            grown.edges_near(q, r_s).size > 0 or grown.union.intersects(shapely.Point(q))
+        )
     if not in_view:
+        region, shrunk = _polygons(region_xy, shrunk_xy)
         return SafeRegion(
-            region=Polygon(region_xy) if region_xy.shape[0] >= 3 else Polygon(),
-            shrunk=Polygon(shrunk_xy) if shrunk_xy.shape[0] >= 3 else Polygon(),
+            region=region,
+            shrunk=shrunk,
             convex=True,
             region_xy=region_xy,
             shrunk_xy=shrunk_xy,
@@ -596,10 +696,12 @@ def region_centroid(
     # so the quadrature never straddles the jump.
     gx0, gy0, gx1, gy1 = nav.bounds
     x0, y0, x1, y1 = w.bounds
-    blocked = nav.blocked_region()
-    cut = not (x0 >= gx0 and y0 >= gy0 and x1 <= gx1 and y1 <= gy1)
-    if not cut and not blocked.is_empty:
-        cut = blocked.intersects(w)
+    cut = False
+    if not nav.usable_within(x0, y0, x1, y1):  # else W misses that part (cheap grid test)
+        blocked = nav.blocked_region()
+        cut = not (x0 >= gx0 and y0 >= gy0 and x1 <= gx1 and y1 <= gy1)
+        if not cut and not blocked.is_empty:
+            cut = blocked.intersects(w)
     if cut:
         wc = w.intersection(shapely.box(gx0, gy0, gx1, gy1))
         if not blocked.is_empty:
@@ -615,10 +717,13 @@ def region_centroid(
         return np.array([cc.x, cc.y])
     f = nav(nodes)
     finite = np.isfinite(f)
-    if not np.any(finite):
+    if finite.all():
+        phi = np.exp(-params.k_phi * (f - f.min()))
+    elif not finite.any():
         cc = w.centroid
         return np.array([cc.x, cc.y])
-    phi = np.where(finite, np.exp(-params.k_phi * (np.where(finite, f, 0.0) - f[finite].min())), 0.0)
+    else:
+        phi = np.where(finite, np.exp(-params.k_phi * (np.where(finite, f, 0.0) - f[finite].min())), 0.0)
     wts = area * phi
     return (wts @ nodes) / wts.sum()
 
@@ -740,22 +845,20 @@ def constrained_waypoint(
             return stay()
         dom = _PolygonSet(dgeom)
     p0 = dom.project(c)
-    if not np.isfinite(nf_q):
-        # Already in the band where NF is undefined (a body may stop up to one cell from
-        # an obstacle): there is no (4.5) to keep, and a step of u_max may not reach a
-        # cell with a value. The centroid, weighted by the finite NF around, leads out.
-        wp, method = p0, "centroid"
-    else:
+    nf_w = float(nav(p0))
+    wp, method = p0, "centroid"
+    # Already in the band where NF is undefined (a body may stop up to one cell from an
+    # obstacle), there is no (4.5) to keep, and a step of u_max may not reach a cell with
+    # a value: the centroid, weighted by the finite NF around, leads out.
+    if math.isfinite(nf_q):
         # (4.5); the yielding variant drops it but still keeps NF finite.
         bound = np.inf if params.yielding else nf_q - params.epsilon
-        if nav(p0) < bound:
-            wp, method = p0, "centroid"
-        else:
+        if not nf_w < bound:
             found = _search(dom, q, c, p0, nav, bound, params.search_step)
             if found is None:
                 return stay()
             wp, method = found, "search"
-    nf_w = float(nav(wp))
+            nf_w = float(nav(wp))
     return FlockingStep(
         waypoint=wp, safe_region=sr.shrunk, region=sr.region, centroid=c, stayed=False,
         mirrored=sr.mirrored, nf_increased=bool(nf_w > nf_q), nf_before=nf_q, nf_after=nf_w, method=method,

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+import shapely
 from shapely.geometry import Point, Polygon
 
 from agents.behavior import Action, AgentContext, Observation
@@ -70,6 +71,8 @@ def remembered_silent(known: tuple[tuple[int, float, float, float], ...],
     that see the same body agree on it exactly); one reported alive is removed; bodies out
     of range are kept, as a dead body does not move.
     """
+    if not known and not obs.neighbor_silent.any():
+        return ()
     table = {entry[0]: entry for entry in known}
     for j, pos, radius, silent in zip(obs.neighbor_ids.tolist(), obs.neighbor_positions.tolist(),
                                       obs.neighbor_radii.tolist(), obs.neighbor_silent.tolist()):
@@ -86,12 +89,12 @@ def polygon_vertices(poly: Polygon, *, limit: int = 96) -> tuple[tuple[float, fl
         return ()
     if poly.geom_type != "Polygon":
         poly = max(poly.geoms, key=lambda g: g.area)
-    coords = list(poly.exterior.coords)[:-1]
+    coords = shapely.get_coordinates(poly.exterior)[:-1]
     tolerance = 1e-3
     while len(coords) > limit:
-        coords = list(poly.exterior.simplify(tolerance).coords)[:-1]
+        coords = shapely.get_coordinates(poly.exterior.simplify(tolerance))[:-1]
         tolerance *= 2
-    return tuple((float(x), float(y)) for x, y in coords)
+    return tuple(map(tuple, coords.tolist()))
 
 
 class Flocking:
@@ -173,12 +176,14 @@ class Flocking:
                                                waypoint=(float(q[0]), float(q[1])), extra={"nf": nf})
         # Silent bodies are obstacles now, not flockmates: no Voronoi share, no mirror
         # cohesion towards them, and nobody yields to the dead.
-        live = ~obs.neighbor_silent if self.silent_as_obstacles else np.ones(len(obs.neighbor_ids), dtype=bool)
-        ids = obs.neighbor_ids[live]
+        ids, positions = obs.neighbor_ids, obs.neighbor_positions
+        if self.silent_as_obstacles and obs.neighbor_silent.any():
+            live = ~obs.neighbor_silent
+            ids, positions = ids[live], positions[live]
         yielding_mask = None
         if self.params.yielding and obs.yielding:
             yielding_mask = np.array([int(i) in obs.yielding for i in ids], dtype=bool)
-        res = flocking_step(q, obs.neighbor_positions[live], nav, self.params, obstacles=obstacles,
+        res = flocking_step(q, positions, nav, self.params, obstacles=obstacles,
                             bounds=self.bounds, yielding_neighbors=yielding_mask)
         decided = self.params.yielding and should_yield(self.ctx.agent_id, ids, res.nf_before, res.nf_after,
                                                         stall=self.params.yield_stall(q, res.waypoint))

@@ -322,13 +322,17 @@ class NavigationFunction:
     @property
     def bounds(self) -> Bounds:
         """Extent of the node grid ``(xmin, ymin, xmax, ymax)``, metres."""
-        nx, ny = self.shape
-        return (
-            float(self.origin[0]),
-            float(self.origin[1]),
-            float(self.origin[0] + (nx - 1) * self.xi),
-            float(self.origin[1] + (ny - 1) * self.xi),
-        )
+        hit = self._cache.get("bounds")
+        if hit is None:
+            nx, ny = self.shape
+            hit = (
+                float(self.origin[0]),
+                float(self.origin[1]),
+                float(self.origin[0] + (nx - 1) * self.xi),
+                float(self.origin[1] + (ny - 1) * self.xi),
+            )
+            self._cache["bounds"] = hit
+        return hit
 
     def node_xy(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Node coordinates as two (nx, ny) arrays ``X, Y``, metres."""
@@ -369,6 +373,24 @@ class NavigationFunction:
         self._cache["blocked"] = geom
         return geom
 
+    def usable_within(self, x0: float, y0: float, x1: float, y1: float) -> bool:
+        """Whether NF is finite and bilinear on all of the box ``[x0, x1] × [y0, y1]`` (metres).
+
+        A cheap sufficient test that the box misses :meth:`blocked_region` and lies in
+        :attr:`bounds`: True when every grid cell within one cell of the box is usable.
+        False does not mean the box meets an unusable cell.
+        """
+        gx0, gy0, gx1, gy1 = self.bounds
+        if not (x0 >= gx0 and y0 >= gy0 and x1 <= gx1 and y1 <= gy1):
+            return False
+        ox, oy = self._origin_xy()
+        ni, nj = self.cell_ok.shape
+        i0 = max(int((x0 - ox) / self.xi) - 1, 0)
+        j0 = max(int((y0 - oy) / self.xi) - 1, 0)
+        i1 = min(int((x1 - ox) / self.xi) + 2, ni)
+        j1 = min(int((y1 - oy) / self.xi) + 2, nj)
+        return bool(self.cell_ok[i0:i1, j0:j1].all())
+
     # ------------------------------------------------------------- evaluate
     def __call__(self, points: ArrayLike) -> NDArray[np.float64]:
         """Evaluate NF at points.
@@ -396,8 +418,9 @@ class NavigationFunction:
     def value(self, x: float, y: float) -> float:
         """NF at one point ``(x, y)``, metres (scalar fast path of ``__call__``)."""
         nx, ny = self.values.shape
-        u = (x - self.origin[0]) / self.xi
-        v = (y - self.origin[1]) / self.xi
+        ox, oy = self._origin_xy()
+        u = (x - ox) / self.xi
+        v = (y - oy) / self.xi
         if abs(u - round(u)) < _SNAP:
             u = float(round(u))
         if abs(v - round(v)) < _SNAP:
@@ -423,28 +446,31 @@ class NavigationFunction:
 
     def _eval(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         nx, ny = self.values.shape
-        u = (p[:, 0] - self.origin[0]) / self.xi
-        v = (p[:, 1] - self.origin[1]) / self.xi
+        # Both coordinates at once, (M, 2): u = uv[:, 0], v = uv[:, 1] (few array calls,
+        # which dominate for the few hundred points of a centroid quadrature).
+        uv = (p - self.origin) / self.xi
         # Coordinates within 1e-9 cells of a grid line are put on it, so that round-off
         # does not move a point on a cell side into the unusable neighbour.
-        ru = np.rint(u)
-        rv = np.rint(v)
-        u = np.where(np.abs(u - ru) < _SNAP, ru, u)
-        v = np.where(np.abs(v - rv) < _SNAP, rv, v)
-        inside = (u >= 0.0) & (u <= nx - 1) & (v >= 0.0) & (v <= ny - 1)
+        r = np.rint(uv)
+        uv = np.where(np.abs(uv - r) < _SNAP, r, uv)
+        top, last_cell = self._grid_top()
+        inside = (uv >= 0.0) & (uv <= top)
+        inside = inside[:, 0] & inside[:, 1]
         all_in = bool(inside.all())
         if not all_in:
-            u = np.where(inside, u, 0.0)
-            v = np.where(inside, v, 0.0)
-        i = np.minimum(u.astype(np.intp), nx - 2)
-        j = np.minimum(v.astype(np.intp), ny - 2)
-        s = u - i
-        t = v - j
+            uv[~inside] = 0.0
+        ij = np.minimum(uv.astype(np.intp), last_cell)
+        st = uv - ij
+        i, j = ij[:, 0], ij[:, 1]
+        s, t = st[:, 0], st[:, 1]
         out = self._bilinear(i, j, s, t)
         if not all_in:
             out[~inside] = np.inf
+        bad = np.isinf(out)
+        if not bad.any():
+            return out
         # Points on a cell side: try the neighbouring cell when this one is unusable.
-        redo = np.isinf(out) & ((s == 0.0) | (t == 0.0))
+        redo = bad & ((s == 0.0) | (t == 0.0))
         if not all_in:
             redo &= inside
         if np.any(redo):
@@ -462,13 +488,34 @@ class NavigationFunction:
                 out[sel] = np.minimum(out[sel], alt)
         return out
 
+    def _origin_xy(self) -> tuple[float, float]:
+        """The origin as two Python floats (cached; scalar arithmetic on them is faster)."""
+        hit = self._cache.get("origin")
+        if hit is None:
+            hit = (float(self.origin[0]), float(self.origin[1]))
+            self._cache["origin"] = hit
+        return hit
+
+    def _grid_top(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """``(nx - 1, ny - 1)`` and ``(nx - 2, ny - 2)``: last node and last cell (cached)."""
+        hit = self._cache.get("top")
+        if hit is None:
+            top = np.array(self.values.shape, dtype=np.intp) - 1
+            hit = (top, top - 1)
+            self._cache["top"] = hit
+        return hit
+
     def _bilinear(self, i, j, s, t) -> NDArray[np.float64]:
-        c = self._cell_vals[i * (self.values.shape[1] - 1) + j]
+        c = self._cell_vals.take(i * (self.values.shape[1] - 1) + j, axis=0)
+        c0 = c[:, 0]
         # Convex-combination form: exact at the corners. Unusable cells hold inf in all
         # four corners, giving inf or nan; both are mapped to inf.
+        unusable = np.isinf(c0)
+        if not unusable.any():
+            return _blend(c0, c[:, 1], c[:, 2], c[:, 3], s, t)
         with np.errstate(invalid="ignore"):
-            val = (c[:, 0] * (1 - s) + c[:, 1] * s) * (1 - t) + (c[:, 2] * (1 - s) + c[:, 3] * s) * t
-        val[np.isinf(c[:, 0])] = np.inf
+            val = _blend(c0, c[:, 1], c[:, 2], c[:, 3], s, t)
+        val[unusable] = np.inf
         return val
 
     # ---------------------------------------------------------- persistence
@@ -509,6 +556,12 @@ class NavigationFunction:
         """Read a function written by :meth:`save`."""
         with np.load(path, allow_pickle=False) as data:
             return cls.from_arrays({k: data[k] for k in data.files})
+
+
+def _blend(c00, c10, c01, c11, s, t):
+    """Bilinear interpolation of corner values at cell coordinates ``(s, t)``."""
+    s1 = 1 - s
+    return (c00 * s1 + c10 * s) * (1 - t) + (c01 * s1 + c11 * s) * t
 
 
 def local_minima_mask(

@@ -60,6 +60,9 @@ class ObstacleMap:
     edge_b: NDArray[np.float64] = field(init=False, repr=False)
     edge_n: NDArray[np.float64] = field(init=False, repr=False)
     _dilated: dict = field(init=False, repr=False, default_factory=dict)
+    _extent: tuple[float, float, float, float] | None = field(init=False, repr=False, default=None)
+    _edge_t: NDArray[np.float64] = field(init=False, repr=False)
+    _edge_tt: NDArray[np.float64] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         polys = tuple(obstacle_parts(list(self.polygons)))
@@ -86,6 +89,10 @@ class ObstacleMap:
         object.__setattr__(self, "edge_a", a)
         object.__setattr__(self, "edge_b", b)
         object.__setattr__(self, "edge_n", n)
+        object.__setattr__(self, "_edge_t", b - a)
+        object.__setattr__(self, "_edge_tt", ((b - a) ** 2).sum(1))
+        if polys:
+            object.__setattr__(self, "_extent", tuple(float(v) for v in union.bounds))
 
     @classmethod
     def from_geometries(cls, obstacles: BaseGeometry | Iterable[BaseGeometry] | None) -> ObstacleMap:
@@ -130,6 +137,21 @@ class ObstacleMap:
             self._dilated[key] = out
         return out
 
+    def far_from(self, position: ArrayLike, radius: float) -> bool:
+        """Whether every obstacle is at least ``radius`` from ``position`` (a cheap sufficient test).
+
+        True when the obstacles' bounding box is at least ``radius > 0`` away: then no
+        edge is nearer (:meth:`edges_near` is empty) and ``position`` is outside them.
+        False does not mean an obstacle is near. An empty map is far from everything.
+        """
+        if self._extent is None:
+            return True
+        x, y = np.asarray(position, dtype=float).reshape(2).tolist()
+        x0, y0, x1, y1 = self._extent
+        dx = max(x0 - x, 0.0, x - x1)
+        dy = max(y0 - y, 0.0, y - y1)
+        return radius > 0.0 and dx * dx + dy * dy >= radius * radius
+
     def contains_inside(self, position: ArrayLike, tolerance: float = 1e-9) -> bool:
         """Whether ``position`` lies inside an obstacle by more than ``tolerance`` metres.
 
@@ -168,10 +190,9 @@ class ObstacleMap:
         q = np.asarray(position, dtype=float).reshape(2)
         if self.edge_a.shape[0] == 0:
             return np.empty(0, dtype=np.intp)
-        a, b = self.edge_a, self.edge_b
-        t = b - a
+        a, t, tt = self.edge_a, self._edge_t, self._edge_tt
         with np.errstate(invalid="ignore", divide="ignore"):
-            lam = np.clip(((q - a) * t).sum(1) / (t * t).sum(1), 0.0, 1.0)
+            lam = np.minimum(np.maximum(((q - a) * t).sum(1) / tt, 0.0), 1.0)
         c = a + lam[:, None] * t - q
         return np.flatnonzero(c[:, 0] ** 2 + c[:, 1] ** 2 < radius * radius)
 

@@ -8,6 +8,8 @@ Algorithm 2, lines 6–10.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable, Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -20,6 +22,7 @@ __all__ = [
     "bisector_halfplanes",
     "box_halfplanes",
     "clip_convex",
+    "clip_points",
     "in_convex_hull",
     "mirror",
     "mirror_if_outside",
@@ -92,14 +95,14 @@ def in_convex_hull(position: ArrayLike, neighbors: ArrayLike) -> bool:
     >>> in_convex_hull([0, 0], [[1, 0], [-1, 0]])
     False
     """
-    q = np.asarray(position, dtype=float).reshape(2)
-    rel = np.asarray(neighbors, dtype=float).reshape(-1, 2) - q
-    rel = rel[(rel[:, 0] != 0.0) | (rel[:, 1] != 0.0)]
-    if rel.shape[0] < 3:
+    qx, qy = np.asarray(position, dtype=float).reshape(2).tolist()
+    # Plain floats: a handful of neighbours, where array calls cost more than the maths.
+    ang = sorted(math.atan2(y - qy, x - qx) for x, y in np.asarray(neighbors, dtype=float).reshape(-1, 2).tolist()
+                 if x != qx or y != qy)
+    if len(ang) < 3:
         return False
-    ang = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
-    gaps = np.diff(ang, append=ang[0] + 2.0 * np.pi)
-    return bool(gaps.max() < np.pi - 1e-12)
+    gap = max(b - a for a, b in zip(ang, ang[1:]))
+    return max(gap, ang[0] + 2.0 * math.pi - ang[-1]) < math.pi - 1e-12
 
 
 def mirror_if_outside(position: ArrayLike, neighbors: ArrayLike, d: float) -> tuple[NDArray[np.float64], bool]:
@@ -278,15 +281,47 @@ def clip_convex(
     if cutting.size == 0:
         return v.copy()
     order = cutting[np.argsort(-excess[cutting])]
-    pts = [tuple(p) for p in v.tolist()]
+    pts = clip_points(v.tolist(), zip(n[order].tolist(), c[order].tolist()))
+    return np.array(pts, dtype=float) if pts else np.empty((0, 2))
+
+
+def clip_points(
+    points: Sequence[Sequence[float]], halfplanes: Iterable[tuple[Sequence[float], float]]
+) -> list[tuple[float, float]]:
+    """Sutherland–Hodgman core of :func:`clip_convex` on plain floats.
+
+    Parameters
+    ----------
+    points : sequence of (x, y)
+        Convex polygon, counter-clockwise, not closed, metres.
+    halfplanes : iterable of ((nx, ny), c)
+        Half-planes ``nx x + ny y <= c``, applied in this order; a vertex on a boundary
+        line counts as inside.
+
+    Returns
+    -------
+    list of (x, y)
+        The clipped polygon (vertices that no half-plane cut are passed on as given);
+        empty when fewer than 3 vertices remain.
+
+    Examples
+    --------
+    >>> clip_points([(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)], [((0.0, 1.0), 1.0)])
+    [(0.0, 1.0), (0.0, 0.0), (2.0, 0.0), (2.0, 1.0)]
+    """
+    pts = points
+    if len(pts) < 3:
+        return []
     # Plain-float loop: for the few-vertex polygons met here it beats array calls
     # (a half-plane that no longer cuts costs one pass over the vertices).
-    for (nx, ny), ck in zip(n[order].tolist(), c[order].tolist()):
+    for (nx, ny), ck in halfplanes:
+        dist = [nx * x + ny * y - ck for x, y in pts]
+        if max(dist) <= 0.0:
+            continue
         out = []
         px, py = pts[-1]
-        pd = nx * px + ny * py - ck
-        for x, y in pts:
-            dd = nx * x + ny * y - ck
+        pd = dist[-1]
+        for (x, y), dd in zip(pts, dist):
             if (pd > 0.0 and dd < 0.0) or (pd < 0.0 and dd > 0.0):
                 t = pd / (pd - dd)
                 out.append((px + t * (x - px), py + t * (y - py)))
@@ -294,9 +329,9 @@ def clip_convex(
                 out.append((x, y))
             px, py, pd = x, y, dd
         if len(out) < 3:
-            return np.empty((0, 2))
+            return []
         pts = out
-    return np.array(pts, dtype=float)
+    return pts
 
 
 def voronoi_cell(
