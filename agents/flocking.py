@@ -282,10 +282,8 @@ def _disc_cells(
     touching = (region @ normals.T - offsets).max(axis=0) >= -_TOUCH_TOL
     n_t = normals[touching]
     c_t = offsets[touching] - delta
-    shrunk = _square_cell(q, radius - delta, n_t, c_t)
-    if shrunk.shape[0] >= 3 and not _inside_disc(shrunk, q, radius - delta, segments):
-        shrunk = clip_convex(regular_polygon(q, radius - delta, segments), n_t, c_t)
-    if not _inside_disc(region, q, radius, segments):
+    shrunk = _square_cell(q, radius - delta, segments, n_t, c_t)
+    if not _inside_disc(region.tolist(), q, radius, segments):
         # By the edges of the square cell, as ever: W's vertices fix its triangulation,
         # hence the centroid's quadrature nodes.
         region = clip_convex(regular_polygon(q, radius, segments), *_edge_halfplanes(region))
@@ -308,21 +306,29 @@ def _square(q: NDArray[np.float64], radius: float) -> list[list[float]]:
 
 
 def _square_cell(
-    q: NDArray[np.float64], radius: float, normals: NDArray[np.float64], offsets: NDArray[np.float64]
+    q: NDArray[np.float64], radius: float, segments: int, normals: NDArray[np.float64], offsets: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """The square circumscribing the disc of ``radius`` about q, cut by a few half-planes."""
+    """The ``segments``-gon of ``radius`` about q cut by a few half-planes, via its square.
+
+    As for W in :func:`_disc_cells`, on plain floats when there are few half-planes.
+    """
     if radius <= 0.0:
         return np.empty((0, 2))
     if normals.shape[0] > _FEW_HALFPLANES:
-        return clip_convex(_square(q, radius), normals, offsets)
-    pts = clip_points(_square(q, radius), zip(normals.tolist(), offsets.tolist()))
-    return np.array(pts) if pts else np.empty((0, 2))
+        pts = clip_convex(_square(q, radius), normals, offsets).tolist()
+    else:
+        pts = clip_points(_square(q, radius), zip(normals.tolist(), offsets.tolist()))
+    if len(pts) < 3:
+        return np.empty((0, 2))
+    if _inside_disc(pts, q, radius, segments):
+        return np.array(pts)
+    return clip_convex(regular_polygon(q, radius, segments), normals, offsets)
 
 
-def _inside_disc(cell: NDArray[np.float64], q: NDArray[np.float64], radius: float, segments: int) -> bool:
-    """Whether ``cell`` lies in the inscribed circle of the ``segments``-gon of ``radius`` about q."""
-    rel = cell - q
-    return bool((rel[:, 0] ** 2 + rel[:, 1] ** 2).max() <= (radius * np.cos(np.pi / segments)) ** 2)
+def _inside_disc(cell: list, q: NDArray[np.float64], radius: float, segments: int) -> bool:
+    """Whether the vertices lie in the inscribed circle of the ``segments``-gon of ``radius`` about q."""
+    x, y = float(q[0]), float(q[1])
+    return max((px - x) ** 2 + (py - y) ** 2 for px, py in cell) <= (radius * math.cos(math.pi / segments)) ** 2
 
 
 def _polygons(a: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[Polygon, Polygon]:
@@ -641,7 +647,7 @@ def safe_region(
         if grown.contains_inside(q, 1e-7):
             grown = omap.dilated(omap.clearance_room(q, delta), cache=False)
         in_view = not grown.empty and (
-            grown.edges_near(q, r_s).size > 0 or grown.union.intersects(shapely.Point(q))
+            grown.edges_near(q, r_s).size > 0 or shapely.intersects_xy(grown.union, q[0], q[1])
         )
     if not in_view:
         region, shrunk = _polygons(region_xy, shrunk_xy)

@@ -160,8 +160,10 @@ class ObstacleMap:
         """
         if self.empty:
             return False
-        point = shapely.Point(np.asarray(position, dtype=float).reshape(2))
-        return bool(self.union.contains(point) and self.union.boundary.distance(point) > tolerance)
+        x, y = np.asarray(position, dtype=float).reshape(2).tolist()
+        if not shapely.contains_xy(self.union, x, y):
+            return False
+        return bool(self.union.boundary.distance(shapely.Point(x, y)) > tolerance)
 
     def clearance_room(self, position: ArrayLike, delta: float) -> float:
         """The largest growth ``<= delta`` whose dilation leaves ``position`` outside, metres.
@@ -365,7 +367,7 @@ def visible_part(
     if idx.size:
         # Sight lines from q to the polygon lie in conv(polygon ∪ {q}).
         hull = poly
-        if not region.intersects(shapely.Point(q)):
+        if not shapely.intersects_xy(region, q[0], q[1]):
             hull = np.asarray(shapely.MultiPoint(np.vstack([poly, q])).convex_hull.exterior.coords)[:-1]
             hull = hull if shapely.LinearRing(hull).is_ccw else hull[::-1]
         idx = idx[_edges_meeting_convex(a[idx], b[idx], hull)]

@@ -11,9 +11,11 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon, box
 
-from agents.flocking import FlockingParams, flocking_step, safe_region, simulate_flocking
+from agents.flocking import FlockingParams, flocking_step, region_centroid, safe_region, simulate_flocking
 from agents.navigation import NavigationFunction
 from agents.visibility import ObstacleMap
+from agents.voronoi import bisector_halfplanes, box_halfplanes, clip_convex, mirror_if_outside, regular_polygon
+from agents.centroid import weighted_centroid
 from agents.yielding import YieldState, next_yield_state, should_yield, yield_shares
 
 BOUNDS = (0.0, 0.0, 16.0, 16.0)
@@ -94,6 +96,72 @@ def test_two_agents_never_collide(world, qt, ang, dist, others):
     if dist < sense:
         assert sa.safe_region.intersection(sb.safe_region).area < 1e-12
         assert sa.safe_region.distance(sb.safe_region) >= 2 * DELTA - 1e-9
+
+
+def _reference_regions(q, nbrs, params, bounds, shares):
+    """W and W_δ (no obstacles) the straightforward way: the disc polygon clipped by every half-plane, twice."""
+    mirrors, _ = mirror_if_outside(q, nbrs, params.d)
+    parts = [bisector_halfplanes(q, nbrs, shares), box_halfplanes(bounds)]
+    if len(mirrors):
+        parts.append(bisector_halfplanes(q, mirrors))
+    n = np.concatenate([p[0] for p in parts])
+    c = np.concatenate([p[1] for p in parts])
+    r, delta, segs = 0.5 * params.r_max, params.clearance, params.disc_segments
+    region = clip_convex(regular_polygon(q, r, segs), n, c)
+    shrunk = clip_convex(regular_polygon(q, r - delta, segs), n, c - delta)
+    return [Polygon(p) if len(p) >= 3 else Polygon() for p in (region, shrunk)]
+
+
+def _same_polygon(a, b, tol=1e-9):
+    if a.is_empty or b.is_empty:
+        return a.area < tol and b.area < tol
+    return shapely.hausdorff_distance(a, b) < tol and a.symmetric_difference(b).area < tol
+
+
+@settings(max_examples=150, deadline=None)
+@given(xy, st.lists(st.tuples(st.floats(0.0, 2 * np.pi), st.floats(0.05, 2.9), st.booleans()), max_size=20),
+       st.tuples(st.floats(0.0, 3.0), st.floats(0.0, 3.0)), st.sampled_from([16, 64]))
+def test_fused_regions_match_two_separate_clips(qt, offs, wall, segments):
+    """W_δ is cut by W's bounding half-planes only (erosion distributes over intersection): same sets."""
+    q = np.array(qt)
+    bounds = (q[0] - 0.2 - wall[0], q[1] - 0.2 - wall[1], 16.0 + wall[0], 16.0 + wall[1])
+    nbrs = np.array([q + r * np.array([np.cos(a), np.sin(a)]) for a, r, _ in offs]).reshape(-1, 2)
+    flags = np.array([y for _, _, y in offs], dtype=bool)
+    params = replace(PARAMS, disc_segments=segments)
+    shares = yield_shares(flags, distances=np.hypot(*(nbrs - q).T), share=params.yield_share,
+                          clearance=params.clearance) if len(offs) else None
+    sr = safe_region(q, nbrs, params, bounds=bounds, yielding_neighbors=flags if len(offs) else None)
+    region, shrunk = _reference_regions(q, nbrs, params, bounds, shares)
+    assert sr.convex
+    assert _same_polygon(sr.region, region) and _same_polygon(sr.shrunk, shrunk)
+    np.testing.assert_array_equal(np.asarray(sr.region.exterior.coords)[:-1] if not region.is_empty
+                                  else np.empty((0, 2)), sr.region_xy)
+
+
+@settings(max_examples=60, deadline=None)
+@given(xy, offsets)
+def test_step_matches_a_shapely_reference(world, qt, offs):
+    """Centroid over W and the exact waypoint agree with plain shapely/grid computations."""
+    nav, omap = world
+    q = np.array(qt)
+    assume(_free(nav, omap, q, DELTA))
+    nbrs = np.array([q + r * np.array([np.cos(a), np.sin(a)]) for a, r in offs]).reshape(-1, 2)
+    s = flocking_step(q, nbrs, nav, PARAMS, obstacles=omap, bounds=BOUNDS)
+    if s.region.is_empty:
+        return
+    # c(W): the generic weighted centroid (constrained Delaunay, no fan, no shortcut tests).
+    phi = lambda p: np.exp(-PARAMS.k_phi * nav(p))  # noqa: E731
+    cut = s.region.intersection(box(*nav.bounds)).difference(nav.blocked_region())
+    ref_c = weighted_centroid(cut, phi, max_edge=PARAMS.panel) if cut.area > 0 else np.full(2, np.nan)
+    np.testing.assert_allclose(s.centroid, ref_c, atol=1e-4 * PARAMS.d)
+    if s.method == "centroid":  # the point of W_δ within u_max closest to c
+        if safe_region(q, nbrs, PARAMS, bounds=BOUNDS, obstacles=omap).convex:  # the circle (inscribed: 4e-7 m)
+            disc = Point(q).buffer(PARAMS.u_max, quad_segs=1024)
+        else:  # obstacles in view: its polygon
+            disc = Polygon(regular_polygon(q, PARAMS.u_max * (1 - 1e-9), PARAMS.disc_segments))
+        dom = s.safe_region.intersection(disc)
+        assert dom.distance(Point(s.waypoint)) < 1e-6
+        assert abs(np.hypot(*(s.waypoint - s.centroid)) - dom.distance(Point(s.centroid))) < 1e-6
 
 
 def test_agent_at_goal_stays(world):

@@ -173,3 +173,35 @@ def test_validation_names_the_parameter(kwargs, name):
     args = {"obstacles": None, "bounds": BOUNDS, "goal": (1.0, 1.0), "xi": 0.5} | kwargs
     with pytest.raises(ValueError, match=name):
         NavigationFunction.build(**args)
+
+
+def test_vectorised_evaluation_matches_the_scalar_path(nav_obst):
+    """``nav(points)`` (arrays) and ``nav.value(x, y)`` (plain floats) agree exactly, on and off grid lines."""
+    rng = np.random.default_rng(5)
+    xi = nav_obst.xi
+    pts = np.concatenate([
+        rng.uniform(-0.5, 12.5, (400, 2)),                                  # inside and outside the grid
+        np.round(rng.uniform(0.0, 12.0, (200, 2)) / xi) * xi,               # grid nodes
+        np.stack([np.round(rng.uniform(0, 12, 200) / xi) * xi, rng.uniform(0, 10, 200)], axis=1),  # grid lines
+        np.round(rng.uniform(1.5, 9.5, (200, 2)) / xi) * xi + rng.normal(0.0, 1e-10, (200, 2)),  # near them
+    ])
+    values = nav_obst(pts)
+    reference = np.array([nav_obst.value(float(x), float(y)) for x, y in pts])
+    assert np.array_equal(values, reference)
+    assert np.isinf(values).any() and np.isfinite(values).any()
+
+
+def test_usable_within_is_a_sufficient_test(nav_obst):
+    """A box reported usable has finite NF everywhere and misses the blocked region."""
+    rng = np.random.default_rng(6)
+    blocked = nav_obst.blocked_region()
+    seen = 0
+    for _ in range(300):
+        x0, y0 = rng.uniform(-0.5, 12.0, 2)
+        x1, y1 = x0 + rng.uniform(0.0, 2.0), y0 + rng.uniform(0.0, 2.0)
+        if nav_obst.usable_within(x0, y0, x1, y1):
+            seen += 1
+            assert not blocked.intersects(box(x0, y0, x1, y1))
+            gx, gy = np.meshgrid(np.linspace(x0, x1, 7), np.linspace(y0, y1, 7))
+            assert np.isfinite(nav_obst(np.stack([gx.ravel(), gy.ravel()], axis=1))).all()
+    assert seen > 20

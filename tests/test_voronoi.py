@@ -219,6 +219,44 @@ def test_quadrature_is_exact_for_quadratics():
     assert w.sum() == pytest.approx(Polygon([(0, 0), (2, 0), (2.5, 1.5), (0.5, 2.0)]).area, rel=1e-12)
 
 
+def _reference_quadrature(tris, max_edge, g=2):
+    """quadrature_nodes written out triangle by triangle, panel by panel (collapsed coordinates)."""
+    x, w = np.polynomial.legendre.leggauss(g)
+    x, w = 0.5 * (x + 1.0), 0.5 * w
+    nodes, weights = [], []
+    for t in np.asarray(tris, dtype=float):
+        sides = [t[2] - t[1], t[0] - t[2], t[1] - t[0]]
+        lengths = [np.hypot(*s) for s in sides]
+        k = int(np.argmin(lengths))
+        a, b = t[k], t[(k + 1) % 3]
+        ab, bc = b - a, sides[k]
+        area = 0.5 * abs(ab[0] * bc[1] - ab[1] * bc[0])
+        nu = max(1, int(np.ceil(max(lengths[(k + 1) % 3], lengths[(k + 2) % 3]) / max_edge - 1e-9)))
+        nv = max(1, int(np.ceil(lengths[k] / max_edge - 1e-9)))
+        for iu in range(nu):
+            for iv in range(nv):
+                for i in range(g):
+                    for j in range(g):
+                        u, v = (iu + x[i]) / nu, (iv + x[j]) / nv
+                        nodes.append(a + u * ab + u * v * bc)
+                        weights.append(2.0 * area / (nu * nv) * u * w[i] * w[j])
+    return np.array(nodes).reshape(-1, 2), np.array(weights)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-3, 3), st.floats(-3, 3)), min_size=3, max_size=12),
+       st.floats(0.25, 2.0), st.integers(1, 3))
+def test_quadrature_nodes_match_a_triangle_by_triangle_reference(pts, max_edge, g):
+    hull = shapely.MultiPoint(pts).convex_hull
+    if hull.geom_type != "Polygon" or hull.area < 1e-6:
+        return
+    for tris in (fan_triangles(np.asarray(hull.exterior.coords)[:-1]), triangulate(hull)):
+        nodes, w = quadrature_nodes(tris, max_edge, gauss_points=g)
+        ref_nodes, ref_w = _reference_quadrature(tris, max_edge, g)
+        np.testing.assert_allclose(nodes, ref_nodes, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(w, ref_w, rtol=1e-12, atol=0)
+
+
 @pytest.mark.parametrize("k_phi", [1.0, 3.0])
 @pytest.mark.parametrize("where", [(6.6, 5.0), (4.4, 5.5), (10.8, 10.6)])
 def test_exponential_weight_centroid_matches_fine_grid(k_phi, where):
