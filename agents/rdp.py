@@ -595,7 +595,7 @@ class _SDP:
         self.n = n
         self.backend = backend
         self._problems: dict[int, tuple] = {}
-        self._settings = None
+        self._solvers: dict[int, object] = {}  # one persistent CLARABEL solver per size k
         self._compiled: dict[int, tuple] = {}
         self._svec = _svec_index(n)
 
@@ -643,6 +643,27 @@ class _SDP:
             self._problems[k] = (a, b, q, cones, p)
         return self._problems[k]
 
+    @staticmethod
+    def _clarabel_settings():
+        """Settings of the persistent solvers.
+
+        Presolve and chordal decomposition off: CLARABEL refuses data updates otherwise.
+        Equilibration off: in the coordinates where ``P_upper = I`` the problem is already
+        well scaled, and a persistent solver would keep the scaling computed from the first
+        problem of its size for all later ones (measured: same decisions, about half the
+        time per solve).
+        """
+        import clarabel
+
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.max_threads = 1  # tiny problems: threads only cost
+        settings.presolve_enable = False
+        settings.chordal_decomposition_enable = False
+        settings.equilibrate_enable = False
+        settings.iterative_refinement_enable = False
+        return settings
+
     def _solve_clarabel(
         self, s: NDArray[np.float64]
     ) -> tuple[float, NDArray[np.float64] | None, NDArray[np.float64]]:
@@ -653,11 +674,12 @@ class _SDP:
         d = r.size
         a, b, q, cones, p = self._structure(k)
         a.data[: k * (d + 2)].reshape(k, d + 2)[:, 2:] = s[:, r, c] * wgt  # in place
-        if self._settings is None:
-            self._settings = clarabel.DefaultSettings()
-            self._settings.verbose = False
-            self._settings.max_threads = 1  # tiny problems: threads only cost
-        sol = clarabel.DefaultSolver(p, q, a, b, cones, self._settings).solve()
+        solver = self._solvers.get(k)
+        if solver is None:
+            solver = self._solvers[k] = clarabel.DefaultSolver(p, q, a, b, cones, self._clarabel_settings())
+        else:  # same sparsity: overwrite the values, keep the symbolic factorisation
+            solver.update(A=a.data)
+        sol = solver.solve()
         if str(sol.status) not in ("Solved", "AlmostSolved"):
             return -np.inf, None, np.zeros(k)
         sx = np.asarray(sol.x)
@@ -762,9 +784,20 @@ class _Pruner:
         self.warm = warm
         self.sample_test = sample_test
         self.sdp = _SDP(n, backend)
+        self._pi, self._pj = np.triu_indices(n, 1)
         self.stats = RDPStats()
         self.prev_up = np.zeros((0, n * n))
         self.prev_comb: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
+
+    def _top_lower_bound(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Largest eigenvalue of every 2x2 principal submatrix of each of ``s`` (K, n, n):
+        a lower bound on its largest eigenvalue (Cauchy interlacing), in closed form, so
+        most matrices of the pairwise test need no eigenvalue decomposition."""
+        a = s[:, self._pi, self._pi]
+        c = s[:, self._pj, self._pj]
+        b = s[:, self._pi, self._pj]
+        half = 0.5 * (a - c)
+        return (0.5 * (a + c) + np.sqrt(half * half + b * b)).max(axis=1)
 
     def _add_witness(self, x: NDArray[np.float64]) -> None:
         x = x / np.linalg.norm(x)
@@ -837,6 +870,21 @@ class _Pruner:
             found[nk] = witness
             nk += 1
 
+        cur_un = np.empty((c, n * n))
+        cur_pos: list[NDArray[np.int64]] = []
+        cur_mu: list[NDArray[np.float64]] = []
+        ncur = 0
+
+        def record(i: int, pos: NDArray[np.int64], mu: NDArray[np.float64]) -> None:
+            nonlocal ncur
+            un_i = up[i].reshape(-1) / np.trace(up[i])
+            rec_up.append(un_i)
+            rec_comb.append((k_low[pos].copy(), mu))
+            cur_un[ncur] = un_i
+            cur_pos.append(np.asarray(pos))
+            cur_mu.append(mu)
+            ncur += 1
+
         for i in order:
             st.candidates += 1
             if nk == 0:
@@ -854,37 +902,44 @@ class _Pruner:
             if self.pairwise:  # 2. a single kept matrix below P_upper_i
                 near = np.flatnonzero(np.all(k_d[:nk] <= up_d[i] * grow, axis=1))
                 if near.size:
-                    top = np.linalg.eigvalsh(to_unit @ k_low[near] @ to_unit.T)[:, -1]
-                    if np.min(top) <= grow:
+                    unit = to_unit @ k_low[near] @ to_unit.T
+                    bound = self._top_lower_bound(unit)
+                    maybe = bound <= grow  # only these can pass; the eigenvalues decide
+                    if maybe.any() and np.linalg.eigvalsh(unit[maybe])[:, -1].min() <= grow:
                         st.pairwise_rejections += 1
                         continue
-                    hint = near[np.argsort(top)[: self.SUBSET // 2]]
-            if match.shape[1]:  # 3. combinations that discarded the nearest ones last time
-                combos, positions = [], []
-                for r in match[i]:
-                    mats, mu = self.prev_comb[r]
-                    dist = k_v2[:nk][None, :] - 2.0 * mats.reshape(len(mu), -1) @ k_v[:nk].T
-                    pos = np.argmin(dist, axis=1)
-                    combos.append(np.einsum("j,jab->ab", mu, k_low[pos]))
-                    positions.append(pos)
+                    hint = near[np.argsort(bound)[: self.SUBSET // 2]]
+            combos, positions, weights = [], [], []
+            for r in match[i]:  # 3. combinations that discarded the nearest ones last time
+                mats, mu = self.prev_comb[r]
+                dist = k_v2[:nk][None, :] - 2.0 * mats.reshape(len(mu), -1) @ k_v[:nk].T
+                positions.append(np.argmin(dist, axis=1))
+                weights.append(mu)
+            if self.warm and ncur:  # ... and the nearest ones this iteration
+                un_i = up[i].reshape(-1) / np.trace(up[i])
+                d2 = ((cur_un[:ncur] - un_i) ** 2).sum(axis=1)
+                m = min(self.MATCHES, ncur)
+                for r in np.argpartition(d2, m - 1)[:m]:
+                    positions.append(cur_pos[r])
+                    weights.append(cur_mu[r])
+            if positions:
+                combos = [np.einsum("j,jab->ab", mu, k_low[pos]) for pos, mu in zip(positions, weights)]
                 tops = np.linalg.eigvalsh(to_unit @ np.asarray(combos) @ to_unit.T)[:, -1]
                 hit = int(np.argmin(tops))
                 if tops[hit] <= grow:
                     st.warm_rejections += 1
-                    rec_up.append(up[i].reshape(-1) / np.trace(up[i]))
-                    rec_comb.append((k_low[positions[hit]].copy(), self.prev_comb[match[i][hit]][1]))
+                    record(i, positions[hit], weights[hit])
                     continue
                 hint = np.concatenate([hint, *positions])
             # 4. SDP on the kept matrices that are smallest where P_upper_i comes closest
             tight = np.argpartition(ratio, min(self.SUBSET, ratio.size - 1))[: self.SUBSET]
-            subset = np.unique(np.concatenate([v_arg[tight], hint]))
+            subset = _sorted_union(nk, v_arg[tight], hint)
             witness, support, mu = self._sdp_keeps(nk, subset, k_low, to_unit)
             if witness is not None:
                 add(i, witness)
             else:
                 st.sdp_rejections += 1
-                rec_up.append(up[i].reshape(-1) / np.trace(up[i]))
-                rec_comb.append((k_low[support].copy(), mu))
+                record(i, support, mu)
         self.prev_up = np.asarray(rec_up).reshape(-1, n * n)
         self.prev_comb = rec_comb
         return kept[:nk].copy(), found[:nk].copy()
@@ -934,7 +989,16 @@ class _Pruner:
                 continue
             idx = np.flatnonzero(cand)
             extra = idx[np.argsort(g[idx])[::-1][: self.GROW]]
-            subset = np.unique(np.concatenate([subset, extra]))
+            subset = _sorted_union(nk, subset, extra)
+
+
+def _sorted_union(size: int, *parts: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Sorted distinct values of index arrays into ``range(size)`` (``np.unique`` of their
+    concatenation, without its sort: a mask is cheaper for these short lists)."""
+    mask = np.zeros(size, dtype=bool)
+    for part in parts:
+        mask[part] = True
+    return np.flatnonzero(mask)
 
 
 def _whiteners(p: NDArray[np.float64]) -> NDArray[np.float64]:
