@@ -487,6 +487,9 @@ class RDPResult:
         The relaxation, decay and relative tolerance used.
     stats : RDPStats
         How the candidates were settled.
+    meta : dict
+        What the result was computed for (JSON-serialisable; e.g. the model parameters, so
+        a cache can check it serves the problem asked for).
     """
 
     matrices: NDArray[np.float64]
@@ -501,6 +504,7 @@ class RDPResult:
     discount: float
     tol: float
     stats: RDPStats = field(default_factory=RDPStats)
+    meta: dict = field(default_factory=dict)
 
     @property
     def first_criterion_k(self) -> int | None:
@@ -521,6 +525,7 @@ class RDPResult:
             "discount": self.discount,
             "tol": self.tol,
             "stats": asdict(self.stats),
+            "meta": self.meta,
         }
         with open(p, "wb") as fh:
             np.savez(
@@ -554,6 +559,7 @@ class RDPResult:
                 discount=float(scalars["discount"]),
                 tol=float(scalars["tol"]),
                 stats=RDPStats(**scalars["stats"]),
+                meta=dict(scalars.get("meta", {})),
             )
 
 

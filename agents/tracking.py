@@ -50,7 +50,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Sequence
 
@@ -77,6 +77,11 @@ __all__ = [
     "synthesise_or_load",
     "cache_key",
     "default_cache_dir",
+    "RHO_STEP",
+    "LinkRates",
+    "params_for_rho",
+    "rho_grid",
+    "ControllerBank",
 ]
 
 STOP = 0
@@ -477,6 +482,12 @@ def synthesise(
     result : RDPResult
         The full output of Algorithm 1 (``N_k`` history, criterion, counters).
     """
+    result = _run_rdp(params)
+    return controller_from_result(result, params, policy=policy), result
+
+
+def _run_rdp(params: TrackingParams) -> RDPResult:
+    """Algorithm 1 for ``params``; the result remembers what it was computed for."""
     result = relaxed_value_iteration(
         params.modes(),
         params.Q,
@@ -487,7 +498,12 @@ def synthesise(
         iterations=params.iterations,
         progress=_synthesis_progress(),
     )
-    return controller_from_result(result, params, policy=policy), result
+    result.meta = _cache_meta(params)
+    return result
+
+
+def _cache_meta(params: TrackingParams) -> dict:
+    return {"params": params.as_dict(), "rdp": RDP_CACHE_VERSION}
 
 
 def controller_from_result(
@@ -513,7 +529,7 @@ RDP_CACHE_VERSION = 1
 
 def cache_key(params: TrackingParams) -> str:
     """Hash of every parameter that affects the synthesis (16 hex digits)."""
-    blob = json.dumps({"params": params.as_dict(), "rdp": RDP_CACHE_VERSION}, sort_keys=True)
+    blob = json.dumps(_cache_meta(params), sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -534,7 +550,8 @@ def _synthesis_progress():
 
 def rdp_or_load(params: TrackingParams = THESIS_PARAMS, cache_dir: str | Path | None = None) -> RDPResult:
     """The relaxed-value-iteration result for ``params``: from ``cache_dir`` when computed
-    before (file ``rdp-<hash>.npz``), otherwise computed now and saved there.
+    before (file ``rdp-<hash>.npz`` whose stored parameters equal ``params``), otherwise
+    computed now and saved there.
 
     Parameters
     ----------
@@ -547,19 +564,16 @@ def rdp_or_load(params: TrackingParams = THESIS_PARAMS, cache_dir: str | Path | 
     path = directory / f"rdp-{cache_key(params)}.npz"
     if path.exists():
         try:
-            return RDPResult.load(path)
+            cached = RDPResult.load(path)
         except (OSError, ValueError, KeyError):
-            pass  # unreadable: compute again
-    result = relaxed_value_iteration(
-        params.modes(),
-        params.Q,
-        params.R,
-        alpha_low=1.0 / params.alpha,
-        alpha_high=params.alpha,
-        discount=params.discount,
-        iterations=params.iterations,
-        progress=_synthesis_progress(),
-    )
+            cached = None  # unreadable: compute again
+        # the file name is a hash: serve the file only if it says it was made for these
+        # parameters (rates, tau, Q, R, lambda, alpha, iterations)
+        if cached is not None and json.dumps(cached.meta, sort_keys=True) == json.dumps(
+            _cache_meta(params), sort_keys=True
+        ):
+            return cached
+    result = _run_rdp(params)
     directory.mkdir(parents=True, exist_ok=True)
     tmp = directory / f".rdp-{cache_key(params)}.{os.getpid()}.tmp"
     result.save(tmp)
@@ -590,3 +604,146 @@ def synthesise_or_load(
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}, got {policy!r}")
     return controller_from_result(rdp_or_load(params, cache_dir), params, policy=policy)
+
+
+# ---------------------------------------------------------------------------------------
+# Measured rates: the model's data unit, and one controller table per rate ratio.
+# ---------------------------------------------------------------------------------------
+
+RHO_STEP = 0.1
+"""Spacing of the grid of ``rho`` (see :class:`LinkRates`) on which tables are synthesised."""
+
+
+@dataclass(frozen=True)
+class LinkRates:
+    """The data rate ``r`` and the link capacities ``c_s`` (stopped) and ``c_d`` (driving).
+
+    The data unit of the model
+    --------------------------
+    The thesis gives the rates only normalised (``r - c_s = -1``, ``r - c_d = +1`` with the
+    signs corrected) and weights the buffer by ``Q_zz = 5`` in that unit. For a real link the
+    buffer is counted in units of ``D = (c_s - c_d) / 2 * 1 s``, half the extra data one
+    second stopped delivers compared with one second driving. Then
+
+        r - c_d = rho,   r - c_s = rho - 2   (units/s),   rho = (r - c_d) / D,
+
+    so the thesis's rates are ``rho = 1``, ``c_s - c_d`` is always the thesis's 2 units/s,
+    and only ``rho`` (how the gain of stopping splits into fill while driving and drain while
+    stopped) is left to change the problem; ``Q`` stays the thesis's. Why this unit: the
+    trade-off ``Q_zz`` sets, lag in metres against data waiting, is then measured in the
+    data that stopping clears, as in the thesis; multiplying every rate by the same factor
+    changes nothing; and the rates in the model stay O(1) (measured over the radio, about
+    +1.1 and -0.9). In a fixed unit (say kbit) the same problem has rates ``(r - c) /
+    D_kbit`` times ``D_kbit`` and buffer weight ``Q_zz / D_kbit^2``.
+
+    Attributes
+    ----------
+    r_bps, c_s_bps, c_d_bps : float
+        Data rate, capacity when stopped, capacity when driving; bit/s, non-negative.
+    """
+
+    r_bps: float
+    c_s_bps: float
+    c_d_bps: float
+
+    def __post_init__(self) -> None:
+        for name in ("r_bps", "c_s_bps", "c_d_bps"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be a finite non-negative rate in bit/s, got {value}")
+
+    @property
+    def stopping_helps(self) -> bool:
+        """``c_s > c_d``: the unit ``D`` exists."""
+        return self.c_s_bps > self.c_d_bps
+
+    @property
+    def in_model(self) -> bool:
+        """``c_d < r < c_s``, the regime of §3.3.2 (``0 < rho < 2``)."""
+        return self.c_d_bps < self.r_bps < self.c_s_bps
+
+    @property
+    def unit_bits(self) -> float:
+        """The data unit ``D = (c_s - c_d) / 2 * 1 s``, bits."""
+        if not self.stopping_helps:
+            raise ValueError(f"no data unit: c_s = {self.c_s_bps} bit/s is not above c_d = {self.c_d_bps} bit/s")
+        return 0.5 * (self.c_s_bps - self.c_d_bps)
+
+    @property
+    def rho(self) -> float:
+        """``(r - c_d) / D``, the fill rate while driving in the model's units/s."""
+        return (self.r_bps - self.c_d_bps) / self.unit_bits
+
+
+def params_for_rho(rho: float, base: TrackingParams = THESIS_PARAMS) -> TrackingParams:
+    """``base`` with the buffer rates ``r - c_d = rho`` and ``r - c_s = rho - 2`` units/s.
+
+    Parameters
+    ----------
+    rho : float
+        Normalised fill rate while driving, in (0, 2) (see :class:`LinkRates`); rounded to
+        1e-6 so that rates measured to noise share one cache entry per grid point.
+    base : TrackingParams
+        Everything else (``tau``, ``Q``, ``R``, ``lambda``, ``alpha``, iterations).
+    """
+    if not 0.0 < rho < 2.0:
+        raise ValueError(f"rho must be in (0, 2) (c_d < r < c_s), got {rho}")
+    rho = round(float(rho), 6)
+    return replace(base, r_minus_cd=rho, r_minus_cs=round(rho - 2.0, 6))
+
+
+def rho_grid(centre: float, *, half_width: int = 2, step: float = RHO_STEP) -> tuple[float, ...]:
+    """Grid points ``k * step`` nearest ``centre`` and ``half_width`` either side, in (0, 2).
+
+    Examples
+    --------
+    >>> rho_grid(1.07, half_width=1)
+    (1.0, 1.1, 1.2)
+    """
+    if half_width < 0 or not step > 0.0:
+        raise ValueError(f"half_width must be >= 0 and step > 0, got {half_width}, {step}")
+    k0 = int(round(centre / step))
+    points = (round((k0 + k) * step, 6) for k in range(-half_width, half_width + 1))
+    return tuple(p for p in points if 0.0 < p < 2.0)
+
+
+@dataclass(frozen=True)
+class ControllerBank:
+    """Controller tables synthesised for several ``rho`` (see :class:`LinkRates`).
+
+    Built before launch (synthesis takes seconds); an agent then picks the table nearest the
+    ``rho`` of the rates it measured, instead of synthesising inside a control tick.
+
+    Attributes
+    ----------
+    rhos : tuple of float
+        The grid, increasing.
+    tables : tuple of TrackingController
+        One table per grid point.
+    """
+
+    rhos: tuple[float, ...]
+    tables: tuple[TrackingController, ...]
+
+    def __post_init__(self) -> None:
+        if not self.rhos or len(self.rhos) != len(self.tables):
+            raise ValueError("a ControllerBank needs one table per rho, and at least one")
+        if list(self.rhos) != sorted(set(self.rhos)):
+            raise ValueError(f"rhos must be distinct and increasing, got {self.rhos}")
+
+    @classmethod
+    def build(
+        cls,
+        rhos: Sequence[float],
+        base: TrackingParams = THESIS_PARAMS,
+        cache_dir: str | Path | None = None,
+        *,
+        policy: str = "lookahead",
+    ) -> "ControllerBank":
+        """Synthesise (or load from the cache) a table for each of ``rhos``."""
+        grid = tuple(sorted({round(float(r), 6) for r in rhos}))
+        return cls(grid, tuple(synthesise_or_load(params_for_rho(r, base), cache_dir, policy=policy) for r in grid))
+
+    def nearest(self, rho: float) -> int:
+        """Index of the table whose ``rho`` is nearest ``rho`` (ties: the lower)."""
+        return int(np.argmin(np.abs(np.asarray(self.rhos) - rho)))

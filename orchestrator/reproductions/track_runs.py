@@ -1,4 +1,9 @@
-"""Communication-aware tracking over the real radio process (§3.3): RDP against naive policies."""
+"""Communication-aware tracking over the real radio process (§3.3): RDP against naive policies.
+
+The RDP robot measures its link's capacities from the bytes the radio delivers and uses
+the controller table synthesised for the measured rates (:mod:`agents.track_behavior`);
+:func:`verdict` checks the thesis's claims on the logs, one by one.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +16,7 @@ from bus.log import read_log
 from bus.messages import BaseReceived, Status
 from orchestrator.reproduce import ReproductionResult, register, save_figure
 
-__all__ = ["run_policy"]
+__all__ = ["run_policy", "verdict"]
 
 
 def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None) -> dict:
@@ -32,14 +37,46 @@ def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None) -
     lag = np.array([s.lag_m for s in statuses])
     t = np.array([s.t for s in statuses])
     last = statuses[-1].extra
+    late = t >= 0.5 * t[-1]  # the second half: after the rates have been measured
+    tables = [s.extra.get("table_rho") for s in statuses]
     return {
         "policy": policy, "t": t, "buffer": buf, "lag": lag,
         "buffer_mean_bytes": float(buf.mean()), "buffer_final_bytes": float(buf[-1]),
+        "buffer_max_first_half_bytes": float(buf[~late].max()), "buffer_max_second_half_bytes": float(buf[late].max()),
         "lag_rms_m": float(np.sqrt(np.mean(lag ** 2))), "lag_mean_m": float(lag.mean()),
+        "lag_mean_second_half_m": float(lag[late].mean()),
+        "lag_range_second_half_m": [float(lag[late].min()), float(lag[late].max())],
         "stop_share": float(np.mean([s.mode == "stop" for s in statuses])),
         "received_bytes": int(received),
         "c_d_bps": last.get("c_d_bps"), "c_s_bps": last.get("c_s_bps"),
+        "rho_measured": last.get("rho_measured"), "table_rho_final": last.get("table_rho"),
+        "table_switches": int(sum(a != b for a, b in zip(tables[:-1], tables[1:]))),
+        "rates_in_model": last.get("rates_in_model"),
     }
+
+
+def verdict(figures: dict, rate_bps: float) -> tuple[bool, dict[str, bool]]:
+    """Whether the runs show what the thesis claims, claim by claim.
+
+    ``figures`` maps each policy to the figures of :func:`run_policy`; ``rate_bps`` is the
+    data rate. The RDP run must keep its buffer bounded (no higher in the second half than
+    in the first, or within 5 s of data, and ending far below never-stop's), keep the lag
+    oscillating around zero in the second half (mean within 1 m, both signs), stop for a
+    sensible share (20-80 %); never stopping must let the buffer grow and stopping
+    whenever data wait must lose the reference (mean lag below -5 m).
+    """
+    rdp, never, eager = figures["rdp"], figures["never-stop"], figures["stop-when-buffered"]
+    five_s = 5.0 * rate_bps / 8.0
+    lo, hi = rdp["lag_range_second_half_m"]
+    checks = {
+        "buffer_bounded": rdp["buffer_max_second_half_bytes"] <= max(rdp["buffer_max_first_half_bytes"], five_s)
+        and rdp["buffer_final_bytes"] <= 0.25 * never["buffer_final_bytes"],
+        "lag_around_zero": abs(rdp["lag_mean_second_half_m"]) < 1.0 and lo < 0.0 < hi,
+        "stop_share_sensible": 0.2 <= rdp["stop_share"] <= 0.8,
+        "never_stop_buffer_grows": never["buffer_final_bytes"] >= rdp["buffer_final_bytes"] + five_s,
+        "eager_stop_loses_reference": eager["lag_mean_m"] < -5.0,
+    }
+    return all(checks.values()), checks
 
 
 @register("track-radio", title="Communication-aware tracking over the radio process vs naive policies",
@@ -62,11 +99,23 @@ def track_radio(out_dir: Path) -> ReproductionResult:
     axes[0].legend(fontsize=8)
     save_figure(fig, out_dir, "track-radio")
     figures = {p: {k: v for k, v in m.items() if k not in ("t", "buffer", "lag")} for p, m in runs.items()}
-    rdp = figures["rdp"]
-    ok = abs(rdp["lag_mean_m"]) < 2.0 and rdp["buffer_final_bytes"] < figures["never-stop"]["buffer_final_bytes"]
-    note = (f"rdp: lag mean {rdp['lag_mean_m']:.1f} m (rms {rdp['lag_rms_m']:.1f}), buffer mean "
-            f"{rdp['buffer_mean_bytes'] / 1000:.1f} kB, stopped {rdp['stop_share']:.0%}; never-stop: buffer ends at "
-            f"{figures['never-stop']['buffer_final_bytes'] / 1000:.1f} kB; stop-when-buffered: lag mean "
-            f"{figures['stop-when-buffered']['lag_mean_m']:.1f} m; measured c_d {rdp['c_d_bps']:.0f} and c_s "
-            f"{rdp['c_s_bps']:.0f} bit/s for a rate of 11500 (the controller assumes symmetric rates)")
+    from orchestrator.scenarios import resolve_scenario
+
+    rate_bps = float(resolve_scenario("track").groups[0].params["rate_bps"])
+    ok, checks = verdict(figures, rate_bps)
+    figures["checks"] = checks
+    rdp, never, eager = figures["rdp"], figures["never-stop"], figures["stop-when-buffered"]
+    failed = [name for name, passed in checks.items() if not passed]
+    rho = rdp["rho_measured"]
+    note = (f"rdp: lag mean {rdp['lag_mean_m']:+.2f} m (second half {rdp['lag_mean_second_half_m']:+.2f}, "
+            f"range {rdp['lag_range_second_half_m'][0]:.1f} to {rdp['lag_range_second_half_m'][1]:.1f} m; rms "
+            f"{rdp['lag_rms_m']:.1f}), buffer mean {rdp['buffer_mean_bytes'] / 1000:.1f} kB (max "
+            f"{rdp['buffer_max_first_half_bytes'] / 1000:.1f} / {rdp['buffer_max_second_half_bytes'] / 1000:.1f} kB in "
+            f"the first / second half, final {rdp['buffer_final_bytes'] / 1000:.1f}), stopped {rdp['stop_share']:.0%}; "
+            f"measured c_d {rdp['c_d_bps']:.0f} and c_s {rdp['c_s_bps']:.0f} bit/s for a rate of {rate_bps:.0f} "
+            f"(rho {'n/a' if rho is None else f'{rho:.2f}'}; table rho {rdp['table_rho_final']}, "
+            f"{rdp['table_switches']} switches). never-stop: buffer ends at {never['buffer_final_bytes'] / 1000:.1f} kB, "
+            f"lag rms {never['lag_rms_m']:.2f} m; stop-when-buffered: lag mean {eager['lag_mean_m']:.1f} m, buffer ends "
+            f"at {eager['buffer_final_bytes'] / 1000:.1f} kB"
+            + (f". Failed: {', '.join(failed)}" if failed else ""))
     return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)
