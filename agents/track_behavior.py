@@ -38,13 +38,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
 from agents.behavior import Action, AgentContext, Observation
 
-__all__ = ["Track", "TrackMemory", "reference_pose", "running_rate"]
+__all__ = ["Track", "TrackMemory", "reference_pose", "running_rate", "select_table"]
 
 POLICIES = ("rdp", "never-stop", "stop-when-buffered")
 
@@ -94,6 +94,45 @@ def running_rate(mean: float | None, count: int, sample: float, window: int) -> 
     if mean is None:
         return float(sample), count
     return mean + (sample - mean) / min(count, window), count
+
+
+def select_table(rhos: Sequence[float], current: int, rho: float, *, step: float) -> tuple[int, bool]:
+    """The table for a measured ``rho`` (see :class:`agents.tracking.LinkRates`).
+
+    Parameters
+    ----------
+    rhos : sequence of float
+        ``rho`` of each table, increasing.
+    current : int
+        Index of the table in use.
+    rho : float
+        Measured ``rho``.
+    step : float
+        Grid spacing. The nearest table replaces the current one only when it is nearer by
+        more than ``step / 2``: measured rates jitter, and a table serves ``rho`` within
+        about a step.
+
+    Returns
+    -------
+    index : int
+        Table to use.
+    far : bool
+        Whether that table's ``rho`` is more than ``step`` from ``rho`` (no table fits).
+
+    Examples
+    --------
+    >>> select_table((0.9, 1.0, 1.1), 1, 1.07, step=0.1)
+    (1, False)
+    >>> select_table((0.9, 1.0, 1.1), 1, 1.12, step=0.1)
+    (2, False)
+    >>> select_table((0.9, 1.0, 1.1), 1, 1.5, step=0.1)
+    (2, True)
+    """
+    grid = np.asarray(rhos, dtype=float)
+    best = int(np.argmin(np.abs(grid - rho)))
+    if abs(rho - grid[best]) + 0.5 * step < abs(rho - grid[current]):
+        current = best
+    return current, bool(abs(rho - grid[current]) > step)
 
 
 @dataclass(frozen=True)
@@ -190,14 +229,8 @@ class Track:
             info["rho_measured"] = measured.rho
         if not measured.in_model:  # outside c_d < r < c_s no table fits: keep what we have
             return state.table, state.unit_bytes, info
-        rho = measured.rho
         current = self.expected_table if state.table is None else state.table
-        best = self.bank.nearest(rho)
-        rhos = self.bank.rhos
-        # switch only when clearly nearer: measured rates jitter around midpoints
-        if abs(rho - rhos[best]) + 0.5 * self.rho_step < abs(rho - rhos[current]):
-            current = best
-        info["table_far"] = abs(rho - rhos[current]) > self.rho_step
+        current, info["table_far"] = select_table(self.bank.rhos, current, measured.rho, step=self.rho_step)
         return current, measured.unit_bits / 8.0, info
 
     def step(self, state: TrackMemory, obs: Observation) -> tuple[TrackMemory, Action]:

@@ -226,3 +226,82 @@ def test_limit_cycle_of_a_square_wave():
     lc = limit_cycle(sim, 0.0, 40.0)
     assert lc["period_s"] == pytest.approx(4.0)
     assert lc["drive_share"] == pytest.approx(0.75)
+
+
+# --- measured rates: data unit, rate-keyed cache, table selection -------------------------
+
+
+def test_link_rates_unit_and_rho():
+    thesis = tracking.LinkRates(r_bps=2.0, c_s_bps=3.0, c_d_bps=1.0)  # §3.3.4's c_s = 3, c_d = 1, r = 2
+    assert thesis.unit_bits == pytest.approx(1.0) and thesis.rho == pytest.approx(1.0)
+    radio = tracking.LinkRates(r_bps=11500.0, c_s_bps=15000.0, c_d_bps=5000.0)
+    assert radio.unit_bits == pytest.approx(5000.0) and radio.rho == pytest.approx(1.3) and radio.in_model
+    scaled = tracking.LinkRates(r_bps=23000.0, c_s_bps=30000.0, c_d_bps=10000.0)
+    assert scaled.rho == pytest.approx(radio.rho)  # only the ratio matters
+    p = tracking.params_for_rho(radio.rho)
+    assert (p.r_minus_cd, p.r_minus_cs) == (1.3, -0.7) and p.q_diag == THESIS_PARAMS.q_diag
+    assert not tracking.LinkRates(11500.0, 11000.0, 5000.0).in_model  # stopping cannot drain
+    with pytest.raises(ValueError, match="c_s"):
+        tracking.LinkRates(11500.0, 5000.0, 5000.0).unit_bits
+    with pytest.raises(ValueError, match="rho"):
+        tracking.params_for_rho(2.0)
+    assert tracking.rho_grid(1.07) == (0.9, 1.0, 1.1, 1.2, 1.3)
+    assert tracking.rho_grid(0.1, half_width=2) == (0.1, 0.2, 0.3)
+
+
+def test_cache_does_not_serve_a_table_made_for_other_rates(tmp_path, monkeypatch):
+    base = TrackingParams(iterations=6)
+    a, b = tracking.params_for_rho(0.8, base), tracking.params_for_rho(1.2, base)
+    assert tracking.cache_key(a) != tracking.cache_key(b)
+    result_a = rdp_or_load(a, tmp_path)
+    assert result_a.meta["params"] == a.as_dict()
+    # A's file under B's name (a stale or mis-keyed cache entry) must not be served for B.
+    (tmp_path / f"rdp-{tracking.cache_key(b)}.npz").write_bytes(
+        (tmp_path / f"rdp-{tracking.cache_key(a)}.npz").read_bytes())
+    calls = []
+    real = tracking.relaxed_value_iteration
+
+    def counting(modes, *args, **kwargs):
+        calls.append(float(modes[1][0][3, 4]))  # the drive-mode buffer inflow per sample
+        return real(modes, *args, **kwargs)
+
+    monkeypatch.setattr(tracking, "relaxed_value_iteration", counting)
+    result_b = rdp_or_load(b, tmp_path)
+    assert calls == [pytest.approx(1.2 * base.tau)]  # synthesised for B's rates
+    assert result_b.meta["params"] == b.as_dict()
+    assert rdp_or_load(b, tmp_path).meta == result_b.meta and len(calls) == 1  # now cached
+    assert rdp_or_load(a, tmp_path).meta == result_a.meta and len(calls) == 1
+
+
+def test_table_selection_follows_the_measured_rates():
+    from agents.track_behavior import select_table
+
+    rhos = (0.8, 1.0, 1.2)
+    r = 11500.0
+    # measured rates -> rho -> table; a little hysteresis around the midpoints
+    for c_s, c_d, start, expected in ((16000.0, 7000.0, 0, 1), (15000.0, 5000.0, 1, 2),
+                                       (16600.0, 7500.0, 1, 1), (17700.0, 8000.0, 1, 0)):
+        rho = tracking.LinkRates(r, c_s, c_d).rho
+        assert select_table(rhos, start, rho, step=0.2) == (expected, False), (c_s, c_d, rho)
+    assert select_table(rhos, 1, 1.9, step=0.2) == (2, True)  # beyond the grid: best table, flagged
+
+
+@pytest.fixture(scope="module")
+def bank(tmp_path_factory):
+    return tracking.ControllerBank.build((0.7, 1.0, 1.3), TrackingParams(iterations=30),
+                                         tmp_path_factory.mktemp("bank"))
+
+
+@pytest.mark.parametrize("c_s, c_d", [(15000.0, 5000.0), (18000.0, 8000.0)])  # rho 1.3 and 0.7
+def test_closed_loop_with_asymmetric_measured_rates(bank, c_s, c_d):
+    from agents.track_behavior import select_table
+
+    rates = tracking.LinkRates(11500.0, c_s, c_d)
+    index, far = select_table(bank.rhos, bank.nearest(1.0), rates.rho, step=0.1)
+    assert not far and bank.rhos[index] == pytest.approx(rates.rho)
+    truth = tracking.params_for_rho(rates.rho, TrackingParams(iterations=30))
+    sim = simulate(bank.tables[index].act, truth, 80.0)
+    lc = limit_cycle(sim, 20.0, 80.0)
+    assert lc["z_max"] < 6.0 and sim.z[-1] < 6.0  # the buffer stays bounded
+    assert abs(lc["delta_mean"]) < 0.5 and lc["delta_min"] < 0.0 < lc["delta_max"]  # lag around 0
+    assert 0.2 < lc["stop_share"] < 0.8
