@@ -6,6 +6,9 @@ Measures, in one process:
   ``alpha = 2``, ``lambda = 0.9``), median over ``--repeats`` runs, wall clock and CPU time
   of this process (the CPU time is what to compare on a shared machine), with the final
   ``N_k`` and how the candidates were settled (SDPs solved against pairwise rejections);
+  each run alternates with a run of the earlier SDP path (``sdp_backend =
+  "clarabel-rebuild"``: a new CLARABEL solver with default settings for every SDP), and
+  the ratio of the two medians is printed (same load for both, like for like);
 * the same algorithm without the pairwise pre-test, and without any pre-test (every
   candidate to the SDP), over ``--baseline-iterations`` iterations, against the full
   algorithm over as many iterations (the ratios, of CPU times, are like for like);
@@ -76,10 +79,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
 
-    runs = [_run(args.iterations) for _ in range(args.repeats)]
+    runs, rebuilt = [], []
+    for _ in range(args.repeats):  # interleaved, so that a change of load hits both
+        runs.append(_run(args.iterations))
+        rebuilt.append(_run(args.iterations, sdp_backend="clarabel-rebuild"))
     times = [t for t, _, _ in runs]
     cpus = [c for _, c, _ in runs]
     full = runs[-1][2]
+    old_cpu = statistics.median(c for _, c, _ in rebuilt)
     report: dict = {
         "synthesis": {
             "iterations": args.iterations,
@@ -87,9 +94,17 @@ def main(argv: list[str] | None = None) -> int:
             "median_seconds": round(statistics.median(times), 3),
             "median_cpu_seconds": round(statistics.median(cpus), 3),
             "all_seconds": [round(t, 3) for t in times],
+            "all_cpu_seconds": [round(c, 3) for c in cpus],
             "load_average_1min": round(os.getloadavg()[0], 2),
             **{k: v for k, v in _summary(times[-1], cpus[-1], full).items() if "seconds" not in k},
-        }
+        },
+        "rebuilt_sdp_solvers": {
+            "median_seconds": round(statistics.median(t for t, _, _ in rebuilt), 3),
+            "median_cpu_seconds": round(old_cpu, 3),
+            "all_cpu_seconds": [round(c, 3) for _, c, _ in rebuilt],
+            "cpu_speedup_persistent_vs_rebuilt": round(old_cpu / statistics.median(cpus), 2),
+            "same_n_k": bool((rebuilt[-1][2].n_k == full.n_k).all()),
+        },
     }
 
     k = args.baseline_iterations
@@ -120,12 +135,18 @@ def main(argv: list[str] | None = None) -> int:
     }
 
     s = report["synthesis"]
+    o = report["rebuilt_sdp_solvers"]
     b = report["baseline"]
     e = report["backend"]
     print(
         f"synthesis, {s['iterations']} iterations: median {s['median_seconds']:.2f} s wall, "
-        f"{s['median_cpu_seconds']:.2f} s CPU over {s['repeats']} runs (wall {', '.join(f'{t:.2f}' for t in s['all_seconds'])}; "
+        f"{s['median_cpu_seconds']:.2f} s CPU over {s['repeats']} runs (wall {', '.join(f'{t:.2f}' for t in s['all_seconds'])}, CPU {', '.join(f'{t:.2f}' for t in s['all_cpu_seconds'])}; "
         f"load average {s['load_average_1min']}); N_k final {s['n_k_final']} (peak {s['n_k_peak']})"
+    )
+    print(
+        f"  earlier SDP path (a new solver per SDP), interleaved: median {o['median_seconds']:.2f} s wall, "
+        f"{o['median_cpu_seconds']:.2f} s CPU (CPU {', '.join(f'{t:.2f}' for t in o['all_cpu_seconds'])}); "
+        f"persistent solvers x{o['cpu_speedup_persistent_vs_rebuilt']} in CPU; same N_k: {o['same_n_k']}"
     )
     print(
         f"  candidates {s['candidates']}: sample-accepted {s['sample_acceptances']}, pairwise-rejected "
@@ -148,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=2) + "\n")
-    return 0 if (b["same_n_k"] and e["same_n_k"]) else 1
+    return 0 if (b["same_n_k"] and e["same_n_k"] and o["same_n_k"]) else 1
 
 
 if __name__ == "__main__":
