@@ -20,6 +20,31 @@ iteration is ``V_{k+1}(x) = min_{u, sigma} l(x, u) + lambda V_k(f(x, u, sigma))`
 i.e. (3.8)–(3.9) applied to ``lambda P``. The stopping criterion (3.10) is checked with the
 same discount, ``min {lambda V_k(f) + alpha_low l} <= V_k <= min {lambda V_k(f) + alpha_high l}``.
 
+The stopping criterion (3.10), and what holds instead
+-----------------------------------------------------
+Algorithm 1 guarantees, every iteration, ``min {lambda V_{k-1}(f) + alpha_low l} <= V_k <=
+min {lambda V_{k-1}(f) + alpha_high l}`` (recorded as ``RDPResult.bracket_ratio``); from
+``V_0 = 0`` it follows by induction that ``alpha_low V*_k <= V_k <= alpha_high V*_k``, with
+``V*_k`` the exact ``k``-step cost, and with the discount ``V*_k`` is within about
+``lambda^k`` (3e-5 at ``k = 100``) of ``V*``. The stopping criterion (3.10), the same with
+``V_k`` on the outer sides too, would extend the bound to every later ``k``; it holds once
+``V_k`` has settled (``V_k = V_{k-1}`` gives it from the bracket). For the tracking problem
+it does not settle: which candidates survive the trace-ordered discarding changes from one
+iteration to the next (``N_k`` wanders between about 240 and 350), and ``V_k`` may lie
+anywhere between the two propagations of ``V_{k-1}``, a factor ``alpha_high / alpha_low =
+4`` apart. Measured over iterations 91-100 at 4000 random directions: ``V_k`` still moves by
+9-29 % between iterations at some direction (``RDPResult.value_change``) and the lower
+inequality of (3.10) misses by 8-15 %, the upper by 1-5 %; on the physical slice (``x_5 =
+1``, ``z >= 0``, a box around the limit cycle) the upper inequality holds and the lower
+misses by 3.5-7 %. Not the cause: the SDP tolerance (1e-2 instead of 1e-6 misses by as
+much), the singular ``Q`` (``Q = diag(1, 0.01, 1, 5, 0.01)`` misses by as much), the
+directions checked (the slice misses too). (The discount must stand in (3.10) where it
+stands in the iteration; the printed form without it only makes the lower side harder,
+``V(f) > lambda V(f)``.) Since the stage cost is about a tenth of ``V`` (``lambda =
+0.9``), a miss of 7 % in the ratio means the lower inequality would need ``alpha_low``
+near 0 (:func:`effective_alphas`): (3.10) as a certificate is out of reach for this
+iterate; the per-iteration bracket is what the synthesised controller rests on.
+
 The test of step 8 and the constant state
 -----------------------------------------
 A candidate ``P_upper_i`` is discarded when a convex combination of the kept matrices lies
@@ -486,6 +511,16 @@ class RDPResult:
         Whether (3.10) held for ``V_k`` at the criterion states.
     criterion_ratio : (k, 2) ndarray
         :func:`criterion_ratios` of ``V_k``: (3.10) holds iff both columns are ``<= 1``.
+    bracket_ratio : (k, 2) ndarray
+        The same with ``V_{k-1}`` on the outer sides, ``max min{lambda V_{k-1}(f) +
+        alpha_low l} / V_k`` and ``max V_k / min{lambda V_{k-1}(f) + alpha_high l}``: what
+        Algorithm 1 guarantees every iteration (both ``<= 1`` up to ``tol``), and by
+        induction from ``V_0 = 0``, ``alpha_low V*_k <= V_k <= alpha_high V*_k`` with
+        ``V*_k`` the exact ``k``-step optimal cost.
+    value_change : (k,) ndarray
+        ``max_x max(V_k / V_{k-1}, V_{k-1} / V_k)`` at the criterion states (NaN at ``k = 1``,
+        where ``V_0 = 0``): how much ``V_k`` still moves. (3.10) can hold only where it has
+        settled; its misses are of this order (see :mod:`agents.rdp`).
     alpha_low, alpha_high, discount, tol : float
         The relaxation, decay and relative tolerance used.
     stats : RDPStats
@@ -502,6 +537,8 @@ class RDPResult:
     n_k: NDArray[np.int64]
     criterion: NDArray[np.bool_]
     criterion_ratio: NDArray[np.float64]
+    bracket_ratio: NDArray[np.float64]
+    value_change: NDArray[np.float64]
     alpha_low: float
     alpha_high: float
     discount: float
@@ -540,6 +577,8 @@ class RDPResult:
                 n_k=self.n_k,
                 criterion=self.criterion,
                 criterion_ratio=self.criterion_ratio,
+                bracket_ratio=self.bracket_ratio,
+                value_change=self.value_change,
                 scalars=np.array(json.dumps(scalars)),
             )
         return p
@@ -557,6 +596,8 @@ class RDPResult:
                 n_k=np.array(d["n_k"]),
                 criterion=np.array(d["criterion"]),
                 criterion_ratio=np.array(d["criterion_ratio"]),
+                bracket_ratio=np.array(d["bracket_ratio"]),
+                value_change=np.array(d["value_change"]),
                 alpha_low=float(scalars["alpha_low"]),
                 alpha_high=float(scalars["alpha_high"]),
                 discount=float(scalars["discount"]),
@@ -1201,6 +1242,9 @@ def _iterate(
     witnesses = np.zeros((0, n))
     n_k: list[int] = []
     crit_ratio: list[tuple[float, float]] = []
+    bracket: list[tuple[float, float]] = []
+    change: list[float] = []
+    n2 = n * n
 
     for k in range(1, iterations + 2):
         if progress is not None:
@@ -1217,7 +1261,14 @@ def _iterate(
         src_idx = np.tile(np.arange(kept.shape[0]), n_modes)
         hints = _preimages(checked, gains, witnesses)
         sel, witnesses = pruner.prune(low_f, up_f, hints)  # steps 5-12
+        v_prev = (kept.reshape(-1, n2) @ crit_w).min(axis=0)
         kept = low_f[sel]
+        # what the construction guarantees: V_k between the propagations of V_{k-1}
+        bracket.append(_criterion_ratios(kept, low, up, crit_w))
+        v_new = (kept.reshape(-1, n2) @ crit_w).min(axis=0)
+        moved = (v_prev > 0.0) & (v_new > 0.0)
+        change.append(float(np.max(np.maximum(v_new[moved] / v_prev[moved], v_prev[moved] / v_new[moved])))
+                      if moved.any() else float("nan"))
         kept_seq = np.concatenate([src_mode[sel, None].astype(np.int8), kept_seq[src_idx[sel]]], axis=1)
         kept_gain = gains.reshape(-1, m, n)[sel]
         n_k.append(len(sel))
@@ -1231,6 +1282,8 @@ def _iterate(
         n_k=np.asarray(n_k, dtype=np.int64),
         criterion=np.all(ratios <= 1.0 + 1e-9, axis=1),
         criterion_ratio=ratios,
+        bracket_ratio=np.asarray(bracket, dtype=float).reshape(-1, 2),
+        value_change=np.asarray(change, dtype=float),
         alpha_low=float(alpha_low),
         alpha_high=float(alpha_high),
         discount=lam,

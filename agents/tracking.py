@@ -523,7 +523,7 @@ def default_cache_dir() -> Path:
     return base / "tracking"
 
 
-RDP_CACHE_VERSION = 1
+RDP_CACHE_VERSION = 2
 """Bumped whenever a change to :mod:`agents.rdp` changes its results (invalidates caches)."""
 
 

@@ -223,6 +223,8 @@ def test_result_round_trips_through_npz(tmp_path, modes, weights):
     np.testing.assert_array_equal(back.matrices, res.matrices)
     np.testing.assert_array_equal(back.sequences, res.sequences)
     np.testing.assert_array_equal(back.n_k, res.n_k)
+    np.testing.assert_array_equal(back.bracket_ratio, res.bracket_ratio)
+    np.testing.assert_array_equal(back.value_change, res.value_change)
     assert back.stats == res.stats and back.tol == res.tol and back.discount == res.discount
 
 
@@ -262,3 +264,16 @@ def test_hybrid_model_used_here_is_the_thesis_one():
         assert phi.shape == (5, 5)
     assert phi1[3, 4] == pytest.approx(0.1)
     assert phi0[3, 4] == pytest.approx(-0.1)
+
+
+def test_every_iteration_brackets_v_k_between_the_propagations(modes, weights):
+    """What Algorithm 1 guarantees (and (3.10) would extend): V_k between the alpha_low and
+    alpha_high propagations of V_{k-1}, up to the relative tolerance."""
+    q, r = weights
+    res = relaxed_value_iteration(modes, q, r, alpha_low=0.5, alpha_high=2.0, discount=LAM, iterations=20)
+    assert res.bracket_ratio.shape == (20, 2) and res.value_change.shape == (20,)
+    assert np.all(res.bracket_ratio <= 1.0 + 1e-5)
+    assert np.isnan(res.value_change[0]) and np.all(res.value_change[1:] >= 1.0)
+    # with no relaxation the bracket is equality: V_k is exact value iteration
+    exact = relaxed_value_iteration(modes, q, r, alpha_low=1.0, alpha_high=1.0, discount=LAM, iterations=5)
+    np.testing.assert_allclose(exact.bracket_ratio, 1.0, rtol=1e-5)

@@ -124,6 +124,10 @@ def fig3_9(out_dir: Path) -> ReproductionResult:
         "criterion_3_10_held_iterations": int(result.criterion.sum()),
         "criterion_lower_ratio_final": float(ratio[-1, 0]),
         "criterion_upper_ratio_final": float(ratio[-1, 1]),
+        "bracket_held_iterations": int(np.sum(np.all(result.bracket_ratio <= 1.0 + 1e-5, axis=1))),
+        "bracket_max_ratios": [float(result.bracket_ratio[:, 0].max()), float(result.bracket_ratio[:, 1].max())],
+        "value_change_last10_max": float(np.nanmax(result.value_change[-10:])),
+        "value_change_last10_min": float(np.nanmin(result.value_change[-10:])),
         "relative_tolerance": result.tol,
         "seconds_to_obtain": round(seconds, 2),
         "stats": {name: getattr(st, name) for name in st.__dataclass_fields__},
@@ -136,9 +140,15 @@ def fig3_9(out_dir: Path) -> ReproductionResult:
         f"(N_{int(k[-1])} = {int(n_k[-1])}), "
         f"against 2^k; the thesis reports N_k stops growing after about 50 iterations. "
         f"(3.10) checked at 400 random directions held in {figures['criterion_3_10_held_iterations']} iterations "
-        f"(final max ratios {ratio[-1, 0]:.3f} / {ratio[-1, 1]:.3f}, 1 = holds): with the singular Q it "
-        "is met only approximately, so the plateau, not (3.10), is what stops the growth. N_k depends on "
-        "the SDP tolerance (relative 1e-6 here; 1e-2 gives a plateau near 100)."
+        f"(final max ratios {ratio[-1, 0]:.3f} / {ratio[-1, 1]:.3f}, 1 = holds): V_k has not settled, it still "
+        f"moves by {100 * (figures['value_change_last10_min'] - 1):.0f}-"
+        f"{100 * (figures['value_change_last10_max'] - 1):.0f} % between the last 10 iterations at some direction "
+        "(the discarding keeps a different subset each time), and (3.10) misses by that order; not the SDP "
+        "tolerance or the singular Q (see agents/rdp.py). What Algorithm 1 guarantees, V_k between the "
+        "alpha_low and alpha_high propagations of V_{k-1} (so alpha_low V*_k <= V_k <= alpha_high V*_k), held "
+        f"in {figures['bracket_held_iterations']} of {int(k[-1])} iterations. So the plateau, not (3.10), is "
+        "what stops the growth. N_k depends on the SDP tolerance (relative 1e-6 here; 1e-2 gives a plateau "
+        "near 100)."
     )
     rows = [[int(kk), int(nn), float(2.0**kk), float(a), float(b)] for kk, nn, (a, b) in zip(k, n_k, ratio)]
     return ReproductionResult(
