@@ -911,6 +911,11 @@ class _Pruner:
         k_v = k_low.reshape(c, -1)  # a view: row j is vec of kept matrix j
         k_v2 = np.empty(c)
         whiten = _whiteners(up)
+        if self.pairwise:
+            # diag(T_i P_lower_j T_i^T) for every pair at once (one product): the largest is a
+            # lower bound on the top eigenvalue, the cheapest pairwise filter (index [i, j])
+            axes = (whiten[:, :, :, None] * whiten[:, :, None, :]).reshape(c * n, n * n)
+            unit_diag = (axes @ low_v.T).reshape(c, n, c).max(axis=1)
         found = np.empty((c, n))
         rec_up: list[NDArray[np.float64]] = []
         rec_comb: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
@@ -967,7 +972,8 @@ class _Pruner:
             to_unit = whiten[i]
             hint = np.zeros(0, dtype=np.int64)
             if self.pairwise:  # 2. a single kept matrix below P_upper_i
-                near = np.flatnonzero(np.all(k_d[:nk] <= up_d[i] * grow, axis=1))
+                near = np.flatnonzero(unit_diag[i, kept[:nk]] <= grow)
+                near = near[np.all(k_d[near] <= up_d[i] * grow, axis=1)]
                 if near.size:
                     unit = to_unit @ k_low[near] @ to_unit.T
                     bound = self._top_lower_bound(unit)
@@ -990,8 +996,8 @@ class _Pruner:
                     positions.append(cur_pos[r])
                     weights.append(cur_mu[r])
             if positions:
-                combos = [np.einsum("j,jab->ab", mu, k_low[pos]) for pos, mu in zip(positions, weights)]
-                tops = np.linalg.eigvalsh(to_unit @ np.asarray(combos) @ to_unit.T)[:, -1]
+                combos = _combinations(k_low, positions, weights)
+                tops = np.linalg.eigvalsh(to_unit @ combos @ to_unit.T)[:, -1]
                 hit = int(np.argmin(tops))
                 if tops[hit] <= grow:
                     st.warm_rejections += 1
@@ -1057,6 +1063,22 @@ class _Pruner:
             idx = np.flatnonzero(cand)
             extra = idx[np.argsort(g[idx])[::-1][: self.GROW]]
             subset = _sorted_union(nk, subset, extra)
+
+
+def _combinations(
+    mats: NDArray[np.float64],
+    positions: Sequence[NDArray[np.int64]],
+    weights: Sequence[NDArray[np.float64]],
+) -> NDArray[np.float64]:
+    """``sum_j weights[m][j] mats[positions[m][j]]`` for every ``m``, in one product (the
+    lists are padded with weight 0): (M, n, n)."""
+    width = max(len(w) for w in weights)
+    idx = np.zeros((len(weights), width), dtype=np.int64)
+    mu = np.zeros((len(weights), width))
+    for m, (pos, w) in enumerate(zip(positions, weights)):
+        idx[m, : len(w)] = pos
+        mu[m, : len(w)] = w
+    return np.einsum("ml,mlab->mab", mu, mats[idx])
 
 
 def _sorted_union(size: int, *parts: NDArray[np.int64]) -> NDArray[np.int64]:
