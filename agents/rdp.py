@@ -911,11 +911,9 @@ class _Pruner:
         k_v = k_low.reshape(c, -1)  # a view: row j is vec of kept matrix j
         k_v2 = np.empty(c)
         whiten = _whiteners(up)
-        if self.pairwise:
-            # diag(T_i P_lower_j T_i^T) for every pair at once (one product): the largest is a
-            # lower bound on the top eigenvalue, the cheapest pairwise filter (index [i, j])
-            axes = (whiten[:, :, :, None] * whiten[:, :, None, :]).reshape(c * n, n * n)
-            unit_diag = (axes @ low_v.T).reshape(c, n, c).max(axis=1)
+        # row m of axes[i] is vec(t t^T) for row t of T_i: axes[i] @ vec(P) = diag(T_i P T_i^T),
+        # whose largest entry bounds the top eigenvalue from below (the cheapest pairwise filter)
+        axes = (whiten[:, :, :, None] * whiten[:, :, None, :]).reshape(c, n, n * n)
         found = np.empty((c, n))
         rec_up: list[NDArray[np.float64]] = []
         rec_comb: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
@@ -972,7 +970,7 @@ class _Pruner:
             to_unit = whiten[i]
             hint = np.zeros(0, dtype=np.int64)
             if self.pairwise:  # 2. a single kept matrix below P_upper_i
-                near = np.flatnonzero(unit_diag[i, kept[:nk]] <= grow)
+                near = np.flatnonzero((axes[i] @ k_v[:nk].T).max(axis=0) <= grow)
                 near = near[np.all(k_d[near] <= up_d[i] * grow, axis=1)]
                 if near.size:
                     unit = to_unit @ k_low[near] @ to_unit.T
@@ -982,12 +980,17 @@ class _Pruner:
                         st.pairwise_rejections += 1
                         continue
                     hint = near[np.argsort(bound)[: self.SUBSET // 2]]
-            combos, positions, weights = [], [], []
-            for r in match[i]:  # 3. combinations that discarded the nearest ones last time
-                mats, mu = self.prev_comb[r]
-                dist = k_v2[:nk][None, :] - 2.0 * mats.reshape(len(mu), -1) @ k_v[:nk].T
-                positions.append(np.argmin(dist, axis=1))
-                weights.append(mu)
+            positions, weights = [], []
+            if match.shape[1]:  # 3. combinations that discarded the nearest ones last time,
+                # on this iteration's kept matrices nearest to theirs
+                mats = [self.prev_comb[r][0] for r in match[i]]
+                dist = k_v2[:nk][None, :] - 2.0 * np.concatenate(mats).reshape(-1, n * n) @ k_v[:nk].T
+                nearest = np.argmin(dist, axis=1)
+                ends = np.cumsum([len(m) for m in mats])
+                starts = np.concatenate([[0], ends[:-1]])
+                for r, lo, hi in zip(match[i], starts, ends):
+                    positions.append(nearest[lo:hi])
+                    weights.append(self.prev_comb[r][1])
             if self.warm and ncur:  # ... and the nearest ones this iteration
                 un_i = up[i].reshape(-1) / np.trace(up[i])
                 d2 = ((cur_un[:ncur] - un_i) ** 2).sum(axis=1)
