@@ -10,14 +10,15 @@ between stopping and driving with a controller of relaxed dynamic programming
 * z is the buffer in the model's data unit ``D = (ĉ_s − ĉ_d)/2 · 1 s``
   (:class:`agents.tracking.LinkRates`), where ĉ_d and ĉ_s are the capacities the robot
   *measures*: delivered bytes per second in the ticks where the link, not the buffer,
-  limited delivery, averaged per mode over about ``rate_window_s`` of that mode.
+  limited delivery, averaged per mode over about ``rate_window_s`` (default 10 s) of that
+  mode.
 
 Rates and tables. Before launch (:meth:`Track.prepare`) tables are synthesised for a
 grid of ``rho = (r − c_d)/D`` around the scenario's expected capacities
 (``c_d_expected_bps``, ``c_s_expected_bps``; ``rho_tables`` grid points either side,
-spacing :data:`agents.tracking.RHO_STEP`) and cached; each agent loads the same grid. The
-agent starts with the table of the expected rates; once it has ``min_rate_samples``
-measurements in each mode it uses the measured ĉ_s, ĉ_d for the unit and switches to the
+default 2, spacing :data:`agents.tracking.RHO_STEP`) and cached; each agent loads the same
+grid. The agent starts with the table of the expected rates; once it has
+``min_rate_samples`` (default 20) measurements in each mode it uses the measured ĉ_s, ĉ_d for the unit and switches to the
 table nearest the measured ``rho`` (with a little hysteresis). When the measured rates
 leave the grid (``table_far``) or the model (``c_d < r < c_s`` fails: ``rates_in_model``)
 it keeps the best table it has and says so in its status.
@@ -29,8 +30,8 @@ policies of the comparison). Other group params: ``rate_bps``, ``v_ref``, ``omeg
 (path-keeping gain), ``park_gain_db``, ``creep_speed``, ``rssi_warmup_ticks`` and
 ``park_check_ticks``: on a stop the robot creeps until the RSSI beats its running mean (of at
 least ``rssi_warmup_ticks`` samples) by ``park_gain_db`` (the thesis
-assumes a stopping robot finds a better point "instantly"; a few cm of creeping is how it
-does so here), and creeps on if, parked, it has not delivered more than it generated over
+assumes a stopping robot finds a better point "instantly"; creeping a few ticks at
+``creep_speed``, default 5 cm a tick, is how it does so here), and creeps on if, parked, it has not delivered more than it generated over
 ``park_check_ticks`` ticks in which the link limited delivery (the point is no good).
 """
 
