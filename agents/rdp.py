@@ -20,6 +20,31 @@ iteration is ``V_{k+1}(x) = min_{u, sigma} l(x, u) + lambda V_k(f(x, u, sigma))`
 i.e. (3.8)–(3.9) applied to ``lambda P``. The stopping criterion (3.10) is checked with the
 same discount, ``min {lambda V_k(f) + alpha_low l} <= V_k <= min {lambda V_k(f) + alpha_high l}``.
 
+The stopping criterion (3.10), and what holds instead
+-----------------------------------------------------
+Algorithm 1 guarantees, every iteration, ``min {lambda V_{k-1}(f) + alpha_low l} <= V_k <=
+min {lambda V_{k-1}(f) + alpha_high l}`` (recorded as ``RDPResult.bracket_ratio``); from
+``V_0 = 0`` it follows by induction that ``alpha_low V*_k <= V_k <= alpha_high V*_k``, with
+``V*_k`` the exact ``k``-step cost, and with the discount ``V*_k`` is within about
+``lambda^k`` (3e-5 at ``k = 100``) of ``V*``. The stopping criterion (3.10), the same with
+``V_k`` on the outer sides too, would extend the bound to every later ``k``; it holds once
+``V_k`` has settled (``V_k = V_{k-1}`` gives it from the bracket). For the tracking problem
+it does not settle: which candidates survive the trace-ordered discarding changes from one
+iteration to the next (``N_k`` wanders between about 240 and 350), and ``V_k`` may lie
+anywhere between the two propagations of ``V_{k-1}``, a factor ``alpha_high / alpha_low =
+4`` apart. Measured over iterations 91-100 at 4000 random directions: ``V_k`` still moves by
+9-29 % between iterations at some direction (``RDPResult.value_change``) and the lower
+inequality of (3.10) misses by 8-15 %, the upper by 1-5 %; on the physical slice (``x_5 =
+1``, ``z >= 0``, a box around the limit cycle) the upper inequality holds and the lower
+misses by 3.5-7 %. Not the cause: the SDP tolerance (1e-2 instead of 1e-6 misses by as
+much), the singular ``Q`` (``Q = diag(1, 0.01, 1, 5, 0.01)`` misses by as much), the
+directions checked (the slice misses too). (The discount must stand in (3.10) where it
+stands in the iteration; the printed form without it only makes the lower side harder,
+``V(f) > lambda V(f)``.) Since the stage cost is about a tenth of ``V`` (``lambda =
+0.9``), a miss of 7 % in the ratio means the lower inequality would need ``alpha_low``
+near 0 (:func:`effective_alphas`): (3.10) as a certificate is out of reach for this
+iterate; the per-iteration bracket is what the synthesised controller rests on.
+
 The test of step 8 and the constant state
 -----------------------------------------
 A candidate ``P_upper_i`` is discarded when a convex combination of the kept matrices lies
@@ -38,10 +63,13 @@ almost nothing in stop), and an absolute tolerance settles the many near-ties ar
 Speed
 -----
 Most candidates are settled without an SDP (see :class:`_Pruner`): by a state where the
-candidate beats ``V_k`` (keep), by a single kept matrix below it (discard), or by last
-iteration's discarding combination re-used (discard). The rest go to a small SDP, posed
-for CLARABEL directly or through cvxpy, over a few kept matrices at a time (column
-generation on the dual certificate). None of these shortcuts changes a decision.
+candidate beats ``V_k`` (keep), by a single kept matrix below it (discard; most of the
+kept matrices are ruled out by a closed-form bound before any eigenvalue), or by a
+discarding combination re-used from the nearest candidates discarded last iteration or
+earlier in this one (discard). The rest go to a small SDP, posed for CLARABEL directly
+(persistent solvers whose data are overwritten, no re-setup) or through cvxpy, over a few
+kept matrices at a time (column generation on the dual certificate). None of these
+shortcuts changes a decision; ``bench/rdp.py`` measures them.
 """
 
 from __future__ import annotations
@@ -483,10 +511,23 @@ class RDPResult:
         Whether (3.10) held for ``V_k`` at the criterion states.
     criterion_ratio : (k, 2) ndarray
         :func:`criterion_ratios` of ``V_k``: (3.10) holds iff both columns are ``<= 1``.
+    bracket_ratio : (k, 2) ndarray
+        The same with ``V_{k-1}`` on the outer sides, ``max min{lambda V_{k-1}(f) +
+        alpha_low l} / V_k`` and ``max V_k / min{lambda V_{k-1}(f) + alpha_high l}``: what
+        Algorithm 1 guarantees every iteration (both ``<= 1`` up to ``tol``), and by
+        induction from ``V_0 = 0``, ``alpha_low V*_k <= V_k <= alpha_high V*_k`` with
+        ``V*_k`` the exact ``k``-step optimal cost.
+    value_change : (k,) ndarray
+        ``max_x max(V_k / V_{k-1}, V_{k-1} / V_k)`` at the criterion states (NaN at ``k = 1``,
+        where ``V_0 = 0``): how much ``V_k`` still moves. (3.10) can hold only where it has
+        settled; its misses are of this order (see :mod:`agents.rdp`).
     alpha_low, alpha_high, discount, tol : float
         The relaxation, decay and relative tolerance used.
     stats : RDPStats
         How the candidates were settled.
+    meta : dict
+        What the result was computed for (JSON-serialisable; e.g. the model parameters, so
+        a cache can check it serves the problem asked for).
     """
 
     matrices: NDArray[np.float64]
@@ -496,11 +537,14 @@ class RDPResult:
     n_k: NDArray[np.int64]
     criterion: NDArray[np.bool_]
     criterion_ratio: NDArray[np.float64]
+    bracket_ratio: NDArray[np.float64]
+    value_change: NDArray[np.float64]
     alpha_low: float
     alpha_high: float
     discount: float
     tol: float
     stats: RDPStats = field(default_factory=RDPStats)
+    meta: dict = field(default_factory=dict)
 
     @property
     def first_criterion_k(self) -> int | None:
@@ -521,6 +565,7 @@ class RDPResult:
             "discount": self.discount,
             "tol": self.tol,
             "stats": asdict(self.stats),
+            "meta": self.meta,
         }
         with open(p, "wb") as fh:
             np.savez(
@@ -532,6 +577,8 @@ class RDPResult:
                 n_k=self.n_k,
                 criterion=self.criterion,
                 criterion_ratio=self.criterion_ratio,
+                bracket_ratio=self.bracket_ratio,
+                value_change=self.value_change,
                 scalars=np.array(json.dumps(scalars)),
             )
         return p
@@ -549,11 +596,14 @@ class RDPResult:
                 n_k=np.array(d["n_k"]),
                 criterion=np.array(d["criterion"]),
                 criterion_ratio=np.array(d["criterion_ratio"]),
+                bracket_ratio=np.array(d["bracket_ratio"]),
+                value_change=np.array(d["value_change"]),
                 alpha_low=float(scalars["alpha_low"]),
                 alpha_high=float(scalars["alpha_high"]),
                 discount=float(scalars["discount"]),
                 tol=float(scalars["tol"]),
                 stats=RDPStats(**scalars["stats"]),
+                meta=dict(scalars.get("meta", {})),
             )
 
 
@@ -582,20 +632,25 @@ class _SDP:
     ``sum mu_j P_j <= (1 + tol) P_bar``); otherwise the dual variable ``X >= 0, tr X = 1`` of
     the matrix inequality certifies ``1 - min_j <S_j, X> <= t < 0``.
 
-    Two interchangeable back ends, both with the interior-point solver CLARABEL:
-    ``"clarabel"`` assembles the conic form directly (about ten times less overhead per
-    solve; the default), ``"cvxpy"`` states the problem in cvxpy (one compiled DPP problem
-    per size bucket, a power of two, unused slots padded with copies of a used matrix) and
-    serves as the reference implementation.
+    Interchangeable back ends, all with the interior-point solver CLARABEL:
+    ``"clarabel"`` assembles the conic form directly and keeps one solver per number of
+    matrices, overwriting only the values of ``A`` for each new problem (CLARABEL's data
+    update: no new symbolic factorisation; the default); ``"clarabel-rebuild"`` builds a new
+    solver with default settings for every problem (the earlier path, kept to measure the
+    difference); ``"cvxpy"`` states the problem in cvxpy (one compiled DPP problem per size
+    bucket, a power of two, unused slots padded with copies of a used matrix) and serves as
+    the reference implementation.
     """
 
+    BACKENDS = ("clarabel", "clarabel-rebuild", "cvxpy")
+
     def __init__(self, n: int, backend: str = "clarabel") -> None:
-        if backend not in ("clarabel", "cvxpy"):
-            raise ValueError(f"sdp_backend must be 'clarabel' or 'cvxpy', got {backend!r}")
+        if backend not in self.BACKENDS:
+            raise ValueError(f"sdp_backend must be one of {self.BACKENDS}, got {backend!r}")
         self.n = n
         self.backend = backend
         self._problems: dict[int, tuple] = {}
-        self._settings = None
+        self._solvers: dict[int, object] = {}  # one persistent CLARABEL solver per size k
         self._compiled: dict[int, tuple] = {}
         self._svec = _svec_index(n)
 
@@ -643,6 +698,29 @@ class _SDP:
             self._problems[k] = (a, b, q, cones, p)
         return self._problems[k]
 
+    @staticmethod
+    def _clarabel_settings():
+        """Settings of the persistent solvers.
+
+        Presolve and chordal decomposition off: CLARABEL refuses data updates otherwise.
+        Equilibration off: in the coordinates where ``P_upper = I`` the problem is already
+        well scaled, and a persistent solver would keep the scaling computed from the first
+        problem of its size for all later ones. Iterative refinement off: these KKT systems
+        are tiny and well conditioned. Measured on 1500 SDPs of the thesis's synthesis: the
+        same decisions, ``t`` within 3e-7 of the default settings' (the tolerance is 1e-6),
+        about half the time per solve.
+        """
+        import clarabel
+
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.max_threads = 1  # tiny problems: threads only cost
+        settings.presolve_enable = False
+        settings.chordal_decomposition_enable = False
+        settings.equilibrate_enable = False
+        settings.iterative_refinement_enable = False
+        return settings
+
     def _solve_clarabel(
         self, s: NDArray[np.float64]
     ) -> tuple[float, NDArray[np.float64] | None, NDArray[np.float64]]:
@@ -653,11 +731,17 @@ class _SDP:
         d = r.size
         a, b, q, cones, p = self._structure(k)
         a.data[: k * (d + 2)].reshape(k, d + 2)[:, 2:] = s[:, r, c] * wgt  # in place
-        if self._settings is None:
-            self._settings = clarabel.DefaultSettings()
-            self._settings.verbose = False
-            self._settings.max_threads = 1  # tiny problems: threads only cost
-        sol = clarabel.DefaultSolver(p, q, a, b, cones, self._settings).solve()
+        if self.backend == "clarabel-rebuild":
+            settings = clarabel.DefaultSettings()
+            settings.verbose = False
+            settings.max_threads = 1
+            sol = clarabel.DefaultSolver(p, q, a, b, cones, settings).solve()
+        elif k not in self._solvers:
+            self._solvers[k] = clarabel.DefaultSolver(p, q, a, b, cones, self._clarabel_settings())
+            sol = self._solvers[k].solve()
+        else:  # same sparsity: overwrite the values, keep the symbolic factorisation
+            self._solvers[k].update(A=a.data)
+            sol = self._solvers[k].solve()
         if str(sol.status) not in ("Solved", "AlmostSolved"):
             return -np.inf, None, np.zeros(k)
         sx = np.asarray(sol.x)
@@ -726,11 +810,16 @@ class _Pruner:
     1. sample acceptance: ``P_upper_i`` beats ``V_k`` at a direction of the pool (a fixed
        random set, witnesses of earlier SDPs, and the pre-images of last iteration's
        witnesses under each candidate's closed loop) — keep;
-    2. pairwise rejection: one kept ``P_j <= P_upper_i`` — discard;
-    3. warm start: the ``MATCHES`` candidates of last iteration nearest to this one (by
-       ``P_upper / tr P_upper``) that an SDP discarded had a combination ``mu`` of kept
-       matrices below them; the same weights on this iteration's nearest kept matrices are
-       tried (one eigenvalue check) — discard if it lies below ``P_upper_i``;
+    2. pairwise rejection: one kept ``P_j <= P_upper_i`` — discard (kept matrices failing
+       the necessary conditions at the pool directions, or whose 2x2 principal blocks in
+       the coordinates of ``P_upper_i`` already have an eigenvalue above ``1 + tol``, are
+       skipped without an eigenvalue decomposition);
+    3. warm start: the ``MATCHES`` discarded candidates of last iteration nearest to this
+       one (by ``P_upper / tr P_upper``) had a combination ``mu`` of kept matrices below
+       them; the same weights on this iteration's nearest kept matrices are tried, and so
+       are the combinations that discarded the ``MATCHES`` nearest candidates earlier in
+       this iteration (one eigenvalue decomposition for all) — discard if one lies below
+       ``P_upper_i``;
     4. the SDP, by column generation over the kept matrices — decides.
 
     Tests 1–3 only ever settle a candidate the way the SDP would, so ``N_k`` is that of
@@ -762,9 +851,20 @@ class _Pruner:
         self.warm = warm
         self.sample_test = sample_test
         self.sdp = _SDP(n, backend)
+        self._pi, self._pj = np.triu_indices(n, 1)
         self.stats = RDPStats()
         self.prev_up = np.zeros((0, n * n))
         self.prev_comb: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
+
+    def _top_lower_bound(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Largest eigenvalue of every 2x2 principal submatrix of each of ``s`` (K, n, n):
+        a lower bound on its largest eigenvalue (Cauchy interlacing), in closed form, so
+        most matrices of the pairwise test need no eigenvalue decomposition."""
+        a = s[:, self._pi, self._pi]
+        c = s[:, self._pj, self._pj]
+        b = s[:, self._pi, self._pj]
+        half = 0.5 * (a - c)
+        return (0.5 * (a + c) + np.sqrt(half * half + b * b)).max(axis=1)
 
     def _add_witness(self, x: NDArray[np.float64]) -> None:
         x = x / np.linalg.norm(x)
@@ -811,6 +911,9 @@ class _Pruner:
         k_v = k_low.reshape(c, -1)  # a view: row j is vec of kept matrix j
         k_v2 = np.empty(c)
         whiten = _whiteners(up)
+        # row m of axes[i] is vec(t t^T) for row t of T_i: axes[i] @ vec(P) = diag(T_i P T_i^T),
+        # whose largest entry bounds the top eigenvalue from below (the cheapest pairwise filter)
+        axes = (whiten[:, :, :, None] * whiten[:, :, None, :]).reshape(c, n, n * n)
         found = np.empty((c, n))
         rec_up: list[NDArray[np.float64]] = []
         rec_comb: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
@@ -837,6 +940,21 @@ class _Pruner:
             found[nk] = witness
             nk += 1
 
+        cur_un = np.empty((c, n * n))
+        cur_pos: list[NDArray[np.int64]] = []
+        cur_mu: list[NDArray[np.float64]] = []
+        ncur = 0
+
+        def record(i: int, pos: NDArray[np.int64], mu: NDArray[np.float64]) -> None:
+            nonlocal ncur
+            un_i = up[i].reshape(-1) / np.trace(up[i])
+            rec_up.append(un_i)
+            rec_comb.append((k_low[pos].copy(), mu))
+            cur_un[ncur] = un_i
+            cur_pos.append(np.asarray(pos))
+            cur_mu.append(mu)
+            ncur += 1
+
         for i in order:
             st.candidates += 1
             if nk == 0:
@@ -852,39 +970,52 @@ class _Pruner:
             to_unit = whiten[i]
             hint = np.zeros(0, dtype=np.int64)
             if self.pairwise:  # 2. a single kept matrix below P_upper_i
-                near = np.flatnonzero(np.all(k_d[:nk] <= up_d[i] * grow, axis=1))
+                near = np.flatnonzero((axes[i] @ k_v[:nk].T).max(axis=0) <= grow)
+                near = near[np.all(k_d[near] <= up_d[i] * grow, axis=1)]
                 if near.size:
-                    top = np.linalg.eigvalsh(to_unit @ k_low[near] @ to_unit.T)[:, -1]
-                    if np.min(top) <= grow:
+                    unit = to_unit @ k_low[near] @ to_unit.T
+                    bound = self._top_lower_bound(unit)
+                    maybe = bound <= grow  # only these can pass; the eigenvalues decide
+                    if maybe.any() and np.linalg.eigvalsh(unit[maybe])[:, -1].min() <= grow:
                         st.pairwise_rejections += 1
                         continue
-                    hint = near[np.argsort(top)[: self.SUBSET // 2]]
-            if match.shape[1]:  # 3. combinations that discarded the nearest ones last time
-                combos, positions = [], []
-                for r in match[i]:
-                    mats, mu = self.prev_comb[r]
-                    dist = k_v2[:nk][None, :] - 2.0 * mats.reshape(len(mu), -1) @ k_v[:nk].T
-                    pos = np.argmin(dist, axis=1)
-                    combos.append(np.einsum("j,jab->ab", mu, k_low[pos]))
-                    positions.append(pos)
-                tops = np.linalg.eigvalsh(to_unit @ np.asarray(combos) @ to_unit.T)[:, -1]
+                    hint = near[np.argsort(bound)[: self.SUBSET // 2]]
+            positions, weights = [], []
+            if match.shape[1]:  # 3. combinations that discarded the nearest ones last time,
+                # on this iteration's kept matrices nearest to theirs
+                mats = [self.prev_comb[r][0] for r in match[i]]
+                dist = k_v2[:nk][None, :] - 2.0 * np.concatenate(mats).reshape(-1, n * n) @ k_v[:nk].T
+                nearest = np.argmin(dist, axis=1)
+                ends = np.cumsum([len(m) for m in mats])
+                starts = np.concatenate([[0], ends[:-1]])
+                for r, lo, hi in zip(match[i], starts, ends):
+                    positions.append(nearest[lo:hi])
+                    weights.append(self.prev_comb[r][1])
+            if self.warm and ncur:  # ... and the nearest ones this iteration
+                un_i = up[i].reshape(-1) / np.trace(up[i])
+                d2 = ((cur_un[:ncur] - un_i) ** 2).sum(axis=1)
+                m = min(self.MATCHES, ncur)
+                for r in np.argpartition(d2, m - 1)[:m]:
+                    positions.append(cur_pos[r])
+                    weights.append(cur_mu[r])
+            if positions:
+                combos = _combinations(k_low, positions, weights)
+                tops = np.linalg.eigvalsh(to_unit @ combos @ to_unit.T)[:, -1]
                 hit = int(np.argmin(tops))
                 if tops[hit] <= grow:
                     st.warm_rejections += 1
-                    rec_up.append(up[i].reshape(-1) / np.trace(up[i]))
-                    rec_comb.append((k_low[positions[hit]].copy(), self.prev_comb[match[i][hit]][1]))
+                    record(i, positions[hit], weights[hit])
                     continue
                 hint = np.concatenate([hint, *positions])
             # 4. SDP on the kept matrices that are smallest where P_upper_i comes closest
             tight = np.argpartition(ratio, min(self.SUBSET, ratio.size - 1))[: self.SUBSET]
-            subset = np.unique(np.concatenate([v_arg[tight], hint]))
+            subset = _sorted_union(nk, v_arg[tight], hint)
             witness, support, mu = self._sdp_keeps(nk, subset, k_low, to_unit)
             if witness is not None:
                 add(i, witness)
             else:
                 st.sdp_rejections += 1
-                rec_up.append(up[i].reshape(-1) / np.trace(up[i]))
-                rec_comb.append((k_low[support].copy(), mu))
+                record(i, support, mu)
         self.prev_up = np.asarray(rec_up).reshape(-1, n * n)
         self.prev_comb = rec_comb
         return kept[:nk].copy(), found[:nk].copy()
@@ -934,7 +1065,32 @@ class _Pruner:
                 continue
             idx = np.flatnonzero(cand)
             extra = idx[np.argsort(g[idx])[::-1][: self.GROW]]
-            subset = np.unique(np.concatenate([subset, extra]))
+            subset = _sorted_union(nk, subset, extra)
+
+
+def _combinations(
+    mats: NDArray[np.float64],
+    positions: Sequence[NDArray[np.int64]],
+    weights: Sequence[NDArray[np.float64]],
+) -> NDArray[np.float64]:
+    """``sum_j weights[m][j] mats[positions[m][j]]`` for every ``m``, in one product (the
+    lists are padded with weight 0): (M, n, n)."""
+    width = max(len(w) for w in weights)
+    idx = np.zeros((len(weights), width), dtype=np.int64)
+    mu = np.zeros((len(weights), width))
+    for m, (pos, w) in enumerate(zip(positions, weights)):
+        idx[m, : len(w)] = pos
+        mu[m, : len(w)] = w
+    return np.einsum("ml,mlab->mab", mu, mats[idx])
+
+
+def _sorted_union(size: int, *parts: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Sorted distinct values of index arrays into ``range(size)`` (``np.unique`` of their
+    concatenation, without its sort: a mask is cheaper for these short lists)."""
+    mask = np.zeros(size, dtype=bool)
+    for part in parts:
+        mask[part] = True
+    return np.flatnonzero(mask)
 
 
 def _whiteners(p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -1041,9 +1197,10 @@ def relaxed_value_iteration(
         Keep candidates that beat ``V_k`` at a known direction without an SDP. With
         ``pairwise``, ``warm`` and this all off, every candidate but the first goes to the SDP
         (the plain algorithm; for benchmarks).
-    sdp_backend : {"clarabel", "cvxpy"}, optional
-        Pose the SDP for CLARABEL directly in conic form (default; about a tenth of the
-        overhead per solve) or through cvxpy (the reference; same answers).
+    sdp_backend : {"clarabel", "clarabel-rebuild", "cvxpy"}, optional
+        Pose the SDP for CLARABEL directly in conic form with persistent solvers (default),
+        the same with a new solver per SDP (the earlier path; for benchmarks), or through
+        cvxpy (the reference; same answers).
     seed : int, optional
         Seed of the random directions.
     progress : callable, optional
@@ -1110,6 +1267,9 @@ def _iterate(
     witnesses = np.zeros((0, n))
     n_k: list[int] = []
     crit_ratio: list[tuple[float, float]] = []
+    bracket: list[tuple[float, float]] = []
+    change: list[float] = []
+    n2 = n * n
 
     for k in range(1, iterations + 2):
         if progress is not None:
@@ -1126,7 +1286,14 @@ def _iterate(
         src_idx = np.tile(np.arange(kept.shape[0]), n_modes)
         hints = _preimages(checked, gains, witnesses)
         sel, witnesses = pruner.prune(low_f, up_f, hints)  # steps 5-12
+        v_prev = (kept.reshape(-1, n2) @ crit_w).min(axis=0)
         kept = low_f[sel]
+        # what the construction guarantees: V_k between the propagations of V_{k-1}
+        bracket.append(_criterion_ratios(kept, low, up, crit_w))
+        v_new = (kept.reshape(-1, n2) @ crit_w).min(axis=0)
+        moved = (v_prev > 0.0) & (v_new > 0.0)
+        change.append(float(np.max(np.maximum(v_new[moved] / v_prev[moved], v_prev[moved] / v_new[moved])))
+                      if moved.any() else float("nan"))
         kept_seq = np.concatenate([src_mode[sel, None].astype(np.int8), kept_seq[src_idx[sel]]], axis=1)
         kept_gain = gains.reshape(-1, m, n)[sel]
         n_k.append(len(sel))
@@ -1140,6 +1307,8 @@ def _iterate(
         n_k=np.asarray(n_k, dtype=np.int64),
         criterion=np.all(ratios <= 1.0 + 1e-9, axis=1),
         criterion_ratio=ratios,
+        bracket_ratio=np.asarray(bracket, dtype=float).reshape(-1, 2),
+        value_change=np.asarray(change, dtype=float),
         alpha_low=float(alpha_low),
         alpha_high=float(alpha_high),
         discount=lam,
