@@ -19,7 +19,7 @@ from bus.messages import Status
 from bus.scenario import scenario_from_dict
 from orchestrator.summary import world_states
 
-__all__ = ["FootprintViolation", "footprint_violations"]
+__all__ = ["FootprintViolation", "FootprintReport", "footprint_report", "footprint_violations"]
 
 
 @dataclass(frozen=True)
@@ -29,11 +29,42 @@ class FootprintViolation:
     margin_m: float  # signed distance of the footprint to the region's boundary (negative: outside)
 
 
+@dataclass(frozen=True)
+class FootprintReport:
+    """What :func:`footprint_report` found.
+
+    Attributes
+    ----------
+    checks : int
+        Footprint-in-region checks made.
+    violations : int
+        How many of them found the footprint outside (all of them, not only ``first``).
+    first : list of FootprintViolation
+        The first ``max_report`` violations.
+    worst_m : float
+        The smallest footprint-to-boundary margin seen, metres (negative: outside);
+        inf when nothing was checked.
+    """
+
+    checks: int
+    violations: int
+    first: list
+    worst_m: float
+
+
 def footprint_violations(log_path: Path, *, tol: float = 1e-3, max_report: int = 20) -> tuple[int, list]:
-    """Count footprint-outside-region events; return (checks made, first violations).
+    """``(checks made, first violations)`` of :func:`footprint_report` (the count of all
+    violations is its ``violations``; ``first`` stops at ``max_report``)."""
+    report = footprint_report(log_path, tol=tol, max_report=max_report)
+    return report.checks, report.first
+
+
+def footprint_report(log_path: Path, *, tol: float = 1e-3, max_report: int = 20) -> FootprintReport:
+    """Check every published safe region against the footprints the world recorded.
 
     Only agents that publish a safe region are checked (a region of fewer than three
     vertices, e.g. a ``hold`` agent, is skipped), and dead agents are not checked.
+    ``tol`` is in metres.
     """
     from agents.behavior import AgentContext
     from agents.twolevel import vehicle_model
@@ -47,7 +78,7 @@ def footprint_violations(log_path: Path, *, tol: float = 1e-3, max_report: int =
     for st in log.decoded("commflock/*/agent/*/status", Status):
         if len(st.safe_region) >= 3:
             regions.setdefault(st.id, {})[st.k] = Polygon(st.safe_region)
-    checks = 0
+    checks, count, worst = 0, 0, float("inf")
     violations: list[FootprintViolation] = []
     for agent, by_k in regions.items():
         for k, region in by_k.items():
@@ -58,6 +89,9 @@ def footprint_violations(log_path: Path, *, tol: float = 1e-3, max_report: int =
                 x, y, theta = state.poses[agent]
                 margin = footprint_margin(models[agent].footprint(PoseState(x, y, theta)), region)
                 checks += 1
-                if margin < -tol and len(violations) < max_report:
-                    violations.append(FootprintViolation(agent, kk, margin))
-    return checks, violations
+                worst = min(worst, margin)
+                if margin < -tol:
+                    count += 1
+                    if len(violations) < max_report:
+                        violations.append(FootprintViolation(agent, kk, margin))
+    return FootprintReport(checks, count, violations, worst)

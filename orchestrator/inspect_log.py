@@ -46,11 +46,11 @@ def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]
 
         footprints = any(g["vehicle"] in ("kinematic-car", "dynamic-car") for g in json.loads(text)["groups"])
     if footprints and text and not log.truncated:
-        from orchestrator.checks import footprint_violations
+        from orchestrator.checks import footprint_report
 
-        checks, bad = footprint_violations(path)
-        footprint = {"checks": checks, "violations": len(bad),
-                     "first": [{"agent": v.agent, "k": v.k, "margin_m": v.margin_m} for v in bad[:5]]}
+        report = footprint_report(path)
+        footprint = {"checks": report.checks, "violations": report.violations,
+                     "first": [{"agent": v.agent, "k": v.k, "margin_m": v.margin_m} for v in report.first[:5]]}
     return {
         "footprints": footprint,
         "path": str(path),
