@@ -26,6 +26,7 @@ from bus.errors import ScenarioError
 __all__ = [
     "Obstacle",
     "WorldSpec",
+    "GroundNoiseSpec",
     "GoalSpec",
     "StartSpec",
     "GroupSpec",
@@ -55,13 +56,31 @@ class Obstacle:
 
 
 @dataclass(frozen=True)
+class GroundNoiseSpec:
+    """Uneven ground (thesis §4.5.2): random pose disturbances of every moving body.
+
+    Standard deviations accumulated over one metre driven (a random walk in distance, as
+    :class:`agents.vehicles.GroundNoise`): ``position_std`` [m per sqrt(m)] on each axis,
+    ``heading_std`` [rad per sqrt(m)]. Both 0 (the default): flat ground.
+    """
+
+    position_std: float = 0.0
+    heading_std: float = 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.position_std > 0.0 or self.heading_std > 0.0
+
+
+@dataclass(frozen=True)
 class WorldSpec:
-    """World bounds (xmin, ymin, xmax, ymax) [m], obstacles, physics substeps per tick."""
+    """World bounds (xmin, ymin, xmax, ymax) [m], obstacles, physics substeps per tick, ground noise."""
 
     bounds: tuple[float, float, float, float] = (-10.0, -10.0, 10.0, 10.0)
     obstacles: tuple[Obstacle, ...] = ()
     substeps: int = 10
     walls: bool = True
+    ground_noise: GroundNoiseSpec = GroundNoiseSpec()
 
 
 @dataclass(frozen=True)
@@ -380,8 +399,12 @@ def _world(f: _Fields) -> WorldSpec:
     obstacles = tuple(_obstacle(o) for o in f.tables("obstacles"))
     substeps = f.integer("substeps", 10, lo=1, hi=1000)
     walls = f.flag("walls", True)
+    noise = f.table("ground_noise")
+    ground = GroundNoiseSpec(position_std=noise.number("position_std", 0.0, lo=0.0, hi=10.0),
+                             heading_std=noise.number("heading_std", 0.0, lo=0.0, hi=math.pi))
+    noise.done()
     f.done()
-    return WorldSpec(bounds=bounds, obstacles=obstacles, substeps=substeps, walls=walls)
+    return WorldSpec(bounds=bounds, obstacles=obstacles, substeps=substeps, walls=walls, ground_noise=ground)
 
 
 def _start(f: _Fields) -> StartSpec:
@@ -640,6 +663,8 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
             obstacles=tuple(Obstacle(tuple(map(tuple, o["polygon"])), o["name"]) for o in world["obstacles"]),
             substeps=world["substeps"],
             walls=world["walls"],
+            # logs written before ground noise existed have flat ground
+            ground_noise=GroundNoiseSpec(**world.get("ground_noise", {})),
         ),
         goal=GoalSpec(
             position=tuple(data["goal"]["position"]) if data["goal"]["position"] is not None else None,

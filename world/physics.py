@@ -5,6 +5,13 @@ commanded inputs over ``substeps`` pymunk steps, re-applying the vehicle model a
 substep (so a car's heading turns while it drives), and counts every contact that begins
 between two agents or between an agent and an obstacle or wall from pymunk's collision
 callbacks. That count, not anything an agent says of itself, is the safety figure.
+
+Uneven ground (the scenario's ``[world.ground_noise]``, off by default): each tick every
+body that moves gets a random disturbance of its position and heading, a random walk in
+the distance it drives (:class:`bus.scenario.GroundNoiseSpec`), applied as an extra
+velocity of the drive over the tick -- so contacts still win and a disturbed body pushes
+rather than jumps. The draws of tick k come from a numpy Generator seeded with the
+scenario's seed and k, so a run is reproducible and a restarted world draws the same.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ __all__ = ["BodySpec", "World", "body_specs", "CMD_BRAKE"]
 
 AGENT = 1
 OBSTACLE = 2
+_GROUND_STREAM = 0x6D0
 CMD_BRAKE = ("velocity", (0.0, 0.0))
 
 
@@ -121,6 +129,9 @@ class World:
         self.bodies: list[pymunk.Body] = []
         self.drives: list[pymunk.Body] = []
         self.speed = np.zeros(len(starts))  # dynamic-car speed state [m/s]
+        self.ground = scenario.world.ground_noise
+        self.k = 0                            # the tick the next step integrates
+        self._slip = np.zeros((len(starts), 3))  # this tick's ground disturbance: vx, vy [m/s], omega [rad/s]
         for spec, (x, y) in zip(self.specs, starts):
             self.bodies.append(self._add_agent(spec, x, y, scenario.agent_group(len(self.bodies)).start.heading_rad))
         self._obstacle_union = shapely.union_all(self.obstacles) if self.obstacles else None
@@ -177,24 +188,50 @@ class World:
         self.contacts_agent_obstacle += 1
 
     # -- stepping ---------------------------------------------------------------------
-    def step(self, commands: list[tuple[str, tuple[float, float]]]) -> None:
-        """Integrate one tick of ``dt`` with one command (kind, u) per agent id."""
+    def step(self, commands: list[tuple[str, tuple[float, float]]], k: int | None = None) -> None:
+        """Integrate one tick of ``dt`` with one command (kind, u) per agent id.
+
+        ``k`` is the tick being integrated (default: one after the last), which seeds the
+        ground noise.
+        """
+        if k is not None:
+            self.k = int(k)
+        self._slip = self.ground_slip(self.k)
+        self.k += 1
         h = self.dt / self.substeps
         for _ in range(self.substeps):
             for i, (body, spec, (kind, u)) in enumerate(zip(self.bodies, self.specs, commands)):
                 self._apply(i, body, self.drives[i], spec, kind, u, h)
             self.space.step(h)
 
+    def ground_slip(self, k: int) -> np.ndarray:
+        """The uneven ground's disturbance of tick ``k`` as velocities, (N, 3): vx, vy [m/s], omega [rad/s].
+
+        Over the tick a body driving ``s`` metres (its speed now times ``dt``) is displaced
+        by ``position_std * sqrt(s)`` per axis and turned by ``heading_std * sqrt(s)``
+        (standard deviations); zero without ground noise or for a body at rest.
+        """
+        n = len(self.bodies)
+        if not self.ground.enabled or n == 0:
+            return np.zeros((n, 3))
+        rng = np.random.default_rng([self.scenario.seed, int(k), _GROUND_STREAM])
+        draws = rng.standard_normal((n, 3))
+        speed = np.hypot(*self.velocities()[:, :2].T)
+        scale = np.sqrt(speed * self.dt) / self.dt
+        std = np.array([self.ground.position_std, self.ground.position_std, self.ground.heading_std])
+        return draws * std * scale[:, None]
+
     def _apply(self, i: int, body: pymunk.Body, drive: pymunk.Body, spec: BodySpec, kind: str,
                u: tuple[float, float], h: float) -> None:
         theta = body.angle
+        slip = self._slip[i]
         if kind == "velocity":
             vx, vy = u
             speed = math.hypot(vx, vy)
             if speed > spec.v_max:
                 vx, vy = vx * spec.v_max / speed, vy * spec.v_max / speed
-            drive.velocity = (vx, vy)
-            body.angular_velocity = 0.0
+            drive.velocity = (vx + slip[0], vy + slip[1])
+            body.angular_velocity = slip[2]
             return
         if kind == "unicycle":
             v = _clip(u[0], spec.v_max)
@@ -206,8 +243,8 @@ class World:
             self.speed[i] = _clip(self.speed[i] + _clip(u[0], spec.a_max) * h, spec.v_max)
             v = float(self.speed[i])
             omega = v / spec.wheelbase * math.tan(_clip(u[1], spec.delta_max)) if spec.wheelbase else 0.0
-        drive.velocity = (v * math.cos(theta), v * math.sin(theta))
-        body.angular_velocity = omega
+        drive.velocity = (v * math.cos(theta) + slip[0], v * math.sin(theta) + slip[1])
+        body.angular_velocity = omega + slip[2]
 
     # -- reading ----------------------------------------------------------------------
     def poses(self) -> np.ndarray:

@@ -258,7 +258,7 @@ class WorldLoop:
             else:
                 self.wait_for_commands(k, expected)
             t2 = time.perf_counter()
-            self.world.step(self.commands_for(k, expected))
+            self.world.step(self.commands_for(k, expected), k=k)
             self.timing = {"publish_ms": 1e3 * (t1 - t0), "wait_ms": 1e3 * (t2 - t1),
                            "physics_ms": 1e3 * (time.perf_counter() - t2)}
         self.k = ticks
