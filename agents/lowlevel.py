@@ -103,6 +103,7 @@ __all__ = [
     "LowLevelController",
     "turn_then_straight",
     "sample_path",
+    "brake_length",
     "MODES",
 ]
 
@@ -144,6 +145,15 @@ class LowLevelParams:
     switch_margin : float
         A committed manoeuvre is abandoned for a direct leg only if that saves this much
         time, seconds (hysteresis).
+    carry_speed : bool
+        Dynamic car: on the closing straight, brake only as much as the free run of W
+        beyond the waypoint requires instead of stopping at it, and count the waypoint
+        reached when passing it (within ``pass_tol``). The car then keeps moving between
+        waypoints that a high level replans faster than the car stops; the per-tick guard
+        still keeps a full brake inside W. Off: stop at every waypoint (Fig. 4.18).
+    pass_tol : float
+        With ``carry_speed``: a waypoint passed this close sideways counts as reached,
+        metres.
     """
 
     goal_tol: float = 0.05
@@ -158,6 +168,8 @@ class LowLevelParams:
     shuffle_moves: int = 8
     brake_ratio: float = 0.8
     switch_margin: float = 0.05
+    carry_speed: bool = False
+    pass_tol: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("goal_tol", "resolution"):
@@ -168,7 +180,7 @@ class LowLevelParams:
             value = getattr(self, name)
             if not (0.0 < value <= 1.0):
                 raise ValueError(f"{name} must be in (0, 1], got {value!r}")
-        for name in ("heading_tol", "tol", "gear_penalty", "switch_margin"):
+        for name in ("heading_tol", "tol", "gear_penalty", "switch_margin", "pass_tol"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
@@ -1284,7 +1296,8 @@ def _car_step(st: ControllerState, pose: PoseState, dt: float):
     tx, ty = st.waypoint
     dist = math.hypot(tx - p[0], ty - p[1])
     moving = abs(pose.speed) > 1e-6 and isinstance(veh, DynamicCar)
-    if dist <= prm.goal_tol or (st.mode == "arrived" and dist <= 2.0 * prm.goal_tol):
+    if (dist <= prm.goal_tol or (st.mode == "arrived" and (dist <= 2.0 * prm.goal_tol or (moving and prm.carry_speed)))
+            or (moving and prm.carry_speed and _passing(st, pose, p, dt))):
         st = replace(st, segments=(), final=None, mode="arrived")
         return st, _brake(st, pose, dt)
     if st.mode == "blocked":
@@ -1310,6 +1323,18 @@ def _car_step(st: ControllerState, pose: PoseState, dt: float):
             if st.mode == "blocked":
                 return _blocked(st, pose, dt)
     return _blocked(st, pose, dt)
+
+
+def _passing(st: ControllerState, pose: PoseState, p: NDArray, dt: float) -> bool:
+    """On the closing leg, whether the car passes the waypoint within this tick (ahead by
+    at most this tick's travel, within ``pass_tol`` sideways)."""
+    if st.segments or st.final is None:
+        return False
+    tx, ty = st.waypoint
+    c, s = math.cos(p[2]), math.sin(p[2])
+    along = math.copysign(1.0, pose.speed) * (c * (tx - p[0]) + s * (ty - p[1]))
+    side = -s * (tx - p[0]) + c * (ty - p[1])
+    return along <= abs(pose.speed) * dt and abs(side) <= st.params.pass_tol and along > -st.params.pass_tol
 
 
 def _blocked(st: ControllerState, pose: PoseState, dt: float):
@@ -1350,12 +1375,18 @@ def _command_for(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Se
         # a whole number of ticks, each slightly slower than the cap, ends the segment exactly
         ticks = max(1, math.ceil(seg.length / (cap * dt) - 1e-9))
         return (seg.direction * seg.length / (ticks * dt), delta)
-    return (_accel(veh, prm, pose, plan, cap, dt), delta)
+    runout = 0.0
+    if prm.carry_speed and closing and len(plan) == 1 and seg.direction > 0:
+        # the free straight run of W beyond the waypoint: braking may end there
+        end = _advance(p, seg)
+        runout = _longest_move(st, np.array(end), Segment(1, 0.0, veh.braking_distance(cap, prm.brake_ratio * veh.a_max)))
+    return (_accel(veh, prm, pose, plan, cap, dt, runout), delta)
 
 
 def _accel(veh: DynamicCar, prm: LowLevelParams, pose: PoseState, plan: list[Segment],
-           cap0: float, dt: float) -> float:
-    """Acceleration tracking the speed profile along the remaining plan."""
+           cap0: float, dt: float, runout: float = 0.0) -> float:
+    """Acceleration tracking the speed profile along the remaining plan (stopping
+    ``runout`` metres beyond its end when the whole plan is one gear)."""
     d = plan[0].direction
     v = pose.speed
     if v * d < -1e-9:                       # moving the wrong way: brake first
@@ -1372,6 +1403,8 @@ def _accel(veh: DynamicCar, prm: LowLevelParams, pose: PoseState, plan: list[Seg
             allow = min(allow, math.sqrt(_speed_cap(veh, prm, seg) ** 2 + 2.0 * ab * reach))
         ahead += seg.length
         s_stop = ahead
+    if all(seg.direction == d for seg in plan):
+        s_stop += runout
     rest = s_stop - 0.5 * u * dt
     if rest <= 0.0:
         v1 = 0.0
@@ -1403,31 +1436,48 @@ def _arc_ok(st: ControllerState, p: NDArray, lo: float, hi: float, kappa: float)
     return _inside(st, _arc_samples(p, hi, kappa, spacing, s_from=lo)) is None
 
 
+def brake_length(vehicle: DynamicCar, speed: float, dt: float) -> float:
+    """Signed distance a full brake from ``speed`` (m/s) drives, metres.
+
+    Discrete braking (``a = -v/dt`` in the last tick of ``dt`` seconds) runs at most
+    ``a_max dt^2 / 8`` further than the continuous ``v^2 / (2 a_max)``.
+    """
+    v = float(np.clip(speed, -vehicle.v_max, vehicle.v_max))
+    if v == 0.0:
+        return 0.0
+    return math.copysign(vehicle.braking_distance(v) + vehicle.a_max * dt * dt / 8.0, v)
+
+
+def _brake_ok(st: ControllerState, pose: PoseState, dt: float, delta: float) -> bool:
+    s = brake_length(st.vehicle, pose.speed, dt)
+    return _arc_ok(st, _pose(pose), min(0.0, s), max(0.0, s), st.vehicle.curvature_of(delta))
+
+
 def _brake_steer(st: ControllerState, pose: PoseState, dt: float, prefer=()) -> float | None:
     """A steering angle along which a full brake from ``pose`` keeps the footprint in W."""
     veh: DynamicCar = st.vehicle
-    v = float(np.clip(pose.speed, -veh.v_max, veh.v_max))
-    # discrete braking (a = -v/dt in the last tick) runs at most a_max dt^2 / 8 further
-    dist = veh.braking_distance(v) + veh.a_max * dt * dt / 8.0 if v != 0.0 else 0.0
-    s = math.copysign(dist, v)
-    p = _pose(pose)
     for delta in (*prefer, 0.0, veh.delta_max, -veh.delta_max):
-        if _arc_ok(st, p, min(0.0, s), max(0.0, s), veh.curvature_of(delta)):
+        if _brake_ok(st, pose, dt, delta):
             return delta
     return None
 
 
 def _guard(st: ControllerState, pose: PoseState, cmd, dt: float) -> bool:
-    """Whether the coming tick stays in W (and, for the dynamic car, whether after it some
-    full brake at constant steering still keeps the footprint in W)."""
+    """Whether the coming tick stays in W (and, for the dynamic car, whether after it a
+    full brake keeping the commanded steering still keeps the footprint in W).
+
+    The brake must be along the *commanded* steering, not just some steering: at the
+    next replanning that brake path is the car's claim (:func:`agents.twolevel.brake_claim`),
+    which its neighbours estimate from the heading change they sense, so it has to be
+    inside the region the car drove in.
+    """
     veh = st.vehicle
     lo, hi, kappa = _tick_arc(veh, pose, cmd, dt)
     if not _arc_ok(st, _pose(pose), lo, hi, kappa):
         return False
     if isinstance(veh, KinematicCar):
         return True
-    after = veh.step(pose, cmd, dt)
-    return _brake_steer(st, after, dt, prefer=(veh.clip_command(cmd)[1],)) is not None
+    return _brake_ok(st, veh.step(pose, cmd, dt), dt, veh.clip_command(cmd)[1])
 
 
 def _brake(st: ControllerState, pose: PoseState, dt: float) -> tuple[float, float]:

@@ -6,6 +6,18 @@ every control tick (:mod:`agents.lowlevel`) keeping its whole footprint inside W
 unshrunk region ``V_i ∩ L_i ∩ S_i``: regions of different agents are disjoint, so
 footprints that stay inside them cannot touch.
 
+A moving dynamic car cannot stop at once, so what it holds at a replanning is not its
+footprint but its **claim**: the footprint swept along a full brake that keeps the
+steering of its last command (:func:`brake_claim`). The low level guarantees that this
+brake path stays inside the region it drove in (its per-tick guard), so the claims of
+different cars are disjoint. Neighbours estimate a car's claim from what they sense --
+its pose now and one tick ago give its speed and path curvature -- and grow the estimate
+by the estimation error bounds (:func:`neighbour_claim`), so it contains the true one.
+Each car's region is then ``(W ∪ own claim) - neighbours' estimated claims``, and the
+regions of all cars remain disjoint while each contains its owner's footprint and brake
+path. Without claims a car that replanned at speed was handed a region it could not stop
+in, braked, and left it (fig4.20: footprints up to 0.13 m outside).
+
 The thesis found (§4.5.3) that formation stability depends on the planning period: long
 periods let the cars reach their waypoints and the group behaves as in the point-agent
 analysis; short ones smooth the motion but disturb the formation. Both are a parameter
@@ -15,16 +27,27 @@ away (``plan_period_s``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
+import numpy as np
+import shapely
 from shapely.geometry import Polygon
 
 from agents.behavior import Action, AgentContext, Observation
-from agents.lowlevel import ControllerState, initial_state, lowlevel_step
-from agents.vehicles import DynamicCar, Holonomic, KinematicCar, PoseState, Unicycle
+from agents.lowlevel import ControllerState, LowLevelParams, brake_length, initial_state, lowlevel_step
+from agents.vehicles import DynamicCar, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle, arc_displacement, wrap_angle
 
-__all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "needs_two_levels", "CMD_KIND"]
+__all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "needs_two_levels", "brake_claim", "neighbour_claim",
+           "CMD_KIND"]
+
+#: curvature error of a path estimated from two sensed poses one tick apart, 1/m (the
+#: world's car follows (4.16) up to pymunk's joint: measured below 0.009 on fig4.20)
+KAPPA_ERROR = 0.012
+#: speed error of ``chord / dt`` against the speed now, beyond ``a_max dt / 2``, m/s
+SPEED_ERROR = 0.05
+#: extra growth of an estimated claim, metres (covers differently sampled sweeps)
+SAMPLING_SLACK = 0.02
 
 #: the world's command kind for each vehicle of the scenario
 CMD_KIND = {"disc": "velocity", "unicycle": "unicycle", "kinematic-car": "car", "dynamic-car": "accel"}
@@ -48,6 +71,96 @@ def vehicle_model(ctx: AgentContext) -> Any:
                       a_max=float(p.get("a_max", 1.0)))
 
 
+def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float, curvature: float,
+                dt: float, *, grow: float = 0.0, spacing: float = 0.5) -> Polygon:
+    """The footprint swept while braking as hard as possible at constant curvature.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The car model (a :class:`~agents.vehicles.DynamicCar` brakes over a distance;
+        any other vehicle stops at once and claims its footprint).
+    pose : (x, y, theta)
+        Metres, radians.
+    speed : float
+        Signed speed along the heading, m/s (negative: reversing).
+    curvature : float
+        Path curvature kept while braking, 1/m.
+    dt : float
+        Control tick, seconds (the discrete brake's overrun, see
+        :func:`agents.lowlevel.brake_length`).
+    grow : float
+        Outward growth of every footprint, metres.
+    spacing : float
+        Largest distance between footprint samples along the path, metres; the hull of
+        consecutive samples covers the sweep between them.
+
+    Returns
+    -------
+    shapely Polygon
+
+    Examples
+    --------
+    >>> car = DynamicCar(4.0, 2.0, 2.5, 0.6, v_max=8.0, a_max=2.0)
+    >>> front = car.outline[:, 0].max()                # 3.25 m ahead of the rear axle
+    >>> round(float(brake_claim(car, (0.0, 0.0, 0.0), 4.0, 0.0, 0.1).bounds[2] - front), 4)  # 4^2 / (2 * 2) + 2 * 0.01 / 8
+    4.0025
+    """
+    x, y, theta = (float(v) for v in pose)
+    s_end = brake_length(vehicle, speed, dt) if isinstance(vehicle, DynamicCar) else 0.0
+    n = 1 + math.ceil(abs(s_end) * (1.0 + vehicle.reach * abs(curvature)) / spacing)
+    s = np.linspace(0.0, s_end, n)
+    dx, dy = arc_displacement(theta, s, curvature * s)
+    poses = np.column_stack([x + dx, y + dy, theta + curvature * s])
+    # between samples h apart a footprint point runs on a circle of radius <= 1/|k| + reach,
+    # at most (|k| + reach k^2) h^2 / 8 outside the chord the hull takes
+    h = abs(s_end) / max(n - 1, 1)
+    k = abs(curvature)
+    corners = vehicle.footprint_coords(poses, grow + (k + vehicle.reach * k * k) * h * h / 8.0)
+    if n == 1:
+        return Polygon(corners[0])
+    pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)
+    return shapely.union_all(shapely.convex_hull(shapely.multipoints(pairs)))
+
+
+def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
+                    before: tuple[float, float, float] | None, dt: float, *, grow: float = 0.0) -> Polygon:
+    """A superset of a neighbour's :func:`brake_claim`, from its pose now and one tick ago.
+
+    The chord between the two sensed positions gives the speed (the speed now is within
+    ``a_max dt / 2`` of ``chord / dt``, plus :data:`SPEED_ERROR`) and, with the heading
+    change, the curvature of its last command (within :data:`KAPPA_ERROR`); the claim is
+    swept at the upper speed bound and at the curvature and its two error bounds. With no
+    earlier pose the neighbour may be moving at ``v_max`` in any direction.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The neighbour's model.
+    pose, before : (x, y, theta)
+        Its sensed pose now and one tick earlier (None: not sensed then), metres, radians.
+    dt : float
+        Tick, seconds.
+    grow : float
+        Outward growth, metres.
+    """
+    if not isinstance(vehicle, DynamicCar):
+        return vehicle.footprint(np.asarray(pose, dtype=float), grow)
+    if before is None:
+        stop = brake_length(vehicle, vehicle.v_max, dt)
+        return vehicle.footprint(np.asarray(pose, dtype=float), grow + stop)
+    x, y, theta = pose
+    cx, cy = x - before[0], y - before[1]
+    chord = math.hypot(cx, cy)
+    sign = 1.0 if cx * math.cos(theta) + cy * math.sin(theta) >= 0.0 else -1.0
+    speed = sign * min(vehicle.v_max, chord / dt + 0.5 * vehicle.a_max * dt + SPEED_ERROR)
+    kappa = wrap_angle(theta - before[2]) / (sign * chord) if chord > 1e-6 else 0.0
+    kmax = vehicle.kappa_max
+    kappas = sorted({float(np.clip(kappa + e, -kmax, kmax)) for e in (-KAPPA_ERROR, 0.0, KAPPA_ERROR)})
+    # + SAMPLING_SLACK: the two sweeps are sampled at different points along the path
+    return shapely.union_all([brake_claim(vehicle, pose, speed, k, dt, grow=grow + SAMPLING_SLACK) for k in kappas])
+
+
 def needs_two_levels(ctx: AgentContext) -> bool:
     """Cars and unicycles always; discs when they plan less often than every tick."""
     period = float(ctx.group.params.get("plan_period_s", ctx.scenario.dt_s))
@@ -63,6 +176,12 @@ class TwoLevelMemory:
     waypoint: tuple[float, float] | None = None
     region: tuple[tuple[float, float], ...] = ()
     status: Action | None = None
+    # neighbours' sensed (id, x, y, theta) at the last two distinct ticks: a tick's sense
+    # may arrive twice, and the one before it is what the claims are estimated from
+    seen_k: int = -1
+    seen: tuple[tuple[int, float, float, float], ...] = ()
+    prev_k: int = -1
+    prev: tuple[tuple[int, float, float, float], ...] = ()
 
 
 class TwoLevel:
@@ -81,11 +200,26 @@ class TwoLevel:
         self.plan_every = max(1, int(round(period / ctx.scenario.dt_s)))
         self._polygons: dict[tuple, Polygon] = {}
         self.margin = float(ctx.group.params.get("footprint_margin_m", 0.05))
+        # a dynamic car keeps its speed from one waypoint to the next where W lets it
+        # brake beyond the waypoint (agents.lowlevel.LowLevelParams.carry_speed)
+        self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)))
+        # the high level keeps its point δ clear of obstacles; a car manoeuvring in W can
+        # bring its reference point closer (see _unstick)
+        safety = getattr(high, "params", None) or getattr(high, "safety", None)
+        self.clearance = float(getattr(safety, "clearance", 0.0) or 0.0)
+        obstacles = [Polygon(o.polygon) for o in ctx.scenario.world.obstacles]
+        self._grown = shapely.union_all(obstacles).buffer(self.clearance) if obstacles and self.clearance else None
         n = ctx.scenario.agent_count
         self.models = [vehicle_model(AgentContext(i, ctx.scenario, ctx.scenario.agent_group(i))) for i in range(n)]
+        # a neighbour farther than this cannot claim anything of our region: our region
+        # lies within the sensing disc (r_max / 2) plus our claim, its claim within its
+        # brake path at v_max plus its reach
+        ends = [m.reach + (brake_length(m, m.v_max, ctx.dt) if isinstance(m, DynamicCar) else 0.0)
+                for m in self.models + [self.vehicle]]
+        self._relevant = 0.5 * ctx.group.r_max_m + 2.0 * max(ends) + 4.0 * self.margin
 
     def initial_state(self) -> TwoLevelMemory:
-        return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle))
+        return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle, self.low_params))
 
     def _polygon(self, coords: tuple[tuple[float, float], ...]) -> Polygon:
         poly = self._polygons.get(coords)
@@ -101,53 +235,101 @@ class TwoLevel:
             return tuple(float(c) for c in stop(pose, self.ctx.dt))
         return (0.0, 0.0)
 
-    def _own_region(self, coords: tuple[tuple[float, float], ...], obs: Observation) -> tuple:
-        """The high level's W, made to hold our footprint and none of our neighbours'.
+    def _own_region(self, coords: tuple[tuple[float, float], ...], obs: Observation, state: TwoLevelMemory,
+                    speed: float) -> tuple:
+        """The high level's W, made to hold our claim and none of our neighbours'.
 
-        The high level sees points (rear axles); vehicles have extent. W' = (W ∪ own
-        footprint) minus every sensed neighbour's footprint grown by a margin. As all
-        agents plan at the same tick from the same instant, the regions stay disjoint:
-        what one adds (its own footprint) is what every neighbour removes.
+        The high level sees points (rear axles); vehicles have extent and, for the dynamic
+        car, a brake path. W' = (W ∪ own claim) minus every sensed neighbour's estimated
+        claim, all grown by a margin (see the module docstring). As all agents plan at the
+        same tick from the same instant, the regions stay disjoint: what one adds is
+        contained in what every neighbour removes. With no W from the high level (it
+        yields, or found none) the car keeps its claim, to brake in.
         """
-        if len(coords) < 3 or isinstance(self.vehicle, Holonomic):
+        if isinstance(self.vehicle, Holonomic):
             return coords
-        from shapely import union_all
-
         x, y, theta = (float(v) for v in obs.pose)
-        region = Polygon(coords).union(self.vehicle.footprint(PoseState(x, y, theta)).buffer(self.margin))
-        others = []
+        kappa = self.vehicle.curvature_of(state.low.last_command[1]) if isinstance(self.vehicle, DynamicCar) else 0.0
+        mine = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, grow=self.margin)
+        region = Polygon(coords).union(mine) if len(coords) >= 3 else mine
+        if obs.k == 0:          # every body starts at rest
+            before = {int(i): (float(p[0]), float(p[1]), 0.0) for i, p in zip(obs.neighbor_ids, obs.neighbor_positions)}
+            if obs.neighbor_headings is not None:
+                before = {i: (b[0], b[1], float(h)) for (i, b), h in zip(before.items(), obs.neighbor_headings)}
+        else:
+            last = state.seen if state.seen_k == obs.k - 1 else state.prev if state.prev_k == obs.k - 1 else ()
+            before = {int(i): (bx, by, bt) for i, bx, by, bt in last}
         headings = obs.neighbor_headings
+        others = []
         for j, (nid, pos) in enumerate(zip(obs.neighbor_ids, obs.neighbor_positions)):
             th = float(headings[j]) if headings is not None and j < len(headings) else 0.0
             model = self.models[int(nid)] if 0 <= int(nid) < len(self.models) else self.vehicle
-            others.append(model.footprint(PoseState(float(pos[0]), float(pos[1]), th)).buffer(self.margin))
+            pose_j = (float(pos[0]), float(pos[1]), th)
+            if math.hypot(pose_j[0] - x, pose_j[1] - y) > self._relevant:
+                continue
+            others.append(neighbour_claim(model, pose_j, before.get(int(nid)), self.ctx.dt, grow=self.margin))
         if others:
-            region = region.difference(union_all(others))
+            region = region.difference(shapely.union_all(others))
         if region.geom_type != "Polygon":
             parts = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
-            mine = Polygon(self.vehicle.footprint(PoseState(x, y, theta)))
-            parts.sort(key=lambda g: (not g.intersects(mine), -g.area))
+            own = self.vehicle.footprint(PoseState(x, y, theta))
+            parts.sort(key=lambda g: (not g.intersects(own), -g.area))
             region = parts[0] if parts else Polygon()
         if region.is_empty:
             return ()
         return tuple((float(a), float(b)) for a, b in list(region.exterior.coords)[:-1])
 
+    def _unstick(self, waypoint: tuple[float, float], plan: Action, region: tuple, obs: Observation,
+                 ) -> tuple[float, float]:
+        """A waypoint that takes the reference point back where the high level can plan.
+
+        The high level treats the car as a disc of ``radius_m`` about its reference point
+        and keeps that point δ inside its cell and δ clear of obstacles (its shrunk region
+        W_δ). The low level keeps the *footprint* in W, which reaches up to the cell's
+        boundary and the obstacles, so two cars can end with their reference points
+        closer than 2δ, or one closer than δ to a ditch. From there the high level finds
+        no admissible step (W_δ does not contain the agent) and would keep the car
+        standing for good (fig4.20: two cars at the bridge for 200 s; fig4.16: six cars
+        in pairs for 300 s). When the high level stays put there, the waypoint becomes
+        the nearest point of W_δ or, if W_δ is empty, of W clear of the obstacles grown
+        by δ; the next plan starts from it. Otherwise the high level's waypoint stands.
+        """
+        q = shapely.Point(float(obs.pose[0]), float(obs.pose[1]))
+        if math.dist(waypoint, (q.x, q.y)) > 1e-6 or len(region) < 3:
+            return waypoint
+        shrunk = Polygon(plan.safe_region) if len(plan.safe_region) >= 3 else Polygon()
+        if not shrunk.is_empty and shrunk.is_valid:
+            target = shrunk if shrunk.contains(q) else shrunk.intersection(Polygon(region))
+        elif self._grown is not None and self._grown.contains(q):
+            target = Polygon(region).difference(self._grown)
+        else:
+            return waypoint
+        if target.is_empty or target.contains(q):
+            return waypoint
+        inner = target.buffer(-self.margin)
+        from shapely.ops import nearest_points
+
+        point = nearest_points(inner if not inner.is_empty else target, q)[0]
+        return (float(point.x), float(point.y))
+
     def step(self, state: TwoLevelMemory, obs: Observation) -> tuple[TwoLevelMemory, Action]:
         replan = state.waypoint is None or obs.k % self.plan_every == 0
-        if replan:
-            high_state, plan = self.high.step(state.high, obs)
-            waypoint = plan.waypoint if plan.waypoint is not None else (float(obs.pose[0]), float(obs.pose[1]))
-            region = self._own_region(plan.extra_region or plan.safe_region, obs)
-            state = TwoLevelMemory(high=high_state, low=state.low, waypoint=waypoint, region=region, status=plan)
         x, y, theta = (float(v) for v in obs.pose)
         speed = math.hypot(float(obs.velocity[0]), float(obs.velocity[1]))
         if math.cos(theta) * float(obs.velocity[0]) + math.sin(theta) * float(obs.velocity[1]) < 0:
             speed = -speed
+        if replan:
+            high_state, plan = self.high.step(state.high, obs)
+            waypoint = plan.waypoint if plan.waypoint is not None else (float(obs.pose[0]), float(obs.pose[1]))
+            region = self._own_region(plan.extra_region or plan.safe_region, obs, state, speed)
+            if len(plan.extra_region or plan.safe_region) >= 3:     # not while yielding
+                waypoint = self._unstick(waypoint, plan, region, obs)
+            state = replace(state, high=high_state, waypoint=waypoint, region=region, status=plan)
         pose = PoseState(x, y, theta, speed)
         region_poly = self._polygon(state.region)
         if region_poly.is_empty or not region_poly.is_valid:
-            # No region to move in (the high level found none, or neighbours' footprints
-            # cover it): stand, braking as the vehicle can.
+            # No region to move in (neighbours' claims cover even our own): stand,
+            # braking as the vehicle can.
             low = state.low
             command = self._stop(pose)
         else:
@@ -159,5 +341,10 @@ class TwoLevel:
                         yield_until=plan.yield_until if (plan and replan) else None,
                         uplink_bytes=plan.uplink_bytes if plan else None,
                         buffer_bytes=plan.buffer_bytes if plan else 0, lag_m=plan.lag_m if plan else 0.0)
-        return TwoLevelMemory(high=state.high, low=low, waypoint=state.waypoint, region=state.region,
-                              status=plan), action
+        headings = obs.neighbor_headings
+        seen = tuple((int(nid), float(pos[0]), float(pos[1]),
+                      float(headings[j]) if headings is not None and j < len(headings) else 0.0)
+                     for j, (nid, pos) in enumerate(zip(obs.neighbor_ids, obs.neighbor_positions)))
+        if obs.k != state.seen_k:
+            state = replace(state, prev_k=state.seen_k, prev=state.seen, seen_k=obs.k, seen=seen)
+        return replace(state, low=low), action
