@@ -39,7 +39,7 @@ from agents.lowlevel import ControllerState, LowLevelParams, brake_length, initi
 from agents.vehicles import DynamicCar, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle, arc_displacement, wrap_angle
 
 __all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "needs_two_levels", "brake_claim", "neighbour_claim",
-           "CMD_KIND"]
+           "claim_radius", "CMD_KIND"]
 
 #: curvature error of a path estimated from two sensed poses one tick apart, 1/m (the
 #: world's car follows (4.16) up to pymunk's joint: measured below 0.009 on fig4.20)
@@ -150,15 +150,29 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
         stop = brake_length(vehicle, vehicle.v_max, dt)
         return vehicle.footprint(np.asarray(pose, dtype=float), grow + stop)
     x, y, theta = pose
-    cx, cy = x - before[0], y - before[1]
-    chord = math.hypot(cx, cy)
-    sign = 1.0 if cx * math.cos(theta) + cy * math.sin(theta) >= 0.0 else -1.0
-    speed = sign * min(vehicle.v_max, chord / dt + 0.5 * vehicle.a_max * dt + SPEED_ERROR)
-    kappa = wrap_angle(theta - before[2]) / (sign * chord) if chord > 1e-6 else 0.0
+    speed, chord = _speed_bound(vehicle, pose, before, dt)
+    kappa = wrap_angle(theta - before[2]) / (math.copysign(chord, speed)) if chord > 1e-6 else 0.0
     kmax = vehicle.kappa_max
     kappas = sorted({float(np.clip(kappa + e, -kmax, kmax)) for e in (-KAPPA_ERROR, 0.0, KAPPA_ERROR)})
     # + SAMPLING_SLACK: the two sweeps are sampled at different points along the path
     return shapely.union_all([brake_claim(vehicle, pose, speed, k, dt, grow=grow + SAMPLING_SLACK) for k in kappas])
+
+
+def _speed_bound(vehicle: DynamicCar, pose, before, dt: float) -> tuple[float, float]:
+    """Signed upper bound of a sensed car's speed now (m/s), and the chord it drove (m)."""
+    x, y, theta = pose
+    cx, cy = x - before[0], y - before[1]
+    chord = math.hypot(cx, cy)
+    sign = 1.0 if cx * math.cos(theta) + cy * math.sin(theta) >= 0.0 else -1.0
+    return sign * min(vehicle.v_max, chord / dt + 0.5 * vehicle.a_max * dt + SPEED_ERROR), chord
+
+
+def claim_radius(vehicle: Vehicle, pose, before, dt: float) -> float:
+    """Distance from a sensed car's reference point that its estimated claim stays within, metres."""
+    if not isinstance(vehicle, DynamicCar):
+        return vehicle.reach
+    speed = vehicle.v_max if before is None else _speed_bound(vehicle, pose, before, dt)[0]
+    return vehicle.reach + abs(brake_length(vehicle, speed, dt)) + SAMPLING_SLACK
 
 
 def needs_two_levels(ctx: AgentContext) -> bool:
@@ -211,12 +225,6 @@ class TwoLevel:
         self._grown = shapely.union_all(obstacles).buffer(self.clearance) if obstacles and self.clearance else None
         n = ctx.scenario.agent_count
         self.models = [vehicle_model(AgentContext(i, ctx.scenario, ctx.scenario.agent_group(i))) for i in range(n)]
-        # a neighbour farther than this cannot claim anything of our region: our region
-        # lies within the sensing disc (r_max / 2) plus our claim, its claim within its
-        # brake path at v_max plus its reach
-        ends = [m.reach + (brake_length(m, m.v_max, ctx.dt) if isinstance(m, DynamicCar) else 0.0)
-                for m in self.models + [self.vehicle]]
-        self._relevant = 0.5 * ctx.group.r_max_m + 2.0 * max(ends) + 4.0 * self.margin
 
     def initial_state(self) -> TwoLevelMemory:
         return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle, self.low_params))
@@ -260,23 +268,33 @@ class TwoLevel:
             last = state.seen if state.seen_k == obs.k - 1 else state.prev if state.prev_k == obs.k - 1 else ()
             before = {int(i): (bx, by, bt) for i, bx, by, bt in last}
         headings = obs.neighbor_headings
+        # a neighbour whose claim cannot reach our region is skipped (most of them: the
+        # sweeps are what replanning costs)
+        extent = float(np.max(np.hypot(*(np.asarray(region.envelope.exterior.coords) - (x, y)).T)))
         others = []
         for j, (nid, pos) in enumerate(zip(obs.neighbor_ids, obs.neighbor_positions)):
             th = float(headings[j]) if headings is not None and j < len(headings) else 0.0
             model = self.models[int(nid)] if 0 <= int(nid) < len(self.models) else self.vehicle
             pose_j = (float(pos[0]), float(pos[1]), th)
-            if math.hypot(pose_j[0] - x, pose_j[1] - y) > self._relevant:
+            seen = before.get(int(nid))
+            reach = claim_radius(model, pose_j, seen, self.ctx.dt) + self.margin
+            if math.hypot(pose_j[0] - x, pose_j[1] - y) > extent + reach:
                 continue
-            others.append(neighbour_claim(model, pose_j, before.get(int(nid)), self.ctx.dt, grow=self.margin))
+            others.append(neighbour_claim(model, pose_j, seen, self.ctx.dt, grow=self.margin))
         if others:
             region = region.difference(shapely.union_all(others))
+        own = self.vehicle.footprint(PoseState(x, y, theta))
         if region.geom_type != "Polygon":
             parts = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
-            own = self.vehicle.footprint(PoseState(x, y, theta))
-            parts.sort(key=lambda g: (not g.intersects(own), -g.area))
+            parts.sort(key=lambda g: (not g.contains(own), -g.area))
             region = parts[0] if parts else Polygon()
-        if region.is_empty:
-            return ()
+        if region.is_empty or not region.contains(own) or len(region.interiors):
+            # A neighbour's estimated claim covers part of our footprint: after a missed
+            # tick (no pose one tick ago, so the estimate is the conservative disc) or
+            # when two brake paths touch. Never publish a region without our footprint
+            # (nor one with a hole, which a status cannot carry): keep our claim, which
+            # we hold anyway, and brake in it.
+            region = mine
         return tuple((float(a), float(b)) for a, b in list(region.exterior.coords)[:-1])
 
     def _unstick(self, waypoint: tuple[float, float], plan: Action, region: tuple, obs: Observation,

@@ -35,3 +35,35 @@ def test_cars_stay_in_their_regions(tmp_path, vehicle, behavior, params):
     moved = result.summary["min_separation_m"]
     assert moved is not None
     assert check_log(tmp_path / "log.mcap").ok
+
+
+def _bridge(yielding: bool, seed: int):
+    """Three HMMWV-sized dynamic cars from a line over a 16 m bridge to a goal 100 m away."""
+    params = {"d": 25.0, "k_phi": 0.2, "xi": 5.0, "epsilon": 0.1, "yielding": yielding, "plan_period_s": 2.0,
+              "length_m": 4.6, "width_m": 2.2, "wheelbase_m": 3.3, "delta_max_rad": 0.6, "a_max": 2.0}
+    return parse_scenario({
+        "name": "cars-bridge", "seed": seed, "duration_s": 75.0, "dt_s": 0.1,
+        "world": {"bounds": [0.0, 0.0, 160.0, 200.0], "obstacles": [
+            {"name": "ditch west", "polygon": [[0.0, 80.0], [70.0, 80.0], [70.0, 92.0], [0.0, 92.0]]},
+            {"name": "ditch east", "polygon": [[86.0, 80.0], [160.0, 80.0], [160.0, 92.0], [86.0, 92.0]]}]},
+        "goal": {"position": [78.0, 140.0], "radius_m": 22.0},
+        "groups": [{"count": 3, "behavior": "flocking", "vehicle": "dynamic-car", "radius_m": 2.5, "v_max": 8.0,
+                    "r_max_m": 60.0, "params": params,
+                    "start": {"kind": "line", "origin": [62.0, 35.0], "spacing_m": 10.0,
+                              "heading_rad": 1.5707963267948966}}],
+    }, source="test:cars-bridge")
+
+
+@pytest.mark.parametrize("yielding,seed", [(True, 1), (False, 2)])
+def test_dynamic_cars_cross_a_bridge_safely(tmp_path, yielding, seed):
+    from orchestrator.checks import footprint_report
+    from orchestrator.flock_metrics import convergence_tick, load_trajectories
+
+    scenario = _bridge(yielding, seed)
+    result = run(scenario, tmp_path)
+    assert result.summary["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    report = footprint_report(tmp_path / "log.mcap")
+    # every tick, replanning ticks included, every footprint inside its last region
+    assert report.checks > 1000 and report.violations == 0, report.first
+    tr = load_trajectories(tmp_path / "log.mcap")
+    assert convergence_tick(tr, scenario.goal.radius_m, scenario.goal.position) is not None

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.checks import footprint_violations
+from orchestrator.checks import footprint_report
 from orchestrator.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
 from orchestrator.reproduce import ReproductionResult, register
 
@@ -14,21 +14,27 @@ __all__ = ["run_cars"]
 
 
 def run_cars(name: str, out_dir: Path, **overrides) -> dict:
-    """Run a built-in car scenario; contacts, footprint checks, goal time, spacing."""
+    """Run a built-in car scenario; contacts, footprint checks, goal time, spacing.
+
+    ``footprint_violations`` counts every footprint check outside the last published
+    region (not only the first few reported); ``goal_reached_s`` is the first time every
+    car is within the goal radius, None when that never happened in the run.
+    """
     from orchestrator.run import RunOptions, run_scenario
     from orchestrator.scenarios import resolve_scenario
 
     scenario = resolve_scenario(name).with_overrides(**overrides)
     summary = run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True)).summary
     tr = load_trajectories(out_dir / "log.mcap")
-    checks, bad = footprint_violations(out_dir / "log.mcap")
+    report = footprint_report(out_dir / "log.mcap")
     goal = scenario.agent_goal(0)
     k = convergence_tick(tr, scenario.goal.radius_m, goal) if goal else None
     nn = nearest_neighbour_stats(tr.positions[-1])
     return {
-        "log": str(out_dir / "log.mcap"),
+        "log": str(out_dir / "log.mcap"), "duration_s": scenario.duration_s,
         "contacts_agent_agent": tr.contacts[0], "contacts_agent_obstacle": tr.contacts[1],
-        "min_gap_m": tr.min_gap_m, "footprint_checks": checks, "footprint_violations": len(bad),
+        "min_gap_m": tr.min_gap_m, "footprint_checks": report.checks, "footprint_violations": report.violations,
+        "footprint_worst_margin_m": report.worst_m,
         "goal_reached_s": None if k is None else k * scenario.dt_s,
         "final_nn_mean_m": nn[0], "final_nn_std_m": nn[1],
         "travel_m": float(np.linalg.norm(tr.positions[-1].mean(0) - tr.positions[0].mean(0))),
@@ -36,8 +42,38 @@ def run_cars(name: str, out_dir: Path, **overrides) -> dict:
     }
 
 
+def _contacts(m: dict) -> int:
+    return m["contacts_agent_agent"] + m["contacts_agent_obstacle"]
+
+
 def _safe(m: dict) -> bool:
-    return m["contacts_agent_agent"] == 0 and m["contacts_agent_obstacle"] == 0 and m["footprint_violations"] == 0
+    return _contacts(m) == 0 and m["footprint_violations"] == 0
+
+
+def _safety_note(m: dict) -> str:
+    """Contacts (the world's count) and footprint checks, each said for what it is."""
+    contacts = (f"{m['contacts_agent_agent']} car-car and {m['contacts_agent_obstacle']} car-obstacle contacts"
+                if _contacts(m) else "no contacts")
+    return (f"{contacts}; {m['footprint_violations']} of {m['footprint_checks']} footprint checks outside the "
+            f"safe region")
+
+
+def _arrival_note(m: dict, thesis_s: float) -> str:
+    t = m["goal_reached_s"]
+    if t is None:
+        return (f"not all at the goal within the {m['duration_s']:.0f} s run (group travelled "
+                f"{m['travel_m']:.0f} m; thesis {thesis_s:.0f} s)")
+    return f"all at the goal after {t:.0f} s (thesis {thesis_s:.0f} s, x{t / thesis_s:.2f})"
+
+
+#: a completion time within this factor of the thesis's counts as reproduced
+TIME_FACTOR = 2.0
+
+
+def _arrival_verdict(m: dict, thesis_s: float) -> str:
+    t = m["goal_reached_s"]
+    ok = _safe(m) and t is not None and t <= TIME_FACTOR * thesis_s
+    return "reproduced" if ok else "differs"
 
 
 def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
@@ -52,20 +88,20 @@ def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
 def fig4_16(out_dir: Path) -> ReproductionResult:
     m = run_cars("fig4.16", out_dir / "fig4.16-run")
     _snap(m, out_dir, "fig4.16", "fig4.16")
-    note = (f"{'no' if _safe(m) else 'SOME'} contacts, {m['footprint_violations']} of {m['footprint_checks']} "
-            f"footprint checks outside the safe region; travelled {m['travel_m']:.0f} m in the run")
-    return ReproductionResult(figures=m, verdict="reproduced" if _safe(m) else "differs", note=note)
+    note = f"{_arrival_note(m, 150.0)} (the goal: the labyrinth's exit); {_safety_note(m)}"
+    return ReproductionResult(figures=m, verdict=_arrival_verdict(m, 150.0), note=note)
 
 
 @register("fig4.20", title="10 dynamic cars over a narrow bridge to the goal (yielding on)",
           thesis="Ten cars from start A cross the bridge at C and reach the goal after 2 min 45 s, no collisions.")
 def fig4_20(out_dir: Path) -> ReproductionResult:
     m = run_cars("fig4.20", out_dir / "fig4.20-run")
+    off = run_cars("fig4.20-noyield", out_dir / "fig4.20-noyield")
     _snap(m, out_dir, "fig4.20", "fig4.20")
-    ok = _safe(m) and m["goal_reached_s"] is not None
-    note = (f"{'no' if _safe(m) else 'SOME'} contacts; all cars at the goal after "
-            f"{m['goal_reached_s']} s (thesis 165 s); {m['footprint_violations']} footprint violations")
-    return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
+    note = (f"yielding on: {_arrival_note(m, 165.0)}; {_safety_note(m)}. Yielding off: {_arrival_note(off, 165.0)}; "
+            f"{_safety_note(off)}")
+    verdict = "reproduced" if _arrival_verdict(m, 165.0) == "reproduced" and _safe(off) else "differs"
+    return ReproductionResult(figures={"yielding": m, "no_yielding": off}, verdict=verdict, note=note)
 
 
 @register("fig4.21", title="20 dynamic cars in loose formation: long vs short planning period (§4.5.3)",
@@ -76,8 +112,10 @@ def fig4_21(out_dir: Path) -> ReproductionResult:
     short = run_cars("fig4.21-short", out_dir / "fig4.21-short")
     _snap(long, out_dir, "fig4.21", "fig4.21")
     figures = {"long_4s": long, "short_0.5s": short}
-    ok = _safe(long) and _safe(short)
+    spread = short["final_nn_std_m"] > long["final_nn_std_m"]
+    ok = _safe(long) and _safe(short) and spread
     note = (f"nearest-neighbour spacing {long['final_nn_mean_m']:.1f} ± {long['final_nn_std_m']:.1f} m with 4 s "
-            f"planning vs {short['final_nn_mean_m']:.1f} ± {short['final_nn_std_m']:.1f} m with 0.5 s; "
-            f"{'no' if ok else 'SOME'} contacts in either")
+            f"planning vs {short['final_nn_mean_m']:.1f} ± {short['final_nn_std_m']:.1f} m with 0.5 s "
+            f"({'the short period disturbs the formation' if spread else 'the short period does not disturb it more'}); "
+            f"4 s: {_safety_note(long)}; 0.5 s: {_safety_note(short)}")
     return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)
