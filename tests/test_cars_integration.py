@@ -67,3 +67,5 @@ def test_dynamic_cars_cross_a_bridge_safely(tmp_path, yielding, seed):
     assert report.checks > 1000 and report.violations == 0, report.first
     tr = load_trajectories(tmp_path / "log.mcap")
     assert convergence_tick(tr, scenario.goal.radius_m, scenario.goal.position) is not None
+    if yielding:     # brake claims estimated from sensed history: still replayable bit for bit
+        assert check_log(tmp_path / "log.mcap").ok

@@ -10,7 +10,7 @@ from orchestrator.checks import footprint_report
 from orchestrator.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
 from orchestrator.reproduce import ReproductionResult, register
 
-__all__ = ["run_cars"]
+__all__ = ["run_cars", "car_figures"]
 
 
 def run_cars(name: str, out_dir: Path, **overrides) -> dict:
@@ -25,17 +25,26 @@ def run_cars(name: str, out_dir: Path, **overrides) -> dict:
 
     scenario = resolve_scenario(name).with_overrides(**overrides)
     summary = run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True)).summary
+    return car_figures(scenario, out_dir, summary)
+
+
+def car_figures(scenario, out_dir: Path, summary: dict) -> dict:
+    """The figures of :func:`run_cars` from a finished run's folder."""
     tr = load_trajectories(out_dir / "log.mcap")
     report = footprint_report(out_dir / "log.mcap")
     goal = scenario.agent_goal(0)
     k = convergence_tick(tr, scenario.goal.radius_m, goal) if goal else None
     nn = nearest_neighbour_stats(tr.positions[-1])
+    at_goal = 0
+    if goal:
+        at_goal = int(np.sum(np.hypot(*(tr.positions[-1][:, :2] - np.asarray(goal)).T) <= scenario.goal.radius_m))
     return {
         "log": str(out_dir / "log.mcap"), "duration_s": scenario.duration_s,
         "contacts_agent_agent": tr.contacts[0], "contacts_agent_obstacle": tr.contacts[1],
         "min_gap_m": tr.min_gap_m, "footprint_checks": report.checks, "footprint_violations": report.violations,
         "footprint_worst_margin_m": report.worst_m,
         "goal_reached_s": None if k is None else k * scenario.dt_s,
+        "at_goal_at_end": at_goal, "agents": scenario.agent_count,
         "final_nn_mean_m": nn[0], "final_nn_std_m": nn[1],
         "travel_m": float(np.linalg.norm(tr.positions[-1].mean(0) - tr.positions[0].mean(0))),
         "real_time_factor": summary["real_time_factor"],
@@ -61,8 +70,8 @@ def _safety_note(m: dict) -> str:
 def _arrival_note(m: dict, thesis_s: float) -> str:
     t = m["goal_reached_s"]
     if t is None:
-        return (f"not all at the goal within the {m['duration_s']:.0f} s run (group travelled "
-                f"{m['travel_m']:.0f} m; thesis {thesis_s:.0f} s)")
+        return (f"{m['at_goal_at_end']} of {m['agents']} at the goal at the end of the {m['duration_s']:.0f} s "
+                f"run, not all (thesis: all after {thesis_s:.0f} s)")
     return f"all at the goal after {t:.0f} s (thesis {thesis_s:.0f} s, x{t / thesis_s:.2f})"
 
 
