@@ -1379,7 +1379,8 @@ def _command_for(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Se
     if prm.carry_speed and closing and len(plan) == 1 and seg.direction > 0:
         # the free straight run of W beyond the waypoint: braking may end there
         end = _advance(p, seg)
-        runout = _longest_move(st, np.array(end), Segment(1, 0.0, veh.braking_distance(cap, prm.brake_ratio * veh.a_max)))
+        stop = veh.braking_distance(cap, prm.brake_ratio * veh.a_max)
+        runout = _longest_move(st, np.array(end), Segment(1, 0.0, stop))
     return (_accel(veh, prm, pose, plan, cap, dt, runout), delta)
 
 

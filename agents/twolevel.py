@@ -36,13 +36,15 @@ from shapely.geometry import Polygon
 
 from agents.behavior import Action, AgentContext, Observation
 from agents.lowlevel import ControllerState, LowLevelParams, brake_length, initial_state, lowlevel_step
-from agents.vehicles import DynamicCar, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle, arc_displacement, wrap_angle
+from agents.vehicles import (DynamicCar, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle, arc_displacement,
+                             wrap_angle)
 
 __all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "needs_two_levels", "brake_claim", "neighbour_claim",
            "claim_radius", "CMD_KIND"]
 
 #: curvature error of a path estimated from two sensed poses one tick apart, 1/m (the
-#: world's car follows (4.16) up to pymunk's joint: measured below 0.009 on fig4.20)
+#: world's car follows (4.16) up to pymunk's joint: measured below 0.009 on fig4.20). These
+#: bounds are for flat ground; ground noise adds its own (see docs/architecture.md)
 KAPPA_ERROR = 0.012
 #: speed error of ``chord / dt`` against the speed now, beyond ``a_max dt / 2``, m/s
 SPEED_ERROR = 0.05
@@ -103,7 +105,8 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
     --------
     >>> car = DynamicCar(4.0, 2.0, 2.5, 0.6, v_max=8.0, a_max=2.0)
     >>> front = car.outline[:, 0].max()                # 3.25 m ahead of the rear axle
-    >>> round(float(brake_claim(car, (0.0, 0.0, 0.0), 4.0, 0.0, 0.1).bounds[2] - front), 4)  # 4^2 / (2 * 2) + 2 * 0.01 / 8
+    >>> # 4^2 / (2 * 2) + 2 * 0.01 / 8 beyond the front
+    >>> round(float(brake_claim(car, (0.0, 0.0, 0.0), 4.0, 0.0, 0.1).bounds[2] - front), 4)
     4.0025
     """
     x, y, theta = (float(v) for v in pose)

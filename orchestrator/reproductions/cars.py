@@ -125,6 +125,7 @@ def fig4_21(out_dir: Path) -> ReproductionResult:
     ok = _safe(long) and _safe(short) and spread
     note = (f"nearest-neighbour spacing {long['final_nn_mean_m']:.1f} ± {long['final_nn_std_m']:.1f} m with 4 s "
             f"planning vs {short['final_nn_mean_m']:.1f} ± {short['final_nn_std_m']:.1f} m with 0.5 s "
-            f"({'the short period disturbs the formation' if spread else 'the short period does not disturb it more'}); "
+            f"({'the short period disturbs the formation' if spread else 'the short period does not disturb it more'}"
+            "); "
             f"4 s: {_safety_note(long)}; 0.5 s: {_safety_note(short)}")
     return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)
