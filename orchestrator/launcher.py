@@ -37,6 +37,10 @@ PRELOAD = [
     "world.process",
     "radio.process",
     "orchestrator.recorder",
+    # What a child re-imports as its parent's __main__ (multiprocessing runs the main
+    # script again in every child): the CLI, and the run module scripts import.
+    "orchestrator.cli",
+    "orchestrator.run",
 ]
 
 _CONTEXT: Any = None
