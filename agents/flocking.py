@@ -55,6 +55,7 @@ __all__ = [
     "constrained_waypoint",
     "flocking_step",
     "retreat_step",
+    "yield_decision",
     "region_centroid",
     "safe_region",
     "simulate_flocking",
@@ -538,6 +539,23 @@ def _closest_feasible(
     return cand[int(np.argmin(((cand - c) ** 2).sum(1)))]
 
 
+def _coarse_samples(
+    dom: _PolygonSet | _PolygonDiscSet, q: NDArray[np.float64], h: float
+) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
+    """Points of D on a grid of spacing h aligned on q, and its boundary every h/2."""
+    x0, y0, x1, y1 = dom.bounds()
+    gx = q[0] + h * np.arange(np.floor((x0 - q[0]) / h), np.ceil((x1 - q[0]) / h) + 1)
+    gy = q[1] + h * np.arange(np.floor((y0 - q[1]) / h), np.ceil((y1 - q[1]) / h) + 1)
+    grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    return grid[dom.contains(grid)], [p for p in dom.boundary_paths(0.5 * h) if p.shape[0]]
+
+
+def _within_step(region: Polygon, q: NDArray[np.float64], params: FlockingParams) -> Polygon:
+    """The part of ``region`` around q within the step bound (4.9), as its inscribed polygon."""
+    disc = Polygon(regular_polygon(q, params.u_max * (1.0 - 1e-9), int(params.disc_segments)))
+    return _part_near(region.intersection(disc), q)
+
+
 def _search(
     dom: _PolygonSet | _PolygonDiscSet,
     q: NDArray[np.float64],
@@ -548,13 +566,8 @@ def _search(
     h: float,
 ) -> NDArray[np.float64] | None:
     """Sampled minimiser of ||x - c|| over ``{x ∈ D : NF(x) < bound}`` (two passes)."""
-    x0, y0, x1, y1 = dom.bounds()
-    gx = q[0] + h * np.arange(np.floor((x0 - q[0]) / h), np.ceil((x1 - q[0]) / h) + 1)
-    gy = q[1] + h * np.arange(np.floor((y0 - q[1]) / h), np.ceil((y1 - q[1]) / h) + 1)
-    grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    grid = grid[dom.contains(grid)]
+    grid, paths = _coarse_samples(dom, q, h)
     line = q + np.linspace(0.0, 1.0, 33)[:, None] * (p0 - q)
-    paths = [p for p in dom.boundary_paths(0.5 * h) if p.shape[0]]
     pts = np.concatenate([grid, line, *paths])
     best = _closest_feasible(pts, c, nav, bound)
     if best is None:
@@ -845,8 +858,7 @@ def constrained_waypoint(
         if dom.empty():
             return stay()
     else:
-        move_disc = regular_polygon(q, u_eff, int(params.disc_segments))
-        dgeom = _part_near(sr.shrunk.intersection(Polygon(move_disc)), q)
+        dgeom = _within_step(sr.shrunk, q, params)
         if dgeom.is_empty:
             return stay()
         dom = _PolygonSet(dgeom)
@@ -898,17 +910,11 @@ def retreat_step(position: ArrayLike, step: FlockingStep, nav: NavigationFunctio
     q = np.asarray(position, dtype=float).reshape(-1)
     if step.safe_region.is_empty or not np.isfinite(step.nf_before):
         return step
-    disc = Polygon(regular_polygon(q, params.u_max * (1.0 - 1e-9), int(params.disc_segments)))
-    part = _part_near(step.safe_region.intersection(disc), q)
+    part = _within_step(step.safe_region, q, params)
     if part.is_empty:
         return step
-    dom = _PolygonSet(part)
-    h = params.search_step
-    x0, y0, x1, y1 = dom.bounds()
-    gx = q[0] + h * np.arange(np.floor((x0 - q[0]) / h), np.ceil((x1 - q[0]) / h) + 1)
-    gy = q[1] + h * np.arange(np.floor((y0 - q[1]) / h), np.ceil((y1 - q[1]) / h) + 1)
-    grid = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    pts = np.concatenate([grid[dom.contains(grid)], *dom.boundary_paths(0.5 * h)])
+    grid, paths = _coarse_samples(_PolygonSet(part), q, params.search_step)
+    pts = np.concatenate([grid, *paths])
     values = nav(pts) if pts.shape[0] else np.empty(0)
     finite = np.isfinite(values)
     if not np.any(finite) or values[finite].max() <= step.nf_before:
@@ -916,6 +922,39 @@ def retreat_step(position: ArrayLike, step: FlockingStep, nav: NavigationFunctio
     best = int(np.flatnonzero(finite)[np.argmax(values[finite])])
     return replace(step, waypoint=pts[best].copy(), stayed=False, nf_increased=True,
                    nf_after=float(values[best]), method="retreat")
+
+
+def yield_decision(my_id: int, neighbor_ids: ArrayLike, position: ArrayLike, step: FlockingStep,
+                   nav: NavigationFunction, params: FlockingParams) -> tuple[bool, FlockingStep]:
+    """The yielding rule of §4.3.3 for one step: whether the agent yields, and its step.
+
+    Without ``params.yielding`` the answer is ``(False, step)``. A blocked agent that
+    yields steps back first (:func:`retreat_step`).
+
+    Parameters
+    ----------
+    my_id : int
+        The agent's ID.
+    neighbor_ids : (M,) array_like of int
+        IDs of its flockmates within R_max.
+    position : (2,) array_like
+        q_i, metres.
+    step : FlockingStep
+        The step computed at ``position``.
+    nav : NavigationFunction
+    params : FlockingParams
+
+    Returns
+    -------
+    (bool, FlockingStep)
+    """
+    if not params.yielding:
+        return False, step
+    decided = should_yield(my_id, neighbor_ids, step.nf_before, step.nf_after,
+                           stall=params.yield_stall(position, step.waypoint))
+    if decided and not step.nf_after > step.nf_before:
+        step = retreat_step(position, step, nav, params)
+    return decided, step
 
 
 # ------------------------------------------------------------- simulation
@@ -1010,13 +1049,8 @@ def simulate_flocking(
                 pos[i], pos[sense], nav, params, obstacles=omap, bounds=b,
                 yielding_neighbors=now_yielding[sense] if params.yielding else None,
             )
+            decided[i], step = yield_decision(int(agent_ids[i]), agent_ids[sense], pos[i], step, nav, params)
             new[i] = step.waypoint
-            if params.yielding:
-                decided[i] = should_yield(int(agent_ids[i]), agent_ids[sense], step.nf_before, step.nf_after,
-                                          stall=params.yield_stall(pos[i], step.waypoint))
-                if decided[i] and not step.nf_after > step.nf_before:
-                    step = retreat_step(pos[i], step, nav, params)  # blocked: step back to give way
-                new[i] = step.waypoint
         states = [next_yield_state(s, decided=bool(dd), period=yield_period) for s, dd in zip(states, decided)]
         pos = new
         hist.append(pos.copy())

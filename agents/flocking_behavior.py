@@ -42,11 +42,11 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from agents.behavior import Action, AgentContext, Observation
-from agents.flocking import FlockingParams, flocking_step, retreat_step
+from agents.flocking import FlockingParams, flocking_step, yield_decision
 from agents.navcache import cached_navigation, scenario_navigation
 from agents.navigation import NavigationFunction
 from agents.visibility import ObstacleMap
-from agents.yielding import YieldState, next_yield_state, should_yield
+from agents.yielding import YieldState, next_yield_state
 
 __all__ = ["Flocking", "FlockingMemory", "polygon_vertices", "remembered_silent"]
 
@@ -185,10 +185,7 @@ class Flocking:
             yielding_mask = np.array([int(i) in obs.yielding for i in ids], dtype=bool)
         res = flocking_step(q, positions, nav, self.params, obstacles=obstacles,
                             bounds=self.bounds, yielding_neighbors=yielding_mask)
-        decided = self.params.yielding and should_yield(self.ctx.agent_id, ids, res.nf_before, res.nf_after,
-                                                        stall=self.params.yield_stall(q, res.waypoint))
-        if decided and not res.nf_after > res.nf_before:
-            res = retreat_step(q, res, nav, self.params)  # blocked: step back to give way
+        decided, res = yield_decision(self.ctx.agent_id, ids, q, res, nav, self.params)
         nxt = next_yield_state(state.yield_state, decided=decided, period=self.yield_ticks)
         step = (res.waypoint - q) / self.ctx.dt
         speed = math.hypot(step[0], step[1])

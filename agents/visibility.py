@@ -175,8 +175,8 @@ class ObstacleMap:
         """
         if self.empty:
             return float(delta)
-        # 0.1 mm of true room: with the viewpoint closer than that to a grown edge the
-        # shadows of nearly collinear edges degenerate and hide nothing (measured).
+        # Keep 0.1 mm between the viewpoint and the grown boundary, so the viewpoint is
+        # strictly outside and its own cell of the visibility cut is not degenerate.
         room = float(self.distance(position)[0]) * np.cos(np.pi / (4 * _BUFFER_QUAD_SEGS)) - 1e-4
         return float(min(delta, max(room, 0.0)))
 

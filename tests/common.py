@@ -64,6 +64,21 @@ def small_scenario(name: str = "six", *, agents: int = 6, ticks: int = 50, behav
     return parse_scenario(data, source=f"test:{name}")
 
 
+SITES_TOML = (
+    'name = "sites"\nseed = 3\nduration_s = 3.0\n[world]\nbounds = [-6.0, -6.0, 6.0, 6.0]\n'
+    '[goal]\nposition = [4.0, 4.0]\nradius_m = 0.5\n[[groups]]\ncount = 6\nbehavior = "goto"\n'
+    'radius_m = 0.2\nstart = { kind = "grid", origin = [-3.0, -3.0], spacing_m = 1.0, columns = 3 }\n')
+
+
+def sites_scenario(folder: Path) -> tuple[Scenario, Path]:
+    """Six 'goto' agents for runs across routers: the scenario and the file remote agents load."""
+    from bus.scenario import load_scenario_file
+
+    path = folder / "sites.toml"
+    path.write_text(SITES_TOML)
+    return load_scenario_file(path), path
+
+
 def open_client(endpoint: str, attempts: int = 300):
     """A zenoh client session, once the router at ``endpoint`` (a run's, in a subprocess) is up."""
     import zenoh

@@ -1,10 +1,15 @@
 """Missions under faults: a third of the flock SIGKILLed at random ticks (issue: fault injection)."""
 
+import json
+import os
+import signal
+import time
+
 import numpy as np
 import pytest
 
 from bus.scenario import parse_scenario
-from common import processes_of_run, run
+from common import open_client, processes_of_run, run, start_cli_run, wait_tick
 from orchestrator.faults import random_kill_plan
 from orchestrator.flock_metrics import load_trajectories
 from orchestrator.scenarios import resolve_scenario
@@ -92,13 +97,6 @@ start = { kind = "grid", origin = [3.0, 3.0], spacing_m = 1.0, columns = 4 }
 
 def test_outside_kill_minus_nine_mid_mission(tmp_path):
     """A third of a flock killed by pid from outside while `commflock run` goes on."""
-    import json
-    import os
-    import signal
-    import time
-
-    from common import open_client, start_cli_run, wait_tick
-
     run_name = "outside-kills"
     proc, endpoint = start_cli_run(tmp_path, OPEN_FIELD_TOML, run_name)
     victims = {10: 5, 20: 6, 30: 9, 40: 2}  # tick -> agent, as a person would pick them from `ps`

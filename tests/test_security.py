@@ -497,7 +497,7 @@ def test_secure_two_site_run(pki, dictionary, tmp_path):
     their logins: the run completes with every command of the remote agents."""
     from bus.log import read_log
     from bus.messages import Cmd, decode_as
-    from common import small_scenario
+    from common import sites_scenario
     from orchestrator.run import RunOptions, run_scenario
 
     main = pki[0]
@@ -505,12 +505,7 @@ def test_secure_two_site_run(pki, dictionary, tmp_path):
     run_router = free_loopback_endpoint()
     gateway = free_loopback_endpoint().replace("tcp/", "tls/")
     site_b = free_loopback_endpoint().replace("tcp/", "tls/")
-    scenario = small_scenario("sites", agents=6, ticks=30, behavior="goto")
-    scenario_file = tmp_path / "sites.toml"
-    scenario_file.write_text(
-        'name = "sites"\nseed = 3\nduration_s = 3.0\n[world]\nbounds = [-6.0, -6.0, 6.0, 6.0]\n'
-        '[goal]\nposition = [4.0, 4.0]\nradius_m = 0.5\n[[groups]]\ncount = 6\nbehavior = "goto"\n'
-        'radius_m = 0.2\nstart = { kind = "grid", origin = [-3.0, -3.0], spacing_m = 1.0, columns = 3 }\n')
+    scenario, scenario_file = sites_scenario(tmp_path)
     tls = lambda name: ("--tls-ca", str(main.ca.cert), "--tls-cert", str(main[name].cert),  # noqa: E731
                         "--tls-key", str(main[name].key))
     procs = [_cli("router", "--listen", gateway, "--connect", run_router, *tls("site-a")),

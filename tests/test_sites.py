@@ -9,7 +9,7 @@ from bus import keys
 from bus.log import read_log
 from bus.messages import Cmd, decode_as
 from bus.session import free_loopback_endpoint
-from common import small_scenario
+from common import sites_scenario
 from orchestrator.run import RunOptions, run_scenario
 
 pytestmark = pytest.mark.integration
@@ -18,12 +18,7 @@ pytestmark = pytest.mark.integration
 def test_remote_agents_join_through_a_second_router(tmp_path):
     site_a = free_loopback_endpoint()
     site_b = free_loopback_endpoint()
-    scenario = small_scenario("sites", agents=6, ticks=30, behavior="goto")
-    scenario_file = tmp_path / "sites.toml"
-    scenario_file.write_text(
-        'name = "sites"\nseed = 3\nduration_s = 3.0\n[world]\nbounds = [-6.0, -6.0, 6.0, 6.0]\n'
-        '[goal]\nposition = [4.0, 4.0]\nradius_m = 0.5\n[[groups]]\ncount = 6\nbehavior = "goto"\n'
-        'radius_m = 0.2\nstart = { kind = "grid", origin = [-3.0, -3.0], spacing_m = 1.0, columns = 3 }\n')
+    scenario, scenario_file = sites_scenario(tmp_path)
     run_name = "two-sites"
     procs = [subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "router", "--listen", site_b,
                                "--connect", site_a], stdout=subprocess.PIPE, stderr=subprocess.PIPE)]

@@ -83,11 +83,11 @@ def _course(repro_id: str, out_dir: Path, *, against: str | None = None) -> Repr
     if against is not None:
         # The thesis's claims for k_phi = 0 are relative to its k_phi = 1 run: slower, and
         # wider in the corridor. The other run is reused when `reproduce all` made it.
+        other_scenario = resolve_scenario(against)
         other_log = out_dir / f"{against}-run" / "log.mcap"
         if not other_log.exists():
-            run_and_measure(resolve_scenario(against), out_dir / f"{against}-run")
+            run_and_measure(other_scenario, out_dir / f"{against}-run")
         other = load_trajectories(other_log)
-        other_scenario = resolve_scenario(against)
         other_tick = convergence_tick(other, other_scenario.goal.radius_m, other_scenario.agent_goal(0))
         other_corridor = _corridor_spacing(other)
         m[f"{against}_converged_tick"] = other_tick
