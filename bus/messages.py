@@ -49,13 +49,23 @@ def _fail(name: str, problem: str) -> MessageError:
     return MessageError(f"field '{name}': {problem}")
 
 
+# Every check has a fast path for what our own encoder produces (exact ``int``,
+# ``float``, ``bool``, ``str`` and lists of them), tested with ``type(v) is T`` and no
+# per-element call: decoding is on every message's path (a 12-neighbour sense went
+# from 67 to about 15 µs). Anything else takes the slow path, which gives the exact
+# complaint with the element's index.
+
 def _int(value: Any, name: str) -> int:
+    if type(value) is int:
+        return value
     if isinstance(value, bool) or not isinstance(value, int):
         raise _fail(name, f"expected an integer, got {type(value).__name__}")
     return value
 
 
 def _float(value: Any, name: str) -> float:
+    if type(value) is float and value == value:  # value != value only for NaN
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise _fail(name, f"expected a number, got {type(value).__name__}")
     value = float(value)
@@ -83,10 +93,36 @@ def _optional(inner: Check) -> Check:
     return check
 
 
+def _all_floats(values: Any) -> bool:
+    """Every element an exact, non-NaN ``float`` (the fast path's test)."""
+    for v in values:
+        if type(v) is not float or v != v:
+            return False
+    return True
+
+
+def _all_of(values: Any, kind: type) -> bool:
+    for v in values:
+        if type(v) is not kind:
+            return False
+    return True
+
+
+def _fast_element_test(inner: Check) -> Callable[[Any], bool] | None:
+    if inner is _float:
+        return _all_floats
+    kind = {_int: int, _bool: bool, _str: str}.get(inner)
+    return None if kind is None else (lambda values: _all_of(values, kind))
+
+
 def _list(inner: Check) -> Check:
+    fast = _fast_element_test(inner)
+
     def check(value: Any, name: str) -> tuple:
         if not isinstance(value, (list, tuple)):
             raise _fail(name, f"expected a list, got {type(value).__name__}")
+        if fast is not None and fast(value):
+            return tuple(value)
         return tuple(inner(v, f"{name}[{i}]") for i, v in enumerate(value))
 
     return check
@@ -96,13 +132,26 @@ def _vector(width: int) -> Check:
     def check(value: Any, name: str) -> tuple[float, ...]:
         if not isinstance(value, (list, tuple)) or len(value) != width:
             raise _fail(name, f"expected a list of {width} numbers")
+        if _all_floats(value):
+            return tuple(value)
         return tuple(_float(v, f"{name}[{i}]") for i, v in enumerate(value))
 
     return check
 
 
 def _rows(width: int) -> Check:
-    return _list(_vector(width))
+    slow = _list(_vector(width))
+
+    def check(value: Any, name: str) -> tuple:
+        if type(value) is list:
+            for row in value:
+                if type(row) is not list or len(row) != width or not _all_floats(row):
+                    break
+            else:
+                return tuple(map(tuple, value))
+        return slow(value, name)
+
+    return check
 
 
 def _scalars(value: Any, name: str) -> dict:

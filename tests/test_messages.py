@@ -101,6 +101,36 @@ def test_nan_and_bool_are_not_numbers():
         decode(msgpack.packb(raw))
 
 
+@pytest.mark.parametrize("field, value, problem", [
+    ("pose", [1.0, float("nan"), 0.0], r"pose\[1\]'.*NaN"),
+    ("pose", [1.0, True, 0.0], r"pose\[1\]'.*number"),
+    ("neighbor_positions", [[0.0, 0.0], [1.0, float("nan")]], r"neighbor_positions\[1\]\[1\]'.*NaN"),
+    ("neighbor_positions", [[0.0, 0.0], [1.0]], r"neighbor_positions\[1\]'.*2 numbers"),
+    ("neighbor_positions", [[0.0, 0.0], "xy"], r"neighbor_positions\[1\]'"),
+    ("neighbor_radii", [0.2, float("nan")], r"neighbor_radii\[1\]'.*NaN"),
+    ("neighbor_ids", [0, True], r"neighbor_ids\[1\]'.*integer"),
+    ("neighbor_ids", [0, 1.0], r"neighbor_ids\[1\]'.*integer"),
+    ("neighbor_yielding", [False, 1], r"neighbor_yielding\[1\]'.*boolean"),
+])
+def test_every_element_of_a_list_is_checked(field, value, problem):
+    # The decoder's fast path for well-formed lists must not let a bad element through,
+    # and the slow path names the element.
+    raw = _wire(EXAMPLES[2])
+    raw[field] = value
+    with pytest.raises(MessageError, match=problem):
+        decode(msgpack.packb(raw))
+
+
+def test_integers_where_numbers_are_expected_decode_as_floats():
+    raw = _wire(EXAMPLES[2])
+    raw["pose"], raw["neighbor_positions"], raw["neighbor_radii"] = [1, 2, 0], [[0, 0], [1, 2.5]], [1, 0.3]
+    sense = decode(msgpack.packb(raw))
+    assert sense.pose == (1.0, 2.0, 0.0) and all(type(v) is float for v in sense.pose)
+    assert sense.neighbor_positions == ((0.0, 0.0), (1.0, 2.5))
+    assert all(type(v) is float for row in sense.neighbor_positions for v in row)
+    assert all(type(v) is float for v in sense.neighbor_radii)
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=200))
 def test_random_bytes_never_escape_as_other_exceptions(payload):

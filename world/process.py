@@ -62,6 +62,11 @@ class WorldLoop:
         self.resumed: dict[int, set[int]] = {}
         self.k = self.k0
         self.publishers = SequencedPublishers(session)
+        # Lock-step: the agents whose cmd of tick ``awaited_k`` has not come yet. The
+        # callbacks shrink it and wake the main thread only when it empties (before,
+        # every command woke it to rescan all agents: N wake-ups and N^2 checks a tick).
+        self.awaited_k = -1
+        self.awaited: set[int] = set()
 
     def _restore(self, state: dict) -> None:
         """Resume from a recorded world/state: poses, velocities and counts."""
@@ -87,7 +92,10 @@ class WorldLoop:
                 # The yield announcement rides on the command itself, so in lock-step the
                 # world has every announcement of tick k-1 before it publishes tick k.
                 self.yields[msg.id] = (msg.k, msg.yield_until)
-            self.cond.notify_all()
+            if msg.k == self.awaited_k and msg.id in self.awaited:
+                self.awaited.discard(msg.id)
+                if not self.awaited:
+                    self.cond.notify_all()
 
     def yielding_at(self, agent_id: int, k: int) -> bool:
         """Whether the agent announced, at an earlier tick, that it yields through tick k (§4.3.3)."""
@@ -105,6 +113,7 @@ class WorldLoop:
                 self.alive.add(agent_id)
             else:
                 self.alive.discard(agent_id)
+                self.awaited.discard(agent_id)  # a dead agent is not waited for
             self.cond.notify_all()
 
     def on_control(self, sample: zenoh.Sample) -> None:
@@ -192,12 +201,14 @@ class WorldLoop:
         """Lock-step: block until every expected, still-alive agent sent cmd k, or the deadline."""
         deadline = time.monotonic() + self.scenario.deadline_s
         with self.cond:
-            while not self.stop:
-                missing = [i for i in expected if i in self.alive and not self._has(i, k)]
+            self.awaited_k = k
+            self.awaited = {i for i in expected if i in self.alive and not self._has(i, k)}
+            while not self.stop and self.awaited:
                 remaining = deadline - time.monotonic()
-                if not missing or remaining <= 0:
-                    return
+                if remaining <= 0:
+                    break
                 self.cond.wait(remaining)
+            self.awaited_k, self.awaited = -1, set()
 
     def _has(self, agent_id: int, k: int) -> bool:
         cmd = self.latest.get(agent_id)
