@@ -40,7 +40,7 @@ from bus.messages import (
 )
 from bus.proc import become_process, publish_stats
 from bus.scenario import scenario_from_dict
-from bus.session import BLOCK, BusConfig, zenoh_config
+from bus.session import BLOCK, BusConfig, on_network_thread, zenoh_config
 
 __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner", "plans_inline"]
 
@@ -135,10 +135,11 @@ class AgentIO:
             session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio, history=True),
         ]
 
-    def _sense_handler(self, on_sense: "Callable[[bytes], None] | None") -> Callable[[zenoh.Sample], None]:
+    def _sense_handler(self, on_sense: "Callable[[bytes], None] | None") -> Any:
         if on_sense is None:
             return lambda sample: self.senses.put(sample.payload.to_bytes())
-        return lambda sample: on_sense(sample.payload.to_bytes())
+        # Inline planning never waits for another message (no radio): zenoh's own thread may run it.
+        return on_network_thread(lambda sample: on_sense(sample.payload.to_bytes()))
 
     def _on_link(self, sample: zenoh.Sample) -> None:
         msg = self.rejected.decode(sample.payload.to_bytes(), Link)
