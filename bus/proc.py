@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ctypes
-import os
 import signal
 import sys
 
@@ -39,22 +38,6 @@ def become_process(role: str, ident: int | str, run: str) -> None:
             pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_on_term)
-    if role == "agent" and os.environ.get("COMMFLOCK_AGENT_SCHED") == "batch":
-        _batch_scheduling()
-
-
-def _batch_scheduling() -> None:
-    """SCHED_BATCH for this thread and every thread it starts later (zenoh's included).
-
-    Lock-step wakes every agent at once, each tick; under the default policy every
-    arriving sense preempts whichever process holds the core (the world still
-    publishing, the router, an agent mid-step), and each switch costs the preempted one
-    its caches. Batch tasks do not preempt on wake-up: a step runs to its end.
-    """
-    try:
-        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-    except (AttributeError, OSError):  # not Linux, or refused: the default policy works
-        pass
 
 
 def _exit_on_term(signum: int, frame: object) -> None:
