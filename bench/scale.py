@@ -43,7 +43,7 @@ def open_field(n: int, behavior: str, duration_s: float, seed: int):
 
 
 def breakdown(log_path: Path) -> dict[str, float]:
-    """Medians per tick [ms]: world publish, physics, wait; slowest agent step; bus."""
+    """Medians per tick [ms]: world publish, physics, wait; slowest agent step; bus; one step's CPU."""
     log = read_log(log_path)
     world = {"publish_ms": [], "physics_ms": [], "wait_ms": []}
     for rec in log.iter_messages("commflock/*/world/state"):
@@ -55,14 +55,17 @@ def breakdown(log_path: Path) -> dict[str, float]:
             if key in st.timing:
                 world[key].append(st.timing[key])
     slowest: dict[int, float] = {}
+    step_cpu: list[float] = []
     for rec in log.iter_messages("commflock/*/agent/*/status"):
         try:
             st = decode_as(rec.payload, Status)
         except MessageError:
             continue
         slowest[st.k] = max(slowest.get(st.k, 0.0), float(st.extra.get("compute_ms", 0.0)))
+        step_cpu.append(float(st.extra.get("compute_cpu_ms", float("nan"))))
     out = {k: statistics.median(v) if v else float("nan") for k, v in world.items()}
     out["slowest_agent_ms"] = statistics.median(slowest.values()) if slowest else float("nan")
+    out["step_cpu_ms"] = statistics.median(step_cpu) if step_cpu else float("nan")
     out["bus_ms"] = out["wait_ms"] - out["slowest_agent_ms"]
     return out
 
@@ -107,16 +110,19 @@ def main() -> None:
           f"{args.repeats} repeats; medians")
     print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'PSS MB':>8} "
           f"{'publish':>8} {'physics':>8} {'slowest':>8} {'bus':>8} | CPU ms/tick: {'agents':>7} {'/agent':>7} "
-          f"{'world':>6} {'rec':>6} {'orch':>6}")
+          f"{'step':>6} {'world':>6} {'rec':>6} {'orch':>6}")
     for n in args.sizes:
         m = measure(n, args.behavior, args.duration, args.repeats)
         base = measure(n, args.baseline, args.duration, args.repeats)
         print(f"{n:5d} {m['rtf']:7.2f} {base['rtf']:8.2f} {base['rtf'] / m['rtf']:6.2f} {m['launch_s']:9.2f} "
               f"{m['rss_mb']:8.0f} {m['pss_mb']:8.0f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
               f"{m['slowest_agent_ms']:8.2f} {m['bus_ms']:8.2f} | {'':13}{m['cpu_agent']:7.1f} "
-              f"{m['cpu_agent'] / n:7.2f} {m['cpu_world']:6.1f} {m['cpu_recorder']:6.1f} {m['cpu_orchestrator']:6.1f}",
+              f"{m['cpu_agent'] / n:7.2f} {m['step_cpu_ms']:6.2f} {m['cpu_world']:6.1f} {m['cpu_recorder']:6.1f} "
+              f"{m['cpu_orchestrator']:6.1f}",
               flush=True)
     print("ratio: baseline RTF / behavior RTF (what the behavior's computation costs over the messaging floor)")
+    print("step: median CPU of one agent's planning step inside the run (its thread's CPU time); /agent less "
+          "step is what the messaging costs an agent per tick")
     print("targets: N=20 RTF >= 10, N=100 RTF >= 1, N=200 RTF >= 0.5, 100 agents alive < 3 s, 100 agents < 2 GB PSS")
 
 
