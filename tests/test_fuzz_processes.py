@@ -20,7 +20,9 @@ pytestmark = pytest.mark.integration
 SCENARIO = """
 name = "fuzzed"
 seed = 1
-duration_s = 6.0
+# Long enough that every garbage payload is in before the world's last tick even on a
+# loaded machine (at 6 s a lock-step run once ended with 72 of 300 still in flight).
+duration_s = 40.0
 deadline_s = 2.0
 [world]
 bounds = [-5.0, -5.0, 5.0, 5.0]
@@ -82,7 +84,7 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["agents"]["alive_at_end"] == 3
     assert summary["unplanned_deaths"] == [] and summary["deadline_misses"] == 0
-    assert summary["ticks"] == 60
+    assert summary["ticks"] == 400
     by = summary["messages"]["rejected_by_process"]
     # Each agent got its own share of sense and link garbage, plus every heading and control one.
     assert sum(v for k, v in by.items() if k.startswith("agent/")) >= sent["agent"] - 3 * 5
