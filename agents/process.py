@@ -271,6 +271,7 @@ class Planner:
     def plan(self, sense: Sense) -> None:
         io = self.io
         assert io is not None
+        io.rejected.mark_first_tick()
         with io.cond:
             heading = io.heading
         link = io.link_for(sense.k, wait=self.behavior.needs_radio)

@@ -71,9 +71,15 @@ def breakdown(log_path: Path) -> dict[str, float]:
 
 
 def _cpu_per_tick(summary: dict) -> dict[str, float]:
-    """CPU milliseconds per tick by role (agents summed), from the processes' own reports."""
+    """CPU milliseconds per tick by role (agents summed), from the processes' own reports.
+
+    Agents and the world count from their first tick (start-up is not a tick's cost:
+    in a 100-tick run an agent's start-up was a fifth of its CPU); the recorder and the
+    orchestrator report their whole run.
+    """
     ticks = max(1, int(summary["ticks"]))
-    return {role: 1e3 * v / ticks for role, v in summary.get("cpu_s", {}).items()}
+    cpu = {**summary.get("cpu_s", {}), **summary.get("cpu_ticking_s", {})}
+    return {role: 1e3 * v / ticks for role, v in cpu.items()}
 
 
 def measure(n: int, behavior: str, duration_s: float, repeats: int) -> dict[str, float]:

@@ -484,16 +484,18 @@ class ProcessStats(Message):
     """What a process counted, sent once as it stops."""
 
     TYPE: ClassVar[str] = "process_stats"
-    DOC: ClassVar[str] = ("role, id, payloads rejected (did not decode or validate) by reason, and "
-                          "the CPU time the process used [s] (all its threads, zenoh's included)")
+    DOC: ClassVar[str] = ("role, id, payloads rejected (did not decode or validate) by reason, "
+                          "the CPU time the process used [s] (all its threads, zenoh's included), and "
+                          "the part of it since its first tick [s] (0 if it never ticked): start-up excluded")
     seq: int
     role: str
     ident: str
     rejected: int
     by_reason: dict = field(default_factory=dict)
     cpu_s: float = 0.0
+    cpu_ticking_s: float = 0.0
     SCHEMA: ClassVar[Mapping[str, Check]] = {"seq": _int, "role": _str, "ident": _str, "rejected": _int,
-                                             "by_reason": _scalars, "cpu_s": _float}
+                                             "by_reason": _scalars, "cpu_s": _float, "cpu_ticking_s": _float}
 
 
 MESSAGE_TYPES: dict[str, type[Message]] = {
@@ -586,6 +588,7 @@ class RejectCounter:
         self.total = 0
         self.by_reason: dict[str, int] = {}
         self._lock = threading.Lock()
+        self._cpu_at_first_tick: float | None = None
 
     def reject(self, error: Exception) -> None:
         reason = str(error).split(":")[0][:40]
@@ -593,11 +596,24 @@ class RejectCounter:
             self.total += 1
             self.by_reason[reason] = self.by_reason.get(reason, 0) + 1
 
+    def mark_first_tick(self) -> None:
+        """Note the process's CPU time at its first tick (later calls do nothing).
+
+        What a process spends after it is the cost of running (``cpu_ticking_s``); before,
+        start-up: imports already paid by the launcher, loading the navigation function,
+        opening the session. A short run's total would otherwise mix the two.
+        """
+        if self._cpu_at_first_tick is None:
+            self._cpu_at_first_tick = time.process_time()
+
     def report(self, role: str, ident: int | str) -> "ProcessStats":
         """The counts as a :class:`ProcessStats` message."""
+        now = time.process_time()
+        first = self._cpu_at_first_tick
         with self._lock:
             return ProcessStats(seq=0, role=role, ident=str(ident), rejected=self.total,
-                                by_reason=dict(self.by_reason), cpu_s=time.process_time())
+                                by_reason=dict(self.by_reason), cpu_s=now,
+                                cpu_ticking_s=0.0 if first is None else now - first)
 
     def decode(self, payload: bytes, cls: type[Message]) -> Message | None:
         """Decode as ``cls``, or count the rejection and return None."""

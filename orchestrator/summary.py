@@ -51,16 +51,20 @@ def _events_file(path: Path) -> list[Event]:
     return out
 
 
-def _process_stats(log: LogContents) -> tuple[int, dict[str, int], dict[str, float]]:
-    """Rejects in all, rejects per process, and CPU seconds per role (summed over its processes)."""
+def _process_stats(log: LogContents) -> tuple[int, dict[str, int], dict[str, float], dict[str, float]]:
+    """Rejects in all, rejects per process, and CPU seconds per role (summed over its
+    processes): in all, and since each process's first tick (start-up excluded)."""
     total = 0
     by_process: dict[str, int] = {}
     cpu: dict[str, float] = {}
+    ticking: dict[str, float] = {}
     for msg in log.decoded("commflock/*/stats/**", ProcessStats):
         by_process[f"{msg.role}/{msg.ident}"] = by_process.get(f"{msg.role}/{msg.ident}", 0) + msg.rejected
         total += msg.rejected
         cpu[msg.role] = cpu.get(msg.role, 0.0) + msg.cpu_s
-    return total, by_process, cpu
+        if msg.cpu_ticking_s > 0.0:
+            ticking[msg.role] = ticking.get(msg.role, 0.0) + msg.cpu_ticking_s
+    return total, by_process, cpu, ticking
 
 
 def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[str, float] | None = None,
@@ -116,7 +120,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
     for base in log.decoded("commflock/*/radio/base", BaseReceived):
         base_totals = {str(i): int(b) for i, b in zip(base.ids, base.total_bytes)}
     key_counts = log.keys()
-    process_rejected, rejected_by_process, cpu_by_role = _process_stats(log)
+    process_rejected, rejected_by_process, cpu_by_role, cpu_ticking = _process_stats(log)
     if "recorder_cpu_s" in recorder_stats:
         cpu_by_role["recorder"] = float(recorder_stats["recorder_cpu_s"])
     if "orchestrator_cpu_s" in timings:
@@ -135,6 +139,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "peak_memory_mb": timings.get("peak_memory_mb"),
         "agents_pss_mb": timings.get("agents_pss_mb"),
         "cpu_s": {role: round(v, 3) for role, v in sorted(cpu_by_role.items())},
+        "cpu_ticking_s": {role: round(v, 3) for role, v in sorted(cpu_ticking.items())},
         "interrupted": interrupted,
         "agents": {
             "total": n,

@@ -256,6 +256,7 @@ class WorldLoop:
     def run_ticks(self) -> None:
         ticks = self.scenario.ticks
         realtime = self.scenario.mode == "realtime"
+        self.rejected.mark_first_tick()
         wall0 = time.monotonic()
         for k in range(self.k0, ticks):
             if self.stop:
