@@ -92,6 +92,9 @@ class Observation:
     neighbor_silent : (M,) bool ndarray
         Which of them are silent: their robot stopped announcing itself (dead, or frozen
         past the lease), so their bodies stand still.
+    wheel_speed : float or None
+        A dynamic car's own speed along its heading from its wheels [m/s] (odometry:
+        uneven ground's drift is in ``velocity``, not in this); None when not sent.
     """
 
     k: int
@@ -106,6 +109,7 @@ class Observation:
     heading: float | None = None
     neighbor_headings: np.ndarray | None = None
     neighbor_silent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    wheel_speed: float | None = None
 
 
 @dataclass(frozen=True)

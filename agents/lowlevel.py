@@ -84,6 +84,7 @@ from shapely.geometry import Polygon
 from agents.vehicles import (
     DynamicCar,
     FootprintCheck,
+    GroundNoise,
     Holonomic,
     KinematicCar,
     PoseState,
@@ -154,6 +155,16 @@ class LowLevelParams:
     pass_tol : float
         With ``carry_speed``: a waypoint passed this close sideways counts as reached,
         metres.
+    ground : GroundNoise
+        The uneven ground the controller is designed for (a design parameter, like the
+        terrain a real car is specified for; not the world's truth). The predictions
+        ignore it, so every check of a motion keeps ``ground_sigmas`` times the drift's
+        standard deviation (:meth:`~agents.vehicles.GroundNoise.footprint_std`) over the
+        distance driven from the measured pose clear of W's boundary: the per-tick guard
+        along the tick and the brake after it, the planner by the bound of a brake at the
+        turning speed. Default: flat ground, no margin.
+    ground_sigmas : float
+        How many standard deviations of ground drift the margins cover, >= 0.
     """
 
     goal_tol: float = 0.05
@@ -170,6 +181,8 @@ class LowLevelParams:
     switch_margin: float = 0.05
     carry_speed: bool = False
     pass_tol: float = 0.5
+    ground: GroundNoise = GroundNoise()
+    ground_sigmas: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("goal_tol", "resolution"):
@@ -180,7 +193,7 @@ class LowLevelParams:
             value = getattr(self, name)
             if not (0.0 < value <= 1.0):
                 raise ValueError(f"{name} must be in (0, 1], got {value!r}")
-        for name in ("heading_tol", "tol", "gear_penalty", "switch_margin", "pass_tol"):
+        for name in ("heading_tol", "tol", "gear_penalty", "switch_margin", "pass_tol", "ground_sigmas"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
@@ -360,10 +373,41 @@ def _inside(st: ControllerState, poses: NDArray, margin: float = 0.0) -> int | N
     return swept_violation(st.vehicle, poses, st.region, margin=margin, check=st._ready)
 
 
-def _plan_inside(st: ControllerState, poses: NDArray) -> int | None:
+def _plan_inside(st: ControllerState, poses: NDArray, driven: NDArray | float = 0.0) -> int | None:
     """Check of a planned path: one ``resolution`` more clearance than the per-tick guard
-    needs, so that a guard (sampled differently) always accepts driving the plan."""
-    return _inside(st, poses, st.params.resolution)
+    needs, so that a guard (sampled differently) always accepts driving the plan (and on
+    uneven ground the :func:`_plan_margin` of each sample's distance ``driven`` along it)."""
+    return _inside(st, poses, _plan_margin(st, driven))
+
+
+def _noise_margin(st: ControllerState, driven: ArrayLike) -> NDArray | float:
+    """Clearance for the ground drift after driving ``driven`` metres open loop (0 on flat ground)."""
+    prm = st.params
+    if not prm.ground.enabled:
+        return 0.0
+    return prm.ground_sigmas * prm.ground.footprint_std(driven, st.vehicle.reach)
+
+
+#: the planner's ground margin counts a tick of up to this long before the brake, seconds
+_PLAN_TICK_S = 0.2
+
+
+def _plan_margin(st: ControllerState, driven: NDArray | float = 0.0) -> NDArray | float:
+    """Clearance of planned paths at distances ``driven`` (metres) along them, metres.
+
+    ``resolution``, plus on uneven ground the drift bound over the distance driven, up to
+    that of a tick and a full brake at the turning speed: the guard of a dynamic car
+    wants that much beside its manoeuvres a little ahead of it (on straights it slows the
+    car where W is tighter), and nothing at the measured pose, where a plan starts. (A
+    margin that was the full one from the start left a car that the ground had put
+    closer to a ditch blocked on the bridge for 335 s.)
+    """
+    prm, veh = st.params, st.vehicle
+    if not prm.ground.enabled:
+        return prm.resolution
+    v = prm.turn_speed * veh.v_max
+    cap = v * _PLAN_TICK_S + (veh.braking_distance(v) if isinstance(veh, DynamicCar) else 0.0)
+    return prm.resolution + _noise_margin(st, np.minimum(driven, cap))
 
 
 def _pose(p: PoseState) -> NDArray[np.float64]:
@@ -632,6 +676,9 @@ class _PathTable:
         at_path_start = np.searchsorted(self.owner, self.owner, side="left")
         self.first = self.bounds[self.owner] + 1 + before - before[at_path_start]
         rank = np.arange(self.owner.size) - at_path_start
+        # distance driven on the path before each segment
+        total = np.cumsum(self.length) - self.length
+        self.offset = total - total[at_path_start]
         # the pose each segment starts from: the last sample of the one before
         self.seg_start = np.empty((self.owner.size, 3))
         here = self.start.copy()
@@ -657,6 +704,17 @@ class _PathTable:
         at = np.maximum(seg, 0)
         k = rows - self.first[at] + 1
         return np.where((seg < 0) | (k > self.count[at]), -1, seg), k
+
+    def driven(self, rows: NDArray) -> NDArray:
+        """Distance driven along its path to each of the given absolute rows, metres."""
+        seg, k = self.locate(rows)
+        on = seg >= 0
+        out = np.zeros(rows.size)
+        if on.any():
+            sg, kk = seg[on], k[on]
+            s = np.where(kk == self.count[sg], self.length[sg], kk.astype(float) * self.step[sg])
+            out[on] = self.offset[sg] + s
+        return out
 
     def rows(self, rows: NDArray):
         """``sample_path``'s ``(poses, seg_index, seg_s)`` at the given absolute rows."""
@@ -971,7 +1029,7 @@ def _fitting_headings(st: ControllerState, target, count: int = 24) -> list[floa
 def _longest_move(st: ControllerState, q: NDArray, seg: Segment) -> float:
     """Longest feasible part of ``seg`` driven from ``q``, metres."""
     poses, _, seg_s = sample_path(st.vehicle, q, [seg], st.params.resolution)
-    bad = _plan_inside(st, poses)
+    bad = _plan_inside(st, poses, seg_s)
     if bad is None:
         return seg.length
     return float(seg_s[bad - 1]) if bad > 1 else 0.0
@@ -1007,7 +1065,10 @@ class _Sweeps:
 
     def __init__(self, st: ControllerState, starts, paths) -> None:
         veh, prm = st.vehicle, st.params
-        self.check, self.reach, self.margin = st._ready, veh.reach, prm.resolution
+        self.check, self.reach, self.st = st._ready, veh.reach, st
+        self.margin = prm.resolution
+        # on uneven ground each sample's clearance grows with the distance driven to it
+        self.noisy = prm.ground.enabled
         self.table = t = _PathTable(veh.reach, starts, paths, prm.resolution)
         n = len(paths)
         self.bad = np.full(n, -2, dtype=np.int64)       # -2 unknown, -1 feasible, else index
@@ -1038,7 +1099,10 @@ class _Sweeps:
         rows, group = _ranges(lo, hi, _COARSE)
         path = paths[group]
         rows = np.minimum(rows, self.table.bounds[path + 1] - 1)
-        fail = ~self.check.inside(self.table.rows(rows)[0], self.grow[path])
+        grow = self.grow[path]
+        if self.noisy:
+            grow = grow + (_plan_margin(self.st, self.table.driven(rows)) - self.margin)
+        fail = ~self.check.inside(self.table.rows(rows)[0], grow)
         owners, at_first = np.unique(path[fail], return_index=True)
         self.coarse_bad[owners] = rows[fail][at_first]
 
@@ -1060,7 +1124,8 @@ class _Sweeps:
         poses, seg_index, seg_s = self.table.rows(rows)
         bounds = np.zeros(js.size + 1, dtype=np.int64)
         np.cumsum(end - lo, out=bounds[1:])
-        half = _inflation(self.reach, poses, bounds, self.margin)
+        margin = _plan_margin(self.st, self.table.driven(rows)) if self.noisy else self.margin
+        half = _inflation(self.reach, poses, bounds, margin)
         look = np.flatnonzero(rows < stop[group])
 
         def settled(ok: NDArray) -> None:
@@ -1118,21 +1183,22 @@ def _settle(pairs) -> None:
         at += poses.shape[0]
 
 
-def _inflation(reach: float, poses: NDArray, bounds: NDArray, margin: float) -> NDArray:
+def _inflation(reach: float, poses: NDArray, bounds: NDArray, margin: NDArray | float) -> NDArray:
     """:func:`agents.vehicles.swept_inflation` of each path ``bounds[j]:bounds[j + 1]`` of
-    ``poses`` (the same sums)."""
+    ``poses`` (the same sums), ``margin`` one value or one per pose."""
     total = poses.shape[0]
-    left = np.full(total, float(margin))
-    right = np.full(total, float(margin))
+    m = np.broadcast_to(np.asarray(margin, dtype=float), (total,))
+    left = m.copy()
+    right = m.copy()
     if total >= 2:
         chord = np.hypot(np.diff(poses[:, 0]), np.diff(poses[:, 1]))
         dth = np.abs(np.diff(poses[:, 2]))
         arc = chord / np.sinc(np.minimum(dth, 1.9 * np.pi) / (2.0 * np.pi))
-        grow = margin + 0.5 * (arc + reach * dth)
+        grow = np.maximum(m[:-1], m[1:]) + 0.5 * (arc + reach * dth)
         left[:-1] = grow
         right[1:] = grow
-        left[bounds[1:] - 1] = margin              # no interval across two paths
-        right[bounds[:-1]] = margin
+        left[bounds[1:] - 1] = m[bounds[1:] - 1]              # no interval across two paths
+        right[bounds[:-1]] = m[bounds[:-1]]
     return np.maximum(left, right)
 
 
@@ -1430,11 +1496,17 @@ def _tick_arc(veh: Vehicle, pose: PoseState, cmd, dt: float):
     return min(pts), max(pts), veh.curvature_of(delta)
 
 
-def _arc_ok(st: ControllerState, p: NDArray, lo: float, hi: float, kappa: float) -> bool:
+def _arc_ok(st: ControllerState, p: NDArray, lo: float, hi: float, kappa: float, driven: float = 0.0) -> bool:
+    """Whether the swept footprint along the arc ``lo..hi`` (signed metres) from p stays in
+    W, each sample ``_noise_margin`` of ``driven`` plus its distance from p clear."""
     if hi - lo <= 0.0:
         return True
     spacing = st.params.resolution / (1.0 + st.vehicle.reach * abs(kappa))
-    return _inside(st, _arc_samples(p, hi, kappa, spacing, s_from=lo)) is None
+    samples = _arc_samples(p, hi, kappa, spacing, s_from=lo)
+    margin = 0.0
+    if st.params.ground.enabled:
+        margin = _noise_margin(st, driven + np.abs(np.linspace(lo, hi, samples.shape[0])))
+    return _inside(st, samples, margin) is None
 
 
 def brake_length(vehicle: DynamicCar, speed: float, dt: float) -> float:
@@ -1449,9 +1521,9 @@ def brake_length(vehicle: DynamicCar, speed: float, dt: float) -> float:
     return math.copysign(vehicle.braking_distance(v) + vehicle.a_max * dt * dt / 8.0, v)
 
 
-def _brake_ok(st: ControllerState, pose: PoseState, dt: float, delta: float) -> bool:
+def _brake_ok(st: ControllerState, pose: PoseState, dt: float, delta: float, driven: float = 0.0) -> bool:
     s = brake_length(st.vehicle, pose.speed, dt)
-    return _arc_ok(st, _pose(pose), min(0.0, s), max(0.0, s), st.vehicle.curvature_of(delta))
+    return _arc_ok(st, _pose(pose), min(0.0, s), max(0.0, s), st.vehicle.curvature_of(delta), driven)
 
 
 def _brake_steer(st: ControllerState, pose: PoseState, dt: float, prefer=()) -> float | None:
@@ -1478,7 +1550,8 @@ def _guard(st: ControllerState, pose: PoseState, cmd, dt: float) -> bool:
         return False
     if isinstance(veh, KinematicCar):
         return True
-    return _brake_ok(st, veh.step(pose, cmd, dt), dt, veh.clip_command(cmd)[1])
+    # on uneven ground the brake's margin counts the tick driven before it
+    return _brake_ok(st, veh.step(pose, cmd, dt), dt, veh.clip_command(cmd)[1], max(-lo, hi))
 
 
 def _brake(st: ControllerState, pose: PoseState, dt: float) -> tuple[float, float]:

@@ -95,6 +95,7 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None) -> 
         heading=heading,
         neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
         neighbor_silent=np.array(sense.neighbor_silent or (False,) * len(sense.neighbor_ids), dtype=bool),
+        wheel_speed=sense.wheel_speed,
     )
 
 

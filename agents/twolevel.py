@@ -36,15 +36,15 @@ from shapely.geometry import Polygon
 
 from agents.behavior import Action, AgentContext, Observation
 from agents.lowlevel import ControllerState, LowLevelParams, brake_length, initial_state, lowlevel_step
-from agents.vehicles import (DynamicCar, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle, arc_displacement,
-                             wrap_angle)
+from agents.vehicles import (DynamicCar, GroundNoise, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle,
+                             arc_displacement, wrap_angle)
 
-__all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "needs_two_levels", "brake_claim", "neighbour_claim",
-           "claim_radius", "CMD_KIND"]
+__all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "design_ground", "needs_two_levels", "brake_claim",
+           "neighbour_claim", "claim_radius", "CMD_KIND"]
 
 #: curvature error of a path estimated from two sensed poses one tick apart, 1/m (the
 #: world's car follows (4.16) up to pymunk's joint: measured below 0.009 on fig4.20). These
-#: bounds are for flat ground; ground noise adds its own (see docs/architecture.md)
+#: bounds are for flat ground; the ground a car is designed for adds its own (Ground)
 KAPPA_ERROR = 0.012
 #: speed error of ``chord / dt`` against the speed now, beyond ``a_max dt / 2``, m/s
 SPEED_ERROR = 0.05
@@ -73,8 +73,47 @@ def vehicle_model(ctx: AgentContext) -> Any:
                       a_max=float(p.get("a_max", 1.0)))
 
 
+@dataclass(frozen=True)
+class Ground:
+    """The uneven ground a car's claims are designed for: a noise level and a confidence.
+
+    Attributes
+    ----------
+    noise : GroundNoise
+        Expected standard deviations of the terrain (per square-root metre driven).
+    sigmas : float
+        Standard deviations of drift the claims and margins cover.
+    """
+
+    noise: GroundNoise = GroundNoise()
+    sigmas: float = 3.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.noise.enabled and self.sigmas > 0.0
+
+    def drift(self, driven: Any, reach: float) -> Any:
+        """Bound on a footprint point's drift after driving ``driven`` metres open loop, metres."""
+        return self.sigmas * self.noise.footprint_std(driven, reach)
+
+
+FLAT = Ground()
+
+
+def design_ground(params: dict) -> Ground:
+    """The ground a group is designed for, from its params (metres, radians per sqrt(m)).
+
+    ``ground_position_std``, ``ground_heading_std`` (default 0: flat) and
+    ``ground_sigmas`` (default 3) are design parameters, as an engineer would specify the
+    terrain a car must cope with; the world's own ``[world.ground_noise]`` is not read.
+    """
+    noise = GroundNoise(position_std=float(params.get("ground_position_std", 0.0)),
+                        heading_std=float(params.get("ground_heading_std", 0.0)))
+    return Ground(noise, float(params.get("ground_sigmas", 3.0)))
+
+
 def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float, curvature: float,
-                dt: float, *, grow: float = 0.0, spacing: float = 0.5) -> Polygon:
+                dt: float, *, grow: float = 0.0, spacing: float = 0.5, ground: Ground = FLAT) -> Polygon:
     """The footprint swept while braking as hard as possible at constant curvature.
 
     Parameters
@@ -96,6 +135,9 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
     spacing : float
         Largest distance between footprint samples along the path, metres; the hull of
         consecutive samples covers the sweep between them.
+    ground : Ground
+        Each footprint also grows by the ground's drift bound over the distance braked
+        to it (the brake is open loop: its prediction ignores the ground).
 
     Returns
     -------
@@ -119,7 +161,10 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
     # at most (|k| + reach k^2) h^2 / 8 outside the chord the hull takes
     h = abs(s_end) / max(n - 1, 1)
     k = abs(curvature)
-    corners = vehicle.footprint_coords(poses, grow + (k + vehicle.reach * k * k) * h * h / 8.0)
+    inflate = grow + (k + vehicle.reach * k * k) * h * h / 8.0
+    if ground.enabled:
+        inflate = inflate + ground.drift(s, vehicle.reach)
+    corners = vehicle.footprint_coords(poses, inflate)
     if n == 1:
         return Polygon(corners[0])
     pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)
@@ -127,7 +172,8 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
 
 
 def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
-                    before: tuple[float, float, float] | None, dt: float, *, grow: float = 0.0) -> Polygon:
+                    before: tuple[float, float, float] | None, dt: float, *, grow: float = 0.0,
+                    ground: Ground = FLAT) -> Polygon:
     """A superset of a neighbour's :func:`brake_claim`, from its pose now and one tick ago.
 
     The chord between the two sensed positions gives the speed (the speed now is within
@@ -135,6 +181,12 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
     change, the curvature of its last command (within :data:`KAPPA_ERROR`); the claim is
     swept at the upper speed bound and at the curvature and its two error bounds. With no
     earlier pose the neighbour may be moving at ``v_max`` in any direction.
+
+    On uneven ground (``ground``, the terrain the cars are designed for) the last tick's
+    drift blurs the chord, which widens both error bounds (:func:`_speed_bound`,
+    :func:`_kappa_error`), and the neighbour's own claim grows by the drift over its
+    brake, so this one grows by as much; a wide curvature band is swept at more
+    curvatures, close enough that the footprints of neighbouring sweeps overlap.
 
     Parameters
     ----------
@@ -146,36 +198,78 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
         Tick, seconds.
     grow : float
         Outward growth, metres.
+    ground : Ground
+        The ground the cars are designed for.
     """
     if not isinstance(vehicle, DynamicCar):
         return vehicle.footprint(np.asarray(pose, dtype=float), grow)
     if before is None:
         stop = brake_length(vehicle, vehicle.v_max, dt)
-        return vehicle.footprint(np.asarray(pose, dtype=float), grow + stop)
+        drift = float(ground.drift(stop, vehicle.reach)) if ground.enabled else 0.0
+        return vehicle.footprint(np.asarray(pose, dtype=float), grow + stop + drift)
     x, y, theta = pose
-    speed, chord = _speed_bound(vehicle, pose, before, dt)
+    speed, chord = _speed_bound(vehicle, pose, before, dt, ground)
     kappa = wrap_angle(theta - before[2]) / (math.copysign(chord, speed)) if chord > 1e-6 else 0.0
     kmax = vehicle.kappa_max
-    kappas = sorted({float(np.clip(kappa + e, -kmax, kmax)) for e in (-KAPPA_ERROR, 0.0, KAPPA_ERROR)})
+    err = _kappa_error(chord, ground)
+    offsets: Any = (-KAPPA_ERROR, 0.0, KAPPA_ERROR)
+    if ground.enabled:
+        s = abs(brake_length(vehicle, speed, dt))
+        spread = 2.0 * err * (0.5 * s * s + vehicle.reach * s)    # sideways, metres, across the band
+        offsets = np.linspace(-err, err, min(_MAX_CURVATURES, max(3, 1 + math.ceil(spread / _CURVATURE_GAP))))
+    kappas = sorted({float(np.clip(kappa + e, -kmax, kmax)) for e in offsets})
     # + SAMPLING_SLACK: the two sweeps are sampled at different points along the path
-    return shapely.union_all([brake_claim(vehicle, pose, speed, k, dt, grow=grow + SAMPLING_SLACK) for k in kappas])
+    return shapely.union_all([brake_claim(vehicle, pose, speed, k, dt, grow=grow + SAMPLING_SLACK, ground=ground)
+                              for k in kappas])
 
 
-def _speed_bound(vehicle: DynamicCar, pose, before, dt: float) -> tuple[float, float]:
-    """Signed upper bound of a sensed car's speed now (m/s), and the chord it drove (m)."""
+#: on uneven ground, a wide curvature band is swept at curvatures whose brake paths end
+#: at most this far apart sideways (less than a car's width, so their footprints overlap)
+_CURVATURE_GAP = 1.0
+_MAX_CURVATURES = 9
+
+
+def _kappa_error(chord: float, ground: Ground) -> float:
+    """Bound on the error of the curvature estimated from a tick's chord (metres), 1/m.
+
+    The ground turns the heading by ``heading_std sqrt(chord)`` over the tick (the
+    sensed poses themselves are exact), an error of that over the chord in curvature.
+    """
+    if not ground.enabled:
+        return KAPPA_ERROR
+    return KAPPA_ERROR + ground.sigmas * ground.noise.heading_std / math.sqrt(max(chord, 1e-4))
+
+
+def _speed_bound(vehicle: DynamicCar, pose, before, dt: float, ground: Ground = FLAT) -> tuple[float, float]:
+    """Signed upper bound of a sensed car's speed now (m/s), and the chord it drove (m).
+
+    On uneven ground the chord also holds the tick's drift, at most ``sigmas
+    position_std sqrt(chord)`` on each axis (so sqrt(2) times that in length).
+    """
     x, y, theta = pose
     cx, cy = x - before[0], y - before[1]
     chord = math.hypot(cx, cy)
     sign = 1.0 if cx * math.cos(theta) + cy * math.sin(theta) >= 0.0 else -1.0
-    return sign * min(vehicle.v_max, chord / dt + 0.5 * vehicle.a_max * dt + SPEED_ERROR), chord
+    error = SPEED_ERROR
+    if ground.enabled:
+        error += math.sqrt(2.0) * ground.sigmas * ground.noise.position_std * math.sqrt(chord) / dt
+    return sign * min(vehicle.v_max, chord / dt + 0.5 * vehicle.a_max * dt + error), chord
 
 
-def claim_radius(vehicle: Vehicle, pose, before, dt: float) -> float:
+def claim_radius(vehicle: Vehicle, pose, before, dt: float, ground: Ground = FLAT) -> float:
     """Distance from a sensed car's reference point that its estimated claim stays within, metres."""
     if not isinstance(vehicle, DynamicCar):
         return vehicle.reach
-    speed = vehicle.v_max if before is None else _speed_bound(vehicle, pose, before, dt)[0]
-    return vehicle.reach + abs(brake_length(vehicle, speed, dt)) + SAMPLING_SLACK
+    speed = vehicle.v_max if before is None else _speed_bound(vehicle, pose, before, dt, ground)[0]
+    s = abs(brake_length(vehicle, speed, dt))
+    drift = float(ground.drift(s, vehicle.reach)) if ground.enabled else 0.0
+    return vehicle.reach + s + SAMPLING_SLACK + drift
+
+
+def _wider(a: Ground, b: Ground) -> Ground:
+    """The ground with the larger of both standard deviations and confidences."""
+    noise = GroundNoise(max(a.noise.position_std, b.noise.position_std), max(a.noise.heading_std, b.noise.heading_std))
+    return Ground(noise, max(a.sigmas, b.sigmas))
 
 
 def needs_two_levels(ctx: AgentContext) -> bool:
@@ -219,7 +313,10 @@ class TwoLevel:
         self.margin = float(ctx.group.params.get("footprint_margin_m", 0.05))
         # a dynamic car keeps its speed from one waypoint to the next where W lets it
         # brake beyond the waypoint (agents.lowlevel.LowLevelParams.carry_speed)
-        self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)))
+        # the ground it is designed for widens the low level's margins and the claims
+        self.ground = design_ground(ctx.group.params)
+        self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
+                                         ground=self.ground.noise, ground_sigmas=self.ground.sigmas)
         # the high level keeps its point δ clear of obstacles; a car manoeuvring in W can
         # bring its reference point closer (see _unstick)
         safety = getattr(high, "params", None) or getattr(high, "safety", None)
@@ -228,6 +325,9 @@ class TwoLevel:
         self._grown = shapely.union_all(obstacles).buffer(self.clearance) if obstacles and self.clearance else None
         n = ctx.scenario.agent_count
         self.models = [vehicle_model(AgentContext(i, ctx.scenario, ctx.scenario.agent_group(i))) for i in range(n)]
+        # a neighbour's claim grows by the ground its group is designed for, ours by ours:
+        # the estimate covers the wider of the two
+        self.grounds = [_wider(self.ground, design_ground(ctx.scenario.agent_group(i).params)) for i in range(n)]
 
     def initial_state(self) -> TwoLevelMemory:
         return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle, self.low_params))
@@ -261,7 +361,7 @@ class TwoLevel:
             return coords
         x, y, theta = (float(v) for v in obs.pose)
         kappa = self.vehicle.curvature_of(state.low.last_command[1]) if isinstance(self.vehicle, DynamicCar) else 0.0
-        mine = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, grow=self.margin)
+        mine = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, grow=self.margin, ground=self.ground)
         region = Polygon(coords).union(mine) if len(coords) >= 3 else mine
         if obs.k == 0:          # every body starts at rest
             before = {int(i): (float(p[0]), float(p[1]), 0.0) for i, p in zip(obs.neighbor_ids, obs.neighbor_positions)}
@@ -277,13 +377,15 @@ class TwoLevel:
         others = []
         for j, (nid, pos) in enumerate(zip(obs.neighbor_ids, obs.neighbor_positions)):
             th = float(headings[j]) if headings is not None and j < len(headings) else 0.0
-            model = self.models[int(nid)] if 0 <= int(nid) < len(self.models) else self.vehicle
+            known = 0 <= int(nid) < len(self.models)
+            model = self.models[int(nid)] if known else self.vehicle
+            ground = self.grounds[int(nid)] if known else self.ground
             pose_j = (float(pos[0]), float(pos[1]), th)
             seen = before.get(int(nid))
-            reach = claim_radius(model, pose_j, seen, self.ctx.dt) + self.margin
+            reach = claim_radius(model, pose_j, seen, self.ctx.dt, ground) + self.margin
             if math.hypot(pose_j[0] - x, pose_j[1] - y) > extent + reach:
                 continue
-            others.append(neighbour_claim(model, pose_j, seen, self.ctx.dt, grow=self.margin))
+            others.append(neighbour_claim(model, pose_j, seen, self.ctx.dt, grow=self.margin, ground=ground))
         if others:
             region = region.difference(shapely.union_all(others))
         own = self.vehicle.footprint(PoseState(x, y, theta))
@@ -336,9 +438,7 @@ class TwoLevel:
     def step(self, state: TwoLevelMemory, obs: Observation) -> tuple[TwoLevelMemory, Action]:
         replan = state.waypoint is None or obs.k % self.plan_every == 0
         x, y, theta = (float(v) for v in obs.pose)
-        speed = math.hypot(float(obs.velocity[0]), float(obs.velocity[1]))
-        if math.cos(theta) * float(obs.velocity[0]) + math.sin(theta) * float(obs.velocity[1]) < 0:
-            speed = -speed
+        speed = self._speed(obs)
         if replan:
             high_state, plan = self.high.step(state.high, obs)
             waypoint = plan.waypoint if plan.waypoint is not None else (float(obs.pose[0]), float(obs.pose[1]))
@@ -369,3 +469,19 @@ class TwoLevel:
         if obs.k != state.seen_k:
             state = replace(state, prev_k=state.seen_k, prev=state.seen, seen_k=obs.k, seen=seen)
         return replace(state, low=low), action
+
+    def _speed(self, obs: Observation) -> float:
+        """Signed speed along the heading, m/s.
+
+        A dynamic car reads its wheels (``obs.wheel_speed``, its odometry). The sensed
+        velocity on uneven ground also holds the tick's drift (``position_std sqrt(v dt)
+        / dt`` per axis: 0.18 m/s at 8 m/s for 0.02), which made a brake predicted from
+        it up to 2 m short, and a car braked "to rest" by it crept on at a few cm/s, out
+        of its region. Without wheel speeds (an older log) the sensed velocity.
+        """
+        if obs.wheel_speed is not None and isinstance(self.vehicle, DynamicCar):
+            return float(obs.wheel_speed)
+        vx, vy = float(obs.velocity[0]), float(obs.velocity[1])
+        speed = math.hypot(vx, vy)
+        theta = float(obs.pose[2])
+        return -speed if math.cos(theta) * vx + math.sin(theta) * vy < 0 else speed

@@ -172,6 +172,40 @@ class GroundNoise:
         if not self.heading_std >= 0.0:
             raise ValueError(f"heading_std must be >= 0, got {self.heading_std}")
 
+    @property
+    def enabled(self) -> bool:
+        """Whether the ground disturbs anything (either standard deviation > 0)."""
+        return self.position_std > 0.0 or self.heading_std > 0.0
+
+    def footprint_std(self, distance: ArrayLike, reach: float) -> NDArray[np.float64]:
+        """Bound on the standard deviation of any footprint point's drift, metres.
+
+        Driving ``s`` metres open loop (a brake, whose steering is held), the reference
+        point drifts by ``position_std sqrt(s)`` on each axis, the heading by
+        ``heading_std sqrt(s)``, which turns a point ``reach`` away by ``reach`` times that
+        and bends the path: its lateral offset, the integral of the heading error over the
+        distance, has the standard deviation ``heading_std sqrt(s^3 / 3)``. The three are
+        correlated, so their standard deviations add (an upper bound of the sum's).
+
+        Parameters
+        ----------
+        distance : float or array_like
+            Distances driven, metres (absolute values are used).
+        reach : float
+            Largest distance of a footprint point from the reference point, metres.
+
+        Returns
+        -------
+        ndarray
+            Metres, the shape of ``distance``.
+
+        >>> round(float(GroundNoise(0.02, 0.005).footprint_std(16.0, 4.0)), 3)
+        0.345
+        """
+        s = np.abs(np.asarray(distance, dtype=float))
+        root = np.sqrt(s)
+        return self.position_std * root + self.heading_std * (reach * root + s * np.sqrt(s / 3.0))
+
     def perturb(self, state: PoseState, distance: float, rng: np.random.Generator) -> PoseState:
         """Return ``state`` disturbed as after driving ``distance`` metres.
 
@@ -1000,22 +1034,25 @@ class FootprintCheck:
         return ok
 
 
-def swept_inflation(vehicle: Vehicle, poses: ArrayLike, margin: float = 0.0) -> NDArray[np.float64]:
+def swept_inflation(vehicle: Vehicle, poses: ArrayLike, margin: ArrayLike = 0.0) -> NDArray[np.float64]:
     """Inflation of each sampled footprint that covers the sweep to its neighbours, metres.
 
-    Half the larger :func:`point_travel` of the two adjacent intervals, plus ``margin``.
+    Half the larger :func:`point_travel` of the two adjacent intervals, plus ``margin``
+    (one value, or one per pose: each interval takes the larger of its two ends').
     """
     p = np.asarray(poses, dtype=float).reshape(-1, 3)
     travel = point_travel(vehicle, p)
-    half = np.full(p.shape[0], float(margin))
+    m = np.array(np.broadcast_to(np.asarray(margin, dtype=float), (p.shape[0],)))
+    half = m.copy()
     if travel.size:
-        half[:-1] += 0.5 * travel
-        half[1:] = np.maximum(half[1:], margin + 0.5 * travel)
+        edge = np.maximum(m[:-1], m[1:]) + 0.5 * travel
+        half[:-1] = np.maximum(half[:-1], edge)
+        half[1:] = np.maximum(half[1:], edge)
     return half
 
 
 def swept_violation(vehicle: Vehicle, poses: ArrayLike, safe_region: Polygon, *,
-                    tol: float = 1e-6, margin: float = 0.0,
+                    tol: float = 1e-6, margin: ArrayLike = 0.0,
                     check: FootprintCheck | None = None) -> int | None:
     """First sampled pose whose swept footprint leaves the safe region, or None.
 
@@ -1031,8 +1068,9 @@ def swept_violation(vehicle: Vehicle, poses: ArrayLike, safe_region: Polygon, *,
         The region W, metres.
     tol : float
         Allowed excursion beyond W, metres.
-    margin : float
-        Extra clearance required from W's boundary, metres (>= 0).
+    margin : float or (N,) array_like
+        Extra clearance required from W's boundary, metres (>= 0), one for all poses or
+        one per pose.
     check : FootprintCheck, optional
         ``FootprintCheck(vehicle, safe_region, tol)``, for callers that check many paths
         against one region (then ``safe_region`` and ``tol`` are not used).

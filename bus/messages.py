@@ -167,7 +167,8 @@ class WorldState(Message):
         "ids; poses (x [m], y [m], theta [rad]); velocities (vx, vy [m/s], omega [rad/s]); "
         "alive (token present); cumulative contact counts; smallest surface gap this tick [m]; "
         "cumulative missed commands; wall-clock timing of the previous tick [ms] (publish, wait, physics); "
-        "bytes each agent offered the radio during the previous tick (relayed from its cmd)"
+        "bytes each agent offered the radio during the previous tick (relayed from its cmd); "
+        "each dynamic car's wheel speed [m/s] (its speed state, signed along the heading)"
     )
     seq: int
     k: int
@@ -182,6 +183,7 @@ class WorldState(Message):
     deadline_misses: int
     timing: dict = field(default_factory=dict)
     offered_bytes: tuple[int, ...] = ()
+    wheel_speeds: tuple[float, ...] = ()
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
@@ -196,6 +198,7 @@ class WorldState(Message):
         "deadline_misses": _int,
         "timing": _scalars,
         "offered_bytes": _list(_int),
+        "wheel_speeds": _list(_float),
     }
 
 
@@ -209,7 +212,8 @@ class Sense(Message):
         "of the bodies within r_max, whether each is yielding (its yield notice of an "
         "earlier tick covers this one), their headings [rad] (a car's extent is seen) and "
         "whether each is silent: its robot's liveliness token was gone when the tick was "
-        "published (dead, or frozen past the lease), so its body will not move"
+        "published (dead, or frozen past the lease), so its body will not move; a dynamic "
+        "car's own wheel speed [m/s] (odometry: the ground's drift is not in it)"
     )
     seq: int
     k: int
@@ -223,6 +227,7 @@ class Sense(Message):
     neighbor_yielding: tuple[bool, ...] = ()
     neighbor_headings: tuple[float, ...] = ()
     neighbor_silent: tuple[bool, ...] = ()
+    wheel_speed: float | None = None
     SCHEMA: ClassVar[Mapping[str, Check]] = {
         "seq": _int,
         "k": _int,
@@ -236,6 +241,7 @@ class Sense(Message):
         "neighbor_yielding": _list(_bool),
         "neighbor_headings": _list(_float),
         "neighbor_silent": _list(_bool),
+        "wheel_speed": _optional(_float),
     }
 
 

@@ -196,7 +196,7 @@ class World:
         """
         if k is not None:
             self.k = int(k)
-        self._slip = self.ground_slip(self.k)
+        self._slip = self.ground_slip(self.k, commands)
         self.k += 1
         h = self.dt / self.substeps
         for _ in range(self.substeps):
@@ -204,22 +204,47 @@ class World:
                 self._apply(i, body, self.drives[i], spec, kind, u, h)
             self.space.step(h)
 
-    def ground_slip(self, k: int) -> np.ndarray:
+    def ground_slip(self, k: int, commands: list[tuple[str, tuple[float, float]]] | None = None) -> np.ndarray:
         """The uneven ground's disturbance of tick ``k`` as velocities, (N, 3): vx, vy [m/s], omega [rad/s].
 
-        Over the tick a body driving ``s`` metres (its speed now times ``dt``) is displaced
-        by ``position_std * sqrt(s)`` per axis and turned by ``heading_std * sqrt(s)``
-        (standard deviations); zero without ground noise or for a body at rest.
+        Over the tick a body whose wheels drive ``s`` metres (:meth:`wheel_speeds` times
+        ``dt``) is displaced by ``position_std * sqrt(s)`` per axis and turned by
+        ``heading_std * sqrt(s)`` (standard deviations); zero without ground noise or for
+        a body whose wheels stand. (It was the body's velocity, which holds the last
+        tick's disturbance: a braked car kept wandering, into the ditch it stood by.)
         """
         n = len(self.bodies)
         if not self.ground.enabled or n == 0:
             return np.zeros((n, 3))
         rng = np.random.default_rng([self.scenario.seed, int(k), _GROUND_STREAM])
         draws = rng.standard_normal((n, 3))
-        speed = np.hypot(*self.velocities()[:, :2].T)
+        speed = self.wheel_speeds(commands) if commands is not None else np.hypot(*self.velocities()[:, :2].T)
         scale = np.sqrt(speed * self.dt) / self.dt
         std = np.array([self.ground.position_std, self.ground.position_std, self.ground.heading_std])
         return draws * std * scale[:, None]
+
+    def wheel_speeds(self, commands: list[tuple[str, tuple[float, float]]]) -> np.ndarray:
+        """Mean speed of each body's drive over the coming tick under ``commands``, (N,) m/s.
+
+        What the wheels drive, without the ground's disturbance: the dynamic car's speed
+        state over the tick, the commanded speed of the others (within ``v_max``).
+        """
+        out = np.zeros(len(self.bodies))
+        for i, (spec, (kind, u)) in enumerate(zip(self.specs, commands)):
+            if kind == "velocity":
+                out[i] = min(math.hypot(u[0], u[1]), spec.v_max)
+            elif kind == "accel":
+                a = _clip(u[0], spec.a_max)
+                v0 = float(self.speed[i])
+                v1 = _clip(v0 + a * self.dt, spec.v_max)
+                # the mean of |v| over the tick, v taken linear in time
+                if v0 * v1 >= 0.0:
+                    out[i] = 0.5 * (abs(v0) + abs(v1))
+                else:
+                    out[i] = (v0 * v0 + v1 * v1) / (2.0 * abs(v1 - v0))
+            else:
+                out[i] = min(abs(u[0]), spec.v_max)
+        return out
 
     def _apply(self, i: int, body: pymunk.Body, drive: pymunk.Body, spec: BodySpec, kind: str,
                u: tuple[float, float], h: float) -> None:

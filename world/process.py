@@ -64,11 +64,16 @@ class WorldLoop:
         self.publishers = SequencedPublishers(session)
 
     def _restore(self, state: dict) -> None:
-        """Resume from a recorded world/state: poses, velocities and counts."""
+        """Resume from a recorded world/state: poses, velocities, wheel speeds and counts."""
         for body, pose, vel in zip(self.world.bodies, state["poses"], state["velocities"]):
             body.position = (pose[0], pose[1])
             body.angle = pose[2]
             body.velocity = (vel[0], vel[1])
+        # the dynamic cars' speed states (before they were published, a restarted world
+        # set them to 0 and every car stood for a tick while its controller thought it moving)
+        speeds = state.get("wheel_speeds") or ()
+        if len(speeds) == len(self.world.speed):
+            self.world.speed[:] = speeds
         self.world.contacts_agent_agent = state["contacts_agent_agent"]
         self.world.contacts_agent_obstacle = state["contacts_agent_obstacle"]
         self.k0 = int(state["k"])
@@ -166,6 +171,7 @@ class WorldLoop:
             deadline_misses=self.deadline_misses,
             timing=dict(self.timing),
             offered_bytes=tuple(self.offered),
+            wheel_speeds=tuple(self.world.speed.tolist()),
         )
         pos = poses[:, :2]
         with self.cond:
@@ -185,6 +191,7 @@ class WorldLoop:
                 neighbor_yielding=tuple(yielding[j] for j in near.tolist()),
                 neighbor_headings=tuple(poses[near, 2].tolist()),
                 neighbor_silent=tuple(not alive_flags[j] for j in near.tolist()),
+                wheel_speed=float(self.world.speed[i]),
             )
         return expected
 
