@@ -165,6 +165,12 @@ class LowLevelParams:
         turning speed. Default: flat ground, no margin.
     ground_sigmas : float
         How many standard deviations of ground drift the margins cover, >= 0.
+    gentle_turns : bool
+        Dynamic car, on the closing leg: steer along the one arc through the waypoint
+        whenever it is within the steering range, at the speed whose lateral
+        acceleration is that of the slow minimum-radius turn (``turn_speed`` at
+        ``r_min``), instead of turning at ``r_min`` and ``turn_speed`` first. The guard
+        checks it; where it fails, the planned leg is driven. Off: Fig. 4.18's leg.
     """
 
     goal_tol: float = 0.05
@@ -183,6 +189,7 @@ class LowLevelParams:
     pass_tol: float = 0.5
     ground: GroundNoise = GroundNoise()
     ground_sigmas: float = 3.0
+    gentle_turns: bool = False
 
     def __post_init__(self) -> None:
         for name in ("goal_tol", "resolution"):
@@ -1380,6 +1387,10 @@ def _car_step(st: ControllerState, pose: PoseState, dt: float):
             st = _try_switch(st, pose, p, plan)
             st, plan = _current_plan(st, p)
         if plan:
+            if prm.gentle_turns and isinstance(veh, DynamicCar) and not st.segments and st.final is not None:
+                cmd = _command_for(st, pose, p, plan, dt, gentle=True)
+                if _guard(st, pose, cmd, dt):
+                    return st, cmd
             cmd = _command_for(st, pose, p, plan, dt)
             if _guard(st, pose, cmd, dt):
                 return st, cmd
@@ -1410,13 +1421,25 @@ def _blocked(st: ControllerState, pose: PoseState, dt: float):
     return st, _brake(st, pose, dt)
 
 
-def _command_for(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Segment], dt: float):
+def _command_for(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Segment], dt: float,
+                 gentle: bool = False):
     veh, prm = st.vehicle, st.params
     seg = plan[0]
     kappa = seg.curvature
     cap = _speed_cap(veh, prm, seg)
     closing = not st.segments and st.final is not None
-    if closing:
+    if closing and gentle:
+        d = st.final[0]
+        k_direct, length, beta = _direct_arc(p, st.waypoint, d)
+        if abs(k_direct) <= veh.kappa_max * (1 + 1e-9) and abs(beta) < math.pi / 2:
+            fast = veh.v_max * (1.0 if d > 0 else prm.reverse_speed)
+            # the lateral acceleration of the slow minimum-radius turn, v^2 |kappa|
+            lateral = (prm.turn_speed * veh.v_max) ** 2 * veh.kappa_max
+            kappa = k_direct
+            cap = min(fast, math.sqrt(lateral / max(abs(k_direct), _EPS)))
+            plan = [Segment(d, kappa, length)]
+            seg = plan[0]
+    elif closing:
         # straight phase: (almost) no arc left -> the one arc through the waypoint at
         # full speed, the closed-loop form of "then straight" (a line when aligned)
         d = st.final[0]

@@ -316,6 +316,7 @@ class TwoLevel:
         # the ground it is designed for widens the low level's margins and the claims
         self.ground = design_ground(ctx.group.params)
         self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
+                                         gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
                                          ground=self.ground.noise, ground_sigmas=self.ground.sigmas)
         # the high level keeps its point δ clear of obstacles; a car manoeuvring in W can
         # bring its reference point closer (see _unstick)
