@@ -2,15 +2,8 @@
 
 It subscribes its ``sense`` (and ``link`` when its behavior uses the radio), builds an
 :class:`agents.behavior.Observation`, calls the behavior's pure ``step`` and publishes
-``status`` then ``cmd`` (and ``uplink`` / ``yield`` when the behavior asks).
-
-Where the step runs: in lock-step, a behavior that does not wait for the radio plans
-inside the zenoh callback of its ``sense`` (:class:`Planner` called by zenoh's receiving
-thread): one thread wakes per tick instead of two, and nothing is queued, since the
-world sends the next sense only after every command. Otherwise (real time, where
-the newest sense wins and stale ones are skipped; a behavior that waits for ``link k``,
-which arrives on that same receiving thread; or a profiled run) the callback only
-queues the payload and the main thread plans.
+``status`` then ``cmd`` (and ``uplink`` / ``yield`` when the behavior asks). Zenoh's
+callbacks only queue payloads; all decoding and planning happens on the main thread.
 """
 
 from __future__ import annotations
@@ -19,7 +12,7 @@ import os
 import queue
 import threading
 import time
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -40,9 +33,9 @@ from bus.messages import (
 )
 from bus.proc import become_process, publish_stats
 from bus.scenario import scenario_from_dict
-from bus.session import BLOCK, BusConfig, on_network_thread, zenoh_config
+from bus.session import BLOCK, BusConfig, zenoh_config
 
-__all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner", "plans_inline"]
+__all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner"]
 
 LINK_WAIT_S = 0.5
 
@@ -109,8 +102,7 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None) -> 
 class AgentIO:
     """The agent's subscriptions and publishers; callbacks queue, the main thread works."""
 
-    def __init__(self, run: str, agent_id: int, session: zenoh.Session,
-                 on_sense: "Callable[[bytes], None] | None" = None) -> None:
+    def __init__(self, run: str, agent_id: int, session: zenoh.Session) -> None:
         self.run = run
         self.id = agent_id
         self.session = session
@@ -121,7 +113,6 @@ class AgentIO:
         self.heading: float | None = None
         self.radio_alive = False
         self.stop = False
-        self.stopped = threading.Event()
         self.seq: dict[str, int] = {}
         self.pub_cmd = session.declare_publisher(keys.cmd(run, agent_id), congestion_control=BLOCK)
         self.pub_status = session.declare_publisher(keys.status(run, agent_id), congestion_control=BLOCK)
@@ -129,18 +120,12 @@ class AgentIO:
         self.pub_yield = session.declare_publisher(keys.yield_notice(run, agent_id), congestion_control=BLOCK)
         prefix = keys.run_prefix(run)
         self.subs = [
-            session.declare_subscriber(keys.sense(run, agent_id), self._sense_handler(on_sense)),
+            session.declare_subscriber(keys.sense(run, agent_id), lambda s: self.senses.put(s.payload.to_bytes())),
             session.declare_subscriber(keys.link(run, agent_id), self._on_link),
             session.declare_subscriber(keys.formation_heading(run), self._on_heading),
             session.declare_subscriber(keys.control(run), self._on_control),
             session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio, history=True),
         ]
-
-    def _sense_handler(self, on_sense: "Callable[[bytes], None] | None") -> Any:
-        if on_sense is None:
-            return lambda sample: self.senses.put(sample.payload.to_bytes())
-        # Inline planning never waits for another message (no radio): zenoh's own thread may run it.
-        return on_network_thread(lambda sample: on_sense(sample.payload.to_bytes()))
 
     def _on_link(self, sample: zenoh.Sample) -> None:
         msg = self.rejected.decode(sample.payload.to_bytes(), Link)
@@ -162,7 +147,6 @@ class AgentIO:
         if msg is not None and msg.command == "stop":
             self.stop = True
             self.senses.put(b"")
-            self.stopped.set()
 
     def _on_radio(self, sample: zenoh.Sample) -> None:
         with self.cond:
@@ -250,28 +234,22 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
 
     profiler = cProfile.Profile(time.thread_time)
     try:
-        profiler.runcall(_main, run, agent_id, scenario_dict, bus, cache_dir=cache_dir, profiling=True)
+        profiler.runcall(_main, run, agent_id, scenario_dict, bus, cache_dir=cache_dir)
     finally:
         profiler.dump_stats(os.path.join(folder, f"agent-{agent_id}.prof"))
 
 
 class Planner:
-    """One planning round per sense: observation -> behavior step -> status and cmd.
+    """One planning round per sense: observation -> behavior step -> status and cmd."""
 
-    Called by the main thread (queued senses) or by zenoh's receiving thread (inline,
-    see the module docstring); only one of them ever calls it in a run.
-    """
-
-    def __init__(self, behavior: Any, vehicle: str) -> None:
+    def __init__(self, behavior: Any, vehicle: str, io: AgentIO) -> None:
         self.behavior = behavior
         self.vehicle = vehicle
-        self.io: AgentIO | None = None  # attached once the subscriptions exist
+        self.io = io
         self.state: Any = behavior.initial_state()
-        self.failure: BaseException | None = None
 
     def plan(self, sense: Sense) -> None:
         io = self.io
-        assert io is not None
         io.rejected.mark_first_tick()
         with io.cond:
             heading = io.heading
@@ -284,44 +262,17 @@ class Planner:
         io.publish(sense, action, self.behavior.name, compute_ms=1e3 * (time.perf_counter() - started),
                    heading=heading, compute_cpu_ms=1e3 * (time.thread_time() - started_cpu))
 
-    def on_payload(self, payload: bytes) -> None:
-        """Inline planning on zenoh's thread; a failure stops the agent as it would the loop."""
-        io = self.io
-        if io is None or io.stop or self.failure is not None:
-            return
-        sense = io.rejected.decode(payload, Sense)
-        if sense is None or sense.id != io.id:
-            return
-        try:
-            self.plan(sense)
-        except BaseException as exc:  # re-raised by the main thread: the process fails loudly
-            self.failure = exc
-            io.stopped.set()
 
-
-def plans_inline(behavior: Any, scenario_dict: dict, profiling: bool) -> bool:
-    """Whether the agent plans in its sense callback (lock-step, no radio wait, not profiled)."""
-    return (scenario_from_dict(scenario_dict).mode == "lockstep" and not behavior.needs_radio
-            and not profiling)
-
-
-def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None,
-          profiling: bool = False) -> None:
+def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None) -> None:
     become_process("agent", agent_id, run)
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
     vehicle = scenario_from_dict(scenario_dict).agent_group(agent_id).vehicle
-    inline = plans_inline(behavior, scenario_dict, profiling)
     with zenoh.open(zenoh_config(bus)) as session:
-        planner = Planner(behavior, vehicle)
-        io = planner.io = AgentIO(run, agent_id, session, on_sense=planner.on_payload if inline else None)
+        io = AgentIO(run, agent_id, session)
+        planner = Planner(behavior, vehicle, io)
         # The token comes last: whoever sees it may rely on our subscriptions existing.
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
         try:
-            if inline:
-                while not io.stopped.wait(0.5):
-                    pass
-                if planner.failure is not None:
-                    raise planner.failure
             while not io.stop:
                 sense = io.next_sense(0.5)
                 if sense is not None:

@@ -11,11 +11,11 @@ from __future__ import annotations
 import json
 import socket
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Sequence
 
 import zenoh
 
-__all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK", "on_network_thread"]
+__all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
 DEFAULT_LEASE_MS = 800
@@ -65,23 +65,6 @@ def zenoh_config(bus: BusConfig) -> zenoh.Config:
     for key, value in bus.extra:
         conf.insert_json5(key, value)
     return conf
-
-
-def on_network_thread(callback: Callable[[zenoh.Sample], Any]) -> Any:
-    """A subscriber handler that runs ``callback`` on zenoh's receiving thread.
-
-    zenoh-python by default hands every sample to a Python thread of its own, which
-    then calls the callback: one more thread to wake per message. For the control
-    path's short callbacks (the world taking a command, the recorder queueing a
-    payload, a lock-step agent's planning round) that hop is pure cost. Such a
-    callback must never wait for another message of the same session: those arrive
-    on the thread it is holding. (``indirect=False`` is marked unstable by
-    zenoh-python; without it the plain callback is used.)
-    """
-    try:
-        return zenoh.handlers.Callback(callback, indirect=False)
-    except (AttributeError, TypeError):  # a zenoh-python without the option
-        return callback
 
 
 def free_loopback_endpoint() -> str:

@@ -20,7 +20,7 @@ from bus import keys
 from bus.log import LogWriter
 from bus.messages import Event, encode
 from bus.proc import become_process
-from bus.session import BusConfig, on_network_thread, zenoh_config
+from bus.session import BusConfig, zenoh_config
 
 __all__ = ["main", "SequenceTracker"]
 
@@ -82,7 +82,7 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
     seqs = SequenceTracker()
     stopping = False
     with zenoh.open(zenoh_config(bus)) as session, LogWriter(Path(out_path), metadata=metadata) as log:
-        sub = session.declare_subscriber(keys.all_keys(run), on_network_thread(on_sample))
+        sub = session.declare_subscriber(keys.all_keys(run), on_sample)
         token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
         stop_seen_at = None
         try:

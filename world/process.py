@@ -24,7 +24,7 @@ from bus.messages import Clock, Cmd, Control, RejectCounter, Sense, WorldState
 from bus.scenario import Scenario, scenario_from_dict, start_positions
 from bus.proc import become_process, publish_stats
 from bus.publish import SequencedPublishers
-from bus.session import BusConfig, on_network_thread, zenoh_config
+from bus.session import BusConfig, zenoh_config
 from world.physics import CMD_BRAKE, World
 from world.sensing import neighbors_within
 
@@ -299,7 +299,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
     with zenoh.open(zenoh_config(bus)) as session:
         loop = WorldLoop(run, scenario, session, restore=restore, barriers=frozenset(barriers))
         subs = [
-            session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/cmd", on_network_thread(loop.on_cmd)),
+            session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/cmd", loop.on_cmd),
             session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive, history=True),
             session.declare_subscriber(keys.control(run), loop.on_control),
         ]
