@@ -113,6 +113,17 @@ def fig4_20(out_dir: Path) -> ReproductionResult:
     return ReproductionResult(figures={"yielding": m, "no_yielding": off}, verdict=verdict, note=note)
 
 
+@register("fig4.20-ground", title="fig4.20 on uneven ground: cars designed for the ground they drive on (§4.5.2)",
+          thesis="The Fenix surface is modelled as uneven ground, which adds noise to each car's position and "
+                 "heading (§4.5.2); on it the ten cars of Fig. 4.20 reach the goal after 2 min 45 s, no collisions.")
+def fig4_20_ground(out_dir: Path) -> ReproductionResult:
+    m = run_cars("fig4.20-ground", out_dir / "fig4.20-ground-run")
+    _snap(m, out_dir, "fig4.20-ground", "fig4.20-ground")
+    note = (f"ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {_arrival_note(m, 165.0)}; "
+            f"{_safety_note(m)}")
+    return ReproductionResult(figures=m, verdict=_arrival_verdict(m, 165.0), note=note)
+
+
 @register("fig4.21", title="20 dynamic cars in loose formation: long vs short planning period (§4.5.3)",
           thesis="With long planning intervals the cars reach their waypoints and stay well collected; short "
                  "intervals smooth the motion but disturb the formation.")
