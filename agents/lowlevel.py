@@ -171,6 +171,18 @@ class LowLevelParams:
         acceleration is that of the slow minimum-radius turn (``turn_speed`` at
         ``r_min``), instead of turning at ``r_min`` and ``turn_speed`` first. The guard
         checks it; where it fails, the planned leg is driven. Off: Fig. 4.18's leg.
+    reverse_budget : float
+        Cars: net distance reversed (reverse minus forward, never below 0) after which a
+        car whose waypoint lies behind it *turns round*, metres; ``math.inf``: never.
+        A waypoint just behind is always cheapest to reverse to, so a high level that
+        keeps placing its waypoints a step behind the car (a formation after a turn)
+        would have it reverse the whole way at ``reverse_speed``. While turning round,
+        plans that end facing away from the waypoint cost ``turn_round_penalty`` more;
+        the car turns round as soon as such a plan fits in W, and stops turning round
+        once the waypoint is ahead of it.
+    turn_round_penalty : float
+        Cost added, while turning round, to each plan ending with the car facing more
+        than a quarter turn away from the bearing to the waypoint, seconds.
     """
 
     goal_tol: float = 0.05
@@ -190,6 +202,8 @@ class LowLevelParams:
     ground: GroundNoise = GroundNoise()
     ground_sigmas: float = 3.0
     gentle_turns: bool = False
+    reverse_budget: float = 4.0
+    turn_round_penalty: float = 60.0
 
     def __post_init__(self) -> None:
         for name in ("goal_tol", "resolution"):
@@ -200,7 +214,10 @@ class LowLevelParams:
             value = getattr(self, name)
             if not (0.0 < value <= 1.0):
                 raise ValueError(f"{name} must be in (0, 1], got {value!r}")
-        for name in ("heading_tol", "tol", "gear_penalty", "switch_margin", "pass_tol", "ground_sigmas"):
+        if math.isnan(self.reverse_budget) or self.reverse_budget < 0.0:
+            raise ValueError(f"reverse_budget must be >= 0 (math.inf: off), got {self.reverse_budget!r}")
+        for name in ("heading_tol", "tol", "gear_penalty", "switch_margin", "pass_tol", "ground_sigmas",
+                     "turn_round_penalty"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
@@ -261,6 +278,12 @@ class ControllerState:
         The command returned last tick.
     retry : bool
         Blocked while still moving (dynamic car): plan again once at rest.
+    reversed_m : float
+        Cars: net distance reversed recently (each tick adds the distance reversed and
+        takes off the distance driven forward, never below 0), metres.
+    turning_round : bool
+        Cars: the car has reversed more than ``reverse_budget`` towards a waypoint
+        behind it and prefers plans that leave it facing the waypoint.
     """
 
     vehicle: Vehicle
@@ -274,6 +297,8 @@ class ControllerState:
     replans: int = 0
     last_command: tuple[float, float] = (0.0, 0.0)
     retry: bool = False
+    reversed_m: float = 0.0
+    turning_round: bool = False
     _ready: Any = field(default=None, compare=False, repr=False)
 
 
@@ -321,7 +346,9 @@ def lowlevel_step(ctrl_state: ControllerState, pose_state: PoseState, waypoint: 
     elif isinstance(vehicle, Unicycle):
         st, cmd = _unicycle_step(st, pose_state, dt)
     else:
+        st = _turn_round(st, pose_state)
         st, cmd = _car_step(st, pose_state, dt)
+        st = replace(st, reversed_m=max(0.0, st.reversed_m - _tick_travel(vehicle, pose_state, cmd, dt)))
     cmd = (float(cmd[0]), float(cmd[1]))
     return replace(st, last_command=cmd), cmd
 
@@ -947,6 +974,9 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
         cands += _candidates(veh, prm, p, target, gear, lead, goal_headings=headings)
     else:
         cands = _candidates(veh, prm, p, target, gear, goal_headings=headings)
+    if st.turning_round:
+        cands = [(c[0] + prm.turn_round_penalty, *c[1:]) if _faces_away(st, p, _end_pose(p, c)) else c
+                 for c in cands]
     cands.sort(key=lambda c: c[0])
 
     # cheap necessary test first: the footprint where each candidate ends must be in W
@@ -1345,6 +1375,8 @@ def _try_switch(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Seg
             fin = _leg(p, st.waypoint, veh.r_min, d, side)
             if fin is None:
                 continue
+            if st.turning_round and _faces_away(st, p, _end_pose(p, (None, (), None, fin))):
+                continue
             cost = _cost(veh, prm, fin, gear)
             if cost < now - prm.switch_margin:
                 options.append((cost, d, side, fin))
@@ -1400,6 +1432,36 @@ def _car_step(st: ControllerState, pose: PoseState, dt: float):
             if st.mode == "blocked":
                 return _blocked(st, pose, dt)
     return _blocked(st, pose, dt)
+
+
+def _tick_travel(veh: Vehicle, pose: PoseState, cmd, dt: float) -> float:
+    """Signed distance the reference point drives along its path this tick, metres."""
+    if isinstance(veh, KinematicCar):
+        return veh.clip_command(cmd)[0] * dt
+    return veh.travel(pose.speed, veh.clip_command(cmd)[0], dt)[0]
+
+
+def _ahead(pose: PoseState, target: tuple[float, float]) -> float:
+    """Distance of ``target`` ahead of the car along its heading (negative: behind), metres."""
+    return math.cos(pose.theta) * (target[0] - pose.x) + math.sin(pose.theta) * (target[1] - pose.y)
+
+
+def _turn_round(st: ControllerState, pose: PoseState) -> ControllerState:
+    """Start turning round once the car has reversed ``reverse_budget`` and its waypoint is
+    still behind it (replanning at once); stop once the waypoint is ahead."""
+    ahead = _ahead(pose, st.waypoint)
+    if st.turning_round:
+        return replace(st, turning_round=False, reversed_m=0.0) if ahead > 0.0 else st
+    if st.reversed_m > st.params.reverse_budget and ahead < 0.0:
+        return replace(st, turning_round=True, segments=(), final=None, mode="idle", retry=False)
+    return st
+
+
+def _faces_away(st: ControllerState, p: NDArray, end) -> bool:
+    """Whether a plan from p ending at pose ``end`` leaves the car facing more than a
+    quarter turn away from the bearing from p to the waypoint."""
+    bearing = math.atan2(st.waypoint[1] - p[1], st.waypoint[0] - p[0])
+    return math.cos(end[2] - bearing) < 0.0
 
 
 def _passing(st: ControllerState, pose: PoseState, p: NDArray, dt: float) -> bool:

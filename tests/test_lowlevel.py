@@ -391,3 +391,48 @@ def test_swept_inflation_is_half_the_larger_neighbouring_travel():
     half = swept_inflation(CAR, poses, 0.02)
     t = [0.1, 0.3, 0.1 / np.sinc(0.2 / (2 * np.pi)) + CAR.reach * 0.2]   # the arc, its points
     assert half == pytest.approx(0.02 + 0.5 * np.array([t[0], max(t[0], t[1]), max(t[1], t[2]), t[2]]))
+
+
+# --- turning round after a reversing budget ------------------------------------------------
+def _follow_behind(vehicle, budget, seconds=60.0):
+    """A car facing east given, every 1 s, a waypoint 0.8 m west of it (a formation that
+    has turned round behind it) in a wide region: distance reversed and driven forward
+    (metres) and the final pose."""
+    W = box(-60.0, -6.0, 20.0, 6.0)
+    params = LowLevelParams(reverse_budget=budget, carry_speed=isinstance(vehicle, DynamicCar))
+    state, pose = initial_state(vehicle, params), PoseState(0.0, 0.0, 0.0)
+    back = ahead = 0.0
+    waypoint = None
+    for k in range(int(round(seconds / DT))):
+        if k % 10 == 0:
+            waypoint = (pose.x - 0.8, pose.y)
+        state, cmd = lowlevel_step(state, pose, waypoint, W, DT)
+        new = vehicle.step(pose, cmd, DT)
+        assert footprint_inside(vehicle.footprint(new), W)
+        step = math.hypot(new.x - pose.x, new.y - pose.y)
+        speed = cmd[0] if isinstance(vehicle, KinematicCar) else new.speed
+        back, ahead = (back + step, ahead) if speed < 0.0 else (back, ahead + step)
+        pose = new
+    return back, ahead, pose
+
+
+@pytest.mark.parametrize("vehicle", [CAR, DYN], ids=lambda v: type(v).__name__)
+def test_car_that_keeps_reversing_turns_round(vehicle):
+    back, ahead, pose = _follow_behind(vehicle, math.inf)
+    assert ahead == 0.0 and back > 14.0                 # off: reverses all the way
+    back, ahead, pose = _follow_behind(vehicle, 4.0)
+    assert back < 4.0 + 6.0                             # the budget, then the turn
+    assert math.cos(pose.theta - math.pi) > 0.95        # facing west ...
+    assert ahead > back and pose.x < -15.0              # ... driving forward, further
+
+
+@pytest.mark.parametrize("vehicle", [CAR, DYN], ids=lambda v: type(v).__name__)
+def test_reverse_budget_leaves_plans_alone_until_it_triggers(vehicle):
+    cases = [((1.0, 1.2), box(-4, -3, 5, 4)), ((-1.5, 0.3), box(-3.0, -1.2, 3.0, 1.2)),
+             ((-2.0, 3.5), box(-4.0, -1.5, 2.3, 5.0)), ((1.0, -3.5), box(-2.5, -4.5, 2.5, 1.0)),
+             ((6.0, 5.0), box(-10, -10, 10, 10))]
+    for waypoint, W in cases:
+        runs = [drive(vehicle, PoseState(0.0, 0.0, 0.0), waypoint, W,
+                      params=LowLevelParams(reverse_budget=b)) for b in (math.inf, 4.0)]
+        assert not runs[1].state.turning_round
+        assert runs[0].commands == runs[1].commands
