@@ -173,13 +173,14 @@ class LowLevelParams:
         checks it; where it fails, the planned leg is driven. Off: Fig. 4.18's leg.
     reverse_budget : float
         Cars: net distance reversed (reverse minus forward, never below 0) after which a
-        car whose waypoint lies behind it *turns round*, metres; ``math.inf``: never.
+        car whose waypoint lies behind it *turns round*, metres; ``math.inf`` (the default):
+        never (two-level cars: group param ``reverse_budget``).
         A waypoint just behind is always cheapest to reverse to, so a high level that
         keeps placing its waypoints a step behind the car (a formation after a turn)
         would have it reverse the whole way at ``reverse_speed``. While turning round,
         plans that end facing away from the waypoint cost ``turn_round_penalty`` more;
         the car turns round as soon as such a plan fits in W, and stops turning round
-        once the waypoint is ahead of it.
+        once the waypoint is ahead of it and it has driven forward as far as it reversed.
     turn_round_penalty : float
         Cost added, while turning round, to each plan ending with the car facing more
         than a quarter turn away from the bearing to the waypoint, seconds.
@@ -202,7 +203,7 @@ class LowLevelParams:
     ground: GroundNoise = GroundNoise()
     ground_sigmas: float = 3.0
     gentle_turns: bool = False
-    reverse_budget: float = 4.0
+    reverse_budget: float = math.inf
     turn_round_penalty: float = 60.0
 
     def __post_init__(self) -> None:
@@ -1448,10 +1449,14 @@ def _ahead(pose: PoseState, target: tuple[float, float]) -> float:
 
 def _turn_round(st: ControllerState, pose: PoseState) -> ControllerState:
     """Start turning round once the car has reversed ``reverse_budget`` and its waypoint is
-    still behind it (replanning at once); stop once the waypoint is ahead."""
+    still behind it (replanning at once); stop once the waypoint is ahead and the car has
+    driven forward as far as it reversed."""
     ahead = _ahead(pose, st.waypoint)
     if st.turning_round:
-        return replace(st, turning_round=False, reversed_m=0.0) if ahead > 0.0 else st
+        # not at the first waypoint ahead: a car standing across its way (waypoint just
+        # ahead, then just behind) went back to reversing and was stuck for minutes
+        done = ahead > 0.0 and st.reversed_m <= 0.0
+        return replace(st, turning_round=False) if done else st
     if st.reversed_m > st.params.reverse_budget and ahead < 0.0:
         return replace(st, turning_round=True, segments=(), final=None, mode="idle", retry=False)
     return st

@@ -315,8 +315,12 @@ class TwoLevel:
         # brake beyond the waypoint (agents.lowlevel.LowLevelParams.carry_speed)
         # the ground it is designed for widens the low level's margins and the claims
         self.ground = design_ground(ctx.group.params)
+        # a car that has reversed reverse_budget metres towards waypoints behind it turns
+        # round (agents.lowlevel.LowLevelParams.reverse_budget; inf: never)
+        budget = float(ctx.group.params.get("reverse_budget", LowLevelParams.reverse_budget))
         self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
                                          gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
+                                         reverse_budget=budget,
                                          ground=self.ground.noise, ground_sigmas=self.ground.sigmas)
         # the high level keeps its point δ clear of obstacles; a car manoeuvring in W can
         # bring its reference point closer (see _unstick)
