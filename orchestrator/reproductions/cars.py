@@ -95,10 +95,16 @@ def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
           thesis="Steered by the linear weight (4.14), d = 5 m, at most 1 m/s, with waypoint noise; the cars "
                  "sometimes park to turn inside their regions; about 2.5 min.")
 def fig4_16(out_dir: Path) -> ReproductionResult:
-    m = run_cars("fig4.16", out_dir / "fig4.16-run")
-    _snap(m, out_dir, "fig4.16", "fig4.16")
-    note = f"{_arrival_note(m, 150.0)} (the goal: the labyrinth's exit); {_safety_note(m)}"
-    return ReproductionResult(figures=m, verdict=_arrival_verdict(m, 150.0), note=note)
+    return _arrival_run("fig4.16", out_dir, 150.0, "{arrival} (the goal: the labyrinth's exit)")
+
+
+def _arrival_run(rid: str, out_dir: Path, thesis_s: float, arrival: str) -> ReproductionResult:
+    """One seeded run of scenario ``rid``, judged by its arrival time against ``thesis_s`` [s]
+    and its safety; ``arrival`` frames the arrival note (``{arrival}``)."""
+    m = run_cars(rid, out_dir / f"{rid}-run")
+    _snap(m, out_dir, rid, rid)
+    note = f"{arrival.format(arrival=_arrival_note(m, thesis_s))}; {_safety_note(m)}"
+    return ReproductionResult(figures=m, verdict=_arrival_verdict(m, thesis_s), note=note)
 
 
 @register("fig4.20", title="10 dynamic cars over a narrow bridge to the goal (yielding on)",
@@ -117,11 +123,8 @@ def fig4_20(out_dir: Path) -> ReproductionResult:
           thesis="The Fenix surface is modelled as uneven ground, which adds noise to each car's position and "
                  "heading (§4.5.2); on it the ten cars of Fig. 4.20 reach the goal after 2 min 45 s, no collisions.")
 def fig4_20_ground(out_dir: Path) -> ReproductionResult:
-    m = run_cars("fig4.20-ground", out_dir / "fig4.20-ground-run")
-    _snap(m, out_dir, "fig4.20-ground", "fig4.20-ground")
-    note = (f"ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {_arrival_note(m, 165.0)}; "
-            f"{_safety_note(m)}")
-    return ReproductionResult(figures=m, verdict=_arrival_verdict(m, 165.0), note=note)
+    return _arrival_run("fig4.20-ground", out_dir, 165.0,
+                        "ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {arrival}")
 
 
 @register("fig4.21", title="20 dynamic cars in loose formation: long vs short planning period (§4.5.3)",
