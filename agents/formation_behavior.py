@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 from shapely import contains_xy
@@ -93,7 +93,7 @@ def steering(params: dict[str, Any]) -> tuple[tuple[tuple[float, float], ...], t
     return parse_schedule(params.get("heading_schedule", [[0.0, 0.0]])), None
 
 
-def heading_at(schedule: list[tuple[float, float]], t: float) -> float:
+def heading_at(schedule: Sequence[tuple[float, float]], t: float) -> float:
     """The heading α [rad] of a piecewise-constant schedule ``[(t_s, alpha), ...]`` at time t."""
     alpha = schedule[0][1] if schedule else 0.0
     for t_s, a in schedule:
@@ -212,7 +212,7 @@ class Formation:
             if alpha is None:           # a hold leg: φ ≡ 1
                 return constant_weight(), None
         else:
-            alpha = heading_at(list(self.schedule), obs.t)
+            alpha = heading_at(self.schedule, obs.t)
         return linear_weight(alpha, self.slope), alpha
 
     def step(self, state: FormationMemory, obs: Observation) -> tuple[FormationMemory, Action]:

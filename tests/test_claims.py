@@ -82,21 +82,28 @@ def test_ground_noise_field_is_validated_by_name():
     assert spec.enabled and spec.position_std == 0.0 and math.isclose(spec.heading_std, 0.02)
 
 
-class _ShortRegion:
-    """A high level whose W ends 3 m ahead of the car: shorter than its braking distance."""
+class _FixedHighLevel:
+    """A stateless high level whose plan depends only on where the car is (``plan``)."""
 
-    name = "short-region"
     needs_radio = False
 
     def initial_state(self):
         return None
 
     def step(self, state, obs):
+        return None, self.plan(float(obs.pose[0]), float(obs.pose[1]))
+
+
+class _ShortRegion(_FixedHighLevel):
+    """A high level whose W ends 3 m ahead of the car: shorter than its braking distance."""
+
+    name = "short-region"
+
+    def plan(self, x, y):
         from agents.behavior import Action
 
-        x, y = float(obs.pose[0]), float(obs.pose[1])
         box = ((x - 2.0, y - 3.0), (x + 7.0, y - 3.0), (x + 7.0, y + 3.0), (x - 2.0, y + 3.0))
-        return None, Action("velocity", (0.0, 0.0), waypoint=(x + 2.0, y), safe_region=box)
+        return Action("velocity", (0.0, 0.0), waypoint=(x + 2.0, y), safe_region=box)
 
 
 def test_a_replanned_region_holds_the_moving_cars_claim_and_not_its_neighbours():
@@ -124,23 +131,18 @@ def test_a_replanned_region_holds_the_moving_cars_claim_and_not_its_neighbours()
     assert region.intersection(theirs).area < 1e-9
 
 
-class _Stuck:
+class _Stuck(_FixedHighLevel):
     """A high level that stays put: its shrunk region W_δ lies 3 m to the car's left."""
 
     name = "stuck"
-    needs_radio = False
 
-    def initial_state(self):
-        return None
-
-    def step(self, state, obs):
+    def plan(self, x, y):
         from agents.behavior import Action
 
-        x, y = float(obs.pose[0]), float(obs.pose[1])
         cell = ((x - 8.0, y - 8.0), (x + 8.0, y - 8.0), (x + 8.0, y + 8.0), (x - 8.0, y + 8.0))
         shrunk = ((x - 4.0, y + 3.0), (x + 4.0, y + 3.0), (x + 4.0, y + 6.0), (x - 4.0, y + 6.0))
-        return None, Action("velocity", (0.0, 0.0), mode="stayed", waypoint=(x, y), safe_region=shrunk,
-                            extra_region=cell)
+        return Action("velocity", (0.0, 0.0), mode="stayed", waypoint=(x, y), safe_region=shrunk,
+                     extra_region=cell)
 
 
 def test_a_car_outside_its_shrunk_region_is_sent_back_into_it():
