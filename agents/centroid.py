@@ -20,6 +20,7 @@ __all__ = [
     "Weight",
     "fan_triangles",
     "quadrature_nodes",
+    "tensor_gauss_rule",
     "triangulate",
     "weighted_centroid",
     "weighted_centroid_from_nodes",
@@ -167,6 +168,15 @@ def _panel_rule(nu: int, nv: int, g: int) -> tuple[NDArray[np.float64], NDArray[
     for arr in out:
         arr.setflags(write=False)
     return out
+
+
+def tensor_gauss_rule(g: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The tensor Gauss–Legendre rule on [0, 1]² of :func:`quadrature_nodes`, as writable copies.
+
+    Returns node coordinates ``a``, ``b`` and weights, node k at ``(a[k], b[k])``, in
+    the order :func:`quadrature_nodes` uses within a panel.
+    """
+    return tuple(np.array(arr) for arr in _gauss_square(int(g)))  # type: ignore[return-value]
 
 
 @lru_cache(maxsize=8)

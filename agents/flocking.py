@@ -34,7 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from agents.centroid import fan_triangles, quadrature_nodes, triangulate
+from agents import flocking_kernels as kernels
+from agents.centroid import fan_triangles, quadrature_nodes, tensor_gauss_rule, triangulate
 from agents.navigation import NavigationFunction
 from agents.visibility import ObstacleMap, as_obstacle_map, visible_part
 from agents.voronoi import (
@@ -98,6 +99,10 @@ class FlockingParams:
     search_resolution : float or None
         Coarse sample spacing of the waypoint search; None means ``u_max / 10``. The
         search refines to an eighth of it.
+    compiled : bool
+        Run the open-field parts of the step (no obstacle in view) with the compiled
+        kernels of :mod:`agents.flocking_kernels`; False runs the numpy reference they
+        are tested against. Both give the same step to round-off.
     """
 
     d: float
@@ -113,6 +118,7 @@ class FlockingParams:
     disc_segments: int = 64
     quad_max_edge: float | None = None
     search_resolution: float | None = None
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         for name in ("d", "r_max", "u_max"):
@@ -593,6 +599,53 @@ def _search(
 
 
 # ------------------------------------------------------------ safe region
+def _reference_cells(
+    q: NDArray[np.float64], nbrs: NDArray[np.float64], shares: NDArray[np.float64] | None,
+    box: tuple[float, ...], r_s: float, delta: float, params: FlockingParams,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], bool]:
+    """W and W_δ before the line of sight, and whether mirrors were used (numpy reference)."""
+    mirrors, mirrored = mirror_if_outside(q, nbrs, params.d)
+    nv, cv = bisector_halfplanes(q, nbrs, shares)
+    nb, cb = _box_halfplanes(box)
+    if mirrors.shape[0]:
+        nm, cm = bisector_halfplanes(q, mirrors)
+        normals = np.concatenate([nv, nm, nb])
+        offsets = np.concatenate([cv, cm, cb])
+    else:
+        normals = np.concatenate([nv, nb])
+        offsets = np.concatenate([cv, cb])
+    region_xy, shrunk_xy = _disc_cells(q, r_s, delta, int(params.disc_segments), normals, offsets)
+    return region_xy, shrunk_xy, mirrored
+
+
+@lru_cache(maxsize=16)
+def _unit_disc(segments: int) -> tuple[NDArray[np.float64], float]:
+    """The unit regular ``segments``-gon (writable, as the kernels take it) and ``cos(π / segments)``."""
+    return regular_polygon((0.0, 0.0), 1.0, segments), math.cos(math.pi / segments)
+
+
+@lru_cache(maxsize=16)
+def _box_array(box: tuple[float, ...]) -> NDArray[np.float64]:
+    return np.array(box, dtype=float)
+
+
+def _compiled_cells(
+    q: NDArray[np.float64], nbrs: NDArray[np.float64], shares: NDArray[np.float64] | None,
+    box: tuple[float, ...], r_s: float, delta: float, params: FlockingParams,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], bool] | None:
+    """:func:`_reference_cells` compiled; None when the reference must decide (it raises)."""
+    if len(box) != 4 or not (box[0] < box[2] and box[1] < box[3]):
+        return None
+    unit, cos_half = _unit_disc(int(params.disc_segments))
+    s = np.full(nbrs.shape[0], 0.5) if shares is None else np.ascontiguousarray(shares, dtype=float)
+    region_xy, shrunk_xy, mirrored, status = kernels.open_cells(
+        np.ascontiguousarray(q), np.ascontiguousarray(nbrs), s, float(params.d), _box_array(box),
+        float(r_s), float(delta), unit, cos_half)
+    if status != kernels.OK:
+        return None
+    return region_xy, shrunk_xy, bool(mirrored)
+
+
 def safe_region(
     position: ArrayLike,
     neighbors: ArrayLike,
@@ -639,19 +692,14 @@ def safe_region(
             raise ValueError(f"yielding_neighbors: expected {m} flags, got {ymask.shape[0]}")
         dist = np.hypot(nbrs[:, 0] - q[0], nbrs[:, 1] - q[1])
         shares = yield_shares(ymask, distances=dist, share=params.yield_share, clearance=delta)
-    mirrors, mirrored = mirror_if_outside(q, nbrs, params.d)
-    nv, cv = bisector_halfplanes(q, nbrs, shares)
-    nb, cb = _box_halfplanes(tuple(np.asarray(bounds, dtype=float).reshape(-1).tolist()))
-    if mirrors.shape[0]:
-        nm, cm = bisector_halfplanes(q, mirrors)
-        normals = np.concatenate([nv, nm, nb])
-        offsets = np.concatenate([cv, cm, cb])
-    else:
-        normals = np.concatenate([nv, nb])
-        offsets = np.concatenate([cv, cb])
+    box = tuple(np.asarray(bounds, dtype=float).reshape(-1).tolist())
     r_s = 0.5 * params.r_max
     segs = int(params.disc_segments)
-    region_xy, shrunk_xy = _disc_cells(q, r_s, delta, segs, normals, offsets)
+    cells = _compiled_cells(q, nbrs, shares, box, r_s, delta, params) if params.compiled else None
+    if cells is None:
+        region_xy, shrunk_xy, mirrored = _reference_cells(q, nbrs, shares, box, r_s, delta, params)
+    else:
+        region_xy, shrunk_xy, mirrored = cells
 
     omap = as_obstacle_map(obstacles)
     grown = omap.dilated(delta)
@@ -679,6 +727,9 @@ def safe_region(
 
 
 # --------------------------------------------------------------- centroid
+_GAUSS = tensor_gauss_rule(2)  # the rule quadrature_nodes uses by default
+
+
 def region_centroid(
     sr: SafeRegion, nav: NavigationFunction, params: FlockingParams
 ) -> NDArray[np.float64]:
@@ -727,6 +778,13 @@ def region_centroid(
             wc = wc.difference(blocked)
         tris = triangulate(wc)
     elif sr.convex:
+        if params.compiled:
+            cx, cy, status = kernels.fan_centroid(sr.region_xy, params.panel, *_GAUSS, float(params.k_phi),
+                                                  *nav.grid())
+            if status == kernels.CENTROID_OK:
+                return np.array([cx, cy])
+            cc = w.centroid
+            return np.array([cc.x, cc.y])
         tris = fan_triangles(sr.region_xy)
     else:
         tris = triangulate(w)
@@ -841,7 +899,9 @@ def constrained_waypoint(
     """
     q = np.asarray(position, dtype=float).reshape(-1)
     c = np.asarray(centroid, dtype=float).reshape(-1)
-    nf_q = float(nav(q))
+    fast = params.compiled and sr.convex
+    grid = nav.grid() if fast else None
+    nf_q = kernels.nf_value(float(q[0]), float(q[1]), *grid) if fast else float(nav(q))
 
     def stay() -> FlockingStep:
         return FlockingStep(
@@ -852,18 +912,27 @@ def constrained_waypoint(
     if sr.shrunk.is_empty or not np.all(np.isfinite(c)):
         return stay()
     u_eff = params.u_max * (1.0 - 1e-9)
-    dom: _PolygonSet | _PolygonDiscSet
-    if sr.convex:
-        dom = _PolygonDiscSet(sr.shrunk_xy, q, u_eff)
-        if dom.empty():
+    dom: _PolygonSet | _PolygonDiscSet | None
+    if fast:
+        empty, px, py = kernels.disc_projection(sr.shrunk_xy, np.ascontiguousarray(q), u_eff,
+                                                np.ascontiguousarray(c))
+        if empty:
             return stay()
+        p0 = np.array([px, py])
+        nf_w = kernels.nf_value(px, py, *grid)
+        dom = None  # built only for the search, if (4.5) fails
     else:
-        dgeom = _within_step(sr.shrunk, q, params)
-        if dgeom.is_empty:
-            return stay()
-        dom = _PolygonSet(dgeom)
-    p0 = dom.project(c)
-    nf_w = float(nav(p0))
+        if sr.convex:
+            dom = _PolygonDiscSet(sr.shrunk_xy, q, u_eff)
+            if dom.empty():
+                return stay()
+        else:
+            dgeom = _within_step(sr.shrunk, q, params)
+            if dgeom.is_empty:
+                return stay()
+            dom = _PolygonSet(dgeom)
+        p0 = dom.project(c)
+        nf_w = float(nav(p0))
     wp, method = p0, "centroid"
     # Already in the band where NF is undefined (a body may stop up to one cell from an
     # obstacle), there is no (4.5) to keep, and a step of u_max may not reach a cell with
@@ -872,6 +941,8 @@ def constrained_waypoint(
         # (4.5); the yielding variant drops it but still keeps NF finite.
         bound = np.inf if params.yielding else nf_q - params.epsilon
         if not nf_w < bound:
+            if dom is None:
+                dom = _PolygonDiscSet(sr.shrunk_xy, q, u_eff)
             found = _search(dom, q, c, p0, nav, bound, params.search_step)
             if found is None:
                 return stay()

@@ -334,6 +334,25 @@ class NavigationFunction:
             self._cache["bounds"] = hit
         return hit
 
+    def grid(self) -> tuple[float, float, float, int, int, NDArray[np.float64]]:
+        """The function as the compiled kernels take it (:mod:`agents.flocking_kernels`).
+
+        Returns
+        -------
+        ox, oy : float
+            Grid origin, metres.
+        xi : float
+            Node spacing, metres.
+        nx, ny : int
+            Node counts.
+        cells : (C, 4) ndarray
+            Corner values ``(v00, v10, v01, v11)`` of each cell (row ``i (ny - 1) + j``),
+            metres; inf where the cell is unusable.
+        """
+        nx, ny = self.values.shape
+        ox, oy = self._origin_xy()
+        return ox, oy, self.xi, int(nx), int(ny), self._cell_vals
+
     def node_xy(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Node coordinates as two (nx, ny) arrays ``X, Y``, metres."""
         nx, ny = self.shape

@@ -280,7 +280,9 @@ def clip_convex(
     cutting = np.flatnonzero(excess > 0.0)
     if cutting.size == 0:
         return v.copy()
-    order = cutting[np.argsort(-excess[cutting])]
+    # Stable, so half-planes that cut equally deep keep their given order on every
+    # machine (numpy's default sort is vectorised per CPU and leaves ties unordered).
+    order = cutting[np.argsort(-excess[cutting], kind="stable")]
     pts = clip_points(v.tolist(), zip(n[order].tolist(), c[order].tolist()))
     return np.array(pts, dtype=float) if pts else np.empty((0, 2))
 

@@ -1,0 +1,578 @@
+"""Compiled inner loops of an open-field flocking step (numba).
+
+An agent with no obstacle in view spends its step on small-polygon arithmetic: the
+half-planes of its Voronoi cell and mirrors, Sutherland–Hodgman clipping of the sensing
+disc, the centroid quadrature with the navigation function at every node, and the
+projection of the centroid onto ``W_δ ∩ {||x - q|| < u_max}``. Written with numpy these
+are some 500 Python-level calls per step, so the interpreter, not the arithmetic, is
+the cost, and it grows three- to fourfold when a hundred robot processes share two cores
+and every step starts with cold caches. Here the same algorithms run as compiled loops.
+
+Each kernel is the compiled twin of a reference in plain numpy/Python, which stays the
+specification and the path for everything else (obstacles in view, a centroid cut by
+unusable navigation cells, the sampled waypoint search):
+
+- :func:`open_cells`: :func:`agents.voronoi.mirror_if_outside`,
+  :func:`agents.voronoi.bisector_halfplanes` and ``agents.flocking._disc_cells``;
+- :func:`fan_centroid`: ``fan_triangles`` + ``quadrature_nodes`` + ``NavigationFunction``
+  evaluation + the weighted mean of :func:`agents.flocking.region_centroid`;
+- :func:`disc_projection`: ``_PolygonDiscSet.empty`` and ``.project``;
+- :func:`nf_value`: :meth:`agents.navigation.NavigationFunction.value`.
+
+They follow the references operation by operation, so they agree to round-off (sums of
+many terms are taken in a fixed order, where numpy may use BLAS); ``tests/
+test_flocking_kernels.py`` compares both on random configurations. Compiled code is
+cached on disk (numba's ``cache=True``) and the forkserver compiles it once before it
+forks any agent (:func:`warm_up`, called on import).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["open_cells", "fan_centroid", "disc_projection", "nf_value", "warm_up"]
+
+_SNAP = 1e-9  # grid units: as agents.navigation._SNAP
+_INSIDE_TOL = 1e-10  # metres: as agents.flocking._INSIDE_TOL
+_TOUCH_TOL = 1e-9  # metres: as agents.flocking._TOUCH_TOL
+_FEW_HALFPLANES = 8  # as agents.flocking._FEW_HALFPLANES
+
+OK, COINCIDENT = 0, 1  # open_cells status
+CENTROID_OK, CENTROID_NO_FINITE, CENTROID_NO_NODES = 0, 1, 2  # fan_centroid status
+
+
+# ------------------------------------------------------------------ clipping
+@njit(cache=True)
+def _clip_ordered(px, py, hx, hy, hc, order):
+    """Sutherland–Hodgman in the given half-plane order (``agents.voronoi.clip_points``).
+
+    ``px, py``: polygon (counter-clockwise, unclosed); ``hx, hy, hc``: half-planes
+    ``hx x + hy y <= hc``; ``order``: indices to apply. Returns new vertex arrays, empty
+    when fewer than three vertices remain.
+    """
+    if px.shape[0] < 3:
+        return np.empty(0), np.empty(0)
+    for k in order:
+        nx, ny, ck = hx[k], hy[k], hc[k]
+        n = px.shape[0]
+        dist = np.empty(n)
+        worst = -np.inf
+        for i in range(n):
+            dist[i] = nx * px[i] + ny * py[i] - ck
+            if dist[i] > worst:
+                worst = dist[i]
+        if worst <= 0.0:
+            continue
+        ox = np.empty(2 * n)
+        oy = np.empty(2 * n)
+        m = 0
+        qx, qy, pd = px[n - 1], py[n - 1], dist[n - 1]
+        for i in range(n):
+            x, y, dd = px[i], py[i], dist[i]
+            if (pd > 0.0 and dd < 0.0) or (pd < 0.0 and dd > 0.0):
+                t = pd / (pd - dd)
+                ox[m] = qx + t * (x - qx)
+                oy[m] = qy + t * (y - qy)
+                m += 1
+            if dd <= 0.0:
+                ox[m] = x
+                oy[m] = y
+                m += 1
+            qx, qy, pd = x, y, dd
+        if m < 3:
+            return np.empty(0), np.empty(0)
+        px, py = ox[:m].copy(), oy[:m].copy()
+    return px, py
+
+
+@njit(cache=True)
+def _clip_convex(px, py, hx, hy, hc):
+    """``agents.voronoi.clip_convex``: only the cutting half-planes, deepest first."""
+    n, h = px.shape[0], hx.shape[0]
+    if n < 3:
+        return np.empty(0), np.empty(0)
+    if h == 0:
+        return px.copy(), py.copy()
+    excess = np.empty(h)
+    for k in range(h):
+        e = -np.inf
+        for i in range(n):
+            d = px[i] * hx[k] + py[i] * hy[k] - hc[k]
+            if d > e:
+                e = d
+        excess[k] = e
+    cutting = np.flatnonzero(excess > 0.0)
+    if cutting.shape[0] == 0:
+        return px.copy(), py.copy()
+    order = cutting[np.argsort(-excess[cutting], kind="mergesort")]
+    return _clip_ordered(px, py, hx, hy, hc, order)
+
+
+@njit(cache=True)
+def _square(qx, qy, r):
+    return (np.array([qx - r, qx + r, qx + r, qx - r]), np.array([qy - r, qy - r, qy + r, qy + r]))
+
+
+@njit(cache=True)
+def _inside_disc(px, py, qx, qy, inscribed):
+    """All vertices within ``inscribed`` (the polygonal disc's inscribed radius) of q."""
+    worst = 0.0
+    for i in range(px.shape[0]):
+        dx, dy = px[i] - qx, py[i] - qy
+        d2 = dx * dx + dy * dy
+        if d2 > worst:
+            worst = d2
+    return worst <= inscribed * inscribed
+
+
+@njit(cache=True)
+def _edge_halfplanes(px, py):
+    """Half-planes of a convex polygon's edges of non-zero length, unit normals."""
+    n = px.shape[0]
+    hx, hy, hc = np.empty(n), np.empty(n), np.empty(n)
+    m = 0
+    for i in range(n):
+        j = i + 1 if i + 1 < n else 0
+        tx, ty = px[j] - px[i], py[j] - py[i]
+        length = math.hypot(tx, ty)
+        if length > 0.0:
+            nx, ny = ty / length, -tx / length
+            hx[m], hy[m], hc[m] = nx, ny, nx * px[i] + ny * py[i]
+            m += 1
+    return hx[:m], hy[:m], hc[:m]
+
+
+@njit(cache=True)
+def _square_cell(qx, qy, r, unit, cos_half, hx, hy, hc):
+    """``agents.flocking._square_cell``: the disc polygon of radius r cut, via its square."""
+    if r <= 0.0:
+        return np.empty(0), np.empty(0)
+    sx, sy = _square(qx, qy, r)
+    if hx.shape[0] > _FEW_HALFPLANES:
+        px, py = _clip_convex(sx, sy, hx, hy, hc)
+    else:
+        px, py = _clip_ordered(sx, sy, hx, hy, hc, np.arange(hx.shape[0]))
+    if px.shape[0] < 3:
+        return np.empty(0), np.empty(0)
+    if _inside_disc(px, py, qx, qy, r * cos_half):
+        return px, py
+    return _clip_convex(qx + r * unit[:, 0], qy + r * unit[:, 1], hx, hy, hc)
+
+
+@njit(cache=True)
+def _in_convex_hull(qx, qy, nbrs):
+    """``agents.voronoi.in_convex_hull``: no angular gap of π or more."""
+    ang = np.empty(nbrs.shape[0])
+    m = 0
+    for j in range(nbrs.shape[0]):
+        x, y = nbrs[j, 0], nbrs[j, 1]
+        if x != qx or y != qy:
+            ang[m] = math.atan2(y - qy, x - qx)
+            m += 1
+    if m < 3:
+        return False
+    a = np.sort(ang[:m])
+    gap = a[0] + 2.0 * math.pi - a[m - 1]
+    for k in range(m - 1):
+        if a[k + 1] - a[k] > gap:
+            gap = a[k + 1] - a[k]
+    return gap < math.pi - 1e-12
+
+
+@njit(cache=True)
+def open_cells(q, nbrs, shares, d, bounds, radius, delta, unit, cos_half):
+    """The polygons of W and W_δ of an agent with no obstacle in view.
+
+    Parameters
+    ----------
+    q : (2,) float64 ndarray
+        Position, metres.
+    nbrs : (M, 2) float64 ndarray
+        Sensed neighbours, metres.
+    shares : (M,) float64 ndarray
+        Boundary share of the distance to each neighbour (0.5: the bisector).
+    d : float
+        Mirror distance, metres.
+    bounds : (4,) float64 ndarray
+        World rectangle ``(xmin, ymin, xmax, ymax)``, metres.
+    radius : float
+        Sensing-disc radius ``R_max / 2``, metres.
+    delta : float
+        Body clearance δ, metres.
+    unit : (S, 2) float64 ndarray
+        The unit regular S-gon (``agents.voronoi._unit_polygon``).
+    cos_half : float
+        ``cos(π / S)``: the S-gon's inscribed radius over its circumradius.
+
+    Returns
+    -------
+    region, shrunk : (K, 2) ndarrays
+        W and W_δ before the line of sight, counter-clockwise, unclosed (metres).
+    mirrored : bool
+        Whether mirror neighbours were used.
+    status : int
+        ``OK``, or ``COINCIDENT`` when a neighbour sits at q (the reference raises).
+    """
+    qx, qy = q[0], q[1]
+    m = nbrs.shape[0]
+    mirrored = m > 0 and not _in_convex_hull(qx, qy, nbrs)
+    count = m + (m if mirrored else 0) + 4
+    hx, hy, hc = np.empty(count), np.empty(count), np.empty(count)
+    for j in range(m):
+        rx, ry = nbrs[j, 0] - qx, nbrs[j, 1] - qy
+        dist = math.hypot(rx, ry)
+        if dist == 0.0:
+            return np.empty((0, 2)), np.empty((0, 2)), False, COINCIDENT
+        nx, ny = rx / dist, ry / dist
+        hx[j], hy[j], hc[j] = nx, ny, (nx * qx + ny * qy) + shares[j] * dist
+    k = m
+    if mirrored:
+        for j in range(m):
+            ax, ay = qx - nbrs[j, 0], qy - nbrs[j, 1]
+            norm = math.hypot(ax, ay)
+            mx, my = qx + d * ax / norm, qy + d * ay / norm
+            rx, ry = mx - qx, my - qy
+            dist = math.hypot(rx, ry)
+            nx, ny = rx / dist, ry / dist
+            hx[k], hy[k], hc[k] = nx, ny, (nx * qx + ny * qy) + 0.5 * dist
+            k += 1
+    xmin, ymin, xmax, ymax = bounds[0], bounds[1], bounds[2], bounds[3]
+    hx[k], hy[k], hc[k] = 1.0, 0.0, xmax
+    hx[k + 1], hy[k + 1], hc[k + 1] = 0.0, 1.0, ymax
+    hx[k + 2], hy[k + 2], hc[k + 2] = -1.0, 0.0, -xmin
+    hx[k + 3], hy[k + 3], hc[k + 3] = 0.0, -1.0, -ymin
+    if radius <= 0.0:
+        return np.empty((0, 2)), np.empty((0, 2)), mirrored, OK
+    sx, sy = _square(qx, qy, radius)
+    px, py = _clip_convex(sx, sy, hx, hy, hc)
+    if px.shape[0] < 3:
+        return np.empty((0, 2)), np.empty((0, 2)), mirrored, OK
+    # The half-planes W's square cell has a vertex on bound W_δ (see _disc_cells).
+    touching = np.zeros(count, dtype=np.bool_)
+    for h in range(count):
+        e = -np.inf
+        for i in range(px.shape[0]):
+            v = px[i] * hx[h] + py[i] * hy[h] - hc[h]
+            if v > e:
+                e = v
+        touching[h] = e >= -_TOUCH_TOL
+    sel = np.flatnonzero(touching)
+    tx, ty, tc = hx[sel], hy[sel], hc[sel] - delta
+    shx, shy = _square_cell(qx, qy, radius - delta, unit, cos_half, tx, ty, tc)
+    if not _inside_disc(px, py, qx, qy, radius * cos_half):
+        ex, ey, ec = _edge_halfplanes(px, py)
+        px, py = _clip_convex(qx + radius * unit[:, 0], qy + radius * unit[:, 1], ex, ey, ec)
+    region = np.empty((px.shape[0], 2))
+    region[:, 0], region[:, 1] = px, py
+    shrunk = np.empty((shx.shape[0], 2))
+    shrunk[:, 0], shrunk[:, 1] = shx, shy
+    return region, shrunk, mirrored, OK
+
+
+# ------------------------------------------------------- navigation function
+@njit(cache=True)
+def _blend(c00, c10, c01, c11, s, t):
+    s1 = 1 - s
+    return (c00 * s1 + c10 * s) * (1 - t) + (c01 * s1 + c11 * s) * t
+
+
+@njit(cache=True)
+def _cell_value(cells, ny, i, j, s, t):
+    """Bilinear value in cell (i, j), inf if the cell is unusable."""
+    row = i * (ny - 1) + j
+    c00 = cells[row, 0]
+    if math.isinf(c00):
+        return np.inf
+    return _blend(c00, cells[row, 1], cells[row, 2], cells[row, 3], s, t)
+
+
+@njit(cache=True)
+def _nf_point(x, y, ox, oy, xi, nx, ny, cells):
+    """``NavigationFunction._eval`` for one point: its cell's value, else a usable neighbour's
+    when the point lies on their common side."""
+    u = (x - ox) / xi
+    v = (y - oy) / xi
+    ru, rv = np.rint(u), np.rint(v)
+    if abs(u - ru) < _SNAP:
+        u = ru
+    if abs(v - rv) < _SNAP:
+        v = rv
+    if not (u >= 0.0 and u <= nx - 1 and v >= 0.0 and v <= ny - 1):
+        return np.inf
+    i = min(int(u), nx - 2)
+    j = min(int(v), ny - 2)
+    s, t = u - i, v - j
+    out = _cell_value(cells, ny, i, j, s, t)
+    if not math.isinf(out) or not (s == 0.0 or t == 0.0):
+        return out
+    if s == 0.0 and i >= 1:
+        out = min(out, _cell_value(cells, ny, i - 1, j, 1.0, t))
+    if t == 0.0 and j >= 1:
+        out = min(out, _cell_value(cells, ny, i, j - 1, s, 1.0))
+    if s == 0.0 and i >= 1 and t == 0.0 and j >= 1:
+        out = min(out, _cell_value(cells, ny, i - 1, j - 1, 1.0, 1.0))
+    return out
+
+
+@njit(cache=True)
+def nf_value(x, y, ox, oy, xi, nx, ny, cells):
+    """:meth:`agents.navigation.NavigationFunction.value` at ``(x, y)``, metres.
+
+    ``ox, oy``: grid origin (m); ``xi``: spacing (m); ``nx, ny``: node counts; ``cells``:
+    the per-cell corner values ``(v00, v10, v01, v11)``, inf where unusable.
+    """
+    u = (x - ox) / xi
+    v = (y - oy) / xi
+    if abs(u - round(u)) < _SNAP:
+        u = float(round(u))
+    if abs(v - round(v)) < _SNAP:
+        v = float(round(v))
+    if not (0.0 <= u <= nx - 1 and 0.0 <= v <= ny - 1):
+        return np.inf
+    i = min(int(u), nx - 2)
+    j = min(int(v), ny - 2)
+    best = np.inf
+    for di in range(2):
+        for dj in range(2):
+            ii, jj = i - di, j - dj
+            if ii < 0 or jj < 0:
+                continue
+            s, t = u - ii, v - jj
+            if (di and s != 1.0) or (dj and t != 1.0):
+                continue
+            row = ii * (ny - 1) + jj
+            if not math.isinf(cells[row, 0]):
+                best = min(best, _blend(cells[row, 0], cells[row, 1], cells[row, 2], cells[row, 3], s, t))
+    return best
+
+
+# ------------------------------------------------------------------ centroid
+@njit(cache=True)
+def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
+    """NF-weighted centroid of a convex polygon by fan triangles and collapsed Gauss panels.
+
+    Parameters
+    ----------
+    region : (K, 2) float64 ndarray
+        Convex polygon, counter-clockwise, unclosed, metres.
+    panel : float
+        Quadrature panel size, metres.
+    ga, gb, gw : (G,) float64 ndarrays
+        Tensor Gauss rule on the unit square (``agents.centroid._gauss_square``).
+    k_phi : float
+        Weight exponent of ``φ = exp(-k_φ NF)``, 1/m.
+    ox, oy, xi, nx, ny, cells
+        The navigation function, as in :func:`nf_value`.
+
+    Returns
+    -------
+    cx, cy : float
+        The centroid, metres.
+    status : int
+        ``CENTROID_OK``; ``CENTROID_NO_FINITE`` when NF is inf at every node, or
+        ``CENTROID_NO_NODES`` (the caller takes the area centroid then).
+    """
+    k = region.shape[0]
+    if k < 3:
+        return np.nan, np.nan, CENTROID_NO_NODES
+    mx, my = 0.0, 0.0
+    for i in range(k):
+        mx += region[i, 0]
+        my += region[i, 1]
+    mx, my = mx / k, my / k
+    g = ga.shape[0]
+    tri = np.empty((3, 2))
+    side = np.empty((3, 2))
+    length = np.empty(3)
+    nu_of, nv_of = np.empty(k, np.int64), np.empty(k, np.int64)
+    apex_of = np.empty(k, np.int64)
+    total = 0
+    for e in range(k):  # first pass: panel counts (quadrature_nodes' collapsed coordinates)
+        f = e + 1 if e + 1 < k else 0
+        tri[0, 0], tri[0, 1] = mx, my
+        tri[1, 0], tri[1, 1] = region[e, 0], region[e, 1]
+        tri[2, 0], tri[2, 1] = region[f, 0], region[f, 1]
+        for s in range(3):  # side s is opposite vertex s
+            b, c = (s + 1) % 3, (s + 2) % 3
+            side[s, 0], side[s, 1] = tri[c, 0] - tri[b, 0], tri[c, 1] - tri[b, 1]
+            length[s] = math.hypot(side[s, 0], side[s, 1])
+        apex = 0
+        for s in range(1, 3):
+            if length[s] < length[apex]:
+                apex = s
+        after, opposite = (apex + 1) % 3, (apex + 2) % 3
+        long_side = max(length[after], length[opposite])
+        nu_of[e] = max(1, int(math.ceil(long_side / panel - 1e-9)))
+        nv_of[e] = max(1, int(math.ceil(length[apex] / panel - 1e-9)))
+        apex_of[e] = apex
+        total += nu_of[e] * nv_of[e] * g
+    xs, ys, ws, fs = np.empty(total), np.empty(total), np.empty(total), np.empty(total)
+    p = 0
+    fmin = np.inf
+    for e in range(k):
+        f = e + 1 if e + 1 < k else 0
+        tri[0, 0], tri[0, 1] = mx, my
+        tri[1, 0], tri[1, 1] = region[e, 0], region[e, 1]
+        tri[2, 0], tri[2, 1] = region[f, 0], region[f, 1]
+        apex = apex_of[e]
+        after, opposite = (apex + 1) % 3, (apex + 2) % 3
+        ax, ay = tri[apex, 0], tri[apex, 1]
+        abx, aby = tri[after, 0] - ax, tri[after, 1] - ay
+        bcx, bcy = tri[opposite, 0] - tri[after, 0], tri[opposite, 1] - tri[after, 1]
+        area = 0.5 * abs(abx * bcy - aby * bcx)
+        nu, nv = nu_of[e], nv_of[e]
+        scale = 2.0 * area / (nu * nv)
+        for cell in range(nu * nv):
+            iu = cell // nv
+            iv = cell - iu * nv
+            for r in range(g):
+                u = (iu + ga[r]) / nu
+                uv = u * ((iv + gb[r]) / nv)
+                x = ax + u * abx + uv * bcx
+                y = ay + u * aby + uv * bcy
+                xs[p], ys[p], ws[p] = x, y, scale * u * gw[r]
+                fv = _nf_point(x, y, ox, oy, xi, nx, ny, cells)
+                fs[p] = fv
+                if fv < fmin:
+                    fmin = fv
+                p += 1
+    if total == 0:
+        return np.nan, np.nan, CENTROID_NO_NODES
+    if math.isinf(fmin):
+        return np.nan, np.nan, CENTROID_NO_FINITE
+    sw, sx, sy = 0.0, 0.0, 0.0
+    for i in range(total):
+        if math.isinf(fs[i]):
+            continue
+        w = ws[i] * math.exp(-k_phi * (fs[i] - fmin))
+        sw += w
+        sx += w * xs[i]
+        sy += w * ys[i]
+    return sx / sw, sy / sw, CENTROID_OK
+
+
+# ---------------------------------------------------------------- projection
+@njit(cache=True)
+def _sq(dx, dy):
+    return dx * dx + dy * dy
+
+
+@njit(cache=True)
+def _in_poly(hx, hy, hc, x, y):
+    for k in range(hx.shape[0]):
+        if hx[k] * x + hy[k] * y - hc[k] > _INSIDE_TOL:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _nearest_on_ring(poly, x, y):
+    """Closest point to (x, y) on the closed polyline ``poly``."""
+    n = poly.shape[0]
+    best, bx, by = np.inf, 0.0, 0.0
+    for i in range(n):
+        j = i + 1 if i + 1 < n else 0
+        ax, ay = poly[i, 0], poly[i, 1]
+        tx, ty = poly[j, 0] - ax, poly[j, 1] - ay
+        tt = tx * tx + ty * ty
+        lam = ((x - ax) * tx + (y - ay) * ty) / tt if tt > 0 else 0.0
+        lam = min(max(lam, 0.0), 1.0)
+        cx, cy = ax + lam * tx, ay + lam * ty
+        ex, ey = cx - x, cy - y
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best, bx, by = d2, cx, cy
+    return bx, by
+
+
+@njit(cache=True)
+def disc_projection(poly, q, r, c):
+    """Emptiness of ``D = P ∩ B(q, r)`` and the point of D closest to c.
+
+    Parameters
+    ----------
+    poly : (K, 2) float64 ndarray
+        Convex polygon P, counter-clockwise, unclosed, metres.
+    q : (2,) float64 ndarray
+        Disc centre, metres.
+    r : float
+        Disc radius, metres.
+    c : (2,) float64 ndarray
+        The point to project, metres.
+
+    Returns
+    -------
+    empty : bool
+    x, y : float
+        The projection (meaningless when ``empty``), metres.
+    """
+    hx, hy, hc = _edge_halfplanes(poly[:, 0].copy(), poly[:, 1].copy())
+    qx, qy = q[0], q[1]
+    rr = (r + _INSIDE_TOL) * (r + _INSIDE_TOL)
+    if _in_poly(hx, hy, hc, qx, qy):
+        empty = not (0.0 <= rr)
+    else:
+        ex, ey = _nearest_on_ring(poly, qx, qy)
+        empty = not _sq(ex - qx, ey - qy) <= rr
+    if empty:
+        return True, qx, qy
+    px, py = c[0], c[1]
+    pin = _in_poly(hx, hy, hc, px, py)
+    if pin and _sq(px - qx, py - qy) <= rr:
+        return False, px, py
+    dx, dy = px - qx, py - qy
+    nd = math.hypot(dx, dy)
+    if nd > 0.0:
+        k = r / nd
+        bx, by = qx + k * dx, qy + k * dy
+        if _in_poly(hx, hy, hc, bx, by):
+            return False, bx, by
+    if pin:
+        ppx, ppy = px, py
+    else:
+        ppx, ppy = _nearest_on_ring(poly, px, py)
+    if _sq(ppx - qx, ppy - qy) <= rr:
+        return False, ppx, ppy
+    # Both boundaries active: the nearest crossing of the circle with an edge of P,
+    # minus-sign roots of all edges first, as _PolygonDiscSet._crossings orders them.
+    n = poly.shape[0]
+    best, bx, by = np.inf, ppx, ppy
+    for sign in (-1.0, 1.0):
+        for i in range(n):
+            j = i + 1 if i + 1 < n else 0
+            ax, ay = poly[i, 0], poly[i, 1]
+            tx, ty = poly[j, 0] - ax, poly[j, 1] - ay
+            fx, fy = ax - qx, ay - qy
+            aa = tx * tx + ty * ty
+            bb = 2.0 * (fx * tx + fy * ty)
+            cc = (fx * fx + fy * fy) - r * r
+            disc = bb * bb - 4.0 * aa * cc
+            if not (disc >= 0.0 and aa > 0.0):
+                continue
+            lam = (-bb + sign * math.sqrt(disc)) / (2.0 * aa)
+            if lam >= 0.0 and lam <= 1.0:
+                x, y = ax + lam * tx, ay + lam * ty
+                d2 = _sq(x - px, y - py)
+                if d2 < best:
+                    best, bx, by = d2, x, y
+    return False, bx, by
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel for the argument types a step uses."""
+    unit = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], axis=1)
+    q = np.array([0.5, 0.5])
+    nbrs = np.array([[1.5, 0.5], [0.5, 1.5], [-0.5, 0.2]])
+    region, shrunk, _, _ = open_cells(q, nbrs, np.full(3, 0.5), 1.0, np.array([-5.0, -5.0, 5.0, 5.0]), 1.0, 0.1,
+                                      unit, math.cos(math.pi / 8))
+    cells = np.zeros((1, 4))
+    gauss = np.array([0.25, 0.75])
+    fan_centroid(region, 0.2, gauss, gauss, gauss, 1.0, -10.0, -10.0, 20.0, 2, 2, cells)
+    disc_projection(shrunk, q, 0.3, np.array([2.0, 2.0]))
+    nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, cells)
+
+
+warm_up()
