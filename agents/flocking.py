@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 import shapely
@@ -175,24 +175,43 @@ class SafeRegion:
 
     Attributes
     ----------
-    region : Polygon
-        ``W = V_i ∩ L_i ∩ S_i`` for a point agent, metres.
-    shrunk : Polygon
-        ``W_δ``: eroded half-planes and disc, configuration-space line of sight.
     convex : bool
         True when no obstacle is in view, so both are convex polygons.
     region_xy, shrunk_xy : (K, 2) ndarray
         Counter-clockwise vertices (unclosed) when ``convex``; else empty.
     mirrored : bool
         Whether mirror neighbours were used.
+    polygons : (Polygon, Polygon) or None
+        ``(region, shrunk)`` when not ``convex``; for a convex region they are built
+        from the vertices when first asked for (the open-field step never needs them).
+    region : Polygon
+        ``W = V_i ∩ L_i ∩ S_i`` for a point agent, metres.
+    shrunk : Polygon
+        ``W_δ``: eroded half-planes and disc, configuration-space line of sight.
     """
 
-    region: Polygon
-    shrunk: Polygon
     convex: bool
     region_xy: NDArray[np.float64] = field(repr=False)
     shrunk_xy: NDArray[np.float64] = field(repr=False)
     mirrored: bool
+    polygons: tuple[Polygon, Polygon] | None = field(default=None, repr=False)
+
+    @cached_property
+    def _pair(self) -> tuple[Polygon, Polygon]:
+        return self.polygons if self.polygons is not None else _polygons(self.region_xy, self.shrunk_xy)
+
+    @property
+    def region(self) -> Polygon:
+        return self._pair[0]
+
+    @property
+    def shrunk(self) -> Polygon:
+        return self._pair[1]
+
+    @property
+    def shrunk_empty(self) -> bool:
+        """Whether ``W_δ`` is empty (without building it when convex)."""
+        return self.shrunk_xy.shape[0] < 3 if self.convex else self.shrunk.is_empty
 
 
 @dataclass(frozen=True)
@@ -203,10 +222,12 @@ class FlockingStep:
     ----------
     waypoint : (2,) ndarray
         q', metres.
+    regions : SafeRegion
+        The safe region the step was computed in.
     safe_region : Polygon
-        Shrunk safe region ``W_δ`` that contains the waypoint.
+        Shrunk safe region ``W_δ`` that contains the waypoint (``regions.shrunk``).
     region : Polygon
-        Unshrunk ``W``, over which the centroid is taken.
+        Unshrunk ``W``, over which the centroid is taken (``regions.region``).
     centroid : (2,) ndarray
         c(W), metres (NaN when W is empty).
     stayed : bool
@@ -225,8 +246,7 @@ class FlockingStep:
     """
 
     waypoint: NDArray[np.float64]
-    safe_region: Polygon
-    region: Polygon
+    regions: SafeRegion
     centroid: NDArray[np.float64]
     stayed: bool
     mirrored: bool
@@ -234,6 +254,14 @@ class FlockingStep:
     nf_before: float
     nf_after: float
     method: str
+
+    @property
+    def safe_region(self) -> Polygon:
+        return self.regions.shrunk
+
+    @property
+    def region(self) -> Polygon:
+        return self.regions.region
 
 
 # ---------------------------------------------------------------- helpers
@@ -711,23 +739,26 @@ def safe_region(
             grown.edges_near(q, r_s).size > 0 or shapely.intersects_xy(grown.union, q[0], q[1])
         )
     if not in_view:
-        region, shrunk = _polygons(region_xy, shrunk_xy)
-        return SafeRegion(
-            region=region,
-            shrunk=shrunk,
-            convex=True,
-            region_xy=region_xy,
-            shrunk_xy=shrunk_xy,
-            mirrored=mirrored,
-        )
+        return SafeRegion(convex=True, region_xy=region_xy, shrunk_xy=shrunk_xy, mirrored=mirrored)
     empty = np.empty((0, 2))
     region = _part_near(visible_part(q, region_xy, omap), q) if region_xy.shape[0] >= 3 else Polygon()
     shrunk = _part_near(visible_part(q, shrunk_xy, grown), q) if shrunk_xy.shape[0] >= 3 else Polygon()
-    return SafeRegion(region=region, shrunk=shrunk, convex=False, region_xy=empty, shrunk_xy=empty, mirrored=mirrored)
+    return SafeRegion(convex=False, region_xy=empty, shrunk_xy=empty, mirrored=mirrored, polygons=(region, shrunk))
 
 
 # --------------------------------------------------------------- centroid
 _GAUSS = tensor_gauss_rule(2)  # the rule quadrature_nodes uses by default
+
+
+def _compiled_centroid(sr: SafeRegion, nav: NavigationFunction, params: FlockingParams) -> NDArray[np.float64]:
+    """:func:`region_centroid` of a convex W by the fan kernel (``k_φ > 0``, W not cut)."""
+    cx, cy, status = kernels.fan_centroid(sr.region_xy, params.panel, *_GAUSS, float(params.k_phi), *nav.grid())
+    if status == kernels.CENTROID_OK:
+        return np.array([cx, cy])
+    if status == kernels.CENTROID_NO_AREA:
+        return np.full(2, np.nan)
+    cc = sr.region.centroid  # NF is inf at every node: the area centroid
+    return np.array([cc.x, cc.y])
 
 
 def region_centroid(
@@ -754,6 +785,10 @@ def region_centroid(
     (2,) ndarray
         c(W), metres; NaN when W is empty. If all of W has NF = inf, the area centroid.
     """
+    if params.compiled and sr.convex and params.k_phi != 0.0 and sr.region_xy.shape[0] >= 3:
+        lo, hi = sr.region_xy.min(axis=0), sr.region_xy.max(axis=0)
+        if nav.usable_within(lo[0], lo[1], hi[0], hi[1]):  # the open field: no shapely at all
+            return _compiled_centroid(sr, nav, params)
     w = sr.region
     if w.is_empty or w.area <= 0.0:
         return np.full(2, np.nan)
@@ -779,12 +814,7 @@ def region_centroid(
         tris = triangulate(wc)
     elif sr.convex:
         if params.compiled:
-            cx, cy, status = kernels.fan_centroid(sr.region_xy, params.panel, *_GAUSS, float(params.k_phi),
-                                                  *nav.grid())
-            if status == kernels.CENTROID_OK:
-                return np.array([cx, cy])
-            cc = w.centroid
-            return np.array([cc.x, cc.y])
+            return _compiled_centroid(sr, nav, params)
         tris = fan_triangles(sr.region_xy)
     else:
         tris = triangulate(w)
@@ -905,11 +935,11 @@ def constrained_waypoint(
 
     def stay() -> FlockingStep:
         return FlockingStep(
-            waypoint=q.copy(), safe_region=sr.shrunk, region=sr.region, centroid=c, stayed=True,
+            waypoint=q.copy(), regions=sr, centroid=c, stayed=True,
             mirrored=sr.mirrored, nf_increased=False, nf_before=nf_q, nf_after=nf_q, method="none",
         )
 
-    if sr.shrunk.is_empty or not np.all(np.isfinite(c)):
+    if sr.shrunk_empty or not np.all(np.isfinite(c)):
         return stay()
     u_eff = params.u_max * (1.0 - 1e-9)
     dom: _PolygonSet | _PolygonDiscSet | None
@@ -949,7 +979,7 @@ def constrained_waypoint(
             wp, method = found, "search"
             nf_w = float(nav(wp))
     return FlockingStep(
-        waypoint=wp, safe_region=sr.shrunk, region=sr.region, centroid=c, stayed=False,
+        waypoint=wp, regions=sr, centroid=c, stayed=False,
         mirrored=sr.mirrored, nf_increased=bool(nf_w > nf_q), nf_before=nf_q, nf_after=nf_w, method=method,
     )
 
@@ -979,7 +1009,7 @@ def retreat_step(position: ArrayLike, step: FlockingStep, nav: NavigationFunctio
     FlockingStep
     """
     q = np.asarray(position, dtype=float).reshape(-1)
-    if step.safe_region.is_empty or not np.isfinite(step.nf_before):
+    if step.regions.shrunk_empty or not np.isfinite(step.nf_before):
         return step
     part = _within_step(step.safe_region, q, params)
     if part.is_empty:

@@ -42,13 +42,13 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from agents.behavior import Action, AgentContext, Observation
-from agents.flocking import FlockingParams, flocking_step, yield_decision
+from agents.flocking import FlockingParams, SafeRegion, flocking_step, yield_decision
 from agents.navcache import cached_navigation, scenario_navigation
 from agents.navigation import NavigationFunction
 from agents.visibility import ObstacleMap
 from agents.yielding import YieldState, next_yield_state
 
-__all__ = ["Flocking", "FlockingMemory", "polygon_vertices", "remembered_silent"]
+__all__ = ["Flocking", "FlockingMemory", "polygon_vertices", "region_vertices", "remembered_silent"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,19 @@ def polygon_vertices(poly: Polygon, *, limit: int = 96) -> tuple[tuple[float, fl
         coords = shapely.get_coordinates(poly.exterior.simplify(tolerance))[:-1]
         tolerance *= 2
     return tuple(map(tuple, coords.tolist()))
+
+
+def region_vertices(sr: SafeRegion, *, shrunk: bool, limit: int = 96) -> tuple[tuple[float, float], ...]:
+    """:func:`polygon_vertices` of ``sr.shrunk`` (or ``sr.region``) for a status message.
+
+    A convex region gives its vertex array as it is: the same tuples as the polygon
+    built from it, without building that polygon. Past ``limit`` vertices, or with
+    obstacles in view, the polygon is simplified as :func:`polygon_vertices` does.
+    """
+    xy = sr.shrunk_xy if shrunk else sr.region_xy
+    if sr.convex and xy.shape[0] <= limit:
+        return tuple(map(tuple, xy.tolist())) if xy.shape[0] >= 3 else ()
+    return polygon_vertices(sr.shrunk if shrunk else sr.region, limit=limit)
 
 
 class Flocking:
@@ -192,12 +205,13 @@ class Flocking:
         if speed > self.v_max:
             step *= self.v_max / speed
         mode = "stayed" if res.stayed else ("mirrored" if res.mirrored else "moving")
+        sr = res.regions
         extra: dict[str, Any] = {"nf": float(res.nf_before), "nf_next": float(res.nf_after),
                                  "method": res.method, "silent": len(silent)}
         return FlockingMemory(nxt, silent), Action(
             "velocity", (float(step[0]), float(step[1])), mode=mode,
             waypoint=(float(res.waypoint[0]), float(res.waypoint[1])),
-            safe_region=polygon_vertices(res.safe_region), extra=extra,
-            extra_region=polygon_vertices(res.region),
+            safe_region=region_vertices(sr, shrunk=True), extra=extra,
+            extra_region=region_vertices(sr, shrunk=False),
             yield_until=obs.k + self.yield_ticks if decided else None,
         )

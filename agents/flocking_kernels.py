@@ -41,7 +41,7 @@ _TOUCH_TOL = 1e-9  # metres: as agents.flocking._TOUCH_TOL
 _FEW_HALFPLANES = 8  # as agents.flocking._FEW_HALFPLANES
 
 OK, COINCIDENT = 0, 1  # open_cells status
-CENTROID_OK, CENTROID_NO_FINITE, CENTROID_NO_NODES = 0, 1, 2  # fan_centroid status
+CENTROID_OK, CENTROID_NO_FINITE, CENTROID_NO_NODES, CENTROID_NO_AREA = 0, 1, 2, 3  # fan_centroid status
 
 
 # ------------------------------------------------------------------ clipping
@@ -372,7 +372,8 @@ def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
     cx, cy : float
         The centroid, metres.
     status : int
-        ``CENTROID_OK``; ``CENTROID_NO_FINITE`` when NF is inf at every node, or
+        ``CENTROID_OK``; ``CENTROID_NO_AREA`` when the polygon has none (the
+        reference's NaN); ``CENTROID_NO_FINITE`` when NF is inf at every node, or
         ``CENTROID_NO_NODES`` (the caller takes the area centroid then).
     """
     k = region.shape[0]
@@ -412,6 +413,7 @@ def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
     xs, ys, ws, fs = np.empty(total), np.empty(total), np.empty(total), np.empty(total)
     p = 0
     fmin = np.inf
+    area_total = 0.0
     for e in range(k):
         f = e + 1 if e + 1 < k else 0
         tri[0, 0], tri[0, 1] = mx, my
@@ -423,6 +425,7 @@ def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
         abx, aby = tri[after, 0] - ax, tri[after, 1] - ay
         bcx, bcy = tri[opposite, 0] - tri[after, 0], tri[opposite, 1] - tri[after, 1]
         area = 0.5 * abs(abx * bcy - aby * bcx)
+        area_total += area
         nu, nv = nu_of[e], nv_of[e]
         scale = 2.0 * area / (nu * nv)
         for cell in range(nu * nv):
@@ -439,6 +442,8 @@ def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
                 if fv < fmin:
                     fmin = fv
                 p += 1
+    if not area_total > 0.0:
+        return np.nan, np.nan, CENTROID_NO_AREA
     if total == 0:
         return np.nan, np.nan, CENTROID_NO_NODES
     if math.isinf(fmin):

@@ -187,3 +187,16 @@ def test_a_compiled_swarm_follows_the_reference_trajectory(open_nav: NavigationF
     ref = simulate_flocking(start, open_nav, reference(params), iterations=40)
     np.testing.assert_allclose(fast.positions, ref.positions, rtol=0, atol=1e-9)
     assert np.linalg.norm(fast.positions[-1].mean(0) - start.mean(0)) > 3.0  # it did flock towards the goal
+
+
+def test_status_vertices_of_a_convex_region_are_those_of_its_polygon() -> None:
+    from agents.flocking_behavior import polygon_vertices, region_vertices
+
+    rng = np.random.default_rng(16)
+    for _ in range(100):
+        q, nbrs, params, ylds = random_case(rng)
+        sr = safe_region(q, nbrs, params, bounds=BOUNDS, yielding_neighbors=ylds)
+        assert "_pair" not in sr.__dict__  # nothing built the polygons yet
+        fast = (region_vertices(sr, shrunk=True), region_vertices(sr, shrunk=False))
+        assert "_pair" not in sr.__dict__
+        assert fast == (polygon_vertices(sr.shrunk), polygon_vertices(sr.region))
