@@ -29,6 +29,8 @@ forks any agent (:func:`warm_up`, called on import).
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -566,8 +568,20 @@ def disc_projection(poly, q, r, c):
     return False, bx, by
 
 
+def _cache_is_cold() -> bool:
+    """No compiled kernel in numba's in-tree cache yet (the first import after an install)."""
+    folder = Path(__file__).with_name("__pycache__")
+    return not any(folder.glob(f"{Path(__file__).stem}.*.nbi"))
+
+
 def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel for the argument types a step uses."""
+    """Compile (or load from numba's cache) every kernel for the argument types a step uses.
+
+    The first time after an install this compiles for some seconds; a terminal is told
+    so, rather than left wondering why a run has not started.
+    """
+    if sys.stderr.isatty() and _cache_is_cold():
+        print("commflock: compiling the flocking kernels (once; numba caches them)...", file=sys.stderr, flush=True)
     unit = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], axis=1)
     q = np.array([0.5, 0.5])
     nbrs = np.array([[1.5, 0.5], [0.5, 1.5], [-0.5, 0.2]])

@@ -107,7 +107,8 @@ class AgentIO:
         self.id = agent_id
         self.session = session
         self.rejected = RejectCounter()
-        self.senses: "queue.Queue[bytes]" = queue.Queue()
+        # SimpleQueue: C-implemented, a fraction of Queue's Python-level locking per sense.
+        self.senses: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
         self.cond = threading.Condition()
         self.links: dict[int, Link] = {}
         self.heading: float | None = None
