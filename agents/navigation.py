@@ -21,6 +21,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry.base import BaseGeometry
 
+from agents.flocking_kernels import nf_value
+
 __all__ = [
     "Bounds",
     "NavigationFunction",
@@ -435,33 +437,12 @@ class NavigationFunction:
         return self._eval(p)
 
     def value(self, x: float, y: float) -> float:
-        """NF at one point ``(x, y)``, metres (scalar fast path of ``__call__``)."""
-        nx, ny = self.values.shape
-        ox, oy = self._origin_xy()
-        u = (x - ox) / self.xi
-        v = (y - oy) / self.xi
-        if abs(u - round(u)) < _SNAP:
-            u = float(round(u))
-        if abs(v - round(v)) < _SNAP:
-            v = float(round(v))
-        if not (0.0 <= u <= nx - 1 and 0.0 <= v <= ny - 1):
-            return float("inf")
-        i = min(int(u), nx - 2)
-        j = min(int(v), ny - 2)
-        best = float("inf")
-        for di in (0, 1):
-            for dj in (0, 1):
-                ii, jj = i - di, j - dj
-                if ii < 0 or jj < 0:
-                    continue
-                s, t = u - ii, v - jj
-                if (di and s != 1.0) or (dj and t != 1.0):
-                    continue
-                c00, c10, c01, c11 = self._cell_vals[ii * (ny - 1) + jj].tolist()
-                if c00 != float("inf"):
-                    val = (c00 * (1 - s) + c10 * s) * (1 - t) + (c01 * (1 - s) + c11 * s) * t
-                    best = min(best, val)
-        return best
+        """NF at one point ``(x, y)``, metres (scalar fast path of ``__call__``).
+
+        A point on the common side of cells takes the least value of the usable ones;
+        computed by the compiled :func:`agents.flocking_kernels.nf_value`.
+        """
+        return nf_value(float(x), float(y), *self.grid())
 
     def _eval(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         nx, ny = self.values.shape

@@ -127,7 +127,7 @@ def test_whole_steps_agree_to_the_quadrature_accuracy(open_nav: NavigationFuncti
     assert same_method >= 290
 
 
-def test_navigation_values_agree_on_cell_sides_next_to_unusable_cells(walled_nav: NavigationFunction) -> None:
+def test_scalar_navigation_values_agree_with_the_vectorised_ones_next_to_unusable_cells(walled_nav: NavigationFunction) -> None:
     rng = np.random.default_rng(13)
     ox, oy, xi, nx, ny, cells = walled_nav.grid()
     # Points on grid lines and nodes around the walls, inside and just outside the grid.
@@ -136,7 +136,7 @@ def test_navigation_values_agree_on_cell_sides_next_to_unusable_cells(walled_nav
     frac = rng.choice([0.0, 0.0, 0.5, 1e-12, 0.999], (3000, 2))
     pts = np.stack([ox + (i + frac[:, 0]) * xi, oy + (j + frac[:, 1]) * xi], axis=1)
     scalar = np.array([kernels.nf_value(x, y, ox, oy, xi, nx, ny, cells) for x, y in pts])
-    expected = np.array([walled_nav.value(x, y) for x, y in pts])
+    expected = walled_nav(pts)  # the vectorised numpy evaluation
     assert np.array_equal(np.isinf(scalar), np.isinf(expected))
     finite = np.isfinite(expected)
     np.testing.assert_allclose(scalar[finite], expected[finite], rtol=0, atol=1e-12)
