@@ -750,9 +750,14 @@ def safe_region(
 _GAUSS = tensor_gauss_rule(2)  # the rule quadrature_nodes uses by default
 
 
-def _compiled_centroid(sr: SafeRegion, nav: NavigationFunction, params: FlockingParams) -> NDArray[np.float64]:
-    """:func:`region_centroid` of a convex W by the fan kernel (``k_φ > 0``, W not cut)."""
-    cx, cy, status = kernels.fan_centroid(sr.region_xy, params.panel, *_GAUSS, float(params.k_phi), *nav.grid())
+def _compiled_centroid(sr: SafeRegion, nav: NavigationFunction, params: FlockingParams,
+                       tris: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """:func:`region_centroid` (``k_φ > 0``) by the kernels: over ``tris`` (T, 3, 2) when
+    given, else over the fan of the convex ``sr.region_xy``."""
+    if tris is None:
+        cx, cy, status = kernels.fan_centroid(sr.region_xy, params.panel, *_GAUSS, float(params.k_phi), *nav.grid())
+    else:
+        cx, cy, status = kernels.triangles_centroid(tris, params.panel, *_GAUSS, float(params.k_phi), *nav.grid())
     if status == kernels.CENTROID_OK:
         return np.array([cx, cy])
     if status == kernels.CENTROID_NO_AREA:
@@ -818,6 +823,8 @@ def region_centroid(
         tris = fan_triangles(sr.region_xy)
     else:
         tris = triangulate(w)
+    if params.compiled:
+        return _compiled_centroid(sr, nav, params, np.ascontiguousarray(tris, dtype=float))
     nodes, area = quadrature_nodes(tris, params.panel)
     if nodes.shape[0] == 0:
         cc = w.centroid

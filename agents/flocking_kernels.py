@@ -1,23 +1,27 @@
-"""Compiled inner loops of an open-field flocking step (numba).
+"""Compiled inner loops of the flocking step (numba).
 
 An agent with no obstacle in view spends its step on small-polygon arithmetic: the
 half-planes of its Voronoi cell and mirrors, Sutherland–Hodgman clipping of the sensing
 disc, the centroid quadrature with the navigation function at every node, and the
 projection of the centroid onto ``W_δ ∩ {||x - q|| < u_max}``. Written with numpy these
-are some 500 Python-level calls per step, so the interpreter, not the arithmetic, is
+were some 500 Python-level calls per step, so the interpreter, not the arithmetic, was
 the cost, and it grows three- to fourfold when a hundred robot processes share two cores
 and every step starts with cold caches. Here the same algorithms run as compiled loops.
+With obstacles in view the region itself stays a shapely computation (line of sight),
+but its centroid quadrature and every navigation-function lookup are compiled too.
 
 Each kernel is the compiled twin of a reference in plain numpy/Python, which stays the
-specification and the path for everything else (obstacles in view, a centroid cut by
-unusable navigation cells, the sampled waypoint search):
+specification (``FlockingParams(compiled=False)`` runs it):
 
 - :func:`open_cells`: :func:`agents.voronoi.mirror_if_outside`,
   :func:`agents.voronoi.bisector_halfplanes` and ``agents.flocking._disc_cells``;
-- :func:`fan_centroid`: ``fan_triangles`` + ``quadrature_nodes`` + ``NavigationFunction``
-  evaluation + the weighted mean of :func:`agents.flocking.region_centroid`;
+- :func:`triangles_centroid` and :func:`fan_centroid` (its convex case): ``quadrature_nodes``
+  (after ``fan_triangles``) + ``NavigationFunction`` evaluation + the weighted mean of
+  :func:`agents.flocking.region_centroid`;
 - :func:`disc_projection`: ``_PolygonDiscSet.empty`` and ``.project``;
-- :func:`nf_value`: :meth:`agents.navigation.NavigationFunction.value`.
+- :func:`nf_value` and :func:`nf_points`: the navigation function at one point and at an
+  (M, 2) array; ``NavigationFunction`` evaluates with them, its numpy ``_eval`` is the
+  reference.
 
 They follow the references operation by operation, so they agree to round-off (sums of
 many terms are taken in a fixed order, where numpy may use BLAS); ``tests/
@@ -35,7 +39,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-__all__ = ["open_cells", "fan_centroid", "disc_projection", "nf_value", "warm_up"]
+__all__ = ["open_cells", "fan_centroid", "triangles_centroid", "disc_projection", "nf_value", "nf_points",
+           "warm_up"]
 
 _SNAP = 1e-9  # grid units: as agents.navigation._SNAP
 _INSIDE_TOL = 1e-10  # metres: as agents.flocking._INSIDE_TOL
@@ -353,19 +358,50 @@ def nf_value(x, y, ox, oy, xi, nx, ny, cells):
 
 # ------------------------------------------------------------------ centroid
 @njit(cache=True)
-def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
-    """NF-weighted centroid of a convex polygon by fan triangles and collapsed Gauss panels.
+def nf_points(pts, ox, oy, xi, nx, ny, cells):
+    """``NavigationFunction.__call__`` on an (M, 2) array of points: NF, metres."""
+    out = np.empty(pts.shape[0])
+    for i in range(pts.shape[0]):
+        out[i] = _nf_point(pts[i, 0], pts[i, 1], ox, oy, xi, nx, ny, cells)
+    return out
+
+
+@njit(cache=True)
+def _fan(region):
+    """``agents.centroid.fan_triangles``: (mean vertex, v_k, v_k+1) for each edge."""
+    k = region.shape[0]
+    mx, my = 0.0, 0.0
+    for i in range(k):
+        mx += region[i, 0]
+        my += region[i, 1]
+    mx, my = mx / k, my / k
+    tris = np.empty((k, 3, 2))
+    for e in range(k):
+        f = e + 1 if e + 1 < k else 0
+        tris[e, 0, 0], tris[e, 0, 1] = mx, my
+        tris[e, 1, 0], tris[e, 1, 1] = region[e, 0], region[e, 1]
+        tris[e, 2, 0], tris[e, 2, 1] = region[f, 0], region[f, 1]
+    return tris
+
+
+@njit(cache=True)
+def triangles_centroid(tris, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
+    """NF-weighted centroid of a union of triangles by collapsed Gauss panels.
+
+    The quadrature of ``agents.centroid.quadrature_nodes`` (apex opposite the shortest
+    side, ``ceil(side / panel)`` panels each way), the weight ``φ = exp(-k_φ NF)`` scaled
+    by its largest value, nodes where NF is inf weighing nothing.
 
     Parameters
     ----------
-    region : (K, 2) float64 ndarray
-        Convex polygon, counter-clockwise, unclosed, metres.
+    tris : (T, 3, 2) float64 ndarray
+        Triangles, metres.
     panel : float
         Quadrature panel size, metres.
     ga, gb, gw : (G,) float64 ndarrays
-        Tensor Gauss rule on the unit square (``agents.centroid._gauss_square``).
+        Tensor Gauss rule on the unit square (``agents.centroid.tensor_gauss_rule``).
     k_phi : float
-        Weight exponent of ``φ = exp(-k_φ NF)``, 1/m.
+        Weight exponent of φ, 1/m.
     ox, oy, xi, nx, ny, cells
         The navigation function, as in :func:`nf_value`.
 
@@ -374,40 +410,26 @@ def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
     cx, cy : float
         The centroid, metres.
     status : int
-        ``CENTROID_OK``; ``CENTROID_NO_AREA`` when the polygon has none (the
+        ``CENTROID_OK``; ``CENTROID_NO_AREA`` when the triangles have none (the
         reference's NaN); ``CENTROID_NO_FINITE`` when NF is inf at every node, or
-        ``CENTROID_NO_NODES`` (the caller takes the area centroid then).
+        ``CENTROID_NO_NODES`` without triangles (the caller takes the area centroid).
     """
-    k = region.shape[0]
-    if k < 3:
+    t = tris.shape[0]
+    if t == 0:
         return np.nan, np.nan, CENTROID_NO_NODES
-    mx, my = 0.0, 0.0
-    for i in range(k):
-        mx += region[i, 0]
-        my += region[i, 1]
-    mx, my = mx / k, my / k
     g = ga.shape[0]
-    tri = np.empty((3, 2))
-    side = np.empty((3, 2))
     length = np.empty(3)
-    nu_of, nv_of = np.empty(k, np.int64), np.empty(k, np.int64)
-    apex_of = np.empty(k, np.int64)
+    nu_of, nv_of, apex_of = np.empty(t, np.int64), np.empty(t, np.int64), np.empty(t, np.int64)
     total = 0
-    for e in range(k):  # first pass: panel counts (quadrature_nodes' collapsed coordinates)
-        f = e + 1 if e + 1 < k else 0
-        tri[0, 0], tri[0, 1] = mx, my
-        tri[1, 0], tri[1, 1] = region[e, 0], region[e, 1]
-        tri[2, 0], tri[2, 1] = region[f, 0], region[f, 1]
+    for e in range(t):  # first pass: panel counts
         for s in range(3):  # side s is opposite vertex s
             b, c = (s + 1) % 3, (s + 2) % 3
-            side[s, 0], side[s, 1] = tri[c, 0] - tri[b, 0], tri[c, 1] - tri[b, 1]
-            length[s] = math.hypot(side[s, 0], side[s, 1])
+            length[s] = math.hypot(tris[e, c, 0] - tris[e, b, 0], tris[e, c, 1] - tris[e, b, 1])
         apex = 0
         for s in range(1, 3):
             if length[s] < length[apex]:
                 apex = s
-        after, opposite = (apex + 1) % 3, (apex + 2) % 3
-        long_side = max(length[after], length[opposite])
+        long_side = max(length[(apex + 1) % 3], length[(apex + 2) % 3])
         nu_of[e] = max(1, int(math.ceil(long_side / panel - 1e-9)))
         nv_of[e] = max(1, int(math.ceil(length[apex] / panel - 1e-9)))
         apex_of[e] = apex
@@ -416,16 +438,12 @@ def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
     p = 0
     fmin = np.inf
     area_total = 0.0
-    for e in range(k):
-        f = e + 1 if e + 1 < k else 0
-        tri[0, 0], tri[0, 1] = mx, my
-        tri[1, 0], tri[1, 1] = region[e, 0], region[e, 1]
-        tri[2, 0], tri[2, 1] = region[f, 0], region[f, 1]
+    for e in range(t):
         apex = apex_of[e]
         after, opposite = (apex + 1) % 3, (apex + 2) % 3
-        ax, ay = tri[apex, 0], tri[apex, 1]
-        abx, aby = tri[after, 0] - ax, tri[after, 1] - ay
-        bcx, bcy = tri[opposite, 0] - tri[after, 0], tri[opposite, 1] - tri[after, 1]
+        ax, ay = tris[e, apex, 0], tris[e, apex, 1]
+        abx, aby = tris[e, after, 0] - ax, tris[e, after, 1] - ay
+        bcx, bcy = tris[e, opposite, 0] - tris[e, after, 0], tris[e, opposite, 1] - tris[e, after, 1]
         area = 0.5 * abs(abx * bcy - aby * bcx)
         area_total += area
         nu, nv = nu_of[e], nv_of[e]
@@ -446,8 +464,6 @@ def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
                 p += 1
     if not area_total > 0.0:
         return np.nan, np.nan, CENTROID_NO_AREA
-    if total == 0:
-        return np.nan, np.nan, CENTROID_NO_NODES
     if math.isinf(fmin):
         return np.nan, np.nan, CENTROID_NO_FINITE
     sw, sx, sy = 0.0, 0.0, 0.0
@@ -459,6 +475,14 @@ def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
         sx += w * xs[i]
         sy += w * ys[i]
     return sx / sw, sy / sw, CENTROID_OK
+
+
+@njit(cache=True)
+def fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
+    """:func:`triangles_centroid` of a convex polygon's fan (counter-clockwise, unclosed)."""
+    if region.shape[0] < 3:
+        return np.nan, np.nan, CENTROID_NO_NODES
+    return triangles_centroid(_fan(region), panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells)
 
 
 # ---------------------------------------------------------------- projection
@@ -590,8 +614,14 @@ def warm_up() -> None:
     cells = np.zeros((1, 4))
     gauss = np.array([0.25, 0.75])
     fan_centroid(region, 0.2, gauss, gauss, gauss, 1.0, -10.0, -10.0, 20.0, 2, 2, cells)
+    triangles_centroid(np.zeros((1, 3, 2)), 0.2, gauss, gauss, gauss, 1.0, -10.0, -10.0, 20.0, 2, 2, cells)
+    nf_points(region, -10.0, -10.0, 20.0, 2, 2, cells)
     disc_projection(shrunk, q, 0.3, np.array([2.0, 2.0]))
     nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, cells)
+    # No compiling behind a robot's back: an argument of another type (a non-contiguous
+    # array, say) is a TypeError in the tests, not seconds of compilation mid-run.
+    for kernel in (open_cells, fan_centroid, triangles_centroid, disc_projection, nf_value, nf_points):
+        kernel.disable_compile()
 
 
 warm_up()

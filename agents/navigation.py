@@ -21,7 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry.base import BaseGeometry
 
-from agents.flocking_kernels import nf_value
+from agents.flocking_kernels import nf_points, nf_value
 
 __all__ = [
     "Bounds",
@@ -434,7 +434,7 @@ class NavigationFunction:
             return self.value(float(p[0]), float(p[1]))
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"points: expected (2,) or (M, 2), got shape {p.shape}")
-        return self._eval(p)
+        return nf_points(np.ascontiguousarray(p), *self.grid())
 
     def value(self, x: float, y: float) -> float:
         """NF at one point ``(x, y)``, metres (scalar fast path of ``__call__``).
@@ -445,6 +445,8 @@ class NavigationFunction:
         return nf_value(float(x), float(y), *self.grid())
 
     def _eval(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``__call__`` on (M, 2) points in numpy: the reference the compiled
+        :func:`agents.flocking_kernels.nf_points` is tested against."""
         nx, ny = self.values.shape
         # Both coordinates at once, (M, 2): u = uv[:, 0], v = uv[:, 1] (few array calls,
         # which dominate for the few hundred points of a centroid quadrature).

@@ -136,10 +136,12 @@ def test_scalar_navigation_values_agree_with_the_vectorised_ones_next_to_unusabl
     frac = rng.choice([0.0, 0.0, 0.5, 1e-12, 0.999], (3000, 2))
     pts = np.stack([ox + (i + frac[:, 0]) * xi, oy + (j + frac[:, 1]) * xi], axis=1)
     scalar = np.array([kernels.nf_value(x, y, ox, oy, xi, nx, ny, cells) for x, y in pts])
-    expected = walled_nav(pts)  # the vectorised numpy evaluation
-    assert np.array_equal(np.isinf(scalar), np.isinf(expected))
+    vector = walled_nav(pts)  # kernels.nf_points
+    expected = walled_nav._eval(pts)  # the vectorised numpy reference
     finite = np.isfinite(expected)
-    np.testing.assert_allclose(scalar[finite], expected[finite], rtol=0, atol=1e-12)
+    for got in (scalar, vector):
+        assert np.array_equal(np.isinf(got), np.isinf(expected))
+        np.testing.assert_allclose(got[finite], expected[finite], rtol=0, atol=1e-12)
     assert 0 < np.isinf(expected).sum() < len(pts) - 100
 
 
@@ -157,7 +159,7 @@ def test_the_fan_centroid_weights_unusable_nodes_zero_as_the_reference(walled_na
         panel, k_phi = 0.3, 1.0
         cx, cy, status = kernels.fan_centroid(poly, panel, ga, gb, gw, k_phi, *walled_nav.grid())
         nodes, area = quadrature_nodes(fan_triangles(poly), panel)
-        f = walled_nav(nodes)
+        f = walled_nav._eval(nodes)
         finite = np.isfinite(f)
         if not finite.any():
             assert status == kernels.CENTROID_NO_FINITE
@@ -200,3 +202,27 @@ def test_status_vertices_of_a_convex_region_are_those_of_its_polygon() -> None:
         fast = (region_vertices(sr, shrunk=True), region_vertices(sr, shrunk=False))
         assert "_pair" not in sr.__dict__
         assert fast == (polygon_vertices(sr.shrunk), polygon_vertices(sr.region))
+
+
+def test_centroids_of_regions_cut_by_obstacles_agree_with_the_reference(walled_nav: NavigationFunction) -> None:
+    # Obstacles in view: W is a shapely polygon, Delaunay-triangulated (or cut by the
+    # unusable NF cells first); the triangles' quadrature runs compiled.
+    from agents.visibility import ObstacleMap
+
+    omap = ObstacleMap.from_geometries([box(8.0, 3.0, 9.0, 15.0), box(12.0, 10.0, 16.0, 11.0)])
+    rng = np.random.default_rng(17)
+    concave = 0
+    for _ in range(150):
+        q, nbrs, params, ylds = random_case(rng)
+        q = rng.uniform([6.5, 2.0], [10.5, 16.0])  # next to the long wall
+        nbrs = nbrs - nbrs.mean(axis=0) + q if nbrs.shape[0] else nbrs
+        nbrs = nbrs[np.hypot(*(nbrs - q).T) > 1e-3]
+        try:
+            sr = safe_region(q, nbrs, params, bounds=BOUNDS, obstacles=omap)
+        except ValueError:
+            continue  # q inside an obstacle: not a configuration an agent reaches
+        concave += not sr.convex
+        c_fast = region_centroid(sr, walled_nav, params)
+        c_ref = region_centroid(sr, walled_nav, reference(params))
+        np.testing.assert_allclose(c_fast, c_ref, rtol=0, atol=1e-11)
+    assert concave > 50
