@@ -12,7 +12,7 @@ import pytest
 
 from bus import keys
 from bus.messages import Clock, decode_as, encode
-from bus.session import free_loopback_endpoint
+from bus.session import BLOCK, free_loopback_endpoint
 from common import open_client, processes_of_run
 
 pytestmark = pytest.mark.integration
@@ -75,10 +75,12 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
             for role, key_list in targets.items():
                 for key in key_list:
                     for payload in _garbage(rng):
-                        session.put(key, payload)
+                        # BLOCK: zenoh's default for puts drops on a full queue, and on a
+                        # loaded machine 15 of 300 once never left this client.
+                        session.put(key, payload, congestion_control=BLOCK)
                         sent[role] += 1
         for payload in _garbage(rng):
-            session.put(keys.control(run_name), payload)
+            session.put(keys.control(run_name), payload, congestion_control=BLOCK)
         sub.undeclare()
     assert proc.wait(120) == 0, proc.stderr.read().decode()
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
