@@ -957,7 +957,7 @@ def constrained_waypoint(
             return stay()
         p0 = np.array([px, py])
         nf_w = kernels.nf_value(px, py, *grid)
-        dom = None  # built only for the search, if (4.5) fails
+        dom = None  # the compiled search takes D as the kernels do
     else:
         if sr.convex:
             dom = _PolygonDiscSet(sr.shrunk_xy, q, u_eff)
@@ -978,9 +978,12 @@ def constrained_waypoint(
         # (4.5); the yielding variant drops it but still keeps NF finite.
         bound = np.inf if params.yielding else nf_q - params.epsilon
         if not nf_w < bound:
-            if dom is None:
-                dom = _PolygonDiscSet(sr.shrunk_xy, q, u_eff)
-            found = _search(dom, q, c, p0, nav, bound, params.search_step)
+            if dom is None:  # compiled: D is the convex _PolygonDiscSet
+                ok, fx, fy = kernels.disc_search(sr.shrunk_xy, np.ascontiguousarray(q), u_eff,
+                                                 np.ascontiguousarray(c), p0, float(bound), params.search_step, *grid)
+                found = np.array([fx, fy]) if ok else None
+            else:
+                found = _search(dom, q, c, p0, nav, bound, params.search_step)
             if found is None:
                 return stay()
             wp, method = found, "search"

@@ -18,7 +18,8 @@ specification (``FlockingParams(compiled=False)`` runs it):
 - :func:`triangles_centroid` and :func:`fan_centroid` (its convex case): ``quadrature_nodes``
   (after ``fan_triangles``) + ``NavigationFunction`` evaluation + the weighted mean of
   :func:`agents.flocking.region_centroid`;
-- :func:`disc_projection`: ``_PolygonDiscSet.empty`` and ``.project``;
+- :func:`disc_projection`: ``_PolygonDiscSet.empty`` and ``.project``; :func:`disc_search`:
+  ``agents.flocking._search`` over that set;
 - :func:`nf_value` and :func:`nf_points`: the navigation function at one point and at an
   (M, 2) array; ``NavigationFunction`` evaluates with them, its numpy ``_eval`` is the
   reference.
@@ -39,8 +40,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-__all__ = ["open_cells", "fan_centroid", "triangles_centroid", "disc_projection", "nf_value", "nf_points",
-           "warm_up"]
+__all__ = ["open_cells", "fan_centroid", "triangles_centroid", "disc_projection", "disc_search", "nf_value",
+           "nf_points", "warm_up"]
 
 _SNAP = 1e-9  # grid units: as agents.navigation._SNAP
 _INSIDE_TOL = 1e-10  # metres: as agents.flocking._INSIDE_TOL
@@ -567,10 +568,42 @@ def disc_projection(poly, q, r, c):
         ppx, ppy = _nearest_on_ring(poly, px, py)
     if _sq(ppx - qx, ppy - qy) <= rr:
         return False, ppx, ppy
-    # Both boundaries active: the nearest crossing of the circle with an edge of P,
-    # minus-sign roots of all edges first, as _PolygonDiscSet._crossings orders them.
-    n = poly.shape[0]
+    # Both boundaries active: the nearest crossing of the circle with an edge of P.
+    cross = _crossings(poly, qx, qy, r)
     best, bx, by = np.inf, ppx, ppy
+    for i in range(cross.shape[0]):
+        d2 = _sq(cross[i, 0] - px, cross[i, 1] - py)
+        if d2 < best:
+            best, bx, by = d2, cross[i, 0], cross[i, 1]
+    return False, bx, by
+
+
+@njit(cache=True)
+def _ring_samples(poly, spacing):
+    """``agents.flocking._ring_samples``: every edge cut into ``ceil(length / spacing)`` parts."""
+    n = poly.shape[0]
+    counts = np.empty(n, np.int64)
+    for i in range(n):
+        j = i + 1 if i + 1 < n else 0
+        counts[i] = max(1, int(math.ceil(math.hypot(poly[j, 0] - poly[i, 0], poly[j, 1] - poly[i, 1]) / spacing)))
+    out = np.empty((counts.sum(), 2))
+    m = 0
+    for i in range(n):
+        j = i + 1 if i + 1 < n else 0
+        tx, ty = poly[j, 0] - poly[i, 0], poly[j, 1] - poly[i, 1]
+        for k in range(counts[i]):
+            frac = k / counts[i]
+            out[m, 0], out[m, 1] = poly[i, 0] + frac * tx, poly[i, 1] + frac * ty
+            m += 1
+    return out
+
+
+@njit(cache=True)
+def _crossings(poly, qx, qy, r):
+    """The circle's crossings with P's edges, minus-sign roots of all edges first."""
+    n = poly.shape[0]
+    out = np.empty((2 * n, 2))
+    m = 0
     for sign in (-1.0, 1.0):
         for i in range(n):
             j = i + 1 if i + 1 < n else 0
@@ -585,11 +618,99 @@ def disc_projection(poly, q, r, c):
                 continue
             lam = (-bb + sign * math.sqrt(disc)) / (2.0 * aa)
             if lam >= 0.0 and lam <= 1.0:
-                x, y = ax + lam * tx, ay + lam * ty
-                d2 = _sq(x - px, y - py)
-                if d2 < best:
-                    best, bx, by = d2, x, y
-    return False, bx, by
+                out[m, 0], out[m, 1] = ax + lam * tx, ay + lam * ty
+                m += 1
+    return out[:m]
+
+
+@njit(cache=True)
+def _boundary_paths(poly, hx, hy, hc, qx, qy, r, rr, spacing):
+    """``_PolygonDiscSet.boundary_paths``: P's edges inside the disc, the arc inside P, crossings."""
+    edge = _ring_samples(poly, spacing)
+    keep = np.zeros(edge.shape[0], np.bool_)
+    for i in range(edge.shape[0]):
+        keep[i] = _sq(edge[i, 0] - qx, edge[i, 1] - qy) <= rr
+    edge = edge[keep]
+    k = max(8, int(math.ceil(2.0 * np.pi * r / spacing)))
+    arc = np.empty((k, 2))
+    m = 0
+    for i in range(k):
+        a = 2.0 * np.pi * i / k
+        x, y = qx + r * math.cos(a), qy + r * math.sin(a)
+        if _in_poly(hx, hy, hc, x, y):
+            arc[m, 0], arc[m, 1] = x, y
+            m += 1
+    return edge, arc[:m].copy(), _crossings(poly, qx, qy, r)
+
+
+@njit(cache=True)
+def disc_search(poly, q, r, c, p0, bound, h, ox, oy, xi, nx, ny, cells):
+    """Sampled minimiser of ``||x - c||`` over ``{x ∈ P ∩ B(q, r) : NF(x) < bound}``.
+
+    ``agents.flocking._search`` on the convex D of :func:`disc_projection`: a grid of
+    spacing h aligned on q, 33 points on the segment q–p0 and D's boundary every h/2;
+    then a 17 × 17 grid of spacing h/8 around the best and the boundary near it cut into
+    eighths. The first of equally near candidates wins, in the reference's order.
+
+    Returns
+    -------
+    found : bool
+        Whether any sample is feasible.
+    x, y : float
+        The best feasible sample, metres.
+    """
+    hx, hy, hc = _edge_halfplanes(poly[:, 0].copy(), poly[:, 1].copy())
+    qx, qy, cx, cy = q[0], q[1], c[0], c[1]
+    rr = (r + _INSIDE_TOL) * (r + _INSIDE_TOL)
+    x0, y0 = max(poly[:, 0].min(), qx - r), max(poly[:, 1].min(), qy - r)
+    x1, y1 = min(poly[:, 0].max(), qx + r), min(poly[:, 1].max(), qy + r)
+    best = np.array([np.inf, 0.0, 0.0])  # squared distance, x, y
+
+    def consider(x, y, best):
+        if _nf_point(x, y, ox, oy, xi, nx, ny, cells) < bound:
+            d2 = _sq(x - cx, y - cy)
+            if d2 < best[0]:
+                best[0], best[1], best[2] = d2, x, y
+
+    for i in range(int(math.floor((x0 - qx) / h)), int(math.ceil((x1 - qx) / h)) + 1):
+        gx = qx + h * float(i)
+        for j in range(int(math.floor((y0 - qy) / h)), int(math.ceil((y1 - qy) / h)) + 1):
+            gy = qy + h * float(j)
+            if _in_poly(hx, hy, hc, gx, gy) and _sq(gx - qx, gy - qy) <= rr:
+                consider(gx, gy, best)
+    for i in range(33):
+        t = i * (1.0 / 32.0)
+        consider(qx + t * (p0[0] - qx), qy + t * (p0[1] - qy), best)
+    edge, arc, cross = _boundary_paths(poly, hx, hy, hc, qx, qy, r, rr, 0.5 * h)
+    for path in (edge, arc, cross):
+        for i in range(path.shape[0]):
+            consider(path[i, 0], path[i, 1], best)
+    if math.isinf(best[0]):
+        return False, qx, qy
+    bx, by = best[1], best[2]
+    fine = h / 8.0
+    better = np.array([np.inf, 0.0, 0.0])
+    for i in range(17):
+        wx = bx + fine * float(i - 8)
+        for j in range(17):
+            wy = by + fine * float(j - 8)
+            if _in_poly(hx, hy, hc, wx, wy) and _sq(wx - qx, wy - qy) <= rr:
+                consider(wx, wy, better)
+    consider(bx, by, better)
+    reach = 1.5 * h
+    for path in (edge, arc, cross):
+        n = path.shape[0]
+        if n < 2:
+            continue
+        for i in range(n):
+            j = i + 1 if i + 1 < n else 0
+            ax, ay, ex, ey = path[i, 0], path[i, 1], path[j, 0], path[j, 1]
+            if max(abs(ax - bx), abs(ay - by)) <= reach or max(abs(ex - bx), abs(ey - by)) <= reach:
+                for f in range(1, 8):
+                    consider(ax + (f / 8.0) * (ex - ax), ay + (f / 8.0) * (ey - ay), better)
+    if math.isinf(better[0]):
+        return True, bx, by
+    return True, better[1], better[2]
 
 
 def _cache_is_cold() -> bool:
@@ -617,10 +738,11 @@ def warm_up() -> None:
     triangles_centroid(np.zeros((1, 3, 2)), 0.2, gauss, gauss, gauss, 1.0, -10.0, -10.0, 20.0, 2, 2, cells)
     nf_points(region, -10.0, -10.0, 20.0, 2, 2, cells)
     disc_projection(shrunk, q, 0.3, np.array([2.0, 2.0]))
+    disc_search(shrunk, q, 0.3, np.array([2.0, 2.0]), q.copy(), 1.0, 0.03, -10.0, -10.0, 20.0, 2, 2, cells)
     nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, cells)
     # No compiling behind a robot's back: an argument of another type (a non-contiguous
     # array, say) is a TypeError in the tests, not seconds of compilation mid-run.
-    for kernel in (open_cells, fan_centroid, triangles_centroid, disc_projection, nf_value, nf_points):
+    for kernel in (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points):
         kernel.disable_compile()
 
 

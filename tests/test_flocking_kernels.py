@@ -109,7 +109,7 @@ def test_centroids_and_waypoints_agree_with_the_reference(open_nav: NavigationFu
         assert fast.nf_before == pytest.approx(ref.nf_before, abs=1e-12)
         assert fast.nf_after == pytest.approx(ref.nf_after, abs=1e-10)
         methods[fast.method] = methods.get(fast.method, 0) + 1
-    assert methods.get("centroid", 0) > 100 and methods.get("search", 0) > 0, methods
+    assert methods.get("centroid", 0) > 100 and methods.get("search", 0) > 30, methods
 
 
 def test_whole_steps_agree_to_the_quadrature_accuracy(open_nav: NavigationFunction) -> None:
