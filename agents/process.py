@@ -31,7 +31,7 @@ from bus.messages import (
     YieldNotice,
     encode,
 )
-from bus.proc import become_process, publish_stats
+from bus.proc import become_process, pin_to_cpu, publish_stats
 from bus.scenario import scenario_from_dict
 from bus.session import BLOCK, BusConfig, zenoh_config
 
@@ -220,8 +220,11 @@ class AgentIO:
             sub.undeclare()
 
 
-def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None) -> None:
+def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None,
+         cpu: int | None = None) -> None:
     """Run one agent until the run stops (control message, SIGTERM or router loss).
+
+    ``cpu`` pins the process to that CPU (:func:`bus.proc.pin_to_cpu`); None leaves it free.
 
     With ``$COMMFLOCK_PROFILE_DIR`` set, the agent runs under cProfile (CPU time of its
     main thread) and writes ``agent-<id>.prof`` there as it stops: where an agent's time
@@ -229,13 +232,13 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
     """
     folder = os.environ.get("COMMFLOCK_PROFILE_DIR")
     if not folder:
-        _main(run, agent_id, scenario_dict, bus, cache_dir=cache_dir)
+        _main(run, agent_id, scenario_dict, bus, cache_dir=cache_dir, cpu=cpu)
         return
     import cProfile
 
     profiler = cProfile.Profile(time.thread_time)
     try:
-        profiler.runcall(_main, run, agent_id, scenario_dict, bus, cache_dir=cache_dir)
+        profiler.runcall(_main, run, agent_id, scenario_dict, bus, cache_dir=cache_dir, cpu=cpu)
     finally:
         profiler.dump_stats(os.path.join(folder, f"agent-{agent_id}.prof"))
 
@@ -264,8 +267,10 @@ class Planner:
                    heading=heading, compute_cpu_ms=1e3 * (time.thread_time() - started_cpu))
 
 
-def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None) -> None:
+def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None,
+          cpu: int | None = None) -> None:
     become_process("agent", agent_id, run)
+    pin_to_cpu(cpu)
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
     vehicle = scenario_from_dict(scenario_dict).agent_group(agent_id).vehicle
     with zenoh.open(zenoh_config(bus)) as session:

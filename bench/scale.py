@@ -82,13 +82,13 @@ def _cpu_per_tick(summary: dict) -> dict[str, float]:
     return {role: 1e3 * v / ticks for role, v in cpu.items()}
 
 
-def measure(n: int, behavior: str, duration_s: float, repeats: int) -> dict[str, float]:
+def measure(n: int, behavior: str, duration_s: float, repeats: int, pin: bool = True) -> dict[str, float]:
     """Medians over ``repeats`` runs of N agents with ``behavior``."""
     rtfs, launches, rss, pss, parts, cpus = [], [], [], [], [], []
     for r in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
             s = run_scenario(open_field(n, behavior, duration_s, seed=r),
-                             RunOptions(out_dir=Path(tmp), quiet=True, measure_pss=True)).summary
+                             RunOptions(out_dir=Path(tmp), quiet=True, measure_pss=True, pin_agents=pin)).summary
             rtfs.append(s["real_time_factor"])
             launches.append(s["launch_s"])
             rss.append(s["peak_memory_mb"])
@@ -111,15 +111,16 @@ def main() -> None:
     parser.add_argument("--behavior", default="flocking")
     parser.add_argument("--baseline", default="hold",
                         help="behavior of the same-process baseline run at each N (the messaging floor)")
+    parser.add_argument("--no-pin", action="store_true", help="agents not kept on one CPU each (RunOptions.pin_agents)")
     args = parser.parse_args()
     print(f"behavior {args.behavior} (baseline {args.baseline}), dt 0.1 s, {args.duration} s simulated, "
-          f"{args.repeats} repeats; medians")
+          f"{args.repeats} repeats; medians; agents {'free' if args.no_pin else 'pinned round-robin'}")
     print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'PSS MB':>8} "
           f"{'publish':>8} {'physics':>8} {'slowest':>8} {'bus':>8} | CPU ms/tick: {'agents':>7} {'/agent':>7} "
           f"{'step':>6} {'world':>6} {'rec':>6} {'orch':>6}")
     for n in args.sizes:
-        m = measure(n, args.behavior, args.duration, args.repeats)
-        base = measure(n, args.baseline, args.duration, args.repeats)
+        m = measure(n, args.behavior, args.duration, args.repeats, pin=not args.no_pin)
+        base = measure(n, args.baseline, args.duration, args.repeats, pin=not args.no_pin)
         print(f"{n:5d} {m['rtf']:7.2f} {base['rtf']:8.2f} {base['rtf'] / m['rtf']:6.2f} {m['launch_s']:9.2f} "
               f"{m['rss_mb']:8.0f} {m['pss_mb']:8.0f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
               f"{m['slowest_agent_ms']:8.2f} {m['bus_ms']:8.2f} | {'':13}{m['cpu_agent']:7.1f} "

@@ -6,7 +6,7 @@ import ctypes
 import signal
 import sys
 
-__all__ = ["become_process", "process_title", "publish_stats"]
+__all__ = ["become_process", "pin_to_cpu", "process_title", "publish_stats", "run_cpus"]
 
 PR_SET_PDEATHSIG = 1
 
@@ -14,6 +14,35 @@ PR_SET_PDEATHSIG = 1
 def process_title(role: str, ident: int | str, run: str) -> str:
     """``commflock agent 7 run=<run>``: what ``ps`` and ``top`` show for the process."""
     return f"commflock {role} {ident} run={run}"
+
+
+def run_cpus() -> list[int]:
+    """The CPUs this process may run on (all of them where the OS cannot say)."""
+    import os
+
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return list(range(os.cpu_count() or 1))
+
+
+def pin_to_cpu(cpu: int | None) -> None:
+    """Keep this process on one CPU (``None``: leave it where the scheduler puts it).
+
+    Why robots are pinned: with a hundred processes taking turns on two cores in
+    lock-step, the scheduler moves them between cores (each move lands the process on a
+    core whose caches hold nothing of it) and the last agent of a tick, which the world
+    waits for, is often the one that got moved. Pinned round-robin, each core runs its
+    half of the swarm; see docs/architecture.md, Speed, for what it measured.
+    """
+    if cpu is None:
+        return
+    import os
+
+    try:
+        os.sched_setaffinity(0, {int(cpu)})
+    except (AttributeError, OSError):  # not Linux, or the CPU is not ours: run unpinned
+        pass
 
 
 def become_process(role: str, ident: int | str, run: str) -> None:

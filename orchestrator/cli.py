@@ -42,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-name", help="the run's name on the bus (default: <scenario>-<random>)")
     p.add_argument("--remote-agents", help="agent ids (e.g. '4,5' or '10-19') that join from elsewhere with "
                                            "'commflock agent' instead of being spawned here")
+    p.add_argument("--no-pin", action="store_true",
+                   help="let the scheduler move agent processes between CPUs (default: each agent is kept on "
+                        "one CPU, round-robin, which makes big swarms faster on few cores)")
 
     p = sub.add_parser("validate", help="check a scenario file and print what it resolves to",
                        description="Validate a scenario; errors name the field and the problem.",
@@ -275,7 +278,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     result = run_scenario(scenario, RunOptions(out_dir=out, quiet=args.quiet,
                                                listen=split_endpoints(args.listen), run_name=args.run_name,
-                                               remote_agents=_id_list(args.remote_agents, scenario.agent_count)))
+                                               remote_agents=_id_list(args.remote_agents, scenario.agent_count),
+                                               pin_agents=not args.no_pin))
     s = result.summary
     print(f"run {result.run}: {s['ticks']} ticks, {s['sim_time_s']:.1f} s simulated in "
           f"{s['wall_time_s']:.1f} s (RTF {s['real_time_factor'] or 0:.2f}); agents alive "

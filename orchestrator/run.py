@@ -28,6 +28,7 @@ import zenoh
 from bus import keys
 from bus.messages import Clock, Control, Event, RejectCounter, WorldState, decode_as, encode
 from bus.errors import ScenarioError
+from bus.proc import run_cpus
 from bus.scenario import FAULT_ACTIONS
 from bus.scenario import Scenario
 from bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
@@ -51,6 +52,7 @@ class RunOptions:
     progress: Callable[[dict], None] | None = None
     measure_pss: bool = False
     remote_agents: tuple[int, ...] = ()
+    pin_agents: bool = True
 
 
 @dataclass
@@ -264,10 +266,13 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                                                         "scenario_json": json.dumps(scenario_dict)}}))
             launcher.start(recorder)
             agents = []
+            cpus = run_cpus() if options.pin_agents else []
             for i in range(scenario.agent_count):
                 if i in options.remote_agents:
                     continue  # joins from elsewhere with 'commflock agent'
-                child = launcher.add(Child("agent", i, agent_main, (run, i, scenario_dict, client_bus)))
+                # Round-robin over our CPUs (bus.proc.pin_to_cpu says why); a restart keeps it.
+                pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
+                child = launcher.add(Child("agent", i, agent_main, (run, i, scenario_dict, client_bus), pin))
                 launcher.start(child)
                 agents.append(child)
             timings["spawn_s"] = time.monotonic() - t_start  # every agent process forked
