@@ -37,6 +37,7 @@ __all__ = [
     "Scenario",
     "parse_scenario",
     "load_scenario_file",
+    "read_scenario_table",
     "scenario_from_dict",
     "start_positions",
 ]
@@ -633,6 +634,17 @@ def _random_start(s: StartSpec, n: int, rng: np.random.Generator, source: str, g
 
 def load_scenario_file(path: Path) -> Scenario:
     """Read and validate a TOML scenario file."""
+    return parse_scenario(read_scenario_table(path), str(path))
+
+
+def read_scenario_table(path: Path) -> dict[str, Any]:
+    """The TOML table of a scenario file, not yet validated (see :func:`parse_scenario`).
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or is not TOML.
+    """
     path = Path(path)
     source = str(path)
     try:
@@ -640,10 +652,9 @@ def load_scenario_file(path: Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(source, "<file>", f"cannot read: {exc.strerror or exc}") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, "<toml>", f"not valid TOML: {exc}") from None
-    return parse_scenario(data, source)
 
 
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:

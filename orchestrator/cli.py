@@ -200,6 +200,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("ids", nargs="*", help="reproduction ids, or 'all'")
     p.add_argument("--out", type=Path, default=Path("reproductions"), help="output folder")
     p.add_argument("--list", action="store_true", help="list the registered reproductions")
+
+    p = sub.add_parser("sweep", help="run a scenario over seeds and swept parameter values, one table",
+                       description="Run SCENARIO once per seed and per combination of --set values (the cross "
+                                   "product), one after the other, each into DIR/<label>/ (log.mcap, "
+                                   "summary.json); then write DIR/sweep.json and DIR/sweep.md: contacts (the "
+                                   "world's count), footprints outside their safe regions, goal time, agents at "
+                                   "the goal, real-time factor. Exit status 0 when every run completed, "
+                                   "contacts or not; 1 when a run failed.",
+                       epilog="examples:\n  commflock sweep fig4.20 --seeds 1 2 3 4 5 --out sweeps/fig4.20\n"
+                              "  commflock sweep fig4.16 --seeds 1 2 3 --set reverse_budget=4,8,12 --out sw\n"
+                              "  commflock sweep my.toml --seeds 1 2 --set duration_s=60 --set "
+                              "groups.params.reverse_budget=8",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", help="a scenario file or built-in name")
+    p.add_argument("--seeds", type=int, nargs="+", required=True, metavar="SEED", help="the seeds to run")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2",
+                   help="sweep KEY over the values (TOML values): a params key of the groups "
+                        "(reverse_budget=4,8,12), groups.params.KEY to add one the scenario does not set, or a "
+                        "scenario field, dotted for tables (duration_s=60, world.ground_noise.position_std=0.02); "
+                        "repeat for a cross product")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     return parser
 
 
@@ -351,6 +372,45 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.ids == ["all"]:
         write_report(reg, args.out)
     return 1 if failed else 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from orchestrator.scenarios import scenario_table
+    from orchestrator.sweep import parse_setting, plan_sweep, run_sweep
+    from orchestrator.sweep_table import sweep_summary, summary_line, table_cells, table_header, write_sweep
+
+    settings = [parse_setting(text) for text in args.set]
+    table, source = scenario_table(args.scenario)
+    runs = plan_sweep(table, source, args.seeds, settings)
+    keys = [s.key for s in settings]
+    command = " ".join(["commflock sweep", args.scenario, "--seeds", *map(str, args.seeds),
+                        *(f"--set {t}" for t in args.set), "--out", str(args.out)])
+    meta = {"scenario": runs[0].scenario.name, "source": source, "command": command, "seeds": list(args.seeds),
+            "settings": {s.key: list(s.values) for s in settings}}
+
+    def on_run(i: int, row: dict) -> None:
+        cells = dict(zip(table_header(keys), table_cells(row, keys)))
+        text = ", ".join(f"{k} {v}" for k, v in list(cells.items())[2 + len(keys):] if v)
+        print(f"[{i + 1}/{len(runs)}] {row['label']}: {text}", flush=True)
+
+    rows, interrupted = run_sweep(runs, args.out, on_run=on_run)
+    json_path, md_path = write_sweep(args.out, meta, rows)
+    out = Table(title=f"sweep of {meta['scenario']}")
+    for name in table_header(keys):
+        out.add_column(name)
+    for row in rows:
+        out.add_row(*table_cells(row, keys))
+    console = Console()
+    console.print(out)
+    summary = sweep_summary(rows)
+    console.print(summary_line(summary), highlight=False)
+    print(f"wrote {json_path} and {md_path}")
+    if interrupted:
+        return 130
+    return 1 if summary["failed"] else 0
 
 
 def _cmd_fault(args: argparse.Namespace) -> int:
@@ -594,6 +654,7 @@ _COMMANDS = {
     "validate": _cmd_validate,
     "scenarios": _cmd_scenarios,
     "reproduce": _cmd_reproduce,
+    "sweep": _cmd_sweep,
 }
 
 

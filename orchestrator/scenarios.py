@@ -7,9 +7,9 @@ from importlib import resources
 from pathlib import Path
 
 from bus.errors import ScenarioError
-from bus.scenario import Scenario, load_scenario_file, parse_scenario
+from bus.scenario import Scenario, parse_scenario, read_scenario_table
 
-__all__ = ["DEFAULT_SCENARIO", "builtin_names", "builtin_descriptions", "resolve_scenario"]
+__all__ = ["DEFAULT_SCENARIO", "builtin_names", "builtin_descriptions", "resolve_scenario", "scenario_table"]
 
 DEFAULT_SCENARIO = "fig4.7"
 
@@ -39,13 +39,26 @@ def resolve_scenario(spec: str | None) -> Scenario:
     ScenarioError
         If it is neither, or the file is invalid.
     """
+    data, source = scenario_table(spec)
+    return parse_scenario(data, source=source)
+
+
+def scenario_table(spec: str | None) -> tuple[dict, str]:
+    """The unvalidated TOML table of ``spec`` (as :func:`resolve_scenario` finds it) and its
+    source name, for callers that change fields before :func:`bus.scenario.parse_scenario`.
+
+    Raises
+    ------
+    ScenarioError
+        If ``spec`` is neither a file nor a built-in name, or the file is not TOML.
+    """
     spec = spec or DEFAULT_SCENARIO
     path = Path(spec)
     if path.suffix == ".toml" or path.exists():
         if not path.exists():
             raise ScenarioError(spec, "<file>", "no such file")
-        return load_scenario_file(path)
+        return read_scenario_table(path), str(path)
     if spec in builtin_names():
         resource = _builtin_dir() / f"{spec}.toml"
-        return parse_scenario(tomllib.loads(resource.read_text()), source=f"built-in:{spec}")
+        return tomllib.loads(resource.read_text()), f"built-in:{spec}"
     raise ScenarioError(spec, "<name>", f"not a file and not a built-in scenario; built-ins: {', '.join(builtin_names())}")
