@@ -94,7 +94,11 @@ class GoalSpec:
 
 @dataclass(frozen=True)
 class StartSpec:
-    """Where a group starts. ``kind``: grid, line, explicit or random (seeded)."""
+    """Where a group starts. ``kind``: grid, line, explicit or random (seeded).
+
+    ``jitter_m`` [m] moves each start by a seeded uniform draw in a disc of that radius,
+    so the seed varies a run whose starts and behaviors draw nothing else.
+    """
 
     kind: str = "grid"
     origin: tuple[float, float] = (0.0, 0.0)
@@ -105,6 +109,7 @@ class StartSpec:
     box: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)
     min_separation_m: float = 0.5
     heading_rad: float = 0.0
+    jitter_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -224,6 +229,7 @@ class Scenario:
         out = self
         if seed is not None:
             out = replace(out, seed=int(seed))
+            _check_starts(out)  # seeded starts (random, jittered) move with the seed
         if duration_s is not None:
             if not duration_s > 0:
                 raise ScenarioError(self.source, "duration_s", f"--duration must be > 0, got {duration_s}")
@@ -420,6 +426,7 @@ def _start(f: _Fields) -> StartSpec:
         box=_bounds(f.raw("box"), f.source, f.name("box")) if f.has("box") else StartSpec.box,
         min_separation_m=f.number("min_separation_m", 0.5, lo=0.0),
         heading_rad=f.number("heading_rad", 0.0),
+        jitter_m=f.number("jitter_m", 0.0, lo=0.0),
     )
     f.done()
     if kind == "explicit" and not spec.positions:
@@ -597,6 +604,14 @@ def start_positions(scenario: Scenario) -> list[tuple[float, float]]:
                 out.append((s.origin[0] + c * dx - sn * dy, s.origin[1] + sn * dx + c * dy))
         else:
             out.extend(_random_start(s, group.count, rng, scenario.source, gi))
+        if s.jitter_m > 0.0:
+            # a stream of its own per group: the random starts' draws stay as they were
+            jitter = np.random.default_rng([scenario.seed, 0x717, gi])
+            r = s.jitter_m * np.sqrt(jitter.uniform(size=group.count))
+            a = jitter.uniform(0.0, 2.0 * math.pi, size=group.count)
+            first = len(out) - group.count
+            out[first:] = [(x + dr * math.cos(da), y + dr * math.sin(da))
+                           for (x, y), dr, da in zip(out[first:], r, a)]
     return out
 
 

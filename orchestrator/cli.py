@@ -210,16 +210,15 @@ def build_parser() -> argparse.ArgumentParser:
                                    "contacts or not; 1 when a run failed.",
                        epilog="examples:\n  commflock sweep fig4.20 --seeds 1 2 3 4 5 --out sweeps/fig4.20\n"
                               "  commflock sweep fig4.16 --seeds 1 2 3 --set reverse_budget=4,8,12 --out sw\n"
-                              "  commflock sweep my.toml --seeds 1 2 --set duration_s=60 --set "
-                              "groups.params.reverse_budget=8",
+                              "  commflock sweep fig4.20 --seeds 1 2 3 --set groups.start.jitter_m=2 --out sw  # vary the starts",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", help="a scenario file or built-in name")
     p.add_argument("--seeds", type=int, nargs="+", required=True, metavar="SEED", help="the seeds to run")
     p.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2",
                    help="sweep KEY over the values (TOML values): a params key of the groups "
-                        "(reverse_budget=4,8,12), groups.params.KEY to add one the scenario does not set, or a "
-                        "scenario field, dotted for tables (duration_s=60, world.ground_noise.position_std=0.02); "
-                        "repeat for a cross product")
+                        "(reverse_budget=4,8,12); groups.PATH for a field of every group (groups.start.jitter_m=1, "
+                        "groups.params.KEY where the scenario does not set it); or a scenario field, dotted for "
+                        "tables (duration_s=60, world.ground_noise.position_std=0.02); repeat for a cross product")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     return parser
 
@@ -404,6 +403,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     for row in rows:
         out.add_row(*table_cells(row, keys))
     console = Console()
+    if not console.is_terminal:  # a file or a pipe: the whole table, not squeezed into 80 columns
+        console = Console(width=240)
     console.print(out)
     summary = sweep_summary(rows)
     console.print(summary_line(summary), highlight=False)

@@ -33,8 +33,9 @@ class Setting:
     Attributes
     ----------
     key : str
-        A params key of the groups (``reverse_budget``), ``groups.params.KEY`` to set a
-        group param the scenario does not set yet, or a field of the scenario table, dotted
+        A params key of the groups (``reverse_budget``); ``groups.PATH`` for a field of
+        every group's table (``groups.params.reverse_budget`` also where the scenario does
+        not set it, ``groups.start.jitter_m``); or a field of the scenario table, dotted
         for nested tables (``duration_s``, ``world.ground_noise.position_std``).
     values : tuple
         TOML values (numbers, booleans, strings, arrays).
@@ -115,10 +116,10 @@ def apply_setting(table: dict, key: str, value: Any, source: str) -> dict:
     """
     out = copy.deepcopy(table)
     groups = out.get("groups", [])
-    if key.startswith("groups.params."):
-        name = key[len("groups.params."):]
-        for g in groups:
-            g.setdefault("params", {})[name] = value
+    if key.startswith("groups."):
+        # a path inside every group's table: groups.params.reverse_budget, groups.start.jitter_m
+        for i, g in enumerate(groups):
+            _set_path(g, key.split(".")[1:], value, source, f"groups[{i}]")
         return out
     setting_groups = [g for g in groups if key in g.get("params", {})]
     if setting_groups:
@@ -126,14 +127,18 @@ def apply_setting(table: dict, key: str, value: Any, source: str) -> dict:
         for g in setting_groups:
             g["params"][key] = value
         return out
-    *path, last = key.split(".")
-    node = out
-    for i, part in enumerate(path):
+    _set_path(out, key.split("."), value, source, "")
+    return out
+
+
+def _set_path(node: dict, path: list[str], value: Any, source: str, where: str) -> None:
+    """Set ``node[path[0]][path[1]]... = value``, making the tables on the way."""
+    for part in path[:-1]:
+        where = f"{where}.{part}" if where else part
         node = node.setdefault(part, {})
         if not isinstance(node, dict):
-            raise ScenarioError(source, ".".join(path[: i + 1]), f"--set {key}: not a table")
-    node[last] = value
-    return out
+            raise ScenarioError(source, where, "--set: not a table")
+    node[path[-1]] = value
 
 
 def _check_key(table: dict, key: str, source: str) -> None:

@@ -17,7 +17,7 @@ __all__ = ["table_header", "table_cells", "sweep_summary", "summary_line", "writ
 def table_header(keys: Sequence[str]) -> list[str]:
     """Column names: the run, its seed, the swept keys, then the figures."""
     return ["run", "seed", *keys, "contacts agent-agent", "contacts agent-obstacle",
-            "footprints outside / checked", "worst margin [m]", "goal [s]", "at goal at end", "RTF", "wall [s]"]
+            "footprints outside / checked", "worst margin [m]", "goal [s]", "at goal (end)", "RTF", "wall [s]"]
 
 
 def table_cells(row: dict, keys: Sequence[str]) -> list[str]:

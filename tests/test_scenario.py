@@ -4,6 +4,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 from bus.errors import ScenarioError
@@ -95,3 +96,27 @@ def test_cli_reports_error_without_traceback(tmp_path):
 def test_more_agents_than_fit_is_a_clear_error():
     with pytest.raises(ScenarioError, match="outside world.bounds"):
         resolve_scenario("hold").with_overrides(agents=20)
+
+
+def test_start_jitter_is_seeded_and_bounded():
+    base = resolve_scenario("fig4.20")
+    data = base.to_dict()
+    data["groups"][0]["start"]["jitter_m"] = 2.0
+    jittered = scenario_from_dict(data)
+    grid = np.asarray(start_positions(base))
+    one, again = np.asarray(start_positions(jittered)), np.asarray(start_positions(jittered))
+    other = np.asarray(start_positions(jittered.with_overrides(seed=2)))
+    assert np.array_equal(one, again)                        # the seed decides
+    assert not np.allclose(one, other)                       # and another seed moves them
+    moved = np.hypot(*(one - grid).T)
+    assert moved.max() <= 2.0 and moved.min() > 0.0
+    assert np.array_equal(grid, np.asarray(start_positions(base.with_overrides(seed=2))))  # no jitter: fixed
+
+
+def test_seed_override_rechecks_jittered_starts():
+    data = resolve_scenario("fig4.20").to_dict()
+    data["groups"][0]["start"]["jitter_m"] = 30.0  # 10 m apart: some seed makes two overlap
+    jittered = scenario_from_dict(data)
+    with pytest.raises(ScenarioError, match="overlap|obstacle"):
+        for seed in range(20):
+            jittered.with_overrides(seed=seed)

@@ -1,0 +1,133 @@
+"""``commflock sweep``: the --set parser, the cross product, and a real two-seed sweep."""
+
+import json
+import re
+
+import pytest
+
+from bus.errors import CommflockError, ScenarioError
+from orchestrator.cli import main
+from orchestrator.scenarios import scenario_table
+from orchestrator.sweep import Setting, apply_setting, parse_setting, plan_sweep
+
+CARS_TOML = """\
+name = "sweep-cars"
+seed = 7
+duration_s = 20.0
+dt_s = 0.1
+[world]
+bounds = [0.0, 0.0, 60.0, 60.0]
+[goal]
+position = [24.0, 24.0]
+radius_m = 10.0
+[[groups]]
+count = 3
+behavior = "flocking"
+vehicle = "kinematic-car"
+radius_m = 1.0
+v_max = 1.0
+r_max_m = 15.0
+start = { kind = "hex", origin = [12.0, 12.0], spacing_m = 5.0, jitter_m = 1.0 }
+params = { d = 5.0, k_phi = 0.2, xi = 1.0, plan_period_s = 1.0, length_m = 2.5, width_m = 1.2, wheelbase_m = 1.6, reverse_budget = 8.0 }
+"""
+
+
+@pytest.fixture
+def cars_file(tmp_path):
+    path = tmp_path / "cars.toml"
+    path.write_text(CARS_TOML)
+    return path
+
+
+def test_parse_setting_reads_toml_values():
+    assert parse_setting("reverse_budget=4,8,12.5") == Setting("reverse_budget", (4, 8, 12.5))
+    assert parse_setting("yielding=true,false").values == (True, False)
+    assert parse_setting("weight=linear,'navigation'").values == ("linear", "navigation")
+    assert parse_setting("noise=[0.0, 0.1],[0.0,0.2]").values == ([0.0, 0.1], [0.0, 0.2])
+    assert parse_setting("reverse_budget=inf").values == (float("inf"),)
+    assert parse_setting("world.ground_noise.position_std=0.02").key == "world.ground_noise.position_std"
+
+
+@pytest.mark.parametrize("text,says", [
+    ("reverse_budget", "expected KEY=V1,V2"),
+    ("=4", "expected KEY=V1,V2"),
+    ("reverse_budget=4,,8", "field 'reverse_budget' has an empty value"),
+    ("reverse budget=4", "is not a field name"),
+    ("seed=1,2", "--seeds"),
+])
+def test_parse_setting_rejects_bad_input(text, says):
+    with pytest.raises(CommflockError, match=says):
+        parse_setting(text)
+
+
+def test_apply_setting_targets_group_params_then_fields():
+    table = {"name": "x", "groups": [{"count": 1, "params": {"d": 5.0}}, {"count": 1}]}
+    out = apply_setting(table, "d", 7.0, "t")
+    assert out["groups"][0]["params"]["d"] == 7.0 and "params" not in out["groups"][1]
+    assert table["groups"][0]["params"]["d"] == 5.0  # a copy
+    out = apply_setting(table, "groups.params.reverse_budget", 4.0, "t")
+    assert [g["params"]["reverse_budget"] for g in out["groups"]] == [4.0, 4.0]
+    assert apply_setting(table, "world.ground_noise.position_std", 0.1, "t")["world"] == {
+        "ground_noise": {"position_std": 0.1}}
+    assert apply_setting(table, "duration_s", 3.0, "t")["duration_s"] == 3.0
+
+
+def test_plan_is_the_cross_product_values_outer_seeds_inner(cars_file):
+    table, source = scenario_table(str(cars_file))
+    runs = plan_sweep(table, source, [1, 2], [parse_setting("reverse_budget=4,12"), parse_setting("d=5,6")])
+    assert [(r.values["reverse_budget"], r.values["d"], r.seed) for r in runs] == [
+        (4, 5, 1), (4, 5, 2), (4, 6, 1), (4, 6, 2), (12, 5, 1), (12, 5, 2), (12, 6, 1), (12, 6, 2)]
+    assert [r.scenario.seed for r in runs[:2]] == [1, 2]
+    assert runs[2].scenario.groups[0].params["d"] == 6 and runs[2].scenario.groups[0].params["reverse_budget"] == 4
+    assert len({r.label for r in runs}) == 8 and runs[0].label == "reverse_budget=4-d=5-seed1"
+
+
+@pytest.mark.parametrize("setting,field", [
+    ("revers_budget=4", "'revers_budget'"),                        # no such key
+    ("reverse_budget=-4", "'groups[0].params.reverse_budget'"),    # rejected by the low level
+    ("duration_s=0", "'duration_s'"),                              # rejected by the scenario parser
+    ("world.ground_noise.position_sd=0.1", "'world.ground_noise.position_sd'"),
+])
+def test_plan_rejects_keys_and_values_naming_the_field(cars_file, setting, field):
+    table, source = scenario_table(str(cars_file))
+    with pytest.raises(ScenarioError, match=re.escape(field)):
+        plan_sweep(table, source, [1], [parse_setting(setting)])
+
+
+def test_cli_error_is_one_line_naming_the_field(cars_file, tmp_path, capsys):
+    code = main(["sweep", str(cars_file), "--seeds", "1", "--set", "reverse_budget=-1", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err and "Traceback" not in err
+    assert err.startswith("commflock: error:") and "groups[0].params.reverse_budget" in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.integration
+def test_sweep_over_two_seeds_matches_each_runs_summary(cars_file, tmp_path, capsys):
+    out = tmp_path / "sw"
+    code = main(["sweep", str(cars_file), "--seeds", "3", "5", "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0
+    sweep = json.loads((out / "sweep.json").read_text())
+    assert [r["seed"] for r in sweep["runs"]] == [3, 5] and [r["status"] for r in sweep["runs"]] == ["ok", "ok"]
+    for row in sweep["runs"]:
+        summary = json.loads((out / row["label"] / "summary.json").read_text())
+        assert summary["seed"] == row["seed"]
+        assert summary["collisions"] == {"agent_agent": row["contacts_agent_agent"],
+                                         "agent_obstacle": row["contacts_agent_obstacle"]}
+        assert summary["real_time_factor"] == row["real_time_factor"]
+        assert summary["goal"]["all_reached_at_s"] == row["goal_reached_s"]
+        assert row["footprint_checks"] > 0  # cars publish their safe regions
+    table = (out / "sweep.md").read_text().splitlines()
+    rows = [line for line in table if line.startswith("| seed")]
+    assert [line.split("|")[2].strip() for line in rows] == ["3", "5"]
+    assert sweep["summary"]["runs"] == 2 and "2 runs" in table[-1]
+    assert "seed3" in printed and "seed5" in printed
+
+
+def test_group_paths_reach_every_groups_table(cars_file):
+    table, source = scenario_table(str(cars_file))
+    runs = plan_sweep(table, source, [1, 2], [parse_setting("groups.start.jitter_m=1.5")])
+    assert runs[0].scenario.groups[0].start.jitter_m == 1.5 and runs[0].label == "jitter_m=1.5-seed1"
+    with pytest.raises(ScenarioError, match=re.escape("'groups[0].start.jitter_m'")):
+        plan_sweep(table, source, [1], [parse_setting("groups.start.jitter_m=-1")])
