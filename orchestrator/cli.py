@@ -390,10 +390,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     meta = {"scenario": runs[0].scenario.name, "source": source, "command": command, "seeds": list(args.seeds),
             "settings": {s.key: list(s.values) for s in settings}}
 
+    done: list[dict] = []
+
     def on_run(i: int, row: dict) -> None:
         cells = dict(zip(table_header(keys), table_cells(row, keys)))
         text = ", ".join(f"{k} {v}" for k, v in list(cells.items())[2 + len(keys):] if v)
         print(f"[{i + 1}/{len(runs)}] {row['label']}: {text}", flush=True)
+        done.append(row)
+        write_sweep(args.out, meta, done)  # a sweep stopped half-way keeps the table of its finished runs
 
     rows, interrupted = run_sweep(runs, args.out, on_run=on_run)
     json_path, md_path = write_sweep(args.out, meta, rows)

@@ -29,7 +29,7 @@ def table_cells(row: dict, keys: Sequence[str]) -> list[str]:
     checked = row["footprint_checks"]
     # agents that publish no safe region (no two levels) are not checked at all
     footprints = f"{row['footprint_violations']} / {checked}" if checked else "—"
-    worst = f"{row['footprint_worst_margin_m']:+.3f}" if checked else "—"
+    worst = "—" if row["footprint_worst_margin_m"] is None else f"{row['footprint_worst_margin_m']:+.3f}"
     goal = "—" if row["goal_reached_s"] is None else f"{row['goal_reached_s']:.1f}"
     rtf = "—" if row["real_time_factor"] is None else f"{row['real_time_factor']:.2f}"
     return head + [str(row["contacts_agent_agent"]), str(row["contacts_agent_obstacle"]), footprints, worst, goal,

@@ -131,3 +131,32 @@ def test_group_paths_reach_every_groups_table(cars_file):
     assert runs[0].scenario.groups[0].start.jitter_m == 1.5 and runs[0].label == "jitter_m=1.5-seed1"
     with pytest.raises(ScenarioError, match=re.escape("'groups[0].start.jitter_m'")):
         plan_sweep(table, source, [1], [parse_setting("groups.start.jitter_m=-1")])
+
+
+def test_a_run_that_fails_to_start_is_reported_and_exits_1(cars_file, tmp_path, capsys, monkeypatch):
+    import orchestrator.reproductions.cars as cars
+    import orchestrator.run as run
+
+    def fake_run(scenario, options):
+        if scenario.seed == 2:
+            raise RuntimeError("the recorder did not come up")
+        summary = {"real_time_factor": 2.0, "wall_time_s": 1.0, "agents": {"alive_at_end": 3}}
+        return run.RunResult(run="r", out_dir=options.out_dir, summary=summary)
+
+    def fake_figures(scenario, out_dir, summary):
+        return {"contacts_agent_agent": 1, "contacts_agent_obstacle": 0, "footprint_checks": 10,
+                "footprint_violations": 0, "footprint_worst_margin_m": float("inf"), "goal_reached_s": None,
+                "at_goal_at_end": 0, "agents": 3, "real_time_factor": summary["real_time_factor"]}
+
+    monkeypatch.setattr(run, "run_scenario", fake_run)
+    monkeypatch.setattr(cars, "car_figures", fake_figures)
+    out = tmp_path / "sw"
+    assert main(["sweep", str(cars_file), "--seeds", "1", "2", "3", "--out", str(out)]) == 1
+    sweep = json.loads((out / "sweep.json").read_text())
+    assert [r["status"] for r in sweep["runs"]] == ["ok", "failed", "ok"]
+    assert "recorder did not come up" in sweep["runs"][1]["error"]
+    assert sweep["runs"][0]["footprint_worst_margin_m"] is None  # JSON has no inf
+    assert sweep["summary"] == {"runs": 3, "failed": 1, "with_contact": 2, "with_footprint_outside": 0,
+                                "footprint_checked": 2, "goal_reached": 0, "goal_s_min": None,
+                                "goal_s_median": None, "goal_s_max": None}
+    assert "3 runs (1 failed); 2 with a contact" in (out / "sweep.md").read_text()
