@@ -393,17 +393,21 @@ class TwoLevel:
             others.append(neighbour_claim(model, pose_j, seen, self.ctx.dt, grow=self.margin, ground=ground))
         if others:
             region = region.difference(shapely.union_all(others))
-        own = self.vehicle.footprint(PoseState(x, y, theta))
+        # what we sweep if we brake now: the footprint and, moving, the brake path (the
+        # margin's growth aside). Checking the footprint alone published regions a
+        # neighbour's claim had cut short of our brake path, and the car braked out of
+        # them (fig4.20 with start jitter, seed 2: 1.2 cm)
+        held = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, ground=self.ground)
         if region.geom_type != "Polygon":
             parts = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
-            parts.sort(key=lambda g: (not g.contains(own), -g.area))
+            parts.sort(key=lambda g: (not g.contains(held), -g.area))
             region = parts[0] if parts else Polygon()
-        if region.is_empty or not region.contains(own) or len(region.interiors):
-            # A neighbour's estimated claim covers part of our footprint: after a missed
-            # tick (no pose one tick ago, so the estimate is the conservative disc) or
-            # when two brake paths touch. Never publish a region without our footprint
-            # (nor one with a hole, which a status cannot carry): keep our claim, which
-            # we hold anyway, and brake in it.
+        if region.is_empty or not region.contains(held) or len(region.interiors):
+            # A neighbour's estimated claim covers part of our footprint or brake path:
+            # after a missed tick (no pose one tick ago, so the estimate is the
+            # conservative disc) or when two brake paths touch. Never publish a region
+            # without our claim (nor one with a hole, which a status cannot carry): keep
+            # our claim, which we hold anyway, and brake in it.
             region = mine
         return tuple((float(a), float(b)) for a, b in list(region.exterior.coords)[:-1])
 

@@ -156,3 +156,31 @@ def test_a_car_outside_its_shrunk_region_is_sent_back_into_it():
                       neighbor_headings=np.array([0.0]))
     _, action = car.step(car.initial_state(), obs)
     assert action.waypoint[1] == pytest.approx(23.0 + car.margin) and action.waypoint[0] == pytest.approx(20.0)
+
+
+def test_a_neighbour_that_cuts_the_brake_path_leaves_the_car_its_whole_claim():
+    """Not only the footprint: a moving car published a region that held its footprint
+    but not its brake path (a standing neighbour's claim cut it) and rolled 1.2 cm out
+    of it (fig4.20, start jitter 2 m, seed 2, car 5 at k = 5261)."""
+    from shapely.geometry import Polygon
+
+    from agents.behavior import AgentContext, Observation
+    from agents.twolevel import TwoLevel
+
+    data = _noisy(1, None)
+    data["groups"][0]["params"].update({"plan_period_s": 1.0, "delta_max_rad": 0.6})
+    scenario = parse_scenario(data, source="test:claims")
+    car = TwoLevel(AgentContext(0, scenario, scenario.agent_group(0)), _ShortRegion())
+    state = car.initial_state()
+    # we drive east at 4 m/s (4 m to stop, our front 3.95 m ahead of the rear axle);
+    # neighbour 1 stands 7 m ahead: its claim starts 6.35 m ahead, inside our brake path
+    for k, x in enumerate([20.0, 20.4]):
+        obs = Observation(k=k + 9, t=(k + 9) * DT, pose=np.array([x, 20.0, 0.0]), velocity=np.array([4.0, 0.0, 0.0]),
+                          neighbor_ids=np.array([1]), neighbor_positions=np.array([[27.4, 20.0]]),
+                          neighbor_radii=np.array([2.5]), neighbor_headings=np.array([0.0]), wheel_speed=4.0)
+        state, action = car.step(state, obs)
+    assert obs.k % car.plan_every == 0
+    theirs = neighbour_claim(HMMWV, (27.4, 20.0, 0.0), (27.4, 20.0, 0.0), DT)
+    mine = brake_claim(HMMWV, (20.4, 20.0, 0.0), 4.0, 0.0, DT)
+    assert mine.intersects(theirs) and not HMMWV.footprint(PoseState(20.4, 20.0, 0.0)).intersects(theirs)
+    assert Polygon(action.safe_region).buffer(1e-6).contains(mine)
