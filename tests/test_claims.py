@@ -160,8 +160,9 @@ def test_a_car_outside_its_shrunk_region_is_sent_back_into_it():
 
 def test_a_neighbour_that_cuts_the_brake_path_leaves_the_car_its_whole_claim():
     """Not only the footprint: a moving car published a region that held its footprint
-    but not its brake path (a standing neighbour's claim cut it) and rolled 1.2 cm out
-    of it (fig4.20, start jitter 2 m, seed 2, car 5 at k = 5261)."""
+    but not its brake path and rolled 1.2 cm out of it (fig4.20, start jitter 2 m, seed
+    2: car 5 braking at 0.4 m/s at k = 5260, the claim of car 9, 9.4 m off and coming
+    towards it at 2.2 m/s, cut its 4 cm brake path). Here a standing neighbour does."""
     from shapely.geometry import Polygon
 
     from agents.behavior import AgentContext, Observation
