@@ -64,7 +64,8 @@ def summary_line(s: dict) -> str:
             if s["goal_reached"] else "goal reached in none")
     outside = (f"{s['with_footprint_outside']} with a footprint outside its region" if s["footprint_checked"]
                else "no safe regions published (footprints not checked)")
-    return f"{s['runs']} runs{failed}; {s['with_contact']} with a contact; {outside}; {goal}."
+    runs = f"{s['runs']} run" + ("" if s["runs"] == 1 else "s")
+    return f"{runs}{failed}; {s['with_contact']} with a contact; {outside}; {goal}."
 
 
 def write_sweep(out_dir: Path, meta: dict, rows: Sequence[dict]) -> tuple[Path, Path]:
