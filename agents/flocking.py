@@ -100,9 +100,10 @@ class FlockingParams:
         Coarse sample spacing of the waypoint search; None means ``u_max / 10``. The
         search refines to an eighth of it.
     compiled : bool
-        Run the open-field parts of the step (no obstacle in view) with the compiled
-        kernels of :mod:`agents.flocking_kernels`; False runs the numpy reference they
-        are tested against. Both give the same step to round-off.
+        Run the step's polygon arithmetic, centroid quadrature and (without obstacles
+        in view) waypoint search with the compiled kernels of
+        :mod:`agents.flocking_kernels`; False runs the numpy reference they are tested
+        against. Both give the same step to round-off.
     """
 
     d: float
@@ -937,8 +938,7 @@ def constrained_waypoint(
     q = np.asarray(position, dtype=float).reshape(-1)
     c = np.asarray(centroid, dtype=float).reshape(-1)
     fast = params.compiled and sr.convex
-    grid = nav.grid() if fast else None
-    nf_q = kernels.nf_value(float(q[0]), float(q[1]), *grid) if fast else float(nav(q))
+    nf_q = float(nav(q))
 
     def stay() -> FlockingStep:
         return FlockingStep(
@@ -956,7 +956,7 @@ def constrained_waypoint(
         if empty:
             return stay()
         p0 = np.array([px, py])
-        nf_w = kernels.nf_value(px, py, *grid)
+        nf_w = nav.value(px, py)
         dom = None  # the compiled search takes D as the kernels do
     else:
         if sr.convex:
@@ -980,7 +980,8 @@ def constrained_waypoint(
         if not nf_w < bound:
             if dom is None:  # compiled: D is the convex _PolygonDiscSet
                 ok, fx, fy = kernels.disc_search(sr.shrunk_xy, np.ascontiguousarray(q), u_eff,
-                                                 np.ascontiguousarray(c), p0, float(bound), params.search_step, *grid)
+                                                 np.ascontiguousarray(c), p0, float(bound), params.search_step,
+                                                 *nav.grid())
                 found = np.array([fx, fy]) if ok else None
             else:
                 found = _search(dom, q, c, p0, nav, bound, params.search_step)
