@@ -34,8 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from agents import flocking_kernels as kernels
 from agents.centroid import fan_triangles, quadrature_nodes, tensor_gauss_rule, triangulate
+from agents.lazy import lazy_module
 from agents.navigation import NavigationFunction
 from agents.visibility import ObstacleMap, as_obstacle_map, visible_part
 from agents.voronoi import (
@@ -47,6 +47,8 @@ from agents.voronoi import (
     regular_polygon,
 )
 from agents.yielding import YieldState, next_yield_state, should_yield, yield_shares
+
+kernels = lazy_module("agents.flocking_kernels")  # numba loads on the first compiled step
 
 __all__ = [
     "FlockingParams",

@@ -21,7 +21,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry.base import BaseGeometry
 
-from agents.flocking_kernels import nf_points, nf_value
+from agents.lazy import lazy_module
+
+kernels = lazy_module("agents.flocking_kernels")  # numba loads on the first evaluation
 
 __all__ = [
     "Bounds",
@@ -434,7 +436,7 @@ class NavigationFunction:
             return self.value(float(p[0]), float(p[1]))
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"points: expected (2,) or (M, 2), got shape {p.shape}")
-        return nf_points(np.ascontiguousarray(p), *self.grid())
+        return kernels.nf_points(np.ascontiguousarray(p), *self.grid())
 
     def value(self, x: float, y: float) -> float:
         """NF at one point ``(x, y)``, metres (scalar fast path of ``__call__``).
@@ -442,7 +444,7 @@ class NavigationFunction:
         A point on the common side of cells takes the least value of the usable ones;
         computed by the compiled :func:`agents.flocking_kernels.nf_value`.
         """
-        return nf_value(float(x), float(y), *self.grid())
+        return kernels.nf_value(float(x), float(y), *self.grid())
 
     def _eval(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         """``__call__`` on (M, 2) points in numpy: the reference the compiled

@@ -17,6 +17,10 @@ from typing import Any
 import numpy as np
 import zenoh
 
+# Loaded (read from numba's cache, or compiled once) before the agent joins, wherever it
+# is started from: its users import it lazily (agents.lazy), and a first step that paid
+# for it would miss its deadline.
+import agents.flocking_kernels  # noqa: F401
 from agents.behavior import Action, AgentContext, Observation, behavior_class
 from bus import keys
 from bus.messages import (

@@ -576,13 +576,25 @@ def _check_starts(scenario: Scenario) -> None:
     radii = np.array([scenario.agent_group(i).radius_m for i in range(len(positions))])
     pts = np.asarray(positions)
     if len(pts) > 1:
-        from scipy.spatial import cKDTree
-
-        tree = cKDTree(pts)
-        for i, j in tree.query_pairs(2 * radii.max()):
+        for i, j in _close_pairs(pts, 2 * radii.max()):
             if np.hypot(*(pts[i] - pts[j])) < radii[i] + radii[j]:
                 raise ScenarioError(scenario.source, "groups",
                                     f"agents {i} and {j} overlap at the start; widen start.spacing_m")
+
+
+def _close_pairs(pts: np.ndarray, reach: float) -> list[tuple[int, int]]:
+    """Index pairs (i < j) of points within ``reach`` [m] of each other, in order.
+
+    Up to a thousand points by one distance matrix (8 MB): the orchestrator checks a
+    scenario before the launch, and importing scipy's k-d tree for it cost half a second.
+    """
+    if len(pts) > 1000:
+        from scipy.spatial import cKDTree
+
+        return sorted(cKDTree(pts).query_pairs(reach))
+    d = np.hypot(pts[:, None, 0] - pts[None, :, 0], pts[:, None, 1] - pts[None, :, 1])
+    i, j = np.nonzero(np.triu(d <= reach, k=1))
+    return list(zip(i.tolist(), j.tolist()))
 
 
 def start_positions(scenario: Scenario) -> list[tuple[float, float]]:

@@ -264,12 +264,21 @@ def _report_security(setup) -> None:
         print(f"commflock: warning: {line}", file=sys.stderr, flush=True)
 
 
+#: Commands that launch swarms: they start the pre-loaded forkserver first thing, so its
+#: imports (about a second) run on the other core while this process imports the rest.
+_SWARM_COMMANDS = frozenset({"run", "reproduce", "sweep"})
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
+    if args.command in _SWARM_COMMANDS:
+        from orchestrator.launcher import Launcher
+
+        Launcher.warm_up()
     try:
         return _COMMANDS[args.command](args)
     except CommflockError as exc:
@@ -286,9 +295,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from orchestrator.run import RunOptions, run_scenario
+    from orchestrator.run import RunOptions, command_started, run_scenario
     from orchestrator.scenarios import resolve_scenario
 
+    started = command_started()
     scenario = resolve_scenario(args.scenario).with_overrides(
         seed=args.seed, agents=args.agents, duration_s=args.duration,
         mode="realtime" if args.realtime else None,
@@ -299,7 +309,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = run_scenario(scenario, RunOptions(out_dir=out, quiet=args.quiet,
                                                listen=split_endpoints(args.listen), run_name=args.run_name,
                                                remote_agents=_id_list(args.remote_agents, scenario.agent_count),
-                                               pin_agents=not args.no_pin))
+                                               pin_agents=not args.no_pin, started_at=started))
     s = result.summary
     print(f"run {result.run}: {s['ticks']} ticks, {s['sim_time_s']:.1f} s simulated in "
           f"{s['wall_time_s']:.1f} s (RTF {s['real_time_factor'] or 0:.2f}); agents alive "

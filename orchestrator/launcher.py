@@ -10,13 +10,14 @@ launcher dies; the launcher exits when the orchestrator does, so no child outliv
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing as mp
 import os
 import signal
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-__all__ = ["Launcher", "Child", "PRELOAD"]
+__all__ = ["Launcher", "Child", "PRELOAD", "run_named"]
 
 PRELOAD = [
     "orchestrator.forkserver_guard",
@@ -56,13 +57,27 @@ def _context() -> Any:
     return _CONTEXT
 
 
+def run_named(target: str, *args: Any, **kwargs: Any) -> None:
+    """Run ``target`` (``"module:function"``) in this child: the forkserver imported it.
+
+    Children are started by name so the orchestrator need not import what only they run
+    (the world's physics, the agents' compiled kernels): about a second of CPU that
+    competed with the forkserver's own imports on two cores.
+    """
+    module, _, name = target.partition(":")
+    getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+
 @dataclass
 class Child:
-    """One supervised process: its role, id, how to start it, and the running Process."""
+    """One supervised process: its role, id, how to start it, and the running Process.
+
+    ``target`` is the function the child runs, or its name as ``"module:function"``.
+    """
 
     role: str
     ident: int | str
-    target: Callable[..., None]
+    target: Callable[..., None] | str
     args: tuple
     kwargs: dict = field(default_factory=dict)
     process: Any = None
@@ -102,7 +117,10 @@ class Launcher:
         return child
 
     def start(self, child: Child) -> None:
-        proc = self.ctx.Process(target=child.target, args=child.args, kwargs=child.kwargs,
+        target, args = child.target, child.args
+        if isinstance(target, str):
+            target, args = run_named, (target, *args)
+        proc = self.ctx.Process(target=target, args=args, kwargs=child.kwargs,
                                 name=f"commflock-{child.role}-{child.ident}", daemon=False)
         proc.start()
         child.process = proc

@@ -37,7 +37,7 @@ from orchestrator.launcher import Child, Launcher
 from orchestrator.live import register_run, unregister_run
 from orchestrator.mission import Mission
 
-__all__ = ["RunOptions", "RunResult", "run_scenario", "Supervisor"]
+__all__ = ["RunOptions", "RunResult", "run_scenario", "command_started", "Supervisor"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,10 @@ class RunOptions:
     measure_pss: bool = False
     remote_agents: tuple[int, ...] = ()
     pin_agents: bool = True
+    #: ``time.monotonic()`` at the command's start, from which ``launch_s`` counts (None:
+    #: from the call of :func:`run_scenario`). ``commflock run`` passes
+    #: :func:`command_started`, so its figure includes the interpreter's start and imports.
+    started_at: float | None = None
 
 
 @dataclass
@@ -179,11 +183,6 @@ def _run_name(scenario: Scenario, given: str | None) -> str:
 
 def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     """Run ``scenario`` end to end and write ``log.mcap``, ``summary.json``, ``trajectories.csv``."""
-    from agents.process import main as agent_main
-    from orchestrator.recorder import main as recorder_main
-    from orchestrator.summary import write_outputs
-    from world.process import main as world_main
-
     from agents.behavior import prepare_run
 
     t_start = time.monotonic()
@@ -213,6 +212,8 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     supervisor = Supervisor(run, t_start)
     progress = _Progress(scenario, options.quiet)
     timings: dict[str, float] = {}
+    if options.started_at is not None:
+        timings["prelaunch_s"] = t_start - options.started_at  # interpreter, imports, scenario
     try:
         with zenoh.open(zenoh_config(router_bus)) as session:
             events = _EventPublisher(session, run, t_start, out_dir)
@@ -259,7 +260,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
 
             state_sub = session.declare_subscriber(keys.world_state(run), on_state)
             control_sub = session.declare_subscriber(keys.control(run), on_control)
-            recorder = launcher.add(Child("recorder", 0, recorder_main, (run, str(log_path), client_bus),
+            recorder = launcher.add(Child("recorder", 0, "orchestrator.recorder:main", (run, str(log_path), client_bus),
                                           {"dt_s": scenario.dt_s,
                                            "metadata": {"scenario": scenario.name, "seed": scenario.seed,
                                                         "run": run, "mode": scenario.mode,
@@ -272,14 +273,12 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                     continue  # joins from elsewhere with 'commflock agent'
                 # Round-robin over our CPUs (bus.proc.pin_to_cpu says why); a restart keeps it.
                 pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
-                child = launcher.add(Child("agent", i, agent_main, (run, i, scenario_dict, client_bus), pin))
+                child = launcher.add(Child("agent", i, "agents.process:main", (run, i, scenario_dict, client_bus), pin))
                 launcher.start(child)
                 agents.append(child)
             timings["spawn_s"] = time.monotonic() - t_start  # every agent process forked
             if scenario.radio.enabled:
-                from radio.process import main as radio_main
-
-                radio = launcher.add(Child("radio", 0, radio_main, (run, scenario_dict, client_bus)))
+                radio = launcher.add(Child("radio", 0, "radio.process:main", (run, scenario_dict, client_bus)))
                 launcher.start(radio)
             if options.remote_agents and not options.quiet:
                 print(f"run {run}: waiting for remote agents {list(options.remote_agents)} on "
@@ -290,7 +289,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                 raise RuntimeError("the recorder did not come up")
             supervisor.wait_present([c.name for c in agents] + [f"agent/{i}" for i in options.remote_agents],
                                     options.launch_timeout_s, stop)
-            timings["launch_s"] = time.monotonic() - t_start
+            timings["launch_s"] = time.monotonic() - (t_start if options.started_at is None else options.started_at)
             events.put("launch", "recorder/0", pid=recorder.pid)
             for child in agents:
                 events.put("launch", child.name, pid=child.pid)
@@ -299,7 +298,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                 events.put("launch", "radio/0", pid=radio.pid)
             plan = resolve_faults(scenario)
             barriers = tuple(sorted({f.tick for f in plan})) if scenario.mode == "lockstep" else ()
-            world = launcher.add(Child("world", 0, world_main, (run, scenario_dict, client_bus),
+            world = launcher.add(Child("world", 0, "world.process:main", (run, scenario_dict, client_bus),
                                        {"barriers": barriers}))
             launcher.start(world)
             events.put("launch", "world/0", pid=world.pid)
@@ -352,8 +351,22 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
         launcher.stop_all(timeout_s=2.0)
         for s, h in old_handlers.items():
             signal.signal(s, h)
+    from orchestrator.summary import write_outputs  # scipy and the log reader: not before the launch
+
     summary = write_outputs(scenario, out_dir, run=run, timings=timings, interrupted=interrupted[0])
     return RunResult(run=run, out_dir=out_dir, summary=summary, interrupted=interrupted[0])
+
+
+def command_started() -> float:
+    """``time.monotonic()`` at this process's creation [s] (to the kernel's 10 ms tick).
+
+    A command's launch time then counts what a user waits for: the interpreter starting
+    and the imports, not only the launch proper.
+    """
+    import psutil
+
+    age_s = max(0.0, time.time() - psutil.Process().create_time())
+    return time.monotonic() - age_s
 
 
 def _connectable(endpoint: str) -> str:

@@ -40,6 +40,23 @@ def test_six_agents_fifty_ticks(tmp_path):
     assert processes_of_run(result.run) == []
 
 
+def test_cli_run_reports_launch_from_the_commands_start(tmp_path):
+    """launch_s counts from the process's creation: the interpreter and imports included."""
+    done = subprocess.run(
+        [sys.executable, "-m", "orchestrator.cli", "run", "hold", "--duration", "0.5", "--quiet",
+         "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    # the command imported something before run_scenario began, and forked every agent
+    # after it began: so 0 < prelaunch_s < launch_s, and spawn_s (counted from run_scenario's
+    # start) lies within what follows it
+    assert 0.0 < summary["prelaunch_s"] < summary["launch_s"]
+    assert 0.0 < summary["spawn_s"] <= summary["launch_s"] - summary["prelaunch_s"]
+    assert summary["peak_memory_mb"] > 0.0
+    library = run("hold", tmp_path / "library", duration_s=0.5)
+    assert library.summary["prelaunch_s"] is None and library.summary["launch_s"] > 0.0
+
+
 def test_crossing_collides_and_hold_does_not(tmp_path):
     crossing = run("crossing", tmp_path / "crossing", duration_s=8.0)
     assert crossing.summary["collisions"]["agent_agent"] > 0

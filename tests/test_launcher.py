@@ -1,0 +1,51 @@
+"""The pre-loaded launcher: children start by name with the heavy modules already loaded."""
+
+import sys
+import types
+
+import pytest
+
+from orchestrator.launcher import Child, Launcher
+
+pytestmark = pytest.mark.integration
+
+
+def report_loaded(queue) -> None:
+    """In the child: which heavy modules are loaded (not merely lazily announced)."""
+    kernels = sys.modules.get("agents.flocking_kernels")
+    # type() and sys.modules only: any attribute of a lazy module would load it here
+    queue.put({
+        "kernels_loaded": type(kernels) is types.ModuleType,
+        "numba": "numba" in sys.modules,
+        "world": "world.process" in sys.modules,
+        "lazy_class": type(kernels).__name__ if kernels is not None else None,
+    })
+
+
+def test_a_child_started_by_name_finds_the_kernels_loaded():
+    launcher = Launcher()
+    queue = launcher.ctx.SimpleQueue()
+    child = launcher.add(Child("probe", 0, "test_launcher:report_loaded", (queue,)))
+    launcher.start(child)
+    try:
+        seen = queue.get()
+    finally:
+        launcher.join([child], 30.0)
+        launcher.stop_all(timeout_s=2.0)
+    # The kernels' users import them lazily (agents.lazy); the forkserver must still have
+    # loaded them before forking, or every agent would load numba on its first step.
+    assert seen == {"kernels_loaded": True, "numba": True, "world": True, "lazy_class": "module"}
+    assert child.process.exitcode == 0
+
+
+def test_the_orchestrator_side_does_not_load_numba_to_prepare_a_flocking_run():
+    import subprocess
+
+    code = ("import sys; from orchestrator.scenarios import resolve_scenario; "
+            "from agents.behavior import prepare_run; import orchestrator.run; "
+            "prepare_run(resolve_scenario(None)); "
+            "print(sorted(m for m in ('numba', 'pymunk', 'scipy.spatial', 'agents.flocking_kernels') "
+            "if type(sys.modules.get(m)).__name__ == 'module'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
