@@ -130,10 +130,18 @@ class Action:
 
 
 class Behavior(Protocol):
-    """The interface every behavior implements (see module docstring)."""
+    """The interface every behavior implements (see module docstring).
+
+    ``needs_radio``: the step reads ``obs.link`` (the radio's figures of its tick; the agent
+    then waits for them). ``steerable`` (optional, False if absent): the step reads
+    ``obs.heading``, the operator's formation heading (``commflock steer``). An agent
+    subscribes to links and headings only for behaviors that read them, so a behavior
+    that does not declare them always sees None there, in the run and in its replay.
+    """
 
     name: ClassVar[str]
     needs_radio: ClassVar[bool]
+    steerable: ClassVar[bool]
 
     def __init__(self, ctx: AgentContext) -> None: ...
 

@@ -144,6 +144,7 @@ class Formation:
 
     name: ClassVar[str] = "formation"
     needs_radio: ClassVar[bool] = False
+    steerable: ClassVar[bool] = True  # obs.heading overrides the heading schedule
 
     def __init__(self, ctx: AgentContext) -> None:
         p = ctx.group.params

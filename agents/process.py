@@ -106,7 +106,11 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None) -> 
 class AgentIO:
     """The agent's subscriptions and publishers; callbacks queue, the main thread works."""
 
-    def __init__(self, run: str, agent_id: int, session: zenoh.Session) -> None:
+    def __init__(self, run: str, agent_id: int, session: zenoh.Session, *, radio: bool = True,
+                 heading: bool = True) -> None:
+        """Publishers and subscriptions of one agent; ``radio`` and ``heading`` say whether
+        its behavior reads links and the operator's heading (each a subscription less if
+        not: fewer declarations for the router to handle as a hundred agents come up)."""
         self.run = run
         self.id = agent_id
         self.session = session
@@ -123,14 +127,17 @@ class AgentIO:
         self.pub_status = session.declare_publisher(keys.status(run, agent_id), congestion_control=BLOCK)
         self.pub_uplink = session.declare_publisher(keys.uplink(run, agent_id), congestion_control=BLOCK)
         self.pub_yield = session.declare_publisher(keys.yield_notice(run, agent_id), congestion_control=BLOCK)
-        prefix = keys.run_prefix(run)
         self.subs = [
             session.declare_subscriber(keys.sense(run, agent_id), lambda s: self.senses.put(s.payload.to_bytes())),
-            session.declare_subscriber(keys.link(run, agent_id), self._on_link),
-            session.declare_subscriber(keys.formation_heading(run), self._on_heading),
             session.declare_subscriber(keys.control(run), self._on_control),
-            session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio, history=True),
         ]
+        if radio:
+            self.subs += [
+                session.declare_subscriber(keys.link(run, agent_id), self._on_link),
+                session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio, history=True),
+            ]
+        if heading:
+            self.subs.append(session.declare_subscriber(keys.formation_heading(run), self._on_heading))
 
     def _on_link(self, sample: zenoh.Sample) -> None:
         msg = self.rejected.decode(sample.payload.to_bytes(), Link)
@@ -278,7 +285,8 @@ def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
     vehicle = scenario_from_dict(scenario_dict).agent_group(agent_id).vehicle
     with zenoh.open(zenoh_config(bus)) as session:
-        io = AgentIO(run, agent_id, session)
+        io = AgentIO(run, agent_id, session, radio=behavior.needs_radio,
+                     heading=bool(getattr(behavior, "steerable", False)))
         planner = Planner(behavior, vehicle, io)
         # The token comes last: whoever sees it may rely on our subscriptions existing.
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))

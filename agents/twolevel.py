@@ -299,12 +299,14 @@ class TwoLevel:
     """Wraps a high-level behavior with the low-level vehicle controller (Fig. 4.4)."""
 
     needs_radio: ClassVar[bool] = False
+    steerable: ClassVar[bool] = False
 
     def __init__(self, ctx: AgentContext, high: Any) -> None:
         self.ctx = ctx
         self.high = high
         self.name = high.name
         self.needs_radio = high.needs_radio
+        self.steerable = bool(getattr(high, "steerable", False))
         self.vehicle = vehicle_model(ctx)
         self.kind = CMD_KIND[ctx.group.vehicle]
         period = float(ctx.group.params.get("plan_period_s", ctx.scenario.dt_s))

@@ -59,8 +59,9 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     session = open_client(endpoint)
     targets = {
-        "agent": [keys.sense(run_name, i) for i in range(3)] + [keys.link(run_name, i) for i in range(3)]
-        + [keys.formation_heading(run_name)],
+        "agent": [keys.sense(run_name, i) for i in range(3)] + [keys.link(run_name, i) for i in range(3)],
+        # station agents are not steerable, so nobody subscribes: sent, harmless, not counted
+        "nobody": [keys.formation_heading(run_name)],
         "world": [keys.cmd(run_name, i) for i in range(3)],
         "radio": [keys.world_state(run_name)] + [keys.uplink(run_name, i) for i in range(3)],
     }
@@ -88,7 +89,7 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
     assert summary["unplanned_deaths"] == [] and summary["deadline_misses"] == 0
     assert summary["ticks"] == 400
     by = summary["messages"]["rejected_by_process"]
-    # Each agent got its own share of sense and link garbage, plus every heading and control one.
+    # Each agent got its own share of sense and link garbage, plus every control one.
     assert sum(v for k, v in by.items() if k.startswith("agent/")) >= sent["agent"] - 3 * 5
     assert by["world/0"] >= sent["world"]
     assert by["radio/0"] >= sent["radio"]
