@@ -11,6 +11,22 @@ __all__ = ["become_process", "pin_to_cpu", "process_title", "publish_stats", "ru
 PR_SET_PDEATHSIG = 1
 
 
+def _load_libc() -> ctypes.CDLL | None:
+    try:
+        return ctypes.CDLL("libc.so.6", use_errno=True) if sys.platform.startswith("linux") else None
+    except OSError:
+        return None
+
+
+# Loaded once where this module is imported (the forkserver), not in each of a hundred
+# children; setproctitle likewise (its import and first call cost a child ~2 ms).
+_LIBC = _load_libc()
+try:
+    import setproctitle as _setproctitle
+except ImportError:  # the title is a convenience; the role is also in the launcher's argv
+    _setproctitle = None
+
+
 def process_title(role: str, ident: int | str, run: str) -> str:
     """``commflock agent 7 run=<run>``: what ``ps`` and ``top`` show for the process."""
     return f"commflock {role} {ident} run={run}"
@@ -53,18 +69,10 @@ def become_process(role: str, ident: int | str, run: str) -> None:
     orchestrator. SIGINT is ignored: a Ctrl-C at the terminal reaches the whole process
     group, and the orchestrator stops the children in order instead.
     """
-    try:
-        import setproctitle
-
-        setproctitle.setproctitle(process_title(role, ident, run))
-    except ImportError:  # title is a convenience; the role is also in argv of the launcher
-        pass
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL("libc.so.6", use_errno=True)
-            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-        except OSError:
-            pass
+    if _setproctitle is not None:
+        _setproctitle.setproctitle(process_title(role, ident, run))
+    if _LIBC is not None:
+        _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_on_term)
 
