@@ -27,11 +27,13 @@ from bus.scenario import parse_scenario
 from orchestrator.run import RunOptions, run_scenario
 
 
-def open_field(n: int, behavior: str, duration_s: float, seed: int):
+def open_field(n: int, behavior: str, duration_s: float, seed: int, radio: bool = False):
+    """An open field of n agents on a 2 m grid; ``radio``: a base station and the radio process."""
     side = int(np.ceil(np.sqrt(n)))
     spacing = 2.0
     half = side * spacing
-    return parse_scenario({
+    extra = {"radio": {"environment": "lab", "base_stations": [{"position": [0.0, 0.0]}]}} if radio else {}
+    return parse_scenario({**extra,
         "name": f"scale-{n}", "seed": seed, "duration_s": duration_s, "dt_s": 0.1, "deadline_s": 5.0,
         "world": {"bounds": [-half - 40, -half - 40, half + 60, half + 60]},
         "goal": {"position": [half + 50, half + 50], "radius_m": 2.0},
@@ -82,12 +84,13 @@ def _cpu_per_tick(summary: dict) -> dict[str, float]:
     return {role: 1e3 * v / ticks for role, v in cpu.items()}
 
 
-def measure(n: int, behavior: str, duration_s: float, repeats: int, pin: bool = True) -> dict[str, float]:
-    """Medians over ``repeats`` runs of N agents with ``behavior``."""
+def measure(n: int, behavior: str, duration_s: float, repeats: int, pin: bool = True,
+            radio: bool = False) -> dict[str, float]:
+    """Medians over ``repeats`` runs of N agents with ``behavior`` (and the radio process)."""
     rtfs, launches, rss, pss, parts, cpus = [], [], [], [], [], []
     for r in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
-            s = run_scenario(open_field(n, behavior, duration_s, seed=r),
+            s = run_scenario(open_field(n, behavior, duration_s, seed=r, radio=radio),
                              RunOptions(out_dir=Path(tmp), quiet=True, measure_pss=True, pin_agents=pin)).summary
             rtfs.append(s["real_time_factor"])
             launches.append(s["launch_s"])
@@ -98,7 +101,7 @@ def measure(n: int, behavior: str, duration_s: float, repeats: int, pin: bool = 
     out = {k: statistics.median(p[k] for p in parts) for k in parts[0]}
     out.update(rtf=statistics.median(rtfs), launch_s=statistics.median(launches), rss_mb=statistics.median(rss),
                pss_mb=statistics.median(pss))
-    for role in ("agent", "world", "recorder", "orchestrator"):
+    for role in ("agent", "world", "recorder", "orchestrator", "radio"):
         out[f"cpu_{role}"] = statistics.median(c.get(role, float("nan")) for c in cpus)
     return out
 
@@ -112,20 +115,23 @@ def main() -> None:
     parser.add_argument("--baseline", default="hold",
                         help="behavior of the same-process baseline run at each N (the messaging floor)")
     parser.add_argument("--no-pin", action="store_true", help="agents not kept on one CPU each (RunOptions.pin_agents)")
+    parser.add_argument("--radio", action="store_true",
+                        help="a base station in the field: the radio process computes every link each tick")
     args = parser.parse_args()
     print(f"behavior {args.behavior} (baseline {args.baseline}), dt 0.1 s, {args.duration} s simulated, "
-          f"{args.repeats} repeats; medians; agents {'free' if args.no_pin else 'pinned round-robin'}")
+          f"{args.repeats} repeats; medians; agents {'free' if args.no_pin else 'pinned round-robin'}; "
+          f"radio {'on' if args.radio else 'off'}")
     print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'PSS MB':>8} "
           f"{'publish':>8} {'physics':>8} {'slowest':>8} {'bus':>8} | CPU ms/tick: {'agents':>7} {'/agent':>7} "
-          f"{'step':>6} {'world':>6} {'rec':>6} {'orch':>6}")
+          f"{'step':>6} {'world':>6} {'rec':>6} {'orch':>6} {'radio':>6}")
     for n in args.sizes:
-        m = measure(n, args.behavior, args.duration, args.repeats, pin=not args.no_pin)
-        base = measure(n, args.baseline, args.duration, args.repeats, pin=not args.no_pin)
+        m = measure(n, args.behavior, args.duration, args.repeats, pin=not args.no_pin, radio=args.radio)
+        base = measure(n, args.baseline, args.duration, args.repeats, pin=not args.no_pin, radio=args.radio)
         print(f"{n:5d} {m['rtf']:7.2f} {base['rtf']:8.2f} {base['rtf'] / m['rtf']:6.2f} {m['launch_s']:9.2f} "
               f"{m['rss_mb']:8.0f} {m['pss_mb']:8.0f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
               f"{m['slowest_agent_ms']:8.2f} {m['bus_ms']:8.2f} | {'':13}{m['cpu_agent']:7.1f} "
               f"{m['cpu_agent'] / n:7.2f} {m['step_cpu_ms']:6.2f} {m['cpu_world']:6.1f} {m['cpu_recorder']:6.1f} "
-              f"{m['cpu_orchestrator']:6.1f}",
+              f"{m['cpu_orchestrator']:6.1f} {m['cpu_radio']:6.1f}",
               flush=True)
     print("ratio: baseline RTF / behavior RTF (what the behavior's computation costs over the messaging floor)")
     print("step: median CPU of one agent's planning step inside the run (its thread's CPU time); /agent less "
