@@ -42,17 +42,54 @@ class SequenceTracker:
         self.last[key] = seq
 
 
+_HEADER_FIELDS = ("seq", "k", "t")
+#: Payloads up to this size [bytes] are decoded whole (quicker than reading field by
+#: field); longer ones (senses, world states) are read only up to their header fields.
+_WHOLE_BELOW = 256
+
+
 def _times(payload: bytes) -> tuple[int, int, int]:
-    """(seq, k, sim time ns) from a payload, without full validation; -1s if unreadable."""
+    """(seq, k, sim time ns) from a payload, without full validation; -1s if unreadable.
+
+    A long payload is read only as far as its ``seq``, ``k`` and ``t`` (the first fields
+    after the type and version in every message): a world state of 200 bodies took the
+    recorder 0.1 ms to decode whole, for three numbers.
+    """
+    if len(payload) < _WHOLE_BELOW:
+        try:
+            raw = msgpack.unpackb(payload, raw=False)
+        except Exception:
+            return -1, -1, 0
+        if not isinstance(raw, dict):
+            return -1, -1, 0
+        return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
+    found = _header_fields(payload)
+    if found is None:
+        return -1, -1, 0
+    return _checked(found.get("seq", -1), found.get("k", -1), found.get("t"))
+
+
+def _header_fields(payload: bytes) -> dict[str, object] | None:
+    """The ``seq``, ``k`` and ``t`` entries of a msgpack map, read until all three are
+    found (the other values are skipped, not decoded); None if it is not a readable map."""
+    unpacker = msgpack.Unpacker(raw=False, strict_map_key=False)
+    unpacker.feed(payload)
+    found: dict[str, object] = {}
     try:
-        raw = msgpack.unpackb(payload, raw=False)
-    except Exception:
-        return -1, -1, 0
-    if not isinstance(raw, dict):
-        return -1, -1, 0
-    seq = raw.get("seq", -1)
-    k = raw.get("k", -1)
-    t = raw.get("t")
+        for _ in range(unpacker.read_map_header()):
+            key = unpacker.unpack()
+            if key in _HEADER_FIELDS and key not in found:
+                found[key] = unpacker.unpack()
+                if len(found) == len(_HEADER_FIELDS):
+                    break
+            else:
+                unpacker.skip()
+    except Exception:  # not a map, truncated or garbage: msgpack raises several types
+        return None
+    return found
+
+
+def _checked(seq: object, k: object, t: object) -> tuple[int, int, int]:
     seq = seq if isinstance(seq, int) and not isinstance(seq, bool) else -1
     k = k if isinstance(k, int) and not isinstance(k, bool) else -1
     if isinstance(t, (int, float)) and not isinstance(t, bool) and t >= 0:

@@ -1,0 +1,64 @@
+"""The recorder's times of a payload: read from its header, the same as from the whole."""
+
+import dataclasses
+
+import msgpack
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from bus.messages import Sense, WorldState, encode
+from orchestrator.recorder import _WHOLE_BELOW, _checked, _times
+from test_messages import EXAMPLES
+
+
+def _whole(payload: bytes) -> tuple[int, int, int]:
+    """The reference: decode the whole payload and take its fields."""
+    try:
+        raw = msgpack.unpackb(payload, raw=False)
+    except Exception:
+        return -1, -1, 0
+    if not isinstance(raw, dict):
+        return -1, -1, 0
+    return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
+
+
+def _long(message):
+    """The message padded past the whole-decode size, so its header path is taken."""
+    if isinstance(message, Sense):
+        n = 40
+        return dataclasses.replace(message, neighbor_ids=tuple(range(n)), neighbor_positions=((1.0, 2.0),) * n,
+                                   neighbor_radii=(0.2,) * n)
+    if isinstance(message, WorldState):
+        n = 200
+        return dataclasses.replace(message, ids=tuple(range(n)), poses=((1.0, 2.0, 3.0),) * n,
+                                   velocities=((0.0, 0.0, 0.0),) * n, alive=(True,) * n)
+    return message
+
+
+@pytest.mark.parametrize("message", EXAMPLES + [_long(m) for m in EXAMPLES if isinstance(m, (Sense, WorldState))],
+                         ids=lambda m: f"{m.TYPE}-{len(encode(m))}B")
+def test_every_message_types_times_match_a_whole_decode(message):
+    payload = encode(message)
+    assert _times(payload) == _whole(payload)
+
+
+def test_long_payloads_take_the_header_path():
+    payload = encode(_long(next(m for m in EXAMPLES if isinstance(m, WorldState))))
+    assert len(payload) >= _WHOLE_BELOW
+    assert _times(payload) == (0, 2, 200_000_000)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(st.sampled_from(["seq", "k", "t", "_t", "x", "pose"]),
+                       st.none() | st.booleans() | st.integers(-2**63, 2**63 - 1) | st.floats(allow_nan=False)
+                       | st.text(max_size=300) | st.lists(st.floats(), max_size=40), max_size=6))
+def test_any_map_gives_the_whole_decodes_times(value):
+    payload = msgpack.packb(value)
+    assert _times(payload) == _whole(payload)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=600))
+def test_garbage_gives_ints_and_never_raises(payload):
+    seq, k, t_ns = _times(payload)
+    assert all(type(v) is int for v in (seq, k, t_ns))
