@@ -22,6 +22,7 @@ from bus.errors import MessageError
 
 __all__ = [
     "Message",
+    "encode_fields",
     "Clock",
     "WorldState",
     "Sense",
@@ -529,6 +530,48 @@ _packer = msgpack.Packer(use_bin_type=True)
 def encode(message: Message) -> bytes:
     """msgpack bytes of ``message``."""
     return _packer.pack(message.to_wire())
+
+
+_REQUIRED = object()  # a field without default
+_WIRE_FIELDS: dict[type, tuple[tuple[str, Any, Callable[[], Any] | None], ...]] = {}
+
+
+def _wire_fields(cls: type[Message]) -> tuple[tuple[str, Any, Callable[[], Any] | None], ...]:
+    """(name, default or _REQUIRED, default factory or None) of each field, in order."""
+    table = _WIRE_FIELDS.get(cls)
+    if table is None:
+        from dataclasses import MISSING
+
+        table = _WIRE_FIELDS[cls] = tuple(
+            (f.name, _REQUIRED if f.default is MISSING else f.default,
+             None if f.default_factory is MISSING else f.default_factory)
+            for f in fields(cls))
+    return table
+
+
+def encode_fields(cls: type[Message], **values: Any) -> bytes:
+    """The bytes of ``encode(cls(**values))``, without building the message object.
+
+    For the world's and the radio's publishers, which send a hundred messages a tick: the
+    frozen dataclass and its ``to_wire`` were a fifth of the world's publishing. Fields left
+    out take their defaults; an unknown or missing field raises TypeError as ``cls`` would.
+    """
+    out: dict[str, Any] = {"_t": cls.TYPE, "_v": cls.VERSION}
+    given = 0
+    for name, default, factory in _wire_fields(cls):
+        if name in values:
+            out[name] = values[name]
+            given += 1
+        elif factory is not None:
+            out[name] = factory()
+        elif default is not _REQUIRED:
+            out[name] = default
+        else:
+            raise TypeError(f"{cls.__name__}: missing field {name!r}")
+    if given != len(values):
+        unknown = sorted(set(values) - {name for name, _, _ in _wire_fields(cls)})
+        raise TypeError(f"{cls.__name__}: unknown fields {unknown}")
+    return _packer.pack(out)
 
 
 _DEFAULTS: dict[type, frozenset[str]] = {}

@@ -6,7 +6,7 @@ from typing import Any
 
 import zenoh
 
-from bus.messages import encode
+from bus.messages import encode_fields
 from bus.session import BLOCK
 
 __all__ = ["SequencedPublishers"]
@@ -25,10 +25,11 @@ class SequencedPublishers:
         self._seq: dict[str, int] = {}
 
     def put(self, key: str, message_type: type, **fields: Any) -> None:
-        """Publish ``message_type(seq=<next for key>, **fields)`` on ``key``."""
+        """Publish ``message_type(seq=<next for key>, **fields)`` on ``key`` (its bytes: the
+        message object itself is never built, :func:`bus.messages.encode_fields`)."""
         pub = self._pubs.get(key)
         if pub is None:
             pub = self._pubs[key] = self.session.declare_publisher(key, congestion_control=BLOCK)
         seq = self._seq.get(key, 0)
         self._seq[key] = seq + 1
-        pub.put(encode(message_type(seq=seq, **fields)))
+        pub.put(encode_fields(message_type, seq=seq, **fields))

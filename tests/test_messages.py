@@ -156,3 +156,26 @@ def test_reject_counter_counts_by_reason():
     counter.decode(encode(EXAMPLES[0]), Cmd)
     assert counter.total == 2
     assert sum(counter.by_reason.values()) == 2
+
+
+@pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
+def test_encode_fields_gives_the_messages_own_bytes(message):
+    import dataclasses
+
+    from bus.messages import encode_fields
+
+    given = {f.name: getattr(message, f.name) for f in dataclasses.fields(message)}
+    assert encode_fields(type(message), **given) == encode(message)
+    # fields with defaults may be left out, as in the constructor
+    required = {f.name: given[f.name] for f in dataclasses.fields(message)
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+    assert encode_fields(type(message), **required) == encode(type(message)(**required))
+
+
+def test_encode_fields_refuses_what_the_constructor_refuses():
+    from bus.messages import encode_fields
+
+    with pytest.raises(TypeError, match="missing field 'dt'"):
+        encode_fields(Clock, seq=0, k=1, t=0.1)
+    with pytest.raises(TypeError, match="unknown fields \\['dt_s'\\]"):
+        encode_fields(Clock, seq=0, k=1, t=0.1, dt=0.1, dt_s=0.1)

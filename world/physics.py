@@ -32,6 +32,13 @@ __all__ = ["BodySpec", "World", "body_specs", "CMD_BRAKE"]
 AGENT = 1
 OBSTACLE = 2
 _GROUND_STREAM = 0x6D0
+
+# The properties' own setters: ``body.velocity = v`` goes through pymunk's generic
+# ``__setattr__`` first, a Python frame more per call, and the world sets two per body
+# and substep (a tenth of its tick at N = 20). Same C calls, same numbers.
+_set_velocity = pymunk.Body.velocity.fset
+_set_angular_velocity = pymunk.Body.angular_velocity.fset
+
 CMD_BRAKE = ("velocity", (0.0, 0.0))
 
 
@@ -255,8 +262,8 @@ class World:
             speed = math.hypot(vx, vy)
             if speed > spec.v_max:
                 vx, vy = vx * spec.v_max / speed, vy * spec.v_max / speed
-            drive.velocity = (vx + slip[0], vy + slip[1])
-            body.angular_velocity = slip[2]
+            _set_velocity(drive, (vx + slip[0], vy + slip[1]))
+            _set_angular_velocity(body, slip[2])
             return
         if kind == "unicycle":
             v = _clip(u[0], spec.v_max)
@@ -268,8 +275,8 @@ class World:
             self.speed[i] = _clip(self.speed[i] + _clip(u[0], spec.a_max) * h, spec.v_max)
             v = float(self.speed[i])
             omega = v / spec.wheelbase * math.tan(_clip(u[1], spec.delta_max)) if spec.wheelbase else 0.0
-        drive.velocity = (v * math.cos(theta) + slip[0], v * math.sin(theta) + slip[1])
-        body.angular_velocity = omega + slip[2]
+        _set_velocity(drive, (v * math.cos(theta) + slip[0], v * math.sin(theta) + slip[1]))
+        _set_angular_velocity(body, omega + slip[2])
 
     # -- reading ----------------------------------------------------------------------
     def poses(self) -> np.ndarray:
@@ -293,16 +300,17 @@ class World:
                 out.append(Point(body.position.x, body.position.y).buffer(shape.radius, 32))
         return out
 
-    def min_gap(self) -> float:
+    def min_gap(self, poses: np.ndarray | None = None) -> float:
         """Smallest surface gap [m] between two bodies or a body and the map (negative: overlap).
 
         Discs are measured exactly by their radii; with cars in the world the footprints
         are compared as polygons (overlaps then read as 0, contacts are counted apart).
-        Inf when there is nothing to measure.
+        Inf when there is nothing to measure. ``poses``: :meth:`poses` if the caller has
+        them already.
         """
         if any(spec.vehicle in ("kinematic-car", "dynamic-car") for spec in self.specs):
             return self._min_gap_polygons()
-        pos = self.poses()[:, :2]
+        pos = (self.poses() if poses is None else poses)[:, :2]
         radii = np.array([s.radius for s in self.specs])
         gap = math.inf
         if len(pos) > 1:

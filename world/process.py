@@ -163,6 +163,9 @@ class WorldLoop:
         with self.cond:
             expected = set(self.alive)
         alive_flags = tuple(i in expected for i in range(self.n))
+        # Plain lists once per tick, then per agent only indexing: the same values (and
+        # bytes) as numpy indexing per agent, at a fraction of the objects touched.
+        pose_rows, vel_rows, speeds = poses.tolist(), vels.tolist(), self.world.speed.tolist()
         if clock:
             self.put(keys.clock(self.run), Clock, k=k, t=t, dt=self.scenario.dt_s)
         self.put(
@@ -171,36 +174,40 @@ class WorldLoop:
             k=k,
             t=t,
             ids=tuple(range(self.n)),
-            poses=tuple(map(tuple, poses.tolist())),
-            velocities=tuple(map(tuple, vels.tolist())),
+            poses=pose_rows,
+            velocities=vel_rows,
             alive=alive_flags,
             contacts_agent_agent=self.world.contacts_agent_agent,
             contacts_agent_obstacle=self.world.contacts_agent_obstacle,
-            min_gap_m=self.world.min_gap(),
+            min_gap_m=self.world.min_gap(poses),
             deadline_misses=self.deadline_misses,
             timing=dict(self.timing),
             offered_bytes=tuple(self.offered),
-            wheel_speeds=tuple(self.world.speed.tolist()),
+            wheel_speeds=speeds,
         )
-        pos = poses[:, :2]
         with self.cond:
             yielding = [self.yielding_at(i, k) for i in range(self.n)]
-        for i, near in enumerate(neighbors_within(pos, self.r_max)):
+        xy = [row[:2] for row in pose_rows]
+        headings = [row[2] for row in pose_rows]
+        radii = self.radii.tolist()
+        silent = [not flag for flag in alive_flags]
+        for i, near in enumerate(neighbors_within(poses[:, :2], self.r_max)):
+            ids = near.tolist()
             self.put(
                 keys.sense(self.run, i),
                 Sense,
                 k=k,
                 t=t,
                 id=i,
-                pose=tuple(poses[i].tolist()),
-                velocity=tuple(vels[i].tolist()),
-                neighbor_ids=tuple(near.tolist()),
-                neighbor_positions=tuple(map(tuple, pos[near].tolist())),
-                neighbor_radii=tuple(self.radii[near].tolist()),
-                neighbor_yielding=tuple(yielding[j] for j in near.tolist()),
-                neighbor_headings=tuple(poses[near, 2].tolist()),
-                neighbor_silent=tuple(not alive_flags[j] for j in near.tolist()),
-                wheel_speed=float(self.world.speed[i]),
+                pose=pose_rows[i],
+                velocity=vel_rows[i],
+                neighbor_ids=ids,
+                neighbor_positions=[xy[j] for j in ids],
+                neighbor_radii=[radii[j] for j in ids],
+                neighbor_yielding=[yielding[j] for j in ids],
+                neighbor_headings=[headings[j] for j in ids],
+                neighbor_silent=[silent[j] for j in ids],
+                wheel_speed=float(speeds[i]),
             )
         return expected
 
