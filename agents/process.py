@@ -33,7 +33,7 @@ from bus.messages import (
     Status,
     Uplink,
     YieldNotice,
-    encode,
+    encode_fields,
 )
 from bus.proc import become_process, pin_to_cpu, publish_stats
 from bus.scenario import scenario_from_dict
@@ -209,22 +209,23 @@ class AgentIO:
                 heading: float | None = None, compute_cpu_ms: float = 0.0) -> None:
         """Status, uplink, yield, then the command (the world moves on once it has that)."""
         k = sense.k
-        self.pub_status.put(encode(Status(
-            seq=self._seq("status"), k=k, t=sense.t, id=self.id, behavior=behavior_name, mode=action.mode,
+        # encode_fields: the messages' bytes without building the message objects
+        self.pub_status.put(encode_fields(
+            Status, seq=self._seq("status"), k=k, t=sense.t, id=self.id, behavior=behavior_name, mode=action.mode,
             waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
             lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms,
                                               **({"heading_in": heading} if heading is not None else {})},
-        )))
+        ))
         if action.uplink_bytes is not None:
-            self.pub_uplink.put(encode(Uplink(seq=self._seq("uplink"), k=k, id=self.id,
-                                              offered_bytes=int(action.uplink_bytes))))
+            self.pub_uplink.put(encode_fields(Uplink, seq=self._seq("uplink"), k=k, id=self.id,
+                                              offered_bytes=int(action.uplink_bytes)))
         if action.yield_until is not None:
-            self.pub_yield.put(encode(YieldNotice(seq=self._seq("yield"), k=k, id=self.id,
-                                                  until_k=int(action.yield_until))))
-        self.pub_cmd.put(encode(Cmd(seq=self._seq("cmd"), k=k, id=self.id, kind=action.cmd_kind,
-                                    u=(float(action.u[0]), float(action.u[1])),
-                                    yield_until=-1 if action.yield_until is None else int(action.yield_until),
-                                    offered_bytes=int(action.uplink_bytes or 0))))
+            self.pub_yield.put(encode_fields(YieldNotice, seq=self._seq("yield"), k=k, id=self.id,
+                                             until_k=int(action.yield_until)))
+        self.pub_cmd.put(encode_fields(Cmd, seq=self._seq("cmd"), k=k, id=self.id, kind=action.cmd_kind,
+                                       u=(float(action.u[0]), float(action.u[1])),
+                                       yield_until=-1 if action.yield_until is None else int(action.yield_until),
+                                       offered_bytes=int(action.uplink_bytes or 0)))
 
     def close(self) -> None:
         for sub in self.subs:
