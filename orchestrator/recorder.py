@@ -56,17 +56,22 @@ def _times(payload: bytes) -> tuple[int, int, int]:
     recorder 0.1 ms to decode whole, for three numbers.
     """
     if len(payload) < _WHOLE_BELOW:
-        try:
-            raw = msgpack.unpackb(payload, raw=False)
-        except Exception:
-            return -1, -1, 0
-        if not isinstance(raw, dict):
-            return -1, -1, 0
-        return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
+        return _times_whole(payload)
     found = _header_fields(payload)
     if found is None:
         return -1, -1, 0
     return _checked(found.get("seq", -1), found.get("k", -1), found.get("t"))
+
+
+def _times_whole(payload: bytes) -> tuple[int, int, int]:
+    """:func:`_times` by decoding the whole payload (short ones; the reference of the rest)."""
+    try:
+        raw = msgpack.unpackb(payload, raw=False)
+    except Exception:
+        return -1, -1, 0
+    if not isinstance(raw, dict):
+        return -1, -1, 0
+    return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
 
 
 def _header_fields(payload: bytes) -> dict[str, object] | None:

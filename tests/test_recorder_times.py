@@ -7,19 +7,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from bus.messages import Sense, WorldState, encode
-from orchestrator.recorder import _WHOLE_BELOW, _checked, _times
+from orchestrator.recorder import _WHOLE_BELOW, _times, _times_whole as _whole
 from test_messages import EXAMPLES
-
-
-def _whole(payload: bytes) -> tuple[int, int, int]:
-    """The reference: decode the whole payload and take its fields."""
-    try:
-        raw = msgpack.unpackb(payload, raw=False)
-    except Exception:
-        return -1, -1, 0
-    if not isinstance(raw, dict):
-        return -1, -1, 0
-    return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
 
 
 def _long(message):
