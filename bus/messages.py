@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, fields
+from itertools import chain
 from typing import Any, Callable, ClassVar, Mapping
 
 import msgpack
@@ -94,19 +95,20 @@ def _optional(inner: Check) -> Check:
     return check
 
 
+_FLOAT_ONLY = frozenset({float})
+_LIST_ONLY = frozenset({list})
+
+
 def _all_floats(values: Any) -> bool:
-    """Every element an exact, non-NaN ``float`` (the fast path's test)."""
-    for v in values:
-        if type(v) is not float or v != v:
-            return False
-    return True
+    """Every element an exact, non-NaN ``float`` (the fast path's test).
+
+    Both passes run in C (``map`` over builtins): a sense checks a dozen such lists.
+    """
+    return set(map(type, values)) <= _FLOAT_ONLY and not any(map(math.isnan, values))
 
 
 def _all_of(values: Any, kind: type) -> bool:
-    for v in values:
-        if type(v) is not kind:
-            return False
-    return True
+    return set(map(type, values)) <= {kind}
 
 
 def _fast_element_test(inner: Check) -> Callable[[Any], bool] | None:
@@ -144,12 +146,9 @@ def _rows(width: int) -> Check:
     slow = _list(_vector(width))
 
     def check(value: Any, name: str) -> tuple:
-        if type(value) is list:
-            for row in value:
-                if type(row) is not list or len(row) != width or not _all_floats(row):
-                    break
-            else:
-                return tuple(map(tuple, value))
+        if (type(value) is list and set(map(type, value)) <= _LIST_ONLY and set(map(len, value)) <= {width}
+                and _all_floats(list(chain.from_iterable(value)))):
+            return tuple(map(tuple, value))
         return slow(value, name)
 
     return check
