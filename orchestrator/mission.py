@@ -25,7 +25,14 @@ from bus.scenario import Scenario
 from orchestrator.faults import SIGNALS, PlannedFault
 from orchestrator.launcher import Child, Launcher
 
-__all__ = ["Mission", "FaultRecord"]
+__all__ = ["Mission", "FaultRecord", "EXIT_GRACE_S"]
+
+#: How long a process whose token has vanished may take to exit before it counts as dead
+#: [s]. A world that has run its last tick undeclares its token and then closes its
+#: session; on a loaded machine that once took longer than the 50 ms allowed before, and
+#: a clean end was reported as an unplanned death. A SIGKILLed process has exited by the
+#: time its token goes; a frozen one is still there after the grace.
+EXIT_GRACE_S = 2.0
 
 
 @dataclass
@@ -69,6 +76,8 @@ class Mission:
     pss_mb: float | None = None
     _last_memory: float = 0.0
     _open_faults: dict[str, FaultRecord] = field(default_factory=dict)
+    # name: (when its token went, end of its grace, its process, first look)
+    _vanished: dict[str, tuple[float, float, Any, bool]] = field(default_factory=dict)
 
     def poll(self, k: int) -> None:
         now = time.monotonic()
@@ -146,26 +155,41 @@ class Mission:
 
     # -- deaths and restarts ------------------------------------------------------------
     def _deaths(self, now: float) -> None:
+        """Turn vanished tokens into ``exit`` (status 0) or ``death`` events.
+
+        A process still running when its token went is given :data:`EXIT_GRACE_S` to
+        exit (polled, the loop is not held up), and all of it once the run is stopping.
+        """
         for name, when in self.supervisor.take_deaths():
             child = self.launcher.children.get(name)
-            detail: dict[str, Any] = {"at_s": when - self.t_start}
+            self._vanished[name] = (when, now + EXIT_GRACE_S, child.process if child is not None else None, True)
+        for name, (when, grace_ends, process, first) in list(self._vanished.items()):
             exitcode = None
-            if child is not None and child.process is not None:
-                child.process.join(0.05)
-                exitcode = child.process.exitcode
-                if exitcode is not None:
-                    detail["exitcode"] = exitcode
             record = self._open_faults.get(name)
+            # a process we killed, or one the run is stopping, is waited for (it exits
+            # now); a frozen one is known not to be exiting
+            certain = self.stopping or (record is not None and record.action in ("kill", "term", "restart"))
+            frozen = record is not None and record.action == "freeze"
+            if process is not None:
+                process.join(max(0.0, grace_ends - time.monotonic()) if certain else 0.05 if first else 0.0)
+                exitcode = process.exitcode
+                if exitcode is None and now < grace_ends and not (certain or frozen):
+                    self._vanished[name] = (when, grace_ends, process, False)
+                    continue  # still exiting, perhaps: look again at the next poll
+            del self._vanished[name]
+            child = self.launcher.children.get(name)
+            detail: dict[str, Any] = {"at_s": when - self.t_start}
+            if exitcode is not None:
+                detail["exitcode"] = exitcode
             if record is not None and record.detected_after_s is None:
                 record.detected_after_s = when - record.wall
                 detail["detected_after_s"] = record.detected_after_s
                 detail["fault"] = record.action
             normal = exitcode == 0
             self.events.put("exit" if normal else "death", name, **detail)
-            if child is None or normal or self.stopping:
-                continue
+            if child is None or normal or self.stopping or child.process is not process:
+                continue  # (a process restarted meanwhile, by a fault's barrier, is not restarted again)
             role = child.role
-            frozen = record is not None and record.action == "freeze"
             if self.scenario.supervision.policy(role) == "on-failure" and not frozen and name not in self.restarts_due:
                 self.restarts_due[name] = now + self.scenario.supervision.backoff_s
 
