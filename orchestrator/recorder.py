@@ -46,6 +46,7 @@ _HEADER_FIELDS = ("seq", "k", "t")
 #: Payloads up to this size [bytes] are decoded whole (quicker than reading field by
 #: field); longer ones (senses, world states) are read only up to their header fields.
 _WHOLE_BELOW = 256
+_MAX_T_S = (2**64 - 1) / 1e9 / 2  # simulated seconds that still fit a log time [s], with room
 
 
 def _times(payload: bytes) -> tuple[int, int, int]:
@@ -97,7 +98,8 @@ def _header_fields(payload: bytes) -> dict[str, object] | None:
 def _checked(seq: object, k: object, t: object) -> tuple[int, int, int]:
     seq = seq if isinstance(seq, int) and not isinstance(seq, bool) else -1
     k = k if isinstance(k, int) and not isinstance(k, bool) else -1
-    if isinstance(t, (int, float)) and not isinstance(t, bool) and t >= 0:
+    # MCAP times are unsigned 64-bit nanoseconds: a garbage t beyond them (or inf) is 0
+    if isinstance(t, (int, float)) and not isinstance(t, bool) and 0 <= t < _MAX_T_S:
         t_ns = int(round(t * 1e9))
     else:
         t_ns = 0
@@ -137,7 +139,7 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
                         break
                     continue
                 seq, k, t_ns = _times(payload)
-                if t_ns == 0 and k >= 0:
+                if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
                     t_ns = int(round(k * dt_s * 1e9))
                 if seq >= 0:
                     seqs.see(key, seq)

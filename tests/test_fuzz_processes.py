@@ -40,12 +40,13 @@ start = { kind = "line", origin = [-1.0, 0.0], spacing_m = 1.0 }
 
 
 def _garbage(rng):
-    """Random bytes, wrong-schema msgpack and a valid message of the wrong type, in turn."""
+    """Random bytes, wrong-schema msgpack, a valid message of the wrong type, times no log can hold."""
     yield bytes(rng.integers(0, 256, size=int(rng.integers(0, 64)), dtype=np.uint8))
     yield msgpack.packb({"_t": "sense", "_v": 1, "seq": "x"})
     yield msgpack.packb([1, 2, {"a": None}])
     yield encode(Clock(seq=0, k=-5, t=0.0, dt=0.1))
     yield msgpack.packb({"_t": "cmd", "_v": 99})
+    yield msgpack.packb({"_t": "sense", "_v": 1, "seq": 3, "k": 2**63, "t": 1e300})  # times beyond the log's
 
 
 def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):

@@ -51,3 +51,10 @@ def test_any_map_gives_the_whole_decodes_times(value):
 def test_garbage_gives_ints_and_never_raises(payload):
     seq, k, t_ns = _times(payload)
     assert all(type(v) is int for v in (seq, k, t_ns))
+
+
+@pytest.mark.parametrize("t", [1.8e299, float("inf"), float("nan"), -1.0, 2.0**70])
+def test_a_time_beyond_the_log_is_zero_not_a_crash(t):
+    payload = msgpack.packb({"_t": "sense", "_v": 1, "seq": 1, "k": 2, "t": t})
+    assert _times(payload) == (1, 2, 0)
+    assert _times(payload + bytes(300)) in {(1, 2, 0), (-1, -1, 0)}  # long: the header path
