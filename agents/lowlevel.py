@@ -105,6 +105,7 @@ __all__ = [
     "turn_then_straight",
     "sample_path",
     "brake_length",
+    "tracking_clearance",
     "MODES",
 ]
 
@@ -184,6 +185,18 @@ class LowLevelParams:
     turn_round_penalty : float
         Cost added, while turning round, to each plan ending with the car facing more
         than a quarter turn away from the bearing to the waypoint, seconds.
+    tracking_lag_s : float
+        Cars: how late the body may follow its wheels, seconds (0: the model is exact;
+        two-level cars: group param ``tracking_lag_s``, by default one physics substep
+        of the scenario). Predicted from a measured pose, the body then runs up to the
+        lag times the speed it loses further along the path, and its path starts turned
+        by up to the lag times its turn rate (:func:`tracking_clearance`); the per-tick
+        guard keeps that much clearance to W's boundary along the tick and the brake
+        after it, the planner that of a brake from the turning speed. Default 0.01 s:
+        the world's body follows its wheels through a joint solved once per physics
+        substep (10 per 0.1 s tick); measured, the footprint ended 0.4 to 0.7 times the
+        resulting clearance from where the model put it, for brakes from 0.2 to 8 m/s
+        at any steering (``tests/test_lowlevel_tracking.py``).
     """
 
     goal_tol: float = 0.05
@@ -205,6 +218,7 @@ class LowLevelParams:
     gentle_turns: bool = False
     reverse_budget: float = math.inf
     turn_round_penalty: float = 60.0
+    tracking_lag_s: float = 0.01
 
     def __post_init__(self) -> None:
         for name in ("goal_tol", "resolution"):
@@ -218,7 +232,7 @@ class LowLevelParams:
         if math.isnan(self.reverse_budget) or self.reverse_budget < 0.0:
             raise ValueError(f"reverse_budget must be >= 0 (math.inf: off), got {self.reverse_budget!r}")
         for name in ("heading_tol", "tol", "gear_penalty", "switch_margin", "pass_tol", "ground_sigmas",
-                     "turn_round_penalty"):
+                     "turn_round_penalty", "tracking_lag_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
@@ -410,8 +424,8 @@ def _inside(st: ControllerState, poses: NDArray, margin: float = 0.0) -> int | N
 
 def _plan_inside(st: ControllerState, poses: NDArray, driven: NDArray | float = 0.0) -> int | None:
     """Check of a planned path: one ``resolution`` more clearance than the per-tick guard
-    needs, so that a guard (sampled differently) always accepts driving the plan (and on
-    uneven ground the :func:`_plan_margin` of each sample's distance ``driven`` along it)."""
+    needs, so that a guard (sampled differently) always accepts driving the plan (and the
+    :func:`_plan_margin` of each sample's distance ``driven`` along it)."""
     return _inside(st, poses, _plan_margin(st, driven))
 
 
@@ -430,19 +444,42 @@ _PLAN_TICK_S = 0.2
 def _plan_margin(st: ControllerState, driven: NDArray | float = 0.0) -> NDArray | float:
     """Clearance of planned paths at distances ``driven`` (metres) along them, metres.
 
-    ``resolution``, plus on uneven ground the drift bound over the distance driven, up to
-    that of a tick and a full brake at the turning speed: the guard of a dynamic car
-    wants that much beside its manoeuvres a little ahead of it (on straights it slows the
-    car where W is tighter), and nothing at the measured pose, where a plan starts. (A
-    margin that was the full one from the start left a car that the ground had put
-    closer to a ditch blocked on the bridge for 335 s.)
+    ``resolution``, plus what the guard will want there, up to that of a tick and a full
+    brake at the turning speed: the tracking lag's (:func:`_plan_lag`) and on uneven
+    ground the drift bound over the distance driven. The guard of a dynamic car wants
+    that much beside its manoeuvres a little ahead of it (on straights it slows the car
+    where W is tighter), and nothing at the measured pose, where a plan starts. (A margin
+    that was the full one from the start left a car that the ground had put closer to a
+    ditch blocked on the bridge for 335 s.)
     """
     prm, veh = st.params, st.vehicle
-    if not prm.ground.enabled:
-        return prm.resolution
     v = prm.turn_speed * veh.v_max
     cap = v * _PLAN_TICK_S + (veh.braking_distance(v) if isinstance(veh, DynamicCar) else 0.0)
-    return prm.resolution + _noise_margin(st, np.minimum(driven, cap))
+    margin = prm.resolution + _plan_lag(st, driven, v, cap)
+    if prm.ground.enabled:
+        margin = margin + _noise_margin(st, np.minimum(driven, cap))
+    return margin
+
+
+def _plan_lag(st: ControllerState, driven: NDArray | float, v: float, cap: float) -> NDArray | float:
+    """The :func:`tracking_clearance` the guard keeps for a stop from up to speed ``v``
+    (m/s) at full lock, ``driven`` metres (at most ``cap``) from the measured pose.
+
+    A dynamic car there is at most as fast as ``sqrt(2 a_max driven)`` faster than it was
+    (so nothing is kept where the plan starts); a kinematic car changes speed at once,
+    from ``v`` and to rest after the tick (twice the speed lost), over its first tick.
+    """
+    veh, lag = st.vehicle, st.params.tracking_lag_s
+    if lag <= 0.0 or not isinstance(veh, (KinematicCar, DynamicCar)):
+        return 0.0
+    d = np.asarray(driven, dtype=float)
+    if isinstance(veh, DynamicCar):
+        fast = np.minimum(v, np.sqrt(2.0 * veh.a_max * d))
+        lost = fast
+    else:
+        fast = v * np.minimum(1.0, d / (v * _PLAN_TICK_S))
+        lost = 2.0 * fast
+    return tracking_clearance(veh, lag, lost, 0.0, veh.kappa_max, fast * veh.kappa_max, np.minimum(d, cap))
 
 
 def _pose(p: PoseState) -> NDArray[np.float64]:
@@ -1105,8 +1142,9 @@ class _Sweeps:
         veh, prm = st.vehicle, st.params
         self.check, self.reach, self.st = st._ready, veh.reach, st
         self.margin = prm.resolution
-        # on uneven ground each sample's clearance grows with the distance driven to it
-        self.noisy = prm.ground.enabled
+        # with a tracking lag or on uneven ground each sample's clearance grows with the
+        # distance driven to it
+        self.noisy = prm.ground.enabled or (prm.tracking_lag_s > 0.0 and not isinstance(veh, (Holonomic, Unicycle)))
         self.table = t = _PathTable(veh.reach, starts, paths, prm.resolution)
         n = len(paths)
         self.bad = np.full(n, -2, dtype=np.int64)       # -2 unknown, -1 feasible, else index
@@ -1586,16 +1624,21 @@ def _tick_arc(veh: Vehicle, pose: PoseState, cmd, dt: float):
     return min(pts), max(pts), veh.curvature_of(delta)
 
 
-def _arc_ok(st: ControllerState, p: NDArray, lo: float, hi: float, kappa: float, driven: float = 0.0) -> bool:
+def _arc_ok(st: ControllerState, p: NDArray, lo: float, hi: float, kappa: float, driven: float = 0.0,
+            clearance=None) -> bool:
     """Whether the swept footprint along the arc ``lo..hi`` (signed metres) from p stays in
-    W, each sample ``_noise_margin`` of ``driven`` plus its distance from p clear."""
+    W, each sample ``_noise_margin`` of ``driven`` plus its distance from p clear, and
+    ``clearance(distance from p)`` (metres, of an array of metres) more if given."""
     if hi - lo <= 0.0:
         return True
     spacing = st.params.resolution / (1.0 + st.vehicle.reach * abs(kappa))
     samples = _arc_samples(p, hi, kappa, spacing, s_from=lo)
     margin = 0.0
-    if st.params.ground.enabled:
-        margin = _noise_margin(st, driven + np.abs(np.linspace(lo, hi, samples.shape[0])))
+    if st.params.ground.enabled or clearance is not None:
+        dist = np.abs(np.linspace(lo, hi, samples.shape[0]))
+        margin = _noise_margin(st, driven + dist)
+        if clearance is not None:
+            margin = margin + clearance(dist)
     return _inside(st, samples, margin) is None
 
 
@@ -1611,9 +1654,84 @@ def brake_length(vehicle: DynamicCar, speed: float, dt: float) -> float:
     return math.copysign(vehicle.braking_distance(v) + vehicle.a_max * dt * dt / 8.0, v)
 
 
-def _brake_ok(st: ControllerState, pose: PoseState, dt: float, delta: float, driven: float = 0.0) -> bool:
-    s = brake_length(st.vehicle, pose.speed, dt)
-    return _arc_ok(st, _pose(pose), min(0.0, s), max(0.0, s), st.vehicle.curvature_of(delta), driven)
+def tracking_clearance(vehicle: Vehicle, lag_s: float, speed_from: ArrayLike, speed_to: ArrayLike,
+                       curvature: float, turn_rate: float, distance: ArrayLike) -> NDArray[np.float64]:
+    """How far the body's footprint may be from the model's prediction, metres.
+
+    A body that follows its wheels up to ``lag_s`` late trails the model's position by
+    up to the lag times its speed, but turns with its wheels. Predicted from a measured
+    pose, it therefore (a) runs up to ``lag_s |speed_from - speed_to|`` further along the
+    path than the model, which moves a footprint point by up to ``1 + reach |curvature|``
+    times that, and (b) moves along a path that starts turned against its heading, the
+    whole predicted path turned about the measured pose: a point ``distance`` along it is
+    that angle times the distance off. The angle is taken as twice the lag's turn,
+    ``2 lag_s turn_rate``: the body's velocity points where its heading was a lag ago
+    (in the world: exactly one substep's turn when sensed), and it moves on it for up to
+    another lag before the wheels' direction is renewed (measured: the first tick of a
+    brake from 8 m/s at full lock moved the body sideways as a path turned by 1.5 times
+    the lag's turn).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The model (its :attr:`~agents.vehicles.Vehicle.reach`).
+    lag_s : float
+        The body's lag behind its wheels, seconds.
+    speed_from, speed_to : float or array_like
+        Signed speed at the measured pose and at the predicted point, m/s.
+    curvature : float
+        Path curvature at the point, 1/m.
+    turn_rate : float
+        Bound on the turn rate at the measured pose, rad/s.
+    distance : float or array_like
+        Distance driven from the measured pose to the point, metres.
+
+    Returns
+    -------
+    ndarray
+        Metres (broadcast over the array arguments).
+
+    Examples
+    --------
+    >>> car = DynamicCar(4.6, 2.2, 3.3, 0.6, v_max=8.0, a_max=2.0)
+    >>> # a straight brake from 8 m/s to rest runs on at most 8 cm for a 0.01 s lag
+    >>> round(float(tracking_clearance(car, 0.01, 8.0, 0.0, 0.0, 0.0, 16.0)), 3)
+    0.08
+    """
+    lost = np.abs(np.asarray(speed_from, dtype=float) - np.asarray(speed_to, dtype=float))
+    turned = 2.0 * abs(turn_rate) * np.asarray(distance, dtype=float)
+    return lag_s * (lost * (1.0 + vehicle.reach * abs(curvature)) + turned)
+
+
+def _turn_rate(st: ControllerState, speed: float, kappa: float) -> float:
+    """Bound on the turn rate at the measured pose, rad/s: the body turned along the last
+    command's curvature and turns along ``kappa`` now (1/m)."""
+    last = st.vehicle.curvature_of(st.last_command[1])
+    return abs(speed) * max(abs(kappa), abs(last))
+
+
+def _brake_ok(st: ControllerState, pose: PoseState, dt: float, delta: float, driven: float = 0.0,
+              measured: PoseState | None = None) -> bool:
+    """Whether a full brake from ``pose`` along steering ``delta`` keeps the footprint in W,
+    with the ground's margin of ``driven`` metres more and the :func:`tracking_clearance`
+    of a prediction from ``measured`` (default: ``pose``; the tick before the brake
+    drove ``driven`` metres from it)."""
+    veh = st.vehicle
+    s = brake_length(veh, pose.speed, dt)
+    kappa = veh.curvature_of(delta)
+    clearance = None
+    lag = st.params.tracking_lag_s
+    if lag > 0.0:
+        start = pose if measured is None else measured
+        v_b = float(np.clip(pose.speed, -veh.v_max, veh.v_max))
+        turn = _turn_rate(st, max(abs(start.speed), abs(v_b)), kappa)
+
+        def clearance(dist: NDArray) -> NDArray:
+            # the speed left after braking ``dist`` metres at a_max
+            v = np.copysign(np.sqrt(np.maximum(v_b * v_b - 2.0 * veh.a_max * dist, 0.0)), v_b)
+            return tracking_clearance(veh, lag, start.speed, v, kappa, turn, driven + dist)
+
+    return _arc_ok(st, _pose(pose), min(0.0, s), max(0.0, s), kappa, driven, clearance)
 
 
 def _brake_steer(st: ControllerState, pose: PoseState, dt: float, prefer=()) -> float | None:
@@ -1627,21 +1745,35 @@ def _brake_steer(st: ControllerState, pose: PoseState, dt: float, prefer=()) -> 
 
 def _guard(st: ControllerState, pose: PoseState, cmd, dt: float) -> bool:
     """Whether the coming tick stays in W (and, for the dynamic car, whether after it a
-    full brake keeping the commanded steering still keeps the footprint in W).
+    full brake keeping the commanded steering still keeps the footprint in W), keeping
+    the :func:`tracking_clearance` of the body's lag (``tracking_lag_s``).
 
     The brake must be along the *commanded* steering, not just some steering: at the
     next replanning that brake path is the car's claim (:func:`agents.twolevel.brake_claim`),
     which its neighbours estimate from the heading change they sense, so it has to be
     inside the region the car drove in.
     """
-    veh = st.vehicle
+    veh, lag = st.vehicle, st.params.tracking_lag_s
     lo, hi, kappa = _tick_arc(veh, pose, cmd, dt)
+    if isinstance(veh, KinematicCar):
+        clearance = None
+        if lag > 0.0 and hi - lo > 0.0:
+            v = veh.clip_command(cmd)[0]
+            turn = _turn_rate(st, max(abs(pose.speed), abs(v)), kappa)
+            # the body may still run on at the measured speed, and after a stop at the
+            # tick's end at this one: their sum, growing from nothing at the measured pose
+            run_on = abs(pose.speed - v) + abs(v)
+
+            def clearance(dist: NDArray) -> NDArray:
+                return tracking_clearance(veh, lag, run_on * dist / (hi - lo), 0.0, kappa, turn, dist)
+
+        return _arc_ok(st, _pose(pose), lo, hi, kappa, clearance=clearance)
+    # a dynamic car's speed changes by a_max dt at most in the tick: its lag there is
+    # checked where the brake after it starts
     if not _arc_ok(st, _pose(pose), lo, hi, kappa):
         return False
-    if isinstance(veh, KinematicCar):
-        return True
     # on uneven ground the brake's margin counts the tick driven before it
-    return _brake_ok(st, veh.step(pose, cmd, dt), dt, veh.clip_command(cmd)[1], max(-lo, hi))
+    return _brake_ok(st, veh.step(pose, cmd, dt), dt, veh.clip_command(cmd)[1], max(-lo, hi), measured=pose)
 
 
 def _brake(st: ControllerState, pose: PoseState, dt: float) -> tuple[float, float]:

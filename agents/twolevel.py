@@ -35,7 +35,8 @@ import shapely
 from shapely.geometry import Polygon
 
 from agents.behavior import Action, AgentContext, Observation
-from agents.lowlevel import ControllerState, LowLevelParams, brake_length, initial_state, lowlevel_step
+from agents.lowlevel import (ControllerState, LowLevelParams, brake_length, initial_state, lowlevel_step,
+                             tracking_clearance)
 from agents.vehicles import (DynamicCar, GroundNoise, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle,
                              arc_displacement, wrap_angle)
 
@@ -318,10 +319,16 @@ class TwoLevel:
         # a car that has reversed reverse_budget metres towards waypoints behind it turns
         # round (agents.lowlevel.LowLevelParams.reverse_budget; inf: never)
         budget = float(ctx.group.params.get("reverse_budget", LowLevelParams.reverse_budget))
+        # the body follows its wheels up to one physics substep late (world.physics: a
+        # joint solved per substep); the low level keeps clear of W's edge by what that
+        # lag can move the footprint (agents.lowlevel.tracking_clearance)
+        substep = ctx.scenario.dt_s / ctx.scenario.world.substeps
+        self.lag = float(ctx.group.params.get("tracking_lag_s", substep))
         self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
                                          gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
                                          reverse_budget=budget,
-                                         ground=self.ground.noise, ground_sigmas=self.ground.sigmas)
+                                         ground=self.ground.noise, ground_sigmas=self.ground.sigmas,
+                                         tracking_lag_s=self.lag)
         # the high level keeps its point δ clear of obstacles; a car manoeuvring in W can
         # bring its reference point closer (see _unstick)
         safety = getattr(high, "params", None) or getattr(high, "safety", None)
@@ -397,7 +404,8 @@ class TwoLevel:
         # margin's growth aside). Checking the footprint alone published regions a
         # neighbour's claim had cut short of our brake path, and the car braked out of
         # them (fig4.20 with start jitter, seed 2: 1.2 cm)
-        held = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, ground=self.ground)
+        held = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, ground=self.ground,
+                           grow=self._lag_clearance(speed, kappa, state))
         if region.geom_type != "Polygon":
             parts = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
             parts.sort(key=lambda g: (not g.contains(held), -g.area))
@@ -410,6 +418,17 @@ class TwoLevel:
             # our claim, which we hold anyway, and brake in it.
             region = mine
         return tuple((float(a), float(b)) for a, b in list(region.exterior.coords)[:-1])
+
+    def _lag_clearance(self, speed: float, kappa: float, state: TwoLevelMemory) -> float:
+        """Bound of the low level's :func:`~agents.lowlevel.tracking_clearance` over a full
+        brake from ``speed`` (m/s) at curvature ``kappa`` (1/m), metres: what the region
+        must hold beyond the brake path for the guard to accept braking in it."""
+        if not isinstance(self.vehicle, DynamicCar) or self.lag <= 0.0:
+            return 0.0
+        last = self.vehicle.curvature_of(state.low.last_command[1])
+        s = abs(brake_length(self.vehicle, speed, self.ctx.dt))
+        turn = abs(speed) * max(abs(kappa), abs(last))
+        return float(tracking_clearance(self.vehicle, self.lag, speed, 0.0, kappa, turn, s))
 
     def _unstick(self, waypoint: tuple[float, float], plan: Action, region: tuple, obs: Observation,
                  ) -> tuple[float, float]:

@@ -370,8 +370,11 @@ def test_lazy_sweeps_agree_with_the_plain_swept_check(seed, tight):
                       for _ in range(int(rng.integers(0, 4)))])
     want = []
     for q, path in zip(starts, paths):
-        poses, _, _ = sample_path(car, q, path, state.params.resolution)
-        want.append(lowlevel._plan_inside(state, poses))
+        poses, seg_index, seg_s = sample_path(car, q, path, state.params.resolution)
+        # each sample's clearance grows with the distance driven to it (the tracking lag's)
+        offsets = np.concatenate([[0.0], np.cumsum([seg.length for seg in path])])
+        driven = np.where(seg_index >= 0, offsets[np.maximum(seg_index, 0)] + seg_s, 0.0)   # -1: the start
+        want.append(lowlevel._plan_inside(state, poses, driven))
     sweeps = lowlevel._Sweeps(state, starts, paths)
     assert [sweeps.feasible(j) for j in range(len(paths))] == [w is None for w in want]
     first = next((j for j, w in enumerate(want) if w is None), None)
