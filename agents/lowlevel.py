@@ -190,7 +190,7 @@ class LowLevelParams:
         two-level cars: group param ``tracking_lag_s``, by default one physics substep
         of the scenario). Predicted from a measured pose, the body then runs up to the
         lag times the speed it loses further along the path, and its path starts turned
-        by up to the lag times its turn rate (:func:`tracking_clearance`); the per-tick
+        by up to twice the lag's turn (:func:`tracking_clearance`); the per-tick
         guard keeps that much clearance to W's boundary along the tick and the brake
         after it, the planner that of a brake from the turning speed. Default 0.01 s:
         the world's body follows its wheels through a joint solved once per physics

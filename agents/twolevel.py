@@ -405,7 +405,7 @@ class TwoLevel:
         # neighbour's claim had cut short of our brake path, and the car braked out of
         # them (fig4.20 with start jitter, seed 2: 1.2 cm)
         held = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, ground=self.ground,
-                           grow=self._lag_clearance(speed, kappa, state))
+                           grow=self._lag_clearance(speed, kappa))
         if region.geom_type != "Polygon":
             parts = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
             parts.sort(key=lambda g: (not g.contains(held), -g.area))
@@ -419,16 +419,14 @@ class TwoLevel:
             region = mine
         return tuple((float(a), float(b)) for a, b in list(region.exterior.coords)[:-1])
 
-    def _lag_clearance(self, speed: float, kappa: float, state: TwoLevelMemory) -> float:
+    def _lag_clearance(self, speed: float, kappa: float) -> float:
         """Bound of the low level's :func:`~agents.lowlevel.tracking_clearance` over a full
-        brake from ``speed`` (m/s) at curvature ``kappa`` (1/m), metres: what the region
-        must hold beyond the brake path for the guard to accept braking in it."""
+        brake from ``speed`` (m/s) along the last command's curvature ``kappa`` (1/m),
+        metres: what the region must hold beyond the brake path for the car to brake in it."""
         if not isinstance(self.vehicle, DynamicCar) or self.lag <= 0.0:
             return 0.0
-        last = self.vehicle.curvature_of(state.low.last_command[1])
         s = abs(brake_length(self.vehicle, speed, self.ctx.dt))
-        turn = abs(speed) * max(abs(kappa), abs(last))
-        return float(tracking_clearance(self.vehicle, self.lag, speed, 0.0, kappa, turn, s))
+        return float(tracking_clearance(self.vehicle, self.lag, speed, 0.0, kappa, speed * kappa, s))
 
     def _unstick(self, waypoint: tuple[float, float], plan: Action, region: tuple, obs: Observation,
                  ) -> tuple[float, float]:
