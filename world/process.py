@@ -49,7 +49,7 @@ class WorldLoop:
         if restore is not None:
             self._restore(restore)
         self.r_max = np.array([scenario.agent_group(i).r_max_m for i in range(self.n)])
-        self.radii = np.array([s.radius for s in self.world.specs])
+        self.radii = [float(s.radius) for s in self.world.specs]  # fixed for the run: senses index it
         self.rejected = RejectCounter()
         self.cond = threading.Condition()
         self.alive: set[int] = set()
@@ -189,7 +189,6 @@ class WorldLoop:
             yielding = [self.yielding_at(i, k) for i in range(self.n)]
         xy = [row[:2] for row in pose_rows]
         headings = [row[2] for row in pose_rows]
-        radii = self.radii.tolist()
         silent = [not flag for flag in alive_flags]
         for i, near in enumerate(neighbors_within(poses[:, :2], self.r_max)):
             ids = near.tolist()
@@ -203,7 +202,7 @@ class WorldLoop:
                 velocity=vel_rows[i],
                 neighbor_ids=ids,
                 neighbor_positions=[xy[j] for j in ids],
-                neighbor_radii=[radii[j] for j in ids],
+                neighbor_radii=[self.radii[j] for j in ids],
                 neighbor_yielding=[yielding[j] for j in ids],
                 neighbor_headings=[headings[j] for j in ids],
                 neighbor_silent=[silent[j] for j in ids],
