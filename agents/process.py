@@ -2,7 +2,8 @@
 
 It subscribes its ``sense`` (and ``link`` when its behavior uses the radio), builds an
 :class:`agents.behavior.Observation`, calls the behavior's pure ``step`` and publishes
-``status`` then ``cmd`` (and ``uplink`` / ``yield`` when the behavior asks). Zenoh's
+its ``status``, which carries the command the world integrates (after ``uplink`` /
+``yield`` when the behavior asks). Zenoh's
 callbacks only queue payloads; all decoding and planning happens on the main thread.
 """
 
@@ -24,7 +25,6 @@ import agents.flocking_kernels  # noqa: F401
 from agents.behavior import Action, AgentContext, Observation, behavior_class
 from bus import keys
 from bus.messages import (
-    Cmd,
     Control,
     FormationHeading,
     Link,
@@ -123,7 +123,6 @@ class AgentIO:
         self.radio_alive = False
         self.stop = False
         self.seq: dict[str, int] = {}
-        self.pub_cmd = session.declare_publisher(keys.cmd(run, agent_id), congestion_control=BLOCK)
         self.pub_status = session.declare_publisher(keys.status(run, agent_id), congestion_control=BLOCK)
         self.pub_uplink = session.declare_publisher(keys.uplink(run, agent_id), congestion_control=BLOCK)
         self.pub_yield = session.declare_publisher(keys.yield_notice(run, agent_id), congestion_control=BLOCK)
@@ -207,25 +206,25 @@ class AgentIO:
 
     def publish(self, sense: Sense, action: Action, behavior_name: str, compute_ms: float = 0.0,
                 heading: float | None = None, compute_cpu_ms: float = 0.0) -> None:
-        """Status, uplink, yield, then the command (the world moves on once it has that)."""
+        """Uplink and yield notices, then the status with the command (the world moves on
+        once it has that): one put a tick for most behaviors."""
         k = sense.k
-        # encode_fields: the messages' bytes without building the message objects
-        self.pub_status.put(encode_fields(
-            Status, seq=self._seq("status"), k=k, t=sense.t, id=self.id, behavior=behavior_name, mode=action.mode,
-            waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
-            lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms,
-                                              **({"heading_in": heading} if heading is not None else {})},
-        ))
         if action.uplink_bytes is not None:
             self.pub_uplink.put(encode_fields(Uplink, seq=self._seq("uplink"), k=k, id=self.id,
                                               offered_bytes=int(action.uplink_bytes)))
         if action.yield_until is not None:
             self.pub_yield.put(encode_fields(YieldNotice, seq=self._seq("yield"), k=k, id=self.id,
                                              until_k=int(action.yield_until)))
-        self.pub_cmd.put(encode_fields(Cmd, seq=self._seq("cmd"), k=k, id=self.id, kind=action.cmd_kind,
-                                       u=(float(action.u[0]), float(action.u[1])),
-                                       yield_until=-1 if action.yield_until is None else int(action.yield_until),
-                                       offered_bytes=int(action.uplink_bytes or 0)))
+        # encode_fields: the message's bytes without building the message object
+        self.pub_status.put(encode_fields(
+            Status, seq=self._seq("status"), k=k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
+            u=(float(action.u[0]), float(action.u[1])),
+            yield_until=-1 if action.yield_until is None else int(action.yield_until),
+            offered_bytes=int(action.uplink_bytes or 0), behavior=behavior_name, mode=action.mode,
+            waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
+            lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms,
+                                              **({"heading_in": heading} if heading is not None else {})},
+        ))
 
     def close(self) -> None:
         for sub in self.subs:
@@ -256,7 +255,7 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
 
 
 class Planner:
-    """One planning round per sense: observation -> behavior step -> status and cmd."""
+    """One planning round per sense: observation -> behavior step -> status (with the command)."""
 
     def __init__(self, behavior: Any, vehicle: str, io: AgentIO) -> None:
         self.behavior = behavior

@@ -8,7 +8,7 @@ that subscribes to everything, as commflock's recorder does (it only counts). Th
 real-time factor at dt = 0.1 s is ticks per second over ten.
 
 In the same process, commflock runs the same N with the ``hold`` behavior (its messaging
-floor: a sense, a status and a command per agent and tick, the recorder writing every
+floor: a sense and a status carrying the command per agent and tick, the recorder writing every
 message to the log), so the ratio says what commflock's messaging costs over the bare
 minimum of one process per robot on this machine. Medians over repeats, interleaved.
 

@@ -17,7 +17,6 @@ __all__ = [
     "sense",
     "link",
     "uplink",
-    "cmd",
     "status",
     "events",
     "yield_notice",
@@ -73,11 +72,8 @@ def uplink(run: str, agent_id: int | str) -> str:
     return f"{ROOT}/{run}/agent/{agent_id}/uplink"
 
 
-def cmd(run: str, agent_id: int | str) -> str:
-    return f"{ROOT}/{run}/agent/{agent_id}/cmd"
-
-
 def status(run: str, agent_id: int | str) -> str:
+    """An agent's decision each tick: its command and the state behind it (the world reads it)."""
     return f"{ROOT}/{run}/agent/{agent_id}/status"
 
 

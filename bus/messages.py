@@ -29,7 +29,6 @@ __all__ = [
     "Sense",
     "Link",
     "Uplink",
-    "Cmd",
     "Status",
     "Event",
     "YieldNotice",
@@ -41,6 +40,7 @@ __all__ = [
     "encode",
     "decode",
     "decode_as",
+    "decode_fields",
     "RejectCounter",
 ]
 
@@ -216,7 +216,7 @@ class WorldState(Message):
         "ids; poses (x [m], y [m], theta [rad]); velocities (vx, vy [m/s], omega [rad/s]); "
         "alive (token present); cumulative contact counts; smallest surface gap this tick [m]; "
         "cumulative missed commands; wall-clock timing of the previous tick [ms] (publish, wait, physics); "
-        "bytes each agent offered the radio during the previous tick (relayed from its cmd); "
+        "bytes each agent offered the radio during the previous tick (relayed from its status); "
         "each dynamic car's wheel speed [m/s] (its speed state, signed along the heading)"
     )
     seq: int
@@ -349,50 +349,35 @@ def _cmd_kind(value: Any, name: str) -> str:
 
 
 @dataclass(frozen=True)
-class Cmd(Message):
-    """Actuation of agent ``id`` for tick k.
+class Status(Message):
+    """What agent ``id`` decided at tick k: the command, and the behavior state behind it.
 
-    ``kind`` says how ``u`` reads: ``velocity`` (vx, vy [m/s]), ``unicycle`` (v [m/s],
-    omega [rad/s]), ``car`` (v [m/s], steering [rad]), ``accel`` (a [m/s^2], steering [rad]).
+    One message per agent and tick carries both (version 2; until then a separate
+    ``cmd`` message carried the command): a single put per tick, and the command and the
+    state that explains it can never arrive apart. The world acts on the command fields;
+    ``cmd_kind`` says how ``u`` reads: ``velocity`` (vx, vy [m/s]), ``unicycle``
+    (v [m/s], omega [rad/s]), ``car`` (v [m/s], steering [rad]), ``accel``
+    (a [m/s^2], steering [rad]).
     """
 
-    TYPE: ClassVar[str] = "cmd"
-    DOC: ClassVar[str] = (
-        "kind (velocity|unicycle|car|accel) and the two inputs u for tick k; yield_until: the last tick "
-        "the agent stands still yielding (§4.3.3), -1 if it does not yield; offered_bytes: what it "
-        "offers the radio from its buffer during the tick (also on uplink)"
-    )
-    seq: int
-    k: int
-    id: int
-    kind: str
-    u: tuple[float, float]
-    yield_until: int = -1
-    offered_bytes: int = 0
-    SCHEMA: ClassVar[Mapping[str, Check]] = {
-        "seq": _int,
-        "k": _int,
-        "id": _int,
-        "kind": _cmd_kind,
-        "u": _vector(2),
-        "yield_until": _int,
-        "offered_bytes": _int,
-    }
-
-
-@dataclass(frozen=True)
-class Status(Message):
-    """Behavior state of agent ``id`` after planning at tick k."""
-
     TYPE: ClassVar[str] = "status"
+    VERSION: ClassVar[int] = 2
     DOC: ClassVar[str] = (
-        "behavior name, mode, waypoint [m] (None when not planning), safe region "
-        "(polygon vertices [m]), buffer [bytes], lag [m], and behavior-specific scalars"
+        "the command of tick k: cmd_kind (velocity|unicycle|car|accel) and its two inputs u; "
+        "yield_until: the last tick the agent stands still yielding (§4.3.3), -1 if it does not yield; "
+        "offered_bytes: what it offers the radio from its buffer during the tick (also on uplink). "
+        "Then the behavior state behind it: behavior name, mode, waypoint [m] (None when not "
+        "planning), safe region (polygon vertices [m]), buffer [bytes], lag [m], and "
+        "behavior-specific scalars"
     )
     seq: int
     k: int
     t: float
     id: int
+    cmd_kind: str
+    u: tuple[float, float]
+    yield_until: int
+    offered_bytes: int
     behavior: str
     mode: str
     waypoint: tuple[float, float] | None
@@ -405,6 +390,10 @@ class Status(Message):
         "k": _int,
         "t": _float,
         "id": _int,
+        "cmd_kind": _cmd_kind,
+        "u": _vector(2),
+        "yield_until": _int,
+        "offered_bytes": _int,
         "behavior": _str,
         "mode": _str,
         "waypoint": _optional(_vector(2)),
@@ -512,7 +501,6 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         Sense,
         Link,
         Uplink,
-        Cmd,
         Status,
         Event,
         YieldNotice,
@@ -624,6 +612,36 @@ def decode_as(payload: bytes, cls: type[Message]) -> Message:
     return message
 
 
+def decode_fields(payload: bytes, cls: type[Message], names: tuple[str, ...]) -> tuple:
+    """The checked values of the fields ``names`` of a ``cls`` payload, in that order.
+
+    For a reader that acts on a few fields of a long message (the world reads the command
+    of each ``status``, not its safe region): type, version and the named fields are
+    checked as :func:`decode` checks them, the rest is left to the log's readers. Raises
+    :class:`MessageError` as :func:`decode` does; no message object is built.
+    """
+    try:
+        raw = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several unrelated types on garbage
+        raise MessageError(f"not msgpack: {exc.__class__.__name__}") from None
+    if not isinstance(raw, dict):
+        raise MessageError(f"expected a map, got {type(raw).__name__}")
+    if raw.get("_t") != cls.TYPE:
+        raise MessageError(f"expected {cls.TYPE}, got {raw.get('_t')!r}")
+    if raw.get("_v") != cls.VERSION:
+        raise MessageError(f"{cls.TYPE}: unsupported version {raw.get('_v')!r} (expected {cls.VERSION})")
+    schema = cls.SCHEMA
+    values = []
+    for name in names:
+        if name not in raw:
+            raise MessageError(f"{cls.TYPE}: missing field '{name}'")
+        try:
+            values.append(schema[name](raw[name], name))
+        except MessageError as exc:
+            raise MessageError(f"{cls.TYPE}: {exc}") from None
+    return tuple(values)
+
+
 class RejectCounter:
     """Counts payloads a loop dropped, by reason (the first words of the error).
 
@@ -667,6 +685,14 @@ class RejectCounter:
         """Decode as ``cls``, or count the rejection and return None."""
         try:
             return decode_as(payload, cls)
+        except MessageError as exc:
+            self.reject(exc)
+            return None
+
+    def decode_fields(self, payload: bytes, cls: type[Message], names: tuple[str, ...]) -> tuple | None:
+        """:func:`decode_fields`, or count the rejection and return None."""
+        try:
+            return decode_fields(payload, cls, names)
         except MessageError as exc:
             self.reject(exc)
             return None

@@ -35,7 +35,7 @@ members-declare    everyone   both      declare_subscriber, declare_liveliness_s
 members-receive    everyone   egress    put, liveliness_token, declare_queryable, query,
                                         reply on ``P/**`` (what the router delivers)
 members-query      everyone   ingress   query on ``P/radio/**``
-agent-<i>-put      agent-<i>  ingress   put on ``P/agent/<i>/{cmd,status,uplink,yield}``
+agent-<i>-put      agent-<i>  ingress   put on ``P/agent/<i>/{status,uplink,yield}``
 agent-<i>-token    agent-<i>  ingress   liveliness_token on ``P/alive/agent/<i>``
 world-put          world      ingress   put on ``P/clock``, ``P/world/state``, ``P/agent/*/sense``
 radio-put          radio      ingress   put on ``P/agent/*/link``, ``P/radio/**``
@@ -87,7 +87,7 @@ IdentityMatch = Literal["username", "cert", "both"]
 """How an agent's identity is matched: its usrpwd user name, its certificate common
 name (mTLS), or both at once (the session must carry both, and both must name it)."""
 
-AGENT_KEYS = ("cmd", "status", "uplink", "yield")
+AGENT_KEYS = ("status", "uplink", "yield")
 """The keys under ``agent/<id>/`` that only agent ``<id>`` publishes."""
 
 TLS = "transport/link/tls"
@@ -253,7 +253,7 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
         The run's name; nothing outside ``commflock/<run>/`` is allowed.
     agent_ids : iterable of int
         The agents that connect to this router; each may publish only on its own
-        ``agent/<id>/{cmd,status,uplink,yield}`` and declare only its own ``alive`` token.
+        ``agent/<id>/{status,uplink,yield}`` and declare only its own ``alive`` token.
     roles : RoleIdentities
         Identities of world, radio, orchestrator and recorder (those that connect here).
     match : {"username", "cert", "both"}

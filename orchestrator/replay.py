@@ -4,8 +4,8 @@
 ``commflock replay --check`` both call it): for every agent it rebuilds the behavior as
 the agent process did, feeds it the inputs it received (``sense``, ``link``, earlier
 the yielding neighbours each ``sense`` reports) in the order it answered them, and compares every output with the
-recorded ``cmd`` and ``status`` bit for bit (which neighbours yield comes with each
-``sense``). A restarted agent (its sequence numbers
+recorded ``status`` bit for bit: the command it carries and the mode, waypoint and safe
+region (which neighbours yield comes with each ``sense``). A restarted agent (its sequence numbers
 start again from 0) is re-created at the tick it rejoined, as the real one was.
 """
 
@@ -18,7 +18,7 @@ from typing import Any
 
 from bus.errors import LogError
 from bus.log import LogContents, key_matches, read_log
-from bus.messages import Cmd, Link, Sense, Status
+from bus.messages import Link, Sense, Status
 
 __all__ = ["Mismatch", "CheckReport", "check_log", "replay_log"]
 
@@ -101,37 +101,31 @@ def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observat
     for s in _decoded(log, f"{prefix}/sense", Sense):
         senses.setdefault(s.k, []).append(s)
     links = {m.k: m for m in _decoded(log, f"{prefix}/link", Link)}
-    cmds = _decoded(log, f"{prefix}/cmd", Cmd)
     statuses = _decoded(log, f"{prefix}/status", Status)
     behavior = state = None
     used: dict[int, int] = {}
-    for index, cmd in enumerate(cmds):
-        if cmd.seq == 0 or behavior is None:  # a new incarnation of the agent
+    for st in statuses:
+        if st.seq == 0 or behavior is None:  # a new incarnation of the agent
             behavior = make_behavior(agent, scenario_dict)
             state = behavior.initial_state()
-        candidates = senses.get(cmd.k, [])
-        nth = used.get(cmd.k, 0)
+        candidates = senses.get(st.k, [])
+        nth = used.get(st.k, 0)
         if nth >= len(candidates):
-            return Mismatch(agent, cmd.k, "sense", "a cmd for this tick", "no recorded sense")
-        used[cmd.k] = nth + 1
+            return Mismatch(agent, st.k, "sense", "a status for this tick", "no recorded sense")
+        used[st.k] = nth + 1
         sense = candidates[nth]
-        if index < len(statuses) and "heading_in" in statuses[index].extra:
-            heading = float(statuses[index].extra["heading_in"])  # the operator's input it had
-        else:
-            heading = None
-        obs = observation_from(sense, links.get(cmd.k) if behavior.needs_radio else None, heading)
+        heading = float(st.extra["heading_in"]) if "heading_in" in st.extra else None  # the operator's input it had
+        obs = observation_from(sense, links.get(st.k) if behavior.needs_radio else None, heading)
         state, action = step(behavior, state, obs)
         report.steps += 1
         recomputed = (action.cmd_kind, (float(action.u[0]), float(action.u[1])))
-        if (cmd.kind, cmd.u) != recomputed:
-            return Mismatch(agent, cmd.k, "cmd", (cmd.kind, cmd.u), recomputed)
-        if index < len(statuses):
-            st = statuses[index]
-            got = (action.mode, action.waypoint and tuple(map(float, action.waypoint)),
-                   tuple(tuple(map(float, p)) for p in action.safe_region))
-            want = (st.mode, st.waypoint, st.safe_region)
-            if got != want:
-                return Mismatch(agent, cmd.k, "status", want, got)
+        if (st.cmd_kind, st.u) != recomputed:
+            return Mismatch(agent, st.k, "cmd", (st.cmd_kind, st.u), recomputed)
+        got = (action.mode, action.waypoint and tuple(map(float, action.waypoint)),
+               tuple(tuple(map(float, p)) for p in action.safe_region))
+        want = (st.mode, st.waypoint, st.safe_region)
+        if got != want:
+            return Mismatch(agent, st.k, "status", want, got)
     return None
 
 

@@ -1,7 +1,7 @@
 """``summary.json`` and ``trajectories.csv``, computed from the log and nothing else.
 
 The world's ``world/state`` messages carry every pose and the world's own contact
-counts; agents' ``cmd`` and ``status`` say what they did; ``events`` say what the
+counts; agents' ``status`` messages say what they did (each carries its command); ``events`` say what the
 orchestrator saw. Deriving the outputs from the log means a summary can never claim
 something the recording does not show.
 """
@@ -113,7 +113,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
     unplanned_deaths = [{"target": e.target, **e.detail} for e in events
                         if e.kind == "death" and "fault" not in e.detail]
     cmd_counts: dict[int, int] = {}
-    for rec in log.iter_messages("commflock/*/agent/*/cmd"):
+    for rec in log.iter_messages("commflock/*/agent/*/status"):  # each carries the tick's command
         agent = int(rec.key.split("/")[3])
         cmd_counts[agent] = cmd_counts.get(agent, 0) + 1
     base_totals: dict[str, int] = {}
@@ -191,7 +191,7 @@ def _buffer_losses(log: LogContents, faults: list[dict[str, Any]]) -> None:
 
 
 def _families(key_counts: dict[str, tuple[int, int]]) -> dict[str, int]:
-    """Message counts per key with agent ids folded: ``agent/*/cmd`` etc."""
+    """Message counts per key with agent ids folded: ``agent/*/status`` etc."""
     out: dict[str, int] = {}
     for key, (count, _) in key_counts.items():
         parts = key.split("/")[2:]

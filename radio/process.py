@@ -110,7 +110,7 @@ class RadioLoop:
             return
         k = state.k
         # The offers of tick k-1 come relayed in this state (the world took them from each
-        # agent's cmd), so they are complete and the same in every run; the agents' own
+        # agent's status), so they are complete and the same in every run; the agents' own
         # uplink messages are the record of them.
         delivered = np.zeros(self.n, dtype=np.int64)
         for agent, offered in enumerate(state.offered_bytes[: self.n]):

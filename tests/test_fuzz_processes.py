@@ -45,7 +45,7 @@ def _garbage(rng):
     yield msgpack.packb({"_t": "sense", "_v": 1, "seq": "x"})
     yield msgpack.packb([1, 2, {"a": None}])
     yield encode(Clock(seq=0, k=-5, t=0.0, dt=0.1))
-    yield msgpack.packb({"_t": "cmd", "_v": 99})
+    yield msgpack.packb({"_t": "status", "_v": 99})
     yield msgpack.packb({"_t": "sense", "_v": 1, "seq": 3, "k": 2**63, "t": 1e300})  # times beyond the log's
 
 
@@ -63,7 +63,7 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
         "agent": [keys.sense(run_name, i) for i in range(3)] + [keys.link(run_name, i) for i in range(3)],
         # station agents are not steerable, so nobody subscribes: sent, harmless, not counted
         "nobody": [keys.formation_heading(run_name)],
-        "world": [keys.cmd(run_name, i) for i in range(3)],
+        "world": [keys.status(run_name, i) for i in range(3)],
         "radio": [keys.world_state(run_name)] + [keys.uplink(run_name, i) for i in range(3)],
     }
     sent = {role: 0 for role in targets}

@@ -6,9 +6,9 @@ from hypothesis import given, settings, strategies as st
 
 from bus.errors import MessageError
 from bus.messages import (
-    MESSAGE_TYPES, BaseReceived, Clock, Cmd, Control, Event, FormationHeading, Link, ProcessStats, RejectCounter,
+    MESSAGE_TYPES, BaseReceived, Clock, Control, Event, FormationHeading, Link, ProcessStats, RejectCounter,
     Sense, Status,
-    Uplink, WorldState, YieldNotice, decode, decode_as, encode,
+    Uplink, WorldState, YieldNotice, decode, decode_as, decode_fields, encode,
 )
 
 EXAMPLES = [
@@ -21,11 +21,11 @@ EXAMPLES = [
     Link(seq=0, k=1, t=0.1, id=2, rssi_dbm=-71, snr_db=9.5, prr=0.8, capacity_bps=15000.0, delivered_bytes=120),
     Link(seq=0, k=1, t=0.1, id=2, rssi_dbm=None, snr_db=-20.0, prr=0.0, capacity_bps=0.0, delivered_bytes=0),
     Uplink(seq=0, k=1, id=2, offered_bytes=50),
-    Cmd(seq=9, k=4, id=0, kind="velocity", u=(0.5, -0.5)),
-    Status(seq=1, k=4, t=0.4, id=0, behavior="goto", mode="driving", waypoint=(1.0, 1.0),
+    Status(seq=1, k=4, t=0.4, id=0, cmd_kind="car", u=(0.5, -0.5), yield_until=9, offered_bytes=30,
+           behavior="goto", mode="driving", waypoint=(1.0, 1.0),
            safe_region=((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), buffer_bytes=10, lag_m=-0.2, extra={"a": 1.5, "b": True}),
-    Status(seq=1, k=4, t=0.4, id=0, behavior="hold", mode="", waypoint=None, safe_region=(), buffer_bytes=0,
-           lag_m=0.0),
+    Status(seq=1, k=4, t=0.4, id=0, cmd_kind="velocity", u=(0.0, 0.0), yield_until=-1, offered_bytes=0,
+           behavior="hold", mode="", waypoint=None, safe_region=(), buffer_bytes=0, lag_m=0.0),
     Event(seq=0, wall_s=1.5, k=10, kind="death", target="agent/3", detail={"at_s": 1.4}),
     YieldNotice(seq=0, k=3, id=4, until_k=4),
     FormationHeading(seq=0, alpha=1.2),
@@ -87,8 +87,8 @@ def test_wrong_version_and_type_rejected():
     raw["_t"] = "nonsense"
     with pytest.raises(MessageError, match="unknown message type"):
         decode(msgpack.packb(raw))
-    with pytest.raises(MessageError, match="expected cmd"):
-        decode_as(encode(EXAMPLES[0]), Cmd)
+    with pytest.raises(MessageError, match="expected status"):
+        decode_as(encode(EXAMPLES[0]), Status)
 
 
 def test_nan_and_bool_are_not_numbers():
@@ -146,14 +146,14 @@ def test_random_bytes_never_escape_as_other_exceptions(payload):
                     max_leaves=20))
 def test_wrong_schema_msgpack_is_counted(value):
     counter = RejectCounter()
-    assert counter.decode(msgpack.packb(value), Cmd) is None
+    assert counter.decode(msgpack.packb(value), Status) is None
     assert counter.total == 1
 
 
 def test_reject_counter_counts_by_reason():
     counter = RejectCounter()
     counter.decode(b"\xc1", Clock)
-    counter.decode(encode(EXAMPLES[0]), Cmd)
+    counter.decode(encode(EXAMPLES[0]), Status)
     assert counter.total == 2
     assert sum(counter.by_reason.values()) == 2
 
@@ -179,3 +179,45 @@ def test_encode_fields_refuses_what_the_constructor_refuses():
         encode_fields(Clock, seq=0, k=1, t=0.1)
     with pytest.raises(TypeError, match="unknown fields \\['dt_s'\\]"):
         encode_fields(Clock, seq=0, k=1, t=0.1, dt=0.1, dt_s=0.1)
+
+
+COMMAND = ("k", "id", "cmd_kind", "u", "yield_until", "offered_bytes")
+_STATUS = next(m for m in EXAMPLES if isinstance(m, Status) and m.waypoint is not None)
+
+
+def test_decode_fields_reads_the_named_fields_checked():
+    assert decode_fields(encode(_STATUS), Status, COMMAND) == (4, 0, "car", (0.5, -0.5), 9, 30)
+    # a field the reader does not ask for is not checked (the log's readers check it)
+    raw = _wire(_STATUS)
+    raw["safe_region"] = "not a polygon"
+    assert decode_fields(msgpack.packb(raw), Status, COMMAND)[2] == "car"
+    with pytest.raises(MessageError):
+        decode(msgpack.packb(raw))
+
+
+@pytest.mark.parametrize("change, reason", [
+    ({"cmd_kind": "teleport"}, "cmd_kind"),
+    ({"u": [0.5]}, "u"),
+    ({"u": [float("nan"), 0.0]}, "NaN"),
+    ({"k": 1.5}, "k"),
+    ({"_v": 1}, "unsupported version 1"),
+    ({"_t": "sense"}, "expected status"),
+])
+def test_decode_fields_refuses_a_bad_command(change, reason):
+    raw = {**_wire(_STATUS), **change}
+    with pytest.raises(MessageError, match=reason):
+        decode_fields(msgpack.packb(raw), Status, COMMAND)
+    counter = RejectCounter()
+    assert counter.decode_fields(msgpack.packb(raw), Status, COMMAND) is None
+    assert counter.total == 1
+
+
+def test_decode_fields_refuses_a_missing_command_field_and_garbage():
+    raw = _wire(_STATUS)
+    del raw["u"]
+    with pytest.raises(MessageError, match="missing field 'u'"):
+        decode_fields(msgpack.packb(raw), Status, COMMAND)
+    with pytest.raises(MessageError, match="not msgpack"):
+        decode_fields(b"\xc1", Status, COMMAND)
+    with pytest.raises(MessageError, match="expected a map"):
+        decode_fields(msgpack.packb([1, 2]), Status, COMMAND)

@@ -4,12 +4,13 @@ import json
 import subprocess
 import sys
 import threading
+from dataclasses import replace
 
 import pytest
 import zenoh
 
 from bus.log import LogWriter, read_log
-from bus.messages import Cmd, decode_as, encode
+from bus.messages import Status, decode_as, encode
 from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
 from common import run
 from orchestrator.inspect_log import inspect_log
@@ -40,11 +41,10 @@ def test_tampered_command_is_caught(crossing_run, tmp_path):
     with LogWriter(tampered, metadata=log.metadata) as out:
         for rec in log.records:
             payload = rec.payload
-            if not done and rec.key.endswith("/agent/3/cmd"):
-                cmd = decode_as(payload, Cmd)
-                if cmd.k == 20:
-                    payload = encode(Cmd(seq=cmd.seq, k=cmd.k, id=cmd.id, kind=cmd.kind,
-                                         u=(cmd.u[0] + 1e-12, cmd.u[1])))
+            if not done and rec.key.endswith("/agent/3/status"):
+                status = decode_as(payload, Status)
+                if status.k == 20:
+                    payload = encode(replace(status, u=(status.u[0] + 1e-12, status.u[1])))
                     done = True
             out.write(rec.key, payload, log_time_ns=rec.log_time_ns, publish_time_ns=rec.publish_time_ns)
     report = check_log(tampered)

@@ -10,7 +10,7 @@ import pytest
 
 from bus import keys
 from bus.log import read_log
-from bus.messages import Clock, Cmd, decode_as
+from bus.messages import Clock, Status, decode_as
 from bus.session import free_loopback_endpoint
 from common import open_client, processes_of_run, read_trajectories, run, small_scenario
 
@@ -26,8 +26,8 @@ def test_six_agents_fifty_ticks(tmp_path):
     log = read_log(tmp_path / "log.mcap")
     assert not log.truncated
     for agent in range(6):
-        ticks = {decode_as(r.payload, Cmd).k for r in log.iter_messages(keys.cmd(result.run, agent))}
-        assert set(range(50)) <= ticks, f"agent {agent} missing cmd for ticks {set(range(50)) - ticks}"
+        ticks = {decode_as(r.payload, Status).k for r in log.iter_messages(keys.status(result.run, agent))}
+        assert set(range(50)) <= ticks, f"agent {agent} missing a status (its command) for ticks {set(range(50)) - ticks}"
     assert summary["deadline_misses"] == 0
     assert summary["messages"]["count"] == len(log.records)
     assert summary["messages"]["lost_in_transport"] == 0 and summary["messages"]["rejected"] == 0

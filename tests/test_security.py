@@ -139,7 +139,7 @@ def test_policy_lets_each_agent_put_only_on_its_own_keys():
     assert len(rules) == len(policy["rules"]), "rule ids must be unique"
     assert rules["agent-3-put"] == {"id": "agent-3-put", "permission": "allow", "flows": ["ingress"],
                                     "messages": ["put"],
-                                    "key_exprs": [keys.cmd(RUN, 3), keys.status(RUN, 3), keys.uplink(RUN, 3),
+                                    "key_exprs": [keys.status(RUN, 3), keys.uplink(RUN, 3),
                                                   keys.yield_notice(RUN, 3)]}
     assert rules["agent-3-token"]["key_exprs"] == [keys.alive(RUN, "agent", 3)]
     subjects = {s["id"]: s for s in policy["subjects"]}
@@ -163,7 +163,7 @@ def test_policy_identities_and_routers():
     assert subjects["router-0"] == {"id": "router-0", "cert_common_names": ["site-a"]}
     deny = [r for r in both["rules"] if r["permission"] == "deny"]
     assert [r["id"] for r in deny] == ["router-no-spoof"]
-    assert keys.cmd(RUN, 3) in deny[0]["key_exprs"] and keys.sense(RUN, 3) not in deny[0]["key_exprs"]
+    assert keys.status(RUN, 3) in deny[0]["key_exprs"] and keys.sense(RUN, 3) not in deny[0]["key_exprs"]
     with pytest.raises(CommflockError, match="more than one"):
         access_control_policy(RUN, [3], routers=["agent-3"])
     with pytest.raises(CommflockError, match="run name"):
@@ -241,7 +241,7 @@ def test_only_agent_3_moves_agent_3(secured_router):
     try:
         world = client("world")
         cmds, tokens = Inbox(), Tokens()
-        keep(world.declare_subscriber(f"commflock/{RUN}/agent/*/cmd", cmds))
+        keep(world.declare_subscriber(f"commflock/{RUN}/agent/*/status", cmds))
         keep(world.liveliness().declare_subscriber(f"commflock/{RUN}/alive/agent/*", tokens, history=True))
         keep(world.liveliness().declare_token(keys.alive(RUN, "world", 0)))  # after the subscriptions
 
@@ -252,7 +252,7 @@ def test_only_agent_3_moves_agent_3(secured_router):
         assert wait_token(agent3, keys.alive(RUN, "world", 0)), "agent 3 never saw the world"
         assert tokens.wait_for(keys.alive(RUN, "agent", 3)), "the world never saw agent 3's token"
         for i in range(10):
-            agent3.put(keys.cmd(RUN, 3), b"legit-%d" % i)
+            agent3.put(keys.status(RUN, 3), b"legit-%d" % i)
         assert cmds.wait_for(b"legit-9")
         assert {b"legit-%d" % i for i in range(10)} <= cmds.payloads()  # 10/10 delivered
         world.put(keys.sense(RUN, 3), b"sense-3")
@@ -262,10 +262,10 @@ def test_only_agent_3_moves_agent_3(secured_router):
         agent4 = client("agent-4")
         assert wait_token(agent4, keys.alive(RUN, "world", 0))
         for i in range(10):
-            agent4.put(keys.cmd(RUN, 3), b"spoof-%d" % i)
+            agent4.put(keys.status(RUN, 3), b"spoof-%d" % i)
         agent4.put(keys.sense(RUN, 3), b"spoof-sense")
         keep(agent4.liveliness().declare_token(keys.alive(RUN, "agent", 5)))  # not its token either
-        agent4.put(keys.cmd(RUN, 4), b"sentinel-4")  # reaches the world and agent 3 behind the spoofs
+        agent4.put(keys.status(RUN, 4), b"sentinel-4")  # reaches the world and agent 3 behind the spoofs
         keep(agent4.liveliness().declare_token(keys.alive(RUN, "agent", 4)))
         assert cmds.wait_for(b"sentinel-4"), "agent 4's own command was not delivered to the world"
         assert at3.wait_for(b"sentinel-4")
@@ -304,17 +304,17 @@ def test_identity_must_match_on_both_counts(pki, dictionary):
         world = open_bus("client", connect=[endpoint], extra=_client_extra("both-mtls", pki, "world"))
         sessions.append(world)
         cmds = Inbox()
-        keep(world.declare_subscriber(f"commflock/{RUN}/agent/*/cmd", cmds))
+        keep(world.declare_subscriber(f"commflock/{RUN}/agent/*/status", cmds))
         keep(world.liveliness().declare_token(keys.alive(RUN, "world", 0)))
         mixed = open_bus("client", connect=[endpoint],
                          extra=_client_extra("both-mtls", pki, "agent-3", cert_name="agent-4"))
         sessions.append(mixed)
-        mixed.put(keys.cmd(RUN, 3), b"mixed-3")
-        mixed.put(keys.cmd(RUN, 4), b"mixed-4")
+        mixed.put(keys.status(RUN, 3), b"mixed-3")
+        mixed.put(keys.status(RUN, 4), b"mixed-4")
         agent4 = open_bus("client", connect=[endpoint], extra=_client_extra("both-mtls", pki, "agent-4"))
         sessions.append(agent4)
         assert wait_token(agent4, keys.alive(RUN, "world", 0))
-        agent4.put(keys.cmd(RUN, 4), b"sentinel")
+        agent4.put(keys.status(RUN, 4), b"sentinel")
         assert cmds.wait_for(b"sentinel"), "the genuine agent 4 was not delivered"
         # the mixed session may send nothing at all, so no sentinel can follow its puts on
         # the same session: a short bounded wait for what must not arrive
@@ -395,7 +395,7 @@ def test_two_sites_over_mtls_with_access_control_at_the_agents_site(pki, diction
         world = open_bus("client", connect=[a_local])  # local to site A: plain loopback
         sessions.append(world)
         cmds = Inbox()
-        keep(world.declare_subscriber(f"commflock/{RUN}/agent/*/cmd", cmds))
+        keep(world.declare_subscriber(f"commflock/{RUN}/agent/*/status", cmds))
         keep(world.liveliness().declare_token(keys.alive(RUN, "world", 0)))
 
         def agent(name):
@@ -415,18 +415,18 @@ def test_two_sites_over_mtls_with_access_control_at_the_agents_site(pki, diction
             assert wait_token(s, keys.alive(RUN, "world", 0)), "site B never saw the world of site A"
         assert wait_token(world, keys.alive(RUN, "agent", 3)) and wait_token(world, keys.alive(RUN, "recorder", 0))
 
-        agent3.put(keys.cmd(RUN, 3), b"legit")
+        agent3.put(keys.status(RUN, 3), b"legit")
         assert cmds.wait_for(b"legit") and seen_at_b.wait_for(b"legit")
         world.put(keys.sense(RUN, 3), b"sense-3")  # A -> B: accepted from the router named site-a
         assert senses.wait_for(b"sense-3") and seen_at_b.wait_for(b"sense-3")
 
-        agent4.put(keys.cmd(RUN, 3), b"spoof")
-        agent4.put(keys.cmd(RUN, 4), b"sentinel")
+        agent4.put(keys.status(RUN, 3), b"spoof")
+        agent4.put(keys.status(RUN, 4), b"sentinel")
         assert cmds.wait_for(b"sentinel")
         assert b"spoof" not in cmds.payloads()
         # from site A's side, a put on agent 3's key is refused by site B: its agents' keys
         # can only come from its own agents. The sentinel takes the same way behind it.
-        world.put(keys.cmd(RUN, 3), b"spoof-from-a")
+        world.put(keys.status(RUN, 3), b"spoof-from-a")
         world.put(keys.sense(RUN, 3), b"sense-3b")
         assert seen_at_b.wait_for(b"sense-3b")
         assert not {b"spoof", b"spoof-from-a"} & seen_at_b.payloads()
@@ -461,13 +461,13 @@ def test_cli_router_enforces_the_policy(pki, dictionary, tmp_path):
         world = open_bus("client", connect=[endpoint], extra=_client_extra("usrpwd-mtls", pki, "world"))
         sessions.append(world)
         cmds = Inbox()
-        keep(world.declare_subscriber(f"commflock/{RUN}/agent/*/cmd", cmds))
+        keep(world.declare_subscriber(f"commflock/{RUN}/agent/*/status", cmds))
         keep(world.liveliness().declare_token(keys.alive(RUN, "world", 0)))
         agent4 = open_bus("client", connect=[endpoint], extra=client_setup(agent_opts, [endpoint]).extra)
         sessions.append(agent4)
         assert wait_token(agent4, keys.alive(RUN, "world", 0))
-        agent4.put(keys.cmd(RUN, 3), b"spoof")
-        agent4.put(keys.cmd(RUN, 4), b"sentinel")
+        agent4.put(keys.status(RUN, 3), b"spoof")
+        agent4.put(keys.status(RUN, 4), b"sentinel")
         assert cmds.wait_for(b"sentinel") and b"spoof" not in cmds.payloads()
     finally:
         for s in reversed(sessions):
@@ -496,7 +496,7 @@ def test_secure_two_site_run(pki, dictionary, tmp_path):
     and login must both name the agent) linked to it, agents 4 and 5 at B over mTLS with
     their logins: the run completes with every command of the remote agents."""
     from bus.log import read_log
-    from bus.messages import Cmd, decode_as
+    from bus.messages import Status, decode_as
     from common import sites_scenario
     from orchestrator.run import RunOptions, run_scenario
 
@@ -539,7 +539,7 @@ def test_secure_two_site_run(pki, dictionary, tmp_path):
     assert result.summary["agents"]["alive_at_end"] == 6, errors
     log = read_log(tmp_path / "out" / "log.mcap")
     for agent in range(6):
-        ticks = {decode_as(r.payload, Cmd).k for r in log.iter_messages(keys.cmd(run_name, agent))}
+        ticks = {decode_as(r.payload, Status).k for r in log.iter_messages(keys.status(run_name, agent))}
         assert set(range(30)) <= ticks, f"agent {agent} missed ticks"
     assert result.summary["deadline_misses"] == 0
     assert all(p.returncode == 0 for p in procs[2:]), errors

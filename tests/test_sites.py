@@ -7,7 +7,7 @@ import pytest
 
 from bus import keys
 from bus.log import read_log
-from bus.messages import Cmd, decode_as
+from bus.messages import Status, decode_as
 from bus.session import free_loopback_endpoint
 from common import sites_scenario
 from orchestrator.run import RunOptions, run_scenario
@@ -39,7 +39,7 @@ def test_remote_agents_join_through_a_second_router(tmp_path):
     assert result.summary["agents"]["alive_at_end"] == 6
     log = read_log(tmp_path / "out" / "log.mcap")
     for agent in range(6):
-        ticks = {decode_as(r.payload, Cmd).k for r in log.iter_messages(keys.cmd(run_name, agent))}
+        ticks = {decode_as(r.payload, Status).k for r in log.iter_messages(keys.status(run_name, agent))}
         assert set(range(30)) <= ticks, f"agent {agent} missed ticks"
     assert result.summary["deadline_misses"] == 0
     assert all(p.returncode == 0 for p in procs[1:])

@@ -2,7 +2,8 @@
 paces the run (lock-step or real time).
 
 Lock-step (deterministic): at tick k the world publishes ``clock``, ``world/state`` and
-every agent's ``sense``; it then waits for ``cmd k`` from every agent whose liveliness
+every agent's ``sense``; it then waits for the command of tick k (``status k``, which
+carries it) from every agent whose liveliness
 token was present when tick k was published (and still is), up to ``deadline_s`` of wall
 time; a missing command means brake and is counted; then it integrates one tick.
 
@@ -14,13 +15,13 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import zenoh
 
 from bus import keys
-from bus.messages import Clock, Cmd, Control, RejectCounter, Sense, WorldState
+from bus.messages import Clock, Control, RejectCounter, Sense, Status, WorldState
 from bus.scenario import Scenario, scenario_from_dict, start_positions
 from bus.proc import become_process, publish_stats
 from bus.publish import SequencedPublishers
@@ -31,6 +32,20 @@ from world.sensing import neighbors_within
 __all__ = ["main", "WorldLoop"]
 
 STALE_TICKS = 2
+
+#: the fields of an agent's status the world acts on (it checks these, not the rest)
+COMMAND_FIELDS = ("k", "id", "cmd_kind", "u", "yield_until", "offered_bytes")
+
+
+class Command(NamedTuple):
+    """An agent's command for tick ``k``, as its status carried it."""
+
+    k: int
+    id: int
+    kind: str
+    u: tuple[float, float]
+    yield_until: int
+    offered_bytes: int
 
 
 class WorldLoop:
@@ -53,7 +68,7 @@ class WorldLoop:
         self.rejected = RejectCounter()
         self.cond = threading.Condition()
         self.alive: set[int] = set()
-        self.latest: dict[int, Cmd] = {}
+        self.latest: dict[int, Command] = {}
         self.yields: dict[int, tuple[int, int]] = {}
         self.offered = [0] * self.n  # bytes offered during the tick last integrated  # agent -> (tick announced, last tick yielding)
         self.stop = False
@@ -62,7 +77,7 @@ class WorldLoop:
         self.resumed: dict[int, set[int]] = {}
         self.k = self.k0
         self.publishers = SequencedPublishers(session)
-        # Lock-step: the agents whose cmd of tick ``awaited_k`` has not come yet. The
+        # Lock-step: the agents whose command of tick ``awaited_k`` has not come yet. The
         # callbacks shrink it and wake the main thread only when it empties (before,
         # every command woke it to rescan all agents: N wake-ups and N^2 checks a tick).
         self.awaited_k = -1
@@ -85,9 +100,13 @@ class WorldLoop:
         self.deadline_misses = int(state["deadline_misses"])
 
     # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
-    def on_cmd(self, sample: zenoh.Sample) -> None:
-        msg = self.rejected.decode(sample.payload.to_bytes(), Cmd)
-        if msg is None or not (0 <= msg.id < self.n):
+    def on_status(self, sample: zenoh.Sample) -> None:
+        """An agent's status: keep the command it carries (only those fields are read)."""
+        fields = self.rejected.decode_fields(sample.payload.to_bytes(), Status, COMMAND_FIELDS)
+        if fields is None:
+            return
+        msg = Command(*fields)
+        if not (0 <= msg.id < self.n):
             return
         with self.cond:
             prev = self.latest.get(msg.id)
@@ -211,7 +230,7 @@ class WorldLoop:
         return expected
 
     def wait_for_commands(self, k: int, expected: set[int]) -> None:
-        """Lock-step: block until every expected, still-alive agent sent cmd k, or the deadline."""
+        """Lock-step: block until every expected, still-alive agent sent its status k, or the deadline."""
         deadline = time.monotonic() + self.scenario.deadline_s
         with self.cond:
             self.awaited_k = k
@@ -305,7 +324,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
     with zenoh.open(zenoh_config(bus)) as session:
         loop = WorldLoop(run, scenario, session, restore=restore, barriers=frozenset(barriers))
         subs = [
-            session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/cmd", loop.on_cmd),
+            session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/status", loop.on_status),
             session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive, history=True),
             session.declare_subscriber(keys.control(run), loop.on_control),
         ]
