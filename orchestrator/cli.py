@@ -471,8 +471,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             print(f"agent {m.agent}: first mismatch at tick {m.k} in {m.what}: recorded {m.recorded!r}, "
                   f"recomputed {m.recomputed!r}")
         verdict = "ok" if report.ok else "MISMATCH"
+        lost = f", {report.lost} status(es) lost in transport (steps placed from the senses)" if report.lost else ""
         print(f"replay check {verdict}: {report.steps} steps of {report.agents} agents re-executed, "
-              f"{len(report.mismatches)} agent(s) differ")
+              f"{len(report.mismatches)} agent(s) differ{lost}")
         return 0 if report.ok else 1
     import zenoh
 

@@ -1,7 +1,9 @@
 """The recorder process: every message on ``commflock/<run>/**`` into ``log.mcap``.
 
 Zenoh's callback only stamps the wall time and queues the payload; the main thread
-writes. Loss is counted, never silent (as rosbag2 does): a gap in a publisher's ``seq``
+writes, in batches: it wakes every ``DRAIN_EVERY_S`` and writes what has come, instead
+of waking for each of the hundred messages of a tick (a log needs no low latency, and
+every wake-up is a context switch on a machine whose cores the swarm shares). Loss is counted, never silent (as rosbag2 does): a gap in a publisher's ``seq``
 is a message lost in transport; a payload the recorder could not queue or write is lost
 in the recorder. Both counts go into the log's last ``events`` message and are read back
 by the summary.
@@ -25,6 +27,7 @@ from bus.session import BusConfig, zenoh_config
 __all__ = ["main", "SequenceTracker"]
 
 QUEUE_LIMIT = 200_000
+DRAIN_EVERY_S = 0.01
 
 
 class SequenceTracker:
@@ -113,15 +116,16 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
     words (e.g. their reject counts) are in the log.
     """
     become_process("recorder", 0, run)
-    pending: "queue.Queue[tuple[str, bytes, int]]" = queue.Queue(maxsize=QUEUE_LIMIT)
+    # SimpleQueue: C-implemented, no Python-level lock or wake-up per message
+    pending: "queue.SimpleQueue[tuple[str, bytes, int]]" = queue.SimpleQueue()
     dropped = [0]
     stop_key = keys.control(run)
 
     def on_sample(sample: zenoh.Sample) -> None:
-        try:
-            pending.put_nowait((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
-        except queue.Full:
+        if pending.qsize() >= QUEUE_LIMIT:  # a writer that cannot keep up: count, never grow unbounded
             dropped[0] += 1
+            return
+        pending.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
 
     seqs = SequenceTracker()
     stopping = False
@@ -130,23 +134,28 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
         token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
         stop_seen_at = None
         try:
+            idle_since = time.monotonic()
             while True:
-                try:
-                    key, payload, wall_ns = pending.get(timeout=0.2)
-                except queue.Empty:
-                    log.flush()
-                    if stopping:
-                        break
+                if pending.empty():
+                    if time.monotonic() - idle_since >= 0.2:
+                        log.flush()
+                        if stopping:
+                            break
+                        idle_since = time.monotonic()
+                    time.sleep(DRAIN_EVERY_S)
                     continue
-                seq, k, t_ns = _times(payload)
-                if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
-                    t_ns = int(round(k * dt_s * 1e9))
-                if seq >= 0:
-                    seqs.see(key, seq)
-                log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
-                if key == stop_key and b"stop-recorder" in payload:
-                    stopping = True
-                    stop_seen_at = time.monotonic()
+                idle_since = time.monotonic()
+                while not pending.empty():
+                    key, payload, wall_ns = pending.get_nowait()
+                    seq, k, t_ns = _times(payload)
+                    if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
+                        t_ns = int(round(k * dt_s * 1e9))
+                    if seq >= 0:
+                        seqs.see(key, seq)
+                    log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
+                    if key == stop_key and b"stop-recorder" in payload:
+                        stopping = True
+                        stop_seen_at = time.monotonic()
                 if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
                     break
         finally:

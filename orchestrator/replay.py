@@ -7,14 +7,23 @@ the yielding neighbours each ``sense`` reports) in the order it answered them, a
 recorded ``status`` bit for bit: the command it carries and the mode, waypoint and safe
 region (which neighbours yield comes with each ``sense``). A restarted agent (its sequence numbers
 start again from 0) is re-created at the tick it rejoined, as the real one was.
+
+A status lost in transport (a gap in the agent's status ``seq``: a session the router
+dropped on an overloaded machine, a lossy link between sites) is not a mismatch of the
+agent's: the agent planned a tick the log has no answer for. The checker then tries the
+recorded senses between the statuses either side of the gap, in order, for the one(s)
+the agent must have planned — the one after which its next status is reproduced — and
+goes on from there; the report counts the statuses lost (``CheckReport.lost``).
 """
 
 from __future__ import annotations
 
+import copy
+import itertools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from bus.errors import LogError
 from bus.log import LogContents, key_matches, read_log
@@ -34,11 +43,18 @@ class Mismatch:
     recomputed: Any
 
 
+#: at most this many ways to place the lost statuses of one gap are tried
+MAX_GAP_TRIALS = 256
+
+
 @dataclass
 class CheckReport:
+    """What :func:`check_log` re-executed: steps, first mismatch per agent, statuses lost."""
+
     agents: int = 0
     steps: int = 0
     mismatches: list[Mismatch] = field(default_factory=list)
+    lost: int = 0
 
     @property
     def ok(self) -> bool:
@@ -104,28 +120,77 @@ def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observat
     statuses = _decoded(log, f"{prefix}/status", Status)
     behavior = state = None
     used: dict[int, int] = {}
+    previous: Status | None = None
+
+    def run_step(state_in: Any, sense: Sense, st: Status | None) -> tuple[Any, Any]:
+        # the operator's heading the agent had is in its status; a lost status took it along
+        heading = float(st.extra["heading_in"]) if st is not None and "heading_in" in st.extra else None
+        obs = observation_from(sense, links.get(sense.k) if behavior.needs_radio else None, heading)
+        return step(behavior, state_in, obs)
+
     for st in statuses:
         if st.seq == 0 or behavior is None:  # a new incarnation of the agent
             behavior = make_behavior(agent, scenario_dict)
             state = behavior.initial_state()
+            previous = None
         candidates = senses.get(st.k, [])
         nth = used.get(st.k, 0)
         if nth >= len(candidates):
             return Mismatch(agent, st.k, "sense", "a status for this tick", "no recorded sense")
         used[st.k] = nth + 1
         sense = candidates[nth]
-        heading = float(st.extra["heading_in"]) if "heading_in" in st.extra else None  # the operator's input it had
-        obs = observation_from(sense, links.get(st.k) if behavior.needs_radio else None, heading)
-        state, action = step(behavior, state, obs)
+        gap = st.seq - previous.seq - 1 if previous is not None else 0
+        if gap > 0:
+            resumed = _resynchronised(state, gap, senses, previous, st, sense, run_step)
+            if resumed is None:
+                return Mismatch(agent, st.k, "lost", f"{gap} status(es) lost before this one",
+                                "no recorded senses between reproduce it")
+            state, steps = resumed
+            report.steps += steps
+            report.lost += gap
+        state, action = run_step(state, sense, st)
         report.steps += 1
-        recomputed = (action.cmd_kind, (float(action.u[0]), float(action.u[1])))
-        if (st.cmd_kind, st.u) != recomputed:
-            return Mismatch(agent, st.k, "cmd", (st.cmd_kind, st.u), recomputed)
-        got = (action.mode, action.waypoint and tuple(map(float, action.waypoint)),
-               tuple(tuple(map(float, p)) for p in action.safe_region))
-        want = (st.mode, st.waypoint, st.safe_region)
-        if got != want:
-            return Mismatch(agent, st.k, "status", want, got)
+        mismatch = _compare(agent, st, action)
+        if mismatch is not None:
+            return mismatch
+        previous = st
+    return None
+
+
+def _compare(agent: int, st: Status, action: Any) -> Mismatch | None:
+    """The first field of the recorded status ``st`` that ``action`` does not reproduce."""
+    recomputed = (action.cmd_kind, (float(action.u[0]), float(action.u[1])))
+    if (st.cmd_kind, st.u) != recomputed:
+        return Mismatch(agent, st.k, "cmd", (st.cmd_kind, st.u), recomputed)
+    got = (action.mode, action.waypoint and tuple(map(float, action.waypoint)),
+           tuple(tuple(map(float, p)) for p in action.safe_region))
+    want = (st.mode, st.waypoint, st.safe_region)
+    if got != want:
+        return Mismatch(agent, st.k, "status", want, got)
+    return None
+
+
+def _resynchronised(state: Any, gap: int, senses: dict[int, list[Sense]], before: Status, st: Status,
+                    sense: Sense, run_step: Callable[[Any, Sense, Status | None], tuple[Any, Any]],
+                    ) -> tuple[Any, int] | None:
+    """The agent's state after the ``gap`` steps whose statuses were lost, and their count.
+
+    The lost steps planned ``gap`` of the senses recorded after the tick of ``before`` and
+    before ``st.k``, in order (the rest the agent skipped, acting on the newest), with the
+    operator's heading of ``before`` (what they had is lost with them). The placement
+    kept is the first after which the status ``st`` is reproduced; None if none is (or
+    more than :data:`MAX_GAP_TRIALS` would have to be tried).
+    """
+    between = [s for k in sorted(senses) if before.k < k < st.k for s in senses[k]]
+    for trial, chosen in enumerate(itertools.combinations(between, gap)):
+        if trial >= MAX_GAP_TRIALS:
+            return None
+        trial_state = copy.deepcopy(state)  # a behavior's state may hold mutable parts
+        for lost in chosen:
+            trial_state, _ = run_step(trial_state, lost, before)
+        after, action = run_step(copy.deepcopy(trial_state), sense, st)
+        if _compare(-1, st, action) is None:
+            return trial_state, gap
     return None
 
 

@@ -1,6 +1,8 @@
 """Messages round-trip; every malformed payload is rejected with a counted error."""
 
 import msgpack
+import msgspec
+import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
@@ -8,7 +10,7 @@ from bus.errors import MessageError
 from bus.messages import (
     MESSAGE_TYPES, BaseReceived, Clock, Control, Event, FormationHeading, Link, ProcessStats, RejectCounter,
     Sense, Status,
-    Uplink, WorldState, YieldNotice, decode, decode_as, decode_fields, encode,
+    Uplink, WorldState, YieldNotice, decode, decode_as, encode,
 )
 
 EXAMPLES = [
@@ -51,16 +53,15 @@ def _wire(message):
 
 @pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
 def test_missing_field_rejected(message):
-    from dataclasses import MISSING, fields
-
-    optional = {f.name for f in fields(message) if f.default is not MISSING or f.default_factory is not MISSING}
-    for name in message.SCHEMA:
+    for f in msgspec.structs.fields(message):
+        if f.name == "_v":
+            continue
+        name = f.name
         raw = _wire(message)
         del raw[name]
-        if name in optional:
+        if not f.required:
             # A field added later with a default: older payloads without it decode to the default.
-            default = next(f for f in fields(message) if f.name == name)
-            expected = default.default if default.default is not MISSING else default.default_factory()
+            expected = f.default if f.default is not msgspec.NODEFAULT else f.default_factory()
             assert getattr(decode(msgpack.packb(raw)), name) == expected
             continue
         with pytest.raises(MessageError, match=f"missing field '{name}'"):
@@ -103,14 +104,15 @@ def test_nan_and_bool_are_not_numbers():
 
 @pytest.mark.parametrize("field, value, problem", [
     ("pose", [1.0, float("nan"), 0.0], r"pose\[1\]'.*NaN"),
-    ("pose", [1.0, True, 0.0], r"pose\[1\]'.*number"),
+    ("pose", [1.0, True, 0.0], r"pose\[1\]'.*Expected `float`, got `bool`"),
+    ("pose", [1.0, float("-inf"), 0.0], r"pose\[1\]'.*NaN \(or -inf\)"),
     ("neighbor_positions", [[0.0, 0.0], [1.0, float("nan")]], r"neighbor_positions\[1\]\[1\]'.*NaN"),
-    ("neighbor_positions", [[0.0, 0.0], [1.0]], r"neighbor_positions\[1\]'.*2 numbers"),
+    ("neighbor_positions", [[0.0, 0.0], [1.0]], r"neighbor_positions\[1\]'.*length 2"),
     ("neighbor_positions", [[0.0, 0.0], "xy"], r"neighbor_positions\[1\]'"),
     ("neighbor_radii", [0.2, float("nan")], r"neighbor_radii\[1\]'.*NaN"),
-    ("neighbor_ids", [0, True], r"neighbor_ids\[1\]'.*integer"),
-    ("neighbor_ids", [0, 1.0], r"neighbor_ids\[1\]'.*integer"),
-    ("neighbor_yielding", [False, 1], r"neighbor_yielding\[1\]'.*boolean"),
+    ("neighbor_ids", [0, True], r"neighbor_ids\[1\]'.*Expected `int`"),
+    ("neighbor_ids", [0, 1.0], r"neighbor_ids\[1\]'.*Expected `int`"),
+    ("neighbor_yielding", [False, 1], r"neighbor_yielding\[1\]'.*Expected `bool`"),
 ])
 def test_every_element_of_a_list_is_checked(field, value, problem):
     # The decoder's fast path for well-formed lists must not let a bad element through,
@@ -160,64 +162,35 @@ def test_reject_counter_counts_by_reason():
 
 @pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
 def test_encode_fields_gives_the_messages_own_bytes(message):
-    import dataclasses
-
     from bus.messages import encode_fields
 
-    given = {f.name: getattr(message, f.name) for f in dataclasses.fields(message)}
+    given = {f.name: getattr(message, f.name) for f in msgspec.structs.fields(message)}
     assert encode_fields(type(message), **given) == encode(message)
     # fields with defaults may be left out, as in the constructor
-    required = {f.name: given[f.name] for f in dataclasses.fields(message)
-                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+    required = {f.name: given[f.name] for f in msgspec.structs.fields(message) if f.required}
     assert encode_fields(type(message), **required) == encode(type(message)(**required))
+
+
+@pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
+def test_the_wire_format_is_a_plain_msgpack_map(message):
+    # the bytes msgpack itself makes of {"_t", "_v", fields...}: what every log holds
+    # since the first version, and what any msgpack reader can read
+    wire = _wire(message)
+    assert list(wire)[:3] == ["_t", "_v", "seq"]
+    assert msgpack.packb(wire, use_bin_type=True) == encode(message)
+
+
+def test_numpy_numbers_are_encoded_as_python_numbers():
+    plain = Clock(seq=1, k=3, t=0.5, dt=0.1)
+    assert encode(Clock(seq=np.int64(1), k=np.int32(3), t=np.float64(0.5), dt=0.1)) == encode(plain)
+    with pytest.raises(TypeError):
+        encode(Clock(seq=1, k=3, t=object(), dt=0.1))
 
 
 def test_encode_fields_refuses_what_the_constructor_refuses():
     from bus.messages import encode_fields
 
-    with pytest.raises(TypeError, match="missing field 'dt'"):
+    with pytest.raises(TypeError, match="Missing required argument 'dt'"):
         encode_fields(Clock, seq=0, k=1, t=0.1)
-    with pytest.raises(TypeError, match="unknown fields \\['dt_s'\\]"):
+    with pytest.raises(TypeError, match="Unexpected keyword argument 'dt_s'"):
         encode_fields(Clock, seq=0, k=1, t=0.1, dt=0.1, dt_s=0.1)
-
-
-COMMAND = ("k", "id", "cmd_kind", "u", "yield_until", "offered_bytes")
-_STATUS = next(m for m in EXAMPLES if isinstance(m, Status) and m.waypoint is not None)
-
-
-def test_decode_fields_reads_the_named_fields_checked():
-    assert decode_fields(encode(_STATUS), Status, COMMAND) == (4, 0, "car", (0.5, -0.5), 9, 30)
-    # a field the reader does not ask for is not checked (the log's readers check it)
-    raw = _wire(_STATUS)
-    raw["safe_region"] = "not a polygon"
-    assert decode_fields(msgpack.packb(raw), Status, COMMAND)[2] == "car"
-    with pytest.raises(MessageError):
-        decode(msgpack.packb(raw))
-
-
-@pytest.mark.parametrize("change, reason", [
-    ({"cmd_kind": "teleport"}, "cmd_kind"),
-    ({"u": [0.5]}, "u"),
-    ({"u": [float("nan"), 0.0]}, "NaN"),
-    ({"k": 1.5}, "k"),
-    ({"_v": 1}, "unsupported version 1"),
-    ({"_t": "sense"}, "expected status"),
-])
-def test_decode_fields_refuses_a_bad_command(change, reason):
-    raw = {**_wire(_STATUS), **change}
-    with pytest.raises(MessageError, match=reason):
-        decode_fields(msgpack.packb(raw), Status, COMMAND)
-    counter = RejectCounter()
-    assert counter.decode_fields(msgpack.packb(raw), Status, COMMAND) is None
-    assert counter.total == 1
-
-
-def test_decode_fields_refuses_a_missing_command_field_and_garbage():
-    raw = _wire(_STATUS)
-    del raw["u"]
-    with pytest.raises(MessageError, match="missing field 'u'"):
-        decode_fields(msgpack.packb(raw), Status, COMMAND)
-    with pytest.raises(MessageError, match="not msgpack"):
-        decode_fields(b"\xc1", Status, COMMAND)
-    with pytest.raises(MessageError, match="expected a map"):
-        decode_fields(msgpack.packb([1, 2]), Status, COMMAND)

@@ -1,8 +1,7 @@
 """The recorder's times of a payload: read from its header, the same as from the whole."""
 
-import dataclasses
-
 import msgpack
+import msgspec
 import pytest
 from hypothesis import given, settings, strategies as st
 
@@ -15,11 +14,11 @@ def _long(message):
     """The message padded past the whole-decode size, so its header path is taken."""
     if isinstance(message, Sense):
         n = 40
-        return dataclasses.replace(message, neighbor_ids=tuple(range(n)), neighbor_positions=((1.0, 2.0),) * n,
+        return msgspec.structs.replace(message, neighbor_ids=tuple(range(n)), neighbor_positions=((1.0, 2.0),) * n,
                                    neighbor_radii=(0.2,) * n)
     if isinstance(message, WorldState):
         n = 200
-        return dataclasses.replace(message, ids=tuple(range(n)), poses=((1.0, 2.0, 3.0),) * n,
+        return msgspec.structs.replace(message, ids=tuple(range(n)), poses=((1.0, 2.0, 3.0),) * n,
                                    velocities=((0.0, 0.0, 0.0),) * n, alive=(True,) * n)
     return message
 

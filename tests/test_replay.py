@@ -4,10 +4,10 @@ import json
 import subprocess
 import sys
 import threading
-from dataclasses import replace
 
 import pytest
 import zenoh
+from msgspec.structs import replace
 
 from bus.log import LogWriter, read_log
 from bus.messages import Status, decode_as, encode
@@ -31,6 +31,45 @@ def test_lockstep_run_passes_check(crossing_run):
     report = check_log(log)
     assert report.ok, report.mismatches
     assert report.steps == 10 * 51
+
+
+def _rewritten(log_path, out_path, change):
+    """A copy of the log in which ``change(key, status)`` may drop (None) or alter agent 3's statuses."""
+    log = read_log(log_path)
+    with LogWriter(out_path, metadata=log.metadata) as out:
+        for rec in log.records:
+            payload = rec.payload
+            if rec.key.endswith("/agent/3/status"):
+                status = change(decode_as(payload, Status))
+                if status is None:
+                    continue
+                payload = encode(status)
+            out.write(rec.key, payload, log_time_ns=rec.log_time_ns, publish_time_ns=rec.publish_time_ns)
+    return out_path
+
+
+def test_a_status_lost_in_transport_is_counted_not_a_mismatch(crossing_run, tmp_path):
+    _, log_path = crossing_run
+    lossy = _rewritten(log_path, tmp_path / "log.mcap", lambda st: None if st.k in (20, 33, 34) else st)
+    report = check_log(lossy)
+    assert report.ok, report.mismatches
+    assert report.lost == 3
+    assert report.steps == 10 * 51  # the lost steps were placed and re-executed too
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "replay", str(lossy), "--check"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and "3 status(es) lost in transport" in proc.stdout
+
+
+def test_a_tampered_status_after_a_lost_one_is_caught(crossing_run, tmp_path):
+    _, log_path = crossing_run
+
+    def change(st):
+        if st.k == 20:
+            return None
+        return replace(st, u=(st.u[0] + 1e-12, st.u[1])) if st.k == 21 else st
+
+    report = check_log(_rewritten(log_path, tmp_path / "log.mcap", change))
+    assert [(m.agent, m.k, m.what) for m in report.mismatches] == [(3, 21, "lost")]
 
 
 def test_tampered_command_is_caught(crossing_run, tmp_path):

@@ -33,9 +33,6 @@ __all__ = ["main", "WorldLoop"]
 
 STALE_TICKS = 2
 
-#: the fields of an agent's status the world acts on (it checks these, not the rest)
-COMMAND_FIELDS = ("k", "id", "cmd_kind", "u", "yield_until", "offered_bytes")
-
 
 class Command(NamedTuple):
     """An agent's command for tick ``k``, as its status carried it."""
@@ -101,13 +98,11 @@ class WorldLoop:
 
     # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
     def on_status(self, sample: zenoh.Sample) -> None:
-        """An agent's status: keep the command it carries (only those fields are read)."""
-        fields = self.rejected.decode_fields(sample.payload.to_bytes(), Status, COMMAND_FIELDS)
-        if fields is None:
+        """An agent's status: keep the command it carries."""
+        status = self.rejected.decode(sample.payload.to_bytes(), Status)
+        if status is None or not (0 <= status.id < self.n):
             return
-        msg = Command(*fields)
-        if not (0 <= msg.id < self.n):
-            return
+        msg = Command(status.k, status.id, status.cmd_kind, status.u, status.yield_until, status.offered_bytes)
         with self.cond:
             prev = self.latest.get(msg.id)
             if prev is None or msg.k >= prev.k:
