@@ -15,9 +15,10 @@ A user's own controller plugs in by name: ``behavior = "mypackage.module:MyBehav
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Protocol
 
+import msgspec
 import numpy as np
 
 from bus.messages import Link
@@ -62,9 +63,16 @@ class AgentContext:
         return np.random.default_rng([self.scenario.seed, self.agent_id, stream])
 
 
-@dataclass(frozen=True)
-class Observation:
+def _no_ids() -> np.ndarray:
+    return np.zeros(0, dtype=bool)
+
+
+class Observation(msgspec.Struct, frozen=True, kw_only=True):
     """Everything an agent knows at tick k, built from the messages it received.
+
+    A frozen ``msgspec.Struct``, not a dataclass: one is built per agent and tick, and a
+    frozen dataclass's ``__init__`` (a Python-level ``object.__setattr__`` per field) was
+    the largest part of building it.
 
     Attributes
     ----------
@@ -105,16 +113,18 @@ class Observation:
     neighbor_positions: np.ndarray
     neighbor_radii: np.ndarray
     link: Link | None = None
-    yielding: dict[int, int] = field(default_factory=dict)
+    yielding: dict[int, int] = {}
     heading: float | None = None
     neighbor_headings: np.ndarray | None = None
-    neighbor_silent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    neighbor_silent: np.ndarray = msgspec.field(default_factory=_no_ids)
     wheel_speed: float | None = None
 
 
-@dataclass(frozen=True)
-class Action:
-    """What a behavior decided at tick k: actuation, and what it reports in its status."""
+class Action(msgspec.Struct, frozen=True):
+    """What a behavior decided at tick k: actuation, and what it reports in its status.
+
+    A frozen ``msgspec.Struct`` (one per agent and tick, like :class:`Observation`).
+    """
 
     cmd_kind: str
     u: tuple[float, float]
@@ -123,7 +133,7 @@ class Action:
     safe_region: tuple[tuple[float, float], ...] = ()
     buffer_bytes: int = 0
     lag_m: float = 0.0
-    extra: dict[str, Any] = field(default_factory=dict)
+    extra: dict[str, Any] = {}
     uplink_bytes: int | None = None
     yield_until: int | None = None
     extra_region: tuple[tuple[float, float], ...] = ()
