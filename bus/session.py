@@ -4,21 +4,48 @@ Loopback by default, multicast scouting off, shared-memory transport off (a SIGK
 publisher leaks its shared-memory segment in the router), and a short lease so that a
 frozen process is noticed in about a second (the lease is how long a silent session is
 kept alive; the default 10 s would hide a SIGSTOPped agent for 10 s).
+``$COMMFLOCK_LEASE_MS`` sets it for every process of a run: on a machine shared with
+other work, where a process can be starved of CPU for a second, a longer lease keeps a
+starved robot from being taken for a frozen one (see docs/architecture.md).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import socket
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import zenoh
 
+from bus.errors import CommflockError
+
 __all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
 DEFAULT_LEASE_MS = 800
+LEASE_ENV = "COMMFLOCK_LEASE_MS"
+
+
+def default_lease_ms() -> int:
+    """The session lease [ms]: ``$COMMFLOCK_LEASE_MS`` if set, else :data:`DEFAULT_LEASE_MS`.
+
+    Raises
+    ------
+    CommflockError
+        If the variable is not a whole number of milliseconds from 100 to 600000.
+    """
+    text = os.environ.get(LEASE_ENV, "").strip()
+    if not text:
+        return DEFAULT_LEASE_MS
+    try:
+        value = int(text)
+    except ValueError:
+        raise CommflockError(f"{LEASE_ENV}={text!r}: expected a whole number of milliseconds") from None
+    if not 100 <= value <= 600_000:
+        raise CommflockError(f"{LEASE_ENV}={value}: must be from 100 to 600000 ms")
+    return value
 
 
 @dataclass(frozen=True)
@@ -42,7 +69,7 @@ class BusConfig:
     mode: str = "client"
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
-    lease_ms: int = DEFAULT_LEASE_MS
+    lease_ms: int = field(default_factory=default_lease_ms)
     extra: tuple[tuple[str, str], ...] = field(default=())
 
     def __post_init__(self) -> None:

@@ -1,0 +1,36 @@
+"""The session lease: a default, $COMMFLOCK_LEASE_MS for machines shared with other work."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from bus.errors import CommflockError
+from bus.session import DEFAULT_LEASE_MS, BusConfig, default_lease_ms, zenoh_config
+
+
+def test_the_default_lease_and_the_environment(monkeypatch):
+    monkeypatch.delenv("COMMFLOCK_LEASE_MS", raising=False)
+    assert BusConfig(mode="router").lease_ms == DEFAULT_LEASE_MS
+    monkeypatch.setenv("COMMFLOCK_LEASE_MS", "3000")
+    bus = BusConfig(mode="client", connect=("tcp/127.0.0.1:7447",))
+    assert bus.lease_ms == 3000
+    assert zenoh_config(bus).get_json("transport/link/tx/lease") == "3000"
+    assert BusConfig(mode="router", lease_ms=500).lease_ms == 500  # an explicit value wins
+
+
+@pytest.mark.parametrize("text, problem", [("soon", "whole number"), ("50", "from 100"), ("1e3", "whole number")])
+def test_a_bad_lease_is_named(monkeypatch, text, problem):
+    monkeypatch.setenv("COMMFLOCK_LEASE_MS", text)
+    with pytest.raises(CommflockError, match=problem):
+        default_lease_ms()
+
+
+def test_the_cli_refuses_a_bad_lease_without_a_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", "hold", "--out", str(tmp_path), "--quiet"],
+                          capture_output=True, text=True, env={**os.environ, "COMMFLOCK_LEASE_MS": "x"},
+                          timeout=120)
+    assert proc.returncode == 2
+    assert "COMMFLOCK_LEASE_MS='x': expected a whole number of milliseconds" in proc.stderr
+    assert "Traceback" not in proc.stderr
