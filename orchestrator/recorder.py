@@ -14,8 +14,10 @@ from __future__ import annotations
 import queue
 import time
 from pathlib import Path
+from typing import Any
 
 import msgpack
+import msgspec
 import zenoh
 
 from bus import keys
@@ -45,30 +47,35 @@ class SequenceTracker:
         self.last[key] = seq
 
 
-_HEADER_FIELDS = ("seq", "k", "t")
-#: Payloads up to this size [bytes] are decoded whole (quicker than reading field by
-#: field); longer ones (senses, world states) are read only up to their header fields.
-_WHOLE_BELOW = 256
 _MAX_T_S = (2**64 - 1) / 1e9 / 2  # simulated seconds that still fit a log time [s], with room
+
+
+class _Header(msgspec.Struct):
+    """The three entries of any message the recorder reads (msgspec skips the rest in C)."""
+
+    seq: Any = -1
+    k: Any = -1
+    t: Any = None
+
+
+_header = msgspec.msgpack.Decoder(_Header)
 
 
 def _times(payload: bytes) -> tuple[int, int, int]:
     """(seq, k, sim time ns) from a payload, without full validation; -1s if unreadable.
 
-    A long payload is read only as far as its ``seq``, ``k`` and ``t`` (the first fields
-    after the type and version in every message): a world state of 200 bodies took the
-    recorder 0.1 ms to decode whole, for three numbers.
+    Only ``seq``, ``k`` and ``t`` are read: the other values are parsed over, not built
+    (a world state of 200 bodies took 0.1 ms to decode whole in Python, for three numbers).
     """
-    if len(payload) < _WHOLE_BELOW:
-        return _times_whole(payload)
-    found = _header_fields(payload)
-    if found is None:
+    try:
+        found = _header.decode(payload)
+    except msgspec.DecodeError:  # not a map, truncated, garbage
         return -1, -1, 0
-    return _checked(found.get("seq", -1), found.get("k", -1), found.get("t"))
+    return _checked(found.seq, found.k, found.t)
 
 
 def _times_whole(payload: bytes) -> tuple[int, int, int]:
-    """:func:`_times` by decoding the whole payload (short ones; the reference of the rest)."""
+    """:func:`_times` by decoding the whole payload with msgpack (the reference of the tests)."""
     try:
         raw = msgpack.unpackb(payload, raw=False)
     except Exception:
@@ -76,26 +83,6 @@ def _times_whole(payload: bytes) -> tuple[int, int, int]:
     if not isinstance(raw, dict):
         return -1, -1, 0
     return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
-
-
-def _header_fields(payload: bytes) -> dict[str, object] | None:
-    """The ``seq``, ``k`` and ``t`` entries of a msgpack map, read until all three are
-    found (the other values are skipped, not decoded); None if it is not a readable map."""
-    unpacker = msgpack.Unpacker(raw=False, strict_map_key=False)
-    unpacker.feed(payload)
-    found: dict[str, object] = {}
-    try:
-        for _ in range(unpacker.read_map_header()):
-            key = unpacker.unpack()
-            if key in _HEADER_FIELDS and key not in found:
-                found[key] = unpacker.unpack()
-                if len(found) == len(_HEADER_FIELDS):
-                    break
-            else:
-                unpacker.skip()
-    except Exception:  # not a map, truncated or garbage: msgpack raises several types
-        return None
-    return found
 
 
 def _checked(seq: object, k: object, t: object) -> tuple[int, int, int]:

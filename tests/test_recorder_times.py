@@ -6,12 +6,12 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from bus.messages import Sense, WorldState, encode
-from orchestrator.recorder import _WHOLE_BELOW, _times, _times_whole as _whole
+from orchestrator.recorder import _times, _times_whole as _whole
 from test_messages import EXAMPLES
 
 
 def _long(message):
-    """The message padded past the whole-decode size, so its header path is taken."""
+    """The message padded to a long payload (a sense of 40 neighbours, a 200-body world)."""
     if isinstance(message, Sense):
         n = 40
         return msgspec.structs.replace(message, neighbor_ids=tuple(range(n)), neighbor_positions=((1.0, 2.0),) * n,
@@ -30,9 +30,9 @@ def test_every_message_types_times_match_a_whole_decode(message):
     assert _times(payload) == _whole(payload)
 
 
-def test_long_payloads_take_the_header_path():
+def test_a_long_payloads_times():
     payload = encode(_long(next(m for m in EXAMPLES if isinstance(m, WorldState))))
-    assert len(payload) >= _WHOLE_BELOW
+    assert len(payload) > 4000
     assert _times(payload) == (0, 2, 200_000_000)
 
 
@@ -56,4 +56,4 @@ def test_garbage_gives_ints_and_never_raises(payload):
 def test_a_time_beyond_the_log_is_zero_not_a_crash(t):
     payload = msgpack.packb({"_t": "sense", "_v": 1, "seq": 1, "k": 2, "t": t})
     assert _times(payload) == (1, 2, 0)
-    assert _times(payload + bytes(300)) in {(1, 2, 0), (-1, -1, 0)}  # long: the header path
+    assert _times(payload + bytes(300)) == (-1, -1, 0)  # trailing bytes: not one message
