@@ -144,7 +144,8 @@ def _synthetic_log(path, scenario):
                 if not alive[i]:
                     continue
                 x, y, _ = poses[i]
-                status = Status(seq=k, k=k, t=k * 0.1, id=i, behavior="test", mode="driving", waypoint=(x + 0.2, y),
+                status = Status(seq=k, k=k, t=k * 0.1, id=i, cmd_kind="car", u=(1.0, 0.0), yield_until=-1,
+                                offered_bytes=0, behavior="test", mode="driving", waypoint=(x + 0.2, y),
                                 safe_region=tuple((x + a, y + b) for a, b in square), buffer_bytes=0, lag_m=0.0)
                 log.write(f"commflock/fox/agent/{i}/status", encode(status), log_time_ns=t_ns,
                           publish_time_ns=t_ns)
