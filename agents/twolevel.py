@@ -8,12 +8,14 @@ footprints that stay inside them cannot touch.
 
 A moving dynamic car cannot stop at once, so what it holds at a replanning is not its
 footprint but its **claim**: the footprint swept along a full brake that keeps the
-steering of its last command (:func:`brake_claim`). The low level guarantees that this
-brake path stays inside the region it drove in (its per-tick guard), so the claims of
-different cars are disjoint. Neighbours estimate a car's claim from what they sense --
-its pose now and one tick ago give its speed and path curvature -- and grow the estimate
-by the estimation error bounds (:func:`neighbour_claim`), so it contains the true one.
-Each car's region is then ``(W ∪ own claim) - neighbours' estimated claims``, and the
+steering of its last command (:func:`brake_claim`), grown by the margin or, if more,
+by what the body's lag behind its wheels can add to the brake (:func:`claim_growth`:
+above about 5 m/s straight the lag clearance is the larger). The low level guarantees
+that this brake path stays inside the region it drove in (its per-tick guard), so the
+claims of different cars are disjoint. Neighbours estimate a car's claim from what they
+sense -- its pose now and one tick ago give its speed and path curvature -- and grow the
+estimate by the estimation error bounds and by the claim's growth at the bounds of
+speed and curvature (:func:`neighbour_claim`), so it contains the true one. Each car's region is then ``(W ∪ own claim) - neighbours' estimated claims``, and the
 regions of all cars remain disjoint while each contains its owner's footprint and brake
 path. Without claims a car that replanned at speed was handed a region it could not stop
 in, braked, and left it (fig4.20: footprints up to 0.13 m outside).
@@ -41,7 +43,7 @@ from agents.vehicles import (DynamicCar, GroundNoise, Holonomic, KinematicCar, P
                              arc_displacement, wrap_angle)
 
 __all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "design_ground", "needs_two_levels", "brake_claim",
-           "neighbour_claim", "claim_radius", "CMD_KIND"]
+           "lag_clearance", "claim_growth", "neighbour_claim", "claim_radius", "CMD_KIND"]
 
 #: curvature error of a path estimated from two sensed poses one tick apart, 1/m (the
 #: world's car follows (4.16) up to pymunk's joint: measured below 0.009 on fig4.20). These
@@ -51,6 +53,8 @@ KAPPA_ERROR = 0.012
 SPEED_ERROR = 0.05
 #: extra growth of an estimated claim, metres (covers differently sampled sweeps)
 SAMPLING_SLACK = 0.02
+#: largest distance between the footprints a brake claim samples along its path, metres
+_SPACING = 0.5
 
 #: the world's command kind for each vehicle of the scenario
 CMD_KIND = {"disc": "velocity", "unicycle": "unicycle", "kinematic-car": "car", "dynamic-car": "accel"}
@@ -114,7 +118,7 @@ def design_ground(params: dict) -> Ground:
 
 
 def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float, curvature: float,
-                dt: float, *, grow: float = 0.0, spacing: float = 0.5, ground: Ground = FLAT) -> Polygon:
+                dt: float, *, grow: float = 0.0, spacing: float = _SPACING, ground: Ground = FLAT) -> Polygon:
     """The footprint swept while braking as hard as possible at constant curvature.
 
     Parameters
@@ -172,9 +176,77 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
     return shapely.union_all(shapely.convex_hull(shapely.multipoints(pairs)))
 
 
+def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float, dt: float) -> float:
+    """Bound of :func:`~agents.lowlevel.tracking_clearance` over a full brake, metres.
+
+    The body follows its wheels up to ``lag_s`` late, so braking to rest it may end up
+    this far from the model's brake path (the bound at the end of the brake, where the
+    speed lost and the distance driven are largest, holds along all of it). Speed and
+    curvature are clipped to the car's bounds, as the world clips them. The bound grows
+    with ``|speed|`` and ``|curvature|``, so bounds on a neighbour's speed and curvature
+    bound its clearance.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The car model (anything but a :class:`~agents.vehicles.DynamicCar`: 0).
+    lag_s : float
+        The body's lag behind its wheels, seconds (``tracking_lag_s``).
+    speed : float
+        Signed speed the brake starts from, m/s.
+    curvature : float
+        Path curvature kept while braking, 1/m.
+    dt : float
+        Control tick, seconds.
+
+    Returns
+    -------
+    float
+        Metres.
+
+    Examples
+    --------
+    >>> car = DynamicCar(4.6, 2.2, 3.3, 0.6, v_max=8.0, a_max=2.0)
+    >>> round(lag_clearance(car, 0.01, 8.0, 0.0, 0.1), 3)     # straight: the lag's travel
+    0.08
+    """
+    if not isinstance(vehicle, DynamicCar) or lag_s <= 0.0:
+        return 0.0
+    v = abs(float(np.clip(speed, -vehicle.v_max, vehicle.v_max)))
+    k = min(abs(float(curvature)), vehicle.kappa_max)
+    s = abs(brake_length(vehicle, v, dt))
+    return float(tracking_clearance(vehicle, lag_s, v, 0.0, k, v * k, s))
+
+
+def claim_growth(vehicle: Vehicle, margin: float, lag_s: float, speed: float, curvature: float,
+                 dt: float) -> float:
+    """How far a car's claim grows beyond its swept footprint, metres.
+
+    At least the margin, and at least the :func:`lag_clearance` of the brake: the region
+    must hold the brake path grown by the lag for the car to brake in it, and the claim
+    is what a car keeps when its neighbours' claims cut its region.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The car model.
+    margin : float
+        ``footprint_margin_m``, metres.
+    lag_s : float
+        The body's lag behind its wheels, seconds.
+    speed : float
+        Signed speed, m/s.
+    curvature : float
+        Curvature of the brake, 1/m.
+    dt : float
+        Control tick, seconds.
+    """
+    return max(float(margin), lag_clearance(vehicle, lag_s, speed, curvature, dt))
+
+
 def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
                     before: tuple[float, float, float] | None, dt: float, *, grow: float = 0.0,
-                    ground: Ground = FLAT) -> Polygon:
+                    ground: Ground = FLAT, lag_s: float = 0.0) -> Polygon:
     """A superset of a neighbour's :func:`brake_claim`, from its pose now and one tick ago.
 
     The chord between the two sensed positions gives the speed (the speed now is within
@@ -182,6 +254,11 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
     change, the curvature of its last command (within :data:`KAPPA_ERROR`); the claim is
     swept at the upper speed bound and at the curvature and its two error bounds. With no
     earlier pose the neighbour may be moving at ``v_max`` in any direction.
+
+    The neighbour grows its own claim by :func:`claim_growth` (the margin or its brake's
+    lag clearance); the estimate grows by the growth at the upper speed bound and the
+    largest curvature of the band, which bounds it (:func:`lag_clearance` grows with
+    both), plus :data:`SAMPLING_SLACK`.
 
     On uneven ground (``ground``, the terrain the cars are designed for) the last tick's
     drift blurs the chord, which widens both error bounds (:func:`_speed_bound`,
@@ -198,17 +275,41 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
     dt : float
         Tick, seconds.
     grow : float
-        Outward growth, metres.
+        The neighbour's margin, metres.
     ground : Ground
         The ground the cars are designed for.
+    lag_s : float
+        The neighbour's body lag behind its wheels, seconds (0: none).
     """
     if not isinstance(vehicle, DynamicCar):
         return vehicle.footprint(np.asarray(pose, dtype=float), grow)
     if before is None:
-        stop = brake_length(vehicle, vehicle.v_max, dt)
-        drift = float(ground.drift(stop, vehicle.reach)) if ground.enabled else 0.0
-        return vehicle.footprint(np.asarray(pose, dtype=float), grow + stop + drift)
-    x, y, theta = pose
+        return vehicle.footprint(np.asarray(pose, dtype=float), _unknown_growth(vehicle, dt, grow, ground, lag_s))
+    speed, kappas = _speed_and_curvatures(vehicle, pose, before, dt, ground)
+    growth = claim_growth(vehicle, grow, lag_s, speed, max(abs(k) for k in kappas), dt)
+    # + SAMPLING_SLACK: the two sweeps are sampled at different points along the path
+    return shapely.union_all([brake_claim(vehicle, pose, speed, k, dt, grow=growth + SAMPLING_SLACK, ground=ground)
+                              for k in kappas])
+
+
+#: on uneven ground, a wide curvature band is swept at curvatures whose brake paths end
+#: at most this far apart sideways (less than a car's width, so their footprints overlap)
+_CURVATURE_GAP = 1.0
+_MAX_CURVATURES = 9
+
+
+def _unknown_growth(vehicle: DynamicCar, dt: float, grow: float, ground: Ground, lag_s: float) -> float:
+    """Growth of the footprint that covers any claim of a car not sensed a tick ago, metres:
+    a brake from ``v_max`` in any direction, its drift, and its largest lag clearance."""
+    stop = brake_length(vehicle, vehicle.v_max, dt)
+    drift = float(ground.drift(stop, vehicle.reach)) if ground.enabled else 0.0
+    return grow + stop + drift + lag_clearance(vehicle, lag_s, vehicle.v_max, vehicle.kappa_max, dt)
+
+
+def _speed_and_curvatures(vehicle: DynamicCar, pose, before, dt: float, ground: Ground) -> tuple[float, list[float]]:
+    """Upper bound of a sensed car's signed speed (m/s) and the curvatures its claim is
+    estimated at (1/m, sorted, within the car's bounds)."""
+    theta = pose[2]
     speed, chord = _speed_bound(vehicle, pose, before, dt, ground)
     kappa = wrap_angle(theta - before[2]) / (math.copysign(chord, speed)) if chord > 1e-6 else 0.0
     kmax = vehicle.kappa_max
@@ -218,16 +319,7 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
         s = abs(brake_length(vehicle, speed, dt))
         spread = 2.0 * err * (0.5 * s * s + vehicle.reach * s)    # sideways, metres, across the band
         offsets = np.linspace(-err, err, min(_MAX_CURVATURES, max(3, 1 + math.ceil(spread / _CURVATURE_GAP))))
-    kappas = sorted({float(np.clip(kappa + e, -kmax, kmax)) for e in offsets})
-    # + SAMPLING_SLACK: the two sweeps are sampled at different points along the path
-    return shapely.union_all([brake_claim(vehicle, pose, speed, k, dt, grow=grow + SAMPLING_SLACK, ground=ground)
-                              for k in kappas])
-
-
-#: on uneven ground, a wide curvature band is swept at curvatures whose brake paths end
-#: at most this far apart sideways (less than a car's width, so their footprints overlap)
-_CURVATURE_GAP = 1.0
-_MAX_CURVATURES = 9
+    return speed, sorted({float(np.clip(kappa + e, -kmax, kmax)) for e in offsets})
 
 
 def _kappa_error(chord: float, ground: Ground) -> float:
@@ -257,14 +349,41 @@ def _speed_bound(vehicle: DynamicCar, pose, before, dt: float, ground: Ground = 
     return sign * min(vehicle.v_max, chord / dt + 0.5 * vehicle.a_max * dt + error), chord
 
 
-def claim_radius(vehicle: Vehicle, pose, before, dt: float, ground: Ground = FLAT) -> float:
-    """Distance from a sensed car's reference point that its estimated claim stays within, metres."""
+def claim_radius(vehicle: Vehicle, pose, before, dt: float, ground: Ground = FLAT, *, grow: float = 0.0,
+                 lag_s: float = 0.0) -> float:
+    """Distance from a sensed car's reference point that its :func:`neighbour_claim` (same
+    arguments) stays within, metres.
+
+    The reference point brakes at most ``s`` metres along its path, and every swept
+    footprint is inflated by the claim's growth, :data:`SAMPLING_SLACK`, the ground's
+    drift and :func:`brake_claim`'s allowance for the chords between its samples; the
+    hull of footprints within that distance stays within it (a disc is convex). A
+    neighbour farther than this from a region cannot cut it.
+    """
     if not isinstance(vehicle, DynamicCar):
-        return vehicle.reach
-    speed = vehicle.v_max if before is None else _speed_bound(vehicle, pose, before, dt, ground)[0]
+        return _outline_radius(vehicle, grow)
+    if before is None:
+        return _outline_radius(vehicle, _unknown_growth(vehicle, dt, grow, ground, lag_s))
+    speed, kappas = _speed_and_curvatures(vehicle, pose, before, dt, ground)
+    k = max(abs(c) for c in kappas)
     s = abs(brake_length(vehicle, speed, dt))
     drift = float(ground.drift(s, vehicle.reach)) if ground.enabled else 0.0
-    return vehicle.reach + s + SAMPLING_SLACK + drift
+    # brake_claim's chords between samples h <= spacing / (1 + reach k) apart ask at most k spacing^2 / 8
+    inflate = claim_growth(vehicle, grow, lag_s, speed, k, dt) + SAMPLING_SLACK + drift + k * _SPACING ** 2 / 8.0
+    return s + _outline_radius(vehicle, inflate)
+
+
+def _outline_radius(vehicle: Vehicle, inflate: float) -> float:
+    """Largest distance of the footprint inflated by ``inflate`` (metres) from its
+    reference point, metres (the inflated outline's corners reach beyond ``reach + inflate``)."""
+    corners = vehicle.footprint_coords(np.zeros((1, 3)), inflate)[0]
+    return float(np.max(np.hypot(corners[:, 0], corners[:, 1])))
+
+
+def _tracking_lag(params: dict, scenario: Any) -> float:
+    """A group's ``tracking_lag_s``, seconds: by default one physics substep of the scenario
+    (the body follows its wheels through a joint solved once per substep, world.physics)."""
+    return float(params.get("tracking_lag_s", scenario.dt_s / scenario.world.substeps))
 
 
 def _wider(a: Ground, b: Ground) -> Ground:
@@ -324,8 +443,7 @@ class TwoLevel:
         # the body follows its wheels up to one physics substep late (world.physics: a
         # joint solved per substep); the low level keeps clear of W's edge by what that
         # lag can move the footprint (agents.lowlevel.tracking_clearance)
-        substep = ctx.scenario.dt_s / ctx.scenario.world.substeps
-        self.lag = float(ctx.group.params.get("tracking_lag_s", substep))
+        self.lag = _tracking_lag(ctx.group.params, ctx.scenario)
         self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
                                          gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
                                          reverse_budget=budget,
@@ -342,6 +460,11 @@ class TwoLevel:
         # a neighbour's claim grows by the ground its group is designed for, ours by ours:
         # the estimate covers the wider of the two
         self.grounds = [_wider(self.ground, design_ground(ctx.scenario.agent_group(i).params)) for i in range(n)]
+        # a neighbour's claim grows by its own margin and lag clearance (claim_growth): the
+        # estimate uses its lag and the larger margin
+        groups = [ctx.scenario.agent_group(i).params for i in range(n)]
+        self.margins = [max(self.margin, float(g.get("footprint_margin_m", 0.05))) for g in groups]
+        self.lags = [_tracking_lag(g, ctx.scenario) for g in groups]
 
     def initial_state(self) -> TwoLevelMemory:
         return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle, self.low_params))
@@ -366,16 +489,38 @@ class TwoLevel:
 
         The high level sees points (rear axles); vehicles have extent and, for the dynamic
         car, a brake path. W' = (W ∪ own claim) minus every sensed neighbour's estimated
-        claim, all grown by a margin (see the module docstring). As all agents plan at the
-        same tick from the same instant, the regions stay disjoint: what one adds is
-        contained in what every neighbour removes. With no W from the high level (it
-        yields, or found none) the car keeps its claim, to brake in.
+        claim (see the module docstring). The own claim grows by the margin or, if more,
+        by the lag clearance of its brake (:func:`claim_growth`), so that it holds the
+        brake path the low level needs; each estimate grows by the same bound at the
+        neighbour's upper speed and curvature. As all agents plan at the same tick from
+        the same instant, the regions stay disjoint: what one adds is contained in what
+        every neighbour removes. With no W from the high level (it yields, or found none),
+        or when neighbours' claims cut our brake path, the car keeps its claim, to brake in.
+
+        Parameters
+        ----------
+        coords : tuple of (x, y)
+            The high level's W, metres (fewer than 3 points: none).
+        obs : Observation
+            This tick's observation.
+        state : TwoLevelMemory
+            The memory (last command, neighbours' poses a tick ago).
+        speed : float
+            Our signed speed, m/s.
+
+        Returns
+        -------
+        tuple of (x, y)
+            The region's exterior, metres.
         """
         if isinstance(self.vehicle, Holonomic):
             return coords
         x, y, theta = (float(v) for v in obs.pose)
         kappa = self.vehicle.curvature_of(state.low.last_command[1]) if isinstance(self.vehicle, DynamicCar) else 0.0
-        mine = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, grow=self.margin, ground=self.ground)
+        # grown by the margin or, faster, by the lag clearance of the brake, so that it holds
+        # `held` below: it is the region we publish when neighbours cut ours
+        grow = claim_growth(self.vehicle, self.margin, self.lag, speed, kappa, self.ctx.dt)
+        mine = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, grow=grow, ground=self.ground)
         region = Polygon(coords).union(mine) if len(coords) >= 3 else mine
         if obs.k == 0:          # every body starts at rest
             before = {int(i): (float(p[0]), float(p[1]), 0.0) for i, p in zip(obs.neighbor_ids, obs.neighbor_positions)}
@@ -394,20 +539,22 @@ class TwoLevel:
             known = 0 <= int(nid) < len(self.models)
             model = self.models[int(nid)] if known else self.vehicle
             ground = self.grounds[int(nid)] if known else self.ground
+            margin = self.margins[int(nid)] if known else self.margin
+            lag = self.lags[int(nid)] if known else self.lag
             pose_j = (float(pos[0]), float(pos[1]), th)
             seen = before.get(int(nid))
-            reach = claim_radius(model, pose_j, seen, self.ctx.dt, ground) + self.margin
+            reach = claim_radius(model, pose_j, seen, self.ctx.dt, ground, grow=margin, lag_s=lag)
             if math.hypot(pose_j[0] - x, pose_j[1] - y) > extent + reach:
                 continue
-            others.append(neighbour_claim(model, pose_j, seen, self.ctx.dt, grow=self.margin, ground=ground))
+            others.append(neighbour_claim(model, pose_j, seen, self.ctx.dt, grow=margin, ground=ground, lag_s=lag))
         if others:
             region = region.difference(shapely.union_all(others))
-        # what we sweep if we brake now: the footprint and, moving, the brake path (the
-        # margin's growth aside). Checking the footprint alone published regions a
-        # neighbour's claim had cut short of our brake path, and the car braked out of
-        # them (fig4.20 with start jitter, seed 2: 1.2 cm)
+        # what we sweep if we brake now: the footprint and, moving, the brake path, grown
+        # by the body's lag (the margin's growth aside; `mine` holds it). Checking the
+        # footprint alone published regions a neighbour's claim had cut short of our brake
+        # path, and the car braked out of them (fig4.20 with start jitter, seed 2: 1.2 cm)
         held = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, ground=self.ground,
-                           grow=self._lag_clearance(speed, kappa))
+                           grow=lag_clearance(self.vehicle, self.lag, speed, kappa, self.ctx.dt))
         if region.geom_type != "Polygon":
             parts = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
             parts.sort(key=lambda g: (not g.contains(held), -g.area))
@@ -420,15 +567,6 @@ class TwoLevel:
             # our claim, which we hold anyway, and brake in it.
             region = mine
         return tuple((float(a), float(b)) for a, b in list(region.exterior.coords)[:-1])
-
-    def _lag_clearance(self, speed: float, kappa: float) -> float:
-        """Bound of the low level's :func:`~agents.lowlevel.tracking_clearance` over a full
-        brake from ``speed`` (m/s) along the last command's curvature ``kappa`` (1/m),
-        metres: what the region must hold beyond the brake path for the car to brake in it."""
-        if not isinstance(self.vehicle, DynamicCar) or self.lag <= 0.0:
-            return 0.0
-        s = abs(brake_length(self.vehicle, speed, self.ctx.dt))
-        return float(tracking_clearance(self.vehicle, self.lag, speed, 0.0, kappa, speed * kappa, s))
 
     def _unstick(self, waypoint: tuple[float, float], plan: Action, region: tuple, obs: Observation,
                  ) -> tuple[float, float]:
