@@ -15,10 +15,11 @@ that this brake path stays inside the region it drove in (its per-tick guard), s
 claims of different cars are disjoint. Neighbours estimate a car's claim from what they
 sense -- its pose now and one tick ago give its speed and path curvature -- and grow the
 estimate by the estimation error bounds and by the claim's growth at the bounds of
-speed and curvature (:func:`neighbour_claim`), so it contains the true one. Each car's region is then ``(W ∪ own claim) - neighbours' estimated claims``, and the
-regions of all cars remain disjoint while each contains its owner's footprint and brake
-path. Without claims a car that replanned at speed was handed a region it could not stop
-in, braked, and left it (fig4.20: footprints up to 0.13 m outside).
+speed and curvature (:func:`neighbour_claim`), so it contains the true one. Each car's
+region is then ``(W ∪ own claim) - neighbours' estimated claims``, and the regions of
+all cars remain disjoint while each contains its owner's footprint and brake path.
+Without claims a car that replanned at speed was handed a region it could not stop in,
+braked, and left it (fig4.20: footprints up to 0.13 m outside).
 
 The thesis found (§4.5.3) that formation stability depends on the planning period: long
 periods let the cars reach their waypoints and the group behaves as in the point-agent
@@ -359,6 +360,26 @@ def claim_radius(vehicle: Vehicle, pose, before, dt: float, ground: Ground = FLA
     drift and :func:`brake_claim`'s allowance for the chords between its samples; the
     hull of footprints within that distance stays within it (a disc is convex). A
     neighbour farther than this from a region cannot cut it.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The neighbour's model.
+    pose, before : (x, y, theta)
+        Its sensed pose now and one tick earlier (None: not sensed then), metres, radians.
+    dt : float
+        Tick, seconds.
+    ground : Ground
+        The ground the cars are designed for.
+    grow : float
+        The neighbour's margin, metres.
+    lag_s : float
+        The neighbour's body lag behind its wheels, seconds.
+
+    Returns
+    -------
+    float
+        Metres.
     """
     if not isinstance(vehicle, DynamicCar):
         return _outline_radius(vehicle, grow)
