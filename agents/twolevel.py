@@ -401,6 +401,11 @@ def _outline_radius(vehicle: Vehicle, inflate: float) -> float:
     return float(np.max(np.hypot(corners[:, 0], corners[:, 1])))
 
 
+def _footprint_margin(params: dict) -> float:
+    """A group's ``footprint_margin_m``: how far a car's claim grows at least, metres."""
+    return float(params.get("footprint_margin_m", 0.05))
+
+
 def _tracking_lag(params: dict, scenario: Any) -> float:
     """A group's ``tracking_lag_s``, seconds: by default one physics substep of the scenario
     (the body follows its wheels through a joint solved once per substep, world.physics)."""
@@ -453,7 +458,7 @@ class TwoLevel:
         period = float(ctx.group.params.get("plan_period_s", ctx.scenario.dt_s))
         self.plan_every = max(1, int(round(period / ctx.scenario.dt_s)))
         self._polygons: dict[tuple, Polygon] = {}
-        self.margin = float(ctx.group.params.get("footprint_margin_m", 0.05))
+        self.margin = _footprint_margin(ctx.group.params)
         # a dynamic car keeps its speed from one waypoint to the next where W lets it
         # brake beyond the waypoint (agents.lowlevel.LowLevelParams.carry_speed)
         # the ground it is designed for widens the low level's margins and the claims
@@ -476,16 +481,15 @@ class TwoLevel:
         self.clearance = float(getattr(safety, "clearance", 0.0) or 0.0)
         obstacles = [Polygon(o.polygon) for o in ctx.scenario.world.obstacles]
         self._grown = shapely.union_all(obstacles).buffer(self.clearance) if obstacles and self.clearance else None
-        n = ctx.scenario.agent_count
-        self.models = [vehicle_model(AgentContext(i, ctx.scenario, ctx.scenario.agent_group(i))) for i in range(n)]
+        groups = [ctx.scenario.agent_group(i) for i in range(ctx.scenario.agent_count)]
+        self.models = [vehicle_model(AgentContext(i, ctx.scenario, g)) for i, g in enumerate(groups)]
         # a neighbour's claim grows by the ground its group is designed for, ours by ours:
         # the estimate covers the wider of the two
-        self.grounds = [_wider(self.ground, design_ground(ctx.scenario.agent_group(i).params)) for i in range(n)]
+        self.grounds = [_wider(self.ground, design_ground(g.params)) for g in groups]
         # a neighbour's claim grows by its own margin and lag clearance (claim_growth): the
         # estimate uses its lag and the larger margin
-        groups = [ctx.scenario.agent_group(i).params for i in range(n)]
-        self.margins = [max(self.margin, float(g.get("footprint_margin_m", 0.05))) for g in groups]
-        self.lags = [_tracking_lag(g, ctx.scenario) for g in groups]
+        self.margins = [max(self.margin, _footprint_margin(g.params)) for g in groups]
+        self.lags = [_tracking_lag(g.params, ctx.scenario) for g in groups]
 
     def initial_state(self) -> TwoLevelMemory:
         return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle, self.low_params))

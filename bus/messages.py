@@ -305,7 +305,8 @@ def _refusal(exc: Exception, payload: bytes, expected: type[Message] | None) -> 
     problem = text[: where.start()] if where else text
     if path == "" and problem.startswith("Expected `object`"):
         return MessageError(f"expected a map, got {problem.split('got ')[-1].strip('`')}")
-    kind = _tag_of(payload)
+    raw = _raw_map(payload)
+    kind = raw.get("_t")
     if path == "_t" or problem == "Object missing required field `_t`":
         if expected is not None and kind in MESSAGE_TYPES:
             return MessageError(f"expected {expected.TYPE}, got {kind}")
@@ -313,8 +314,7 @@ def _refusal(exc: Exception, payload: bytes, expected: type[Message] | None) -> 
     cls = MESSAGE_TYPES.get(kind) if isinstance(kind, str) else expected
     name = cls.TYPE if cls is not None else str(kind)
     if path == "_v":
-        version = _field_of(payload, "_v")
-        return MessageError(f"{name}: unsupported version {version!r} (expected {cls.VERSION if cls else '?'})")
+        return MessageError(f"{name}: unsupported version {raw.get('_v')!r} (expected {cls.VERSION if cls else '?'})")
     if problem.startswith("Object missing required field"):
         return MessageError(f"{name}: missing field '{problem.split('`')[1]}'")
     if "`float` >=" in problem:
@@ -322,17 +322,13 @@ def _refusal(exc: Exception, payload: bytes, expected: type[Message] | None) -> 
     return MessageError(f"{name}: field '{path}': {problem}")
 
 
-def _field_of(payload: bytes, key: str) -> Any:
-    """One top-level entry of a payload that failed to validate (for the complaint only)."""
+def _raw_map(payload: bytes) -> dict:
+    """A payload that failed to validate, as a plain map (for the complaint only; {} if it is none)."""
     try:
         raw = msgspec.msgpack.decode(payload)
     except Exception:  # garbage: there is nothing to name
-        return None
-    return raw.get(key) if isinstance(raw, dict) else None
-
-
-def _tag_of(payload: bytes) -> Any:
-    return _field_of(payload, "_t")
+        return {}
+    return raw if isinstance(raw, dict) else {}
 
 
 def decode(payload: bytes) -> Message:

@@ -3,8 +3,9 @@
 Zenoh's callback only stamps the wall time and queues the payload; the main thread
 writes, in batches: it wakes every ``DRAIN_EVERY_S`` and writes what has come, instead
 of waking for each of the hundred messages of a tick (a log needs no low latency, and
-every wake-up is a context switch on a machine whose cores the swarm shares). Loss is counted, never silent (as rosbag2 does): a gap in a publisher's ``seq``
-is a message lost in transport; a payload the recorder could not queue or write is lost
+every wake-up is a context switch on a machine whose cores the swarm shares). Loss is
+counted, never silent (as rosbag2 does): a gap in a publisher's ``seq`` is a message
+lost in transport; a payload the recorder could not queue or write is lost
 in the recorder. Both counts go into the log's last ``events`` message and are read back
 by the summary.
 """
@@ -16,7 +17,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import msgpack
 import msgspec
 import zenoh
 
@@ -72,17 +72,6 @@ def _times(payload: bytes) -> tuple[int, int, int]:
     except msgspec.DecodeError:  # not a map, truncated, garbage
         return -1, -1, 0
     return _checked(found.seq, found.k, found.t)
-
-
-def _times_whole(payload: bytes) -> tuple[int, int, int]:
-    """:func:`_times` by decoding the whole payload with msgpack (the reference of the tests)."""
-    try:
-        raw = msgpack.unpackb(payload, raw=False)
-    except Exception:
-        return -1, -1, 0
-    if not isinstance(raw, dict):
-        return -1, -1, 0
-    return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
 
 
 def _checked(seq: object, k: object, t: object) -> tuple[int, int, int]:

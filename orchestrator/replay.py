@@ -145,10 +145,11 @@ def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observat
             if resumed is None:
                 return Mismatch(agent, st.k, "lost", f"{gap} status(es) lost before this one",
                                 "no recorded senses between reproduce it")
-            state, steps = resumed
-            report.steps += steps
+            state, action = resumed
+            report.steps += gap
             report.lost += gap
-        state, action = run_step(state, sense, st)
+        else:
+            state, action = run_step(state, sense, st)
         report.steps += 1
         mismatch = _compare(agent, st, action)
         if mismatch is not None:
@@ -172,8 +173,9 @@ def _compare(agent: int, st: Status, action: Any) -> Mismatch | None:
 
 def _resynchronised(state: Any, gap: int, senses: dict[int, list[Sense]], before: Status, st: Status,
                     sense: Sense, run_step: Callable[[Any, Sense, Status | None], tuple[Any, Any]],
-                    ) -> tuple[Any, int] | None:
-    """The agent's state after the ``gap`` steps whose statuses were lost, and their count.
+                    ) -> tuple[Any, Any] | None:
+    """The agent's state and action after the ``gap`` steps whose statuses were lost and the
+    step of ``st`` itself.
 
     The lost steps planned ``gap`` of the senses recorded after the tick of ``before`` and
     before ``st.k``, in order (the rest the agent skipped, acting on the newest), with the
@@ -188,9 +190,9 @@ def _resynchronised(state: Any, gap: int, senses: dict[int, list[Sense]], before
         trial_state = copy.deepcopy(state)  # a behavior's state may hold mutable parts
         for lost in chosen:
             trial_state, _ = run_step(trial_state, lost, before)
-        after, action = run_step(copy.deepcopy(trial_state), sense, st)
+        after, action = run_step(trial_state, sense, st)
         if _compare(-1, st, action) is None:
-            return trial_state, gap
+            return after, action
     return None
 
 

@@ -6,8 +6,19 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from bus.messages import Sense, WorldState, encode
-from orchestrator.recorder import _times, _times_whole as _whole
+from orchestrator.recorder import _checked, _times
 from test_messages import EXAMPLES
+
+
+def _whole(payload):
+    """The reference: :func:`_times` by decoding the whole payload with msgpack itself."""
+    try:
+        raw = msgpack.unpackb(payload, raw=False)
+    except Exception:
+        return -1, -1, 0
+    if not isinstance(raw, dict):
+        return -1, -1, 0
+    return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
 
 
 def _long(message):

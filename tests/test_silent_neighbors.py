@@ -11,9 +11,10 @@ from agents.flocking_behavior import FlockingMemory, remembered_silent
 from agents.navigation import NavigationFunction
 from agents.process import make_behavior
 from agents.visibility import ObstacleMap
+from bus.messages import Status
 from bus.scenario import parse_scenario
 from world.physics import CMD_BRAKE
-from world.process import Command, WorldLoop
+from world.process import WorldLoop
 
 # A wall across the field with one gap (x in [4.7, 5.3]) that a dead body will block.
 WALLS = [[[0.0, 4.8], [4.7, 4.8], [4.7, 5.2], [0.0, 5.2]], [[5.3, 4.8], [10.0, 4.8], [10.0, 5.2], [5.3, 5.2]]]
@@ -105,7 +106,9 @@ def test_the_world_brakes_an_agent_that_was_not_alive_at_publication(tmp_path):
     scenario = _scenario(tmp_path)
     loop = WorldLoop("r", scenario, session=None)
     for i in range(3):
-        loop.latest[i] = Command(k=4, id=i, kind="velocity", u=(0.5, 0.0), yield_until=-1, offered_bytes=0)
+        loop.latest[i] = Status(seq=1, k=4, t=0.4, id=i, cmd_kind="velocity", u=(0.5, 0.0), yield_until=-1,
+                                offered_bytes=0, behavior="goto", mode="", waypoint=None, safe_region=(),
+                                buffer_bytes=0, lag_m=0.0)
     out = loop.commands_for(4, expected={0, 2})
     assert out[0] == ("velocity", (0.5, 0.0)) and out[2] == ("velocity", (0.5, 0.0))
     assert out[1] == CMD_BRAKE

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -32,17 +32,6 @@ from world.sensing import neighbors_within
 __all__ = ["main", "WorldLoop"]
 
 STALE_TICKS = 2
-
-
-class Command(NamedTuple):
-    """An agent's command for tick ``k``, as its status carried it."""
-
-    k: int
-    id: int
-    kind: str
-    u: tuple[float, float]
-    yield_until: int
-    offered_bytes: int
 
 
 class WorldLoop:
@@ -65,7 +54,7 @@ class WorldLoop:
         self.rejected = RejectCounter()
         self.cond = threading.Condition()
         self.alive: set[int] = set()
-        self.latest: dict[int, Command] = {}
+        self.latest: dict[int, Status] = {}  # each agent's newest status: the command it carries
         self.yields: dict[int, tuple[int, int]] = {}
         self.offered = [0] * self.n  # bytes offered during the tick last integrated  # agent -> (tick announced, last tick yielding)
         self.stop = False
@@ -99,10 +88,9 @@ class WorldLoop:
     # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
     def on_status(self, sample: zenoh.Sample) -> None:
         """An agent's status: keep the command it carries."""
-        status = self.rejected.decode(sample.payload.to_bytes(), Status)
-        if status is None or not (0 <= status.id < self.n):
+        msg = self.rejected.decode(sample.payload.to_bytes(), Status)
+        if msg is None or not (0 <= msg.id < self.n):
             return
-        msg = Command(status.k, status.id, status.cmd_kind, status.u, status.yield_until, status.offered_bytes)
         with self.cond:
             prev = self.latest.get(msg.id)
             if prev is None or msg.k >= prev.k:
@@ -262,7 +250,7 @@ class WorldLoop:
                     cmd.k == k if lockstep else k - cmd.k <= STALE_TICKS)
                 self.offered[i] = max(0, cmd.offered_bytes) if fresh else 0
                 if fresh:
-                    out.append((cmd.kind, cmd.u))
+                    out.append((cmd.cmd_kind, cmd.u))
                 else:
                     out.append(CMD_BRAKE)
                     if i in expected and (lockstep or i in self.alive):
