@@ -195,9 +195,6 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     out_dir = Path(options.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     run = _run_name(scenario, options.run_name)
-    listen = options.listen or (free_loopback_endpoint(),)
-    router_bus = BusConfig(mode="router", listen=listen)
-    client_bus = BusConfig(mode="client", connect=tuple(_connectable(e) for e in listen))
     scenario_dict = scenario.to_dict()
     log_path = out_dir / "log.mcap"
     stop = threading.Event()
@@ -215,7 +212,9 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     if options.started_at is not None:
         timings["prelaunch_s"] = t_start - options.started_at  # interpreter, imports, scenario
     try:
-        with zenoh.open(zenoh_config(router_bus)) as session:
+        session, listen = _open_router(options.listen)
+        client_bus = BusConfig(mode="client", connect=tuple(_connectable(e) for e in listen))
+        with session:
             events = _EventPublisher(session, run, t_start, out_dir)
             token_sub = session.liveliness().declare_subscriber(keys.alive_all(run), supervisor.on_token,
                                                                 history=True)
@@ -367,6 +366,31 @@ def command_started() -> float:
 
     age_s = max(0.0, time.time() - psutil.Process().create_time())
     return time.monotonic() - age_s
+
+
+#: tries at a free loopback port before giving up (another process may take the one found)
+ROUTER_PORT_TRIES = 5
+
+
+def _open_router(listen: tuple[str, ...]) -> tuple[Any, tuple[str, ...]]:
+    """The run's router session and the endpoints it listens on.
+
+    With no ``listen`` given it takes a free loopback port. A port found free can be taken
+    before the router binds it (by a client's outgoing connection, say: both come from
+    the ephemeral range); then another is tried, up to :data:`ROUTER_PORT_TRIES`. Ports
+    the user named are never replaced.
+    """
+    if listen:
+        return zenoh.open(zenoh_config(BusConfig(mode="router", listen=listen))), listen
+    for _ in range(ROUTER_PORT_TRIES - 1):
+        endpoint = (free_loopback_endpoint(),)
+        try:
+            return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint))), endpoint
+        except zenoh.ZError as exc:
+            if "Address already in use" not in str(exc):
+                raise
+    endpoint = (free_loopback_endpoint(),)
+    return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint))), endpoint
 
 
 def _connectable(endpoint: str) -> str:

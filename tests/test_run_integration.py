@@ -133,3 +133,23 @@ def test_sigkilled_orchestrator_takes_the_swarm_with_it(tmp_path):
     while processes_of_run(run_name) and time.monotonic() < deadline:
         time.sleep(0.1)  # the kernel delivers the death signals asynchronously
     assert processes_of_run(run_name) == []
+
+
+def test_the_router_takes_another_port_when_the_free_one_is_taken(monkeypatch):
+    import socket
+
+    import orchestrator.run as run_module
+
+    held = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    held.bind(("127.0.0.1", 0))
+    held.listen()
+    taken = f"tcp/127.0.0.1:{held.getsockname()[1]}"
+    offered = [taken]  # the first port "found free" is already someone else's
+    real = run_module.free_loopback_endpoint
+    monkeypatch.setattr(run_module, "free_loopback_endpoint", lambda: offered.pop() if offered else real())
+    try:
+        session, listen = run_module._open_router(())
+        with session:
+            assert listen != (taken,)
+    finally:
+        held.close()
