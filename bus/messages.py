@@ -95,7 +95,8 @@ class WorldState(Message, tag="world_state", kw_only=True):
         "alive (token present); cumulative contact counts; smallest surface gap this tick [m]; "
         "cumulative missed commands; wall-clock timing of the previous tick [ms] (publish, wait, physics); "
         "bytes each agent offered the radio during the previous tick (relayed from its status); "
-        "each dynamic car's wheel speed [m/s] (its speed state, signed along the heading)"
+        "each dynamic car's wheel speed [m/s] (its speed state, signed along the heading); "
+        "the seq of each agent's status whose command the previous tick integrated (-1: braked)"
     )
     k: int
     t: Real
@@ -110,6 +111,10 @@ class WorldState(Message, tag="world_state", kw_only=True):
     timing: Scalars = {}
     offered_bytes: tuple[int, ...] = ()
     wheel_speeds: tuple[Real, ...] = ()
+    # Which status the world acted on: a tick planned twice (a restarted world republishes
+    # it) leaves two statuses of one k in the log, and only this tells them apart. Optional,
+    # so logs written before it still decode.
+    applied: tuple[int, ...] = ()
 
 
 class Sense(Message, tag="sense", kw_only=True):

@@ -3,7 +3,11 @@
 :func:`footprint_violations`: every vehicle's footprint, at the pose the world recorded,
 must lie inside the safe region the agent last published (the two-level architecture's
 promise, §4.2.4). The region published at tick k is the one its low level drives in from
-tick k on, so the footprint at ticks k and k+1 is checked against it.
+tick k on, so the footprint at ticks k and k+1 is checked against it. A tick planned twice
+(a restarted world publishes it again, and the agent plans it anew) leaves two statuses of
+one k; the world state of k+1 names the one whose command the world integrated
+(``applied``), and that one's region is judged. Without it (logs from before the field, or
+the run's last tick) the last status recorded is judged.
 """
 
 from __future__ import annotations
@@ -74,14 +78,18 @@ def footprint_report(log_path: Path, *, tol: float = 1e-3, max_report: int = 20)
     scenario = scenario_from_dict(json.loads(log.metadata["scenario_json"]))
     models = [vehicle_model(AgentContext(i, scenario, scenario.agent_group(i))) for i in range(scenario.agent_count)]
     states = {st.k: st for st in world_states(log)}
-    regions: dict[int, dict[int, Polygon]] = {}
+    # agent -> k -> seq -> region, in log order (the last recorded last)
+    regions: dict[int, dict[int, dict[int, tuple]]] = {}
     for st in log.decoded("commflock/*/agent/*/status", Status):
         if len(st.safe_region) >= 3:
-            regions.setdefault(st.id, {})[st.k] = Polygon(st.safe_region)
+            plans = regions.setdefault(st.id, {}).setdefault(st.k, {})
+            plans.pop(st.seq, None)
+            plans[st.seq] = st.safe_region
     checks, count, worst = 0, 0, float("inf")
     violations: list[FootprintViolation] = []
     for agent, by_k in regions.items():
-        for k, region in by_k.items():
+        for k, plans in by_k.items():
+            region = Polygon(_applied_plan(plans, states.get(k + 1), agent))
             for kk in (k, k + 1):
                 state = states.get(kk)
                 if state is None or not state.alive[agent]:
@@ -95,3 +103,11 @@ def footprint_report(log_path: Path, *, tol: float = 1e-3, max_report: int = 20)
                     if len(violations) < max_report:
                         violations.append(FootprintViolation(agent, kk, margin))
     return FootprintReport(checks, count, violations, worst)
+
+
+def _applied_plan(plans: dict[int, tuple], after, agent: int) -> tuple:
+    """The region of the status (by seq) the world integrated, as the next world state
+    records it; the last recorded when it does not say."""
+    applied = after.applied if after is not None else ()
+    seq = applied[agent] if agent < len(applied) else -1
+    return plans[seq] if seq in plans else next(reversed(plans.values()))

@@ -55,8 +55,9 @@ class WorldLoop:
         self.cond = threading.Condition()
         self.alive: set[int] = set()
         self.latest: dict[int, Status] = {}  # each agent's newest status: the command it carries
-        self.yields: dict[int, tuple[int, int]] = {}
-        self.offered = [0] * self.n  # bytes offered during the tick last integrated  # agent -> (tick announced, last tick yielding)
+        self.yields: dict[int, tuple[int, int]] = {}  # agent -> (tick announced, last tick yielding)
+        self.offered = [0] * self.n  # bytes offered during the tick last integrated
+        self.applied = [-1] * self.n  # seq of the status each agent's command of that tick came from
         self.stop = False
         self.barriers = barriers
         self.timing: dict[str, float] = {}
@@ -186,6 +187,7 @@ class WorldLoop:
             timing=dict(self.timing),
             offered_bytes=tuple(self.offered),
             wheel_speeds=speeds,
+            applied=tuple(self.applied),
         )
         with self.cond:
             yielding = [self.yielding_at(i, k) for i in range(self.n)]
@@ -249,6 +251,7 @@ class WorldLoop:
                 fresh = cmd is not None and i in expected and (
                     cmd.k == k if lockstep else k - cmd.k <= STALE_TICKS)
                 self.offered[i] = max(0, cmd.offered_bytes) if fresh else 0
+                self.applied[i] = cmd.seq if fresh else -1
                 if fresh:
                     out.append((cmd.cmd_kind, cmd.u))
                 else:
