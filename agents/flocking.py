@@ -909,8 +909,47 @@ def flocking_step(
     """
     q = np.asarray(position, dtype=float).reshape(-1)
     b = nav.bounds if bounds is None else bounds
+    if params.compiled and yielding_neighbors is None:
+        fast = _open_step(q, neighbors, nav, params, b, obstacles)
+        if fast is not None:
+            return fast
     sr = safe_region(q, neighbors, params, bounds=b, obstacles=obstacles, yielding_neighbors=yielding_neighbors)
     return constrained_waypoint(q, sr, region_centroid(sr, nav, params), nav, params)
+
+
+#: FlockingStep.method by the kernel's METHOD_NONE, METHOD_CENTROID, METHOD_SEARCH (0, 1, 2;
+#: not read from the kernels here, which would load numba on import)
+_METHODS = ("none", "centroid", "search")
+
+
+def _open_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunction, params: FlockingParams,
+               bounds: ArrayLike, obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None,
+               ) -> FlockingStep | None:
+    """:func:`flocking_step` in one kernel call (:func:`agents.flocking_kernels.open_step`)
+    when no obstacle is in view and nobody yields; None leaves the step to the general
+    path (which also raises on bad input). The same results as that path, bit for bit."""
+    box = tuple(np.asarray(bounds, dtype=float).reshape(-1).tolist())
+    if q.shape != (2,) or len(box) != 4 or not (box[0] < box[2] and box[1] < box[3]):
+        return None
+    r_s = 0.5 * params.r_max
+    if not as_obstacle_map(obstacles).dilated(params.clearance).far_from(q, r_s):
+        return None
+    nbrs = np.ascontiguousarray(neighbors, dtype=float).reshape(-1, 2)
+    unit, cos_half = _unit_disc(int(params.disc_segments))
+    usable, grid_bounds = nav.kernel_mask()
+    status, region_xy, shrunk_xy, mirrored, cx, cy, stayed, wx, wy, nf_q, nf_w, method = kernels.open_step(
+        np.ascontiguousarray(q), nbrs, np.full(nbrs.shape[0], 0.5), float(params.d), _box_array(box), float(r_s),
+        float(params.clearance), unit, cos_half, params.panel, *_GAUSS, float(params.k_phi), usable, grid_bounds,
+        params.u_max * (1.0 - 1e-9), float(params.epsilon), bool(params.yielding), float(params.search_step),
+        *nav.grid())
+    if status != kernels.STEP_OK:
+        return None
+    sr = SafeRegion(convex=True, region_xy=region_xy, shrunk_xy=shrunk_xy, mirrored=bool(mirrored))
+    return FlockingStep(
+        waypoint=q.copy() if stayed else np.array([wx, wy]), regions=sr, centroid=np.array([cx, cy]),
+        stayed=bool(stayed), mirrored=sr.mirrored, nf_increased=bool(not stayed and nf_w > nf_q),
+        nf_before=float(nf_q), nf_after=float(nf_w), method=_METHODS[method],
+    )
 
 
 def constrained_waypoint(

@@ -22,7 +22,10 @@ specification (``FlockingParams(compiled=False)`` runs it):
   ``agents.flocking._search`` over that set;
 - :func:`nf_value` and :func:`nf_points`: the navigation function at one point and at an
   (M, 2) array; ``NavigationFunction`` evaluates with them, its numpy ``_eval`` is the
-  reference.
+  reference;
+- :func:`open_step`: the whole step with no obstacle in view, the kernels above called in
+  the order :func:`agents.flocking.flocking_step` calls them with Python in between (the
+  same results to the bit).
 
 They follow the references operation by operation, so they agree to round-off (sums of
 many terms are taken in a fixed order, where numpy may use BLAS); ``tests/
@@ -41,7 +44,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["open_cells", "fan_centroid", "triangles_centroid", "disc_projection", "disc_search", "nf_value",
-           "nf_points", "warm_up"]
+           "nf_points", "open_step", "warm_up"]
 
 _SNAP = 1e-9  # grid units: as agents.navigation._SNAP
 _INSIDE_TOL = 1e-10  # metres: as agents.flocking._INSIDE_TOL
@@ -713,6 +716,118 @@ def disc_search(poly, q, r, c, p0, bound, h, ox, oy, xi, nx, ny, cells):
     return True, better[1], better[2]
 
 
+STEP_OK, STEP_REFERENCE = 0, 1  # open_step status: done, or the Python path must decide
+METHOD_NONE, METHOD_CENTROID, METHOD_SEARCH = 0, 1, 2  # open_step method: FlockingStep.method
+
+
+@njit(cache=True)
+def _usable_within(x0, y0, x1, y1, gbounds, ox, oy, xi, usable):
+    """``NavigationFunction.usable_within`` over its ``cell_ok`` array ``usable``."""
+    if not (x0 >= gbounds[0] and y0 >= gbounds[1] and x1 <= gbounds[2] and y1 <= gbounds[3]):
+        return False
+    ni, nj = usable.shape
+    i0 = max(int((x0 - ox) / xi) - 1, 0)
+    j0 = max(int((y0 - oy) / xi) - 1, 0)
+    i1 = min(int((x1 - ox) / xi) + 2, ni)
+    j1 = min(int((y1 - oy) / xi) + 2, nj)
+    for i in range(i0, i1):
+        for j in range(j0, j1):
+            if not usable[i, j]:
+                return False
+    return True
+
+
+@njit(cache=True)
+def open_step(q, nbrs, shares, d, bounds, radius, delta, unit, cos_half, panel, ga, gb, gw, k_phi,
+              usable, gbounds, u_eff, epsilon, yielding, h, ox, oy, xi, nx, ny, cells):
+    """One whole step of Algorithm 2 for an agent with no obstacle in view.
+
+    The kernels above in the order ``agents.flocking.flocking_step`` calls them —
+    :func:`open_cells`, :func:`fan_centroid` (where NF is usable over W), then the
+    projection and, when (4.5) fails there, the search — with no Python between them:
+    per step the glue between five kernel calls (argument checks, small arrays, the
+    NF grid unpacked four times) had cost the interpreter as much as the kernels.
+
+    Parameters
+    ----------
+    q, nbrs, shares, d, bounds, radius, delta, unit, cos_half
+        As :func:`open_cells`.
+    panel, ga, gb, gw, k_phi
+        As :func:`fan_centroid`.
+    usable : (I, J) bool ndarray
+        ``NavigationFunction.cell_ok``.
+    gbounds : (4,) float64 ndarray
+        ``NavigationFunction.bounds``, metres.
+    u_eff : float
+        Step bound ``u_max (1 - 1e-9)``, metres.
+    epsilon : float
+        Required NF decrease (4.5), metres.
+    yielding : bool
+        The yielding variant: (4.5) becomes ``NF < inf``.
+    h : float
+        Search grid spacing, metres.
+    ox, oy, xi, nx, ny, cells
+        The navigation function (``NavigationFunction.grid``).
+
+    Returns
+    -------
+    status : int
+        ``STEP_OK``, or ``STEP_REFERENCE`` when the Python path must take the step
+        (non-finite input, a neighbour at q, ``k_φ = 0``, NF not usable over W, no
+        finite NF at any node); the other values are then meaningless.
+    region, shrunk : (K, 2) ndarrays
+        W and W_δ, as :func:`open_cells`.
+    mirrored : bool
+    cx, cy : float
+        c(W), metres (NaN when W has no area).
+    stayed : bool
+    wx, wy : float
+        The waypoint, metres.
+    nf_q, nf_w : float
+        NF at q and at the waypoint, metres.
+    method : int
+        ``METHOD_NONE``, ``METHOD_CENTROID`` or ``METHOD_SEARCH``.
+    """
+    none = np.empty((0, 2))
+    nan = np.nan
+    finite = math.isfinite(q[0]) and math.isfinite(q[1])
+    for j in range(nbrs.shape[0]):
+        finite = finite and math.isfinite(nbrs[j, 0]) and math.isfinite(nbrs[j, 1])
+    if not finite or k_phi == 0.0:
+        return STEP_REFERENCE, none, none, False, nan, nan, False, nan, nan, nan, nan, METHOD_NONE
+    region, shrunk, mirrored, status = open_cells(q, nbrs, shares, d, bounds, radius, delta, unit, cos_half)
+    if status != OK or region.shape[0] < 3:
+        return STEP_REFERENCE, none, none, False, nan, nan, False, nan, nan, nan, nan, METHOD_NONE
+    x0, y0, x1, y1 = region[0, 0], region[0, 1], region[0, 0], region[0, 1]
+    for i in range(1, region.shape[0]):
+        x0, x1 = min(x0, region[i, 0]), max(x1, region[i, 0])
+        y0, y1 = min(y0, region[i, 1]), max(y1, region[i, 1])
+    if not _usable_within(x0, y0, x1, y1, gbounds, ox, oy, xi, usable):
+        return STEP_REFERENCE, none, none, False, nan, nan, False, nan, nan, nan, nan, METHOD_NONE
+    cx, cy, cstatus = fan_centroid(region, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells)
+    if cstatus == CENTROID_NO_AREA:
+        cx, cy = nan, nan
+    elif cstatus != CENTROID_OK:
+        return STEP_REFERENCE, none, none, False, nan, nan, False, nan, nan, nan, nan, METHOD_NONE
+    nf_q = nf_value(q[0], q[1], ox, oy, xi, nx, ny, cells)
+    if shrunk.shape[0] < 3 or not (math.isfinite(cx) and math.isfinite(cy)):
+        return STEP_OK, region, shrunk, mirrored, cx, cy, True, q[0], q[1], nf_q, nf_q, METHOD_NONE
+    c = np.array([cx, cy])
+    empty, px, py = disc_projection(shrunk, q, u_eff, c)
+    if empty:
+        return STEP_OK, region, shrunk, mirrored, cx, cy, True, q[0], q[1], nf_q, nf_q, METHOD_NONE
+    nf_w = nf_value(px, py, ox, oy, xi, nx, ny, cells)
+    if math.isfinite(nf_q):
+        bound = np.inf if yielding else nf_q - epsilon
+        if not nf_w < bound:
+            ok, fx, fy = disc_search(shrunk, q, u_eff, c, np.array([px, py]), bound, h, ox, oy, xi, nx, ny, cells)
+            if not ok:
+                return STEP_OK, region, shrunk, mirrored, cx, cy, True, q[0], q[1], nf_q, nf_q, METHOD_NONE
+            return (STEP_OK, region, shrunk, mirrored, cx, cy, False, fx, fy, nf_q,
+                    nf_value(fx, fy, ox, oy, xi, nx, ny, cells), METHOD_SEARCH)
+    return STEP_OK, region, shrunk, mirrored, cx, cy, False, px, py, nf_q, nf_w, METHOD_CENTROID
+
+
 def _cache_is_cold() -> bool:
     """No compiled kernel in numba's in-tree cache yet (the first import after an install)."""
     folder = Path(__file__).with_name("__pycache__")
@@ -740,9 +855,13 @@ def warm_up() -> None:
     disc_projection(shrunk, q, 0.3, np.array([2.0, 2.0]))
     disc_search(shrunk, q, 0.3, np.array([2.0, 2.0]), q.copy(), 1.0, 0.03, -10.0, -10.0, 20.0, 2, 2, cells)
     nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, cells)
+    open_step(q, nbrs, np.full(3, 0.5), 1.0, np.array([-5.0, -5.0, 5.0, 5.0]), 1.0, 0.1, unit, math.cos(math.pi / 8),
+              0.2, gauss, gauss, gauss, 1.0, np.ones((1, 1), dtype=np.bool_), np.array([-10.0, -10.0, 10.0, 10.0]),
+              0.3, 0.01, False, 0.03, -10.0, -10.0, 20.0, 2, 2, cells)
     # No compiling behind a robot's back: an argument of another type (a non-contiguous
     # array, say) is a TypeError in the tests, not seconds of compilation mid-run.
-    for kernel in (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points):
+    for kernel in (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points,
+                   open_step):
         kernel.disable_compile()
 
 

@@ -3,7 +3,7 @@
 For N agent processes flocking (or another behavior) in an open field in lock-step, one
 planning round per tick (dt = 0.1 s), this prints the real-time factor (median over
 repeats), the launch time until every agent's token is present, memory (peak total RSS
-of the run and the agents' PSS at mid-run), where a round's time goes (the world's
+of the run and the agents' PSS at mid-run of one more, untimed run), where a round's time goes (the world's
 publishing and physics, the slowest agent's step, the rest of the wait: the bus), the CPU
 each role used per tick (from the processes' own reports: robust on a loaded machine),
 and a same-process baseline: the same N with a behavior that computes nothing (``hold``),
@@ -86,21 +86,30 @@ def _cpu_per_tick(summary: dict) -> dict[str, float]:
 
 def measure(n: int, behavior: str, duration_s: float, repeats: int, pin: bool = True,
             radio: bool = False) -> dict[str, float]:
-    """Medians over ``repeats`` runs of N agents with ``behavior`` (and the radio process)."""
-    rtfs, launches, rss, pss, parts, cpus = [], [], [], [], [], []
+    """Medians over ``repeats`` runs of N agents with ``behavior`` (and the radio process).
+
+    The agents' PSS comes from one more run, not from the timed ones: reading every
+    agent's ``smaps`` mid-run costs the orchestrator about 3 ms of CPU and 15 ms of
+    wall time per agent (measured with 33 agents running), against the 1.3 s that 10
+    simulated seconds of 20 agents last; the real-time factor counted it.
+    """
+    rtfs, launches, rss, parts, cpus = [], [], [], [], []
     for r in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
             s = run_scenario(open_field(n, behavior, duration_s, seed=r, radio=radio),
-                             RunOptions(out_dir=Path(tmp), quiet=True, measure_pss=True, pin_agents=pin)).summary
+                             RunOptions(out_dir=Path(tmp), quiet=True, pin_agents=pin)).summary
             rtfs.append(s["real_time_factor"])
             launches.append(s["launch_s"])
             rss.append(s["peak_memory_mb"])
-            pss.append(s["agents_pss_mb"] or float("nan"))
             parts.append(breakdown(Path(tmp) / "log.mcap"))
             cpus.append(_cpu_per_tick(s))
+    with tempfile.TemporaryDirectory() as tmp:
+        s = run_scenario(open_field(n, behavior, duration_s, seed=0, radio=radio),
+                         RunOptions(out_dir=Path(tmp), quiet=True, measure_pss=True, pin_agents=pin)).summary
+        pss = s["agents_pss_mb"] or float("nan")
     out = {k: statistics.median(p[k] for p in parts) for k in parts[0]}
     out.update(rtf=statistics.median(rtfs), launch_s=statistics.median(launches), rss_mb=statistics.median(rss),
-               pss_mb=statistics.median(pss))
+               pss_mb=pss)
     for role in ("agent", "world", "recorder", "orchestrator", "radio"):
         out[f"cpu_{role}"] = statistics.median(c.get(role, float("nan")) for c in cpus)
     return out

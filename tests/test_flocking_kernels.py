@@ -226,3 +226,45 @@ def test_centroids_of_regions_cut_by_obstacles_agree_with_the_reference(walled_n
         c_ref = region_centroid(sr, walled_nav, reference(params))
         np.testing.assert_allclose(c_fast, c_ref, rtol=0, atol=1e-11)
     assert concave > 50
+
+
+def _unfused_step(q, nbrs, nav, params, obstacles=None):
+    """flocking_step's general path: five kernel calls with Python between them."""
+    sr = safe_region(q, nbrs, params, bounds=BOUNDS, obstacles=obstacles)
+    return constrained_waypoint(q, sr, region_centroid(sr, nav, params), nav, params)
+
+
+@pytest.mark.parametrize("nav_name", ["open_nav", "walled_nav"])
+def test_the_one_call_step_is_the_general_path_to_the_bit(nav_name: str, request) -> None:
+    """agents.flocking_kernels.open_step against the kernels called one by one: the same
+    waypoint, centroid, regions, flags, NF values and method, bit for bit, over random
+    configurations (near walls of unusable NF cells too, where it hands the step back)."""
+    nav = request.getfixturevalue(nav_name)
+    rng = np.random.default_rng(11)
+    methods, fused = set(), 0
+    for _ in range(400):
+        q, nbrs, params, _ = random_case(rng)
+        params = replace(params, yielding=bool(rng.random() < 0.3))
+        got = flocking_step(q, nbrs, nav, params, bounds=BOUNDS)
+        want = _unfused_step(q, nbrs, nav, params)
+        fused += got.regions.convex and params.k_phi != 0.0
+        methods.add(got.method)
+        np.testing.assert_array_equal(got.waypoint, want.waypoint)
+        np.testing.assert_array_equal(got.centroid, want.centroid)
+        np.testing.assert_array_equal(got.regions.region_xy, want.regions.region_xy)
+        np.testing.assert_array_equal(got.regions.shrunk_xy, want.regions.shrunk_xy)
+        assert (got.stayed, got.mirrored, got.nf_increased, got.method) == \
+            (want.stayed, want.mirrored, want.nf_increased, want.method)
+        assert (got.nf_before, got.nf_after) == (want.nf_before, want.nf_after) or \
+            (np.isinf(got.nf_before) and np.isinf(want.nf_before))
+    assert fused > 100 and {"none", "centroid", "search"} <= methods
+
+
+def test_the_one_call_step_leaves_obstacles_in_view_to_the_general_path(walled_nav: NavigationFunction) -> None:
+    params = FlockingParams(d=1.0, r_max=3.0, k_phi=1.0, epsilon=0.01, u_max=0.3, body_radius=0.1, margin=0.05)
+    wall = [box(8.0, 3.0, 9.0, 15.0)]
+    q, nbrs = np.array([7.2, 8.0]), np.array([[6.2, 8.0], [7.2, 9.0]])
+    got = flocking_step(q, nbrs, walled_nav, params, bounds=BOUNDS, obstacles=wall)
+    want = _unfused_step(q, nbrs, walled_nav, params, obstacles=wall)
+    assert not got.regions.convex
+    np.testing.assert_array_equal(got.waypoint, want.waypoint)
