@@ -10,12 +10,15 @@ A moving dynamic car cannot stop at once, so what it holds at a replanning is no
 footprint but its **claim**: the footprint swept along a full brake that keeps the
 steering of its last command (:func:`brake_claim`), grown by the margin or, if more,
 by what the body's lag behind its wheels can add to the brake (:func:`claim_growth`:
-above about 5 m/s straight the lag clearance is the larger). The low level guarantees
+above about 5 m/s straight the lag clearance is the larger). A kinematic car stops at
+once in the model, but its body runs on: it claims its footprint grown the same way,
+by the run-on of a stop (above about 2 m/s the larger). The low level guarantees
 that this brake path stays inside the region it drove in (its per-tick guard), so the
 claims of different cars are disjoint. Neighbours estimate a car's claim from what they
 sense -- its pose now and one tick ago give its speed and path curvature -- and grow the
 estimate by the estimation error bounds and by the claim's growth at the bounds of
-speed and curvature (:func:`neighbour_claim`), so it contains the true one. Each car's
+speed and curvature (:func:`neighbour_claim`), so it contains the true one (a kinematic
+car's at its bounds of speed and curvature: its speed is not estimated). Each car's
 region is then ``(W ∪ own claim) - neighbours' estimated claims``, and the regions of
 all cars remain disjoint while each contains its owner's footprint and brake path.
 Without claims a car that replanned at speed was handed a region it could not stop in,
@@ -44,7 +47,7 @@ from agents.vehicles import (DynamicCar, GroundNoise, Holonomic, KinematicCar, P
                              arc_displacement, wrap_angle)
 
 __all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "design_ground", "needs_two_levels", "brake_claim",
-           "lag_clearance", "claim_growth", "neighbour_claim", "claim_radius", "CMD_KIND"]
+           "lag_clearance", "claim_growth", "neighbour_claim", "claim_radius", "CMD_KIND", "DRIVE_ACCEL"]
 
 #: curvature error of a path estimated from two sensed poses one tick apart, 1/m (the
 #: world's car follows (4.16) up to pymunk's joint: measured below 0.009 on fig4.20). These
@@ -56,6 +59,10 @@ SPEED_ERROR = 0.05
 SAMPLING_SLACK = 0.02
 #: largest distance between the footprints a brake claim samples along its path, metres
 _SPACING = 0.5
+
+#: how hard the world's wheels pull a body by default, m/s^2 (group param ``drive_accel``,
+#: world.physics.body_specs)
+DRIVE_ACCEL = 100.0
 
 #: the world's command kind for each vehicle of the scenario
 CMD_KIND = {"disc": "velocity", "unicycle": "unicycle", "kinematic-car": "car", "dynamic-car": "accel"}
@@ -177,7 +184,8 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
     return shapely.union_all(shapely.convex_hull(shapely.multipoints(pairs)))
 
 
-def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float, dt: float) -> float:
+def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float, dt: float, *,
+                  drive_accel: float = DRIVE_ACCEL) -> float:
     """Bound of :func:`~agents.lowlevel.tracking_clearance` over a full brake, metres.
 
     The body follows its wheels up to ``lag_s`` late, so braking to rest it may end up
@@ -187,18 +195,29 @@ def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float
     with ``|speed|`` and ``|curvature|``, so bounds on a neighbour's speed and curvature
     bound its clearance.
 
+    A kinematic car's brake has length 0: its wheels stop at once, but the joint that
+    pulls its body (world.physics) changes the body's velocity by at most
+    ``drive_accel`` and a substep late, so the body runs on a lag's travel plus
+    ``v^2 / (2 drive_accel)`` (measured in the world, from 6 m/s at any steering:
+    0.21 m; the lag alone bounds 0.06 m straight). The dynamic car's speed changes by
+    far less than the joint can follow in a substep: its lag alone counts.
+
     Parameters
     ----------
     vehicle : Vehicle
-        The car model (anything but a :class:`~agents.vehicles.DynamicCar`: 0).
+        The car model (a :class:`~agents.vehicles.DynamicCar` or
+        :class:`~agents.vehicles.KinematicCar`; anything else: 0).
     lag_s : float
-        The body's lag behind its wheels, seconds (``tracking_lag_s``).
+        The body's lag behind its wheels, seconds (``tracking_lag_s``; 0: no clearance).
     speed : float
         Signed speed the brake starts from, m/s.
     curvature : float
         Path curvature kept while braking, 1/m.
     dt : float
         Control tick, seconds.
+    drive_accel : float
+        How hard the wheels pull the body, m/s^2 (group param ``drive_accel``; only the
+        kinematic car's stop depends on it).
 
     Returns
     -------
@@ -210,17 +229,22 @@ def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float
     >>> car = DynamicCar(4.6, 2.2, 3.3, 0.6, v_max=8.0, a_max=2.0)
     >>> round(lag_clearance(car, 0.01, 8.0, 0.0, 0.1), 3)     # straight: the lag's travel
     0.08
+    >>> kin = KinematicCar(4.6, 2.2, 3.3, 0.6, v_max=6.0)
+    >>> round(lag_clearance(kin, 0.01, 6.0, 0.0, 0.1), 3)     # 0.06 + 36 / 200
+    0.24
     """
-    if not isinstance(vehicle, DynamicCar) or lag_s <= 0.0:
+    if not isinstance(vehicle, (KinematicCar, DynamicCar)) or lag_s <= 0.0:
         return 0.0
     v = abs(float(np.clip(speed, -vehicle.v_max, vehicle.v_max)))
     k = min(abs(float(curvature)), vehicle.kappa_max)
+    if isinstance(vehicle, KinematicCar):
+        return float(tracking_clearance(vehicle, lag_s, v, 0.0, k, v * k, 0.0)) + v * v / (2.0 * drive_accel)
     s = abs(brake_length(vehicle, v, dt))
     return float(tracking_clearance(vehicle, lag_s, v, 0.0, k, v * k, s))
 
 
 def claim_growth(vehicle: Vehicle, margin: float, lag_s: float, speed: float, curvature: float,
-                 dt: float) -> float:
+                 dt: float, *, drive_accel: float = DRIVE_ACCEL) -> float:
     """How far a car's claim grows beyond its swept footprint, metres.
 
     At least the margin, and at least the :func:`lag_clearance` of the brake: the region
@@ -241,13 +265,21 @@ def claim_growth(vehicle: Vehicle, margin: float, lag_s: float, speed: float, cu
         Curvature of the brake, 1/m.
     dt : float
         Control tick, seconds.
+    drive_accel : float
+        How hard the wheels pull the body, m/s^2 (see :func:`lag_clearance`).
+
+    Examples
+    --------
+    >>> kin = KinematicCar(1.6, 0.8, 1.0, 0.6, v_max=1.0)      # fig4.16's cars
+    >>> claim_growth(kin, 0.05, 0.01, 1.0, kin.kappa_max, 0.1)  # 1 m/s: the margin
+    0.05
     """
-    return max(float(margin), lag_clearance(vehicle, lag_s, speed, curvature, dt))
+    return max(float(margin), lag_clearance(vehicle, lag_s, speed, curvature, dt, drive_accel=drive_accel))
 
 
 def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
                     before: tuple[float, float, float] | None, dt: float, *, grow: float = 0.0,
-                    ground: Ground = FLAT, lag_s: float = 0.0) -> Polygon:
+                    ground: Ground = FLAT, lag_s: float = 0.0, drive_accel: float = DRIVE_ACCEL) -> Polygon:
     """A superset of a neighbour's :func:`brake_claim`, from its pose now and one tick ago.
 
     The chord between the two sensed positions gives the speed (the speed now is within
@@ -260,6 +292,11 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
     lag clearance); the estimate grows by the growth at the upper speed bound and the
     largest curvature of the band, which bounds it (:func:`lag_clearance` grows with
     both), plus :data:`SAMPLING_SLACK`.
+
+    A kinematic car claims its footprint grown by the run-on of a stop from its speed
+    (:func:`lag_clearance`); its speed is not estimated, so the estimate is its footprint
+    grown by that growth at ``v_max`` and ``kappa_max``, the largest it can be. Other
+    vehicles (discs, unicycles) claim their footprint grown by the margin.
 
     On uneven ground (``ground``, the terrain the cars are designed for) the last tick's
     drift blurs the chord, which widens both error bounds (:func:`_speed_bound`,
@@ -281,9 +318,11 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
         The ground the cars are designed for.
     lag_s : float
         The neighbour's body lag behind its wheels, seconds (0: none).
+    drive_accel : float
+        How hard the neighbour's wheels pull its body, m/s^2 (its group's ``drive_accel``).
     """
     if not isinstance(vehicle, DynamicCar):
-        return vehicle.footprint(np.asarray(pose, dtype=float), grow)
+        return vehicle.footprint(np.asarray(pose, dtype=float), _bound_growth(vehicle, grow, lag_s, dt, drive_accel))
     if before is None:
         return vehicle.footprint(np.asarray(pose, dtype=float), _unknown_growth(vehicle, dt, grow, ground, lag_s))
     speed, kappas = _speed_and_curvatures(vehicle, pose, before, dt, ground)
@@ -297,6 +336,15 @@ def neighbour_claim(vehicle: Vehicle, pose: tuple[float, float, float],
 #: at most this far apart sideways (less than a car's width, so their footprints overlap)
 _CURVATURE_GAP = 1.0
 _MAX_CURVATURES = 9
+
+
+def _bound_growth(vehicle: Vehicle, grow: float, lag_s: float, dt: float, drive_accel: float) -> float:
+    """Growth of the footprint of a vehicle that stops at once, at its bounds of speed and
+    curvature (the largest its own :func:`claim_growth` can be), metres; the margin for
+    a vehicle without a lag clearance."""
+    if not isinstance(vehicle, KinematicCar):
+        return grow
+    return claim_growth(vehicle, grow, lag_s, vehicle.v_max, vehicle.kappa_max, dt, drive_accel=drive_accel)
 
 
 def _unknown_growth(vehicle: DynamicCar, dt: float, grow: float, ground: Ground, lag_s: float) -> float:
@@ -351,7 +399,7 @@ def _speed_bound(vehicle: DynamicCar, pose, before, dt: float, ground: Ground = 
 
 
 def claim_radius(vehicle: Vehicle, pose, before, dt: float, ground: Ground = FLAT, *, grow: float = 0.0,
-                 lag_s: float = 0.0) -> float:
+                 lag_s: float = 0.0, drive_accel: float = DRIVE_ACCEL) -> float:
     """Distance from a sensed car's reference point that its :func:`neighbour_claim` (same
     arguments) stays within, metres.
 
@@ -375,6 +423,8 @@ def claim_radius(vehicle: Vehicle, pose, before, dt: float, ground: Ground = FLA
         The neighbour's margin, metres.
     lag_s : float
         The neighbour's body lag behind its wheels, seconds.
+    drive_accel : float
+        How hard the neighbour's wheels pull its body, m/s^2.
 
     Returns
     -------
@@ -382,7 +432,7 @@ def claim_radius(vehicle: Vehicle, pose, before, dt: float, ground: Ground = FLA
         Metres.
     """
     if not isinstance(vehicle, DynamicCar):
-        return _outline_radius(vehicle, grow)
+        return _outline_radius(vehicle, _bound_growth(vehicle, grow, lag_s, dt, drive_accel))
     if before is None:
         return _outline_radius(vehicle, _unknown_growth(vehicle, dt, grow, ground, lag_s))
     speed, kappas = _speed_and_curvatures(vehicle, pose, before, dt, ground)
@@ -404,6 +454,11 @@ def _outline_radius(vehicle: Vehicle, inflate: float) -> float:
 def _footprint_margin(params: dict) -> float:
     """A group's ``footprint_margin_m``: how far a car's claim grows at least, metres."""
     return float(params.get("footprint_margin_m", 0.05))
+
+
+def _drive_accel(params: dict) -> float:
+    """A group's ``drive_accel``, m/s^2: how hard the world's wheels pull its bodies."""
+    return float(params.get("drive_accel", DRIVE_ACCEL))
 
 
 def _tracking_lag(params: dict, scenario: Any) -> float:
@@ -470,6 +525,9 @@ class TwoLevel:
         # joint solved per substep); the low level keeps clear of W's edge by what that
         # lag can move the footprint (agents.lowlevel.tracking_clearance)
         self.lag = _tracking_lag(ctx.group.params, ctx.scenario)
+        # a kinematic car's wheels stop at once; its body, pulled by at most drive_accel,
+        # runs on (lag_clearance)
+        self.drive_accel = _drive_accel(ctx.group.params)
         self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
                                          gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
                                          reverse_budget=budget,
@@ -490,6 +548,7 @@ class TwoLevel:
         # estimate uses its lag and the larger margin
         self.margins = [max(self.margin, _footprint_margin(g.params)) for g in groups]
         self.lags = [_tracking_lag(g.params, ctx.scenario) for g in groups]
+        self.drive_accels = [_drive_accel(g.params) for g in groups]
 
     def initial_state(self) -> TwoLevelMemory:
         return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle, self.low_params))
@@ -515,9 +574,10 @@ class TwoLevel:
         The high level sees points (rear axles); vehicles have extent and, for the dynamic
         car, a brake path. W' = (W ∪ own claim) minus every sensed neighbour's estimated
         claim (see the module docstring). The own claim grows by the margin or, if more,
-        by the lag clearance of its brake (:func:`claim_growth`), so that it holds the
-        brake path the low level needs; each estimate grows by the same bound at the
-        neighbour's upper speed and curvature. As all agents plan at the same tick from
+        by the lag clearance of its brake (:func:`claim_growth`; a kinematic car's: the
+        run-on of its stop), so that it holds the brake path the low level needs; each
+        estimate grows by the same bound at the neighbour's upper speed and curvature
+        (a kinematic neighbour's: at its bounds). As all agents plan at the same tick from
         the same instant, the regions stay disjoint: what one adds is contained in what
         every neighbour removes. With no W from the high level (it yields, or found none),
         or when neighbours' claims cut our brake path, the car keeps its claim, to brake in.
@@ -541,10 +601,13 @@ class TwoLevel:
         if isinstance(self.vehicle, Holonomic):
             return coords
         x, y, theta = (float(v) for v in obs.pose)
-        kappa = self.vehicle.curvature_of(state.low.last_command[1]) if isinstance(self.vehicle, DynamicCar) else 0.0
-        # grown by the margin or, faster, by the lag clearance of the brake, so that it holds
-        # `held` below: it is the region we publish when neighbours cut ours
-        grow = claim_growth(self.vehicle, self.margin, self.lag, speed, kappa, self.ctx.dt)
+        car = isinstance(self.vehicle, (KinematicCar, DynamicCar))
+        kappa = self.vehicle.curvature_of(state.low.last_command[1]) if car else 0.0
+        # grown by the margin or, faster, by the lag clearance of the brake (a kinematic
+        # car's: of its stop), so that it holds `held` below: it is the region we publish
+        # when neighbours cut ours
+        grow = claim_growth(self.vehicle, self.margin, self.lag, speed, kappa, self.ctx.dt,
+                            drive_accel=self.drive_accel)
         mine = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, grow=grow, ground=self.ground)
         region = Polygon(coords).union(mine) if len(coords) >= 3 else mine
         if obs.k == 0:          # every body starts at rest
@@ -566,12 +629,14 @@ class TwoLevel:
             ground = self.grounds[int(nid)] if known else self.ground
             margin = self.margins[int(nid)] if known else self.margin
             lag = self.lags[int(nid)] if known else self.lag
+            pull = self.drive_accels[int(nid)] if known else self.drive_accel
             pose_j = (float(pos[0]), float(pos[1]), th)
             seen = before.get(int(nid))
-            reach = claim_radius(model, pose_j, seen, self.ctx.dt, ground, grow=margin, lag_s=lag)
+            reach = claim_radius(model, pose_j, seen, self.ctx.dt, ground, grow=margin, lag_s=lag, drive_accel=pull)
             if math.hypot(pose_j[0] - x, pose_j[1] - y) > extent + reach:
                 continue
-            others.append(neighbour_claim(model, pose_j, seen, self.ctx.dt, grow=margin, ground=ground, lag_s=lag))
+            others.append(neighbour_claim(model, pose_j, seen, self.ctx.dt, grow=margin, ground=ground, lag_s=lag,
+                                          drive_accel=pull))
         if others:
             region = region.difference(shapely.union_all(others))
         # what we sweep if we brake now: the footprint and, moving, the brake path, grown
@@ -579,7 +644,8 @@ class TwoLevel:
         # footprint alone published regions a neighbour's claim had cut short of our brake
         # path, and the car braked out of them (fig4.20 with start jitter, seed 2: 1.2 cm)
         held = brake_claim(self.vehicle, (x, y, theta), speed, kappa, self.ctx.dt, ground=self.ground,
-                           grow=lag_clearance(self.vehicle, self.lag, speed, kappa, self.ctx.dt))
+                           grow=lag_clearance(self.vehicle, self.lag, speed, kappa, self.ctx.dt,
+                                              drive_accel=self.drive_accel))
         if region.geom_type != "Polygon":
             parts = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
             parts.sort(key=lambda g: (not g.contains(held), -g.area))
