@@ -917,6 +917,21 @@ def flocking_step(
     return constrained_waypoint(q, sr, region_centroid(sr, nav, params), nav, params)
 
 
+def _open_step_constants(params: FlockingParams, nav: NavigationFunction) -> tuple[NDArray[np.float64], NDArray]:
+    """The unit disc and :func:`agents.flocking_kernels.open_step`'s ``consts`` for these
+    parameters and this navigation function (cached on the function)."""
+    key = ("open_step", params)
+    hit = nav._cache.get(key)
+    if hit is None:
+        unit, cos_half = _unit_disc(int(params.disc_segments))
+        ox, oy, xi, _, _, _ = nav.grid()
+        consts = np.array([params.d, 0.5 * params.r_max, params.clearance, cos_half, params.panel, params.k_phi,
+                           params.u_max * (1.0 - 1e-9), params.epsilon, 1.0 if params.yielding else 0.0,
+                           params.search_step, ox, oy, xi], dtype=float)
+        hit = nav._cache[key] = (unit, consts)
+    return hit
+
+
 #: FlockingStep.method by the kernel's METHOD_NONE, METHOD_CENTROID, METHOD_SEARCH (0, 1, 2;
 #: not read from the kernels here, which would load numba on import)
 _METHODS = ("none", "centroid", "search")
@@ -935,13 +950,11 @@ def _open_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunc
     if not as_obstacle_map(obstacles).dilated(params.clearance).far_from(q, r_s):
         return None
     nbrs = np.ascontiguousarray(neighbors, dtype=float).reshape(-1, 2)
-    unit, cos_half = _unit_disc(int(params.disc_segments))
+    unit, consts = _open_step_constants(params, nav)
     usable, grid_bounds = nav.kernel_mask()
+    _, _, _, nx, ny, cells = nav.grid()
     status, region_xy, shrunk_xy, mirrored, cx, cy, stayed, wx, wy, nf_q, nf_w, method = kernels.open_step(
-        np.ascontiguousarray(q), nbrs, np.full(nbrs.shape[0], 0.5), float(params.d), _box_array(box), float(r_s),
-        float(params.clearance), unit, cos_half, params.panel, *_GAUSS, float(params.k_phi), usable, grid_bounds,
-        params.u_max * (1.0 - 1e-9), float(params.epsilon), bool(params.yielding), float(params.search_step),
-        *nav.grid())
+        np.ascontiguousarray(q), nbrs, _box_array(box), unit, *_GAUSS, usable, grid_bounds, cells, nx, ny, consts)
     if status != kernels.STEP_OK:
         return None
     sr = SafeRegion(convex=True, region_xy=region_xy, shrunk_xy=shrunk_xy, mirrored=bool(mirrored))

@@ -180,7 +180,8 @@ class Flocking:
 
     def step(self, state: FlockingMemory, obs: Observation) -> tuple[FlockingMemory, Action]:
         q = obs.pose[:2]
-        silent = remembered_silent(state.silent, obs)
+        any_silent = bool(obs.neighbor_silent.any())
+        silent = remembered_silent(state.silent, obs) if state.silent or any_silent else ()
         nav, obstacles = self.surroundings(silent, q)
         if state.yield_state.yielding:
             nxt = next_yield_state(state.yield_state, decided=False, period=self.yield_ticks)
@@ -190,7 +191,7 @@ class Flocking:
         # Silent bodies are obstacles now, not flockmates: no Voronoi share, no mirror
         # cohesion towards them, and nobody yields to the dead.
         ids, positions = obs.neighbor_ids, obs.neighbor_positions
-        if self.silent_as_obstacles and obs.neighbor_silent.any():
+        if self.silent_as_obstacles and any_silent:
             live = ~obs.neighbor_silent
             ids, positions = ids[live], positions[live]
         yielding_mask = None
@@ -200,17 +201,21 @@ class Flocking:
                             bounds=self.bounds, yielding_neighbors=yielding_mask)
         decided, res = yield_decision(self.ctx.agent_id, ids, q, res, nav, self.params)
         nxt = next_yield_state(state.yield_state, decided=decided, period=self.yield_ticks)
-        step = (res.waypoint - q) / self.ctx.dt
-        speed = math.hypot(step[0], step[1])
+        # in Python floats (the same IEEE operations numpy does on the 2-vectors, without
+        # four small arrays per step)
+        (wx, wy), (qx, qy), dt = res.waypoint.tolist(), q.tolist(), self.ctx.dt
+        vx, vy = (wx - qx) / dt, (wy - qy) / dt
+        speed = math.hypot(vx, vy)
         if speed > self.v_max:
-            step *= self.v_max / speed
+            scale = self.v_max / speed
+            vx, vy = vx * scale, vy * scale
         mode = "stayed" if res.stayed else ("mirrored" if res.mirrored else "moving")
         sr = res.regions
         extra: dict[str, Any] = {"nf": float(res.nf_before), "nf_next": float(res.nf_after),
                                  "method": res.method, "silent": len(silent)}
         return FlockingMemory(nxt, silent), Action(
-            "velocity", (float(step[0]), float(step[1])), mode=mode,
-            waypoint=(float(res.waypoint[0]), float(res.waypoint[1])),
+            "velocity", (vx, vy), mode=mode,
+            waypoint=(wx, wy),
             safe_region=region_vertices(sr, shrunk=True), extra=extra,
             extra_region=region_vertices(sr, shrunk=False),
             yield_until=obs.k + self.yield_ticks if decided else None,

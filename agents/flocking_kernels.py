@@ -738,8 +738,7 @@ def _usable_within(x0, y0, x1, y1, gbounds, ox, oy, xi, usable):
 
 
 @njit(cache=True)
-def open_step(q, nbrs, shares, d, bounds, radius, delta, unit, cos_half, panel, ga, gb, gw, k_phi,
-              usable, gbounds, u_eff, epsilon, yielding, h, ox, oy, xi, nx, ny, cells):
+def open_step(q, nbrs, bounds, unit, ga, gb, gw, usable, gbounds, cells, nx, ny, consts):
     """One whole step of Algorithm 2 for an agent with no obstacle in view.
 
     The kernels above in the order ``agents.flocking.flocking_step`` calls them —
@@ -750,24 +749,22 @@ def open_step(q, nbrs, shares, d, bounds, radius, delta, unit, cos_half, panel, 
 
     Parameters
     ----------
-    q, nbrs, shares, d, bounds, radius, delta, unit, cos_half
-        As :func:`open_cells`.
-    panel, ga, gb, gw, k_phi
+    q, nbrs, bounds, unit
+        As :func:`open_cells` (every neighbour's share is 0.5: nobody yields).
+    ga, gb, gw
         As :func:`fan_centroid`.
     usable : (I, J) bool ndarray
         ``NavigationFunction.cell_ok``.
     gbounds : (4,) float64 ndarray
         ``NavigationFunction.bounds``, metres.
-    u_eff : float
-        Step bound ``u_max (1 - 1e-9)``, metres.
-    epsilon : float
-        Required NF decrease (4.5), metres.
-    yielding : bool
-        The yielding variant: (4.5) becomes ``NF < inf``.
-    h : float
-        Search grid spacing, metres.
-    ox, oy, xi, nx, ny, cells
+    cells, nx, ny
         The navigation function (``NavigationFunction.grid``).
+    consts : (13,) float64 ndarray
+        ``d, radius, delta, cos_half`` (as :func:`open_cells`), ``panel, k_phi`` (as
+        :func:`fan_centroid`), the step bound ``u_max (1 - 1e-9)``, the required NF
+        decrease ε (4.5), ``yielding`` (1: (4.5) becomes ``NF < inf``), the search grid
+        spacing, and the grid's ``ox, oy, xi``: one array, because each argument costs
+        the dispatcher a type check per call.
 
     Returns
     -------
@@ -790,6 +787,10 @@ def open_step(q, nbrs, shares, d, bounds, radius, delta, unit, cos_half, panel, 
     """
     none = np.empty((0, 2))
     nan = np.nan
+    d, radius, delta, cos_half, panel, k_phi, u_eff, epsilon = consts[0], consts[1], consts[2], consts[3], \
+        consts[4], consts[5], consts[6], consts[7]
+    yielding, h, ox, oy, xi = consts[8] != 0.0, consts[9], consts[10], consts[11], consts[12]
+    shares = np.full(nbrs.shape[0], 0.5)
     finite = math.isfinite(q[0]) and math.isfinite(q[1])
     for j in range(nbrs.shape[0]):
         finite = finite and math.isfinite(nbrs[j, 0]) and math.isfinite(nbrs[j, 1])
@@ -855,9 +856,9 @@ def warm_up() -> None:
     disc_projection(shrunk, q, 0.3, np.array([2.0, 2.0]))
     disc_search(shrunk, q, 0.3, np.array([2.0, 2.0]), q.copy(), 1.0, 0.03, -10.0, -10.0, 20.0, 2, 2, cells)
     nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, cells)
-    open_step(q, nbrs, np.full(3, 0.5), 1.0, np.array([-5.0, -5.0, 5.0, 5.0]), 1.0, 0.1, unit, math.cos(math.pi / 8),
-              0.2, gauss, gauss, gauss, 1.0, np.ones((1, 1), dtype=np.bool_), np.array([-10.0, -10.0, 10.0, 10.0]),
-              0.3, 0.01, False, 0.03, -10.0, -10.0, 20.0, 2, 2, cells)
+    open_step(q, nbrs, np.array([-5.0, -5.0, 5.0, 5.0]), unit, gauss, gauss, gauss, np.ones((1, 1), dtype=np.bool_),
+              np.array([-10.0, -10.0, 10.0, 10.0]), cells, 2, 2,
+              np.array([1.0, 1.0, 0.1, math.cos(math.pi / 8), 0.2, 1.0, 0.3, 0.01, 0.0, 0.03, -10.0, -10.0, 20.0]))
     # No compiling behind a robot's back: an argument of another type (a non-contiguous
     # array, say) is a TypeError in the tests, not seconds of compilation mid-run.
     for kernel in (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points,
