@@ -123,6 +123,8 @@ class World:
         self.dt = scenario.dt_s
         self.substeps = scenario.world.substeps
         self.specs = body_specs(scenario)
+        self._has_cars = any(spec.vehicle in ("kinematic-car", "dynamic-car") for spec in self.specs)
+        self._radii = np.array([s.radius for s in self.specs])
         self.space = pymunk.Space()
         self.space.iterations = 20
         # pymunk's default slop (0.1) is in world units: here metres, far too soft.
@@ -206,9 +208,20 @@ class World:
         self._slip = self.ground_slip(self.k, commands)
         self.k += 1
         h = self.dt / self.substeps
-        for _ in range(self.substeps):
-            for i, (body, spec, (kind, u)) in enumerate(zip(self.bodies, self.specs, commands)):
+        # A velocity command (a disc) sets its drive's velocity and the body's spin to the
+        # same values in every substep, and nothing in between changes them (the drive is
+        # kinematic, the body's moment infinite): set once, the same physics to the bit,
+        # at a tenth of the Python calls. Heading-steered commands turn with the body and
+        # the dynamic car's speed integrates, so those are set every substep.
+        steered = []
+        for i, (body, spec, (kind, u)) in enumerate(zip(self.bodies, self.specs, commands)):
+            if kind == "velocity":
                 self._apply(i, body, self.drives[i], spec, kind, u, h)
+            else:
+                steered.append((i, body, self.drives[i], spec, kind, u))
+        for _ in range(self.substeps):
+            for i, body, drive, spec, kind, u in steered:
+                self._apply(i, body, drive, spec, kind, u, h)
             self.space.step(h)
 
     def ground_slip(self, k: int, commands: list[tuple[str, tuple[float, float]]] | None = None) -> np.ndarray:
@@ -300,21 +313,21 @@ class World:
                 out.append(Point(body.position.x, body.position.y).buffer(shape.radius, 32))
         return out
 
-    def min_gap(self, poses: np.ndarray | None = None) -> float:
+    def min_gap(self, poses: np.ndarray | None = None, tree: cKDTree | None = None) -> float:
         """Smallest surface gap [m] between two bodies or a body and the map (negative: overlap).
 
         Discs are measured exactly by their radii; with cars in the world the footprints
         are compared as polygons (overlaps then read as 0, contacts are counted apart).
         Inf when there is nothing to measure. ``poses``: :meth:`poses` if the caller has
-        them already.
+        them already; ``tree``: a k-d tree of their positions, likewise.
         """
-        if any(spec.vehicle in ("kinematic-car", "dynamic-car") for spec in self.specs):
+        if self._has_cars:
             return self._min_gap_polygons()
         pos = (self.poses() if poses is None else poses)[:, :2]
-        radii = np.array([s.radius for s in self.specs])
+        radii = self._radii
         gap = math.inf
         if len(pos) > 1:
-            tree = cKDTree(pos)
+            tree = cKDTree(pos) if tree is None else tree
             dist, idx = tree.query(pos, k=2)
             gap = float(np.min(dist[:, 1] - radii - radii[idx[:, 1]]))
         if len(pos):

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import zenoh
+from scipy.spatial import cKDTree
 
 from bus import keys
 from bus.messages import Clock, Control, RejectCounter, Sense, Status, WorldState
@@ -27,7 +28,7 @@ from bus.proc import become_process, publish_stats
 from bus.publish import SequencedPublishers
 from bus.session import BusConfig, zenoh_config
 from world.physics import CMD_BRAKE, World
-from world.sensing import neighbors_within
+from world.sensing import neighbor_lists
 
 __all__ = ["main", "WorldLoop"]
 
@@ -169,6 +170,7 @@ class WorldLoop:
         # Plain lists once per tick, then per agent only indexing: the same values (and
         # bytes) as numpy indexing per agent, at a fraction of the objects touched.
         pose_rows, vel_rows, speeds = poses.tolist(), vels.tolist(), self.world.speed.tolist()
+        tree = cKDTree(poses[:, :2]) if self.n else None  # one per tick: who senses whom, and the gaps
         if clock:
             self.put(keys.clock(self.run), Clock, k=k, t=t, dt=self.scenario.dt_s)
         self.put(
@@ -182,7 +184,7 @@ class WorldLoop:
             alive=alive_flags,
             contacts_agent_agent=self.world.contacts_agent_agent,
             contacts_agent_obstacle=self.world.contacts_agent_obstacle,
-            min_gap_m=self.world.min_gap(poses),
+            min_gap_m=self.world.min_gap(poses, tree),
             deadline_misses=self.deadline_misses,
             timing=dict(self.timing),
             offered_bytes=tuple(self.offered),
@@ -194,8 +196,7 @@ class WorldLoop:
         xy = [row[:2] for row in pose_rows]
         headings = [row[2] for row in pose_rows]
         silent = [not flag for flag in alive_flags]
-        for i, near in enumerate(neighbors_within(poses[:, :2], self.r_max)):
-            ids = near.tolist()
+        for i, ids in enumerate(neighbor_lists(tree, self.r_max) if tree is not None else ()):
             self.put(
                 keys.sense(self.run, i),
                 Sense,

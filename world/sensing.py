@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["neighbors_within"]
+__all__ = ["neighbors_within", "neighbor_lists"]
 
 
 def neighbors_within(positions: np.ndarray, r_max: np.ndarray) -> list[np.ndarray]:
@@ -34,3 +34,10 @@ def neighbors_within(positions: np.ndarray, r_max: np.ndarray) -> list[np.ndarra
     tree = cKDTree(positions)
     found = tree.query_ball_point(positions, np.asarray(r_max, dtype=float), return_sorted=True)
     return [np.array([j for j in near if j != i], dtype=int) for i, near in enumerate(found)]
+
+
+def neighbor_lists(tree: cKDTree, r_max: np.ndarray) -> list[list[int]]:
+    """:func:`neighbors_within` as plain lists, from a k-d tree of the positions the
+    caller has built already (the world builds one per tick for sensing and gaps)."""
+    found = tree.query_ball_point(tree.data, np.asarray(r_max, dtype=float), return_sorted=True)
+    return [[j for j in near if j != i] for i, near in enumerate(found)]
