@@ -85,8 +85,13 @@ def publish_stats(session: object, run: str, role: str, ident: int | str, counte
     """Publish a process's reject counts on ``stats/<role>/<id>`` as it stops (best effort)."""
     from bus import keys
     from bus.messages import encode
+    from bus.session import BLOCK
 
     try:
-        session.put(keys.stats(run, role, ident), encode(counter.report(role, ident)))  # type: ignore[attr-defined]
+        # BLOCK, as the control path: a session.put drops by default when the transmit
+        # queue is full, and the world puts its stats right after its last tick's senses
+        # (a bench/scale.py run at N = 200 once had no world CPU figure)
+        session.put(keys.stats(run, role, ident), encode(counter.report(role, ident)),  # type: ignore[attr-defined]
+                    congestion_control=BLOCK)
     except Exception:  # the router may already be gone at the end of a run
         pass
