@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+import pymunk.batch
 import shapely
 from scipy.spatial import cKDTree
 from shapely.geometry import Point, Polygon, box
@@ -37,6 +38,8 @@ _GROUND_STREAM = 0x6D0
 # ``__setattr__`` first, a Python frame more per call, and the world sets two per body
 # and substep (a tenth of its tick at N = 20). Same C calls, same numbers.
 _set_velocity = pymunk.Body.velocity.fset
+_BODY_FIELDS = (pymunk.batch.BodyFields.BODY_ID | pymunk.batch.BodyFields.ANGLE | pymunk.batch.BodyFields.POSITION
+                | pymunk.batch.BodyFields.VELOCITY | pymunk.batch.BodyFields.ANGULAR_VELOCITY)
 _set_angular_velocity = pymunk.Body.angular_velocity.fset
 
 CMD_BRAKE = ("velocity", (0.0, 0.0))
@@ -143,6 +146,9 @@ class World:
         self._slip = np.zeros((len(starts), 3))  # this tick's ground disturbance: vx, vy [m/s], omega [rad/s]
         for spec, (x, y) in zip(self.specs, starts):
             self.bodies.append(self._add_agent(spec, x, y, scenario.agent_group(len(self.bodies)).start.heading_rad))
+        self._body_ids = np.array([b.id for b in self.bodies], dtype=np.int64)
+        self._batch = pymunk.batch.Buffer()
+        self._batch_rows: np.ndarray | None = None
         self._obstacle_union = shapely.union_all(self.obstacles) if self.obstacles else None
         xmin, ymin, xmax, ymax = scenario.world.bounds
         self._frame = box(xmin, ymin, xmax, ymax).exterior if scenario.world.walls else None
@@ -294,13 +300,31 @@ class World:
     # -- reading ----------------------------------------------------------------------
     def poses(self) -> np.ndarray:
         """(N, 3) array of x [m], y [m], theta [rad]."""
-        return np.array([(b.position.x, b.position.y, b.angle) for b in self.bodies], dtype=float).reshape(-1, 3)
+        return self._body_rows()[:, [1, 2, 0]]
 
     def velocities(self) -> np.ndarray:
         """(N, 3) array of vx, vy [m/s], omega [rad/s]."""
-        return np.array(
-            [(b.velocity.x, b.velocity.y, b.angular_velocity) for b in self.bodies], dtype=float
-        ).reshape(-1, 3)
+        return self._body_rows()[:, 3:6]
+
+    def _body_rows(self) -> np.ndarray:
+        """(N, 6) ``angle, x, y, vx, vy, omega`` of the agents' bodies, in agent order.
+
+        One pymunk batch read of every body in the space (the drives too) instead of a
+        Python property call per value: the same doubles, read in C. Rows come in the
+        space's order; the rows of our bodies are found by body id once and checked on
+        every read.
+        """
+        buf = self._batch
+        buf.clear()
+        pymunk.batch.get_space_bodies(self.space, _BODY_FIELDS, buf)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.int64)
+        rows = np.frombuffer(buf.float_buf(), dtype=float).reshape(-1, 6)
+        index = self._batch_rows
+        if index is None or index.shape[0] != len(self.bodies) or index.max(initial=-1) >= ids.shape[0] \
+                or not np.array_equal(ids[index], self._body_ids):
+            where = {int(b): r for r, b in enumerate(ids)}
+            index = self._batch_rows = np.array([where[int(b)] for b in self._body_ids], dtype=np.intp)
+        return rows[index]
 
     def footprints(self) -> list[Polygon]:
         """Each car's rectangle as a shapely polygon in world coordinates [m]."""
@@ -331,12 +355,22 @@ class World:
             dist, idx = tree.query(pos, k=2)
             gap = float(np.min(dist[:, 1] - radii - radii[idx[:, 1]]))
         if len(pos):
-            points = shapely.points(pos)
             if self._obstacle_union is not None:
-                gap = min(gap, float(np.min(shapely.distance(points, self._obstacle_union) - radii)))
+                gap = min(gap, float(np.min(shapely.distance(shapely.points(pos), self._obstacle_union) - radii)))
             if self._frame is not None:
-                gap = min(gap, float(np.min(shapely.distance(points, self._frame) - radii)))
+                gap = min(gap, float(np.min(self._wall_distance(pos) - radii)))
         return gap
+
+    def _wall_distance(self, pos: np.ndarray) -> np.ndarray:
+        """Distance [m] of each point to the world's frame: to the nearest side for points
+        inside (the walls keep every body in), as GEOS would give it up to round-off, at a
+        fraction of its cost; GEOS itself for any point outside."""
+        xmin, ymin, xmax, ymax = self.scenario.world.bounds
+        x, y = pos[:, 0], pos[:, 1]
+        inside = (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
+        if not inside.all():
+            return shapely.distance(shapely.points(pos), self._frame)
+        return np.minimum(np.minimum(x - xmin, xmax - x), np.minimum(y - ymin, ymax - y))
 
 
     def _min_gap_polygons(self) -> float:
