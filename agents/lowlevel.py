@@ -106,11 +106,17 @@ __all__ = [
     "sample_path",
     "brake_length",
     "tracking_clearance",
+    "stop_run_on",
+    "DRIVE_ACCEL",
     "MODES",
 ]
 
 MODES = ("idle", "drive", "maneuver", "approach", "arrived", "blocked")
 _EPS = 1e-9
+
+#: how hard the world's wheels pull a body by default, m/s^2 (group param ``drive_accel``,
+#: world.physics.body_specs)
+DRIVE_ACCEL = 100.0
 
 
 @dataclass(frozen=True)
@@ -197,6 +203,13 @@ class LowLevelParams:
         substep (10 per 0.1 s tick); measured, the footprint ended 0.4 to 0.7 times the
         resulting clearance from where the model put it, for brakes from 0.2 to 8 m/s
         at any steering (``tests/test_lowlevel_tracking.py``).
+    drive_accel : float
+        Kinematic cars: how hard the world's wheels pull the body, m/s^2 (> 0;
+        ``math.inf``: at once; two-level cars: group param ``drive_accel``, default the
+        world's 100). The wheels stop at once, the body a joint's stopping distance
+        ``v^2 / (2 drive_accel)`` later, beyond the lag's run-on: the guard and the
+        planner keep the whole run-on of a stop (:func:`stop_run_on`). Ignored when
+        ``tracking_lag_s`` is 0 (the model is exact).
     """
 
     goal_tol: float = 0.05
@@ -219,6 +232,7 @@ class LowLevelParams:
     reverse_budget: float = math.inf
     turn_round_penalty: float = 60.0
     tracking_lag_s: float = 0.01
+    drive_accel: float = DRIVE_ACCEL
 
     def __post_init__(self) -> None:
         for name in ("goal_tol", "resolution"):
@@ -229,6 +243,8 @@ class LowLevelParams:
             value = getattr(self, name)
             if not (0.0 < value <= 1.0):
                 raise ValueError(f"{name} must be in (0, 1], got {value!r}")
+        if math.isnan(self.drive_accel) or self.drive_accel <= 0.0:
+            raise ValueError(f"drive_accel must be > 0 (math.inf: at once), got {self.drive_accel!r}")
         if math.isnan(self.reverse_budget) or self.reverse_budget < 0.0:
             raise ValueError(f"reverse_budget must be >= 0 (math.inf: off), got {self.reverse_budget!r}")
         for name in ("heading_tol", "tol", "gear_penalty", "switch_margin", "pass_tol", "ground_sigmas",
@@ -462,12 +478,14 @@ def _plan_margin(st: ControllerState, driven: NDArray | float = 0.0) -> NDArray 
 
 
 def _plan_lag(st: ControllerState, driven: NDArray | float, v: float, cap: float) -> NDArray | float:
-    """The :func:`tracking_clearance` the guard keeps for a stop from up to speed ``v``
-    (m/s) at full lock, ``driven`` metres (at most ``cap``) from the measured pose.
+    """The clearance the guard keeps for a stop from up to speed ``v`` (m/s) at full lock,
+    ``driven`` metres (at most ``cap``) from the measured pose, metres.
 
     A dynamic car there is at most as fast as ``sqrt(2 a_max driven)`` faster than it was
-    (so nothing is kept where the plan starts); a kinematic car changes speed at once,
-    from ``v`` and to rest after the tick (twice the speed lost), over its first tick.
+    (so nothing is kept where the plan starts), and its brake's :func:`tracking_clearance`
+    counts; a kinematic car changes speed at once, from ``v`` and to rest after the tick
+    (twice the speed lost), over its first tick, and the whole run-on of its stop counts
+    (:func:`stop_run_on`: the lag's and the joint's ``fast^2 / (2 drive_accel)``).
     """
     veh, lag = st.vehicle, st.params.tracking_lag_s
     if lag <= 0.0 or not isinstance(veh, (KinematicCar, DynamicCar)):
@@ -475,11 +493,10 @@ def _plan_lag(st: ControllerState, driven: NDArray | float, v: float, cap: float
     d = np.asarray(driven, dtype=float)
     if isinstance(veh, DynamicCar):
         fast = np.minimum(v, np.sqrt(2.0 * veh.a_max * d))
-        lost = fast
-    else:
-        fast = v * np.minimum(1.0, d / (v * _PLAN_TICK_S))
-        lost = 2.0 * fast
-    return tracking_clearance(veh, lag, lost, 0.0, veh.kappa_max, fast * veh.kappa_max, np.minimum(d, cap))
+        return tracking_clearance(veh, lag, fast, 0.0, veh.kappa_max, fast * veh.kappa_max, np.minimum(d, cap))
+    fast = v * np.minimum(1.0, d / (v * _PLAN_TICK_S))
+    return stop_run_on(veh, lag, fast, veh.kappa_max, st.params.drive_accel, speed_lost=2.0 * fast,
+                       turn_rate=fast * veh.kappa_max, distance=np.minimum(d, cap))
 
 
 def _pose(p: PoseState) -> NDArray[np.float64]:
@@ -1703,6 +1720,59 @@ def tracking_clearance(vehicle: Vehicle, lag_s: float, speed_from: ArrayLike, sp
     return lag_s * (lost * (1.0 + vehicle.reach * abs(curvature)) + turned)
 
 
+def stop_run_on(vehicle: Vehicle, lag_s: float, speed: ArrayLike, curvature: float, drive_accel: float, *,
+                speed_lost: ArrayLike | None = None, turn_rate: ArrayLike | None = None,
+                distance: ArrayLike = 0.0) -> NDArray[np.float64]:
+    """How far a kinematic car's body may run on beyond the model when it stops, metres.
+
+    The model stops at once; the world's body follows its wheels up to ``lag_s`` late
+    (:func:`tracking_clearance` of the stop) and is pulled by a joint that changes its
+    velocity by at most ``drive_accel``, so it runs on a further ``v^2 / (2 drive_accel)``
+    for a stop from speed ``v``. Measured in the pymunk world (4.6 x 2.2 m car, 100
+    m/s^2): 10, 30, 100 and 210 mm from 1, 2, 4 and 6 m/s at any steering; this bound
+    there is 15, 40, 120 and 240 mm straight (``tests/test_twolevel_kinematic_lag.py``).
+    The one formula of a kinematic car's stop: its claim (:func:`agents.twolevel.lag_clearance`),
+    the per-tick guard and the planner's margin use it.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The kinematic car's model (its reach turns the lag's run-on along a curved path
+        into the footprint's).
+    lag_s : float
+        How late the body follows its wheels, seconds (``tracking_lag_s``).
+    speed : float or array_like
+        Speed the body stops from, m/s (its sign does not matter).
+    curvature : float
+        Path curvature there, 1/m.
+    drive_accel : float
+        How hard the wheels pull the body, m/s^2 (> 0; ``math.inf``: no joint term).
+    speed_lost, turn_rate, distance : float or array_like, optional
+        As :func:`tracking_clearance`'s ``|speed_from - speed_to|``, ``turn_rate`` and
+        ``distance`` (m/s, rad/s, metres) for a stop predicted ``distance`` metres ahead
+        of the measured pose; default ``|speed|``, ``|speed curvature|`` and 0: a stop
+        at the measured pose.
+
+    Returns
+    -------
+    ndarray
+        The run-on, metres, one per element of the broadcast ``speed``, ``speed_lost``,
+        ``turn_rate`` and ``distance``.
+
+    Examples
+    --------
+    >>> car = KinematicCar(4.6, 2.2, 3.3, 0.6, v_max=6.0)
+    >>> round(float(stop_run_on(car, 0.01, 6.0, 0.0, 100.0)), 3)     # 0.06 + 36 / 200
+    0.24
+    >>> round(float(stop_run_on(car, 0.01, 1.0, 0.0, 100.0)), 3)     # fig4.16's speed: 0.01 + 0.005
+    0.015
+    """
+    v = np.abs(np.asarray(speed, dtype=float))
+    lost = v if speed_lost is None else speed_lost
+    turn = v * abs(curvature) if turn_rate is None else turn_rate
+    return tracking_clearance(vehicle, lag_s, lost, 0.0, curvature, turn, distance) + v * v / (2.0 * drive_accel)
+
+
 def _turn_rate(st: ControllerState, speed: float, kappa: float) -> float:
     """Bound on the turn rate at the measured pose, rad/s: the body turned along the last
     command's curvature and turns along ``kappa`` now (1/m)."""
@@ -1746,7 +1816,9 @@ def _brake_steer(st: ControllerState, pose: PoseState, dt: float, prefer=()) -> 
 def _guard(st: ControllerState, pose: PoseState, cmd, dt: float) -> bool:
     """Whether the coming tick stays in W (and, for the dynamic car, whether after it a
     full brake keeping the commanded steering still keeps the footprint in W), keeping
-    the :func:`tracking_clearance` of the body's lag (``tracking_lag_s``).
+    the :func:`tracking_clearance` of the body's lag (``tracking_lag_s``); a kinematic
+    car keeps the whole run-on of a stop at the tick's end (:func:`stop_run_on`, with the
+    joint's ``v^2 / (2 drive_accel)``), growing from nothing at the measured pose.
 
     The brake must be along the *commanded* steering, not just some steering: at the
     next replanning that brake path is the car's claim (:func:`agents.twolevel.brake_claim`),
@@ -1759,13 +1831,20 @@ def _guard(st: ControllerState, pose: PoseState, cmd, dt: float) -> bool:
         clearance = None
         if lag > 0.0 and hi - lo > 0.0:
             v = veh.clip_command(cmd)[0]
-            turn = _turn_rate(st, max(abs(pose.speed), abs(v)), kappa)
+            fast = max(abs(pose.speed), abs(v))
+            turn = _turn_rate(st, fast, kappa)
             # the body may still run on at the measured speed, and after a stop at the
-            # tick's end at this one: their sum, growing from nothing at the measured pose
+            # tick's end at this one: their sum, growing from nothing at the measured pose.
+            # The joint slows the body from at most the faster of the two (slowing to v
+            # in the tick, then to rest, runs on no further than stopping from it)
             run_on = abs(pose.speed - v) + abs(v)
+            span = hi - lo
+            pull = st.params.drive_accel
 
             def clearance(dist: NDArray) -> NDArray:
-                return tracking_clearance(veh, lag, run_on * dist / (hi - lo), 0.0, kappa, turn, dist)
+                f = dist / span
+                return stop_run_on(veh, lag, fast * f, kappa, pull, speed_lost=run_on * f, turn_rate=turn,
+                                   distance=dist)
 
         return _arc_ok(st, _pose(pose), lo, hi, kappa, clearance=clearance)
     # a dynamic car's speed changes by a_max dt at most in the tick: its lag there is

@@ -41,8 +41,8 @@ import shapely
 from shapely.geometry import Polygon
 
 from agents.behavior import Action, AgentContext, Observation
-from agents.lowlevel import (ControllerState, LowLevelParams, brake_length, initial_state, lowlevel_step,
-                             tracking_clearance)
+from agents.lowlevel import (DRIVE_ACCEL, ControllerState, LowLevelParams, brake_length, initial_state,
+                             lowlevel_step, stop_run_on, tracking_clearance)
 from agents.vehicles import (DynamicCar, GroundNoise, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle,
                              arc_displacement, wrap_angle)
 
@@ -59,10 +59,6 @@ SPEED_ERROR = 0.05
 SAMPLING_SLACK = 0.02
 #: largest distance between the footprints a brake claim samples along its path, metres
 _SPACING = 0.5
-
-#: how hard the world's wheels pull a body by default, m/s^2 (group param ``drive_accel``,
-#: world.physics.body_specs)
-DRIVE_ACCEL = 100.0
 
 #: the world's command kind for each vehicle of the scenario
 CMD_KIND = {"disc": "velocity", "unicycle": "unicycle", "kinematic-car": "car", "dynamic-car": "accel"}
@@ -198,8 +194,9 @@ def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float
     A kinematic car's brake has length 0: its wheels stop at once, but the joint that
     pulls its body (world.physics) changes the body's velocity by at most
     ``drive_accel`` and a substep late, so the body runs on a lag's travel plus
-    ``v^2 / (2 drive_accel)`` (measured in the world, from 6 m/s at any steering:
-    0.21 m; the lag alone bounds 0.06 m straight). The dynamic car's speed changes by
+    ``v^2 / (2 drive_accel)`` (:func:`~agents.lowlevel.stop_run_on`, which the low
+    level's guard keeps too; measured in the world, from 6 m/s at any steering: 0.21 m;
+    the lag alone bounds 0.06 m straight). The dynamic car's speed changes by
     far less than the joint can follow in a substep: its lag alone counts.
 
     Parameters
@@ -238,7 +235,7 @@ def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float
     v = abs(float(np.clip(speed, -vehicle.v_max, vehicle.v_max)))
     k = min(abs(float(curvature)), vehicle.kappa_max)
     if isinstance(vehicle, KinematicCar):
-        return float(tracking_clearance(vehicle, lag_s, v, 0.0, k, v * k, 0.0)) + v * v / (2.0 * drive_accel)
+        return float(stop_run_on(vehicle, lag_s, v, k, drive_accel))
     s = abs(brake_length(vehicle, v, dt))
     return float(tracking_clearance(vehicle, lag_s, v, 0.0, k, v * k, s))
 
@@ -526,13 +523,14 @@ class TwoLevel:
         # lag can move the footprint (agents.lowlevel.tracking_clearance)
         self.lag = _tracking_lag(ctx.group.params, ctx.scenario)
         # a kinematic car's wheels stop at once; its body, pulled by at most drive_accel,
-        # runs on (lag_clearance)
+        # runs on (agents.lowlevel.stop_run_on): its claim (lag_clearance) and its low
+        # level's guard keep that run-on
         self.drive_accel = _drive_accel(ctx.group.params)
         self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
                                          gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
                                          reverse_budget=budget,
                                          ground=self.ground.noise, ground_sigmas=self.ground.sigmas,
-                                         tracking_lag_s=self.lag)
+                                         tracking_lag_s=self.lag, drive_accel=self.drive_accel)
         # the high level keeps its point δ clear of obstacles; a car manoeuvring in W can
         # bring its reference point closer (see _unstick)
         safety = getattr(high, "params", None) or getattr(high, "safety", None)
