@@ -27,6 +27,13 @@ Conventions
 - ``best`` returns to the station point itself when no sample has a value.
 - The speed is the displacement since the previous tick over the elapsed time, unless the
   inputs carry a measured speed; on the first tick it is unknown (not stopped).
+- With ``point_timeout`` set, a leg that has not ended in a sample that long after it
+  began (the previous sample, or the first tick) is given up: the point is *skipped*
+  (no sample; it is listed in ``skipped``) and the robot goes on to the next one, or
+  back to the best point after the last. A way back that takes that long ends the run
+  (``done``) where the robot is, its target unchanged. A car whose turning radius, or
+  whose neighbours, keep it from a point then moves on instead of waiting there for
+  good. Without it (the default) the robot waits at a point until it samples it.
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ __all__ = [
     "WAVELENGTH_2G4_M",
     "DEFAULT_SPACING_M",
     "STRATEGIES",
+    "RETURN_TO",
     "MODES",
     "StationParams",
     "StationInputs",
@@ -57,6 +65,8 @@ WAVELENGTH_2G4_M: float = 0.125
 DEFAULT_SPACING_M: float = 0.38 * WAVELENGTH_2G4_M
 
 STRATEGIES = ("best", "first-above")
+#: where ``best`` goes back to: the best sample's path point, or where it was taken
+RETURN_TO = ("point", "position")
 #: Modes of the output; ``start`` is only the state before the first tick.
 MODES = ("sampling", "returning", "done")
 
@@ -121,6 +131,14 @@ class StationParams:
         Where the robot cannot go while sampling (see :func:`agents.sampling_paths.hex_sweep_path`).
     clearance : float
         Minimum distance to a geometric obstacle, metres.
+    point_timeout : float, optional
+        Seconds a leg may take before its point is skipped (see the module's
+        conventions); None: never skip.
+    return_to : {"point", "position"}
+        Go back to the best sample's path point, or to where the robot stood when it
+        took it (``Sample.position``: up to ``tolerance`` from the point, which at 2.4 GHz
+        is a good share of the fading's 6 cm correlation; for a robot that stops less
+        precisely than it samples, e.g. a car under two levels).
 
     Derived (read-only): ``n`` (resolved N), ``baseline`` (resolved n_baseline) and
     ``radius`` (the pattern's radius for N samples, at most R).
@@ -140,6 +158,8 @@ class StationParams:
     readings_per_sample: int = 1
     obstacle: Obstacle = None
     clearance: float = 0.0
+    point_timeout: float | None = None
+    return_to: Literal["point", "position"] = "point"
     n: int = field(init=False, repr=False)
     baseline: int = field(init=False, repr=False)
     radius: float = field(init=False, repr=False)
@@ -176,6 +196,10 @@ class StationParams:
             raise ValueError(f"tolerance must be below spacing/2 = {spacing / 2.0:.4g} m, got {tolerance!r}")
         _positive("stop_speed", self.stop_speed)
         _whole("readings_per_sample", self.readings_per_sample, 1)
+        if self.point_timeout is not None:
+            _positive("point_timeout", self.point_timeout)
+        if self.return_to not in RETURN_TO:
+            raise ValueError(f"return_to must be one of {RETURN_TO}, got {self.return_to!r}")
         if self.n_baseline is None:
             baseline = min(max(3, math.ceil(n / 3)), n - 1)
         else:
@@ -266,6 +290,10 @@ class StationState:
         Position at the previous tick, metres.
     last_time : float or None
         Time of the previous tick, seconds.
+    leg_start : float or None
+        When the leg to the current target began, seconds.
+    skipped : tuple of (x, y)
+        Path points given up (``point_timeout``), in order.
     """
 
     mode: str = "start"
@@ -279,6 +307,8 @@ class StationState:
     reverse: bool = False
     last_position: tuple[float, float] | None = None
     last_time: float | None = None
+    leg_start: float | None = None
+    skipped: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -297,6 +327,8 @@ class StationOutput:
         Drive the leg to the target in reverse.
     local_average_db : float or None
         The estimated local average (``first-above``), dBm.
+    skipped : tuple of (x, y)
+        Path points given up so far (``point_timeout``).
     """
 
     target: tuple[float, float]
@@ -304,6 +336,7 @@ class StationOutput:
     samples: tuple[Sample, ...]
     reverse: bool
     local_average_db: float | None
+    skipped: tuple[tuple[float, float], ...] = ()
 
 
 def _check_inputs(inputs: StationInputs) -> tuple[tuple[float, float], float, float, int | None]:
@@ -333,7 +366,8 @@ def _best_point(samples: tuple[Sample, ...], params: StationParams) -> tuple[flo
     valued = [s for s in samples if s.rssi_dbm is not None]
     if not valued:
         return params.station
-    return max(valued, key=lambda s: s.rssi_dbm).point  # first of equals wins
+    best = max(valued, key=lambda s: s.rssi_dbm)  # first of equals wins
+    return best.position if params.return_to == "position" else best.point
 
 
 def _mean(values: list[float]) -> float:
@@ -387,9 +421,10 @@ def station_step(
                 path_reverse=path.reverse,
                 target=path.points[0],
                 reverse=path.reverse[0],
+                leg_start=t,
             )
         else:  # every point blocked: nothing to sample, stay at the station point
-            state = replace(state, mode="returning", target=params.station, reverse=False)
+            state = replace(state, mode="returning", target=params.station, reverse=False, leg_start=t)
 
     settled = speed <= params.stop_speed
     if state.mode == "sampling":
@@ -400,11 +435,16 @@ def station_step(
                 state = replace(state, readings=readings)
             else:
                 state = _record(state, readings, position, theta, t, params)
+        elif _overdue(state, t, params):
+            state = _skip(state, position, theta, t, params)
         elif state.readings:
             state = replace(state, readings=())
 
-    if state.mode == "returning" and settled and math.dist(position, state.target) <= params.tolerance:
-        state = replace(state, mode="done")
+    if state.mode == "returning":
+        if settled and math.dist(position, state.target) <= params.tolerance:
+            state = replace(state, mode="done")
+        elif _overdue(state, t, params):
+            state = replace(state, mode="done")
 
     state = replace(state, last_position=position, last_time=t)
     output = StationOutput(
@@ -413,8 +453,37 @@ def station_step(
         samples=state.samples,
         reverse=state.reverse,
         local_average_db=state.local_average_db,
+        skipped=state.skipped,
     )
     return state, output
+
+
+def _overdue(state: StationState, t: float, params: StationParams) -> bool:
+    """Whether the leg to the current target has taken longer than ``point_timeout``."""
+    return (params.point_timeout is not None and state.leg_start is not None
+            and t - state.leg_start > params.point_timeout)
+
+
+def _skip(state: StationState, position: tuple[float, float], theta: float, t: float,
+          params: StationParams) -> StationState:
+    """Give up ``path[index]`` (no sample) and go on to the next point, or back to the best."""
+    skipped = state.skipped + (state.path[state.index],)
+    index = state.index + 1
+    if index < len(state.path):
+        return replace(state, index=index, readings=(), skipped=skipped, target=state.path[index],
+                       reverse=state.path_reverse[index], leg_start=t)
+    return replace(_way_back(state, position, theta, params), index=index, readings=(), skipped=skipped,
+                   leg_start=t)
+
+
+def _way_back(state: StationState, position: tuple[float, float], theta: float,
+              params: StationParams) -> StationState:
+    """Head back to the best sample taken so far (``returning``)."""
+    best = _best_point(state.samples, params)
+    # The hex sweep keeps the heading throughout, so its way back is reversed when the best
+    # point lies behind the robot; the circle is driven forward, and so is its way back.
+    behind = (best[0] - position[0]) * math.cos(theta) + (best[1] - position[1]) * math.sin(theta) < 0.0
+    return replace(state, mode="returning", target=best, reverse=params.pattern == "hex" and behind)
 
 
 def _record(
@@ -443,18 +512,12 @@ def _record(
         ):
             return replace(
                 state, mode="done", index=index, readings=(), samples=samples,
-                local_average_db=average, target=sample.point, reverse=False,
+                local_average_db=average, target=sample.point, reverse=False, leg_start=t,
             )
     if index < len(state.path):
         return replace(
             state, index=index, readings=(), samples=samples, local_average_db=average,
-            target=state.path[index], reverse=state.path_reverse[index],
+            target=state.path[index], reverse=state.path_reverse[index], leg_start=t,
         )
-    best = _best_point(samples, params)
-    # The hex sweep keeps the heading throughout, so its way back is reversed when the best
-    # point lies behind the robot; the circle is driven forward, and so is its way back.
-    behind = (best[0] - position[0]) * math.cos(theta) + (best[1] - position[1]) * math.sin(theta) < 0.0
-    return replace(
-        state, mode="returning", index=index, readings=(), samples=samples,
-        local_average_db=average, target=best, reverse=params.pattern == "hex" and behind,
-    )
+    state = replace(state, index=index, readings=(), samples=samples, local_average_db=average, leg_start=t)
+    return _way_back(state, position, theta, params)

@@ -47,7 +47,8 @@ from agents.vehicles import (DynamicCar, GroundNoise, Holonomic, KinematicCar, P
                              arc_displacement, wrap_angle)
 
 __all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "design_ground", "needs_two_levels", "brake_claim",
-           "lag_clearance", "claim_growth", "neighbour_claim", "claim_radius", "CMD_KIND", "DRIVE_ACCEL"]
+           "lag_clearance", "claim_growth", "neighbour_claim", "claim_radius", "claim_reach", "goal_tolerance",
+           "CMD_KIND", "DRIVE_ACCEL"]
 
 #: curvature error of a path estimated from two sensed poses one tick apart, 1/m (the
 #: world's car follows (4.16) up to pymunk's joint: measured below 0.009 on fig4.20). These
@@ -441,11 +442,31 @@ def claim_radius(vehicle: Vehicle, pose, before, dt: float, ground: Ground = FLA
     return s + _outline_radius(vehicle, inflate)
 
 
+def claim_reach(ctx: AgentContext) -> float:
+    """Farthest the agent's own claim can reach from its reference point, metres.
+
+    The :func:`claim_radius` of its own vehicle, margin, lag and ground as a neighbour
+    not sensed a tick ago sees it (any speed up to ``v_max``, any heading): a region
+    that holds the disc of this radius about the reference point holds the claim
+    :class:`TwoLevel` keeps there, whatever the car does (for a disc: its radius plus
+    the margin; for a kinematic car: its footprint grown by the run-on of a stop).
+    """
+    p = ctx.group.params
+    return claim_radius(vehicle_model(ctx), (0.0, 0.0, 0.0), None, ctx.dt, design_ground(p),
+                        grow=_footprint_margin(p), lag_s=_tracking_lag(p, ctx.scenario), drive_accel=_drive_accel(p))
+
+
 def _outline_radius(vehicle: Vehicle, inflate: float) -> float:
     """Largest distance of the footprint inflated by ``inflate`` (metres) from its
     reference point, metres (the inflated outline's corners reach beyond ``reach + inflate``)."""
     corners = vehicle.footprint_coords(np.zeros((1, 3)), inflate)[0]
     return float(np.max(np.hypot(corners[:, 0], corners[:, 1])))
+
+
+def goal_tolerance(params: dict) -> float:
+    """A group's ``goal_tol_m``: within this distance of its waypoint the low level stops
+    the vehicle (``LowLevelParams.goal_tol``, default 0.05), metres."""
+    return float(params.get("goal_tol_m", LowLevelParams.goal_tol))
 
 
 def _footprint_margin(params: dict) -> float:
@@ -526,7 +547,9 @@ class TwoLevel:
         # runs on (agents.lowlevel.stop_run_on): its claim (lag_clearance) and its low
         # level's guard keep that run-on
         self.drive_accel = _drive_accel(ctx.group.params)
-        self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
+        # how close to its waypoint the reference point stops (group param goal_tol_m)
+        self.low_params = LowLevelParams(goal_tol=goal_tolerance(ctx.group.params),
+                                         carry_speed=bool(ctx.group.params.get("carry_speed", True)),
                                          gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
                                          reverse_budget=budget,
                                          ground=self.ground.noise, ground_sigmas=self.ground.sigmas,
