@@ -33,21 +33,37 @@ least ``rssi_warmup_ticks`` samples) by ``park_gain_db`` (the thesis
 assumes a stopping robot finds a better point "instantly"; creeping a few ticks at
 ``creep_speed``, default 5 cm a tick, is how it does so here), and creeps on if, parked, it has not delivered more than it generated over
 ``park_check_ticks`` ticks in which the link limited delivery (the point is no good).
+
+On a car (``kinematic-car``, ``dynamic-car``) ``track`` is the high level of the two levels
+(:class:`agents.twolevel.TwoLevel`, Fig. 4.4; ``scenarios/track-car.toml``): every
+``plan_period_s`` it decides stop or go with the same controller and hands the low level a
+waypoint on the path (``waypoint``: ``controller``, the default, at the controller's speed
+for the period; ``reference``, where the reference will be at the next round) and W, a
+corridor of ``corridor_m`` (default 1.5) either side of the path from
+``corridor_behind_m`` (1) behind the car to ``corridor_ahead_m`` (2) beyond the waypoint
+(:func:`corridor`); ``min_step_m``, ``lookahead_m`` tune the waypoint. Between rounds
+(:meth:`Track.between_plans`) it measures every tick, and stopped it creeps and parks tick by
+tick. See docs/architecture.md, Communication-aware tracking.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar, Sequence
+from typing import Any, ClassVar, NamedTuple, Sequence
 
 import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon, box
 
 from agents.behavior import Action, AgentContext, Observation
 
-__all__ = ["Track", "TrackMemory", "reference_pose", "running_rate", "select_table"]
+__all__ = ["Track", "TrackMemory", "reference_pose", "reference_points", "corridor", "running_rate", "select_table",
+           "CARS"]
 
 POLICIES = ("rdp", "never-stop", "stop-when-buffered")
+#: the vehicles for which ``track`` is a high level under the two-level control (Fig. 4.4)
+CARS = ("kinematic-car", "dynamic-car")
 
 
 def reference_pose(start: tuple[float, float, float], s: float, v_ref: float, amp: float, freq: float,
@@ -63,6 +79,84 @@ def reference_pose(start: tuple[float, float, float], s: float, v_ref: float, am
         y += h * math.sin(th_mid)
     th = start[2] + amp / (freq * v_ref) * (1.0 - math.cos(freq * s / v_ref))
     return x, y, th
+
+
+def reference_points(start: tuple[float, float, float], s: Any, v_ref: float, amp: float, freq: float,
+                     *, step: float = 0.01) -> np.ndarray:
+    """Positions on the reference path at arc lengths ``s`` [m] (clipped to ``>= 0``), (n, 2).
+
+    The midpoint rule of :func:`reference_pose` on a fixed grid of ``step`` from the start
+    (prefix sums, so a point does not depend on how far the grid reaches), linearly
+    interpolated between grid points.
+
+    Examples
+    --------
+    >>> p = reference_points((0.0, 0.0, 0.0), [0.0, 5.0], 1.0, 1.0, 0.8)
+    >>> q = reference_pose((0.0, 0.0, 0.0), 5.0, 1.0, 1.0, 0.8)
+    >>> bool(np.allclose(p[1], q[:2], atol=1e-6)), p[0].tolist()
+    (True, [0.0, 0.0])
+    """
+    s = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, None)
+    n = max(1, int(math.ceil(float(s.max()) / step)) + 1)
+    mid = (np.arange(n) + 0.5) * step
+    th = start[2] + amp / (freq * v_ref) * (1.0 - np.cos(freq * mid / v_ref))
+    xs = np.concatenate([[start[0]], start[0] + np.cumsum(step * np.cos(th))])
+    ys = np.concatenate([[start[1]], start[1] + np.cumsum(step * np.sin(th))])
+    grid = np.arange(n + 1) * step
+    return np.column_stack([np.interp(s, grid, xs), np.interp(s, grid, ys)])
+
+
+def corridor(path: np.ndarray, half_width: float, footprint: Polygon, *, bounds: Sequence[float] | None = None,
+             obstacles: Sequence[Polygon] = (), waypoint: tuple[float, float] | None = None,
+             position: tuple[float, float] | None = None) -> Polygon:
+    """The safe region W a tracking car drives in: the reference path's next stretch buffered.
+
+    Parameters
+    ----------
+    path : (n, 2) array
+        Points of the stretch of reference path ahead, metres.
+    half_width : float
+        How far W reaches either side of the path, metres.
+    footprint : shapely Polygon
+        The car's footprint now: W always holds it (a car off the path keeps its ground).
+    bounds : (xmin, ymin, xmax, ymax), optional
+        The world: W stays inside.
+    obstacles : sequence of Polygon
+        Taken out of W.
+    waypoint, position : (x, y), optional
+        With both, the segment between them (buffered by ``half_width``) is in W too, so
+        the car's way to a waypoint off the stretch is.
+
+    Returns
+    -------
+    shapely Polygon
+        The part that holds the footprint. An obstacle wholly inside the stretch leaves a
+        hole, which a status cannot carry: the two-level wrapper then keeps the car in its
+        claim (it stands) until the stretch has moved past it.
+
+    Examples
+    --------
+    >>> from shapely.geometry import box
+    >>> path = np.array([[0.0, 0.0], [5.0, 0.0]])
+    >>> w = corridor(path, 1.0, box(-0.3, -0.4, 1.3, 0.4), bounds=(-10, -10, 10, 10))
+    >>> w.contains(box(-0.3, -0.4, 1.3, 0.4)), round(w.bounds[3], 3), round(w.bounds[2], 3)
+    (True, 1.0, 6.0)
+    """
+    pts = np.asarray(path, dtype=float).reshape(-1, 2)
+    line = LineString(pts) if len(pts) >= 2 else shapely.Point(pts[0])
+    parts = [line.buffer(half_width, quad_segs=2), footprint]
+    if waypoint is not None and position is not None and math.dist(waypoint, position) > 1e-9:
+        parts.append(LineString([position, waypoint]).buffer(half_width, quad_segs=2))
+    region = shapely.union_all(parts)
+    if bounds is not None:
+        region = region.intersection(box(*bounds))
+    if obstacles:
+        region = region.difference(shapely.union_all(list(obstacles)))
+    if region.geom_type != "Polygon":
+        polys = [g for g in getattr(region, "geoms", []) if g.geom_type == "Polygon"]
+        polys.sort(key=lambda g: (not g.intersects(footprint), -g.area))
+        region = polys[0] if polys else Polygon()
+    return region
 
 
 def running_rate(mean: float | None, count: int, sample: float, window: int) -> tuple[float, int]:
@@ -159,6 +253,38 @@ class TrackMemory:
     park_bytes: float = 0.0
     table: int | None = None  # index into the bank (None: the one of the expected rates)
     unit_bytes: float | None = None  # the data unit D in use (None: from the expected rates)
+    round_s: float = 0.0  # a car's s and t at its last planning round (its speed over the period)
+    round_t: float | None = None
+
+
+class _Tick(NamedTuple):
+    """One tick's measurements (:meth:`Track._measure`)."""
+
+    state: TrackMemory
+    x: float
+    y: float
+    theta: float
+    s: float
+    delivered: float
+    buffer_bytes: float
+    link_limited: bool
+    c_d: float | None
+    c_s: float | None
+    n_d: int
+    n_s: int
+    table: int | None
+    unit: float | None
+    info: dict
+    unit_bytes: float
+    lag: float
+    delta_i: float
+    z: float
+    phi: float
+    rssi: float | None
+    rssi_mean: float | None
+    rssi_n: int
+    park_ticks: int
+    park_bytes: float
 
 
 class Track:
@@ -166,7 +292,12 @@ class Track:
 
     name: ClassVar[str] = "track"
     needs_radio: ClassVar[bool] = True
-    drives_itself: ClassVar[bool] = True  # it commands the unicycle directly: no low level
+
+    @property
+    def drives_itself(self) -> bool:
+        """The unicycle (and a disc) is commanded directly, (v, ω) every tick; a car runs
+        under the two levels (:class:`agents.twolevel.TwoLevel`), this being its high level."""
+        return not self.car
 
     def __init__(self, ctx: AgentContext) -> None:
         from agents.tracking import LinkRates
@@ -197,6 +328,40 @@ class Track:
         self.park_check_ticks = int(p.get("park_check_ticks", 5))
         self.bank = self._bank() if self.policy == "rdp" else None
         self.expected_table = self.bank.nearest(self.expected.rho) if self.bank is not None else None
+        self.car = ctx.group.vehicle in CARS
+        if self.car:
+            self._car_setup(ctx)
+
+    def _car_setup(self, ctx: AgentContext) -> None:
+        """A car's high level: the planning period, the corridor's shape, the car model."""
+        from agents.twolevel import vehicle_model
+
+        p = ctx.group.params
+        self.period = max(ctx.dt, float(p.get("plan_period_s", ctx.dt)))
+        self.half_width = float(p.get("corridor_m", 1.5))
+        self.behind = float(p.get("corridor_behind_m", 1.0))
+        self.beyond = float(p.get("corridor_ahead_m", 2.0))
+        # the waypoint is where the reference will be at the next round; one nearer than
+        # this (the car is ahead of it) is not worth driving to: the car waits
+        self.min_step = float(p.get("min_step_m", 0.5 * self.v_ref * self.period))
+        # creeping: a waypoint this far ahead every tick; the low level drives a waypoint
+        # nearer than a tick's travel in one tick, so the car creeps at creep_speed (but
+        # beyond the low level's goal_tol, 5 cm, or it would count as there: 0.6 m/s at least)
+        from agents.lowlevel import LowLevelParams
+
+        self.creep_step = max(self.creep_speed * ctx.dt, 1.2 * LowLevelParams.goal_tol)
+        self.lookahead = float(p.get("lookahead_m", 1.0))
+        self.waypoint_rule = str(p.get("waypoint", "controller"))
+        if self.waypoint_rule not in ("controller", "reference"):
+            raise ValueError(f"agent {ctx.agent_id}: params.waypoint must be 'controller' or 'reference', "
+                             f"got {self.waypoint_rule!r}")
+        self.model = vehicle_model(ctx)
+        self.kappa_ok = 0.9 * self.model.kappa_max
+        w = ctx.scenario.world
+        self.bounds = tuple(w.bounds)
+        self.obstacles = [Polygon(o.polygon) for o in w.obstacles]
+        self.kind = "accel" if ctx.group.vehicle == "dynamic-car" else "car"
+        self._grid: tuple[tuple, float, np.ndarray] | None = None
 
     def _bank(self):
         from agents.tracking import RHO_STEP, THESIS_PARAMS, ControllerBank, rho_grid
@@ -234,15 +399,22 @@ class Track:
         current, info["table_far"] = select_table(self.bank.rhos, current, measured.rho, step=self.rho_step)
         return current, measured.unit_bits / 8.0, info
 
-    def step(self, state: TrackMemory, obs: Observation) -> tuple[TrackMemory, Action]:
+    def _measure(self, state: TrackMemory, obs: Observation) -> "_Tick":
+        """This tick's bookkeeping: progress ``s`` from the pose (the unicycle: the distance
+        driven; a car: its projection on the path, :meth:`_project`), the buffer, the
+        capacity samples, the table and unit, the controller's state ``x`` and the RSSI."""
         x, y, theta = (float(v) for v in obs.pose)
         dt = self.ctx.dt
         if state.start is None:
             state = replace(state, start=(x, y, theta), last_xy=(x, y))
         # Progress along the path: the distance driven since last tick (the robot follows it).
         ds = math.hypot(x - state.last_xy[0], y - state.last_xy[1])
-        s = state.s + ds
-        speed = ds / dt
+        if self.car:
+            s = self._project(state.start, state.s, x, y, ds)
+            speed = (s - state.s) / dt
+        else:
+            s = state.s + ds
+            speed = ds / dt
         # The buffer: data generated, minus what the radio says reached the base station.
         delivered = obs.link.delivered_bytes if obs.link is not None else 0
         buffer_bytes = max(0.0, state.buffer_bytes + self.rate * dt - delivered)
@@ -261,18 +433,7 @@ class Track:
         delta_i = state.delta_i + lag * dt
         z = buffer_bytes / unit_bytes
         phi = speed - self.v_ref
-        table_rho = None
-        if self.policy == "never-stop":
-            sigma, u = 1, -2.0 * phi - 1.0 * lag
-        elif self.policy == "stop-when-buffered":
-            sigma, u = (0, 0.0) if buffer_bytes > self.rate * dt else (1, -2.0 * phi - 1.0 * lag)
-        else:
-            index = self.expected_table if table is None else table
-            table_rho = self.bank.rhos[index]
-            sigma, u = self.bank.tables[index].act(np.array([lag, phi, delta_i, z, 1.0]))
-        # Stopping means stopping at a good point (§3.3.2: "it can instantly find a point
-        # with a higher signal strength"): creep until the RSSI beats its running mean by
-        # park_gain_db, then stand; creep on if the point turns out not to drain the buffer.
+        # RSSI: the mean of where it drives and creeps, and what a parked point delivers
         rssi = obs.link.rssi_dbm if obs.link is not None else None
         rssi_mean, rssi_n = state.rssi_mean, state.rssi_n
         if rssi is not None and not state.parked:  # the mean of where it drives and creeps
@@ -281,31 +442,194 @@ class Track:
         park_ticks, park_bytes = state.park_ticks, state.park_bytes
         if state.parked and link_limited:
             park_ticks, park_bytes = park_ticks + 1, park_bytes + delivered
-        draining = park_bytes > park_ticks * self.rate * dt  # more out than in at this point
+        return _Tick(state, x, y, theta, s, delivered, buffer_bytes, link_limited, c_d, c_s, n_d, n_s, table, unit,
+                     info, unit_bytes, lag, delta_i, z, phi, rssi, rssi_mean, rssi_n, park_ticks, park_bytes)
+
+    def _decide(self, m: "_Tick", phi: float) -> tuple[int, float, float | None]:
+        """Stop (0) or drive (1), the acceleration input, and the table's ``rho`` (RDP)."""
+        lag = m.lag
+        if self.policy == "never-stop":
+            return 1, -2.0 * phi - 1.0 * lag, None
+        if self.policy == "stop-when-buffered":
+            sigma, u = (0, 0.0) if m.buffer_bytes > self.rate * self.ctx.dt else (1, -2.0 * phi - 1.0 * lag)
+            return sigma, u, None
+        index = self.expected_table if m.table is None else m.table
+        sigma, u = self.bank.tables[index].act(np.array([lag, phi, m.delta_i, m.z, 1.0]))
+        return sigma, u, self.bank.rhos[index]
+
+    def _park(self, state: TrackMemory, m: "_Tick", sigma: int) -> tuple[bool, int, float]:
+        """Parked or not after this decision, with the parked point's counters.
+
+        Stopping means stopping at a good point (§3.3.2: "it can instantly find a point
+        with a higher signal strength"): creep until the RSSI beats its running mean by
+        park_gain_db, then stand; creep on if the point turns out not to drain the buffer.
+        """
+        park_ticks, park_bytes = m.park_ticks, m.park_bytes
+        draining = park_bytes > park_ticks * self.rate * self.ctx.dt  # more out than in at this point
         parked = state.parked and sigma == 0 and (park_ticks < self.park_check_ticks or draining)
         if sigma == 0 and not parked:
-            parked = (rssi is not None and rssi_n >= self.rssi_warmup  # a mean to beat first
-                      and rssi >= rssi_mean + self.park_gain_db)
+            parked = (m.rssi is not None and m.rssi_n >= self.rssi_warmup  # a mean to beat first
+                      and m.rssi >= m.rssi_mean + self.park_gain_db)
             park_ticks, park_bytes = 0, 0.0
+        return parked, park_ticks, park_bytes
+
+    def _memory(self, m: "_Tick", sigma: int, parked: bool, park_ticks: int, park_bytes: float,
+                **more: Any) -> TrackMemory:
+        return TrackMemory(start=m.state.start, s=m.s, delta_i=m.delta_i, buffer_bytes=m.buffer_bytes,
+                           offered=int(m.buffer_bytes), c_d=m.c_d, c_s=m.c_s, n_d=m.n_d, n_s=m.n_s, mode=int(sigma),
+                           last_xy=(m.x, m.y), lost_bytes=m.state.lost_bytes, rssi_mean=m.rssi_mean,
+                           rssi_n=m.rssi_n, parked=parked, park_ticks=park_ticks, park_bytes=park_bytes,
+                           table=m.table, unit_bytes=m.unit, **more)
+
+    def _extra(self, m: "_Tick", phi: float, sigma: int, table_rho: float | None, parked: bool) -> dict[str, Any]:
+        return {"delta": m.lag, "phi": phi, "z_units": m.z, "mode_sigma": int(sigma),
+                "c_d_bps": None if m.c_d is None else 8 * m.c_d,
+                "c_s_bps": None if m.c_s is None else 8 * m.c_s, "delivered_bytes": float(m.delivered),
+                "unit_bytes": m.unit_bytes, "table_rho": table_rho, "parked": parked, **m.info}
+
+    def step(self, state: TrackMemory, obs: Observation) -> tuple[TrackMemory, Action]:
+        if self.car:
+            return self._plan_car(state, obs)
+        m = self._measure(state, obs)
+        sigma, u, table_rho = self._decide(m, m.phi)
+        parked, park_ticks, park_bytes = self._park(state, m, sigma)
         if sigma == 1:
-            v_cmd = max(0.0, self.v_ref + phi + u * dt)
+            v_cmd = max(0.0, self.v_ref + m.phi + u * self.ctx.dt)
         else:
             v_cmd = 0.0 if parked else self.creep_speed
         # Keep on the path: steer towards the reference pose a little ahead.
-        rx, ry, rth = reference_pose(state.start, s + 0.3, self.v_ref, self.amp, self.freq)
-        bearing = math.atan2(ry - y, rx - x)
-        err = math.atan2(math.sin(bearing - theta), math.cos(bearing - theta))
+        rx, ry, rth = reference_pose(m.state.start, m.s + 0.3, self.v_ref, self.amp, self.freq)
+        bearing = math.atan2(ry - m.y, rx - m.x)
+        err = math.atan2(math.sin(bearing - m.theta), math.cos(bearing - m.theta))
         omega = self.k_heading * err if v_cmd > 0 else 0.0
-        offered = int(buffer_bytes)
-        new = TrackMemory(start=state.start, s=s, delta_i=delta_i, buffer_bytes=buffer_bytes, offered=offered,
-                          c_d=c_d, c_s=c_s, n_d=n_d, n_s=n_s, mode=int(sigma), last_xy=(x, y),
-                          lost_bytes=state.lost_bytes, rssi_mean=rssi_mean, rssi_n=rssi_n, parked=parked,
-                          park_ticks=park_ticks, park_bytes=park_bytes,
-                          table=table, unit_bytes=unit)
-        extra: dict[str, Any] = {"delta": lag, "phi": phi, "z_units": z, "mode_sigma": int(sigma),
-                                 "c_d_bps": None if c_d is None else 8 * c_d,
-                                 "c_s_bps": None if c_s is None else 8 * c_s, "delivered_bytes": float(delivered),
-                                 "unit_bytes": unit_bytes, "table_rho": table_rho, "parked": parked, **info}
+        new = self._memory(m, sigma, parked, park_ticks, park_bytes)
         return new, Action("unicycle", (v_cmd, omega), mode="drive" if sigma == 1 else "stop",
-                           waypoint=(rx, ry), buffer_bytes=int(buffer_bytes), lag_m=lag, extra=extra,
-                           uplink_bytes=offered)
+                           waypoint=(rx, ry), buffer_bytes=int(m.buffer_bytes), lag_m=m.lag,
+                           extra=self._extra(m, m.phi, sigma, table_rho, parked), uplink_bytes=new.offered)
+
+    # ---- a car's high level (under agents.twolevel.TwoLevel, Fig. 4.4) -------------------
+
+    def _path(self, start: tuple[float, float, float], s: Any) -> np.ndarray:
+        """Points of the reference path at arc lengths ``s`` (a grid kept per start)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        top = float(s.max())
+        if self._grid is None or self._grid[0] != start or self._grid[1] < top:
+            reach = max(top, (self.v_ref + self.ctx.group.v_max) * self.ctx.scenario.duration_s + 10.0)
+            grid = np.arange(0.0, reach + 0.05, 0.05)
+            self._grid = (start, reach, reference_points(start, grid, self.v_ref, self.amp, self.freq))
+        pts = self._grid[2]
+        knots = np.arange(len(pts)) * 0.05
+        return np.column_stack([np.interp(s, knots, pts[:, 0]), np.interp(s, knots, pts[:, 1])])
+
+    def _project(self, start: tuple[float, float, float], s_prev: float, x: float, y: float, ds: float) -> float:
+        """A car's arc length along the path: that of the path point nearest its position,
+        searched within the distance it drove this tick (plus 0.1 m) of last tick's, at 1 cm.
+
+        The unicycle follows the path within centimetres, so the distance it drives is its
+        arc length; a car's low level drives arcs between waypoints and cuts corners when
+        it catches up (the distance driven fell 1.4 m short of the path over a 60 s run,
+        which read as a lag it could never close), so its progress is measured where it is.
+        """
+        lo, hi = max(0.0, s_prev - ds - 0.1), s_prev + 2.0 * ds + 0.1
+        s = np.linspace(lo, hi, max(2, int(math.ceil((hi - lo) / 0.01)) + 1))
+        pts = self._path(start, s)
+        return float(s[int(np.argmin(np.hypot(pts[:, 0] - x, pts[:, 1] - y)))])
+
+    def _arc_point(self, m: _Tick, target: tuple[float, float], length: float) -> tuple[float, float]:
+        """The point ``length`` metres along the arc from the car towards ``target``, its
+        curvature (pure pursuit's, ``2 sin β / d``) clipped to 0.9 κ_max: always a direct
+        arc for the low level."""
+        from agents.vehicles import arc_displacement
+
+        d = max(math.dist(target, (m.x, m.y)), 1e-9)
+        beta = math.atan2(target[1] - m.y, target[0] - m.x) - m.theta
+        kappa = float(np.clip(2.0 * math.sin(beta) / d, -self.kappa_ok, self.kappa_ok))
+        dx, dy = arc_displacement(m.theta, np.array([length]), np.array([kappa * length]))
+        return (m.x + float(dx[0]), m.y + float(dy[0]))
+
+    def _car_waypoint(self, m: _Tick, obs: Observation, sigma: int, u: float, phi: float, parked: bool
+                      ) -> tuple[tuple[float, float], float]:
+        """The waypoint handed to the low level, and the path's arc length it reaches.
+
+        Driving: where the reference will be at the next planning round (arc length
+        ``v_ref (t + T)``), on the path; the low level stops at its waypoint, so a car
+        that keeps up drives there at up to ``v_max``, waits for the round and never runs
+        ahead of the reference, and a car that lags drives on at ``v_max`` until it has
+        caught up. When the car is ahead (nearer than ``min_step_m``) it waits where it is.
+        A path point whose direct arc the car cannot steer (pose error after a manoeuvre)
+        is replaced by the point as far along the steerable arc towards it. Stopped:
+        :meth:`_stopped_waypoint`.
+        """
+        here = (m.x, m.y)
+        start = m.state.start
+        if sigma == 0:
+            return self._stopped_waypoint(m, parked), m.s + self.lookahead
+        if self.waypoint_rule == "reference":
+            s_w = self.v_ref * (obs.t + self.period)
+        else:   # the controller's speed for the period, as the unicycle's v_cmd
+            s_w = m.s + self.period * min(max(self.v_ref + phi + u * self.period, 0.0), self.ctx.group.v_max)
+        if s_w - m.s < self.min_step:
+            return here, m.s
+        wp = tuple(float(c) for c in self._path(start, s_w)[0])
+        d = math.dist(wp, here)
+        beta = math.atan2(wp[1] - m.y, wp[0] - m.x) - m.theta
+        if math.cos(beta) <= 0.0 or abs(2.0 * math.sin(beta) / max(d, 1e-9)) > self.kappa_ok:
+            wp = self._arc_point(m, tuple(self._path(start, max(s_w, m.s + self.lookahead))[0]), d)
+        return wp, s_w
+
+    def _stopped_waypoint(self, m: _Tick, parked: bool) -> tuple[float, float]:
+        """Stopped: parked, stand; else creep a tick's ``creep_step`` along the steerable arc
+        towards the path ahead (a new point to sample the RSSI at every tick, as the
+        unicycle creeps). Set every tick (:meth:`between_plans`), inside the W in force."""
+        if parked:
+            return (m.x, m.y)
+        target = tuple(self._path(m.state.start, m.s + self.lookahead)[0])
+        return self._arc_point(m, target, self.creep_step)
+
+    def _car_region(self, m: _Tick, waypoint: tuple[float, float], s_w: float) -> tuple[tuple[float, float], ...]:
+        """W: the path from ``corridor_behind_m`` behind the car to ``corridor_ahead_m``
+        beyond the waypoint, buffered by ``corridor_m``, with the car's footprint and its
+        way to the waypoint, inside the world and clear of obstacles (:func:`corridor`)."""
+        lo, hi = m.s - self.behind, max(s_w, m.s) + self.beyond
+        s = np.linspace(lo, hi, max(2, int(math.ceil((hi - lo) / 0.25)) + 1))
+        path = self._path(m.state.start, s)
+        footprint = self.model.footprint(np.array([m.x, m.y, m.theta]))
+        region = corridor(path, self.half_width, footprint, bounds=self.bounds, obstacles=self.obstacles,
+                          waypoint=waypoint, position=(m.x, m.y))
+        if region.is_empty:
+            return ()
+        return tuple((float(a), float(b)) for a, b in list(region.exterior.coords)[:-1])
+
+    def _plan_car(self, state: TrackMemory, obs: Observation) -> tuple[TrackMemory, Action]:
+        """A planning round: stop or go (the same controller), a waypoint and W."""
+        m = self._measure(state, obs)
+        # the table's speed: the mean over the period (the low level drives at v_max and
+        # waits at its waypoint, so the speed of the tick says little)
+        if state.round_t is not None and obs.t > state.round_t + 1e-9:
+            phi = (m.s - state.round_s) / (obs.t - state.round_t) - self.v_ref
+        else:
+            phi = m.phi
+        sigma, u, table_rho = self._decide(m, phi)
+        parked, park_ticks, park_bytes = self._park(state, m, sigma)
+        waypoint, s_w = self._car_waypoint(m, obs, sigma, u, phi, parked)
+        region = self._car_region(m, waypoint, s_w)
+        new = self._memory(m, sigma, parked, park_ticks, park_bytes, round_s=m.s, round_t=float(obs.t))
+        return new, Action(self.kind, (0.0, 0.0), mode="drive" if sigma == 1 else "stop", waypoint=waypoint,
+                           safe_region=region, buffer_bytes=int(m.buffer_bytes), lag_m=m.lag,
+                           extra=self._extra(m, phi, sigma, table_rho, parked), uplink_bytes=new.offered)
+
+    def between_plans(self, state: TrackMemory, obs: Observation) -> tuple[TrackMemory, Action]:
+        """A tick between planning rounds (:class:`agents.twolevel.TwoLevel` calls it):
+        the buffer, the rates, Δ and s go on being measured every tick; stop or go holds
+        until the next round. Stopped, the waypoint moves every tick (creep, or park where
+        the RSSI is good); driving, the round's waypoint stands (``waypoint`` None)."""
+        m = self._measure(state, obs)
+        sigma = state.mode
+        # stopped, it parks the tick its RSSI is good (or creeps on), as the unicycle does
+        parked, park_ticks, park_bytes = self._park(state, m, sigma)
+        waypoint = self._stopped_waypoint(m, parked) if sigma == 0 else None
+        new = self._memory(m, sigma, parked, park_ticks, park_bytes, round_s=state.round_s, round_t=state.round_t)
+        table_rho = self.bank.rhos[self.expected_table if m.table is None else m.table] if self.bank else None
+        return new, Action(self.kind, (0.0, 0.0), mode="drive" if sigma == 1 else "stop", waypoint=waypoint,
+                           buffer_bytes=int(m.buffer_bytes), lag_m=m.lag,
+                           extra=self._extra(m, m.phi, sigma, table_rho, parked), uplink_bytes=new.offered)

@@ -494,7 +494,12 @@ class TwoLevelMemory:
 
 
 class TwoLevel:
-    """Wraps a high-level behavior with the low-level vehicle controller (Fig. 4.4)."""
+    """Wraps a high-level behavior with the low-level vehicle controller (Fig. 4.4).
+
+    A high level with ``between_plans(state, obs)`` has it called on the ticks between
+    planning rounds (``track``: its buffer and lag are measured every tick); its status
+    fields are reported, and a waypoint it returns replaces the plan's inside the plan's W.
+    """
 
     needs_radio: ClassVar[bool] = False
     steerable: ClassVar[bool] = False
@@ -505,6 +510,8 @@ class TwoLevel:
         self.name = high.name
         self.needs_radio = high.needs_radio
         self.steerable = bool(getattr(high, "steerable", False))
+        # called on the ticks between planning rounds, if the high level has it
+        self.between = getattr(high, "between_plans", None)
         self.vehicle = vehicle_model(ctx)
         self.kind = CMD_KIND[ctx.group.vehicle]
         period = float(ctx.group.params.get("plan_period_s", ctx.scenario.dt_s))
@@ -526,7 +533,10 @@ class TwoLevel:
         # runs on (agents.lowlevel.stop_run_on): its claim (lag_clearance) and its low
         # level's guard keep that run-on
         self.drive_accel = _drive_accel(ctx.group.params)
+        # turn_speed: the speed of the minimum-radius turns, a fraction of v_max (a car
+        # tracking a curved path must turn at least at the path's speed)
         self.low_params = LowLevelParams(carry_speed=bool(ctx.group.params.get("carry_speed", True)),
+                                         turn_speed=float(ctx.group.params.get("turn_speed", LowLevelParams.turn_speed)),
                                          gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
                                          reverse_budget=budget,
                                          ground=self.ground.noise, ground_sigmas=self.ground.sigmas,
@@ -701,6 +711,13 @@ class TwoLevel:
             if len(plan.extra_region or plan.safe_region) >= 3:     # not while yielding
                 waypoint = self._unstick(waypoint, plan, region, obs)
             state = replace(state, high=high_state, waypoint=waypoint, region=region, status=plan)
+        elif self.between is not None:
+            # a high level that measures every tick (track: its buffer, lag and rates); its
+            # status of the tick is reported and the plan's W stays in force. It may move
+            # its waypoint (W is what keeps the cars apart; the waypoint is only where to go)
+            high_state, status = self.between(state.high, obs)
+            waypoint = state.waypoint if status.waypoint is None else status.waypoint
+            state = replace(state, high=high_state, status=status, waypoint=waypoint)
         pose = PoseState(x, y, theta, speed)
         region_poly = self._polygon(state.region)
         if region_poly.is_empty or not region_poly.is_valid:

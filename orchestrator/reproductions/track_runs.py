@@ -19,12 +19,13 @@ from orchestrator.reproduce import ReproductionResult, register, save_figure
 __all__ = ["run_policy", "verdict"]
 
 
-def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None) -> dict:
-    """Run the built-in ``track`` scenario with ``policy``; buffer, lag and stop figures."""
+def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None, scenario: str = "track") -> dict:
+    """Run the built-in ``scenario`` (``track``, or ``track-car``) with ``policy``; buffer,
+    lag and stop figures."""
     from orchestrator.run import RunOptions, run_scenario
     from orchestrator.scenarios import resolve_scenario
 
-    base = resolve_scenario("track").with_overrides(duration_s=duration_s)
+    base = resolve_scenario(scenario).with_overrides(duration_s=duration_s)
     group = base.groups[0]
     scenario = replace(base, groups=(replace(group, params={**group.params, "policy": policy}),))
     run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True))
@@ -47,6 +48,9 @@ def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None) -
         "lag_mean_second_half_m": float(lag[late].mean()),
         "lag_range_second_half_m": [float(lag[late].min()), float(lag[late].max())],
         "stop_share": float(np.mean([s.mode == "stop" for s in statuses])),
+        "stops": int(sum(b.mode == "stop" and a.mode != "stop" for a, b in zip(statuses[:-1], statuses[1:]))),
+        "parked_ticks": int(sum(bool(s.extra.get("parked")) for s in statuses)),
+        "modes": sorted({s.mode for s in statuses}),
         "received_bytes": int(received),
         "c_d_bps": last.get("c_d_bps"), "c_s_bps": last.get("c_s_bps"),
         "rho_measured": last.get("rho_measured"), "table_rho_final": last.get("table_rho"),
