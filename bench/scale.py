@@ -9,7 +9,7 @@ each role used per tick (from the processes' own reports: robust on a loaded mac
 and a same-process baseline: the same N with a behavior that computes nothing (``hold``),
 so the ratio of the two real-time factors is what the control computation costs.
 
-    python bench/scale.py --sizes 10 20 50 100 --repeats 3 --duration 10
+    python bench/scale.py --sizes 10 20 50 100 --repeats 3 --duration 30
 """
 
 from __future__ import annotations
@@ -119,7 +119,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 50, 100])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
+    # 30 s: the first second of a run (cold caches, first steps) weighs on a 10 s one
+    parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run")
     parser.add_argument("--behavior", default="flocking")
     parser.add_argument("--baseline", default="hold",
                         help="behavior of the same-process baseline run at each N (the messaging floor)")
