@@ -917,18 +917,21 @@ def flocking_step(
     return constrained_waypoint(q, sr, region_centroid(sr, nav, params), nav, params)
 
 
-def _open_step_constants(params: FlockingParams, nav: NavigationFunction) -> tuple[NDArray[np.float64], NDArray]:
-    """The unit disc and :func:`agents.flocking_kernels.open_step`'s ``consts`` for these
-    parameters and this navigation function (cached on the function)."""
+def _open_step_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
+    """What :func:`agents.flocking_kernels.open_step` takes besides the position, the
+    neighbours and the box, for these parameters and this navigation function: the unit
+    disc, the Gauss rule, ``cell_ok`` (C-contiguous), the grid's bounds, cells and node
+    counts, and ``consts`` (cached on the function: one lookup a step)."""
     key = ("open_step", params)
     hit = nav._cache.get(key)
     if hit is None:
         unit, cos_half = _unit_disc(int(params.disc_segments))
-        ox, oy, xi, _, _, _ = nav.grid()
+        ox, oy, xi, nx, ny, cells = nav.grid()
         consts = np.array([params.d, 0.5 * params.r_max, params.clearance, cos_half, params.panel, params.k_phi,
                            params.u_max * (1.0 - 1e-9), params.epsilon, 1.0 if params.yielding else 0.0,
                            params.search_step, ox, oy, xi], dtype=float)
-        hit = nav._cache[key] = (unit, consts)
+        usable = np.ascontiguousarray(nav.cell_ok, dtype=np.bool_)
+        hit = nav._cache[key] = (unit, *_GAUSS, usable, np.array(nav.bounds, dtype=float), cells, nx, ny, consts)
     return hit
 
 
@@ -950,11 +953,8 @@ def _open_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunc
     if not as_obstacle_map(obstacles).dilated(params.clearance).far_from(q, r_s):
         return None
     nbrs = np.ascontiguousarray(neighbors, dtype=float).reshape(-1, 2)
-    unit, consts = _open_step_constants(params, nav)
-    usable, grid_bounds = nav.kernel_mask()
-    _, _, _, nx, ny, cells = nav.grid()
     status, region_xy, shrunk_xy, mirrored, cx, cy, stayed, wx, wy, nf_q, nf_w, method = kernels.open_step(
-        np.ascontiguousarray(q), nbrs, _box_array(box), unit, *_GAUSS, usable, grid_bounds, cells, nx, ny, consts)
+        np.ascontiguousarray(q), nbrs, _box_array(box), *_open_step_inputs(params, nav))
     if status != kernels.STEP_OK:
         return None
     sr = SafeRegion(convex=True, region_xy=region_xy, shrunk_xy=shrunk_xy, mirrored=bool(mirrored))

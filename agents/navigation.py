@@ -357,15 +357,6 @@ class NavigationFunction:
         ox, oy = self._origin_xy()
         return ox, oy, self.xi, int(nx), int(ny), self._cell_vals
 
-    def kernel_mask(self) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
-        """``cell_ok`` (C-contiguous) and :attr:`bounds` as an array, for
-        :func:`agents.flocking_kernels.open_step`'s copy of :meth:`usable_within` (cached)."""
-        hit = self._cache.get("kernel_mask")
-        if hit is None:
-            hit = (np.ascontiguousarray(self.cell_ok, dtype=np.bool_), np.array(self.bounds, dtype=float))
-            self._cache["kernel_mask"] = hit
-        return hit
-
     def node_xy(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Node coordinates as two (nx, ny) arrays ``X, Y``, metres."""
         nx, ny = self.shape

@@ -38,9 +38,10 @@ _GROUND_STREAM = 0x6D0
 # ``__setattr__`` first, a Python frame more per call, and the world sets two per body
 # and substep (a tenth of its tick at N = 20). Same C calls, same numbers.
 _set_velocity = pymunk.Body.velocity.fset
+_set_angular_velocity = pymunk.Body.angular_velocity.fset
+#: what World._body_rows reads of every body in one batch call: id, angle, position, velocity, spin
 _BODY_FIELDS = (pymunk.batch.BodyFields.BODY_ID | pymunk.batch.BodyFields.ANGLE | pymunk.batch.BodyFields.POSITION
                 | pymunk.batch.BodyFields.VELOCITY | pymunk.batch.BodyFields.ANGULAR_VELOCITY)
-_set_angular_velocity = pymunk.Body.angular_velocity.fset
 
 CMD_BRAKE = ("velocity", (0.0, 0.0))
 
@@ -305,6 +306,11 @@ class World:
     def velocities(self) -> np.ndarray:
         """(N, 3) array of vx, vy [m/s], omega [rad/s]."""
         return self._body_rows()[:, 3:6]
+
+    def poses_and_velocities(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`poses` and :meth:`velocities` from one read of the bodies."""
+        rows = self._body_rows()
+        return rows[:, [1, 2, 0]], rows[:, 3:6]
 
     def _body_rows(self) -> np.ndarray:
         """(N, 6) ``angle, x, y, vx, vy, omega`` of the agents' bodies, in agent order.

@@ -162,8 +162,7 @@ class WorldLoop:
     def publish_tick(self, k: int, *, clock: bool = True) -> set[int]:
         """Publish clock, state and senses of tick k; return the agents expected to answer."""
         t = k * self.scenario.dt_s
-        poses = self.world.poses()
-        vels = self.world.velocities()
+        poses, vels = self.world.poses_and_velocities()
         with self.cond:
             expected = set(self.alive)
         alive_flags = tuple(i in expected for i in range(self.n))

@@ -31,9 +31,7 @@ def neighbors_within(positions: np.ndarray, r_max: np.ndarray) -> list[np.ndarra
     n = len(positions)
     if n == 0:
         return []
-    tree = cKDTree(positions)
-    found = tree.query_ball_point(positions, np.asarray(r_max, dtype=float), return_sorted=True)
-    return [np.array([j for j in near if j != i], dtype=int) for i, near in enumerate(found)]
+    return [np.array(near, dtype=int) for near in neighbor_lists(cKDTree(positions), r_max)]
 
 
 def neighbor_lists(tree: cKDTree, r_max: np.ndarray) -> list[list[int]]:
