@@ -121,6 +121,9 @@ class AgentIO:
         self.links: dict[int, Link] = {}
         self.heading: float | None = None
         self.radio_alive = False
+        # what this agent subscribed to: a tick skips the lock and lookups of the others
+        self.reads_links = radio
+        self.reads_heading = heading
         self.stop = False
         self.seq: dict[str, int] = {}
         self.pub_status = session.declare_publisher(keys.status(run, agent_id), congestion_control=BLOCK)
@@ -185,11 +188,8 @@ class AgentIO:
             payloads = [self.senses.get(timeout=timeout_s)]
         except queue.Empty:
             return None
-        while True:
-            try:
-                payloads.append(self.senses.get_nowait())
-            except queue.Empty:
-                break
+        while not self.senses.empty():  # one consumer: not empty means a get succeeds
+            payloads.append(self.senses.get_nowait())
         newest: Sense | None = None
         for payload in payloads:
             if not payload:  # the stop marker
@@ -266,9 +266,11 @@ class Planner:
     def plan(self, sense: Sense) -> None:
         io = self.io
         io.rejected.mark_first_tick()
-        with io.cond:
-            heading = io.heading
-        link = io.link_for(sense.k, wait=self.behavior.needs_radio)
+        heading = None
+        if io.reads_heading:
+            with io.cond:
+                heading = io.heading
+        link = io.link_for(sense.k, wait=self.behavior.needs_radio) if io.reads_links else None
         obs = observation_from(sense, link, heading)
         started, started_cpu = time.perf_counter(), time.thread_time()
         self.state, action = safe_step(self.behavior, self.state, obs, self.vehicle)

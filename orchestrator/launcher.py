@@ -44,12 +44,20 @@ PRELOAD = [
     "orchestrator.run",
 ]
 
+#: Single-threaded BLAS in the forkserver and so in every child, unless the user chose:
+#: a robot's linear algebra is a few small matrices a tick, and an OpenBLAS pool that a
+#: call during the preload starts spins on a core while the swarm launches (measured: the
+#: forkserver's preload CPU 1.22-1.37 s with it, 1.01-1.22 s without).
+SINGLE_THREADED_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
 _CONTEXT: Any = None
 
 
 def _context() -> Any:
     global _CONTEXT
     if _CONTEXT is None:
+        for name, value in SINGLE_THREADED_BLAS.items():
+            os.environ.setdefault(name, value)  # read by the forkserver as it starts
         os.environ["COMMFLOCK_FORKSERVER_PARENT"] = str(os.getpid())
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(PRELOAD)

@@ -16,6 +16,7 @@ class FakeIO:
         self.id = agent_id
         self.cond = threading.Condition()
         self.heading = None
+        self.reads_heading = self.reads_links = True
         self.rejected = RejectCounter()
         self.published = []
 

@@ -1,7 +1,9 @@
 """The pre-loaded launcher: children start by name with the heavy modules already loaded."""
 
+import os
 import sys
 import types
+from pathlib import Path
 
 import pytest
 
@@ -49,3 +51,34 @@ def test_the_orchestrator_side_does_not_load_numba_to_prepare_a_flocking_run():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_children_run_single_threaded_blas_unless_the_user_chose(tmp_path):
+    """A robot's linear algebra is small; a BLAS thread pool per process would spin on
+    the cores the swarm shares. A value the user set is kept."""
+    import subprocess
+
+    tests = Path(__file__).parent
+    script = tmp_path / "blas_probe.py"  # a script: multiprocessing needs a __main__ guard
+    script.write_text(
+        f"import sys; sys.path.insert(0, {str(tests)!r})\n"
+        "from orchestrator.launcher import Child, Launcher\n"
+        "def main():\n"
+        "    launcher = Launcher(); queue = launcher.ctx.SimpleQueue()\n"
+        "    child = launcher.add(Child('probe', 0, 'test_launcher:report_blas', (queue,)))\n"
+        "    launcher.start(child); print(queue.get()); launcher.join([child], 30.0)\n"
+        "if __name__ == '__main__': main()\n")
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    seen = [subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                           env={**env, **extra}, cwd=tests.parent)
+            for extra in ({}, {"OPENBLAS_NUM_THREADS": "2"})]
+    assert all(done.returncode == 0 for done in seen), [done.stderr[-500:] for done in seen]
+    assert seen[0].stdout.strip() == "('1', '1', '1')"
+    assert seen[1].stdout.strip() == "('2', '1', '1')"
+
+
+def report_blas(queue) -> None:
+    """In the child: its BLAS thread settings."""
+    import os
+
+    queue.put(tuple(os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")))
