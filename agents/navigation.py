@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -523,6 +523,85 @@ class NavigationFunction:
         return val
 
     # ---------------------------------------------------------- persistence
+    def cache_arrays(self) -> dict[str, NDArray]:
+        """The ready-made arrays :meth:`from_cache_arrays` takes back (no copies).
+
+        Returns
+        -------
+        dict
+            ``values`` (nx, ny) float64, metres; ``cell_ok`` (nx-1, ny-1) bool, the final
+            usable mask (after the finiteness checks); ``cell_vals`` ((nx-1)(ny-1), 4)
+            float64, the corner table of :meth:`grid`, metres.
+        """
+        return {"values": self.values, "cell_ok": self.cell_ok, "cell_vals": self._cell_vals}
+
+    @classmethod
+    def from_cache_arrays(
+        cls,
+        values: NDArray[np.float64],
+        cell_ok: NDArray[np.bool_],
+        cell_vals: NDArray[np.float64],
+        *,
+        origin: ArrayLike,
+        xi: float,
+        goal: ArrayLike,
+        requested_goal: ArrayLike,
+    ) -> NavigationFunction:
+        """Wrap the arrays of :meth:`cache_arrays` without recomputing them.
+
+        The constructor would rebuild the usable mask and the corner table (several
+        milliseconds and a private copy on a large grid); here the arrays are used as
+        given, so memory-mapped ones stay shared. Shapes and dtypes are checked, contents
+        are trusted: they must come from :meth:`cache_arrays` of a built function.
+
+        Parameters
+        ----------
+        values : (nx, ny) ndarray of float64
+            NF at the nodes, metres.
+        cell_ok : (nx-1, ny-1) ndarray of bool
+            The final usable mask.
+        cell_vals : ((nx-1)(ny-1), 4) ndarray of float64
+            Corner values of each cell, metres; inf where unusable.
+        origin, goal, requested_goal : (2,) array_like
+            Node ``(0, 0)``, the snapped goal and the goal as requested, metres.
+        xi : float
+            Grid spacing ξ, metres.
+
+        Returns
+        -------
+        NavigationFunction
+
+        Raises
+        ------
+        ValueError
+            When a shape, a dtype or ξ does not fit (a truncated or mismatched entry).
+        """
+        v = _plain_c(values, np.float64, "values")
+        if v.ndim != 2 or min(v.shape) < 2:
+            raise ValueError(f"values: expected an (nx, ny) array with nx, ny >= 2, got {v.shape}")
+        cells = (v.shape[0] - 1, v.shape[1] - 1)
+        ok = _plain_c(cell_ok, np.bool_, "cell_ok")
+        if ok.shape != cells:
+            raise ValueError(f"cell_ok: expected shape {cells}, got {ok.shape}")
+        cv = _plain_c(cell_vals, np.float64, "cell_vals")
+        if cv.shape != (cells[0] * cells[1], 4):
+            raise ValueError(f"cell_vals: expected shape {(cells[0] * cells[1], 4)}, got {cv.shape}")
+        x = float(xi)
+        if not np.isfinite(x) or x <= 0:
+            raise ValueError(f"xi: must be positive, got {xi!r}")
+        state = {"origin": origin, "goal": goal, "requested_goal": requested_goal}
+        for name, raw in state.items():
+            arr = np.array(raw, dtype=float).reshape(-1)
+            if arr.shape != (2,):
+                raise ValueError(f"{name}: expected (x, y), got {raw!r}")
+            state[name] = arr
+        state.update(xi=x, values=v, cell_ok=ok, _cell_vals=cv, _cache={})
+        # Bypass __init__ (and so __post_init__); every field is set here.
+        nav = object.__new__(cls)
+        for f in fields(cls):
+            object.__setattr__(nav, f.name, state[f.name])
+        return nav
+
     def to_arrays(self) -> dict[str, NDArray]:
         """The function as plain arrays (inverse of :meth:`from_arrays`)."""
         return {
@@ -560,6 +639,16 @@ class NavigationFunction:
         """Read a function written by :meth:`save`."""
         with np.load(path, allow_pickle=False) as data:
             return cls.from_arrays({k: data[k] for k in data.files})
+
+
+def _plain_c(arr: ArrayLike, dtype: type, name: str) -> NDArray:
+    """``arr`` as a plain, C-contiguous ndarray of exactly ``dtype``, without a copy
+    when it already is one (a ``np.memmap`` becomes a plain view of the same pages:
+    numba then sees the same array type as for a built function)."""
+    a = np.asarray(arr)
+    if a.dtype != dtype:
+        raise ValueError(f"{name}: expected dtype {np.dtype(dtype)}, got {a.dtype}")
+    return a if a.flags.c_contiguous else np.ascontiguousarray(a)
 
 
 def _blend(c00, c10, c01, c11, s, t):

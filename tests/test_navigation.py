@@ -148,6 +148,37 @@ def test_arrays_and_npz_round_trip(nav_obst, tmp_path):
     assert loaded.xi == nav_obst.xi
 
 
+def _scalars(nav: NavigationFunction) -> dict:
+    return {"origin": nav.origin, "xi": nav.xi, "goal": nav.goal, "requested_goal": nav.requested_goal}
+
+
+def test_cache_arrays_round_trip_without_recomputation(nav_obst):
+    arrays = nav_obst.cache_arrays()
+    again = NavigationFunction.from_cache_arrays(**arrays, **_scalars(nav_obst))
+    for name in ("values", "cell_ok", "_cell_vals"):
+        assert getattr(again, name) is getattr(nav_obst, name)  # used as given, not copied
+    for name in ("origin", "goal", "requested_goal"):
+        assert np.array_equal(getattr(again, name), getattr(nav_obst, name))
+    assert again.xi == nav_obst.xi and again._cache == {}
+    pts = np.random.default_rng(5).uniform([0, 0], [12, 10], (500, 2))
+    assert np.array_equal(again(pts), nav_obst(pts))
+
+
+@pytest.mark.parametrize("name, bad", [
+    ("values", lambda a: a[:1]),
+    ("values", lambda a: a.astype(np.float32)),
+    ("cell_ok", lambda a: a[:, :-1]),
+    ("cell_ok", lambda a: a.astype(float)),
+    ("cell_vals", lambda a: a[:-3]),
+    ("cell_vals", lambda a: a[:, :3]),
+])
+def test_cache_arrays_of_the_wrong_shape_or_dtype_are_refused(nav_obst, name, bad):
+    arrays = dict(nav_obst.cache_arrays())
+    arrays[name] = bad(arrays[name])
+    with pytest.raises(ValueError, match=name):
+        NavigationFunction.from_cache_arrays(**arrays, **_scalars(nav_obst))
+
+
 def test_blocked_region_covers_obstacles(nav_obst):
     blocked = nav_obst.blocked_region()
     for ob in OBSTACLES:
