@@ -10,12 +10,15 @@ launcher dies; the launcher exits when the orchestrator does, so no child outliv
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import importlib.machinery
 import multiprocessing as mp
 import os
 import signal
+import sys
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 __all__ = ["Launcher", "Child", "PRELOAD", "run_named"]
 
@@ -38,8 +41,9 @@ PRELOAD = [
     "world.process",
     "radio.process",
     "orchestrator.recorder",
-    # What a child re-imports as its parent's __main__ (multiprocessing runs the main
-    # script again in every child): the CLI, and the run module scripts import.
+    # What a child started with a callable re-imports as its parent's __main__
+    # (multiprocessing runs the main script again in it; a child started by name skips
+    # that, see _main_not_rerun): the CLI, and the run module scripts import.
     "orchestrator.cli",
     "orchestrator.run",
 ]
@@ -63,6 +67,27 @@ def _context() -> Any:
         ctx.set_forkserver_preload(PRELOAD)
         _CONTEXT = ctx
     return _CONTEXT
+
+
+@contextlib.contextmanager
+def _main_not_rerun() -> Iterator[None]:
+    """While a child is started: tell multiprocessing not to run our ``__main__`` in it.
+
+    Multiprocessing runs the parent's main script (or module) again in every child, as
+    ``__mp_main__``, so that functions defined there can be unpickled. A child started
+    by name needs none of it: its target and arguments live in importable modules. The
+    re-run cost 7 ms of CPU per child even for the three lines of the ``commflock``
+    script (``runpy`` compiling into a freshly forked heap, every page a copy-on-write
+    fault), 0.7 s per hundred agents on two cores. A main module whose spec is named
+    ``__main__`` is one multiprocessing leaves alone, so it is named so for the start.
+    """
+    main = sys.modules["__main__"]
+    saved = getattr(main, "__spec__", None)
+    main.__spec__ = importlib.machinery.ModuleSpec("__main__", None)
+    try:
+        yield
+    finally:
+        main.__spec__ = saved
 
 
 def run_named(target: str, *args: Any, **kwargs: Any) -> None:
@@ -126,11 +151,13 @@ class Launcher:
 
     def start(self, child: Child) -> None:
         target, args = child.target, child.args
-        if isinstance(target, str):
+        named = isinstance(target, str)
+        if named:
             target, args = run_named, (target, *args)
         proc = self.ctx.Process(target=target, args=args, kwargs=child.kwargs,
                                 name=f"commflock-{child.role}-{child.ident}", daemon=False)
-        proc.start()
+        with _main_not_rerun() if named else contextlib.nullcontext():
+            proc.start()
         child.process = proc
         child.starts += 1
 

@@ -82,3 +82,35 @@ def report_blas(queue) -> None:
     import os
 
     queue.put(tuple(os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")))
+
+
+def test_a_child_started_by_name_does_not_run_the_parents_main_script_again(tmp_path):
+    """Multiprocessing re-runs the parent's main script in each child (7 ms of CPU each
+    here); a named child needs nothing from it. A callable child still gets it."""
+    import subprocess
+
+    tests = Path(__file__).parent
+    marks = tmp_path / "reruns"
+    script = tmp_path / "main_probe.py"
+    script.write_text(
+        f"import os, sys; sys.path.insert(0, {str(tests)!r})\n"
+        "from orchestrator.launcher import Child, Launcher\n"
+        "if __name__ == '__mp_main__':  # this script, run again in a child\n"
+        f"    open({str(marks)!r}, 'a').write('x')\n"
+        "def callable_target(queue):\n"
+        "    queue.put('callable')\n"
+        "def main():\n"
+        "    launcher = Launcher(); queue = launcher.ctx.SimpleQueue()\n"
+        "    named = launcher.add(Child('probe', 0, 'test_launcher:report_blas', (queue,)))\n"
+        "    launcher.start(named); print(queue.get()); launcher.join([named], 30.0)\n"
+        "    print(os.path.exists(" + repr(str(marks)) + "))\n"
+        "    other = launcher.add(Child('probe', 1, callable_target, (queue,)))\n"
+        "    launcher.start(other); print(queue.get()); launcher.join([other], 30.0)\n"
+        "    print(os.path.exists(" + repr(str(marks)) + "))\n"
+        "if __name__ == '__main__': main()\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                          cwd=tests.parent)
+    assert done.returncode == 0, done.stderr[-800:]
+    lines = done.stdout.split("\n")
+    assert lines[1] == "False"  # the named child did not run the script
+    assert lines[2:4] == ["callable", "True"]  # the callable one did, and found its target
