@@ -21,11 +21,36 @@ import zenoh
 
 from bus.errors import CommflockError
 
-__all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK"]
+__all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK", "LOW_LATENCY", "LOW_LATENCY_MAX_AGENTS",
+           "low_latency"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
 DEFAULT_LEASE_MS = 800
 LEASE_ENV = "COMMFLOCK_LEASE_MS"
+
+
+#: Zenoh's low-latency unicast transport: no transmission pipeline, a put is written to
+#: the socket by the thread that makes it (QoS off: that transport has no priorities).
+#: The agents of a local run use it on their link to the run's router, which enables it
+#: too; a session without it (the world, the recorder, the radio, a remote agent) gets
+#: the ordinary transport on its own link, as the link's two ends negotiate. Measured on
+#: this 2-core machine, 20 agents flocking, 7 interleaved pairs: the agents' CPU per tick
+#: 10.7 -> 9.1 ms (median), RTF 8.9 -> 9.8 (ahead in 5 of 7); at 100 agents the agents'
+#: CPU fell 8 % and the router's rose (it writes every agent's sense itself), the RTF
+#: about the same. An agent's own tx thread had cost 42 us a tick for its one status.
+LOW_LATENCY = (("transport/unicast/lowlatency", "true"), ("transport/unicast/qos/enabled", "false"))
+
+#: That transport cannot fragment: a message must fit one 64 KiB batch. An agent's
+#: messages grow with its neighbours (a sense lists each, about 45 bytes), so runs of
+#: more agents than this keep the ordinary transport (a sense of 999 neighbours: ~45 KB).
+LOW_LATENCY_MAX_AGENTS = 1000
+
+
+def low_latency(bus: "BusConfig") -> "BusConfig":
+    """``bus`` with :data:`LOW_LATENCY` added to its settings."""
+    from dataclasses import replace
+
+    return replace(bus, extra=(*bus.extra, *LOW_LATENCY))
 
 
 def default_lease_ms() -> int:

@@ -31,7 +31,8 @@ from bus.errors import ScenarioError
 from bus.proc import run_cpus
 from bus.scenario import FAULT_ACTIONS
 from bus.scenario import Scenario
-from bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
+from bus.session import (BLOCK, LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
+                         zenoh_config)
 from orchestrator.faults import resolve_faults
 from orchestrator.launcher import Child, Launcher
 from orchestrator.live import register_run, unregister_run
@@ -53,6 +54,9 @@ class RunOptions:
     measure_pss: bool = False
     remote_agents: tuple[int, ...] = ()
     pin_agents: bool = True
+    #: the local agents' links to the router on zenoh's low-latency transport
+    #: (:data:`bus.session.LOW_LATENCY`; runs of more than ``LOW_LATENCY_MAX_AGENTS`` never)
+    low_latency_agents: bool = True
     #: ``time.monotonic()`` at the command's start, from which ``launch_s`` counts (None:
     #: from the call of :func:`run_scenario`). ``commflock run`` passes
     #: :func:`command_started`, so its figure includes the interpreter's start and imports.
@@ -208,12 +212,15 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     launcher = Launcher()
     supervisor = Supervisor(run, t_start)
     progress = _Progress(scenario, options.quiet)
-    timings: dict[str, float] = {}
+    timings: dict[str, Any] = {}
     if options.started_at is not None:
         timings["prelaunch_s"] = t_start - options.started_at  # interpreter, imports, scenario
     try:
-        session, listen = _open_router(options.listen)
+        fast_agents = options.low_latency_agents and scenario.agent_count <= LOW_LATENCY_MAX_AGENTS
+        session, listen = _open_router(options.listen, LOW_LATENCY if fast_agents else ())
         client_bus = BusConfig(mode="client", connect=tuple(_connectable(e) for e in listen))
+        agent_bus = low_latency(client_bus) if fast_agents else client_bus
+        timings["agent_transport"] = "low-latency" if fast_agents else "ordinary"
         with session:
             events = _EventPublisher(session, run, t_start, out_dir)
             token_sub = session.liveliness().declare_subscriber(keys.alive_all(run), supervisor.on_token,
@@ -272,7 +279,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                     continue  # joins from elsewhere with 'commflock agent'
                 # Round-robin over our CPUs (bus.proc.pin_to_cpu says why); a restart keeps it.
                 pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
-                child = launcher.add(Child("agent", i, "agents.process:main", (run, i, scenario_dict, client_bus), pin))
+                child = launcher.add(Child("agent", i, "agents.process:main", (run, i, scenario_dict, agent_bus), pin))
                 launcher.start(child)
                 agents.append(child)
             timings["spawn_s"] = time.monotonic() - t_start  # every agent process forked
@@ -372,8 +379,8 @@ def command_started() -> float:
 ROUTER_PORT_TRIES = 5
 
 
-def _open_router(listen: tuple[str, ...]) -> tuple[Any, tuple[str, ...]]:
-    """The run's router session and the endpoints it listens on.
+def _open_router(listen: tuple[str, ...], extra: tuple[tuple[str, str], ...] = ()) -> tuple[Any, tuple[str, ...]]:
+    """The run's router session and the endpoints it listens on (``extra``: further settings).
 
     With no ``listen`` given it takes a free loopback port. A port found free can be taken
     before the router binds it (by a client's outgoing connection, say: both come from
@@ -381,16 +388,16 @@ def _open_router(listen: tuple[str, ...]) -> tuple[Any, tuple[str, ...]]:
     the user named are never replaced.
     """
     if listen:
-        return zenoh.open(zenoh_config(BusConfig(mode="router", listen=listen))), listen
+        return zenoh.open(zenoh_config(BusConfig(mode="router", listen=listen, extra=extra))), listen
     for _ in range(ROUTER_PORT_TRIES - 1):
         endpoint = (free_loopback_endpoint(),)
         try:
-            return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint))), endpoint
+            return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint, extra=extra))), endpoint
         except zenoh.ZError as exc:
             if "Address already in use" not in str(exc):
                 raise
     endpoint = (free_loopback_endpoint(),)
-    return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint))), endpoint
+    return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint, extra=extra))), endpoint
 
 
 def _connectable(endpoint: str) -> str:

@@ -139,6 +139,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "prelaunch_s": timings.get("prelaunch_s"),
         "peak_memory_mb": timings.get("peak_memory_mb"),
         "agents_pss_mb": timings.get("agents_pss_mb"),
+        "agent_transport": timings.get("agent_transport"),
         "cpu_s": {role: round(v, 3) for role, v in sorted(cpu_by_role.items())},
         "cpu_ticking_s": {role: round(v, 3) for role, v in sorted(cpu_ticking.items())},
         "interrupted": interrupted,
