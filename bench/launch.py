@@ -29,24 +29,25 @@ from pathlib import Path
 SKELETON_PRELOAD = ["zenoh", "numpy", "scipy.spatial", "shapely", "pymunk"]
 
 
-def open_field_toml(n: int) -> str:
-    """An open field of ``n`` hold agents on a 2 m grid (half a second simulated)."""
+def open_field_toml(n: int, behavior: str = "hold") -> str:
+    """An open field of ``n`` agents on a 2 m grid (half a second simulated), goal beyond it."""
     columns = max(1, int(n ** 0.5 + 0.999))
     half = columns * 2.0
     return "\n".join([
         f'name = "launch-{n}"', "seed = 1", "duration_s = 0.5", "dt_s = 0.1", "",
         "[world]", f"bounds = [{-half - 5}, {-half - 5}, {half + 5}, {half + 5}]", "",
-        "[[groups]]", f"count = {n}", 'behavior = "hold"', "radius_m = 0.2",
+        "[goal]", f"position = [{half + 2}, {half + 2}]", "radius_m = 1.0", "",
+        "[[groups]]", f"count = {n}", f'behavior = "{behavior}"', "radius_m = 0.2", "r_max_m = 3.0",
         f"start = {{ kind = \"grid\", origin = [{-half / 2}, {-half / 2}], spacing_m = 2.0, columns = {columns} }}",
         "",
     ])
 
 
-def cli_launch(n: int) -> dict[str, float]:
+def cli_launch(n: int, behavior: str = "hold") -> dict[str, float]:
     """``launch_s``, ``prelaunch_s`` and ``spawn_s`` [s] of one ``commflock run`` of n agents."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "launch.toml"
-        path.write_text(open_field_toml(n))
+        path.write_text(open_field_toml(n, behavior))
         done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet",
                                "--out", str(Path(tmp) / "out")], capture_output=True, text=True)
         if done.returncode != 0:
@@ -123,18 +124,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[20, 100])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--behavior", default="hold",
+                        help="the agents' behavior (flocking: the default scenario's, with its navigation function)")
     parser.add_argument("--skeleton", type=int, help=argparse.SUPPRESS)  # the baseline's own process
     args = parser.parse_args()
     if args.skeleton:
         _skeleton(args.skeleton)
         return
-    print(f"commflock run of N hold agents vs the bare skeleton, each a fresh process; "
+    print(f"commflock run of N {args.behavior} agents vs the bare skeleton, each a fresh process; "
           f"medians of {args.repeats}, interleaved")
     print(f"{'N':>5} {'launch s':>9} {'prelaunch':>9} {'spawn':>7} {'skeleton s':>10} {'ratio':>6}")
     for n in args.sizes:
         ours, base = [], []
         for _ in range(args.repeats):
-            ours.append(cli_launch(n))
+            ours.append(cli_launch(n, args.behavior))
             base.append(skeleton_launch(n))
         m = {k: statistics.median(o[k] for o in ours) for k in ours[0]}
         b = statistics.median(base)
