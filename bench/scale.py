@@ -131,14 +131,14 @@ def main() -> None:
     print(f"behavior {args.behavior} (baseline {args.baseline}), dt 0.1 s, {args.duration} s simulated, "
           f"{args.repeats} repeats; medians; agents {'free' if args.no_pin else 'pinned round-robin'}; "
           f"radio {'on' if args.radio else 'off'}")
-    print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'PSS MB':>8} "
+    print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'PSS MB':>8} {'PSS/ag':>7} "
           f"{'publish':>8} {'physics':>8} {'slowest':>8} {'bus':>8} | CPU ms/tick: {'agents':>7} {'/agent':>7} "
           f"{'step':>6} {'world':>6} {'rec':>6} {'orch':>6} {'radio':>6}")
     for n in args.sizes:
         m = measure(n, args.behavior, args.duration, args.repeats, pin=not args.no_pin, radio=args.radio)
         base = measure(n, args.baseline, args.duration, args.repeats, pin=not args.no_pin, radio=args.radio)
         print(f"{n:5d} {m['rtf']:7.2f} {base['rtf']:8.2f} {base['rtf'] / m['rtf']:6.2f} {m['launch_s']:9.2f} "
-              f"{m['rss_mb']:8.0f} {m['pss_mb']:8.0f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
+              f"{m['rss_mb']:8.0f} {m['pss_mb']:8.0f} {m['pss_mb'] / n:7.1f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
               f"{m['slowest_agent_ms']:8.2f} {m['bus_ms']:8.2f} | {'':13}{m['cpu_agent']:7.1f} "
               f"{m['cpu_agent'] / n:7.2f} {m['step_cpu_ms']:6.2f} {m['cpu_world']:6.1f} {m['cpu_recorder']:6.1f} "
               f"{m['cpu_orchestrator']:6.1f} {m['cpu_radio']:6.1f}",
@@ -146,6 +146,8 @@ def main() -> None:
     print("ratio: baseline RTF / behavior RTF (what the behavior's computation costs over the messaging floor)")
     print("step: median CPU of one agent's planning step inside the run (its thread's CPU time); /agent less "
           "step is what the messaging costs an agent per tick")
+    print("RSS MB: the run's peak total resident memory (shared pages counted in every process); PSS MB: the "
+          "agents' proportional set at mid-run, PSS/ag the same per agent process")
     print("targets: N=20 RTF >= 10, N=100 RTF >= 1, N=200 RTF >= 0.5, 100 agents alive < 3 s, 100 agents < 2 GB PSS")
 
 
