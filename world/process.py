@@ -33,6 +33,7 @@ from world.sensing import neighbor_lists
 __all__ = ["main", "WorldLoop"]
 
 STALE_TICKS = 2
+_NO_NEIGHBOURS = ((), (), (), (), ())  # a sense with nobody in range
 
 
 class WorldLoop:
@@ -65,6 +66,7 @@ class WorldLoop:
         self.resumed: dict[int, set[int]] = {}
         self.k = self.k0
         self.publishers = SequencedPublishers(session)
+        self.sense_keys = [keys.sense(run, i) for i in range(self.n)]
         # Lock-step: the agents whose command of tick ``awaited_k`` has not come yet. The
         # callbacks shrink it and wake the main thread only when it empties (before,
         # every command woke it to rescan all agents: N wake-ups and N^2 checks a tick).
@@ -192,26 +194,16 @@ class WorldLoop:
         )
         with self.cond:
             yielding = [self.yielding_at(i, k) for i in range(self.n)]
-        xy = [row[:2] for row in pose_rows]
-        headings = [row[2] for row in pose_rows]
-        silent = [not flag for flag in alive_flags]
+        # What a sense lists of body j, one row per body, so that a sense gathers its
+        # neighbours' rows once and splits them (tuples and lists pack to the same bytes).
+        rows = [(row[:2], radius, flag, row[2], not alive) for row, radius, flag, alive
+                in zip(pose_rows, self.radii, yielding, alive_flags)]
+        put, sense_keys = self.publishers.put, self.sense_keys
         for i, ids in enumerate(neighbor_lists(tree, self.r_max) if tree is not None else ()):
-            self.put(
-                keys.sense(self.run, i),
-                Sense,
-                k=k,
-                t=t,
-                id=i,
-                pose=pose_rows[i],
-                velocity=vel_rows[i],
-                neighbor_ids=ids,
-                neighbor_positions=[xy[j] for j in ids],
-                neighbor_radii=[self.radii[j] for j in ids],
-                neighbor_yielding=[yielding[j] for j in ids],
-                neighbor_headings=[headings[j] for j in ids],
-                neighbor_silent=[silent[j] for j in ids],
-                wheel_speed=float(speeds[i]),
-            )
+            positions, radii, flags, headings, silent = zip(*[rows[j] for j in ids]) if ids else _NO_NEIGHBOURS
+            put(sense_keys[i], Sense, k=k, t=t, id=i, pose=pose_rows[i], velocity=vel_rows[i], neighbor_ids=ids,
+                neighbor_positions=positions, neighbor_radii=radii, neighbor_yielding=flags,
+                neighbor_headings=headings, neighbor_silent=silent, wheel_speed=float(speeds[i]))
         return expected
 
     def wait_for_commands(self, k: int, expected: set[int]) -> None:
