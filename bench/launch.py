@@ -84,7 +84,9 @@ def _skeleton(n: int) -> None:
 
     started = command_started()
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(SKELETON_PRELOAD)
+    # This file as a module too, so that the children's target is found there, and the
+    # children skip the re-run of the main script as commflock's own do (7 ms each).
+    ctx.set_forkserver_preload([*SKELETON_PRELOAD, "launch"])
     from multiprocessing import forkserver
 
     threading.Thread(target=forkserver.ensure_running, daemon=True).start()
@@ -92,7 +94,10 @@ def _skeleton(n: int) -> None:
 
     from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
 
-    endpoint = free_loopback_endpoint()
+    import launch  # this file, as the module the forkserver preloaded
+
+    from orchestrator.launcher import _main_not_rerun
+
     seen: set[str] = set()
     all_seen = threading.Event()
     lock = threading.Lock()
@@ -104,12 +109,21 @@ def _skeleton(n: int) -> None:
             if len(seen) >= n:
                 all_seen.set()
 
-    with zenoh.open(zenoh_config(BusConfig(mode="router", listen=(endpoint,)))) as session:
+    for attempt in range(5):  # a port found free can be taken before the router binds it
+        endpoint = free_loopback_endpoint()
+        try:
+            session = zenoh.open(zenoh_config(BusConfig(mode="router", listen=(endpoint,))))
+            break
+        except zenoh.ZError as exc:
+            if "Address already in use" not in str(exc) or attempt == 4:
+                raise
+    with session:
         sub = session.liveliness().declare_subscriber("skeleton/alive/*", on_token, history=True)
         stop = ctx.Event()
-        children = [ctx.Process(target=_skeleton_child, args=(endpoint, i, stop)) for i in range(n)]
-        for child in children:
-            child.start()
+        children = [ctx.Process(target=launch._skeleton_child, args=(endpoint, i, stop)) for i in range(n)]
+        with _main_not_rerun():
+            for child in children:
+                child.start()
         if not all_seen.wait(120):
             raise RuntimeError(f"only {len(seen)} of {n} tokens seen")
         elapsed = time.monotonic() - started
