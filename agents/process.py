@@ -167,8 +167,18 @@ class AgentIO:
             self.radio_alive = sample.kind == zenoh.SampleKind.PUT
             self.cond.notify_all()
 
+    def heading_now(self) -> float | None:
+        """The operator's newest heading [rad], None if none came or it is not subscribed."""
+        if not self.reads_heading:
+            return None
+        with self.cond:
+            return self.heading
+
     def link_for(self, k: int, wait: bool) -> Link | None:
-        """The link message of tick k; with ``wait``, give the radio a moment to send it."""
+        """The link message of tick k; with ``wait``, give the radio a moment to send it
+        (None at once without the radio's subscription)."""
+        if not self.reads_links:
+            return None
         deadline = time.monotonic() + LINK_WAIT_S
         with self.cond:
             while wait and self.radio_alive and k not in self.links and not self.stop:
@@ -266,11 +276,8 @@ class Planner:
     def plan(self, sense: Sense) -> None:
         io = self.io
         io.rejected.mark_first_tick()
-        heading = None
-        if io.reads_heading:
-            with io.cond:
-                heading = io.heading
-        link = io.link_for(sense.k, wait=self.behavior.needs_radio) if io.reads_links else None
+        heading = io.heading_now()
+        link = io.link_for(sense.k, wait=self.behavior.needs_radio)
         obs = observation_from(sense, link, heading)
         started, started_cpu = time.perf_counter(), time.thread_time()
         self.state, action = safe_step(self.behavior, self.state, obs, self.vehicle)

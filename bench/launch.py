@@ -96,7 +96,7 @@ def _skeleton(n: int) -> None:
 
     import launch  # this file, as the module the forkserver preloaded
 
-    from orchestrator.launcher import _main_not_rerun
+    from orchestrator.launcher import main_not_rerun
 
     seen: set[str] = set()
     all_seen = threading.Event()
@@ -121,7 +121,7 @@ def _skeleton(n: int) -> None:
         sub = session.liveliness().declare_subscriber("skeleton/alive/*", on_token, history=True)
         stop = ctx.Event()
         children = [ctx.Process(target=launch._skeleton_child, args=(endpoint, i, stop)) for i in range(n)]
-        with _main_not_rerun():
+        with main_not_rerun():
             for child in children:
                 child.start()
         if not all_seen.wait(120):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import os
 import socket
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import zenoh
@@ -48,8 +48,6 @@ LOW_LATENCY_MAX_AGENTS = 1000
 
 def low_latency(bus: "BusConfig") -> "BusConfig":
     """``bus`` with :data:`LOW_LATENCY` added to its settings."""
-    from dataclasses import replace
-
     return replace(bus, extra=(*bus.extra, *LOW_LATENCY))
 
 

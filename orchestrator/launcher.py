@@ -20,7 +20,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator
 
-__all__ = ["Launcher", "Child", "PRELOAD", "run_named"]
+__all__ = ["Launcher", "Child", "PRELOAD", "run_named", "main_not_rerun"]
 
 PRELOAD = [
     "orchestrator.forkserver_guard",
@@ -43,7 +43,7 @@ PRELOAD = [
     "orchestrator.recorder",
     # What a child started with a callable re-imports as its parent's __main__
     # (multiprocessing runs the main script again in it; a child started by name skips
-    # that, see _main_not_rerun): the CLI, and the run module scripts import.
+    # that, see main_not_rerun): the CLI, and the run module scripts import.
     "orchestrator.cli",
     "orchestrator.run",
 ]
@@ -70,7 +70,7 @@ def _context() -> Any:
 
 
 @contextlib.contextmanager
-def _main_not_rerun() -> Iterator[None]:
+def main_not_rerun() -> Iterator[None]:
     """While a child is started: tell multiprocessing not to run our ``__main__`` in it.
 
     Multiprocessing runs the parent's main script (or module) again in every child, as
@@ -156,7 +156,7 @@ class Launcher:
             target, args = run_named, (target, *args)
         proc = self.ctx.Process(target=target, args=args, kwargs=child.kwargs,
                                 name=f"commflock-{child.role}-{child.ident}", daemon=False)
-        with _main_not_rerun() if named else contextlib.nullcontext():
+        with main_not_rerun() if named else contextlib.nullcontext():
             proc.start()
         child.process = proc
         child.starts += 1

@@ -16,9 +16,12 @@ class FakeIO:
         self.id = agent_id
         self.cond = threading.Condition()
         self.heading = None
-        self.reads_heading = self.reads_links = True
         self.rejected = RejectCounter()
         self.published = []
+
+    def heading_now(self):
+        with self.cond:
+            return self.heading
 
     def link_for(self, k, wait):
         return None

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any
 
 import numpy as np
 import zenoh
@@ -147,7 +146,7 @@ class WorldLoop:
         agents the orchestrator has seen die, so a planned kill lands at exactly this tick
         in every run of the scenario.
         """
-        self.put(keys.clock(self.run), Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
+        self.publishers.put(keys.clock(self.run), Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
         deadline = time.monotonic() + timeout_s
         with self.cond:
             while not self.stop and k not in self.resumed:
@@ -158,9 +157,6 @@ class WorldLoop:
             self.alive -= self.resumed.get(k, set())
 
     # -- publishing ---------------------------------------------------------------------
-    def put(self, key: str, message_type: type, **fields: Any) -> None:
-        self.publishers.put(key, message_type, **fields)
-
     def publish_tick(self, k: int, *, clock: bool = True) -> set[int]:
         """Publish clock, state and senses of tick k; return the agents expected to answer."""
         t = k * self.scenario.dt_s
@@ -173,8 +169,8 @@ class WorldLoop:
         pose_rows, vel_rows, speeds = poses.tolist(), vels.tolist(), self.world.speed.tolist()
         tree = cKDTree(poses[:, :2]) if self.n else None  # one per tick: who senses whom, and the gaps
         if clock:
-            self.put(keys.clock(self.run), Clock, k=k, t=t, dt=self.scenario.dt_s)
-        self.put(
+            self.publishers.put(keys.clock(self.run), Clock, k=k, t=t, dt=self.scenario.dt_s)
+        self.publishers.put(
             keys.world_state(self.run),
             WorldState,
             k=k,
