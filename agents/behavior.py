@@ -21,8 +21,8 @@ from typing import Any, Callable, ClassVar, Protocol
 import msgspec
 import numpy as np
 
-from bus.messages import Link
-from bus.scenario import GroupSpec, Scenario
+from commflock.bus.messages import Link
+from commflock.bus.scenario import GroupSpec, Scenario
 
 __all__ = [
     "AgentContext",
@@ -216,6 +216,6 @@ def prepare_run(scenario: Scenario, cache_dir: str | None = None) -> None:
 def _ensure_builtins() -> None:
     if _BEHAVIORS:
         return
-    from agents import builtin_behaviors
+    from commflock.agents import builtin_behaviors
 
     builtin_behaviors.register_all()

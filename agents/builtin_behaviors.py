@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import importlib
 
-from agents.behavior import register_behavior
+from commflock.agents.behavior import register_behavior
 
 __all__ = ["BUILTIN", "register_all"]
 
 #: behavior name -> "module:Class"
 BUILTIN = {
-    "hold": "agents.simple:Hold",
-    "goto": "agents.simple:GoTo",
-    "station": "agents.station_behavior:Station",
-    "flocking": "agents.flocking_behavior:Flocking",
-    "formation": "agents.formation_behavior:Formation",
-    "track": "agents.track_behavior:Track",
+    "hold": "commflock.agents.simple:Hold",
+    "goto": "commflock.agents.simple:GoTo",
+    "station": "commflock.agents.station_behavior:Station",
+    "flocking": "commflock.agents.flocking_behavior:Flocking",
+    "formation": "commflock.agents.formation_behavior:Formation",
+    "track": "commflock.agents.track_behavior:Track",
 }
 
 

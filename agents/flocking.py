@@ -34,11 +34,11 @@ from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from agents.centroid import fan_triangles, quadrature_nodes, tensor_gauss_rule, triangulate
-from agents.lazy import lazy_module
-from agents.navigation import NavigationFunction
-from agents.visibility import ObstacleMap, as_obstacle_map, visible_part
-from agents.voronoi import (
+from commflock.agents.centroid import fan_triangles, quadrature_nodes, tensor_gauss_rule, triangulate
+from commflock.agents.lazy import lazy_module
+from commflock.agents.navigation import NavigationFunction
+from commflock.agents.visibility import ObstacleMap, as_obstacle_map, visible_part
+from commflock.agents.voronoi import (
     bisector_halfplanes,
     box_halfplanes,
     clip_convex,
@@ -46,9 +46,9 @@ from agents.voronoi import (
     mirror_if_outside,
     regular_polygon,
 )
-from agents.yielding import YieldState, next_yield_state, should_yield, yield_shares
+from commflock.agents.yielding import YieldState, next_yield_state, should_yield, yield_shares
 
-kernels = lazy_module("agents.flocking_kernels")  # numba loads on the first compiled step
+kernels = lazy_module("commflock.agents.flocking_kernels")  # numba loads on the first compiled step
 
 __all__ = [
     "FlockingParams",
@@ -92,7 +92,7 @@ class FlockingParams:
     yield_on_stall : bool
         Also yield when blocked — a step shorter than ``u_max / 10`` that fails to lower
         NF by ε — not only after a step that raises NF (see
-        :func:`agents.yielding.should_yield`); the blocked agent steps back first
+        :func:`commflock.agents.yielding.should_yield`); the blocked agent steps back first
         (:func:`retreat_step`).
     disc_segments : int
         Vertices of the polygons standing for the discs S_i and ``||q' - q|| < u_max``.
@@ -104,7 +104,7 @@ class FlockingParams:
     compiled : bool
         Run the step's polygon arithmetic, centroid quadrature and (without obstacles
         in view) waypoint search with the compiled kernels of
-        :mod:`agents.flocking_kernels`; False runs the numpy reference they are tested
+        :mod:`commflock.agents.flocking_kernels`; False runs the numpy reference they are tested
         against. Both give the same step to round-off.
     """
 
@@ -146,7 +146,7 @@ class FlockingParams:
                 raise ValueError(f"{name}: must be positive or None, got {v!r}")
 
     def yield_stall(self, position: ArrayLike, waypoint: ArrayLike) -> float:
-        """The ``stall`` of :func:`agents.yielding.should_yield` for a step, metres.
+        """The ``stall`` of :func:`commflock.agents.yielding.should_yield` for a step, metres.
 
         ε when ``yield_on_stall`` and the step is shorter than a tenth of ``u_max`` (the
         agent is blocked, not merely slowed by the flock ahead), else 0: the thesis's
@@ -330,7 +330,7 @@ def _disc_cells(
 
 @lru_cache(maxsize=16)
 def _box_halfplanes(bounds: tuple[float, ...]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`agents.voronoi.box_halfplanes` of a world rectangle, cached (read-only arrays)."""
+    """:func:`commflock.agents.voronoi.box_halfplanes` of a world rectangle, cached (read-only arrays)."""
     out = box_halfplanes(bounds)
     for arr in out:
         arr.setflags(write=False)
@@ -776,7 +776,7 @@ def region_centroid(
 
     NF is infinite (φ = 0) on cells that touch obstacles or are unreachable; W is cut
     by :meth:`NavigationFunction.blocked_region` first so the quadrature never straddles
-    that jump, then integrated with :func:`agents.centroid.quadrature_nodes` at panel
+    that jump, then integrated with :func:`commflock.agents.centroid.quadrature_nodes` at panel
     size ``params.panel``. φ is scaled by ``exp(k_φ min NF)`` over the nodes to avoid
     underflow (the centroid does not depend on the scale). With ``k_φ = 0`` the exact
     area centroid is returned.
@@ -918,7 +918,7 @@ def flocking_step(
 
 
 def _open_step_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
-    """What :func:`agents.flocking_kernels.open_step` takes besides the position, the
+    """What :func:`commflock.agents.flocking_kernels.open_step` takes besides the position, the
     neighbours and the box, for these parameters and this navigation function: the unit
     disc, the Gauss rule, ``cell_ok`` (C-contiguous), the grid's bounds, cells and node
     counts, and ``consts`` (cached on the function: one lookup a step)."""
@@ -943,7 +943,7 @@ _METHODS = ("none", "centroid", "search")
 def _open_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunction, params: FlockingParams,
                bounds: ArrayLike, obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None,
                ) -> FlockingStep | None:
-    """:func:`flocking_step` in one kernel call (:func:`agents.flocking_kernels.open_step`)
+    """:func:`flocking_step` in one kernel call (:func:`commflock.agents.flocking_kernels.open_step`)
     when no obstacle is in view and nobody yields; None leaves the step to the general
     path (which also raises on bad input). The same results as that path, bit for bit."""
     box = tuple(np.asarray(bounds, dtype=float).reshape(-1).tolist())

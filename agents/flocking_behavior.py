@@ -2,7 +2,7 @@
 
 Every tick the agent computes its safe region ``W = V_i ∩ L_i ∩ S_i`` from the bodies it
 senses (shrunk by its body radius plus a margin), the navigation-function-weighted
-centroid of W and the constrained waypoint of (4.4)–(4.9) (:mod:`agents.flocking`), and
+centroid of W and the constrained waypoint of (4.4)–(4.9) (:mod:`commflock.agents.flocking`), and
 drives to the waypoint within the tick. With ``yielding = true`` it runs the variant of
 §4.3.3: constraint (4.5) is dropped, and an agent whose step raised NF while a neighbour
 with a lower id is in sensing range announces on the bus that it stands still for
@@ -12,7 +12,7 @@ Group parameters (``[groups.params]``): ``d`` (m), ``k_phi`` (1/m), ``epsilon`` 
 ``u_max`` (m per tick; default ``v_max · dt``), ``margin_m`` (default 0.05 d), ``xi``
 (navigation grid spacing, m; default d/4), ``yielding`` (bool), ``yield_share`` (0.95),
 ``yield_ticks`` (1), ``yield_on_stall`` (true: a blocked agent yields too, stepping
-back first, see :func:`agents.yielding.should_yield` and :func:`agents.flocking.retreat_step`), ``silent_as_obstacles`` (true). R_max is the group's ``r_max_m``,
+back first, see :func:`commflock.agents.yielding.should_yield` and :func:`commflock.agents.flocking.retreat_step`), ``silent_as_obstacles`` (true). R_max is the group's ``r_max_m``,
 the body radius its ``radius_m``.
 
 Silent neighbours. The navigation function is computed before launch from the map; a
@@ -41,12 +41,12 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from agents.behavior import Action, AgentContext, Observation
-from agents.flocking import FlockingParams, SafeRegion, flocking_step, yield_decision
-from agents.navcache import cached_navigation, scenario_navigation
-from agents.navigation import NavigationFunction
-from agents.visibility import ObstacleMap
-from agents.yielding import YieldState, next_yield_state
+from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.flocking import FlockingParams, SafeRegion, flocking_step, yield_decision
+from commflock.agents.navcache import cached_navigation, scenario_navigation
+from commflock.agents.navigation import NavigationFunction
+from commflock.agents.visibility import ObstacleMap
+from commflock.agents.yielding import YieldState, next_yield_state
 
 __all__ = ["Flocking", "FlockingMemory", "polygon_vertices", "region_vertices", "remembered_silent"]
 

@@ -13,18 +13,18 @@ but its centroid quadrature and every navigation-function lookup are compiled to
 Each kernel is the compiled twin of a reference in plain numpy/Python, which stays the
 specification (``FlockingParams(compiled=False)`` runs it):
 
-- :func:`open_cells`: :func:`agents.voronoi.mirror_if_outside`,
-  :func:`agents.voronoi.bisector_halfplanes` and ``agents.flocking._disc_cells``;
+- :func:`open_cells`: :func:`commflock.agents.voronoi.mirror_if_outside`,
+  :func:`commflock.agents.voronoi.bisector_halfplanes` and ``commflock.agents.flocking._disc_cells``;
 - :func:`triangles_centroid` and :func:`fan_centroid` (its convex case): ``quadrature_nodes``
   (after ``fan_triangles``) + ``NavigationFunction`` evaluation + the weighted mean of
-  :func:`agents.flocking.region_centroid`;
+  :func:`commflock.agents.flocking.region_centroid`;
 - :func:`disc_projection`: ``_PolygonDiscSet.empty`` and ``.project``; :func:`disc_search`:
-  ``agents.flocking._search`` over that set;
+  ``commflock.agents.flocking._search`` over that set;
 - :func:`nf_value` and :func:`nf_points`: the navigation function at one point and at an
   (M, 2) array; ``NavigationFunction`` evaluates with them, its numpy ``_eval`` is the
   reference;
 - :func:`open_step`: the whole step with no obstacle in view, the kernels above called in
-  the order :func:`agents.flocking.flocking_step` calls them with Python in between (the
+  the order :func:`commflock.agents.flocking.flocking_step` calls them with Python in between (the
   same results to the bit).
 
 They follow the references operation by operation, so they agree to round-off (sums of
@@ -46,10 +46,10 @@ from numba import njit
 __all__ = ["open_cells", "fan_centroid", "triangles_centroid", "disc_projection", "disc_search", "nf_value",
            "nf_points", "open_step", "warm_up"]
 
-_SNAP = 1e-9  # grid units: as agents.navigation._SNAP
-_INSIDE_TOL = 1e-10  # metres: as agents.flocking._INSIDE_TOL
-_TOUCH_TOL = 1e-9  # metres: as agents.flocking._TOUCH_TOL
-_FEW_HALFPLANES = 8  # as agents.flocking._FEW_HALFPLANES
+_SNAP = 1e-9  # grid units: as commflock.agents.navigation._SNAP
+_INSIDE_TOL = 1e-10  # metres: as commflock.agents.flocking._INSIDE_TOL
+_TOUCH_TOL = 1e-9  # metres: as commflock.agents.flocking._TOUCH_TOL
+_FEW_HALFPLANES = 8  # as commflock.agents.flocking._FEW_HALFPLANES
 
 OK, COINCIDENT = 0, 1  # open_cells status
 CENTROID_OK, CENTROID_NO_FINITE, CENTROID_NO_NODES, CENTROID_NO_AREA = 0, 1, 2, 3  # fan_centroid status
@@ -58,7 +58,7 @@ CENTROID_OK, CENTROID_NO_FINITE, CENTROID_NO_NODES, CENTROID_NO_AREA = 0, 1, 2, 
 # ------------------------------------------------------------------ clipping
 @njit(cache=True)
 def _clip_ordered(px, py, hx, hy, hc, order):
-    """Sutherland–Hodgman in the given half-plane order (``agents.voronoi.clip_points``).
+    """Sutherland–Hodgman in the given half-plane order (``commflock.agents.voronoi.clip_points``).
 
     ``px, py``: polygon (counter-clockwise, unclosed); ``hx, hy, hc``: half-planes
     ``hx x + hy y <= hc``; ``order``: indices to apply. Returns new vertex arrays, empty
@@ -101,7 +101,7 @@ def _clip_ordered(px, py, hx, hy, hc, order):
 
 @njit(cache=True)
 def _clip_convex(px, py, hx, hy, hc):
-    """``agents.voronoi.clip_convex``: only the cutting half-planes, deepest first."""
+    """``commflock.agents.voronoi.clip_convex``: only the cutting half-planes, deepest first."""
     n, h = px.shape[0], hx.shape[0]
     if n < 3:
         return np.empty(0), np.empty(0)
@@ -158,7 +158,7 @@ def _edge_halfplanes(px, py):
 
 @njit(cache=True)
 def _square_cell(qx, qy, r, unit, cos_half, hx, hy, hc):
-    """``agents.flocking._square_cell``: the disc polygon of radius r cut, via its square."""
+    """``commflock.agents.flocking._square_cell``: the disc polygon of radius r cut, via its square."""
     if r <= 0.0:
         return np.empty(0), np.empty(0)
     sx, sy = _square(qx, qy, r)
@@ -175,7 +175,7 @@ def _square_cell(qx, qy, r, unit, cos_half, hx, hy, hc):
 
 @njit(cache=True)
 def _in_convex_hull(qx, qy, nbrs):
-    """``agents.voronoi.in_convex_hull``: no angular gap of π or more."""
+    """``commflock.agents.voronoi.in_convex_hull``: no angular gap of π or more."""
     ang = np.empty(nbrs.shape[0])
     m = 0
     for j in range(nbrs.shape[0]):
@@ -214,7 +214,7 @@ def open_cells(q, nbrs, shares, d, bounds, radius, delta, unit, cos_half):
     delta : float
         Body clearance δ, metres.
     unit : (S, 2) float64 ndarray
-        The unit regular S-gon (``agents.voronoi._unit_polygon``).
+        The unit regular S-gon (``commflock.agents.voronoi._unit_polygon``).
     cos_half : float
         ``cos(π / S)``: the S-gon's inscribed radius over its circumradius.
 
@@ -330,7 +330,7 @@ def _nf_point(x, y, ox, oy, xi, nx, ny, cells):
 
 @njit(cache=True)
 def nf_value(x, y, ox, oy, xi, nx, ny, cells):
-    """:meth:`agents.navigation.NavigationFunction.value` at ``(x, y)``, metres.
+    """:meth:`commflock.agents.navigation.NavigationFunction.value` at ``(x, y)``, metres.
 
     ``ox, oy``: grid origin (m); ``xi``: spacing (m); ``nx, ny``: node counts; ``cells``:
     the per-cell corner values ``(v00, v10, v01, v11)``, inf where unusable.
@@ -372,7 +372,7 @@ def nf_points(pts, ox, oy, xi, nx, ny, cells):
 
 @njit(cache=True)
 def _fan(region):
-    """``agents.centroid.fan_triangles``: (mean vertex, v_k, v_k+1) for each edge."""
+    """``commflock.agents.centroid.fan_triangles``: (mean vertex, v_k, v_k+1) for each edge."""
     k = region.shape[0]
     mx, my = 0.0, 0.0
     for i in range(k):
@@ -392,7 +392,7 @@ def _fan(region):
 def triangles_centroid(tris, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells):
     """NF-weighted centroid of a union of triangles by collapsed Gauss panels.
 
-    The quadrature of ``agents.centroid.quadrature_nodes`` (apex opposite the shortest
+    The quadrature of ``commflock.agents.centroid.quadrature_nodes`` (apex opposite the shortest
     side, ``ceil(side / panel)`` panels each way), the weight ``φ = exp(-k_φ NF)`` scaled
     by its largest value, nodes where NF is inf weighing nothing.
 
@@ -403,7 +403,7 @@ def triangles_centroid(tris, panel, ga, gb, gw, k_phi, ox, oy, xi, nx, ny, cells
     panel : float
         Quadrature panel size, metres.
     ga, gb, gw : (G,) float64 ndarrays
-        Tensor Gauss rule on the unit square (``agents.centroid.tensor_gauss_rule``).
+        Tensor Gauss rule on the unit square (``commflock.agents.centroid.tensor_gauss_rule``).
     k_phi : float
         Weight exponent of φ, 1/m.
     ox, oy, xi, nx, ny, cells
@@ -583,7 +583,7 @@ def disc_projection(poly, q, r, c):
 
 @njit(cache=True)
 def _ring_samples(poly, spacing):
-    """``agents.flocking._ring_samples``: every edge cut into ``ceil(length / spacing)`` parts."""
+    """``commflock.agents.flocking._ring_samples``: every edge cut into ``ceil(length / spacing)`` parts."""
     n = poly.shape[0]
     counts = np.empty(n, np.int64)
     for i in range(n):
@@ -650,7 +650,7 @@ def _boundary_paths(poly, hx, hy, hc, qx, qy, r, rr, spacing):
 def disc_search(poly, q, r, c, p0, bound, h, ox, oy, xi, nx, ny, cells):
     """Sampled minimiser of ``||x - c||`` over ``{x ∈ P ∩ B(q, r) : NF(x) < bound}``.
 
-    ``agents.flocking._search`` on the convex D of :func:`disc_projection`: a grid of
+    ``commflock.agents.flocking._search`` on the convex D of :func:`disc_projection`: a grid of
     spacing h aligned on q, 33 points on the segment q–p0 and D's boundary every h/2;
     then a 17 × 17 grid of spacing h/8 around the best and the boundary near it cut into
     eighths. The first of equally near candidates wins, in the reference's order.
@@ -741,7 +741,7 @@ def _usable_within(x0, y0, x1, y1, gbounds, ox, oy, xi, usable):
 def open_step(q, nbrs, bounds, unit, ga, gb, gw, usable, gbounds, cells, nx, ny, consts):
     """One whole step of Algorithm 2 for an agent with no obstacle in view.
 
-    The kernels above in the order ``agents.flocking.flocking_step`` calls them —
+    The kernels above in the order ``commflock.agents.flocking.flocking_step`` calls them —
     :func:`open_cells`, :func:`fan_centroid` (where NF is usable over W), then the
     projection and, when (4.5) fails there, the search — with no Python between them:
     per step the glue between five kernel calls (argument checks, small arrays, the

@@ -49,12 +49,12 @@ This literal reading reproduces the thesis's region of attraction (a middle agen
 displaced by more than about ``d/√3`` towards a Voronoi vertex gains a seventh Delaunay
 neighbour, freezes and the formation does not recover, Fig. 4.13); with the extended
 table the same patch recovers from displacements up to about ``d`` (see
-:mod:`agents.formation_analysis`).
+:mod:`commflock.agents.formation_analysis`).
 
 Degeneracies
 ------------
 ``D_i`` and ``C_i`` are classified from the real sensed neighbours with the tolerances of
-:func:`agents.delaunay.voronoi_neighbourhood`: cocircular points (merged vertices) and
+:func:`commflock.agents.delaunay.voronoi_neighbourhood`: cocircular points (merged vertices) and
 collinear boundary agents (vertices beyond a horizon of ``2 d`` count as at infinity; see
 ``horizon`` in :func:`formation_step`). Without the horizon the map would switch mirror
 rules at every exact lattice formation (``x*`` included), depending on rounding, and have
@@ -85,8 +85,8 @@ from typing import Callable, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents.delaunay import voronoi_neighbourhood
-from agents.voronoi import mirror
+from commflock.agents.delaunay import voronoi_neighbourhood
+from commflock.agents.voronoi import mirror
 
 __all__ = [
     "HORIZON",
@@ -319,7 +319,7 @@ def formation_step(
         Bound ``||u_i|| <= u_max`` of §4.1, metres (Remark 1: ``R_max / 2`` keeps agents
         that have not sensed each other apart).
     tol : float, optional
-        Geometric tolerance, metres (see :func:`agents.delaunay.voronoi_neighbourhood`).
+        Geometric tolerance, metres (see :func:`commflock.agents.delaunay.voronoi_neighbourhood`).
     horizon : float, optional
         Vertices of the real-neighbour cell farther than this, metres, count as lying at
         infinity when ``D_i`` and ``C_i`` are classified (default :data:`HORIZON` ``· d``).

@@ -4,7 +4,7 @@
   (Fig. 4.13), the 29-agent formation of Fig. 4.14.
 * The closed-loop map (4.12) written out with the vertex formula (4.13), as the thesis
   prints it and with its three misprints corrected — an independent closed form of
-  :func:`agents.formation.formation_map` at ``x*``, differentiable by complex step.
+  :func:`commflock.agents.formation.formation_map` at ``x*``, differentiable by complex step.
 * The Jacobian of the map at a formation, its eigenvalues, and how the unit-modulus
   eigenvectors relate to rigid motions (translations, rotation about the centroid).
 * The one-step field of a perturbed centre agent (Fig. 4.12) and the single-agent
@@ -15,7 +15,7 @@ Positions are ``(N, 2)`` arrays in metres; the stacked state of §4.4.1 is
 
 Findings (d = 1; see ``orchestrator/reproductions/formation.py``)
 ----------------------------------------------------------------
-* ``x*`` is a fixed point of :func:`~agents.formation.formation_map`; near it the map
+* ``x*`` is a fixed point of :func:`~commflock.agents.formation.formation_map`; near it the map
   equals (4.12) with three vertex triples corrected (as printed, agents 3, 4 and 9 would
   move at ``x*``).
 * The Jacobian at ``x*`` has *three* unit eigenvalues, spanning exactly the translations
@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
-from agents.formation import formation_map, formation_step, hexagonal_lattice_defects
+from commflock.agents.formation import formation_map, formation_step, hexagonal_lattice_defects
 
 __all__ = [
     "CORRECTED_TRIPLES",
@@ -293,7 +293,7 @@ def complex_step_jacobian(fun: Callable[[NDArray], NDArray], x: ArrayLike, h: fl
 
 
 def formation_jacobian(positions: ArrayLike, d: float = 1.0, *, h: float = 1e-6, **params) -> NDArray[np.float64]:
-    """Jacobian of :func:`agents.formation.formation_map` at ``positions`` (central differences).
+    """Jacobian of :func:`commflock.agents.formation.formation_map` at ``positions`` (central differences).
 
     Parameters
     ----------
@@ -632,7 +632,7 @@ def run_perturbation(
 ) -> PerturbationOutcome:
     """Displace agent ``index`` of a stationary formation by ``r`` in direction ``theta`` and run.
 
-    Iterates :func:`agents.formation.formation_map` with ``φ ≡ 1`` (``k_φ = 0``) and
+    Iterates :func:`commflock.agents.formation.formation_map` with ``φ ≡ 1`` (``k_φ = 0``) and
     everybody sensing everybody. Stops when no agent moves more than ``1e-9 d``; or,
     every ``check_every`` steps, when the shape is within ``settle · d`` of the original
     (restored) or has changed less than ``1e-7 d`` since the last check (settled
@@ -663,7 +663,7 @@ def run_perturbation(
     full_run : bool
         Run all ``n_steps`` (no early out), e.g. for plotting.
     rules : {"extended", "literal"}
-        Rule set of :func:`agents.formation.formation_step`.
+        Rule set of :func:`commflock.agents.formation.formation_step`.
 
     Raises
     ------

@@ -1,11 +1,11 @@
 """The ``formation`` behavior: Voronoi formation control (Algorithm 3) on the bus.
 
-Every tick the agent runs :func:`agents.formation.formation_step` on what it senses,
+Every tick the agent runs :func:`commflock.agents.formation.formation_step` on what it senses,
 with the weight of the scenario: ``constant`` (k_φ = 0, a formation that holds still),
 ``navigation`` (φ = exp(-k_φ NF) towards the goal), or ``linear`` (eq. 4.14, φ =
 exp(x cos α + y sin α)) whose heading α follows either ``heading_schedule`` (``[[t_s,
 alpha], ...]``, piecewise constant in time) or ``heading_legs`` (a route of legs, each car
-switching legs when it has passed a leg's finish line: :mod:`agents.legs`), and can be
+switching legs when it has passed a leg's finish line: :mod:`commflock.agents.legs`), and can be
 changed live by an operator on ``commflock/<run>/formation/heading`` (``commflock steer
 RUN ALPHA``), which overrides both. Control noise (4.15) is drawn from the agent's own
 seeded generator.
@@ -41,13 +41,13 @@ from shapely import contains_xy
 from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
-from agents.behavior import Action, AgentContext, Observation
-from agents.flocking import FlockingParams, safe_region
-from agents.flocking_behavior import polygon_vertices
-from agents.formation import constant_weight, formation_step, linear_weight, navigation_weight
-from agents.legs import Leg, leg_after, parse_legs, parse_schedule
-from agents.visibility import ObstacleMap
-from bus.errors import ScenarioError
+from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.flocking import FlockingParams, safe_region
+from commflock.agents.flocking_behavior import polygon_vertices
+from commflock.agents.formation import constant_weight, formation_step, linear_weight, navigation_weight
+from commflock.agents.legs import Leg, leg_after, parse_legs, parse_schedule
+from commflock.agents.visibility import ObstacleMap
+from commflock.bus.errors import ScenarioError
 
 __all__ = ["Formation", "FormationMemory", "heading_at", "farthest_inside", "nearest_inside", "steering"]
 
@@ -166,7 +166,7 @@ class Formation:
         self.rules = str(p.get("rules", "extended"))
         self.weight_nf = None
         if self.kind == "navigation":
-            from agents.navcache import scenario_navigation
+            from commflock.agents.navcache import scenario_navigation
 
             if ctx.goal is None:
                 raise ValueError(f"agent {ctx.agent_id}: weight 'navigation' needs a goal")
@@ -193,7 +193,7 @@ class Formation:
             index = next((i for i, g in enumerate(ctx.scenario.groups) if g is ctx.group), 0)
             raise ScenarioError(ctx.scenario.source, f"groups[{index}].params", str(exc)) from None
         if p.get("weight") == "navigation" and ctx.goal is not None:
-            from agents.navcache import scenario_navigation
+            from commflock.agents.navcache import scenario_navigation
 
             scenario_navigation(ctx.scenario, ctx.goal, float(p.get("xi", float(p.get("d", 1.0)) / 4)),
                                 ctx.cache_dir)

@@ -4,7 +4,7 @@ The high level hands each agent a waypoint and a safe region ``W`` (a shapely Po
 every planning period; the low level, called every control tick, drives the platform's
 reference point to the waypoint (final heading free) while the **whole footprint stays in
 W**. Every candidate motion is checked by sweeping the footprint along the predicted path
-(:func:`agents.vehicles.swept_violation`), and a per-tick guard re-checks the motion of the
+(:func:`commflock.agents.vehicles.swept_violation`), and a per-tick guard re-checks the motion of the
 coming tick; when no motion is safe the vehicle stops (for the dynamic car: brakes as hard
 as it can, steering along the safest brake path).
 
@@ -36,7 +36,7 @@ Kinematic and dynamic cars (§4.5.2)
 
     and commits to the first whose swept footprint stays in W (the sweeps of many
     candidates are checked at once, coarse samples first, by
-    :class:`agents.vehicles.FootprintCheck`: the decisions are those of sweeping every
+    :class:`commflock.agents.vehicles.FootprintCheck`: the decisions are those of sweeping every
     sample of each candidate in turn, at a small fraction of the cost). While committed, it
     switches as soon as a direct leg from the current pose becomes feasible and cheaper
     ("reverse until the waypoint is reachable, then go"). If nothing reaches the waypoint,
@@ -61,7 +61,7 @@ exactly; :class:`LowLevelController` wraps it with ``plan`` / ``act``.
 Examples
 --------
 >>> from shapely.geometry import box
->>> from agents.vehicles import KinematicCar, PoseState
+>>> from commflock.agents.vehicles import KinematicCar, PoseState
 >>> car = KinematicCar(length=2.0, width=1.0, wheelbase=1.4, delta_max=0.6, v_max=1.0)
 >>> state, pose, W = initial_state(car), PoseState(0.0, 0.0, 0.0), box(-10, -10, 10, 10)
 >>> for _ in range(200):
@@ -81,7 +81,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 
-from agents.vehicles import (
+from commflock.agents.vehicles import (
     DynamicCar,
     FootprintCheck,
     GroundNoise,
@@ -115,7 +115,7 @@ MODES = ("idle", "drive", "maneuver", "approach", "arrived", "blocked")
 _EPS = 1e-9
 
 #: how hard the world's wheels pull a body by default, m/s^2 (group param ``drive_accel``,
-#: world.physics.body_specs)
+#: commflock.world.physics.body_specs)
 DRIVE_ACCEL = 100.0
 
 
@@ -166,7 +166,7 @@ class LowLevelParams:
         The uneven ground the controller is designed for (a design parameter, like the
         terrain a real car is specified for; not the world's truth). The predictions
         ignore it, so every check of a motion keeps ``ground_sigmas`` times the drift's
-        standard deviation (:meth:`~agents.vehicles.GroundNoise.footprint_std`) over the
+        standard deviation (:meth:`~commflock.agents.vehicles.GroundNoise.footprint_std`) over the
         distance driven from the measured pose clear of W's boundary: the per-tick guard
         along the tick and the brake after it, the planner by the bound of a brake at the
         turning speed. Default: flat ground, no margin.
@@ -336,7 +336,7 @@ class ControllerState:
 def initial_state(vehicle: Vehicle, params: LowLevelParams | None = None) -> ControllerState:
     """A fresh controller state for ``vehicle`` (no waypoint yet)."""
     if not isinstance(vehicle, (Holonomic, Unicycle, KinematicCar, DynamicCar)):
-        raise ValueError(f"vehicle must be one of the agents.vehicles models, got {type(vehicle).__name__}")
+        raise ValueError(f"vehicle must be one of the commflock.agents.vehicles models, got {type(vehicle).__name__}")
     return ControllerState(vehicle=vehicle, params=params if params is not None else LowLevelParams())
 
 
@@ -1277,7 +1277,7 @@ def _settle(pairs) -> None:
 
 
 def _inflation(reach: float, poses: NDArray, bounds: NDArray, margin: NDArray | float) -> NDArray:
-    """:func:`agents.vehicles.swept_inflation` of each path ``bounds[j]:bounds[j + 1]`` of
+    """:func:`commflock.agents.vehicles.swept_inflation` of each path ``bounds[j]:bounds[j + 1]`` of
     ``poses`` (the same sums), ``margin`` one value or one per pose."""
     total = poses.shape[0]
     m = np.broadcast_to(np.asarray(margin, dtype=float), (total,))
@@ -1691,7 +1691,7 @@ def tracking_clearance(vehicle: Vehicle, lag_s: float, speed_from: ArrayLike, sp
     Parameters
     ----------
     vehicle : Vehicle
-        The model (its :attr:`~agents.vehicles.Vehicle.reach`).
+        The model (its :attr:`~commflock.agents.vehicles.Vehicle.reach`).
     lag_s : float
         The body's lag behind its wheels, seconds.
     speed_from, speed_to : float or array_like
@@ -1731,7 +1731,7 @@ def stop_run_on(vehicle: Vehicle, lag_s: float, speed: ArrayLike, curvature: flo
     for a stop from speed ``v``. Measured in the pymunk world (4.6 x 2.2 m car, 100
     m/s^2): 10, 30, 100 and 210 mm from 1, 2, 4 and 6 m/s at any steering; this bound
     there is 15, 40, 120 and 240 mm straight (``tests/test_twolevel_kinematic_lag.py``).
-    The one formula of a kinematic car's stop: its claim (:func:`agents.twolevel.lag_clearance`),
+    The one formula of a kinematic car's stop: its claim (:func:`commflock.agents.twolevel.lag_clearance`),
     the per-tick guard and the planner's margin use it.
 
     Parameters
@@ -1821,7 +1821,7 @@ def _guard(st: ControllerState, pose: PoseState, cmd, dt: float) -> bool:
     joint's ``v^2 / (2 drive_accel)``), growing from nothing at the measured pose.
 
     The brake must be along the *commanded* steering, not just some steering: at the
-    next replanning that brake path is the car's claim (:func:`agents.twolevel.brake_claim`),
+    next replanning that brake path is the car's claim (:func:`commflock.agents.twolevel.brake_claim`),
     which its neighbours estimate from the heading change they sense, so it has to be
     inside the region the car drove in.
     """

@@ -33,8 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 from shapely.geometry import Polygon
 
-from agents.navigation import NavigationFunction, cache_key
-from bus.scenario import Scenario
+from commflock.agents.navigation import NavigationFunction, cache_key
+from commflock.bus.scenario import Scenario
 
 __all__ = ["default_cache_dir", "cached_navigation", "scenario_navigation", "read_entry", "write_entry"]
 

@@ -21,9 +21,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry.base import BaseGeometry
 
-from agents.lazy import lazy_module
+from commflock.agents.lazy import lazy_module
 
-kernels = lazy_module("agents.flocking_kernels")  # numba loads on the first evaluation
+kernels = lazy_module("commflock.agents.flocking_kernels")  # numba loads on the first evaluation
 
 __all__ = [
     "Bounds",
@@ -339,7 +339,7 @@ class NavigationFunction:
         return hit
 
     def grid(self) -> tuple[float, float, float, int, int, NDArray[np.float64]]:
-        """The function as the compiled kernels take it (:mod:`agents.flocking_kernels`).
+        """The function as the compiled kernels take it (:mod:`commflock.agents.flocking_kernels`).
 
         Returns
         -------
@@ -442,13 +442,13 @@ class NavigationFunction:
         """NF at one point ``(x, y)``, metres (scalar fast path of ``__call__``).
 
         A point on the common side of cells takes the least value of the usable ones;
-        computed by the compiled :func:`agents.flocking_kernels.nf_value`.
+        computed by the compiled :func:`commflock.agents.flocking_kernels.nf_value`.
         """
         return kernels.nf_value(float(x), float(y), *self.grid())
 
     def _eval(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         """``__call__`` on (M, 2) points in numpy: the reference the compiled
-        :func:`agents.flocking_kernels.nf_points` is tested against."""
+        :func:`commflock.agents.flocking_kernels.nf_points` is tested against."""
         nx, ny = self.values.shape
         # Both coordinates at once, (M, 2): u = uv[:, 0], v = uv[:, 1] (few array calls,
         # which dominate for the few hundred points of a centroid quadrature).

@@ -1,7 +1,7 @@
 """The agent process: one robot's brain on the bus.
 
 It subscribes its ``sense`` (and ``link`` when its behavior uses the radio), builds an
-:class:`agents.behavior.Observation`, calls the behavior's pure ``step`` and publishes
+:class:`commflock.agents.behavior.Observation`, calls the behavior's pure ``step`` and publishes
 its ``status``, which carries the command the world integrates (after ``uplink`` /
 ``yield`` when the behavior asks). Zenoh's
 callbacks only queue payloads; all decoding and planning happens on the main thread.
@@ -19,12 +19,12 @@ import numpy as np
 import zenoh
 
 # Loaded (read from numba's cache, or compiled once) before the agent joins, wherever it
-# is started from: its users import it lazily (agents.lazy), and a first step that paid
+# is started from: its users import it lazily (commflock.agents.lazy), and a first step that paid
 # for it would miss its deadline.
-import agents.flocking_kernels  # noqa: F401
-from agents.behavior import Action, AgentContext, Observation, behavior_class
-from bus import keys
-from bus.messages import (
+import commflock.agents.flocking_kernels  # noqa: F401
+from commflock.agents.behavior import Action, AgentContext, Observation, behavior_class
+from commflock.bus import keys
+from commflock.bus.messages import (
     Control,
     FormationHeading,
     Link,
@@ -35,9 +35,9 @@ from bus.messages import (
     YieldNotice,
     encode_fields,
 )
-from bus.proc import become_process, pin_to_cpu, publish_stats
-from bus.scenario import scenario_from_dict
-from bus.session import BLOCK, BusConfig, zenoh_config
+from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
+from commflock.bus.scenario import scenario_from_dict
+from commflock.bus.session import BLOCK, BusConfig, zenoh_config
 
 __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner"]
 
@@ -50,7 +50,7 @@ def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = No
     ctx = AgentContext(agent_id=agent_id, scenario=scenario, group=scenario.agent_group(agent_id),
                        cache_dir=cache_dir)
     behavior = behavior_class(ctx.group.behavior)(ctx)
-    from agents.twolevel import TwoLevel, needs_two_levels
+    from commflock.agents.twolevel import TwoLevel, needs_two_levels
 
     drives_itself = getattr(behavior, "drives_itself", False)
     return TwoLevel(ctx, behavior) if needs_two_levels(ctx) and not drives_itself else behavior
@@ -82,7 +82,7 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None) -> 
     """The observation of tick ``sense.k`` from the messages that carry it.
 
     Which neighbours yield comes with the sense: the world relays the announcements that
-    rode on the commands of earlier ticks (see :meth:`world.process.WorldLoop.on_cmd`), so
+    rode on the commands of earlier ticks (see :meth:`commflock.world.process.WorldLoop.on_cmd`), so
     the same inputs give the same observation in the run and in its replay.
     """
     flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)
@@ -245,7 +245,7 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
          cpu: int | None = None) -> None:
     """Run one agent until the run stops (control message, SIGTERM or router loss).
 
-    ``cpu`` pins the process to that CPU (:func:`bus.proc.pin_to_cpu`); None leaves it free.
+    ``cpu`` pins the process to that CPU (:func:`commflock.bus.proc.pin_to_cpu`); None leaves it free.
 
     With ``$COMMFLOCK_PROFILE_DIR`` set, the agent runs under cProfile (CPU time of its
     main thread) and writes ``agent-<id>.prof`` there as it stops: where an agent's time

@@ -520,7 +520,7 @@ class RDPResult:
     value_change : (k,) ndarray
         ``max_x max(V_k / V_{k-1}, V_{k-1} / V_k)`` at the criterion states (NaN at ``k = 1``,
         where ``V_0 = 0``): how much ``V_k`` still moves. (3.10) can hold only where it has
-        settled; its misses are of this order (see :mod:`agents.rdp`).
+        settled; its misses are of this order (see :mod:`commflock.agents.rdp`).
     alpha_low, alpha_high, discount, tol : float
         The relaxation, decay and relative tolerance used.
     stats : RDPStats
@@ -1170,7 +1170,7 @@ def relaxed_value_iteration(
     Parameters
     ----------
     modes : sequence of (Phi, Gamma)
-        The discrete modes, e.g. :func:`agents.tracking.hybrid_model`.
+        The discrete modes, e.g. :func:`commflock.agents.tracking.hybrid_model`.
     Q : (n, n) array_like
         State weight of (3.6), symmetric positive semidefinite.
     R : (m, m) array_like or float

@@ -26,7 +26,7 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry.base import BaseGeometry
 
-from agents.sampling import circle_points, circle_radius, hex_lattice_min_radius, hex_lattice_points
+from commflock.agents.sampling import circle_points, circle_radius, hex_lattice_min_radius, hex_lattice_points
 
 __all__ = [
     "PATTERNS",
@@ -138,7 +138,7 @@ def circle_path(
     n : int
         Number of samples N >= 1.
     radius : float
-        Circle radius, metres; :func:`agents.sampling.circle_radius` for spacing Δ.
+        Circle radius, metres; :func:`commflock.agents.sampling.circle_radius` for spacing Δ.
     obstacle : shapely geometry or predicate, optional
         Where the robot cannot go.
     clearance : float, optional
@@ -182,7 +182,7 @@ def hex_sweep_path(
 ) -> SamplingPath:
     """Sweep the hexagonal lattice inside a disc line by line (Fig. 3.2b).
 
-    The lattice of :func:`agents.sampling.hex_lattice_points` is turned so that its lines
+    The lattice of :func:`commflock.agents.sampling.hex_lattice_points` is turned so that its lines
     run along the robot's heading θ and put with a vertex on the station point. The sweep
     starts on the outermost line on the robot's side, drives it forward (along θ), the next
     one in reverse, and so on; the robot keeps heading θ, so a leg is driven in reverse when
@@ -200,7 +200,7 @@ def hex_sweep_path(
     center : (2,) array_like
         Station point, metres.
     radius : float
-        Disc radius, metres (e.g. :func:`agents.sampling.hex_lattice_min_radius`).
+        Disc radius, metres (e.g. :func:`commflock.agents.sampling.hex_lattice_min_radius`).
     spacing : float
         Lattice vertex distance Δ, metres.
     obstacle : shapely geometry or predicate, optional

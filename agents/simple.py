@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar
 
-from agents.behavior import Action, AgentContext, Observation
+from commflock.agents.behavior import Action, AgentContext, Observation
 
 __all__ = ["Hold", "GoTo"]
 

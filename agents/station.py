@@ -2,14 +2,14 @@
 
 A robot that is to stand at a station point, and may deviate from it by at most R,
 samples the RSS at N points spaced at least Δ (a circle or a swept hexagonal lattice,
-:mod:`agents.sampling_paths`) and then either
+:mod:`commflock.agents.sampling_paths`) and then either
 
 - ``best``: samples all of them and returns to the best one (the §3.4 experiment), or
 - ``first-above``: estimates the local average from the first few samples and stops at
   the first later point that beats it by G dB (§3.2, the alternative that needs no
   accurate navigation back); when none does, it returns to the best point after all.
 
-N is given, or follows from (G, P) by Proposition 3.2.1 (:func:`agents.sampling.samples_needed`).
+N is given, or follows from (G, P) by Proposition 3.2.1 (:func:`commflock.agents.sampling.samples_needed`).
 
 This module is the pure logic: :func:`station_step` maps ``(state, inputs, params)`` to
 ``(state, output)`` deterministically, so a replay can re-run it from recorded inputs.
@@ -42,8 +42,8 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
-from agents.sampling import samples_needed
-from agents.sampling_paths import PATTERNS, Obstacle, plan_sampling_path, sampling_radius
+from commflock.agents.sampling import samples_needed
+from commflock.agents.sampling_paths import PATTERNS, Obstacle, plan_sampling_path, sampling_radius
 
 __all__ = [
     "WAVELENGTH_2G4_M",
@@ -128,7 +128,7 @@ class StationParams:
     readings_per_sample : int
         RSSI readings (consecutive stopped ticks) averaged into one sample.
     obstacle : shapely geometry or predicate, optional
-        Where the robot cannot go while sampling (see :func:`agents.sampling_paths.hex_sweep_path`).
+        Where the robot cannot go while sampling (see :func:`commflock.agents.sampling_paths.hex_sweep_path`).
     clearance : float
         Minimum distance to a geometric obstacle, metres.
     point_timeout : float, optional

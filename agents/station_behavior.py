@@ -1,6 +1,6 @@
 """The ``station`` behavior on the bus: communication-aware positioning (thesis §3.2, §3.4).
 
-It wraps the pure state machine of :mod:`agents.station`: at every tick it hands it the
+It wraps the pure state machine of :mod:`commflock.agents.station`: at every tick it hands it the
 agent's pose and the RSSI its radio link measured there, and drives towards the target
 it returns. Where the behavior stands is the agent's start position unless the group's
 ``params.station`` gives one.
@@ -14,30 +14,30 @@ after that long; default: never, or see below).
 Under two levels (Fig. 4.4)
 ---------------------------
 A car or unicycle (or a disc that plans less often than every tick) runs this behavior
-as the high level of :class:`agents.twolevel.TwoLevel`: each sample point is a waypoint,
+as the high level of :class:`commflock.agents.twolevel.TwoLevel`: each sample point is a waypoint,
 and the low level drives the vehicle there keeping its whole footprint in the safe
 region W the behavior hands it with it. §3.2 bounds only where the robot may go: at most
 R from the station point. So W is
 
     W = D(station, R + ρ) ∩ V_i ∩ S_i ∩ bounds, minus the obstacles (what q sees of them),
 
-where D(c, r) is the disc about c, ρ = :func:`agents.twolevel.claim_reach` is the
+where D(c, r) is the disc about c, ρ = :func:`commflock.agents.twolevel.claim_reach` is the
 farthest the vehicle's claim (its footprint grown by the margin and, for a car, by the
 run-on of a stop) reaches from its reference point, and ``V_i ∩ S_i ∩ bounds`` (visible
-part) is the flocking safe region of :func:`agents.flocking.safe_region` at the agent's
+part) is the flocking safe region of :func:`commflock.agents.flocking.safe_region` at the agent's
 position q among its sensed neighbours (unshrunk: the Voronoi cell, the disc of
 ``r_max_m / 2`` about q, the world's rectangle, cut by the obstacles).
 
 - The disc: every pose whose reference point (the antenna the thesis's point robot
   stands for, which samples the RSS) is within R of the station point has its whole
   footprint, and its claim, inside D(R + ρ), whatever the heading; so every sample point
-  (all within R, :attr:`agents.station.StationParams.radius`) can be stood on at any
+  (all within R, :attr:`commflock.agents.station.StationParams.radius`) can be stood on at any
   heading the low level needs, and the low level has ρ of room beyond R to turn. A
   reference point can therefore stray up to about ρ beyond R while the car manoeuvres
   (the footprint never leaves D(R + ρ)), never at a sample.
 - The cell ``V_i ∩ S_i``: TwoLevel removes the neighbours' claims from W and adds the
   car's own, which keeps cars apart only if the W of different agents are disjoint (see
-  :mod:`agents.twolevel`); the station discs of neighbours may overlap, the Voronoi cells
+  :mod:`commflock.agents.twolevel`); the station discs of neighbours may overlap, the Voronoi cells
   of their positions do not, and S_i (radius ``r_max_m / 2``) keeps any two agents
   whose W meet within sensing range of each other. With stations farther apart than
   about 2 (R + ρ) and ``r_max_m / 2`` above R + ρ plus the car's distance from its
@@ -64,8 +64,8 @@ from typing import Any, ClassVar
 
 from shapely.geometry import Point, Polygon
 
-from agents.behavior import Action, AgentContext, Observation
-from agents.station import DEFAULT_SPACING_M, StationInputs, StationParams, StationState, station_step
+from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.station import DEFAULT_SPACING_M, StationInputs, StationParams, StationState, station_step
 
 __all__ = ["Station", "StationMemory", "RUN_ON_SLACK_M", "default_point_timeout", "station_region"]
 
@@ -81,8 +81,8 @@ def default_point_timeout(ctx: AgentContext, allowed_deviation: float) -> float:
     (``2 R + 2 π r_min``) at the low level's slowest speed, reversing
     (``reverse_speed · v_max``), doubled: a leg that takes longer is not getting there.
     """
-    from agents.lowlevel import LowLevelParams
-    from agents.twolevel import vehicle_model
+    from commflock.agents.lowlevel import LowLevelParams
+    from commflock.agents.twolevel import vehicle_model
 
     r_min = float(getattr(vehicle_model(ctx), "r_min", 0.0))
     slowest = LowLevelParams.reverse_speed * ctx.group.v_max
@@ -105,7 +105,7 @@ def station_region(position: Any, neighbors: Any, station: tuple[float, float], 
         R + ρ: the allowed deviation plus the claim's reach, metres.
     cell : callable
         ``cell(position, neighbors)``: the unshrunk flocking region ``V_i ∩ S_i ∩
-        bounds`` minus the obstacles (:func:`agents.flocking.safe_region`'s ``region``).
+        bounds`` minus the obstacles (:func:`commflock.agents.flocking.safe_region`'s ``region``).
 
     Returns
     -------
@@ -138,7 +138,7 @@ class Station:
     needs_radio: ClassVar[bool] = True
 
     def __init__(self, ctx: AgentContext) -> None:
-        from agents.twolevel import needs_two_levels
+        from commflock.agents.twolevel import needs_two_levels
 
         self.ctx = ctx
         p = ctx.group.params
@@ -153,7 +153,7 @@ class Station:
             "tolerance": float(p.get("tolerance_m", 0.01)),
         }
         if self.two_level:
-            from agents.twolevel import goal_tolerance
+            from commflock.agents.twolevel import goal_tolerance
 
             self.options["tolerance"] = float(p.get("tolerance_m", goal_tolerance(p) + RUN_ON_SLACK_M))
             self.options["return_to"] = "position"
@@ -175,9 +175,9 @@ class Station:
             self._setup_region(ctx)
 
     def _setup_region(self, ctx: AgentContext) -> None:
-        from agents.flocking import FlockingParams, safe_region
-        from agents.twolevel import claim_reach
-        from agents.visibility import ObstacleMap
+        from commflock.agents.flocking import FlockingParams, safe_region
+        from commflock.agents.twolevel import claim_reach
+        from commflock.agents.visibility import ObstacleMap
 
         deviation = self.options["allowed_deviation"]
         self.reach_m = deviation + claim_reach(ctx)
@@ -199,8 +199,8 @@ class Station:
             Naming the group's ``params`` when they do not (e.g. a ``spacing_m`` of at
             most twice the cars' arrival tolerance).
         """
-        from agents.twolevel import needs_two_levels
-        from bus.errors import ScenarioError
+        from commflock.agents.twolevel import needs_two_levels
+        from commflock.bus.errors import ScenarioError
 
         if not needs_two_levels(ctx):
             return
@@ -223,7 +223,7 @@ class Station:
         return StationMemory(station=self.fixed_station, machine=StationState())
 
     def step(self, state: StationMemory, obs: Observation) -> tuple[StationMemory, Action]:
-        from agents.flocking_behavior import polygon_vertices
+        from commflock.agents.flocking_behavior import polygon_vertices
 
         x, y, theta = (float(v) for v in obs.pose)
         station = state.station or (x, y)

@@ -4,11 +4,11 @@ The robot (a unicycle) follows a reference path ``v_ref``, ``ω_ref(s) = a sin(b
 its start pose, generates data at ``rate_bps`` into its buffer, offers the buffer to the
 radio every tick and learns from each ``link`` how many bytes got through. It switches
 between stopping and driving with a controller of relaxed dynamic programming
-(:mod:`agents.tracking`) on the reduced state ``x = (Δ, φ, Δ_I, z, 1)`` of §3.3.2:
+(:mod:`commflock.agents.tracking`) on the reduced state ``x = (Δ, φ, Δ_I, z, 1)`` of §3.3.2:
 
 * Δ = s − v_ref t is the lag along the path [m] (s: arc length driven), φ = v − v_ref;
 * z is the buffer in the model's data unit ``D = (ĉ_s − ĉ_d)/2 · 1 s``
-  (:class:`agents.tracking.LinkRates`), where ĉ_d and ĉ_s are the capacities the robot
+  (:class:`commflock.agents.tracking.LinkRates`), where ĉ_d and ĉ_s are the capacities the robot
   *measures*: delivered bytes per second in the ticks where the link, not the buffer,
   limited delivery, averaged per mode over about ``rate_window_s`` (default 10 s) of that
   mode.
@@ -16,7 +16,7 @@ between stopping and driving with a controller of relaxed dynamic programming
 Rates and tables. Before launch (:meth:`Track.prepare`) tables are synthesised for a
 grid of ``rho = (r − c_d)/D`` around the scenario's expected capacities
 (``c_d_expected_bps``, ``c_s_expected_bps``; ``rho_tables`` grid points either side,
-default 2, spacing :data:`agents.tracking.RHO_STEP`) and cached; each agent loads the same
+default 2, spacing :data:`commflock.agents.tracking.RHO_STEP`) and cached; each agent loads the same
 grid. The agent starts with the table of the expected rates; once it has
 ``min_rate_samples`` (default 20) measurements in each mode it uses the measured ĉ_s, ĉ_d for the unit and switches to the
 table nearest the measured ``rho`` (with a little hysteresis). When the measured rates
@@ -26,7 +26,7 @@ it keeps the best table it has and says so in its status.
 ``policy`` ``rdp`` (default), ``never-stop`` or ``stop-when-buffered`` (the two naive
 policies of the comparison). Other group params: ``rate_bps``, ``v_ref``, ``omega_amp``,
 ``omega_freq``, ``controller_policy`` (how a table is derived, see
-:meth:`agents.tracking.TrackingController.from_rdp`; default ``lookahead``), ``k_heading``
+:meth:`commflock.agents.tracking.TrackingController.from_rdp`; default ``lookahead``), ``k_heading``
 (path-keeping gain), ``park_gain_db``, ``creep_speed``, ``rssi_warmup_ticks`` and
 ``park_check_ticks``: on a stop the robot creeps until the RSSI beats its running mean (of at
 least ``rssi_warmup_ticks`` samples) by ``park_gain_db`` (the thesis
@@ -35,7 +35,7 @@ assumes a stopping robot finds a better point "instantly"; creeping a few ticks 
 ``park_check_ticks`` ticks in which the link limited delivery (the point is no good).
 
 On a car (``kinematic-car``, ``dynamic-car``) ``track`` is the high level of the two levels
-(:class:`agents.twolevel.TwoLevel`, Fig. 4.4; ``scenarios/track-car.toml``): every
+(:class:`commflock.agents.twolevel.TwoLevel`, Fig. 4.4; ``scenarios/track-car.toml``): every
 ``plan_period_s`` it decides stop or go with the same controller and hands the low level a
 waypoint on the path (``waypoint``: ``controller``, the default, at the controller's speed
 for the period; ``reference``, where the reference will be at the next round) and W, a
@@ -56,7 +56,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon, box
 
-from agents.behavior import Action, AgentContext, Observation
+from commflock.agents.behavior import Action, AgentContext, Observation
 
 __all__ = ["Track", "TrackMemory", "reference_pose", "reference_points", "corridor", "running_rate", "select_table",
            "CARS"]
@@ -192,7 +192,7 @@ def running_rate(mean: float | None, count: int, sample: float, window: int) -> 
 
 
 def select_table(rhos: Sequence[float], current: int, rho: float, *, step: float) -> tuple[int, bool]:
-    """The table for a measured ``rho`` (see :class:`agents.tracking.LinkRates`).
+    """The table for a measured ``rho`` (see :class:`commflock.agents.tracking.LinkRates`).
 
     Parameters
     ----------
@@ -296,11 +296,11 @@ class Track:
     @property
     def drives_itself(self) -> bool:
         """The unicycle (and a disc) is commanded directly, (v, ω) every tick; a car runs
-        under the two levels (:class:`agents.twolevel.TwoLevel`), this being its high level."""
+        under the two levels (:class:`commflock.agents.twolevel.TwoLevel`), this being its high level."""
         return not self.car
 
     def __init__(self, ctx: AgentContext) -> None:
-        from agents.tracking import LinkRates
+        from commflock.agents.tracking import LinkRates
 
         p = ctx.group.params
         self.ctx = ctx
@@ -334,7 +334,7 @@ class Track:
 
     def _car_setup(self, ctx: AgentContext) -> None:
         """A car's high level: the planning period, the corridor's shape, the car model."""
-        from agents.twolevel import vehicle_model
+        from commflock.agents.twolevel import vehicle_model
 
         p = ctx.group.params
         self.period = max(ctx.dt, float(p.get("plan_period_s", ctx.dt)))
@@ -347,7 +347,7 @@ class Track:
         # creeping: a waypoint this far ahead every tick; the low level drives a waypoint
         # nearer than a tick's travel in one tick, so the car creeps at creep_speed (but
         # beyond the low level's goal_tol, 5 cm, or it would count as there: 0.6 m/s at least)
-        from agents.lowlevel import LowLevelParams
+        from commflock.agents.lowlevel import LowLevelParams
 
         self.creep_step = max(self.creep_speed * ctx.dt, 1.2 * LowLevelParams.goal_tol)
         self.lookahead = float(p.get("lookahead_m", 1.0))
@@ -364,7 +364,7 @@ class Track:
         self._grid: tuple[tuple, float, np.ndarray] | None = None
 
     def _bank(self):
-        from agents.tracking import RHO_STEP, THESIS_PARAMS, ControllerBank, rho_grid
+        from commflock.agents.tracking import RHO_STEP, THESIS_PARAMS, ControllerBank, rho_grid
 
         p = self.ctx.group.params
         base = replace(THESIS_PARAMS, tau=self.ctx.dt, v_ref=self.v_ref)
@@ -384,7 +384,7 @@ class Track:
     def _model(self, state: TrackMemory, c_s: float | None, c_d: float | None, n_s: int, n_d: int
                ) -> tuple[int | None, float | None, dict[str, Any]]:
         """Table and data unit for the capacities measured so far (bytes/s), with what to log."""
-        from agents.tracking import LinkRates
+        from commflock.agents.tracking import LinkRates
 
         info: dict[str, Any] = {"rho_measured": None, "rates_in_model": None, "table_far": False}
         if self.bank is None or min(n_s, n_d) < self.min_samples:
@@ -507,7 +507,7 @@ class Track:
                            waypoint=(rx, ry), buffer_bytes=int(m.buffer_bytes), lag_m=m.lag,
                            extra=self._extra(m, m.phi, sigma, table_rho, parked), uplink_bytes=new.offered)
 
-    # ---- a car's high level (under agents.twolevel.TwoLevel, Fig. 4.4) -------------------
+    # ---- a car's high level (under commflock.agents.twolevel.TwoLevel, Fig. 4.4) -------------------
 
     def _path(self, start: tuple[float, float, float], s: Any) -> np.ndarray:
         """Points of the reference path at arc lengths ``s`` (a grid kept per start)."""
@@ -539,7 +539,7 @@ class Track:
         """The point ``length`` metres along the arc from the car towards ``target``, its
         curvature (pure pursuit's, ``2 sin β / d``) clipped to 0.9 κ_max: always a direct
         arc for the low level."""
-        from agents.vehicles import arc_displacement
+        from commflock.agents.vehicles import arc_displacement
 
         d = max(math.dist(target, (m.x, m.y)), 1e-9)
         beta = math.atan2(target[1] - m.y, target[0] - m.x) - m.theta
@@ -619,7 +619,7 @@ class Track:
                            extra=self._extra(m, phi, sigma, table_rho, parked), uplink_bytes=new.offered)
 
     def between_plans(self, state: TrackMemory, obs: Observation) -> tuple[TrackMemory, Action]:
-        """A tick between planning rounds (:class:`agents.twolevel.TwoLevel` calls it):
+        """A tick between planning rounds (:class:`commflock.agents.twolevel.TwoLevel` calls it):
         the buffer, the rates, Δ and s go on being measured every tick; stop or go holds
         until the next round. Stopped, the waypoint moves every tick (creep, or park where
         the RSSI is good); driving, the round's waypoint stands (``waypoint`` None)."""

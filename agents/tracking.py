@@ -33,7 +33,7 @@ The controller
 --------------
 :class:`TrackingController` is the look-up table of §3.3.3 ("Resulting Controller"):
 quadratic forms, modes and feedback gains derived from the matrices kept by relaxed
-dynamic programming (:mod:`agents.rdp`), saved to and loaded from ``.npz`` so that an
+dynamic programming (:mod:`commflock.agents.rdp`), saved to and loaded from ``.npz`` so that an
 agent process does not synthesise at start-up. :func:`synthesise_or_load` caches the
 synthesis on disk under a hash of every parameter.
 
@@ -58,7 +58,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
-from agents.rdp import RDPResult, propagate, relaxed_value_iteration
+from commflock.agents.rdp import RDPResult, propagate, relaxed_value_iteration
 
 __all__ = [
     "STOP",
@@ -421,7 +421,7 @@ class TrackingController:
         Parameters
         ----------
         result : RDPResult
-            Output of :func:`agents.rdp.relaxed_value_iteration`.
+            Output of :func:`commflock.agents.rdp.relaxed_value_iteration`.
         modes : sequence of (Phi, Gamma)
             The discrete modes the result was computed for.
         Q : (5, 5) array_like
@@ -524,7 +524,7 @@ def default_cache_dir() -> Path:
 
 
 RDP_CACHE_VERSION = 2
-"""Bumped whenever a change to :mod:`agents.rdp` changes its results (invalidates caches)."""
+"""Bumped whenever a change to :mod:`commflock.agents.rdp` changes its results (invalidates caches)."""
 
 
 def cache_key(params: TrackingParams) -> str:

@@ -1,7 +1,7 @@
 """Closed-loop simulation of communication-aware tracking (thesis §3.3.4).
 
 The controller acts every ``tau`` seconds on the sampled state; between samples the
-continuous dynamics of :mod:`agents.tracking` are integrated exactly over ``substeps``
+continuous dynamics of :mod:`commflock.agents.tracking` are integrated exactly over ``substeps``
 sub-intervals (zero-order hold), with the buffer clamped at ``z >= 0`` after every
 sub-interval (the model of §3.3.3 lets ``z`` go negative; a real buffer cannot). The
 disturbances of §3.3.4 are available: data dropped into the buffer at given times, and
@@ -21,8 +21,8 @@ from typing import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents.rdp import riccati_gain, riccati_step
-from agents.tracking import DRIVE, N_STATES, STOP, TrackingParams, continuous_model, discretise
+from commflock.agents.rdp import riccati_gain, riccati_step
+from commflock.agents.tracking import DRIVE, N_STATES, STOP, TrackingParams, continuous_model, discretise
 
 __all__ = [
     "Policy",

@@ -2,7 +2,7 @@
 
 The high level (flocking, formation, ...) replans every ``plan_period_s`` of clock time
 and hands a waypoint and its safe region W to the low level, which drives the vehicle
-every control tick (:mod:`agents.lowlevel`) keeping its whole footprint inside W. W is the
+every control tick (:mod:`commflock.agents.lowlevel`) keeping its whole footprint inside W. W is the
 unshrunk region ``V_i ∩ L_i ∩ S_i``: regions of different agents are disjoint, so
 footprints that stay inside them cannot touch.
 
@@ -40,10 +40,10 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from agents.behavior import Action, AgentContext, Observation
-from agents.lowlevel import (DRIVE_ACCEL, ControllerState, LowLevelParams, brake_length, initial_state,
+from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.lowlevel import (DRIVE_ACCEL, ControllerState, LowLevelParams, brake_length, initial_state,
                              lowlevel_step, stop_run_on, tracking_clearance)
-from agents.vehicles import (DynamicCar, GroundNoise, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle,
+from commflock.agents.vehicles import (DynamicCar, GroundNoise, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle,
                              arc_displacement, wrap_angle)
 
 __all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "design_ground", "needs_two_levels", "brake_claim",
@@ -66,7 +66,7 @@ CMD_KIND = {"disc": "velocity", "unicycle": "unicycle", "kinematic-car": "car", 
 
 
 def vehicle_model(ctx: AgentContext) -> Any:
-    """The :mod:`agents.vehicles` model of the agent's group (same numbers as the world's body)."""
+    """The :mod:`commflock.agents.vehicles` model of the agent's group (same numbers as the world's body)."""
     g = ctx.group
     p = g.params
     if g.vehicle == "disc":
@@ -129,7 +129,7 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
     Parameters
     ----------
     vehicle : Vehicle
-        The car model (a :class:`~agents.vehicles.DynamicCar` brakes over a distance;
+        The car model (a :class:`~commflock.agents.vehicles.DynamicCar` brakes over a distance;
         any other vehicle stops at once and claims its footprint).
     pose : (x, y, theta)
         Metres, radians.
@@ -139,7 +139,7 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
         Path curvature kept while braking, 1/m.
     dt : float
         Control tick, seconds (the discrete brake's overrun, see
-        :func:`agents.lowlevel.brake_length`).
+        :func:`commflock.agents.lowlevel.brake_length`).
     grow : float
         Outward growth of every footprint, metres.
     spacing : float
@@ -183,7 +183,7 @@ def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float
 
 def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float, dt: float, *,
                   drive_accel: float = DRIVE_ACCEL) -> float:
-    """Bound of :func:`~agents.lowlevel.tracking_clearance` over a full brake, metres.
+    """Bound of :func:`~commflock.agents.lowlevel.tracking_clearance` over a full brake, metres.
 
     The body follows its wheels up to ``lag_s`` late, so braking to rest it may end up
     this far from the model's brake path (the bound at the end of the brake, where the
@@ -193,9 +193,9 @@ def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float
     bound its clearance.
 
     A kinematic car's brake has length 0: its wheels stop at once, but the joint that
-    pulls its body (world.physics) changes the body's velocity by at most
+    pulls its body (commflock.world.physics) changes the body's velocity by at most
     ``drive_accel`` and a substep late, so the body runs on a lag's travel plus
-    ``v^2 / (2 drive_accel)`` (:func:`~agents.lowlevel.stop_run_on`, which the low
+    ``v^2 / (2 drive_accel)`` (:func:`~commflock.agents.lowlevel.stop_run_on`, which the low
     level's guard keeps too; measured in the world, from 6 m/s at any steering: 0.21 m;
     the lag alone bounds 0.06 m straight). The dynamic car's speed changes by
     far less than the joint can follow in a substep: its lag alone counts.
@@ -203,8 +203,8 @@ def lag_clearance(vehicle: Vehicle, lag_s: float, speed: float, curvature: float
     Parameters
     ----------
     vehicle : Vehicle
-        The car model (a :class:`~agents.vehicles.DynamicCar` or
-        :class:`~agents.vehicles.KinematicCar`; anything else: 0).
+        The car model (a :class:`~commflock.agents.vehicles.DynamicCar` or
+        :class:`~commflock.agents.vehicles.KinematicCar`; anything else: 0).
     lag_s : float
         The body's lag behind its wheels, seconds (``tracking_lag_s``; 0: no clearance).
     speed : float
@@ -481,7 +481,7 @@ def _drive_accel(params: dict) -> float:
 
 def _tracking_lag(params: dict, scenario: Any) -> float:
     """A group's ``tracking_lag_s``, seconds: by default one physics substep of the scenario
-    (the body follows its wheels through a joint solved once per substep, world.physics)."""
+    (the body follows its wheels through a joint solved once per substep, commflock.world.physics)."""
     return float(params.get("tracking_lag_s", scenario.dt_s / scenario.world.substeps))
 
 
@@ -540,18 +540,18 @@ class TwoLevel:
         self._polygons: dict[tuple, Polygon] = {}
         self.margin = _footprint_margin(ctx.group.params)
         # a dynamic car keeps its speed from one waypoint to the next where W lets it
-        # brake beyond the waypoint (agents.lowlevel.LowLevelParams.carry_speed)
+        # brake beyond the waypoint (commflock.agents.lowlevel.LowLevelParams.carry_speed)
         # the ground it is designed for widens the low level's margins and the claims
         self.ground = design_ground(ctx.group.params)
         # a car that has reversed reverse_budget metres towards waypoints behind it turns
-        # round (agents.lowlevel.LowLevelParams.reverse_budget; inf: never)
+        # round (commflock.agents.lowlevel.LowLevelParams.reverse_budget; inf: never)
         budget = float(ctx.group.params.get("reverse_budget", LowLevelParams.reverse_budget))
-        # the body follows its wheels up to one physics substep late (world.physics: a
+        # the body follows its wheels up to one physics substep late (commflock.world.physics: a
         # joint solved per substep); the low level keeps clear of W's edge by what that
-        # lag can move the footprint (agents.lowlevel.tracking_clearance)
+        # lag can move the footprint (commflock.agents.lowlevel.tracking_clearance)
         self.lag = _tracking_lag(ctx.group.params, ctx.scenario)
         # a kinematic car's wheels stop at once; its body, pulled by at most drive_accel,
-        # runs on (agents.lowlevel.stop_run_on): its claim (lag_clearance) and its low
+        # runs on (commflock.agents.lowlevel.stop_run_on): its claim (lag_clearance) and its low
         # level's guard keep that run-on
         self.drive_accel = _drive_accel(ctx.group.params)
         # how close to its waypoint the reference point stops (group param goal_tol_m);

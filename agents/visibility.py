@@ -20,8 +20,8 @@ from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from agents.navigation import obstacle_parts
-from agents.voronoi import regular_polygon
+from commflock.agents.navigation import obstacle_parts
+from commflock.agents.voronoi import regular_polygon
 
 __all__ = ["ObstacleMap", "as_obstacle_map", "visibility_polygon", "visible_part"]
 

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 
-from agents.centroid import weighted_centroid
+from commflock.agents.centroid import weighted_centroid
 
 __all__ = [
     "bisector_halfplanes",

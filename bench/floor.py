@@ -32,7 +32,7 @@ CMD_BYTES = 80
 def _client(endpoint: str):
     import zenoh
 
-    from bus.session import BusConfig, zenoh_config
+    from commflock.bus.session import BusConfig, zenoh_config
 
     return zenoh.open(zenoh_config(BusConfig(mode="client", connect=(endpoint,))))
 
@@ -40,7 +40,7 @@ def _client(endpoint: str):
 def _agent(endpoint: str, ident: int, ready, stop) -> None:
     import zenoh
 
-    from bus.session import BLOCK
+    from commflock.bus.session import BLOCK
 
     with _client(endpoint) as session:
         pub = session.declare_publisher(f"floor/cmd/{ident}", congestion_control=BLOCK)
@@ -74,7 +74,7 @@ def _recorder(endpoint: str, ready, stop, counted) -> None:
 
 
 def _world(endpoint: str, n: int, ticks: int, ready, go, result) -> None:
-    from bus.session import BLOCK
+    from commflock.bus.session import BLOCK
 
     with _client(endpoint) as session:
         cond = threading.Condition()
@@ -110,8 +110,8 @@ def floor_rtf(n: int, ticks: int, recorder: bool) -> float:
     """Real-time factor at dt = 0.1 s of the bare lock-step loop with n agent processes."""
     import zenoh
 
-    from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-    from orchestrator.launcher import Launcher
+    from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+    from commflock.orchestrator.launcher import Launcher
 
     ctx = Launcher().ctx  # commflock's own pre-loaded forkserver: one per process
     endpoint = free_loopback_endpoint()
@@ -141,7 +141,7 @@ def commflock_hold_rtf(n: int, ticks: int) -> float:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from scale import open_field
 
-    from orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.run import RunOptions, run_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_scenario(open_field(n, "hold", ticks * 0.1, seed=1),
@@ -171,5 +171,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     main()

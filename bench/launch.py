@@ -48,7 +48,7 @@ def cli_launch(n: int, behavior: str = "hold") -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "launch.toml"
         path.write_text(open_field_toml(n, behavior))
-        done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet",
+        done = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "run", str(path), "--quiet",
                                "--out", str(Path(tmp) / "out")], capture_output=True, text=True)
         if done.returncode != 0:
             raise RuntimeError(f"commflock run failed: {done.stderr[-2000:]}")
@@ -67,7 +67,7 @@ def skeleton_launch(n: int) -> float:
 def _skeleton_child(endpoint: str, ident: int, stop) -> None:
     import zenoh
 
-    from bus.session import BusConfig, zenoh_config
+    from commflock.bus.session import BusConfig, zenoh_config
 
     with zenoh.open(zenoh_config(BusConfig(mode="client", connect=(endpoint,)))) as session:
         token = session.liveliness().declare_token(f"skeleton/alive/{ident}")
@@ -80,7 +80,7 @@ def _skeleton(n: int) -> None:
     import multiprocessing as mp
     import threading
 
-    from orchestrator.run import command_started
+    from commflock.orchestrator.run import command_started
 
     started = command_started()
     ctx = mp.get_context("forkserver")
@@ -92,11 +92,11 @@ def _skeleton(n: int) -> None:
     threading.Thread(target=forkserver.ensure_running, daemon=True).start()
     import zenoh
 
-    from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+    from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
 
     import launch  # this file, as the module the forkserver preloaded
 
-    from orchestrator.launcher import main_not_rerun
+    from commflock.orchestrator.launcher import main_not_rerun
 
     seen: set[str] = set()
     all_seen = threading.Event()
@@ -163,5 +163,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     main()

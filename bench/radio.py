@@ -1,4 +1,4 @@
-"""Benchmark of the multipath fading field (radio.channel.MultipathField).
+"""Benchmark of the multipath fading field (commflock.radio.channel.MultipathField).
 
 Prints the evaluation throughput of ``MultipathField.power_gain_db`` in points per second
 (median over repeats) for 1e3, 1e4 and 1e5 points, and the speed-up over a naive
@@ -15,15 +15,11 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from radio.channel import MultipathField, wavelength_m  # noqa: E402
+from commflock.radio.channel import MultipathField, wavelength_m
 
 __all__ = ["main", "naive_power_gain_db", "points_per_second"]
 
@@ -93,8 +89,8 @@ def radio_tick(repeats: int) -> None:
     """The radio process's work per tick (link figures for every agent, frame deliveries)."""
     import time
 
-    from bus.scenario import parse_scenario
-    from radio.process import RadioModel
+    from commflock.bus.scenario import parse_scenario
+    from commflock.radio.process import RadioModel
 
     print("radio process work per tick (lab field, one base station), median over ticks")
     base = None

@@ -34,10 +34,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from agents.rdp import RDPResult, relaxed_value_iteration  # noqa: E402
-from agents.tracking import THESIS_PARAMS  # noqa: E402
+from commflock.agents.rdp import RDPResult, relaxed_value_iteration
+from commflock.agents.tracking import THESIS_PARAMS
 
 
 def _run(iterations: int, **options) -> tuple[float, float, RDPResult]:

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from bus.log import read_log
-from bus.messages import MessageError, Status, WorldState, decode_as
-from bus.scenario import parse_scenario
-from orchestrator.run import RunOptions, run_scenario
+from commflock.bus.log import read_log
+from commflock.bus.messages import MessageError, Status, WorldState, decode_as
+from commflock.bus.scenario import parse_scenario
+from commflock.orchestrator.run import RunOptions, run_scenario
 
 
 def open_field(n: int, behavior: str, duration_s: float, seed: int, radio: bool = False):

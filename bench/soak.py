@@ -17,8 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from bus.scenario import parse_scenario
-from orchestrator.run import RunOptions, run_scenario
+from commflock.bus.scenario import parse_scenario
+from commflock.orchestrator.run import RunOptions, run_scenario
 
 
 def main() -> None:

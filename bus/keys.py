@@ -1,7 +1,7 @@
 """Key expressions of a run: every process builds its keys here and nowhere else.
 
 All keys live under ``commflock/<run>/``. The table of who publishes what is in
-``docs/messages.md`` (generated from :mod:`bus.messages`).
+``docs/messages.md`` (generated from :mod:`commflock.bus.messages`).
 """
 
 from __future__ import annotations

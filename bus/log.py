@@ -23,7 +23,7 @@ from mcap.records import Channel, Footer, Message as McapMessage, Metadata
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from bus.errors import LogError
+from commflock.bus.errors import LogError
 
 __all__ = ["LogWriter", "LogRecord", "LogContents", "read_log", "key_matches", "MESSAGE_ENCODING"]
 
@@ -156,7 +156,7 @@ class LogContents:
 
         Analyses use this; a count of what did not decode is ``summary.messages.rejected``.
         """
-        from bus.messages import MessageError, decode_as
+        from commflock.bus.messages import MessageError, decode_as
 
         for rec in self.iter_messages(keys):
             try:

@@ -2,7 +2,7 @@
 
 A payload is a msgpack map ``{"_t": <type>, "_v": <version>, "seq": ..., <field>: <value>, ...}``.
 :func:`decode` checks the type tag, the version and every field's type; anything else
-raises :class:`bus.errors.MessageError`, which every receiving loop counts and drops
+raises :class:`commflock.bus.errors.MessageError`, which every receiving loop counts and drops
 (see :class:`RejectCounter`): a malformed payload never escapes a loop as an exception.
 
 Decoding and checking run in C (msgspec validates while it parses): every process
@@ -23,7 +23,7 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 
 import msgspec
 
-from bus.errors import MessageError
+from commflock.bus.errors import MessageError
 
 __all__ = [
     "Message",

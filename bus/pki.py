@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from bus.errors import CommflockError
+from commflock.bus.errors import CommflockError
 
 __all__ = ["CertPair", "ThrowawayPki", "openssl_available", "make_throwaway_pki"]
 

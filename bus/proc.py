@@ -83,9 +83,9 @@ def _exit_on_term(signum: int, frame: object) -> None:
 
 def publish_stats(session: object, run: str, role: str, ident: int | str, counter: object) -> None:
     """Publish a process's reject counts on ``stats/<role>/<id>`` as it stops (best effort)."""
-    from bus import keys
-    from bus.messages import encode
-    from bus.session import BLOCK
+    from commflock.bus import keys
+    from commflock.bus.messages import encode
+    from commflock.bus.session import BLOCK
 
     try:
         # BLOCK, as the control path: a session.put drops by default when the transmit

@@ -6,8 +6,8 @@ from typing import Any
 
 import zenoh
 
-from bus.messages import encode_fields
-from bus.session import BLOCK
+from commflock.bus.messages import encode_fields
+from commflock.bus.session import BLOCK
 
 __all__ = ["SequencedPublishers"]
 
@@ -26,7 +26,7 @@ class SequencedPublishers:
 
     def put(self, key: str, message_type: type, **fields: Any) -> None:
         """Publish ``message_type(seq=<next for key>, **fields)`` on ``key`` (its bytes: the
-        message object itself is never built, :func:`bus.messages.encode_fields`)."""
+        message object itself is never built, :func:`commflock.bus.messages.encode_fields`)."""
         pub = self._pubs.get(key)
         if pub is None:
             pub = self._pubs[key] = self.session.declare_publisher(key, congestion_control=BLOCK)

@@ -1,7 +1,7 @@
 """The typed scenario every process reads, and its TOML loader.
 
 A scenario file is parsed into frozen dataclasses; any problem raises
-:class:`bus.errors.ScenarioError` naming the file, the field (dotted path, e.g.
+:class:`commflock.bus.errors.ScenarioError` naming the file, the field (dotted path, e.g.
 ``groups[1].start.spacing_m``) and what is wrong. Unknown fields are errors too, so a
 typo never silently falls back to a default. The field reference with units and defaults
 is ``docs/scenarios.md``.
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from bus.errors import ScenarioError
+from commflock.bus.errors import ScenarioError
 
 __all__ = [
     "Obstacle",
@@ -61,7 +61,7 @@ class GroundNoiseSpec:
     """Uneven ground (thesis §4.5.2): random pose disturbances of every moving body.
 
     Standard deviations accumulated over one metre driven (a random walk in distance, as
-    :class:`agents.vehicles.GroundNoise`): ``position_std`` [m per sqrt(m)] on each axis,
+    :class:`commflock.agents.vehicles.GroundNoise`): ``position_std`` [m per sqrt(m)] on each axis,
     ``heading_std`` [rad per sqrt(m)]. Both 0 (the default): flat ground.
     """
 

@@ -2,7 +2,7 @@
 
 Every function here is pure (apart from :func:`read_password_file` and
 :func:`write_usrpwd_dictionary`, which touch one file) and returns ``(json5 key, json5
-value)`` pairs for :attr:`bus.session.BusConfig.extra`. Combine groups with
+value)`` pairs for :attr:`commflock.bus.session.BusConfig.extra`. Combine groups with
 :func:`merge_settings`, which refuses two different values for one key.
 
 The zenoh 1.x keys used (checked against the configuration schema of eclipse-zenoh
@@ -61,8 +61,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Literal, Mapping, Sequence
 
-from bus import keys
-from bus.errors import CommflockError
+from commflock.bus import keys
+from commflock.bus.errors import CommflockError
 
 __all__ = [
     "Setting",
@@ -81,7 +81,7 @@ __all__ = [
 ]
 
 Setting = tuple[str, str]
-"""One ``(json5 key, json5 value)`` pair for :attr:`bus.session.BusConfig.extra`."""
+"""One ``(json5 key, json5 value)`` pair for :attr:`commflock.bus.session.BusConfig.extra`."""
 
 IdentityMatch = Literal["username", "cert", "both"]
 """How an agent's identity is matched: its usrpwd user name, its certificate common

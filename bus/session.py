@@ -19,7 +19,7 @@ from typing import Sequence
 
 import zenoh
 
-from bus.errors import CommflockError
+from commflock.bus.errors import CommflockError
 
 __all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK", "LOW_LATENCY", "LOW_LATENCY_MAX_AGENTS",
            "low_latency"]

@@ -18,10 +18,10 @@ from pathlib import Path
 
 from shapely.geometry import Polygon
 
-from bus.log import read_log
-from bus.messages import Status
-from bus.scenario import scenario_from_dict
-from orchestrator.summary import world_states
+from commflock.bus.log import read_log
+from commflock.bus.messages import Status
+from commflock.bus.scenario import scenario_from_dict
+from commflock.orchestrator.summary import world_states
 
 __all__ = ["FootprintViolation", "FootprintReport", "footprint_report", "footprint_violations"]
 
@@ -70,9 +70,9 @@ def footprint_report(log_path: Path, *, tol: float = 1e-3, max_report: int = 20)
     vertices, e.g. a ``hold`` agent, is skipped), and dead agents are not checked.
     ``tol`` is in metres.
     """
-    from agents.behavior import AgentContext
-    from agents.twolevel import vehicle_model
-    from agents.vehicles import PoseState, footprint_margin
+    from commflock.agents.behavior import AgentContext
+    from commflock.agents.twolevel import vehicle_model
+    from commflock.agents.vehicles import PoseState, footprint_margin
 
     log = read_log(log_path)
     scenario = scenario_from_dict(json.loads(log.metadata["scenario_json"]))

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from bus.errors import CommflockError
+from commflock.bus.errors import CommflockError
 
 __all__ = ["main", "build_parser"]
 
@@ -248,7 +248,7 @@ def _add_security_args(p: argparse.ArgumentParser, *, router: bool) -> None:
 
 
 def _security_options(args: argparse.Namespace):
-    from orchestrator.security_setup import SecurityOptions, parse_ids, parse_names
+    from commflock.orchestrator.security_setup import SecurityOptions, parse_ids, parse_names
 
     return SecurityOptions(
         tls_ca=args.tls_ca, tls_cert=args.tls_cert, tls_key=args.tls_key, user=args.user,
@@ -276,7 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     if args.command in _SWARM_COMMANDS:
-        from orchestrator.launcher import Launcher
+        from commflock.orchestrator.launcher import Launcher
 
         Launcher.warm_up()
     try:
@@ -295,8 +295,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from orchestrator.run import RunOptions, command_started, run_scenario
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.run import RunOptions, command_started, run_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     started = command_started()
     scenario = resolve_scenario(args.scenario).with_overrides(
@@ -304,7 +304,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         mode="realtime" if args.realtime else None,
     )
     out = args.out or Path("runs") / scenario.name
-    from bus.session import split_endpoints
+    from commflock.bus.session import split_endpoints
 
     result = run_scenario(scenario, RunOptions(out_dir=out, quiet=args.quiet,
                                                listen=split_endpoints(args.listen), run_name=args.run_name,
@@ -341,8 +341,8 @@ def _id_list(text: str | None, n: int) -> tuple[int, ...]:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from bus.scenario import start_positions
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.bus.scenario import start_positions
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     scenario = resolve_scenario(args.scenario)
     print(f"{scenario.source}: ok — scenario '{scenario.name}', {scenario.agent_count} agents in "
@@ -354,7 +354,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from orchestrator.scenarios import DEFAULT_SCENARIO, builtin_descriptions
+    from commflock.orchestrator.scenarios import DEFAULT_SCENARIO, builtin_descriptions
 
     for name, text in builtin_descriptions().items():
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
@@ -363,7 +363,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from orchestrator.reproduce import registry, run_reproduction
+    from commflock.orchestrator.reproduce import registry, run_reproduction
 
     reg = registry()
     if args.list or not args.ids:
@@ -380,7 +380,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             result = run_reproduction(reg[rid], args.out)
             print(f"{rid:12s} {result.verdict:10s} {result.note}")
             tick(len(ids))
-    from orchestrator.report import write_report
+    from commflock.orchestrator.report import write_report
 
     if args.ids == ["all"]:
         write_report(reg, args.out)
@@ -391,9 +391,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from orchestrator.scenarios import scenario_table
-    from orchestrator.sweep import parse_setting, plan_sweep, run_sweep
-    from orchestrator.sweep_table import sweep_summary, summary_line, table_cells, table_header, write_sweep
+    from commflock.orchestrator.scenarios import scenario_table
+    from commflock.orchestrator.sweep import parse_setting, plan_sweep, run_sweep
+    from commflock.orchestrator.sweep_table import sweep_summary, summary_line, table_cells, table_header, write_sweep
 
     settings = [parse_setting(text) for text in args.set]
     table, source = scenario_table(args.scenario)
@@ -433,7 +433,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_fault(args: argparse.Namespace) -> int:
-    from orchestrator.live import send_fault
+    from commflock.orchestrator.live import send_fault
 
     send_fault(args.run, args.action, args.target)
     print(f"asked run {args.run} to {args.action} {args.target}")
@@ -441,7 +441,7 @@ def _cmd_fault(args: argparse.Namespace) -> int:
 
 
 def _cmd_ps(args: argparse.Namespace) -> int:
-    from orchestrator.live import list_runs
+    from commflock.orchestrator.live import list_runs
 
     runs = list_runs()
     if not runs:
@@ -454,7 +454,7 @@ def _cmd_ps(args: argparse.Namespace) -> int:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from orchestrator.inspect_log import format_inspection, inspect_log
+    from commflock.orchestrator.inspect_log import format_inspection, inspect_log
 
     info = inspect_log(args.log)
     print(json.dumps(info, indent=2) if args.json else format_inspection(info))
@@ -462,8 +462,8 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from bus.session import BusConfig, free_loopback_endpoint, split_endpoints, zenoh_config
-    from orchestrator.replay import check_log, replay_log
+    from commflock.bus.session import BusConfig, free_loopback_endpoint, split_endpoints, zenoh_config
+    from commflock.orchestrator.replay import check_log, replay_log
 
     if args.check:
         report = check_log(args.log)
@@ -492,14 +492,14 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from orchestrator.render import render_log
+    from commflock.orchestrator.render import render_log
 
     with _progress_bar("rendering", quiet=args.out.suffix.lower() == ".png") as tick:
         out = render_log(args.log, args.out, nav=_navigation_for(args.log), max_frames=args.max_frames,
                          radio=args.radio, progress=tick)
     print(f"wrote {out}")
     if args.plots:
-        from orchestrator.plots import write_plots
+        from commflock.orchestrator.plots import write_plots
 
         series = [s.strip() for s in args.plots.split(",") if s.strip()]
         for path in write_plots(args.log, args.out.parent, series):
@@ -539,14 +539,14 @@ class _progress_bar:
 def _navigation_for(log: Path):
     """The run's navigation function for contours, if its scenario has a goal and flocking exists."""
     try:
-        from orchestrator.navcache import navigation_for_log
+        from commflock.orchestrator.navcache import navigation_for_log
     except ImportError:
         return None
     return navigation_for_log(log)
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from orchestrator.foxglove import export_foxglove
+    from commflock.orchestrator.foxglove import export_foxglove
 
     result = export_foxglove(args.log, args.foxglove)
     print(f"wrote {result.out}: {result.ticks} ticks of {result.agents} agents as foxglove.SceneUpdate on "
@@ -555,8 +555,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_watch(args: argparse.Namespace) -> int:
-    from bus.session import split_endpoints
-    from orchestrator.watch import WatchOptions, watch_run
+    from commflock.bus.session import split_endpoints
+    from commflock.orchestrator.watch import WatchOptions, watch_run
 
     if not args.interval > 0:
         raise CommflockError(f"--interval must be > 0 seconds, got {args.interval}")
@@ -574,9 +574,9 @@ def _cmd_router(args: argparse.Namespace) -> int:
 
     import zenoh
 
-    from bus.session import BusConfig, split_endpoints, zenoh_config
+    from commflock.bus.session import BusConfig, split_endpoints, zenoh_config
 
-    from orchestrator.security_setup import router_setup
+    from commflock.orchestrator.security_setup import router_setup
 
     listen, connect = split_endpoints(args.listen), split_endpoints(args.connect)
     setup = router_setup(_security_options(args), listen, connect)
@@ -603,15 +603,15 @@ def _cmd_router(args: argparse.Namespace) -> int:
 
 
 def _cmd_agent(args: argparse.Namespace) -> int:
-    from agents.process import main as agent_main
-    from bus.keys import validate_run_name
-    from bus.session import BusConfig, split_endpoints
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.agents.process import main as agent_main
+    from commflock.bus.keys import validate_run_name
+    from commflock.bus.session import BusConfig, split_endpoints
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     scenario = resolve_scenario(args.scenario).with_overrides(seed=args.seed, agents=args.agents)
     if not 0 <= args.id < scenario.agent_count:
         raise CommflockError(f"--id {args.id}: scenario {scenario.name!r} has agents 0..{scenario.agent_count - 1}")
-    from orchestrator.security_setup import client_setup
+    from commflock.orchestrator.security_setup import client_setup
 
     connect = split_endpoints(args.connect)
     setup = client_setup(_security_options(args), connect)
@@ -632,7 +632,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
 
 
 def _cmd_security_init(args: argparse.Namespace) -> int:
-    from orchestrator.security_setup import parse_ids, parse_names, security_init
+    from commflock.orchestrator.security_setup import parse_ids, parse_names, security_init
 
     agents = parse_ids(args.agents, "--agents")
     sites = parse_names(args.sites)
@@ -646,7 +646,7 @@ def _cmd_security_init(args: argparse.Namespace) -> int:
 def _cmd_steer(args: argparse.Namespace) -> int:
     import math
 
-    from orchestrator.live import send_heading
+    from commflock.orchestrator.live import send_heading
 
     alpha = math.radians(args.alpha) if args.degrees else args.alpha
     send_heading(args.run, alpha)

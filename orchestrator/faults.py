@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bus.scenario import FaultSpec, Scenario
+from commflock.bus.scenario import FaultSpec, Scenario
 
 __all__ = ["PlannedFault", "resolve_faults", "SIGNALS", "random_kill_plan"]
 

@@ -15,10 +15,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
-from bus.log import read_log
-from bus.messages import Status
-from bus.scenario import Scenario, scenario_from_dict
-from orchestrator.summary import world_states
+from commflock.bus.log import read_log
+from commflock.bus.messages import Status
+from commflock.bus.scenario import Scenario, scenario_from_dict
+from commflock.orchestrator.summary import world_states
 
 __all__ = ["Trajectories", "load_trajectories", "flocking_bound_violations", "nearest_neighbour_stats",
            "convergence_tick", "elongation"]

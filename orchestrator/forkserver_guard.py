@@ -1,7 +1,7 @@
 """Imported by the launcher's forkserver as it starts: die with the orchestrator.
 
 The forkserver forks every robot process and each of those dies with the forkserver
-(``PR_SET_PDEATHSIG``, see :mod:`bus.proc`). The forkserver itself is only told that its
+(``PR_SET_PDEATHSIG``, see :mod:`commflock.bus.proc`). The forkserver itself is only told that its
 parent died when it next reads its "alive" pipe, and a SIGKILLed orchestrator was seen to
 leave it running with the whole swarm. Importing this module in the forkserver (it is in
 the preload list) asks the kernel to SIGKILL it as soon as the orchestrator goes. It acts

@@ -11,7 +11,7 @@ schema (encoding ``jsonschema``), so Foxglove Studio's 3D panel draws it with no
     once, at t = 0: each distinct goal as a flat disc of the goal radius;
 ``/scene/bodies``
     every ``world/state`` tick: each agent as a cylinder (disc, unicycle) or a box (car,
-    length and width from :func:`world.physics.body_specs`) at its pose, in its colour
+    length and width from :func:`commflock.world.physics.body_specs`) at its pose, in its colour
     (killed agents grey), with a text label of its id;
 ``/scene/regions``
     every tick with ``status`` messages: each agent's safe region as a line loop and its
@@ -32,9 +32,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from bus.errors import CommflockError
-from bus.scenario import Scenario
-from orchestrator.render import RunFrames, load_frames
+from commflock.bus.errors import CommflockError
+from commflock.bus.scenario import Scenario
+from commflock.orchestrator.render import RunFrames, load_frames
 
 __all__ = [
     "ExportSummary",
@@ -97,7 +97,7 @@ def export_foxglove(log_path: Path, out: Path) -> ExportSummary:
     if out.exists() and log_path.exists() and out.resolve() == log_path.resolve():
         raise CommflockError(f"{out}: that is the log being exported; choose another output file")
     frames = load_frames(log_path)
-    from bus.log import read_log
+    from commflock.bus.log import read_log
 
     metadata = read_log(log_path).metadata
     messages = sorted(_scene_messages(frames), key=lambda m: m[1])  # stable: t = 0 scenery first
@@ -123,7 +123,7 @@ def export_foxglove(log_path: Path, out: Path) -> ExportSummary:
 
 def _scene_messages(frames: RunFrames) -> list[tuple[str, int, dict]]:
     """(topic, time [ns], SceneUpdate) for the whole run, unsorted."""
-    from world.physics import body_specs
+    from commflock.world.physics import body_specs
 
     scenario = frames.scenario
     specs = body_specs(scenario)

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from bus.log import read_log
-from bus.messages import Event, MessageError, WorldState, decode, decode_as
+from commflock.bus.log import read_log
+from commflock.bus.messages import Event, MessageError, WorldState, decode, decode_as
 
 __all__ = ["inspect_log", "format_inspection"]
 
@@ -15,7 +15,7 @@ def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]
     """Duration, ticks, agents, per-key counts and sizes, events, rejected and lost messages.
 
     ``footprints`` checks every vehicle footprint against its published safe region
-    (:func:`orchestrator.checks.footprint_violations`); by default only for runs with cars.
+    (:func:`commflock.orchestrator.checks.footprint_violations`); by default only for runs with cars.
     """
     log = read_log(path)
     times = [r.log_time_ns for r in log.records]
@@ -46,7 +46,7 @@ def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]
 
         footprints = any(g["vehicle"] in ("kinematic-car", "dynamic-car") for g in json.loads(text)["groups"])
     if footprints and text and not log.truncated:
-        from orchestrator.checks import footprint_report
+        from commflock.orchestrator.checks import footprint_report
 
         report = footprint_report(path)
         footprint = {"checks": report.checks, "violations": report.violations,

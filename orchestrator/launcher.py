@@ -23,29 +23,29 @@ from typing import Any, Callable, Iterator
 __all__ = ["Launcher", "Child", "PRELOAD", "run_named", "main_not_rerun"]
 
 PRELOAD = [
-    "orchestrator.forkserver_guard",
+    "commflock.orchestrator.forkserver_guard",
     "numpy",
     "scipy.spatial",
     "shapely",
     "pymunk",
     "msgpack",
     "zenoh",
-    "bus.messages",
-    "bus.scenario",
-    "agents.process",
-    "agents.simple",
-    "agents.flocking_behavior",
-    "agents.station_behavior",
-    "agents.formation_behavior",
-    "agents.twolevel",
-    "world.process",
-    "radio.process",
-    "orchestrator.recorder",
+    "commflock.bus.messages",
+    "commflock.bus.scenario",
+    "commflock.agents.process",
+    "commflock.agents.simple",
+    "commflock.agents.flocking_behavior",
+    "commflock.agents.station_behavior",
+    "commflock.agents.formation_behavior",
+    "commflock.agents.twolevel",
+    "commflock.world.process",
+    "commflock.radio.process",
+    "commflock.orchestrator.recorder",
     # What a child started with a callable re-imports as its parent's __main__
     # (multiprocessing runs the main script again in it; a child started by name skips
     # that, see main_not_rerun): the CLI, and the run module scripts import.
-    "orchestrator.cli",
-    "orchestrator.run",
+    "commflock.orchestrator.cli",
+    "commflock.orchestrator.run",
 ]
 
 #: Single-threaded BLAS in the forkserver and so in every child, unless the user chose:

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import zenoh
 
-from bus import keys
-from bus.errors import CommflockError
-from bus.messages import Control, encode
-from bus.scenario import FAULT_ACTIONS
-from bus.session import BLOCK, BusConfig, zenoh_config
+from commflock.bus import keys
+from commflock.bus.errors import CommflockError
+from commflock.bus.messages import Control, encode
+from commflock.bus.scenario import FAULT_ACTIONS
+from commflock.bus.session import BLOCK, BusConfig, zenoh_config
 
 __all__ = ["state_dir", "register_run", "unregister_run", "find_run", "send_fault", "send_heading", "list_runs"]
 
@@ -80,7 +80,7 @@ def _client(run: str) -> "zenoh.Session":
 
 def send_heading(run: str, alpha: float) -> None:
     """Steer a running formation: publish the linear weight's heading alpha [rad] (eq. 4.14)."""
-    from bus.messages import FormationHeading
+    from commflock.bus.messages import FormationHeading
 
     with _client(run) as session:
         pub = session.declare_publisher(keys.formation_heading(run), congestion_control=BLOCK)

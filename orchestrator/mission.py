@@ -21,9 +21,9 @@ from typing import Any, Callable
 
 import psutil
 
-from bus.scenario import Scenario
-from orchestrator.faults import SIGNALS, PlannedFault
-from orchestrator.launcher import Child, Launcher
+from commflock.bus.scenario import Scenario
+from commflock.orchestrator.faults import SIGNALS, PlannedFault
+from commflock.orchestrator.launcher import Child, Launcher
 
 __all__ = ["Mission", "FaultRecord", "EXIT_GRACE_S"]
 

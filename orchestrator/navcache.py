@@ -6,15 +6,15 @@ import json
 from pathlib import Path
 from typing import Callable
 
-from bus.log import read_log
-from bus.scenario import scenario_from_dict
+from commflock.bus.log import read_log
+from commflock.bus.scenario import scenario_from_dict
 
 __all__ = ["navigation_for_log"]
 
 
 def navigation_for_log(log_path: Path) -> Callable | None:
     """The NF towards the first group's goal with that group's ξ, or None without a goal."""
-    from agents.navcache import scenario_navigation
+    from commflock.agents.navcache import scenario_navigation
 
     log = read_log(log_path)
     text = log.metadata.get("scenario_json")

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from bus.errors import CommflockError
-from bus.log import read_log
-from bus.messages import Link, Status
-from bus.scenario import Scenario, scenario_from_dict
+from commflock.bus.errors import CommflockError
+from commflock.bus.log import read_log
+from commflock.bus.messages import Link, Status
+from commflock.bus.scenario import Scenario, scenario_from_dict
 
 __all__ = ["SERIES", "write_plots", "draw_radio_map"]
 
@@ -67,7 +67,7 @@ def write_plots(log_path: Path, out_dir: Path, series: list[str]) -> list[Path]:
                         lw=0.8, label=f"agent {agent}")
             ax.set_ylabel("RSSI [dBm]")
         else:
-            from orchestrator.flock_metrics import load_trajectories
+            from commflock.orchestrator.flock_metrics import load_trajectories
             from scipy.spatial.distance import pdist, squareform
 
             tr = load_trajectories(log_path)
@@ -98,7 +98,7 @@ def write_plots(log_path: Path, out_dir: Path, series: list[str]) -> list[Path]:
 
 def draw_radio_map(ax: Any, scenario: Scenario, *, resolution: int = 200) -> None:
     """Shade the received power [dBm] over the world, as the radio process computes it."""
-    from radio.process import RadioModel
+    from commflock.radio.process import RadioModel
 
     if not scenario.radio.base_stations:
         raise CommflockError("--radio: the run's scenario has no [radio] base station to map")

@@ -20,11 +20,11 @@ from typing import Any
 import msgspec
 import zenoh
 
-from bus import keys
-from bus.log import LogWriter
-from bus.messages import Event, encode
-from bus.proc import become_process
-from bus.session import BusConfig, zenoh_config
+from commflock.bus import keys
+from commflock.bus.log import LogWriter
+from commflock.bus.messages import Event, encode
+from commflock.bus.proc import become_process
+from commflock.bus.session import BusConfig, zenoh_config
 
 __all__ = ["main", "SequenceTracker"]
 

@@ -17,10 +17,10 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from bus.errors import CommflockError
-from bus.log import read_log
-from bus.messages import MessageError, Status, WorldState, decode_as
-from bus.scenario import Scenario, scenario_from_dict
+from commflock.bus.errors import CommflockError
+from commflock.bus.log import read_log
+from commflock.bus.messages import MessageError, Status, WorldState, decode_as
+from commflock.bus.scenario import Scenario, scenario_from_dict
 
 __all__ = ["RunFrames", "load_frames", "render_log", "draw_map", "draw_state"]
 
@@ -128,7 +128,7 @@ def draw_state(ax: Any, scenario: Scenario | None, poses: Any, alive: Any,
     artists = []
     specs = None
     if scenario is not None:
-        from world.physics import body_specs
+        from commflock.world.physics import body_specs
 
         specs = body_specs(scenario)
     for i, (x, y, th) in enumerate(np.asarray(poses, dtype=float)):
@@ -213,7 +213,7 @@ def render_log(log_path: Path, out: Path, *, nav: Callable | None = None, max_fr
     aspect = (ymax - ymin) / (xmax - xmin)
     fig, ax = plt.subplots(figsize=(7, max(3.0, 7 * aspect)))
     if radio:
-        from orchestrator.plots import draw_radio_map
+        from commflock.orchestrator.plots import draw_radio_map
 
         draw_radio_map(ax, frames.scenario)
     draw_map(ax, frames.scenario, nav)

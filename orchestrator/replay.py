@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from bus.errors import LogError
-from bus.log import LogContents, key_matches, read_log
-from bus.messages import Link, Sense, Status
+from commflock.bus.errors import LogError
+from commflock.bus.log import LogContents, key_matches, read_log
+from commflock.bus.messages import Link, Sense, Status
 
 __all__ = ["Mismatch", "CheckReport", "check_log", "replay_log"]
 
@@ -82,7 +82,7 @@ def _scenario_dict(log: LogContents, run: str) -> dict:
 
 def check_log(path: Path) -> CheckReport:
     """Re-execute every agent's steps from the log and compare with what it published."""
-    from agents.process import make_behavior, observation_from, safe_step
+    from commflock.agents.process import make_behavior, observation_from, safe_step
 
     log = read_log(path)
     run = _run_of(log)

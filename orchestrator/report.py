@@ -1,6 +1,6 @@
 """``report.md``: for each reproduction, what the thesis shows, what we measured, the verdict.
 
-``python -m orchestrator.report RESULTS_DIR docs/reproduction.md --images docs/img/repro``
+``python -m commflock.orchestrator.report RESULTS_DIR docs/reproduction.md --images docs/img/repro``
 turns a ``commflock reproduce all`` folder into the table kept in the docs, copying the
 pictures beside it. With ``--update`` only the rows of the reproductions found in
 RESULTS_DIR are replaced (or added, in registry order); the rest of the page stays, so a
@@ -14,7 +14,7 @@ import json
 import shutil
 from pathlib import Path
 
-from orchestrator.reproduce import Reproduction, registry
+from commflock.orchestrator.reproduce import Reproduction, registry
 
 __all__ = ["write_report", "report_lines", "update_rows"]
 

@@ -6,7 +6,7 @@ thesis's figure or proposition id (``"fig2.7"``, ``"thm4.4.2"``). It writes
 ``<id>.json`` (the measured figures, the verdict and the note) and, when the result
 carries a time series, ``<id>.csv``.
 
-Reproductions live in the modules of :mod:`orchestrator.reproductions`, one module per
+Reproductions live in the modules of :mod:`commflock.orchestrator.reproductions`, one module per
 topic; every module there is imported when the registry is first listed.
 """
 
@@ -102,7 +102,7 @@ def registry() -> dict[str, Reproduction]:
     """All registered reproductions, by id, in a natural order (fig2.7 before fig2.11)."""
     global _LOADED
     if not _LOADED:
-        from orchestrator import reproductions
+        from commflock.orchestrator import reproductions
 
         for info in pkgutil.iter_modules(reproductions.__path__):
             importlib.import_module(f"{reproductions.__name__}.{info.name}")

@@ -25,18 +25,18 @@ from typing import Any, Callable
 
 import zenoh
 
-from bus import keys
-from bus.messages import Clock, Control, Event, RejectCounter, WorldState, decode_as, encode
-from bus.errors import ScenarioError
-from bus.proc import run_cpus
-from bus.scenario import FAULT_ACTIONS
-from bus.scenario import Scenario
-from bus.session import (BLOCK, LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
+from commflock.bus import keys
+from commflock.bus.messages import Clock, Control, Event, RejectCounter, WorldState, decode_as, encode
+from commflock.bus.errors import ScenarioError
+from commflock.bus.proc import run_cpus
+from commflock.bus.scenario import FAULT_ACTIONS
+from commflock.bus.scenario import Scenario
+from commflock.bus.session import (BLOCK, LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
                          zenoh_config)
-from orchestrator.faults import resolve_faults
-from orchestrator.launcher import Child, Launcher
-from orchestrator.live import register_run, unregister_run
-from orchestrator.mission import Mission
+from commflock.orchestrator.faults import resolve_faults
+from commflock.orchestrator.launcher import Child, Launcher
+from commflock.orchestrator.live import register_run, unregister_run
+from commflock.orchestrator.mission import Mission
 
 __all__ = ["RunOptions", "RunResult", "run_scenario", "command_started", "Supervisor"]
 
@@ -55,7 +55,7 @@ class RunOptions:
     remote_agents: tuple[int, ...] = ()
     pin_agents: bool = True
     #: the local agents' links to the router on zenoh's low-latency transport
-    #: (:data:`bus.session.LOW_LATENCY`; runs of more than ``LOW_LATENCY_MAX_AGENTS`` never)
+    #: (:data:`commflock.bus.session.LOW_LATENCY`; runs of more than ``LOW_LATENCY_MAX_AGENTS`` never)
     low_latency_agents: bool = True
     #: ``time.monotonic()`` at the command's start, from which ``launch_s`` counts (None:
     #: from the call of :func:`run_scenario`). ``commflock run`` passes
@@ -187,7 +187,7 @@ def _run_name(scenario: Scenario, given: str | None) -> str:
 
 def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     """Run ``scenario`` end to end and write ``log.mcap``, ``summary.json``, ``trajectories.csv``."""
-    from agents.behavior import prepare_run
+    from commflock.agents.behavior import prepare_run
 
     t_start = time.monotonic()
     cpu_start = time.process_time()  # the orchestrator's CPU, the in-process router's included
@@ -266,7 +266,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
 
             state_sub = session.declare_subscriber(keys.world_state(run), on_state)
             control_sub = session.declare_subscriber(keys.control(run), on_control)
-            recorder = launcher.add(Child("recorder", 0, "orchestrator.recorder:main", (run, str(log_path), client_bus),
+            recorder = launcher.add(Child("recorder", 0, "commflock.orchestrator.recorder:main", (run, str(log_path), client_bus),
                                           {"dt_s": scenario.dt_s,
                                            "metadata": {"scenario": scenario.name, "seed": scenario.seed,
                                                         "run": run, "mode": scenario.mode,
@@ -277,14 +277,14 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
             for i in range(scenario.agent_count):
                 if i in options.remote_agents:
                     continue  # joins from elsewhere with 'commflock agent'
-                # Round-robin over our CPUs (bus.proc.pin_to_cpu says why); a restart keeps it.
+                # Round-robin over our CPUs (commflock.bus.proc.pin_to_cpu says why); a restart keeps it.
                 pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
-                child = launcher.add(Child("agent", i, "agents.process:main", (run, i, scenario_dict, agent_bus), pin))
+                child = launcher.add(Child("agent", i, "commflock.agents.process:main", (run, i, scenario_dict, agent_bus), pin))
                 launcher.start(child)
                 agents.append(child)
             timings["spawn_s"] = time.monotonic() - t_start  # every agent process forked
             if scenario.radio.enabled:
-                radio = launcher.add(Child("radio", 0, "radio.process:main", (run, scenario_dict, client_bus)))
+                radio = launcher.add(Child("radio", 0, "commflock.radio.process:main", (run, scenario_dict, client_bus)))
                 launcher.start(radio)
             if options.remote_agents and not options.quiet:
                 print(f"run {run}: waiting for remote agents {list(options.remote_agents)} on "
@@ -304,7 +304,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
                 events.put("launch", "radio/0", pid=radio.pid)
             plan = resolve_faults(scenario)
             barriers = tuple(sorted({f.tick for f in plan})) if scenario.mode == "lockstep" else ()
-            world = launcher.add(Child("world", 0, "world.process:main", (run, scenario_dict, client_bus),
+            world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, scenario_dict, client_bus),
                                        {"barriers": barriers}))
             launcher.start(world)
             events.put("launch", "world/0", pid=world.pid)
@@ -357,7 +357,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
         launcher.stop_all(timeout_s=2.0)
         for s, h in old_handlers.items():
             signal.signal(s, h)
-    from orchestrator.summary import write_outputs  # scipy and the log reader: not before the launch
+    from commflock.orchestrator.summary import write_outputs  # scipy and the log reader: not before the launch
 
     summary = write_outputs(scenario, out_dir, run=run, timings=timings, interrupted=interrupted[0])
     return RunResult(run=run, out_dir=out_dir, summary=summary, interrupted=interrupted[0])

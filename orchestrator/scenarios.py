@@ -6,8 +6,8 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
-from bus.errors import ScenarioError
-from bus.scenario import Scenario, parse_scenario, read_scenario_table
+from commflock.bus.errors import ScenarioError
+from commflock.bus.scenario import Scenario, parse_scenario, read_scenario_table
 
 __all__ = ["DEFAULT_SCENARIO", "builtin_names", "builtin_descriptions", "resolve_scenario", "scenario_table"]
 
@@ -15,7 +15,7 @@ DEFAULT_SCENARIO = "fig4.7"
 
 
 def _builtin_dir():
-    return resources.files("scenarios")
+    return resources.files("commflock.scenarios")
 
 
 def builtin_names() -> list[str]:
@@ -45,7 +45,7 @@ def resolve_scenario(spec: str | None) -> Scenario:
 
 def scenario_table(spec: str | None) -> tuple[dict, str]:
     """The unvalidated TOML table of ``spec`` (as :func:`resolve_scenario` finds it) and its
-    source name, for callers that change fields before :func:`bus.scenario.parse_scenario`.
+    source name, for callers that change fields before :func:`commflock.bus.scenario.parse_scenario`.
 
     Raises
     ------

@@ -3,7 +3,7 @@
 The CLI only parses; this module checks that the options fit together (a ``tls/``
 endpoint needs certificates, access control by user name needs the dictionary file, ...)
 and says how to fix them when they do not, then builds the settings with
-:mod:`bus.security`. ``commflock security-init`` (:func:`security_init`) writes a
+:mod:`commflock.bus.security`. ``commflock security-init`` (:func:`security_init`) writes a
 throwaway CA, certificates and passwords for a first try.
 """
 
@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-from bus.errors import CommflockError
-from bus.pki import make_throwaway_pki
-from bus.security import (
+from commflock.bus.errors import CommflockError
+from commflock.bus.pki import make_throwaway_pki
+from commflock.bus.security import (
     RoleIdentities,
     Setting,
     access_control_settings,
@@ -74,7 +74,7 @@ class SecurityOptions:
 
 @dataclass(frozen=True)
 class SecuritySetup:
-    """Settings for :attr:`bus.session.BusConfig.extra`, with what to tell the user.
+    """Settings for :attr:`commflock.bus.session.BusConfig.extra`, with what to tell the user.
 
     Attributes
     ----------
@@ -147,7 +147,7 @@ def router_setup(opts: SecurityOptions, listen: Sequence[str], connect: Sequence
     With ``tls/`` listen endpoints the router presents ``--tls-cert``; with ``--tls-ca``
     as well it demands a client certificate signed by that CA (mTLS) and checks the
     routers it connects to against it. ``--usrpwd-dict`` admits only listed logins;
-    ``--acl-run`` enforces :func:`bus.security.access_control_policy`.
+    ``--acl-run`` enforces :func:`commflock.bus.security.access_control_policy`.
     """
     if not opts.enabled():
         return SecuritySetup()

@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from bus.log import LogContents, read_log
+from commflock.bus.log import LogContents, read_log
 import msgpack
 
-from bus.messages import BaseReceived, Event, MessageError, ProcessStats, Status, WorldState, decode, decode_as
-from bus.scenario import Scenario
+from commflock.bus.messages import BaseReceived, Event, MessageError, ProcessStats, Status, WorldState, decode, decode_as
+from commflock.bus.scenario import Scenario
 
 __all__ = ["write_outputs", "summarize", "world_states"]
 

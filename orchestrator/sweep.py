@@ -1,11 +1,11 @@
 """Seed and parameter sweeps: one scenario run over seeds × swept values, one folder per run.
 
-A sweep changes the scenario's TOML table, not the parsed :class:`~bus.scenario.Scenario`,
-so every swept value goes through :func:`bus.scenario.parse_scenario` exactly as a value in
+A sweep changes the scenario's TOML table, not the parsed :class:`~commflock.bus.scenario.Scenario`,
+so every swept value goes through :func:`commflock.bus.scenario.parse_scenario` exactly as a value in
 a file would; group params, which the parser passes through untouched, are then checked
 by building each group's behavior as its agent process will, so a value the agents would
-reject fails here, before any run starts, with a :class:`~bus.errors.ScenarioError`
-naming the field. Each run's figures are :func:`orchestrator.reproductions.cars.car_figures`
+reject fails here, before any run starts, with a :class:`~commflock.bus.errors.ScenarioError`
+naming the field. Each run's figures are :func:`commflock.orchestrator.reproductions.cars.car_figures`
 (the world's contact counts, footprint checks, goal time), the same as the reproductions'.
 """
 
@@ -20,8 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from bus.errors import CommflockError, ScenarioError
-from bus.scenario import Scenario, parse_scenario
+from commflock.bus.errors import CommflockError, ScenarioError
+from commflock.bus.scenario import Scenario, parse_scenario
 
 __all__ = ["Setting", "SweepRun", "parse_setting", "apply_setting", "plan_sweep", "run_sweep"]
 
@@ -151,7 +151,7 @@ def _check_key(table: dict, key: str, source: str) -> None:
                                          f"scenario does not set, write groups.params.{key}")
 
 
-#: top-level scalar fields of a scenario table (bus.scenario.parse_scenario reads them)
+#: top-level scalar fields of a scenario table (commflock.bus.scenario.parse_scenario reads them)
 _TOP_LEVEL = {"name", "description", "duration_s", "dt_s", "mode", "deadline_s"}
 
 
@@ -192,7 +192,7 @@ def plan_sweep(table: dict, source: str, seeds: Sequence[int], settings: Sequenc
 
 def _check_behaviors(scenario: Scenario, point: dict[str, Any]) -> None:
     """Build the first agent of each group as its process will: group params are read there."""
-    from agents.process import make_behavior
+    from commflock.agents.process import make_behavior
 
     first = 0
     data = scenario.to_dict()
@@ -221,11 +221,11 @@ def run_sweep(runs: Sequence[SweepRun], out_dir: Path, *,
 
     A row holds the label, seed, swept values, ``status`` (``"ok"``, or ``"failed"``
     with ``error`` when the run did not start or finish) and the figures of
-    :func:`orchestrator.reproductions.cars.car_figures` plus ``wall_time_s`` and
+    :func:`commflock.orchestrator.reproductions.cars.car_figures` plus ``wall_time_s`` and
     ``agents_alive_at_end``. ``on_run(i, row)`` is called after each run.
     """
-    from orchestrator.reproductions.cars import car_figures
-    from orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.reproductions.cars import car_figures
+    from commflock.orchestrator.run import RunOptions, run_scenario
 
     rows: list[dict] = []
     for i, r in enumerate(runs):

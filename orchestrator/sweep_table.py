@@ -1,6 +1,6 @@
 """A sweep's results as a table: cells, a summary, ``sweep.json`` and ``sweep.md``.
 
-The rows are those of :func:`orchestrator.sweep.run_sweep`. The same cells feed the
+The rows are those of :func:`commflock.orchestrator.sweep.run_sweep`. The same cells feed the
 markdown file and the table printed at the end of ``commflock sweep``.
 """
 

@@ -4,7 +4,7 @@ A zenoh **client** of the run's router subscribes to the keys the recorder recor
 picture (``world/state`` and every ``agent/*/status``), plus ``control`` and the world's
 liveliness token to know when the run ends. Payloads that do not decode are counted and
 dropped, as in every other loop. The picture is drawn with the same helpers as
-``commflock render`` (:func:`orchestrator.render.draw_map`, :func:`~orchestrator.render.draw_state`):
+``commflock render`` (:func:`commflock.orchestrator.render.draw_map`, :func:`~commflock.orchestrator.render.draw_state`):
 
 * with a display (``$DISPLAY`` or ``$WAYLAND_DISPLAY`` set and a GUI backend importable),
   in a window, redrawn at most every ``interval_s``;
@@ -16,7 +16,7 @@ dropped, as in every other loop. The picture is drawn with the same helpers as
 The watch ends when the orchestrator publishes ``stop`` on ``control``, when the world's
 token ``alive/world/0`` has been gone for more than ``world_gone_s`` (a restarted world
 comes back sooner), when the run's orchestrator process is gone (runs found through
-:func:`orchestrator.live.find_run`), when the window is closed, or on Ctrl-C.
+:func:`commflock.orchestrator.live.find_run`), when the window is closed, or on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bus import keys
-from bus.errors import CommflockError
-from bus.messages import Control, RejectCounter, Status, WorldState
-from bus.scenario import Scenario
+from commflock.bus import keys
+from commflock.bus.errors import CommflockError
+from commflock.bus.messages import Control, RejectCounter, Status, WorldState
+from commflock.bus.scenario import Scenario
 
 __all__ = ["WatchOptions", "WatchResult", "Snapshot", "watch_run", "draw_snapshot", "status_line", "write_page"]
 
@@ -56,7 +56,7 @@ class WatchOptions:
     once : bool
         Write one frame (files, never a window) after the first state and return.
     connect : tuple of str
-        The run's router endpoints; empty: look the run up with :func:`orchestrator.live.find_run`.
+        The run's router endpoints; empty: look the run up with :func:`commflock.orchestrator.live.find_run`.
     scenario : str, optional
         Scenario file or built-in name, for the map and the bodies' shapes.
     window : bool, optional
@@ -207,7 +207,7 @@ def draw_snapshot(ax: Any, snap: Snapshot, scenario: Scenario | None,
         ``[xmin, ymin, xmax, ymax]`` kept between calls when there is no scenario: it only
         grows, so the view does not jump as the agents move. Updated in place.
     """
-    from orchestrator.render import draw_map, draw_state
+    from commflock.orchestrator.render import draw_map, draw_state
 
     ax.cla()
     if scenario is not None:
@@ -377,7 +377,7 @@ def watch_run(run: str, options: WatchOptions = WatchOptions()) -> WatchResult:
     """
     import zenoh
 
-    from bus.session import BusConfig, zenoh_config
+    from commflock.bus.session import BusConfig, zenoh_config
 
     try:
         keys.validate_run_name(run)
@@ -386,7 +386,7 @@ def watch_run(run: str, options: WatchOptions = WatchOptions()) -> WatchResult:
     endpoints, default_out, still_running = _locate(run, options.connect)
     scenario = None
     if options.scenario:
-        from orchestrator.scenarios import resolve_scenario
+        from commflock.orchestrator.scenarios import resolve_scenario
 
         scenario = resolve_scenario(options.scenario)
     out_dir = Path(options.out_dir) if options.out_dir is not None else default_out
@@ -435,7 +435,7 @@ def _open_window(plt: Any, scenario: Scenario | None, run: str, forced: bool) ->
 
 def _locate(run: str, connect: tuple[str, ...]) -> tuple[tuple[str, ...], Path, Callable[[], bool]]:
     """Endpoints, default output folder and a 'run still going' check for ``run``."""
-    from orchestrator.live import find_run, list_runs
+    from commflock.orchestrator.live import find_run, list_runs
 
     if connect:
         info = next((i for i in list_runs() if i["run"] == run), None)

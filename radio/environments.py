@@ -1,7 +1,7 @@
 """Environment presets: the radio environments of the thesis's measurements (§2.4.3).
 
 Each preset is a frozen :class:`Environment` describing the gain field (multipath
-fading and shadowing, :mod:`radio.channel`) of one kind of place; :func:`make_field`
+fading and shadowing, :mod:`commflock.radio.channel`) of one kind of place; :func:`make_field`
 draws one static realisation of it from a seed:
 
 ``lab``
@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from radio.channel import (
+from commflock.radio.channel import (
     CompositeField,
     GainField,
     MultipathField,

@@ -13,7 +13,7 @@ At SNR 7 dB this gives PRR 1.8 % (350 bit/s), at 10 dB 17.7 kbit/s, and gaining 
 
 :class:`LinkBudget` composes the whole chain for a base station and agents at ``(M, 2)``
 positions: transmit power, log-distance path loss, an environment's gain field
-(shadowing and multipath, :mod:`radio.channel` / :mod:`radio.environments`), the
+(shadowing and multipath, :mod:`commflock.radio.channel` / :mod:`commflock.radio.environments`), the
 receiver's noise floor, SNR, PRR and capacity.
 
 Examples
@@ -33,8 +33,8 @@ from dataclasses import field as dc_field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from radio.channel import GainField, NoFading, _as_points, path_loss_db
-from radio.receiver import CC2420_MAX_TX_POWER_DBM, CC2420_NOISE_FLOOR_DBM
+from commflock.radio.channel import GainField, NoFading, _as_points, path_loss_db
+from commflock.radio.receiver import CC2420_MAX_TX_POWER_DBM, CC2420_NOISE_FLOOR_DBM
 
 __all__ = [
     "LinkBudget",
@@ -209,7 +209,7 @@ class LinkBudget:
         Base station position b, metres.
     field : GainField, default NoFading()
         Environment gain at the agent positions, dB (e.g.
-        ``radio.environments.make_field("lab", seed=0)``).
+        ``commflock.radio.environments.make_field("lab", seed=0)``).
     tx_power_dbm : float, default 0.0
         Transmit power, dBm (at most 0 dBm, the CC2420's maximum).
     pl0_db : float, default 40.0

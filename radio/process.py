@@ -22,15 +22,15 @@ import msgpack
 import numpy as np
 import zenoh
 
-from bus import keys
-from bus.messages import BaseReceived, Control, Link, RejectCounter, Uplink, WorldState
-from bus.proc import become_process, publish_stats
-from bus.publish import SequencedPublishers
-from bus.scenario import RadioSpec, Scenario, scenario_from_dict
-from bus.session import BusConfig, zenoh_config
-from radio.environments import make_field
-from radio.link import LinkBudget
-from radio.receiver import Receiver
+from commflock.bus import keys
+from commflock.bus.messages import BaseReceived, Control, Link, RejectCounter, Uplink, WorldState
+from commflock.bus.proc import become_process, publish_stats
+from commflock.bus.publish import SequencedPublishers
+from commflock.bus.scenario import RadioSpec, Scenario, scenario_from_dict
+from commflock.bus.session import BusConfig, zenoh_config
+from commflock.radio.environments import make_field
+from commflock.radio.link import LinkBudget
+from commflock.radio.receiver import Receiver
 
 __all__ = ["main", "RadioModel"]
 

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import psutil
 
-from bus import keys
-from bus.messages import Clock, decode_as
-from bus.scenario import Scenario, parse_scenario
-from bus.session import free_loopback_endpoint
-from orchestrator.run import RunOptions, RunResult, run_scenario
-from orchestrator.scenarios import resolve_scenario
+from commflock.bus import keys
+from commflock.bus.messages import Clock, decode_as
+from commflock.bus.scenario import Scenario, parse_scenario
+from commflock.bus.session import free_loopback_endpoint
+from commflock.orchestrator.run import RunOptions, RunResult, run_scenario
+from commflock.orchestrator.scenarios import resolve_scenario
 
 
 def run(scenario: Scenario | str, out: Path, **overrides) -> RunResult:
@@ -72,7 +72,7 @@ SITES_TOML = (
 
 def sites_scenario(folder: Path) -> tuple[Scenario, Path]:
     """Six 'goto' agents for runs across routers: the scenario and the file remote agents load."""
-    from bus.scenario import load_scenario_file
+    from commflock.bus.scenario import load_scenario_file
 
     path = folder / "sites.toml"
     path.write_text(SITES_TOML)
@@ -83,7 +83,7 @@ def open_client(endpoint: str, attempts: int = 300):
     """A zenoh client session, once the router at ``endpoint`` (a run's, in a subprocess) is up."""
     import zenoh
 
-    from bus.session import BusConfig, zenoh_config
+    from commflock.bus.session import BusConfig, zenoh_config
 
     conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
     for _ in range(attempts):
@@ -100,7 +100,7 @@ def start_cli_run(tmp_path: Path, text: str, run_name: str):
     path.write_text(text)
     endpoint = free_loopback_endpoint()
     env = {**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")}
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet", "--listen",
+    proc = subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", "run", str(path), "--quiet", "--listen",
                              endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     return proc, endpoint

@@ -2,7 +2,7 @@
 
 from typing import ClassVar
 
-from agents.behavior import Action
+from commflock.agents.behavior import Action
 
 
 class Boom:

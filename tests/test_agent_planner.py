@@ -2,10 +2,10 @@
 
 import threading
 
-from agents.behavior import AgentContext
-from agents.process import Planner
-from agents.simple import Hold
-from bus.messages import RejectCounter, Sense
+from commflock.agents.behavior import AgentContext
+from commflock.agents.process import Planner
+from commflock.agents.simple import Hold
+from commflock.bus.messages import RejectCounter, Sense
 from common import small_scenario
 
 
@@ -55,10 +55,10 @@ def test_an_agent_hears_links_and_headings_only_if_its_behavior_reads_them():
 
     import zenoh
 
-    from agents.process import AgentIO
-    from bus import keys
-    from bus.messages import FormationHeading, Link, encode
-    from bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
+    from commflock.agents.process import AgentIO
+    from commflock.bus import keys
+    from commflock.bus.messages import FormationHeading, Link, encode
+    from commflock.bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
     from common import open_client
 
     endpoint = free_loopback_endpoint()

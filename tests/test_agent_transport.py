@@ -4,10 +4,10 @@ import json
 
 import pytest
 
-import orchestrator.run as run_module
-from bus import keys
-from bus.log import read_log
-from bus.messages import Status, decode_as
+import commflock.orchestrator.run as run_module
+from commflock.bus import keys
+from commflock.bus.log import read_log
+from commflock.bus.messages import Status, decode_as
 from common import run, small_scenario
 
 pytestmark = pytest.mark.integration

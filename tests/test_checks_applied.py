@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import json
 
-from bus.log import LogWriter
-from bus.messages import Status, WorldState, encode
-from bus.scenario import parse_scenario
-from orchestrator.checks import footprint_report
-from world.process import WorldLoop
+from commflock.bus.log import LogWriter
+from commflock.bus.messages import Status, WorldState, encode
+from commflock.bus.scenario import parse_scenario
+from commflock.orchestrator.checks import footprint_report
+from commflock.world.process import WorldLoop
 
 SCENARIO = parse_scenario({
     "name": "twice", "seed": 1, "duration_s": 1.0, "dt_s": 0.1,

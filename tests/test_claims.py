@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from agents.twolevel import brake_claim, neighbour_claim
-from agents.vehicles import DynamicCar, KinematicCar, PoseState
-from bus.errors import ScenarioError
-from bus.scenario import parse_scenario
-from world.physics import World
+from commflock.agents.twolevel import brake_claim, neighbour_claim
+from commflock.agents.vehicles import DynamicCar, KinematicCar, PoseState
+from commflock.bus.errors import ScenarioError
+from commflock.bus.scenario import parse_scenario
+from commflock.world.physics import World
 
 HMMWV = DynamicCar(length=4.6, width=2.2, wheelbase=3.3, delta_max=0.6, v_max=8.0, a_max=2.0)
 DT = 0.1
@@ -100,7 +100,7 @@ class _ShortRegion(_FixedHighLevel):
     name = "short-region"
 
     def plan(self, x, y):
-        from agents.behavior import Action
+        from commflock.agents.behavior import Action
 
         box = ((x - 2.0, y - 3.0), (x + 7.0, y - 3.0), (x + 7.0, y + 3.0), (x - 2.0, y + 3.0))
         return Action("velocity", (0.0, 0.0), waypoint=(x + 2.0, y), safe_region=box)
@@ -109,8 +109,8 @@ class _ShortRegion(_FixedHighLevel):
 def test_a_replanned_region_holds_the_moving_cars_claim_and_not_its_neighbours():
     from shapely.geometry import Polygon
 
-    from agents.behavior import AgentContext, Observation
-    from agents.twolevel import TwoLevel
+    from commflock.agents.behavior import AgentContext, Observation
+    from commflock.agents.twolevel import TwoLevel
 
     data = _noisy(1, None)
     data["groups"][0]["params"].update({"plan_period_s": 1.0, "delta_max_rad": 0.6})
@@ -137,7 +137,7 @@ class _Stuck(_FixedHighLevel):
     name = "stuck"
 
     def plan(self, x, y):
-        from agents.behavior import Action
+        from commflock.agents.behavior import Action
 
         cell = ((x - 8.0, y - 8.0), (x + 8.0, y - 8.0), (x + 8.0, y + 8.0), (x - 8.0, y + 8.0))
         shrunk = ((x - 4.0, y + 3.0), (x + 4.0, y + 3.0), (x + 4.0, y + 6.0), (x - 4.0, y + 6.0))
@@ -146,8 +146,8 @@ class _Stuck(_FixedHighLevel):
 
 
 def test_a_car_outside_its_shrunk_region_is_sent_back_into_it():
-    from agents.behavior import AgentContext, Observation
-    from agents.twolevel import TwoLevel
+    from commflock.agents.behavior import AgentContext, Observation
+    from commflock.agents.twolevel import TwoLevel
 
     scenario = parse_scenario(_noisy(1, None), source="test:unstick")
     car = TwoLevel(AgentContext(0, scenario, scenario.agent_group(0)), _Stuck())
@@ -165,8 +165,8 @@ def test_a_neighbour_that_cuts_the_brake_path_leaves_the_car_its_whole_claim():
     towards it at 2.2 m/s, cut its 4 cm brake path). Here a standing neighbour does."""
     from shapely.geometry import Polygon
 
-    from agents.behavior import AgentContext, Observation
-    from agents.twolevel import TwoLevel
+    from commflock.agents.behavior import AgentContext, Observation
+    from commflock.agents.twolevel import TwoLevel
 
     data = _noisy(1, None)
     data["groups"][0]["params"].update({"plan_period_s": 1.0, "delta_max_rad": 0.6})

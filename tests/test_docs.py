@@ -2,11 +2,11 @@
 
 from pathlib import Path
 
-from bus.reference import message_reference
+from commflock.bus.reference import message_reference
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_message_reference_is_current():
     assert (ROOT / "docs" / "messages.md").read_text().strip() == message_reference().strip(), (
-        "docs/messages.md is stale: run `python -m bus.reference > docs/messages.md`")
+        "docs/messages.md is stale: run `python -m commflock.bus.reference > docs/messages.md`")

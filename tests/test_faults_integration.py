@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from bus.log import read_log
-from bus.messages import Event, WorldState, decode_as
-from bus.scenario import parse_scenario
+from commflock.bus.log import read_log
+from commflock.bus.messages import Event, WorldState, decode_as
+from commflock.bus.scenario import parse_scenario
 from common import processes_of_run, run
 
 pytestmark = pytest.mark.integration

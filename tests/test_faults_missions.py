@@ -8,11 +8,11 @@ import time
 import numpy as np
 import pytest
 
-from bus.scenario import parse_scenario
+from commflock.bus.scenario import parse_scenario
 from common import open_client, processes_of_run, run, start_cli_run, wait_tick
-from orchestrator.faults import random_kill_plan
-from orchestrator.flock_metrics import load_trajectories
-from orchestrator.scenarios import resolve_scenario
+from commflock.orchestrator.faults import random_kill_plan
+from commflock.orchestrator.flock_metrics import load_trajectories
+from commflock.orchestrator.scenarios import resolve_scenario
 
 pytestmark = pytest.mark.integration
 

@@ -12,13 +12,13 @@ import numpy as np
 import psutil
 import pytest
 
-from bus import keys
-from bus.log import read_log
-from bus.messages import Link, decode_as
-from bus.scenario import parse_scenario
-from bus.session import free_loopback_endpoint
+from commflock.bus import keys
+from commflock.bus.log import read_log
+from commflock.bus.messages import Link, decode_as
+from commflock.bus.scenario import parse_scenario
+from commflock.bus.session import free_loopback_endpoint
 from common import open_client, processes_of_run, run, start_cli_run, wait_tick
-from orchestrator.inspect_log import inspect_log
+from commflock.orchestrator.inspect_log import inspect_log
 
 pytestmark = pytest.mark.integration
 
@@ -66,7 +66,7 @@ def test_killed_recorder_leaves_a_readable_log(tmp_path):
     last_logged = max(r.log_time_ns for r in read_log(out / "log.mcap").records)
     # At most the last second before the kill is lost (the writer flushes every 0.5 s).
     assert kill["wall_ns"] - last_logged < 1.0e9
-    proc2 = subprocess.run([sys.executable, "-m", "orchestrator.cli", "inspect", str(out / "log.mcap")],
+    proc2 = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "inspect", str(out / "log.mcap")],
                            capture_output=True, text=True)
     assert proc2.returncode == 0 and "TRUNCATED" in proc2.stdout
     summary = json.loads((out / "summary.json").read_text())
@@ -135,7 +135,7 @@ def test_radio_queryable_and_base_totals(tmp_path):
     }, source="test:radio-query")
     run_name = "radio-query"
     endpoint = free_loopback_endpoint()
-    from orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.run import RunOptions, run_scenario
 
     answers = []
 

@@ -5,14 +5,14 @@ from dataclasses import replace
 import pytest
 
 from common import processes_of_run, run
-from orchestrator.flock_metrics import (
+from commflock.orchestrator.flock_metrics import (
     convergence_tick,
     flocking_bound_violations,
     load_trajectories,
     nearest_neighbour_stats,
 )
-from orchestrator.replay import check_log
-from orchestrator.scenarios import resolve_scenario
+from commflock.orchestrator.replay import check_log
+from commflock.orchestrator.scenarios import resolve_scenario
 
 pytestmark = pytest.mark.integration
 

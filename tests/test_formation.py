@@ -1,4 +1,4 @@
-"""Tests of the Voronoi geometry (agents.delaunay) and Algorithm 3 (agents.formation)."""
+"""Tests of the Voronoi geometry (commflock.agents.delaunay) and Algorithm 3 (commflock.agents.formation)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
-from agents.delaunay import circumcentres, voronoi_neighbourhood
-from agents.formation import (
+from commflock.agents.delaunay import circumcentres, voronoi_neighbourhood
+from commflock.agents.formation import (
     THESIS_NOISE,
     constant_weight,
     formation_map,
@@ -20,14 +20,14 @@ from agents.formation import (
     mirror_rule,
     navigation_weight,
 )
-from agents.formation_analysis import (
+from commflock.agents.formation_analysis import (
     fig_4_11_formations,
     hexagonal_patch,
     rows_formation,
     six_neighbours,
     thesis_x_star,
 )
-from agents.voronoi import mirror
+from commflock.agents.voronoi import mirror
 
 SQRT3 = np.sqrt(3.0)
 

@@ -1,12 +1,12 @@
-"""Tests of the stability analysis of Voronoi formation control (agents.formation_analysis)."""
+"""Tests of the stability analysis of Voronoi formation control (commflock.agents.formation_analysis)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from agents.formation import formation_map
-from agents.formation_analysis import (
+from commflock.agents.formation import formation_map
+from commflock.agents.formation_analysis import (
     CORRECTED_TRIPLES,
     PRINTED_TRIPLES,
     centre_agent_field,
@@ -25,7 +25,7 @@ from agents.formation_analysis import (
     thesis_vertex,
     thesis_x_star,
 )
-from agents.delaunay import circumcentres
+from commflock.agents.delaunay import circumcentres
 
 SQRT3 = np.sqrt(3.0)
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from orchestrator.replay import check_log
-from orchestrator.reproductions.formation_runs import run_formation
+from commflock.orchestrator.replay import check_log
+from commflock.orchestrator.reproductions.formation_runs import run_formation
 
 pytestmark = pytest.mark.integration
 
@@ -35,10 +35,10 @@ def test_operator_steers_a_live_formation(tmp_path):
     import threading
 
 
-    from bus import keys
-    from bus.log import read_log
-    from bus.messages import Clock, Status, decode_as
-    from bus.session import free_loopback_endpoint
+    from commflock.bus import keys
+    from commflock.bus.log import read_log
+    from commflock.bus.messages import Clock, Status, decode_as
+    from commflock.bus.session import free_loopback_endpoint
 
     endpoint = free_loopback_endpoint()
     run_name = "steer-test"
@@ -46,7 +46,7 @@ def test_operator_steers_a_live_formation(tmp_path):
     import os
 
     env = {**os.environ, "COMMFLOCK_STATE_DIR": str(env_dir)}
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", "fig4.14", "--duration", "40",
+    proc = subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", "run", "fig4.14", "--duration", "40",
                              "--quiet", "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     ticking = threading.Event()
@@ -57,7 +57,7 @@ def test_operator_steers_a_live_formation(tmp_path):
         sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
             s.payload.to_bytes(), Clock).k >= 10 and ticking.set())
         assert ticking.wait(60)
-        steer = subprocess.run([sys.executable, "-m", "orchestrator.cli", "steer", run_name, "180", "--degrees"],
+        steer = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "steer", run_name, "180", "--degrees"],
                                env=env, capture_output=True, text=True)
         assert steer.returncode == 0, steer.stderr
         sub.undeclare()

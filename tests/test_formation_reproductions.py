@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from orchestrator.reproduce import registry, run_reproduction
+from commflock.orchestrator.reproduce import registry, run_reproduction
 
 FORMATION_IDS = ("thm4.4.2", "fig4.12", "fig4.13", "fig4.14-lib")
 

@@ -6,13 +6,13 @@ import math
 import pytest
 from mcap.reader import make_reader
 
-from bus.errors import CommflockError
-from bus.log import LogWriter
-from bus.messages import Status, WorldState, encode
-from bus.scenario import parse_scenario
+from commflock.bus.errors import CommflockError
+from commflock.bus.log import LogWriter
+from commflock.bus.messages import Status, WorldState, encode
+from commflock.bus.scenario import parse_scenario
 from common import run
-from orchestrator.cli import main
-from orchestrator.foxglove import TOPICS, export_foxglove, scene_update_schema
+from commflock.orchestrator.cli import main
+from commflock.orchestrator.foxglove import TOPICS, export_foxglove, scene_update_schema
 
 pytestmark = pytest.mark.integration
 

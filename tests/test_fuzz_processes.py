@@ -10,9 +10,9 @@ import msgpack
 import numpy as np
 import pytest
 
-from bus import keys
-from bus.messages import Clock, decode_as, encode
-from bus.session import BLOCK, free_loopback_endpoint
+from commflock.bus import keys
+from commflock.bus.messages import Clock, decode_as, encode
+from commflock.bus.session import BLOCK, free_loopback_endpoint
 from common import open_client, processes_of_run
 
 pytestmark = pytest.mark.integration
@@ -55,7 +55,7 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
     endpoint = free_loopback_endpoint()
     run_name = "fuzzed-run"
     env = {**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")}
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet", "--listen",
+    proc = subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", "run", str(path), "--quiet", "--listen",
                              endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     session = open_client(endpoint)

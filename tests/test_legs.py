@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from agents.behavior import AgentContext, Observation, prepare_run
-from agents.formation_behavior import Formation, farthest_inside, nearest_inside, steering
-from agents.legs import Leg, leg_after, parse_legs, parse_schedule
-from bus.errors import ScenarioError
-from bus.scenario import parse_scenario
+from commflock.agents.behavior import AgentContext, Observation, prepare_run
+from commflock.agents.formation_behavior import Formation, farthest_inside, nearest_inside, steering
+from commflock.agents.legs import Leg, leg_after, parse_legs, parse_schedule
+from commflock.bus.errors import ScenarioError
+from commflock.bus.scenario import parse_scenario
 
 EAST, NORTH = 0.0, np.pi / 2
 #: an L-shaped route past the end of a wall: east until x >= 20, north until y >= 12, hold
@@ -90,7 +90,7 @@ def _drive(scenario, iterations: int) -> tuple[np.ndarray, np.ndarray]:
     n = scenario.agent_count
     behaviors = [Formation(AgentContext(i, scenario, scenario.agent_group(i))) for i in range(n)]
     states = [b.initial_state() for b in behaviors]
-    from bus.scenario import start_positions
+    from commflock.bus.scenario import start_positions
 
     q = np.asarray(start_positions(scenario), dtype=float)
     path, legs = [q.copy()], []

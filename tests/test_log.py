@@ -2,9 +2,9 @@
 
 import pytest
 
-from bus.errors import LogError
-from bus.log import LogWriter, key_matches, read_log
-from bus.messages import Clock, decode, encode
+from commflock.bus.errors import LogError
+from commflock.bus.log import LogWriter, key_matches, read_log
+from commflock.bus.messages import Clock, decode, encode
 
 
 def _write(path, n=50, flush_every_s=0.5):

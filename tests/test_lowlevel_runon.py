@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
-from agents.behavior import Action, AgentContext, Observation
-from agents.lowlevel import initial_state, lowlevel_step
-from agents.twolevel import TwoLevel
-from agents.vehicles import KinematicCar, PoseState, footprint_margin
-from bus.scenario import parse_scenario
-from world.physics import World
+from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.lowlevel import initial_state, lowlevel_step
+from commflock.agents.twolevel import TwoLevel
+from commflock.agents.vehicles import KinematicCar, PoseState, footprint_margin
+from commflock.bus.scenario import parse_scenario
+from commflock.world.physics import World
 
 DT = 0.1
 PARAMS = {"length_m": 4.6, "width_m": 2.2, "wheelbase_m": 3.3, "delta_max_rad": 0.6}
@@ -147,7 +147,7 @@ class _Goal:
 def test_a_two_level_car_keeps_its_footprint_in_its_published_region(v_max, drive_accel):
     """The two-level controller in the world, a group's ``drive_accel`` (the world's pull
     as well) passed down to the guard: every footprint, at the tick a region is published
-    and the one after (as ``orchestrator.checks.footprint_report`` judges), is inside it.
+    and the one after (as ``commflock.orchestrator.checks.footprint_report`` judges), is inside it.
     With 50 m/s^2 the body runs on 0.39 m from 6 m/s."""
     extra = {} if drive_accel is None else {"drive_accel": drive_accel}
     scenario = _scenario(v_max, extra)

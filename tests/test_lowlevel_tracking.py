@@ -2,7 +2,7 @@
 
 The pymunk body follows its wheels through a joint solved once per physics substep, so
 it runs on a little beyond where the car model stops it. These tests drive the real
-world (``world.physics.World``), not the model.
+world (``commflock.world.physics.World``), not the model.
 """
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
-from agents import lowlevel
-from agents.lowlevel import LowLevelParams, initial_state, lowlevel_step, tracking_clearance
-from agents.twolevel import brake_claim
-from agents.vehicles import DynamicCar, KinematicCar, PoseState, footprint_margin
-from bus.scenario import parse_scenario
-from world.physics import World
+from commflock.agents import lowlevel
+from commflock.agents.lowlevel import LowLevelParams, initial_state, lowlevel_step, tracking_clearance
+from commflock.agents.twolevel import brake_claim
+from commflock.agents.vehicles import DynamicCar, KinematicCar, PoseState, footprint_margin
+from commflock.bus.scenario import parse_scenario
+from commflock.world.physics import World
 
 DT = 0.1
 LAG = 0.01               # one substep of the default 10 per tick

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from bus.errors import MessageError
-from bus.messages import (
+from commflock.bus.errors import MessageError
+from commflock.bus.messages import (
     MESSAGE_TYPES, BaseReceived, Clock, Control, Event, FormationHeading, Link, ProcessStats, RejectCounter,
     Sense, Status,
     Uplink, WorldState, YieldNotice, decode, decode_as, encode,
@@ -162,7 +162,7 @@ def test_reject_counter_counts_by_reason():
 
 @pytest.mark.parametrize("message", EXAMPLES, ids=lambda m: m.TYPE)
 def test_encode_fields_gives_the_messages_own_bytes(message):
-    from bus.messages import encode_fields
+    from commflock.bus.messages import encode_fields
 
     given = {f.name: getattr(message, f.name) for f in msgspec.structs.fields(message)}
     assert encode_fields(type(message), **given) == encode(message)
@@ -188,7 +188,7 @@ def test_numpy_numbers_are_encoded_as_python_numbers():
 
 
 def test_encode_fields_refuses_what_the_constructor_refuses():
-    from bus.messages import encode_fields
+    from commflock.bus.messages import encode_fields
 
     with pytest.raises(TypeError, match="Missing required argument 'dt'"):
         encode_fields(Clock, seq=0, k=1, t=0.1)

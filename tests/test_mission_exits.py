@@ -2,9 +2,9 @@
 
 import time
 
-from orchestrator.launcher import Child
-from orchestrator.mission import EXIT_GRACE_S, Mission
-from orchestrator.scenarios import resolve_scenario
+from commflock.orchestrator.launcher import Child
+from commflock.orchestrator.mission import EXIT_GRACE_S, Mission
+from commflock.orchestrator.scenarios import resolve_scenario
 
 
 class SlowExit:
@@ -54,7 +54,7 @@ class Children:
 
 
 def _mission(process):
-    child = Child("world", 0, "world.process:main", ())
+    child = Child("world", 0, "commflock.world.process:main", ())
     child.process = process
     tokens, events = Tokens(), Events()
     mission = Mission(resolve_scenario("hold"), Children(child), tokens, events, time.monotonic(), [],

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from bus.proc import run_cpus
+from commflock.bus.proc import run_cpus
 from common import processes_of_run
 
 pytestmark = pytest.mark.integration
@@ -33,7 +33,7 @@ def agents_affinity(tmp_path, *extra: str) -> tuple[dict[int, set[int]], set[int
     path = tmp_path / "pinned.toml"
     path.write_text(SCENARIO)
     run_name = f"pinned-{len(extra)}"
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--quiet", "--run-name",
+    proc = subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", "run", str(path), "--quiet", "--run-name",
                              run_name, "--out", str(tmp_path / f"out{len(extra)}"), *extra],
                             env={**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)

@@ -2,10 +2,10 @@
 
 import pytest
 
-from bus.log import read_log
-from bus.messages import Status, decode_as
+from commflock.bus.log import read_log
+from commflock.bus.messages import Status, decode_as
 from common import run, small_scenario
-from orchestrator.replay import check_log
+from commflock.orchestrator.replay import check_log
 
 pytestmark = pytest.mark.integration
 

@@ -1,4 +1,4 @@
-"""Tests of radio.channel and radio.environments against the closed forms of thesis §2.4."""
+"""Tests of commflock.radio.channel and commflock.radio.environments against the closed forms of thesis §2.4."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import integrate, special, stats
 
-from radio.channel import (
+from commflock.radio.channel import (
     CompositeField,
     GainField,
     MultipathField,
@@ -23,7 +23,7 @@ from radio.channel import (
     received_power_dbm,
     wavelength_m,
 )
-from radio.environments import PRESETS, Environment, make_field
+from commflock.radio.environments import PRESETS, Environment, make_field
 
 LAM = wavelength_m(2.4e9)
 

@@ -1,4 +1,4 @@
-"""Tests of radio.link (BER, PRR, rate, link budget) and radio.receiver (CC2420 RSSI)."""
+"""Tests of commflock.radio.link (BER, PRR, rate, link budget) and commflock.radio.receiver (CC2420 RSSI)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from radio.channel import MultipathField, NoFading, path_loss_db
-from radio.link import (
+from commflock.radio.channel import MultipathField, NoFading, path_loss_db
+from commflock.radio.link import (
     LinkBudget,
     LinkState,
     bit_error_rate,
@@ -18,7 +18,7 @@ from radio.link import (
     packet_reception_ratio,
     required_snr_db,
 )
-from radio.receiver import CC2420_MAX_TX_POWER_DBM, Receiver
+from commflock.radio.receiver import CC2420_MAX_TX_POWER_DBM, Receiver
 
 # ---------------------------------------------------------------------- link model
 

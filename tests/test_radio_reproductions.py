@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from orchestrator.reproduce import registry, run_reproduction
-from orchestrator.reproductions.radio import (
+from commflock.orchestrator.reproduce import registry, run_reproduction
+from commflock.orchestrator.reproductions.radio import (
     decorrelation_lag,
     local_average_normalise,
     unbiased_autocorrelation,

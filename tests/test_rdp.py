@@ -1,4 +1,4 @@
-"""Tests of agents.rdp: the discounted Riccati step and relaxed value iteration (§3.3.3)."""
+"""Tests of commflock.agents.rdp: the discounted Riccati step and relaxed value iteration (§3.3.3)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
-from agents.rdp import (
+from commflock.agents.rdp import (
     RDPResult,
     brute_force_value,
     criterion_ratios,
@@ -17,7 +17,7 @@ from agents.rdp import (
     riccati_step,
     value,
 )
-from agents.tracking import THESIS_PARAMS, hybrid_model
+from commflock.agents.tracking import THESIS_PARAMS, hybrid_model
 
 LAM = 0.9
 

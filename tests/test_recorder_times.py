@@ -5,8 +5,8 @@ import msgspec
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from bus.messages import Sense, WorldState, encode
-from orchestrator.recorder import _checked, _times
+from commflock.bus.messages import Sense, WorldState, encode
+from commflock.orchestrator.recorder import _checked, _times
 from test_messages import EXAMPLES
 
 

@@ -6,7 +6,7 @@ import sys
 import pytest
 from PIL import Image
 
-from bus.scenario import parse_scenario
+from commflock.bus.scenario import parse_scenario
 from common import run
 
 pytestmark = pytest.mark.integration
@@ -27,7 +27,7 @@ def test_render_png_gif_radio_and_plots(tmp_path):
     for out, extra in ((tmp_path / "final.png", ["--radio", "--plots", "rssi,distances,mode,buffer,lag"]),
                        (tmp_path / "anim.gif", ["--max-frames", "10"]),
                        (tmp_path / "anim.mp4", ["--max-frames", "10"])):
-        proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "render", str(log), "--out", str(out),
+        proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "render", str(log), "--out", str(out),
                                *extra], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
         if out.suffix == ".mp4":
@@ -37,6 +37,6 @@ def test_render_png_gif_radio_and_plots(tmp_path):
     assert Image.open(tmp_path / "anim.gif").n_frames == 10
     for name in ("rssi", "distances", "mode", "buffer", "lag"):
         assert (tmp_path / f"{name}.png").stat().st_size > 5000
-    bad = subprocess.run([sys.executable, "-m", "orchestrator.cli", "render", str(log), "--out",
+    bad = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "render", str(log), "--out",
                           str(tmp_path / "x.png"), "--plots", "nonsense"], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown series" in bad.stderr and "Traceback" not in bad.stderr

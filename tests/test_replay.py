@@ -9,12 +9,12 @@ import pytest
 import zenoh
 from msgspec.structs import replace
 
-from bus.log import LogWriter, read_log
-from bus.messages import Status, decode_as, encode
-from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+from commflock.bus.log import LogWriter, read_log
+from commflock.bus.messages import Status, decode_as, encode
+from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
 from common import run
-from orchestrator.inspect_log import inspect_log
-from orchestrator.replay import check_log, replay_log
+from commflock.orchestrator.inspect_log import inspect_log
+from commflock.orchestrator.replay import check_log, replay_log
 
 pytestmark = pytest.mark.integration
 
@@ -55,7 +55,7 @@ def test_a_status_lost_in_transport_is_counted_not_a_mismatch(crossing_run, tmp_
     assert report.ok, report.mismatches
     assert report.lost == 3
     assert report.steps == 10 * 51  # the lost steps were placed and re-executed too
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "replay", str(lossy), "--check"],
+    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "replay", str(lossy), "--check"],
                           capture_output=True, text=True)
     assert proc.returncode == 0 and "3 status(es) lost in transport" in proc.stdout
 
@@ -89,7 +89,7 @@ def test_tampered_command_is_caught(crossing_run, tmp_path):
     report = check_log(tampered)
     assert not report.ok
     assert [(m.agent, m.k, m.what) for m in report.mismatches] == [(3, 20, "cmd")]
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "replay", str(tampered), "--check"],
+    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "replay", str(tampered), "--check"],
                           capture_output=True, text=True)
     assert proc.returncode == 1 and "agent 3: first mismatch at tick 20" in proc.stdout
 
@@ -99,7 +99,7 @@ def test_inspect(crossing_run):
     info = inspect_log(log)
     assert info["ticks"] == 51 and info["agents"] == 10 and not info["truncated"]
     assert info["keys"][f"commflock/{result.run}/world/state"]["count"] == 51
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "inspect", str(log), "--json"],
+    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "inspect", str(log), "--json"],
                           capture_output=True, text=True)
     assert json.loads(proc.stdout)["messages"] == info["messages"]
 

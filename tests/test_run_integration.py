@@ -8,10 +8,10 @@ import threading
 
 import pytest
 
-from bus import keys
-from bus.log import read_log
-from bus.messages import Clock, Status, decode_as
-from bus.session import free_loopback_endpoint
+from commflock.bus import keys
+from commflock.bus.log import read_log
+from commflock.bus.messages import Clock, Status, decode_as
+from commflock.bus.session import free_loopback_endpoint
 from common import open_client, processes_of_run, read_trajectories, run, small_scenario
 
 pytestmark = pytest.mark.integration
@@ -43,7 +43,7 @@ def test_six_agents_fifty_ticks(tmp_path):
 def test_cli_run_reports_launch_from_the_commands_start(tmp_path):
     """launch_s counts from the process's creation: the interpreter and imports included."""
     done = subprocess.run(
-        [sys.executable, "-m", "orchestrator.cli", "run", "hold", "--duration", "0.5", "--quiet",
+        [sys.executable, "-m", "commflock.orchestrator.cli", "run", "hold", "--duration", "0.5", "--quiet",
          "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -80,7 +80,7 @@ def test_interrupted_run_leaves_nothing_behind(tmp_path, signum):
     endpoint = free_loopback_endpoint()
     run_name = f"stopme-{signum}"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "run", "hold", "--duration", "300", "--quiet",
+        [sys.executable, "-m", "commflock.orchestrator.cli", "run", "hold", "--duration", "300", "--quiet",
          "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
     )
@@ -116,7 +116,7 @@ def test_sigkilled_orchestrator_takes_the_swarm_with_it(tmp_path):
     endpoint = free_loopback_endpoint()
     run_name = "killed-orchestrator"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "run", "hold", "--duration", "300", "--realtime", "--quiet",
+        [sys.executable, "-m", "commflock.orchestrator.cli", "run", "hold", "--duration", "300", "--realtime", "--quiet",
          "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )
@@ -138,7 +138,7 @@ def test_sigkilled_orchestrator_takes_the_swarm_with_it(tmp_path):
 def test_the_router_takes_another_port_when_the_free_one_is_taken(monkeypatch):
     import socket
 
-    import orchestrator.run as run_module
+    import commflock.orchestrator.run as run_module
 
     held = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     held.bind(("127.0.0.1", 0))

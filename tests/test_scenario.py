@@ -7,9 +7,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from bus.errors import ScenarioError
-from bus.scenario import load_scenario_file, scenario_from_dict, start_positions
-from orchestrator.scenarios import builtin_names, resolve_scenario
+from commflock.bus.errors import ScenarioError
+from commflock.bus.scenario import load_scenario_file, scenario_from_dict, start_positions
+from commflock.orchestrator.scenarios import builtin_names, resolve_scenario
 
 VALID = """
 name = "ok"
@@ -84,11 +84,11 @@ def test_overrides():
 def test_cli_reports_error_without_traceback(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text(VALID.replace("count = 3", "count = -2"))
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "validate", str(path)],
+    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "validate", str(path)],
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "groups[0].count" in proc.stderr and "Traceback" not in proc.stderr
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", "no-such-scenario"],
+    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "run", "no-such-scenario"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "built-in" in proc.stderr and "Traceback" not in proc.stderr
 

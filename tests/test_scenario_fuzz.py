@@ -4,8 +4,8 @@ import tomllib
 
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from bus.errors import ScenarioError
-from bus.scenario import parse_scenario, start_positions
+from commflock.bus.errors import ScenarioError
+from commflock.bus.scenario import parse_scenario, start_positions
 
 values = st.recursive(
     st.none() | st.booleans() | st.integers(-5, 50) | st.floats(-100, 100) | st.just(float("nan"))

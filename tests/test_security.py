@@ -1,6 +1,6 @@
 """Security for deployments across machines: TLS, logins and the run's access control.
 
-Real zenoh sessions on loopback. A router enforces the policy of ``bus.security``; the
+Real zenoh sessions on loopback. A router enforces the policy of ``commflock.bus.security``; the
 world's identity subscribes; agents 3 and 4 connect as clients. Every "must not arrive"
 check is ordered: the forbidden message is sent first, then a permitted sentinel on the
 same session, and the check runs once the sentinel has arrived (zenoh keeps one
@@ -19,10 +19,10 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from bus import keys
-from bus.errors import CommflockError
-from bus.pki import make_throwaway_pki, openssl_available
-from bus.security import (
+from commflock.bus import keys
+from commflock.bus.errors import CommflockError
+from commflock.bus.pki import make_throwaway_pki, openssl_available
+from commflock.bus.security import (
     access_control_policy,
     access_control_settings,
     merge_settings,
@@ -32,8 +32,8 @@ from bus.security import (
     usrpwd_router_settings,
     write_usrpwd_dictionary,
 )
-from bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-from orchestrator.security_setup import SecurityOptions, client_setup, router_setup
+from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+from commflock.orchestrator.security_setup import SecurityOptions, client_setup, router_setup
 
 RUN = "sec-1"
 WAIT_S = 20.0  # bounded waits for what must arrive (only a failure waits this long)
@@ -444,7 +444,7 @@ def test_cli_router_enforces_the_policy(pki, dictionary, tmp_path):
     main = pki[0]
     endpoint = free_loopback_endpoint().replace("tcp/", "tls/")
     router = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "router", "--listen", endpoint,
+        [sys.executable, "-m", "commflock.orchestrator.cli", "router", "--listen", endpoint,
          "--tls-ca", str(main.ca.cert), "--tls-cert", str(main["router"].cert), "--tls-key", str(main["router"].key),
          "--usrpwd-dict", str(dictionary), "--acl-run", RUN, "--acl-agents", "3-4"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[1])
@@ -485,7 +485,7 @@ def test_cli_router_enforces_the_policy(pki, dictionary, tmp_path):
 
 
 def _cli(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *args], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[1])
 
 
@@ -495,10 +495,10 @@ def test_secure_two_site_run(pki, dictionary, tmp_path):
     router at A with mTLS, site B's router with mTLS + logins + access control (certificate
     and login must both name the agent) linked to it, agents 4 and 5 at B over mTLS with
     their logins: the run completes with every command of the remote agents."""
-    from bus.log import read_log
-    from bus.messages import Status, decode_as
+    from commflock.bus.log import read_log
+    from commflock.bus.messages import Status, decode_as
     from common import sites_scenario
-    from orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.run import RunOptions, run_scenario
 
     main = pki[0]
     run_name = "secure-sites"
@@ -548,7 +548,7 @@ def test_secure_two_site_run(pki, dictionary, tmp_path):
 def test_security_init_writes_what_the_commands_need(tmp_path):
     if not openssl_available():
         pytest.skip("openssl not installed")
-    from orchestrator.cli import main
+    from commflock.orchestrator.cli import main
 
     assert main(["security-init", str(tmp_path / "s"), "--agents", "4-5", "--sites", "site-a,site-b"]) == 0
     s = tmp_path / "s"

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from bus.errors import CommflockError
-from bus.session import DEFAULT_LEASE_MS, BusConfig, default_lease_ms, zenoh_config
+from commflock.bus.errors import CommflockError
+from commflock.bus.session import DEFAULT_LEASE_MS, BusConfig, default_lease_ms, zenoh_config
 
 
 def test_the_default_lease_and_the_environment(monkeypatch):
@@ -28,7 +28,7 @@ def test_a_bad_lease_is_named(monkeypatch, text, problem):
 
 
 def test_the_cli_refuses_a_bad_lease_without_a_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", "hold", "--out", str(tmp_path), "--quiet"],
+    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "run", "hold", "--out", str(tmp_path), "--quiet"],
                           capture_output=True, text=True, env={**os.environ, "COMMFLOCK_LEASE_MS": "x"},
                           timeout=120)
     assert proc.returncode == 2

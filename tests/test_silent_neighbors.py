@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 from shapely.geometry import Point, box
 
-from agents.behavior import Observation
-from agents.flocking import FlockingParams, flocking_step
-from agents.flocking_behavior import FlockingMemory, remembered_silent
-from agents.navigation import NavigationFunction
-from agents.process import make_behavior
-from agents.visibility import ObstacleMap
-from bus.messages import Status
-from bus.scenario import parse_scenario
-from world.physics import CMD_BRAKE
-from world.process import WorldLoop
+from commflock.agents.behavior import Observation
+from commflock.agents.flocking import FlockingParams, flocking_step
+from commflock.agents.flocking_behavior import FlockingMemory, remembered_silent
+from commflock.agents.navigation import NavigationFunction
+from commflock.agents.process import make_behavior
+from commflock.agents.visibility import ObstacleMap
+from commflock.bus.messages import Status
+from commflock.bus.scenario import parse_scenario
+from commflock.world.physics import CMD_BRAKE
+from commflock.world.process import WorldLoop
 
 # A wall across the field with one gap (x in [4.7, 5.3]) that a dead body will block.
 WALLS = [[[0.0, 4.8], [4.7, 4.8], [4.7, 5.2], [0.0, 5.2]], [[5.3, 4.8], [10.0, 4.8], [10.0, 5.2], [5.3, 5.2]]]

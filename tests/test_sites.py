@@ -5,12 +5,12 @@ import sys
 
 import pytest
 
-from bus import keys
-from bus.log import read_log
-from bus.messages import Status, decode_as
-from bus.session import free_loopback_endpoint
+from commflock.bus import keys
+from commflock.bus.log import read_log
+from commflock.bus.messages import Status, decode_as
+from commflock.bus.session import free_loopback_endpoint
 from common import sites_scenario
-from orchestrator.run import RunOptions, run_scenario
+from commflock.orchestrator.run import RunOptions, run_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -20,10 +20,10 @@ def test_remote_agents_join_through_a_second_router(tmp_path):
     site_b = free_loopback_endpoint()
     scenario, scenario_file = sites_scenario(tmp_path)
     run_name = "two-sites"
-    procs = [subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "router", "--listen", site_b,
+    procs = [subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", "router", "--listen", site_b,
                                "--connect", site_a], stdout=subprocess.PIPE, stderr=subprocess.PIPE)]
     for agent in (4, 5):
-        procs.append(subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "agent", "--connect", site_b,
+        procs.append(subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", "agent", "--connect", site_b,
                                        "--run", run_name, "--id", str(agent), "--scenario", str(scenario_file)],
                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE))
     try:

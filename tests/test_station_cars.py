@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, Polygon
 
-from agents.behavior import AgentContext, Observation
-from agents.station import StationInputs, StationParams, StationState, station_step
-from agents.station_behavior import RUN_ON_SLACK_M, Station
-from agents.twolevel import TwoLevel, brake_claim, claim_reach, vehicle_model
-from agents.vehicles import PoseState
-from bus.errors import ScenarioError
-from bus.messages import Link
-from bus.scenario import parse_scenario
+from commflock.agents.behavior import AgentContext, Observation
+from commflock.agents.station import StationInputs, StationParams, StationState, station_step
+from commflock.agents.station_behavior import RUN_ON_SLACK_M, Station
+from commflock.agents.twolevel import TwoLevel, brake_claim, claim_reach, vehicle_model
+from commflock.agents.vehicles import PoseState
+from commflock.bus.errors import ScenarioError
+from commflock.bus.messages import Link
+from commflock.bus.scenario import parse_scenario
 
 CAR = {"length_m": 0.3, "width_m": 0.15, "wheelbase_m": 0.2, "delta_max_rad": 0.6}
 STATION = {"n_samples": 9, "spacing_m": 0.3, "allowed_deviation_m": 1.2, "pattern": "circle", "strategy": "best"}

@@ -9,12 +9,12 @@ import math
 
 import pytest
 
-from bus.log import read_log
-from bus.messages import Status
+from commflock.bus.log import read_log
+from commflock.bus.messages import Status
 from common import processes_of_run, run
-from orchestrator.checks import footprint_report
-from orchestrator.replay import check_log
-from orchestrator.summary import world_states
+from commflock.orchestrator.checks import footprint_report
+from commflock.orchestrator.replay import check_log
+from commflock.orchestrator.summary import world_states
 
 pytestmark = pytest.mark.integration
 

@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from orchestrator.checks import footprint_report
-from orchestrator.replay import check_log
-from orchestrator.reproductions.track_runs import run_policy
+from commflock.orchestrator.checks import footprint_report
+from commflock.orchestrator.replay import check_log
+from commflock.orchestrator.reproductions.track_runs import run_policy
 
 pytestmark = pytest.mark.integration
 

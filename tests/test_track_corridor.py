@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
-from agents.process import make_behavior
-from agents.track_behavior import Track, corridor, reference_points, reference_pose
-from agents.twolevel import TwoLevel
-from bus.scenario import parse_scenario
-from orchestrator.scenarios import resolve_scenario
+from commflock.agents.process import make_behavior
+from commflock.agents.track_behavior import Track, corridor, reference_points, reference_pose
+from commflock.agents.twolevel import TwoLevel
+from commflock.bus.scenario import parse_scenario
+from commflock.orchestrator.scenarios import resolve_scenario
 
 CAR = box(-0.3, -0.4, 1.3, 0.4)        # a 1.6 x 0.8 m footprint, rear axle at the origin
 

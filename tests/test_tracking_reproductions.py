@@ -7,13 +7,13 @@ import json
 
 import pytest
 
-from agents.tracking import TrackingParams
-from orchestrator.reproduce import registry, run_reproduction
+from commflock.agents.tracking import TrackingParams
+from commflock.orchestrator.reproduce import registry, run_reproduction
 
 
 @pytest.fixture()
 def quick(monkeypatch, tmp_path):
-    from orchestrator.reproductions import tracking as repro
+    from commflock.orchestrator.reproductions import tracking as repro
 
     monkeypatch.setattr(repro, "PARAMS", TrackingParams(iterations=20))
     monkeypatch.setattr(repro, "CACHE_DIR", tmp_path / "cache")

@@ -20,11 +20,11 @@ import pytest
 import shapely
 from shapely.geometry import Polygon
 
-from agents.behavior import AgentContext, Observation
-from agents.twolevel import TwoLevel, brake_claim, claim_growth, claim_radius, neighbour_claim
-from agents.vehicles import DynamicCar, KinematicCar, footprint_margin
-from bus.scenario import parse_scenario
-from world.physics import World
+from commflock.agents.behavior import AgentContext, Observation
+from commflock.agents.twolevel import TwoLevel, brake_claim, claim_growth, claim_radius, neighbour_claim
+from commflock.agents.vehicles import DynamicCar, KinematicCar, footprint_margin
+from commflock.bus.scenario import parse_scenario
+from commflock.world.physics import World
 
 from test_twolevel_fallback import _Box     # a high level whose W is a fixed box
 

@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
-from bus.errors import CommflockError
-from bus.session import free_loopback_endpoint
-from orchestrator.watch import WatchOptions, watch_run
+from commflock.bus.errors import CommflockError
+from commflock.bus.session import free_loopback_endpoint
+from commflock.orchestrator.watch import WatchOptions, watch_run
 
 pytestmark = pytest.mark.integration
 
@@ -38,7 +38,7 @@ def _wait_for(predicate, timeout_s, what):
 
 
 def _cli(*args):
-    return [sys.executable, "-m", "orchestrator.cli", *args]
+    return [sys.executable, "-m", "commflock.orchestrator.cli", *args]
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ callbacks. That count, not anything an agent says of itself, is the safety figur
 
 Uneven ground (the scenario's ``[world.ground_noise]``, off by default): each tick every
 body that moves gets a random disturbance of its position and heading, a random walk in
-the distance it drives (:class:`bus.scenario.GroundNoiseSpec`), applied as an extra
+the distance it drives (:class:`commflock.bus.scenario.GroundNoiseSpec`), applied as an extra
 velocity of the drive over the tick -- so contacts still win and a disturbed body pushes
 rather than jumps. The draws of tick k come from a numpy Generator seeded with the
 scenario's seed and k, so a run is reproducible and a restarted world draws the same.
@@ -26,7 +26,7 @@ import shapely
 from scipy.spatial import cKDTree
 from shapely.geometry import Point, Polygon, box
 
-from bus.scenario import Scenario
+from commflock.bus.scenario import Scenario
 
 __all__ = ["BodySpec", "World", "body_specs", "CMD_BRAKE"]
 

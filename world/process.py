@@ -20,14 +20,14 @@ import numpy as np
 import zenoh
 from scipy.spatial import cKDTree
 
-from bus import keys
-from bus.messages import Clock, Control, RejectCounter, Sense, Status, WorldState
-from bus.scenario import Scenario, scenario_from_dict, start_positions
-from bus.proc import become_process, publish_stats
-from bus.publish import SequencedPublishers
-from bus.session import BusConfig, zenoh_config
-from world.physics import CMD_BRAKE, World
-from world.sensing import neighbor_lists
+from commflock.bus import keys
+from commflock.bus.messages import Clock, Control, RejectCounter, Sense, Status, WorldState
+from commflock.bus.scenario import Scenario, scenario_from_dict, start_positions
+from commflock.bus.proc import become_process, publish_stats
+from commflock.bus.publish import SequencedPublishers
+from commflock.bus.session import BusConfig, zenoh_config
+from commflock.world.physics import CMD_BRAKE, World
+from commflock.world.sensing import neighbor_lists
 
 __all__ = ["main", "WorldLoop"]
 

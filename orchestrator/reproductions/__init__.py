@@ -1,1 +1,1 @@
-"""Reproductions of the thesis's figures, one module per topic (see orchestrator.reproduce)."""
+"""Reproductions of the thesis's figures, one module per topic (see commflock.orchestrator.reproduce)."""

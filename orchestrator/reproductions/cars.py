@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.checks import footprint_report
-from orchestrator.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
-from orchestrator.reproduce import ReproductionResult, register
+from commflock.orchestrator.checks import footprint_report
+from commflock.orchestrator.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
+from commflock.orchestrator.reproduce import ReproductionResult, register
 
 __all__ = ["run_cars", "car_figures"]
 
@@ -20,8 +20,8 @@ def run_cars(name: str, out_dir: Path, **overrides) -> dict:
     region (not only the first few reported); ``goal_reached_s`` is the first time every
     car is within the goal radius, None when that never happened in the run.
     """
-    from orchestrator.run import RunOptions, run_scenario
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     scenario = resolve_scenario(name).with_overrides(**overrides)
     summary = run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True)).summary
@@ -86,7 +86,7 @@ def _arrival_verdict(m: dict, thesis_s: float) -> str:
 
 
 def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
-    from orchestrator.render import render_log
+    from commflock.orchestrator.render import render_log
 
     render_log(Path(m["log"]), out_dir / f"{rid}.png")
 

@@ -8,21 +8,21 @@ from typing import Any
 
 import numpy as np
 
-from bus.scenario import Scenario
-from orchestrator.flock_metrics import (
+from commflock.bus.scenario import Scenario
+from commflock.orchestrator.flock_metrics import (
     convergence_tick,
     elongation,
     flocking_bound_violations,
     load_trajectories,
     nearest_neighbour_stats,
 )
-from orchestrator.reproduce import ReproductionResult, register
+from commflock.orchestrator.reproduce import ReproductionResult, register
 
 __all__ = ["run_and_measure"]
 
 
 def _run(scenario: Scenario, out_dir: Path) -> Path:
-    from orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.run import RunOptions, run_scenario
 
     run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True))
     return out_dir / "log.mcap"
@@ -54,15 +54,15 @@ def run_and_measure(scenario: Scenario, out_dir: Path) -> dict[str, Any]:
 
 
 def _snapshots(log: str, out_dir: Path, repro_id: str, title: str) -> None:
-    from orchestrator.navcache import navigation_for_log
-    from orchestrator.render import render_snapshots
+    from commflock.orchestrator.navcache import navigation_for_log
+    from commflock.orchestrator.render import render_snapshots
 
     render_snapshots(Path(log), out_dir / f"{repro_id}.png", nav=navigation_for_log(Path(log)), title=title)
 
 
 def _course(repro_id: str, out_dir: Path, *, against: str | None = None) -> ReproductionResult:
     """Run a Fig. 4.7-course scenario; with ``against``, compare with that run (same out dir)."""
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     scenario = resolve_scenario(repro_id)
     m = run_and_measure(scenario, out_dir / f"{repro_id}-run")
@@ -124,7 +124,7 @@ def fig4_8(out_dir: Path) -> ReproductionResult:
 
 
 def _field(repro_id: str, out_dir: Path) -> dict[str, Any]:
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     scenario = resolve_scenario(repro_id)
     m = run_and_measure(scenario, out_dir / f"{repro_id}-run")
@@ -180,7 +180,7 @@ def _with_yielding(scenario: Scenario, flag: bool) -> Scenario:
           thesis="Two agents whose NF is less than ε above that at the corner both stop moving (Fig. 4.6a); "
                  "with the yielding variant one gives way and both pass.")
 def fig4_6(out_dir: Path) -> ReproductionResult:
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     base = resolve_scenario("fig4.6")
     wall_top = max(y for o in base.world.obstacles for _, y in o.polygon)
@@ -216,8 +216,8 @@ def yielding(out_dir: Path) -> ReproductionResult:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from orchestrator.reproduce import save_figure
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.reproduce import save_figure
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     results = {}
     fig, ax = plt.subplots(figsize=(6, 3.5))

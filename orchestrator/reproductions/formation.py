@@ -1,7 +1,7 @@
 """Reproductions of Voronoi formation control, thesis §4.4 (Algorithm 3).
 
 * ``thm4.4.2``: the Jacobian of the closed-loop map (4.12) at the 10-agent formation
-  ``x*`` of Fig. 4.11b — central differences of :func:`agents.formation.formation_map`,
+  ``x*`` of Fig. 4.11b — central differences of :func:`commflock.agents.formation.formation_map`,
   checked against the complex-step derivative of the closed form (4.12)-(4.13) — its
   eigenvalues and how the unit ones relate to rigid motions.
 * ``fig4.12``: the one-step field ``u_7(q_7)`` of a perturbed centre agent among six fixed
@@ -25,8 +25,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from agents.delaunay import voronoi_neighbourhood  # noqa: E402
-from agents.formation import (  # noqa: E402
+from commflock.agents.delaunay import voronoi_neighbourhood  # noqa: E402
+from commflock.agents.formation import (  # noqa: E402
     HORIZON,
     LATTICE_COUNTS,
     THESIS_NOISE,
@@ -34,7 +34,7 @@ from agents.formation import (  # noqa: E402
     is_hexagonal_lattice_formation,
     linear_weight,
 )
-from agents.formation_analysis import (  # noqa: E402
+from commflock.agents.formation_analysis import (  # noqa: E402
     PRINTED_TRIPLES,
     centre_agent_field,
     closed_form_map,
@@ -50,7 +50,7 @@ from agents.formation_analysis import (  # noqa: E402
     six_neighbours,
     thesis_x_star,
 )
-from orchestrator.reproduce import ReproductionResult, register, save_figure  # noqa: E402
+from commflock.orchestrator.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 
 __all__ = ["lattice_state", "steering_schedule"]
 

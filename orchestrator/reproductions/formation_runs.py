@@ -7,17 +7,17 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.distance import pdist
 
-from agents.formation import hexagonal_lattice_defects
-from orchestrator.flock_metrics import load_trajectories
-from orchestrator.reproduce import ReproductionResult, register
+from commflock.agents.formation import hexagonal_lattice_defects
+from commflock.orchestrator.flock_metrics import load_trajectories
+from commflock.orchestrator.reproduce import ReproductionResult, register
 
 __all__ = ["run_formation"]
 
 
 def run_formation(name: str, out_dir: Path, **overrides) -> dict:
     """Run a built-in formation scenario; measure contacts, separations and lattice defects."""
-    from orchestrator.run import RunOptions, run_scenario
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     scenario = resolve_scenario(name).with_overrides(**overrides)
     run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True))
@@ -43,8 +43,8 @@ def run_formation(name: str, out_dir: Path, **overrides) -> dict:
           thesis="The linear weight (4.14), its slope turned over time, steers a 29-agent formation around "
                  "obstacles in about 160 iterations, with control noise (4.15); no collisions (Thm. 4.4.1).")
 def fig4_14(out_dir: Path) -> ReproductionResult:
-    from orchestrator.navcache import navigation_for_log  # noqa: F401  (no goal: no contours)
-    from orchestrator.render import render_snapshots
+    from commflock.orchestrator.navcache import navigation_for_log  # noqa: F401  (no goal: no contours)
+    from commflock.orchestrator.render import render_snapshots
 
     m = run_formation("fig4.14", out_dir / "fig4.14-run")
     render_snapshots(Path(m["log"]), out_dir / "fig4.14.png", ticks=[0, 50, 100, 160],

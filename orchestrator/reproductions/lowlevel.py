@@ -4,8 +4,8 @@ Three scenarios with the dynamic car of §4.5.2 (acceleration input, bounded spe
 (a) room to turn: minimum-radius turn at a slow speed, then straight ahead faster;
 (b) a safe region W (dashed) that the direct turn would leave, so the car manoeuvres
 inside it; (c) a waypoint inside the minimum turning circle, so the car reverses before
-driving ahead. Each run is simulated with :func:`agents.lowlevel.lowlevel_step` and the
-exact model :meth:`agents.vehicles.DynamicCar.step`; the footprint's margin to W's
+driving ahead. Each run is simulated with :func:`commflock.agents.lowlevel.lowlevel_step` and the
+exact model :meth:`commflock.agents.vehicles.DynamicCar.step`; the footprint's margin to W's
 boundary is measured at every physics sub-step.
 """
 
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from shapely.geometry import Polygon, box
 
-from agents.lowlevel import (
+from commflock.agents.lowlevel import (
     LowLevelParams,
     Segment,
     initial_state,
@@ -25,8 +25,8 @@ from agents.lowlevel import (
     sample_path,
     turn_then_straight,
 )
-from agents.vehicles import DynamicCar, PoseState, footprint_margin, swept_violation
-from orchestrator.reproduce import ReproductionResult, register, save_figure
+from commflock.agents.vehicles import DynamicCar, PoseState, footprint_margin, swept_violation
+from commflock.orchestrator.reproduce import ReproductionResult, register, save_figure
 
 __all__ = ["CAR", "SCENARIOS", "simulate", "direct_turn", "run"]
 

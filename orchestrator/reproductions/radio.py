@@ -3,7 +3,7 @@
 The thesis's measurements (a CC2420 radio on a robot, a TMote base station) are
 replaced by the models of :mod:`radio`: the path loss from a base station a few metres
 away, a static realisation of the ``lab`` or ``corridor`` environment
-(:mod:`radio.environments`), and the CC2420 receiver (whole-dB RSSI, noise, four packets
+(:mod:`commflock.radio.environments`), and the CC2420 receiver (whole-dB RSSI, noise, four packets
 averaged per sample). The analysis is the thesis's: the unbiased autocorrelation estimate
 of §2.4.3 over 200-sample series at 1 cm, the decorrelation distance where the estimates
 reach the noise floor, histograms of widely spaced samples normalised by the local
@@ -29,8 +29,8 @@ import numpy as np  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from orchestrator.reproduce import ReproductionResult, register, save_figure  # noqa: E402
-from radio.channel import (  # noqa: E402
+from commflock.orchestrator.reproduce import ReproductionResult, register, save_figure  # noqa: E402
+from commflock.radio.channel import (  # noqa: E402
     GainField,
     MultipathField,
     j0_squared,
@@ -38,9 +38,9 @@ from radio.channel import (  # noqa: E402
     rayleigh_db_cdf,
     rayleigh_db_pdf,
 )
-from radio.environments import PRESETS, make_field  # noqa: E402
-from radio.link import LinkBudget, effective_rate_bps, packet_reception_ratio  # noqa: E402
-from radio.receiver import Receiver  # noqa: E402
+from commflock.radio.environments import PRESETS, make_field  # noqa: E402
+from commflock.radio.link import LinkBudget, effective_rate_bps, packet_reception_ratio  # noqa: E402
+from commflock.radio.receiver import Receiver  # noqa: E402
 
 __all__ = [
     "decorrelation_lag",

@@ -4,12 +4,12 @@ Figures 3.4 and 3.5 (Problem A for real environments): the thesis estimates the 
 the gain of one sample over the local average from 400 independent RSS samples (lab
 room, 10 cm apart; corridor, 15 cm apart) and plots ``Prob(G, N) = 1 - Ĉ(G)**N``. Here
 the measurements are replaced by static realisations of the ``lab`` and ``corridor``
-environments of :mod:`radio.environments` (``make_field(name, seed=...)``), sampled on
+environments of :mod:`commflock.radio.environments` (``make_field(name, seed=...)``), sampled on
 patches of 400 points at the thesis's spacing, ten realisations per environment; each
 patch's gains are taken over its own local average (the mean of its dB values, see
-:mod:`agents.sampling`) and the ten patches pooled into one Ĉ.
+:mod:`commflock.agents.sampling`) and the ten patches pooled into one Ĉ.
 
-Figure 3.15: the MICA2 effective rate against the SNR (:func:`radio.link.effective_rate_bps`)
+Figure 3.15: the MICA2 effective rate against the SNR (:func:`commflock.radio.link.effective_rate_bps`)
 with the thesis's example of a 10 kbyte (80,000 bit) camera image at 7 dB and at 10 dB.
 """
 
@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from agents.sampling import (  # noqa: E402
+from commflock.agents.sampling import (  # noqa: E402
     RAYLEIGH_DB_MEAN_OFFSET_DB,
     circle_radius,
     empirical_gain_cdf,
@@ -33,9 +33,9 @@ from agents.sampling import (  # noqa: E402
     probability_of_gain,
     samples_needed,
 )
-from orchestrator.reproduce import ReproductionResult, register, save_figure  # noqa: E402
-from radio.environments import make_field  # noqa: E402
-from radio.link import effective_rate_bps  # noqa: E402
+from commflock.orchestrator.reproduce import ReproductionResult, register, save_figure  # noqa: E402
+from commflock.radio.environments import make_field  # noqa: E402
+from commflock.radio.link import effective_rate_bps  # noqa: E402
 
 __all__ = ["environment_gains_db"]
 
@@ -64,7 +64,7 @@ def environment_gains_db(
     Parameters
     ----------
     environment : str
-        ``"lab"`` or ``"corridor"`` (a :mod:`radio.environments` preset).
+        ``"lab"`` or ``"corridor"`` (a :mod:`commflock.radio.environments` preset).
     spacing : float
         Sample spacing, metres (beyond the environment's decorrelation distance).
     seeds : tuple of int
@@ -196,7 +196,7 @@ _IMAGE_BITS = 10_000 * 8  # a 10 kbyte camera image
     "3 dB more gives 17.7 kbit/s and 4.5 s.",
 )
 def fig3_15(out_dir: Path) -> ReproductionResult:
-    """The effective rate of :func:`radio.link.effective_rate_bps`, with the thesis's example."""
+    """The effective rate of :func:`commflock.radio.link.effective_rate_bps`, with the thesis's example."""
     snr = np.linspace(0.0, 15.0, 301)
     rate = effective_rate_bps(snr)
     low, high = (float(effective_rate_bps(s)) for s in (7.0, 10.0))

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from bus.log import read_log
-from bus.messages import Link
-from bus.scenario import Scenario, parse_scenario
-from orchestrator.reproduce import ReproductionResult, register, save_figure
+from commflock.bus.log import read_log
+from commflock.bus.messages import Link
+from commflock.bus.scenario import Scenario, parse_scenario
+from commflock.orchestrator.reproduce import ReproductionResult, register, save_figure
 
 __all__ = ["station_scenario", "station_experiment"]
 
@@ -52,13 +52,13 @@ def station_scenario(behavior: str, *, trials: int, seed: int) -> Scenario:
 
 def _final_gains(scenario: Scenario, out_dir: Path) -> np.ndarray:
     """Final measured RSSI (mean of the last 10 ticks) minus the local average, per robot [dB]."""
-    from radio.process import RadioModel
+    from commflock.radio.process import RadioModel
 
     log = read_log(out_dir / "log.mcap")
     n = scenario.agent_count
     last_k = scenario.ticks
     model = RadioModel(scenario)
-    from orchestrator.summary import world_states
+    from commflock.orchestrator.summary import world_states
 
     final = np.array(world_states(log)[-1].poses)[:, :2]
     rng = np.random.default_rng(7)
@@ -77,7 +77,7 @@ def _final_gains(scenario: Scenario, out_dir: Path) -> np.ndarray:
 
 def station_experiment(out_dir: Path, *, trials: int = 20, seed: int = 11) -> dict[str, Any]:
     """Run both series over real processes; return the gains [dB] of each."""
-    from orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.run import RunOptions, run_scenario
 
     results = {}
     for behavior in ("station", "hold"):

@@ -1,7 +1,7 @@
 """Communication-aware tracking over the real radio process (§3.3): RDP against naive policies.
 
 The RDP robot measures its link's capacities from the bytes the radio delivers and uses
-the controller table synthesised for the measured rates (:mod:`agents.track_behavior`);
+the controller table synthesised for the measured rates (:mod:`commflock.agents.track_behavior`);
 :func:`verdict` checks the thesis's claims on the logs, one by one.
 """
 
@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bus.log import read_log
-from bus.messages import BaseReceived, Status
-from orchestrator.reproduce import ReproductionResult, register, save_figure
+from commflock.bus.log import read_log
+from commflock.bus.messages import BaseReceived, Status
+from commflock.orchestrator.reproduce import ReproductionResult, register, save_figure
 
 __all__ = ["run_policy", "verdict"]
 
@@ -22,8 +22,8 @@ __all__ = ["run_policy", "verdict"]
 def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None, scenario: str = "track") -> dict:
     """Run the built-in ``scenario`` (``track``, or ``track-car``) with ``policy``; buffer,
     lag and stop figures."""
-    from orchestrator.run import RunOptions, run_scenario
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     base = resolve_scenario(scenario).with_overrides(duration_s=duration_s)
     group = base.groups[0]
@@ -103,7 +103,7 @@ def track_radio(out_dir: Path) -> ReproductionResult:
     axes[0].legend(fontsize=8)
     save_figure(fig, out_dir, "track-radio")
     figures = {p: {k: v for k, v in m.items() if k not in ("t", "buffer", "lag")} for p, m in runs.items()}
-    from orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
 
     rate_bps = float(resolve_scenario("track").groups[0].params["rate_bps"])
     ok, checks = verdict(figures, rate_bps)

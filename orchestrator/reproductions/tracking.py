@@ -3,7 +3,7 @@
 The controller is synthesised once with relaxed dynamic programming (Algorithm 1, with the
 parameters of §3.3.4: ``tau = 0.1 s``, ``k_v = 100``, ``R = 1``, ``Q = diag(1, 0, 1, 5, 0)``,
 ``alpha = 2``, ``lambda = 0.9``, 100 iterations) and cached on disk
-(:func:`agents.tracking.rdp_or_load`, keyed by a hash of the parameters), so the set runs
+(:func:`commflock.agents.tracking.rdp_or_load`, keyed by a hash of the parameters), so the set runs
 in the time of one synthesis. The buffer rates are ``r - c_s = -1`` and ``r - c_d = +1``:
 the thesis prints the opposite signs, which contradict its own model ``c_d < r < c_s``.
 The closed loop is simulated with 100 sub-steps per sample and the buffer clamped at 0.
@@ -20,8 +20,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from agents.rdp import RDPResult  # noqa: E402
-from agents.tracking import (  # noqa: E402
+from commflock.agents.rdp import RDPResult  # noqa: E402
+from commflock.agents.tracking import (  # noqa: E402
     DRIVE,
     STOP,
     THESIS_PARAMS,
@@ -31,7 +31,7 @@ from agents.tracking import (  # noqa: E402
     default_cache_dir,
     rdp_or_load,
 )
-from agents.tracking_sim import (  # noqa: E402
+from commflock.agents.tracking_sim import (  # noqa: E402
     Disturbances,
     SimResult,
     limit_cycle,
@@ -41,14 +41,14 @@ from agents.tracking_sim import (  # noqa: E402
     summarise,
     unicycle_path,
 )
-from orchestrator.reproduce import ReproductionResult, register, save_figure  # noqa: E402
+from commflock.orchestrator.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 
 __all__ = ["PARAMS", "CACHE_DIR", "POLICY", "synthesis"]
 
 PARAMS: TrackingParams = THESIS_PARAMS
 """Parameters of every reproduction here (tests may substitute fewer iterations)."""
 CACHE_DIR: Path | None = None
-"""Where the synthesised controller is cached; None: :func:`agents.tracking.default_cache_dir`."""
+"""Where the synthesised controller is cached; None: :func:`commflock.agents.tracking.default_cache_dir`."""
 POLICY = "thesis"
 """Controller derivation used in the figures (see :meth:`TrackingController.from_rdp`)."""
 
