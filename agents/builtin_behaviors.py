@@ -12,10 +12,10 @@ __all__ = ["BUILTIN", "register_all"]
 BUILTIN = {
     "hold": "commflock.agents.simple:Hold",
     "goto": "commflock.agents.simple:GoTo",
-    "station": "commflock.agents.station_behavior:Station",
-    "flocking": "commflock.agents.flocking_behavior:Flocking",
-    "formation": "commflock.agents.formation_behavior:Formation",
-    "track": "commflock.agents.track_behavior:Track",
+    "station": "commflock.agents.station.behavior:Station",
+    "flocking": "commflock.agents.flocking.behavior:Flocking",
+    "formation": "commflock.agents.formation.behavior:Formation",
+    "track": "commflock.agents.tracking.behavior:Track",
 }
 
 

@@ -21,7 +21,7 @@ import zenoh
 # Loaded (read from numba's cache, or compiled once) before the agent joins, wherever it
 # is started from: its users import it lazily (commflock.agents.lazy), and a first step that paid
 # for it would miss its deadline.
-import commflock.agents.flocking_kernels  # noqa: F401
+import commflock.agents.flocking.kernels  # noqa: F401
 from commflock.agents.behavior import Action, AgentContext, Observation, behavior_class
 from commflock.bus import keys
 from commflock.bus.messages import (
@@ -50,7 +50,7 @@ def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = No
     ctx = AgentContext(agent_id=agent_id, scenario=scenario, group=scenario.agent_group(agent_id),
                        cache_dir=cache_dir)
     behavior = behavior_class(ctx.group.behavior)(ctx)
-    from commflock.agents.twolevel import TwoLevel, needs_two_levels
+    from commflock.agents.vehicles.twolevel import TwoLevel, needs_two_levels
 
     drives_itself = getattr(behavior, "drives_itself", False)
     return TwoLevel(ctx, behavior) if needs_two_levels(ctx) and not drives_itself else behavior

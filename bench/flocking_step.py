@@ -2,7 +2,7 @@
 
 Prints, for 6, 12 and 24 neighbours (rings of a jittered hexagonal lattice at spacing d,
 all within R_max), with and without obstacles in view, the median time of
-:func:`commflock.agents.flocking.flocking_step`, and of the same step whose centroid is computed
+:func:`commflock.agents.flocking.step.flocking_step`, and of the same step whose centroid is computed
 the straightforward way of simple coverage-control examples: sample a square grid over
 the cell's bounding box, keep the points inside, and average them with weights φ. Two
 reference spacings are timed, each the coarsest d/2^k meeting an accuracy on every
@@ -10,7 +10,7 @@ configuration (errors against a grid of spacing d/2000): the 1e-3 d target ("ref
 and the error the quadrature actually achieves ("ref@equal"). Times are medians per
 call, wall clock and process CPU (CPU time is less affected by other load on a shared
 machine); ratios use CPU time. A last table gives the CPU median of the agent behavior's
-whole planning step, :meth:`commflock.agents.flocking_behavior.Flocking.step` (observation in,
+whole planning step, :meth:`commflock.agents.flocking.behavior.Flocking.step` (observation in,
 action with both status polygons out), on the same configurations.
 
 Run: ``.venv/bin/python bench/flocking_step.py [--repeats N]``
@@ -27,16 +27,16 @@ import shapely
 from shapely.geometry import Polygon, box
 
 from commflock.agents.behavior import AgentContext, Observation
-from commflock.agents.flocking import (
+from commflock.agents.flocking.step import (
     FlockingParams,
     constrained_waypoint,
     flocking_step,
     region_centroid,
     safe_region,
 )
-from commflock.agents.flocking_behavior import Flocking
-from commflock.agents.navigation import NavigationFunction
-from commflock.agents.visibility import ObstacleMap
+from commflock.agents.flocking.behavior import Flocking
+from commflock.agents.geometry.navigation import NavigationFunction
+from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.bus.scenario import parse_scenario
 
 BOUNDS = (0.0, 0.0, 20.0, 20.0)

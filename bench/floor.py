@@ -111,7 +111,7 @@ def floor_rtf(n: int, ticks: int, recorder: bool) -> float:
     import zenoh
 
     from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-    from commflock.orchestrator.launcher import Launcher
+    from commflock.orchestrator.runtime.launcher import Launcher
 
     ctx = Launcher().ctx  # commflock's own pre-loaded forkserver: one per process
     endpoint = free_loopback_endpoint()
@@ -141,7 +141,7 @@ def commflock_hold_rtf(n: int, ticks: int) -> float:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from scale import open_field
 
-    from commflock.orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_scenario(open_field(n, "hold", ticks * 0.1, seed=1),

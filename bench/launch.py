@@ -80,7 +80,7 @@ def _skeleton(n: int) -> None:
     import multiprocessing as mp
     import threading
 
-    from commflock.orchestrator.run import command_started
+    from commflock.orchestrator.runtime.run import command_started
 
     started = command_started()
     ctx = mp.get_context("forkserver")
@@ -96,7 +96,7 @@ def _skeleton(n: int) -> None:
 
     import launch  # this file, as the module the forkserver preloaded
 
-    from commflock.orchestrator.launcher import main_not_rerun
+    from commflock.orchestrator.runtime.launcher import main_not_rerun
 
     seen: set[str] = set()
     all_seen = threading.Event()

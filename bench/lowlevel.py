@@ -1,9 +1,9 @@
-"""Benchmark of the car low-level controller (commflock.agents.lowlevel, thesis §4.5.2, Fig. 4.18).
+"""Benchmark of the car low-level controller (commflock.agents.vehicles.lowlevel, thesis §4.5.2, Fig. 4.18).
 
 Measures, in one process and against the code before the fast containment check (loaded
 from git at ``--baseline-rev`` under other module names, so both run side by side):
 
-* a **full replan**: :func:`commflock.agents.lowlevel.lowlevel_step` from a fresh controller state
+* a **full replan**: :func:`commflock.agents.vehicles.lowlevel.lowlevel_step` from a fresh controller state
   (a new waypoint and a new W), median and p95 over ``--repeats`` runs per case;
 * a **steady tick**: every tick of a closed loop (the exact model, up to ``--ticks``
   ticks) that did not replan; ticks that replanned inside the loop are counted apart;
@@ -18,7 +18,7 @@ dt 0.1 s) in a hexagonal Voronoi cell of a d = 5 m formation (side 2.89 m) with 
 ahead (near, and 1.5 m: the front would leave the cell, so the car gets as close as it
 can), to the side, behind and inside the turning circle, also turned and with the car
 sticking out of its cell (W = cell ∪ own footprint, non-convex, as
-:meth:`commflock.agents.twolevel.TwoLevel._own_region` builds it); a narrow corridor; the three
+:meth:`commflock.agents.vehicles.twolevel.TwoLevel._own_region` builds it); a narrow corridor; the three
 Fig. 4.18 scenarios (dynamic car, dt 0.05 s).
 
 Usage::
@@ -44,15 +44,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from shapely.geometry import Polygon, box
 
-import commflock.agents.lowlevel as new_lowlevel
-import commflock.agents.vehicles as new_vehicles
+import commflock.agents.vehicles.lowlevel as new_lowlevel
+import commflock.agents.vehicles.models as new_vehicles
 
-#: the last commit of agents/lowlevel.py and agents/vehicles.py before the fast check
+#: the last commit of agents/lowlevel.py and agents/vehicles.py (their paths then) before the fast check
 BASELINE_REV = "d28ebc973dedb15bd41f80b238784e0bc6ac3d95"
 
 
 def load_baseline(rev: str) -> tuple[ModuleType, ModuleType]:
-    """``commflock.agents.vehicles`` and ``commflock.agents.lowlevel`` as of ``rev``, as separate modules."""
+    """``commflock.agents.vehicles.models`` and ``commflock.agents.vehicles.lowlevel`` as of ``rev``, as separate modules."""
 
     def source(path: str) -> str:
         return subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True,
@@ -116,7 +116,7 @@ def cases() -> list[Case]:
     corridor = box(-4.0, -1.3, 4.0, 1.3)
     out.append(Case("corridor behind", "corridor", False, (0.0, 0.0, 0.0), (-2.0, 0.3), corridor, 0.1))
     out.append(Case("corridor ahead", "corridor", False, (-2.0, 0.0, 0.0), (2.5, -0.6), corridor, 0.1))
-    from commflock.orchestrator.reproductions.lowlevel import DT as FIG_DT, SCENARIOS
+    from commflock.orchestrator.experiments.reproductions.lowlevel import DT as FIG_DT, SCENARIOS
 
     for name, (start, wp, region, _) in SCENARIOS.items():
         out.append(Case(f"fig4.18 {name}", "fig4.18", True, (start.x, start.y, start.theta), wp, region,

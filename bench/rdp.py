@@ -34,8 +34,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from commflock.agents.rdp import RDPResult, relaxed_value_iteration
-from commflock.agents.tracking import THESIS_PARAMS
+from commflock.agents.tracking.rdp import RDPResult, relaxed_value_iteration
+from commflock.agents.tracking.model import THESIS_PARAMS
 
 
 def _run(iterations: int, **options) -> tuple[float, float, RDPResult]:

@@ -24,7 +24,7 @@ import numpy as np
 from commflock.bus.log import read_log
 from commflock.bus.messages import MessageError, Status, WorldState, decode_as
 from commflock.bus.scenario import parse_scenario
-from commflock.orchestrator.run import RunOptions, run_scenario
+from commflock.orchestrator.runtime.run import RunOptions, run_scenario
 
 
 def open_field(n: int, behavior: str, duration_s: float, seed: int, radio: bool = False):

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from commflock.bus.scenario import parse_scenario
-from commflock.orchestrator.run import RunOptions, run_scenario
+from commflock.orchestrator.runtime.run import RunOptions, run_scenario
 
 
 def main() -> None:

@@ -61,7 +61,7 @@ class GroundNoiseSpec:
     """Uneven ground (thesis §4.5.2): random pose disturbances of every moving body.
 
     Standard deviations accumulated over one metre driven (a random walk in distance, as
-    :class:`commflock.agents.vehicles.GroundNoise`): ``position_std`` [m per sqrt(m)] on each axis,
+    :class:`commflock.agents.vehicles.models.GroundNoise`): ``position_std`` [m per sqrt(m)] on each axis,
     ``heading_std`` [rad per sqrt(m)]. Both 0 (the default): flat ground.
     """
 

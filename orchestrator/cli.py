@@ -248,7 +248,7 @@ def _add_security_args(p: argparse.ArgumentParser, *, router: bool) -> None:
 
 
 def _security_options(args: argparse.Namespace):
-    from commflock.orchestrator.security_setup import SecurityOptions, parse_ids, parse_names
+    from commflock.orchestrator.runtime.security_options import SecurityOptions, parse_ids, parse_names
 
     return SecurityOptions(
         tls_ca=args.tls_ca, tls_cert=args.tls_cert, tls_key=args.tls_key, user=args.user,
@@ -276,7 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     if args.command in _SWARM_COMMANDS:
-        from commflock.orchestrator.launcher import Launcher
+        from commflock.orchestrator.runtime.launcher import Launcher
 
         Launcher.warm_up()
     try:
@@ -295,7 +295,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from commflock.orchestrator.run import RunOptions, command_started, run_scenario
+    from commflock.orchestrator.runtime.run import RunOptions, command_started, run_scenario
     from commflock.orchestrator.scenarios import resolve_scenario
 
     started = command_started()
@@ -363,7 +363,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from commflock.orchestrator.reproduce import registry, run_reproduction
+    from commflock.orchestrator.experiments.reproduce import registry, run_reproduction
 
     reg = registry()
     if args.list or not args.ids:
@@ -380,7 +380,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             result = run_reproduction(reg[rid], args.out)
             print(f"{rid:12s} {result.verdict:10s} {result.note}")
             tick(len(ids))
-    from commflock.orchestrator.report import write_report
+    from commflock.orchestrator.experiments.report import write_report
 
     if args.ids == ["all"]:
         write_report(reg, args.out)
@@ -392,8 +392,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from commflock.orchestrator.scenarios import scenario_table
-    from commflock.orchestrator.sweep import parse_setting, plan_sweep, run_sweep
-    from commflock.orchestrator.sweep_table import sweep_summary, summary_line, table_cells, table_header, write_sweep
+    from commflock.orchestrator.experiments.sweep import parse_setting, plan_sweep, run_sweep
+    from commflock.orchestrator.experiments.sweep_table import sweep_summary, summary_line, table_cells, table_header, write_sweep
 
     settings = [parse_setting(text) for text in args.set]
     table, source = scenario_table(args.scenario)
@@ -433,7 +433,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_fault(args: argparse.Namespace) -> int:
-    from commflock.orchestrator.live import send_fault
+    from commflock.orchestrator.runtime.live import send_fault
 
     send_fault(args.run, args.action, args.target)
     print(f"asked run {args.run} to {args.action} {args.target}")
@@ -441,7 +441,7 @@ def _cmd_fault(args: argparse.Namespace) -> int:
 
 
 def _cmd_ps(args: argparse.Namespace) -> int:
-    from commflock.orchestrator.live import list_runs
+    from commflock.orchestrator.runtime.live import list_runs
 
     runs = list_runs()
     if not runs:
@@ -454,7 +454,7 @@ def _cmd_ps(args: argparse.Namespace) -> int:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from commflock.orchestrator.inspect_log import format_inspection, inspect_log
+    from commflock.orchestrator.logs.inspect_log import format_inspection, inspect_log
 
     info = inspect_log(args.log)
     print(json.dumps(info, indent=2) if args.json else format_inspection(info))
@@ -463,7 +463,7 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     from commflock.bus.session import BusConfig, free_loopback_endpoint, split_endpoints, zenoh_config
-    from commflock.orchestrator.replay import check_log, replay_log
+    from commflock.orchestrator.logs.replay import check_log, replay_log
 
     if args.check:
         report = check_log(args.log)
@@ -492,14 +492,14 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from commflock.orchestrator.render import render_log
+    from commflock.orchestrator.views.render import render_log
 
     with _progress_bar("rendering", quiet=args.out.suffix.lower() == ".png") as tick:
         out = render_log(args.log, args.out, nav=_navigation_for(args.log), max_frames=args.max_frames,
                          radio=args.radio, progress=tick)
     print(f"wrote {out}")
     if args.plots:
-        from commflock.orchestrator.plots import write_plots
+        from commflock.orchestrator.views.plots import write_plots
 
         series = [s.strip() for s in args.plots.split(",") if s.strip()]
         for path in write_plots(args.log, args.out.parent, series):
@@ -539,14 +539,14 @@ class _progress_bar:
 def _navigation_for(log: Path):
     """The run's navigation function for contours, if its scenario has a goal and flocking exists."""
     try:
-        from commflock.orchestrator.navcache import navigation_for_log
+        from commflock.orchestrator.views.navigation import navigation_for_log
     except ImportError:
         return None
     return navigation_for_log(log)
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from commflock.orchestrator.foxglove import export_foxglove
+    from commflock.orchestrator.views.foxglove import export_foxglove
 
     result = export_foxglove(args.log, args.foxglove)
     print(f"wrote {result.out}: {result.ticks} ticks of {result.agents} agents as foxglove.SceneUpdate on "
@@ -556,7 +556,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def _cmd_watch(args: argparse.Namespace) -> int:
     from commflock.bus.session import split_endpoints
-    from commflock.orchestrator.watch import WatchOptions, watch_run
+    from commflock.orchestrator.views.watch import WatchOptions, watch_run
 
     if not args.interval > 0:
         raise CommflockError(f"--interval must be > 0 seconds, got {args.interval}")
@@ -576,7 +576,7 @@ def _cmd_router(args: argparse.Namespace) -> int:
 
     from commflock.bus.session import BusConfig, split_endpoints, zenoh_config
 
-    from commflock.orchestrator.security_setup import router_setup
+    from commflock.orchestrator.runtime.security_options import router_setup
 
     listen, connect = split_endpoints(args.listen), split_endpoints(args.connect)
     setup = router_setup(_security_options(args), listen, connect)
@@ -611,7 +611,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     scenario = resolve_scenario(args.scenario).with_overrides(seed=args.seed, agents=args.agents)
     if not 0 <= args.id < scenario.agent_count:
         raise CommflockError(f"--id {args.id}: scenario {scenario.name!r} has agents 0..{scenario.agent_count - 1}")
-    from commflock.orchestrator.security_setup import client_setup
+    from commflock.orchestrator.runtime.security_options import client_setup
 
     connect = split_endpoints(args.connect)
     setup = client_setup(_security_options(args), connect)
@@ -632,7 +632,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
 
 
 def _cmd_security_init(args: argparse.Namespace) -> int:
-    from commflock.orchestrator.security_setup import parse_ids, parse_names, security_init
+    from commflock.orchestrator.runtime.security_options import parse_ids, parse_names, security_init
 
     agents = parse_ids(args.agents, "--agents")
     sites = parse_names(args.sites)
@@ -646,7 +646,7 @@ def _cmd_security_init(args: argparse.Namespace) -> int:
 def _cmd_steer(args: argparse.Namespace) -> int:
     import math
 
-    from commflock.orchestrator.live import send_heading
+    from commflock.orchestrator.runtime.live import send_heading
 
     alpha = math.radians(args.alpha) if args.degrees else args.alpha
     send_heading(args.run, alpha)

@@ -15,7 +15,7 @@ from commflock.bus import keys
 from commflock.bus.messages import Clock, decode_as
 from commflock.bus.scenario import Scenario, parse_scenario
 from commflock.bus.session import free_loopback_endpoint
-from commflock.orchestrator.run import RunOptions, RunResult, run_scenario
+from commflock.orchestrator.runtime.run import RunOptions, RunResult, run_scenario
 from commflock.orchestrator.scenarios import resolve_scenario
 
 

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-import commflock.orchestrator.run as run_module
+import commflock.orchestrator.runtime.run as run_module
 from commflock.bus import keys
 from commflock.bus.log import read_log
 from commflock.bus.messages import Status, decode_as

@@ -4,8 +4,8 @@ import pytest
 
 from commflock.bus.scenario import parse_scenario
 from common import run
-from commflock.orchestrator.checks import footprint_violations
-from commflock.orchestrator.replay import check_log
+from commflock.orchestrator.logs.checks import footprint_violations
+from commflock.orchestrator.logs.replay import check_log
 
 pytestmark = pytest.mark.integration
 
@@ -56,8 +56,8 @@ def _bridge(yielding: bool, seed: int):
 
 @pytest.mark.parametrize("yielding,seed", [(True, 1), (False, 2)])
 def test_dynamic_cars_cross_a_bridge_safely(tmp_path, yielding, seed):
-    from commflock.orchestrator.checks import footprint_report
-    from commflock.orchestrator.flock_metrics import convergence_tick, load_trajectories
+    from commflock.orchestrator.logs.checks import footprint_report
+    from commflock.orchestrator.logs.flock_metrics import convergence_tick, load_trajectories
 
     scenario = _bridge(yielding, seed)
     result = run(scenario, tmp_path)

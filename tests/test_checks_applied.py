@@ -12,7 +12,7 @@ import json
 from commflock.bus.log import LogWriter
 from commflock.bus.messages import Status, WorldState, encode
 from commflock.bus.scenario import parse_scenario
-from commflock.orchestrator.checks import footprint_report
+from commflock.orchestrator.logs.checks import footprint_report
 from commflock.world.process import WorldLoop
 
 SCENARIO = parse_scenario({

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from commflock.agents.twolevel import brake_claim, neighbour_claim
-from commflock.agents.vehicles import DynamicCar, KinematicCar, PoseState
+from commflock.agents.vehicles.twolevel import brake_claim, neighbour_claim
+from commflock.agents.vehicles.models import DynamicCar, KinematicCar, PoseState
 from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
@@ -110,7 +110,7 @@ def test_a_replanned_region_holds_the_moving_cars_claim_and_not_its_neighbours()
     from shapely.geometry import Polygon
 
     from commflock.agents.behavior import AgentContext, Observation
-    from commflock.agents.twolevel import TwoLevel
+    from commflock.agents.vehicles.twolevel import TwoLevel
 
     data = _noisy(1, None)
     data["groups"][0]["params"].update({"plan_period_s": 1.0, "delta_max_rad": 0.6})
@@ -147,7 +147,7 @@ class _Stuck(_FixedHighLevel):
 
 def test_a_car_outside_its_shrunk_region_is_sent_back_into_it():
     from commflock.agents.behavior import AgentContext, Observation
-    from commflock.agents.twolevel import TwoLevel
+    from commflock.agents.vehicles.twolevel import TwoLevel
 
     scenario = parse_scenario(_noisy(1, None), source="test:unstick")
     car = TwoLevel(AgentContext(0, scenario, scenario.agent_group(0)), _Stuck())
@@ -166,7 +166,7 @@ def test_a_neighbour_that_cuts_the_brake_path_leaves_the_car_its_whole_claim():
     from shapely.geometry import Polygon
 
     from commflock.agents.behavior import AgentContext, Observation
-    from commflock.agents.twolevel import TwoLevel
+    from commflock.agents.vehicles.twolevel import TwoLevel
 
     data = _noisy(1, None)
     data["groups"][0]["params"].update({"plan_period_s": 1.0, "delta_max_rad": 0.6})

@@ -10,8 +10,8 @@ import pytest
 
 from commflock.bus.scenario import parse_scenario
 from common import open_client, processes_of_run, run, start_cli_run, wait_tick
-from commflock.orchestrator.faults import random_kill_plan
-from commflock.orchestrator.flock_metrics import load_trajectories
+from commflock.orchestrator.runtime.faults import random_kill_plan
+from commflock.orchestrator.logs.flock_metrics import load_trajectories
 from commflock.orchestrator.scenarios import resolve_scenario
 
 pytestmark = pytest.mark.integration

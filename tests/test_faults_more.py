@@ -18,7 +18,7 @@ from commflock.bus.messages import Link, decode_as
 from commflock.bus.scenario import parse_scenario
 from commflock.bus.session import free_loopback_endpoint
 from common import open_client, processes_of_run, run, start_cli_run, wait_tick
-from commflock.orchestrator.inspect_log import inspect_log
+from commflock.orchestrator.logs.inspect_log import inspect_log
 
 pytestmark = pytest.mark.integration
 
@@ -135,7 +135,7 @@ def test_radio_queryable_and_base_totals(tmp_path):
     }, source="test:radio-query")
     run_name = "radio-query"
     endpoint = free_loopback_endpoint()
-    from commflock.orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
 
     answers = []
 

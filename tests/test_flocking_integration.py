@@ -5,13 +5,13 @@ from dataclasses import replace
 import pytest
 
 from common import processes_of_run, run
-from commflock.orchestrator.flock_metrics import (
+from commflock.orchestrator.logs.flock_metrics import (
     convergence_tick,
     flocking_bound_violations,
     load_trajectories,
     nearest_neighbour_stats,
 )
-from commflock.orchestrator.replay import check_log
+from commflock.orchestrator.logs.replay import check_log
 from commflock.orchestrator.scenarios import resolve_scenario
 
 pytestmark = pytest.mark.integration

@@ -1,4 +1,4 @@
-"""The compiled open-field step agrees with its numpy reference (commflock.agents.flocking_kernels)."""
+"""The compiled open-field step agrees with its numpy reference (commflock.agents.flocking.kernels)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from shapely.geometry import box
 
-from commflock.agents import flocking_kernels as kernels
-from commflock.agents.centroid import fan_triangles, quadrature_nodes, tensor_gauss_rule
-from commflock.agents.flocking import FlockingParams, constrained_waypoint, flocking_step, region_centroid, safe_region
-from commflock.agents.navigation import NavigationFunction
+from commflock.agents.flocking import kernels
+from commflock.agents.geometry.centroid import fan_triangles, quadrature_nodes, tensor_gauss_rule
+from commflock.agents.flocking.step import FlockingParams, constrained_waypoint, flocking_step, region_centroid, safe_region
+from commflock.agents.geometry.navigation import NavigationFunction
 
 BOUNDS = (0.0, 0.0, 20.0, 20.0)
 
@@ -181,7 +181,7 @@ def test_a_neighbour_on_the_agent_is_still_an_error() -> None:
 def test_a_compiled_swarm_follows_the_reference_trajectory(open_nav: NavigationFunction) -> None:
     # Ten agents, forty synchronous steps: round-off differences must not grow into
     # different decisions.
-    from commflock.agents.flocking import simulate_flocking
+    from commflock.agents.flocking.step import simulate_flocking
 
     params = FlockingParams(d=1.0, r_max=3.0, k_phi=1.0, epsilon=0.01, u_max=0.3, body_radius=0.15, margin=0.03)
     start = np.array([[2.0 + 1.1 * (k % 4), 2.0 + 1.1 * (k // 4)] for k in range(10)])
@@ -192,7 +192,7 @@ def test_a_compiled_swarm_follows_the_reference_trajectory(open_nav: NavigationF
 
 
 def test_status_vertices_of_a_convex_region_are_those_of_its_polygon() -> None:
-    from commflock.agents.flocking_behavior import polygon_vertices, region_vertices
+    from commflock.agents.flocking.behavior import polygon_vertices, region_vertices
 
     rng = np.random.default_rng(16)
     for _ in range(100):
@@ -207,7 +207,7 @@ def test_status_vertices_of_a_convex_region_are_those_of_its_polygon() -> None:
 def test_centroids_of_regions_cut_by_obstacles_agree_with_the_reference(walled_nav: NavigationFunction) -> None:
     # Obstacles in view: W is a shapely polygon, Delaunay-triangulated (or cut by the
     # unusable NF cells first); the triangles' quadrature runs compiled.
-    from commflock.agents.visibility import ObstacleMap
+    from commflock.agents.geometry.visibility import ObstacleMap
 
     omap = ObstacleMap.from_geometries([box(8.0, 3.0, 9.0, 15.0), box(12.0, 10.0, 16.0, 11.0)])
     rng = np.random.default_rng(17)
@@ -236,7 +236,7 @@ def _unfused_step(q, nbrs, nav, params, obstacles=None):
 
 @pytest.mark.parametrize("nav_name", ["open_nav", "walled_nav"])
 def test_the_one_call_step_is_the_general_path_to_the_bit(nav_name: str, request) -> None:
-    """commflock.agents.flocking_kernels.open_step against the kernels called one by one: the same
+    """commflock.agents.flocking.kernels.open_step against the kernels called one by one: the same
     waypoint, centroid, regions, flags, NF values and method, bit for bit, over random
     configurations (near walls of unusable NF cells too, where it hands the step back)."""
     nav = request.getfixturevalue(nav_name)

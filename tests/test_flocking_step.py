@@ -11,12 +11,12 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon, box
 
-from commflock.agents.flocking import FlockingParams, flocking_step, region_centroid, safe_region, simulate_flocking
-from commflock.agents.navigation import NavigationFunction
-from commflock.agents.visibility import ObstacleMap
-from commflock.agents.voronoi import bisector_halfplanes, box_halfplanes, clip_convex, mirror_if_outside, regular_polygon
-from commflock.agents.centroid import weighted_centroid
-from commflock.agents.yielding import YieldState, next_yield_state, should_yield, yield_shares
+from commflock.agents.flocking.step import FlockingParams, flocking_step, region_centroid, safe_region, simulate_flocking
+from commflock.agents.geometry.navigation import NavigationFunction
+from commflock.agents.geometry.visibility import ObstacleMap
+from commflock.agents.geometry.voronoi import bisector_halfplanes, box_halfplanes, clip_convex, mirror_if_outside, regular_polygon
+from commflock.agents.geometry.centroid import weighted_centroid
+from commflock.agents.flocking.yielding import YieldState, next_yield_state, should_yield, yield_shares
 
 BOUNDS = (0.0, 0.0, 16.0, 16.0)
 OBSTACLES = [

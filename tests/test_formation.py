@@ -1,4 +1,4 @@
-"""Tests of the Voronoi geometry (commflock.agents.delaunay) and Algorithm 3 (commflock.agents.formation)."""
+"""Tests of the Voronoi geometry (commflock.agents.geometry.delaunay) and Algorithm 3 (commflock.agents.formation.control)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
-from commflock.agents.delaunay import circumcentres, voronoi_neighbourhood
-from commflock.agents.formation import (
+from commflock.agents.geometry.delaunay import circumcentres, voronoi_neighbourhood
+from commflock.agents.formation.control import (
     THESIS_NOISE,
     constant_weight,
     formation_map,
@@ -20,14 +20,14 @@ from commflock.agents.formation import (
     mirror_rule,
     navigation_weight,
 )
-from commflock.agents.formation_analysis import (
+from commflock.agents.analysis.formation_stability import (
     fig_4_11_formations,
     hexagonal_patch,
     rows_formation,
     six_neighbours,
     thesis_x_star,
 )
-from commflock.agents.voronoi import mirror
+from commflock.agents.geometry.voronoi import mirror
 
 SQRT3 = np.sqrt(3.0)
 

@@ -1,12 +1,12 @@
-"""Tests of the stability analysis of Voronoi formation control (commflock.agents.formation_analysis)."""
+"""Tests of the stability analysis of Voronoi formation control (commflock.agents.analysis.formation_stability)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from commflock.agents.formation import formation_map
-from commflock.agents.formation_analysis import (
+from commflock.agents.formation.control import formation_map
+from commflock.agents.analysis.formation_stability import (
     CORRECTED_TRIPLES,
     PRINTED_TRIPLES,
     centre_agent_field,
@@ -25,7 +25,7 @@ from commflock.agents.formation_analysis import (
     thesis_vertex,
     thesis_x_star,
 )
-from commflock.agents.delaunay import circumcentres
+from commflock.agents.geometry.delaunay import circumcentres
 
 SQRT3 = np.sqrt(3.0)
 

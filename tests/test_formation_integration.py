@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from commflock.orchestrator.replay import check_log
-from commflock.orchestrator.reproductions.formation_runs import run_formation
+from commflock.orchestrator.logs.replay import check_log
+from commflock.orchestrator.experiments.reproductions.formation_runs import run_formation
 
 pytestmark = pytest.mark.integration
 

@@ -1,10 +1,10 @@
-"""Run the Theorem 4.4.2 reproduction (orchestrator/reproductions/formation.py) end to end."""
+"""Run the Theorem 4.4.2 reproduction (orchestrator/experiments/reproductions/formation.py) end to end."""
 
 from __future__ import annotations
 
 import json
 
-from commflock.orchestrator.reproduce import registry, run_reproduction
+from commflock.orchestrator.experiments.reproduce import registry, run_reproduction
 
 FORMATION_IDS = ("thm4.4.2", "fig4.12", "fig4.13", "fig4.14-lib")
 

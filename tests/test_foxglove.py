@@ -12,7 +12,7 @@ from commflock.bus.messages import Status, WorldState, encode
 from commflock.bus.scenario import parse_scenario
 from common import run
 from commflock.orchestrator.cli import main
-from commflock.orchestrator.foxglove import TOPICS, export_foxglove, scene_update_schema
+from commflock.orchestrator.views.foxglove import TOPICS, export_foxglove, scene_update_schema
 
 pytestmark = pytest.mark.integration
 

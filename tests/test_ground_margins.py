@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from shapely.geometry import box
 
-from commflock.agents.lowlevel import LowLevelParams, initial_state, lowlevel_step
-from commflock.agents.twolevel import Ground, brake_claim
-from commflock.agents.vehicles import DynamicCar, GroundNoise, PoseState, footprint_margin
+from commflock.agents.vehicles.lowlevel import LowLevelParams, initial_state, lowlevel_step
+from commflock.agents.vehicles.twolevel import Ground, brake_claim
+from commflock.agents.vehicles.models import DynamicCar, GroundNoise, PoseState, footprint_margin
 
 HMMWV = DynamicCar(length=4.6, width=2.2, wheelbase=3.3, delta_max=0.6, v_max=8.0, a_max=2.0)
 DT = 0.1

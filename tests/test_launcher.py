@@ -7,14 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from commflock.orchestrator.launcher import Child, Launcher
+from commflock.orchestrator.runtime.launcher import Child, Launcher
 
 pytestmark = pytest.mark.integration
 
 
 def report_loaded(queue) -> None:
     """In the child: which heavy modules are loaded (not merely lazily announced)."""
-    kernels = sys.modules.get("commflock.agents.flocking_kernels")
+    kernels = sys.modules.get("commflock.agents.flocking.kernels")
     # type() and sys.modules only: any attribute of a lazy module would load it here
     queue.put({
         "kernels_loaded": type(kernels) is types.ModuleType,
@@ -44,9 +44,9 @@ def test_the_orchestrator_side_does_not_load_numba_to_prepare_a_flocking_run():
     import subprocess
 
     code = ("import sys; from commflock.orchestrator.scenarios import resolve_scenario; "
-            "from commflock.agents.behavior import prepare_run; import commflock.orchestrator.run; "
+            "from commflock.agents.behavior import prepare_run; import commflock.orchestrator.runtime.run; "
             "prepare_run(resolve_scenario(None)); "
-            "print(sorted(m for m in ('numba', 'pymunk', 'scipy.spatial', 'commflock.agents.flocking_kernels') "
+            "print(sorted(m for m in ('numba', 'pymunk', 'scipy.spatial', 'commflock.agents.flocking.kernels') "
             "if type(sys.modules.get(m)).__name__ == 'module'))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
@@ -62,7 +62,7 @@ def test_children_run_single_threaded_blas_unless_the_user_chose(tmp_path):
     script = tmp_path / "blas_probe.py"  # a script: multiprocessing needs a __main__ guard
     script.write_text(
         f"import sys; sys.path.insert(0, {str(tests)!r})\n"
-        "from commflock.orchestrator.launcher import Child, Launcher\n"
+        "from commflock.orchestrator.runtime.launcher import Child, Launcher\n"
         "def main():\n"
         "    launcher = Launcher(); queue = launcher.ctx.SimpleQueue()\n"
         "    child = launcher.add(Child('probe', 0, 'test_launcher:report_blas', (queue,)))\n"
@@ -94,7 +94,7 @@ def test_a_child_started_by_name_does_not_run_the_parents_main_script_again(tmp_
     script = tmp_path / "main_probe.py"
     script.write_text(
         f"import os, sys; sys.path.insert(0, {str(tests)!r})\n"
-        "from commflock.orchestrator.launcher import Child, Launcher\n"
+        "from commflock.orchestrator.runtime.launcher import Child, Launcher\n"
         "if __name__ == '__mp_main__':  # this script, run again in a child\n"
         f"    open({str(marks)!r}, 'a').write('x')\n"
         "def callable_target(queue):\n"

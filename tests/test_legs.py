@@ -1,12 +1,12 @@
-"""Steering a formation by position (``heading_legs``, agents/legs.py) and the sliding step clip."""
+"""Steering a formation by position (``heading_legs``, agents/formation/legs.py) and the sliding step clip."""
 
 import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
 from commflock.agents.behavior import AgentContext, Observation, prepare_run
-from commflock.agents.formation_behavior import Formation, farthest_inside, nearest_inside, steering
-from commflock.agents.legs import Leg, leg_after, parse_legs, parse_schedule
+from commflock.agents.formation.behavior import Formation, farthest_inside, nearest_inside, steering
+from commflock.agents.formation.legs import Leg, leg_after, parse_legs, parse_schedule
 from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import parse_scenario
 

@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
-from commflock.agents import lowlevel
-from commflock.agents.lowlevel import (
+from commflock.agents.vehicles import lowlevel
+from commflock.agents.vehicles.lowlevel import (
     LowLevelController,
     LowLevelParams,
     Segment,
@@ -21,7 +21,7 @@ from commflock.agents.lowlevel import (
     sample_path,
     turn_then_straight,
 )
-from commflock.agents.vehicles import (
+from commflock.agents.vehicles.models import (
     DynamicCar,
     GroundNoise,
     Holonomic,
@@ -300,7 +300,7 @@ def test_validation():
 
 
 def test_fig4_18_reproduction(tmp_path):
-    from commflock.orchestrator.reproduce import registry, run_reproduction
+    from commflock.orchestrator.experiments.reproduce import registry, run_reproduction
 
     result = run_reproduction(registry()["fig4.18"], tmp_path)
     assert result.verdict == "reproduced", result.note

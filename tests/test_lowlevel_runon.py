@@ -20,9 +20,9 @@ import pytest
 from shapely.geometry import Polygon, box
 
 from commflock.agents.behavior import Action, AgentContext, Observation
-from commflock.agents.lowlevel import initial_state, lowlevel_step
-from commflock.agents.twolevel import TwoLevel
-from commflock.agents.vehicles import KinematicCar, PoseState, footprint_margin
+from commflock.agents.vehicles.lowlevel import initial_state, lowlevel_step
+from commflock.agents.vehicles.twolevel import TwoLevel
+from commflock.agents.vehicles.models import KinematicCar, PoseState, footprint_margin
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
 
@@ -147,7 +147,7 @@ class _Goal:
 def test_a_two_level_car_keeps_its_footprint_in_its_published_region(v_max, drive_accel):
     """The two-level controller in the world, a group's ``drive_accel`` (the world's pull
     as well) passed down to the guard: every footprint, at the tick a region is published
-    and the one after (as ``commflock.orchestrator.checks.footprint_report`` judges), is inside it.
+    and the one after (as ``commflock.orchestrator.logs.checks.footprint_report`` judges), is inside it.
     With 50 m/s^2 the body runs on 0.39 m from 6 m/s."""
     extra = {} if drive_accel is None else {"drive_accel": drive_accel}
     scenario = _scenario(v_max, extra)

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
-from commflock.agents import lowlevel
-from commflock.agents.lowlevel import LowLevelParams, initial_state, lowlevel_step, tracking_clearance
-from commflock.agents.twolevel import brake_claim
-from commflock.agents.vehicles import DynamicCar, KinematicCar, PoseState, footprint_margin
+from commflock.agents.vehicles import lowlevel
+from commflock.agents.vehicles.lowlevel import LowLevelParams, initial_state, lowlevel_step, tracking_clearance
+from commflock.agents.vehicles.twolevel import brake_claim
+from commflock.agents.vehicles.models import DynamicCar, KinematicCar, PoseState, footprint_margin
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
 

@@ -2,8 +2,8 @@
 
 import time
 
-from commflock.orchestrator.launcher import Child
-from commflock.orchestrator.mission import EXIT_GRACE_S, Mission
+from commflock.orchestrator.runtime.launcher import Child
+from commflock.orchestrator.runtime.mission import EXIT_GRACE_S, Mission
 from commflock.orchestrator.scenarios import resolve_scenario
 
 

@@ -1,4 +1,4 @@
-"""The on-disk navigation cache (commflock.agents.navcache): exact, memory-mapped, atomic."""
+"""The on-disk navigation cache (commflock.agents.geometry.navigation_cache): exact, memory-mapped, atomic."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
-from commflock.agents import flocking_kernels as kernels
-from commflock.agents import navcache
-from commflock.agents.flocking import FlockingParams, _open_step, _open_step_inputs
-from commflock.agents.navigation import NavigationFunction, cache_key
+from commflock.agents.flocking import kernels
+from commflock.agents.geometry import navigation_cache as navcache
+from commflock.agents.flocking.step import FlockingParams, _open_step, _open_step_inputs
+from commflock.agents.geometry.navigation import NavigationFunction, cache_key
 
 BOUNDS = (0.0, 0.0, 12.0, 10.0)
 GOAL = (10.0, 1.0)

@@ -7,7 +7,7 @@ import pytest
 import shapely
 from shapely.geometry import MultiPolygon, Polygon, box
 
-from commflock.agents.navigation import NavigationFunction, cache_key, local_minima_mask
+from commflock.agents.geometry.navigation import NavigationFunction, cache_key, local_minima_mask
 
 BOUNDS = (0.0, 0.0, 12.0, 10.0)
 # A wall, a non-convex U open away from the goal and a triangle.

@@ -5,7 +5,7 @@ import pytest
 from commflock.bus.log import read_log
 from commflock.bus.messages import Status, decode_as
 from common import run, small_scenario
-from commflock.orchestrator.replay import check_log
+from commflock.orchestrator.logs.replay import check_log
 
 pytestmark = pytest.mark.integration
 

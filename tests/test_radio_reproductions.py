@@ -1,4 +1,4 @@
-"""Run a few of the radio reproductions (orchestrator/reproductions/radio.py) end to end."""
+"""Run a few of the radio reproductions (orchestrator/experiments/reproductions/radio.py) end to end."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from commflock.orchestrator.reproduce import registry, run_reproduction
-from commflock.orchestrator.reproductions.radio import (
+from commflock.orchestrator.experiments.reproduce import registry, run_reproduction
+from commflock.orchestrator.experiments.reproductions.radio import (
     decorrelation_lag,
     local_average_normalise,
     unbiased_autocorrelation,

@@ -1,4 +1,4 @@
-"""Tests of commflock.agents.rdp: the discounted Riccati step and relaxed value iteration (§3.3.3)."""
+"""Tests of commflock.agents.tracking.rdp: the discounted Riccati step and relaxed value iteration (§3.3.3)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
-from commflock.agents.rdp import (
+from commflock.agents.tracking.rdp import (
     RDPResult,
     brute_force_value,
     criterion_ratios,
@@ -17,7 +17,7 @@ from commflock.agents.rdp import (
     riccati_step,
     value,
 )
-from commflock.agents.tracking import THESIS_PARAMS, hybrid_model
+from commflock.agents.tracking.model import THESIS_PARAMS, hybrid_model
 
 LAM = 0.9
 

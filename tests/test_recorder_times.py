@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from commflock.bus.messages import Sense, WorldState, encode
-from commflock.orchestrator.recorder import _checked, _times
+from commflock.orchestrator.runtime.recorder import _checked, _times
 from test_messages import EXAMPLES
 
 

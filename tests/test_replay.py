@@ -13,8 +13,8 @@ from commflock.bus.log import LogWriter, read_log
 from commflock.bus.messages import Status, decode_as, encode
 from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
 from common import run
-from commflock.orchestrator.inspect_log import inspect_log
-from commflock.orchestrator.replay import check_log, replay_log
+from commflock.orchestrator.logs.inspect_log import inspect_log
+from commflock.orchestrator.logs.replay import check_log, replay_log
 
 pytestmark = pytest.mark.integration
 

@@ -138,7 +138,7 @@ def test_sigkilled_orchestrator_takes_the_swarm_with_it(tmp_path):
 def test_the_router_takes_another_port_when_the_free_one_is_taken(monkeypatch):
     import socket
 
-    import commflock.orchestrator.run as run_module
+    import commflock.orchestrator.runtime.run as run_module
 
     held = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     held.bind(("127.0.0.1", 0))

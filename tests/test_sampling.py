@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.spatial.distance import pdist
 from shapely.geometry import LineString, Point, box
 
-from commflock.agents.sampling import (
+from commflock.agents.station.sampling import (
     RAYLEIGH_DB_MEAN_OFFSET_DB,
     circle_points,
     circle_radius,
@@ -24,7 +24,7 @@ from commflock.agents.sampling import (
     probability_of_gain,
     samples_needed,
 )
-from commflock.agents.sampling_paths import circle_path, hex_sweep_path, plan_sampling_path, sampling_radius
+from commflock.agents.station.sampling_paths import circle_path, hex_sweep_path, plan_sampling_path, sampling_radius
 
 SPACING = 0.38 * 0.125  # 0.38 λ at 2.4 GHz, m
 

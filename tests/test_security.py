@@ -33,7 +33,7 @@ from commflock.bus.security import (
     write_usrpwd_dictionary,
 )
 from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-from commflock.orchestrator.security_setup import SecurityOptions, client_setup, router_setup
+from commflock.orchestrator.runtime.security_options import SecurityOptions, client_setup, router_setup
 
 RUN = "sec-1"
 WAIT_S = 20.0  # bounded waits for what must arrive (only a failure waits this long)
@@ -498,7 +498,7 @@ def test_secure_two_site_run(pki, dictionary, tmp_path):
     from commflock.bus.log import read_log
     from commflock.bus.messages import Status, decode_as
     from common import sites_scenario
-    from commflock.orchestrator.run import RunOptions, run_scenario
+    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
 
     main = pki[0]
     run_name = "secure-sites"

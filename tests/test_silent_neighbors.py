@@ -6,11 +6,11 @@ import numpy as np
 from shapely.geometry import Point, box
 
 from commflock.agents.behavior import Observation
-from commflock.agents.flocking import FlockingParams, flocking_step
-from commflock.agents.flocking_behavior import FlockingMemory, remembered_silent
-from commflock.agents.navigation import NavigationFunction
+from commflock.agents.flocking.step import FlockingParams, flocking_step
+from commflock.agents.flocking.behavior import FlockingMemory, remembered_silent
+from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.agents.process import make_behavior
-from commflock.agents.visibility import ObstacleMap
+from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.bus.messages import Status
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import CMD_BRAKE

@@ -10,7 +10,7 @@ from commflock.bus.log import read_log
 from commflock.bus.messages import Status, decode_as
 from commflock.bus.session import free_loopback_endpoint
 from common import sites_scenario
-from commflock.orchestrator.run import RunOptions, run_scenario
+from commflock.orchestrator.runtime.run import RunOptions, run_scenario
 
 pytestmark = pytest.mark.integration
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
-from commflock.agents.sampling import circle_radius, hex_lattice_min_radius
-from commflock.agents.station import (
+from commflock.agents.station.sampling import circle_radius, hex_lattice_min_radius
+from commflock.agents.station.positioning import (
     DEFAULT_SPACING_M,
     StationInputs,
     StationOutput,

@@ -1,7 +1,7 @@
 """The station behavior under two levels (Fig. 4.4): its safe region W, arrival and time-outs.
 
 W is the disc of R plus the claim's reach about the station point, within the agent's
-flocking cell (Voronoi ∩ S_i ∩ bounds, minus obstacles); see agents/station_behavior.py.
+flocking cell (Voronoi ∩ S_i ∩ bounds, minus obstacles); see agents/station/behavior.py.
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from commflock.agents.behavior import AgentContext, Observation
-from commflock.agents.station import StationInputs, StationParams, StationState, station_step
-from commflock.agents.station_behavior import RUN_ON_SLACK_M, Station
-from commflock.agents.twolevel import TwoLevel, brake_claim, claim_reach, vehicle_model
-from commflock.agents.vehicles import PoseState
+from commflock.agents.station.positioning import StationInputs, StationParams, StationState, station_step
+from commflock.agents.station.behavior import RUN_ON_SLACK_M, Station
+from commflock.agents.vehicles.twolevel import TwoLevel, brake_claim, claim_reach, vehicle_model
+from commflock.agents.vehicles.models import PoseState
 from commflock.bus.errors import ScenarioError
 from commflock.bus.messages import Link
 from commflock.bus.scenario import parse_scenario

@@ -12,9 +12,9 @@ import pytest
 from commflock.bus.log import read_log
 from commflock.bus.messages import Status
 from common import processes_of_run, run
-from commflock.orchestrator.checks import footprint_report
-from commflock.orchestrator.replay import check_log
-from commflock.orchestrator.summary import world_states
+from commflock.orchestrator.logs.checks import footprint_report
+from commflock.orchestrator.logs.replay import check_log
+from commflock.orchestrator.logs.summary import world_states
 
 pytestmark = pytest.mark.integration
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from common import processes_of_run
-from commflock.orchestrator.reproductions.station import station_experiment
-from commflock.orchestrator.replay import check_log
+from commflock.orchestrator.experiments.reproductions.station import station_experiment
+from commflock.orchestrator.logs.replay import check_log
 
 pytestmark = pytest.mark.integration
 

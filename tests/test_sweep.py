@@ -8,7 +8,7 @@ import pytest
 from commflock.bus.errors import CommflockError, ScenarioError
 from commflock.orchestrator.cli import main
 from commflock.orchestrator.scenarios import scenario_table
-from commflock.orchestrator.sweep import Setting, apply_setting, parse_setting, plan_sweep
+from commflock.orchestrator.experiments.sweep import Setting, apply_setting, parse_setting, plan_sweep
 
 CARS_TOML = """\
 name = "sweep-cars"
@@ -134,8 +134,8 @@ def test_group_paths_reach_every_groups_table(cars_file):
 
 
 def test_a_run_that_fails_to_start_is_reported_and_exits_1(cars_file, tmp_path, capsys, monkeypatch):
-    import commflock.orchestrator.reproductions.cars as cars
-    import commflock.orchestrator.run as run
+    import commflock.orchestrator.experiments.reproductions.cars as cars
+    import commflock.orchestrator.runtime.run as run
 
     def fake_run(scenario, options):
         if scenario.seed == 2:

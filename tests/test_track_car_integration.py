@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from commflock.orchestrator.checks import footprint_report
-from commflock.orchestrator.replay import check_log
-from commflock.orchestrator.reproductions.track_runs import run_policy
+from commflock.orchestrator.logs.checks import footprint_report
+from commflock.orchestrator.logs.replay import check_log
+from commflock.orchestrator.experiments.reproductions.track_runs import run_policy
 
 pytestmark = pytest.mark.integration
 

@@ -5,8 +5,8 @@ import pytest
 from shapely.geometry import Polygon, box
 
 from commflock.agents.process import make_behavior
-from commflock.agents.track_behavior import Track, corridor, reference_points, reference_pose
-from commflock.agents.twolevel import TwoLevel
+from commflock.agents.tracking.behavior import Track, corridor, reference_points, reference_pose
+from commflock.agents.vehicles.twolevel import TwoLevel
 from commflock.bus.scenario import parse_scenario
 from commflock.orchestrator.scenarios import resolve_scenario
 

@@ -2,8 +2,8 @@
 
 import pytest
 
-from commflock.orchestrator.replay import check_log
-from commflock.orchestrator.reproductions.track_runs import run_policy
+from commflock.orchestrator.logs.replay import check_log
+from commflock.orchestrator.experiments.reproductions.track_runs import run_policy
 
 pytestmark = pytest.mark.integration
 

@@ -1,4 +1,4 @@
-"""Tests of commflock.agents.tracking (model, controller table) and commflock.agents.tracking_sim (§3.3)."""
+"""Tests of commflock.agents.tracking.model (model, controller table) and commflock.agents.analysis.tracking_sim (§3.3)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import pytest
 from scipy.integrate import cumulative_trapezoid
 from scipy.linalg import expm
 
-import commflock.agents.tracking as tracking
-from commflock.agents.tracking import (
+import commflock.agents.tracking.model as tracking
+from commflock.agents.tracking.model import (
     DRIVE,
     STOP,
     THESIS_PARAMS,
@@ -20,7 +20,7 @@ from commflock.agents.tracking import (
     rdp_or_load,
     synthesise_or_load,
 )
-from commflock.agents.tracking_sim import (
+from commflock.agents.analysis.tracking_sim import (
     Disturbances,
     drive_lqr_gain,
     limit_cycle,
@@ -274,7 +274,7 @@ def test_cache_does_not_serve_a_table_made_for_other_rates(tmp_path, monkeypatch
 
 
 def test_table_selection_follows_the_measured_rates():
-    from commflock.agents.track_behavior import select_table
+    from commflock.agents.tracking.behavior import select_table
 
     rhos = (0.8, 1.0, 1.2)
     r = 11500.0
@@ -294,7 +294,7 @@ def bank(tmp_path_factory):
 
 @pytest.mark.parametrize("c_s, c_d", [(15000.0, 5000.0), (18000.0, 8000.0)])  # rho 1.3 and 0.7
 def test_closed_loop_with_asymmetric_measured_rates(bank, c_s, c_d):
-    from commflock.agents.track_behavior import select_table
+    from commflock.agents.tracking.behavior import select_table
 
     rates = tracking.LinkRates(11500.0, c_s, c_d)
     index, far = select_table(bank.rhos, bank.nearest(1.0), rates.rho, step=0.1)

@@ -7,13 +7,13 @@ import json
 
 import pytest
 
-from commflock.agents.tracking import TrackingParams
-from commflock.orchestrator.reproduce import registry, run_reproduction
+from commflock.agents.tracking.model import TrackingParams
+from commflock.orchestrator.experiments.reproduce import registry, run_reproduction
 
 
 @pytest.fixture()
 def quick(monkeypatch, tmp_path):
-    from commflock.orchestrator.reproductions import tracking as repro
+    from commflock.orchestrator.experiments.reproductions import tracking as repro
 
     monkeypatch.setattr(repro, "PARAMS", TrackingParams(iterations=20))
     monkeypatch.setattr(repro, "CACHE_DIR", tmp_path / "cache")

@@ -1,7 +1,7 @@
 """Claims grow by the body's lag clearance, and neighbours' estimates by as much.
 
 A car's claim grows by the margin or, if more, the lag clearance of its brake
-(:func:`commflock.agents.twolevel.claim_growth`); a neighbour estimating that claim from two
+(:func:`commflock.agents.vehicles.twolevel.claim_growth`); a neighbour estimating that claim from two
 sensed poses grows its estimate by the same bound at the upper speed and curvature it
 estimates, so the estimate still contains the claim and the regions stay disjoint.
 """
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from commflock.agents.twolevel import brake_claim, claim_growth, claim_radius, lag_clearance, neighbour_claim
-from commflock.agents.vehicles import DynamicCar, PoseState
+from commflock.agents.vehicles.twolevel import brake_claim, claim_growth, claim_radius, lag_clearance, neighbour_claim
+from commflock.agents.vehicles.models import DynamicCar, PoseState
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
 

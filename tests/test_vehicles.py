@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from shapely.affinity import rotate
 from shapely.geometry import MultiPolygon, Point, Polygon, box
 
-from commflock.agents.vehicles import (
+from commflock.agents.vehicles.models import (
     BodyVelocity,
     DynamicCar,
     FootprintCheck,

@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon, box
 
-from commflock.agents.centroid import fan_triangles, quadrature_nodes, triangulate, weighted_centroid
-from commflock.agents.navigation import NavigationFunction
-from commflock.agents.visibility import ObstacleMap, visibility_polygon, visible_part
-from commflock.agents.voronoi import (
+from commflock.agents.geometry.centroid import fan_triangles, quadrature_nodes, triangulate, weighted_centroid
+from commflock.agents.geometry.navigation import NavigationFunction
+from commflock.agents.geometry.visibility import ObstacleMap, visibility_polygon, visible_part
+from commflock.agents.geometry.voronoi import (
     clip_convex,
     in_convex_hull,
     mirror,

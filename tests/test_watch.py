@@ -13,7 +13,7 @@ from PIL import Image
 
 from commflock.bus.errors import CommflockError
 from commflock.bus.session import free_loopback_endpoint
-from commflock.orchestrator.watch import WatchOptions, watch_run
+from commflock.orchestrator.views.watch import WatchOptions, watch_run
 
 pytestmark = pytest.mark.integration
 

@@ -1,0 +1,1 @@
+"""Offline analysis of the controllers: what no robot process imports."""

@@ -1,0 +1,222 @@
+"""The ``flocking`` behavior: Voronoi flocking with obstacles towards a goal (Algorithm 2).
+
+Every tick the agent computes its safe region ``W = V_i ∩ L_i ∩ S_i`` from the bodies it
+senses (shrunk by its body radius plus a margin), the navigation-function-weighted
+centroid of W and the constrained waypoint of (4.4)–(4.9) (:mod:`commflock.agents.flocking.step`), and
+drives to the waypoint within the tick. With ``yielding = true`` it runs the variant of
+§4.3.3: constraint (4.5) is dropped, and an agent whose step raised NF while a neighbour
+with a lower id is in sensing range announces on the bus that it stands still for
+``yield_ticks`` ticks; meanwhile its neighbours take 95 % of the distance towards it.
+
+Group parameters (``[groups.params]``): ``d`` (m), ``k_phi`` (1/m), ``epsilon`` (m),
+``u_max`` (m per tick; default ``v_max · dt``), ``margin_m`` (default 0.05 d), ``xi``
+(navigation grid spacing, m; default d/4), ``yielding`` (bool), ``yield_share`` (0.95),
+``yield_ticks`` (1), ``yield_on_stall`` (true: a blocked agent yields too, stepping
+back first, see :func:`commflock.agents.flocking.yielding.should_yield` and :func:`commflock.agents.flocking.step.retreat_step`), ``silent_as_obstacles`` (true). R_max is the group's ``r_max_m``,
+the body radius its ``radius_m``.
+
+Silent neighbours. The navigation function is computed before launch from the map; a
+robot that dies stays where it stopped. Treated as a flockmate, a dead body anchors the
+living (Voronoi cohesion and mirroring keep them around it, and the yielding rule makes
+them wait for it forever); in a gap the map leaves open it becomes a trap, as NF keeps
+pointing through the gap. So the agent remembers every body the world reports as
+*silent* — its robot's liveliness token is gone: the robot stopped announcing itself —
+and treats it as an obstacle: a disc of its radius for the line of sight and the
+body-shrunk region, and a disc of its radius plus the agent's clearance in the navigation
+function, rebuilt whenever the set changes (cached on disk by content, like the map's,
+so agents that know the same dead share one file). This is safe because the world brakes
+a silent robot: it also ignores commands from agents that were not alive when the tick
+was published, so a robot that comes back moves only once everyone sees it alive again,
+and from then on it is a Voronoi neighbour as before. ``silent_as_obstacles = false``
+keeps the thesis's plain Algorithm 2 (the dead stay neighbours).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+
+from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.flocking.step import FlockingParams, SafeRegion, flocking_step, yield_decision
+from commflock.agents.geometry.navigation_cache import cached_navigation, scenario_navigation
+from commflock.agents.geometry.navigation import NavigationFunction
+from commflock.agents.geometry.visibility import ObstacleMap
+from commflock.agents.flocking.yielding import YieldState, next_yield_state
+
+__all__ = ["Flocking", "FlockingMemory", "polygon_vertices", "region_vertices", "remembered_silent"]
+
+
+@dataclass(frozen=True)
+class FlockingMemory:
+    """What the agent remembers: its yielding timer and the silent bodies it has sensed.
+
+    Algorithm 2 itself is memoryless; ``silent`` holds ``(id, x [m], y [m], radius [m])``
+    of each body last reported silent, sorted by id.
+    """
+
+    yield_state: YieldState = YieldState()
+    silent: tuple[tuple[int, float, float, float], ...] = ()
+
+
+def remembered_silent(known: tuple[tuple[int, float, float, float], ...],
+                      obs: Observation) -> tuple[tuple[int, float, float, float], ...]:
+    """Update the silent bodies remembered with what tick ``obs.k`` senses.
+
+    A neighbour reported silent is added (positions rounded to a millimetre, so agents
+    that see the same body agree on it exactly); one reported alive is removed; bodies out
+    of range are kept, as a dead body does not move.
+    """
+    if not known and not obs.neighbor_silent.any():
+        return ()
+    table = {entry[0]: entry for entry in known}
+    for j, pos, radius, silent in zip(obs.neighbor_ids.tolist(), obs.neighbor_positions.tolist(),
+                                      obs.neighbor_radii.tolist(), obs.neighbor_silent.tolist()):
+        if silent:
+            table[j] = (j, round(pos[0], 3), round(pos[1], 3), float(radius))
+        else:
+            table.pop(j, None)
+    return tuple(table[j] for j in sorted(table))
+
+
+def polygon_vertices(poly: Polygon, *, limit: int = 96) -> tuple[tuple[float, float], ...]:
+    """Exterior vertices of ``poly`` for a status message (simplified past ``limit``)."""
+    if poly.is_empty:
+        return ()
+    if poly.geom_type != "Polygon":
+        poly = max(poly.geoms, key=lambda g: g.area)
+    coords = shapely.get_coordinates(poly.exterior)[:-1]
+    tolerance = 1e-3
+    while len(coords) > limit:
+        coords = shapely.get_coordinates(poly.exterior.simplify(tolerance))[:-1]
+        tolerance *= 2
+    return tuple(map(tuple, coords.tolist()))
+
+
+def region_vertices(sr: SafeRegion, *, shrunk: bool, limit: int = 96) -> tuple[tuple[float, float], ...]:
+    """:func:`polygon_vertices` of ``sr.shrunk`` (or ``sr.region``) for a status message.
+
+    A convex region gives its vertex array as it is: the same tuples as the polygon
+    built from it, without building that polygon. Past ``limit`` vertices, or with
+    obstacles in view, the polygon is simplified as :func:`polygon_vertices` does.
+    """
+    xy = sr.shrunk_xy if shrunk else sr.region_xy
+    if sr.convex and xy.shape[0] <= limit:
+        return tuple(map(tuple, xy.tolist())) if xy.shape[0] >= 3 else ()
+    return polygon_vertices(sr.shrunk if shrunk else sr.region, limit=limit)
+
+
+class Flocking:
+    """Algorithm 2 of the thesis as an agent behavior (see the module docstring)."""
+
+    name: ClassVar[str] = "flocking"
+    needs_radio: ClassVar[bool] = False
+
+    def __init__(self, ctx: AgentContext) -> None:
+        if ctx.goal is None:
+            raise ValueError(f"agent {ctx.agent_id}: behavior 'flocking' needs a goal")
+        p = ctx.group.params
+        g = ctx.group
+        d = float(p.get("d", 1.0))
+        self.ctx = ctx
+        self.params = FlockingParams(
+            d=d,
+            r_max=g.r_max_m,
+            k_phi=float(p.get("k_phi", 1.0)),
+            epsilon=float(p.get("epsilon", 0.01 * d)),
+            u_max=float(p.get("u_max", g.v_max * ctx.plan_period)),
+            body_radius=g.radius_m,
+            margin=float(p.get("margin_m", 0.05 * d)),
+            yielding=bool(p.get("yielding", False)),
+            yield_share=float(p.get("yield_share", 0.95)),
+            yield_on_stall=bool(p.get("yield_on_stall", True)),
+        )
+        self.yield_ticks = int(p.get("yield_ticks", 1))
+        self.xi = float(p.get("xi", d / 4))
+        self.nav = scenario_navigation(ctx.scenario, ctx.goal, self.xi, ctx.cache_dir)
+        self.silent_as_obstacles = bool(p.get("silent_as_obstacles", True))
+        self.map_obstacles = [Polygon(o.polygon) for o in ctx.scenario.world.obstacles]
+        self.obstacles = ObstacleMap.from_geometries(self.map_obstacles)
+        self._surroundings: dict[tuple, tuple[NavigationFunction, ObstacleMap]] = {(): (self.nav, self.obstacles)}
+        self.bounds = ctx.scenario.world.bounds
+        self.v_max = g.v_max
+
+    @staticmethod
+    def prepare(ctx: AgentContext) -> None:
+        """Before launch: build the navigation function once, so every agent loads it."""
+        p = ctx.group.params
+        scenario_navigation(ctx.scenario, ctx.goal, float(p.get("xi", float(p.get("d", 1.0)) / 4)), ctx.cache_dir)
+
+    def initial_state(self) -> FlockingMemory:
+        return FlockingMemory()
+
+    def surroundings(self, silent: tuple[tuple[int, float, float, float], ...],
+                     q: np.ndarray) -> tuple[NavigationFunction, ObstacleMap]:
+        """Navigation function and obstacles of the map plus the silent bodies.
+
+        Each silent body is a disc obstacle of its own radius for the line of sight and
+        the body-shrunk region, and a disc of its radius plus this agent's clearance for
+        the navigation function (the centres this agent cannot take). If the silent bodies
+        wall the agent off from the goal (NF infinite at ``q``), the map's navigation
+        function is used: standing still behind them would be no better.
+        """
+        discs = tuple((x, y, r) for _, x, y, r in silent) if self.silent_as_obstacles else ()
+        hit = self._surroundings.get(discs)
+        if hit is None:
+            bodies = [Point(x, y).buffer(r, quad_segs=8) for x, y, r in discs]
+            grown = [Point(x, y).buffer(r + self.params.clearance, quad_segs=8) for x, y, r in discs]
+            nav = cached_navigation(self.map_obstacles + grown, self.bounds, self.ctx.goal, self.xi,
+                                    self.ctx.cache_dir)
+            hit = (nav, ObstacleMap.from_geometries(self.map_obstacles + bodies))
+            self._surroundings[discs] = hit
+        nav, omap = hit
+        if discs and not np.isfinite(nav(q.reshape(1, 2))[0]):
+            return self.nav, omap
+        return nav, omap
+
+    def step(self, state: FlockingMemory, obs: Observation) -> tuple[FlockingMemory, Action]:
+        q = obs.pose[:2]
+        any_silent = True in obs.neighbor_silent.tolist()  # a Python scan: numpy's any() is ~8x slower here
+        silent = remembered_silent(state.silent, obs) if state.silent or any_silent else ()
+        nav, obstacles = self.surroundings(silent, q)
+        if state.yield_state.yielding:
+            nxt = next_yield_state(state.yield_state, decided=False, period=self.yield_ticks)
+            nf = float(nav(q.reshape(1, 2))[0])
+            return FlockingMemory(nxt, silent), Action("velocity", (0.0, 0.0), mode="yielding",
+                                               waypoint=(float(q[0]), float(q[1])), extra={"nf": nf})
+        # Silent bodies are obstacles now, not flockmates: no Voronoi share, no mirror
+        # cohesion towards them, and nobody yields to the dead.
+        ids, positions = obs.neighbor_ids, obs.neighbor_positions
+        if self.silent_as_obstacles and any_silent:
+            live = ~obs.neighbor_silent
+            ids, positions = ids[live], positions[live]
+        yielding_mask = None
+        if self.params.yielding and obs.yielding:
+            yielding_mask = np.array([int(i) in obs.yielding for i in ids], dtype=bool)
+        res = flocking_step(q, positions, nav, self.params, obstacles=obstacles,
+                            bounds=self.bounds, yielding_neighbors=yielding_mask)
+        decided, res = yield_decision(self.ctx.agent_id, ids, q, res, nav, self.params)
+        nxt = next_yield_state(state.yield_state, decided=decided, period=self.yield_ticks)
+        # in Python floats (the same IEEE operations numpy does on the 2-vectors, without
+        # four small arrays per step)
+        (wx, wy), (qx, qy), dt = res.waypoint.tolist(), q.tolist(), self.ctx.dt
+        vx, vy = (wx - qx) / dt, (wy - qy) / dt
+        speed = math.hypot(vx, vy)
+        if speed > self.v_max:
+            scale = self.v_max / speed
+            vx, vy = vx * scale, vy * scale
+        mode = "stayed" if res.stayed else ("mirrored" if res.mirrored else "moving")
+        sr = res.regions
+        extra: dict[str, Any] = {"nf": float(res.nf_before), "nf_next": float(res.nf_after),
+                                 "method": res.method, "silent": len(silent)}
+        return FlockingMemory(nxt, silent), Action(
+            "velocity", (vx, vy), mode=mode,
+            waypoint=(wx, wy),
+            safe_region=region_vertices(sr, shrunk=True), extra=extra,
+            extra_region=region_vertices(sr, shrunk=False),
+            yield_until=obs.k + self.yield_ticks if decided else None,
+        )

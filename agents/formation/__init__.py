@@ -1,0 +1,1 @@
+"""Voronoi formation control steered by a weight function (thesis §4.4, Algorithm 3)."""

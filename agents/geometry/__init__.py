@@ -1,0 +1,1 @@
+"""Geometry an agent computes from what it senses: Voronoi cells, centroids, visibility, the navigation function."""

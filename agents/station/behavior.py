@@ -1,0 +1,251 @@
+"""The ``station`` behavior on the bus: communication-aware positioning (thesis §3.2, §3.4).
+
+It wraps the pure state machine of :mod:`commflock.agents.station.positioning`: at every tick it hands it the
+agent's pose and the RSSI its radio link measured there, and drives towards the target
+it returns. Where the behavior stands is the agent's start position unless the group's
+``params.station`` gives one.
+
+Group parameters (``[groups.params]``): ``station`` [x, y] (m), ``allowed_deviation_m``
+(R), ``n_samples`` or ``gain_db`` + ``probability``, ``spacing_m`` (default 0.38 λ at
+2.4 GHz), ``pattern`` (``circle``/``hex``), ``strategy`` (``best``/``first-above``),
+``readings_per_sample``, ``tolerance_m``, ``point_timeout_s`` (give up a sample point
+after that long; default: never, or see below).
+
+Under two levels (Fig. 4.4)
+---------------------------
+A car or unicycle (or a disc that plans less often than every tick) runs this behavior
+as the high level of :class:`commflock.agents.vehicles.twolevel.TwoLevel`: each sample point is a waypoint,
+and the low level drives the vehicle there keeping its whole footprint in the safe
+region W the behavior hands it with it. §3.2 bounds only where the robot may go: at most
+R from the station point. So W is
+
+    W = D(station, R + ρ) ∩ V_i ∩ S_i ∩ bounds, minus the obstacles (what q sees of them),
+
+where D(c, r) is the disc about c, ρ = :func:`commflock.agents.vehicles.twolevel.claim_reach` is the
+farthest the vehicle's claim (its footprint grown by the margin and, for a car, by the
+run-on of a stop) reaches from its reference point, and ``V_i ∩ S_i ∩ bounds`` (visible
+part) is the flocking safe region of :func:`commflock.agents.flocking.step.safe_region` at the agent's
+position q among its sensed neighbours (unshrunk: the Voronoi cell, the disc of
+``r_max_m / 2`` about q, the world's rectangle, cut by the obstacles).
+
+- The disc: every pose whose reference point (the antenna the thesis's point robot
+  stands for, which samples the RSS) is within R of the station point has its whole
+  footprint, and its claim, inside D(R + ρ), whatever the heading; so every sample point
+  (all within R, :attr:`commflock.agents.station.positioning.StationParams.radius`) can be stood on at any
+  heading the low level needs, and the low level has ρ of room beyond R to turn. A
+  reference point can therefore stray up to about ρ beyond R while the car manoeuvres
+  (the footprint never leaves D(R + ρ)), never at a sample.
+- The cell ``V_i ∩ S_i``: TwoLevel removes the neighbours' claims from W and adds the
+  car's own, which keeps cars apart only if the W of different agents are disjoint (see
+  :mod:`commflock.agents.vehicles.twolevel`); the station discs of neighbours may overlap, the Voronoi cells
+  of their positions do not, and S_i (radius ``r_max_m / 2``) keeps any two agents
+  whose W meet within sensing range of each other. With stations farther apart than
+  about 2 (R + ρ) and ``r_max_m / 2`` above R + ρ plus the car's distance from its
+  station (at most about R + ρ: ``r_max_m`` >= 4 (R + ρ) is ample), the cell does not
+  cut the disc.
+- Bounds and obstacles: the footprint must stay on the map.
+
+A vehicle stops within the low level's ``goal_tol_m`` (group param, default 0.05 m) of
+a waypoint, so ``tolerance_m`` defaults to that plus :data:`RUN_ON_SLACK_M` there
+(``spacing_m``, used as the group sets it, must exceed twice it: checked before launch);
+the way back goes to where the best sample was taken rather than to its path point
+(``return_to = "position"``: the two may be a tolerance apart, and the lab's fading
+decorrelates over 6 cm); and ``point_timeout_s`` defaults to
+:func:`default_point_timeout`: a point a car cannot reach in W (a neighbour's cell, a
+wall, its turning radius) is skipped instead of waited for for good. One-level discs are
+as before: no region, tolerance 1 cm, no timeout unless the group sets one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from shapely.geometry import Point, Polygon
+
+from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.station.positioning import DEFAULT_SPACING_M, StationInputs, StationParams, StationState, station_step
+
+__all__ = ["Station", "StationMemory", "RUN_ON_SLACK_M", "default_point_timeout", "station_region"]
+
+#: under two levels ``tolerance_m`` defaults to the low level's ``goal_tol_m`` plus this:
+#: the centimetre a stopping car's body may run on past where its wheels stopped, metres
+RUN_ON_SLACK_M = 0.01
+
+
+def default_point_timeout(ctx: AgentContext, allowed_deviation: float) -> float:
+    """Default ``point_timeout_s`` under two levels, seconds.
+
+    The time to drive across the allowed disc and a full turn at its minimum radius
+    (``2 R + 2 π r_min``) at the low level's slowest speed, reversing
+    (``reverse_speed · v_max``), doubled: a leg that takes longer is not getting there.
+    """
+    from commflock.agents.vehicles.lowlevel import LowLevelParams
+    from commflock.agents.vehicles.twolevel import vehicle_model
+
+    r_min = float(getattr(vehicle_model(ctx), "r_min", 0.0))
+    slowest = LowLevelParams.reverse_speed * ctx.group.v_max
+    return 2.0 * (2.0 * allowed_deviation + 2.0 * math.pi * r_min) / slowest
+
+
+def station_region(position: Any, neighbors: Any, station: tuple[float, float], reach_m: float,
+                   cell: Any) -> Polygon:
+    """The safe region W of a station agent under two levels (see the module docstring).
+
+    Parameters
+    ----------
+    position : (2,) array_like
+        The agent's reference point q, metres.
+    neighbors : (M, 2) array_like
+        Sensed neighbours' positions, metres.
+    station : (x, y)
+        The station point, metres.
+    reach_m : float
+        R + ρ: the allowed deviation plus the claim's reach, metres.
+    cell : callable
+        ``cell(position, neighbors)``: the unshrunk flocking region ``V_i ∩ S_i ∩
+        bounds`` minus the obstacles (:func:`commflock.agents.flocking.step.safe_region`'s ``region``).
+
+    Returns
+    -------
+    shapely Polygon
+        W; of several parts, the one holding q (else the largest); empty if none.
+    """
+    # the 64-gon circumscribes the disc of reach_m (its edges' midpoints on the circle)
+    disc = Point(station).buffer(reach_m / math.cos(math.pi / 64), quad_segs=16)
+    w = cell(position, neighbors).intersection(disc)
+    parts = [w] if w.geom_type == "Polygon" else [g for g in getattr(w, "geoms", ()) if g.geom_type == "Polygon"]
+    parts = [g for g in parts if not g.is_empty]
+    if not parts:
+        return Polygon()
+    q = Point(float(position[0]), float(position[1]))
+    return max(parts, key=lambda g: (g.intersects(q), g.area))
+
+
+@dataclass(frozen=True)
+class StationMemory:
+    """What the behavior keeps between ticks: the station point and the machine's state."""
+
+    station: tuple[float, float] | None
+    machine: StationState
+
+
+class Station:
+    """Sample the RSS around a station point, then go to the best point (or the first good one)."""
+
+    name: ClassVar[str] = "station"
+    needs_radio: ClassVar[bool] = True
+
+    def __init__(self, ctx: AgentContext) -> None:
+        from commflock.agents.vehicles.twolevel import needs_two_levels
+
+        self.ctx = ctx
+        p = ctx.group.params
+        self.v_max = ctx.group.v_max
+        self.two_level = needs_two_levels(ctx)
+        self.options: dict[str, Any] = {
+            "allowed_deviation": float(p.get("allowed_deviation_m", 0.1)),
+            "spacing": float(p.get("spacing_m", DEFAULT_SPACING_M)),
+            "pattern": str(p.get("pattern", "circle")),
+            "strategy": str(p.get("strategy", "best")),
+            "readings_per_sample": int(p.get("readings_per_sample", 1)),
+            "tolerance": float(p.get("tolerance_m", 0.01)),
+        }
+        if self.two_level:
+            from commflock.agents.vehicles.twolevel import goal_tolerance
+
+            self.options["tolerance"] = float(p.get("tolerance_m", goal_tolerance(p) + RUN_ON_SLACK_M))
+            self.options["return_to"] = "position"
+        if "n_samples" in p:
+            self.options["n_samples"] = int(p["n_samples"])
+        else:
+            self.options["gain_db"] = float(p.get("gain_db", 3.0))
+            self.options["probability"] = float(p.get("probability", 0.95))
+        timeout = p.get("point_timeout_s")
+        if timeout is None and self.two_level:
+            timeout = default_point_timeout(ctx, self.options["allowed_deviation"])
+        if timeout is not None:
+            self.options["point_timeout"] = float(timeout)
+        fixed = p.get("station")
+        self.fixed_station = (float(fixed[0]), float(fixed[1])) if fixed is not None else None
+        self._params: dict[tuple[float, float], StationParams] = {}
+        self._cell = None
+        if self.two_level:
+            self._setup_region(ctx)
+
+    def _setup_region(self, ctx: AgentContext) -> None:
+        from commflock.agents.flocking.step import FlockingParams, safe_region
+        from commflock.agents.vehicles.twolevel import claim_reach
+        from commflock.agents.geometry.visibility import ObstacleMap
+
+        deviation = self.options["allowed_deviation"]
+        self.reach_m = deviation + claim_reach(ctx)
+        # only the unshrunk region is used: no body radius, margin, step or weight; mirror
+        # neighbours (q outside their hull) at d = r_max_m cut no more than S_i does
+        flock = FlockingParams(d=ctx.group.r_max_m, r_max=ctx.group.r_max_m, k_phi=0.0, epsilon=0.0,
+                               u_max=max(deviation, 1e-3), body_radius=0.0, margin=0.0)
+        obstacles = ObstacleMap.from_geometries([Polygon(o.polygon) for o in ctx.scenario.world.obstacles])
+        bounds = ctx.scenario.world.bounds
+        self._cell = lambda q, nbrs: safe_region(q, nbrs, flock, bounds=bounds, obstacles=obstacles).region
+
+    @staticmethod
+    def prepare(ctx: AgentContext) -> None:
+        """Before launch, under two levels: check the params make a valid station.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the group's ``params`` when they do not (e.g. a ``spacing_m`` of at
+            most twice the cars' arrival tolerance).
+        """
+        from commflock.agents.vehicles.twolevel import needs_two_levels
+        from commflock.bus.errors import ScenarioError
+
+        if not needs_two_levels(ctx):
+            return
+        try:
+            Station(ctx).params_for((0.0, 0.0))
+        except ValueError as exc:
+            index = next((i for i, g in enumerate(ctx.scenario.groups) if g is ctx.group), 0)
+            raise ScenarioError(ctx.scenario.source, f"groups[{index}].params",
+                                f"{exc} (under two levels a vehicle stops within goal_tol_m, 0.05 m by "
+                                f"default, of a sample point; tolerance_m defaults to that plus "
+                                f"{RUN_ON_SLACK_M} m)") from None
+
+    def params_for(self, station: tuple[float, float]) -> StationParams:
+        params = self._params.get(station)
+        if params is None:
+            params = self._params[station] = StationParams(station=station, **self.options)
+        return params
+
+    def initial_state(self) -> StationMemory:
+        return StationMemory(station=self.fixed_station, machine=StationState())
+
+    def step(self, state: StationMemory, obs: Observation) -> tuple[StationMemory, Action]:
+        from commflock.agents.flocking.behavior import polygon_vertices
+
+        x, y, theta = (float(v) for v in obs.pose)
+        station = state.station or (x, y)
+        params = self.params_for(station)
+        rssi = obs.link.rssi_dbm if obs.link is not None else None
+        speed = math.hypot(float(obs.velocity[0]), float(obs.velocity[1]))
+        machine, out = station_step(state.machine, StationInputs(pose=(x, y, theta), rssi_dbm=rssi, time=obs.t,
+                                                                 speed=speed), params)
+        dx, dy = out.target[0] - x, out.target[1] - y
+        dist = math.hypot(dx, dy)
+        v = min(self.v_max, dist / self.ctx.dt)
+        u = (v * dx / dist, v * dy / dist) if dist > 1e-12 else (0.0, 0.0)
+        extra: dict[str, Any] = {"samples": len(out.samples), "rssi_dbm": None if rssi is None else float(rssi)}
+        if out.local_average_db is not None:
+            extra["local_average_db"] = float(out.local_average_db)
+        valued = [s.rssi_dbm for s in out.samples if s.rssi_dbm is not None]
+        if valued:
+            extra["best_sample_dbm"] = float(max(valued))
+        region: tuple[tuple[float, float], ...] = ()
+        if self._cell is not None:
+            extra["skipped"] = len(out.skipped)
+            region = polygon_vertices(station_region((x, y), obs.neighbor_positions, station, self.reach_m,
+                                                     self._cell))
+        return StationMemory(station, machine), Action("velocity", u, mode=out.mode, waypoint=out.target,
+                                                       safe_region=region, extra=extra)

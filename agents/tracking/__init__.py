@@ -1,0 +1,1 @@
+"""Communication-aware tracking of a moving reference with a data buffer (thesis §3.3)."""

@@ -1,0 +1,1 @@
+"""Sweeps and the reproductions of the thesis's figures, with their report."""

@@ -1,0 +1,1 @@
+"""Reproductions of the thesis's figures, one module per topic (see commflock.orchestrator.experiments.reproduce)."""

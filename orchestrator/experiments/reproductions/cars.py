@@ -1,0 +1,145 @@
+"""Cars under two-level control (§4.4.4, §4.5): Figs. 4.16, 4.20 and 4.21 as swarm runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from commflock.orchestrator.logs.checks import footprint_report
+from commflock.orchestrator.logs.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
+from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
+
+__all__ = ["run_cars", "car_figures"]
+
+
+def run_cars(name: str, out_dir: Path, **overrides) -> dict:
+    """Run a built-in car scenario; contacts, footprint checks, goal time, spacing.
+
+    ``footprint_violations`` counts every footprint check outside the last published
+    region (not only the first few reported); ``goal_reached_s`` is the first time every
+    car is within the goal radius, None when that never happened in the run.
+    """
+    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    scenario = resolve_scenario(name).with_overrides(**overrides)
+    summary = run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True)).summary
+    return car_figures(scenario, out_dir, summary)
+
+
+def car_figures(scenario, out_dir: Path, summary: dict) -> dict:
+    """The figures of :func:`run_cars` from a finished run's folder."""
+    tr = load_trajectories(out_dir / "log.mcap")
+    report = footprint_report(out_dir / "log.mcap")
+    goal = scenario.agent_goal(0)
+    k = convergence_tick(tr, scenario.goal.radius_m, goal) if goal else None
+    nn = nearest_neighbour_stats(tr.positions[-1])
+    at_goal = 0
+    if goal:
+        at_goal = int(np.sum(np.hypot(*(tr.positions[-1][:, :2] - np.asarray(goal)).T) <= scenario.goal.radius_m))
+    return {
+        "log": str(out_dir / "log.mcap"), "duration_s": scenario.duration_s,
+        "contacts_agent_agent": tr.contacts[0], "contacts_agent_obstacle": tr.contacts[1],
+        "min_gap_m": tr.min_gap_m, "footprint_checks": report.checks, "footprint_violations": report.violations,
+        "footprint_worst_margin_m": report.worst_m,
+        "goal_reached_s": None if k is None else k * scenario.dt_s,
+        "at_goal_at_end": at_goal, "agents": scenario.agent_count,
+        "final_nn_mean_m": nn[0], "final_nn_std_m": nn[1],
+        "travel_m": float(np.linalg.norm(tr.positions[-1].mean(0) - tr.positions[0].mean(0))),
+        "real_time_factor": summary["real_time_factor"],
+    }
+
+
+def _contacts(m: dict) -> int:
+    return m["contacts_agent_agent"] + m["contacts_agent_obstacle"]
+
+
+def _safe(m: dict) -> bool:
+    return _contacts(m) == 0 and m["footprint_violations"] == 0
+
+
+def _safety_note(m: dict) -> str:
+    """Contacts (the world's count) and footprint checks, each said for what it is."""
+    contacts = (f"{m['contacts_agent_agent']} car-car and {m['contacts_agent_obstacle']} car-obstacle contacts"
+                if _contacts(m) else "no contacts")
+    return (f"{contacts}; {m['footprint_violations']} of {m['footprint_checks']} footprint checks outside the "
+            f"safe region")
+
+
+def _arrival_note(m: dict, thesis_s: float) -> str:
+    t = m["goal_reached_s"]
+    if t is None:
+        return (f"{m['at_goal_at_end']} of {m['agents']} at the goal at the end of the {m['duration_s']:.0f} s "
+                f"run, not all (thesis: all after {thesis_s:.0f} s)")
+    return f"all at the goal after {t:.0f} s (thesis {thesis_s:.0f} s, x{t / thesis_s:.2f})"
+
+
+#: a completion time within this factor of the thesis's counts as reproduced
+TIME_FACTOR = 2.0
+
+
+def _arrival_verdict(m: dict, thesis_s: float) -> str:
+    t = m["goal_reached_s"]
+    ok = _safe(m) and t is not None and t <= TIME_FACTOR * thesis_s
+    return "reproduced" if ok else "differs"
+
+
+def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
+    from commflock.orchestrator.views.render import render_log
+
+    render_log(Path(m["log"]), out_dir / f"{rid}.png")
+
+
+@register("fig4.16", title="13 kinematic cars in formation through a labyrinth (two-level control)",
+          thesis="Steered by the linear weight (4.14), d = 5 m, at most 1 m/s, with waypoint noise; the cars "
+                 "sometimes park to turn inside their regions; about 2.5 min.")
+def fig4_16(out_dir: Path) -> ReproductionResult:
+    return _arrival_run("fig4.16", out_dir, 150.0, "{arrival} (the goal: the labyrinth's exit)")
+
+
+def _arrival_run(rid: str, out_dir: Path, thesis_s: float, arrival: str) -> ReproductionResult:
+    """One seeded run of scenario ``rid``, judged by its arrival time against ``thesis_s`` [s]
+    and its safety; ``arrival`` frames the arrival note (``{arrival}``)."""
+    m = run_cars(rid, out_dir / f"{rid}-run")
+    _snap(m, out_dir, rid, rid)
+    note = f"{arrival.format(arrival=_arrival_note(m, thesis_s))}; {_safety_note(m)}"
+    return ReproductionResult(figures=m, verdict=_arrival_verdict(m, thesis_s), note=note)
+
+
+@register("fig4.20", title="10 dynamic cars over a narrow bridge to the goal (yielding on)",
+          thesis="Ten cars from start A cross the bridge at C and reach the goal after 2 min 45 s, no collisions.")
+def fig4_20(out_dir: Path) -> ReproductionResult:
+    m = run_cars("fig4.20", out_dir / "fig4.20-run")
+    off = run_cars("fig4.20-noyield", out_dir / "fig4.20-noyield")
+    _snap(m, out_dir, "fig4.20", "fig4.20")
+    note = (f"yielding on: {_arrival_note(m, 165.0)}; {_safety_note(m)}. Yielding off: {_arrival_note(off, 165.0)}; "
+            f"{_safety_note(off)}")
+    verdict = "reproduced" if _arrival_verdict(m, 165.0) == "reproduced" and _safe(off) else "differs"
+    return ReproductionResult(figures={"yielding": m, "no_yielding": off}, verdict=verdict, note=note)
+
+
+@register("fig4.20-ground", title="fig4.20 on uneven ground: cars designed for the ground they drive on (§4.5.2)",
+          thesis="The Fenix surface is modelled as uneven ground, which adds noise to each car's position and "
+                 "heading (§4.5.2); on it the ten cars of Fig. 4.20 reach the goal after 2 min 45 s, no collisions.")
+def fig4_20_ground(out_dir: Path) -> ReproductionResult:
+    return _arrival_run("fig4.20-ground", out_dir, 165.0,
+                        "ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {arrival}")
+
+
+@register("fig4.21", title="20 dynamic cars in loose formation: long vs short planning period (§4.5.3)",
+          thesis="With long planning intervals the cars reach their waypoints and stay well collected; short "
+                 "intervals smooth the motion but disturb the formation.")
+def fig4_21(out_dir: Path) -> ReproductionResult:
+    long = run_cars("fig4.21", out_dir / "fig4.21-long")
+    short = run_cars("fig4.21-short", out_dir / "fig4.21-short")
+    _snap(long, out_dir, "fig4.21", "fig4.21")
+    figures = {"long_4s": long, "short_0.5s": short}
+    spread = short["final_nn_std_m"] > long["final_nn_std_m"]
+    ok = _safe(long) and _safe(short) and spread
+    note = (f"nearest-neighbour spacing {long['final_nn_mean_m']:.1f} ± {long['final_nn_std_m']:.1f} m with 4 s "
+            f"planning vs {short['final_nn_mean_m']:.1f} ± {short['final_nn_std_m']:.1f} m with 0.5 s "
+            f"({'the short period disturbs the formation' if spread else 'the short period does not disturb it more'}"
+            "); "
+            f"4 s: {_safety_note(long)}; 0.5 s: {_safety_note(short)}")
+    return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)

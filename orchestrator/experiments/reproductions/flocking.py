@@ -1,0 +1,248 @@
+"""Figs. 4.7–4.10 and deadlock yielding (§4.3): real multi-process runs, measured from their logs."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from commflock.bus.scenario import Scenario
+from commflock.orchestrator.logs.flock_metrics import (
+    convergence_tick,
+    elongation,
+    flocking_bound_violations,
+    load_trajectories,
+    nearest_neighbour_stats,
+)
+from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
+
+__all__ = ["run_and_measure"]
+
+
+def _run(scenario: Scenario, out_dir: Path) -> Path:
+    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
+
+    run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True))
+    return out_dir / "log.mcap"
+
+
+def run_and_measure(scenario: Scenario, out_dir: Path) -> dict[str, Any]:
+    """Run ``scenario`` and measure safety, Prop. 4.3.3, goal convergence and spacing."""
+    log = _run(scenario, out_dir)
+    tr = load_trajectories(log)
+    goal = scenario.agent_goal(0)
+    violations, worst, bound = flocking_bound_violations(tr)
+    k_conv = convergence_tick(tr, scenario.goal.radius_m, goal) if goal else None
+    final = tr.positions[-1]
+    nn_mean, nn_std = nearest_neighbour_stats(final)
+    return {
+        "log": str(log),
+        "contacts_agent_agent": tr.contacts[0],
+        "contacts_agent_obstacle": tr.contacts[1],
+        "min_gap_m": tr.min_gap_m,
+        "prop_4_3_3_violations": violations,
+        "max_pairwise_m": worst,
+        "prop_4_3_3_bound_m": bound,
+        "converged_tick": k_conv,
+        "converged_s": None if k_conv is None else k_conv * scenario.dt_s,
+        "goal_radius_m": scenario.goal.radius_m,
+        "final_nn_mean_m": nn_mean,
+        "final_nn_std_m": nn_std,
+    }
+
+
+def _snapshots(log: str, out_dir: Path, repro_id: str, title: str) -> None:
+    from commflock.orchestrator.views.navigation import navigation_for_log
+    from commflock.orchestrator.views.render import render_snapshots
+
+    render_snapshots(Path(log), out_dir / f"{repro_id}.png", nav=navigation_for_log(Path(log)), title=title)
+
+
+def _course(repro_id: str, out_dir: Path, *, against: str | None = None) -> ReproductionResult:
+    """Run a Fig. 4.7-course scenario; with ``against``, compare with that run (same out dir)."""
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    scenario = resolve_scenario(repro_id)
+    m = run_and_measure(scenario, out_dir / f"{repro_id}-run")
+    tr = load_trajectories(Path(m["log"]))
+    corridor = _corridor_spacing(tr)
+    m["corridor_nn_mean_m"] = corridor
+    _snapshots(m["log"], out_dir, repro_id, f"{repro_id}: k_phi = {scenario.groups[0].params.get('k_phi')}")
+    safe = m["contacts_agent_agent"] == 0 and m["contacts_agent_obstacle"] == 0
+    ok = safe and m["prop_4_3_3_violations"] == 0 and m["converged_tick"] is not None
+    note = (f"{'no' if safe else 'SOME'} contacts (min gap {m['min_gap_m']:.3f} m); Prop. 4.3.3 held at every "
+            f"tick (max spread {m['max_pairwise_m']:.1f} m <= {m['prop_4_3_3_bound_m']:.1f} m)"
+            if m["prop_4_3_3_violations"] == 0 else f"Prop. 4.3.3 violated at {m['prop_4_3_3_violations']} ticks")
+    if m["converged_tick"] is not None:
+        note += f"; all within {m['goal_radius_m']} m of the goal after {m['converged_tick']} iterations"
+    else:
+        note += "; did not converge within the run"
+    note += f"; spacing in the corridor {corridor:.2f} m"
+    if against is not None:
+        # The thesis's claims for k_phi = 0 are relative to its k_phi = 1 run: slower, and
+        # wider in the corridor. The other run is reused when `reproduce all` made it.
+        other_scenario = resolve_scenario(against)
+        other_log = out_dir / f"{against}-run" / "log.mcap"
+        if not other_log.exists():
+            run_and_measure(other_scenario, out_dir / f"{against}-run")
+        other = load_trajectories(other_log)
+        other_tick = convergence_tick(other, other_scenario.goal.radius_m, other_scenario.agent_goal(0))
+        other_corridor = _corridor_spacing(other)
+        m[f"{against}_converged_tick"] = other_tick
+        m[f"{against}_corridor_nn_mean_m"] = other_corridor
+        slower = other_tick is not None and (m["converged_tick"] is None or m["converged_tick"] > other_tick)
+        wider = corridor > other_corridor
+        ok = ok and slower and wider
+        note += (f" against {other_corridor:.2f} m with {against} ({'wider' if wider else 'NOT wider'}); "
+                 f"{m['converged_tick']} iterations against {other_tick} ({'slower' if slower else 'NOT slower'})")
+    return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
+
+
+def _corridor_spacing(tr) -> float:
+    """Mean nearest-neighbour distance [m] of agents while they are in the corridor band y 13–17.5 m."""
+    values = []
+    for p in tr.positions:
+        inside = (p[:, 1] > 13.0) & (p[:, 1] < 17.5)
+        if inside.sum() >= 3:
+            values.append(nearest_neighbour_stats(p[inside])[0])
+    return float(np.mean(values)) if values else float("nan")
+
+
+@register("fig4.7", title="Voronoi flocking around non-convex obstacles, k_phi = 1",
+          thesis="20 agents split and rejoin around obstacles, squeeze through the corridor and gather at the goal; "
+                 "no collisions; fastest convergence (about 500 iterations without yielding, §4.3.3).")
+def fig4_7(out_dir: Path) -> ReproductionResult:
+    return _course("fig4.7", out_dir)
+
+
+@register("fig4.8", title="The same course with k_phi = 0",
+          thesis="Only constraint (4.5) drives the agents: much slower, wider spacing in the corridor.")
+def fig4_8(out_dir: Path) -> ReproductionResult:
+    return _course("fig4.8", out_dir, against="fig4.7")
+
+
+def _field(repro_id: str, out_dir: Path) -> dict[str, Any]:
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    scenario = resolve_scenario(repro_id)
+    m = run_and_measure(scenario, out_dir / f"{repro_id}-run")
+    tr = load_trajectories(Path(m["log"]))
+    final = tr.positions[-1]
+    motion = final.mean(axis=0) - tr.positions[0].mean(axis=0)
+    m["elongation_along_motion"] = elongation(final, motion)
+    d = float(scenario.groups[0].params.get("d", 1.0))
+    m["d_m"] = d
+    m["nn_mean_over_d"] = m["final_nn_mean_m"] / d
+    m["nn_cv"] = m["final_nn_std_m"] / m["final_nn_mean_m"]
+    m["six_neighbour_share"] = _six_neighbour_share(final, d)
+    _snapshots(m["log"], out_dir, repro_id, f"{repro_id}: open field, k_phi = {scenario.groups[0].params['k_phi']}")
+    return m
+
+
+def _six_neighbour_share(points: np.ndarray, d: float) -> float:
+    """Share of agents with six neighbours within 1.25 d (interior of a hexagonal lattice)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(points)
+    counts = np.array([len(tree.query_ball_point(p, 1.25 * d)) - 1 for p in points])
+    return float(np.mean(counts == 6))
+
+
+@register("fig4.9", title="Open field, k_phi = 1: a near-hexagonal lattice",
+          thesis="The group attains an almost perfect hexagonal lattice with inter-agent distance close to d = 2.")
+def fig4_9(out_dir: Path) -> ReproductionResult:
+    m = _field("fig4.9", out_dir)
+    ok = abs(m["nn_mean_over_d"] - 1.0) < 0.15 and m["nn_cv"] < 0.15 and m["contacts_agent_agent"] == 0
+    note = (f"nearest-neighbour distance {m['final_nn_mean_m']:.2f} ± {m['final_nn_std_m']:.2f} m "
+            f"(d = {m['d_m']}); {m['six_neighbour_share']:.0%} of agents have six neighbours within 1.25 d; "
+            f"elongation along the motion {m['elongation_along_motion']:.2f}")
+    return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
+
+
+@register("fig4.10", title="Open field, k_phi = 0: the lattice is disturbed",
+          thesis="Less cohesion: transversal spacing fairly correct, but the flock drifts apart along the motion.")
+def fig4_10(out_dir: Path) -> ReproductionResult:
+    m = _field("fig4.10", out_dir)
+    note = (f"nearest-neighbour distance {m['final_nn_mean_m']:.2f} ± {m['final_nn_std_m']:.2f} m "
+            f"(d = {m['d_m']}); elongation along the motion {m['elongation_along_motion']:.2f}")
+    ok = m["contacts_agent_agent"] == 0 and (m["nn_cv"] > 0.1 or m["elongation_along_motion"] > 1.2)
+    return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
+
+
+def _with_yielding(scenario: Scenario, flag: bool) -> Scenario:
+    group = scenario.groups[0]
+    return replace(scenario, groups=(replace(group, params={**group.params, "yielding": flag}),))
+
+
+@register("fig4.6", title="The blocking of Fig. 4.6a, and the yielding variant giving way",
+          thesis="Two agents whose NF is less than ε above that at the corner both stop moving (Fig. 4.6a); "
+                 "with the yielding variant one gives way and both pass.")
+def fig4_6(out_dir: Path) -> ReproductionResult:
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    base = resolve_scenario("fig4.6")
+    wall_top = max(y for o in base.world.obstacles for _, y in o.polygon)
+    figures: dict[str, Any] = {}
+    for flag in (False, True):
+        tag = "on" if flag else "off"
+        m = run_and_measure(_with_yielding(base, flag), out_dir / f"fig4.6-{tag}")
+        tr = load_trajectories(Path(m["log"]))
+        m["through_at_end"] = int((tr.positions[-1][:, 1] > wall_top).sum())
+        m["moved_last_half_m"] = float(np.abs(tr.positions[-1] - tr.positions[len(tr.positions) // 2]).max())
+        figures[tag] = m
+    _snapshots(figures["on"]["log"], out_dir, "fig4.6", "fig4.6: two agents before a gap one body wide, yielding on")
+    off, on = figures["off"], figures["on"]
+    safe = all(v["contacts_agent_agent"] == 0 and v["contacts_agent_obstacle"] == 0 for v in figures.values())
+    blocked = off["through_at_end"] == 0 and off["converged_tick"] is None and off["moved_last_half_m"] < 1e-3
+    resolved = on["through_at_end"] == base.agent_count and on["converged_tick"] is not None
+    note = (f"without yielding both stop before the gap for good ({off['through_at_end']} of {base.agent_count} "
+            f"through after {base.ticks} iterations, largest move in the second half "
+            f"{off['moved_last_half_m']:.1e} m); with yielding the higher id steps back and gives way: "
+            f"{on['through_at_end']} through, all at the goal after {on['converged_tick']} iterations; "
+            f"{'no contacts' if safe else 'CONTACTS'}")
+    return ReproductionResult(figures={k: {kk: v[kk] for kk in ("converged_tick", "through_at_end", "moved_last_half_m",
+                                                                "contacts_agent_agent", "contacts_agent_obstacle")}
+                                       for k, v in figures.items()},
+                              verdict="reproduced" if blocked and resolved and safe else "differs", note=note)
+
+
+@register("yielding", title="Deadlock yielding (§4.3.3): iterations to goal convergence with and without",
+          thesis="On the Fig. 4.7 course, yielding cut the iterations to goal convergence from about 500 to 200.")
+def yielding(out_dir: Path) -> ReproductionResult:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from commflock.orchestrator.experiments.reproduce import save_figure
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    results = {}
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for name in ("fig4.7", "passage"):
+        base = resolve_scenario(name)
+        for flag in (False, True):
+            scenario = _with_yielding(base, flag)
+            m = run_and_measure(scenario, out_dir / f"yielding-{name}-{'on' if flag else 'off'}")
+            results[f"{name}_{'on' if flag else 'off'}"] = m
+            tr = load_trajectories(Path(m["log"]))
+            goal = scenario.agent_goal(0)
+            inside = (np.hypot(tr.positions[..., 0] - goal[0], tr.positions[..., 1] - goal[1])
+                      <= scenario.goal.radius_m).sum(axis=1)
+            ax.plot(tr.ticks, inside, label=f"{name}, yielding {'on' if flag else 'off'}")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("agents within the goal radius")
+    ax.legend(fontsize=8)
+    save_figure(fig, out_dir, "yielding")
+    figures = {k: {kk: v[kk] for kk in ("converged_tick", "contacts_agent_agent", "contacts_agent_obstacle",
+                                          "min_gap_m")} for k, v in results.items()}
+    off, on = results["fig4.7_off"]["converged_tick"], results["fig4.7_on"]["converged_tick"]
+    safe = all(v["contacts_agent_agent"] == 0 and v["contacts_agent_obstacle"] == 0 for v in results.values())
+    faster = off is not None and on is not None and on < off
+    note = (f"fig4.7 course: {off} iterations without yielding, {on} with (thesis ~500 -> ~200); passage: "
+            f"{results['passage_off']['converged_tick']} -> {results['passage_on']['converged_tick']}; "
+            f"{'no contacts' if safe else 'CONTACTS'}. Where agents block each other for good (fig4.6) "
+            "yielding is what lets them through")
+    return ReproductionResult(figures=figures, verdict="reproduced" if faster and safe else "differs", note=note)

@@ -1,0 +1,1 @@
+"""What a recorded run holds: its summary, checks, replay and inspection."""

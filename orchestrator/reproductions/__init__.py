@@ -1,1 +1,0 @@
-"""Reproductions of the thesis's figures, one module per topic (see commflock.orchestrator.reproduce)."""

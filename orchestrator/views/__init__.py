@@ -1,0 +1,1 @@
+"""Pictures of a run: render, plots, Foxglove export, the live watch."""
