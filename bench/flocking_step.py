@@ -13,7 +13,7 @@ machine); ratios use CPU time. A last table gives the CPU median of the agent be
 whole planning step, :meth:`commflock.agents.flocking.behavior.Flocking.step` (observation in,
 action with both status polygons out), on the same configurations.
 
-Run: ``.venv/bin/python bench/flocking_step.py [--repeats N]``
+Run: ``python bench/flocking_step.py [--repeats N]``
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ Fig. 4.18 scenarios (dynamic car, dt 0.05 s).
 
 Usage::
 
-    .venv/bin/python bench/lowlevel.py [--repeats 5] [--ticks 150] [--only hex] [--json out.json]
+    python bench/lowlevel.py [--repeats 5] [--ticks 150] [--only hex] [--json out.json]
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ Measures, in one process:
   ``alpha = 2``, ``lambda = 0.9``), median over ``--repeats`` runs, wall clock and CPU time
   of this process (the CPU time is what to compare on a shared machine), with the final
   ``N_k`` and how the candidates were settled (SDPs solved against pairwise rejections);
-  each run alternates with a run of the earlier SDP path (``sdp_backend =
+  each run alternates with a run of the rebuild SDP path (``sdp_backend =
   "clarabel-rebuild"``: a new CLARABEL solver with default settings for every SDP), and
   the ratio of the two medians is printed (same load for both, like for like);
 * the same algorithm without the pairwise pre-test, and without any pre-test (every
@@ -20,7 +20,7 @@ script says so when they do not.
 
 Usage::
 
-    .venv/bin/python bench/rdp.py [--repeats 3] [--json out.json]
+    python bench/rdp.py [--repeats 3] [--json out.json]
 """
 
 from __future__ import annotations

@@ -271,7 +271,7 @@ MESSAGE_TYPES: dict[str, type[Message]] = {cls.TYPE: cls for cls in _ALL}
 
 
 def _plain(value: Any) -> Any:
-    """numpy scalars and arrays as Python numbers and lists (what msgpack used to pack)."""
+    """numpy scalars and arrays as Python numbers and lists (as msgpack packs them)."""
     convert = getattr(value, "tolist", None)
     if convert is None:
         raise TypeError(f"cannot encode {type(value).__name__}")
@@ -375,7 +375,7 @@ class RejectCounter:
     def mark_first_tick(self) -> None:
         """Note the process's CPU time at its first tick (later calls do nothing).
 
-        What a process spends after it is the cost of running (``cpu_ticking_s``); before,
+        What a process spends after it is the cost of running (``cpu_ticking_s``); up to it,
         start-up: imports already paid by the launcher, loading the navigation function,
         opening the session. A short run's total would otherwise mix the two.
         """

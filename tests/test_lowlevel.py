@@ -315,7 +315,7 @@ def test_fig4_18_reproduction(tmp_path):
 
 # --- the planner's sweeps ------------------------------------------------------------------
 def _reference_samples(vehicle, pose, segments, resolution):
-    """sample_path as it was written first: np.linspace and arc_displacement per segment."""
+    """sample_path the straightforward way: np.linspace and arc_displacement per segment."""
     p = np.asarray(pose, dtype=float)
     chunks, idx, ss = [p[None, :]], [np.array([-1])], [np.array([0.0])]
     for i, seg in enumerate(segments):

@@ -4,11 +4,11 @@ In the model a kinematic car (4.16) stops at once. In the pymunk world its wheel
 but its body follows them a substep late and is pulled by a joint that changes its
 velocity by at most ``drive_accel`` (100 m/s^2 by default), so from ``v`` it runs on
 about ``lag v + v^2 / (2 drive_accel)``: 0.21 m from 6 m/s. The low level's per-tick
-guard kept only the lag's part (0.06 m from 6 m/s), so a car at 4.5 to 6 m/s that
-stopped at W's edge (at its waypoint, or where W ends short of it) ran its footprint
+guard keeps both: with the lag's part alone (0.06 m from 6 m/s) a car at 4.5 to 6 m/s that
+stops at W's edge (at its waypoint, or where W ends short of it) runs its footprint
 up to 0.09 m out of W. These tests drive the real world with what the low level and the
-two-level controller had before the guard kept the joint's part, so they run against
-the old code too (and fail there).
+two-level controller offer, whatever the guard keeps of the joint's part, so they also
+fail on a guard that keeps the lag's part alone.
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ def test_a_fast_car_stops_where_w_ends_short_of_its_waypoint(v_max):
 ], ids=["left", "left-steep", "right", "slanted-edge"])
 def test_a_fast_car_turning_towards_an_edge_stops_inside_w(v_max, region, waypoint):
     """The waypoint lies beyond W's edge off the car's heading: it turns, approaches the
-    edge at an angle, and must stop with a corner at it (before, from 6 m/s: up to
+    edge at an angle, and must stop with a corner at it (the lag's part alone, from 6 m/s: up to
     0.04 m out of W)."""
     worst, pose, mode = _drive_low_level(v_max, region, waypoint, 200)
     assert worst >= 0.0

@@ -96,7 +96,7 @@ def test_neighbours_regions_do_not_overlap_where_their_discs_do():
 
 
 def test_under_two_levels_the_car_is_handed_more_than_its_claim():
-    """Before, station published no W and a car kept only its claim: it never moved."""
+    """Under two levels station publishes a W beyond the car's claim, so the car can move."""
     scenario = _scenario()
     ctx = _ctx(scenario)
     agent = TwoLevel(ctx, Station(ctx))

@@ -3,10 +3,10 @@
 The low level keeps the tracking clearance of the body's lag behind its wheels beyond
 every brake it plans (:func:`commflock.agents.vehicles.lowlevel.tracking_clearance`), so a region the car
 can brake in holds its brake path grown by that clearance. When neighbours' claims cut
-its region a car publishes its own claim instead; that claim grew by the 0.05 m margin
-only, less than the clearance above about 5 m/s straight (0.08 m at 8 m/s, 0.68 m at
-full lock). These tests use only what the two-level controller had before the claim
-grew by the clearance, so they run against the old code too (and fail there). Where
+its region a car publishes its own claim instead; a claim grown by the 0.05 m margin
+only falls short of the clearance above about 5 m/s straight (0.08 m at 8 m/s, 0.68 m at
+full lock). These tests use only what the two-level controller offers, whatever the claim
+grows by, so they also fail on a claim grown by the margin alone. Where
 the body's run-on matters they drive the real pymunk world.
 """
 

@@ -3,10 +3,10 @@
 In the model a kinematic car (4.16) stops at once; in the pymunk world its wheels do,
 but the joint that pulls its body changes the body's velocity by at most
 ``drive_accel`` (100 m/s^2 by default) and a substep late, so from 6 m/s the body runs
-on 0.21 m at any steering. Its claim grew by the 0.05 m margin only (enough below about
-2 m/s: fig4.16 drives at 1 m/s), and neighbours estimated it as its footprint grown by
-the margin. These tests use only what the two-level controller had before the claim
-grew by the run-on, so they run against the old code too (and fail there). The run-on
+on 0.21 m at any steering. A claim grown by the 0.05 m margin only (enough below about
+2 m/s: fig4.16 drives at 1 m/s), and a neighbour's estimate of the footprint grown by
+the margin, do not hold it. These tests use only what the two-level controller offers,
+whatever the claim grows by, so they also fail on a claim grown by the margin alone. The run-on
 they ask to be held is the world's own, measured here.
 """
 

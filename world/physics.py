@@ -237,8 +237,8 @@ class World:
         Over the tick a body whose wheels drive ``s`` metres (:meth:`wheel_speeds` times
         ``dt``) is displaced by ``position_std * sqrt(s)`` per axis and turned by
         ``heading_std * sqrt(s)`` (standard deviations); zero without ground noise or for
-        a body whose wheels stand. (It was the body's velocity, which holds the last
-        tick's disturbance: a braked car kept wandering, into the ditch it stood by.)
+        a body whose wheels stand. (Not the body's velocity, which holds the last
+        tick's disturbance: a braked car would keep wandering, into the ditch it stands by.)
         """
         n = len(self.bodies)
         if not self.ground.enabled or n == 0:

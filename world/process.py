@@ -67,8 +67,8 @@ class WorldLoop:
         self.publishers = SequencedPublishers(session)
         self.sense_keys = [keys.sense(run, i) for i in range(self.n)]
         # Lock-step: the agents whose command of tick ``awaited_k`` has not come yet. The
-        # callbacks shrink it and wake the main thread only when it empties (before,
-        # every command woke it to rescan all agents: N wake-ups and N^2 checks a tick).
+        # callbacks shrink it and wake the main thread only when it empties (waking it
+        # for every command to rescan all agents would be N wake-ups and N^2 checks a tick).
         self.awaited_k = -1
         self.awaited: set[int] = set()
 

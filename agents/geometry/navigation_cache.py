@@ -17,7 +17,7 @@ read-only array would compile another specialisation in every agent).
 An entry is written into a temporary directory and renamed into place, so a reader
 never sees half an entry; when another process renamed its entry first, that one is
 used. An entry that cannot be read (missing or truncated file, wrong shape) is rebuilt.
-The ``.npz`` files of earlier versions (``<key>.npz``) are ignored and left alone.
+Files in another format (``<key>.npz``) are ignored and left alone.
 """
 
 from __future__ import annotations

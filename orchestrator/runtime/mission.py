@@ -29,8 +29,8 @@ __all__ = ["Mission", "FaultRecord", "EXIT_GRACE_S"]
 
 #: How long a process whose token has vanished may take to exit before it counts as dead
 #: [s]. A world that has run its last tick undeclares its token and then closes its
-#: session; on a loaded machine that once took longer than the 50 ms allowed before, and
-#: a clean end was reported as an unplanned death. A SIGKILLed process has exited by the
+#: session; on a loaded machine that can take well over 50 ms, and a shorter grace would
+#: report a clean end as an unplanned death. A SIGKILLed process has exited by the
 #: time its token goes; a frozen one is still there after the grace.
 EXIT_GRACE_S = 2.0
 
