@@ -5,51 +5,11 @@ Every function here is pure (apart from :func:`read_password_file` and
 value)`` pairs for :attr:`commflock.bus.session.BusConfig.extra`. Combine groups with
 :func:`merge_settings`, which refuses two different values for one key.
 
-The zenoh 1.x keys used (checked against the configuration schema of eclipse-zenoh
-1.10.2 and by experiment, see ``docs/security.md``):
-
-``transport/link/tls/listen_certificate``, ``transport/link/tls/listen_private_key``
-    the certificate and key a node presents to whoever connects to its ``tls/`` endpoints.
-``transport/link/tls/root_ca_certificate``
-    the CA that must have signed the other side's certificate (the server's, when
-    connecting; the client's, when listening with mTLS).
-``transport/link/tls/enable_mtls``
-    one flag per session for both sides: a listener then demands a client certificate,
-    a connector presents ``connect_certificate`` (without the flag it presents nothing).
-``transport/link/tls/connect_certificate``, ``transport/link/tls/connect_private_key``
-    the certificate and key a node presents when it connects (mTLS).
-``transport/auth/usrpwd/user``, ``transport/auth/usrpwd/password``, ``transport/auth/usrpwd/dictionary_file``
-    the login a node gives when it opens a session, and (on the accepting side) the file
-    of ``user:password`` lines it accepts. Only the accepting side learns the user name.
-``access_control``
-    ``{enabled, default_permission, rules, subjects, policies}`` (see
-    :func:`access_control_policy`).
-
-Access control rule set (``P`` = ``commflock/<run>``), default permission **deny**:
-
-=================  =========  ========  ===============================================
-rule               who        flow      allowed
-=================  =========  ========  ===============================================
-members-declare    everyone   both      declare_subscriber, declare_liveliness_subscriber,
-                                        liveliness_query on ``P/**``
-members-receive    everyone   egress    put, liveliness_token, declare_queryable, query,
-                                        reply on ``P/**`` (what the router delivers)
-members-query      everyone   ingress   query on ``P/radio/**``
-agent-<i>-put      agent-<i>  ingress   put on ``P/agent/<i>/{status,uplink,yield}``
-agent-<i>-token    agent-<i>  ingress   liveliness_token on ``P/alive/agent/<i>``
-world-put          world      ingress   put on ``P/clock``, ``P/world/state``, ``P/agent/*/sense``
-radio-put          radio      ingress   put on ``P/agent/*/link``, ``P/radio/**``
-radio-serve        radio      ingress   declare_queryable, reply on ``P/radio/**``
-orchestrator-put   orchestr.  ingress   put on ``P/events``, ``P/control``, ``P/formation/heading``
-<role>-token       role       ingress   liveliness_token on ``P/alive/<role>/*``
-router-ingress     routers    ingress   everything but delete on ``P/**``
-router-no-spoof    routers    ingress   **deny** put / liveliness_token on this router's own
-                                        agents' keys (they can only come from the agents)
-=================  =========  ========  ===============================================
-
-"everyone" is every identity named in the policy (agents, roles, linked routers); a
-session that matches no subject gets the default: nothing. Zenoh decides explicit deny
-over explicit allow over the default, so the only deny rule is the routers' one.
+The zenoh 1.x keys used (``transport/link/tls/*``, ``transport/auth/usrpwd/*``,
+``access_control``; checked against the configuration schema of eclipse-zenoh 1.10.2 and
+by experiment) and the access-control rule set of :func:`access_control_policy` (default
+permission **deny**; an agent may put only on its own keys, a linked router not on this
+router's own agents' keys) are tabulated in docs/security.md.
 """
 
 from __future__ import annotations

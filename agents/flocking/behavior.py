@@ -15,20 +15,12 @@ Group parameters (``[groups.params]``): ``d`` (m), ``k_phi`` (1/m), ``epsilon`` 
 back first, see :func:`commflock.agents.flocking.yielding.should_yield` and :func:`commflock.agents.flocking.step.retreat_step`), ``silent_as_obstacles`` (true). R_max is the group's ``r_max_m``,
 the body radius its ``radius_m``.
 
-Silent neighbours. The navigation function is computed before launch from the map; a
-robot that dies stays where it stopped. Treated as a flockmate, a dead body anchors the
-living (Voronoi cohesion and mirroring keep them around it, and the yielding rule makes
-them wait for it forever); in a gap the map leaves open it becomes a trap, as NF keeps
-pointing through the gap. So the agent remembers every body the world reports as
-*silent* — its robot's liveliness token is gone: the robot stopped announcing itself —
-and treats it as an obstacle: a disc of its radius for the line of sight and the
-body-shrunk region, and a disc of its radius plus the agent's clearance in the navigation
-function, rebuilt whenever the set changes (cached on disk by content, like the map's,
-so agents that know the same dead share one file). This is safe because the world brakes
-a silent robot: it also ignores commands from agents that were not alive when the tick
-was published, so a robot that comes back moves only once everyone sees it alive again,
-and from then on it is a Voronoi neighbour as before. ``silent_as_obstacles = false``
-keeps the thesis's plain Algorithm 2 (the dead stay neighbours).
+Silent neighbours (the world reports a body *silent* when its robot's liveliness token
+is gone) are obstacles, not flockmates: a disc of the body's radius for the line of sight
+and the region, and of its radius plus the agent's clearance in a navigation function of
+the map plus the silent bodies, rebuilt whenever the set changes and cached on disk by
+content. ``silent_as_obstacles = false`` keeps the thesis's plain Algorithm 2 (the dead
+stay neighbours). Why, and why it is safe: docs/architecture.md, Silent robots.
 """
 
 from __future__ import annotations

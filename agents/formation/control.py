@@ -19,46 +19,25 @@ Algorithm 3 chooses what to mirror from ``|D_i|``, the number of Delaunay neighb
 5      ``mirror_unopposed``    ours: mirror each Delaunay neighbour with no other Delaunay
                                neighbour within ``opposite_tol`` (30°) of its opposite
 >6     ``none``                ours: already surrounded; mirrors could only add vertices
-1, 2   ``mirror_delaunay``     ours: as for 3, then *completed* (below)
+1, 2   ``mirror_delaunay``     ours: as for 3, then *completed*
        ``+complete``
 0      ``complete``            ours: six virtual agents at distance ``d``
 ====== ======================= ==============================================================
 
-The thesis leaves 5, 2, 1, 0 and >6 open. The choices aim at what the thesis says the
-rule is for — "to avoid unbalance in the number of vertices on each side of an agent"
-— i.e. six vertices, in opposite pairs, once the formation is a hexagonal lattice:
-
-* On a hexagonal lattice an agent with 5 lattice neighbours sits in a concave corner;
-  exactly one neighbour (the one opposite the gap) lacks an opposite, and mirroring it
-  fills the gap: six neighbours, six vertices. Mirroring ``C_i`` instead (as for 4) would
-  mirror all five, four mirrors landing on real agents. On lattice formations the
-  "unopposed" rule coincides with the thesis rules for 3, 4 and 6 as well.
-* With fewer than three Delaunay neighbours, and whenever the chosen set still leaves
-  the cell unbounded (all neighbours on one side), the set is *completed*: virtual
-  agents at distance ``d`` in the directions ``θ0 + k·60°`` (``θ0`` the direction of the
-  nearest point, 0 when there is none) that have no point within 30°. An agent alone,
-  or with one or two neighbours, thus sees a six-neighbour hexagon once its neighbours
-  are at distance ``d`` and keeps six vertices, so it moves with the weight like any
-  formation member (two agents settle at distance ``d``, three in a triangle of side ``d``).
-
-Mirror agents that coincide (within ``tol``) with a real Delaunay neighbour are dropped.
-
-``rules="literal"`` gives Algorithm 3 exactly as printed instead: its ``if/elif`` has no
-branch for counts other than 3, 4 and 6, so such an agent gets no target and stays.
-This literal reading reproduces the thesis's region of attraction (a middle agent
-displaced by more than about ``d/√3`` towards a Voronoi vertex gains a seventh Delaunay
-neighbour, freezes and the formation does not recover, Fig. 4.13); with the extended
-table the same patch recovers from displacements up to about ``d`` (see
-:mod:`commflock.agents.analysis.formation_stability`).
+*Completing* adds virtual agents at distance ``d`` in the directions ``θ0 + k·60°`` (``θ0``
+the direction of the nearest point, 0 when there is none) that have no point within 30°,
+also whenever the chosen set leaves the cell unbounded. Mirror agents within ``tol`` of
+a real Delaunay neighbour are dropped. ``rules="literal"`` gives Algorithm 3 as printed:
+an agent with another count gets no target and stays. Why these rules, and why the 1/6
+of the printed (4.11) is read as the normalisation: docs/behaviors.md, Readings of the
+thesis.
 
 Degeneracies
 ------------
 ``D_i`` and ``C_i`` are classified from the real sensed neighbours with the tolerances of
-:func:`commflock.agents.geometry.delaunay.voronoi_neighbourhood`: cocircular points (merged vertices) and
-collinear boundary agents (vertices beyond a horizon of ``2 d`` count as at infinity; see
-``horizon`` in :func:`formation_step`). Without the horizon the map would switch mirror
-rules at every exact lattice formation (``x*`` included), depending on rounding, and have
-no Jacobian there.
+:func:`commflock.agents.geometry.delaunay.voronoi_neighbourhood`; vertices beyond a horizon
+of ``2 d`` count as at infinity (``horizon`` in :func:`formation_step`), so the rule does
+not switch with rounding at an exact lattice formation.
 
 Weights
 -------
@@ -67,14 +46,7 @@ of a formation). :func:`navigation_weight` is ``φ = exp(-k_φ NF(x))`` (§4.3.2
 :func:`linear_weight` the steerable ``φ = exp(x cos α + y sin α)`` of eq. (4.14). Any
 callable mapping ``(M, 2)`` points to ``(M,)`` positive weights is accepted; objects
 with a ``log`` method (as returned here) are normalised in the log domain so large
-coordinates cannot overflow ``exp``.
-
-The printed eq. (4.11) carries a factor 1/6 in front of the normalised sum
-``(Σ φ)^-1 Σ φ q``; with that factor the result would not be a centroid (it would
-shrink towards the origin), and the closed-loop map (4.12) carries the same 1/6 in front
-of a *sum* of six vertices with ``φ ≡ 1``. The two are consistent only if the 1/6 is the
-normalisation itself, so we use ``c(X_i) = Σ φ(v) v / Σ φ(v)``, which for ``φ ≡ 1`` and six
-vertices is exactly the ``(1/6) Σ v`` of (4.12).
+coordinates cannot overflow ``exp``. The centroid is ``c(X_i) = Σ φ(v) v / Σ φ(v)``.
 """
 
 from __future__ import annotations

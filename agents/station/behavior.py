@@ -11,49 +11,20 @@ Group parameters (``[groups.params]``): ``station`` [x, y] (m), ``allowed_deviat
 ``readings_per_sample``, ``tolerance_m``, ``point_timeout_s`` (give up a sample point
 after that long; default: never, or see below).
 
-Under two levels (Fig. 4.4)
----------------------------
-A car or unicycle (or a disc that plans less often than every tick) runs this behavior
-as the high level of :class:`commflock.agents.vehicles.twolevel.TwoLevel`: each sample point is a waypoint,
-and the low level drives the vehicle there keeping its whole footprint in the safe
-region W the behavior hands it with it. §3.2 bounds only where the robot may go: at most
-R from the station point. So W is
+Under two levels (Fig. 4.4), for a car, a unicycle or a disc that plans less often than
+every tick, each sample point is a waypoint of
+:class:`commflock.agents.vehicles.twolevel.TwoLevel` and the safe region is
 
-    W = D(station, R + ρ) ∩ V_i ∩ S_i ∩ bounds, minus the obstacles (what q sees of them),
+    W = D(station, R + ρ) ∩ V_i ∩ S_i ∩ bounds, minus the obstacles,
 
-where D(c, r) is the disc about c, ρ = :func:`commflock.agents.vehicles.twolevel.claim_reach` is the
-farthest the vehicle's claim (its footprint grown by the margin and, for a car, by the
-run-on of a stop) reaches from its reference point, and ``V_i ∩ S_i ∩ bounds`` (visible
-part) is the flocking safe region of :func:`commflock.agents.flocking.step.safe_region` at the agent's
-position q among its sensed neighbours (unshrunk: the Voronoi cell, the disc of
-``r_max_m / 2`` about q, the world's rectangle, cut by the obstacles).
-
-- The disc: every pose whose reference point (the antenna the thesis's point robot
-  stands for, which samples the RSS) is within R of the station point has its whole
-  footprint, and its claim, inside D(R + ρ), whatever the heading; so every sample point
-  (all within R, :attr:`commflock.agents.station.positioning.StationParams.radius`) can be stood on at any
-  heading the low level needs, and the low level has ρ of room beyond R to turn. A
-  reference point can therefore stray up to about ρ beyond R while the car manoeuvres
-  (the footprint never leaves D(R + ρ)), never at a sample.
-- The cell ``V_i ∩ S_i``: TwoLevel removes the neighbours' claims from W and adds the
-  car's own, which keeps cars apart only if the W of different agents are disjoint (see
-  :mod:`commflock.agents.vehicles.twolevel`); the station discs of neighbours may overlap, the Voronoi cells
-  of their positions do not, and S_i (radius ``r_max_m / 2``) keeps any two agents
-  whose W meet within sensing range of each other. With stations farther apart than
-  about 2 (R + ρ) and ``r_max_m / 2`` above R + ρ plus the car's distance from its
-  station (at most about R + ρ: ``r_max_m`` >= 4 (R + ρ) is ample), the cell does not
-  cut the disc.
-- Bounds and obstacles: the footprint must stay on the map.
-
-A vehicle stops within the low level's ``goal_tol_m`` (group param, default 0.05 m) of
-a waypoint, so ``tolerance_m`` defaults to that plus :data:`RUN_ON_SLACK_M` there
-(``spacing_m``, used as the group sets it, must exceed twice it: checked before launch);
-the way back goes to where the best sample was taken rather than to its path point
-(``return_to = "position"``: the two may be a tolerance apart, and the lab's fading
-decorrelates over 6 cm); and ``point_timeout_s`` defaults to
-:func:`default_point_timeout`: a point a car cannot reach in W (a neighbour's cell, a
-wall, its turning radius) is skipped instead of waited for for good. One-level discs are
-as before: no region, tolerance 1 cm, no timeout unless the group sets one.
+with ρ = :func:`commflock.agents.vehicles.twolevel.claim_reach` (how far the vehicle's claim
+reaches from its reference point) and ``V_i ∩ S_i ∩ bounds`` the unshrunk flocking region
+of :func:`commflock.agents.flocking.step.safe_region`. ``tolerance_m`` then defaults to the
+low level's ``goal_tol_m`` plus :data:`RUN_ON_SLACK_M` (``spacing_m`` must exceed twice it:
+checked before launch), the way back goes to where the best sample was taken
+(``return_to = "position"``), and ``point_timeout_s`` defaults to
+:func:`default_point_timeout`. One-level discs: no region, tolerance 1 cm, no timeout
+unless the group sets one. Why W is this set: docs/behaviors.md, Station under two levels.
 """
 
 from __future__ import annotations

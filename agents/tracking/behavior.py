@@ -13,37 +13,32 @@ between stopping and driving with a controller of relaxed dynamic programming
   limited delivery, averaged per mode over about ``rate_window_s`` (default 10 s) of that
   mode.
 
-Rates and tables. Before launch (:meth:`Track.prepare`) tables are synthesised for a
-grid of ``rho = (r − c_d)/D`` around the scenario's expected capacities
-(``c_d_expected_bps``, ``c_s_expected_bps``; ``rho_tables`` grid points either side,
-default 2, spacing :data:`commflock.agents.tracking.model.RHO_STEP`) and cached; each agent loads the same
-grid. The agent starts with the table of the expected rates; once it has
-``min_rate_samples`` (default 20) measurements in each mode it uses the measured ĉ_s, ĉ_d for the unit and switches to the
-table nearest the measured ``rho`` (with a little hysteresis). When the measured rates
-leave the grid (``table_far``) or the model (``c_d < r < c_s`` fails: ``rates_in_model``)
-it keeps the best table it has and says so in its status.
+Before launch (:meth:`Track.prepare`) tables are synthesised and cached for a grid of
+``rho = (r − c_d)/D`` around ``c_d_expected_bps``, ``c_s_expected_bps`` (``rho_tables``
+grid points either side, default 2, spacing :data:`commflock.agents.tracking.model.RHO_STEP`).
+After ``min_rate_samples`` (default 20) measurements in each mode the agent uses the
+measured rates and the table nearest the measured ``rho``; ``table_far`` and
+``rates_in_model`` in its status say when the rates leave the grid or ``c_d < r < c_s``.
 
 ``policy`` ``rdp`` (default), ``never-stop`` or ``stop-when-buffered`` (the two naive
 policies of the comparison). Other group params: ``rate_bps``, ``v_ref``, ``omega_amp``,
 ``omega_freq``, ``controller_policy`` (how a table is derived, see
 :meth:`commflock.agents.tracking.model.TrackingController.from_rdp`; default ``lookahead``), ``k_heading``
-(path-keeping gain), ``park_gain_db``, ``creep_speed``, ``rssi_warmup_ticks`` and
-``park_check_ticks``: on a stop the robot creeps until the RSSI beats its running mean (of at
-least ``rssi_warmup_ticks`` samples) by ``park_gain_db`` (the thesis
-assumes a stopping robot finds a better point "instantly"; creeping a few ticks at
-``creep_speed``, default 5 cm a tick, is how it does so here), and creeps on if, parked, it has not delivered more than it generated over
-``park_check_ticks`` ticks in which the link limited delivery (the point is no good).
+(path-keeping gain), ``park_gain_db``, ``creep_speed`` (default 5 cm a tick),
+``rssi_warmup_ticks`` and ``park_check_ticks``: on a stop the robot creeps until the RSSI
+beats its running mean (of at least ``rssi_warmup_ticks`` samples) by ``park_gain_db``,
+and creeps on if, parked, it has not delivered more than it generated over
+``park_check_ticks`` link-limited ticks.
 
-On a car (``kinematic-car``, ``dynamic-car``) ``track`` is the high level of the two levels
-(:class:`commflock.agents.vehicles.twolevel.TwoLevel`, Fig. 4.4; ``scenarios/track-car.toml``): every
-``plan_period_s`` it decides stop or go with the same controller and hands the low level a
-waypoint on the path (``waypoint``: ``controller``, the default, at the controller's speed
-for the period; ``reference``, where the reference will be at the next round) and W, a
-corridor of ``corridor_m`` (default 1.5) either side of the path from
-``corridor_behind_m`` (1) behind the car to ``corridor_ahead_m`` (2) beyond the waypoint
-(:func:`corridor`); ``min_step_m``, ``lookahead_m`` tune the waypoint. Between rounds
-(:meth:`Track.between_plans`) it measures every tick, and stopped it creeps and parks tick by
-tick. See docs/architecture.md, Communication-aware tracking.
+On a car (``kinematic-car``, ``dynamic-car``) ``track`` is the high level of
+:class:`commflock.agents.vehicles.twolevel.TwoLevel` (``scenarios/track-car.toml``): every
+``plan_period_s`` it decides stop or go and hands the low level a waypoint on the path
+(``waypoint``: ``controller``, the default, or ``reference``) and W, a corridor of
+``corridor_m`` (default 1.5) either side of the path from ``corridor_behind_m`` (1) behind
+the car to ``corridor_ahead_m`` (2) beyond the waypoint (:func:`corridor`); ``min_step_m``,
+``lookahead_m`` tune the waypoint. Between rounds (:meth:`Track.between_plans`) it measures
+every tick, and stopped it creeps and parks tick by tick. Why: docs/behaviors.md,
+Communication-aware tracking.
 """
 
 from __future__ import annotations

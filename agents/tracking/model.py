@@ -13,36 +13,17 @@ The robot has two modes, ``sigma = 0`` (**stop**) and ``sigma = 1`` (**drive**):
     drive: dDelta/dt = phi,  dphi/dt = u,                   dz/dt = r - c_d
 
 with the integral state ``dDelta_I/dt = Delta`` and the constant state ``x_5 = 1``, so that
-``dx/dt = A_sigma x + B_sigma u`` with ``x = (Delta, phi, Delta_I, z, 1)`` (§3.3.3).
+``dx/dt = A_sigma x + B_sigma u`` with ``x = (Delta, phi, Delta_I, z, 1)`` (§3.3.3). The
+signs follow the matrices of §3.3.3, not the text of §3.3.2, and the default rates are
+``r - c_s = -1``, ``r - c_d = +1`` (``c_d < r < c_s``); why: docs/behaviors.md, Readings
+of the thesis.
 
-Sign conventions (a reconciliation of the printed text)
--------------------------------------------------------
-The text of §3.3.2 writes ``dDelta/dt = -phi`` and ``dphi/dt = -k_v (phi - v_ref)`` for the
-stop mode, while the matrices ``A_0``, ``A_1`` of §3.3.3 have ``+1`` in the ``(Delta, phi)``
-entry and ``-k_v v_ref`` in the constant column. Only the matrix reading is consistent with
-the definition ``phi = dDelta/dt`` and with the statement that in stop ``phi`` converges to
-``-v_ref`` ("which means standing still": with (3.5), ``gamma = 0``). This module therefore
-uses ``dDelta/dt = +phi`` and ``dphi/dt = -k_v (phi + v_ref)``.
-
-The thesis prints the "exaggerated rates" as ``r - c_s = 1`` and ``r - c_d = -1``, but its
-own model assumes ``c_d < r < c_s`` (and §3.3.4 later uses ``c_s = 3, c_d = 1, r = 2``), in
-which the buffer drains while the robot stands still. The defaults here are therefore
-``r - c_s = -1`` and ``r - c_d = +1``.
-
-The controller
---------------
 :class:`TrackingController` is the look-up table of §3.3.3 ("Resulting Controller"):
 quadratic forms, modes and feedback gains derived from the matrices kept by relaxed
 dynamic programming (:mod:`commflock.agents.tracking.rdp`), saved to and loaded from ``.npz`` so that an
 agent process does not synthesise at start-up. :func:`synthesise_or_load` caches the
-synthesis on disk under a hash of every parameter.
-
-Which controller to derive is a choice (``policy``): the thesis's (mode = first mode of
-the minimising sequence, input from (3.9) with its matrix) works for the thesis's 100
-iterations (limit cycle 4.8 s, 50/50) but is erratic in the iteration count (at 30, 50 or
-80 iterations it can stop far too often or never start); the one-step look-ahead on
-``V_k`` (``"lookahead"``, the policy the relaxed-DP bounds speak about) was steadier in
-the same comparison.
+synthesis on disk under a hash of every parameter. ``policy`` chooses how the table is
+derived: the thesis's (3.9), or the one-step look-ahead on ``V_k`` (``"lookahead"``).
 """
 
 from __future__ import annotations

@@ -6,28 +6,15 @@ every control tick (:mod:`commflock.agents.vehicles.lowlevel`) keeping its whole
 unshrunk region ``V_i ∩ L_i ∩ S_i``: regions of different agents are disjoint, so
 footprints that stay inside them cannot touch.
 
-A moving dynamic car cannot stop at once, so what it holds at a replanning is not its
-footprint but its **claim**: the footprint swept along a full brake that keeps the
-steering of its last command (:func:`brake_claim`), grown by the margin or, if more,
-by what the body's lag behind its wheels can add to the brake (:func:`claim_growth`:
-above about 5 m/s straight the lag clearance is the larger). A kinematic car stops at
-once in the model, but its body runs on: it claims its footprint grown the same way,
-by the run-on of a stop (above about 2 m/s the larger). The low level guarantees
-that this brake path stays inside the region it drove in (its per-tick guard), so the
-claims of different cars are disjoint. Neighbours estimate a car's claim from what they
-sense -- its pose now and one tick ago give its speed and path curvature -- and grow the
-estimate by the estimation error bounds and by the claim's growth at the bounds of
-speed and curvature (:func:`neighbour_claim`), so it contains the true one (a kinematic
-car's at its bounds of speed and curvature: its speed is not estimated). Each car's
-region is then ``(W ∪ own claim) - neighbours' estimated claims``, and the regions of
-all cars remain disjoint while each contains its owner's footprint and brake path.
-Without claims a car that replanned at speed was handed a region it could not stop in,
-braked, and left it (fig4.20: footprints up to 0.13 m outside).
-
-The thesis found (§4.5.3) that formation stability depends on the planning period: long
-periods let the cars reach their waypoints and the group behaves as in the point-agent
-analysis; short ones smooth the motion but disturb the formation. Both are a parameter
-away (``plan_period_s``).
+What a car holds at a replanning is its **claim**: its footprint swept along a full brake
+that keeps the steering of its last command (:func:`brake_claim`), grown by the margin or,
+if more, by the lag clearance (:func:`claim_growth`); a kinematic car's is its footprint
+grown by the run-on of a stop. The low level's per-tick guard keeps that brake path inside
+the region it drove in. Neighbours estimate a car's claim from two sensed poses, grown by
+the estimation error bounds (:func:`neighbour_claim`), so the estimate contains the true
+one; each car's region is ``(W ∪ own claim) - neighbours' estimated claims``, and the
+regions of all cars stay disjoint while each contains its owner's footprint and brake
+path. Why, and the bounds: docs/behaviors.md, Vehicles under two levels.
 """
 
 from __future__ import annotations
