@@ -7,8 +7,11 @@ finishes a chunk and flushes the file at least every ``flush_every_s`` seconds, 
 SIGKILL of the recorder loses at most that much.
 
 Reading: :func:`read_log` streams the records, so a file cut short by a crash is read up
-to its last complete chunk and flagged ``truncated``; :meth:`LogContents.iter_messages`
-filters by key pattern and time range like ``mcap``'s ``iter_messages(topics, start, end)``.
+to its last complete chunk and flagged ``truncated``. Every chunk's CRC is checked: a chunk
+whose bytes changed on disk is left out whole and named in ``LogContents.corrupt`` (its
+file offset and the keys its message indexes list), and the chunks around it are kept.
+:meth:`LogContents.iter_messages` filters by key pattern and time range like ``mcap``'s
+``iter_messages(topics, start, end)``.
 """
 
 from __future__ import annotations
@@ -18,14 +21,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO, Iterator, Sequence
 
-from mcap.exceptions import McapError
-from mcap.records import Channel, Footer, Message as McapMessage, Metadata
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Footer, Message as McapMessage, MessageIndex, Metadata
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from commflock.bus.errors import LogError
 
-__all__ = ["LogWriter", "LogRecord", "LogContents", "read_log", "key_matches", "MESSAGE_ENCODING"]
+__all__ = ["LogWriter", "LogRecord", "LogContents", "CorruptChunk", "read_log", "key_matches",
+           "MESSAGE_ENCODING"]
 
 MESSAGE_ENCODING = "msgpack"
 PROFILE = "commflock"
@@ -79,6 +82,7 @@ class LogWriter:
         self._writer.start(profile=PROFILE, library="commflock")
         if self._metadata:
             self._writer.add_metadata("run", {k: str(v) for k, v in self._metadata.items()})
+        self._file.flush()  # the header on disk at once: a log killed before its first chunk still reads
         self._last_flush = time.monotonic()
         return self
 
@@ -125,6 +129,31 @@ class LogRecord:
 
 
 @dataclass
+class CorruptChunk:
+    """A chunk of the log whose content does not match its CRC, or does not decompress.
+
+    Its messages are left out of :attr:`LogContents.records`; ``messages`` counts them per
+    key as the chunk's message indexes list them (empty when no index followed it).
+    """
+
+    offset: int
+    reason: str
+    messages: dict[str, int] = field(default_factory=dict)
+
+    def describe(self) -> str:
+        """One line: where the chunk is, why it is rejected, what it held (by key family)."""
+        if not self.messages:
+            return f"chunk at byte {self.offset}: {self.reason}; its keys are unknown (no index followed it)"
+        families: dict[str, int] = {}
+        for key, n in self.messages.items():
+            family = "/".join("*" if part.isdigit() else part for part in key.split("/")[2:]) or key
+            families[family] = families.get(family, 0) + n
+        held = ", ".join(f"{family} {n}" for family, n in sorted(families.items()))
+        return (f"chunk at byte {self.offset}: {self.reason}; "
+                f"{sum(self.messages.values())} messages lost ({held})")
+
+
+@dataclass
 class LogContents:
     """What could be read from a log; ``truncated`` when it ended before its footer."""
 
@@ -133,6 +162,17 @@ class LogContents:
     metadata: dict[str, str] = field(default_factory=dict)
     truncated: bool = False
     problem: str = ""
+    corrupt: list[CorruptChunk] = field(default_factory=list)
+
+    def require_intact(self, consequence: str) -> None:
+        """Raise :class:`LogError` naming the first corrupt chunk, if the log has any.
+
+        ``consequence`` says what the caller does not do because of it, e.g. "nothing was
+        re-executed".
+        """
+        if self.corrupt:
+            more = f" (and {len(self.corrupt) - 1} more corrupt chunks)" if len(self.corrupt) > 1 else ""
+            raise LogError(f"{self.path}: the log is corrupt, {consequence}: {self.corrupt[0].describe()}{more}")
 
     def iter_messages(
         self,
@@ -175,7 +215,10 @@ class LogContents:
 
 
 def read_log(path: Path) -> LogContents:
-    """Read every complete record of an MCAP log, tolerating a cut-off end.
+    """Read every complete, intact record of an MCAP log, tolerating a cut-off end.
+
+    Chunks are read whole and their CRC checked before their messages are taken; a chunk
+    that fails is recorded in :attr:`LogContents.corrupt` and skipped.
 
     Raises
     ------
@@ -185,35 +228,70 @@ def read_log(path: Path) -> LogContents:
     path = Path(path)
     if not path.exists():
         raise LogError(f"{path}: no such log file")
+    if path.is_dir():
+        raise LogError(f"{path}: is a folder, not a log file")
     contents = LogContents(path=path)
     channels: dict[int, str] = {}
     saw_footer = False
+    last_corrupt: CorruptChunk | None = None
+    corrupt_ids: dict[int, dict[int, int]] = {}  # id(CorruptChunk) -> channel id -> messages
+    # Keys are resolved at the end: a channel first declared in a corrupt chunk is declared
+    # again in the summary section, and its later messages are still good.
+    messages: list[McapMessage] = []
     with open(path, "rb") as fh:
         head = fh.read(8)
+        if not head:
+            raise LogError(f"{path}: the log is empty (its recorder died before writing anything)")
         if head[:5] != b"\x89MCAP":
             raise LogError(f"{path}: not an MCAP file (bad magic bytes); is this a commflock log?")
         fh.seek(0)
-        reader = StreamReader(fh, record_size_limit=256 * 2**20)
+        reader = StreamReader(fh, emit_chunks=True, record_size_limit=256 * 2**20)
+        offset = 8  # a record starts where the one before it ended; the first after the magic
+
+        def take(record: object) -> None:
+            nonlocal saw_footer
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, McapMessage):
+                messages.append(record)
+            elif isinstance(record, Metadata):
+                contents.metadata.update(record.metadata)
+            elif isinstance(record, Footer):
+                saw_footer = True
+
         try:
             for record in reader.records:
-                if isinstance(record, Channel):
-                    channels[record.id] = record.topic
-                elif isinstance(record, McapMessage):
-                    key = channels.get(record.channel_id)
-                    if key is None:
+                start, offset = offset, fh.tell()
+                if isinstance(record, Chunk):
+                    last_corrupt = None
+                    try:
+                        inner = breakup_chunk(record, validate_crc=True)
+                    except Exception as exc:  # a CRC mismatch, or bytes lz4 cannot decompress
+                        last_corrupt = CorruptChunk(start, _chunk_reason(exc))
+                        contents.corrupt.append(last_corrupt)
+                        corrupt_ids[id(last_corrupt)] = {}
                         continue
-                    contents.records.append(
-                        LogRecord(key, record.log_time, record.publish_time, record.sequence, bytes(record.data))
-                    )
-                elif isinstance(record, Metadata):
-                    contents.metadata.update(record.metadata)
-                elif isinstance(record, Footer):
-                    saw_footer = True
-        except (McapError, EOFError, ValueError, OSError, KeyError, IndexError) as exc:
+                    for rec in inner:
+                        take(rec)
+                elif isinstance(record, MessageIndex):
+                    if last_corrupt is not None:  # the indexes that follow a chunk describe it
+                        corrupt_ids[id(last_corrupt)][record.channel_id] = len(record.records)
+                else:
+                    last_corrupt = None
+                    take(record)
+        except Exception as exc:  # a cut chunk or record: keep what was read before it
             contents.problem = f"{exc.__class__.__name__}: {exc}"[:200]
-        except Exception as exc:  # the stream reader raises assorted errors on a cut chunk
-            contents.problem = f"{exc.__class__.__name__}: {exc}"[:200]
+    contents.records = [LogRecord(channels[m.channel_id], m.log_time, m.publish_time, m.sequence, bytes(m.data))
+                        for m in messages if m.channel_id in channels]
+    for chunk in contents.corrupt:
+        chunk.messages = {channels.get(cid, f"channel {cid}"): n for cid, n in corrupt_ids[id(chunk)].items()}
     contents.truncated = not saw_footer
     if contents.truncated and not contents.problem:
         contents.problem = "file ends before the MCAP footer (the writer was killed)"
     return contents
+
+
+def _chunk_reason(exc: Exception) -> str:
+    if exc.__class__.__name__ == "CRCValidationError":
+        return "CRC mismatch (the bytes changed after they were written)"
+    return f"does not decompress ({exc.__class__.__name__})"

@@ -75,6 +75,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", type=Path)
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
+    p = sub.add_parser("summarize", help="rebuild summary.json and trajectories.csv from a log",
+                       description="Compute a run's summary.json and trajectories.csv from its log alone, e.g. "
+                                   "after the orchestrator was killed. A truncated log is read up to its last "
+                                   "complete chunk; corrupt chunks are left out and named in the summary.",
+                       epilog="example:\n  commflock summarize runs/fig4.7/log.mcap --out /tmp/fig4.7",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", type=Path)
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: the log's folder)")
+
     p = sub.add_parser("replay", help="republish a log on zenoh, or --check it by re-executing the agents",
                        description="Republish the recorded messages with their original timing scaled by "
                                    "--rate, on a router of its own (or --connect); with --check, re-execute "
@@ -458,6 +467,20 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
     info = inspect_log(args.log)
     print(json.dumps(info, indent=2) if args.json else format_inspection(info))
+    return 1 if info["corrupt_chunks"] else 0  # the rest was read, but the file is damaged
+
+
+def _cmd_summarize(args: argparse.Namespace) -> int:
+    from commflock.orchestrator.logs.summary import rebuild_outputs
+
+    summary = rebuild_outputs(args.log, args.out)
+    out = args.out if args.out is not None else args.log.parent
+    state = summary["rebuilt_from_log"]
+    notes = [note for note, bad in (("log truncated", state["truncated"]),
+                                    (f"{len(state['corrupt_chunks'])} corrupt chunk(s) left out",
+                                     state["corrupt_chunks"])) if bad]
+    print(f"wrote {out / 'summary.json'} and {out / 'trajectories.csv'}: {summary['ticks']} ticks"
+          + (f" ({'; '.join(notes)})" if notes else ""))
     return 0
 
 
@@ -663,6 +686,7 @@ _COMMANDS = {
     "export": _cmd_export,
     "watch": _cmd_watch,
     "inspect": _cmd_inspect,
+    "summarize": _cmd_summarize,
     "replay": _cmd_replay,
     "kill": _cmd_fault,
     "term": _cmd_fault,

@@ -56,6 +56,8 @@ def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]
         "path": str(path),
         "truncated": log.truncated,
         "problem": log.problem,
+        "corrupt_chunks": [{"offset": c.offset, "reason": c.reason, "messages": c.messages,
+                            "description": c.describe()} for c in log.corrupt],
         "metadata": {k: v for k, v in log.metadata.items() if k != "scenario_json"},
         "duration_s": (max(times) - min(times)) / 1e9 if times else 0.0,
         "messages": len(log.records),
@@ -79,13 +81,13 @@ def format_inspection(info: dict[str, Any]) -> str:
         f"messages:   {info['messages']} ({info['bytes'] / 1024:.1f} KiB), rejected {info['rejected']}, "
         f"lost in transport {info['lost_in_transport']}, lost in recorder {info['lost_in_recorder']}",
     ]
+    for chunk in info.get("corrupt_chunks", []):
+        lines.append(f"CORRUPT:    {chunk['description']}")
     if info.get("footprints"):
         fp = info["footprints"]
         lines.append(f"footprints: {fp['checks']} checks against the published safe regions, "
                      f"{fp['violations']} outside" + (f" (first: {fp['first'][0]})" if fp["first"] else ""))
     lines.append("keys:")
-    lines += [
-    ]
     width = max((len(k) for k in info["keys"]), default=10)
     for key, entry in info["keys"].items():
         lines.append(f"  {key:{width}s} {entry['count']:8d} msgs {entry['bytes'] / 1024:10.1f} KiB")

@@ -85,6 +85,7 @@ def check_log(path: Path) -> CheckReport:
     from commflock.agents.process import make_behavior, observation_from, safe_step
 
     log = read_log(path)
+    log.require_intact("nothing was re-executed")  # a damaged file must not read as an agent's mismatch
     run = _run_of(log)
     scenario_dict = _scenario_dict(log, run)
     n = sum(g["count"] for g in scenario_dict["groups"])

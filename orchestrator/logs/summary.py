@@ -16,13 +16,14 @@ from typing import Any
 
 import numpy as np
 
+from commflock.bus.errors import LogError, ScenarioError
 from commflock.bus.log import LogContents, read_log
 import msgpack
 
 from commflock.bus.messages import BaseReceived, Event, MessageError, ProcessStats, Status, WorldState, decode, decode_as
-from commflock.bus.scenario import Scenario
+from commflock.bus.scenario import Scenario, scenario_from_dict
 
-__all__ = ["write_outputs", "summarize", "world_states"]
+__all__ = ["write_outputs", "rebuild_outputs", "summarize", "world_states"]
 
 
 def world_states(log: LogContents, run: str | None = None) -> list[WorldState]:
@@ -211,6 +212,54 @@ def write_outputs(scenario: Scenario, out_dir: Path, *, run: str, timings: dict[
     log = read_log(out_dir / "log.mcap")
     summary = summarize(scenario, log, run=run, timings=timings, interrupted=interrupted,
                         events_path=out_dir / "events.jsonl")
+    _write(out_dir, summary, log)
+    return summary
+
+
+def rebuild_outputs(log_path: Path, out_dir: Path | None = None) -> dict[str, Any]:
+    """``summary.json`` and ``trajectories.csv`` of any log, also of a run whose orchestrator died.
+
+    The scenario comes from the log's own metadata; ``events.jsonl`` beside the log is used
+    when it is there. What only the orchestrator measured (launch time, memory, its CPU) is
+    not in the log and stays null; the wall time is the span of the log's receive times.
+    The summary's ``rebuilt_from_log`` says so, with the log's state (truncated, corrupt
+    chunks).
+
+    Parameters
+    ----------
+    log_path : Path
+        The ``log.mcap`` to read.
+    out_dir : Path, optional
+        Where to write; by default the log's own folder.
+    """
+    log = read_log(log_path)
+    text = log.metadata.get("scenario_json")
+    if not text:
+        raise LogError(f"{log_path}: the log does not carry its scenario, so no summary can be computed")
+    try:
+        scenario = scenario_from_dict(json.loads(text))
+    except (ValueError, KeyError, TypeError, ScenarioError) as exc:
+        raise LogError(f"{log_path}: the scenario recorded in the log does not parse: {exc}") from None
+    run = log.metadata.get("run") or (log.records[0].key.split("/")[1] if log.records else "")
+    times = [rec.log_time_ns for rec in log.records]
+    timings = {"wall_s": (max(times) - min(times)) / 1e9} if len(times) > 1 else {}
+    out_dir = Path(out_dir) if out_dir is not None else Path(log_path).parent
+    summary = summarize(scenario, log, run=run, timings=timings, interrupted=False,
+                        events_path=Path(log_path).parent / "events.jsonl")
+    summary["rebuilt_from_log"] = {
+        "log": str(log_path),
+        "truncated": log.truncated,
+        "problem": log.problem,
+        "corrupt_chunks": [chunk.describe() for chunk in log.corrupt],
+        "not_in_log": ["launch_s", "spawn_s", "prelaunch_s", "peak_memory_mb", "agents_pss_mb",
+                       "orchestrator cpu", "interrupted"],
+    }
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _write(out_dir, summary, log)
+    return summary
+
+
+def _write(out_dir: Path, summary: dict[str, Any], log: LogContents) -> None:
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     with open(out_dir / "trajectories.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
@@ -218,4 +267,3 @@ def write_outputs(scenario: Scenario, out_dir: Path, *, run: str, timings: dict[
         for st in world_states(log):
             for agent, (x, y, th) in zip(st.ids, st.poses):
                 writer.writerow([f"{st.t:.6f}", agent, repr(x), repr(y), repr(th)])
-    return summary
