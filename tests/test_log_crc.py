@@ -107,4 +107,4 @@ def test_the_header_is_on_disk_before_the_first_chunk(tmp_path):
     path = tmp_path / "log.mcap"
     with LogWriter(path, flush_every_s=60.0, metadata={"run": "r"}):
         log = read_log(path)  # as a reader sees a recorder killed now
-        assert log.truncated and log.records == [] and log.metadata == {}
+        assert log.truncated and log.records == [] and log.metadata == {"run": "r"}
