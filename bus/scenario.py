@@ -675,9 +675,11 @@ def read_scenario_table(path: Path) -> dict[str, Any]:
     path = Path(path)
     source = str(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(source, "<file>", f"cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8 by definition
+        raise ScenarioError(source, "<file>", f"not UTF-8 text (byte {exc.start} is {exc.object[exc.start]:#04x})") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -125,6 +125,31 @@ def free_loopback_endpoint() -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
+#: zenoh link protocols whose address is ``host:port``
+_HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+_OTHER_PROTOCOLS = ("unixsock-stream", "unixpipe", "vsock", "serial")
+
+
+def check_endpoint(text: str) -> str:
+    """``text`` if it is a zenoh endpoint ``<protocol>/<address>``, else a one-line ValueError.
+
+    For the IP protocols the address must be ``host:port`` with a port in 0..65535 (an IPv6
+    host in brackets). Metadata (``?...``) and config (``#...``) suffixes are left to zenoh.
+    """
+    protocol, slash, address = text.partition("/")
+    if not slash or not address:
+        raise ValueError(f"{text!r} is not an endpoint: expected <protocol>/<address>, e.g. tcp/127.0.0.1:7447")
+    if protocol not in _HOST_PORT_PROTOCOLS + _OTHER_PROTOCOLS:
+        known = ", ".join(_HOST_PORT_PROTOCOLS + _OTHER_PROTOCOLS)
+        raise ValueError(f"{text!r}: unknown protocol {protocol!r} (one of {known})")
+    if protocol in _HOST_PORT_PROTOCOLS:
+        hostport = address.split("?", 1)[0].split("#", 1)[0]
+        host, colon, port = hostport.rpartition(":")
+        if not colon or not host or not port.isdigit() or int(port) > 65535:
+            raise ValueError(f"{text!r}: the address must be host:port with a port from 0 to 65535")
+    return text
+
+
 def split_endpoints(values: Sequence[str] | None) -> tuple[str, ...]:
     """``["a,b", "c"]`` -> ``("a", "b", "c")`` (CLI options may repeat or use commas)."""
     out: list[str] = []

@@ -19,8 +19,38 @@ EPILOG_RUN = """examples:
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line: the command, the problem, where to read more."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _endpoints(text: str) -> str:
+    """An option's comma-separated zenoh endpoints, each checked (argparse type)."""
+    from commflock.bus.session import check_endpoint
+
+    for part in (p.strip() for p in text.split(",")):
+        if part:
+            try:
+                check_endpoint(part)
+            except ValueError as exc:
+                raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="commflock",
         description="Swarm runtime and simulator: every robot its own process over zenoh.",
     )
@@ -38,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the duration [s of simulated time]")
     p.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock instead of lock-step")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--listen", action="append", help="router listen endpoint (default: a free loopback port)")
+    p.add_argument("--listen", action="append", type=_endpoints, help="router listen endpoint (default: a free loopback port)")
     p.add_argument("--run-name", help="the run's name on the bus (default: <scenario>-<random>)")
     p.add_argument("--remote-agents", help="agent ids (e.g. '4,5' or '10-19') that join from elsewhere with "
                                            "'commflock agent' instead of being spawned here")
@@ -93,12 +123,12 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", type=Path)
     p.add_argument("--check", action="store_true", help="re-execute and compare instead of publishing")
-    p.add_argument("--rate", type=float, default=1.0, help="speed-up factor (default 1)")
+    p.add_argument("--rate", type=_positive_float, default=1.0, help="speed-up factor (default 1)")
     p.add_argument("--start", type=float, help="start at this many seconds into the log")
     p.add_argument("--end", type=float, help="stop at this many seconds into the log")
     p.add_argument("--keys", help="only keys matching this pattern, e.g. 'commflock/*/world/state'")
-    p.add_argument("--listen", action="append", help="router endpoint to publish on (default: free loopback port)")
-    p.add_argument("--connect", action="append", help="publish through an existing router instead")
+    p.add_argument("--listen", action="append", type=_endpoints, help="router endpoint to publish on (default: free loopback port)")
+    p.add_argument("--connect", action="append", type=_endpoints, help="publish through an existing router instead")
 
     p = sub.add_parser("render", help="draw a run: final state (.png) or an animation (.gif, .mp4)",
                        description="Draw obstacles, navigation-function contours, bodies, safe regions, "
@@ -142,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--interval", type=float, default=1.0, metavar="S",
                    help="shortest time between redraws [s] (default 1)")
     p.add_argument("--once", action="store_true", help="write one frame after the first state arrives, then exit")
-    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+    p.add_argument("--connect", action="append", type=_endpoints, metavar="ENDPOINT",
                    help="the run's router endpoint (skips the lookup of live runs)")
     p.add_argument("--scenario", metavar="NAME_OR_FILE",
                    help="the run's scenario (file or built-in name) to draw the map and body shapes; without it "
@@ -157,8 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
                               "--tls-ca ca.pem --tls-cert site-b.pem --tls-key site-b.key --usrpwd-dict usrpwd.txt "
                               "--acl-run field-1 --acl-agents 4,5 --acl-routers site-a",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--listen", action="append", required=True, help="endpoint to listen on")
-    p.add_argument("--connect", action="append", help="another router to link to")
+    p.add_argument("--listen", action="append", type=_endpoints, required=True, help="endpoint to listen on")
+    p.add_argument("--connect", action="append", type=_endpoints, help="another router to link to")
     _add_security_args(p, router=True)
 
     p = sub.add_parser("agent", help="run one agent that joins a run from another machine",
@@ -167,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  commflock agent --connect tcp/10.0.0.5:7447 --run field-1a2b3c --id 4 "
                               "--scenario fig4.7",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--connect", action="append", required=True, help="router endpoint")
+    p.add_argument("--connect", action="append", type=_endpoints, required=True, help="router endpoint")
     p.add_argument("--run", required=True, help="the run's name")
     p.add_argument("--id", type=int, required=True, help="this agent's id")
     p.add_argument("--scenario", required=True, help="the run's scenario (file or built-in name)")
@@ -301,6 +331,54 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:
+        if exc.filename is None:
+            return _internal_error(args, exc)
+        # a path the user gave that cannot be read or written
+        print(f"commflock: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        if exc.__class__.__name__ == "ZError":  # zenoh refused an endpoint or found no router there
+            print(f"commflock: error: zenoh: {_zenoh_message(exc)}", file=sys.stderr)
+            return 2
+        return _internal_error(args, exc)  # a bug, not the user's mistake: one line, the traceback in a file
+
+
+def _zenoh_message(exc: Exception) -> str:
+    """zenoh's message without the Rust source locations it appends (`` at /path/file.rs:12.``)."""
+    import re
+
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc)).strip()
+
+
+#: exit status of an internal error (EX_SOFTWARE of sysexits.h)
+EXIT_INTERNAL = 70
+
+
+def _internal_error(args: argparse.Namespace, exc: BaseException) -> int:
+    """Write the traceback to a crash report; print one line naming it."""
+    import datetime
+    import os
+    import tempfile
+    import traceback
+
+    from commflock.orchestrator.runtime.live import state_dir
+
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    text = (f"commflock {args.command}: {' '.join(sys.argv[1:])}\n"
+            + "".join(traceback.format_exception(exc)))
+    path = None
+    for folder in (lambda: state_dir().parent / "crash", lambda: Path(tempfile.gettempdir())):
+        try:
+            path = folder() / f"crash-{stamp}-{os.getpid()}.txt"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+            break
+        except OSError:
+            path = None
+    where = f"; the traceback is in {path}" if path else ""
+    print(f"commflock: internal error ({exc.__class__.__name__}: {str(exc)[:200]}){where}", file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -495,8 +573,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
                   f"recomputed {m.recomputed!r}")
         verdict = "ok" if report.ok else "MISMATCH"
         lost = f", {report.lost} status(es) lost in transport (steps placed from the senses)" if report.lost else ""
+        cut = f"; the log is truncated ({report.truncated}): its end was not checked" if report.truncated else ""
         print(f"replay check {verdict}: {report.steps} steps of {report.agents} agents re-executed, "
-              f"{len(report.mismatches)} agent(s) differ{lost}")
+              f"{len(report.mismatches)} agent(s) differ{lost}{cut}")
         return 0 if report.ok else 1
     import zenoh
 

@@ -55,6 +55,8 @@ class CheckReport:
     steps: int = 0
     mismatches: list[Mismatch] = field(default_factory=list)
     lost: int = 0
+    #: why the log ends early ("" for a complete log): only what it holds was checked
+    truncated: str = ""
 
     @property
     def ok(self) -> bool:
@@ -96,6 +98,10 @@ def check_log(path: Path) -> CheckReport:
         mismatch = _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from, step)
         if mismatch is not None:
             report.mismatches.append(mismatch)
+    report.truncated = log.problem if log.truncated else ""
+    if report.steps == 0:
+        cut = f" (the log is truncated: {log.problem})" if log.truncated else ""
+        raise LogError(f"{path}: the log holds no agent step to re-execute{cut}")
     return report
 
 
