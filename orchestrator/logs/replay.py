@@ -55,6 +55,8 @@ class CheckReport:
     steps: int = 0
     mismatches: list[Mismatch] = field(default_factory=list)
     lost: int = 0
+    #: why the log ends early ("" for a complete log): only what it holds was checked
+    truncated: str = ""
 
     @property
     def ok(self) -> bool:
@@ -85,6 +87,7 @@ def check_log(path: Path) -> CheckReport:
     from commflock.agents.process import make_behavior, observation_from, safe_step
 
     log = read_log(path)
+    log.require_intact("nothing was re-executed")  # a damaged file must not read as an agent's mismatch
     run = _run_of(log)
     scenario_dict = _scenario_dict(log, run)
     n = sum(g["count"] for g in scenario_dict["groups"])
@@ -95,6 +98,10 @@ def check_log(path: Path) -> CheckReport:
         mismatch = _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from, step)
         if mismatch is not None:
             report.mismatches.append(mismatch)
+    report.truncated = log.problem if log.truncated else ""
+    if report.steps == 0:
+        cut = f" (the log is truncated: {log.problem})" if log.truncated else ""
+        raise LogError(f"{path}: the log holds no agent step to re-execute{cut}")
     return report
 
 
