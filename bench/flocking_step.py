@@ -2,7 +2,7 @@
 
 Prints, for 6, 12 and 24 neighbours (rings of a jittered hexagonal lattice at spacing d,
 all within R_max), with and without obstacles in view, the median time of
-:func:`commflock.agents.flocking.step.flocking_step`, and of the same step whose centroid is computed
+:func:`commflock.agents.flocking.step.waypoint.flocking_step`, and of the same step whose centroid is computed
 the straightforward way of simple coverage-control examples: sample a square grid over
 the cell's bounding box, keep the points inside, and average them with weights φ. Two
 reference spacings are timed, each the coarsest d/2^k meeting an accuracy on every
@@ -27,13 +27,10 @@ import shapely
 from shapely.geometry import Polygon, box
 
 from commflock.agents.behavior import AgentContext, Observation
-from commflock.agents.flocking.step import (
-    FlockingParams,
-    constrained_waypoint,
-    flocking_step,
-    region_centroid,
-    safe_region,
-)
+from commflock.agents.flocking.step.centroid import region_centroid
+from commflock.agents.flocking.step.params import FlockingParams
+from commflock.agents.flocking.step.region import safe_region
+from commflock.agents.flocking.step.waypoint import constrained_waypoint, flocking_step
 from commflock.agents.flocking.behavior import Flocking
 from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.agents.geometry.visibility import ObstacleMap

@@ -3,7 +3,7 @@
 Measures, in one process and against the code before the fast containment check (loaded
 from git at ``--baseline-rev`` under other module names, so both run side by side):
 
-* a **full replan**: :func:`commflock.agents.vehicles.lowlevel.lowlevel_step` from a fresh controller state
+* a **full replan**: :func:`commflock.agents.vehicles.lowlevel.controller.lowlevel_step` from a fresh controller state
   (a new waypoint and a new W), median and p95 over ``--repeats`` runs per case;
 * a **steady tick**: every tick of a closed loop (the exact model, up to ``--ticks``
   ticks) that did not replan; ticks that replanned inside the loop are counted apart;
@@ -38,14 +38,20 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
+from types import ModuleType, SimpleNamespace
 
 ROOT = Path(__file__).resolve().parents[1]
 
 from shapely.geometry import Polygon, box
 
-import commflock.agents.vehicles.lowlevel as new_lowlevel
-import commflock.agents.vehicles.models as new_vehicles
+from commflock.agents.vehicles.lowlevel.controller import lowlevel_step
+from commflock.agents.vehicles.lowlevel.state import initial_state
+from commflock.agents.vehicles.models.bodies import DynamicCar, KinematicCar
+from commflock.agents.vehicles.models.poses import PoseState
+
+#: the code of this checkout, in the shape of the baseline's two modules
+new_vehicles = SimpleNamespace(DynamicCar=DynamicCar, KinematicCar=KinematicCar, PoseState=PoseState)
+new_lowlevel = SimpleNamespace(initial_state=initial_state, lowlevel_step=lowlevel_step)
 
 #: the last commit of agents/lowlevel.py and agents/vehicles.py (their paths then) before the fast check
 BASELINE_REV = "d28ebc973dedb15bd41f80b238784e0bc6ac3d95"
@@ -130,8 +136,8 @@ def cases() -> list[Case]:
 @dataclass
 class Impl:
     name: str
-    vehicles: ModuleType
-    lowlevel: ModuleType
+    vehicles: ModuleType | SimpleNamespace
+    lowlevel: ModuleType | SimpleNamespace
 
     def car(self, case: Case):
         return self.vehicles.DynamicCar(**DYN) if case.dynamic else self.vehicles.KinematicCar(**KIN)

@@ -34,7 +34,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from commflock.agents.tracking.rdp import RDPResult, relaxed_value_iteration
+from commflock.agents.tracking.rdp.iteration import relaxed_value_iteration
+from commflock.agents.tracking.rdp.result import RDPResult
 from commflock.agents.tracking.model import THESIS_PARAMS
 
 

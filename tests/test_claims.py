@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from commflock.agents.vehicles.twolevel import brake_claim, neighbour_claim
-from commflock.agents.vehicles.models import DynamicCar, KinematicCar, PoseState
+from commflock.agents.vehicles.models.bodies import DynamicCar, KinematicCar
+from commflock.agents.vehicles.models.poses import PoseState
 from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World

@@ -10,7 +10,10 @@ from shapely.geometry import box
 
 from commflock.agents.flocking import kernels
 from commflock.agents.geometry.centroid import fan_triangles, quadrature_nodes, tensor_gauss_rule
-from commflock.agents.flocking.step import FlockingParams, constrained_waypoint, flocking_step, region_centroid, safe_region
+from commflock.agents.flocking.step.centroid import region_centroid
+from commflock.agents.flocking.step.params import FlockingParams
+from commflock.agents.flocking.step.region import safe_region
+from commflock.agents.flocking.step.waypoint import constrained_waypoint, flocking_step
 from commflock.agents.geometry.navigation import NavigationFunction
 
 BOUNDS = (0.0, 0.0, 20.0, 20.0)
@@ -181,7 +184,7 @@ def test_a_neighbour_on_the_agent_is_still_an_error() -> None:
 def test_a_compiled_swarm_follows_the_reference_trajectory(open_nav: NavigationFunction) -> None:
     # Ten agents, forty synchronous steps: round-off differences must not grow into
     # different decisions.
-    from commflock.agents.flocking.step import simulate_flocking
+    from commflock.agents.analysis.flocking_sim import simulate_flocking
 
     params = FlockingParams(d=1.0, r_max=3.0, k_phi=1.0, epsilon=0.01, u_max=0.3, body_radius=0.15, margin=0.03)
     start = np.array([[2.0 + 1.1 * (k % 4), 2.0 + 1.1 * (k // 4)] for k in range(10)])

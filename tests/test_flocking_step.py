@@ -11,7 +11,11 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon, box
 
-from commflock.agents.flocking.step import FlockingParams, flocking_step, region_centroid, safe_region, simulate_flocking
+from commflock.agents.analysis.flocking_sim import simulate_flocking
+from commflock.agents.flocking.step.centroid import region_centroid
+from commflock.agents.flocking.step.params import FlockingParams
+from commflock.agents.flocking.step.region import safe_region
+from commflock.agents.flocking.step.waypoint import flocking_step
 from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.agents.geometry.voronoi import bisector_halfplanes, box_halfplanes, clip_convex, mirror_if_outside, regular_polygon

@@ -20,7 +20,7 @@ from commflock.agents.formation.control import (
     mirror_rule,
     navigation_weight,
 )
-from commflock.agents.analysis.formation_stability import (
+from commflock.agents.analysis.formation_stability.formations import (
     fig_4_11_formations,
     hexagonal_patch,
     rows_formation,

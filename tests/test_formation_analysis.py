@@ -6,24 +6,29 @@ import numpy as np
 import pytest
 
 from commflock.agents.formation.control import formation_map
-from commflock.agents.analysis.formation_stability import (
+from commflock.agents.analysis.formation_stability.closed_form import (
     CORRECTED_TRIPLES,
     PRINTED_TRIPLES,
-    centre_agent_field,
     closed_form_map,
+    thesis_vertex,
+)
+from commflock.agents.analysis.formation_stability.field import centre_agent_field, contraction_radius
+from commflock.agents.analysis.formation_stability.formations import (
+    hexagonal_patch,
+    rows_formation,
+    six_neighbours,
+    thesis_x_star,
+)
+from commflock.agents.analysis.formation_stability.jacobians import (
     complex_step_jacobian,
-    contraction_radius,
     eigen_analysis,
     formation_jacobian,
-    hexagonal_patch,
+    rigid_motion_basis,
+)
+from commflock.agents.analysis.formation_stability.perturbation import (
     largest_attenuated_perturbation,
     rigid_alignment,
-    rigid_motion_basis,
-    rows_formation,
     run_perturbation,
-    six_neighbours,
-    thesis_vertex,
-    thesis_x_star,
 )
 from commflock.agents.geometry.delaunay import circumcentres
 

@@ -4,9 +4,12 @@ import numpy as np
 import pytest
 from shapely.geometry import box
 
-from commflock.agents.vehicles.lowlevel import LowLevelParams, initial_state, lowlevel_step
+from commflock.agents.vehicles.lowlevel.controller import lowlevel_step
+from commflock.agents.vehicles.lowlevel.state import LowLevelParams, initial_state
 from commflock.agents.vehicles.twolevel import Ground, brake_claim
-from commflock.agents.vehicles.models import DynamicCar, GroundNoise, PoseState, footprint_margin
+from commflock.agents.vehicles.models.bodies import DynamicCar
+from commflock.agents.vehicles.models.footprint import footprint_margin
+from commflock.agents.vehicles.models.poses import GroundNoise, PoseState
 
 HMMWV = DynamicCar(length=4.6, width=2.2, wheelbase=3.3, delta_max=0.6, v_max=8.0, a_max=2.0)
 DT = 0.1

@@ -20,9 +20,12 @@ import pytest
 from shapely.geometry import Polygon, box
 
 from commflock.agents.behavior import Action, AgentContext, Observation
-from commflock.agents.vehicles.lowlevel import initial_state, lowlevel_step
+from commflock.agents.vehicles.lowlevel.controller import lowlevel_step
+from commflock.agents.vehicles.lowlevel.state import initial_state
 from commflock.agents.vehicles.twolevel import TwoLevel
-from commflock.agents.vehicles.models import KinematicCar, PoseState, footprint_margin
+from commflock.agents.vehicles.models.bodies import KinematicCar
+from commflock.agents.vehicles.models.footprint import footprint_margin
+from commflock.agents.vehicles.models.poses import PoseState
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
 

@@ -14,10 +14,14 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
-from commflock.agents.vehicles import lowlevel
-from commflock.agents.vehicles.lowlevel import LowLevelParams, initial_state, lowlevel_step, tracking_clearance
+from commflock.agents.vehicles.lowlevel.controller import _accept, lowlevel_step
+from commflock.agents.vehicles.lowlevel.guard import _brake_ok
+from commflock.agents.vehicles.lowlevel.state import LowLevelParams, initial_state
+from commflock.agents.vehicles.lowlevel.stopping import tracking_clearance
 from commflock.agents.vehicles.twolevel import brake_claim
-from commflock.agents.vehicles.models import DynamicCar, KinematicCar, PoseState, footprint_margin
+from commflock.agents.vehicles.models.bodies import DynamicCar, KinematicCar
+from commflock.agents.vehicles.models.footprint import footprint_margin
+from commflock.agents.vehicles.models.poses import PoseState
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
 
@@ -154,11 +158,11 @@ def test_the_guard_keeps_the_clearance_beyond_the_predicted_brake():
     pose = PoseState(0.0, 0.0, 0.0, 1.86)
     kappa = HMMWV.curvature_of(-0.6)
     region = brake_claim(HMMWV, (0.0, 0.0, 0.0), 1.86, kappa, DT, grow=0.01).union(box(-3.0, -1.5, 0.0, 1.5))
-    exact = replace(lowlevel._accept(initial_state(HMMWV, LowLevelParams(tracking_lag_s=0.0)), (5.0, 0.0), region),
+    exact = replace(_accept(initial_state(HMMWV, LowLevelParams(tracking_lag_s=0.0)), (5.0, 0.0), region),
                     last_command=(0.0, -0.6))
-    assert lowlevel._brake_ok(exact, pose, DT, -0.6)
+    assert _brake_ok(exact, pose, DT, -0.6)
     st = replace(exact, params=LowLevelParams(), _ready=exact._ready)
-    assert not lowlevel._brake_ok(st, pose, DT, -0.6)
+    assert not _brake_ok(st, pose, DT, -0.6)
     world = _world()
     _place(world, (0.0, 0.0, 0.0), (1.86, 0.0), 1.86)
     for _ in range(3):                                # settle into the turn at speed

@@ -12,7 +12,8 @@ from shapely.geometry import Polygon, box
 
 from commflock.agents.flocking import kernels
 from commflock.agents.geometry import navigation_cache as navcache
-from commflock.agents.flocking.step import FlockingParams, _open_step, _open_step_inputs
+from commflock.agents.flocking.step.params import FlockingParams
+from commflock.agents.flocking.step.waypoint import _open_step, _open_step_inputs
 from commflock.agents.geometry.navigation import NavigationFunction, cache_key
 
 BOUNDS = (0.0, 0.0, 12.0, 10.0)

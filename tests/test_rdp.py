@@ -6,17 +6,10 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
-from commflock.agents.tracking.rdp import (
-    RDPResult,
-    brute_force_value,
-    criterion_ratios,
-    effective_alphas,
-    propagate,
-    relaxed_value_iteration,
-    riccati_gain,
-    riccati_step,
-    value,
-)
+from commflock.agents.analysis.rdp_checks import brute_force_value, criterion_ratios, effective_alphas
+from commflock.agents.tracking.rdp.iteration import relaxed_value_iteration
+from commflock.agents.tracking.rdp.result import RDPResult
+from commflock.agents.tracking.rdp.riccati import propagate, riccati_gain, riccati_step, value
 from commflock.agents.tracking.model import THESIS_PARAMS, hybrid_model
 
 LAM = 0.9

@@ -6,7 +6,8 @@ import numpy as np
 from shapely.geometry import Point, box
 
 from commflock.agents.behavior import Observation
-from commflock.agents.flocking.step import FlockingParams, flocking_step
+from commflock.agents.flocking.step.params import FlockingParams
+from commflock.agents.flocking.step.waypoint import flocking_step
 from commflock.agents.flocking.behavior import FlockingMemory, remembered_silent
 from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.agents.process import make_behavior

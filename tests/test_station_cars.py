@@ -16,7 +16,7 @@ from commflock.agents.behavior import AgentContext, Observation
 from commflock.agents.station.positioning import StationInputs, StationParams, StationState, station_step
 from commflock.agents.station.behavior import RUN_ON_SLACK_M, Station
 from commflock.agents.vehicles.twolevel import TwoLevel, brake_claim, claim_reach, vehicle_model
-from commflock.agents.vehicles.models import PoseState
+from commflock.agents.vehicles.models.poses import PoseState
 from commflock.bus.errors import ScenarioError
 from commflock.bus.messages import Link
 from commflock.bus.scenario import parse_scenario

@@ -1,7 +1,7 @@
 """A fast car's fallback region holds its brake path grown by the body's lag.
 
 The low level keeps the tracking clearance of the body's lag behind its wheels beyond
-every brake it plans (:func:`commflock.agents.vehicles.lowlevel.tracking_clearance`), so a region the car
+every brake it plans (:func:`commflock.agents.vehicles.lowlevel.stopping.tracking_clearance`), so a region the car
 can brake in holds its brake path grown by that clearance. When neighbours' claims cut
 its region a car publishes its own claim instead; that claim grew by the 0.05 m margin
 only, less than the clearance above about 5 m/s straight (0.08 m at 8 m/s, 0.68 m at
@@ -20,9 +20,11 @@ import pytest
 from shapely.geometry import Polygon
 
 from commflock.agents.behavior import Action, AgentContext, Observation
-from commflock.agents.vehicles.lowlevel import brake_length, tracking_clearance
+from commflock.agents.vehicles.lowlevel.stopping import brake_length, tracking_clearance
 from commflock.agents.vehicles.twolevel import TwoLevel, brake_claim, neighbour_claim
-from commflock.agents.vehicles.models import DynamicCar, PoseState, arc_displacement, footprint_margin
+from commflock.agents.vehicles.models.bodies import DynamicCar
+from commflock.agents.vehicles.models.footprint import footprint_margin
+from commflock.agents.vehicles.models.poses import PoseState, arc_displacement
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
 

@@ -22,7 +22,8 @@ from shapely.geometry import Polygon
 
 from commflock.agents.behavior import AgentContext, Observation
 from commflock.agents.vehicles.twolevel import TwoLevel, brake_claim, claim_growth, claim_radius, neighbour_claim
-from commflock.agents.vehicles.models import DynamicCar, KinematicCar, footprint_margin
+from commflock.agents.vehicles.models.bodies import DynamicCar, KinematicCar
+from commflock.agents.vehicles.models.footprint import footprint_margin
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
 

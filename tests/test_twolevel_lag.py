@@ -13,7 +13,8 @@ import pytest
 from shapely.geometry import Polygon
 
 from commflock.agents.vehicles.twolevel import brake_claim, claim_growth, claim_radius, lag_clearance, neighbour_claim
-from commflock.agents.vehicles.models import DynamicCar, PoseState
+from commflock.agents.vehicles.models.bodies import DynamicCar
+from commflock.agents.vehicles.models.poses import PoseState
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import World
 

@@ -12,24 +12,17 @@ from hypothesis import strategies as st
 from shapely.affinity import rotate
 from shapely.geometry import MultiPolygon, Point, Polygon, box
 
-from commflock.agents.vehicles.models import (
-    BodyVelocity,
-    DynamicCar,
+from commflock.agents.vehicles.models.bodies import DynamicCar, Holonomic, KinematicCar, Unicycle
+from commflock.agents.vehicles.models.footprint import (
     FootprintCheck,
-    GroundNoise,
-    Holonomic,
-    KinematicCar,
-    PoseState,
-    Unicycle,
-    arc_displacement,
     footprint_inside,
     footprint_margin,
     path_inside,
     point_travel,
     swept_inflation,
     swept_violation,
-    wrap_angle,
 )
+from commflock.agents.vehicles.models.poses import BodyVelocity, GroundNoise, PoseState, arc_displacement, wrap_angle
 
 CAR = KinematicCar(length=2.0, width=1.0, wheelbase=1.4, delta_max=0.6, v_max=1.0)
 DYN = DynamicCar(length=2.0, width=1.0, wheelbase=1.4, delta_max=0.6, v_max=1.0, a_max=0.5)

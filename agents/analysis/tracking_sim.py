@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from commflock.agents.tracking.rdp import riccati_gain, riccati_step
+from commflock.agents.tracking.rdp.riccati import riccati_gain, riccati_step
 from commflock.agents.tracking.model import DRIVE, N_STATES, STOP, TrackingParams, continuous_model, discretise
 
 __all__ = [

@@ -42,7 +42,8 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from commflock.agents.behavior import Action, AgentContext, Observation
-from commflock.agents.flocking.step import FlockingParams, SafeRegion, flocking_step, yield_decision
+from commflock.agents.flocking.step.params import FlockingParams, SafeRegion
+from commflock.agents.flocking.step.waypoint import flocking_step, yield_decision
 from commflock.agents.geometry.navigation_cache import cached_navigation, scenario_navigation
 from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.agents.geometry.visibility import ObstacleMap

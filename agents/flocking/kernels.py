@@ -14,17 +14,17 @@ Each kernel is the compiled twin of a reference in plain numpy/Python, which sta
 specification (``FlockingParams(compiled=False)`` runs it):
 
 - :func:`open_cells`: :func:`commflock.agents.geometry.voronoi.mirror_if_outside`,
-  :func:`commflock.agents.geometry.voronoi.bisector_halfplanes` and ``commflock.agents.flocking.step._disc_cells``;
+  :func:`commflock.agents.geometry.voronoi.bisector_halfplanes` and ``commflock.agents.flocking.step.polygons._disc_cells``;
 - :func:`triangles_centroid` and :func:`fan_centroid` (its convex case): ``quadrature_nodes``
   (after ``fan_triangles``) + ``NavigationFunction`` evaluation + the weighted mean of
-  :func:`commflock.agents.flocking.step.region_centroid`;
+  :func:`commflock.agents.flocking.step.centroid.region_centroid`;
 - :func:`disc_projection`: ``_PolygonDiscSet.empty`` and ``.project``; :func:`disc_search`:
-  ``commflock.agents.flocking.step._search`` over that set;
+  ``commflock.agents.flocking.step.search._search`` over that set;
 - :func:`nf_value` and :func:`nf_points`: the navigation function at one point and at an
   (M, 2) array; ``NavigationFunction`` evaluates with them, its numpy ``_eval`` is the
   reference;
 - :func:`open_step`: the whole step with no obstacle in view, the kernels above called in
-  the order :func:`commflock.agents.flocking.step.flocking_step` calls them with Python in between (the
+  the order :func:`commflock.agents.flocking.step.waypoint.flocking_step` calls them with Python in between (the
   same results to the bit).
 
 They follow the references operation by operation, so they agree to round-off (sums of
@@ -47,9 +47,9 @@ __all__ = ["open_cells", "fan_centroid", "triangles_centroid", "disc_projection"
            "nf_points", "open_step", "warm_up"]
 
 _SNAP = 1e-9  # grid units: as commflock.agents.geometry.navigation._SNAP
-_INSIDE_TOL = 1e-10  # metres: as commflock.agents.flocking.step._INSIDE_TOL
-_TOUCH_TOL = 1e-9  # metres: as commflock.agents.flocking.step._TOUCH_TOL
-_FEW_HALFPLANES = 8  # as commflock.agents.flocking.step._FEW_HALFPLANES
+_INSIDE_TOL = 1e-10  # metres: as commflock.agents.flocking.step.polygons._INSIDE_TOL
+_TOUCH_TOL = 1e-9  # metres: as commflock.agents.flocking.step.polygons._TOUCH_TOL
+_FEW_HALFPLANES = 8  # as commflock.agents.flocking.step.polygons._FEW_HALFPLANES
 
 OK, COINCIDENT = 0, 1  # open_cells status
 CENTROID_OK, CENTROID_NO_FINITE, CENTROID_NO_NODES, CENTROID_NO_AREA = 0, 1, 2, 3  # fan_centroid status
@@ -158,7 +158,7 @@ def _edge_halfplanes(px, py):
 
 @njit(cache=True)
 def _square_cell(qx, qy, r, unit, cos_half, hx, hy, hc):
-    """``commflock.agents.flocking.step._square_cell``: the disc polygon of radius r cut, via its square."""
+    """``commflock.agents.flocking.step.polygons._square_cell``: the disc polygon of radius r cut, via its square."""
     if r <= 0.0:
         return np.empty(0), np.empty(0)
     sx, sy = _square(qx, qy, r)
@@ -583,7 +583,7 @@ def disc_projection(poly, q, r, c):
 
 @njit(cache=True)
 def _ring_samples(poly, spacing):
-    """``commflock.agents.flocking.step._ring_samples``: every edge cut into ``ceil(length / spacing)`` parts."""
+    """``commflock.agents.flocking.step.polygons._ring_samples``: every edge cut into ``ceil(length / spacing)`` parts."""
     n = poly.shape[0]
     counts = np.empty(n, np.int64)
     for i in range(n):
@@ -650,7 +650,7 @@ def _boundary_paths(poly, hx, hy, hc, qx, qy, r, rr, spacing):
 def disc_search(poly, q, r, c, p0, bound, h, ox, oy, xi, nx, ny, cells):
     """Sampled minimiser of ``||x - c||`` over ``{x ∈ P ∩ B(q, r) : NF(x) < bound}``.
 
-    ``commflock.agents.flocking.step._search`` on the convex D of :func:`disc_projection`: a grid of
+    ``commflock.agents.flocking.step.search._search`` on the convex D of :func:`disc_projection`: a grid of
     spacing h aligned on q, 33 points on the segment q–p0 and D's boundary every h/2;
     then a 17 × 17 grid of spacing h/8 around the best and the boundary near it cut into
     eighths. The first of equally near candidates wins, in the reference's order.
@@ -741,7 +741,7 @@ def _usable_within(x0, y0, x1, y1, gbounds, ox, oy, xi, usable):
 def open_step(q, nbrs, bounds, unit, ga, gb, gw, usable, gbounds, cells, nx, ny, consts):
     """One whole step of Algorithm 2 for an agent with no obstacle in view.
 
-    The kernels above in the order ``commflock.agents.flocking.step.flocking_step`` calls them —
+    The kernels above in the order ``commflock.agents.flocking.step.waypoint.flocking_step`` calls them —
     :func:`open_cells`, :func:`fan_centroid` (where NF is usable over W), then the
     projection and, when (4.5) fails there, the search — with no Python between them:
     per step the glue between five kernel calls (argument checks, small arrays, the

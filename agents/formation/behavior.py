@@ -42,7 +42,8 @@ from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
 from commflock.agents.behavior import Action, AgentContext, Observation
-from commflock.agents.flocking.step import FlockingParams, safe_region
+from commflock.agents.flocking.step.params import FlockingParams
+from commflock.agents.flocking.step.region import safe_region
 from commflock.agents.flocking.behavior import polygon_vertices
 from commflock.agents.formation.control import constant_weight, formation_step, linear_weight, navigation_weight
 from commflock.agents.formation.legs import Leg, leg_after, parse_legs, parse_schedule

@@ -81,7 +81,7 @@ def default_point_timeout(ctx: AgentContext, allowed_deviation: float) -> float:
     (``2 R + 2 π r_min``) at the low level's slowest speed, reversing
     (``reverse_speed · v_max``), doubled: a leg that takes longer is not getting there.
     """
-    from commflock.agents.vehicles.lowlevel import LowLevelParams
+    from commflock.agents.vehicles.lowlevel.state import LowLevelParams
     from commflock.agents.vehicles.twolevel import vehicle_model
 
     r_min = float(getattr(vehicle_model(ctx), "r_min", 0.0))
@@ -175,7 +175,8 @@ class Station:
             self._setup_region(ctx)
 
     def _setup_region(self, ctx: AgentContext) -> None:
-        from commflock.agents.flocking.step import FlockingParams, safe_region
+        from commflock.agents.flocking.step.params import FlockingParams
+        from commflock.agents.flocking.step.region import safe_region
         from commflock.agents.vehicles.twolevel import claim_reach
         from commflock.agents.geometry.visibility import ObstacleMap
 

@@ -347,7 +347,7 @@ class Track:
         # creeping: a waypoint this far ahead every tick; the low level drives a waypoint
         # nearer than a tick's travel in one tick, so the car creeps at creep_speed (but
         # beyond the low level's goal_tol, 5 cm, or it would count as there: 0.6 m/s at least)
-        from commflock.agents.vehicles.lowlevel import LowLevelParams
+        from commflock.agents.vehicles.lowlevel.state import LowLevelParams
 
         self.creep_step = max(self.creep_speed * ctx.dt, 1.2 * LowLevelParams.goal_tol)
         self.lookahead = float(p.get("lookahead_m", 1.0))
@@ -539,7 +539,7 @@ class Track:
         """The point ``length`` metres along the arc from the car towards ``target``, its
         curvature (pure pursuit's, ``2 sin β / d``) clipped to 0.9 κ_max: always a direct
         arc for the low level."""
-        from commflock.agents.vehicles.models import arc_displacement
+        from commflock.agents.vehicles.models.poses import arc_displacement
 
         d = max(math.dist(target, (m.x, m.y)), 1e-9)
         beta = math.atan2(target[1] - m.y, target[0] - m.x) - m.theta

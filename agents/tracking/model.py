@@ -58,7 +58,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
-from commflock.agents.tracking.rdp import RDPResult, propagate, relaxed_value_iteration
+from commflock.agents.tracking.rdp.iteration import relaxed_value_iteration
+from commflock.agents.tracking.rdp.result import RDPResult
+from commflock.agents.tracking.rdp.riccati import propagate
 
 __all__ = [
     "STOP",
@@ -421,7 +423,7 @@ class TrackingController:
         Parameters
         ----------
         result : RDPResult
-            Output of :func:`commflock.agents.tracking.rdp.relaxed_value_iteration`.
+            Output of :func:`commflock.agents.tracking.rdp.iteration.relaxed_value_iteration`.
         modes : sequence of (Phi, Gamma)
             The discrete modes the result was computed for.
         Q : (5, 5) array_like

@@ -41,10 +41,11 @@ import shapely
 from shapely.geometry import Polygon
 
 from commflock.agents.behavior import Action, AgentContext, Observation
-from commflock.agents.vehicles.lowlevel import (DRIVE_ACCEL, ControllerState, LowLevelParams, brake_length, initial_state,
-                             lowlevel_step, stop_run_on, tracking_clearance)
-from commflock.agents.vehicles.models import (DynamicCar, GroundNoise, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle,
-                             arc_displacement, wrap_angle)
+from commflock.agents.vehicles.lowlevel.controller import lowlevel_step
+from commflock.agents.vehicles.lowlevel.state import DRIVE_ACCEL, ControllerState, LowLevelParams, initial_state
+from commflock.agents.vehicles.lowlevel.stopping import brake_length, stop_run_on, tracking_clearance
+from commflock.agents.vehicles.models.bodies import DynamicCar, Holonomic, KinematicCar, Unicycle, Vehicle
+from commflock.agents.vehicles.models.poses import GroundNoise, PoseState, arc_displacement, wrap_angle
 
 __all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "design_ground", "needs_two_levels", "brake_claim",
            "lag_clearance", "claim_growth", "neighbour_claim", "claim_radius", "claim_reach", "goal_tolerance",

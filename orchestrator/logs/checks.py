@@ -72,7 +72,8 @@ def footprint_report(log_path: Path, *, tol: float = 1e-3, max_report: int = 20)
     """
     from commflock.agents.behavior import AgentContext
     from commflock.agents.vehicles.twolevel import vehicle_model
-    from commflock.agents.vehicles.models import PoseState, footprint_margin
+    from commflock.agents.vehicles.models.footprint import footprint_margin
+    from commflock.agents.vehicles.models.poses import PoseState
 
     log = read_log(log_path)
     scenario = scenario_from_dict(json.loads(log.metadata["scenario_json"]))

@@ -34,21 +34,23 @@ from commflock.agents.formation.control import (  # noqa: E402
     is_hexagonal_lattice_formation,
     linear_weight,
 )
-from commflock.agents.analysis.formation_stability import (  # noqa: E402
-    PRINTED_TRIPLES,
-    centre_agent_field,
-    closed_form_map,
-    complex_step_jacobian,
-    contraction_radius,
-    eigen_analysis,
-    formation_jacobian,
+from commflock.agents.analysis.formation_stability.closed_form import PRINTED_TRIPLES, closed_form_map  # noqa: E402
+from commflock.agents.analysis.formation_stability.field import centre_agent_field, contraction_radius  # noqa: E402
+from commflock.agents.analysis.formation_stability.formations import (  # noqa: E402
     hexagonal_patch,
-    largest_attenuated_perturbation,
-    rigid_alignment,
     rows_formation,
-    run_perturbation,
     six_neighbours,
     thesis_x_star,
+)
+from commflock.agents.analysis.formation_stability.jacobians import (  # noqa: E402
+    complex_step_jacobian,
+    eigen_analysis,
+    formation_jacobian,
+)
+from commflock.agents.analysis.formation_stability.perturbation import (  # noqa: E402
+    largest_attenuated_perturbation,
+    rigid_alignment,
+    run_perturbation,
 )
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 

@@ -4,8 +4,8 @@ Three scenarios with the dynamic car of §4.5.2 (acceleration input, bounded spe
 (a) room to turn: minimum-radius turn at a slow speed, then straight ahead faster;
 (b) a safe region W (dashed) that the direct turn would leave, so the car manoeuvres
 inside it; (c) a waypoint inside the minimum turning circle, so the car reverses before
-driving ahead. Each run is simulated with :func:`commflock.agents.vehicles.lowlevel.lowlevel_step` and the
-exact model :meth:`commflock.agents.vehicles.models.DynamicCar.step`; the footprint's margin to W's
+driving ahead. Each run is simulated with :func:`commflock.agents.vehicles.lowlevel.controller.lowlevel_step` and the
+exact model :meth:`commflock.agents.vehicles.models.bodies.DynamicCar.step`; the footprint's margin to W's
 boundary is measured at every physics sub-step.
 """
 
@@ -17,15 +17,12 @@ from pathlib import Path
 import numpy as np
 from shapely.geometry import Polygon, box
 
-from commflock.agents.vehicles.lowlevel import (
-    LowLevelParams,
-    Segment,
-    initial_state,
-    lowlevel_step,
-    sample_path,
-    turn_then_straight,
-)
-from commflock.agents.vehicles.models import DynamicCar, PoseState, footprint_margin, swept_violation
+from commflock.agents.vehicles.lowlevel.controller import lowlevel_step
+from commflock.agents.vehicles.lowlevel.paths import sample_path, turn_then_straight
+from commflock.agents.vehicles.lowlevel.state import LowLevelParams, Segment, initial_state
+from commflock.agents.vehicles.models.bodies import DynamicCar
+from commflock.agents.vehicles.models.footprint import footprint_margin, swept_violation
+from commflock.agents.vehicles.models.poses import PoseState
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure
 
 __all__ = ["CAR", "SCENARIOS", "simulate", "direct_turn", "run"]

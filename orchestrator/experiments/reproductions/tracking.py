@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from commflock.agents.tracking.rdp import RDPResult  # noqa: E402
+from commflock.agents.tracking.rdp.result import RDPResult  # noqa: E402
 from commflock.agents.tracking.model import (  # noqa: E402
     DRIVE,
     STOP,
@@ -144,7 +144,7 @@ def fig3_9(out_dir: Path) -> ReproductionResult:
         f"moves by {100 * (figures['value_change_last10_min'] - 1):.0f}-"
         f"{100 * (figures['value_change_last10_max'] - 1):.0f} % between the last 10 iterations at some direction "
         "(the discarding keeps a different subset each time), and (3.10) misses by that order; not the SDP "
-        "tolerance or the singular Q (see agents/tracking/rdp.py). What Algorithm 1 guarantees, V_k between the "
+        "tolerance or the singular Q (see agents/tracking/rdp/__init__.py). What Algorithm 1 guarantees, V_k between the "
         "alpha_low and alpha_high propagations of V_{k-1} (so alpha_low V*_k <= V_k <= alpha_high V*_k), held "
         f"in {figures['bracket_held_iterations']} of {int(k[-1])} iterations. So the plateau, not (3.10), is "
         "what stops the growth. N_k depends on the SDP tolerance (relative 1e-6 here; 1e-2 gives a plateau "
