@@ -16,12 +16,17 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from commflock.bus.errors import ScenarioError
+from commflock.bus.params import parse_record
+from commflock.bus.settings import (GroupSettings, RadioSettings, TwoLevelSettings, behavior_settings_type,
+                                    parse_group_settings)
+from commflock.bus.vehicles import VehicleKind, VehicleSpec
 
 __all__ = [
     "Obstacle",
@@ -43,7 +48,7 @@ __all__ = [
 ]
 
 MODES = ("lockstep", "realtime")
-VEHICLES = ("disc", "unicycle", "kinematic-car", "dynamic-car")
+VEHICLES = tuple(kind.value for kind in VehicleKind)
 START_KINDS = ("grid", "line", "explicit", "random", "hex")
 FAULT_ACTIONS = ("kill", "term", "freeze", "thaw", "restart")
 
@@ -114,11 +119,15 @@ class StartSpec:
 
 @dataclass(frozen=True)
 class GroupSpec:
-    """A group of identical agents: how many, their behavior, body and start."""
+    """A group of identical agents: how many, their behavior, body and start.
+
+    ``params`` is the table as written (validated by :func:`parse_scenario`); the typed
+    records read from it are :attr:`settings`, :attr:`two_level` and :attr:`vehicle_spec`.
+    """
 
     count: int
     behavior: str = "hold"
-    vehicle: str = "disc"
+    vehicle: VehicleKind = VehicleKind.DISC
     radius_m: float = 0.1
     v_max: float = 1.0
     r_max_m: float = 3.0
@@ -126,6 +135,31 @@ class GroupSpec:
     goal: tuple[float, float] | None = None
     params: dict[str, Any] = field(default_factory=dict)
     name: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vehicle", VehicleKind(self.vehicle))  # a plain string is accepted too
+
+    @cached_property
+    def settings(self) -> GroupSettings:
+        """The behavior's, the vehicle's and the two levels' records of ``params``
+        (``settings.behavior`` is None for a plug-in that declares none)."""
+        return parse_group_settings(self.behavior, self.vehicle, self.params)
+
+    @cached_property
+    def _body_settings(self) -> GroupSettings:
+        # the vehicle's and the two levels' records alone: the world and the radio read
+        # them without importing a plug-in behavior
+        return parse_group_settings(self.behavior, self.vehicle, self.params, behavior_type=None)
+
+    @property
+    def two_level(self) -> TwoLevelSettings:
+        """The planning period and the low level's tuning (:class:`~commflock.bus.settings.TwoLevelSettings`)."""
+        return self._body_settings.two_level
+
+    @cached_property
+    def vehicle_spec(self) -> VehicleSpec:
+        """The vehicle with every number resolved: the world's body and the agents' model."""
+        return VehicleSpec.of(self.vehicle, self._body_settings.vehicle, radius_m=self.radius_m, v_max=self.v_max)
 
 
 @dataclass(frozen=True)
@@ -145,6 +179,11 @@ class RadioSpec:
     pl0_db: float = 40.0
     noise_floor_dbm: float = -95.0
     params: dict[str, Any] = field(default_factory=dict)
+
+    @cached_property
+    def settings(self) -> RadioSettings:
+        """``params`` as its record (validated by :func:`parse_scenario`)."""
+        return parse_record(RadioSettings, self.params, source="<scenario>", path="radio.params")
 
 
 @dataclass(frozen=True)
@@ -439,10 +478,15 @@ def _group(f: _Fields) -> GroupSpec:
     params = f.raw("params", {})
     if not isinstance(params, dict):
         raise f.error("params", "expected a table of behavior parameters")
+    behavior = f.text("behavior", "hold")
+    vehicle = VehicleKind(f.text("vehicle", "disc", choices=VEHICLES))
+    # the params must suit the behavior and the vehicle: checked here, before anything starts
+    parse_group_settings(behavior, vehicle, params, source=f.source, path=f.name("params"),
+                         behavior_type=behavior_settings_type(behavior, source=f.source, field=f.name("behavior")))
     group = GroupSpec(
         count=count,
-        behavior=f.text("behavior", "hold"),
-        vehicle=f.text("vehicle", "disc", choices=VEHICLES),
+        behavior=behavior,
+        vehicle=vehicle,
         radius_m=f.number("radius_m", 0.1, lo=0.0, strict_lo=True),
         v_max=f.number("v_max", 1.0, lo=0.0, strict_lo=True),
         r_max_m=f.number("r_max_m", 3.0, lo=0.0, strict_lo=True),
@@ -466,6 +510,7 @@ def _radio(f: _Fields) -> RadioSpec:
     params = f.raw("params", {})
     if not isinstance(params, dict):
         raise f.error("params", "expected a table")
+    parse_record(RadioSettings, params, source=f.source, path=f.name("params"), what="radio.params takes")
     spec = RadioSpec(
         enabled=f.flag("enabled", True),
         environment=f.text("environment", "lab", choices=("lab", "corridor", "free-space")),
@@ -712,7 +757,7 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
             GroupSpec(
                 count=g["count"],
                 behavior=g["behavior"],
-                vehicle=g["vehicle"],
+                vehicle=VehicleKind(g["vehicle"]),
                 radius_m=g["radius_m"],
                 v_max=g["v_max"],
                 r_max_m=g["r_max_m"],
