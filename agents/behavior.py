@@ -56,7 +56,8 @@ class AgentContext:
     @property
     def plan_period(self) -> float:
         """How often the high level replans [s] (``params.plan_period_s``; default every tick)."""
-        return float(self.group.params.get("plan_period_s", self.scenario.dt_s))
+        period = self.group.two_level.plan_period_s
+        return period if period is not None else self.scenario.dt_s
 
     def rng(self, stream: int = 0) -> np.random.Generator:
         """A generator seeded by (scenario seed, agent id, stream): reproducible per agent."""

@@ -37,6 +37,7 @@ from commflock.bus.messages import (
 )
 from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
 from commflock.bus.scenario import scenario_from_dict
+from commflock.bus.vehicles import VehicleKind
 from commflock.bus.session import BLOCK, BusConfig, zenoh_config
 
 __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner"]
@@ -56,8 +57,8 @@ def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = No
     return TwoLevel(ctx, behavior) if needs_two_levels(ctx) and not drives_itself else behavior
 
 
-_BRAKE = {"disc": ("velocity", (0.0, 0.0)), "unicycle": ("unicycle", (0.0, 0.0)),
-          "kinematic-car": ("car", (0.0, 0.0))}
+_BRAKE = {VehicleKind.DISC: ("velocity", (0.0, 0.0)), VehicleKind.UNICYCLE: ("unicycle", (0.0, 0.0)),
+          VehicleKind.KINEMATIC_CAR: ("car", (0.0, 0.0))}
 
 
 def safe_step(behavior: Any, state: Any, obs: Observation, vehicle: str) -> tuple[Any, Action]:
@@ -70,7 +71,7 @@ def safe_step(behavior: Any, state: Any, obs: Observation, vehicle: str) -> tupl
     try:
         return behavior.step(state, obs)
     except Exception as exc:  # a robot's brain must never take its process down
-        if vehicle == "dynamic-car":
+        if vehicle == VehicleKind.DYNAMIC_CAR:
             v = float(np.hypot(obs.velocity[0], obs.velocity[1]))
             kind, u = "accel", (-1e3 if v > 1e-6 else 0.0, 0.0)  # the world clips to a_max
         else:

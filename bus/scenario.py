@@ -479,7 +479,7 @@ def _group(f: _Fields) -> GroupSpec:
     if not isinstance(params, dict):
         raise f.error("params", "expected a table of behavior parameters")
     behavior = f.text("behavior", "hold")
-    vehicle = VehicleKind(f.text("vehicle", "disc", choices=VEHICLES))
+    vehicle = VehicleKind(f.text("vehicle", VehicleKind.DISC.value, choices=VEHICLES))
     # the params must suit the behavior and the vehicle: checked here, before anything starts
     parse_group_settings(behavior, vehicle, params, source=f.source, path=f.name("params"),
                          behavior_type=behavior_settings_type(behavior, source=f.source, field=f.name("behavior")))

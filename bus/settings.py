@@ -108,6 +108,11 @@ class FormationSettings:
                                                    "(by position), not both")
             if self.weight != "linear":
                 raise InvalidParam("heading_legs", f"heading_legs steer the linear weight; weight is {self.weight!r}")
+        times = [t for t, _ in self.heading_schedule or ()]
+        if self.heading_schedule == ():
+            raise InvalidParam("heading_schedule", "expected a non-empty list [[t_s, alpha], ...]")
+        if any(b < a for a, b in zip(times, times[1:])):
+            raise InvalidParam("heading_schedule", f"times must not decrease, got {times}")
         if self.noise is not None and self.noise[0] > self.noise[1]:
             raise InvalidParam("noise", f"expected [low, high] with low <= high, got {list(self.noise)}")
 

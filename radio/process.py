@@ -41,10 +41,11 @@ class RadioModel:
     def __init__(self, scenario: Scenario) -> None:
         spec: RadioSpec = scenario.radio
         self.scenario = scenario
-        self.seed = int(spec.params.get("seed", scenario.seed))
+        settings = spec.settings
+        self.seed = settings.seed if settings.seed is not None else scenario.seed
         field = make_field(spec.environment, seed=self.seed)
-        self.frame_bytes = int(spec.params.get("frame_bytes", 50))
-        self.nominal_bps = float(spec.params.get("nominal_bps", 19200.0))
+        self.frame_bytes = settings.frame_bytes
+        self.nominal_bps = settings.nominal_bps
         self.budgets = [
             LinkBudget(b.position, field=field, tx_power_dbm=b.tx_power_dbm, pl0_db=spec.pl0_db,
                        exponent=spec.path_loss_exponent, noise_floor_dbm=spec.noise_floor_dbm,
@@ -52,7 +53,7 @@ class RadioModel:
             for b in spec.base_stations
         ]
         self.receiver = Receiver(noise_floor_dbm=spec.noise_floor_dbm,
-                                 noise_std_db=float(spec.params.get("rssi_noise_db", 0.5)))
+                                 noise_std_db=settings.rssi_noise_db)
 
     def link_figures(self, positions: np.ndarray, k: int) -> dict[str, np.ndarray]:
         """Best base station per agent: true power, measured RSSI, SNR, PRR, capacity."""

@@ -27,8 +27,9 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Point, Polygon, box
 
 from commflock.bus.scenario import Scenario
+from commflock.bus.vehicles import VehicleKind, VehicleSpec
 
-__all__ = ["BodySpec", "World", "body_specs", "CMD_BRAKE"]
+__all__ = ["BodySpec", "World", "body_spec", "body_specs", "CMD_BRAKE"]
 
 AGENT = 1
 OBSTACLE = 2
@@ -48,14 +49,14 @@ CMD_BRAKE = ("velocity", (0.0, 0.0))
 
 @dataclass(frozen=True)
 class BodySpec:
-    """A vehicle's body and limits, from its group in the scenario.
+    """A vehicle's body and limits, from its group's :class:`~commflock.bus.vehicles.VehicleSpec`.
 
-    ``vehicle`` is disc, unicycle, kinematic-car or dynamic-car; cars are rectangles of
-    ``length`` x ``width`` [m] centred on the body position, with wheelbase [m].
-    ``radius`` [m] is the disc radius, or the circumradius of a car's rectangle.
+    Cars are rectangles of ``length`` x ``width`` [m] whose rear-axle midpoint is the body
+    position, with wheelbase [m]. ``radius`` [m] is the disc radius, or the largest
+    distance of a car's rectangle from the body position.
     """
 
-    vehicle: str
+    vehicle: VehicleKind
     radius: float
     v_max: float
     length: float = 0.0
@@ -68,38 +69,33 @@ class BodySpec:
     rear_overhang: float = 0.0
 
 
+def body_spec(vehicle: VehicleSpec) -> BodySpec:
+    """The world's body of a vehicle (same numbers as the agents' model of it)."""
+    if vehicle.kind.is_car:
+        overhang = vehicle.rear_overhang_m
+        length = vehicle.length_m
+        return BodySpec(
+            vehicle=vehicle.kind,
+            # The body's position is the rear-axle midpoint, the reference point of (4.16).
+            radius=math.hypot(max(length - overhang, overhang), vehicle.width_m / 2),
+            rear_overhang=overhang,
+            v_max=vehicle.v_max,
+            length=length,
+            width=vehicle.width_m,
+            wheelbase=vehicle.wheelbase_m,
+            delta_max=vehicle.delta_max_rad,
+            a_max=vehicle.a_max,
+            drive_accel=vehicle.drive_accel,
+        )
+    return BodySpec(vehicle=vehicle.kind, radius=vehicle.radius_m, v_max=vehicle.v_max,
+                    omega_max=vehicle.omega_max, drive_accel=vehicle.drive_accel)
+
+
 def body_specs(scenario: Scenario) -> list[BodySpec]:
     """One :class:`BodySpec` per agent id, in id order."""
     out = []
     for group in scenario.groups:
-        p = group.params
-        if group.vehicle in ("kinematic-car", "dynamic-car"):
-            length = float(p.get("length_m", 4.0 * group.radius_m))
-            width = float(p.get("width_m", 2.0 * group.radius_m))
-            wheelbase = float(p.get("wheelbase_m", 0.6 * length))
-            overhang = (length - wheelbase) / 2
-            spec = BodySpec(
-                vehicle=group.vehicle,
-                # The body's position is the rear-axle midpoint, the reference point of (4.16).
-                radius=math.hypot(max(length - overhang, overhang), width / 2),
-                rear_overhang=overhang,
-                v_max=group.v_max,
-                length=length,
-                width=width,
-                wheelbase=wheelbase,
-                delta_max=float(p.get("delta_max_rad", 0.6)),
-                a_max=float(p.get("a_max", 1.0)),
-                drive_accel=float(p.get("drive_accel", 100.0)),
-            )
-        else:
-            spec = BodySpec(
-                vehicle=group.vehicle,
-                radius=group.radius_m,
-                v_max=group.v_max,
-                omega_max=float(p.get("omega_max", 2.0)),
-                drive_accel=float(p.get("drive_accel", 100.0)),
-            )
-        out.extend([spec] * group.count)
+        out.extend([body_spec(group.vehicle_spec)] * group.count)
     return out
 
 
@@ -127,7 +123,7 @@ class World:
         self.dt = scenario.dt_s
         self.substeps = scenario.world.substeps
         self.specs = body_specs(scenario)
-        self._has_cars = any(spec.vehicle in ("kinematic-car", "dynamic-car") for spec in self.specs)
+        self._has_cars = any(spec.vehicle.is_car for spec in self.specs)
         self._radii = np.array([s.radius for s in self.specs])
         self.space = pymunk.Space()
         self.space.iterations = 20
@@ -175,7 +171,7 @@ class World:
         body = pymunk.Body(1.0, float("inf"))
         body.position = (x, y)
         body.angle = heading
-        if spec.vehicle in ("kinematic-car", "dynamic-car"):
+        if spec.vehicle.is_car:
             back, front, hw = -spec.rear_overhang, spec.length - spec.rear_overhang, spec.width / 2
             shape: pymunk.Shape = pymunk.Poly(body, [(back, -hw), (front, -hw), (front, hw), (back, hw)])
         else:

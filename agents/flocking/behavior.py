@@ -47,6 +47,7 @@ from commflock.agents.geometry.navigation_cache import cached_navigation, scenar
 from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.agents.flocking.yielding import YieldState, next_yield_state
+from commflock.bus.settings import FlockingSettings
 
 __all__ = ["Flocking", "FlockingMemory", "polygon_vertices", "region_vertices", "remembered_silent"]
 
@@ -119,26 +120,26 @@ class Flocking:
     def __init__(self, ctx: AgentContext) -> None:
         if ctx.goal is None:
             raise ValueError(f"agent {ctx.agent_id}: behavior 'flocking' needs a goal")
-        p = ctx.group.params
+        p: FlockingSettings = ctx.group.settings.behavior
         g = ctx.group
-        d = float(p.get("d", 1.0))
+        d = p.d
         self.ctx = ctx
         self.params = FlockingParams(
             d=d,
             r_max=g.r_max_m,
-            k_phi=float(p.get("k_phi", 1.0)),
-            epsilon=float(p.get("epsilon", 0.01 * d)),
-            u_max=float(p.get("u_max", g.v_max * ctx.plan_period)),
+            k_phi=p.k_phi,
+            epsilon=p.epsilon if p.epsilon is not None else 0.01 * d,
+            u_max=p.u_max if p.u_max is not None else g.v_max * ctx.plan_period,
             body_radius=g.radius_m,
-            margin=float(p.get("margin_m", 0.05 * d)),
-            yielding=bool(p.get("yielding", False)),
-            yield_share=float(p.get("yield_share", 0.95)),
-            yield_on_stall=bool(p.get("yield_on_stall", True)),
+            margin=p.margin_m if p.margin_m is not None else 0.05 * d,
+            yielding=p.yielding,
+            yield_share=p.yield_share,
+            yield_on_stall=p.yield_on_stall,
         )
-        self.yield_ticks = int(p.get("yield_ticks", 1))
-        self.xi = float(p.get("xi", d / 4))
+        self.yield_ticks = p.yield_ticks
+        self.xi = p.xi_m
         self.nav = scenario_navigation(ctx.scenario, ctx.goal, self.xi, ctx.cache_dir)
-        self.silent_as_obstacles = bool(p.get("silent_as_obstacles", True))
+        self.silent_as_obstacles = p.silent_as_obstacles
         self.map_obstacles = [Polygon(o.polygon) for o in ctx.scenario.world.obstacles]
         self.obstacles = ObstacleMap.from_geometries(self.map_obstacles)
         self._surroundings: dict[tuple, tuple[NavigationFunction, ObstacleMap]] = {(): (self.nav, self.obstacles)}
@@ -148,8 +149,7 @@ class Flocking:
     @staticmethod
     def prepare(ctx: AgentContext) -> None:
         """Before launch: build the navigation function once, so every agent loads it."""
-        p = ctx.group.params
-        scenario_navigation(ctx.scenario, ctx.goal, float(p.get("xi", float(p.get("d", 1.0)) / 4)), ctx.cache_dir)
+        scenario_navigation(ctx.scenario, ctx.goal, ctx.group.settings.behavior.xi_m, ctx.cache_dir)
 
     def initial_state(self) -> FlockingMemory:
         return FlockingMemory()

@@ -48,11 +48,13 @@ from commflock.agents.formation.control import constant_weight, formation_step, 
 from commflock.agents.formation.legs import Leg, leg_after, parse_legs, parse_schedule
 from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.bus.errors import ScenarioError
+from commflock.bus.params import param_info
+from commflock.bus.settings import FormationSettings
 
 __all__ = ["Formation", "FormationMemory", "heading_at", "farthest_inside", "nearest_inside", "steering"]
 
-WEIGHTS = ("constant", "navigation", "linear")
-STEP_CLIPS = ("segment", "nearest")
+WEIGHTS = param_info(FormationSettings, "weight").choices
+STEP_CLIPS = param_info(FormationSettings, "step_clip").choices
 
 
 @dataclass
@@ -64,9 +66,11 @@ class FormationMemory:
     leg: int = 0
 
 
-def steering(params: dict[str, Any]) -> tuple[tuple[tuple[float, float], ...], tuple[Leg, ...] | None]:
-    """The heading schedule and route legs of a formation group's params, validated
-    (with ``step_clip``, the other param that shapes a step).
+def steering(settings: FormationSettings) -> tuple[tuple[tuple[float, float], ...], tuple[Leg, ...] | None]:
+    """The heading schedule and route legs of a formation group's settings, validated.
+
+    The record has checked the rest (``heading_legs`` with ``heading_schedule``, or with a
+    weight other than ``linear``; ``step_clip``): what is left is each entry's content.
 
     Returns
     -------
@@ -78,19 +82,12 @@ def steering(params: dict[str, Any]) -> tuple[tuple[tuple[float, float], ...], t
     Raises
     ------
     ValueError
-        On malformed entries, on both ``heading_schedule`` and ``heading_legs``, on
-        ``heading_legs`` with a weight other than ``linear``, or on an unknown ``step_clip``.
+        On malformed entries (a leg without its finish line, times that go back).
     """
-    clip = params.get("step_clip", "segment")
-    if clip not in STEP_CLIPS:
-        raise ValueError(f"step_clip must be one of {STEP_CLIPS}, got {clip!r}")
-    if "heading_legs" in params:
-        if "heading_schedule" in params:
-            raise ValueError("give heading_schedule (by time) or heading_legs (by position), not both")
-        if params.get("weight", "linear") != "linear":
-            raise ValueError(f"heading_legs steer the linear weight; params.weight is {params.get('weight')!r}")
-        return ((0.0, 0.0),), parse_legs(params["heading_legs"])
-    return parse_schedule(params.get("heading_schedule", [[0.0, 0.0]])), None
+    if settings.heading_legs is not None:
+        return ((0.0, 0.0),), parse_legs(settings.heading_legs)
+    schedule = settings.heading_schedule if settings.heading_schedule is not None else [[0.0, 0.0]]
+    return parse_schedule(schedule), None
 
 
 def heading_at(schedule: Sequence[tuple[float, float]], t: float) -> float:
@@ -147,33 +144,31 @@ class Formation:
     steerable: ClassVar[bool] = True  # obs.heading overrides the heading schedule
 
     def __init__(self, ctx: AgentContext) -> None:
-        p = ctx.group.params
+        p: FormationSettings = ctx.group.settings.behavior
         g = ctx.group
         self.ctx = ctx
-        self.d = float(p.get("d", 1.0))
-        self.kind = str(p.get("weight", "linear"))
-        if self.kind not in WEIGHTS:
-            raise ValueError(f"agent {ctx.agent_id}: params.weight must be one of {WEIGHTS}, got {self.kind!r}")
-        self.slope = float(p.get("slope", 1.0))
+        self.d = p.d
+        self.kind = p.weight
+        self.slope = p.slope
         try:
             self.schedule, self.legs = steering(p)
         except ValueError as exc:
             raise ValueError(f"agent {ctx.agent_id}: params: {exc}") from None
-        self.step_clip = str(p.get("step_clip", "segment"))
-        noise = p.get("noise")
-        self.noise = (float(noise[0]), float(noise[1])) if noise is not None else None
-        self.u_max = float(p.get("u_max", g.v_max * ctx.plan_period))
-        self.rules = str(p.get("rules", "extended"))
+        self.step_clip = p.step_clip
+        self.noise = p.noise
+        self.u_max = p.u_max if p.u_max is not None else g.v_max * ctx.plan_period
+        self.rules = p.rules
         self.weight_nf = None
         if self.kind == "navigation":
             from commflock.agents.geometry.navigation_cache import scenario_navigation
 
             if ctx.goal is None:
                 raise ValueError(f"agent {ctx.agent_id}: weight 'navigation' needs a goal")
-            nav = scenario_navigation(ctx.scenario, ctx.goal, float(p.get("xi", self.d / 4)), ctx.cache_dir)
-            self.weight_nf = navigation_weight(nav, float(p.get("k_phi", 1.0)))
+            nav = scenario_navigation(ctx.scenario, ctx.goal, p.xi_m, ctx.cache_dir)
+            self.weight_nf = navigation_weight(nav, p.k_phi)
+        margin = p.margin_m if p.margin_m is not None else 0.05 * self.d
         self.safety = FlockingParams(d=self.d, r_max=g.r_max_m, k_phi=0.0, epsilon=0.0, u_max=self.u_max,
-                                     body_radius=g.radius_m, margin=float(p.get("margin_m", 0.05 * self.d)))
+                                     body_radius=g.radius_m, margin=margin)
         self.obstacles = ObstacleMap.from_geometries([Polygon(o.polygon) for o in ctx.scenario.world.obstacles])
         self.bounds = ctx.scenario.world.bounds
 
@@ -186,17 +181,16 @@ class Formation:
         ScenarioError
             Naming the group's ``params`` field when its steering is malformed.
         """
-        p = ctx.group.params
+        p: FormationSettings = ctx.group.settings.behavior
         try:
             steering(p)
         except ValueError as exc:
             index = next((i for i, g in enumerate(ctx.scenario.groups) if g is ctx.group), 0)
             raise ScenarioError(ctx.scenario.source, f"groups[{index}].params", str(exc)) from None
-        if p.get("weight") == "navigation" and ctx.goal is not None:
+        if p.weight == "navigation" and ctx.goal is not None:
             from commflock.agents.geometry.navigation_cache import scenario_navigation
 
-            scenario_navigation(ctx.scenario, ctx.goal, float(p.get("xi", float(p.get("d", 1.0)) / 4)),
-                                ctx.cache_dir)
+            scenario_navigation(ctx.scenario, ctx.goal, p.xi_m, ctx.cache_dir)
 
     def initial_state(self) -> FormationMemory:
         return FormationMemory(rng=self.ctx.rng(stream=45))

@@ -65,7 +65,8 @@ from typing import Any, ClassVar
 from shapely.geometry import Point, Polygon
 
 from commflock.agents.behavior import Action, AgentContext, Observation
-from commflock.agents.station.positioning import DEFAULT_SPACING_M, StationInputs, StationParams, StationState, station_step
+from commflock.bus.settings import StationSettings
+from commflock.agents.station.positioning import StationInputs, StationParams, StationState, station_step
 
 __all__ = ["Station", "StationMemory", "RUN_ON_SLACK_M", "default_point_timeout", "station_region"]
 
@@ -141,34 +142,34 @@ class Station:
         from commflock.agents.vehicles.twolevel import needs_two_levels
 
         self.ctx = ctx
-        p = ctx.group.params
+        p: StationSettings = ctx.group.settings.behavior
         self.v_max = ctx.group.v_max
         self.two_level = needs_two_levels(ctx)
         self.options: dict[str, Any] = {
-            "allowed_deviation": float(p.get("allowed_deviation_m", 0.1)),
-            "spacing": float(p.get("spacing_m", DEFAULT_SPACING_M)),
-            "pattern": str(p.get("pattern", "circle")),
-            "strategy": str(p.get("strategy", "best")),
-            "readings_per_sample": int(p.get("readings_per_sample", 1)),
-            "tolerance": float(p.get("tolerance_m", 0.01)),
+            "allowed_deviation": p.allowed_deviation_m,
+            "spacing": p.spacing_m,
+            "pattern": p.pattern,
+            "strategy": p.strategy,
+            "readings_per_sample": p.readings_per_sample,
+            "tolerance": p.tolerance_m if p.tolerance_m is not None else 0.01,
         }
         if self.two_level:
             from commflock.agents.vehicles.twolevel import goal_tolerance
 
-            self.options["tolerance"] = float(p.get("tolerance_m", goal_tolerance(p) + RUN_ON_SLACK_M))
+            if p.tolerance_m is None:
+                self.options["tolerance"] = goal_tolerance(ctx.group.two_level) + RUN_ON_SLACK_M
             self.options["return_to"] = "position"
-        if "n_samples" in p:
-            self.options["n_samples"] = int(p["n_samples"])
+        if p.n_samples is not None:
+            self.options["n_samples"] = p.n_samples
         else:
-            self.options["gain_db"] = float(p.get("gain_db", 3.0))
-            self.options["probability"] = float(p.get("probability", 0.95))
-        timeout = p.get("point_timeout_s")
+            self.options["gain_db"] = p.gain_db
+            self.options["probability"] = p.probability
+        timeout = p.point_timeout_s
         if timeout is None and self.two_level:
             timeout = default_point_timeout(ctx, self.options["allowed_deviation"])
         if timeout is not None:
             self.options["point_timeout"] = float(timeout)
-        fixed = p.get("station")
-        self.fixed_station = (float(fixed[0]), float(fixed[1])) if fixed is not None else None
+        self.fixed_station = p.station
         self._params: dict[tuple[float, float], StationParams] = {}
         self._cell = None
         if self.two_level:

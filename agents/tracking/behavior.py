@@ -57,13 +57,15 @@ import shapely
 from shapely.geometry import LineString, Polygon, box
 
 from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.bus.settings import TrackSettings
+from commflock.bus.vehicles import VehicleKind
 
 __all__ = ["Track", "TrackMemory", "reference_pose", "reference_points", "corridor", "running_rate", "select_table",
            "CARS"]
 
 POLICIES = ("rdp", "never-stop", "stop-when-buffered")
 #: the vehicles for which ``track`` is a high level under the two-level control (Fig. 4.4)
-CARS = ("kinematic-car", "dynamic-car")
+CARS = (VehicleKind.KINEMATIC_CAR, VehicleKind.DYNAMIC_CAR)
 
 
 def reference_pose(start: tuple[float, float, float], s: float, v_ref: float, amp: float, freq: float,
@@ -302,30 +304,26 @@ class Track:
     def __init__(self, ctx: AgentContext) -> None:
         from commflock.agents.tracking.model import LinkRates
 
-        p = ctx.group.params
+        p: TrackSettings = ctx.group.settings.behavior
         self.ctx = ctx
-        self.rate = float(p.get("rate_bps", 2000.0)) / 8.0  # bytes/s
-        self.v_ref = float(p.get("v_ref", 1.0))
-        self.amp = float(p.get("omega_amp", 1.0))
-        self.freq = float(p.get("omega_freq", 0.8))
-        self.policy = str(p.get("policy", "rdp"))
-        if self.policy not in POLICIES:
-            raise ValueError(f"agent {ctx.agent_id}: params.policy must be one of {POLICIES}, got {self.policy!r}")
+        self.settings = p
+        self.rate = p.rate_bps / 8.0  # bytes/s
+        self.v_ref = p.v_ref
+        self.amp = p.omega_amp
+        self.freq = p.omega_freq
+        self.policy = p.policy
         r_bps = 8.0 * self.rate
-        self.expected = LinkRates(r_bps, float(p.get("c_s_expected_bps", 1.5 * r_bps)),
-                                  float(p.get("c_d_expected_bps", 0.5 * r_bps)))
-        if not self.expected.in_model:
-            raise ValueError(f"agent {ctx.agent_id}: params need c_d_expected_bps < rate_bps < c_s_expected_bps, "
-                             f"got {self.expected}")
-        self.window = max(1, int(round(float(p.get("rate_window_s", 10.0)) / ctx.dt)))
-        self.min_samples = int(p.get("min_rate_samples", 20))
-        self.k_heading = float(p.get("k_heading", 2.0))
-        self.park_gain_db = float(p.get("park_gain_db", 3.0))
+        # the record checked c_d < rate < c_s (TrackSettings)
+        self.expected = LinkRates(r_bps, p.c_s_bps, p.c_d_bps)
+        self.window = max(1, int(round(p.rate_window_s / ctx.dt)))
+        self.min_samples = p.min_rate_samples
+        self.k_heading = p.k_heading
+        self.park_gain_db = p.park_gain_db
         # 5 cm a tick: a new, nearly independent fading sample every tick (the spacing of the
         # sampling of §3.4, which finds +3 dB within 9 points in 95 % of trials)
-        self.creep_speed = float(p.get("creep_speed", 0.5))
-        self.rssi_warmup = int(p.get("rssi_warmup_ticks", 10))
-        self.park_check_ticks = int(p.get("park_check_ticks", 5))
+        self.creep_speed = p.creep_speed
+        self.rssi_warmup = p.rssi_warmup_ticks
+        self.park_check_ticks = p.park_check_ticks
         self.bank = self._bank() if self.policy == "rdp" else None
         self.expected_table = self.bank.nearest(self.expected.rho) if self.bank is not None else None
         self.car = ctx.group.vehicle in CARS
@@ -334,48 +332,45 @@ class Track:
 
     def _car_setup(self, ctx: AgentContext) -> None:
         """A car's high level: the planning period, the corridor's shape, the car model."""
-        from commflock.agents.vehicles.twolevel import vehicle_model
+        from commflock.agents.vehicles.twolevel import plan_period, vehicle_model
 
-        p = ctx.group.params
-        self.period = max(ctx.dt, float(p.get("plan_period_s", ctx.dt)))
-        self.half_width = float(p.get("corridor_m", 1.5))
-        self.behind = float(p.get("corridor_behind_m", 1.0))
-        self.beyond = float(p.get("corridor_ahead_m", 2.0))
+        p = self.settings
+        self.period = max(ctx.dt, plan_period(ctx.group, ctx.dt))
+        self.half_width = p.corridor_m
+        self.behind = p.corridor_behind_m
+        self.beyond = p.corridor_ahead_m
         # the waypoint is where the reference will be at the next round; one nearer than
         # this (the car is ahead of it) is not worth driving to: the car waits
-        self.min_step = float(p.get("min_step_m", 0.5 * self.v_ref * self.period))
+        self.min_step = p.min_step_m if p.min_step_m is not None else 0.5 * self.v_ref * self.period
         # creeping: a waypoint this far ahead every tick; the low level drives a waypoint
         # nearer than a tick's travel in one tick, so the car creeps at creep_speed (but
         # beyond the low level's goal_tol, 5 cm, or it would count as there: 0.6 m/s at least)
         from commflock.agents.vehicles.lowlevel import LowLevelParams
 
         self.creep_step = max(self.creep_speed * ctx.dt, 1.2 * LowLevelParams.goal_tol)
-        self.lookahead = float(p.get("lookahead_m", 1.0))
-        self.waypoint_rule = str(p.get("waypoint", "controller"))
-        if self.waypoint_rule not in ("controller", "reference"):
-            raise ValueError(f"agent {ctx.agent_id}: params.waypoint must be 'controller' or 'reference', "
-                             f"got {self.waypoint_rule!r}")
+        self.lookahead = p.lookahead_m
+        self.waypoint_rule = p.waypoint
         self.model = vehicle_model(ctx)
         self.kappa_ok = 0.9 * self.model.kappa_max
         w = ctx.scenario.world
         self.bounds = tuple(w.bounds)
         self.obstacles = [Polygon(o.polygon) for o in w.obstacles]
-        self.kind = "accel" if ctx.group.vehicle == "dynamic-car" else "car"
+        self.kind = "accel" if ctx.group.vehicle == VehicleKind.DYNAMIC_CAR else "car"
         self._grid: tuple[tuple, float, np.ndarray] | None = None
 
     def _bank(self):
         from commflock.agents.tracking.model import RHO_STEP, THESIS_PARAMS, ControllerBank, rho_grid
 
-        p = self.ctx.group.params
+        p = self.settings
         base = replace(THESIS_PARAMS, tau=self.ctx.dt, v_ref=self.v_ref)
         self.rho_step = RHO_STEP
-        grid = rho_grid(self.expected.rho, half_width=int(p.get("rho_tables", 2)))
-        return ControllerBank.build(grid, base, self.ctx.cache_dir, policy=str(p.get("controller_policy", "lookahead")))
+        grid = rho_grid(self.expected.rho, half_width=p.rho_tables)
+        return ControllerBank.build(grid, base, self.ctx.cache_dir, policy=p.controller_policy)
 
     @staticmethod
     def prepare(ctx: AgentContext) -> None:
         """Before launch: synthesise (or load) the tables once, for every agent to load."""
-        if ctx.group.params.get("policy", "rdp") == "rdp":
+        if ctx.group.settings.behavior.policy == "rdp":
             Track(ctx)
 
     def initial_state(self) -> TrackMemory:

@@ -45,9 +45,13 @@ from commflock.agents.vehicles.lowlevel import (DRIVE_ACCEL, ControllerState, Lo
                              lowlevel_step, stop_run_on, tracking_clearance)
 from commflock.agents.vehicles.models import (DynamicCar, GroundNoise, Holonomic, KinematicCar, PoseState, Unicycle, Vehicle,
                              arc_displacement, wrap_angle)
+from commflock.bus.scenario import GroupSpec
+from commflock.bus.settings import TwoLevelSettings
+from commflock.bus.vehicles import VehicleKind, VehicleSpec
 
 __all__ = ["TwoLevel", "TwoLevelMemory", "vehicle_model", "design_ground", "needs_two_levels", "brake_claim",
            "lag_clearance", "claim_growth", "neighbour_claim", "claim_radius", "claim_reach", "goal_tolerance",
+           "model_of", "plan_period",
            "CMD_KIND", "DRIVE_ACCEL"]
 
 #: curvature error of a path estimated from two sensed poses one tick apart, 1/m (the
@@ -62,25 +66,27 @@ SAMPLING_SLACK = 0.02
 _SPACING = 0.5
 
 #: the world's command kind for each vehicle of the scenario
-CMD_KIND = {"disc": "velocity", "unicycle": "unicycle", "kinematic-car": "car", "dynamic-car": "accel"}
+CMD_KIND = {VehicleKind.DISC: "velocity", VehicleKind.UNICYCLE: "unicycle", VehicleKind.KINEMATIC_CAR: "car",
+            VehicleKind.DYNAMIC_CAR: "accel"}
 
 
 def vehicle_model(ctx: AgentContext) -> Any:
-    """The :mod:`commflock.agents.vehicles.models` model of the agent's group (same numbers as the world's body)."""
-    g = ctx.group
-    p = g.params
-    if g.vehicle == "disc":
-        return Holonomic(radius=g.radius_m, v_max=g.v_max)
-    if g.vehicle == "unicycle":
-        return Unicycle(radius=g.radius_m, v_max=g.v_max, omega_max=float(p.get("omega_max", 2.0)))
-    length = float(p.get("length_m", 4.0 * g.radius_m))
-    width = float(p.get("width_m", 2.0 * g.radius_m))
-    wheelbase = float(p.get("wheelbase_m", 0.6 * length))
-    delta_max = float(p.get("delta_max_rad", 0.6))
-    if g.vehicle == "kinematic-car":
-        return KinematicCar(length=length, width=width, wheelbase=wheelbase, delta_max=delta_max, v_max=g.v_max)
-    return DynamicCar(length=length, width=width, wheelbase=wheelbase, delta_max=delta_max, v_max=g.v_max,
-                      a_max=float(p.get("a_max", 1.0)))
+    """The :mod:`commflock.agents.vehicles.models` model of the agent's group (the
+    group's :class:`~commflock.bus.vehicles.VehicleSpec`, as the world's body)."""
+    return model_of(ctx.group.vehicle_spec)
+
+
+def model_of(v: VehicleSpec) -> Any:
+    """The :mod:`commflock.agents.vehicles.models` model of a resolved vehicle."""
+    if v.kind == VehicleKind.DISC:
+        return Holonomic(radius=v.radius_m, v_max=v.v_max)
+    if v.kind == VehicleKind.UNICYCLE:
+        return Unicycle(radius=v.radius_m, v_max=v.v_max, omega_max=v.omega_max)
+    if v.kind == VehicleKind.KINEMATIC_CAR:
+        return KinematicCar(length=v.length_m, width=v.width_m, wheelbase=v.wheelbase_m, delta_max=v.delta_max_rad,
+                            v_max=v.v_max)
+    return DynamicCar(length=v.length_m, width=v.width_m, wheelbase=v.wheelbase_m, delta_max=v.delta_max_rad,
+                      v_max=v.v_max, a_max=v.a_max)
 
 
 @dataclass(frozen=True)
@@ -110,16 +116,15 @@ class Ground:
 FLAT = Ground()
 
 
-def design_ground(params: dict) -> Ground:
-    """The ground a group is designed for, from its params (metres, radians per sqrt(m)).
+def design_ground(settings: TwoLevelSettings) -> Ground:
+    """The ground a group is designed for, from its two-level settings (metres, radians per sqrt(m)).
 
     ``ground_position_std``, ``ground_heading_std`` (default 0: flat) and
     ``ground_sigmas`` (default 3) are design parameters, as an engineer would specify the
     terrain a car must cope with; the world's own ``[world.ground_noise]`` is not read.
     """
-    noise = GroundNoise(position_std=float(params.get("ground_position_std", 0.0)),
-                        heading_std=float(params.get("ground_heading_std", 0.0)))
-    return Ground(noise, float(params.get("ground_sigmas", 3.0)))
+    noise = GroundNoise(position_std=settings.ground_position_std, heading_std=settings.ground_heading_std)
+    return Ground(noise, settings.ground_sigmas)
 
 
 def brake_claim(vehicle: Vehicle, pose: tuple[float, float, float], speed: float, curvature: float,
@@ -451,9 +456,10 @@ def claim_reach(ctx: AgentContext) -> float:
     :class:`TwoLevel` keeps there, whatever the car does (for a disc: its radius plus
     the margin; for a kinematic car: its footprint grown by the run-on of a stop).
     """
-    p = ctx.group.params
-    return claim_radius(vehicle_model(ctx), (0.0, 0.0, 0.0), None, ctx.dt, design_ground(p),
-                        grow=_footprint_margin(p), lag_s=_tracking_lag(p, ctx.scenario), drive_accel=_drive_accel(p))
+    g = ctx.group
+    return claim_radius(vehicle_model(ctx), (0.0, 0.0, 0.0), None, ctx.dt, design_ground(g.two_level),
+                        grow=g.two_level.footprint_margin_m, lag_s=_tracking_lag(g, ctx.scenario),
+                        drive_accel=g.vehicle_spec.drive_accel)
 
 
 def _outline_radius(vehicle: Vehicle, inflate: float) -> float:
@@ -463,26 +469,23 @@ def _outline_radius(vehicle: Vehicle, inflate: float) -> float:
     return float(np.max(np.hypot(corners[:, 0], corners[:, 1])))
 
 
-def goal_tolerance(params: dict) -> float:
+def goal_tolerance(settings: TwoLevelSettings) -> float:
     """A group's ``goal_tol_m``: within this distance of its waypoint the low level stops
-    the vehicle (``LowLevelParams.goal_tol``, default 0.05), metres."""
-    return float(params.get("goal_tol_m", LowLevelParams.goal_tol))
+    the vehicle (default 0.05, ``LowLevelParams.goal_tol``), metres."""
+    return settings.goal_tol_m
 
 
-def _footprint_margin(params: dict) -> float:
-    """A group's ``footprint_margin_m``: how far a car's claim grows at least, metres."""
-    return float(params.get("footprint_margin_m", 0.05))
-
-
-def _drive_accel(params: dict) -> float:
-    """A group's ``drive_accel``, m/s^2: how hard the world's wheels pull its bodies."""
-    return float(params.get("drive_accel", DRIVE_ACCEL))
-
-
-def _tracking_lag(params: dict, scenario: Any) -> float:
+def _tracking_lag(group: GroupSpec, scenario: Any) -> float:
     """A group's ``tracking_lag_s``, seconds: by default one physics substep of the scenario
     (the body follows its wheels through a joint solved once per substep, commflock.world.physics)."""
-    return float(params.get("tracking_lag_s", scenario.dt_s / scenario.world.substeps))
+    lag = group.two_level.tracking_lag_s
+    return lag if lag is not None else scenario.dt_s / scenario.world.substeps
+
+
+def plan_period(group: GroupSpec, dt: float) -> float:
+    """A group's ``plan_period_s`` [s]: how often its high level replans (default every tick of ``dt``)."""
+    period = group.two_level.plan_period_s
+    return period if period is not None else dt
 
 
 def _wider(a: Ground, b: Ground) -> Ground:
@@ -493,8 +496,8 @@ def _wider(a: Ground, b: Ground) -> Ground:
 
 def needs_two_levels(ctx: AgentContext) -> bool:
     """Cars and unicycles always; discs when they plan less often than every tick."""
-    period = float(ctx.group.params.get("plan_period_s", ctx.scenario.dt_s))
-    return ctx.group.vehicle != "disc" or period > ctx.scenario.dt_s * (1 + 1e-9)
+    period = plan_period(ctx.group, ctx.scenario.dt_s)
+    return ctx.group.vehicle != VehicleKind.DISC or period > ctx.scenario.dt_s * (1 + 1e-9)
 
 
 @dataclass(frozen=True)
@@ -535,32 +538,33 @@ class TwoLevel:
         self.between = getattr(high, "between_plans", None)
         self.vehicle = vehicle_model(ctx)
         self.kind = CMD_KIND[ctx.group.vehicle]
-        period = float(ctx.group.params.get("plan_period_s", ctx.scenario.dt_s))
+        period = plan_period(ctx.group, ctx.scenario.dt_s)
         self.plan_every = max(1, int(round(period / ctx.scenario.dt_s)))
         self._polygons: dict[tuple, Polygon] = {}
-        self.margin = _footprint_margin(ctx.group.params)
+        settings = ctx.group.two_level
+        self.margin = settings.footprint_margin_m
         # a dynamic car keeps its speed from one waypoint to the next where W lets it
         # brake beyond the waypoint (commflock.agents.vehicles.lowlevel.LowLevelParams.carry_speed)
         # the ground it is designed for widens the low level's margins and the claims
-        self.ground = design_ground(ctx.group.params)
+        self.ground = design_ground(settings)
         # a car that has reversed reverse_budget metres towards waypoints behind it turns
         # round (commflock.agents.vehicles.lowlevel.LowLevelParams.reverse_budget; inf: never)
-        budget = float(ctx.group.params.get("reverse_budget", LowLevelParams.reverse_budget))
+        budget = settings.reverse_budget
         # the body follows its wheels up to one physics substep late (commflock.world.physics: a
         # joint solved per substep); the low level keeps clear of W's edge by what that
         # lag can move the footprint (commflock.agents.vehicles.lowlevel.tracking_clearance)
-        self.lag = _tracking_lag(ctx.group.params, ctx.scenario)
+        self.lag = _tracking_lag(ctx.group, ctx.scenario)
         # a kinematic car's wheels stop at once; its body, pulled by at most drive_accel,
         # runs on (commflock.agents.vehicles.lowlevel.stop_run_on): its claim (lag_clearance) and its low
         # level's guard keep that run-on
-        self.drive_accel = _drive_accel(ctx.group.params)
+        self.drive_accel = ctx.group.vehicle_spec.drive_accel
         # how close to its waypoint the reference point stops (group param goal_tol_m);
         # turn_speed: the speed of the minimum-radius turns, a fraction of v_max (a car
         # tracking a curved path must turn at least at the path's speed)
-        self.low_params = LowLevelParams(goal_tol=goal_tolerance(ctx.group.params),
-                                         carry_speed=bool(ctx.group.params.get("carry_speed", True)),
-                                         turn_speed=float(ctx.group.params.get("turn_speed", LowLevelParams.turn_speed)),
-                                         gentle_turns=bool(ctx.group.params.get("gentle_turns", True)),
+        self.low_params = LowLevelParams(goal_tol=goal_tolerance(settings),
+                                         carry_speed=settings.carry_speed,
+                                         turn_speed=settings.turn_speed,
+                                         gentle_turns=settings.gentle_turns,
                                          reverse_budget=budget,
                                          ground=self.ground.noise, ground_sigmas=self.ground.sigmas,
                                          tracking_lag_s=self.lag, drive_accel=self.drive_accel)
@@ -574,12 +578,12 @@ class TwoLevel:
         self.models = [vehicle_model(AgentContext(i, ctx.scenario, g)) for i, g in enumerate(groups)]
         # a neighbour's claim grows by the ground its group is designed for, ours by ours:
         # the estimate covers the wider of the two
-        self.grounds = [_wider(self.ground, design_ground(g.params)) for g in groups]
+        self.grounds = [_wider(self.ground, design_ground(g.two_level)) for g in groups]
         # a neighbour's claim grows by its own margin and lag clearance (claim_growth): the
         # estimate uses its lag and the larger margin
-        self.margins = [max(self.margin, _footprint_margin(g.params)) for g in groups]
-        self.lags = [_tracking_lag(g.params, ctx.scenario) for g in groups]
-        self.drive_accels = [_drive_accel(g.params) for g in groups]
+        self.margins = [max(self.margin, g.two_level.footprint_margin_m) for g in groups]
+        self.lags = [_tracking_lag(g, ctx.scenario) for g in groups]
+        self.drive_accels = [g.vehicle_spec.drive_accel for g in groups]
 
     def initial_state(self) -> TwoLevelMemory:
         return TwoLevelMemory(high=self.high.initial_state(), low=initial_state(self.vehicle, self.low_params))

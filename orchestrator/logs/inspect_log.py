@@ -7,6 +7,7 @@ from typing import Any
 
 from commflock.bus.log import read_log
 from commflock.bus.messages import Event, MessageError, WorldState, decode, decode_as
+from commflock.bus.vehicles import CARS
 
 __all__ = ["inspect_log", "format_inspection"]
 
@@ -44,7 +45,7 @@ def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]
     if footprints is None and text:
         import json
 
-        footprints = any(g["vehicle"] in ("kinematic-car", "dynamic-car") for g in json.loads(text)["groups"])
+        footprints = any(g["vehicle"] in CARS for g in json.loads(text)["groups"])
     if footprints and text and not log.truncated:
         from commflock.orchestrator.logs.checks import footprint_report
 

@@ -28,6 +28,7 @@ from typing import Any, Callable
 from commflock.bus.errors import LogError
 from commflock.bus.log import LogContents, key_matches, read_log
 from commflock.bus.messages import Link, Sense, Status
+from commflock.bus.vehicles import VehicleKind
 
 __all__ = ["Mismatch", "CheckReport", "check_log", "replay_log"]
 
@@ -102,13 +103,13 @@ def _decoded(log: LogContents, key: str, cls: type) -> list:
     return list(log.decoded(key, cls))
 
 
-def _vehicle_of(scenario_dict: dict, agent: int) -> str:
+def _vehicle_of(scenario_dict: dict, agent: int) -> VehicleKind:
     first = 0
     for g in scenario_dict["groups"]:
         if agent < first + g["count"]:
-            return g["vehicle"]
+            return VehicleKind(g["vehicle"])
         first += g["count"]
-    return "disc"
+    return VehicleKind.DISC
 
 
 def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from, step):

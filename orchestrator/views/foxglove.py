@@ -34,6 +34,7 @@ import numpy as np
 
 from commflock.bus.errors import CommflockError
 from commflock.bus.scenario import Scenario
+from commflock.bus.vehicles import CARS
 from commflock.orchestrator.views.render import RunFrames, load_frames
 
 __all__ = [
@@ -216,7 +217,7 @@ def _body_entity(i: int, pose: Sequence[float], alive: bool, spec: Any, t_ns: in
     label = str(i) if alive else f"{i} (killed)"
     text = _text(label, x, y, BODY_HEIGHT_M + 0.15, _rgba(1.0, 1.0, 1.0, 1.0))
     meta = {"agent": str(i), "alive": "true" if alive else "false", "vehicle": spec.vehicle}
-    if spec.vehicle in ("kinematic-car", "dynamic-car"):
+    if spec.vehicle in CARS:
         cube = {"pose": at, "size": _vec(spec.length, spec.width, BODY_HEIGHT_M), "color": color}
         return _entity(f"agent/{i}", t_ns, meta, cubes=[cube], texts=[text])
     d = 2 * spec.radius

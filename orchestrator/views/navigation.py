@@ -24,6 +24,7 @@ def navigation_for_log(log_path: Path) -> Callable | None:
     goal = scenario.agent_goal(0)
     if goal is None:
         return None
-    params = scenario.groups[0].params
-    xi = float(params.get("xi", float(params.get("d", 1.0)) / 4))
+    group = scenario.groups[0]
+    # the grid a flocking or formation group navigates by; the default grid for any other
+    xi = group.settings.behavior.xi_m if group.behavior in ("flocking", "formation") else 0.25
     return scenario_navigation(scenario, goal, xi)

@@ -21,6 +21,7 @@ from commflock.bus.errors import CommflockError
 from commflock.bus.log import read_log
 from commflock.bus.messages import MessageError, Status, WorldState, decode_as
 from commflock.bus.scenario import Scenario, scenario_from_dict
+from commflock.bus.vehicles import CARS
 
 __all__ = ["RunFrames", "load_frames", "render_log", "draw_map", "draw_state"]
 
@@ -138,7 +139,7 @@ def draw_state(ax: Any, scenario: Scenario | None, poses: Any, alive: Any,
         if spec is None:
             artists.append(ax.plot(x, y, marker="o", ms=7, color=color, alpha=0.8, ls="none")[0])
         else:
-            if spec.vehicle in ("kinematic-car", "dynamic-car"):
+            if spec.vehicle in CARS:
                 c, s = math.cos(th), math.sin(th)
                 hl, hw = spec.length / 2, spec.width / 2
                 corners = [(x + c * a - s * b, y + s * a + c * b)

@@ -69,7 +69,7 @@ def _course(repro_id: str, out_dir: Path, *, against: str | None = None) -> Repr
     tr = load_trajectories(Path(m["log"]))
     corridor = _corridor_spacing(tr)
     m["corridor_nn_mean_m"] = corridor
-    _snapshots(m["log"], out_dir, repro_id, f"{repro_id}: k_phi = {scenario.groups[0].params.get('k_phi')}")
+    _snapshots(m["log"], out_dir, repro_id, f"{repro_id}: k_phi = {scenario.groups[0].settings.behavior.k_phi}")
     safe = m["contacts_agent_agent"] == 0 and m["contacts_agent_obstacle"] == 0
     ok = safe and m["prop_4_3_3_violations"] == 0 and m["converged_tick"] is not None
     note = (f"{'no' if safe else 'SOME'} contacts (min gap {m['min_gap_m']:.3f} m); Prop. 4.3.3 held at every "
@@ -132,12 +132,12 @@ def _field(repro_id: str, out_dir: Path) -> dict[str, Any]:
     final = tr.positions[-1]
     motion = final.mean(axis=0) - tr.positions[0].mean(axis=0)
     m["elongation_along_motion"] = elongation(final, motion)
-    d = float(scenario.groups[0].params.get("d", 1.0))
+    d = scenario.groups[0].settings.behavior.d
     m["d_m"] = d
     m["nn_mean_over_d"] = m["final_nn_mean_m"] / d
     m["nn_cv"] = m["final_nn_std_m"] / m["final_nn_mean_m"]
     m["six_neighbour_share"] = _six_neighbour_share(final, d)
-    _snapshots(m["log"], out_dir, repro_id, f"{repro_id}: open field, k_phi = {scenario.groups[0].params['k_phi']}")
+    _snapshots(m["log"], out_dir, repro_id, f"{repro_id}: open field, k_phi = {scenario.groups[0].settings.behavior.k_phi}")
     return m
 
 

@@ -22,7 +22,7 @@ def run_formation(name: str, out_dir: Path, **overrides) -> dict:
     scenario = resolve_scenario(name).with_overrides(**overrides)
     run_scenario(scenario, RunOptions(out_dir=out_dir, quiet=True))
     tr = load_trajectories(out_dir / "log.mcap")
-    d = float(scenario.groups[0].params.get("d", 1.0))
+    d = scenario.groups[0].settings.behavior.d
     final = tr.positions[-1]
     defects = hexagonal_lattice_defects(final, d, 0.2 * d)
     spacing = [float(pdist(p).min()) for p in tr.positions]

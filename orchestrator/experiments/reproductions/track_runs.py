@@ -105,7 +105,7 @@ def track_radio(out_dir: Path) -> ReproductionResult:
     figures = {p: {k: v for k, v in m.items() if k not in ("t", "buffer", "lag")} for p, m in runs.items()}
     from commflock.orchestrator.scenarios import resolve_scenario
 
-    rate_bps = float(resolve_scenario("track").groups[0].params["rate_bps"])
+    rate_bps = resolve_scenario("track").groups[0].settings.behavior.rate_bps
     ok, checks = verdict(figures, rate_bps)
     figures["checks"] = checks
     rdp, never, eager = figures["rdp"], figures["never-stop"], figures["stop-when-buffered"]
