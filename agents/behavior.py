@@ -54,6 +54,13 @@ class AgentContext:
         return self.scenario.dt_s
 
     @property
+    def settings(self) -> Any:
+        """The behavior's parameter record read from the group's ``params`` (a built-in's
+        :mod:`commflock.bus.settings` record, a plug-in's ``Settings``; None for a plug-in
+        that declares none, which reads ``group.params`` itself)."""
+        return self.group.settings.behavior
+
+    @property
     def plan_period(self) -> float:
         """How often the high level replans [s] (``params.plan_period_s``; default every tick)."""
         period = self.group.two_level.plan_period_s

@@ -49,6 +49,7 @@ __all__ = [
     "parse_value",
     "unknown_key",
     "is_record",
+    "optional_type",
 ]
 
 #: a point ``[x, y]`` [m] in TOML
@@ -186,7 +187,7 @@ def parse_record(cls: type, table: Any, *, source: str, path: str, what: str = "
 
 def parse_value(value: Any, kind: Any, info: ParamInfo, *, source: str, field: str) -> Any:
     """One TOML value checked against a field's type and bounds (see the module docstring)."""
-    optional, kind = _strip_none(kind)
+    optional, kind = optional_type(kind)
     if value is None and optional:
         return None
     if kind is float:
@@ -221,7 +222,8 @@ def parse_value(value: Any, kind: Any, info: ParamInfo, *, source: str, field: s
     return out
 
 
-def _strip_none(kind: Any) -> tuple[bool, Any]:
+def optional_type(kind: Any) -> tuple[bool, Any]:
+    """(whether ``kind`` is ``X | None``, X) of a field's annotation."""
     if isinstance(kind, types.UnionType) or typing.get_origin(kind) is typing.Union:
         args = [a for a in typing.get_args(kind) if a is not type(None)]
         if len(args) == 1:

@@ -34,6 +34,7 @@ __all__ = [
     "BEHAVIOR_SETTINGS",
     "GroupSettings",
     "behavior_settings_type",
+    "group_param_names",
     "parse_group_settings",
 ]
 
@@ -87,7 +88,7 @@ class FormationSettings:
                              doc="navigation-function grid spacing ξ (navigation weight)")
     heading_schedule: Points | None = param(None, unit="s, rad", default_doc="[[0, 0]]",
                                             doc="linear weight's heading α, piecewise constant: [[t_s, alpha], ...]")
-    heading_legs: Tables | None = param(None, doc="a route of legs [{alpha, past = [x, y]}, ..., {hold = true}] "
+    heading_legs: Tables | None = param(None, default_doc="none", doc="a route of legs [{alpha, past = [x, y]}, ..., {hold = true}] "
                                                   "(not with heading_schedule)")
     slope: float = param(1.0, unit="1/m", doc="slope of the linear weight (4.14)")
     noise: Point | None = param(None, unit="m", default_doc="none",
@@ -292,6 +293,22 @@ def behavior_settings_type(behavior: str, *, source: str = "<scenario>", field: 
         raise ScenarioError(source, field, f"{behavior}.Settings is not a parameter record (a frozen dataclass "
                                            "whose fields are declared with commflock.bus.params.param)")
     return settings
+
+
+def group_param_names(behavior: str, vehicle: VehicleKind | str) -> set[str]:
+    """Every key a group of ``behavior`` on ``vehicle`` takes in its ``params``.
+
+    Raises
+    ------
+    ScenarioError
+        As :func:`behavior_settings_type`, or for an unknown vehicle kind.
+    """
+    try:
+        kind = VehicleKind(vehicle)
+    except ValueError:
+        raise ScenarioError("<scenario>", "vehicle", f"unknown vehicle kind {vehicle!r}") from None
+    owners = [VEHICLE_SETTINGS[kind], TwoLevelSettings, behavior_settings_type(behavior)]
+    return {name for cls in owners if cls is not None for name in cls.__dataclass_fields__}
 
 
 def parse_group_settings(behavior: str, vehicle: VehicleKind | str, params: dict[str, Any], *,

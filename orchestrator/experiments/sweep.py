@@ -11,6 +11,7 @@ naming the field. Each run's figures are :func:`commflock.orchestrator.experimen
 
 from __future__ import annotations
 
+import difflib
 import copy
 import itertools
 import math
@@ -22,6 +23,7 @@ from typing import Any, Callable, Sequence
 
 from commflock.bus.errors import CommflockError, ScenarioError
 from commflock.bus.scenario import Scenario, parse_scenario
+from commflock.bus.settings import group_param_names
 
 __all__ = ["Setting", "SweepRun", "parse_setting", "apply_setting", "plan_sweep", "run_sweep"]
 
@@ -146,9 +148,17 @@ def _check_key(table: dict, key: str, source: str) -> None:
     scenario_fields = set(table) | _TOP_LEVEL
     params = sorted({p for g in table.get("groups", []) for p in g.get("params", {})})
     if "." not in key and key not in scenario_fields and key not in params:
+        known = set()
+        for g in table.get("groups", []):
+            if isinstance(g, dict):
+                known |= group_param_names(str(g.get("behavior", "hold")), str(g.get("vehicle", "disc")))
+        if key in known:
+            hint = f"to add a group param the scenario does not set, write groups.params.{key}"
+        else:
+            near = difflib.get_close_matches(key, sorted(known | scenario_fields), n=1)
+            hint = f"did you mean '{near[0]}'?" if near else "see docs/scenarios.md"
         raise ScenarioError(source, key, "--set: not a field of the scenario and not a params key of its groups "
-                                         f"(they set: {', '.join(params) or 'none'}); to add a group param the "
-                                         f"scenario does not set, write groups.params.{key}")
+                                         f"(they set: {', '.join(params) or 'none'}); {hint}")
 
 
 #: top-level scalar fields of a scenario table (commflock.bus.scenario.parse_scenario reads them)
