@@ -1,8 +1,10 @@
 """Behaviors loaded by path in the tests (``behavior = "plugin_behaviors:Name"``)."""
 
+from dataclasses import dataclass
 from typing import ClassVar
 
 from commflock.agents.behavior import Action
+from commflock.bus.params import param
 
 
 class Boom:
@@ -21,3 +23,28 @@ class Boom:
         if obs.k >= 5:
             raise RuntimeError("the controller has a bug")
         return state, Action("velocity", (0.5, 0.0), mode="east")
+
+
+@dataclass(frozen=True)
+class PacedSettings:
+    """``Paced``: drives east at its speed."""
+
+    speed: float = param(0.3, unit="m/s", lo=0.0, lo_open=True, doc="driving speed")
+
+
+class Paced:
+    """Drives east at ``params.speed``: a plug-in that declares its parameters."""
+
+    name: ClassVar[str] = "paced"
+    needs_radio: ClassVar[bool] = False
+    Settings: ClassVar[type] = PacedSettings
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.speed = ctx.settings.speed
+
+    def initial_state(self):
+        return None
+
+    def step(self, state, obs):
+        return state, Action("velocity", (self.speed, 0.0), mode="east")
