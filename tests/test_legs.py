@@ -8,7 +8,9 @@ from commflock.agents.behavior import AgentContext, Observation, prepare_run
 from commflock.agents.formation.behavior import Formation, farthest_inside, nearest_inside, steering
 from commflock.agents.formation.legs import Leg, leg_after, parse_legs, parse_schedule
 from commflock.bus.errors import ScenarioError
+from commflock.bus.params import parse_record
 from commflock.bus.scenario import parse_scenario
+from commflock.bus.settings import FormationSettings
 
 EAST, NORTH = 0.0, np.pi / 2
 #: an L-shaped route past the end of a wall: east until x >= 20, north until y >= 12, hold
@@ -50,18 +52,21 @@ def test_malformed_legs_say_which_leg_and_what(value, says):
 @pytest.mark.parametrize("params,says", [
     ({"heading_legs": ROUTE, "heading_schedule": [[0.0, 0.0]]}, "not both"),
     ({"heading_legs": ROUTE, "weight": "navigation"}, "steer the linear weight"),
-    ({"heading_schedule": [[5.0, 0.0], [1.0, 1.0]]}, "before the previous"),
+    ({"heading_schedule": [[5.0, 0.0], [1.0, 1.0]]}, "must not decrease"),
     ({"heading_schedule": [[5.0]]}, "heading_schedule[0]"),
-    ({"step_clip": "slide"}, "step_clip must be one of"),
+    ({"step_clip": "slide"}, "must be one of segment, nearest"),
 ])
 def test_steering_params_are_checked(params, says):
-    with pytest.raises(ValueError) as err:
-        steering(params)
+    # the record checks the combinations and the schedule's order; steering, each leg
+    with pytest.raises((ScenarioError, ValueError)) as err:
+        steering(parse_record(FormationSettings, params, source="legs.toml", path="params"))
     assert says in str(err.value)
 
 
 def test_the_time_schedule_still_works():
-    schedule, legs = steering({"heading_schedule": [[0.0, 0.0], [25.0, 1.5]]})
+    settings = parse_record(FormationSettings, {"heading_schedule": [[0.0, 0.0], [25.0, 1.5]]},
+                            source="legs.toml", path="params")
+    schedule, legs = steering(settings)
     assert legs is None and schedule == ((0.0, 0.0), (25.0, 1.5))
     assert parse_schedule([[0, 1]]) == ((0.0, 1.0),)
 

@@ -32,7 +32,9 @@ def _world(vehicle: str = "dynamic-car", v_max: float = 8.0) -> World:
         "world": {"bounds": [-100.0, -100.0, 2000.0, 2000.0]},
         "groups": [{"count": 1, "behavior": "hold", "vehicle": vehicle, "radius_m": 2.5, "v_max": v_max,
                     "start": {"kind": "grid", "origin": [0.0, 0.0], "spacing_m": 10.0},
-                    "params": {"length_m": 4.6, "width_m": 2.2, "wheelbase_m": 3.3, "a_max": 2.0}}]},
+                    "params": {"length_m": 4.6, "width_m": 2.2, "wheelbase_m": 3.3,
+                               # a kinematic car takes no acceleration limit
+                               **({"a_max": 2.0} if vehicle == "dynamic-car" else {})}}]},
         source="test:tracking")
     return World(scenario, [(0.0, 0.0)])
 

@@ -27,7 +27,7 @@ STATION = {"n_samples": 9, "spacing_m": 0.3, "allowed_deviation_m": 1.2, "patter
 
 def _scenario(vehicle: str = "kinematic-car", *, positions=((2.0, 2.0),), params=None, obstacles=(),
               bounds=(-1.0, -1.0, 12.0, 6.0), r_max: float = 8.0):
-    group_params = {**STATION, **(CAR if vehicle != "disc" else {}), **(params or {})}
+    group_params = {**STATION, **(CAR if vehicle in ("kinematic-car", "dynamic-car") else {}), **(params or {})}
     return parse_scenario({
         "name": "station-cars-unit", "seed": 1, "duration_s": 10.0, "dt_s": 0.1,
         "world": {"bounds": list(bounds), "obstacles": [{"name": f"o{i}", "polygon": o} for i, o in enumerate(obstacles)]},

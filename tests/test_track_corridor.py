@@ -57,7 +57,11 @@ def test_reference_points_follow_the_reference_pose():
                                                 ("dynamic-car", True)])
 def test_track_is_a_high_level_for_cars_only(vehicle, two_levels):
     base = resolve_scenario("track-car")
-    params = {**base.groups[0].params, "policy": "never-stop", "a_max": 1.0}
+    params = {**base.groups[0].params, "policy": "never-stop"}
+    if vehicle == "unicycle":  # a unicycle has no car geometry
+        params = {k: v for k, v in params.items() if k not in ("length_m", "width_m", "wheelbase_m", "delta_max_rad")}
+    if vehicle == "dynamic-car":
+        params["a_max"] = 1.0
     group = {"count": 1, "behavior": "track", "vehicle": vehicle, "radius_m": 0.5, "v_max": 2.0, "params": params,
              "start": {"kind": "explicit", "positions": [[0.0, 0.0]]}}
     scenario = parse_scenario({"name": "t", "duration_s": 5.0, "world": {"bounds": [-20, -20, 20, 20]},
