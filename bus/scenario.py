@@ -3,8 +3,10 @@
 A scenario file is parsed into frozen dataclasses; any problem raises
 :class:`commflock.bus.errors.ScenarioError` naming the file, the field (dotted path, e.g.
 ``groups[1].start.spacing_m``) and what is wrong. Unknown fields are errors too, so a
-typo never silently falls back to a default. The field reference with units and defaults
-is ``docs/scenarios.md``.
+typo never silently falls back to a default. A group's ``params`` and the radio's are
+read into the typed records of :mod:`commflock.bus.settings` and :mod:`commflock.bus.vehicles`
+by the same check (:func:`commflock.bus.params.parse_record`). The field reference with
+units and defaults is ``docs/scenarios.md``.
 
 The orchestrator resolves a scenario once (seeded start positions, CLI overrides) and
 hands each process the same plain dict (:meth:`Scenario.to_dict`), so every process sees
