@@ -18,7 +18,8 @@ def _cars(vehicle: str, behavior: str, params: dict):
         "groups": [{"count": 5, "behavior": behavior, "vehicle": vehicle, "radius_m": 1.0, "v_max": 1.0,
                     "r_max_m": 15.0, "start": {"kind": "hex", "origin": [12.0, 12.0], "spacing_m": 5.0},
                     "params": {"d": 5.0, "plan_period_s": 3.0, "length_m": 2.5, "width_m": 1.2,
-                               "wheelbase_m": 1.6, "delta_max_rad": 0.6, "a_max": 0.5, **params}}],
+                               "wheelbase_m": 1.6, "delta_max_rad": 0.6,
+                               **({"a_max": 0.5} if vehicle == "dynamic-car" else {}), **params}}],
     }, source=f"test:cars-{vehicle}")
 
 

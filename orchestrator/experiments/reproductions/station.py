@@ -45,8 +45,9 @@ def station_scenario(behavior: str, *, trials: int, seed: int) -> Scenario:
                                                            "tx_power_dbm": -10.0}]},
         "groups": [{"count": trials, "behavior": behavior, "radius_m": 0.05, "v_max": 0.2, "r_max_m": 0.5,
                     "start": {"kind": "explicit", "positions": positions},
+                    # the staying-put series (hold) takes no parameters
                     "params": {"n_samples": 9, "spacing_m": 0.05, "allowed_deviation_m": 0.1,
-                               "strategy": "best"}}],
+                               "strategy": "best"} if behavior == "station" else {}}],
     }, source=f"reproduction:fig3.14-{behavior}")
 
 
