@@ -54,9 +54,17 @@ class AgentContext:
         return self.scenario.dt_s
 
     @property
+    def settings(self) -> Any:
+        """The behavior's parameter record read from the group's ``params`` (a built-in's
+        :mod:`commflock.bus.settings` record, a plug-in's ``Settings``; None for a plug-in
+        that declares none, which reads ``group.params`` itself)."""
+        return self.group.settings.behavior
+
+    @property
     def plan_period(self) -> float:
         """How often the high level replans [s] (``params.plan_period_s``; default every tick)."""
-        return float(self.group.params.get("plan_period_s", self.scenario.dt_s))
+        period = self.group.two_level.plan_period_s
+        return period if period is not None else self.scenario.dt_s
 
     def rng(self, stream: int = 0) -> np.random.Generator:
         """A generator seeded by (scenario seed, agent id, stream): reproducible per agent."""

@@ -4,7 +4,7 @@ The high level hands each agent a waypoint and a safe region ``W`` (a shapely Po
 every planning period; the low level, called every control tick, drives the platform's
 reference point to the waypoint (final heading free) while the **whole footprint stays in
 W**. Every candidate motion is checked by sweeping the footprint along the predicted path
-(:func:`commflock.agents.vehicles.models.swept_violation`), and a per-tick guard re-checks the motion of the
+(:func:`commflock.agents.vehicles.models.footprint.swept_violation`), and a per-tick guard re-checks the motion of the
 coming tick; when no motion is safe the vehicle stops (for the dynamic car: brakes as hard
 as it can, steering along the safest brake path).
 
@@ -36,7 +36,7 @@ Kinematic and dynamic cars (§4.5.2)
 
     and commits to the first whose swept footprint stays in W (the sweeps of many
     candidates are checked at once, coarse samples first, by
-    :class:`commflock.agents.vehicles.models.FootprintCheck`: the decisions are those of sweeping every
+    :class:`commflock.agents.vehicles.models.footprint.FootprintCheck`: the decisions are those of sweeping every
     sample of each candidate in turn, at a small fraction of the cost). While committed, it
     switches as soon as a direct leg from the current pose becomes feasible and cheaper
     ("reverse until the waypoint is reachable, then go"). If nothing reaches the waypoint,
