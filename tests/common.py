@@ -1,4 +1,4 @@
-"""Shared fixtures and helpers for the tests (real processes, loopback only)."""
+"""Shared fixtures and helpers of the unit and integration tests (real processes, loopback only)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,13 @@ import sys
 import threading
 from pathlib import Path
 
+import numpy as np
 import psutil
+import pytest
+from shapely.geometry import Polygon, box
 
+from commflock.agents.geometry import navigation_cache as navcache
+from commflock.agents.geometry.navigation import NavigationFunction, cache_key
 from commflock.bus import keys
 from commflock.bus.messages import Clock, decode_as
 from commflock.bus.scenario import Scenario, parse_scenario
@@ -113,3 +118,66 @@ def wait_tick(session, run_name: str, k: int) -> None:
         s.payload.to_bytes(), Clock).k >= k and seen.set())
     assert seen.wait(60), f"tick {k} never came"
     sub.undeclare()
+
+
+# The field of the navigation cache tests (unit and integration alike).
+BOUNDS = (0.0, 0.0, 12.0, 10.0)
+GOAL = (10.0, 1.0)
+XI = 0.25
+# A wall, a U open away from the goal and a closed ring whose inside is unreachable: inf
+# node values and unusable cells of both kinds (touching an obstacle, unreachable).
+RING = Polygon([(9, 5), (11.5, 5), (11.5, 9), (9, 9)], [[(9.5, 5.5), (11, 5.5), (11, 8.5), (9.5, 8.5)]])
+OBSTACLES = [box(2.0, 3.0, 3.0, 9.5), Polygon([(6, 2), (9, 2), (9, 6), (8, 6), (8, 3), (7, 3), (7, 6), (6, 6)]), RING]
+FIELDS = ("values", "cell_ok", "_cell_vals", "origin", "goal", "requested_goal")
+
+
+@pytest.fixture(scope="module")
+def built() -> NavigationFunction:
+    return NavigationFunction.build(OBSTACLES, BOUNDS, GOAL, XI)
+
+
+def load(folder: Path) -> NavigationFunction:
+    return navcache.cached_navigation(OBSTACLES, BOUNDS, GOAL, XI, folder)
+
+
+def entry_of(folder: Path) -> Path:
+    return folder / f"{cache_key(OBSTACLES, BOUNDS, GOAL, XI)}{navcache.ENTRY_SUFFIX}"
+
+
+def assert_same(a: NavigationFunction, b: NavigationFunction) -> None:
+    """Equal bit for bit: every array (inf where the other has inf) and ξ."""
+    for name in FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and x.shape == y.shape, name
+        assert np.array_equal(x, y), name
+    assert a.xi == b.xi
+
+
+# The cars scenario of the sweep tests.
+CARS_TOML = """\
+name = "sweep-cars"
+seed = 7
+duration_s = 20.0
+dt_s = 0.1
+[world]
+bounds = [0.0, 0.0, 60.0, 60.0]
+[goal]
+position = [24.0, 24.0]
+radius_m = 10.0
+[[groups]]
+count = 3
+behavior = "flocking"
+vehicle = "kinematic-car"
+radius_m = 1.0
+v_max = 1.0
+r_max_m = 15.0
+start = { kind = "hex", origin = [12.0, 12.0], spacing_m = 5.0, jitter_m = 1.0 }
+params = { d = 5.0, k_phi = 0.2, xi = 1.0, plan_period_s = 1.0, length_m = 2.5, width_m = 1.2, wheelbase_m = 1.6, reverse_budget = 8.0 }
+"""
+
+
+@pytest.fixture
+def cars_file(tmp_path):
+    path = tmp_path / "cars.toml"
+    path.write_text(CARS_TOML)
+    return path

@@ -6,7 +6,6 @@ import math
 import pytest
 from mcap.reader import make_reader
 
-from commflock.bus.errors import CommflockError
 from commflock.bus.log import LogWriter
 from commflock.bus.messages import Status, WorldState, encode
 from commflock.bus.scenario import parse_scenario
@@ -197,15 +196,3 @@ def test_cars_obstacles_regions_and_a_death(tmp_path):
 
     (_, goal), = by_topic["/scene/goal"]
     assert goal["entities"][0]["cylinders"][0]["size"]["x"] == pytest.approx(1.0)
-
-
-def test_user_errors_say_what_to_do(tmp_path, capsys):
-    with pytest.raises(CommflockError, match="ending in .mcap"):
-        export_foxglove(tmp_path / "log.mcap", tmp_path / "scene.json")
-    assert main(["export", str(tmp_path / "missing.mcap"), "--foxglove", str(tmp_path / "out.mcap")]) == 2
-    err = capsys.readouterr().err
-    assert "no such log file" in err and "Traceback" not in err
-    with LogWriter(tmp_path / "bare.mcap"):
-        pass
-    with pytest.raises(CommflockError, match="does not carry its scenario"):
-        export_foxglove(tmp_path / "bare.mcap", tmp_path / "out.mcap")

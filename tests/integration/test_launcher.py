@@ -70,7 +70,7 @@ def test_children_run_single_threaded_blas_unless_the_user_chose(tmp_path):
         "if __name__ == '__main__': main()\n")
     env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
     seen = [subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                           env={**env, **extra}, cwd=tests.parent)
+                           env={**env, **extra}, cwd=tests.parents[1])
             for extra in ({}, {"OPENBLAS_NUM_THREADS": "2"})]
     assert all(done.returncode == 0 for done in seen), [done.stderr[-500:] for done in seen]
     assert seen[0].stdout.strip() == "('1', '1', '1')"
@@ -109,7 +109,7 @@ def test_a_child_started_by_name_does_not_run_the_parents_main_script_again(tmp_
         "    print(os.path.exists(" + repr(str(marks)) + "))\n"
         "if __name__ == '__main__': main()\n")
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                          cwd=tests.parent)
+                          cwd=tests.parents[1])
     assert done.returncode == 0, done.stderr[-800:]
     lines = done.stdout.split("\n")
     assert lines[1] == "False"  # the named child did not run the script

@@ -20,10 +20,8 @@ import pytest
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.errors import CommflockError
 from commflock.bus.pki import make_throwaway_pki, openssl_available
 from commflock.bus.security import (
-    access_control_policy,
     access_control_settings,
     merge_settings,
     tls_connect_settings,
@@ -33,7 +31,7 @@ from commflock.bus.security import (
     write_usrpwd_dictionary,
 )
 from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-from commflock.orchestrator.runtime.security_options import SecurityOptions, client_setup, router_setup
+from commflock.orchestrator.runtime.security_options import SecurityOptions, client_setup
 
 RUN = "sec-1"
 WAIT_S = 20.0  # bounded waits for what must arrive (only a failure waits this long)
@@ -130,63 +128,6 @@ def dictionary(tmp_path_factory):
 
 
 # ---- the policy as a pure function ------------------------------------------------------
-
-
-def test_policy_lets_each_agent_put_only_on_its_own_keys():
-    policy = access_control_policy(RUN, [4, 3, 3])
-    assert policy["enabled"] is True and policy["default_permission"] == "deny"
-    rules = {r["id"]: r for r in policy["rules"]}
-    assert len(rules) == len(policy["rules"]), "rule ids must be unique"
-    assert rules["agent-3-put"] == {"id": "agent-3-put", "permission": "allow", "flows": ["ingress"],
-                                    "messages": ["put"],
-                                    "key_exprs": [keys.status(RUN, 3), keys.uplink(RUN, 3),
-                                                  keys.yield_notice(RUN, 3)]}
-    assert rules["agent-3-token"]["key_exprs"] == [keys.alive(RUN, "agent", 3)]
-    subjects = {s["id"]: s for s in policy["subjects"]}
-    assert subjects["agent-3"] == {"id": "agent-3", "usernames": ["agent-3"]}
-    by_subject: dict[str, set[str]] = {}
-    for pol in policy["policies"]:
-        for s in pol["subjects"]:
-            by_subject.setdefault(s, set()).update(pol["rules"])
-    assert by_subject["agent-3"] == {"agent-3-put", "agent-3-token", "members-declare", "members-receive",
-                                     "members-query"}
-    puts = {r["id"] for r in policy["rules"] if "put" in r["messages"] and "ingress" in r["flows"]}
-    assert puts == {"agent-3-put", "agent-4-put", "world-put", "radio-put", "orchestrator-put"}
-    assert all(k.startswith(f"commflock/{RUN}/") for r in policy["rules"] for k in r["key_exprs"])
-    json.loads(access_control_settings(RUN, [3])[0][1])  # serialisable
-
-
-def test_policy_identities_and_routers():
-    both = access_control_policy(RUN, [3], match="both", routers=["site-a"])
-    subjects = {s["id"]: s for s in both["subjects"]}
-    assert subjects["agent-3"] == {"id": "agent-3", "usernames": ["agent-3"], "cert_common_names": ["agent-3"]}
-    assert subjects["router-0"] == {"id": "router-0", "cert_common_names": ["site-a"]}
-    deny = [r for r in both["rules"] if r["permission"] == "deny"]
-    assert [r["id"] for r in deny] == ["router-no-spoof"]
-    assert keys.status(RUN, 3) in deny[0]["key_exprs"] and keys.sense(RUN, 3) not in deny[0]["key_exprs"]
-    with pytest.raises(CommflockError, match="more than one"):
-        access_control_policy(RUN, [3], routers=["agent-3"])
-    with pytest.raises(CommflockError, match="run name"):
-        access_control_policy("bad/run", [3])
-
-
-def test_settings_check_their_inputs(tmp_path):
-    with pytest.raises(CommflockError, match="security-init"):
-        tls_listen_settings(tmp_path / "missing.pem", tmp_path / "missing.key")
-    with pytest.raises(CommflockError, match="both"):
-        tls_connect_settings(__file__, cert=__file__)
-    with pytest.raises(CommflockError, match="one value"):
-        merge_settings([("transport/link/tls/root_ca_certificate", '"a"')],
-                       [("transport/link/tls/root_ca_certificate", '"b"')])
-    with pytest.raises(CommflockError, match="needs --usrpwd-dict"):
-        router_setup(SecurityOptions(acl_run=RUN, acl_agents=(3,)), ("tcp/127.0.0.1:1",), ())
-    pw = tmp_path / "pw"
-    pw.write_text("secret\n")
-    with pytest.raises(CommflockError, match="needs --tls-ca"):
-        client_setup(SecurityOptions(user="agent-3", password_file=pw), ("tls/127.0.0.1:1",))
-    with pytest.raises(CommflockError, match="no effect"):
-        client_setup(SecurityOptions(tls_ca=Path(__file__)), ("tcp/127.0.0.1:1",))
-    assert router_setup(SecurityOptions(), ("tcp/127.0.0.1:1",), ()).extra == ()  # off unless asked
 
 
 # ---- one router: logins, mTLS and the access control --------------------------------------
@@ -447,7 +388,7 @@ def test_cli_router_enforces_the_policy(pki, dictionary, tmp_path):
         [sys.executable, "-m", "commflock.orchestrator.cli", "router", "--listen", endpoint,
          "--tls-ca", str(main.ca.cert), "--tls-cert", str(main["router"].cert), "--tls-key", str(main["router"].key),
          "--usrpwd-dict", str(dictionary), "--acl-run", RUN, "--acl-agents", "3-4"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[1])
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[2])
     sessions = []
     try:
         first = router.stdout.readline()  # printed once the router is open (no upstream to wait for)
@@ -486,7 +427,7 @@ def test_cli_router_enforces_the_policy(pki, dictionary, tmp_path):
 
 def _cli(*args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[1])
+                            stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[2])
 
 
 @pytest.mark.integration

@@ -4,7 +4,7 @@ from pathlib import Path
 
 from commflock.bus.reference import message_reference
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_message_reference_is_current():

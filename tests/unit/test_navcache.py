@@ -3,48 +3,17 @@
 from __future__ import annotations
 
 import mmap
-import multiprocessing
 from pathlib import Path
 
 import numpy as np
 import pytest
-from shapely.geometry import Polygon, box
 
 from commflock.agents.flocking import kernels
 from commflock.agents.geometry import navigation_cache as navcache
 from commflock.agents.flocking.step import FlockingParams, _open_step, _open_step_inputs
 from commflock.agents.geometry.navigation import NavigationFunction, cache_key
-
-BOUNDS = (0.0, 0.0, 12.0, 10.0)
-GOAL = (10.0, 1.0)
-XI = 0.25
-# A wall, a U open away from the goal and a closed ring whose inside is unreachable: inf
-# node values and unusable cells of both kinds (touching an obstacle, unreachable).
-RING = Polygon([(9, 5), (11.5, 5), (11.5, 9), (9, 9)], [[(9.5, 5.5), (11, 5.5), (11, 8.5), (9.5, 8.5)]])
-OBSTACLES = [box(2.0, 3.0, 3.0, 9.5), Polygon([(6, 2), (9, 2), (9, 6), (8, 6), (8, 3), (7, 3), (7, 6), (6, 6)]), RING]
-FIELDS = ("values", "cell_ok", "_cell_vals", "origin", "goal", "requested_goal")
-
-
-@pytest.fixture(scope="module")
-def built() -> NavigationFunction:
-    return NavigationFunction.build(OBSTACLES, BOUNDS, GOAL, XI)
-
-
-def load(folder: Path) -> NavigationFunction:
-    return navcache.cached_navigation(OBSTACLES, BOUNDS, GOAL, XI, folder)
-
-
-def entry_of(folder: Path) -> Path:
-    return folder / f"{cache_key(OBSTACLES, BOUNDS, GOAL, XI)}{navcache.ENTRY_SUFFIX}"
-
-
-def assert_same(a: NavigationFunction, b: NavigationFunction) -> None:
-    """Equal bit for bit: every array (inf where the other has inf) and ξ."""
-    for name in FIELDS:
-        x, y = getattr(a, name), getattr(b, name)
-        assert x.dtype == y.dtype and x.shape == y.shape, name
-        assert np.array_equal(x, y), name
-    assert a.xi == b.xi
+from common import GOAL, OBSTACLES, XI, BOUNDS, assert_same, entry_of, load
+from common import built  # noqa: F401  (a fixture)
 
 
 def is_mapped(arr: np.ndarray) -> bool:
@@ -167,34 +136,3 @@ def test_old_npz_files_are_ignored_and_kept(built, tmp_path):
     old.write_bytes(b"an old cache file")
     assert_same(load(tmp_path), built)
     assert old.read_bytes() == b"an old cache file"
-
-
-def _race(barrier, folder: str, queue, store_only: bool) -> None:
-    """A writer process: built before the barrier, then all store at once."""
-    nav = NavigationFunction.build(OBSTACLES, BOUNDS, GOAL, XI)
-    barrier.wait()
-    if store_only:
-        queue.put(navcache.write_entry(nav, entry_of(Path(folder))))
-    else:
-        got = navcache.cached_navigation(OBSTACLES, BOUNDS, GOAL, XI, folder)
-        queue.put(all(np.array_equal(getattr(got, n), getattr(nav, n)) for n in FIELDS))
-
-
-@pytest.mark.parametrize("store_only", [True, False])
-def test_concurrent_writers_leave_one_valid_entry(built, tmp_path, store_only):
-    ctx = multiprocessing.get_context("fork")
-    n = 4
-    barrier, queue = ctx.Barrier(n), ctx.Queue()
-    procs = [ctx.Process(target=_race, args=(barrier, str(tmp_path), queue, store_only)) for _ in range(n)]
-    for p in procs:
-        p.start()
-    results = [queue.get(timeout=120) for _ in procs]
-    for p in procs:
-        p.join(timeout=60)
-        assert p.exitcode == 0
-    if store_only:
-        assert sorted(results) == [False] * (n - 1) + [True]  # one rename won
-    else:
-        assert all(results)
-    assert [p.name for p in tmp_path.iterdir()] == [entry_of(tmp_path).name]
-    assert_same(navcache.read_entry(entry_of(tmp_path)), built)

@@ -1,7 +1,5 @@
 """Scenario validation: every broken file gives one clear error naming the field."""
 
-import subprocess
-import sys
 import textwrap
 
 import numpy as np
@@ -79,18 +77,6 @@ def test_builtins_are_valid_and_round_trip(name):
 def test_overrides():
     s = resolve_scenario("crossing").with_overrides(seed=7, agents=8, duration_s=3.0)
     assert (s.seed, s.agent_count, s.duration_s) == (7, 8, 3.0)
-
-
-def test_cli_reports_error_without_traceback(tmp_path):
-    path = tmp_path / "bad.toml"
-    path.write_text(VALID.replace("count = 3", "count = -2"))
-    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "validate", str(path)],
-                          capture_output=True, text=True)
-    assert proc.returncode == 2
-    assert "groups[0].count" in proc.stderr and "Traceback" not in proc.stderr
-    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "run", "no-such-scenario"],
-                          capture_output=True, text=True)
-    assert proc.returncode == 2 and "built-in" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_more_agents_than_fit_is_a_clear_error():

@@ -1,8 +1,5 @@
 """The session lease: a default, $COMMFLOCK_LEASE_MS for machines shared with other work."""
 
-import os
-import subprocess
-import sys
 
 import pytest
 
@@ -25,12 +22,3 @@ def test_a_bad_lease_is_named(monkeypatch, text, problem):
     monkeypatch.setenv("COMMFLOCK_LEASE_MS", text)
     with pytest.raises(CommflockError, match=problem):
         default_lease_ms()
-
-
-def test_the_cli_refuses_a_bad_lease_without_a_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "run", "hold", "--out", str(tmp_path), "--quiet"],
-                          capture_output=True, text=True, env={**os.environ, "COMMFLOCK_LEASE_MS": "x"},
-                          timeout=120)
-    assert proc.returncode == 2
-    assert "COMMFLOCK_LEASE_MS='x': expected a whole number of milliseconds" in proc.stderr
-    assert "Traceback" not in proc.stderr

@@ -9,35 +9,7 @@ from commflock.bus.errors import CommflockError, ScenarioError
 from commflock.orchestrator.cli import main
 from commflock.orchestrator.scenarios import scenario_table
 from commflock.orchestrator.experiments.sweep import Setting, apply_setting, parse_setting, plan_sweep
-
-CARS_TOML = """\
-name = "sweep-cars"
-seed = 7
-duration_s = 20.0
-dt_s = 0.1
-[world]
-bounds = [0.0, 0.0, 60.0, 60.0]
-[goal]
-position = [24.0, 24.0]
-radius_m = 10.0
-[[groups]]
-count = 3
-behavior = "flocking"
-vehicle = "kinematic-car"
-radius_m = 1.0
-v_max = 1.0
-r_max_m = 15.0
-start = { kind = "hex", origin = [12.0, 12.0], spacing_m = 5.0, jitter_m = 1.0 }
-params = { d = 5.0, k_phi = 0.2, xi = 1.0, plan_period_s = 1.0, length_m = 2.5, width_m = 1.2, wheelbase_m = 1.6, reverse_budget = 8.0 }
-"""
-
-
-@pytest.fixture
-def cars_file(tmp_path):
-    path = tmp_path / "cars.toml"
-    path.write_text(CARS_TOML)
-    return path
-
+from common import cars_file  # noqa: F401  (a fixture)
 
 def test_parse_setting_reads_toml_values():
     assert parse_setting("reverse_budget=4,8,12.5") == Setting("reverse_budget", (4, 8, 12.5))
@@ -100,29 +72,6 @@ def test_cli_error_is_one_line_naming_the_field(cars_file, tmp_path, capsys):
     assert code == 2 and "\n" not in err and "Traceback" not in err
     assert err.startswith("commflock: error:") and "groups[0].params.reverse_budget" in err
     assert not (tmp_path / "o").exists()
-
-
-@pytest.mark.integration
-def test_sweep_over_two_seeds_matches_each_runs_summary(cars_file, tmp_path, capsys):
-    out = tmp_path / "sw"
-    code = main(["sweep", str(cars_file), "--seeds", "3", "5", "--out", str(out)])
-    printed = capsys.readouterr().out
-    assert code == 0
-    sweep = json.loads((out / "sweep.json").read_text())
-    assert [r["seed"] for r in sweep["runs"]] == [3, 5] and [r["status"] for r in sweep["runs"]] == ["ok", "ok"]
-    for row in sweep["runs"]:
-        summary = json.loads((out / row["label"] / "summary.json").read_text())
-        assert summary["seed"] == row["seed"]
-        assert summary["collisions"] == {"agent_agent": row["contacts_agent_agent"],
-                                         "agent_obstacle": row["contacts_agent_obstacle"]}
-        assert summary["real_time_factor"] == row["real_time_factor"]
-        assert summary["goal"]["all_reached_at_s"] == row["goal_reached_s"]
-        assert row["footprint_checks"] > 0  # cars publish their safe regions
-    table = (out / "sweep.md").read_text().splitlines()
-    rows = [line for line in table if line.startswith("| seed")]
-    assert [line.split("|")[2].strip() for line in rows] == ["3", "5"]
-    assert sweep["summary"]["runs"] == 2 and "2 runs" in table[-1]
-    assert "seed3" in printed and "seed5" in printed
 
 
 def test_group_paths_reach_every_groups_table(cars_file):
