@@ -26,7 +26,7 @@ from commflock.bus.messages import Event, encode
 from commflock.bus.proc import become_process
 from commflock.bus.session import BusConfig, zenoh_config
 
-__all__ = ["main", "SequenceTracker"]
+__all__ = ["main", "SequenceTracker", "payload_times", "checked_times"]
 
 QUEUE_LIMIT = 200_000
 DRAIN_EVERY_S = 0.01
@@ -61,8 +61,9 @@ class _Header(msgspec.Struct):
 _header = msgspec.msgpack.Decoder(_Header)
 
 
-def _times(payload: bytes) -> tuple[int, int, int]:
-    """(seq, k, sim time ns) from a payload, without full validation; -1s if unreadable.
+def payload_times(payload: bytes) -> tuple[int, int, int]:
+    """(seq, k, sim time in integer nanoseconds) from a payload, without full validation;
+    ``(-1, -1, 0)`` if unreadable.
 
     Only ``seq``, ``k`` and ``t`` are read: the other values are parsed over, not built
     (a world state of 200 bodies took 0.1 ms to decode whole in Python, for three numbers).
@@ -71,10 +72,20 @@ def _times(payload: bytes) -> tuple[int, int, int]:
         found = _header.decode(payload)
     except msgspec.DecodeError:  # not a map, truncated, garbage
         return -1, -1, 0
-    return _checked(found.seq, found.k, found.t)
+    return checked_times(found.seq, found.k, found.t)
 
 
-def _checked(seq: object, k: object, t: object) -> tuple[int, int, int]:
+def checked_times(seq: object, k: object, t: object) -> tuple[int, int, int]:
+    """A message's ``seq``, ``k`` and ``t`` (seconds) as the log takes them.
+
+    Returns
+    -------
+    seq, k : int
+        As given when they are integers, else -1.
+    t_ns : int
+        ``t`` in integer nanoseconds when it is a number within MCAP's unsigned 64-bit
+        range, else 0.
+    """
     seq = seq if isinstance(seq, int) and not isinstance(seq, bool) else -1
     k = k if isinstance(k, int) and not isinstance(k, bool) else -1
     # MCAP times are unsigned 64-bit nanoseconds: a garbage t beyond them (or inf) is 0
@@ -123,7 +134,7 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
                 idle_since = time.monotonic()
                 while not pending.empty():
                     key, payload, wall_ns = pending.get_nowait()
-                    seq, k, t_ns = _times(payload)
+                    seq, k, t_ns = payload_times(payload)
                     if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
                         t_ns = int(round(k * dt_s * 1e9))
                     if seq >= 0:

@@ -38,7 +38,7 @@ from commflock.orchestrator.runtime.launcher import Child, Launcher
 from commflock.orchestrator.runtime.live import register_run, unregister_run
 from commflock.orchestrator.runtime.mission import Mission
 
-__all__ = ["RunOptions", "RunResult", "run_scenario", "command_started", "Supervisor"]
+__all__ = ["RunOptions", "RunResult", "run_scenario", "command_started", "Supervisor", "open_router"]
 
 
 @dataclass(frozen=True)
@@ -217,7 +217,7 @@ def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
         timings["prelaunch_s"] = t_start - options.started_at  # interpreter, imports, scenario
     try:
         fast_agents = options.low_latency_agents and scenario.agent_count <= LOW_LATENCY_MAX_AGENTS
-        session, listen = _open_router(options.listen, LOW_LATENCY if fast_agents else ())
+        session, listen = open_router(options.listen, LOW_LATENCY if fast_agents else ())
         client_bus = BusConfig(mode="client", connect=tuple(_connectable(e) for e in listen))
         agent_bus = low_latency(client_bus) if fast_agents else client_bus
         timings["agent_transport"] = "low-latency" if fast_agents else "ordinary"
@@ -379,7 +379,7 @@ def command_started() -> float:
 ROUTER_PORT_TRIES = 5
 
 
-def _open_router(listen: tuple[str, ...], extra: tuple[tuple[str, str], ...] = ()) -> tuple[Any, tuple[str, ...]]:
+def open_router(listen: tuple[str, ...], extra: tuple[tuple[str, str], ...] = ()) -> tuple[Any, tuple[str, ...]]:
     """The run's router session and the endpoints it listens on (``extra``: further settings).
 
     With no ``listen`` given it takes a free loopback port. A port found free can be taken

@@ -148,7 +148,7 @@ def test_the_router_takes_another_port_when_the_free_one_is_taken(monkeypatch):
     real = run_module.free_loopback_endpoint
     monkeypatch.setattr(run_module, "free_loopback_endpoint", lambda: offered.pop() if offered else real())
     try:
-        session, listen = run_module._open_router(())
+        session, listen = run_module.open_router(())
         with session:
             assert listen != (taken,)
     finally:

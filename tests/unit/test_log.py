@@ -42,7 +42,7 @@ def test_truncated_file_keeps_complete_chunks(tmp_path):
     for k in range(30):
         writer.write("commflock/r/clock", encode(Clock(seq=k, k=k, t=k * 0.1, dt=0.1)),
                      log_time_ns=k, publish_time_ns=k)
-    writer._file.flush()
+    writer.flush()
     size = path.stat().st_size
     # Simulate a SIGKILL: the footer is never written, and the last chunk is cut in half.
     data = path.read_bytes()

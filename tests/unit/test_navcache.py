@@ -42,7 +42,7 @@ def counted_builds(monkeypatch) -> list[int]:
 
 def test_the_cached_function_is_the_built_one_bit_for_bit(built, tmp_path):
     assert np.isinf(built.values).any() and not built.cell_ok.all()
-    assert np.isinf(built._cell_vals).any()
+    assert np.isinf(built.cache_arrays()["cell_vals"]).any()
     first, again = load(tmp_path), load(tmp_path)  # the writer's return and a reader's
     pts = np.random.default_rng(3).uniform([-1, -1], [13, 11], (3000, 2))
     for nav in (first, again):
@@ -57,8 +57,7 @@ def test_the_cached_function_is_the_built_one_bit_for_bit(built, tmp_path):
 def test_loaded_arrays_are_writeable_plain_views_of_the_file(tmp_path):
     load(tmp_path)
     nav = navcache.read_entry(entry_of(tmp_path))
-    for name in ("values", "cell_ok", "_cell_vals"):
-        arr = getattr(nav, name)
+    for name, arr in nav.cache_arrays().items():
         assert type(arr) is np.ndarray, name  # not np.memmap: numba sees a plain array
         assert arr.flags.writeable and arr.flags.c_contiguous and arr.flags.aligned, name
         assert is_mapped(arr), name  # pages of the file, not a private copy
@@ -83,7 +82,7 @@ def test_the_kernels_see_the_same_array_types_as_for_a_built_function(built, tmp
     assert np.array_equal(got.waypoint, want.waypoint)
     usable, cells = _open_step_inputs(params, mapped)[4], _open_step_inputs(params, mapped)[6]
     assert type(usable) is np.ndarray and np.shares_memory(usable, mapped.cell_ok)  # no copy
-    assert cells is mapped._cell_vals
+    assert cells is mapped.cache_arrays()["cell_vals"]
 
 
 def test_a_warm_entry_is_loaded_not_rebuilt(built, tmp_path, counted_builds):

@@ -155,8 +155,8 @@ def _scalars(nav: NavigationFunction) -> dict:
 def test_cache_arrays_round_trip_without_recomputation(nav_obst):
     arrays = nav_obst.cache_arrays()
     again = NavigationFunction.from_cache_arrays(**arrays, **_scalars(nav_obst))
-    for name in ("values", "cell_ok", "_cell_vals"):
-        assert getattr(again, name) is getattr(nav_obst, name)  # used as given, not copied
+    for name, arr in again.cache_arrays().items():
+        assert arr is nav_obst.cache_arrays()[name], name  # used as given, not copied
     for name in ("origin", "goal", "requested_goal"):
         assert np.array_equal(getattr(again, name), getattr(nav_obst, name))
     assert again.xi == nav_obst.xi and again._cache == {}

@@ -6,19 +6,19 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from commflock.bus.messages import Sense, WorldState, encode
-from commflock.orchestrator.runtime.recorder import _checked, _times
+from commflock.orchestrator.runtime.recorder import checked_times, payload_times
 from test_messages import EXAMPLES
 
 
 def _whole(payload):
-    """The reference: :func:`_times` by decoding the whole payload with msgpack itself."""
+    """The reference: :func:`payload_times` by decoding the whole payload with msgpack itself."""
     try:
         raw = msgpack.unpackb(payload, raw=False)
     except Exception:
         return -1, -1, 0
     if not isinstance(raw, dict):
         return -1, -1, 0
-    return _checked(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
+    return checked_times(raw.get("seq", -1), raw.get("k", -1), raw.get("t"))
 
 
 def _long(message):
@@ -38,13 +38,13 @@ def _long(message):
                          ids=lambda m: f"{m.TYPE}-{len(encode(m))}B")
 def test_every_message_types_times_match_a_whole_decode(message):
     payload = encode(message)
-    assert _times(payload) == _whole(payload)
+    assert payload_times(payload) == _whole(payload)
 
 
 def test_a_long_payloads_times():
     payload = encode(_long(next(m for m in EXAMPLES if isinstance(m, WorldState))))
     assert len(payload) > 4000
-    assert _times(payload) == (0, 2, 200_000_000)
+    assert payload_times(payload) == (0, 2, 200_000_000)
 
 
 @settings(max_examples=300, deadline=None)
@@ -53,18 +53,18 @@ def test_a_long_payloads_times():
                        | st.text(max_size=300) | st.lists(st.floats(), max_size=40), max_size=6))
 def test_any_map_gives_the_whole_decodes_times(value):
     payload = msgpack.packb(value)
-    assert _times(payload) == _whole(payload)
+    assert payload_times(payload) == _whole(payload)
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=600))
 def test_garbage_gives_ints_and_never_raises(payload):
-    seq, k, t_ns = _times(payload)
+    seq, k, t_ns = payload_times(payload)
     assert all(type(v) is int for v in (seq, k, t_ns))
 
 
 @pytest.mark.parametrize("t", [1.8e299, float("inf"), float("nan"), -1.0, 2.0**70])
 def test_a_time_beyond_the_log_is_zero_not_a_crash(t):
     payload = msgpack.packb({"_t": "sense", "_v": 1, "seq": 1, "k": 2, "t": t})
-    assert _times(payload) == (1, 2, 0)
-    assert _times(payload + bytes(300)) == (-1, -1, 0)  # trailing bytes: not one message
+    assert payload_times(payload) == (1, 2, 0)
+    assert payload_times(payload + bytes(300)) == (-1, -1, 0)  # trailing bytes: not one message
