@@ -202,7 +202,7 @@ class LowLevelParams:
         the world's body follows its wheels through a joint solved once per physics
         substep (10 per 0.1 s tick); measured, the footprint ended 0.4 to 0.7 times the
         resulting clearance from where the model put it, for brakes from 0.2 to 8 m/s
-        at any steering (``tests/test_lowlevel_tracking.py``).
+        at any steering (``tests/unit/test_lowlevel_tracking.py``).
     drive_accel : float
         Kinematic cars: how hard the world's wheels pull the body, m/s^2 (> 0;
         ``math.inf``: at once; two-level cars: group param ``drive_accel``, default the
@@ -1730,7 +1730,7 @@ def stop_run_on(vehicle: Vehicle, lag_s: float, speed: ArrayLike, curvature: flo
     velocity by at most ``drive_accel``, so it runs on a further ``v^2 / (2 drive_accel)``
     for a stop from speed ``v``. Measured in the pymunk world (4.6 x 2.2 m car, 100
     m/s^2): 10, 30, 100 and 210 mm from 1, 2, 4 and 6 m/s at any steering; this bound
-    there is 15, 40, 120 and 240 mm straight (``tests/test_twolevel_kinematic_lag.py``).
+    there is 15, 40, 120 and 240 mm straight (``tests/unit/test_twolevel_kinematic_lag.py``).
     The one formula of a kinematic car's stop: its claim (:func:`commflock.agents.vehicles.twolevel.lag_clearance`),
     the per-tick guard and the planner's margin use it.
 
