@@ -107,7 +107,7 @@ class LowLevelParams:
         the world's body follows its wheels through a joint solved once per physics
         substep (10 per 0.1 s tick); measured, the footprint ended 0.4 to 0.7 times the
         resulting clearance from where the model put it, for brakes from 0.2 to 8 m/s
-        at any steering (``tests/test_lowlevel_tracking.py``).
+        at any steering (``tests/unit/test_lowlevel_tracking.py``).
     drive_accel : float
         Kinematic cars: how hard the world's wheels pull the body, m/s^2 (> 0;
         ``math.inf``: at once; two-level cars: group param ``drive_accel``, default the

@@ -83,7 +83,7 @@ def stop_run_on(vehicle: Vehicle, lag_s: float, speed: ArrayLike, curvature: flo
     velocity by at most ``drive_accel``, so it runs on a further ``v^2 / (2 drive_accel)``
     for a stop from speed ``v``. Measured in the pymunk world (4.6 x 2.2 m car, 100
     m/s^2): 10, 30, 100 and 210 mm from 1, 2, 4 and 6 m/s at any steering; this bound
-    there is 15, 40, 120 and 240 mm straight (``tests/test_twolevel_kinematic_lag.py``).
+    there is 15, 40, 120 and 240 mm straight (``tests/unit/test_twolevel_kinematic_lag.py``).
     The one formula of a kinematic car's stop: its claim (:func:`commflock.agents.vehicles.twolevel.lag_clearance`),
     the per-tick guard and the planner's margin use it.
 

@@ -16,7 +16,7 @@ from commflock.bus.errors import ScenarioError
 from commflock.orchestrator.experiments.sweep import parse_setting, plan_sweep
 from test_params import case_table, table
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def toml_value(value) -> str:
