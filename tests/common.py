@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import os
 import subprocess
@@ -181,3 +182,32 @@ def cars_file(tmp_path):
     path = tmp_path / "cars.toml"
     path.write_text(CARS_TOML)
     return path
+
+
+# Parameter tests (unit and CLI): one valid scenario table per behavior
+BASE = {"name": "params", "duration_s": 1.0, "dt_s": 0.1, "goal": {"position": [4.0, 4.0]},
+        "world": {"bounds": [-5.0, -5.0, 5.0, 5.0]}}
+RADIO = {"environment": "lab", "base_stations": [{"position": [0.0, 0.0]}]}
+
+
+def param_table(behavior: str = "hold", vehicle: str = "disc", params: dict | None = None,
+          radio_params: dict | None = None) -> dict:
+    """A small valid scenario table: one group of two agents (a radio for station and track)."""
+    data = copy.deepcopy(BASE)
+    data["groups"] = [{"count": 2, "behavior": behavior, "vehicle": vehicle, "radius_m": 0.1,
+                       "start": {"kind": "line", "origin": [-2.0, -2.0], "spacing_m": 1.0},
+                       "params": dict(params or {})}]
+    if behavior in ("station", "track") or radio_params is not None:
+        data["radio"] = dict(RADIO, params=dict(radio_params or {}))
+    if behavior == "track":
+        data["groups"][0]["params"].update(rate_bps=11500.0, c_d_expected_bps=7000.0, c_s_expected_bps=16000.0)
+    return data
+
+
+def param_case_table(behavior: str, vehicle: str, where: str, params: dict) -> dict:
+    """``param_table`` with ``params`` put where a case puts its key: "group" or "radio"."""
+    if where == "radio":
+        return param_table(behavior, vehicle, radio_params=params)
+    data = param_table(behavior, vehicle)
+    data["groups"][0]["params"].update(params)
+    return data

@@ -14,7 +14,7 @@ import pytest
 
 from commflock.bus.errors import ScenarioError
 from commflock.orchestrator.experiments.sweep import parse_setting, plan_sweep
-from test_params import case_table, table
+from common import param_case_table as case_table, param_table as table
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -3,7 +3,6 @@ record rejects a misspelt key, a wrong type and a value out of range, naming the
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 
@@ -16,25 +15,7 @@ from commflock.bus.settings import BEHAVIOR_SETTINGS, FormationSettings, TrackSe
 from commflock.bus.vehicles import VEHICLE_SETTINGS, VehicleKind, VehicleSpec
 from commflock.orchestrator.scenarios import builtin_names, resolve_scenario
 
-# one valid scenario table per behavior, and where each case puts its key
-BASE = {"name": "params", "duration_s": 1.0, "dt_s": 0.1, "goal": {"position": [4.0, 4.0]},
-        "world": {"bounds": [-5.0, -5.0, 5.0, 5.0]}}
-RADIO = {"environment": "lab", "base_stations": [{"position": [0.0, 0.0]}]}
-
-
-def table(behavior: str = "hold", vehicle: str = "disc", params: dict | None = None,
-          radio_params: dict | None = None) -> dict:
-    """A small valid scenario table: one group of two agents (a radio for station and track)."""
-    data = copy.deepcopy(BASE)
-    data["groups"] = [{"count": 2, "behavior": behavior, "vehicle": vehicle, "radius_m": 0.1,
-                       "start": {"kind": "line", "origin": [-2.0, -2.0], "spacing_m": 1.0},
-                       "params": dict(params or {})}]
-    if behavior in ("station", "track") or radio_params is not None:
-        data["radio"] = dict(RADIO, params=dict(radio_params or {}))
-    if behavior == "track":
-        data["groups"][0]["params"].update(rate_bps=11500.0, c_d_expected_bps=7000.0, c_s_expected_bps=16000.0)
-    return data
-
+from common import param_case_table as case_table, param_table as table
 
 #: (behavior, vehicle, where, key written, field named, what the one line says)
 #: ``where`` is "group" (groups[0].params) or "radio" (radio.params)
@@ -95,14 +76,6 @@ CASES = [
     ("flocking", "dynamic-car", "group", {"reverse_budget": math.nan}, "groups[0].params.reverse_budget",
      "expected a number"),
 ]
-
-
-def case_table(behavior: str, vehicle: str, where: str, params: dict) -> dict:
-    if where == "radio":
-        return table(behavior, vehicle, radio_params=params)
-    data = table(behavior, vehicle)
-    data["groups"][0]["params"].update(params)
-    return data
 
 
 @pytest.mark.parametrize("behavior,vehicle,where,params,field,says", CASES,
