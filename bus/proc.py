@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import ctypes
+import os
 import signal
 import sys
 
-__all__ = ["become_process", "pin_to_cpu", "process_title", "publish_stats", "run_cpus"]
+__all__ = ["become_process", "die_with_parent", "pin_to_cpu", "process_title", "publish_stats", "run_cpus",
+           "set_title"]
 
 PR_SET_PDEATHSIG = 1
 
@@ -18,12 +20,12 @@ def _load_libc() -> ctypes.CDLL | None:
         return None
 
 
-# Loaded once where this module is imported (the forkserver), not in each of a hundred
+# Loaded once where this module is imported (the fork server), not in each of a hundred
 # children; setproctitle likewise (its import and first call cost a child ~2 ms).
 _LIBC = _load_libc()
 try:
     import setproctitle as _setproctitle
-except ImportError:  # the title is a convenience; the role is also in the launcher's argv
+except ImportError:  # the title is a convenience: ps still lists the process
     _setproctitle = None
 
 
@@ -34,8 +36,6 @@ def process_title(role: str, ident: int | str, run: str) -> str:
 
 def run_cpus() -> list[int]:
     """The CPUs this process may run on (all of them where the OS cannot say)."""
-    import os
-
     try:
         return sorted(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
@@ -53,26 +53,43 @@ def pin_to_cpu(cpu: int | None) -> None:
     """
     if cpu is None:
         return
-    import os
-
     try:
         os.sched_setaffinity(0, {int(cpu)})
     except (AttributeError, OSError):  # not Linux, or the CPU is not ours: run unpinned
         pass
 
 
+def set_title(title: str) -> None:
+    """Show ``title`` for this process in ``ps`` and ``top`` (no-op without setproctitle)."""
+    if _setproctitle is not None:
+        _setproctitle.setproctitle(title)
+
+
+def die_with_parent(parent_pid: int | None = None) -> None:
+    """Ask the kernel to SIGKILL this process when its parent dies (Linux; no-op elsewhere).
+
+    ``parent_pid``: the parent expected; if it has already gone (the request came too
+    late to take hold), exit at once. The kernel ties the request to the parent *thread*
+    that forked us, so the parent should fork from a thread that lives as long as it.
+    """
+    if _LIBC is None:
+        return
+    _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os._exit(1)
+
+
 def become_process(role: str, ident: int | str, run: str) -> None:
     """Set the process title and ask the kernel to SIGKILL us when our parent dies.
 
-    Children are forked from a pre-loaded launcher that itself exits with the
+    Children are forked from the run's fork server
+    (:mod:`commflock.orchestrator.runtime.forkserver`), which itself exits with the
     orchestrator, so no robot process can outlive its run, even after a SIGKILL of the
     orchestrator. SIGINT is ignored: a Ctrl-C at the terminal reaches the whole process
     group, and the orchestrator stops the children in order instead.
     """
-    if _setproctitle is not None:
-        _setproctitle.setproctitle(process_title(role, ident, run))
-    if _LIBC is not None:
-        _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    set_title(process_title(role, ident, run))
+    die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_on_term)
 
