@@ -264,7 +264,7 @@ def _report_security(setup) -> None:
         print(f"commflock: warning: {line}", file=sys.stderr, flush=True)
 
 
-#: Commands that launch swarms: they start the pre-loaded forkserver first thing, so its
+#: Commands that launch swarms: they start the fork server first thing, so its
 #: imports (about a second) run on the other core while this process imports the rest.
 _SWARM_COMMANDS = frozenset({"run", "reproduce", "sweep"})
 
@@ -276,9 +276,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     if args.command in _SWARM_COMMANDS:
-        from commflock.orchestrator.runtime.launcher import Launcher
+        from commflock.orchestrator.runtime.launcher import warm_up
 
-        Launcher.warm_up()
+        warm_up()
     try:
         return _COMMANDS[args.command](args)
     except CommflockError as exc:

@@ -12,16 +12,15 @@ disagree with what was recorded.
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
 import secrets
 import signal
 import sys
-import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import zenoh
 
@@ -34,11 +33,11 @@ from commflock.bus.scenario import Scenario
 from commflock.bus.session import (BLOCK, LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
                          zenoh_config)
 from commflock.orchestrator.runtime.faults import resolve_faults
-from commflock.orchestrator.runtime.launcher import Child, Launcher
+from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
 from commflock.orchestrator.runtime.live import register_run, unregister_run
-from commflock.orchestrator.runtime.mission import Mission
+from commflock.orchestrator.runtime.supervisor import Supervisor
 
-__all__ = ["RunOptions", "RunResult", "run_scenario", "command_started", "Supervisor"]
+__all__ = ["RunOptions", "RunResult", "Run", "run_scenario", "command_started"]
 
 
 @dataclass(frozen=True)
@@ -69,66 +68,6 @@ class RunResult:
     out_dir: Path
     summary: dict[str, Any]
     interrupted: bool = False
-
-
-@dataclass
-class TokenInfo:
-    present: bool
-    since_wall: float
-
-
-class Supervisor:
-    """Watches liveliness tokens of every role and records appearances and deaths."""
-
-    def __init__(self, run: str, t0: float) -> None:
-        self.run = run
-        self.t0 = t0
-        self.lock = threading.Condition()
-        self.tokens: dict[str, TokenInfo] = {}
-        self.deaths: list[tuple[str, float]] = []  # (role/id, wall time of disappearance)
-        self.appearances: list[tuple[str, float]] = []
-
-    def on_token(self, sample: zenoh.Sample) -> None:
-        try:
-            role, ident = keys.parse_alive(str(sample.key_expr))
-        except ValueError:
-            return
-        name = f"{role}/{ident}"
-        now = time.monotonic()
-        with self.lock:
-            present = sample.kind == zenoh.SampleKind.PUT
-            self.tokens[name] = TokenInfo(present, now)
-            (self.appearances if present else self.deaths).append((name, now))
-            self.lock.notify_all()
-
-    def present(self, name: str) -> bool:
-        with self.lock:
-            info = self.tokens.get(name)
-            return bool(info and info.present)
-
-    def wait_present(self, names: list[str], timeout_s: float, stop: threading.Event) -> bool:
-        deadline = time.monotonic() + timeout_s
-        with self.lock:
-            while not all(self.tokens.get(n, TokenInfo(False, 0)).present for n in names):
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or stop.is_set():
-                    return False
-                self.lock.wait(min(remaining, 0.2))
-        return True
-
-    def count_present(self, role: str) -> int:
-        with self.lock:
-            return sum(1 for n, i in self.tokens.items() if i.present and n.startswith(role + "/"))
-
-    def take_deaths(self) -> list[tuple[str, float]]:
-        with self.lock:
-            out, self.deaths = self.deaths, []
-            return out
-
-    def take_appearances(self) -> list[tuple[str, float]]:
-        with self.lock:
-            out, self.appearances = self.appearances, []
-            return out
 
 
 class _Progress:
@@ -185,182 +124,233 @@ def _run_name(scenario: Scenario, given: str | None) -> str:
     return f"{safe}-{secrets.token_hex(3)}"
 
 
+#: How often the progress line is refreshed [s].
+PROGRESS_PERIOD_S = 0.25
+
+
 def run_scenario(scenario: Scenario, options: RunOptions) -> RunResult:
     """Run ``scenario`` end to end and write ``log.mcap``, ``summary.json``, ``trajectories.csv``."""
-    from commflock.agents.behavior import prepare_run
+    return Run(scenario, options).execute()
 
-    t_start = time.monotonic()
-    cpu_start = time.process_time()  # the orchestrator's CPU, the in-process router's included
-    Launcher.warm_up()  # the pre-loaded forkserver starts importing while we prepare
-    try:
-        prepare_run(scenario)
-    except KeyError as exc:
-        raise ScenarioError(scenario.source, "groups.behavior", str(exc.args[0])) from None
-    out_dir = Path(options.out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    run = _run_name(scenario, options.run_name)
-    scenario_dict = scenario.to_dict()
-    log_path = out_dir / "log.mcap"
-    stop = threading.Event()
-    interrupted = [False]
 
-    def on_signal(signum: int, frame: object) -> None:
-        interrupted[0] = True
-        stop.set()
+class Run:
+    """One run of a scenario, in its phases: open the bus, launch, supervise, stop, write.
 
-    old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    launcher = Launcher()
-    supervisor = Supervisor(run, t_start)
-    progress = _Progress(scenario, options.quiet)
-    timings: dict[str, Any] = {}
-    if options.started_at is not None:
-        timings["prelaunch_s"] = t_start - options.started_at  # interpreter, imports, scenario
-    try:
-        fast_agents = options.low_latency_agents and scenario.agent_count <= LOW_LATENCY_MAX_AGENTS
-        session, listen = _open_router(options.listen, LOW_LATENCY if fast_agents else ())
+    :meth:`execute` calls them in that order; each phase leaves what the next needs on
+    the object (the session's endpoints, the children, the supervisor).
+    """
+
+    def __init__(self, scenario: Scenario, options: RunOptions) -> None:
+        from commflock.agents.behavior import prepare_run
+
+        self.t_start = time.monotonic()
+        self.cpu_start = time.process_time()  # the orchestrator's CPU, the in-process router's included
+        warm_up()  # the fork server starts importing while we prepare
+        try:
+            prepare_run(scenario)
+        except KeyError as exc:
+            raise ScenarioError(scenario.source, "groups.behavior", str(exc.args[0])) from None
+        self.scenario = scenario
+        self.options = options
+        self.out_dir = Path(options.out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.run = _run_name(scenario, options.run_name)
+        self.scenario_dict = scenario.to_dict()
+        self.plan = resolve_faults(scenario)
+        self.interrupted = False
+        self.alive_at_end: int | None = None
+        self.timings: dict[str, Any] = {}
+        if options.started_at is not None:
+            self.timings["prelaunch_s"] = self.t_start - options.started_at  # interpreter, imports, scenario
+        self.rejected = RejectCounter()
+        self.last_state_payload: bytes | None = None
+        self.launcher = Launcher(self.run, on_exit=lambda child: self.supervisor.on_exit(child))
+        self.supervisor = Supervisor(scenario, self.launcher, events=None, t_start=self.t_start, plan=list(self.plan),
+                                     world_restore=self.last_state, measure_pss=options.measure_pss)
+        self.progress = _Progress(scenario, options.quiet)
+
+    def execute(self) -> RunResult:
+        """All the phases; the outputs are written even after a Ctrl-C or SIGTERM."""
+        old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            with self.open_bus() as bus:
+                self.launch(bus)
+                self.supervise()
+                self.stop(bus)
+            self.timings["wall_s"] = time.monotonic() - self.progress.wall0
+            self.timings["orchestrator_cpu_s"] = time.process_time() - self.cpu_start
+        finally:
+            unregister_run(self.run)
+            self.progress.close(self.alive_at_end if self.alive_at_end is not None
+                                else self.supervisor.count_present("agent"))
+            self.launcher.stop_all(timeout_s=2.0)
+            for s, h in old_handlers.items():
+                signal.signal(s, h)
+        return self.write_outputs()
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self.interrupted = True
+        self.supervisor.request_stop()
+
+    # -- phase 1: the bus ---------------------------------------------------------------
+    @contextlib.contextmanager
+    def open_bus(self) -> Iterator["_Bus"]:
+        """The run's router and everything the orchestrator declares on it, undeclared on exit."""
+        fast_agents = self.options.low_latency_agents and self.scenario.agent_count <= LOW_LATENCY_MAX_AGENTS
+        session, listen = _open_router(self.options.listen, LOW_LATENCY if fast_agents else ())
         client_bus = BusConfig(mode="client", connect=tuple(_connectable(e) for e in listen))
-        agent_bus = low_latency(client_bus) if fast_agents else client_bus
-        timings["agent_transport"] = "low-latency" if fast_agents else "ordinary"
-        with session:
-            events = _EventPublisher(session, run, t_start, out_dir)
-            token_sub = session.liveliness().declare_subscriber(keys.alive_all(run), supervisor.on_token,
-                                                                history=True)
-            clock_state = {"k": 0}
-            rejected = RejectCounter()
+        self.timings["agent_transport"] = "low-latency" if fast_agents else "ordinary"
+        run = self.run
+        with session, contextlib.ExitStack() as stack:
+            events = _EventPublisher(session, run, self.t_start, self.out_dir)
+            self.supervisor.events = events
+            stack.callback(events.close)
+            stack.enter_context(session.liveliness().declare_subscriber(keys.alive_all(run), self.supervisor.on_token,
+                                                                        history=True))
+            stack.enter_context(session.declare_subscriber(keys.clock(run), self._on_clock))
+            stack.enter_context(session.declare_subscriber(keys.world_state(run), self._on_state))
+            stack.enter_context(session.declare_subscriber(keys.control(run), self._on_control))
+            control = stack.enter_context(session.declare_publisher(keys.control(run), congestion_control=BLOCK))
+            self.supervisor.resume = lambda k, dead: control.put(encode(Control(
+                seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}")))
+            yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events, control)
 
-            def on_clock(sample: zenoh.Sample) -> None:
-                try:
-                    msg = decode_as(sample.payload.to_bytes(), Clock)
-                    clock_state["k"] = msg.k
-                    events.k = msg.k
-                except Exception as exc:  # counted, never raised on zenoh's thread
-                    rejected.reject(exc)
+    def _on_clock(self, sample: zenoh.Sample) -> None:
+        try:
+            msg = decode_as(sample.payload.to_bytes(), Clock)
+        except Exception as exc:  # counted, never raised on zenoh's thread
+            self.rejected.reject(exc)
+            return
+        self.supervisor.events.k = msg.k
+        self.supervisor.on_clock(msg.k)
 
-            clock_sub = session.declare_subscriber(keys.clock(run), on_clock)
-            latest_state: dict[str, Any] = {}
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        self.last_state_payload = sample.payload.to_bytes()  # decoded only if the world dies
 
-            def on_state(sample: zenoh.Sample) -> None:
-                latest_state["payload"] = sample.payload.to_bytes()  # decoded only if the world dies
+    def last_state(self) -> dict | None:
+        """The world's last published state, to restart it from (None: none yet)."""
+        if self.last_state_payload is None:
+            return None
+        try:
+            return decode_as(self.last_state_payload, WorldState).to_wire()
+        except Exception as exc:
+            self.rejected.reject(exc)
+            return None
 
-            def last_state() -> dict | None:
-                payload = latest_state.get("payload")
-                if payload is None:
-                    return None
-                try:
-                    return decode_as(payload, WorldState).to_wire()
-                except Exception as exc:
-                    rejected.reject(exc)
-                    return None
+    def _on_control(self, sample: zenoh.Sample) -> None:
+        try:
+            msg = decode_as(sample.payload.to_bytes(), Control)
+        except Exception as exc:
+            self.rejected.reject(exc)
+            return
+        parts = msg.command.split()
+        if len(parts) == 3 and parts[0] == "fault" and parts[1] in FAULT_ACTIONS:
+            self.supervisor.request_fault(parts[1], parts[2])
 
-            live: list[tuple[str, str]] = []
+    # -- phase 2: launch ----------------------------------------------------------------
+    def launch(self, bus: "_Bus") -> None:
+        """Recorder, agents and radio; once their tokens are up, the world."""
+        scenario, options, run, launcher = self.scenario, self.options, self.run, self.launcher
+        recorder = launcher.add(Child("recorder", 0, "commflock.orchestrator.runtime.recorder:main",
+                                      (run, str(self.out_dir / "log.mcap"), bus.client),
+                                      {"dt_s": scenario.dt_s,
+                                       "metadata": {"scenario": scenario.name, "seed": scenario.seed,
+                                                    "run": run, "mode": scenario.mode,
+                                                    "scenario_json": json.dumps(self.scenario_dict)}}))
+        launcher.start(recorder)
+        agents = []
+        cpus = run_cpus() if options.pin_agents else []
+        for i in range(scenario.agent_count):
+            if i in options.remote_agents:
+                continue  # joins from elsewhere with 'commflock agent'
+            # Round-robin over our CPUs (commflock.bus.proc.pin_to_cpu says why); a restart keeps it.
+            pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
+            child = launcher.add(Child("agent", i, "commflock.agents.process:main",
+                                       (run, i, self.scenario_dict, bus.agents), pin))
+            launcher.start(child)
+            agents.append(child)
+        if scenario.radio.enabled:
+            launcher.start(launcher.add(Child("radio", 0, "commflock.radio.process:main",
+                                              (run, self.scenario_dict, bus.client))))
+        for child in launcher.children.values():
+            if child.pid is None:
+                raise RuntimeError(f"{child.name} could not be started: {child.process.problem}")  # type: ignore[union-attr]
+        self.timings["spawn_s"] = time.monotonic() - self.t_start  # every process forked
+        if options.remote_agents and not options.quiet:
+            print(f"run {run}: waiting for remote agents {list(options.remote_agents)} on "
+                  f"{', '.join(bus.listen)}", file=sys.stderr, flush=True)
+        # The recorder comes up while the agents do; the world, which publishes first,
+        # starts only when both are there, so nothing goes out unrecorded.
+        supervisor = self.supervisor
+        if not supervisor.wait_present(["recorder/0"], options.launch_timeout_s):
+            raise RuntimeError("the recorder did not come up")
+        supervisor.wait_present([c.name for c in agents] + [f"agent/{i}" for i in options.remote_agents],
+                                options.launch_timeout_s)
+        self.timings["launch_s"] = time.monotonic() - (self.t_start if options.started_at is None
+                                                       else options.started_at)
+        bus.events.put("launch", "recorder/0", pid=recorder.pid)
+        for child in agents:
+            bus.events.put("launch", child.name, pid=child.pid)
+        if scenario.radio.enabled:
+            supervisor.wait_present(["radio/0"], options.launch_timeout_s)
+            bus.events.put("launch", "radio/0", pid=launcher.children["radio/0"].pid)
+        barriers = tuple(sorted({f.tick for f in self.plan})) if scenario.mode == "lockstep" else ()
+        world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, self.scenario_dict, bus.client),
+                                   {"barriers": barriers}))
+        launcher.start(world)
+        bus.events.put("launch", "world/0", pid=world.pid)
+        register_run(run, bus.listen, self.out_dir, {n: c.pid for n, c in launcher.children.items()})
 
-            def on_control(sample: zenoh.Sample) -> None:
-                try:
-                    msg = decode_as(sample.payload.to_bytes(), Control)
-                except Exception as exc:
-                    rejected.reject(exc)
-                    return
-                parts = msg.command.split()
-                if len(parts) == 3 and parts[0] == "fault" and parts[1] in FAULT_ACTIONS:
-                    live.append((parts[1], parts[2]))
+    # -- phase 3: supervise -------------------------------------------------------------
+    def supervise(self) -> None:
+        """Until the world has finished (or died for good) or a stop was asked for."""
+        self.progress.wall0 = time.monotonic()
+        refresh = None if self.options.quiet else PROGRESS_PERIOD_S
+        while not self.supervisor.finished():
+            self.supervisor.step(refresh)
+            self.progress.k = self.supervisor.k
+            self.progress.update(self.supervisor.count_present("agent"))
 
-            state_sub = session.declare_subscriber(keys.world_state(run), on_state)
-            control_sub = session.declare_subscriber(keys.control(run), on_control)
-            recorder = launcher.add(Child("recorder", 0, "commflock.orchestrator.runtime.recorder:main", (run, str(log_path), client_bus),
-                                          {"dt_s": scenario.dt_s,
-                                           "metadata": {"scenario": scenario.name, "seed": scenario.seed,
-                                                        "run": run, "mode": scenario.mode,
-                                                        "scenario_json": json.dumps(scenario_dict)}}))
-            launcher.start(recorder)
-            agents = []
-            cpus = run_cpus() if options.pin_agents else []
-            for i in range(scenario.agent_count):
-                if i in options.remote_agents:
-                    continue  # joins from elsewhere with 'commflock agent'
-                # Round-robin over our CPUs (commflock.bus.proc.pin_to_cpu says why); a restart keeps it.
-                pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
-                child = launcher.add(Child("agent", i, "commflock.agents.process:main", (run, i, scenario_dict, agent_bus), pin))
-                launcher.start(child)
-                agents.append(child)
-            timings["spawn_s"] = time.monotonic() - t_start  # every agent process forked
-            if scenario.radio.enabled:
-                radio = launcher.add(Child("radio", 0, "commflock.radio.process:main", (run, scenario_dict, client_bus)))
-                launcher.start(radio)
-            if options.remote_agents and not options.quiet:
-                print(f"run {run}: waiting for remote agents {list(options.remote_agents)} on "
-                      f"{', '.join(listen)}", file=sys.stderr, flush=True)
-            # The recorder comes up while the agents do; the world, which publishes first,
-            # starts only when both are there, so nothing goes out unrecorded.
-            if not supervisor.wait_present(["recorder/0"], options.launch_timeout_s, stop):
-                raise RuntimeError("the recorder did not come up")
-            supervisor.wait_present([c.name for c in agents] + [f"agent/{i}" for i in options.remote_agents],
-                                    options.launch_timeout_s, stop)
-            timings["launch_s"] = time.monotonic() - (t_start if options.started_at is None else options.started_at)
-            events.put("launch", "recorder/0", pid=recorder.pid)
-            for child in agents:
-                events.put("launch", child.name, pid=child.pid)
-            if scenario.radio.enabled:
-                supervisor.wait_present(["radio/0"], options.launch_timeout_s, stop)
-                events.put("launch", "radio/0", pid=radio.pid)
-            plan = resolve_faults(scenario)
-            barriers = tuple(sorted({f.tick for f in plan})) if scenario.mode == "lockstep" else ()
-            world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, scenario_dict, client_bus),
-                                       {"barriers": barriers}))
-            launcher.start(world)
-            events.put("launch", "world/0", pid=world.pid)
-            supervisor.take_appearances()
-            control_pub = session.declare_publisher(keys.control(run), congestion_control=BLOCK)
-            mission = Mission(scenario, launcher, supervisor, events, t_start, plan,
-                              world_restore=last_state,
-                              measure_pss=options.measure_pss,
-                              resume=lambda k, dead: control_pub.put(encode(Control(
-                                  seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}"))))
-            register_run(run, listen, out_dir, {n: c.pid for n, c in launcher.children.items()})
-            progress.wall0 = time.monotonic()
-            while not stop.is_set():
-                while live:
-                    mission.live_requests.append(live.pop(0))
-                mission.poll(clock_state["k"])
-                progress.k = clock_state["k"]
-                progress.update(supervisor.count_present("agent"))
-                if world.process.exitcode == 0 or (not world.alive() and "world/0" not in mission.restarts_due
-                                                   and scenario.supervision.world == "never"):
-                    break
-                time.sleep(0.02)
-            mission.stopping = True
-            progress.k = clock_state["k"]
-            progress.update(supervisor.count_present("agent"))
-            mission.poll(clock_state["k"])
-            alive_at_end = supervisor.count_present("agent")
-            timings["peak_memory_mb"] = max(mission.peak_memory_mb, mission.memory_mb())
-            if mission.pss_mb is not None:
-                timings["agents_pss_mb"] = mission.pss_mb
-            for record in mission.summary():
-                events.put("fault_summary", record.pop("target"), **record)
-            events.put("end", "run", interrupted=interrupted[0], k=clock_state["k"])
-            control_pub.put(encode(Control(seq=0, command="stop")))
-            launcher.join([c for c in launcher.children.values() if c.role != "recorder"], 5.0)
-            launcher.stop_all(timeout_s=5.0, roles=("world", "agent", "radio"))
-            control_pub.put(encode(Control(seq=1, command="stop-recorder")))
-            launcher.join([recorder], 15.0)
-            launcher.stop_all(timeout_s=5.0)
-            state_sub.undeclare()
-            control_sub.undeclare()
-            events.close()
-            token_sub.undeclare()
-            clock_sub.undeclare()
-        timings["wall_s"] = time.monotonic() - progress.wall0
-        timings["orchestrator_cpu_s"] = time.process_time() - cpu_start
-    finally:
-        unregister_run(run)
-        progress.close(locals().get("alive_at_end", supervisor.count_present("agent")))
-        launcher.stop_all(timeout_s=2.0)
-        for s, h in old_handlers.items():
-            signal.signal(s, h)
-    from commflock.orchestrator.logs.summary import write_outputs  # scipy and the log reader: not before the launch
+    # -- phase 4: stop ------------------------------------------------------------------
+    def stop(self, bus: "_Bus") -> None:
+        """Report what is pending, stop the swarm, then the recorder, which closes the log."""
+        supervisor, launcher = self.supervisor, self.launcher
+        self.progress.k = supervisor.k
+        self.progress.update(supervisor.count_present("agent"))
+        supervisor.settle()
+        self.alive_at_end = supervisor.count_present("agent")
+        self.timings["peak_memory_mb"] = max(supervisor.peak_memory_mb, supervisor.memory_mb())
+        if supervisor.pss_mb is not None:
+            self.timings["agents_pss_mb"] = supervisor.pss_mb
+        for record in supervisor.summary():
+            bus.events.put("fault_summary", record.pop("target"), **record)
+        bus.events.put("end", "run", interrupted=self.interrupted, k=supervisor.k)
+        bus.control.put(encode(Control(seq=0, command="stop")))
+        launcher.join([c for c in launcher.children.values() if c.role != "recorder"], 5.0)
+        launcher.stop_all(timeout_s=5.0, roles=("world", "agent", "radio"))
+        bus.control.put(encode(Control(seq=1, command="stop-recorder")))
+        launcher.join([launcher.children["recorder/0"]], 15.0)
+        launcher.stop_all(timeout_s=5.0)
 
-    summary = write_outputs(scenario, out_dir, run=run, timings=timings, interrupted=interrupted[0])
-    return RunResult(run=run, out_dir=out_dir, summary=summary, interrupted=interrupted[0])
+    # -- phase 5: outputs ---------------------------------------------------------------
+    def write_outputs(self) -> RunResult:
+        """``summary.json`` and ``trajectories.csv``, computed from the log itself."""
+        from commflock.orchestrator.logs.summary import write_outputs  # scipy and the log reader: not before the launch
+
+        summary = write_outputs(self.scenario, self.out_dir, run=self.run, timings=self.timings,
+                                interrupted=self.interrupted)
+        return RunResult(run=self.run, out_dir=self.out_dir, summary=summary, interrupted=self.interrupted)
+
+
+@dataclass(frozen=True)
+class _Bus:
+    """What opening the bus gives the later phases."""
+
+    listen: tuple[str, ...]
+    client: BusConfig  # how the recorder, world and radio connect
+    agents: BusConfig  # how the local agents connect (perhaps on the low-latency transport)
+    events: "_EventPublisher"
+    control: Any  # the control publisher
 
 
 def command_started() -> float:

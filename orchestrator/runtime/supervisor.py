@@ -1,0 +1,369 @@
+"""Supervising a running mission: liveliness, deaths, restarts, faults, memory.
+
+Everything the orchestrator watches arrives on other threads (zenoh's callbacks for
+liveliness tokens, the clock and live fault commands; the fork server's reader for exit
+codes; a signal handler for a stop) and lands in one :class:`Supervisor` behind one
+condition variable. The orchestrator's thread waits on it (:meth:`Supervisor.step`) and
+acts when something came in or a deadline fell due:
+
+- the fault plan when the clock reaches each fault's tick, and live fault commands sent
+  with ``commflock kill|freeze|thaw|restart RUN TARGET``;
+- every vanished token becomes an ``exit`` (status 0) or ``death`` event with its
+  detection delay, once the process's exit code is known or its grace is over;
+- processes are restarted by their role's policy after the back-off;
+- the memory of the run's processes is sampled once a second.
+
+If the world dies it is restarted from the last ``world/state`` it published and the run
+goes on from that tick: the state carries every pose, velocity and the world's counts,
+and the agents keep nothing of the world's but what they sense, so nothing else needs
+to be restored (see docs/architecture.md).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import psutil
+import zenoh
+
+from commflock.bus import keys
+from commflock.bus.scenario import Scenario
+from commflock.orchestrator.runtime.faults import SIGNALS, PlannedFault
+from commflock.orchestrator.runtime.launcher import Child, Launcher
+
+__all__ = ["Supervisor", "FaultRecord", "EXIT_GRACE_S", "MEMORY_PERIOD_S"]
+
+#: How long a process whose token has vanished may take to exit before it counts as dead
+#: [s]. A world that has run its last tick undeclares its token and then closes its
+#: session; on a loaded machine that can take longer than 50 ms, and a clean end must not
+#: be reported as an unplanned death. A SIGKILLed process has exited by the time its
+#: token goes; a frozen one is still there after the grace.
+EXIT_GRACE_S = 2.0
+
+#: How often the run's memory is sampled [s].
+MEMORY_PERIOD_S = 1.0
+
+#: How long a fault's barrier waits for its effect (a token gone, or back) [s].
+BARRIER_TIMEOUT_S = 15.0
+
+
+@dataclass
+class FaultRecord:
+    """One applied fault, as ``summary.json`` lists it."""
+
+    at_s: float
+    tick: int
+    action: str
+    target: str
+    wall: float
+    pid: int | None = None
+    detected_after_s: float | None = None
+    back_after_s: float | None = None
+
+    def as_detail(self) -> dict[str, Any]:
+        return {
+            "at_s": self.at_s, "tick": self.tick, "action": self.action, "pid": self.pid,
+            "detected_after_s": self.detected_after_s, "back_after_s": self.back_after_s,
+        }
+
+
+@dataclass
+class _Vanished:
+    """A process whose token went: when, until when it may still exit, which instance."""
+
+    when: float
+    grace_ends: float
+    process: Any
+
+
+@dataclass
+class Supervisor:
+    """The supervision state of one run (see module docstring).
+
+    Inputs, callable from any thread: :meth:`on_token` / :meth:`token_changed`,
+    :meth:`on_clock`, :meth:`on_exit`, :meth:`request_fault`, :meth:`request_stop`.
+    The orchestrator's thread calls :meth:`wait_present` while launching, then
+    :meth:`step` until :meth:`finished`, then :meth:`settle` as it stops.
+    """
+
+    scenario: Scenario
+    launcher: Launcher | Any
+    events: Any
+    t_start: float
+    plan: list[PlannedFault] = field(default_factory=list)
+    world_restore: Callable[[], dict | None] = lambda: None
+    resume: Callable[[int, set[int]], None] = lambda k, dead: None
+    measure_pss: bool = False
+    k: int = 0
+    faults: list[FaultRecord] = field(default_factory=list)
+    restarts_due: dict[str, float] = field(default_factory=dict)
+    stopping: bool = False
+    stop_requested: bool = False
+    peak_memory_mb: float = 0.0
+    pss_mb: float | None = None
+    cond: threading.Condition = field(default_factory=threading.Condition)
+    _present: dict[str, bool] = field(default_factory=dict)
+    _changes: list[tuple[str, bool, float]] = field(default_factory=list)  # (name, present, when)
+    _live: list[tuple[str, str]] = field(default_factory=list)
+    _exited: bool = False  # a child exited since the last step
+    _next_memory: float = 0.0
+    _open_faults: dict[str, FaultRecord] = field(default_factory=dict)
+    _vanished: dict[str, _Vanished] = field(default_factory=dict)
+
+    # -- inputs (any thread) ------------------------------------------------------------
+    def on_token(self, sample: zenoh.Sample) -> None:
+        """zenoh liveliness callback: a token of the run came or went."""
+        try:
+            role, ident = keys.parse_alive(str(sample.key_expr))
+        except ValueError:
+            return
+        self.token_changed(f"{role}/{ident}", sample.kind == zenoh.SampleKind.PUT)
+
+    def token_changed(self, name: str, present: bool) -> None:
+        """The token of ``name`` (``agent/3``) appeared (``present``) or vanished, now."""
+        with self.cond:
+            self._present[name] = present
+            self._changes.append((name, present, time.monotonic()))
+            self.cond.notify_all()
+
+    def on_clock(self, k: int) -> None:
+        """The world's clock reached tick ``k``; wakes the supervisor only if a fault is due."""
+        with self.cond:
+            self.k = k
+            if self.plan and self.plan[0].tick <= k:
+                self.cond.notify_all()
+
+    def on_exit(self, child: Child) -> None:
+        """A child's exit code is known (the fork server's reader thread)."""
+        with self.cond:
+            self._exited = True
+            self.cond.notify_all()
+
+    def request_fault(self, action: str, target: str) -> None:
+        """Apply ``action`` to ``target`` at the next step (a live ``commflock kill ...``)."""
+        with self.cond:
+            self._live.append((action, target))
+            self.cond.notify_all()
+
+    def request_stop(self) -> None:
+        """Stop supervising at the next step (Ctrl-C, SIGTERM)."""
+        with self.cond:
+            self.stop_requested = True
+            self.cond.notify_all()
+
+    # -- queries --------------------------------------------------------------------------
+    def present(self, name: str) -> bool:
+        with self.cond:
+            return self._present.get(name, False)
+
+    def count_present(self, role: str) -> int:
+        with self.cond:
+            return sum(1 for n, p in self._present.items() if p and n.startswith(role + "/"))
+
+    def wait_present(self, names: list[str], timeout_s: float) -> bool:
+        """Wait until every token in ``names`` is present [s]; False on timeout or a stop."""
+        with self.cond:
+            return self.cond.wait_for(
+                lambda: self.stop_requested or all(self._present.get(n, False) for n in names),
+                timeout_s) and not self.stop_requested
+
+    def finished(self) -> bool:
+        """A stop was asked for, or the world is done: finished, or dead for good."""
+        if self.stop_requested:
+            return True
+        world = self.launcher.children.get("world/0")
+        if world is None or world.process is None or not world.process.join(0):
+            return False
+        return world.process.exitcode == 0 or ("world/0" not in self.restarts_due
+                                               and self.scenario.supervision.world == "never")
+
+    # -- the orchestrator's thread --------------------------------------------------------
+    def step(self, timeout_s: float | None = None) -> None:
+        """Wait until something came in or a deadline is due (``timeout_s`` [s] at most), act."""
+        with self.cond:
+            wait_s = self._until_next_deadline(time.monotonic())
+            if timeout_s is not None:
+                wait_s = min(wait_s, timeout_s)
+            self.cond.wait_for(self._has_work, wait_s)
+            self._exited = False
+            live, self._live = self._live, []
+            k = self.k
+        now = time.monotonic()
+        if self.plan and self.plan[0].tick <= k:
+            self._barrier(k)
+        for action, target in live:
+            self.apply(action, target, k)
+        self._take_changes()
+        if not self.stopping:
+            for name, due in list(self.restarts_due.items()):
+                if now >= due:
+                    del self.restarts_due[name]
+                    self._restart(name)
+        if now >= self._next_memory:
+            self._next_memory = now + MEMORY_PERIOD_S
+            self.peak_memory_mb = max(self.peak_memory_mb, self.memory_mb())
+        if self.measure_pss and self.pss_mb is None and k >= self.scenario.ticks // 2:
+            self.pss_mb = self.memory_mb(pss=True, roles=("agent",))
+
+    def settle(self) -> None:
+        """As the run stops: report every token gone so far, waiting out their graces."""
+        self.stopping = True
+        self._take_changes()
+
+    def _has_work(self) -> bool:
+        return (self.stop_requested or self._exited or bool(self._changes) or bool(self._live)
+                or bool(self.plan and self.plan[0].tick <= self.k))
+
+    def _until_next_deadline(self, now: float) -> float:
+        """Seconds until the next restart, grace end or memory sample is due."""
+        dues = [self._next_memory, *(v.grace_ends for v in self._vanished.values())]
+        if not self.stopping:
+            dues.extend(self.restarts_due.values())
+        return max(0.0, min(dues) - now)
+
+    # -- faults ---------------------------------------------------------------------------
+    def _barrier(self, k: int) -> None:
+        """Apply every fault due by tick k, wait for its effect, then let the world go on.
+
+        A kill or term waits for the token to vanish, a restart for it to come back (the
+        process rejoins at this very tick); freeze and thaw take effect at once.
+        """
+        due = []
+        while self.plan and self.plan[0].tick <= k:
+            fault = self.plan.pop(0)
+            self.apply(fault.action, fault.target, k)
+            due.append(fault)
+        deadline = time.monotonic() + BARRIER_TIMEOUT_S
+        for fault in due:
+            if fault.action in ("kill", "term"):
+                self._wait_token(fault.target, False, deadline)
+            elif fault.action == "restart":
+                self._take_changes()
+                self._wait_token(fault.target, False, deadline)
+                self._restart(fault.target)
+                self.restarts_due.pop(fault.target, None)
+                self._wait_token(fault.target, True, deadline)
+        self._take_changes()
+        dead = {int(f.target.split("/")[1]) for f in due
+                if f.target.startswith("agent/") and not self.present(f.target)}
+        self.resume(k, dead)
+
+    def _wait_token(self, name: str, present: bool, deadline: float) -> None:
+        with self.cond:
+            self.cond.wait_for(lambda: self._present.get(name, False) == present,
+                               max(0.0, deadline - time.monotonic()))
+
+    def apply(self, action: str, target: str, k: int) -> None:
+        """Apply fault ``action`` (kill, term, freeze, thaw, restart) to ``target`` at tick k."""
+        child = self.launcher.children.get(target)
+        record = FaultRecord(at_s=k * self.scenario.dt_s, tick=k, action=action, target=target,
+                             wall=time.monotonic(), pid=child.pid if child else None)
+        self.faults.append(record)
+        if child is None:
+            self.events.put("fault", target, action=action, at_s=record.at_s, problem="no such process")
+            return
+        if action == "restart":
+            self._open_faults[target] = record
+            if child.alive():
+                self.launcher.signal(child, signal.SIGCONT)
+                self.launcher.signal(child, signal.SIGKILL)
+            else:
+                record.detected_after_s = 0.0  # already down: the restart is what we wait for
+            self.restarts_due[target] = time.monotonic()
+        else:
+            if action in ("kill", "term", "freeze"):
+                self._open_faults[target] = record
+            self.launcher.signal(child, SIGNALS[action])
+        me = psutil.Process()  # the orchestrator holds the run's router: watch it for leaks
+        self.events.put("fault", target, action=action, at_s=record.at_s, tick=k, pid=record.pid,
+                        router_fds=me.num_fds(), router_rss_mb=me.memory_info().rss / 2**20)
+
+    # -- deaths and restarts ------------------------------------------------------------
+    def _take_changes(self) -> None:
+        """Tokens that went become exits or deaths (see below), then tokens that came close
+        their faults: a restarted process's death is told before its return."""
+        with self.cond:
+            changes, self._changes = self._changes, []
+        for name, present, when in changes:
+            if not present:
+                child = self.launcher.children.get(name)
+                self._vanished[name] = _Vanished(when, time.monotonic() + EXIT_GRACE_S,
+                                                 child.process if child is not None else None)
+        self._settle_vanished(time.monotonic())
+        for name, present, when in changes:
+            if present:
+                self._appeared(name, when)
+
+    def _settle_vanished(self, now: float) -> None:
+        """Turn vanished tokens into ``exit`` (status 0) or ``death`` events.
+
+        A token's process is given :data:`EXIT_GRACE_S` to exit: waited for if it was
+        killed or the run is stopping (it exits now), else looked at again when its exit
+        or its grace's end wakes the supervisor. A frozen one is known not to be exiting,
+        and one the orchestrator does not run has no exit to wait for.
+        """
+        for name, gone in list(self._vanished.items()):
+            record = self._open_faults.get(name)
+            frozen = record is not None and record.action == "freeze"
+            certain = self.stopping or (record is not None and record.action in ("kill", "term", "restart"))
+            process = gone.process
+            if process is not None and certain:
+                process.join(max(0.0, gone.grace_ends - time.monotonic()))
+            exitcode = process.exitcode if process is not None else None
+            if exitcode is None and process is not None and now < gone.grace_ends and not (frozen or certain):
+                continue  # still exiting, perhaps
+            del self._vanished[name]
+            detail: dict[str, Any] = {"at_s": gone.when - self.t_start}
+            if exitcode is not None:
+                detail["exitcode"] = exitcode
+            if record is not None and record.detected_after_s is None:
+                record.detected_after_s = gone.when - record.wall
+                detail["detected_after_s"] = record.detected_after_s
+                detail["fault"] = record.action
+            normal = exitcode == 0
+            self.events.put("exit" if normal else "death", name, **detail)
+            child = self.launcher.children.get(name)
+            if child is None or normal or self.stopping or child.process is not process:
+                continue  # (a process restarted meanwhile, by a fault's barrier, is not restarted again)
+            if (self.scenario.supervision.policy(child.role) == "on-failure" and not frozen
+                    and name not in self.restarts_due):
+                self.restarts_due[name] = now + self.scenario.supervision.backoff_s
+
+    def _appeared(self, name: str, when: float) -> None:
+        record = self._open_faults.get(name)
+        if record is not None and record.back_after_s is None and record.detected_after_s is not None:
+            record.back_after_s = when - record.wall
+            self.events.put("back", name, at_s=when - self.t_start, back_after_s=record.back_after_s,
+                            fault=record.action)
+            del self._open_faults[name]
+
+    def _restart(self, name: str) -> None:
+        child = self.launcher.children[name]
+        if child.alive():
+            self.launcher.signal(child, signal.SIGKILL)
+            child.process.join(2.0)
+        if child.role == "world":
+            state = self.world_restore()
+            remaining = tuple(sorted({f.tick for f in self.plan})) if self.scenario.mode == "lockstep" else ()
+            child.kwargs = {**child.kwargs, "restore": state, "barriers": remaining}
+        self.launcher.start(child)
+        self.events.put("restart", name, pid=child.pid, starts=child.starts)
+
+    def memory_mb(self, *, pss: bool = False, roles: tuple[str, ...] | None = None) -> float:
+        """Total resident (or proportional, ``pss``) memory [MB] of the run's live processes."""
+        total = 0
+        for child in self.launcher.children.values():
+            if child.alive() and child.pid and (roles is None or child.role in roles):
+                try:
+                    proc = psutil.Process(child.pid)
+                    total += proc.memory_full_info().pss if pss else proc.memory_info().rss
+                except psutil.Error:
+                    continue
+        return total / 2**20
+
+    def summary(self) -> list[dict[str, Any]]:
+        return [{"target": f.target, **f.as_detail()} for f in self.faults]
