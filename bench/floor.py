@@ -111,9 +111,14 @@ def floor_rtf(n: int, ticks: int, recorder: bool) -> float:
     import zenoh
 
     from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-    from commflock.orchestrator.runtime.launcher import Launcher
+    import multiprocessing as mp
 
-    ctx = Launcher().ctx  # commflock's own pre-loaded forkserver: one per process
+    from commflock.orchestrator.runtime.forkserver import PRELOAD
+
+    # multiprocessing's forkserver, pre-loaded as commflock's own: the floor's processes
+    # share semaphores and values, which only multiprocessing gives them
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(PRELOAD))
     endpoint = free_loopback_endpoint()
     with zenoh.open(zenoh_config(BusConfig(mode="router", listen=(endpoint,)))):
         ready, stop, go = ctx.Semaphore(0), ctx.Event(), ctx.Event()

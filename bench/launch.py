@@ -2,13 +2,13 @@
 
 For N agents, ``commflock run`` of an open field of ``hold`` agents is started as a fresh
 process, and its ``summary.json`` gives ``launch_s``: from the process's creation until
-every agent's liveliness token is present (interpreter, imports, forkserver, forks,
+every agent's liveliness token is present (interpreter, imports, fork server, forks,
 sessions, tokens), with ``prelaunch_s`` (up to the launch proper: imports, scenario) and
 ``spawn_s`` (the launch proper until every agent is forked) beside it.
 
 The baseline, measured the same way in a fresh process of this file, is the least a
-swarm of processes on zenoh can do: a forkserver that has imported zenoh, numpy, scipy,
-shapely and pymunk forks N children; each opens a client session to a router in the
+swarm of processes on zenoh can do: commflock's fork server, pre-loaded with zenoh,
+numpy, scipy, shapely and pymunk only, forks N children; each opens a client session to a router in the
 parent and declares a token; the figure is the time from the process's creation until
 the parent sees all N tokens. Medians over repeats, interleaved.
 
@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-SKELETON_PRELOAD = ["zenoh", "numpy", "scipy.spatial", "shapely", "pymunk"]
+SKELETON_PRELOAD = ("zenoh", "numpy", "scipy.spatial", "shapely", "pymunk")
 
 
 def open_field_toml(n: int, behavior: str = "hold") -> str:
@@ -64,39 +64,34 @@ def skeleton_launch(n: int) -> float:
     return float(done.stdout.split()[-1])
 
 
-def _skeleton_child(endpoint: str, ident: int, stop) -> None:
+def _skeleton_child(endpoint: str, ident: int) -> None:
+    """In a child: a client session and a token, until the parent says stop."""
+    import threading
+
     import zenoh
 
     from commflock.bus.session import BusConfig, zenoh_config
 
-    with zenoh.open(zenoh_config(BusConfig(mode="client", connect=(endpoint,)))) as session:
-        token = session.liveliness().declare_token(f"skeleton/alive/{ident}")
+    stop = threading.Event()
+    with zenoh.open(zenoh_config(BusConfig(mode="client", connect=(endpoint,)))) as session, \
+            session.declare_subscriber("skeleton/stop", lambda sample: stop.set()), \
+            session.liveliness().declare_token(f"skeleton/alive/{ident}"):
         stop.wait()
-        token.undeclare()
 
 
 def _skeleton(n: int) -> None:
-    """The baseline's parent: router, forkserver, n children, time until n tokens; prints it."""
-    import multiprocessing as mp
+    """The baseline's parent: router, fork server, n children, time until n tokens; prints it."""
     import threading
 
     from commflock.orchestrator.runtime.run import command_started
 
     started = command_started()
-    ctx = mp.get_context("forkserver")
-    # This file as a module too, so that the children's target is found there, and the
-    # children skip the re-run of the main script as commflock's own do (7 ms each).
-    ctx.set_forkserver_preload([*SKELETON_PRELOAD, "launch"])
-    from multiprocessing import forkserver
+    from commflock.orchestrator.runtime.forkserver import ForkServer, Spawn
 
-    threading.Thread(target=forkserver.ensure_running, daemon=True).start()
+    server = ForkServer(preload=(*SKELETON_PRELOAD, "launch"))  # this file too: the children's target
     import zenoh
 
     from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
-
-    import launch  # this file, as the module the forkserver preloaded
-
-    from commflock.orchestrator.runtime.launcher import main_not_rerun
 
     seen: set[str] = set()
     all_seen = threading.Event()
@@ -117,20 +112,15 @@ def _skeleton(n: int) -> None:
         except zenoh.ZError as exc:
             if "Address already in use" not in str(exc) or attempt == 4:
                 raise
-    with session:
-        sub = session.liveliness().declare_subscriber("skeleton/alive/*", on_token, history=True)
-        stop = ctx.Event()
-        children = [ctx.Process(target=launch._skeleton_child, args=(endpoint, i, stop)) for i in range(n)]
-        with main_not_rerun():
-            for child in children:
-                child.start()
+    with session, session.liveliness().declare_subscriber("skeleton/alive/*", on_token, history=True):
+        children = [server.spawn(Spawn("launch:_skeleton_child", (endpoint, i))) for i in range(n)]
         if not all_seen.wait(120):
             raise RuntimeError(f"only {len(seen)} of {n} tokens seen")
         elapsed = time.monotonic() - started
-        stop.set()
+        session.put("skeleton/stop", b"")
         for child in children:
             child.join(10)
-        sub.undeclare()
+    server.close()
     print(f"{elapsed:.4f}")
 
 

@@ -1,48 +1,88 @@
-"""The pre-loaded launcher: children start by name with the heavy modules already loaded."""
+"""The fork server: children start by name with the heavy modules already loaded."""
 
+import json
 import os
+import signal
+import subprocess
 import sys
 import types
 from pathlib import Path
 
+import psutil
 import pytest
 
+from commflock.orchestrator.runtime.forkserver import Spawn, shared_server
 from commflock.orchestrator.runtime.launcher import Child, Launcher
 
 pytestmark = pytest.mark.integration
 
+TESTS = Path(__file__).parent
 
-def report_loaded(queue) -> None:
+
+def report_loaded(path: str) -> None:
     """In the child: which heavy modules are loaded (not merely lazily announced)."""
     kernels = sys.modules.get("commflock.agents.flocking.kernels")
     # type() and sys.modules only: any attribute of a lazy module would load it here
-    queue.put({
+    Path(path).write_text(json.dumps({
         "kernels_loaded": type(kernels) is types.ModuleType,
         "numba": "numba" in sys.modules,
         "world": "commflock.world.process" in sys.modules,
         "lazy_class": type(kernels).__name__ if kernels is not None else None,
-    })
+    }))
 
 
-def test_a_child_started_by_name_finds_the_kernels_loaded():
-    launcher = Launcher()
-    queue = launcher.ctx.SimpleQueue()
-    child = launcher.add(Child("probe", 0, "test_launcher:report_loaded", (queue,)))
+def exit_with(code: int) -> None:
+    raise SystemExit(code)
+
+
+def wait_for_signal() -> None:
+    """In the child: block until a signal ends the process."""
+    while True:
+        signal.pause()
+
+
+def read_to_eof(fifo: str) -> None:
+    """In the child: read the named pipe ``fifo`` until its writer closes it, then exit 0.
+
+    The writer's ``open`` returns only once this child has opened the pipe: the test's
+    sign that the child is running its target.
+    """
+    with open(fifo, "rb") as pipe:
+        pipe.read()
+
+
+def test_a_child_started_by_name_finds_the_kernels_loaded(tmp_path):
+    launcher = Launcher("probe-run")
+    child = launcher.add(Child("probe", 0, "test_launcher:report_loaded", (str(tmp_path / "seen.json"),)))
     launcher.start(child)
     try:
-        seen = queue.get()
+        assert child.process.join(30.0)
     finally:
-        launcher.join([child], 30.0)
         launcher.stop_all(timeout_s=2.0)
-    # The kernels' users import them lazily (commflock.agents.lazy); the forkserver must still have
-    # loaded them before forking, or every agent would load numba on its first step.
+    # The kernels' users import them lazily (commflock.agents.lazy); the fork server must
+    # still have loaded them before forking, or every agent would load numba on its first step.
+    seen = json.loads((tmp_path / "seen.json").read_text())
     assert seen == {"kernels_loaded": True, "numba": True, "world": True, "lazy_class": "module"}
     assert child.process.exitcode == 0
 
 
-def test_the_orchestrator_side_does_not_load_numba_to_prepare_a_flocking_run():
-    import subprocess
+def test_exit_codes_and_deaths_by_signal_reach_the_orchestrator(tmp_path):
+    server = shared_server()
+    exits = []
+    three = server.spawn(Spawn("test_launcher:exit_with", (3,)), on_exit=lambda c: exits.append(c.pid))
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    waiting = server.spawn(Spawn("test_launcher:read_to_eof", (str(fifo),), title="commflock probe 1 run=codes"))
+    assert three.join(30.0) and three.exitcode == 3
+    assert exits == [three.pid]
+    with open(fifo, "wb"):  # the child is in its target, titled
+        assert psutil.Process(waiting.pid).cmdline()[0] == "commflock probe 1 run=codes"  # what `commflock ps` reads
+        os.kill(waiting.pid, signal.SIGKILL)
+    assert waiting.join(30.0) and waiting.exitcode == -signal.SIGKILL
+    assert not waiting.is_alive()
 
+
+def test_the_orchestrator_side_does_not_load_numba_to_prepare_a_flocking_run():
     code = ("import sys; from commflock.orchestrator.scenarios import resolve_scenario; "
             "from commflock.agents.behavior import prepare_run; import commflock.orchestrator.runtime.run; "
             "prepare_run(resolve_scenario(None)); "
@@ -53,64 +93,71 @@ def test_the_orchestrator_side_does_not_load_numba_to_prepare_a_flocking_run():
     assert done.stdout.strip() == "[]"
 
 
+def report_blas(path: str) -> None:
+    """In the child: its BLAS thread settings."""
+    Path(path).write_text(repr(tuple(os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                                   "MKL_NUM_THREADS"))))
+
+
+def _script(tmp_path: Path, name: str, body: str) -> Path:
+    script = tmp_path / name
+    script.write_text(f"import os, sys; sys.path.insert(0, {str(TESTS)!r})\n"
+                      "from commflock.orchestrator.runtime.forkserver import ForkServer, Spawn\n" + body)
+    return script
+
+
 def test_children_run_single_threaded_blas_unless_the_user_chose(tmp_path):
     """A robot's linear algebra is small; a BLAS thread pool per process would spin on
     the cores the swarm shares. A value the user set is kept."""
-    import subprocess
-
-    tests = Path(__file__).parent
-    script = tmp_path / "blas_probe.py"  # a script: multiprocessing needs a __main__ guard
-    script.write_text(
-        f"import sys; sys.path.insert(0, {str(tests)!r})\n"
-        "from commflock.orchestrator.runtime.launcher import Child, Launcher\n"
-        "def main():\n"
-        "    launcher = Launcher(); queue = launcher.ctx.SimpleQueue()\n"
-        "    child = launcher.add(Child('probe', 0, 'test_launcher:report_blas', (queue,)))\n"
-        "    launcher.start(child); print(queue.get()); launcher.join([child], 30.0)\n"
-        "if __name__ == '__main__': main()\n")
+    out = tmp_path / "blas"
+    script = _script(tmp_path, "blas_probe.py",
+                     "server = ForkServer()\n"
+                     f"child = server.spawn(Spawn('test_launcher:report_blas', ({str(out)!r},)))\n"
+                     f"child.join(30); print(open({str(out)!r}).read()); server.close()\n")
     env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
     seen = [subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                           env={**env, **extra}, cwd=tests.parent)
+                           env={**env, **extra}, cwd=TESTS.parent)
             for extra in ({}, {"OPENBLAS_NUM_THREADS": "2"})]
     assert all(done.returncode == 0 for done in seen), [done.stderr[-500:] for done in seen]
     assert seen[0].stdout.strip() == "('1', '1', '1')"
     assert seen[1].stdout.strip() == "('2', '1', '1')"
 
 
-def report_blas(queue) -> None:
-    """In the child: its BLAS thread settings."""
-    import os
-
-    queue.put(tuple(os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")))
-
-
 def test_a_child_started_by_name_does_not_run_the_parents_main_script_again(tmp_path):
-    """Multiprocessing re-runs the parent's main script in each child (7 ms of CPU each
-    here); a named child needs nothing from it. A callable child still gets it."""
-    import subprocess
-
-    tests = Path(__file__).parent
-    marks = tmp_path / "reruns"
-    script = tmp_path / "main_probe.py"
-    script.write_text(
-        f"import os, sys; sys.path.insert(0, {str(tests)!r})\n"
-        "from commflock.orchestrator.runtime.launcher import Child, Launcher\n"
-        "if __name__ == '__mp_main__':  # this script, run again in a child\n"
-        f"    open({str(marks)!r}, 'a').write('x')\n"
-        "def callable_target(queue):\n"
-        "    queue.put('callable')\n"
-        "def main():\n"
-        "    launcher = Launcher(); queue = launcher.ctx.SimpleQueue()\n"
-        "    named = launcher.add(Child('probe', 0, 'test_launcher:report_blas', (queue,)))\n"
-        "    launcher.start(named); print(queue.get()); launcher.join([named], 30.0)\n"
-        "    print(os.path.exists(" + repr(str(marks)) + "))\n"
-        "    other = launcher.add(Child('probe', 1, callable_target, (queue,)))\n"
-        "    launcher.start(other); print(queue.get()); launcher.join([other], 30.0)\n"
-        "    print(os.path.exists(" + repr(str(marks)) + "))\n"
-        "if __name__ == '__main__': main()\n")
+    """The fork server never imports the orchestrator's main script: each run of it marks a file."""
+    marks = tmp_path / "runs"
+    out = tmp_path / "blas"
+    script = _script(tmp_path, "main_probe.py",
+                     f"open({str(marks)!r}, 'a').write(str(os.getpid()) + '\\n')\n"
+                     "if __name__ == '__main__':\n"
+                     "    server = ForkServer()\n"
+                     f"    child = server.spawn(Spawn('test_launcher:report_blas', ({str(out)!r},)))\n"
+                     "    print(child.join(30), child.exitcode, child.pid); server.close()\n")
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                          cwd=tests.parent)
+                          cwd=TESTS.parent)
     assert done.returncode == 0, done.stderr[-800:]
-    lines = done.stdout.split("\n")
-    assert lines[1] == "False"  # the named child did not run the script
-    assert lines[2:4] == ["callable", "True"]  # the callable one did, and found its target
+    joined, exitcode, pid = done.stdout.split()
+    assert (joined, exitcode) == ("True", "0") and out.exists()
+    assert marks.read_text().split() != [pid] and len(marks.read_text().split()) == 1  # the script's own run only
+
+
+def test_the_server_and_its_children_die_with_a_sigkilled_orchestrator(tmp_path):
+    script = _script(tmp_path, "orphans.py",
+                     "server = ForkServer()\n"
+                     "child = server.spawn(Spawn('test_launcher:wait_for_signal'))\n"
+                     "print(server.pid, child.pid, flush=True)\n"
+                     "sys.stdin.read()\n")
+    orchestrator = subprocess.Popen([sys.executable, str(script)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True, cwd=TESTS.parent)
+    try:
+        line = orchestrator.stdout.readline()
+        assert line, orchestrator.stderr.read()[-800:]
+        procs = [psutil.Process(int(pid)) for pid in line.split()]
+        assert all(p.is_running() for p in procs)
+        orchestrator.kill()
+        orchestrator.wait(10)
+        gone, alive = psutil.wait_procs(procs, timeout=30)
+        assert alive == []
+    finally:
+        if orchestrator.poll() is None:
+            orchestrator.kill()
