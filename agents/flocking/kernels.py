@@ -30,7 +30,7 @@ specification (``FlockingParams(compiled=False)`` runs it):
 They follow the references operation by operation, so they agree to round-off (sums of
 many terms are taken in a fixed order, where numpy may use BLAS); ``tests/
 test_flocking_kernels.py`` compares both on random configurations. Compiled code is
-cached on disk (numba's ``cache=True``) and the forkserver compiles it once before it
+cached on disk (numba's ``cache=True``) and the fork server compiles it once before it
 forks any agent (:func:`warm_up`, called on import).
 """
 

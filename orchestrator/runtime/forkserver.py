@@ -12,7 +12,11 @@ title) and gets back, in order on the same stream, the child's pid and later its
 code: the server is the children's parent, reaps them and relays what ``waitpid`` said.
 Each child asks the kernel to kill it when the server dies, and the server exits when
 its socket reaches end-of-file, which the kernel brings about as soon as the
-orchestrator dies, however it dies: no child outlives its orchestrator.
+orchestrator dies, however it dies: no child outlives its orchestrator. (The server does
+not use the kernel's parent-death signal itself: that is tied to the thread that started
+it, and a run may be started from a thread that ends before the process does. An
+orchestrator that dies during the preload leaves the server to finish importing, about a
+second, before it sees the end-of-file.)
 """
 
 from __future__ import annotations
@@ -256,7 +260,10 @@ def main(fd: int) -> None:
             importlib.import_module(name)
         except ImportError:  # a child that needs it reports the error in its own traceback
             pass
-    _serve(sock, frames)
+    try:
+        _serve(sock, frames)
+    except (BrokenPipeError, ConnectionResetError):
+        pass  # the orchestrator died between a request and our answer; each child dies with us
 
 
 def _serve(sock: socket.socket, frames: "_Frames") -> None:

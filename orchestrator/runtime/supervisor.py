@@ -80,7 +80,7 @@ class _Vanished:
     process: Any
 
 
-@dataclass
+@dataclass(eq=False)
 class Supervisor:
     """The supervision state of one run (see module docstring).
 
