@@ -16,7 +16,8 @@ from commflock.orchestrator.runtime.launcher import Child, Launcher
 
 pytestmark = pytest.mark.integration
 
-TESTS = Path(__file__).resolve().parents[1]  # tests/, where common.py is
+HERE = Path(__file__).resolve().parent  # this module's folder: children import its targets by name
+TESTS = HERE.parent  # tests/, where common.py is
 
 
 def report_loaded(path: str) -> None:
@@ -101,7 +102,7 @@ def report_blas(path: str) -> None:
 
 def _script(tmp_path: Path, name: str, body: str) -> Path:
     script = tmp_path / name
-    script.write_text(f"import os, sys; sys.path.insert(0, {str(TESTS)!r})\n"
+    script.write_text(f"import os, sys; sys.path[:0] = [{str(HERE)!r}, {str(TESTS)!r}]\n"
                       "from commflock.orchestrator.runtime.forkserver import ForkServer, Spawn\n" + body)
     return script
 
