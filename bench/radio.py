@@ -90,7 +90,7 @@ def radio_tick(repeats: int) -> None:
     import time
 
     from commflock.bus.scenario import parse_scenario
-    from commflock.radio.process import RadioModel
+    from commflock.radio.model import RadioModel
 
     print("radio process work per tick (lab field, one base station), median over ticks")
     base = None

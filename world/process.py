@@ -1,96 +1,83 @@
-"""The world process: owns the pymunk world, publishes the clock, state and senses, and
-paces the run (lock-step or real time).
+"""The world process: a thin loop around :mod:`commflock.world.step` on the bus.
 
 Lock-step (deterministic): at tick k the world publishes ``clock``, ``world/state`` and
 every agent's ``sense``; it then waits for the command of tick k (``status k``, which
-carries it) from every agent whose liveliness
-token was present when tick k was published (and still is), up to ``deadline_s`` of wall
-time; a missing command means brake and is counted; then it integrates one tick.
+carries it) from every agent whose liveliness token was present when tick k was
+published (and still is), up to ``deadline_s`` of wall time; then it integrates one tick.
 
 Real time: ticks are paced to the wall clock; the world never waits and integrates each
-agent's newest command (a command more than two ticks old means brake).
+agent's newest command.
+
+What to publish and how to integrate are the pure steps' (:func:`commflock.world.step.publish`,
+:func:`commflock.world.step.integrate`); this loop only receives (zenoh's callbacks keep
+each agent's newest status, the statuses heard since the last publication and the tokens
+present), waits, calls the steps and publishes what they return.
 """
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
-import numpy as np
 import zenoh
-from scipy.spatial import cKDTree
 
 from commflock.bus import keys
-from commflock.bus.messages import Clock, Control, RejectCounter, Sense, Status, WorldState
-from commflock.bus.scenario import Scenario, scenario_from_dict, start_positions
+from commflock.bus.messages import Clock, Control, RejectCounter, Status
 from commflock.bus.proc import become_process, publish_stats
 from commflock.bus.publish import SequencedPublishers
+from commflock.bus.scenario import Scenario, scenario_from_dict
 from commflock.bus.session import BusConfig, zenoh_config
-from commflock.world.physics import CMD_BRAKE, World
-from commflock.world.sensing import neighbor_lists
+from commflock.world import step as world_step
+from commflock.world.step import STALE_TICKS, TickMessages, WorldStepState
 
-__all__ = ["main", "WorldLoop"]
-
-STALE_TICKS = 2
-_NO_NEIGHBOURS = ((), (), (), (), ())  # a sense with nobody in range
+__all__ = ["main", "WorldLoop", "STALE_TICKS"]
 
 
 class WorldLoop:
-    """The world's side of the bus, separated from :func:`main` so tests can drive it."""
+    """The world's side of the bus: receives, waits, calls the steps, publishes.
 
-    def __init__(self, run: str, scenario: Scenario, session: zenoh.Session, *, restore: dict | None = None,
-                 barriers: frozenset[int] = frozenset()) -> None:
+    Parameters
+    ----------
+    run : str
+        The run's name (its key prefix).
+    scenario : Scenario
+        The resolved scenario.
+    publishers : SequencedPublishers
+        Where the messages go.
+    restore : dict, optional
+        A recorded ``world/state`` to resume from (:func:`commflock.world.step.initial_state`).
+    barriers : frozenset of int
+        Lock-step ticks at which the orchestrator applies faults before the tick goes out.
+    """
+
+    def __init__(self, run: str, scenario: Scenario, publishers: SequencedPublishers, *,
+                 restore: dict | None = None, barriers: frozenset[int] = frozenset()) -> None:
         self.run = run
         self.scenario = scenario
-        self.session = session
-        starts = start_positions(scenario)
-        self.world = World(scenario, starts)
-        self.n = len(starts)
-        self.k0 = 0
-        self.deadline_misses = 0
-        if restore is not None:
-            self._restore(restore)
-        self.r_max = np.array([scenario.agent_group(i).r_max_m for i in range(self.n)])
-        self.radii = [float(s.radius) for s in self.world.specs]  # fixed for the run: senses index it
+        self.state: WorldStepState = world_step.initial_state(scenario, restore)
+        self.n = self.state.setup.n
+        self.k0 = self.state.k
         self.rejected = RejectCounter()
         self.cond = threading.Condition()
         self.alive: set[int] = set()
         self.latest: dict[int, Status] = {}  # each agent's newest status: the command it carries
-        self.yields: dict[int, tuple[int, int]] = {}  # agent -> (tick announced, last tick yielding)
-        self.offered = [0] * self.n  # bytes offered during the tick last integrated
-        self.applied = [-1] * self.n  # seq of the status each agent's command of that tick came from
+        self.heard: list[Status] = []        # statuses since the last publication, in arrival order
         self.stop = False
         self.barriers = barriers
         self.timing: dict[str, float] = {}
         self.resumed: dict[int, set[int]] = {}
-        self.k = self.k0
-        self.publishers = SequencedPublishers(session)
+        self.publishers = publishers
         self.sense_keys = [keys.sense(run, i) for i in range(self.n)]
+        self.state_key, self.clock_key = keys.world_state(run), keys.clock(run)
         # Lock-step: the agents whose command of tick ``awaited_k`` has not come yet. The
-        # callbacks shrink it and wake the main thread only when it empties (before,
-        # every command woke it to rescan all agents: N wake-ups and N^2 checks a tick).
+        # callbacks shrink it and wake the main thread only when it empties, not per command.
         self.awaited_k = -1
         self.awaited: set[int] = set()
 
-    def _restore(self, state: dict) -> None:
-        """Resume from a recorded world/state: poses, velocities, wheel speeds and counts."""
-        for body, pose, vel in zip(self.world.bodies, state["poses"], state["velocities"]):
-            body.position = (pose[0], pose[1])
-            body.angle = pose[2]
-            body.velocity = (vel[0], vel[1])
-        # the dynamic cars' speed states (before they were published, a restarted world
-        # set them to 0 and every car stood for a tick while its controller thought it moving)
-        speeds = state.get("wheel_speeds") or ()
-        if len(speeds) == len(self.world.speed):
-            self.world.speed[:] = speeds
-        self.world.contacts_agent_agent = state["contacts_agent_agent"]
-        self.world.contacts_agent_obstacle = state["contacts_agent_obstacle"]
-        self.k0 = int(state["k"])
-        self.deadline_misses = int(state["deadline_misses"])
-
     # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
     def on_status(self, sample: zenoh.Sample) -> None:
-        """An agent's status: keep the command it carries."""
+        """An agent's status: keep it as the agent's newest and as heard."""
         msg = self.rejected.decode(sample.payload.to_bytes(), Status)
         if msg is None or not (0 <= msg.id < self.n):
             return
@@ -98,19 +85,11 @@ class WorldLoop:
             prev = self.latest.get(msg.id)
             if prev is None or msg.k >= prev.k:
                 self.latest[msg.id] = msg
-            if msg.yield_until >= 0:
-                # The yield announcement rides on the command itself, so in lock-step the
-                # world has every announcement of tick k-1 before it publishes tick k.
-                self.yields[msg.id] = (msg.k, msg.yield_until)
+            self.heard.append(msg)
             if msg.k == self.awaited_k and msg.id in self.awaited:
                 self.awaited.discard(msg.id)
                 if not self.awaited:
                     self.cond.notify_all()
-
-    def yielding_at(self, agent_id: int, k: int) -> bool:
-        """Whether the agent announced, at an earlier tick, that it yields through tick k (§4.3.3)."""
-        notice = self.yields.get(agent_id)
-        return notice is not None and notice[0] < k <= notice[1]
 
     def on_alive(self, sample: zenoh.Sample) -> None:
         try:
@@ -139,6 +118,7 @@ class WorldLoop:
                 self.resumed[int(parts[1])] = dead
             self.cond.notify_all()
 
+    # -- waiting ------------------------------------------------------------------------
     def wait_at_barrier(self, k: int, timeout_s: float = 60.0) -> None:
         """Lock-step fault barrier: let the orchestrator apply tick k's faults first.
 
@@ -146,7 +126,7 @@ class WorldLoop:
         agents the orchestrator has seen die, so a planned kill lands at exactly this tick
         in every run of the scenario.
         """
-        self.publishers.put(keys.clock(self.run), Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
+        self.publishers.put(self.clock_key, Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
         deadline = time.monotonic() + timeout_s
         with self.cond:
             while not self.stop and k not in self.resumed:
@@ -156,58 +136,13 @@ class WorldLoop:
                 self.cond.wait(remaining)
             self.alive -= self.resumed.get(k, set())
 
-    # -- publishing ---------------------------------------------------------------------
-    def publish_tick(self, k: int, *, clock: bool = True) -> set[int]:
-        """Publish clock, state and senses of tick k; return the agents expected to answer."""
-        t = k * self.scenario.dt_s
-        poses, vels = self.world.poses_and_velocities()
-        with self.cond:
-            expected = set(self.alive)
-        alive_flags = tuple(i in expected for i in range(self.n))
-        # Plain lists once per tick, then per agent only indexing: the same values (and
-        # bytes) as numpy indexing per agent, at a fraction of the objects touched.
-        pose_rows, vel_rows, speeds = poses.tolist(), vels.tolist(), self.world.speed.tolist()
-        tree = cKDTree(poses[:, :2]) if self.n else None  # one per tick: who senses whom, and the gaps
-        if clock:
-            self.publishers.put(keys.clock(self.run), Clock, k=k, t=t, dt=self.scenario.dt_s)
-        self.publishers.put(
-            keys.world_state(self.run),
-            WorldState,
-            k=k,
-            t=t,
-            ids=tuple(range(self.n)),
-            poses=pose_rows,
-            velocities=vel_rows,
-            alive=alive_flags,
-            contacts_agent_agent=self.world.contacts_agent_agent,
-            contacts_agent_obstacle=self.world.contacts_agent_obstacle,
-            min_gap_m=self.world.min_gap(poses, tree),
-            deadline_misses=self.deadline_misses,
-            timing=dict(self.timing),
-            offered_bytes=tuple(self.offered),
-            wheel_speeds=speeds,
-            applied=tuple(self.applied),
-        )
-        with self.cond:
-            yielding = [self.yielding_at(i, k) for i in range(self.n)]
-        # What a sense lists of body j, one row per body, so that a sense gathers its
-        # neighbours' rows once and splits them (tuples and lists pack to the same bytes).
-        rows = [(row[:2], radius, flag, row[2], not alive) for row, radius, flag, alive
-                in zip(pose_rows, self.radii, yielding, alive_flags)]
-        put, sense_keys = self.publishers.put, self.sense_keys
-        for i, ids in enumerate(neighbor_lists(tree, self.r_max) if tree is not None else ()):
-            positions, radii, flags, headings, silent = zip(*[rows[j] for j in ids]) if ids else _NO_NEIGHBOURS
-            put(sense_keys[i], Sense, k=k, t=t, id=i, pose=pose_rows[i], velocity=vel_rows[i], neighbor_ids=ids,
-                neighbor_positions=positions, neighbor_radii=radii, neighbor_yielding=flags,
-                neighbor_headings=headings, neighbor_silent=silent, wheel_speed=float(speeds[i]))
-        return expected
-
-    def wait_for_commands(self, k: int, expected: set[int]) -> None:
+    def wait_for_commands(self, k: int) -> None:
         """Lock-step: block until every expected, still-alive agent sent its status k, or the deadline."""
         deadline = time.monotonic() + self.scenario.deadline_s
+        expected = self.state.published_alive
         with self.cond:
             self.awaited_k = k
-            self.awaited = {i for i in expected if i in self.alive and not self._has(i, k)}
+            self.awaited = {i for i in range(self.n) if expected[i] and i in self.alive and not self._has(i, k)}
             while not self.stop and self.awaited:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
@@ -219,37 +154,8 @@ class WorldLoop:
         cmd = self.latest.get(agent_id)
         return cmd is not None and cmd.k == k
 
-    def commands_for(self, k: int, expected: set[int]) -> list[tuple[str, tuple[float, float]]]:
-        """One (kind, u) per agent for tick k; brake where none came (counted if expected).
-
-        Only agents in ``expected`` (alive when the tick was published) may move.
-
-        The bytes each command offers the radio are kept and relayed in the next
-        ``world/state``: the radio then serves exactly the offers of the tick it follows,
-        in the run and in any rerun of it.
-        """
-        lockstep = self.scenario.mode == "lockstep"
-        out = []
-        with self.cond:
-            for i in range(self.n):
-                cmd = self.latest.get(i)
-                # An agent that was not alive when tick k went out is silent in every
-                # neighbour's sense of tick k, so it is braked for the tick even if its
-                # command arrives: neighbours may treat its body as standing still.
-                fresh = cmd is not None and i in expected and (
-                    cmd.k == k if lockstep else k - cmd.k <= STALE_TICKS)
-                self.offered[i] = max(0, cmd.offered_bytes) if fresh else 0
-                self.applied[i] = cmd.seq if fresh else -1
-                if fresh:
-                    out.append((cmd.cmd_kind, cmd.u))
-                else:
-                    out.append(CMD_BRAKE)
-                    if i in expected and (lockstep or i in self.alive):
-                        self.deadline_misses += 1
-        return out
-
     def wait_for_agents(self, expected: set[int], timeout_s: float) -> bool:
-        """Before tick 0: wait until every expected agent's token is present."""
+        """Before the first tick: wait until every expected agent's token is present."""
         deadline = time.monotonic() + timeout_s
         with self.cond:
             while not self.stop and not expected <= self.alive:
@@ -259,6 +165,31 @@ class WorldLoop:
                 self.cond.wait(remaining)
         return True
 
+    # -- the tick -----------------------------------------------------------------------
+    def publish_tick(self, *, clock: bool = True) -> None:
+        """Step :func:`commflock.world.step.publish` with what was received, and publish its messages."""
+        with self.cond:
+            alive = [i in self.alive for i in range(self.n)]
+            heard, self.heard = self.heard, []
+        self.state, out = world_step.publish(self.state, alive, heard, self.timing)
+        if clock:
+            k = out.state.k
+            self.publishers.put(self.clock_key, Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
+        self._put(out)
+
+    def _put(self, out: TickMessages) -> None:
+        put = self.publishers.put_message
+        put(self.state_key, out.state)
+        for key, sense in zip(self.sense_keys, out.senses):
+            put(key, sense)
+
+    def integrate_tick(self) -> None:
+        """Step :func:`commflock.world.step.integrate` with the newest status held from each agent."""
+        with self.cond:
+            held = [self.latest.get(i) for i in range(self.n)]
+            now = [i in self.alive for i in range(self.n)]
+        self.state = world_step.integrate(self.state, held, now)
+
     def run_ticks(self) -> None:
         ticks = self.scenario.ticks
         realtime = self.scenario.mode == "realtime"
@@ -267,12 +198,11 @@ class WorldLoop:
         for k in range(self.k0, ticks):
             if self.stop:
                 return
-            self.k = k
             at_barrier = not realtime and k in self.barriers
             if at_barrier:
                 self.wait_at_barrier(k)
             t0 = time.perf_counter()
-            expected = self.publish_tick(k, clock=not at_barrier)
+            self.publish_tick(clock=not at_barrier)
             t1 = time.perf_counter()
             if realtime:
                 target = wall0 + (k + 1 - self.k0) * self.scenario.dt_s
@@ -281,13 +211,12 @@ class WorldLoop:
                     with self.cond:
                         self.cond.wait_for(lambda: self.stop, timeout=delay)
             else:
-                self.wait_for_commands(k, expected)
+                self.wait_for_commands(k)
             t2 = time.perf_counter()
-            self.world.step(self.commands_for(k, expected), k=k)
+            self.integrate_tick()
             self.timing = {"publish_ms": 1e3 * (t1 - t0), "wait_ms": 1e3 * (t2 - t1),
                            "physics_ms": 1e3 * (time.perf_counter() - t2)}
-        self.k = ticks
-        self.publish_tick(ticks)
+        self.publish_tick()
 
 
 def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float = 120.0,
@@ -295,20 +224,17 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
     """Run the world process until the scenario's last tick or a stop command."""
     become_process("world", 0, run)
     scenario = scenario_from_dict(scenario_dict)
-    with zenoh.open(zenoh_config(bus)) as session:
-        loop = WorldLoop(run, scenario, session, restore=restore, barriers=frozenset(barriers))
-        subs = [
-            session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/status", loop.on_status),
-            session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive, history=True),
-            session.declare_subscriber(keys.control(run), loop.on_control),
-        ]
-        token = session.liveliness().declare_token(keys.alive(run, "world", 0))
-        try:
-            # Best effort: an agent that never shows up is braked and counted, not waited on.
-            loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 1.0)
-            loop.run_ticks()
-        finally:
-            publish_stats(session, run, "world", 0, loop.rejected)
-            token.undeclare()
-            for sub in subs:
-                sub.undeclare()
+    with contextlib.ExitStack() as stack:
+        session = stack.enter_context(zenoh.open(zenoh_config(bus)))
+        publishers = stack.enter_context(SequencedPublishers(session))
+        loop = WorldLoop(run, scenario, publishers, restore=restore, barriers=frozenset(barriers))
+        stack.enter_context(session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/status", loop.on_status))
+        stack.enter_context(session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive,
+                                                                    history=True))
+        stack.enter_context(session.declare_subscriber(keys.control(run), loop.on_control))
+        stack.enter_context(session.liveliness().declare_token(keys.alive(run, "world", 0)))
+        # the stats go out while the session and the token are still there (the stack unwinds after)
+        stack.callback(lambda: publish_stats(session, run, "world", 0, loop.rejected))
+        # Best effort: an agent that never shows up is braked and counted, not waited on.
+        loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 1.0)
+        loop.run_ticks()

@@ -98,7 +98,7 @@ def write_plots(log_path: Path, out_dir: Path, series: list[str]) -> list[Path]:
 
 def draw_radio_map(ax: Any, scenario: Scenario, *, resolution: int = 200) -> None:
     """Shade the received power [dBm] over the world, as the radio process computes it."""
-    from commflock.radio.process import RadioModel
+    from commflock.radio.model import RadioModel
 
     if not scenario.radio.base_stations:
         raise CommflockError("--radio: the run's scenario has no [radio] base station to map")

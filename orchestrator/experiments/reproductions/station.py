@@ -52,7 +52,7 @@ def station_scenario(behavior: str, *, trials: int, seed: int) -> Scenario:
 
 def _final_gains(scenario: Scenario, out_dir: Path) -> np.ndarray:
     """Final measured RSSI (mean of the last 10 ticks) minus the local average, per robot [dB]."""
-    from commflock.radio.process import RadioModel
+    from commflock.radio.model import RadioModel
 
     log = read_log(out_dir / "log.mcap")
     n = scenario.agent_count
