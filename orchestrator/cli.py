@@ -468,12 +468,16 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.check:
         report = check_log(args.log)
         for m in report.mismatches:
-            print(f"agent {m.agent}: first mismatch at tick {m.k} in {m.what}: recorded {m.recorded!r}, "
+            print(f"{m.role} {m.agent}: first mismatch at tick {m.k} in {m.what}: recorded {m.recorded!r}, "
                   f"recomputed {m.recomputed!r}")
+        for span in report.skipped:
+            print(f"not re-executed: {span}")
         verdict = "ok" if report.ok else "MISMATCH"
         lost = f", {report.lost} status(es) lost in transport (steps placed from the senses)" if report.lost else ""
-        print(f"replay check {verdict}: {report.steps} steps of {report.agents} agents re-executed, "
-              f"{len(report.mismatches)} agent(s) differ{lost}")
+        print(f"replay check {verdict}: {report.steps} steps of {report.agents} agents, "
+              f"{report.world_ticks} world ticks ({report.world_incarnations} process(es)) and "
+              f"{report.radio_ticks} radio ticks ({report.radio_incarnations} process(es)) re-executed, "
+              f"{len(report.mismatches)} process(es) differ{lost}")
         return 0 if report.ok else 1
     import zenoh
 

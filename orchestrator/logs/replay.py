@@ -1,4 +1,4 @@
-"""Replaying logs: republish them on zenoh, or re-execute every agent's step and compare.
+"""Replaying logs: republish them on zenoh, or re-execute every process's step and compare.
 
 :func:`check_log` is the determinism contract shipped as a function (the tests and
 ``commflock replay --check`` both call it): for every agent it rebuilds the behavior as
@@ -14,6 +14,13 @@ agent's: the agent planned a tick the log has no answer for. The checker then tr
 recorded senses between the statuses either side of the gap, in order, for the one(s)
 the agent must have planned — the one after which its next status is reproduced — and
 goes on from there; the report counts the statuses lost (``CheckReport.lost``).
+
+The world and the radio are re-executed too (:mod:`commflock.orchestrator.logs.replay_world`):
+the world from its first recorded state (each restarted world from its own) with the
+statuses it integrated, the radio from the recorded world states; every ``world/state``,
+``sense``, ``link`` and ``radio/base`` they publish is compared bit for bit. Spans that
+cannot be re-executed (a world state lost in transport, ...) are listed in
+``CheckReport.skipped`` with the reason.
 """
 
 from __future__ import annotations
@@ -34,13 +41,18 @@ __all__ = ["Mismatch", "CheckReport", "check_log", "replay_log"]
 
 @dataclass(frozen=True)
 class Mismatch:
-    """The first output of one agent that the re-execution did not reproduce."""
+    """The first output of one process that the re-execution did not reproduce.
+
+    ``agent`` is the process's id within its ``role`` (agent, world or radio: the world
+    and the radio are 0); ``what`` names the message and field.
+    """
 
     agent: int
     k: int
     what: str
     recorded: Any
     recomputed: Any
+    role: str = "agent"
 
 
 #: at most this many ways to place the lost statuses of one gap are tried
@@ -49,12 +61,23 @@ MAX_GAP_TRIALS = 256
 
 @dataclass
 class CheckReport:
-    """What :func:`check_log` re-executed: steps, first mismatch per agent, statuses lost."""
+    """What :func:`check_log` re-executed: steps, first mismatch per process, statuses lost.
+
+    ``steps`` counts the agents' steps; ``world_ticks`` and ``radio_ticks`` the world's
+    publications and the radio's answers re-executed (over ``world_incarnations`` and
+    ``radio_incarnations`` processes: restarts start new ones); ``skipped`` names each span
+    that could not be re-executed and why.
+    """
 
     agents: int = 0
     steps: int = 0
     mismatches: list[Mismatch] = field(default_factory=list)
     lost: int = 0
+    world_ticks: int = 0
+    radio_ticks: int = 0
+    world_incarnations: int = 0
+    radio_incarnations: int = 0
+    skipped: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -95,7 +118,21 @@ def check_log(path: Path) -> CheckReport:
         mismatch = _check_agent(log, run, agent, scenario_dict, report, make_behavior, observation_from, step)
         if mismatch is not None:
             report.mismatches.append(mismatch)
+    _check_world_and_radio(log, run, scenario_dict, report)
     return report
+
+
+def _check_world_and_radio(log: LogContents, run: str, scenario_dict: dict, report: CheckReport) -> None:
+    from commflock.orchestrator.logs.replay_world import check_radio, check_world
+
+    world = check_world(log, run, scenario_dict)
+    report.world_ticks, report.world_incarnations = world.steps, world.incarnations
+    radio = check_radio(log, run, scenario_dict)
+    report.radio_ticks, report.radio_incarnations = radio.steps, radio.incarnations
+    for role, done in (("world", world), ("radio", radio)):
+        report.skipped.extend(done.skipped)
+        if done.mismatch is not None:
+            report.mismatches.append(Mismatch(0, *done.mismatch, role=role))
 
 
 def _decoded(log: LogContents, key: str, cls: type) -> list:
