@@ -8,12 +8,13 @@ tick names, per agent, the seq of the status whose command was integrated.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 from commflock.bus.log import LogWriter
 from commflock.bus.messages import Status, WorldState, encode
 from commflock.bus.scenario import parse_scenario
 from commflock.orchestrator.logs.checks import footprint_report
-from commflock.world.process import WorldLoop
+from commflock.world import step as world_step
 
 SCENARIO = parse_scenario({
     "name": "twice", "seed": 1, "duration_s": 1.0, "dt_s": 0.1,
@@ -72,11 +73,12 @@ def test_without_the_field_the_last_status_is_judged(tmp_path):
 
 
 def test_the_world_names_the_status_it_integrated():
-    loop = WorldLoop("r", SCENARIO, session=None)
-    loop.latest[0] = Status(seq=7, k=4, t=0.4, id=0, cmd_kind="car", u=(0.5, 0.0), yield_until=-1,
-                            offered_bytes=0, behavior="test", mode="", waypoint=None, safe_region=(),
-                            buffer_bytes=0, lag_m=0.0)
-    loop.commands_for(4, expected={0})
-    assert loop.applied == [7]
-    loop.commands_for(5, expected={0})               # no status of tick 5: braked
-    assert loop.applied == [-1]
+    state, _ = world_step.publish(world_step.initial_state(SCENARIO), alive=[True])
+    state = world_step.integrate(replace(state, k=4), [Status(
+        seq=7, k=4, t=0.4, id=0, cmd_kind="car", u=(0.5, 0.0), yield_until=-1, offered_bytes=0, behavior="test",
+        mode="", waypoint=None, safe_region=(), buffer_bytes=0, lag_m=0.0)])
+    assert state.applied == (7,)
+    state, out = world_step.publish(state, alive=[True])
+    assert out.state.applied == (7,)
+    state = world_step.integrate(state, [None])      # no status of tick 5: braked
+    assert state.applied == (-1,) and state.deadline_misses == 1

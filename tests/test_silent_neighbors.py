@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from shapely.geometry import Point, box
 
@@ -14,7 +16,7 @@ from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.bus.messages import Status
 from commflock.bus.scenario import parse_scenario
 from commflock.world.physics import CMD_BRAKE
-from commflock.world.process import WorldLoop
+from commflock.world import step as world_step
 
 # A wall across the field with one gap (x in [4.7, 5.3]) that a dead body will block.
 WALLS = [[[0.0, 4.8], [4.7, 4.8], [4.7, 5.2], [0.0, 5.2]], [[5.3, 4.8], [10.0, 4.8], [10.0, 5.2], [5.3, 5.2]]]
@@ -103,13 +105,14 @@ def test_a_body_a_hair_inside_its_clearance_still_moves_away():
 
 
 def test_the_world_brakes_an_agent_that_was_not_alive_at_publication(tmp_path):
-    scenario = _scenario(tmp_path)
-    loop = WorldLoop("r", scenario, session=None)
-    for i in range(3):
-        loop.latest[i] = Status(seq=1, k=4, t=0.4, id=i, cmd_kind="velocity", u=(0.5, 0.0), yield_until=-1,
-                                offered_bytes=0, behavior="goto", mode="", waypoint=None, safe_region=(),
-                                buffer_bytes=0, lag_m=0.0)
-    out = loop.commands_for(4, expected={0, 2})
-    assert out[0] == ("velocity", (0.5, 0.0)) and out[2] == ("velocity", (0.5, 0.0))
-    assert out[1] == CMD_BRAKE
-    assert loop.deadline_misses == 0  # not expected: not a missed deadline
+    state = world_step.initial_state(_scenario(tmp_path))
+    state, out = world_step.publish(replace(state, k=4), alive=[True, False, True])
+    sense = out.senses[0]
+    assert tuple(sense.neighbor_ids) == (1,) and sense.neighbor_silent == (True,)  # 1 is silent to 0
+    held = [Status(seq=1, k=4, t=0.4, id=i, cmd_kind="velocity", u=(0.5, 0.0), yield_until=-1, offered_bytes=0,
+                   behavior="goto", mode="", waypoint=None, safe_region=(), buffer_bytes=0, lag_m=0.0)
+            for i in range(3)]
+    cmds, after = world_step.commands(state, held)
+    assert cmds[0] == ("velocity", (0.5, 0.0)) and cmds[2] == ("velocity", (0.5, 0.0))
+    assert cmds[1] == CMD_BRAKE
+    assert after.deadline_misses == 0  # not expected: not a missed deadline

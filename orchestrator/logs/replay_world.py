@@ -67,7 +67,7 @@ def first_difference(recorded: Any, recomputed: Any, path: str = "") -> tuple[st
             if found is not None:
                 return found
         return None
-    if isinstance(recorded, list) and isinstance(recomputed, list):
+    if isinstance(recorded, (list, tuple)) and isinstance(recomputed, (list, tuple)):
         for i, (a, b) in enumerate(zip(recorded, recomputed)):
             found = first_difference(a, b, f"{path}[{i}]")
             if found is not None:
