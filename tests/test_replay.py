@@ -55,9 +55,14 @@ def test_a_status_lost_in_transport_is_counted_not_a_mismatch(crossing_run, tmp_
     assert report.ok, report.mismatches
     assert report.lost == 3
     assert report.steps == 10 * 51  # the lost steps were placed and re-executed too
+    # the world integrated the lost command: it is re-executed up to that tick, and says why not further
+    assert report.world_ticks == 21
+    assert report.skipped == ["world incarnation 1: ticks 20..: the status of agent 3 at tick 20 (seq 20) "
+                              "the world integrated is not in the log"]
     proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "replay", str(lossy), "--check"],
                           capture_output=True, text=True)
     assert proc.returncode == 0 and "3 status(es) lost in transport" in proc.stdout
+    assert "not re-executed: world incarnation 1: ticks 20..:" in proc.stdout
 
 
 def test_a_tampered_status_after_a_lost_one_is_caught(crossing_run, tmp_path):
@@ -69,7 +74,7 @@ def test_a_tampered_status_after_a_lost_one_is_caught(crossing_run, tmp_path):
         return replace(st, u=(st.u[0] + 1e-12, st.u[1])) if st.k == 21 else st
 
     report = check_log(_rewritten(log_path, tmp_path / "log.mcap", change))
-    assert [(m.agent, m.k, m.what) for m in report.mismatches] == [(3, 21, "lost")]
+    assert [(m.role, m.agent, m.k, m.what) for m in report.mismatches] == [("agent", 3, 21, "lost")]
 
 
 def test_tampered_command_is_caught(crossing_run, tmp_path):
@@ -88,7 +93,9 @@ def test_tampered_command_is_caught(crossing_run, tmp_path):
             out.write(rec.key, payload, log_time_ns=rec.log_time_ns, publish_time_ns=rec.publish_time_ns)
     report = check_log(tampered)
     assert not report.ok
-    assert [(m.agent, m.k, m.what) for m in report.mismatches] == [(3, 20, "cmd")]
+    # the agent's step does not give that command; the world, given it, moves agent 3's body otherwise
+    assert [(m.role, m.agent, m.k, m.what) for m in report.mismatches] == [
+        ("agent", 3, 20, "cmd"), ("world", 0, 21, "world/state poses[3][0]")]
     proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "replay", str(tampered), "--check"],
                           capture_output=True, text=True)
     assert proc.returncode == 1 and "agent 3: first mismatch at tick 20" in proc.stdout
