@@ -82,7 +82,7 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None) -> 
     """The observation of tick ``sense.k`` from the messages that carry it.
 
     Which neighbours yield comes with the sense: the world relays the announcements that
-    rode on the commands of earlier ticks (see :meth:`commflock.world.process.WorldLoop.on_cmd`), so
+    rode on the commands of earlier ticks (see :func:`commflock.world.step.publish`), so
     the same inputs give the same observation in the run and in its replay.
     """
     flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)

@@ -75,10 +75,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", type=Path)
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
-    p = sub.add_parser("replay", help="republish a log on zenoh, or --check it by re-executing the agents",
+    p = sub.add_parser("replay", help="republish a log on zenoh, or --check it by re-executing every process",
                        description="Republish the recorded messages with their original timing scaled by "
                                    "--rate, on a router of its own (or --connect); with --check, re-execute "
-                                   "every agent's step from its recorded inputs and compare bit for bit.",
+                                   "every agent's step, the world (each restarted world from its first state) and the "
+                                   "radio from their recorded inputs and compare their messages bit for bit.",
                        epilog="examples:\n  commflock replay runs/crossing/log.mcap --rate 4\n"
                               "  commflock replay runs/crossing/log.mcap --check",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
