@@ -106,7 +106,7 @@ class _Incarnation:
 
     states: list[tuple[LogRecord, WorldState, list[Status]]] = field(default_factory=list)
     senses: dict[tuple[int, int], tuple[LogRecord, Sense]] = field(default_factory=dict)  # (agent, k)
-    # (agent, k, seq) -> status, the newest recorded before each state (index into states)
+    # (agent, k, seq) -> a status recorded while this world ran: the commands it may have integrated
     statuses: dict[tuple[int, int, int], Status] = field(default_factory=dict)
 
 
