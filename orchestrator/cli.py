@@ -114,10 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", type=Path)
     p.add_argument("--out", type=Path, default=None, help="output folder (default: the log's folder)")
 
-    p = sub.add_parser("replay", help="republish a log on zenoh, or --check it by re-executing the agents",
+    p = sub.add_parser("replay", help="republish a log on zenoh, or --check it by re-executing every process",
                        description="Republish the recorded messages with their original timing scaled by "
                                    "--rate, on a router of its own (or --connect); with --check, re-execute "
-                                   "every agent's step from its recorded inputs and compare bit for bit.",
+                                   "every agent's step, the world (each restarted world from its first state) and the "
+                                   "radio from their recorded inputs and compare their messages bit for bit.",
                        epilog="examples:\n  commflock replay runs/crossing/log.mcap --rate 4\n"
                               "  commflock replay runs/crossing/log.mcap --check",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -569,13 +570,17 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.check:
         report = check_log(args.log)
         for m in report.mismatches:
-            print(f"agent {m.agent}: first mismatch at tick {m.k} in {m.what}: recorded {m.recorded!r}, "
+            print(f"{m.role} {m.agent}: first mismatch at tick {m.k} in {m.what}: recorded {m.recorded!r}, "
                   f"recomputed {m.recomputed!r}")
+        for span in report.skipped:
+            print(f"not re-executed: {span}")
         verdict = "ok" if report.ok else "MISMATCH"
         lost = f", {report.lost} status(es) lost in transport (steps placed from the senses)" if report.lost else ""
         cut = f"; the log is truncated ({report.truncated}): its end was not checked" if report.truncated else ""
-        print(f"replay check {verdict}: {report.steps} steps of {report.agents} agents re-executed, "
-              f"{len(report.mismatches)} agent(s) differ{lost}{cut}")
+        print(f"replay check {verdict}: {report.steps} steps of {report.agents} agents, "
+              f"{report.world_ticks} world ticks ({report.world_incarnations} process(es)) and "
+              f"{report.radio_ticks} radio ticks ({report.radio_incarnations} process(es)) re-executed, "
+              f"{len(report.mismatches)} process(es) differ{lost}{cut}")
         return 0 if report.ok else 1
     import zenoh
 
