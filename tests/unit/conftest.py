@@ -31,3 +31,8 @@ def _in_process_only(monkeypatch: pytest.MonkeyPatch) -> None:
         popen_init(self, args, *rest, **kwargs)
 
     monkeypatch.setattr(subprocess.Popen, "__init__", popen)
+    # The CLI starts the fork server early for swarm commands so that its imports overlap
+    # the orchestrator's; a unit test's swarm is faked, so there is nothing to warm up.
+    from commflock.orchestrator.runtime import launcher
+
+    monkeypatch.setattr(launcher, "warm_up", lambda: None)
