@@ -40,7 +40,8 @@ def open_field(n: int, behavior: str, duration_s: float, seed: int, radio: bool 
         "groups": [{"count": n, "behavior": behavior, "radius_m": 0.2, "v_max": 1.0, "r_max_m": 3.0,
                     "start": {"kind": "grid", "origin": [-half / 2, -half / 2], "spacing_m": spacing,
                               "columns": side},
-                    "params": {"d": 2.0, "k_phi": 1.0}}],
+                    # flocking's own parameters; hold takes none (an unknown key is refused)
+                    "params": {"d": 2.0, "k_phi": 1.0} if behavior == "flocking" else {}}],
     }, source="bench:scale")
 
 

@@ -1,0 +1,23 @@
+"""The benchmarks' own scenarios pass the same checks as a user's (a bench that cannot run
+measures nothing)."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[2] / "bench"
+
+
+def _bench(name: str):
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("behavior", ["flocking", "hold"])
+@pytest.mark.parametrize("radio", [False, True])
+def test_scale_open_field_parses(behavior, radio):
+    scenario = _bench("scale").open_field(9, behavior, 3.0, 1, radio=radio)
+    assert scenario.agent_count == 9 and scenario.groups[0].behavior == behavior
