@@ -16,13 +16,17 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, Callable, ClassVar, Protocol
 
 import msgspec
 import numpy as np
 
+from commflock.bus.errors import ScenarioError
 from commflock.bus.messages import Link
-from commflock.bus.scenario import GroupSpec, Scenario
+from commflock.bus.scenario import GroupSpec, Scenario, start_positions
+
+if TYPE_CHECKING:
+    from commflock.agents.geometry.navigation import NavigationFunction
 
 __all__ = [
     "AgentContext",
@@ -33,6 +37,7 @@ __all__ = [
     "behavior_class",
     "behavior_names",
     "prepare_run",
+    "require_reachable_goal",
 ]
 
 
@@ -52,6 +57,11 @@ class AgentContext:
     @property
     def dt(self) -> float:
         return self.scenario.dt_s
+
+    @property
+    def group_index(self) -> int:
+        """The index of this agent's group in ``scenario.groups`` (for ``groups[i]`` in errors)."""
+        return next(i for i, g in enumerate(self.scenario.groups) if g is self.group)
 
     @property
     def settings(self) -> Any:
@@ -155,11 +165,16 @@ class Behavior(Protocol):
     ``obs.heading``, the operator's formation heading (``commflock steer``). An agent
     subscribes to links and headings only for behaviors that read them, so a behavior
     that does not declare them always sees None there, in the run and in its replay.
+    ``needs_goal`` (optional, False if absent): every agent of the group must have a goal
+    (:func:`prepare_run` refuses a scenario without one). ``prepare(ctx)`` (optional, a
+    static method): the one-off work and checks before launch, raising
+    :class:`~commflock.bus.errors.ScenarioError` for a scenario the behavior cannot run.
     """
 
     name: ClassVar[str]
     needs_radio: ClassVar[bool]
     steerable: ClassVar[bool]
+    needs_goal: ClassVar[bool]
 
     def __init__(self, ctx: AgentContext) -> None: ...
 
@@ -187,37 +202,70 @@ def behavior_class(name: str) -> type:
     Raises
     ------
     KeyError
-        With the list of known names, if there is no such behavior.
+        With the list of known names, if there is no such behavior, and for a plug-in
+        path that names something other than a behavior class.
     """
     _ensure_builtins()
     if ":" in name:
         module_name, _, attr = name.partition(":")
         try:
             module = importlib.import_module(module_name)
-            return getattr(module, attr)
+            cls = getattr(module, attr)
         except (ImportError, AttributeError) as exc:
             raise KeyError(f"cannot load plug-in behavior {name!r}: {exc}") from None
+        problem = _not_a_behavior(cls)
+        if problem:
+            raise KeyError(f"{name!r} is not a behavior: {problem}")
+        return cls
     loader = _BEHAVIORS.get(name)
     if loader is None:
         raise KeyError(f"unknown behavior {name!r}; known: {', '.join(sorted(_BEHAVIORS))}, or 'module:Class'")
     return loader()
 
 
-def prepare_run(scenario: Scenario, cache_dir: str | None = None) -> None:
-    """Let each group's behavior do its one-off work before launch (e.g. build its map).
+def _not_a_behavior(cls: Any) -> str:
+    """What keeps ``cls`` from being a behavior class ('' if nothing)."""
+    if not isinstance(cls, type):
+        return f"it is a {type(cls).__name__}, not a class"
+    missing = [m for m in ("initial_state", "step") if not callable(getattr(cls, m, None))]
+    if missing:
+        return f"the class has no {' or '.join(missing)}() method"
+    if not isinstance(getattr(cls, "needs_radio", None), bool):
+        return "the class does not say whether it reads the radio (needs_radio = True or False)"
+    return ""
 
-    A behavior class may define ``prepare(ctx)``; it is called once per distinct group
-    and goal with the context of that group's first agent. Unknown behaviors raise here,
-    before any process starts.
+
+def prepare_run(scenario: Scenario, cache_dir: str | None = None) -> None:
+    """Check each group's behavior against the scenario and let it do its one-off work
+    before launch (e.g. build its map).
+
+    Each group's behavior is looked up as its agents will look it up; one that declares
+    ``needs_goal`` must have a goal; a behavior class may define ``prepare(ctx)``, called
+    once per group with the context of the group's first agent (which checks what only
+    the behavior knows, e.g. that its goal is reachable on its navigation grid).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the group's field, for an unknown behavior or not a behavior, a missing
+        goal, or what the behavior's ``prepare`` refuses.
     """
     first = 0
-    seen: set[tuple[int, Any]] = set()
     for index, group in enumerate(scenario.groups):
-        cls = behavior_class(group.behavior)
+        try:
+            cls = behavior_class(group.behavior)
+        except KeyError as exc:
+            raise ScenarioError(scenario.source, f"groups[{index}].behavior", str(exc.args[0])) from None
         ctx = AgentContext(agent_id=first, scenario=scenario, group=group, cache_dir=cache_dir)
-        if hasattr(cls, "prepare") and (index, ctx.goal) not in seen:
-            seen.add((index, ctx.goal))
-            cls.prepare(ctx)
+        if getattr(cls, "needs_goal", False) and ctx.goal is None:
+            raise ScenarioError(scenario.source, "goal.position",
+                                f"behavior {group.behavior!r} of groups[{index}] needs a goal: give [goal] "
+                                f"position = [x, y] or groups[{index}].goal")
+        if hasattr(cls, "prepare"):
+            try:
+                cls.prepare(ctx)
+            except ValueError as exc:  # the behavior's own numbers refuse this map (a grid too coarse, say)
+                raise ScenarioError(scenario.source, f"groups[{index}]", str(exc)) from None
         first += group.count
 
 
@@ -227,3 +275,36 @@ def _ensure_builtins() -> None:
     from commflock.agents import builtin_behaviors
 
     builtin_behaviors.register_all()
+
+
+def require_reachable_goal(ctx: AgentContext, nav: "NavigationFunction") -> None:
+    """Refuse a goal the group's agents cannot reach on their navigation grid.
+
+    For a behavior's ``prepare``: ``nav`` is the navigation function it built towards
+    ``ctx.goal``, so the check reads the grid the run uses and builds nothing.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the goal's field, when the goal has no free grid cell within its arrival
+        radius plus one ξ, or an agent of the group starts walled off from it.
+    """
+    from commflock.agents.geometry.reachability import goal_snap_m, joined_to_goal
+
+    scenario, index = ctx.scenario, ctx.group_index
+    field = f"groups[{index}].goal" if ctx.group.goal is not None else "goal.position"
+    goal = tuple(float(v) for v in nav.requested_goal)
+    snap = goal_snap_m(nav)
+    if snap > scenario.goal.radius_m + nav.xi:
+        raise ScenarioError(scenario.source, field,
+                            f"{goal} has no free cell of groups[{index}]'s navigation grid (xi = {nav.xi} m) within "
+                            f"goal.radius_m + xi; the nearest is {snap:.3g} m away: obstacles enclose it")
+    first = ctx.agent_id
+    starts = start_positions(scenario)[first:first + ctx.group.count]
+    cut_off = np.flatnonzero(~joined_to_goal(nav, starts))
+    if cut_off.size:
+        x, y = starts[int(cut_off[0])]
+        raise ScenarioError(scenario.source, field,
+                            f"{goal} cannot be reached from agent {first + int(cut_off[0])}'s start ({x:.3g}, {y:.3g}) "
+                            f"on groups[{index}]'s navigation grid (xi = {nav.xi} m): obstacles wall it off"
+                            + (f" ({cut_off.size} of {ctx.group.count} agents)" if cut_off.size > 1 else ""))

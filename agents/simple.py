@@ -9,9 +9,12 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar
 
-from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.behavior import Action, AgentContext, Observation, require_reachable_goal
 
 __all__ = ["Hold", "GoTo"]
+
+#: the most cells a side of the grid on which ``goto`` checks its goal is reachable
+GRID_CELLS = 500
 
 
 class Hold:
@@ -39,6 +42,7 @@ class GoTo:
 
     name: ClassVar[str] = "goto"
     needs_radio: ClassVar[bool] = False
+    needs_goal: ClassVar[bool] = True
 
     def __init__(self, ctx: AgentContext) -> None:
         if ctx.goal is None:
@@ -46,6 +50,29 @@ class GoTo:
         self.ctx = ctx
         self.goal = ctx.goal
         self.v_max = ctx.group.v_max
+
+    @staticmethod
+    def prepare(ctx: AgentContext) -> None:
+        """Before launch: refuse a goal that obstacles wall off from the group's starts.
+
+        Checked on a navigation grid of spacing ξ = the bodies' radius (a gap narrower
+        than about 2ξ closes: one a body does not fit through), coarser on a large map
+        so that the grid keeps at most 500 cells a side; a map without obstacles walls
+        nothing off and builds none.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the goal (:func:`~commflock.agents.behavior.require_reachable_goal`).
+        """
+        world = ctx.scenario.world
+        if not world.obstacles or ctx.goal is None:
+            return
+        from commflock.agents.geometry.navigation_cache import scenario_navigation
+
+        xmin, ymin, xmax, ymax = world.bounds
+        xi = max(ctx.group.radius_m, max(xmax - xmin, ymax - ymin) / GRID_CELLS)
+        require_reachable_goal(ctx, scenario_navigation(ctx.scenario, ctx.goal, xi, ctx.cache_dir))
 
     def initial_state(self) -> None:
         return None

@@ -16,6 +16,7 @@ identical numbers.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
@@ -43,6 +44,8 @@ __all__ = [
     "BaseStation",
     "Scenario",
     "parse_scenario",
+    "check_scenario",
+    "MAX_AGENTS",
     "load_scenario_file",
     "read_scenario_table",
     "scenario_from_dict",
@@ -53,6 +56,17 @@ MODES = ("lockstep", "realtime")
 VEHICLES = tuple(kind.value for kind in VehicleKind)
 START_KINDS = ("grid", "line", "explicit", "random", "hex")
 FAULT_ACTIONS = ("kill", "term", "freeze", "thaw", "restart")
+
+#: The most agents a run takes, all groups together. Each agent is an OS process of
+#: about 8.3 MB PSS (bench/README.md: 1657 MB at N = 200), so 2000 agents fill 17 GB, and
+#: with its zenoh client's threads (7 measured) they take 14 000 of Linux's default 32 768
+#: task ids; the world's state and every sense list all bodies, so a tick grows with N too.
+MAX_AGENTS = 2000
+
+#: A scenario's name names its output folder (``runs/<name>``) and its runs on the bus:
+#: one path component of portable characters, never ``.``, ``..`` or hidden.
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+_AGENT_TARGET = re.compile(r"agent/(0|[1-9][0-9]*)")
 
 
 @dataclass(frozen=True)
@@ -269,8 +283,7 @@ class Scenario:
         """The same scenario with CLI overrides applied (``agents`` rescales the groups)."""
         out = self
         if seed is not None:
-            out = replace(out, seed=int(seed))
-            _check_starts(out)  # seeded starts (random, jittered) move with the seed
+            out = replace(out, seed=int(seed))  # seeded starts (random, jittered) move with the seed
         if duration_s is not None:
             if not duration_s > 0:
                 raise ScenarioError(self.source, "duration_s", f"--duration must be > 0, got {duration_s}")
@@ -278,10 +291,12 @@ class Scenario:
         if mode is not None:
             out = replace(out, mode=mode)
         if agents is not None:
-            if agents < 1:
-                raise ScenarioError(self.source, "groups", f"--agents must be >= 1, got {agents}")
+            if not 1 <= agents <= MAX_AGENTS:
+                raise ScenarioError(self.source, "groups", f"--agents must be 1 to {MAX_AGENTS} (MAX_AGENTS: one OS "
+                                                           f"process each), got {agents}")
             out = replace(out, groups=_rescale_groups(out.groups, agents, self.source))
-            _check_starts(out)  # more agents may not fit where the scenario starts them
+        if out is not self:
+            check_scenario(out)  # more agents may not fit where the scenario starts them, and so on
         return out
 
 
@@ -417,9 +432,10 @@ def _bounds(value: Any, source: str, name: str) -> tuple[float, float, float, fl
     if (
         not isinstance(value, list)
         or len(value) != 4
-        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
     ):
-        raise ScenarioError(source, name, f"expected [xmin, ymin, xmax, ymax] in metres, got {value!r}")
+        raise ScenarioError(source, name, f"expected [xmin, ymin, xmax, ymax], four finite numbers in metres, "
+                                          f"got {value!r}")
     xmin, ymin, xmax, ymax = (float(v) for v in value)
     if not (xmin < xmax and ymin < ymax):
         raise ScenarioError(source, name, f"needs xmin < xmax and ymin < ymax, got {value!r}")
@@ -476,7 +492,7 @@ def _start(f: _Fields) -> StartSpec:
 
 
 def _group(f: _Fields) -> GroupSpec:
-    count = f.integer("count", lo=1, hi=10000)
+    count = f.integer("count", lo=1, hi=MAX_AGENTS)
     params = f.raw("params", {})
     if not isinstance(params, dict):
         raise f.error("params", "expected a table of behavior parameters")
@@ -587,16 +603,83 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         source=source,
     )
     f.done()
+    check_scenario(scenario)
+    return scenario
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """The checks of a whole scenario, its fields read: what no single field can tell.
+
+    :func:`parse_scenario` ends with them and :meth:`Scenario.with_overrides` repeats
+    them; the checks that need a behavior's code (its goal, its map) are the
+    orchestrator's (``commflock.orchestrator.validation``).
+
+    Raises
+    ------
+    ScenarioError
+        The first problem found: a name that is no folder name, a run of no tick, no
+        group or more than :data:`MAX_AGENTS` agents, an obstacle outside the map, a goal
+        outside the map or in an obstacle, a start outside the map, in an obstacle or on
+        another agent, a fault on a process the run does not have.
+    """
+    source = scenario.source
+    if not _NAME.fullmatch(scenario.name):
+        raise ScenarioError(source, "name", f"must be 1-64 letters, digits, '_', '.' or '-', starting with a letter "
+                                            f"or digit (it names the folder runs/<name>); got {scenario.name!r}")
+    if scenario.ticks < 1:
+        raise ScenarioError(source, "duration_s", f"{scenario.duration_s} s is less than one tick of dt_s = "
+                                                  f"{scenario.dt_s} s: the run would have 0 ticks")
     if not scenario.groups:
         raise ScenarioError(source, "groups", "a scenario needs at least one [[groups]] table of agents")
-    xmin, ymin, xmax, ymax = scenario.world.bounds
-    for i, g in enumerate(scenario.groups):
-        target = g.goal if g.goal is not None else goal.position
-        if target is not None and not (xmin <= target[0] <= xmax and ymin <= target[1] <= ymax):
-            raise ScenarioError(source, f"groups[{i}].goal" if g.goal else "goal.position",
-                                f"{target} lies outside world.bounds {scenario.world.bounds}")
+    if scenario.agent_count > MAX_AGENTS:
+        raise ScenarioError(source, "groups", f"{scenario.agent_count} agents in all, more than the {MAX_AGENTS} a "
+                                              "run takes (MAX_AGENTS: each agent is an OS process)")
+    _check_map(scenario)
     _check_starts(scenario)
-    return scenario
+    _check_faults(scenario)
+
+
+def _check_map(scenario: Scenario) -> None:
+    """Every obstacle overlaps the map; every goal lies in it and in no obstacle."""
+    from shapely.geometry import Point, Polygon, box
+
+    world = scenario.world
+    area = box(*world.bounds)
+    obstacles = [Polygon(o.polygon) for o in world.obstacles]
+    for k, obstacle in enumerate(obstacles):
+        if obstacle.intersection(area).area <= 0.0:
+            raise ScenarioError(scenario.source, f"world.obstacles[{k}].polygon",
+                                f"lies outside world.bounds {world.bounds}")
+    xmin, ymin, xmax, ymax = world.bounds
+    for i, g in enumerate(scenario.groups):
+        target = g.goal if g.goal is not None else scenario.goal.position
+        if target is None:
+            continue
+        field_name = f"groups[{i}].goal" if g.goal is not None else "goal.position"
+        if not (xmin <= target[0] <= xmax and ymin <= target[1] <= ymax):
+            raise ScenarioError(scenario.source, field_name, f"{target} lies outside world.bounds {world.bounds}")
+        for k, obstacle in enumerate(obstacles):
+            if obstacle.intersects(Point(target)):
+                name = f" ({world.obstacles[k].name})" if world.obstacles[k].name else ""
+                raise ScenarioError(scenario.source, field_name, f"{target} lies in obstacle {k}{name}")
+
+
+def _check_faults(scenario: Scenario) -> None:
+    """Every fault's target is a process the run has."""
+    n = scenario.agent_count
+    for i, fault in enumerate(scenario.faults):
+        target = fault.target
+        if target.startswith("agent/"):
+            match = _AGENT_TARGET.fullmatch(target)
+            if match is None:
+                raise ScenarioError(scenario.source, f"faults[{i}].target",
+                                    f"{target!r} is not agent/<id> with a whole id (agent/0 to agent/{n - 1})")
+            if int(match.group(1)) >= n:
+                raise ScenarioError(scenario.source, f"faults[{i}].target",
+                                    f"there is no {target}: the scenario has agents 0 to {n - 1}")
+        elif target == "radio" and not scenario.radio.enabled:
+            raise ScenarioError(scenario.source, f"faults[{i}].target",
+                                "the scenario has no radio process (give a [radio] table with base stations)")
 
 
 def _check_starts(scenario: Scenario) -> None:

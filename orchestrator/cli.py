@@ -77,10 +77,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "one CPU, round-robin, which makes big swarms faster on few cores)")
 
     p = sub.add_parser("validate", help="check a scenario file and print what it resolves to",
-                       description="Validate a scenario; errors name the field and the problem.",
-                       epilog="example:\n  commflock validate scenarios/crossing.toml",
+                       description="Run every check 'commflock run' runs before it starts anything (and build "
+                                   "what the behaviors prepare, e.g. navigation functions, into their cache); "
+                                   "errors name the file, the field and the problem.",
+                       epilog="examples:\n  commflock validate scenarios/crossing.toml\n"
+                              "  commflock validate fig4.7 --agents 50 --seed 3",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario")
+    p.add_argument("--seed", type=int, help="override the scenario's seed, as 'run --seed'")
+    p.add_argument("--agents", type=int, help="override the number of agents, as 'run --agents'")
+    p.add_argument("--duration", type=float, help="override the duration [s of simulated time], as 'run --duration'")
 
     sub.add_parser("scenarios", help="list the built-in scenarios",
                    description="List the built-in scenarios with one line each.",
@@ -430,8 +436,11 @@ def _id_list(text: str | None, n: int) -> tuple[int, ...]:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from commflock.bus.scenario import start_positions
     from commflock.orchestrator.scenarios import resolve_scenario
+    from commflock.orchestrator.validation import validate_for_run
 
-    scenario = resolve_scenario(args.scenario)
+    scenario = resolve_scenario(args.scenario).with_overrides(seed=args.seed, agents=args.agents,
+                                                              duration_s=args.duration)
+    validate_for_run(scenario)
     print(f"{scenario.source}: ok — scenario '{scenario.name}', {scenario.agent_count} agents in "
           f"{len(scenario.groups)} group(s), {scenario.ticks} ticks of {scenario.dt_s} s ({scenario.mode}), "
           f"{len(scenario.world.obstacles)} obstacle(s), seed {scenario.seed}")

@@ -33,7 +33,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.behavior import Action, AgentContext, Observation, require_reachable_goal
 from commflock.agents.flocking.step.params import FlockingParams, SafeRegion
 from commflock.agents.flocking.step.waypoint import flocking_step, yield_decision
 from commflock.agents.geometry.navigation_cache import cached_navigation, scenario_navigation
@@ -109,6 +109,7 @@ class Flocking:
 
     name: ClassVar[str] = "flocking"
     needs_radio: ClassVar[bool] = False
+    needs_goal: ClassVar[bool] = True
 
     def __init__(self, ctx: AgentContext) -> None:
         if ctx.goal is None:
@@ -141,8 +142,16 @@ class Flocking:
 
     @staticmethod
     def prepare(ctx: AgentContext) -> None:
-        """Before launch: build the navigation function once, so every agent loads it."""
-        scenario_navigation(ctx.scenario, ctx.goal, ctx.group.settings.behavior.xi_m, ctx.cache_dir)
+        """Before launch: build the navigation function once, so every agent loads it,
+        and check on it that the goal is reachable from every start.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the goal, when obstacles wall it off (:func:`~commflock.agents.behavior.require_reachable_goal`).
+        """
+        nav = scenario_navigation(ctx.scenario, ctx.goal, ctx.group.settings.behavior.xi_m, ctx.cache_dir)
+        require_reachable_goal(ctx, nav)
 
     def initial_state(self) -> FlockingMemory:
         return FlockingMemory()

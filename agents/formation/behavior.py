@@ -41,7 +41,7 @@ from shapely import contains_xy
 from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
-from commflock.agents.behavior import Action, AgentContext, Observation
+from commflock.agents.behavior import Action, AgentContext, Observation, require_reachable_goal
 from commflock.agents.flocking.step.params import FlockingParams
 from commflock.agents.flocking.step.region import safe_region
 from commflock.agents.flocking.behavior import polygon_vertices
@@ -180,18 +180,23 @@ class Formation:
         Raises
         ------
         ScenarioError
-            Naming the group's ``params`` field when its steering is malformed.
+            Naming the group's ``params`` field when its steering is malformed; naming the
+            goal when the weight ``navigation`` has none or cannot reach it.
         """
         p: FormationSettings = ctx.group.settings.behavior
+        index = ctx.group_index
         try:
             steering(p)
         except ValueError as exc:
-            index = next((i for i, g in enumerate(ctx.scenario.groups) if g is ctx.group), 0)
             raise ScenarioError(ctx.scenario.source, f"groups[{index}].params", str(exc)) from None
-        if p.weight == "navigation" and ctx.goal is not None:
+        if p.weight == "navigation":
             from commflock.agents.geometry.navigation_cache import scenario_navigation
 
-            scenario_navigation(ctx.scenario, ctx.goal, p.xi_m, ctx.cache_dir)
+            if ctx.goal is None:
+                raise ScenarioError(ctx.scenario.source, "goal.position",
+                                    f"groups[{index}]'s weight 'navigation' needs a goal: give [goal] position = "
+                                    f"[x, y] or groups[{index}].goal")
+            require_reachable_goal(ctx, scenario_navigation(ctx.scenario, ctx.goal, p.xi_m, ctx.cache_dir))
 
     def initial_state(self) -> FormationMemory:
         return FormationMemory(rng=self.ctx.rng(stream=45))

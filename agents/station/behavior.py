@@ -180,8 +180,7 @@ class Station:
         try:
             Station(ctx).params_for((0.0, 0.0))
         except ValueError as exc:
-            index = next((i for i, g in enumerate(ctx.scenario.groups) if g is ctx.group), 0)
-            raise ScenarioError(ctx.scenario.source, f"groups[{index}].params",
+            raise ScenarioError(ctx.scenario.source, f"groups[{ctx.group_index}].params",
                                 f"{exc} (under two levels a vehicle stops within goal_tol_m, 0.05 m by "
                                 f"default, of a sample point; tolerance_m defaults to that plus "
                                 f"{RUN_ON_SLACK_M} m)") from None

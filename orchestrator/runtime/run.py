@@ -26,7 +26,6 @@ import zenoh
 
 from commflock.bus import keys
 from commflock.bus.messages import Clock, Control, Event, RejectCounter, WorldState, decode_as, encode
-from commflock.bus.errors import ScenarioError
 from commflock.bus.proc import run_cpus
 from commflock.bus.scenario import FAULT_ACTIONS
 from commflock.bus.scenario import Scenario
@@ -36,6 +35,7 @@ from commflock.orchestrator.runtime.faults import resolve_faults
 from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
 from commflock.orchestrator.runtime.live import register_run, unregister_run
 from commflock.orchestrator.runtime.supervisor import Supervisor
+from commflock.orchestrator.validation import validate_for_run
 
 __all__ = ["RunOptions", "RunResult", "Run", "run_scenario", "command_started", "open_router"]
 
@@ -141,15 +141,10 @@ class Run:
     """
 
     def __init__(self, scenario: Scenario, options: RunOptions) -> None:
-        from commflock.agents.behavior import prepare_run
-
         self.t_start = time.monotonic()
         self.cpu_start = time.process_time()  # the orchestrator's CPU, the in-process router's included
         warm_up()  # the fork server starts importing while we prepare
-        try:
-            prepare_run(scenario)
-        except KeyError as exc:
-            raise ScenarioError(scenario.source, "groups.behavior", str(exc.args[0])) from None
+        validate_for_run(scenario, run_name=options.run_name)  # what 'commflock validate' checks, and builds
         self.scenario = scenario
         self.options = options
         self.out_dir = Path(options.out_dir)

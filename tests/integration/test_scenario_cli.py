@@ -28,3 +28,20 @@ def test_cli_reports_error_without_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "run", "no-such-scenario"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "built-in" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_every_shipped_scenario_validates_and_run_checks_the_same(tmp_path):
+    from commflock.orchestrator.scenarios import builtin_names
+
+    for name in builtin_names():  # the behaviors' caches are the user's, as a run's are
+        proc = subprocess.run([sys.executable, "-m", "commflock", "validate", name], capture_output=True, text=True)
+        assert proc.returncode == 0 and ": ok — scenario" in proc.stdout, f"{name}: {proc.stderr}"
+    # run refuses what validate refuses, before it starts anything
+    path = tmp_path / "walled.toml"
+    path.write_text(VALID + "".join(
+        f"[[world.obstacles]]\npolygon = {box}\n" for box in (
+            "[[3.0, 3.0], [5.0, 3.0], [5.0, 3.5], [3.0, 3.5]]", "[[3.0, 3.5], [3.5, 3.5], [3.5, 5.0], [3.0, 5.0]]")))
+    for words in (["validate", str(path)], ["run", str(path), "--quiet", "--out", str(tmp_path / "out")]):
+        proc = subprocess.run([sys.executable, "-m", "commflock", *words], capture_output=True, text=True)
+        assert proc.returncode == 2 and "field 'goal.position'" in proc.stderr and "wall it off" in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()
