@@ -48,6 +48,16 @@ class Case:
     toml: str | bytes | None = None  # written to {dir}/s.toml
 
 
+OBSTACLE = "[[world.obstacles]]\npolygon = {}\n"
+def fault(target: str) -> str:
+    return GOOD.replace("[[groups]]", f'[[faults]]\nat_s = 0.5\naction = "kill"\ntarget = "{target}"\n\n[[groups]]')
+
+
+#: four walls round the goal (3, 3)
+RING = ("[[1.5, 1.5], [4.5, 1.5], [4.5, 2.0], [1.5, 2.0]]", "[[1.5, 4.0], [4.5, 4.0], [4.5, 4.5], [1.5, 4.5]]",
+        "[[1.5, 2.0], [2.0, 2.0], [2.0, 4.0], [1.5, 4.0]]", "[[4.0, 2.0], [4.5, 2.0], [4.5, 4.0], [4.0, 4.0]]")
+
+
 def scenario(name: str, says: str, text: str | bytes) -> Case:
     return Case(name, ("validate", "{dir}/s.toml"), says, toml=text)
 
@@ -80,6 +90,31 @@ SCENARIOS = [
     scenario("start outside the map", "groups[0].start", edit("origin = [-2.0, -2.0]", "origin = [20.0, -2.0]")),
     scenario("fault action", "faults[0]", GOOD.replace("[[groups]]", '[[faults]]\nat_s = 0.5\naction = "explode"\n'
                                                        'target = "agent/1"\n\n[[groups]]')),
+    scenario("no tick", "duration_s", edit("duration_s = 1.0", "duration_s = 0.05")),
+    scenario("bounds reversed", "world.bounds", edit("[-5.0, -5.0, 5.0, 5.0]", "[5.0, -5.0, -5.0, 5.0]")),
+    scenario("bounds too short", "world.bounds", edit("[-5.0, -5.0, 5.0, 5.0]", "[-5.0, 5.0]")),
+    scenario("bounds infinite", "world.bounds", edit("[-5.0, -5.0, 5.0, 5.0]", "[-inf, -5.0, inf, 5.0]")),
+    scenario("bounds nan", "world.bounds", edit("[-5.0, -5.0, 5.0, 5.0]", "[nan, -5.0, 5.0, 5.0]")),
+    scenario("goal nan", "goal.position", edit("position = [3.0, 3.0]", "position = [nan, 3.0]")),
+    scenario("goal outside the map", "goal.position", edit("position = [3.0, 3.0]", "position = [30.0, 3.0]")),
+    scenario("goal in an obstacle", "goal.position", GOOD + OBSTACLE.format("[[2.0, 2.0], [4.0, 2.0], [4.0, 4.0], [2.0, 4.0]]")),
+    scenario("goal walled off", "goal.position", edit('"hold"', '"flocking"') + "".join(
+        OBSTACLE.format(ring) for ring in RING)),
+    scenario("goal missing", "goal.position", edit('"hold"', '"goto"').replace("[goal]\nposition = [3.0, 3.0]\n", "[goal]\n")),
+    scenario("behavior not one", "groups[0].behavior", edit('"hold"', '"os:getcwd"')),
+    scenario("obstacle a line", "world.obstacles[0].polygon", GOOD + OBSTACLE.format("[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]")),
+    scenario("obstacle empty", "world.obstacles[0].polygon", GOOD + OBSTACLE.format("[]")),
+    scenario("obstacle outside the map", "world.obstacles[0].polygon",
+             GOOD + OBSTACLE.format("[[10.0, 10.0], [11.0, 10.0], [11.0, 11.0]]")),
+    scenario("start in an obstacle", "groups[0].start", GOOD + OBSTACLE.format("[[-2.5, -2.5], [-1.5, -2.5], [-2.0, -1.5]]")),
+    scenario("fault on agent 99", "faults[0].target", fault("agent/99")),
+    scenario("fault on no role", "faults[0].target", fault("agent/x")),
+    scenario("fault on no radio", "faults[0].target", fault("radio")),
+    scenario("group over the cap", "groups[0].count", edit("count = 3", "count = 20000")),
+    scenario("name a path", "field 'name'", edit('name = "t"', 'name = "../../x"')),
+    scenario("name absolute", "field 'name'", edit('name = "t"', 'name = "/abs"')),
+    scenario("name empty", "field 'name'", edit('name = "t"', 'name = ""')),
+    scenario("name with nul", "field 'name'", edit('name = "t"', 'name = "a\\u0000b"')),
 ]
 
 CLI = [
@@ -88,6 +123,10 @@ CLI = [
     Case("seed not a number", ("run", "hold", "--seed", "abc"), "--seed"),
     Case("agents not a number", ("run", "hold", "--agents", "many"), "--agents"),
     Case("agents zero", ("run", "hold", "--agents", "0"), "--agents"),
+    Case("run agents over the cap", ("run", "hold", "--agents", "20000"), "--agents"),
+    Case("validate agents over the cap", ("validate", "hold", "--agents", "20000"), "--agents"),
+    Case("validate no tick", ("validate", "hold", "--duration", "0.01"), "duration_s"),
+    Case("run name a path", ("run", "hold", "--run-name", "../x", "--out", "{dir}/out"), "--run-name"),
     Case("duration not a number", ("run", "hold", "--duration", "long"), "--duration"),
     Case("duration negative", ("run", "hold", "--duration", "-1"), "--duration"),
     Case("listen garbage", ("run", "hold", "--listen", "garbage"), "not an endpoint"),

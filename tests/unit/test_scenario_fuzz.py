@@ -16,7 +16,8 @@ values = st.recursive(
     max_leaves=12)
 
 scenario_tables = st.fixed_dictionaries(
-    {"name": st.text(min_size=1, max_size=8)},
+    # mostly names that are folder names, so the rest of the table gets checked too
+    {"name": st.from_regex(r"[a-z0-9][a-z0-9._-]{0,7}", fullmatch=True) | st.text(max_size=8)},
     optional={
         "duration_s": values, "dt_s": values, "seed": values, "mode": values,
         "world": st.fixed_dictionaries({}, optional={"bounds": values, "obstacles": values, "substeps": values}),
