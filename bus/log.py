@@ -4,7 +4,10 @@ Writing: :class:`LogWriter` is a context manager; :meth:`LogWriter.write` takes 
 payload as it came off the bus with the wall time it was received (``log_time``) and the
 simulated time of its tick (``publish_time``), both integer nanoseconds. The writer
 finishes a chunk and flushes the file at least every ``flush_every_s`` seconds, so a
-SIGKILL of the recorder loses at most that much.
+SIGKILL of the recorder loses at most that much. A writer whose disk is full
+(:meth:`LogWriter.write` or :meth:`LogWriter.flush` raised ``OSError``) is
+:meth:`LogWriter.abandon`\ ed: the file is cut back to its last complete chunk, which also
+gives back the room the partial one took.
 
 Reading: :func:`read_log` streams the records, so a file cut short by a crash is read up
 to its last complete chunk and flagged ``truncated``. Every chunk's CRC is checked: a chunk
@@ -16,10 +19,11 @@ file offset and the keys its message indexes list), and the chunks around it are
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, Iterator, Sequence
+from typing import Iterator, Sequence
 
 from mcap.records import Channel, Chunk, Footer, Message as McapMessage, MessageIndex, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -32,6 +36,41 @@ __all__ = ["LogWriter", "LogRecord", "LogContents", "CorruptChunk", "read_log", 
 
 MESSAGE_ENCODING = "msgpack"
 PROFILE = "commflock"
+
+
+class _Sink:
+    """The log file as the MCAP writer sees it: each write whole, or an ``OSError``.
+
+    No buffer of its own (the writer hands over whole records and chunks), so after a
+    failed write nothing is left in memory that a close would try to write again.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
+        self.pos = 0
+
+    def write(self, data: bytes | memoryview) -> int:
+        view = memoryview(data).cast("B")
+        while view:
+            written = os.write(self.fd, view)
+            self.pos += written
+            view = view[written:]
+        return len(data)
+
+    def tell(self) -> int:
+        return self.pos
+
+    def flush(self) -> None:
+        pass
+
+    def truncate(self, size: int) -> None:
+        os.ftruncate(self.fd, size)
+        self.pos = size
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
 
 
 def key_matches(key: str, pattern: str) -> bool:
@@ -69,7 +108,8 @@ class LogWriter:
         self.path = Path(path)
         self.flush_every_s = flush_every_s
         self._metadata = metadata or {}
-        self._file: BinaryIO | None = None
+        self._file: _Sink | None = None
+        self._complete = 0  # bytes of the file up to the end of the last complete chunk
         self._writer: Writer | None = None
         self._channels: dict[str, int] = {}
         self._last_flush = 0.0
@@ -77,12 +117,18 @@ class LogWriter:
         self.bytes = 0
 
     def __enter__(self) -> "LogWriter":
-        self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.LZ4)
-        self._writer.start(profile=PROFILE, library="commflock")
-        if self._metadata:
-            self._writer.add_metadata("run", {k: str(v) for k, v in self._metadata.items()})
-        self._file.flush()  # the header on disk at once: a log killed before its first chunk still reads
+        self._file = _Sink(self.path)
+        try:
+            self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.LZ4)  # type: ignore[arg-type]
+            self._writer.start(profile=PROFILE, library="commflock")
+            if self._metadata:
+                self._writer.add_metadata("run", {k: str(v) for k, v in self._metadata.items()})
+        except BaseException:
+            self.abandon()
+            raise
+        # the header is on disk at once (the sink has no buffer): a log killed before its
+        # first chunk still reads
+        self._complete = self._file.tell()
         self._last_flush = time.monotonic()
         return self
 
@@ -95,6 +141,7 @@ class LogWriter:
             channel = self._writer.register_channel(key, MESSAGE_ENCODING, 0)
             self._channels[key] = channel
         self._writer.add_message(channel, log_time_ns, payload, publish_time_ns, sequence=sequence & 0xFFFFFFFF)
+        self._complete = self._file.tell()  # type: ignore[union-attr]  # whole records only: a chunk that filled went out whole
         self.count += 1
         self.bytes += len(payload)
         now = time.monotonic()
@@ -105,12 +152,31 @@ class LogWriter:
         """Finish the current chunk and push it to the file."""
         if self._writer is not None and self._file is not None:
             self._writer.flush()
-            self._file.flush()
+            self._complete = self._file.tell()
             self._last_flush = time.monotonic()
 
-    def __exit__(self, *exc: object) -> None:
-        if self._writer is not None:
-            self._writer.finish()
+    def abandon(self) -> None:
+        """Close the file as it was after the last complete chunk, without its summary
+        section (after a failed write: the disk is full). A reader flags it truncated."""
+        if self._file is not None:
+            try:
+                self._file.truncate(self._complete)
+            except OSError:
+                pass
+            self._file.close()
+        self._writer = None
+        self._file = None
+
+    def __exit__(self, exc_type: object = None, exc: object = None, tb: object = None) -> None:
+        if isinstance(exc, OSError):  # a write failed (the disk is full): nothing more goes to the file
+            self.abandon()
+            return
+        try:
+            if self._writer is not None:
+                self._writer.finish()
+        except OSError:
+            self.abandon()
+            raise
         if self._file is not None:
             self._file.close()
         self._writer = None

@@ -7,10 +7,14 @@ import os
 import signal
 import sys
 
-__all__ = ["become_process", "die_with_parent", "pin_to_cpu", "process_title", "publish_stats", "run_cpus",
+__all__ = ["EXIT_DISK_FULL", "become_process", "die_with_parent", "pin_to_cpu", "process_title", "publish_stats", "run_cpus",
            "set_title"]
 
 PR_SET_PDEATHSIG = 1
+
+#: A child's exit status when the disk it writes to is full (EX_IOERR of sysexits.h): the
+#: orchestrator ends the run on it instead of running on unrecorded.
+EXIT_DISK_FULL = 74
 
 
 def _load_libc() -> ctypes.CDLL | None:

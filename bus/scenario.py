@@ -205,13 +205,17 @@ RESTART_POLICIES = ("never", "on-failure")
 
 @dataclass(frozen=True)
 class SupervisionSpec:
-    """Restart policy per role (``never`` or ``on-failure``) and the back-off [s]."""
+    """Restart policy per role (``never`` or ``on-failure``), the back-off [s] and the
+    restart limit: a process restarted ``max_restarts`` times within ``restart_window_s``
+    [s] that dies again ends the run."""
 
     agent: str = "never"
     world: str = "on-failure"
     radio: str = "on-failure"
     recorder: str = "never"
     backoff_s: float = 0.5
+    max_restarts: int = 3
+    restart_window_s: float = 30.0
 
     def policy(self, role: str) -> str:
         return getattr(self, role, "never")
@@ -552,6 +556,8 @@ def _supervision(f: _Fields) -> SupervisionSpec:
         radio=f.text("radio", "on-failure", choices=RESTART_POLICIES),
         recorder=f.text("recorder", "never", choices=RESTART_POLICIES),
         backoff_s=f.number("backoff_s", 0.5, lo=0.0),
+        max_restarts=f.integer("max_restarts", 3, lo=0, hi=1000),
+        restart_window_s=f.number("restart_window_s", 30.0, lo=0.0, strict_lo=True, hi=86400.0),
     )
     f.done()
     return spec

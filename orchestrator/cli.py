@@ -403,7 +403,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"{s['agents']['alive_at_end']}/{s['agents']['total']}; contacts agent-agent "
           f"{s['collisions']['agent_agent']}, agent-obstacle {s['collisions']['agent_obstacle']}; "
           f"goal reached by {s['goal']['reached']}; outputs in {out}")
-    return 130 if result.interrupted else 0
+    for line in result.not_written:
+        print(f"commflock: error: {line}: not written", file=sys.stderr)
+    ended = result.ended
+    if ended["reason"] not in ("completed", "interrupted"):
+        print(f"commflock: error: run {result.run} ended early ({ended['reason']}) after tick {ended['ticks_done']} "
+              f"of {ended['ticks_planned']}: {ended['detail']}", file=sys.stderr)
+    return result.exit_status
 
 
 def _id_list(text: str | None, n: int) -> tuple[int, ...]:
@@ -536,7 +542,7 @@ def _cmd_ps(args: argparse.Namespace) -> int:
     for info in runs:
         print(f"{info['run']}  router {', '.join(info['endpoints'])}  out {info['out_dir']}")
         for name, pid in sorted(info["pids"].items()):
-            print(f"    {name:12s} pid {pid}")
+            print(f"    {name:12s} pid {pid}" if pid is not None else f"    {name:12s} not running")
     return 0
 
 

@@ -48,3 +48,19 @@ class Paced:
 
     def step(self, state, obs):
         return state, Action("velocity", (self.speed, 0.0), mode="east")
+
+
+class BrokenAtStart:
+    """Raises as it is built: its agent process exits with status 1 before its token is up."""
+
+    name: ClassVar[str] = "broken-at-start"
+    needs_radio: ClassVar[bool] = False
+
+    def __init__(self, ctx):
+        raise RuntimeError("this behavior cannot start")
+
+    def initial_state(self):
+        return None
+
+    def step(self, state, obs):
+        return state, Action("velocity", (0.0, 0.0))

@@ -230,7 +230,7 @@ def run_sweep(runs: Sequence[SweepRun], out_dir: Path, *,
     """Run ``runs`` one after the other into ``out_dir/<label>/``; their rows and whether interrupted.
 
     A row holds the label, seed, swept values, ``status`` (``"ok"``, or ``"failed"``
-    with ``error`` when the run did not start or finish) and the figures of
+    with ``error`` when the run did not start or ended before its planned ticks) and the figures of
     :func:`commflock.orchestrator.experiments.reproductions.cars.car_figures` plus ``wall_time_s`` and
     ``agents_alive_at_end``. ``on_run(i, row)`` is called after each run.
     """
@@ -249,6 +249,12 @@ def run_sweep(runs: Sequence[SweepRun], out_dir: Path, *,
             if result.interrupted:
                 return rows, True
             s = result.summary
+            if result.exit_status != 0:  # ended early: its figures would describe a part of the run
+                row.update(status="failed", error=f"{s['ended']['reason']}: {s['ended']['detail']}")
+                rows.append(row)
+                if on_run is not None:
+                    on_run(i, row)
+                continue
             figures = car_figures(r.scenario, folder, s)
             # JSON has no inf: a run with nothing to measure (no regions, one agent) has None
             figures = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in figures.items()}

@@ -3,7 +3,12 @@
 The world's ``world/state`` messages carry every pose and the world's own contact
 counts; agents' ``status`` messages say what they did (each carries its command); ``events`` say what the
 orchestrator saw. Deriving the outputs from the log means a summary can never claim
-something the recording does not show.
+something the recording does not show. How the run ended (``ended``) is the exception:
+the orchestrator knows it, the log's last ``end`` event repeats it for ``summarize``.
+
+A run whose disk filled writes what it still can: ``trajectories.csv`` (removed again if
+it did not fit, so no half file remains) and then ``summary.json``, whose
+``ended.not_written`` names what is missing.
 """
 
 from __future__ import annotations
@@ -12,18 +17,21 @@ import csv
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
-from commflock.bus.errors import LogError, ScenarioError
+from commflock.bus.errors import CommflockError, LogError, ScenarioError
 from commflock.bus.log import LogContents, read_log
 import msgpack
 
 from commflock.bus.messages import BaseReceived, Event, MessageError, ProcessStats, Status, WorldState, decode, decode_as
 from commflock.bus.scenario import Scenario, scenario_from_dict
 
-__all__ = ["write_outputs", "rebuild_outputs", "summarize", "world_states"]
+__all__ = ["write_outputs", "rebuild_outputs", "summarize", "world_states", "EndOfRun"]
+
+#: ``ended`` from the ticks the log holds: the run's own account of how it ended.
+EndOfRun = Callable[[int], dict[str, Any]]
 
 
 def world_states(log: LogContents, run: str | None = None) -> list[WorldState]:
@@ -207,13 +215,28 @@ def _families(key_counts: dict[str, tuple[int, int]]) -> dict[str, int]:
 
 
 def write_outputs(scenario: Scenario, out_dir: Path, *, run: str, timings: dict[str, float],
-                  interrupted: bool) -> dict[str, Any]:
-    """Read ``out_dir/log.mcap``; write ``summary.json`` and ``trajectories.csv``; return the summary."""
-    log = read_log(out_dir / "log.mcap")
+                  interrupted: bool, ended: EndOfRun) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """Read ``out_dir/log.mcap``; write ``trajectories.csv`` and ``summary.json``.
+
+    ``ended`` gives the summary's ``ended`` from the number of ticks the log holds. A log
+    that cannot be read at all (its recorder died before writing it) gives a summary of
+    nothing recorded, with the reason in ``log.problem``.
+
+    Returns
+    -------
+    summary : dict
+        As written to ``summary.json``.
+    not_written : tuple of str
+        One line per output that could not be written (``path: reason``).
+    """
+    try:
+        log = read_log(out_dir / "log.mcap")
+    except LogError as exc:
+        log = LogContents(path=out_dir / "log.mcap", problem=str(exc))
     summary = summarize(scenario, log, run=run, timings=timings, interrupted=interrupted,
                         events_path=out_dir / "events.jsonl")
-    _write(out_dir, summary, log)
-    return summary
+    summary["ended"] = ended(summary["ticks"])
+    return summary, _write(out_dir, summary, log)
 
 
 def rebuild_outputs(log_path: Path, out_dir: Path | None = None) -> dict[str, Any]:
@@ -246,6 +269,7 @@ def rebuild_outputs(log_path: Path, out_dir: Path | None = None) -> dict[str, An
     out_dir = Path(out_dir) if out_dir is not None else Path(log_path).parent
     summary = summarize(scenario, log, run=run, timings=timings, interrupted=False,
                         events_path=Path(log_path).parent / "events.jsonl")
+    summary["ended"] = _ended_from_log(log, summary["ticks"], scenario.ticks)
     summary["rebuilt_from_log"] = {
         "log": str(log_path),
         "truncated": log.truncated,
@@ -255,15 +279,44 @@ def rebuild_outputs(log_path: Path, out_dir: Path | None = None) -> dict[str, An
                        "orchestrator cpu", "interrupted"],
     }
     out_dir.mkdir(parents=True, exist_ok=True)
-    _write(out_dir, summary, log)
+    not_written = _write(out_dir, summary, log)
+    if not_written:
+        raise CommflockError("; ".join(not_written))
     return summary
 
 
-def _write(out_dir: Path, summary: dict[str, Any], log: LogContents) -> None:
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    with open(out_dir / "trajectories.csv", "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(["t_s", "agent", "x", "y", "theta"])
-        for st in world_states(log):
-            for agent, (x, y, th) in zip(st.ids, st.poses):
-                writer.writerow([f"{st.t:.6f}", agent, repr(x), repr(y), repr(th)])
+def _ended_from_log(log: LogContents, ticks: int, planned: int) -> dict[str, Any]:
+    """``ended`` as the log's last ``end`` event tells it (none: the orchestrator died first)."""
+    end = next((e for e in reversed(_events(log)) if e.kind == "end" and e.target == "run"), None)
+    if end is None:
+        reason, detail = "unknown", "the log has no end event: its orchestrator did not stop it"
+    else:
+        reason = str(end.detail.get("reason", "interrupted" if end.detail.get("interrupted") else "completed"))
+        detail = end.detail.get("detail")
+    return {"reason": reason, "detail": detail, "ticks_done": ticks, "ticks_planned": planned}
+
+
+def _write(out_dir: Path, summary: dict[str, Any], log: LogContents) -> tuple[str, ...]:
+    """Write the trajectories, then the summary (which says what could not be written)."""
+    not_written, missing = [], []
+    path = out_dir / "trajectories.csv"
+    try:
+        with open(path, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["t_s", "agent", "x", "y", "theta"])
+            for st in world_states(log):
+                for agent, (x, y, th) in zip(st.ids, st.poses):
+                    writer.writerow([f"{st.t:.6f}", agent, repr(x), repr(y), repr(th)])
+    except OSError as exc:
+        path.unlink(missing_ok=True)  # no half file that looks like a whole one
+        not_written.append(f"{path}: {exc.strerror or exc}")
+        missing.append(path.name)
+    if missing and isinstance(summary.get("ended"), dict):
+        summary["ended"]["not_written"] = missing
+    path = out_dir / "summary.json"
+    try:
+        path.write_text(json.dumps(summary, indent=2) + "\n")
+    except OSError as exc:
+        path.unlink(missing_ok=True)
+        not_written.append(f"{path}: {exc.strerror or exc}")
+    return tuple(not_written)

@@ -1,13 +1,20 @@
 """Reaching a run that is going on, from another terminal.
 
 Each run writes a small file ``<state dir>/runs/<run>.json`` with its router endpoints
-and the pids of its processes while it runs (removed at the end); ``commflock
-kill|freeze|thaw|restart RUN TARGET`` reads it, connects to the run's router as a client
-and asks the orchestrator to apply the fault, so the fault is recorded like a planned one.
+and the current pid of each of its processes while it runs (rewritten after a restart,
+removed at the end); ``commflock kill|freeze|thaw|restart RUN TARGET`` reads it, connects
+to the run's router as a client and asks the orchestrator to apply the fault, so the
+fault is recorded like a planned one.
+
+A run's name is unique among the live runs of the machine: the run holds an exclusive
+``flock`` on ``<state dir>/runs/<run>.lock`` for its whole life (:class:`LiveRun`), so a
+second run asking for the same name is refused, and a run killed outright frees its name
+with its last file descriptor.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from pathlib import Path
@@ -20,26 +27,117 @@ from commflock.bus.messages import Control, encode
 from commflock.bus.scenario import FAULT_ACTIONS
 from commflock.bus.session import BLOCK, BusConfig, zenoh_config
 
-__all__ = ["state_dir", "register_run", "unregister_run", "find_run", "send_fault", "send_heading", "list_runs"]
+__all__ = ["state_dir", "LiveRun", "RunNameInUse", "StateDirError", "find_run", "send_fault", "send_heading",
+           "list_runs"]
+
+
+class StateDirError(CommflockError):
+    """The state folder (where live runs are listed) cannot be written."""
+
+    def __init__(self, path: Path, reason: str) -> None:
+        super().__init__(f"state folder {path} (set by $COMMFLOCK_STATE_DIR, default ~/.cache/commflock): "
+                         f"cannot write there: {reason}")
+
+
+class RunNameInUse(CommflockError):
+    """Another live run on this machine has the name asked for."""
+
+    def __init__(self, run: str, holder: dict) -> None:
+        who = f" (orchestrator pid {holder['orchestrator_pid']})" if "orchestrator_pid" in holder else ""
+        super().__init__(f"--run-name {run}: a live run of that name is on this machine{who}; "
+                         "choose another name, or stop that run first ('commflock ps' lists them)")
 
 
 def state_dir() -> Path:
-    """Where live runs are listed: ``$COMMFLOCK_STATE_DIR`` or ``~/.cache/commflock``."""
+    """Where live runs are listed: ``$COMMFLOCK_STATE_DIR`` or ``~/.cache/commflock``.
+
+    Raises
+    ------
+    StateDirError
+        If the folder cannot be created.
+    """
     base = os.environ.get("COMMFLOCK_STATE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "commflock")
     path = Path(base) / "runs"
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StateDirError(Path(base), exc.strerror or str(exc)) from None
     return path
 
 
-def register_run(run: str, endpoints: tuple[str, ...], out_dir: Path, pids: dict[str, int | None]) -> Path:
-    path = state_dir() / f"{run}.json"
-    path.write_text(json.dumps({"run": run, "endpoints": list(endpoints), "out_dir": str(out_dir),
-                                "orchestrator_pid": os.getpid(), "pids": pids}))
-    return path
+class LiveRun:
+    """A run's entry among the live runs: its name held, its endpoints and pids listed.
+
+    ``with LiveRun(run) as live:`` claims the name (raises :class:`RunNameInUse` if a live
+    run holds it, :class:`StateDirError` if the state folder cannot be written); then
+    :meth:`publish` (re)writes what ``commflock ps`` and ``kill`` read. Leaving the block
+    removes the entry and frees the name.
+    """
+
+    def __init__(self, run: str) -> None:
+        self.run = run
+        self.folder = state_dir()
+        self.info_path = self.folder / f"{run}.json"
+        self.lock_path = self.folder / f"{run}.lock"
+        self._fd: int | None = None
+
+    def __enter__(self) -> "LiveRun":
+        while True:
+            try:
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            except OSError as exc:
+                raise StateDirError(self.folder.parent, exc.strerror or str(exc)) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise RunNameInUse(self.run, _read_info(self.info_path)) from None
+            # The holder before us may have removed the file between our open and our lock:
+            # then we hold a lock on a name nobody can see, and must take the new file.
+            try:
+                same = os.stat(self.lock_path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                break
+            os.close(fd)
+        try:
+            self.publish((), None, {})
+        except BaseException:
+            self.__exit__()
+            raise
+        return self
+
+    def publish(self, endpoints: tuple[str, ...], out_dir: Path | None, pids: dict[str, int | None]) -> None:
+        """List the run with its router ``endpoints``, output folder and current ``pids``
+        (None: not running). Written whole and renamed into place, so a reader never sees
+        half of it."""
+        tmp = self.info_path.with_suffix(".json.tmp")
+        try:
+            tmp.write_text(json.dumps({"run": self.run, "endpoints": list(endpoints),
+                                       "out_dir": None if out_dir is None else str(out_dir),
+                                       "orchestrator_pid": os.getpid(), "pids": pids}))
+            os.replace(tmp, self.info_path)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise StateDirError(self.folder.parent, exc.strerror or str(exc)) from None
+
+    def __exit__(self, *exc: object) -> None:
+        if self._fd is None:
+            return
+        self.info_path.unlink(missing_ok=True)
+        self.lock_path.unlink(missing_ok=True)  # while still locked: see __enter__ for the other side
+        os.close(self._fd)
+        self._fd = None
 
 
-def unregister_run(run: str) -> None:
-    (state_dir() / f"{run}.json").unlink(missing_ok=True)
+def _read_info(path: Path) -> dict:
+    try:
+        info = json.loads(path.read_text())
+        return info if isinstance(info, dict) else {}
+    except (OSError, ValueError):
+        return {}
 
 
 def list_runs() -> list[dict]:
@@ -74,6 +172,8 @@ def find_run(run: str) -> dict:
 
 def _client(run: str) -> "zenoh.Session":
     info = find_run(run)
+    if not info.get("endpoints"):
+        raise CommflockError(f"run {run!r} is still opening its router; try again in a moment")
     conf = BusConfig(mode="client", connect=tuple(e.replace("0.0.0.0", "127.0.0.1") for e in info["endpoints"]))
     return zenoh.open(zenoh_config(conf))
 

@@ -8,11 +8,16 @@ counted, never silent (as rosbag2 does): a gap in a publisher's ``seq`` is a mes
 lost in transport; a payload the recorder could not queue or write is lost
 in the recorder. Both counts go into the log's last ``events`` message and are read back
 by the summary.
+
+A full disk ends the recorder at once: the log is cut back to its last complete chunk
+and the process exits with :data:`commflock.bus.proc.EXIT_DISK_FULL`, on which the
+orchestrator ends the run (a run that went on unrecorded would report nothing true).
 """
 
 from __future__ import annotations
 
 import queue
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -23,8 +28,9 @@ import zenoh
 from commflock.bus import keys
 from commflock.bus.log import LogWriter
 from commflock.bus.messages import Event, encode
-from commflock.bus.proc import become_process
+from commflock.bus.proc import EXIT_DISK_FULL, become_process
 from commflock.bus.session import BusConfig, zenoh_config
+from commflock.orchestrator.runtime.out_folder import is_disk_full
 
 __all__ = ["main", "SequenceTracker", "payload_times", "checked_times"]
 
@@ -106,49 +112,82 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
     # SimpleQueue: C-implemented, no Python-level lock or wake-up per message
     pending: "queue.SimpleQueue[tuple[str, bytes, int]]" = queue.SimpleQueue()
     dropped = [0]
-    stop_key = keys.control(run)
-
-    def on_sample(sample: zenoh.Sample) -> None:
-        if pending.qsize() >= QUEUE_LIMIT:  # a writer that cannot keep up: count, never grow unbounded
-            dropped[0] += 1
-            return
-        pending.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
-
     seqs = SequenceTracker()
-    stopping = False
-    with zenoh.open(zenoh_config(bus)) as session, LogWriter(Path(out_path), metadata=metadata) as log:
-        sub = session.declare_subscriber(keys.all_keys(run), on_sample)
-        token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
-        stop_seen_at = None
+    with zenoh.open(zenoh_config(bus)) as session:
         try:
-            idle_since = time.monotonic()
-            while True:
-                if pending.empty():
-                    if time.monotonic() - idle_since >= 0.2:
-                        log.flush()
-                        if stopping:
-                            break
-                        idle_since = time.monotonic()
-                    time.sleep(DRAIN_EVERY_S)
-                    continue
+            with LogWriter(Path(out_path), metadata=metadata) as log:
+                _record(run, session, log, pending, seqs, dropped, dt_s)
+        except OSError as exc:
+            if not is_disk_full(exc):
+                raise
+            print(f"commflock recorder: {out_path}: {exc.strerror}; the log ends at its last complete chunk",
+                  file=sys.stderr, flush=True)
+            raise SystemExit(EXIT_DISK_FULL) from None
+
+
+def _record(run: str, session: zenoh.Session, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
+            seqs: SequenceTracker, dropped: list[int], dt_s: float) -> None:
+    """Record until ``stop-recorder``, then write the final counts.
+
+    An ``OSError`` of the log (its disk is full) propagates at once and nothing more is
+    written; any other end (SIGTERM's ``SystemExit`` included) still writes the counts.
+    """
+    sub = session.declare_subscriber(keys.all_keys(run), lambda sample: _queue(sample, pending, dropped))
+    token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
+    try:
+        try:
+            _drain(keys.control(run), log, pending, seqs, dt_s)
+        except OSError:
+            raise
+        except BaseException:
+            _final_counts(run, log, pending, seqs, dropped)
+            raise
+        _final_counts(run, log, pending, seqs, dropped)
+    finally:
+        sub.undeclare()
+        token.undeclare()
+
+
+def _drain(stop_key: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
+           seqs: SequenceTracker, dt_s: float) -> None:
+    stopping = False
+    stop_seen_at = None
+    idle_since = time.monotonic()
+    while True:
+        if pending.empty():
+            if time.monotonic() - idle_since >= 0.2:
+                log.flush()
+                if stopping:
+                    return
                 idle_since = time.monotonic()
-                while not pending.empty():
-                    key, payload, wall_ns = pending.get_nowait()
-                    seq, k, t_ns = payload_times(payload)
-                    if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
-                        t_ns = int(round(k * dt_s * 1e9))
-                    if seq >= 0:
-                        seqs.see(key, seq)
-                    log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
-                    if key == stop_key and b"stop-recorder" in payload:
-                        stopping = True
-                        stop_seen_at = time.monotonic()
-                if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
-                    break
-        finally:
-            sub.undeclare()
-            final = Event(seq=0, wall_s=0.0, k=-1, kind="recorder_stats", target="recorder",
-                          detail={"lost_in_transport": seqs.lost, "lost_in_recorder": dropped[0] + pending.qsize(),
-                                  "recorded": log.count, "recorder_cpu_s": time.process_time()})
-            log.write(keys.events(run), encode(final), log_time_ns=time.time_ns(), publish_time_ns=0)
-            token.undeclare()
+            time.sleep(DRAIN_EVERY_S)
+            continue
+        idle_since = time.monotonic()
+        while not pending.empty():
+            key, payload, wall_ns = pending.get_nowait()
+            seq, k, t_ns = payload_times(payload)
+            if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
+                t_ns = int(round(k * dt_s * 1e9))
+            if seq >= 0:
+                seqs.see(key, seq)
+            log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
+            if key == stop_key and b"stop-recorder" in payload:
+                stopping = True
+                stop_seen_at = time.monotonic()
+        if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
+            return
+
+
+def _final_counts(run: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
+                  seqs: SequenceTracker, dropped: list[int]) -> None:
+    final = Event(seq=0, wall_s=0.0, k=-1, kind="recorder_stats", target="recorder",
+                  detail={"lost_in_transport": seqs.lost, "lost_in_recorder": dropped[0] + pending.qsize(),
+                          "recorded": log.count, "recorder_cpu_s": time.process_time()})
+    log.write(keys.events(run), encode(final), log_time_ns=time.time_ns(), publish_time_ns=0)
+
+
+def _queue(sample: zenoh.Sample, pending: "queue.SimpleQueue[tuple[str, bytes, int]]", dropped: list[int]) -> None:
+    if pending.qsize() >= QUEUE_LIMIT:  # a writer that cannot keep up: count, never grow unbounded
+        dropped[0] += 1
+        return
+    pending.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))

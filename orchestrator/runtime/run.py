@@ -8,6 +8,14 @@ their detection delay, faults, the end), shows progress, and when the world has
 finished (or on Ctrl-C / SIGTERM) stops the agents, then the recorder, and computes
 ``summary.json`` and ``trajectories.csv`` from the log itself, so the summary can never
 disagree with what was recorded.
+
+Before anything starts, the run holds its output folder (locked, with room kept for the
+summary: :mod:`commflock.orchestrator.runtime.out_folder`) and its name among the live
+runs (:class:`commflock.orchestrator.runtime.live.LiveRun`); either refused ends the call
+with one line and nothing written. A run that cannot go on (a child that exits while it
+launches, a restart limit, a full disk) ends at once; every run's ``summary.json`` says
+how it ended in ``ended`` (:data:`END_REASONS`), and :attr:`RunResult.exit_status` is 0
+only for a run that completed its planned ticks.
 """
 
 from __future__ import annotations
@@ -34,10 +42,21 @@ from commflock.bus.session import (BLOCK, LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, B
                          zenoh_config)
 from commflock.orchestrator.runtime.faults import resolve_faults
 from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
-from commflock.orchestrator.runtime.live import register_run, unregister_run
-from commflock.orchestrator.runtime.supervisor import Supervisor
+from commflock.orchestrator.runtime.live import LiveRun, RunNameInUse, StateDirError
+from commflock.orchestrator.runtime.out_folder import OutputFolder, is_disk_full
+from commflock.orchestrator.runtime.supervisor import Supervisor, describe_exit
 
-__all__ = ["RunOptions", "RunResult", "Run", "run_scenario", "command_started", "open_router"]
+__all__ = ["RunOptions", "RunResult", "Run", "run_scenario", "command_started", "open_router", "END_REASONS",
+           "EXIT_FAILED", "EXIT_INTERRUPTED"]
+
+#: What ``summary.json``'s ``ended.reason`` may say. Only ``completed`` is a success.
+END_REASONS = ("completed", "interrupted", "world exited early", "world died", "restart limit",
+               "child failed at launch", "launch timeout", "disk full", "output error")
+
+#: Exit status of a run that ended early (not completed, not interrupted).
+EXIT_FAILED = 1
+#: Exit status of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT, as shells report it).
+EXIT_INTERRUPTED = 130
 
 
 @dataclass(frozen=True)
@@ -64,10 +83,24 @@ class RunOptions:
 
 @dataclass
 class RunResult:
+    """What a run left: its name, folder, summary (``summary["ended"]`` says how it ended)
+    and the outputs it could not write (a full disk)."""
+
     run: str
     out_dir: Path
     summary: dict[str, Any]
     interrupted: bool = False
+    not_written: tuple[str, ...] = ()
+
+    @property
+    def ended(self) -> dict[str, Any]:
+        return self.summary["ended"]
+
+    @property
+    def exit_status(self) -> int:
+        """0 for a completed run, :data:`EXIT_INTERRUPTED` after a stop signal, else :data:`EXIT_FAILED`."""
+        reason = self.ended["reason"]
+        return 0 if reason == "completed" else EXIT_INTERRUPTED if reason == "interrupted" else EXIT_FAILED
 
 
 class _Progress:
@@ -153,7 +186,6 @@ class Run:
         self.scenario = scenario
         self.options = options
         self.out_dir = Path(options.out_dir)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
         self.run = _run_name(scenario, options.run_name)
         self.scenario_dict = scenario.to_dict()
         self.plan = resolve_faults(scenario)
@@ -167,10 +199,45 @@ class Run:
         self.launcher = Launcher(self.run, on_exit=lambda child: self.supervisor.on_exit(child))
         self.supervisor = Supervisor(scenario, self.launcher, events=None, t_start=self.t_start, plan=list(self.plan),
                                      world_restore=self.last_state, measure_pss=options.measure_pss)
-        self.progress = _Progress(scenario, options.quiet)
+        self.progress: _Progress | None = None
+        self.live: LiveRun | None = None
+        self.listen: tuple[str, ...] = ()  # the router's endpoints, once open
+        self.listed_pids: dict[str, int | None] = {}
+        self.disk_full: str | None = None  # what the orchestrator itself could not write, if its disk filled
+        self.launched = False  # every process up, the world's token included
+        self.ending: tuple[str, str | None] = ("completed", None)
 
     def execute(self) -> RunResult:
-        """All the phases; the outputs are written even after a Ctrl-C or SIGTERM."""
+        """All the phases; the outputs are written even after a Ctrl-C or SIGTERM.
+
+        Raises
+        ------
+        OutputInUse, OutputNotWritable, RunNameInUse, StateDirError
+            Before anything started or was written.
+        """
+        with contextlib.ExitStack() as claims:
+            self.live = self._claim_name()
+            claims.push(self.live.__exit__)
+            out = claims.enter_context(OutputFolder(self.out_dir, self.run))
+            self._execute()
+            out.free_reserve()
+            return self.write_outputs()
+
+    def _claim_name(self) -> LiveRun:
+        """This run's name among the live runs, held (entered); a generated name that is
+        taken is drawn again, a name the user gave is refused."""
+        for _ in range(8):
+            try:
+                return LiveRun(self.run).__enter__()
+            except RunNameInUse:
+                if self.options.run_name:
+                    raise
+                self.run = _run_name(self.scenario, None)
+        raise RunNameInUse(self.run, {})
+
+    def _execute(self) -> None:
+        self.launcher.run = self.run  # perhaps drawn again by _claim_name
+        self.progress = _Progress(self.scenario, self.options.quiet)
         old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             with self.open_bus() as bus:
@@ -180,17 +247,32 @@ class Run:
             self.timings["wall_s"] = time.monotonic() - self.progress.wall0
             self.timings["orchestrator_cpu_s"] = time.process_time() - self.cpu_start
         finally:
-            unregister_run(self.run)
             self.progress.close(self.alive_at_end if self.alive_at_end is not None
                                 else self.supervisor.count_present("agent"))
             self.launcher.stop_all(timeout_s=2.0)
             for s, h in old_handlers.items():
                 signal.signal(s, h)
-        return self.write_outputs()
 
     def _on_signal(self, signum: int, frame: object) -> None:
         self.interrupted = True
         self.supervisor.request_stop()
+
+    def _list_pids(self) -> None:
+        """Keep ``commflock ps`` true: the current pid of every process (None: not running)."""
+        pids = {name: child.process.pid if child.alive() else None  # type: ignore[union-attr]
+                for name, child in self.launcher.children.items()}
+        if self.live is not None and pids != self.listed_pids:
+            self.listed_pids = pids
+            try:
+                self.live.publish(self.listen, self.out_dir, pids)
+            except StateDirError as exc:  # checked before the launch; the run matters more than its listing
+                print(f"commflock: warning: {exc}; 'commflock ps' shows an older list", file=sys.stderr, flush=True)
+
+    def _on_events_error(self, exc: OSError, path: Path) -> None:
+        """``events.jsonl`` could not be written: a full disk ends the run."""
+        self.disk_full = f"{path}: {exc.strerror or exc}"
+        reason = "disk full" if is_disk_full(exc) else "output error"
+        self.supervisor.fail(reason, f"{path}: {exc.strerror or exc}")
 
     # -- phase 1: the bus ---------------------------------------------------------------
     @contextlib.contextmanager
@@ -202,7 +284,7 @@ class Run:
         self.timings["agent_transport"] = "low-latency" if fast_agents else "ordinary"
         run = self.run
         with session, contextlib.ExitStack() as stack:
-            events = _EventPublisher(session, run, self.t_start, self.out_dir)
+            events = _EventPublisher(session, run, self.t_start, self.out_dir, on_error=self._on_events_error)
             self.supervisor.events = events
             stack.callback(events.close)
             stack.enter_context(session.liveliness().declare_subscriber(keys.alive_all(run), self.supervisor.on_token,
@@ -213,6 +295,8 @@ class Run:
             control = stack.enter_context(session.declare_publisher(keys.control(run), congestion_control=BLOCK))
             self.supervisor.resume = lambda k, dead: control.put(encode(Control(
                 seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}")))
+            self.listen = listen
+            self._list_pids()
             yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events, control)
 
     def _on_clock(self, sample: zenoh.Sample) -> None:
@@ -249,8 +333,19 @@ class Run:
 
     # -- phase 2: launch ----------------------------------------------------------------
     def launch(self, bus: "_Bus") -> None:
-        """Recorder, agents and radio; once their tokens are up, the world."""
+        """Recorder, agents and radio; once their tokens are up, the world; once its token is up, done.
+
+        Any child that exits meanwhile ends the run (:meth:`Supervisor.on_exit`), as does
+        a stop; then nothing more is started.
+        """
+        self.launched = self._launch(bus)
+        with self.supervisor.cond:
+            self.supervisor.launching = False
+        self._list_pids()
+
+    def _launch(self, bus: "_Bus") -> bool:
         scenario, options, run, launcher = self.scenario, self.options, self.run, self.launcher
+        supervisor = self.supervisor
         recorder = launcher.add(Child("recorder", 0, "commflock.orchestrator.runtime.recorder:main",
                                       (run, str(self.out_dir / "log.mcap"), bus.client),
                                       {"dt_s": scenario.dt_s,
@@ -261,6 +356,8 @@ class Run:
         agents = []
         cpus = run_cpus() if options.pin_agents else []
         for i in range(scenario.agent_count):
+            if supervisor.ending():
+                return False
             if i in options.remote_agents:
                 continue  # joins from elsewhere with 'commflock agent'
             # Round-robin over our CPUs (commflock.bus.proc.pin_to_cpu says why); a restart keeps it.
@@ -269,37 +366,47 @@ class Run:
                                        (run, i, self.scenario_dict, bus.agents), pin))
             launcher.start(child)
             agents.append(child)
-        if scenario.radio.enabled:
+        if scenario.radio.enabled and not supervisor.ending():
             launcher.start(launcher.add(Child("radio", 0, "commflock.radio.process:main",
                                               (run, self.scenario_dict, bus.client))))
         for child in launcher.children.values():
-            if child.pid is None:
-                raise RuntimeError(f"{child.name} could not be started: {child.process.problem}")  # type: ignore[union-attr]
+            child.pid  # the fork server's answer (a failed fork ends the run through on_exit)
         self.timings["spawn_s"] = time.monotonic() - self.t_start  # every process forked
+        self._list_pids()
         if options.remote_agents and not options.quiet:
             print(f"run {run}: waiting for remote agents {list(options.remote_agents)} on "
                   f"{', '.join(bus.listen)}", file=sys.stderr, flush=True)
         # The recorder comes up while the agents do; the world, which publishes first,
         # starts only when both are there, so nothing goes out unrecorded.
-        supervisor = self.supervisor
-        if not supervisor.wait_present(["recorder/0"], options.launch_timeout_s):
-            raise RuntimeError("the recorder did not come up")
+        if not self._wait_up(["recorder/0"]):
+            return False
         supervisor.wait_present([c.name for c in agents] + [f"agent/{i}" for i in options.remote_agents],
-                                options.launch_timeout_s)
+                                options.launch_timeout_s)  # one that never comes is braked by the world
+        if supervisor.ending():
+            return False
         self.timings["launch_s"] = time.monotonic() - (self.t_start if options.started_at is None
                                                        else options.started_at)
         bus.events.put("launch", "recorder/0", pid=recorder.pid)
         for child in agents:
             bus.events.put("launch", child.name, pid=child.pid)
         if scenario.radio.enabled:
-            supervisor.wait_present(["radio/0"], options.launch_timeout_s)
+            if not self._wait_up(["radio/0"]):
+                return False
             bus.events.put("launch", "radio/0", pid=launcher.children["radio/0"].pid)
         barriers = tuple(sorted({f.tick for f in self.plan})) if scenario.mode == "lockstep" else ()
         world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, self.scenario_dict, bus.client),
                                    {"barriers": barriers}))
         launcher.start(world)
         bus.events.put("launch", "world/0", pid=world.pid)
-        register_run(run, bus.listen, self.out_dir, {n: c.pid for n, c in launcher.children.items()})
+        return self._wait_up(["world/0"])
+
+    def _wait_up(self, names: list[str]) -> bool:
+        """Wait for the tokens of ``names``; False if the run is ending (a timeout ends it)."""
+        if self.supervisor.wait_present(names, self.options.launch_timeout_s):
+            return True
+        self.supervisor.fail("launch timeout", f"{', '.join(names)} did not come up in "
+                                               f"{self.options.launch_timeout_s:g} s")
+        return False
 
     # -- phase 3: supervise -------------------------------------------------------------
     def supervise(self) -> None:
@@ -310,6 +417,7 @@ class Run:
             self.supervisor.step(refresh)
             self.progress.k = self.supervisor.k
             self.progress.update(self.supervisor.count_present("agent"))
+            self._list_pids()
 
     # -- phase 4: stop ------------------------------------------------------------------
     def stop(self, bus: "_Bus") -> None:
@@ -324,22 +432,56 @@ class Run:
             self.timings["agents_pss_mb"] = supervisor.pss_mb
         for record in supervisor.summary():
             bus.events.put("fault_summary", record.pop("target"), **record)
-        bus.events.put("end", "run", interrupted=self.interrupted, k=supervisor.k)
-        bus.control.put(encode(Control(seq=0, command="stop")))
-        launcher.join([c for c in launcher.children.values() if c.role != "recorder"], 5.0)
-        launcher.stop_all(timeout_s=5.0, roles=("world", "agent", "radio"))
-        bus.control.put(encode(Control(seq=1, command="stop-recorder")))
-        launcher.join([launcher.children["recorder/0"]], 15.0)
+        self.ending = self._how_it_ended()
+        bus.events.put("end", "run", interrupted=self.interrupted, k=supervisor.k, reason=self.ending[0],
+                       detail=self.ending[1])
+        if self.launched:
+            bus.control.put(encode(Control(seq=0, command="stop")))
+            launcher.join([c for c in launcher.children.values() if c.role != "recorder"], 5.0)
+            launcher.stop_all(timeout_s=5.0, roles=("world", "agent", "radio"))
+        else:  # some may not listen to 'stop' yet: SIGTERM, which each turns into a clean exit
+            launcher.stop_all(timeout_s=2.0, roles=("world", "agent", "radio"))
+        if self.launched or supervisor.present("recorder/0"):
+            bus.control.put(encode(Control(seq=1, command="stop-recorder")))
+            launcher.join([launcher.children["recorder/0"]], 15.0)
         launcher.stop_all(timeout_s=5.0)
+
+    def _how_it_ended(self) -> tuple[str, str | None]:
+        """(reason, one line or None) for ``summary.json``'s ``ended``."""
+        supervisor, k, planned = self.supervisor, self.supervisor.k, self.scenario.ticks
+        if supervisor.failure is not None:
+            return supervisor.failure.reason, supervisor.failure.detail
+        if self.interrupted:
+            return "interrupted", f"stopped by a signal at tick {k} of {planned}"
+        if self.disk_full is not None:
+            return "disk full", self.disk_full
+        if k >= planned:
+            return "completed", None
+        world = self.launcher.children.get("world/0")
+        exitcode = world.process.exitcode if world is not None and world.process is not None else None
+        if exitcode == 0:
+            return "world exited early", f"world/0 exited with status 0 at tick {k} of {planned}"
+        return "world died", (f"world/0 {describe_exit(exitcode)} at tick {k} of {planned} and its restart "
+                              f"policy is '{self.scenario.supervision.world}'")
 
     # -- phase 5: outputs ---------------------------------------------------------------
     def write_outputs(self) -> RunResult:
         """``summary.json`` and ``trajectories.csv``, computed from the log itself."""
         from commflock.orchestrator.logs.summary import write_outputs  # scipy and the log reader: not before the launch
 
-        summary = write_outputs(self.scenario, self.out_dir, run=self.run, timings=self.timings,
-                                interrupted=self.interrupted)
-        return RunResult(run=self.run, out_dir=self.out_dir, summary=summary, interrupted=self.interrupted)
+        summary, not_written = write_outputs(self.scenario, self.out_dir, run=self.run, timings=self.timings,
+                                             interrupted=self.interrupted, ended=self._ended)
+        return RunResult(run=self.run, out_dir=self.out_dir, summary=summary, interrupted=self.interrupted,
+                         not_written=not_written)
+
+    def _ended(self, ticks_logged: int) -> dict[str, Any]:
+        """``ended``: the reason, and the ticks done (the clock's count or the log's, the
+        larger: the world's last clock may reach the orchestrator after its exit does)."""
+        reason, detail = self.ending
+        done, planned = max(self.supervisor.k, ticks_logged), self.scenario.ticks
+        if reason == "world exited early" and done >= planned:
+            reason, detail = "completed", None
+        return {"reason": reason, "detail": detail, "ticks_done": done, "ticks_planned": planned}
 
 
 @dataclass(frozen=True)
@@ -399,23 +541,41 @@ class _EventPublisher:
     """Publishes ``events`` and appends each to ``events.jsonl`` beside the log.
 
     The file is the orchestrator's own record: it survives a dead recorder, and the
-    summary lists faults from it (see orchestrator/logs/summary.py).
+    summary lists faults from it (see orchestrator/logs/summary.py). A write that fails
+    (a full disk) is reported once to ``on_error`` and the file is written no more; the
+    events still go out on the bus.
     """
 
-    def __init__(self, session: zenoh.Session, run: str, t0: float, out_dir: Path) -> None:
+    def __init__(self, session: zenoh.Session, run: str, t0: float, out_dir: Path,
+                 on_error: Callable[[OSError, Path], None]) -> None:
         self.pub = session.declare_publisher(keys.events(run), congestion_control=BLOCK)
         self.t0 = t0
         self.seq = 0
         self.k = 0
-        self.file = open(out_dir / "events.jsonl", "w", buffering=1)
+        self.path = out_dir / "events.jsonl"
+        self.on_error = on_error
+        self.file: Any = open(self.path, "w", buffering=1)
 
     def put(self, kind: str, target: str, **detail: Any) -> None:
         clean = {k: (v if isinstance(v, (bool, str)) or v is None else float(v)) for k, v in detail.items()}
         event = Event(seq=self.seq, wall_s=time.monotonic() - self.t0, k=self.k, kind=kind, target=target,
                       detail=clean)
         self.pub.put(encode(event))
-        self.file.write(json.dumps({"wall_ns": time.time_ns(), **event.to_wire()}) + "\n")
         self.seq += 1
+        if self.file is not None:
+            try:
+                self.file.write(json.dumps({"wall_ns": time.time_ns(), **event.to_wire()}) + "\n")
+            except OSError as exc:
+                self._drop_file()
+                self.on_error(exc, self.path)
+
+    def _drop_file(self) -> None:
+        try:
+            self.file.close()
+        except OSError:
+            pass
+        self.file = None
 
     def close(self) -> None:
-        self.file.close()
+        if self.file is not None:
+            self._drop_file()

@@ -13,6 +13,11 @@ acts when something came in or a deadline fell due:
 - processes are restarted by their role's policy after the back-off;
 - the memory of the run's processes is sampled once a second.
 
+Some things end the run instead (:attr:`Supervisor.failure`): any child that exits while
+the run is launching; a process that dies again after ``max_restarts`` restarts within
+``restart_window_s`` (``[supervision]``; only restarts after an unplanned death count, not
+the faults a scenario or ``commflock kill`` asked for); a recorder that found its disk full.
+
 If the world dies it is restarted from the last ``world/state`` it published and the run
 goes on from that tick: the state carries every pose, velocity and the world's counts,
 and the agents keep nothing of the world's but what they sense, so nothing else needs
@@ -31,11 +36,12 @@ import psutil
 import zenoh
 
 from commflock.bus import keys
+from commflock.bus.proc import EXIT_DISK_FULL
 from commflock.bus.scenario import Scenario
 from commflock.orchestrator.runtime.faults import SIGNALS, PlannedFault
 from commflock.orchestrator.runtime.launcher import Child, Launcher
 
-__all__ = ["Supervisor", "FaultRecord", "EXIT_GRACE_S", "MEMORY_PERIOD_S"]
+__all__ = ["Supervisor", "FaultRecord", "Failure", "describe_exit", "EXIT_GRACE_S", "MEMORY_PERIOD_S"]
 
 #: How long a process whose token has vanished may take to exit before it counts as dead
 #: [s]. A world that has run its last tick undeclares its token and then closes its
@@ -71,6 +77,27 @@ class FaultRecord:
         }
 
 
+@dataclass(frozen=True)
+class Failure:
+    """Why the run must end now: a reason (``summary.json``'s ``ended.reason``) and one
+    line naming the process."""
+
+    reason: str
+    detail: str
+
+
+def describe_exit(exitcode: int | None) -> str:
+    """``exited with status 1``, ``was killed by SIGKILL``, or ``could not be started``."""
+    if exitcode is None:
+        return "could not be started"
+    if exitcode < 0:
+        try:
+            return f"was killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"was killed by signal {-exitcode}"
+    return f"exited with status {exitcode}"
+
+
 @dataclass
 class _Vanished:
     """A process whose token went: when, until when it may still exit, which instance."""
@@ -85,9 +112,10 @@ class Supervisor:
     """The supervision state of one run (see module docstring).
 
     Inputs, callable from any thread: :meth:`on_token` / :meth:`token_changed`,
-    :meth:`on_clock`, :meth:`on_exit`, :meth:`request_fault`, :meth:`request_stop`.
-    The orchestrator's thread calls :meth:`wait_present` while launching, then
-    :meth:`step` until :meth:`finished`, then :meth:`settle` as it stops.
+    :meth:`on_clock`, :meth:`on_exit`, :meth:`request_fault`, :meth:`request_stop`,
+    :meth:`fail`. The orchestrator's thread calls :meth:`wait_present` while launching
+    (``launching`` true: any exit is a failure), then :meth:`step` until :meth:`finished`,
+    then :meth:`settle` as it stops.
     """
 
     scenario: Scenario
@@ -103,6 +131,8 @@ class Supervisor:
     restarts_due: dict[str, float] = field(default_factory=dict)
     stopping: bool = False
     stop_requested: bool = False
+    launching: bool = True
+    failure: Failure | None = None
     peak_memory_mb: float = 0.0
     pss_mb: float | None = None
     cond: threading.Condition = field(default_factory=threading.Condition)
@@ -113,6 +143,7 @@ class Supervisor:
     _next_memory: float = 0.0
     _open_faults: dict[str, FaultRecord] = field(default_factory=dict)
     _vanished: dict[str, _Vanished] = field(default_factory=dict)
+    _restarted_at: dict[str, list[float]] = field(default_factory=dict)  # unplanned restarts, per process
 
     # -- inputs (any thread) ------------------------------------------------------------
     def on_token(self, sample: zenoh.Sample) -> None:
@@ -138,9 +169,25 @@ class Supervisor:
                 self.cond.notify_all()
 
     def on_exit(self, child: Child) -> None:
-        """A child's exit code is known (the fork server's reader thread)."""
+        """A child's exit code is known (the fork server's reader thread).
+
+        While launching, any exit ends the run; so does a full disk at any time.
+        """
+        exitcode = child.process.exitcode if child.process is not None else None
+        if self.launching:
+            self.fail("child failed at launch", f"{child.name} {describe_exit(exitcode)} during launch")
+        elif exitcode == EXIT_DISK_FULL:
+            self.fail("disk full", f"{child.name} {describe_exit(exitcode)}: no space left on the disk it writes to")
         with self.cond:
             self._exited = True
+            self.cond.notify_all()
+
+    def fail(self, reason: str, detail: str) -> None:
+        """End the run at the next step, for ``reason`` (the first failure is kept; none
+        after a stop was asked for or while stopping)."""
+        with self.cond:
+            if self.failure is None and not self.stop_requested and not self.stopping:
+                self.failure = Failure(reason, detail)
             self.cond.notify_all()
 
     def request_fault(self, action: str, target: str) -> None:
@@ -165,15 +212,21 @@ class Supervisor:
             return sum(1 for n, p in self._present.items() if p and n.startswith(role + "/"))
 
     def wait_present(self, names: list[str], timeout_s: float) -> bool:
-        """Wait until every token in ``names`` is present [s]; False on timeout or a stop."""
+        """Wait until every token in ``names`` is present [s]; False on timeout, a stop or a failure."""
         with self.cond:
             return self.cond.wait_for(
-                lambda: self.stop_requested or all(self._present.get(n, False) for n in names),
-                timeout_s) and not self.stop_requested
+                lambda: self.ending() or all(self._present.get(n, False) for n in names),
+                timeout_s) and not self.ending()
+
+    def ending(self) -> bool:
+        """A stop was asked for or a failure ends the run."""
+        with self.cond:
+            return self.stop_requested or self.failure is not None
 
     def finished(self) -> bool:
-        """A stop was asked for, or the world is done: finished, or dead for good."""
-        if self.stop_requested:
+        """A stop was asked for, a failure ends the run, or the world is done: finished,
+        or dead for good."""
+        if self.ending():
             return True
         world = self.launcher.children.get("world/0")
         if world is None or world.process is None or not world.process.join(0):
@@ -215,7 +268,7 @@ class Supervisor:
         self._take_changes()
 
     def _has_work(self) -> bool:
-        return (self.stop_requested or self._exited or bool(self._changes) or bool(self._live)
+        return (self.stop_requested or self.failure is not None or self._exited or bool(self._changes) or bool(self._live)
                 or bool(self.plan and self.plan[0].tick <= self.k))
 
     def _until_next_deadline(self, now: float) -> float:
@@ -331,7 +384,22 @@ class Supervisor:
                 continue  # (a process restarted meanwhile, by a fault's barrier, is not restarted again)
             if (self.scenario.supervision.policy(child.role) == "on-failure" and not frozen
                     and name not in self.restarts_due):
+                if record is None and not self._may_restart(name, now, exitcode):
+                    continue
                 self.restarts_due[name] = now + self.scenario.supervision.backoff_s
+
+    def _may_restart(self, name: str, now: float, exitcode: int | None) -> bool:
+        """Count an unplanned restart of ``name``; past the limit, fail the run instead."""
+        sup = self.scenario.supervision
+        recent = [t for t in self._restarted_at.get(name, []) if now - t < sup.restart_window_s]
+        if len(recent) >= sup.max_restarts:
+            how = describe_exit(exitcode) if exitcode is not None else "died"
+            self.fail("restart limit", f"{name} {how} after {len(recent)} restart(s) within "
+                                       f"{sup.restart_window_s:g} s, the limit of [supervision] max_restarts = "
+                                       f"{sup.max_restarts} in restart_window_s = {sup.restart_window_s:g}")
+            return False
+        self._restarted_at[name] = [*recent, now]
+        return True
 
     def _appeared(self, name: str, when: float) -> None:
         record = self._open_faults.get(name)
