@@ -6,7 +6,7 @@ simulated time of its tick (``publish_time``), both integer nanoseconds. The wri
 finishes a chunk and flushes the file at least every ``flush_every_s`` seconds, so a
 SIGKILL of the recorder loses at most that much. A writer whose disk is full
 (:meth:`LogWriter.write` or :meth:`LogWriter.flush` raised ``OSError``) is
-:meth:`LogWriter.abandon`\ ed: the file is cut back to its last complete chunk, which also
+abandoned (:meth:`LogWriter.abandon`): the file is cut back to its last complete chunk, which also
 gives back the room the partial one took.
 
 Reading: :func:`read_log` streams the records, so a file cut short by a crash is read up

@@ -295,8 +295,10 @@ class Supervisor:
             if fault.action in ("kill", "term"):
                 self._wait_token(fault.target, False, deadline)
             elif fault.action == "restart":
-                self._take_changes()
+                # the old instance's death is told before the new one starts: told after,
+                # it would be taken for the new instance's and waited for
                 self._wait_token(fault.target, False, deadline)
+                self._take_changes()
                 self._restart(fault.target)
                 self.restarts_due.pop(fault.target, None)
                 self._wait_token(fault.target, True, deadline)
