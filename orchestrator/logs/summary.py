@@ -91,6 +91,12 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         events = _events_file(events_path) + recorder_events
     n = scenario.agent_count
     last = states[-1] if states else None
+    # Alive at the end: as the world saw it at the tick the orchestrator ended the run. A
+    # world stopped mid-run may publish one more tick after the agents stopped (and their
+    # tokens went), which would count them dead.
+    end = next((e for e in reversed(events) if e.kind == "end" and e.target == "run"), None)
+    at_end = [st for st in states if end is None or st.k <= end.k]
+    alive_state = at_end[-1] if at_end else last
     ticks = last.k if last else 0
     sim_time = ticks * scenario.dt_s
     wall = float(timings.get("wall_s", math.nan))
@@ -154,7 +160,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "interrupted": interrupted,
         "agents": {
             "total": n,
-            "alive_at_end": int(sum(last.alive)) if last else 0,
+            "alive_at_end": int(sum(alive_state.alive)) if alive_state else 0,
             "commands": {str(k): v for k, v in sorted(cmd_counts.items())},
         },
         "collisions": {

@@ -105,6 +105,7 @@ def test_interrupted_run_leaves_nothing_behind(tmp_path, signum):
     assert processes_of_run(run_name) == []
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["interrupted"] is True and summary["ticks"] >= 5
+    assert summary["ended"]["reason"] == "interrupted" and summary["agents"]["alive_at_end"] == 6
     assert not read_log(tmp_path / "log.mcap").truncated
 
 
