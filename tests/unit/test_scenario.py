@@ -46,6 +46,11 @@ BROKEN = [
      "exactly one"),
     ("fault bad target", VALID + '\n[[faults]]\naction = "kill"\ntarget = "moon"\nat_s = 1.0\n', "faults[0].target",
      "must be"),
+    ("negative restart limit", VALID + "\n[supervision]\nmax_restarts = -1\n", "supervision.max_restarts", ">= 0"),
+    ("fractional restart limit", VALID + "\n[supervision]\nmax_restarts = 2.5\n", "supervision.max_restarts",
+     "integer"),
+    ("empty restart window", VALID + "\n[supervision]\nrestart_window_s = 0\n", "supervision.restart_window_s",
+     "must be >"),
 ]
 
 
@@ -106,3 +111,11 @@ def test_seed_override_rechecks_jittered_starts():
     with pytest.raises(ScenarioError, match="overlap|obstacle"):
         for seed in range(20):
             jittered.with_overrides(seed=seed)
+
+
+def test_restart_limit_defaults_and_round_trip(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(VALID + "\n[supervision]\nmax_restarts = 5\n")
+    scenario = load_scenario_file(path)
+    assert (scenario.supervision.max_restarts, scenario.supervision.restart_window_s) == (5, 30.0)
+    assert scenario_from_dict(scenario.to_dict()).supervision == scenario.supervision
