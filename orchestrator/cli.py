@@ -374,7 +374,7 @@ def _internal_error(args: argparse.Namespace, exc: BaseException) -> int:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
             break
-        except OSError:
+        except (OSError, CommflockError):  # the state folder may be what cannot be written
             path = None
     where = f"; the traceback is in {path}" if path else ""
     print(f"commflock: internal error ({exc.__class__.__name__}: {str(exc)[:200]}){where}", file=sys.stderr)
