@@ -264,19 +264,24 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
     ]
     rules += [_rule(f"{role}-token", "allow", ("ingress",), ("liveliness_token",), (keys.alive_role(run, role),))
               for role in role_names]
+    # every process reports its CPU and reject counts on its own stats key
+    rules += [_rule(f"{role}-stats", "allow", ("ingress",), ("put",), (keys.stats(run, role, 0),))
+              for role in role_names if role != "orchestrator"]
     subjects = [_subject(f"role-{role}", name, match) for role, name in role_names.items()]
     rule_ids = {r["id"] for r in rules}
     policies = [{"id": f"role-{role}", "subjects": [f"role-{role}"],
-                 "rules": [r for r in (f"{role}-put", f"{role}-token", f"{role}-serve") if r in rule_ids]}
+                 "rules": [r for r in (f"{role}-put", f"{role}-token", f"{role}-serve", f"{role}-stats")
+                           if r in rule_ids]}
                 for role in role_names]
     for i in ids:
         rules += [_rule(f"agent-{i}-put", "allow", ("ingress",), ("put",),
                         [f"{p}/agent/{i}/{k}" for k in AGENT_KEYS]),
                   _rule(f"agent-{i}-token", "allow", ("ingress",), ("liveliness_token",),
-                        (keys.alive(run, "agent", i),))]
+                        (keys.alive(run, "agent", i),)),
+                  _rule(f"agent-{i}-stats", "allow", ("ingress",), ("put",), (keys.stats(run, "agent", i),))]
         subjects.append(_subject(f"agent-{i}", roles.agent(i), match))
         policies.append({"id": f"agent-{i}", "subjects": [f"agent-{i}"],
-                         "rules": [f"agent-{i}-put", f"agent-{i}-token"]})
+                         "rules": [f"agent-{i}-put", f"agent-{i}-token", f"agent-{i}-stats"]})
     if routers:
         rules.append(_rule("router-ingress", "allow", ("ingress",),
                            ("put", "declare_subscriber", "declare_queryable", "query", "reply", "liveliness_token",

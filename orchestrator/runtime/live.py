@@ -31,11 +31,27 @@ def state_dir() -> Path:
     return path
 
 
-def register_run(run: str, endpoints: tuple[str, ...], out_dir: Path, pids: dict[str, int | None]) -> Path:
+def register_run(run: str, endpoints: tuple[str, ...], out_dir: Path, pids: dict[str, int | None], *,
+                 credentials: Path | None = None) -> Path:
+    """List a live run for ``ps``, ``kill``, ``steer`` and ``watch`` (``credentials``: the
+    0700 folder with its operator login, on a closed bus)."""
     path = state_dir() / f"{run}.json"
     path.write_text(json.dumps({"run": run, "endpoints": list(endpoints), "out_dir": str(out_dir),
-                                "orchestrator_pid": os.getpid(), "pids": pids}))
+                                "orchestrator_pid": os.getpid(), "pids": pids,
+                                "credentials": str(credentials) if credentials else None}))
     return path
+
+
+def client_config(info: dict) -> BusConfig:
+    """How a live command joins the run ``info`` describes: its endpoints and, on a
+    closed bus, the operator's login (readable only by the user who started the run)."""
+    extra = ()
+    if info.get("credentials"):
+        from commflock.orchestrator.runtime.credentials import operator_settings
+
+        extra = operator_settings(info["credentials"])
+    return BusConfig(mode="client", connect=tuple(e.replace("0.0.0.0", "127.0.0.1") for e in info["endpoints"]),
+                     extra=extra)
 
 
 def unregister_run(run: str) -> None:
@@ -73,9 +89,7 @@ def find_run(run: str) -> dict:
 
 
 def _client(run: str) -> "zenoh.Session":
-    info = find_run(run)
-    conf = BusConfig(mode="client", connect=tuple(e.replace("0.0.0.0", "127.0.0.1") for e in info["endpoints"]))
-    return zenoh.open(zenoh_config(conf))
+    return zenoh.open(zenoh_config(client_config(find_run(run))))
 
 
 def send_heading(run: str, alpha: float) -> None:

@@ -34,6 +34,8 @@ from commflock.bus.session import (BLOCK, LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, B
                          zenoh_config)
 from commflock.orchestrator.runtime.faults import resolve_faults
 from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
+from commflock.bus.security import merge_settings
+from commflock.orchestrator.runtime.credentials import LOCAL_ROLES, RunCredentials
 from commflock.orchestrator.runtime.live import register_run, unregister_run
 from commflock.orchestrator.runtime.supervisor import Supervisor
 
@@ -60,6 +62,10 @@ class RunOptions:
     #: from the call of :func:`run_scenario`). ``commflock run`` passes
     #: :func:`command_started`, so its figure includes the interpreter's start and imports.
     started_at: float | None = None
+    #: the run's router admits only the run's own logins and enforces who may put what
+    #: (:mod:`commflock.orchestrator.runtime.credentials`); False leaves the local bus open,
+    #: for measuring what closing it costs
+    closed_bus: bool = True
 
 
 @dataclass
@@ -197,11 +203,23 @@ class Run:
     def open_bus(self) -> Iterator["_Bus"]:
         """The run's router and everything the orchestrator declares on it, undeclared on exit."""
         fast_agents = self.options.low_latency_agents and self.scenario.agent_count <= LOW_LATENCY_MAX_AGENTS
-        session, listen = open_router(self.options.listen, LOW_LATENCY if fast_agents else ())
+        run = self.run
+        agent_ids = range(self.scenario.agent_count)
+        credentials = RunCredentials.create(run, agent_ids) if self.options.closed_bus else None
+        router_extra = merge_settings(LOW_LATENCY if fast_agents else (),
+                                      credentials.router_settings(run, agent_ids) if credentials else ())
+        try:
+            session, listen = open_router(self.options.listen, router_extra)
+        except BaseException:
+            if credentials:
+                credentials.remove()
+            raise
         client_bus = BusConfig(mode="client", connect=tuple(_connectable(e) for e in listen))
         self.timings["agent_transport"] = "low-latency" if fast_agents else "ordinary"
-        run = self.run
+        self.timings["bus"] = "closed" if credentials else "open"
         with session, contextlib.ExitStack() as stack:
+            if credentials:
+                stack.callback(credentials.remove)
             events = _EventPublisher(session, run, self.t_start, self.out_dir)
             self.supervisor.events = events
             stack.callback(events.close)
@@ -213,7 +231,8 @@ class Run:
             control = stack.enter_context(session.declare_publisher(keys.control(run), congestion_control=BLOCK))
             self.supervisor.resume = lambda k, dead: control.put(encode(Control(
                 seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}")))
-            yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events, control)
+            yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events, control,
+                       credentials)
 
     def _on_clock(self, sample: zenoh.Sample) -> None:
         try:
@@ -252,7 +271,7 @@ class Run:
         """Recorder, agents and radio; once their tokens are up, the world."""
         scenario, options, run, launcher = self.scenario, self.options, self.run, self.launcher
         recorder = launcher.add(Child("recorder", 0, "commflock.orchestrator.runtime.recorder:main",
-                                      (run, str(self.out_dir / "log.mcap"), bus.client),
+                                      (run, str(self.out_dir / "log.mcap"), bus.config("recorder")),
                                       {"dt_s": scenario.dt_s,
                                        "metadata": {"scenario": scenario.name, "seed": scenario.seed,
                                                     "run": run, "mode": scenario.mode,
@@ -266,12 +285,12 @@ class Run:
             # Round-robin over our CPUs (commflock.bus.proc.pin_to_cpu says why); a restart keeps it.
             pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
             child = launcher.add(Child("agent", i, "commflock.agents.process:main",
-                                       (run, i, self.scenario_dict, bus.agents), pin))
+                                       (run, i, self.scenario_dict, bus.config("agent", i)), pin))
             launcher.start(child)
             agents.append(child)
         if scenario.radio.enabled:
             launcher.start(launcher.add(Child("radio", 0, "commflock.radio.process:main",
-                                              (run, self.scenario_dict, bus.client))))
+                                              (run, self.scenario_dict, bus.config("radio")))))
         for child in launcher.children.values():
             if child.pid is None:
                 raise RuntimeError(f"{child.name} could not be started: {child.process.problem}")  # type: ignore[union-attr]
@@ -295,11 +314,12 @@ class Run:
             supervisor.wait_present(["radio/0"], options.launch_timeout_s)
             bus.events.put("launch", "radio/0", pid=launcher.children["radio/0"].pid)
         barriers = tuple(sorted({f.tick for f in self.plan})) if scenario.mode == "lockstep" else ()
-        world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, self.scenario_dict, bus.client),
+        world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, self.scenario_dict, bus.config("world")),
                                    {"barriers": barriers}))
         launcher.start(world)
         bus.events.put("launch", "world/0", pid=world.pid)
-        register_run(run, bus.listen, self.out_dir, {n: c.pid for n, c in launcher.children.items()})
+        register_run(run, bus.listen, self.out_dir, {n: c.pid for n, c in launcher.children.items()},
+                     credentials=bus.credentials.folder if bus.credentials else None)
 
     # -- phase 3: supervise -------------------------------------------------------------
     def supervise(self) -> None:
@@ -351,6 +371,15 @@ class _Bus:
     agents: BusConfig  # how the local agents connect (perhaps on the low-latency transport)
     events: "_EventPublisher"
     control: Any  # the control publisher
+    credentials: RunCredentials | None  # None: an open bus
+
+    def config(self, role: str, ident: int = 0) -> BusConfig:
+        """How process ``role/ident`` joins the bus: its transport and, on a closed bus, its login."""
+        bus = self.agents if role == "agent" else self.client
+        if self.credentials is None:
+            return bus
+        identity = LOCAL_ROLES.agent(ident) if role == "agent" else getattr(LOCAL_ROLES, role)
+        return self.credentials.client(bus, identity)
 
 
 def command_started() -> float:

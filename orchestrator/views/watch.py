@@ -391,7 +391,7 @@ def watch_run(run: str, options: WatchOptions = WatchOptions()) -> WatchResult:
         scenario = resolve_scenario(options.scenario)
     out_dir = Path(options.out_dir) if options.out_dir is not None else default_out
     feed = _Feed(run)
-    conf = BusConfig(mode="client", connect=endpoints)
+    conf = BusConfig(mode="client", connect=endpoints, extra=_login(run))
     try:
         session = zenoh.open(zenoh_config(conf))
     except zenoh.ZError as exc:
@@ -445,6 +445,15 @@ def _locate(run: str, connect: tuple[str, ...]) -> tuple[tuple[str, ...], Path, 
     endpoints = tuple(e.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]") for e in info["endpoints"])
     pid = int(info.get("orchestrator_pid", -1))
     return endpoints, Path(info["out_dir"]) / "watch", lambda: _pid_alive(pid)
+
+
+def _login(run: str) -> tuple[tuple[str, str], ...]:
+    """The operator's login of ``run`` if it is a live run of this user's on a closed bus."""
+    from commflock.orchestrator.runtime.credentials import operator_settings
+    from commflock.orchestrator.runtime.live import list_runs
+
+    info = next((i for i in list_runs() if i["run"] == run), None)
+    return operator_settings(info["credentials"]) if info and info.get("credentials") else ()
 
 
 def _pid_alive(pid: int) -> bool:
