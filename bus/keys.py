@@ -124,6 +124,17 @@ def alive_role(run: str, role: str) -> str:
     return f"{ROOT}/{run}/alive/{role}/*"
 
 
+def agent_of(key: str) -> int:
+    """``commflock/<run>/agent/<id>/<what>`` -> ``id``: who published, by the key alone.
+
+    The key is what the router's access control checked; a payload's own ``id`` is not.
+    """
+    parts = key.split("/")
+    if len(parts) != 5 or parts[0] != ROOT or parts[2] != "agent" or not parts[3].isdigit():
+        raise ValueError(f"not an agent's key: {key!r}")
+    return int(parts[3])
+
+
 def parse_alive(key: str) -> tuple[str, str]:
     """``commflock/<run>/alive/<role>/<id>`` -> ``(role, id)``."""
     parts = key.split("/")

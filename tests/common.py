@@ -85,14 +85,42 @@ def sites_scenario(folder: Path) -> tuple[Scenario, Path]:
     return load_scenario_file(path), path
 
 
-def open_client(endpoint: str, attempts: int = 300):
-    """A zenoh client session, once the router at ``endpoint`` (a run's, in a subprocess) is up."""
+def run_login(state: Path, run_name: str, identity: str = "operator") -> tuple[tuple[str, str], ...] | None:
+    """The zenoh login of ``identity`` in a live run of this user's on a closed bus, read
+    from the run's credentials (listed in ``state``); None while the run is not listed yet."""
+    import json
+
+    from commflock.bus.security import read_password_file, usrpwd_client_settings
+
+    listing = Path(state) / "runs" / f"{run_name}.json"
+    try:
+        folder = json.loads(listing.read_text())["credentials"]
+    except (OSError, ValueError, KeyError):
+        return None
+    return usrpwd_client_settings(identity, read_password_file(Path(folder) / f"{identity}.password"))
+
+
+def open_client(endpoint: str, attempts: int = 300, *, run: str | None = None, state: Path | None = None,
+                identity: str = "operator"):
+    """A zenoh client session, once the router at ``endpoint`` (a run's, in a subprocess) is up.
+
+    With ``run`` (and the ``state`` folder the run lists itself in) it logs in as
+    ``identity`` of that run: a run's bus admits only its own logins.
+    """
+    import time
+
     import zenoh
 
     from commflock.bus.session import BusConfig, zenoh_config
 
-    conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"),))
     for _ in range(attempts):
+        login: tuple = ()
+        if run is not None:
+            login = run_login(state, run, identity)
+            if login is None:  # the run lists itself as soon as its router is open
+                time.sleep(0.05)
+                continue
+        conf = BusConfig(mode="client", connect=(endpoint,), extra=(("connect/timeout_ms", "200"), *login))
         try:
             return zenoh.open(zenoh_config(conf))
         except zenoh.ZError:

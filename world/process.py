@@ -23,7 +23,7 @@ import time
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import Clock, Control, RejectCounter, Status
+from commflock.bus.messages import Clock, Control, MessageError, RejectCounter, Status
 from commflock.bus.proc import become_process, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario, scenario_from_dict
@@ -74,14 +74,24 @@ class WorldLoop:
         # callbacks shrink it and wake the main thread only when it empties, not per command.
         self.awaited_k = -1
         self.awaited: set[int] = set()
+        self.published_k = -1  # the latest tick whose senses went out
 
     # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
     def on_status(self, sample: zenoh.Sample) -> None:
         """An agent's status: keep it as the agent's newest and as heard."""
         msg = self.rejected.decode(sample.payload.to_bytes(), Status)
-        if msg is None or not (0 <= msg.id < self.n):
+        if msg is None:
+            return
+        sender = keys.agent_of(str(sample.key_expr))
+        if msg.id != sender or not (0 <= msg.id < self.n):
+            self.rejected.reject(MessageError(f"identity: a status for agent {msg.id} on agent {sender}'s key"))
             return
         with self.cond:
+            if msg.k > max(self.published_k, self.k0):
+                # an agent plans tick k from the sense of tick k: a later tick is forged
+                self.rejected.reject(MessageError(f"future tick: status for tick {msg.k}, "
+                                                  f"tick {self.published_k} is the latest published"))
+                return
             prev = self.latest.get(msg.id)
             if prev is None or msg.k >= prev.k:
                 self.latest[msg.id] = msg
@@ -172,6 +182,8 @@ class WorldLoop:
             alive = [i in self.alive for i in range(self.n)]
             heard, self.heard = self.heard, []
         self.state, out = world_step.publish(self.state, alive, heard, self.timing)
+        with self.cond:
+            self.published_k = out.state.k  # before the senses go out: replies to them follow
         if clock:
             k = out.state.k
             self.publishers.put(self.clock_key, Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)

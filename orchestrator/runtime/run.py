@@ -205,7 +205,10 @@ class Run:
         fast_agents = self.options.low_latency_agents and self.scenario.agent_count <= LOW_LATENCY_MAX_AGENTS
         run = self.run
         agent_ids = range(self.scenario.agent_count)
-        credentials = RunCredentials.create(run, agent_ids) if self.options.closed_bus else None
+        # Remote agents join through sites whose security `commflock router` sets up (TLS,
+        # logins, access control: docs/security.md), so their run's router stays open to them.
+        closed = self.options.closed_bus and not self.options.remote_agents
+        credentials = RunCredentials.create(run, agent_ids) if closed else None
         router_extra = merge_settings(LOW_LATENCY if fast_agents else (),
                                       credentials.router_settings(run, agent_ids) if credentials else ())
         try:
@@ -220,6 +223,8 @@ class Run:
         with session, contextlib.ExitStack() as stack:
             if credentials:
                 stack.callback(credentials.remove)
+            # listed at once, so live commands (and their logins) reach a run still launching
+            register_run(run, listen, self.out_dir, {}, credentials=credentials.folder if credentials else None)
             events = _EventPublisher(session, run, self.t_start, self.out_dir)
             self.supervisor.events = events
             stack.callback(events.close)

@@ -101,7 +101,7 @@ def test_outside_kill_minus_nine_mid_mission(tmp_path):
     proc, endpoint = start_cli_run(tmp_path, OPEN_FIELD_TOML, run_name)
     victims = {10: 5, 20: 6, 30: 9, 40: 2}  # tick -> agent, as a person would pick them from `ps`
     killed_ns: dict[str, int] = {}
-    with open_client(endpoint) as session:
+    with open_client(endpoint, run=run_name, state=tmp_path / "state") as session:
         for tick, agent in victims.items():
             wait_tick(session, run_name, tick)
             pid = next(p.pid for p in processes_of_run(run_name)

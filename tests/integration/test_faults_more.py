@@ -39,7 +39,7 @@ start = {{ kind = "grid", origin = [-1.0, -1.0], spacing_m = 1.0, columns = 2 }}
 def test_outside_kill_minus_nine_is_detected(tmp_path):
     run_name = "outside-kill"
     proc, endpoint = start_cli_run(tmp_path, HOLD.format(name="outside", duration=8.0, extra=""), run_name)
-    with open_client(endpoint) as session:
+    with open_client(endpoint, run=run_name, state=tmp_path / "state") as session:
         wait_tick(session, run_name, 10)
         victim = next(p for p in processes_of_run(run_name) if "commflock agent 2 " in " ".join(p.cmdline()))
         os.kill(victim.pid, signal.SIGKILL)  # as a person would, by pid from `ps`
@@ -140,7 +140,7 @@ def test_radio_queryable_and_base_totals(tmp_path):
     answers = []
 
     def ask():
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run=run_name, state=tmp_path / "state") as session:
             wait_tick(session, run_name, 5)
             replies = session.get(keys.radio_rssi(run_name), payload=msgpack.packb({"points": [[0.0, 0.0], [1.0, 1.0]]}))
             for reply in replies:

@@ -52,7 +52,7 @@ def test_operator_steers_a_live_formation(tmp_path):
     ticking = threading.Event()
     from common import open_client
 
-    session = open_client(endpoint)
+    session = open_client(endpoint, run=run_name, state=env_dir)
     with session:
         sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
             s.payload.to_bytes(), Clock).k >= 10 and ticking.set())

@@ -1,5 +1,6 @@
 """Garbage on every key a process subscribes to is dropped and counted, never a crash."""
 
+import contextlib
 import json
 import os
 import subprocess
@@ -58,28 +59,36 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "commflock.orchestrator.cli", "run", str(path), "--quiet", "--listen",
                              endpoint, "--run-name", run_name, "--out", str(tmp_path / "out")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    session = open_client(endpoint)
+    # Garbage from the run's own logins (a buggy process, not an outsider: the bus admits no
+    # one else), each on keys its login may put on.
+    state = tmp_path / "state"
+    idents = ("world", "radio", "operator", *(f"agent-{i}" for i in range(3)))
+    sessions = {ident: open_client(endpoint, run=run_name, state=state, identity=ident) for ident in idents}
+    session = sessions["operator"]
     targets = {
-        "agent": [keys.sense(run_name, i) for i in range(3)] + [keys.link(run_name, i) for i in range(3)],
+        "agent": [("world", keys.sense(run_name, i)) for i in range(3)]
+        + [("radio", keys.link(run_name, i)) for i in range(3)],
         # station agents are not steerable, so nobody subscribes: sent, harmless, not counted
-        "nobody": [keys.formation_heading(run_name)],
-        "world": [keys.status(run_name, i) for i in range(3)],
-        "radio": [keys.world_state(run_name)] + [keys.uplink(run_name, i) for i in range(3)],
+        "nobody": [("operator", keys.formation_heading(run_name))],
+        "world": [(f"agent-{i}", keys.status(run_name, i)) for i in range(3)],
+        "radio": [("world", keys.world_state(run_name))] + [(f"agent-{i}", keys.uplink(run_name, i)) for i in range(3)],
     }
     sent = {role: 0 for role in targets}
     ticking = threading.Event()
     rng = np.random.default_rng(0)
-    with session:
+    with contextlib.ExitStack() as stack:
+        for opened in sessions.values():
+            stack.enter_context(opened)
         sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
             s.payload.to_bytes(), Clock).k >= 5 and ticking.set())
         assert ticking.wait(60), "the run never started"
         for _ in range(20):
             for role, key_list in targets.items():
-                for key in key_list:
+                for ident, key in key_list:
                     for payload in _garbage(rng):
                         # BLOCK: zenoh's default for puts drops on a full queue, and on a
                         # loaded machine 15 of 300 once never left this client.
-                        session.put(key, payload, congestion_control=BLOCK)
+                        sessions[ident].put(key, payload, congestion_control=BLOCK)
                         sent[role] += 1
         for payload in _garbage(rng):
             session.put(keys.control(run_name), payload, congestion_control=BLOCK)

@@ -1,6 +1,7 @@
 """Real runs: real zenoh sessions, real OS processes, a real pymunk world, real files."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -83,6 +84,7 @@ def test_interrupted_run_leaves_nothing_behind(tmp_path, signum):
         [sys.executable, "-m", "commflock.orchestrator.cli", "run", "hold", "--duration", "300", "--quiet",
          "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+        env={**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")},
     )
     ticking = threading.Event()
 
@@ -91,7 +93,7 @@ def test_interrupted_run_leaves_nothing_behind(tmp_path, signum):
             ticking.set()
 
     try:
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run=run_name, state=tmp_path / "state") as session:
             sub = session.declare_subscriber(keys.clock(run_name), on_clock)
             assert ticking.wait(60), "the run never started ticking"
             assert len(processes_of_run(run_name)) >= 8  # recorder, world, 6 agents
@@ -119,9 +121,10 @@ def test_sigkilled_orchestrator_takes_the_swarm_with_it(tmp_path):
         [sys.executable, "-m", "commflock.orchestrator.cli", "run", "hold", "--duration", "300", "--realtime", "--quiet",
          "--listen", endpoint, "--run-name", run_name, "--out", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        env={**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")},
     )
     ticking = threading.Event()
-    with open_client(endpoint) as session:
+    with open_client(endpoint, run=run_name, state=tmp_path / "state") as session:
         sub = session.declare_subscriber(keys.clock(run_name), lambda s: decode_as(
             s.payload.to_bytes(), Clock).k >= 3 and ticking.set())
         assert ticking.wait(60)

@@ -38,7 +38,7 @@ def test_rebuilt_outputs_equal_the_runs_own(tmp_path):
 def test_summary_of_a_run_whose_orchestrator_was_killed(tmp_path):
     proc, endpoint = start_cli_run(tmp_path, HOLD_LONG, "killed-orch")
     try:
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run="killed-orch", state=tmp_path / "state") as session:
             wait_tick(session, "killed-orch", 150)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
