@@ -122,7 +122,8 @@ def test_kill_restart_cycles_leave_the_router_flat(tmp_path):
     assert me.num_fds() < 1000
 
 
-def test_radio_queryable_and_base_totals(tmp_path):
+def test_radio_queryable_and_base_totals(tmp_path, monkeypatch):
+    monkeypatch.setenv("COMMFLOCK_STATE_DIR", str(tmp_path / "state"))  # where the run lists its logins
     import msgpack
 
     scenario = parse_scenario({
