@@ -109,15 +109,17 @@ class LiveRun:
             raise
         return self
 
-    def publish(self, endpoints: tuple[str, ...], out_dir: Path | None, pids: dict[str, int | None]) -> None:
+    def publish(self, endpoints: tuple[str, ...], out_dir: Path | None, pids: dict[str, int | None], *,
+                credentials: Path | None = None) -> None:
         """List the run with its router ``endpoints``, output folder and current ``pids``
-        (None: not running). Written whole and renamed into place, so a reader never sees
-        half of it."""
+        (None: not running), and on a closed bus the 0700 folder of its logins. Written
+        whole and renamed into place, so a reader never sees half of it."""
         tmp = self.info_path.with_suffix(".json.tmp")
         try:
             tmp.write_text(json.dumps({"run": self.run, "endpoints": list(endpoints),
                                        "out_dir": None if out_dir is None else str(out_dir),
-                                       "orchestrator_pid": os.getpid(), "pids": pids}))
+                                       "orchestrator_pid": os.getpid(), "pids": pids,
+                                       "credentials": None if credentials is None else str(credentials)}))
             os.replace(tmp, self.info_path)
         except OSError as exc:
             tmp.unlink(missing_ok=True)
@@ -138,6 +140,18 @@ def _read_info(path: Path) -> dict:
         return info if isinstance(info, dict) else {}
     except (OSError, ValueError):
         return {}
+
+
+def client_config(info: dict) -> BusConfig:
+    """How a live command joins the run ``info`` describes: its endpoints and, on a
+    closed bus, the operator's login (readable only by the user who started the run)."""
+    extra = ()
+    if info.get("credentials"):
+        from commflock.orchestrator.runtime.credentials import operator_settings
+
+        extra = operator_settings(info["credentials"])
+    return BusConfig(mode="client", connect=tuple(e.replace("0.0.0.0", "127.0.0.1") for e in info["endpoints"]),
+                     extra=extra)
 
 
 def list_runs() -> list[dict]:
@@ -174,8 +188,7 @@ def _client(run: str) -> "zenoh.Session":
     info = find_run(run)
     if not info.get("endpoints"):
         raise CommflockError(f"run {run!r} is still opening its router; try again in a moment")
-    conf = BusConfig(mode="client", connect=tuple(e.replace("0.0.0.0", "127.0.0.1") for e in info["endpoints"]))
-    return zenoh.open(zenoh_config(conf))
+    return zenoh.open(zenoh_config(client_config(info)))
 
 
 def send_heading(run: str, alpha: float) -> None:

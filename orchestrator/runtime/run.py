@@ -41,6 +41,8 @@ from commflock.bus.session import (BLOCK, LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, B
                          zenoh_config)
 from commflock.orchestrator.runtime.faults import resolve_faults
 from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
+from commflock.bus.security import merge_settings
+from commflock.orchestrator.runtime.credentials import LOCAL_ROLES, RunCredentials
 from commflock.orchestrator.runtime.live import LiveRun, RunNameInUse, StateDirError
 from commflock.orchestrator.runtime.out_folder import OutputFolder, is_disk_full
 from commflock.orchestrator.runtime.supervisor import Supervisor, describe_exit
@@ -79,6 +81,10 @@ class RunOptions:
     #: from the call of :func:`run_scenario`). ``commflock run`` passes
     #: :func:`command_started`, so its figure includes the interpreter's start and imports.
     started_at: float | None = None
+    #: the run's router admits only the run's own logins and enforces who may put what
+    #: (:mod:`commflock.orchestrator.runtime.credentials`); False leaves the local bus open,
+    #: for measuring what closing it costs
+    closed_bus: bool = True
 
 
 @dataclass
@@ -198,6 +204,7 @@ class Run:
         self.live: LiveRun | None = None
         self.listen: tuple[str, ...] = ()  # the router's endpoints, once open
         self.listed_pids: dict[str, int | None] = {}
+        self.credentials: RunCredentials | None = None  # the run's logins, on a closed bus
         self.disk_full: str | None = None  # what the orchestrator itself could not write, if its disk filled
         self.launched = False  # every process up, the world's token included
         self.ending: tuple[str, str | None] = ("completed", None)
@@ -252,14 +259,15 @@ class Run:
         self.interrupted = True
         self.supervisor.request_stop()
 
-    def _list_pids(self) -> None:
+    def _list_pids(self, *, force: bool = False) -> None:
         """Keep ``commflock ps`` true: the current pid of every process (None: not running)."""
         pids = {name: child.process.pid if child.alive() else None  # type: ignore[union-attr]
                 for name, child in self.launcher.children.items()}
-        if self.live is not None and pids != self.listed_pids:
+        if self.live is not None and (force or pids != self.listed_pids):
             self.listed_pids = pids
             try:
-                self.live.publish(self.listen, self.out_dir, pids)
+                self.live.publish(self.listen, self.out_dir, pids,
+                                  credentials=self.credentials.folder if self.credentials else None)
             except StateDirError as exc:  # checked before the launch; the run matters more than its listing
                 print(f"commflock: warning: {exc}; 'commflock ps' shows an older list", file=sys.stderr, flush=True)
 
@@ -274,11 +282,27 @@ class Run:
     def open_bus(self) -> Iterator["_Bus"]:
         """The run's router and everything the orchestrator declares on it, undeclared on exit."""
         fast_agents = self.options.low_latency_agents and self.scenario.agent_count <= LOW_LATENCY_MAX_AGENTS
-        session, listen = open_router(self.options.listen, LOW_LATENCY if fast_agents else ())
+        run = self.run
+        agent_ids = range(self.scenario.agent_count)
+        # Remote agents join through sites whose security `commflock router` sets up (TLS,
+        # logins, access control: docs/security.md), so their run's router stays open to them.
+        closed = self.options.closed_bus and not self.options.remote_agents
+        credentials = RunCredentials.create(run, agent_ids) if closed else None
+        router_extra = merge_settings(LOW_LATENCY if fast_agents else (),
+                                      credentials.router_settings(run, agent_ids) if credentials else ())
+        try:
+            session, listen = open_router(self.options.listen, router_extra)
+        except BaseException:
+            if credentials:
+                credentials.remove()
+            raise
         client_bus = BusConfig(mode="client", connect=tuple(_connectable(e) for e in listen))
         self.timings["agent_transport"] = "low-latency" if fast_agents else "ordinary"
-        run = self.run
+        self.timings["bus"] = "closed" if credentials else "open"
         with session, contextlib.ExitStack() as stack:
+            if credentials:
+                stack.callback(credentials.remove)
+            self.credentials = credentials
             events = _EventPublisher(session, run, self.t_start, self.out_dir, on_error=self._on_events_error)
             self.supervisor.events = events
             stack.callback(events.close)
@@ -291,8 +315,9 @@ class Run:
             self.supervisor.resume = lambda k, dead: control.put(encode(Control(
                 seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}")))
             self.listen = listen
-            self._list_pids()
-            yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events, control)
+            self._list_pids(force=True)  # the endpoints (and logins) at once: live commands reach a launching run
+            yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events, control,
+                       credentials)
 
     def _on_clock(self, sample: zenoh.Sample) -> None:
         try:
@@ -342,7 +367,7 @@ class Run:
         scenario, options, run, launcher = self.scenario, self.options, self.run, self.launcher
         supervisor = self.supervisor
         recorder = launcher.add(Child("recorder", 0, "commflock.orchestrator.runtime.recorder:main",
-                                      (run, str(self.out_dir / "log.mcap"), bus.client),
+                                      (run, str(self.out_dir / "log.mcap"), bus.config("recorder")),
                                       {"dt_s": scenario.dt_s,
                                        "metadata": {"scenario": scenario.name, "seed": scenario.seed,
                                                     "run": run, "mode": scenario.mode,
@@ -358,12 +383,12 @@ class Run:
             # Round-robin over our CPUs (commflock.bus.proc.pin_to_cpu says why); a restart keeps it.
             pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
             child = launcher.add(Child("agent", i, "commflock.agents.process:main",
-                                       (run, i, self.scenario_dict, bus.agents), pin))
+                                       (run, i, self.scenario_dict, bus.config("agent", i)), pin))
             launcher.start(child)
             agents.append(child)
         if scenario.radio.enabled and not supervisor.ending():
             launcher.start(launcher.add(Child("radio", 0, "commflock.radio.process:main",
-                                              (run, self.scenario_dict, bus.client))))
+                                              (run, self.scenario_dict, bus.config("radio")))))
         for child in launcher.children.values():
             child.pid  # the fork server's answer (a failed fork ends the run through on_exit)
         self.timings["spawn_s"] = time.monotonic() - self.t_start  # every process forked
@@ -389,7 +414,7 @@ class Run:
                 return False
             bus.events.put("launch", "radio/0", pid=launcher.children["radio/0"].pid)
         barriers = tuple(sorted({f.tick for f in self.plan})) if scenario.mode == "lockstep" else ()
-        world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, self.scenario_dict, bus.client),
+        world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, self.scenario_dict, bus.config("world")),
                                    {"barriers": barriers}))
         launcher.start(world)
         bus.events.put("launch", "world/0", pid=world.pid)
@@ -488,6 +513,15 @@ class _Bus:
     agents: BusConfig  # how the local agents connect (perhaps on the low-latency transport)
     events: "_EventPublisher"
     control: Any  # the control publisher
+    credentials: RunCredentials | None  # None: an open bus
+
+    def config(self, role: str, ident: int = 0) -> BusConfig:
+        """How process ``role/ident`` joins the bus: its transport and, on a closed bus, its login."""
+        bus = self.agents if role == "agent" else self.client
+        if self.credentials is None:
+            return bus
+        identity = LOCAL_ROLES.agent(ident) if role == "agent" else getattr(LOCAL_ROLES, role)
+        return self.credentials.client(bus, identity)
 
 
 def command_started() -> float:
