@@ -94,11 +94,14 @@ def run_login(state: Path, run_name: str, identity: str = "operator") -> tuple[t
 
     listing = Path(state) / "runs" / f"{run_name}.json"
     try:
-        folder = json.loads(listing.read_text())["credentials"]
-    except (OSError, ValueError, KeyError):
+        info = json.loads(listing.read_text())
+    except (OSError, ValueError):
         return None
-    if not folder:  # listed before its router opened
+    if not info.get("endpoints"):  # listed before its router opened
         return None
+    folder = info.get("credentials")
+    if not folder:  # an open bus (a run with remote agents): no login
+        return ()
     return usrpwd_client_settings(identity, read_password_file(Path(folder) / f"{identity}.password"))
 
 

@@ -144,7 +144,7 @@ def test_a_world_that_keeps_dying_ends_the_run_at_the_restart_limit(tmp_path):
     scenario = _scenario(tmp_path, name="crashloop", extra="[supervision]\nmax_restarts = 2\nrestart_window_s = 600\n")
     proc = _start(scenario, tmp_path / "out", tmp_path / "state", "--listen", endpoint, "--run-name", "crashloop")
     try:
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run="crashloop", state=tmp_path / "state") as session:
             world = _Tokens(session, "crashloop", "world/0")
             for _ in range(3):  # two restarts allowed; the third death is past the limit
                 assert world.present.wait(60), "the world did not come (back) up"
@@ -169,7 +169,7 @@ def test_a_world_that_stops_early_is_not_a_success(tmp_path):
     proc = _start(_scenario(tmp_path, name="early"), tmp_path / "out", tmp_path / "state", "--listen", endpoint,
                   "--run-name", "early")
     try:
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run="early", state=tmp_path / "state") as session:
             wait_tick(session, "early", 5)
             # the world and the agents stop cleanly (status 0) long before their 3000 ticks
             session.declare_publisher(keys.control("early"), congestion_control=BLOCK).put(
@@ -197,7 +197,7 @@ def test_a_second_run_into_the_same_folder_is_refused_and_touches_nothing(tmp_pa
     scenario = _scenario(tmp_path)
     first = _start(scenario, tmp_path / "out", tmp_path / "state", "--listen", endpoint, "--run-name", "first")
     try:
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run="first", state=tmp_path / "state") as session:
             wait_tick(session, "first", 5)
             code, _, err = _finish(_start(scenario, tmp_path / "out", tmp_path / "state", "--run-name", "second"),
                                    timeout_s=60.0)
@@ -225,7 +225,7 @@ def test_a_run_name_that_is_live_is_refused(tmp_path):
     scenario = _scenario(tmp_path)
     first = _start(scenario, tmp_path / "a", tmp_path / "state", "--listen", endpoint, "--run-name", "twin")
     try:
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run="twin", state=tmp_path / "state") as session:
             wait_tick(session, "twin", 3)
             code, _, err = _finish(_start(scenario, tmp_path / "b", tmp_path / "state", "--run-name", "twin"),
                                    timeout_s=60.0)
@@ -285,7 +285,7 @@ def test_ps_lists_the_pid_a_restarted_world_has_now(tmp_path):
     proc = _start(_scenario(tmp_path, name="psrestart", extra=extra), tmp_path / "out", tmp_path / "state",
                   "--listen", endpoint, "--run-name", "psrestart")
     try:
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run="psrestart", state=tmp_path / "state") as session:
             wait_tick(session, "psrestart", 30)  # well after the restart at tick 5
             [world] = [p for p in processes_of_run("psrestart") if "commflock world 0" in p.cmdline()[0]]
             listed = subprocess.run([sys.executable, "-m", "commflock.orchestrator.cli", "ps"], env=_env(tmp_path / "state"),
@@ -310,7 +310,7 @@ def test_ctrl_c_during_launch_starts_nothing_more(tmp_path):
     proc = _start(_scenario(tmp_path, name="early-stop"), tmp_path / "out", tmp_path / "state",
                   "--listen", endpoint, "--run-name", "early-stop", "--remote-agents", "5")
     try:
-        with open_client(endpoint) as session:
+        with open_client(endpoint, run="early-stop", state=tmp_path / "state") as session:
             recorder = _Tokens(session, "early-stop", "recorder/0")
             assert recorder.present.wait(60)
             proc.send_signal(signal.SIGINT)  # launching: the world is not started
