@@ -244,3 +244,18 @@ def param_case_table(behavior: str, vehicle: str, where: str, params: dict) -> d
     data = param_table(behavior, vehicle)
     data["groups"][0]["params"].update(params)
     return data
+
+
+# A small valid scenario file, the base of the scenario tests' broken variants.
+VALID_SCENARIO = """
+name = "ok"
+duration_s = 2.0
+[world]
+bounds = [-5.0, -5.0, 5.0, 5.0]
+[goal]
+position = [4.0, 4.0]
+[[groups]]
+count = 3
+behavior = "goto"
+start = { kind = "line", origin = [-2.0, 0.0], spacing_m = 1.0 }
+"""

@@ -3,19 +3,7 @@
 import subprocess
 import sys
 
-
-VALID = """
-name = "ok"
-duration_s = 2.0
-[world]
-bounds = [-5.0, -5.0, 5.0, 5.0]
-[goal]
-position = [4.0, 4.0]
-[[groups]]
-count = 3
-behavior = "goto"
-start = { kind = "line", origin = [-2.0, 0.0], spacing_m = 1.0 }
-"""
+from common import VALID_SCENARIO as VALID
 
 
 def test_cli_reports_error_without_traceback(tmp_path):

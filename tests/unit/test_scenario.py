@@ -9,18 +9,7 @@ from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import load_scenario_file, scenario_from_dict, start_positions
 from commflock.orchestrator.scenarios import builtin_names, resolve_scenario
 
-VALID = """
-name = "ok"
-duration_s = 2.0
-[world]
-bounds = [-5.0, -5.0, 5.0, 5.0]
-[goal]
-position = [4.0, 4.0]
-[[groups]]
-count = 3
-behavior = "goto"
-start = { kind = "line", origin = [-2.0, 0.0], spacing_m = 1.0 }
-"""
+from common import VALID_SCENARIO as VALID
 
 BROKEN = [
     ("no name", VALID.replace('name = "ok"', ""), "name", "required"),
