@@ -17,6 +17,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import time
 from pathlib import Path
 
 import zenoh
@@ -176,19 +177,28 @@ def _pid_alive(pid: int) -> bool:
         return False
 
 
+#: how long a live command waits for a run that is listed but still opening its router [s]
+ROUTER_OPEN_WAIT_S = 10.0
+
+
 def find_run(run: str) -> dict:
-    for info in list_runs():
-        if info["run"] == run:
+    """The listing of live run ``run``, once its router is open (a run lists itself as it
+    claims its name, a moment before the router listens)."""
+    deadline = time.monotonic() + ROUTER_OPEN_WAIT_S
+    while True:
+        info = next((i for i in list_runs() if i["run"] == run), None)
+        if info is None:
+            names = ", ".join(i["run"] for i in list_runs()) or "none"
+            raise CommflockError(f"no live run named {run!r} on this machine (live runs: {names})")
+        if info.get("endpoints") and info.get("out_dir"):
             return info
-    names = ", ".join(i["run"] for i in list_runs()) or "none"
-    raise CommflockError(f"no live run named {run!r} on this machine (live runs: {names})")
+        if time.monotonic() > deadline:
+            raise CommflockError(f"run {run!r} has not opened its router in {ROUTER_OPEN_WAIT_S:g} s")
+        time.sleep(0.05)  # the listing is a file the run rewrites: nothing to wait on but time
 
 
 def _client(run: str) -> "zenoh.Session":
-    info = find_run(run)
-    if not info.get("endpoints"):
-        raise CommflockError(f"run {run!r} is still opening its router; try again in a moment")
-    return zenoh.open(zenoh_config(client_config(info)))
+    return zenoh.open(zenoh_config(client_config(find_run(run))))
 
 
 def send_heading(run: str, alpha: float) -> None:

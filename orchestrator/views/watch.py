@@ -439,7 +439,7 @@ def _locate(run: str, connect: tuple[str, ...]) -> tuple[tuple[str, ...], Path, 
 
     if connect:
         info = next((i for i in list_runs() if i["run"] == run), None)
-        out = Path(info["out_dir"]) / "watch" if info else Path(f"watch-{run}")
+        out = Path(info["out_dir"]) / "watch" if info and info.get("out_dir") else Path(f"watch-{run}")
         return tuple(connect), out, lambda: True
     info = find_run(run)
     endpoints = tuple(e.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]") for e in info["endpoints"])

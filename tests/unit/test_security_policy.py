@@ -31,16 +31,18 @@ def test_policy_lets_each_agent_put_only_on_its_own_keys():
                                     "key_exprs": [keys.status(RUN, 3), keys.uplink(RUN, 3),
                                                   keys.yield_notice(RUN, 3)]}
     assert rules["agent-3-token"]["key_exprs"] == [keys.alive(RUN, "agent", 3)]
+    assert rules["agent-3-stats"]["key_exprs"] == [keys.stats(RUN, "agent", 3)]  # its CPU and reject counts
     subjects = {s["id"]: s for s in policy["subjects"]}
     assert subjects["agent-3"] == {"id": "agent-3", "usernames": ["agent-3"]}
     by_subject: dict[str, set[str]] = {}
     for pol in policy["policies"]:
         for s in pol["subjects"]:
             by_subject.setdefault(s, set()).update(pol["rules"])
-    assert by_subject["agent-3"] == {"agent-3-put", "agent-3-token", "members-declare", "members-receive",
-                                     "members-query"}
+    assert by_subject["agent-3"] == {"agent-3-put", "agent-3-token", "agent-3-stats", "members-declare",
+                                     "members-receive", "members-query"}
     puts = {r["id"] for r in policy["rules"] if "put" in r["messages"] and "ingress" in r["flows"]}
-    assert puts == {"agent-3-put", "agent-4-put", "world-put", "radio-put", "orchestrator-put"}
+    assert puts == {"agent-3-put", "agent-4-put", "world-put", "radio-put", "orchestrator-put", "agent-3-stats",
+                    "agent-4-stats", "world-stats", "radio-stats", "recorder-stats"}
     assert all(k.startswith(f"commflock/{RUN}/") for r in policy["rules"] for k in r["key_exprs"])
     json.loads(access_control_settings(RUN, [3])[0][1])  # serialisable
 

@@ -89,7 +89,8 @@ def test_a_run_that_fails_to_start_is_reported_and_exits_1(cars_file, tmp_path, 
     def fake_run(scenario, options):
         if scenario.seed == 2:
             raise RuntimeError("the recorder did not come up")
-        summary = {"real_time_factor": 2.0, "wall_time_s": 1.0, "agents": {"alive_at_end": 3}}
+        summary = {"real_time_factor": 2.0, "wall_time_s": 1.0, "agents": {"alive_at_end": 3},
+                   "ended": {"reason": "completed", "detail": "", "ticks_done": 200, "ticks_planned": 200}}
         return run.RunResult(run="r", out_dir=options.out_dir, summary=summary)
 
     def fake_figures(scenario, out_dir, summary):
