@@ -412,6 +412,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"goal reached by {s['goal']['reached']}; outputs in {out}")
     for line in result.not_written:
         print(f"commflock: error: {line}: not written", file=sys.stderr)
+    if s["log"]["truncated"]:  # the recorder died (or was killed): what it had not flushed is gone
+        print(f"commflock: warning: {out / 'log.mcap'} is truncated ({s['log']['problem']}); the summary and "
+              f"trajectories cover what it holds", file=sys.stderr)
     ended = result.ended
     if ended["reason"] not in ("completed", "interrupted"):
         print(f"commflock: error: run {result.run} ended early ({ended['reason']}) after tick {ended['ticks_done']} "

@@ -57,7 +57,9 @@ def test_killed_recorder_leaves_a_readable_log(tmp_path):
         "duration_s = 8.0", "duration_s = 8.0\nmode = \"realtime\"")
     run_name = "recorder-kill"
     proc, endpoint = start_cli_run(tmp_path, scenario_text, run_name)
-    assert proc.wait(120) == 0, proc.stderr.read().decode()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err.decode()
+    assert "log.mcap is truncated" in err.decode()  # the closing lines say the log lost its end
     out = tmp_path / "out"
     info = inspect_log(out / "log.mcap")
     assert info["truncated"]
