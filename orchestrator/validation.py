@@ -1,7 +1,7 @@
 """The one check of a scenario before a run: what ``commflock validate`` and every run call.
 
 A scenario that passes can be launched: its fields parse (:func:`commflock.bus.scenario.parse_scenario`),
-the scenario as a whole holds together (:func:`commflock.bus.scenario.check_scenario`: names,
+the scenario as a whole holds together (:func:`commflock.bus.scenario_checks.check_scenario`: names,
 ticks, the agent cap, map, goals, starts, fault targets), and each group's behavior accepts
 it (:func:`commflock.agents.behavior.prepare_run`: the behavior exists and is one, has the
 goal it needs, and its own ``prepare`` finds nothing wrong, e.g. a goal walled off on its
@@ -13,7 +13,8 @@ from __future__ import annotations
 
 from commflock.bus.errors import CommflockError
 from commflock.bus.keys import validate_run_name
-from commflock.bus.scenario import Scenario, check_scenario
+from commflock.bus.scenario import Scenario
+from commflock.bus.scenario_checks import check_scenario
 
 __all__ = ["validate_for_run"]
 
