@@ -151,8 +151,8 @@ def client_config(info: dict) -> BusConfig:
         from commflock.orchestrator.runtime.credentials import operator_settings
 
         extra = operator_settings(info["credentials"])
-    return BusConfig(mode="client", connect=tuple(e.replace("0.0.0.0", "127.0.0.1") for e in info["endpoints"]),
-                     extra=extra)
+    connect = tuple(e.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]") for e in info["endpoints"])
+    return BusConfig(mode="client", connect=connect, extra=extra)
 
 
 def list_runs() -> list[dict]:

@@ -383,7 +383,7 @@ def watch_run(run: str, options: WatchOptions = WatchOptions()) -> WatchResult:
         keys.validate_run_name(run)
     except ValueError as exc:
         raise CommflockError(str(exc)) from None
-    endpoints, default_out, still_running = _locate(run, options.connect)
+    endpoints, login, default_out, still_running = _locate(run, options.connect)
     scenario = None
     if options.scenario:
         from commflock.orchestrator.scenarios import resolve_scenario
@@ -391,7 +391,7 @@ def watch_run(run: str, options: WatchOptions = WatchOptions()) -> WatchResult:
         scenario = resolve_scenario(options.scenario)
     out_dir = Path(options.out_dir) if options.out_dir is not None else default_out
     feed = _Feed(run)
-    conf = BusConfig(mode="client", connect=endpoints, extra=_login(run))
+    conf = BusConfig(mode="client", connect=endpoints, extra=login)
     try:
         session = zenoh.open(zenoh_config(conf))
     except zenoh.ZError as exc:
@@ -433,27 +433,21 @@ def _open_window(plt: Any, scenario: Scenario | None, run: str, forced: bool) ->
         return None
 
 
-def _locate(run: str, connect: tuple[str, ...]) -> tuple[tuple[str, ...], Path, Callable[[], bool]]:
-    """Endpoints, default output folder and a 'run still going' check for ``run``."""
-    from commflock.orchestrator.runtime.live import find_run, list_runs
+def _locate(run: str, connect: tuple[str, ...]) -> tuple[tuple[str, ...], tuple[tuple[str, str], ...], Path,
+                                                          Callable[[], bool]]:
+    """Endpoints, login (on a closed bus, the run's operator), default output folder and a
+    'run still going' check for ``run``, all from the run's one listing."""
+    from commflock.orchestrator.runtime.live import client_config, find_run, list_runs
 
     if connect:
         info = next((i for i in list_runs() if i["run"] == run), None)
         out = Path(info["out_dir"]) / "watch" if info and info.get("out_dir") else Path(f"watch-{run}")
-        return tuple(connect), out, lambda: True
+        login = client_config(info).extra if info and info.get("endpoints") else ()
+        return tuple(connect), login, out, lambda: True
     info = find_run(run)
-    endpoints = tuple(e.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]") for e in info["endpoints"])
+    conf = client_config(info)
     pid = int(info.get("orchestrator_pid", -1))
-    return endpoints, Path(info["out_dir"]) / "watch", lambda: _pid_alive(pid)
-
-
-def _login(run: str) -> tuple[tuple[str, str], ...]:
-    """The operator's login of ``run`` if it is a live run of this user's on a closed bus."""
-    from commflock.orchestrator.runtime.credentials import operator_settings
-    from commflock.orchestrator.runtime.live import list_runs
-
-    info = next((i for i in list_runs() if i["run"] == run), None)
-    return operator_settings(info["credentials"]) if info and info.get("credentials") else ()
+    return conf.connect, conf.extra, Path(info["out_dir"]) / "watch", lambda: _pid_alive(pid)
 
 
 def _pid_alive(pid: int) -> bool:
