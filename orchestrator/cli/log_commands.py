@@ -1,0 +1,112 @@
+"""Commands that read a log: inspect, summarize, replay, render, export."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from commflock.orchestrator.cli.progress import ProgressBar
+
+__all__ = ["inspect_command", "summarize_command", "replay_command", "render_command", "export_command"]
+
+
+def inspect_command(args: argparse.Namespace) -> int:
+    """``commflock inspect LOG``: what a log holds; exit 1 if it has corrupt chunks."""
+    from commflock.orchestrator.logs.inspect_log import format_inspection, inspect_log
+
+    info = inspect_log(args.log)
+    print(json.dumps(info, indent=2) if args.json else format_inspection(info))
+    return 1 if info["corrupt_chunks"] else 0  # the rest was read, but the file is damaged
+
+
+def summarize_command(args: argparse.Namespace) -> int:
+    """``commflock summarize LOG``: rebuild summary.json and trajectories.csv from the log."""
+    from commflock.orchestrator.logs.summary import rebuild_outputs
+
+    summary = rebuild_outputs(args.log, args.out)
+    out = args.out if args.out is not None else args.log.parent
+    state = summary["rebuilt_from_log"]
+    notes = [note for note, bad in (("log truncated", state["truncated"]),
+                                    (f"{len(state['corrupt_chunks'])} corrupt chunk(s) left out",
+                                     state["corrupt_chunks"])) if bad]
+    print(f"wrote {out / 'summary.json'} and {out / 'trajectories.csv'}: {summary['ticks']} ticks"
+          + (f" ({'; '.join(notes)})" if notes else ""))
+    return 0
+
+
+def replay_command(args: argparse.Namespace) -> int:
+    """``commflock replay LOG``: republish a log, or with ``--check`` re-execute every process.
+
+    Exit 1 when a re-executed process differs from the log.
+    """
+    from commflock.bus.session import BusConfig, free_loopback_endpoint, split_endpoints, zenoh_config
+    from commflock.orchestrator.logs.replay import check_log, replay_log
+
+    if args.check:
+        report = check_log(args.log)
+        for m in report.mismatches:
+            print(f"{m.role} {m.agent}: first mismatch at tick {m.k} in {m.what}: recorded {m.recorded!r}, "
+                  f"recomputed {m.recomputed!r}")
+        for span in report.skipped:
+            print(f"not re-executed: {span}")
+        verdict = "ok" if report.ok else "MISMATCH"
+        lost = f", {report.lost} status(es) lost in transport (steps placed from the senses)" if report.lost else ""
+        cut = f"; the log is truncated ({report.truncated}): its end was not checked" if report.truncated else ""
+        print(f"replay check {verdict}: {report.steps} steps of {report.agents} agents, "
+              f"{report.world_ticks} world ticks ({report.world_incarnations} process(es)) and "
+              f"{report.radio_ticks} radio ticks ({report.radio_incarnations} process(es)) re-executed, "
+              f"{len(report.mismatches)} process(es) differ{lost}{cut}")
+        return 0 if report.ok else 1
+    import zenoh
+
+    connect = split_endpoints(args.connect)
+    if connect:
+        conf = BusConfig(mode="client", connect=connect)
+    else:
+        listen = split_endpoints(args.listen) or (free_loopback_endpoint(),)
+        conf = BusConfig(mode="router", listen=listen)
+        print(f"replaying on router {', '.join(listen)}", file=sys.stderr)
+    with zenoh.open(zenoh_config(conf)) as session:
+        sent = replay_log(args.log, rate=args.rate, start_s=args.start, end_s=args.end, pattern=args.keys,
+                          session=session)
+    print(f"replayed {sent} messages")
+    return 0
+
+
+def render_command(args: argparse.Namespace) -> int:
+    """``commflock render LOG --out FILE``: a picture or an animation of the run, and optional plots."""
+    from commflock.orchestrator.views.render import render_log
+
+    with ProgressBar("rendering", quiet=args.out.suffix.lower() == ".png") as tick:
+        out = render_log(args.log, args.out, nav=_navigation_for(args.log), max_frames=args.max_frames,
+                         radio=args.radio, progress=tick)
+    print(f"wrote {out}")
+    if args.plots:
+        from commflock.orchestrator.views.plots import write_plots
+
+        series = [s.strip() for s in args.plots.split(",") if s.strip()]
+        for path in write_plots(args.log, args.out.parent, series):
+            print(f"wrote {path}")
+    return 0
+
+
+
+def _navigation_for(log: Path):
+    """The run's navigation function for contours, if its scenario has a goal and flocking exists."""
+    try:
+        from commflock.orchestrator.views.navigation import navigation_for_log
+    except ImportError:
+        return None
+    return navigation_for_log(log)
+
+
+def export_command(args: argparse.Namespace) -> int:
+    """``commflock export LOG --foxglove OUT``: the run as a Foxglove scene in MCAP."""
+    from commflock.orchestrator.views.foxglove import export_foxglove
+
+    result = export_foxglove(args.log, args.foxglove)
+    print(f"wrote {result.out}: {result.ticks} ticks of {result.agents} agents as foxglove.SceneUpdate on "
+          f"{', '.join(f'{t} ({n})' for t, n in result.messages.items())}")
+    return 0
