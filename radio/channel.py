@@ -45,13 +45,14 @@ True
 from __future__ import annotations
 
 import math
-from typing import Callable, Protocol, Sequence, runtime_checkable
+from typing import Callable, NamedTuple, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import special
 
 __all__ = [
+    "PlaneWaves",
     "SPEED_OF_LIGHT_M_S",
     "CompositeField",
     "GainField",
@@ -519,6 +520,19 @@ class ShadowingField:
 # ------------------------------------------------------------------------ multipath
 
 
+class PlaneWaves(NamedTuple):
+    """The scattered plane waves of a multipath field (read-only arrays, one entry a wave)."""
+
+    kx: NDArray[np.float64]
+    """wave vector, x component [rad/m]"""
+    ky: NDArray[np.float64]
+    """wave vector, y component [rad/m]"""
+    phase: NDArray[np.float64]
+    """phase at the origin and t = 0 [rad]"""
+    amplitude: float
+    """amplitude of every scattered wave (unit mean power with the line of sight)"""
+
+
 class MultipathField:
     """Static multipath fading: a complex Gaussian field built from plane waves.
 
@@ -661,6 +675,16 @@ class MultipathField:
         self._los_amp = math.sqrt(self.k_factor / (self.k_factor + 1.0))
 
     # ------------------------------------------------------------------ evaluation
+
+    @property
+    def waves(self) -> PlaneWaves:
+        """The scattered waves the field sums, e.g. for an independent float64 evaluation."""
+        def frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
+            view = a.view()
+            view.flags.writeable = False
+            return view
+
+        return PlaneWaves(frozen(self._kx), frozen(self._ky), frozen(self._phase), self._scatter_amp)
 
     def amplitude(
         self, points: ArrayLike, t: float = 0.0, heading: ArrayLike | None = None

@@ -21,7 +21,7 @@ specification (``FlockingParams(compiled=False)`` runs it):
 - :func:`disc_projection`: ``_PolygonDiscSet.empty`` and ``.project``; :func:`disc_search`:
   ``commflock.agents.flocking.step.search._search`` over that set;
 - :func:`nf_value` and :func:`nf_points`: the navigation function at one point and at an
-  (M, 2) array; ``NavigationFunction`` evaluates with them, its numpy ``_eval`` is the
+  (M, 2) array; ``NavigationFunction`` evaluates with them, its ``numpy_values`` is the
   reference;
 - :func:`open_step`: the whole step with no obstacle in view, the kernels above called in
   the order :func:`commflock.agents.flocking.step.waypoint.flocking_step` calls them with Python in between (the
@@ -302,7 +302,7 @@ def _cell_value(cells, ny, i, j, s, t):
 
 @njit(cache=True)
 def _nf_point(x, y, ox, oy, xi, nx, ny, cells):
-    """``NavigationFunction._eval`` for one point: its cell's value, else a usable neighbour's
+    """``NavigationFunction.numpy_values`` for one point: its cell's value, else a usable neighbour's
     when the point lies on their common side."""
     u = (x - ox) / xi
     v = (y - oy) / xi

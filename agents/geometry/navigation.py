@@ -10,9 +10,10 @@ bilinear in each free grid cell. The interpolant has a single local minimum, at 
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterable
+from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import shapely
@@ -22,6 +23,8 @@ from scipy.sparse.csgraph import dijkstra
 from shapely.geometry.base import BaseGeometry
 
 from commflock.agents.lazy import lazy_module
+
+_T = TypeVar("_T")
 
 kernels = lazy_module("commflock.agents.flocking.kernels")  # numba loads on the first evaluation
 
@@ -396,6 +399,13 @@ class NavigationFunction:
         self._cache["blocked"] = geom
         return geom
 
+    def derived(self, key: Hashable, make: Callable[[], _T]) -> _T:
+        """A value derived from this function, made by ``make()`` on first use and kept with it."""
+        hit = self._cache.get(key)
+        if hit is None:
+            hit = self._cache[key] = make()
+        return hit
+
     def usable_within(self, x0: float, y0: float, x1: float, y1: float) -> bool:
         """Whether NF is finite and bilinear on all of the box ``[x0, x1] × [y0, y1]`` (metres).
 
@@ -446,7 +456,7 @@ class NavigationFunction:
         """
         return kernels.nf_value(float(x), float(y), *self.grid())
 
-    def _eval(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+    def numpy_values(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         """``__call__`` on (M, 2) points in numpy: the reference the compiled
         :func:`commflock.agents.flocking.kernels.nf_points` is tested against."""
         nx, ny = self.values.shape

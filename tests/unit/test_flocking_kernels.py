@@ -140,7 +140,7 @@ def test_scalar_navigation_values_agree_with_the_vectorised_ones_next_to_unusabl
     pts = np.stack([ox + (i + frac[:, 0]) * xi, oy + (j + frac[:, 1]) * xi], axis=1)
     scalar = np.array([kernels.nf_value(x, y, ox, oy, xi, nx, ny, cells) for x, y in pts])
     vector = walled_nav(pts)  # kernels.nf_points
-    expected = walled_nav._eval(pts)  # the vectorised numpy reference
+    expected = walled_nav.numpy_values(pts)  # the vectorised numpy reference
     finite = np.isfinite(expected)
     for got in (scalar, vector):
         assert np.array_equal(np.isinf(got), np.isinf(expected))
@@ -162,7 +162,7 @@ def test_the_fan_centroid_weights_unusable_nodes_zero_as_the_reference(walled_na
         panel, k_phi = 0.3, 1.0
         cx, cy, status = kernels.fan_centroid(poly, panel, ga, gb, gw, k_phi, *walled_nav.grid())
         nodes, area = quadrature_nodes(fan_triangles(poly), panel)
-        f = walled_nav._eval(nodes)
+        f = walled_nav.numpy_values(nodes)
         finite = np.isfinite(f)
         if not finite.any():
             assert status == kernels.CENTROID_NO_FINITE

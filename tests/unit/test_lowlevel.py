@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
-from commflock.agents.vehicles.lowlevel.checks import _plan_inside, _settle, _Sweeps
-from commflock.agents.vehicles.lowlevel.controller import LowLevelController, _accept, lowlevel_step
+from commflock.agents.vehicles.lowlevel.checks import plan_inside, settle_sweeps, PathSweeps
+from commflock.agents.vehicles.lowlevel.controller import LowLevelController, accept_waypoint, lowlevel_step
 from commflock.agents.vehicles.lowlevel.paths import sample_path, turn_then_straight
 from commflock.agents.vehicles.lowlevel.state import LowLevelParams, Segment, initial_state
 from commflock.agents.vehicles.models.bodies import DynamicCar, Holonomic, KinematicCar, Unicycle
@@ -346,7 +346,7 @@ def test_lazy_sweeps_agree_with_the_plain_swept_check(seed, tight):
     r = 2.9 if tight else 6.0
     cell = Polygon([(r * math.cos(a), r * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 7)[:-1] + 0.5])
     region = cell.union(car.footprint((0.5, 0.0, 0.3)).buffer(0.05)) if rng.uniform() < 0.5 else cell
-    state = _accept(initial_state(car), (0.0, 0.0), region)
+    state = accept_waypoint(initial_state(car), (0.0, 0.0), region)
     starts, paths = [], []
     for _ in range(int(rng.integers(1, 25))):
         starts.append((rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-math.pi, math.pi)))
@@ -359,13 +359,13 @@ def test_lazy_sweeps_agree_with_the_plain_swept_check(seed, tight):
         # each sample's clearance grows with the distance driven to it (the tracking lag's)
         offsets = np.concatenate([[0.0], np.cumsum([seg.length for seg in path])])
         driven = np.where(seg_index >= 0, offsets[np.maximum(seg_index, 0)] + seg_s, 0.0)   # -1: the start
-        want.append(_plan_inside(state, poses, driven))
-    sweeps = _Sweeps(state, starts, paths)
+        want.append(plan_inside(state, poses, driven))
+    sweeps = PathSweeps(state, starts, paths)
     assert [sweeps.feasible(j) for j in range(len(paths))] == [w is None for w in want]
     first = next((j for j, w in enumerate(want) if w is None), None)
-    assert _Sweeps(state, starts, paths).first_feasible(range(len(paths))) == first
-    other = _Sweeps(state, starts, paths)
-    _settle([(other, range(len(paths)))])
+    assert PathSweeps(state, starts, paths).first_feasible(range(len(paths))) == first
+    other = PathSweeps(state, starts, paths)
+    settle_sweeps([(other, range(len(paths)))])
     assert [other.first_bad(j) for j in range(len(paths))] == want
     for j, w in enumerate(want):
         if w:

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
-from commflock.agents.vehicles.lowlevel.controller import _accept, lowlevel_step
-from commflock.agents.vehicles.lowlevel.guard import _brake_ok
+from commflock.agents.vehicles.lowlevel.controller import accept_waypoint, lowlevel_step
+from commflock.agents.vehicles.lowlevel.guard import brake_ok
 from commflock.agents.vehicles.lowlevel.state import LowLevelParams, initial_state
 from commflock.agents.vehicles.lowlevel.stopping import tracking_clearance
 from commflock.agents.vehicles.twolevel import brake_claim
@@ -160,11 +160,11 @@ def test_the_guard_keeps_the_clearance_beyond_the_predicted_brake():
     pose = PoseState(0.0, 0.0, 0.0, 1.86)
     kappa = HMMWV.curvature_of(-0.6)
     region = brake_claim(HMMWV, (0.0, 0.0, 0.0), 1.86, kappa, DT, grow=0.01).union(box(-3.0, -1.5, 0.0, 1.5))
-    exact = replace(_accept(initial_state(HMMWV, LowLevelParams(tracking_lag_s=0.0)), (5.0, 0.0), region),
+    exact = replace(accept_waypoint(initial_state(HMMWV, LowLevelParams(tracking_lag_s=0.0)), (5.0, 0.0), region),
                     last_command=(0.0, -0.6))
-    assert _brake_ok(exact, pose, DT, -0.6)
-    st = replace(exact, params=LowLevelParams(), _ready=exact._ready)
-    assert not _brake_ok(st, pose, DT, -0.6)
+    assert brake_ok(exact, pose, DT, -0.6)
+    st = replace(exact, params=LowLevelParams())  # the same region check, with the default tracking lag
+    assert not brake_ok(st, pose, DT, -0.6)
     world = _world()
     _place(world, (0.0, 0.0, 0.0), (1.86, 0.0), 1.86)
     for _ in range(3):                                # settle into the turn at speed

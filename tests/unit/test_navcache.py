@@ -11,7 +11,7 @@ import pytest
 from commflock.agents.flocking import kernels
 from commflock.agents.geometry import navigation_cache as navcache
 from commflock.agents.flocking.step.params import FlockingParams
-from commflock.agents.flocking.step.waypoint import _open_step, _open_step_inputs
+from commflock.agents.flocking.step.waypoint import open_field_inputs, open_field_step
 from commflock.agents.geometry.navigation import NavigationFunction, cache_key
 from common import GOAL, OBSTACLES, XI, BOUNDS, assert_same, entry_of, load
 from common import built  # noqa: F401  (a fixture)
@@ -73,15 +73,15 @@ def test_the_kernels_see_the_same_array_types_as_for_a_built_function(built, tmp
     params = FlockingParams(d=1.0, r_max=3.0, k_phi=1.0, epsilon=0.01, u_max=0.3, body_radius=0.1, margin=0.05)
     q, nbrs = np.array([1.2, 1.2]), np.array([[0.4, 1.2], [1.2, 2.0], [2.0, 0.7]])
     pts = np.array([[1.0, 1.0], [7.5, 4.0]])
-    want = _open_step(q, nbrs, built, params, BOUNDS, None)  # the one-call kernel, not the general path
+    want = open_field_step(q, nbrs, built, params, BOUNDS, None)  # the one-call kernel, not the general path
     built(pts)
     counts = (len(kernels.open_step.signatures), len(kernels.nf_points.signatures))
-    got = _open_step(q, nbrs, mapped, params, BOUNDS, None)
+    got = open_field_step(q, nbrs, mapped, params, BOUNDS, None)
     mapped(pts)
     assert (len(kernels.open_step.signatures), len(kernels.nf_points.signatures)) == counts
     assert want is not None and got is not None and not got.stayed
     assert np.array_equal(got.waypoint, want.waypoint)
-    usable, cells = _open_step_inputs(params, mapped)[4], _open_step_inputs(params, mapped)[6]
+    usable, cells = open_field_inputs(params, mapped)[4], open_field_inputs(params, mapped)[6]
     assert type(usable) is np.ndarray and np.shares_memory(usable, mapped.cell_ok)  # no copy
     assert cells is mapped.cache_arrays()["cell_vals"]
 

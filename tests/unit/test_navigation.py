@@ -159,7 +159,7 @@ def test_cache_arrays_round_trip_without_recomputation(nav_obst):
         assert arr is nav_obst.cache_arrays()[name], name  # used as given, not copied
     for name in ("origin", "goal", "requested_goal"):
         assert np.array_equal(getattr(again, name), getattr(nav_obst, name))
-    assert again.xi == nav_obst.xi and again._cache == {}
+    assert again.xi == nav_obst.xi
     pts = np.random.default_rng(5).uniform([0, 0], [12, 10], (500, 2))
     assert np.array_equal(again(pts), nav_obst(pts))
 

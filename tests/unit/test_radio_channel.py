@@ -347,9 +347,9 @@ def test_corridor_rayleigh_like_marginal_but_slower_decorrelation():
 def test_float32_trigonometry_is_accurate_far_from_origin():
     field = MultipathField(LAM, seed=16)
     pts = np.random.default_rng(17).uniform(900.0, 1100.0, (500, 2))
-    # float64 reference from the field's wave table (implementation detail, test only)
-    arg = np.outer(pts[:, 0], field._kx) + np.outer(pts[:, 1], field._ky) + field._phase
-    h = np.exp(1j * arg).sum(axis=1) * field._scatter_amp
+    waves = field.waves  # a float64 reference from the field's own wave table
+    arg = np.outer(pts[:, 0], waves.kx) + np.outer(pts[:, 1], waves.ky) + waves.phase
+    h = np.exp(1j * arg).sum(axis=1) * waves.amplitude
     ref = 10 * np.log10(np.abs(h) ** 2)
     keep = ref > -40.0
     np.testing.assert_allclose(field.power_gain_db(pts)[keep], ref[keep], atol=1e-3)

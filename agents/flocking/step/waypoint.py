@@ -20,7 +20,8 @@ from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.agents.geometry.visibility import ObstacleMap, as_obstacle_map
 from commflock.agents.lazy import lazy_module
 
-__all__ = ["constrained_waypoint", "flocking_step", "retreat_step", "yield_decision"]
+__all__ = ["constrained_waypoint", "flocking_step", "open_field_step", "open_field_inputs", "retreat_step",
+           "yield_decision"]
 
 kernels = lazy_module("commflock.agents.flocking.kernels")  # numba loads on the first compiled step
 
@@ -89,29 +90,28 @@ def flocking_step(
     q = np.asarray(position, dtype=float).reshape(-1)
     b = nav.bounds if bounds is None else bounds
     if params.compiled and yielding_neighbors is None:
-        fast = _open_step(q, neighbors, nav, params, b, obstacles)
+        fast = open_field_step(q, neighbors, nav, params, b, obstacles)
         if fast is not None:
             return fast
     sr = safe_region(q, neighbors, params, bounds=b, obstacles=obstacles, yielding_neighbors=yielding_neighbors)
     return constrained_waypoint(q, sr, region_centroid(sr, nav, params), nav, params)
 
 
-def _open_step_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
+def open_field_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
     """What :func:`commflock.agents.flocking.kernels.open_step` takes besides the position, the
     neighbours and the box, for these parameters and this navigation function: the unit
     disc, the Gauss rule, ``cell_ok`` (C-contiguous), the grid's bounds, cells and node
-    counts, and ``consts`` (cached on the function: one lookup a step)."""
-    key = ("open_step", params)
-    hit = nav._cache.get(key)
-    if hit is None:
+    counts, and ``consts`` (kept with the function: one lookup a step)."""
+    def make() -> tuple:
         unit, cos_half = _unit_disc(int(params.disc_segments))
         ox, oy, xi, nx, ny, cells = nav.grid()
         consts = np.array([params.d, 0.5 * params.r_max, params.clearance, cos_half, params.panel, params.k_phi,
                            params.u_max * (1.0 - 1e-9), params.epsilon, 1.0 if params.yielding else 0.0,
                            params.search_step, ox, oy, xi], dtype=float)
         usable = np.ascontiguousarray(nav.cell_ok, dtype=np.bool_)
-        hit = nav._cache[key] = (unit, *_GAUSS, usable, np.array(nav.bounds, dtype=float), cells, nx, ny, consts)
-    return hit
+        return (unit, *_GAUSS, usable, np.array(nav.bounds, dtype=float), cells, nx, ny, consts)
+
+    return nav.derived(("open_step", params), make)
 
 
 #: FlockingStep.method by the kernel's METHOD_NONE, METHOD_CENTROID, METHOD_SEARCH (0, 1, 2;
@@ -119,9 +119,9 @@ def _open_step_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
 _METHODS = ("none", "centroid", "search")
 
 
-def _open_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunction, params: FlockingParams,
-               bounds: ArrayLike, obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None,
-               ) -> FlockingStep | None:
+def open_field_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunction, params: FlockingParams,
+                    bounds: ArrayLike, obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None,
+                    ) -> FlockingStep | None:
     """:func:`flocking_step` in one kernel call (:func:`commflock.agents.flocking.kernels.open_step`)
     when no obstacle is in view and nobody yields; None leaves the step to the general
     path (which also raises on bad input). The same results as that path, bit for bit."""
@@ -133,7 +133,7 @@ def _open_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunc
         return None
     nbrs = np.ascontiguousarray(neighbors, dtype=float).reshape(-1, 2)
     status, region_xy, shrunk_xy, mirrored, cx, cy, stayed, wx, wy, nf_q, nf_w, method = kernels.open_step(
-        np.ascontiguousarray(q), nbrs, _box_array(box), *_open_step_inputs(params, nav))
+        np.ascontiguousarray(q), nbrs, _box_array(box), *open_field_inputs(params, nav))
     if status != kernels.STEP_OK:
         return None
     sr = SafeRegion(convex=True, region_xy=region_xy, shrunk_xy=shrunk_xy, mirrored=bool(mirrored))

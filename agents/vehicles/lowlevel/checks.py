@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -11,14 +13,14 @@ from commflock.agents.vehicles.lowlevel.stopping import stop_run_on, tracking_cl
 from commflock.agents.vehicles.models.bodies import DynamicCar, Holonomic, KinematicCar, Unicycle
 from commflock.agents.vehicles.models.footprint import swept_violation
 
-__all__: list[str] = []
+__all__ = ["plan_inside", "PathSweeps", "settle_sweeps"]
 
 
 def _inside(st: ControllerState, poses: NDArray, margin: float = 0.0) -> int | None:
     return swept_violation(st.vehicle, poses, st.region, margin=margin, check=st._ready)
 
 
-def _plan_inside(st: ControllerState, poses: NDArray, driven: NDArray | float = 0.0) -> int | None:
+def plan_inside(st: ControllerState, poses: NDArray, driven: NDArray | float = 0.0) -> int | None:
     """Check of a planned path: one ``resolution`` more clearance than the per-tick guard
     needs, so that a guard (sampled differently) always accepts driving the plan (and the
     :func:`_plan_margin` of each sample's distance ``driven`` along it)."""
@@ -94,15 +96,15 @@ def _ranges(lo: NDArray, hi: NDArray, step: int = 1) -> tuple[NDArray, NDArray]:
     return lo[group] + step * (np.arange(group.size) - first[group]), group
 
 
-class _Sweeps:
-    """Paths from given poses, checked as :func:`_plan_inside` checks their samples, lazily.
+class PathSweeps:
+    """Paths from given poses, checked as :func:`plan_inside` checks their samples, lazily.
 
     First every ``_COARSE``-th sample of all paths (of their first ``_EARLY`` such
     samples in one query, then of the rest of the paths still clear), each footprint
     inflated by less than the swept check does (by the least travel over one sample
     interval on the path, in closed form, less far more than rounding): a violation
-    there is one of the swept check too. Then, as asked (:meth:`settle`, :func:`_settle`:
-    many paths in one query), the samples exactly as ``_plan_inside(st,
+    there is one of the swept check too. Then, as asked (:meth:`settle`, :func:`settle_sweeps`:
+    many paths in one query), the samples exactly as ``plan_inside(st,
     sample_path(...)[0])`` has them, up to the first coarse violation: ``feasible(j)`` is
     that check passing for path j and ``first_bad(j)`` its result.
     """
@@ -153,7 +155,7 @@ class _Sweeps:
 
     def settle(self, js) -> None:
         """Find the first violation of each path of ``js``, in one query."""
-        _settle([(self, js)])
+        settle_sweeps([(self, js)])
 
     def _to_settle(self, js):
         """The poses and inflations that settle the paths ``js`` not settled yet, and the
@@ -215,8 +217,8 @@ class _Sweeps:
         return next((j for j in survivors if self.bad[j] == -1), None)
 
 
-def _settle(pairs) -> None:
-    """:meth:`_Sweeps.settle` of several sweeps (of one controller state), in one query."""
+def settle_sweeps(pairs: Iterable[tuple[PathSweeps, Iterable[int]]]) -> None:
+    """:meth:`PathSweeps.settle` of several sweeps (of one controller state), in one query."""
     works = [w for w in (sw._to_settle(js) for sw, js in pairs) if w is not None]
     if not works:
         return

@@ -31,7 +31,7 @@ from commflock.agents.vehicles.models.bodies import DynamicCar, Holonomic, Kinem
 from commflock.agents.vehicles.models.footprint import FootprintCheck
 from commflock.agents.vehicles.models.poses import PoseState
 
-__all__ = ["lowlevel_step", "LowLevelController"]
+__all__ = ["lowlevel_step", "LowLevelController", "accept_waypoint"]
 
 
 def lowlevel_step(ctrl_state: ControllerState, pose_state: PoseState, waypoint: ArrayLike,
@@ -64,7 +64,7 @@ def lowlevel_step(ctrl_state: ControllerState, pose_state: PoseState, waypoint: 
         raise ValueError(f"waypoint must be two finite numbers, got {waypoint!r}")
     if not hasattr(safe_region, "geom_type") or safe_region.is_empty:
         raise ValueError("safe_region must be a non-empty shapely polygon")
-    st = _accept(ctrl_state, (float(wp[0]), float(wp[1])), safe_region)
+    st = accept_waypoint(ctrl_state, (float(wp[0]), float(wp[1])), safe_region)
     vehicle = st.vehicle
     if isinstance(vehicle, Holonomic):
         st, cmd = _holonomic_step(st, pose_state, dt)
@@ -102,7 +102,7 @@ class LowLevelController:
         wp = np.asarray(waypoint, dtype=float).reshape(2)
         self._waypoint = (float(wp[0]), float(wp[1]))
         self._region = safe_region
-        st = _accept(self._state, self._waypoint, safe_region)
+        st = accept_waypoint(self._state, self._waypoint, safe_region)
         if isinstance(st.vehicle, (KinematicCar, DynamicCar)) and st.mode == "idle":
             st = _replan(st, pose_state)
         self._state = st
@@ -115,7 +115,8 @@ class LowLevelController:
         return cmd
 
 
-def _accept(st: ControllerState, wp: tuple[float, float], region: Polygon) -> ControllerState:
+def accept_waypoint(st: ControllerState, wp: tuple[float, float], region: Polygon) -> ControllerState:
+    """The controller state for a (new) waypoint [m] and safe region W; the same pair keeps its plan."""
     same = (st.waypoint == wp and st.region is not None
             and (region is st.region or region.equals_exact(st.region, 0.0)))
     if same:

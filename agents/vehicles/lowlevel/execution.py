@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from commflock.agents.vehicles.lowlevel.checks import _Sweeps
+from commflock.agents.vehicles.lowlevel.checks import PathSweeps
 from commflock.agents.vehicles.lowlevel.guard import _brake, _guard
 from commflock.agents.vehicles.lowlevel.paths import _advance, _cost, _direct_arc, _gear, _leg, _remaining, _speed_cap
 from commflock.agents.vehicles.lowlevel.planning import _end_pose, _faces_away, _first_run, _longest_move, _replan
@@ -82,7 +82,7 @@ def _try_switch(st: ControllerState, pose: PoseState, p: NDArray, plan: list[Seg
                    and _first_run(o[3]) >= veh.braking_distance(pose.speed)]
     if not options:
         return st
-    sweeps = _Sweeps(st, [p] * len(options), [o[3] for o in options])
+    sweeps = PathSweeps(st, [p] * len(options), [o[3] for o in options])
     j = sweeps.first_feasible(range(len(options)))
     if j is None:
         return st

@@ -12,7 +12,7 @@ from commflock.agents.vehicles.lowlevel.stopping import brake_length, stop_run_o
 from commflock.agents.vehicles.models.bodies import DynamicCar, KinematicCar, Vehicle
 from commflock.agents.vehicles.models.poses import PoseState
 
-__all__: list[str] = []
+__all__ = ["brake_ok"]
 
 
 def _tick_arc(veh: Vehicle, pose: PoseState, cmd, dt: float):
@@ -55,8 +55,8 @@ def _turn_rate(st: ControllerState, speed: float, kappa: float) -> float:
     return abs(speed) * max(abs(kappa), abs(last))
 
 
-def _brake_ok(st: ControllerState, pose: PoseState, dt: float, delta: float, driven: float = 0.0,
-              measured: PoseState | None = None) -> bool:
+def brake_ok(st: ControllerState, pose: PoseState, dt: float, delta: float, driven: float = 0.0,
+             measured: PoseState | None = None) -> bool:
     """Whether a full brake from ``pose`` along steering ``delta`` keeps the footprint in W,
     with the ground's margin of ``driven`` metres more and the :func:`tracking_clearance`
     of a prediction from ``measured`` (default: ``pose``; the tick before the brake
@@ -83,7 +83,7 @@ def _brake_steer(st: ControllerState, pose: PoseState, dt: float, prefer=()) -> 
     """A steering angle along which a full brake from ``pose`` keeps the footprint in W."""
     veh: DynamicCar = st.vehicle
     for delta in (*prefer, 0.0, veh.delta_max, -veh.delta_max):
-        if _brake_ok(st, pose, dt, delta):
+        if brake_ok(st, pose, dt, delta):
             return delta
     return None
 
@@ -127,7 +127,7 @@ def _guard(st: ControllerState, pose: PoseState, cmd, dt: float) -> bool:
     if not _arc_ok(st, _pose(pose), lo, hi, kappa):
         return False
     # on uneven ground the brake's margin counts the tick driven before it
-    return _brake_ok(st, veh.step(pose, cmd, dt), dt, veh.clip_command(cmd)[1], max(-lo, hi), measured=pose)
+    return brake_ok(st, veh.step(pose, cmd, dt), dt, veh.clip_command(cmd)[1], max(-lo, hi), measured=pose)
 
 
 def _brake(st: ControllerState, pose: PoseState, dt: float) -> tuple[float, float]:

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from commflock.agents.vehicles.lowlevel.checks import _Sweeps, _plan_inside, _settle
+from commflock.agents.vehicles.lowlevel.checks import PathSweeps, plan_inside, settle_sweeps
 from commflock.agents.vehicles.lowlevel.paths import (
     _Leg,
     _advance,
@@ -205,7 +205,7 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
     done, batch = 0, 1
     while done < len(good):
         part = good[done:done + batch]
-        sweeps = _Sweeps(st, [p] * len(part), [list(c[1]) + _final_segments(c) for c in part])
+        sweeps = PathSweeps(st, [p] * len(part), [list(c[1]) + _final_segments(c) for c in part])
         j = sweeps.first_feasible(range(len(part)))
         if j is not None:
             c = part[j]
@@ -226,7 +226,7 @@ def _replan(st: ControllerState, pose: PoseState) -> ControllerState:
     # (also the cheapest candidates whose end is outside W)
     rest = [c for c, g in zip(cands, ok) if not g][:12]
     if rest:
-        sweeps = _Sweeps(st, [p] * len(rest), [list(c[1]) + _final_segments(c) for c in rest])
+        sweeps = PathSweeps(st, [p] * len(rest), [list(c[1]) + _final_segments(c) for c in rest])
         sweeps.settle([j for j in range(len(rest)) if sweeps.coarse_bad[j] < 0])
         tried += [(c, sweeps, j) for j, c in enumerate(rest) if not sweeps.feasible(j)]
     best = _closest_truncation(st, pose, p, tried)
@@ -247,7 +247,7 @@ def _closest_truncation(st: ControllerState, pose: PoseState, p: NDArray, tried)
     groups: dict[int, tuple] = {}
     for _, sweeps, j in tried:
         groups.setdefault(id(sweeps), (sweeps, []))[1].append(j)
-    _settle(list(groups.values()))              # all first violations, one query
+    settle_sweeps(list(groups.values()))              # all first violations, one query
     best, best_d = None, math.hypot(target[0] - p[0], target[1] - p[1]) - prm.goal_tol
     for c, sweeps, j in tried:
         bad = sweeps.first_bad(j)
@@ -280,7 +280,7 @@ def _fitting_headings(st: ControllerState, target, count: int = 24) -> list[floa
 def _longest_move(st: ControllerState, q: NDArray, seg: Segment) -> float:
     """Longest feasible part of ``seg`` driven from ``q``, metres."""
     poses, _, seg_s = sample_path(st.vehicle, q, [seg], st.params.resolution)
-    bad = _plan_inside(st, poses, seg_s)
+    bad = plan_inside(st, poses, seg_s)
     if bad is None:
         return seg.length
     return float(seg_s[bad - 1]) if bad > 1 else 0.0
@@ -323,7 +323,7 @@ def _shuffle(st: ControllerState, p: NDArray, target, goal_headings=()):
                 paths = [(i, c) for i, (_, _, closing) in enumerate(starts) for c in closing]
                 if not paths:
                     continue
-                sweeps = _Sweeps(st, [starts[i][1] for i, _ in paths], [c[2] for _, c in paths])
+                sweeps = PathSweeps(st, [starts[i][1] for i, _ in paths], [c[2] for _, c in paths])
                 found = sweeps.first_feasible(range(len(paths)))
                 if found is not None:
                     i, (fcost, final, fin) = paths[found]
