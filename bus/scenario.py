@@ -208,9 +208,9 @@ RESTART_POLICIES = ("never", "on-failure")
 
 @dataclass(frozen=True)
 class SupervisionSpec:
-    """Restart policy per role (``never`` or ``on-failure``), the back-off [s] and the
-    restart limit: a process restarted ``max_restarts`` times within ``restart_window_s``
-    [s] that dies again ends the run."""
+    """Restart policy per role (``never`` or ``on-failure``), the back-off [s], the
+    restart limit (a process restarted ``max_restarts`` times within ``restart_window_s``
+    [s] that dies again ends the run) and the launch's stall limit [s]."""
 
     agent: str = "never"
     world: str = "on-failure"
@@ -219,6 +219,8 @@ class SupervisionSpec:
     backoff_s: float = 0.5
     max_restarts: int = 3
     restart_window_s: float = 30.0
+    #: a launch whose local agents are not all up this long [s] after the last came up ends the run
+    launch_stall_s: float = 30.0
 
     def policy(self, role: str) -> str:
         return getattr(self, role, "never")
@@ -563,6 +565,7 @@ def _supervision(f: _Fields) -> SupervisionSpec:
         backoff_s=f.number("backoff_s", 0.5, lo=0.0),
         max_restarts=f.integer("max_restarts", 3, lo=0, hi=1000),
         restart_window_s=f.number("restart_window_s", 30.0, lo=0.0, strict_lo=True, hi=86400.0),
+        launch_stall_s=f.number("launch_stall_s", 30.0, lo=0.0, strict_lo=True, hi=86400.0),
     )
     f.done()
     return spec

@@ -64,3 +64,22 @@ class BrokenAtStart:
 
     def step(self, state, obs):
         return state, Action("velocity", (0.0, 0.0))
+
+
+class HangsAtStart:
+    """Agent 1 never finishes starting (its token never comes up); the others start as ``hold``."""
+
+    name: ClassVar[str] = "hangs-at-start"
+    needs_radio: ClassVar[bool] = False
+
+    def __init__(self, ctx):
+        if ctx.agent_id == 1:
+            import threading
+
+            threading.Event().wait()  # no timeout: a start-up that hangs
+
+    def initial_state(self):
+        return None
+
+    def step(self, state, obs):
+        return state, Action("velocity", (0.0, 0.0))

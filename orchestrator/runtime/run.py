@@ -61,6 +61,12 @@ EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130
 
 
+def _names(names: list[str], shown: int = 5) -> str:
+    """``agent/3, agent/7`` or ``agent/3, ... and 12 more``: a list for one line."""
+    head = ", ".join(names[:shown])
+    return head if len(names) <= shown else f"{head} and {len(names) - shown} more"
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """How to run: output folder, progress display, bus endpoints."""
@@ -400,8 +406,13 @@ class Run:
         # starts only when both are there, so nothing goes out unrecorded.
         if not self._wait_up(["recorder/0"]):
             return False
-        supervisor.wait_present([c.name for c in agents] + [f"agent/{i}" for i in options.remote_agents],
-                                options.launch_timeout_s)  # one that never comes is braked by the world
+        stall_s = scenario.supervision.launch_stall_s
+        missing = supervisor.wait_launched([c.name for c in agents], options.launch_timeout_s, stall_s)
+        if missing:
+            supervisor.fail("launch timeout", f"{_names(missing)} did not come up: no agent came up in the last "
+                                              f"{stall_s:g} s ([supervision] launch_stall_s; hanging in its start-up?)")
+        # a remote agent that never joins is braked by the world: its site may be late or gone
+        supervisor.wait_present([f"agent/{i}" for i in options.remote_agents], options.launch_timeout_s)
         if supervisor.ending():
             return False
         self.timings["launch_s"] = time.monotonic() - (self.t_start if options.started_at is None

@@ -218,6 +218,32 @@ class Supervisor:
                 lambda: self.ending() or all(self._present.get(n, False) for n in names),
                 timeout_s) and not self.ending()
 
+    def wait_launched(self, names: list[str], timeout_s: float, stall_s: float) -> list[str]:
+        """Wait until every token in ``names`` is present: at most ``timeout_s`` [s], and at most
+        ``stall_s`` [s] after the last of them came up (or the wait began).
+
+        Returns the names still missing ([] when all came, or the run is ending). A launch
+        that makes no progress for ``stall_s`` has a process hanging in its start-up: waiting
+        out the whole timeout would only delay the error.
+        """
+        start = time.monotonic()
+        with self.cond:
+            def missing() -> list[str]:
+                return [n for n in names if not self._present.get(n, False)]
+
+            last_up, count = start, -1
+            while True:
+                left = missing()
+                if not left or self.ending():
+                    return [] if self.ending() else left
+                now = time.monotonic()
+                if len(left) != count:  # someone came up: the stall window restarts
+                    last_up, count = now, len(left)
+                wait_s = min(start + timeout_s, last_up + stall_s) - now
+                if wait_s <= 0:
+                    return left
+                self.cond.wait(wait_s)
+
     def ending(self) -> bool:
         """A stop was asked for or a failure ends the run."""
         with self.cond:

@@ -139,6 +139,22 @@ def test_a_behavior_that_cannot_start_ends_the_run_at_once_naming_the_process(tm
     assert not any(e["kind"] == "launch" and e["target"] == "world/0" for e in events)  # the world never started
 
 
+def test_an_agent_that_hangs_in_its_start_up_ends_the_launch_once_nothing_progresses(tmp_path):
+    scenario = _scenario(tmp_path, name="hangs", duration=2.0, agents=3, behavior="plugin_behaviors:HangsAtStart",
+                         extra="[supervision]\nlaunch_stall_s = 3\n")
+    code, _, err = _finish(_start(scenario, tmp_path / "out", tmp_path / "state"), timeout_s=90.0)
+    assert code == 1, err
+    [line] = _error_lines(err)
+    assert "launch timeout" in line and "agent/1 did not come up" in line, line
+    ended = _ended(tmp_path / "out")
+    assert ended["reason"] == "launch timeout" and ended["ticks_done"] == 0, ended
+    assert ended["detail"].startswith("agent/1 did not come up"), ended
+    events = [json.loads(x) for x in (tmp_path / "out" / "events.jsonl").read_text().splitlines()]
+    assert not any(e["kind"] == "launch" and e["target"] == "world/0" for e in events)  # the world never started
+    run = json.loads((tmp_path / "out" / "summary.json").read_text())["run"]
+    assert not processes_of_run(run), "a process of the run outlived it"
+
+
 def test_a_world_that_keeps_dying_ends_the_run_at_the_restart_limit(tmp_path):
     endpoint = free_loopback_endpoint()
     scenario = _scenario(tmp_path, name="crashloop", extra="[supervision]\nmax_restarts = 2\nrestart_window_s = 600\n")
