@@ -107,6 +107,8 @@ def export_command(args: argparse.Namespace) -> int:
     from commflock.orchestrator.views.foxglove import export_foxglove
 
     result = export_foxglove(args.log, args.foxglove)
-    print(f"wrote {result.out}: {result.ticks} ticks of {result.agents} agents as foxglove.SceneUpdate on "
-          f"{', '.join(f'{t} ({n})' for t, n in result.messages.items())}")
+    per_agent = sum(n for t, n in result.messages.items() if t.startswith("/plots/agent/"))
+    fixed = ", ".join(f"{t} ({n})" for t, n in result.messages.items() if not t.startswith("/plots/agent/"))
+    print(f"wrote {result.out}: {result.ticks} ticks of {result.agents} agents on {fixed} and "
+          f"/plots/agent/<i>/{{status,link}} ({per_agent})")
     return 0

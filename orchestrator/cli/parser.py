@@ -146,11 +146,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "buffer,lag,mode,rssi,distances")
 
     p = sub.add_parser("export", help="convert a log for other tools: --foxglove writes a Foxglove scene",
-                       description="Write the run recorded in LOG as a Foxglove 3D/2D scene: an MCAP file of "
-                                   "foxglove.SceneUpdate messages (JSON, with Foxglove's JSON schemas) on "
-                                   "/scene/obstacles, /scene/goal, /scene/bodies and /scene/regions, stamped "
-                                   "with the simulated time of each tick. Open it in Foxglove Studio and add "
-                                   "a 3D panel.",
+                       description="Write the run recorded in LOG for Foxglove, through the Foxglove SDK: an "
+                                   "MCAP file with the scene (foxglove.SceneUpdate on /scene/map, /scene/bodies, "
+                                   "/scene/regions; foxglove.FrameTransforms on /tf) and the plots (JSON with "
+                                   "JSON schemas: /plots/swarm, /plots/agent/<i>/status and /link), stamped "
+                                   "with the simulated time of each tick. Open it in Foxglove and add a 3D "
+                                   "panel and Plot panels.",
                        epilog="example:\n  commflock export runs/crossing/log.mcap --foxglove crossing-scene.mcap",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", type=Path, help="a run's log.mcap")
