@@ -63,6 +63,9 @@ class RoleIdentities:
     ----------
     world, radio, orchestrator, recorder : str
         Identities of the processes of those roles.
+    viewer : str
+        Identity of a live viewer (the Foxglove server of ``run --foxglove``): it may
+        subscribe and receive, and nothing else (no put, no token, no query).
     agent_prefix : str
         Agent ``i`` is ``f"{agent_prefix}{i}"`` (default ``agent-3`` for agent 3).
     """
@@ -71,6 +74,7 @@ class RoleIdentities:
     radio: str = "radio"
     orchestrator: str = "orchestrator"
     recorder: str = "recorder"
+    viewer: str = "viewer"
     agent_prefix: str = "agent-"
 
     def agent(self, agent_id: int) -> str:
@@ -241,7 +245,7 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
         raise CommflockError(f"access control: agent ids must be >= 0, got {ids}")
     p = keys.run_prefix(run)
     role_names = roles.roles()
-    names = [roles.agent(i) for i in ids] + list(role_names.values()) + list(routers)
+    names = [roles.agent(i) for i in ids] + list(role_names.values()) + [roles.viewer] + list(routers)
     for name in names:
         _check_identity(name, "identity")
     dupes = sorted({n for n in names if names.count(n) > 1})
@@ -268,6 +272,7 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
     rules += [_rule(f"{role}-stats", "allow", ("ingress",), ("put",), (keys.stats(run, role, 0),))
               for role in role_names if role != "orchestrator"]
     subjects = [_subject(f"role-{role}", name, match) for role, name in role_names.items()]
+    viewer = _subject("role-viewer", roles.viewer, match)
     rule_ids = {r["id"] for r in rules}
     policies = [{"id": f"role-{role}", "subjects": [f"role-{role}"],
                  "rules": [r for r in (f"{role}-put", f"{role}-token", f"{role}-serve", f"{role}-stats")
@@ -296,6 +301,9 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
                          "rules": router_policy})
     policies.append({"id": "members", "subjects": [s["id"] for s in subjects],
                      "rules": ["members-declare", "members-receive", "members-query"]})
+    # the viewer only looks: it declares subscribers and receives, and is in no other policy
+    subjects.append(viewer)
+    policies.append({"id": "viewer", "subjects": ["role-viewer"], "rules": ["members-declare", "members-receive"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 

@@ -2,7 +2,8 @@
 
 Every run makes a fresh login (user name and password) for each of its processes and an
 ``operator`` login for the live commands of the user who started it (``commflock kill``,
-``steer``, ``watch``). They are written, with the router's user-password dictionary, to a
+``steer``, ``watch``), and a ``viewer`` login that may only subscribe (the Foxglove server
+of ``run --foxglove``). They are written, with the router's user-password dictionary, to a
 folder only that user can enter (0700, files 0600), and removed when the run ends. They
 reach the children through the fork server's socket, never a command line or an
 environment. The router admits only these logins and enforces
@@ -53,7 +54,8 @@ class RunCredentials:
     def create(cls, run: str, agent_ids: Iterable[int]) -> "RunCredentials":
         """Fresh logins for ``run``'s processes (passwords from the OS's CSPRNG, 192 bits)."""
         folder = Path(tempfile.mkdtemp(prefix=f"commflock-{run}-"))  # mkdtemp makes it 0700
-        names = [LOCAL_ROLES.agent(i) for i in sorted(set(agent_ids))] + list(LOCAL_ROLES.roles().values())
+        names = ([LOCAL_ROLES.agent(i) for i in sorted(set(agent_ids))] + list(LOCAL_ROLES.roles().values())
+                 + [LOCAL_ROLES.viewer])
         passwords = {name: secrets.token_urlsafe(24) for name in names}
         write_usrpwd_dictionary(folder / _DICTIONARY, passwords)
         for name, password in passwords.items():

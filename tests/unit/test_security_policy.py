@@ -78,3 +78,16 @@ def test_settings_check_their_inputs(tmp_path):
     with pytest.raises(CommflockError, match="no effect"):
         client_setup(SecurityOptions(tls_ca=Path(__file__)), ("tcp/127.0.0.1:1",))
     assert router_setup(SecurityOptions(), ("tcp/127.0.0.1:1",), ()).extra == ()  # off unless asked
+
+
+def test_the_viewer_may_only_subscribe_and_receive():
+    policy = access_control_policy(RUN, [3])
+    subjects = {s["id"]: s for s in policy["subjects"]}
+    assert subjects["role-viewer"] == {"id": "role-viewer", "usernames": ["viewer"]}
+    granted = {r for pol in policy["policies"] if "role-viewer" in pol["subjects"] for r in pol["rules"]}
+    assert granted == {"members-declare", "members-receive"}
+    rules = {r["id"]: r for r in policy["rules"]}
+    ingress = {m for r in granted for m in rules[r]["messages"] if "ingress" in rules[r]["flows"]}
+    assert ingress == {"declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"}
+    with pytest.raises(CommflockError, match="more than one"):
+        access_control_policy(RUN, [3], routers=["viewer"])
