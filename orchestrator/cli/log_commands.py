@@ -68,11 +68,40 @@ def replay_command(args: argparse.Namespace) -> int:
         listen = split_endpoints(args.listen) or (free_loopback_endpoint(),)
         conf = BusConfig(mode="router", listen=listen)
         print(f"replaying on router {', '.join(listen)}", file=sys.stderr)
-    with zenoh.open(zenoh_config(conf)) as session:
-        sent = replay_log(args.log, rate=args.rate, start_s=args.start, end_s=args.end, pattern=args.keys,
-                          session=session)
+    server = _replay_server(args) if args.foxglove is not None else None
+    try:
+        with zenoh.open(zenoh_config(conf)) as session:
+            subs = []
+            if server is not None:
+                from commflock.orchestrator.views.foxglove_live import subscribe
+
+                subs = subscribe(session, "*", server)  # the replay's own puts reach its own subscribers
+                print(f"foxglove: replay live on {server.url}; it starts when a client subscribes",
+                      file=sys.stderr, flush=True)
+                server.serve_until(server.channels.subscribed, poll_s=0.1)
+            sent = replay_log(args.log, rate=args.rate, start_s=args.start, end_s=args.end, pattern=args.keys,
+                              session=session)
+            for sub in subs:
+                sub.undeclare()
+    finally:
+        if server is not None:
+            server.stop()
     print(f"replayed {sent} messages")
     return 0
+
+
+def _replay_server(args: argparse.Namespace):
+    """The Foxglove server of ``replay --foxglove``, for the scenario the log carries."""
+    from commflock.bus.errors import CommflockError
+    from commflock.bus.log import read_log
+    from commflock.bus.scenario import scenario_from_dict
+    from commflock.orchestrator.views.foxglove_live import LiveServer, parse_address
+
+    host, port = parse_address(args.foxglove, allow_remote=args.foxglove_allow_remote)
+    text = read_log(args.log).metadata.get("scenario_json")
+    if not text:
+        raise CommflockError(f"{args.log}: the log does not carry its scenario; --foxglove cannot draw the map")
+    return LiveServer(scenario_from_dict(json.loads(text)), host, port, name=f"commflock replay {args.log.name}")
 
 
 def render_command(args: argparse.Namespace) -> int:

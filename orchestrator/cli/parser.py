@@ -11,7 +11,18 @@ EPILOG_RUN = """examples:
   commflock run                          # the default scenario, outputs in runs/<scenario>
   commflock run crossing --out /tmp/x    # a built-in scenario by name
   commflock run my.toml --seed 3 --agents 30 --duration 60
+  commflock run crossing --foxglove      # and watch it in Foxglove at ws://127.0.0.1:8765
 """
+
+
+def _add_foxglove_live(p: argparse.ArgumentParser, what: str) -> None:
+    """``--foxglove [HOST:PORT]`` and ``--foxglove-allow-remote`` of ``run`` and ``replay``."""
+    p.add_argument("--foxglove", nargs="?", const="", default=None, metavar="HOST:PORT",
+                   help=f"serve {what} live on a Foxglove WebSocket server (default 127.0.0.1:8765; port 0: any "
+                        "free port); open it in Foxglove with 'Open connection'")
+    p.add_argument("--foxglove-allow-remote", action="store_true",
+                   help="let --foxglove listen on a non-loopback address (its server has no login: anyone "
+                        "who reaches it sees the whole run)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -70,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-pin", action="store_true",
                    help="let the scheduler move agent processes between CPUs (default: each agent is kept on "
                         "one CPU, round-robin, which makes big swarms faster on few cores)")
+    _add_foxglove_live(p, "the run")
 
     p = sub.add_parser("validate", help="check a scenario file and print what it resolves to",
                        description="Run every check 'commflock run' runs before it starts anything (and build "
@@ -131,6 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keys", help="only keys matching this pattern, e.g. 'commflock/*/world/state'")
     p.add_argument("--listen", action="append", type=endpoints_arg, help="router endpoint to publish on (default: free loopback port)")
     p.add_argument("--connect", action="append", type=endpoints_arg, help="publish through an existing router instead")
+    _add_foxglove_live(p, "the replay (it starts when a Foxglove client subscribes)")
 
     p = sub.add_parser("render", help="draw a run: final state (.png) or an animation (.gif, .mp4)",
                        description="Draw obstacles, navigation-function contours, bodies, safe regions, "

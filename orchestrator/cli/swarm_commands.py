@@ -26,10 +26,18 @@ def run_command(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / scenario.name
     from commflock.bus.session import split_endpoints
 
+    foxglove = None
+    if args.foxglove is not None:
+        from commflock.orchestrator.views.foxglove_live import check_free, parse_address
+
+        foxglove = parse_address(args.foxglove, allow_remote=args.foxglove_allow_remote)
+        check_free(*foxglove)
+
     result = run_scenario(scenario, RunOptions(out_dir=out, quiet=args.quiet,
                                                listen=split_endpoints(args.listen), run_name=args.run_name,
                                                remote_agents=_id_list(args.remote_agents, scenario.agent_count),
-                                               pin_agents=not args.no_pin, started_at=started))
+                                               pin_agents=not args.no_pin, started_at=started,
+                                               foxglove=foxglove))
     s = result.summary
     print(f"run {result.run}: {s['ticks']} ticks, {s['sim_time_s']:.1f} s simulated in "
           f"{s['wall_time_s']:.1f} s (RTF {s['real_time_factor'] or 0:.2f}); agents alive "

@@ -85,6 +85,9 @@ class RunOptions:
     #: (:mod:`commflock.orchestrator.runtime.credentials`); False leaves the local bus open,
     #: for measuring what closing it costs
     closed_bus: bool = True
+    #: ``(host, port)``: serve the run live in Foxglove from a viewer process
+    #: (:mod:`commflock.orchestrator.views.foxglove_live`); None: no live server
+    foxglove: tuple[str, int] | None = None
 
 
 @dataclass
@@ -373,6 +376,11 @@ class Run:
                                                     "run": run, "mode": scenario.mode,
                                                     "scenario_json": json.dumps(self.scenario_dict)}}))
         launcher.start(recorder)
+        if options.foxglove is not None:  # a subscriber only: it joins no barrier and holds no token
+            host, port = options.foxglove
+            launcher.start(launcher.add(Child("viewer", 0, "commflock.orchestrator.views.foxglove_live:main",
+                                              (run, self.scenario_dict, bus.config("viewer")),
+                                              {"host": host, "port": port})))
         agents = []
         cpus = run_cpus() if options.pin_agents else []
         for i in range(scenario.agent_count):
@@ -457,7 +465,7 @@ class Run:
                        detail=self.ending[1])
         if self.launched:
             bus.control.put(encode(Control(seq=0, command="stop")))
-            launcher.join([c for c in launcher.children.values() if c.role != "recorder"], 5.0)
+            launcher.join([c for c in launcher.children.values() if c.role not in ("recorder", "viewer")], 5.0)
             launcher.stop_all(timeout_s=5.0, roles=("world", "agent", "radio"))
         else:  # some may not listen to 'stop' yet: SIGTERM, which each turns into a clean exit
             launcher.stop_all(timeout_s=2.0, roles=("world", "agent", "radio"))
