@@ -4,9 +4,13 @@
 :mod:`commflock.orchestrator.views.foxglove_scene` (the same transcription as the file
 export) on the SDK's WebSocket server (:func:`foxglove.start_server`), fed with the
 ``world/state``, ``agent/*/status`` and ``agent/*/link`` messages a zenoh subscriber
-receives. Messages are transcribed only while a client is subscribed to some channel,
-so a server nobody watches costs the run only the zenoh delivery. The map is sent again
-whenever a client subscribes, so a client that joins late still gets it.
+receives. Two things keep it from slowing the lock-step, whose processes share the
+machine's cores with it: messages are transcribed only while a client is subscribed to
+some channel (a server nobody watches costs the run only the zenoh delivery), and at most
+``max_rate_hz`` messages a second per key (wall clock), which is more than a screen shows,
+while a lock-step run may tick a hundred times a second; the file export has every tick.
+The viewer process also runs at a lower scheduling priority (nice 10) than the swarm. The
+map is sent again whenever a client subscribes, so a client that joins late still gets it.
 
 ``commflock run --foxglove`` runs :func:`main` as a process of the run (role
 ``viewer``, logged in with the run's viewer login, which may only subscribe: see
@@ -21,9 +25,13 @@ has no authentication, so anyone who reaches the port sees the whole run
 from __future__ import annotations
 
 import ipaddress
+import os
 import sys
 import threading
+import time
 from typing import Any, Callable
+
+from foxglove.websocket import ServerListener
 
 from commflock.bus import keys
 from commflock.bus.errors import CommflockError
@@ -34,6 +42,10 @@ __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "parse_address", "check_free", "LiveS
 DEFAULT_HOST = "127.0.0.1"
 #: Foxglove's own default, which its "open connection" dialog proposes
 DEFAULT_PORT = 8765
+#: most messages a second per key the live server transcribes (wall clock)
+MAX_RATE_HZ = 20.0
+#: the viewer's scheduling priority: below the swarm's, whose lock-step it must not slow
+VIEWER_NICE = 10
 
 
 def parse_address(text: str | None, *, allow_remote: bool = False, option: str = "--foxglove") -> tuple[str, int]:
@@ -129,6 +141,8 @@ class LiveServer:
         Port (0: a free one; :attr:`port` says which).
     name : str
         The server's name, shown by Foxglove.
+    max_rate_hz : float
+        Most messages per second per key transcribed (wall clock); the rest are dropped.
 
     Raises
     ------
@@ -136,7 +150,8 @@ class LiveServer:
         If the server cannot listen there (the port is taken, say).
     """
 
-    def __init__(self, scenario: Scenario, host: str, port: int, name: str) -> None:
+    def __init__(self, scenario: Scenario, host: str, port: int, name: str, *,
+                 max_rate_hz: float = MAX_RATE_HZ) -> None:
         import foxglove
 
         from commflock.orchestrator.views.foxglove_channels import RunChannels
@@ -147,6 +162,8 @@ class LiveServer:
         self.channels = RunChannels(scenario, self.context)
         self.host = host
         self.map_wanted = threading.Event()
+        self.period_s = 1.0 / max_rate_hz
+        self._last: dict[str, float] = {}
         try:
             self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context,
                                                 server_listener=_Listener(self.map_wanted))
@@ -168,6 +185,10 @@ class LiveServer:
         """Transcribe one bus message onto the channels (nothing while no client watches)."""
         if not self.channels.subscribed():
             return
+        now = time.monotonic()
+        if now - self._last.get(key, -self.period_s) < self.period_s:
+            return
+        self._last[key] = now
         if self.map_wanted.is_set():  # a client subscribed since: it needs the map
             self.send_map()
         for item in self.builder.message(key, payload):
@@ -190,9 +211,9 @@ class LiveServer:
         self.server.stop()
 
 
-class _Listener:
-    """The server's callbacks: a subscription asks for the map (sent from another thread:
-    the SDK calls this from its own)."""
+class _Listener(ServerListener):
+    """The server's callbacks (the protocol's defaults, but): a subscription asks for the
+    map, which another thread sends (the SDK calls this from its own)."""
 
     def __init__(self, map_wanted: threading.Event) -> None:
         self.map_wanted = map_wanted
@@ -233,6 +254,7 @@ def main(run: str, scenario: dict, bus: Any, *, host: str = DEFAULT_HOST, port: 
     from commflock.bus.session import zenoh_config
 
     become_process("viewer", 0, run)
+    os.nice(VIEWER_NICE)
     try:
         server = LiveServer(scenario_from_dict(scenario), host, port, name=f"commflock {run}")
     except CommflockError as exc:
