@@ -25,7 +25,10 @@ from mcap.records import Schema
 from mcap_protobuf.decoder import DecoderFactory
 from websockets.sync.client import connect
 
-from common import processes_of_run, run, small_scenario
+from commflock.bus import keys
+from commflock.bus.messages import Control, encode
+from commflock.bus.session import free_loopback_endpoint
+from common import open_client, processes_of_run, run, small_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -143,8 +146,9 @@ LIVE_TOML = (
 def test_run_serves_its_scene_and_plots_live(tmp_path):
     toml = tmp_path / "s.toml"  # a minute of real time: the test ends it once it has what it reads
     toml.write_text(LIVE_TOML)
+    endpoint = free_loopback_endpoint()
     proc = _command("run", str(toml), "--realtime", "--quiet", "--out", str(tmp_path / "out"), "--run-name",
-                    "fox-live", "--foxglove", "127.0.0.1:0", env_dir=tmp_path / "state")
+                    "fox-live", "--listen", endpoint, "--foxglove", "127.0.0.1:0", env_dir=tmp_path / "state")
     lines: list[str] = []
     try:
         url = _serving_line(proc, lines)
@@ -155,6 +159,12 @@ def test_run_serves_its_scene_and_plots_live(tmp_path):
             assert channels[PLOT]["schemaName"] == "commflock.AgentStatusPlot"
             fox.subscribe([channels[SCENE], channels[PLOT], channels["/scene/map"]])
             got = fox.messages({SCENE: 5, PLOT: 5, "/scene/map": 1})
+            # the viewer's login may only look: its stop and its kill are dropped by the router
+            with open_client(endpoint, run="fox-live", state=tmp_path / "state", identity="viewer") as viewer:
+                viewer.put(keys.control("fox-live"), encode(Control(seq=0, command="stop")))
+                viewer.put(keys.control("fox-live"), encode(Control(seq=1, command="fault kill agent/1")))
+                later = fox.messages({SCENE: 20})[SCENE]  # 2 s of the run's real time after both
+        assert all({m.key: m.value for m in e.metadata}["alive"] == "true" for _, u in later[-5:] for e in u.entities)
         _check_scene_and_plot(got)
         (_, scenery), = got["/scene/map"][:1]
         assert [e.id for e in scenery.entities] == ["bounds", "goal/0"]
