@@ -2,9 +2,9 @@
 
 It subscribes its ``sense`` (and ``link`` when its behavior uses the radio), builds an
 :class:`commflock.agents.behavior.Observation`, calls the behavior's pure ``step`` and publishes
-its ``status``, which carries the command the world integrates (after ``uplink`` /
-``yield`` when the behavior asks). Zenoh's
-callbacks only queue payloads; all decoding and planning happens on the main thread.
+its ``status``, which carries the command the world integrates and, when the behavior
+asks, the bytes it offers the radio and the tick it yields until (the world relays both).
+Zenoh's callbacks only queue payloads; all decoding and planning happens on the main thread.
 """
 
 from __future__ import annotations
@@ -24,21 +24,12 @@ import zenoh
 import commflock.agents.flocking.kernels  # noqa: F401
 from commflock.agents.behavior import Action, AgentContext, Observation, behavior_class
 from commflock.bus import keys
-from commflock.bus.messages import (
-    Control,
-    FormationHeading,
-    Link,
-    RejectCounter,
-    Sense,
-    Status,
-    Uplink,
-    YieldNotice,
-    encode_fields,
-)
+from commflock.bus.messages import FormationHeading, Link, RejectCounter, Sense, Status, Stop
 from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
+from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import scenario_from_dict
 from commflock.bus.vehicles import VehicleKind
-from commflock.bus.session import BLOCK, BusConfig, zenoh_config
+from commflock.bus.session import BusConfig, zenoh_config
 
 __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner"]
 
@@ -126,13 +117,12 @@ class AgentIO:
         self.reads_links = radio
         self.reads_heading = heading
         self.stop = False
-        self.seq: dict[str, int] = {}
-        self.pub_status = session.declare_publisher(keys.status(run, agent_id), congestion_control=BLOCK)
-        self.pub_uplink = session.declare_publisher(keys.uplink(run, agent_id), congestion_control=BLOCK)
-        self.pub_yield = session.declare_publisher(keys.yield_notice(run, agent_id), congestion_control=BLOCK)
+        self.publishers = SequencedPublishers(session)
+        self.status_key = keys.status(run, agent_id)
+        self.publishers.declare(self.status_key)
         self.subs = [
             session.declare_subscriber(keys.sense(run, agent_id), lambda s: self.senses.put(s.payload.to_bytes())),
-            session.declare_subscriber(keys.control(run), self._on_control),
+            session.declare_subscriber(keys.control_stop(run), self._on_stop),
         ]
         if radio:
             self.subs += [
@@ -140,7 +130,7 @@ class AgentIO:
                 session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio, history=True),
             ]
         if heading:
-            self.subs.append(session.declare_subscriber(keys.formation_heading(run), self._on_heading))
+            self.subs.append(session.declare_subscriber(keys.operator_heading(run), self._on_heading))
 
     def _on_link(self, sample: zenoh.Sample) -> None:
         msg = self.rejected.decode(sample.payload.to_bytes(), Link)
@@ -157,9 +147,8 @@ class AgentIO:
             with self.cond:
                 self.heading = msg.alpha
 
-    def _on_control(self, sample: zenoh.Sample) -> None:
-        msg = self.rejected.decode(sample.payload.to_bytes(), Control)
-        if msg is not None and msg.command == "stop":
+    def _on_stop(self, sample: zenoh.Sample) -> None:
+        if self.rejected.decode(sample.payload.to_bytes(), Stop) is not None:
             self.stop = True
             self.senses.put(b"")
 
@@ -210,36 +199,24 @@ class AgentIO:
                 newest = sense
         return newest
 
-    def _seq(self, name: str) -> int:
-        value = self.seq.get(name, 0)
-        self.seq[name] = value + 1
-        return value
-
     def publish(self, sense: Sense, action: Action, behavior_name: str, compute_ms: float = 0.0,
                 heading: float | None = None, compute_cpu_ms: float = 0.0) -> None:
-        """Uplink and yield notices, then the status with the command (the world moves on
-        once it has that): one put a tick for most behaviors."""
-        k = sense.k
-        if action.uplink_bytes is not None:
-            self.pub_uplink.put(encode_fields(Uplink, seq=self._seq("uplink"), k=k, id=self.id,
-                                              offered_bytes=int(action.uplink_bytes)))
-        if action.yield_until is not None:
-            self.pub_yield.put(encode_fields(YieldNotice, seq=self._seq("yield"), k=k, id=self.id,
-                                             until_k=int(action.yield_until)))
-        # encode_fields: the message's bytes without building the message object
-        self.pub_status.put(encode_fields(
-            Status, seq=self._seq("status"), k=k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
+        """The status of tick ``sense.k``: the command (the world moves on once it has it),
+        the bytes offered the radio, the yield, and the state behind them; one put a tick."""
+        self.publishers.put(
+            self.status_key, Status, k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
             u=(float(action.u[0]), float(action.u[1])),
             yield_until=-1 if action.yield_until is None else int(action.yield_until),
             offered_bytes=int(action.uplink_bytes or 0), behavior=behavior_name, mode=action.mode,
             waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
             lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms,
                                               **({"heading_in": heading} if heading is not None else {})},
-        ))
+        )
 
     def close(self) -> None:
         for sub in self.subs:
             sub.undeclare()
+        self.publishers.__exit__()
 
 
 def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None,
@@ -306,6 +283,6 @@ def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache
                 if sense is not None:
                     planner.plan(sense)
         finally:
-            publish_stats(session, run, "agent", agent_id, io.rejected)
+            publish_stats(io.publishers, run, "agent", agent_id, io.rejected)
             token.undeclare()
             io.close()

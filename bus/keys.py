@@ -16,14 +16,17 @@ __all__ = [
     "world_state",
     "sense",
     "link",
-    "uplink",
     "status",
     "events",
-    "yield_notice",
-    "formation_heading",
+    "operator_heading",
+    "operator_fault",
     "radio_rssi",
     "base_received",
-    "control",
+    "control_stop",
+    "control_stop_recorder",
+    "control_resume",
+    "control_all",
+    "operator_all",
     "stats",
     "alive",
     "alive_all",
@@ -68,27 +71,28 @@ def link(run: str, agent_id: int | str) -> str:
     return f"{ROOT}/{run}/agent/{agent_id}/link"
 
 
-def uplink(run: str, agent_id: int | str) -> str:
-    return f"{ROOT}/{run}/agent/{agent_id}/uplink"
-
-
 def status(run: str, agent_id: int | str) -> str:
     """An agent's decision each tick: its command and the state behind it (the world reads it)."""
     return f"{ROOT}/{run}/agent/{agent_id}/status"
-
-
-def yield_notice(run: str, agent_id: int | str) -> str:
-    """Deadlock yielding (thesis §4.3.3): an agent announces it stands still."""
-    return f"{ROOT}/{run}/agent/{agent_id}/yield"
 
 
 def events(run: str) -> str:
     return f"{ROOT}/{run}/events"
 
 
-def formation_heading(run: str) -> str:
-    """Operator steering of the linear weight (4.14): the heading alpha."""
-    return f"{ROOT}/{run}/formation/heading"
+def operator_heading(run: str) -> str:
+    """Operator -> steerable agents: the formation's heading alpha (4.14), ``commflock steer``."""
+    return f"{ROOT}/{run}/operator/heading"
+
+
+def operator_fault(run: str) -> str:
+    """Operator -> orchestrator: a live fault request (``commflock kill ...``)."""
+    return f"{ROOT}/{run}/operator/fault"
+
+
+def operator_all(run: str) -> str:
+    """Every key the operator publishes on (what its login may put)."""
+    return f"{ROOT}/{run}/operator/*"
 
 
 def radio_rssi(run: str) -> str:
@@ -101,9 +105,24 @@ def base_received(run: str) -> str:
     return f"{ROOT}/{run}/radio/base"
 
 
-def control(run: str) -> str:
-    """Orchestrator -> processes: stop the run."""
-    return f"{ROOT}/{run}/control"
+def control_stop(run: str) -> str:
+    """Orchestrator -> agents, world, radio: the run ends."""
+    return f"{ROOT}/{run}/control/stop"
+
+
+def control_stop_recorder(run: str) -> str:
+    """Orchestrator -> recorder, after the others stopped: close the log."""
+    return f"{ROOT}/{run}/control/stop-recorder"
+
+
+def control_resume(run: str) -> str:
+    """Orchestrator -> world: a lock-step fault barrier's faults are applied."""
+    return f"{ROOT}/{run}/control/resume"
+
+
+def control_all(run: str) -> str:
+    """Every key the orchestrator's control actions go on (what only it may put)."""
+    return f"{ROOT}/{run}/control/*"
 
 
 def stats(run: str, role: str, ident: int | str) -> str:

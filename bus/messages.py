@@ -11,7 +11,13 @@ the larger part of a robot's CPU per tick (a sense: 17 µs to parse, 60 more to 
 a quiet machine; msgspec does both in 3). The payload bytes are the same as before.
 
 Every message carries ``seq``, a per-publisher sequence number, so a recorder can tell
-messages lost in transport (a gap in ``seq``) from messages it failed to keep.
+messages lost in transport (a gap in ``seq``) from messages it failed to keep; the
+publishers number them through :class:`commflock.bus.publish.SequencedPublishers`.
+
+Each control action of the orchestrator (``Stop``, ``StopRecorder``, ``Resume``) and each
+request of the operator (``FaultRequest``, ``FormationHeading``) is a type of its own on a
+key of its own (:mod:`commflock.bus.keys`): a receiver subscribes to what it acts on and
+decodes that one type; no command string is parsed anywhere.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 import msgspec
 
 from commflock.bus.errors import MessageError
+from commflock.bus.faults import PROCESS_NAME, FaultAction
 
 __all__ = [
     "Message",
@@ -32,15 +39,18 @@ __all__ = [
     "WorldState",
     "Sense",
     "Link",
-    "Uplink",
     "Status",
     "Event",
-    "YieldNotice",
     "FormationHeading",
     "BaseReceived",
-    "Control",
+    "Stop",
+    "StopRecorder",
+    "Resume",
+    "FaultRequest",
     "ProcessStats",
     "MESSAGE_TYPES",
+    "RETIRED_TYPES",
+    "RetiredMessage",
     "CMD_KINDS",
     "encode",
     "decode",
@@ -122,8 +132,8 @@ class Sense(Message, tag="sense", kw_only=True):
 
     DOC: ClassVar[str] = (
         "own pose (x, y [m], theta [rad]) and velocity; ids, positions [m] and radii [m] "
-        "of the bodies within r_max, whether each is yielding (its yield notice of an "
-        "earlier tick covers this one), their headings [rad] (a car's extent is seen) and "
+        "of the bodies within r_max, whether each is yielding (the yield_until of its "
+        "status of an earlier tick covers this one), their headings [rad] (a car's extent is seen) and "
         "whether each is silent: its robot's liveliness token was gone when the tick was "
         "published (dead, or frozen past the lease), so its body will not move; a dynamic "
         "car's own wheel speed [m/s] (odometry: the ground's drift is not in it)"
@@ -159,15 +169,6 @@ class Link(Message, tag="link", kw_only=True):
     delivered_bytes: int
 
 
-class Uplink(Message, tag="uplink", kw_only=True):
-    """Bytes agent ``id`` offers from its buffer at tick k."""
-
-    DOC: ClassVar[str] = "bytes offered from the agent's buffer this tick"
-    k: int
-    id: int
-    offered_bytes: int
-
-
 class Status(Message, tag="status", kw_only=True):
     """What agent ``id`` decided at tick k: the command, and the behavior state behind it.
 
@@ -182,7 +183,7 @@ class Status(Message, tag="status", kw_only=True):
     DOC: ClassVar[str] = (
         "the command of tick k: cmd_kind (velocity|unicycle|car|accel) and its two inputs u; "
         "yield_until: the last tick the agent stands still yielding (§4.3.3), -1 if it does not yield; "
-        "offered_bytes: what it offers the radio from its buffer during the tick (also on uplink). "
+        "offered_bytes: what it offers the radio from its buffer during the tick (the world relays it). "
         "Then the behavior state behind it: behavior name, mode, waypoint [m] (None when not "
         "planning), safe region (polygon vertices [m]), buffer [bytes], lag [m], and "
         "behavior-specific scalars"
@@ -215,19 +216,11 @@ class Event(Message, tag="event", kw_only=True):
     detail: Scalars = {}
 
 
-class YieldNotice(Message, tag="yield", kw_only=True):
-    """Deadlock yielding (thesis §4.3.3): agent ``id`` stands still through tick ``until_k``."""
-
-    DOC: ClassVar[str] = "the yielding agent and the last tick it stands still"
-    k: int
-    id: int
-    until_k: int
-
-
 class FormationHeading(Message, tag="formation_heading", kw_only=True):
     """Operator steering of the linear weight (4.14): heading alpha [rad]."""
 
-    DOC: ClassVar[str] = "heading alpha [rad] of the formation's linear weight"
+    DOC: ClassVar[str] = ("operator (`commflock steer`) -> the steerable agents: heading alpha [rad] "
+                          "of the formation's linear weight")
     alpha: Real
 
 
@@ -240,11 +233,41 @@ class BaseReceived(Message, tag="base_received", kw_only=True):
     total_bytes: tuple[int, ...]
 
 
-class Control(Message, tag="control", kw_only=True):
-    """Orchestrator -> every process: ``stop`` ends the run."""
+class Stop(Message, tag="stop", kw_only=True):
+    """Orchestrator -> agents, world, radio (and watchers): the run ends, stop now."""
 
-    DOC: ClassVar[str] = "command (stop)"
-    command: str
+    DOC: ClassVar[str] = ("orchestrator -> agents, world, radio, watch: the run ends; each process "
+                          "publishes its stats and exits (no fields)")
+
+
+class StopRecorder(Message, tag="stop_recorder", kw_only=True):
+    """Orchestrator -> recorder, once every other process has stopped: finish the log."""
+
+    DOC: ClassVar[str] = ("orchestrator -> recorder, after the others stopped: write what is queued, "
+                          "the final counts, and close the log (no fields)")
+
+
+class Resume(Message, tag="resume", kw_only=True):
+    """Orchestrator -> world: the faults of lock-step tick ``k`` are applied, go on.
+
+    ``dead`` lists the agents the orchestrator saw die at the barrier, so the world stops
+    waiting for them at this very tick (``commflock.world.process.WorldLoop.wait_at_barrier``).
+    """
+
+    DOC: ClassVar[str] = ("orchestrator -> world at a lock-step fault barrier: the faults of tick k "
+                          "are applied; dead: the agents they took down (not waited for from tick k)")
+    k: int
+    dead: tuple[int, ...] = ()
+
+
+class FaultRequest(Message, tag="fault_request", kw_only=True):
+    """Operator -> orchestrator: apply ``action`` to process ``target`` now (``commflock kill ...``)."""
+
+    DOC: ClassVar[str] = ("operator (`commflock kill|term|freeze|thaw|restart`) -> orchestrator: "
+                          "the action (kill|term|freeze|thaw|restart) and the process it targets "
+                          "(agent/<id>, radio/0, world/0 or recorder/0), applied and recorded as a planned fault")
+    action: FaultAction
+    target: Annotated[str, msgspec.Meta(pattern=PROCESS_NAME)]
 
 
 class ProcessStats(Message, tag="process_stats", kw_only=True):
@@ -261,13 +284,20 @@ class ProcessStats(Message, tag="process_stats", kw_only=True):
     cpu_ticking_s: Real = 0.0
 
 
-_ALL = (Clock, WorldState, Sense, Link, Uplink, Status, Event, YieldNotice, FormationHeading, BaseReceived,
-        Control, ProcessStats)
+_ALL = (Clock, WorldState, Sense, Link, Status, Event, FormationHeading, BaseReceived,
+        Stop, StopRecorder, Resume, FaultRequest, ProcessStats)
 for _cls in _ALL:  # the tag and the version default, as plain class attributes
     _cls.TYPE = _cls.__struct_config__.tag
     _cls.VERSION = next(f.default for f in msgspec.structs.fields(_cls) if f.name == "_v")
 
 MESSAGE_TYPES: dict[str, type[Message]] = {cls.TYPE: cls for cls in _ALL}
+
+#: Tags of message types that are no longer part of the contract but appear in logs
+#: recorded with them: ``uplink`` (the offered bytes travel in ``status``), ``yield`` (the
+#: yield in ``status.yield_until``, relayed in ``sense.neighbor_yielding``) and ``control``
+#: (one string command, now a type per action). Readers of a log skip and count them;
+#: a live process rejects them like any unknown payload.
+RETIRED_TYPES = frozenset({"uplink", "yield", "control"})
 
 
 def _plain(value: Any) -> Any:
@@ -312,6 +342,8 @@ def _refusal(exc: Exception, payload: bytes, expected: type[Message] | None) -> 
         return MessageError(f"expected a map, got {problem.split('got ')[-1].strip('`')}")
     raw = _raw_map(payload)
     kind = raw.get("_t")
+    if isinstance(kind, str) and kind in RETIRED_TYPES:
+        return RetiredMessage(kind)
     if path == "_t" or problem == "Object missing required field `_t`":
         if expected is not None and kind in MESSAGE_TYPES:
             return MessageError(f"expected {expected.TYPE}, got {kind}")
@@ -325,6 +357,14 @@ def _refusal(exc: Exception, payload: bytes, expected: type[Message] | None) -> 
     if "`float` >=" in problem:
         problem = "is NaN (or -inf)"
     return MessageError(f"{name}: field '{path}': {problem}")
+
+
+class RetiredMessage(MessageError):
+    """A payload of a retired type (:data:`RETIRED_TYPES`): ``tag`` names it."""
+
+    def __init__(self, tag: str) -> None:
+        super().__init__(f"retired message type {tag!r}")
+        self.tag = tag
 
 
 def _raw_map(payload: bytes) -> dict:

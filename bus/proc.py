@@ -102,17 +102,16 @@ def _exit_on_term(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
-def publish_stats(session: object, run: str, role: str, ident: int | str, counter: object) -> None:
-    """Publish a process's reject counts on ``stats/<role>/<id>`` as it stops (best effort)."""
+def publish_stats(publishers: object, run: str, role: str, ident: int | str, counter: object) -> None:
+    """Publish a process's reject counts on ``stats/<role>/<id>`` as it stops (best effort).
+
+    ``publishers`` is the process's :class:`commflock.bus.publish.SequencedPublishers`
+    (BLOCK, as the control path: the world puts its stats right after its last tick's
+    senses, and a dropping put once lost the world's CPU figure of a bench/scale.py run at N = 200).
+    """
     from commflock.bus import keys
-    from commflock.bus.messages import encode
-    from commflock.bus.session import BLOCK
 
     try:
-        # BLOCK, as the control path: a session.put drops by default when the transmit
-        # queue is full, and the world puts its stats right after its last tick's senses
-        # (a bench/scale.py run at N = 200 once had no world CPU figure)
-        session.put(keys.stats(run, role, ident), encode(counter.report(role, ident)),  # type: ignore[attr-defined]
-                    congestion_control=BLOCK)
+        publishers.put_message(keys.stats(run, role, ident), counter.report(role, ident))  # type: ignore[attr-defined]
     except Exception:  # the router may already be gone at the end of a run
         pass

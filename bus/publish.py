@@ -1,7 +1,14 @@
-"""Publishing on the bus with per-publisher sequence numbers, one BLOCK publisher per key."""
+"""Publishing on the bus with per-key sequence numbers, one BLOCK publisher per key.
+
+Every process publishes through :class:`SequencedPublishers`: the agents, the world, the
+radio, the orchestrator (events, control actions) and the operator's live commands
+(fault requests, steering). So every key's messages are numbered 0, 1, 2, ... by their
+publisher, and the recorder's loss count (a gap in a key's ``seq``) covers every key.
+"""
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import zenoh
@@ -14,40 +21,61 @@ __all__ = ["SequencedPublishers"]
 
 
 class SequencedPublishers:
-    """Declares a publisher per key on first use and numbers each key's messages from 0.
+    """Declares a publisher per key (on first use, or ahead with :meth:`declare`) and
+    numbers each key's messages from 0.
 
     The numbers let the recorder tell messages lost in transport from messages it
     failed to keep (a gap in a key's ``seq``). Use as ``with SequencedPublishers(session)
-    as pubs:`` so that every publisher is undeclared when the block ends.
+    as pubs:`` so that every publisher is undeclared when the block ends. Safe to share
+    between threads: a key's number and its put are taken together, so the numbers go
+    out in order.
     """
 
     def __init__(self, session: zenoh.Session) -> None:
         self.session = session
         self._pubs: dict[str, Any] = {}
         self._seq: dict[str, int] = {}
+        self._lock = threading.Lock()
 
     def __enter__(self) -> "SequencedPublishers":
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for pub in self._pubs.values():
-            pub.undeclare()
-        self._pubs.clear()
+        with self._lock:
+            for pub in self._pubs.values():
+                pub.undeclare()
+            self._pubs.clear()
 
-    def _next(self, key: str) -> tuple[Any, int]:
+    def declare(self, *keys: str) -> None:
+        """Declare the publishers of ``keys`` now (a process that announces itself once its
+        publishers exist declares them before its liveliness token)."""
+        with self._lock:
+            for key in keys:
+                self._publisher(key)
+
+    def _publisher(self, key: str) -> Any:
         pub = self._pubs.get(key)
         if pub is None:
             pub = self._pubs[key] = self.session.declare_publisher(key, congestion_control=BLOCK)
-        seq = self._seq.get(key, 0)
-        self._seq[key] = seq + 1
-        return pub, seq
+        return pub
 
-    def put(self, key: str, message_type: type, **fields: Any) -> None:
-        """Publish ``message_type(seq=<next for key>, **fields)`` on ``key``."""
-        pub, seq = self._next(key)
-        pub.put(encode_fields(message_type, seq=seq, **fields))
+    def put(self, key: str, message_type: type[Message], **fields: Any) -> int:
+        """Publish ``message_type(seq=<next for key>, **fields)`` on ``key``; return its seq.
 
-    def put_message(self, key: str, message: Message) -> None:
-        """Publish ``message`` on ``key`` with the key's next ``seq`` in place of its own."""
-        pub, seq = self._next(key)
-        pub.put(encode(replace(message, seq=seq)))
+        The bytes are encoded straight from the fields (no message object is built: the
+        agents' and the world's per-tick path).
+        """
+        with self._lock:
+            seq = self._seq.get(key, 0)
+            self._publisher(key).put(encode_fields(message_type, seq=seq, **fields))
+            self._seq[key] = seq + 1
+        return seq
+
+    def put_message(self, key: str, message: Message) -> Message:
+        """Publish ``message`` on ``key`` with the key's next ``seq`` in place of its own;
+        return the message as sent."""
+        with self._lock:
+            sent = replace(message, seq=self._seq.get(key, 0))
+            self._publisher(key).put(encode(sent))
+            self._seq[key] = sent.seq + 1
+        return sent

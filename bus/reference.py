@@ -7,7 +7,7 @@ and the code disagree, so the reference cannot drift.
 from __future__ import annotations
 
 from commflock.bus import keys
-from commflock.bus.messages import MESSAGE_TYPES
+from commflock.bus.messages import MESSAGE_TYPES, RETIRED_TYPES
 
 __all__ = ["KEY_TABLE", "message_reference"]
 
@@ -17,13 +17,15 @@ KEY_TABLE = [
     (keys.world_state("<run>"), "world_state", "world -> radio, recorder, orchestrator"),
     (keys.sense("<run>", "<id>"), "sense", "world -> agent"),
     (keys.link("<run>", "<id>"), "link", "radio -> agent"),
-    (keys.uplink("<run>", "<id>"), "uplink", "agent -> radio"),
     (keys.status("<run>", "<id>"), "status", "agent -> world, recorder"),
-    (keys.yield_notice("<run>", "<id>"), "yield", "agent -> neighbouring agents"),
     (keys.events("<run>"), "event", "orchestrator, recorder -> recorder"),
-    (keys.formation_heading("<run>"), "formation_heading", "operator -> agents"),
     (keys.base_received("<run>"), "base_received", "radio -> recorder"),
-    (keys.control("<run>"), "control", "orchestrator, CLI -> all"),
+    (keys.control_stop("<run>"), "stop", "orchestrator -> agents, world, radio, watch"),
+    (keys.control_stop_recorder("<run>"), "stop_recorder", "orchestrator -> recorder"),
+    (keys.control_resume("<run>"), "resume", "orchestrator -> world"),
+    (keys.operator_fault("<run>"), "fault_request", "operator (commflock kill, ...) -> orchestrator"),
+    (keys.operator_heading("<run>"), "formation_heading", "operator (commflock steer) -> agents"),
+    (keys.stats("<run>", "<role>", "<id>"), "process_stats", "every process, as it stops -> recorder"),
     (keys.alive("<run>", "<role>", "<id>"), "(liveliness token)", "every process -> orchestrator, world, agents"),
     (keys.radio_rssi("<run>"), "(queryable, msgpack {points} -> {power_dbm})", "tools -> radio"),
 ]
@@ -46,7 +48,11 @@ def message_reference() -> str:
     ]
     for key, message, route in KEY_TABLE:
         lines.append(f"| `{key}` | {message} | {route} |")
-    lines += ["", "## Message types", ""]
+    lines += ["", "Every publisher numbers its messages per key (`seq` from 0, "
+              "`commflock.bus.publish.SequencedPublishers`): the recorder counts a gap as lost in transport.",
+              "", "Logs may also hold messages of retired types (" + ", ".join(f"`{t}`" for t in sorted(RETIRED_TYPES))
+              + "): readers of a log skip them and `commflock inspect` counts them by type.",
+              "", "## Message types", ""]
     for name, cls in MESSAGE_TYPES.items():
         lines += [f"### `{name}` (version {cls.VERSION})", "", cls.DOC.strip() + ".", "", "| field | type |", "|---|---|"]
         for name, annotation in _field_annotations(cls):

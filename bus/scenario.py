@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from commflock.bus.errors import ScenarioError
+from commflock.bus.faults import FAULT_ACTIONS, SINGLE_ROLES
 from commflock.bus.params import parse_record
 from commflock.bus.scenario_checks import MAX_AGENTS, check_scenario
 from commflock.bus.starts import start_positions
@@ -54,7 +55,6 @@ __all__ = [
 MODES = ("lockstep", "realtime")
 VEHICLES = tuple(kind.value for kind in VehicleKind)
 START_KINDS = ("grid", "line", "explicit", "random", "hex")
-FAULT_ACTIONS = ("kill", "term", "freeze", "thaw", "restart")
 
 
 
@@ -540,7 +540,7 @@ def _radio(f: _Fields) -> RadioSpec:
 def _fault(f: _Fields) -> FaultSpec:
     action = f.text("action", choices=FAULT_ACTIONS)
     target = f.text("target")
-    if not (target in ("radio", "world", "recorder") or target.startswith("agent/") or target == "agents"):
+    if not (target in SINGLE_ROLES or target.startswith("agent/") or target == "agents"):
         raise f.error("target", f"must be agent/<id>, agents (with fraction), radio, world or recorder; got {target!r}")
     at_s = f.number("at_s", -1.0, lo=0.0) if f.has("at_s") else None
     at_tick = f.integer("at_tick", -1, lo=0) if f.has("at_tick") else None

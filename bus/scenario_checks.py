@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from commflock.bus.errors import ScenarioError
+from commflock.bus.faults import AGENT_TARGET
 from commflock.bus.starts import start_positions
 
 if TYPE_CHECKING:
@@ -29,7 +30,6 @@ MAX_AGENTS = 2000
 #: A scenario's name names its output folder (``runs/<name>``) and its runs on the bus:
 #: one path component of portable characters, never ``.``, ``..`` or hidden.
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
-_AGENT_TARGET = re.compile(r"agent/(0|[1-9][0-9]*)")
 
 
 def check_scenario(scenario: Scenario) -> None:
@@ -95,7 +95,7 @@ def _check_faults(scenario: Scenario) -> None:
     for i, fault in enumerate(scenario.faults):
         target = fault.target
         if target.startswith("agent/"):
-            match = _AGENT_TARGET.fullmatch(target)
+            match = AGENT_TARGET.fullmatch(target)
             if match is None:
                 raise ScenarioError(scenario.source, f"faults[{i}].target",
                                     f"{target!r} is not agent/<id> with a whole id (agent/0 to agent/{n - 1})")

@@ -47,7 +47,7 @@ IdentityMatch = Literal["username", "cert", "both"]
 """How an agent's identity is matched: its usrpwd user name, its certificate common
 name (mTLS), or both at once (the session must carry both, and both must name it)."""
 
-AGENT_KEYS = ("status", "uplink", "yield")
+AGENT_KEYS = ("status",)
 """The keys under ``agent/<id>/`` that only agent ``<id>`` publishes."""
 
 TLS = "transport/link/tls"
@@ -63,6 +63,9 @@ class RoleIdentities:
     ----------
     world, radio, orchestrator, recorder : str
         Identities of the processes of those roles.
+    operator : str
+        Identity of the live commands (``commflock kill``, ``steer``, ``watch``): the
+        only one that may put on ``operator/*``.
     agent_prefix : str
         Agent ``i`` is ``f"{agent_prefix}{i}"`` (default ``agent-3`` for agent 3).
     """
@@ -71,6 +74,7 @@ class RoleIdentities:
     radio: str = "radio"
     orchestrator: str = "orchestrator"
     recorder: str = "recorder"
+    operator: str = "operator"
     agent_prefix: str = "agent-"
 
     def agent(self, agent_id: int) -> str:
@@ -78,9 +82,9 @@ class RoleIdentities:
         return f"{self.agent_prefix}{int(agent_id)}"
 
     def roles(self) -> dict[str, str]:
-        """``{role: identity}`` for the four non-agent roles."""
+        """``{role: identity}`` for the five non-agent roles."""
         return {"world": self.world, "radio": self.radio, "orchestrator": self.orchestrator,
-                "recorder": self.recorder}
+                "recorder": self.recorder, "operator": self.operator}
 
 
 def _path_value(path: str | os.PathLike[str], what: str, hint: str) -> str:
@@ -213,9 +217,11 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
         The run's name; nothing outside ``commflock/<run>/`` is allowed.
     agent_ids : iterable of int
         The agents that connect to this router; each may publish only on its own
-        ``agent/<id>/{status,uplink,yield}`` and declare only its own ``alive`` token.
+        ``agent/<id>/status`` and declare only its own ``alive`` token.
     roles : RoleIdentities
-        Identities of world, radio, orchestrator and recorder (those that connect here).
+        Identities of world, radio, orchestrator, recorder and operator (those that
+        connect here). Only the orchestrator may put on ``control/*``, only the operator
+        on ``operator/*``.
     match : {"username", "cert", "both"}
         How agents and roles are recognised: usrpwd user name (needs the router's
         dictionary file), certificate common name (needs mTLS), or both together.
@@ -259,14 +265,16 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
               (keys.clock(run), keys.world_state(run), f"{p}/agent/*/sense")),
         _rule("radio-put", "allow", ("ingress",), ("put",), (f"{p}/agent/*/link", f"{p}/radio/**")),
         _rule("radio-serve", "allow", ("ingress",), ("declare_queryable", "reply"), (f"{p}/radio/**",)),
-        _rule("orchestrator-put", "allow", ("ingress",), ("put",),
-              (keys.events(run), keys.control(run), keys.formation_heading(run))),
+        _rule("orchestrator-put", "allow", ("ingress",), ("put",), (keys.events(run), keys.control_all(run))),
+        _rule("operator-put", "allow", ("ingress",), ("put",), (keys.operator_all(run),)),
     ]
+    # the operator's live commands are no process of the run: no token, no stats
+    processes = [role for role in role_names if role != "operator"]
     rules += [_rule(f"{role}-token", "allow", ("ingress",), ("liveliness_token",), (keys.alive_role(run, role),))
-              for role in role_names]
+              for role in processes]
     # every process reports its CPU and reject counts on its own stats key
     rules += [_rule(f"{role}-stats", "allow", ("ingress",), ("put",), (keys.stats(run, role, 0),))
-              for role in role_names if role != "orchestrator"]
+              for role in processes if role != "orchestrator"]
     subjects = [_subject(f"role-{role}", name, match) for role, name in role_names.items()]
     rule_ids = {r["id"] for r in rules}
     policies = [{"id": f"role-{role}", "subjects": [f"role-{role}"],

@@ -5,7 +5,7 @@ shadowing and static multipath fading of the scenario's environment, thesis §2.
 each agent's position, and publishes to each agent its ``link``: the RSSI the CC2420
 would measure there (whole dB, noisy), SNR, PRR and capacity, and the bytes of its buffer
 that reached the base station during the previous tick. Bytes an agent offers during
-tick k are sent as frames of ``frame_bytes``, no more than the nominal rate allows, each
+tick k (its status's ``offered_bytes``, which the world relays in ``world/state``) are sent as frames of ``frame_bytes``, no more than the nominal rate allows, each
 received with probability PRR.
 
 Zenoh's callback only queues the world states; the main thread decodes each, calls the
@@ -24,7 +24,7 @@ import numpy as np
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import Control, RejectCounter, Uplink, WorldState
+from commflock.bus.messages import RejectCounter, Stop, WorldState
 from commflock.bus.proc import become_process, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario, scenario_from_dict
@@ -51,10 +51,6 @@ class RadioLoop:
         self.inbox: "queue.SimpleQueue[bytes | None]" = queue.SimpleQueue()
 
     # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
-    def on_uplink(self, sample: zenoh.Sample) -> None:
-        """Uplink messages are the log's record; only malformed ones matter here (counted)."""
-        self.rejected.decode(sample.payload.to_bytes(), Uplink)
-
     def on_state(self, sample: zenoh.Sample) -> None:
         self.inbox.put(sample.payload.to_bytes())
 
@@ -69,9 +65,8 @@ class RadioLoop:
             reply = {"error": f"bad query: {exc.__class__.__name__}; send {{'points': [[x, y], ...]}}"}
         query.reply(query.key_expr, msgpack.packb(reply))
 
-    def on_control(self, sample: zenoh.Sample) -> None:
-        msg = self.rejected.decode(sample.payload.to_bytes(), Control)
-        if msg is not None and msg.command == "stop":
+    def on_stop(self, sample: zenoh.Sample) -> None:
+        if self.rejected.decode(sample.payload.to_bytes(), Stop) is not None:
             self.inbox.put(None)
 
     # -- the loop -------------------------------------------------------------------------
@@ -89,7 +84,7 @@ class RadioLoop:
         put(self.base_key, out.base)
 
     def serve(self) -> None:
-        """Handle world states as they come, until the stop command."""
+        """Handle world states as they come, until the :class:`Stop`."""
         while (payload := self.inbox.get()) is not None:
             self.handle(payload)
 
@@ -98,14 +93,13 @@ def main(run: str, scenario_dict: dict, bus: BusConfig) -> None:
     """Serve links until the run stops."""
     become_process("radio", 0, run)
     scenario = scenario_from_dict(scenario_dict)
-    prefix = keys.run_prefix(run)
     with contextlib.ExitStack() as stack:
         session = stack.enter_context(zenoh.open(zenoh_config(bus)))
-        loop = RadioLoop(run, scenario, stack.enter_context(SequencedPublishers(session)))
-        stack.enter_context(session.declare_subscriber(f"{prefix}/agent/*/uplink", loop.on_uplink))
+        publishers = stack.enter_context(SequencedPublishers(session))
+        loop = RadioLoop(run, scenario, publishers)
         stack.enter_context(session.declare_subscriber(keys.world_state(run), loop.on_state))
-        stack.enter_context(session.declare_subscriber(keys.control(run), loop.on_control))
+        stack.enter_context(session.declare_subscriber(keys.control_stop(run), loop.on_stop))
         stack.enter_context(session.declare_queryable(keys.radio_rssi(run), loop.on_query))
         stack.enter_context(session.liveliness().declare_token(keys.alive(run, "radio", 0)))
-        stack.callback(lambda: publish_stats(session, run, "radio", 0, loop.rejected))
+        stack.callback(lambda: publish_stats(publishers, run, "radio", 0, loop.rejected))
         loop.serve()

@@ -23,7 +23,7 @@ import time
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import Clock, Control, MessageError, RejectCounter, Status
+from commflock.bus.messages import Clock, MessageError, RejectCounter, Resume, Status, Stop
 from commflock.bus.proc import become_process, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario, scenario_from_dict
@@ -115,25 +115,28 @@ class WorldLoop:
                 self.awaited.discard(agent_id)  # a dead agent is not waited for
             self.cond.notify_all()
 
-    def on_control(self, sample: zenoh.Sample) -> None:
-        msg = self.rejected.decode(sample.payload.to_bytes(), Control)
+    def on_stop(self, sample: zenoh.Sample) -> None:
+        if self.rejected.decode(sample.payload.to_bytes(), Stop) is None:
+            return
+        with self.cond:
+            self.stop = True
+            self.cond.notify_all()
+
+    def on_resume(self, sample: zenoh.Sample) -> None:
+        """The orchestrator applied the faults of a barrier tick: note the agents they took down."""
+        msg = self.rejected.decode(sample.payload.to_bytes(), Resume)
         if msg is None:
             return
-        parts = msg.command.split()
         with self.cond:
-            if parts == ["stop"]:
-                self.stop = True
-            elif len(parts) >= 2 and parts[0] == "resume":
-                dead = {int(x) for x in parts[2].split(",") if x} if len(parts) > 2 else set()
-                self.resumed[int(parts[1])] = dead
+            self.resumed[msg.k] = set(msg.dead)
             self.cond.notify_all()
 
     # -- waiting ------------------------------------------------------------------------
     def wait_at_barrier(self, k: int, timeout_s: float = 60.0) -> None:
         """Lock-step fault barrier: let the orchestrator apply tick k's faults first.
 
-        The clock of tick k goes out, and the world waits for ``resume k`` carrying the
-        agents the orchestrator has seen die, so a planned kill lands at exactly this tick
+        The clock of tick k goes out, and the world waits for the :class:`Resume` of tick k,
+        which carries the agents the orchestrator has seen die, so a planned kill lands at exactly this tick
         in every run of the scenario.
         """
         self.publishers.put(self.clock_key, Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
@@ -243,10 +246,11 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
         stack.enter_context(session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/status", loop.on_status))
         stack.enter_context(session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive,
                                                                     history=True))
-        stack.enter_context(session.declare_subscriber(keys.control(run), loop.on_control))
+        stack.enter_context(session.declare_subscriber(keys.control_stop(run), loop.on_stop))
+        stack.enter_context(session.declare_subscriber(keys.control_resume(run), loop.on_resume))
         stack.enter_context(session.liveliness().declare_token(keys.alive(run, "world", 0)))
         # the stats go out while the session and the token are still there (the stack unwinds after)
-        stack.callback(lambda: publish_stats(session, run, "world", 0, loop.rejected))
+        stack.callback(lambda: publish_stats(publishers, run, "world", 0, loop.rejected))
         # Best effort: an agent that never shows up is braked and counted, not waited on.
         loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 1.0)
         loop.run_ticks()

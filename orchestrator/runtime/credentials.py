@@ -27,9 +27,9 @@ from commflock.bus.session import BusConfig
 
 __all__ = ["RunCredentials", "LOCAL_ROLES", "OPERATOR", "operator_settings"]
 
-#: identities of a local run: the live commands log in as the orchestrator's role
+#: identities of a local run; the live commands log in as the operator
 OPERATOR = "operator"
-LOCAL_ROLES = RoleIdentities(orchestrator=OPERATOR)
+LOCAL_ROLES = RoleIdentities(operator=OPERATOR)
 _DICTIONARY = "usrpwd.txt"
 
 

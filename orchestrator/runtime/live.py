@@ -24,9 +24,10 @@ import zenoh
 
 from commflock.bus import keys
 from commflock.bus.errors import CommflockError
-from commflock.bus.messages import Control, encode
-from commflock.bus.scenario import FAULT_ACTIONS
-from commflock.bus.session import BLOCK, BusConfig, zenoh_config
+from commflock.bus.faults import FAULT_ACTIONS, process_name
+from commflock.bus.messages import FaultRequest, FormationHeading
+from commflock.bus.publish import SequencedPublishers
+from commflock.bus.session import BusConfig, zenoh_config
 
 __all__ = ["state_dir", "LiveRun", "RunNameInUse", "StateDirError", "find_run", "send_fault", "send_heading",
            "list_runs"]
@@ -203,18 +204,21 @@ def _client(run: str) -> "zenoh.Session":
 
 def send_heading(run: str, alpha: float) -> None:
     """Steer a running formation: publish the linear weight's heading alpha [rad] (eq. 4.14)."""
-    from commflock.bus.messages import FormationHeading
-
-    with _client(run) as session:
-        pub = session.declare_publisher(keys.formation_heading(run), congestion_control=BLOCK)
-        pub.put(encode(FormationHeading(seq=0, alpha=float(alpha))))
+    with _client(run) as session, SequencedPublishers(session) as publishers:
+        publishers.put(keys.operator_heading(run), FormationHeading, alpha=float(alpha))
 
 
 def send_fault(run: str, action: str, target: str) -> None:
-    """Ask the orchestrator of ``run`` to apply ``action`` to ``target`` now."""
+    """Ask the orchestrator of ``run`` to apply ``action`` to ``target`` now.
+
+    ``target`` is ``agent/<id>``, ``radio``, ``world`` or ``recorder`` (``/0`` may follow
+    the last three). Raises :class:`CommflockError` for another action or target.
+    """
     if action not in FAULT_ACTIONS:
         raise CommflockError(f"unknown action {action!r}; use one of {', '.join(FAULT_ACTIONS)}")
-    name = target if "/" in target else f"{target}/0"
-    with _client(run) as session:
-        pub = session.declare_publisher(keys.control(run), congestion_control=BLOCK)
-        pub.put(encode(Control(seq=0, command=f"fault {action} {name}")))
+    try:
+        name = process_name(target)
+    except ValueError as exc:
+        raise CommflockError(str(exc)) from None
+    with _client(run) as session, SequencedPublishers(session) as publishers:
+        publishers.put(keys.operator_fault(run), FaultRequest, action=action, target=name)

@@ -27,7 +27,7 @@ import zenoh
 
 from commflock.bus import keys
 from commflock.bus.log import LogWriter
-from commflock.bus.messages import Event, encode
+from commflock.bus.messages import Event, MessageError, StopRecorder, decode_as, encode
 from commflock.bus.proc import EXIT_DISK_FULL, become_process
 from commflock.bus.session import BusConfig, zenoh_config
 from commflock.orchestrator.runtime.out_folder import is_disk_full
@@ -103,7 +103,7 @@ def checked_times(seq: object, k: object, t: object) -> tuple[int, int, int]:
 
 
 def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict | None = None) -> None:
-    """Record until ``stop-recorder`` arrives on the control key (then drain and finish the file).
+    """Record until a :class:`StopRecorder` arrives (then drain and finish the file).
 
     The orchestrator sends it only after every other process has stopped, so their last
     words (e.g. their reject counts) are in the log.
@@ -127,7 +127,7 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
 
 def _record(run: str, session: zenoh.Session, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
             seqs: SequenceTracker, dropped: list[int], dt_s: float) -> None:
-    """Record until ``stop-recorder``, then write the final counts.
+    """Record until a :class:`StopRecorder`, then write the final counts.
 
     An ``OSError`` of the log (its disk is full) propagates at once and nothing more is
     written; any other end (SIGTERM's ``SystemExit`` included) still writes the counts.
@@ -136,7 +136,7 @@ def _record(run: str, session: zenoh.Session, log: LogWriter, pending: "queue.Si
     token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
     try:
         try:
-            _drain(keys.control(run), log, pending, seqs, dt_s)
+            _drain(keys.control_stop_recorder(run), log, pending, seqs, dt_s)
         except OSError:
             raise
         except BaseException:
@@ -171,11 +171,20 @@ def _drain(stop_key: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str,
             if seq >= 0:
                 seqs.see(key, seq)
             log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
-            if key == stop_key and b"stop-recorder" in payload:
+            if key == stop_key and not stopping and _is_stop(payload):
                 stopping = True
                 stop_seen_at = time.monotonic()
         if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
             return
+
+
+def _is_stop(payload: bytes) -> bool:
+    """A valid :class:`StopRecorder` (anything else on its key is only recorded)."""
+    try:
+        decode_as(payload, StopRecorder)
+    except MessageError:
+        return False
+    return True
 
 
 def _final_counts(run: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",

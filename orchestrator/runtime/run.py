@@ -33,11 +33,12 @@ from typing import Any, Callable, Iterator
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import Clock, Control, Event, RejectCounter, WorldState, decode_as, encode
+from commflock.bus.messages import (Clock, Event, FaultRequest, RejectCounter, Resume, Stop, StopRecorder, WorldState,
+                                    decode_as)
 from commflock.bus.proc import run_cpus
-from commflock.bus.scenario import FAULT_ACTIONS
+from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario
-from commflock.bus.session import (BLOCK, LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
+from commflock.bus.session import (LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
                          zenoh_config)
 from commflock.orchestrator.runtime.faults import resolve_faults
 from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
@@ -303,21 +304,23 @@ class Run:
             if credentials:
                 stack.callback(credentials.remove)
             self.credentials = credentials
-            events = _EventPublisher(session, run, self.t_start, self.out_dir, on_error=self._on_events_error)
+            publishers = stack.enter_context(SequencedPublishers(session))
+            publishers.declare(keys.events(run), keys.control_stop(run), keys.control_stop_recorder(run),
+                               keys.control_resume(run))
+            events = _EventPublisher(publishers, run, self.t_start, self.out_dir, on_error=self._on_events_error)
             self.supervisor.events = events
             stack.callback(events.close)
             stack.enter_context(session.liveliness().declare_subscriber(keys.alive_all(run), self.supervisor.on_token,
                                                                         history=True))
             stack.enter_context(session.declare_subscriber(keys.clock(run), self._on_clock))
             stack.enter_context(session.declare_subscriber(keys.world_state(run), self._on_state))
-            stack.enter_context(session.declare_subscriber(keys.control(run), self._on_control))
-            control = stack.enter_context(session.declare_publisher(keys.control(run), congestion_control=BLOCK))
-            self.supervisor.resume = lambda k, dead: control.put(encode(Control(
-                seq=0, command=f"resume {k} {','.join(map(str, sorted(dead)))}")))
+            stack.enter_context(session.declare_subscriber(keys.operator_fault(run), self._on_fault_request))
+            self.supervisor.resume = lambda k, dead: publishers.put(keys.control_resume(run), Resume, k=k,
+                                                                    dead=tuple(sorted(dead)))
             self.listen = listen
             self._list_pids(force=True)  # the endpoints (and logins) at once: live commands reach a launching run
-            yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events, control,
-                       credentials)
+            yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events,
+                       publishers, credentials)
 
     def _on_clock(self, sample: zenoh.Sample) -> None:
         try:
@@ -341,15 +344,11 @@ class Run:
             self.rejected.reject(exc)
             return None
 
-    def _on_control(self, sample: zenoh.Sample) -> None:
-        try:
-            msg = decode_as(sample.payload.to_bytes(), Control)
-        except Exception as exc:
-            self.rejected.reject(exc)
-            return
-        parts = msg.command.split()
-        if len(parts) == 3 and parts[0] == "fault" and parts[1] in FAULT_ACTIONS:
-            self.supervisor.request_fault(parts[1], parts[2])
+    def _on_fault_request(self, sample: zenoh.Sample) -> None:
+        """The operator's live fault (``commflock kill ...``): applied at the supervisor's next step."""
+        msg = self.rejected.decode(sample.payload.to_bytes(), FaultRequest)
+        if msg is not None:
+            self.supervisor.request_fault(msg.action, msg.target)
 
     # -- phase 2: launch ----------------------------------------------------------------
     def launch(self, bus: "_Bus") -> None:
@@ -456,13 +455,13 @@ class Run:
         bus.events.put("end", "run", interrupted=self.interrupted, k=supervisor.k, reason=self.ending[0],
                        detail=self.ending[1])
         if self.launched:
-            bus.control.put(encode(Control(seq=0, command="stop")))
+            bus.publishers.put(keys.control_stop(self.run), Stop)
             launcher.join([c for c in launcher.children.values() if c.role != "recorder"], 5.0)
             launcher.stop_all(timeout_s=5.0, roles=("world", "agent", "radio"))
         else:  # some may not listen to 'stop' yet: SIGTERM, which each turns into a clean exit
             launcher.stop_all(timeout_s=2.0, roles=("world", "agent", "radio"))
         if self.launched or supervisor.present("recorder/0"):
-            bus.control.put(encode(Control(seq=1, command="stop-recorder")))
+            bus.publishers.put(keys.control_stop_recorder(self.run), StopRecorder)
             launcher.join([launcher.children["recorder/0"]], 15.0)
         launcher.stop_all(timeout_s=5.0)
 
@@ -512,7 +511,7 @@ class _Bus:
     client: BusConfig  # how the recorder, world and radio connect
     agents: BusConfig  # how the local agents connect (perhaps on the low-latency transport)
     events: "_EventPublisher"
-    control: Any  # the control publisher
+    publishers: SequencedPublishers  # the orchestrator's: events and control actions
     credentials: RunCredentials | None  # None: an open bus
 
     def config(self, role: str, ident: int = 0) -> BusConfig:
@@ -575,11 +574,11 @@ class _EventPublisher:
     events still go out on the bus.
     """
 
-    def __init__(self, session: zenoh.Session, run: str, t0: float, out_dir: Path,
+    def __init__(self, publishers: SequencedPublishers, run: str, t0: float, out_dir: Path,
                  on_error: Callable[[OSError, Path], None]) -> None:
-        self.pub = session.declare_publisher(keys.events(run), congestion_control=BLOCK)
+        self.publishers = publishers
+        self.key = keys.events(run)
         self.t0 = t0
-        self.seq = 0
         self.k = 0
         self.path = out_dir / "events.jsonl"
         self.on_error = on_error
@@ -587,13 +586,11 @@ class _EventPublisher:
 
     def put(self, kind: str, target: str, **detail: Any) -> None:
         clean = {k: (v if isinstance(v, (bool, str)) or v is None else float(v)) for k, v in detail.items()}
-        event = Event(seq=self.seq, wall_s=time.monotonic() - self.t0, k=self.k, kind=kind, target=target,
-                      detail=clean)
-        self.pub.put(encode(event))
-        self.seq += 1
+        fields = dict(wall_s=time.monotonic() - self.t0, k=self.k, kind=kind, target=target, detail=clean)
+        seq = self.publishers.put(self.key, Event, **fields)
         if self.file is not None:
             try:
-                self.file.write(json.dumps({"wall_ns": time.time_ns(), **event.to_wire()}) + "\n")
+                self.file.write(json.dumps({"wall_ns": time.time_ns(), **Event(seq=seq, **fields).to_wire()}) + "\n")
             except OSError as exc:
                 self._drop_file()
                 self.on_error(exc, self.path)

@@ -33,7 +33,7 @@ import numpy as np
 
 from commflock.bus import keys
 from commflock.bus.errors import CommflockError
-from commflock.bus.messages import Control, RejectCounter, Status, WorldState
+from commflock.bus.messages import RejectCounter, Status, Stop, WorldState
 from commflock.bus.scenario import Scenario
 
 __all__ = ["WatchOptions", "WatchResult", "Snapshot", "watch_run", "draw_snapshot", "status_line", "write_page"]
@@ -131,10 +131,9 @@ class _Feed:
                     self.version += 1
                     self.cond.notify_all()
 
-    def on_control(self, sample: Any) -> None:
+    def on_stop(self, sample: Any) -> None:
         with self.cond:
-            msg = self.rejects.decode(sample.payload.to_bytes(), Control)
-            if msg is not None and msg.command.split()[:1] == ["stop"]:
+            if self.rejects.decode(sample.payload.to_bytes(), Stop) is not None:
                 self.stopped = True
                 self.cond.notify_all()
 
@@ -402,7 +401,7 @@ def watch_run(run: str, options: WatchOptions = WatchOptions()) -> WatchResult:
         subs = [
             session.declare_subscriber(keys.world_state(run), feed.on_state),
             session.declare_subscriber(keys.status(run, "*"), feed.on_status),
-            session.declare_subscriber(keys.control(run), feed.on_control),
+            session.declare_subscriber(keys.control_stop(run), feed.on_stop),
             session.liveliness().declare_subscriber(keys.alive(run, "world", 0), feed.on_world_token, history=True),
         ]
         try:

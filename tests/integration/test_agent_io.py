@@ -26,7 +26,7 @@ def test_an_agent_hears_links_and_headings_only_if_its_behavior_reads_them():
             router.put(keys.link("io-test", 1), encode(Link(seq=k, k=k, t=0.1 * k, id=1, rssi_dbm=-60, snr_db=30.0,
                                                                 prr=1.0, capacity_bps=2.5e5, delivered_bytes=0)),
                        congestion_control=BLOCK)
-            router.put(keys.formation_heading("io-test"), encode(FormationHeading(seq=k, alpha=1.25)),
+            router.put(keys.operator_heading("io-test"), encode(FormationHeading(seq=k, alpha=1.25)),
                        congestion_control=BLOCK)
             k += 1
             time.sleep(0.02)

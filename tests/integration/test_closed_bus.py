@@ -15,7 +15,7 @@ import pytest
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import Control, Status, WorldState, encode
+from commflock.bus.messages import FaultRequest, FormationHeading, Resume, Status, Stop, WorldState, encode
 from commflock.bus.security import usrpwd_client_settings
 from commflock.bus.session import BLOCK, BusConfig, free_loopback_endpoint, zenoh_config
 from commflock.orchestrator.runtime.credentials import RunCredentials
@@ -76,8 +76,12 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
                 agent0.put(keys.status(run, 0), forged, congestion_control=BLOCK)   # its key, another's id: the world drops it
                 own_future = _status(agent=0, k=10**9)
                 agent0.put(keys.status(run, 0), own_future, congestion_control=BLOCK)  # a tick not yet planned
-                agent0.put(keys.control(run), encode(Control(seq=0, command="stop")), congestion_control=BLOCK)
-                agent0.put(keys.control(run), encode(Control(seq=0, command="fault kill agent/2")),
+                # control actions and operator requests: not its keys, the router drops them
+                agent0.put(keys.control_stop(run), encode(Stop(seq=0)), congestion_control=BLOCK)
+                agent0.put(keys.control_resume(run), encode(Resume(seq=0, k=10**9)), congestion_control=BLOCK)
+                agent0.put(keys.operator_fault(run), encode(FaultRequest(seq=0, action="kill", target="agent/2")),
+                           congestion_control=BLOCK)
+                agent0.put(keys.operator_heading(run), encode(FormationHeading(seq=0, alpha=3.0)),
                            congestion_control=BLOCK)
                 agent0.put(keys.world_state(run), encode(WorldState(
                     seq=0, k=0, t=0.0, ids=(0,), poses=((9.0, 9.0, 0.0),), velocities=((0.0, 0.0, 0.0),),
@@ -97,7 +101,8 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
     summary = json.loads((tmp_path / "attacked" / "summary.json").read_text())
     assert summary["interrupted"] is False and summary["agents"]["alive_at_end"] == 4
     assert summary["unplanned_deaths"] == [] and summary["bus"] == "closed"
-    assert summary["ticks"] == 2000  # the forged "stop" never reached anyone
+    assert summary["ticks"] == 2000  # the forged stop never reached anyone
+    assert summary["faults"] == []  # nor the forged fault request the orchestrator
     # exactly the two forgeries on agent 0's own key (another's id, a future tick): the one
     # on agent 1's key never got past the router
     assert summary["messages"]["rejected_by_process"]["world/0"] == 2

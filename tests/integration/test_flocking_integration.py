@@ -5,6 +5,8 @@ from dataclasses import replace
 import pytest
 
 from common import processes_of_run, run
+from commflock.bus.log import read_log
+from commflock.bus.messages import Status
 from commflock.orchestrator.logs.flock_metrics import (
     convergence_tick,
     flocking_bound_violations,
@@ -53,7 +55,8 @@ def test_yielding_variant_is_safe_and_deterministic(tmp_path):
     first = run(scenario, tmp_path / "a")
     second = run(scenario, tmp_path / "b")
     assert first.summary["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
-    assert first.summary["messages"]["by_key_family"].get("agent/*/yield", 0) > 0
+    statuses = read_log(tmp_path / "a" / "log.mcap").decoded("commflock/*/agent/*/status", Status)
+    assert any(st.yield_until >= 0 for st in statuses)  # some agent yielded (its status says until when)
     assert (tmp_path / "a" / "trajectories.csv").read_text() == (tmp_path / "b" / "trajectories.csv").read_text()
     assert check_log(tmp_path / "a" / "log.mcap").ok
 

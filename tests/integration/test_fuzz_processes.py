@@ -69,9 +69,9 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
         "agent": [("world", keys.sense(run_name, i)) for i in range(3)]
         + [("radio", keys.link(run_name, i)) for i in range(3)],
         # station agents are not steerable, so nobody subscribes: sent, harmless, not counted
-        "nobody": [("operator", keys.formation_heading(run_name))],
+        "nobody": [("operator", keys.operator_heading(run_name))],
         "world": [(f"agent-{i}", keys.status(run_name, i)) for i in range(3)],
-        "radio": [("world", keys.world_state(run_name))] + [(f"agent-{i}", keys.uplink(run_name, i)) for i in range(3)],
+        "radio": [("world", keys.world_state(run_name))],
     }
     sent = {role: 0 for role in targets}
     ticking = threading.Event()
@@ -90,16 +90,17 @@ def test_fuzzed_keys_are_counted_and_the_run_survives(tmp_path):
                         # loaded machine 15 of 300 once never left this client.
                         sessions[ident].put(key, payload, congestion_control=BLOCK)
                         sent[role] += 1
-        for payload in _garbage(rng):
-            session.put(keys.control(run_name), payload, congestion_control=BLOCK)
+        for payload in _garbage(rng):  # the orchestrator drops each (its fault requests' loop)
+            session.put(keys.operator_fault(run_name), payload, congestion_control=BLOCK)
         sub.undeclare()
     assert proc.wait(120) == 0, proc.stderr.read().decode()
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["agents"]["alive_at_end"] == 3
     assert summary["unplanned_deaths"] == [] and summary["deadline_misses"] == 0
+    assert summary["faults"] == []  # no garbage fault request was taken for one
     assert summary["ticks"] == 400
     by = summary["messages"]["rejected_by_process"]
-    # Each agent got its own share of sense and link garbage, plus every control one.
+    # Each agent got its own share of sense and link garbage.
     assert sum(v for k, v in by.items() if k.startswith("agent/")) >= sent["agent"] - 3 * 5
     assert by["world/0"] >= sent["world"]
     assert by["radio/0"] >= sent["radio"]

@@ -21,7 +21,7 @@ import pytest
 
 from commflock.bus import keys
 from commflock.bus.log import read_log
-from commflock.bus.messages import Control, encode
+from commflock.bus.messages import Stop, encode
 from commflock.bus.session import BLOCK, free_loopback_endpoint
 from common import open_client, processes_of_run, wait_tick
 
@@ -169,11 +169,12 @@ def test_a_world_that_stops_early_is_not_a_success(tmp_path):
     proc = _start(_scenario(tmp_path, name="early"), tmp_path / "out", tmp_path / "state", "--listen", endpoint,
                   "--run-name", "early")
     try:
-        with open_client(endpoint, run="early", state=tmp_path / "state") as session:
+        # the orchestrator's login (only it may put control actions): as if it sent the stop
+        with open_client(endpoint, run="early", state=tmp_path / "state", identity="orchestrator") as session:
             wait_tick(session, "early", 5)
             # the world and the agents stop cleanly (status 0) long before their 3000 ticks
-            session.declare_publisher(keys.control("early"), congestion_control=BLOCK).put(
-                encode(Control(seq=0, command="stop")))
+            session.declare_publisher(keys.control_stop("early"), congestion_control=BLOCK).put(
+                encode(Stop(seq=0)))
             code, _, err = _finish(proc, timeout_s=60.0)
     finally:
         if proc.poll() is None:

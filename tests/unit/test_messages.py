@@ -8,9 +8,8 @@ from hypothesis import given, settings, strategies as st
 
 from commflock.bus.errors import MessageError
 from commflock.bus.messages import (
-    MESSAGE_TYPES, BaseReceived, Clock, Control, Event, FormationHeading, Link, ProcessStats, RejectCounter,
-    Sense, Status,
-    Uplink, WorldState, YieldNotice, decode, decode_as, encode,
+    MESSAGE_TYPES, RETIRED_TYPES, BaseReceived, Clock, Event, FaultRequest, FormationHeading, Link, ProcessStats,
+    RejectCounter, Resume, RetiredMessage, Sense, Status, Stop, StopRecorder, WorldState, decode, decode_as, encode,
 )
 
 EXAMPLES = [
@@ -22,17 +21,20 @@ EXAMPLES = [
           neighbor_positions=((0.0, 0.0), (1.5, 2.5)), neighbor_radii=(0.2, 0.3)),
     Link(seq=0, k=1, t=0.1, id=2, rssi_dbm=-71, snr_db=9.5, prr=0.8, capacity_bps=15000.0, delivered_bytes=120),
     Link(seq=0, k=1, t=0.1, id=2, rssi_dbm=None, snr_db=-20.0, prr=0.0, capacity_bps=0.0, delivered_bytes=0),
-    Uplink(seq=0, k=1, id=2, offered_bytes=50),
     Status(seq=1, k=4, t=0.4, id=0, cmd_kind="car", u=(0.5, -0.5), yield_until=9, offered_bytes=30,
            behavior="goto", mode="driving", waypoint=(1.0, 1.0),
            safe_region=((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), buffer_bytes=10, lag_m=-0.2, extra={"a": 1.5, "b": True}),
     Status(seq=1, k=4, t=0.4, id=0, cmd_kind="velocity", u=(0.0, 0.0), yield_until=-1, offered_bytes=0,
            behavior="hold", mode="", waypoint=None, safe_region=(), buffer_bytes=0, lag_m=0.0),
     Event(seq=0, wall_s=1.5, k=10, kind="death", target="agent/3", detail={"at_s": 1.4}),
-    YieldNotice(seq=0, k=3, id=4, until_k=4),
     FormationHeading(seq=0, alpha=1.2),
     BaseReceived(seq=0, k=1, ids=(0, 1), total_bytes=(10, 20)),
-    Control(seq=0, command="stop"),
+    Stop(seq=0),
+    StopRecorder(seq=1),
+    Resume(seq=3, k=40, dead=(2, 5)),
+    Resume(seq=0, k=7),
+    FaultRequest(seq=0, action="freeze", target="agent/12"),
+    FaultRequest(seq=2, action="restart", target="world/0"),
     ProcessStats(seq=0, role="agent", ident="3", rejected=2, by_reason={"sense": 2.0}),
 ]
 
@@ -194,3 +196,32 @@ def test_encode_fields_refuses_what_the_constructor_refuses():
         encode_fields(Clock, seq=0, k=1, t=0.1)
     with pytest.raises(TypeError, match="Unexpected keyword argument 'dt_s'"):
         encode_fields(Clock, seq=0, k=1, t=0.1, dt=0.1, dt_s=0.1)
+
+
+@pytest.mark.parametrize("target", ["agent/03", "agent/-1", "agent/x", "agent", "world", "radio/1", "router/0",
+                                    "agent/3 kill", ""])
+def test_a_fault_request_names_one_process_of_the_run(target):
+    """The target grammar of a scenario's [[faults]] (bus/faults.py), as process names."""
+    raw = FaultRequest(seq=0, action="kill", target="agent/1").to_wire() | {"target": target}
+    with pytest.raises(MessageError, match="fault_request: field 'target'"):
+        decode(msgpack.packb(raw))
+
+
+def test_a_fault_request_takes_only_a_fault_action():
+    raw = FaultRequest(seq=0, action="kill", target="agent/1").to_wire() | {"action": "explode"}
+    with pytest.raises(MessageError, match="fault_request: field 'action'"):
+        decode(msgpack.packb(raw))
+
+
+@pytest.mark.parametrize("raw", [
+    {"_t": "uplink", "_v": 1, "seq": 0, "k": 1, "id": 2, "offered_bytes": 50},
+    {"_t": "yield", "_v": 1, "seq": 0, "k": 3, "id": 4, "until_k": 4},
+    {"_t": "control", "_v": 1, "seq": 1, "command": "stop-recorder"},
+], ids=lambda raw: raw["_t"])
+def test_a_retired_type_is_refused_by_name(raw):
+    """Older logs hold them: a reader tells them from malformed payloads by the tag."""
+    assert raw["_t"] in RETIRED_TYPES and raw["_t"] not in MESSAGE_TYPES
+    for refuse in (lambda p: decode(p), lambda p: decode_as(p, Status)):
+        with pytest.raises(RetiredMessage, match=f"retired message type '{raw['_t']}'") as info:
+            refuse(msgpack.packb(raw))
+        assert info.value.tag == raw["_t"]

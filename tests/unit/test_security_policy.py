@@ -9,6 +9,7 @@ import pytest
 
 from commflock.bus import keys
 from commflock.bus.errors import CommflockError
+from commflock.bus.log import key_matches
 from commflock.bus.security import (
     access_control_policy,
     access_control_settings,
@@ -28,8 +29,7 @@ def test_policy_lets_each_agent_put_only_on_its_own_keys():
     assert len(rules) == len(policy["rules"]), "rule ids must be unique"
     assert rules["agent-3-put"] == {"id": "agent-3-put", "permission": "allow", "flows": ["ingress"],
                                     "messages": ["put"],
-                                    "key_exprs": [keys.status(RUN, 3), keys.uplink(RUN, 3),
-                                                  keys.yield_notice(RUN, 3)]}
+                                    "key_exprs": [keys.status(RUN, 3)]}
     assert rules["agent-3-token"]["key_exprs"] == [keys.alive(RUN, "agent", 3)]
     assert rules["agent-3-stats"]["key_exprs"] == [keys.stats(RUN, "agent", 3)]  # its CPU and reject counts
     subjects = {s["id"]: s for s in policy["subjects"]}
@@ -41,10 +41,41 @@ def test_policy_lets_each_agent_put_only_on_its_own_keys():
     assert by_subject["agent-3"] == {"agent-3-put", "agent-3-token", "agent-3-stats", "members-declare",
                                      "members-receive", "members-query"}
     puts = {r["id"] for r in policy["rules"] if "put" in r["messages"] and "ingress" in r["flows"]}
-    assert puts == {"agent-3-put", "agent-4-put", "world-put", "radio-put", "orchestrator-put", "agent-3-stats",
-                    "agent-4-stats", "world-stats", "radio-stats", "recorder-stats"}
+    assert puts == {"agent-3-put", "agent-4-put", "world-put", "radio-put", "orchestrator-put", "operator-put",
+                    "agent-3-stats", "agent-4-stats", "world-stats", "radio-stats", "recorder-stats"}
     assert all(k.startswith(f"commflock/{RUN}/") for r in policy["rules"] for k in r["key_exprs"])
     json.loads(access_control_settings(RUN, [3])[0][1])  # serialisable
+
+
+def _may_put(policy: dict, key: str) -> set[str]:
+    """The subjects whose policies allow an ingress put on ``key`` (the policy has one deny,
+    the routers', which never covers a control or operator key)."""
+    allowed = {r["id"] for r in policy["rules"] if r["permission"] == "allow" and "ingress" in r["flows"]
+               and "put" in r["messages"] and any(key_matches(key, expr) for expr in r["key_exprs"])}
+    return {s for pol in policy["policies"] if allowed & set(pol["rules"]) for s in pol["subjects"]}
+
+
+@pytest.mark.parametrize("key,who", [
+    (keys.control_stop(RUN), {"role-orchestrator"}),
+    (keys.control_stop_recorder(RUN), {"role-orchestrator"}),
+    (keys.control_resume(RUN), {"role-orchestrator"}),
+    (keys.events(RUN), {"role-orchestrator"}),
+    (keys.operator_fault(RUN), {"role-operator"}),
+    (keys.operator_heading(RUN), {"role-operator"}),
+    (f"commflock/{RUN}/agent/3/uplink", set()),  # retired: nobody publishes them
+    (f"commflock/{RUN}/agent/3/yield", set()),
+    (f"commflock/{RUN}/control", set()),
+])
+def test_only_the_orchestrator_controls_and_only_the_operator_requests(key, who):
+    assert _may_put(access_control_policy(RUN, [3, 4]), key) == who
+
+
+def test_the_operator_is_no_process_of_the_run():
+    """Its live commands put requests; they declare no token and report no stats."""
+    policy = access_control_policy(RUN, [3])
+    ids = {r["id"] for r in policy["rules"]}
+    assert "operator-put" in ids and not {"operator-token", "operator-stats"} & ids
+    assert next(p for p in policy["policies"] if p["id"] == "role-operator")["rules"] == ["operator-put"]
 
 
 def test_policy_identities_and_routers():
