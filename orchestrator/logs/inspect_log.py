@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from commflock.bus.log import read_log
-from commflock.bus.messages import Event, MessageError, WorldState, decode, decode_as
+from commflock.bus.messages import Event, MessageError, RetiredMessage, WorldState, decode
 from commflock.bus.vehicles import CARS
 
 __all__ = ["inspect_log", "format_inspection"]
@@ -15,12 +15,16 @@ __all__ = ["inspect_log", "format_inspection"]
 def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]:
     """Duration, ticks, agents, per-key counts and sizes, events, rejected and lost messages.
 
+    Messages of retired types (:data:`commflock.bus.messages.RETIRED_TYPES`, in logs
+    recorded with them) are not rejected: ``retired`` counts them by type.
+
     ``footprints`` checks every vehicle footprint against its published safe region
     (:func:`commflock.orchestrator.logs.checks.footprint_violations`); by default only for runs with cars.
     """
     log = read_log(path)
     times = [r.log_time_ns for r in log.records]
     rejected = 0
+    retired: dict[str, int] = {}
     ticks = -1
     agents = 0
     events = []
@@ -28,6 +32,9 @@ def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]
     for rec in log.records:
         try:
             msg = decode(rec.payload)
+        except RetiredMessage as old:
+            retired[old.tag] = retired.get(old.tag, 0) + 1
+            continue
         except MessageError:
             rejected += 1
             continue
@@ -66,6 +73,7 @@ def inspect_log(path: Path, *, footprints: bool | None = None) -> dict[str, Any]
         "ticks": ticks + 1 if ticks >= 0 else 0,
         "agents": agents,
         "rejected": rejected,
+        "retired": dict(sorted(retired.items())),
         "lost_in_transport": recorder.get("lost_in_transport"),
         "lost_in_recorder": recorder.get("lost_in_recorder"),
         "keys": {k: {"count": c, "bytes": b} for k, (c, b) in log.keys().items()},
@@ -82,6 +90,9 @@ def format_inspection(info: dict[str, Any]) -> str:
         f"messages:   {info['messages']} ({info['bytes'] / 1024:.1f} KiB), rejected {info['rejected']}, "
         f"lost in transport {info['lost_in_transport']}, lost in recorder {info['lost_in_recorder']}",
     ]
+    if info.get("retired"):
+        lines.append("retired:    " + ", ".join(f"{tag} {n}" for tag, n in info["retired"].items())
+                     + " (types this version no longer uses: skipped)")
     for chunk in info.get("corrupt_chunks", []):
         lines.append(f"CORRUPT:    {chunk['description']}")
     if info.get("footprints"):

@@ -25,7 +25,8 @@ from commflock.bus.errors import CommflockError, LogError, ScenarioError
 from commflock.bus.log import LogContents, read_log
 import msgpack
 
-from commflock.bus.messages import BaseReceived, Event, MessageError, ProcessStats, Status, WorldState, decode, decode_as
+from commflock.bus.messages import (BaseReceived, Event, MessageError, ProcessStats, RetiredMessage, Status, WorldState,
+                                    decode, decode_as)
 from commflock.bus.scenario import Scenario, scenario_from_dict
 
 __all__ = ["write_outputs", "rebuild_outputs", "summarize", "world_states", "EndOfRun"]
@@ -104,6 +105,8 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
     for rec in log.records:
         try:
             decode(rec.payload)
+        except RetiredMessage:  # a type of older logs (uplink, yield, control): no fault of theirs
+            pass
         except MessageError:
             rejected += 1
     recorder_stats = next((e.detail for e in reversed(events) if e.kind == "recorder_stats"), {})
