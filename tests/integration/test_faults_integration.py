@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from commflock.bus.log import read_log
-from commflock.bus.messages import Event, WorldState, decode_as
+from commflock.bus.messages import Event, Resume, WorldState, decode_as
 from commflock.bus.scenario import parse_scenario
 from common import processes_of_run, run
 
@@ -64,4 +64,14 @@ def test_fault_plan(tmp_path):
     assert np.linalg.norm(states[60][2] - states[26][2]) > 0.3
     kinds = [decode_as(r.payload, Event).kind for r in log.iter_messages("commflock/*/events")]
     assert kinds.count("restart") == 2  # the world, then agent 1
+    # One Resume per barrier, numbered on its own key; the kill of tick 5 named the dead agent.
+    resumes = [decode_as(r.payload, Resume) for r in log.iter_messages("commflock/*/control/resume")]
+    assert [m.k for m in resumes] == [5, 10, 20, 25, 35] and resumes[0].dead == (1,)
+    for key in ("control/resume", "control/stop", "control/stop-recorder"):
+        seqs = [r.sequence for r in log.iter_messages(f"commflock/*/{key}")]
+        assert seqs == list(range(len(seqs))) and seqs, key
+    events = [decode_as(r.payload, Event) for r in log.iter_messages("commflock/*/events")]
+    # the recorder writes its own counts into the log, past the bus: not the orchestrator's numbering
+    published = [e.seq for e in events if e.kind != "recorder_stats"]
+    assert published == list(range(len(published)))
     assert processes_of_run(result.run) == []
