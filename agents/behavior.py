@@ -109,8 +109,8 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True):
     link : Link or None
         The radio's link message for tick k (None without a radio).
     yielding : dict
-        Neighbour id -> last tick it yields (thesis §4.3.3), from yield notices received
-        before tick k.
+        Neighbour id -> last tick it yields (thesis §4.3.3), from the sense's
+        ``neighbor_yielding`` (the world relays the ``yield_until`` of earlier statuses).
     heading : float or None
         The operator's formation heading alpha [rad], if one was sent.
     neighbor_headings : (M,) ndarray or None
