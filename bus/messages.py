@@ -345,7 +345,7 @@ def _refusal(exc: Exception, payload: bytes, expected: type[Message] | None) -> 
     if isinstance(kind, str) and kind in RETIRED_TYPES:
         return RetiredMessage(kind)
     if path == "_t" or problem == "Object missing required field `_t`":
-        if expected is not None and kind in MESSAGE_TYPES:
+        if expected is not None and isinstance(kind, str) and kind in MESSAGE_TYPES:
             return MessageError(f"expected {expected.TYPE}, got {kind}")
         return MessageError(f"unknown message type {kind!r}")
     cls = MESSAGE_TYPES.get(kind) if isinstance(kind, str) else expected
