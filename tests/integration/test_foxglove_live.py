@@ -26,7 +26,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from websockets.sync.client import connect
 
 from commflock.bus import keys
-from commflock.bus.messages import Control, encode
+from commflock.bus.messages import FaultRequest, Stop, encode
 from commflock.bus.session import free_loopback_endpoint
 from common import open_client, processes_of_run, run, small_scenario
 
@@ -161,8 +161,8 @@ def test_run_serves_its_scene_and_plots_live(tmp_path):
             got = fox.messages({SCENE: 5, PLOT: 5, "/scene/map": 1})
             # the viewer's login may only look: its stop and its kill are dropped by the router
             with open_client(endpoint, run="fox-live", state=tmp_path / "state", identity="viewer") as viewer:
-                viewer.put(keys.control("fox-live"), encode(Control(seq=0, command="stop")))
-                viewer.put(keys.control("fox-live"), encode(Control(seq=1, command="fault kill agent/1")))
+                viewer.put(keys.control_stop("fox-live"), encode(Stop(seq=0)))
+                viewer.put(keys.operator_fault("fox-live"), encode(FaultRequest(seq=0, action="kill", target="agent/1")))
                 later = fox.messages({SCENE: 20})[SCENE]  # 2 s of the run's real time after both
         assert all({m.key: m.value for m in e.metadata}["alive"] == "true" for _, u in later[-5:] for e in u.entities)
         _check_scene_and_plot(got)
