@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
-from commflock.agents.tracking.rdp.iteration import relaxed_value_iteration
+from commflock.agents.tracking.rdp.iteration import relaxed_value_iterates, relaxed_value_iteration
 from commflock.agents.tracking.rdp.result import RDPResult
 from commflock.agents.tracking.rdp.riccati import propagate
 
@@ -57,6 +57,8 @@ __all__ = [
     "synthesise",
     "controller_from_result",
     "rdp_or_load",
+    "rdp_iterates_or_load",
+    "SDP_TOL",
     "synthesise_or_load",
     "cache_key",
     "default_cache_dir",
@@ -485,8 +487,15 @@ def _run_rdp(params: TrackingParams) -> RDPResult:
     return result
 
 
-def _cache_meta(params: TrackingParams) -> dict:
-    return {"params": params.as_dict(), "rdp": RDP_CACHE_VERSION}
+SDP_TOL = 1e-6
+"""Relative tolerance of the discarding test (the default of :func:`relaxed_value_iteration`)."""
+
+
+def _cache_meta(params: TrackingParams, tol: float = SDP_TOL) -> dict:
+    meta = {"params": params.as_dict(), "rdp": RDP_CACHE_VERSION}
+    if tol != SDP_TOL:  # the default stays out of the key: caches made before remain valid
+        meta["tol"] = float(tol)
+    return meta
 
 
 def controller_from_result(
@@ -510,9 +519,9 @@ RDP_CACHE_VERSION = 2
 """Bumped whenever a change to :mod:`commflock.agents.tracking.rdp` changes its results (invalidates caches)."""
 
 
-def cache_key(params: TrackingParams) -> str:
+def cache_key(params: TrackingParams, tol: float = SDP_TOL) -> str:
     """Hash of every parameter that affects the synthesis (16 hex digits)."""
-    blob = json.dumps(_cache_meta(params), sort_keys=True)
+    blob = json.dumps(_cache_meta(params, tol), sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -544,24 +553,89 @@ def rdp_or_load(params: TrackingParams = THESIS_PARAMS, cache_dir: str | Path | 
         Directory of cached results; default :func:`default_cache_dir`.
     """
     directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = directory / f"rdp-{cache_key(params)}.npz"
-    if path.exists():
-        try:
-            cached = RDPResult.load(path)
-        except (OSError, ValueError, KeyError):
-            cached = None  # unreadable: compute again
-        # the file name is a hash: serve the file only if it says it was made for these
-        # parameters (rates, tau, Q, R, lambda, alpha, iterations)
-        if cached is not None and json.dumps(cached.meta, sort_keys=True) == json.dumps(
-            _cache_meta(params), sort_keys=True
-        ):
-            return cached
+    cached = _cached(params, directory)
+    if cached is not None:
+        return cached
     result = _run_rdp(params)
-    directory.mkdir(parents=True, exist_ok=True)
-    tmp = directory / f".rdp-{cache_key(params)}.{os.getpid()}.tmp"
-    result.save(tmp)
-    os.replace(tmp, path)
+    _store(result, params, directory)
     return result
+
+
+def _cached(params: TrackingParams, directory: Path, tol: float = SDP_TOL) -> RDPResult | None:
+    """The cached result for ``params``, or None."""
+    path = directory / f"rdp-{cache_key(params, tol)}.npz"
+    if not path.exists():
+        return None
+    try:
+        cached = RDPResult.load(path)
+    except (OSError, ValueError, KeyError):
+        return None  # unreadable: compute again
+    # the file name is a hash: serve the file only if it says it was made for these
+    # parameters (rates, tau, Q, R, lambda, alpha, iterations, tolerance)
+    same = json.dumps(cached.meta, sort_keys=True) == json.dumps(_cache_meta(params, tol), sort_keys=True)
+    return cached if same else None
+
+
+def _store(result: RDPResult, params: TrackingParams, directory: Path, tol: float = SDP_TOL) -> None:
+    """Save ``result`` as the cache entry of ``params`` (written whole, then renamed)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    key = cache_key(params, tol)
+    tmp = directory / f".rdp-{key}.{os.getpid()}.tmp"
+    result.save(tmp)
+    os.replace(tmp, directory / f"rdp-{key}.npz")
+
+
+def rdp_iterates_or_load(
+    params: TrackingParams,
+    counts: Sequence[int],
+    cache_dir: str | Path | None = None,
+    *,
+    tol: float = SDP_TOL,
+) -> dict[int, RDPResult]:
+    """The relaxed-value-iteration results for ``params`` after each of ``counts`` iterations.
+
+    ``params.iterations`` is ignored. Missing counts are computed by one run of
+    :func:`~commflock.agents.tracking.rdp.iteration.relaxed_value_iterates` to the largest
+    (the result after ``k`` iterations of a longer run is the result of a run of ``k``),
+    and each is cached as :func:`rdp_or_load` would cache it, so either serves the other.
+
+    Parameters
+    ----------
+    params : TrackingParams
+        Model, cost and relaxation parameters.
+    counts : sequence of int
+        Iteration counts, each ``>= 1``.
+    cache_dir : path, optional
+        Directory of cached results; default :func:`default_cache_dir`.
+    tol : float, optional
+        Relative tolerance of the discarding test.
+
+    Returns
+    -------
+    dict
+        ``{k: RDPResult}`` for every ``k`` in ``counts``.
+    """
+    wanted = sorted({int(k) for k in counts})
+    if not wanted or wanted[0] < 1:
+        raise ValueError(f"counts must be iteration counts >= 1, got {list(counts)}")
+    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    out = {k: _cached(replace(params, iterations=k), directory, tol) for k in wanted}
+    missing = {k for k, r in out.items() if r is None}
+    if missing:
+        last = max(missing)
+        for k, result in enumerate(
+            relaxed_value_iterates(
+                params.modes(), params.Q, params.R, alpha_low=1.0 / params.alpha, alpha_high=params.alpha,
+                discount=params.discount, iterations=last, tol=tol, progress=_synthesis_progress(),
+            ),
+            start=1,
+        ):
+            if k in missing:
+                p_k = replace(params, iterations=k)
+                result.meta = _cache_meta(p_k, tol)
+                _store(result, p_k, directory, tol)
+                out[k] = result
+    return out
 
 
 def synthesise_or_load(

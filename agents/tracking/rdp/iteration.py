@@ -6,6 +6,8 @@ import contextlib
 import ctypes
 import glob
 import os
+from collections import deque
+from dataclasses import replace
 from functools import lru_cache
 from typing import Callable, Iterator, Sequence
 
@@ -25,7 +27,7 @@ from commflock.agents.tracking.rdp.riccati import (
     _prop,
 )
 
-__all__ = ["relaxed_value_iteration"]
+__all__ = ["relaxed_value_iteration", "relaxed_value_iterates"]
 
 
 def _sample_states(n: int, count: int, rng: np.random.Generator) -> NDArray[np.float64]:
@@ -140,6 +142,47 @@ def relaxed_value_iteration(
     -------
     RDPResult
     """
+    iterates = relaxed_value_iterates(
+        modes, Q, R, alpha_low=alpha_low, alpha_high=alpha_high, discount=discount,
+        iterations=iterations, tol=tol, criterion_states=criterion_states, n_samples=n_samples,
+        pairwise=pairwise, warm=warm, sample_test=sample_test, sdp_backend=sdp_backend, seed=seed,
+        progress=progress,
+    )
+    return deque(iterates, maxlen=1)[0]
+
+
+def relaxed_value_iterates(
+    modes: Sequence[Mode],
+    Q: ArrayLike,
+    R: ArrayLike,
+    *,
+    alpha_low: float,
+    alpha_high: float,
+    discount: float,
+    iterations: int,
+    tol: float = 1e-6,
+    criterion_states: ArrayLike | None = None,
+    n_samples: int = 512,
+    pairwise: bool = True,
+    warm: bool = True,
+    sample_test: bool = True,
+    sdp_backend: str = "clarabel",
+    seed: int = 0,
+    progress: Callable[[int, int, int], None] | None = None,
+) -> Iterator[RDPResult]:
+    """Relaxed value iteration, Algorithm 1 of the thesis, yielding the result after every iteration.
+
+    The ``k``-th item (``k = 1..iterations``) is what :func:`relaxed_value_iteration` returns
+    for ``iterations = k``, bit for bit: the loop does not depend on where it will stop. So
+    one run serves every iteration count up to ``iterations``, and a caller that stops
+    consuming stops the loop (the thesis's "while (3.10) is not fulfilled"). The arguments
+    are those of :func:`relaxed_value_iteration`.
+
+    Yields
+    ------
+    RDPResult
+        ``Pi_k`` and the diagnostics of iterations ``1..k``.
+    """
     if not modes:
         raise ValueError("modes must contain at least one (Phi, Gamma) pair")
     if not 0.0 < alpha_low <= 1.0:
@@ -170,8 +213,7 @@ def relaxed_value_iteration(
     crit_w = _outer(crit_x).T
     pruner = _Pruner(n, _sample_states(n, n_samples, rng), tol, pairwise, warm, sdp_backend, sample_test)
 
-    with _single_threaded_blas():
-        return _iterate(checked, q, r, lam, alpha_low, alpha_high, iterations, tol, crit_w, pruner, progress)
+    return _iterate(checked, q, r, lam, alpha_low, alpha_high, iterations, tol, crit_w, pruner, progress)
 
 
 def _iterate(
@@ -186,8 +228,26 @@ def _iterate(
     crit_w: NDArray[np.float64],
     pruner: "_Pruner",
     progress: Callable[[int, int, int], None] | None = None,
-) -> RDPResult:
-    """The loop of Algorithm 1 (arguments validated by :func:`relaxed_value_iteration`)."""
+) -> Iterator[RDPResult]:
+    """The loop of Algorithm 1 (arguments validated by :func:`relaxed_value_iterates`)."""
+    with _single_threaded_blas():
+        yield from _loop(checked, q, r, lam, alpha_low, alpha_high, iterations, tol, crit_w, pruner, progress)
+
+
+def _loop(
+    checked: Sequence[Mode],
+    q: NDArray[np.float64],
+    r: NDArray[np.float64],
+    lam: float,
+    alpha_low: float,
+    alpha_high: float,
+    iterations: int,
+    tol: float,
+    crit_w: NDArray[np.float64],
+    pruner: "_Pruner",
+    progress: Callable[[int, int, int], None] | None,
+) -> Iterator[RDPResult]:
+    """Steps 2-12, yielding ``Pi_{k-1}`` once its own propagations have given its (3.10) ratios."""
     n = checked[0][0].shape[0]
     m = checked[0][1].shape[1]
     n_modes = len(checked)
@@ -208,6 +268,8 @@ def _iterate(
         up, _ = _prop(kept, checked, q, r, lam, alpha_high)
         if k > 1:  # (3.10) for V_{k-1}: its own propagations bracket it
             crit_ratio.append(_criterion_ratios(kept, low, up, crit_w))
+            yield _snapshot(kept, kept_seq, kept_gain, n_k, crit_ratio, bracket, change,
+                            alpha_low, alpha_high, lam, tol, pruner)
         if k == iterations + 1:
             break
         low_f = low.reshape(-1, n, n)
@@ -228,12 +290,28 @@ def _iterate(
         kept_gain = gains.reshape(-1, m, n)[sel]
         n_k.append(len(sel))
 
+
+def _snapshot(
+    kept: NDArray[np.float64],
+    kept_seq: NDArray[np.int8],
+    kept_gain: NDArray[np.float64],
+    n_k: list[int],
+    crit_ratio: list[tuple[float, float]],
+    bracket: list[tuple[float, float]],
+    change: list[float],
+    alpha_low: float,
+    alpha_high: float,
+    lam: float,
+    tol: float,
+    pruner: "_Pruner",
+) -> RDPResult:
+    """The result after the iterations recorded so far (copies: the loop goes on)."""
     ratios = np.asarray(crit_ratio, dtype=float).reshape(-1, 2)
     return RDPResult(
-        matrices=kept,
+        matrices=kept.copy(),
         first_modes=kept_seq[:, 0].astype(np.int64),
-        sequences=kept_seq,
-        gains=kept_gain,
+        sequences=kept_seq.copy(),
+        gains=kept_gain.copy(),
         n_k=np.asarray(n_k, dtype=np.int64),
         criterion=np.all(ratios <= 1.0 + 1e-9, axis=1),
         criterion_ratio=ratios,
@@ -243,7 +321,7 @@ def _iterate(
         alpha_high=float(alpha_high),
         discount=lam,
         tol=float(tol),
-        stats=pruner.stats,
+        stats=replace(pruner.stats),
     )
 
 
