@@ -169,8 +169,9 @@ class TrackSettings:
                                  doc="how long the measured capacities are averaged per mode")
     min_rate_samples: int = param(20, lo=1, doc="measurements per mode before the measured rates are used")
     rho_tables: int = param(2, lo=0, doc="controller tables either side of the expected rho")
-    controller_policy: str = param("lookahead", choices=("thesis", "sequence", "lookahead"),
-                                   doc="how a controller table is derived from the relaxed DP")
+    controller_policy: str = param("chosen", choices=("chosen", "thesis", "sequence", "lookahead"),
+                                   doc="the table of least simulated cost over 80-150 iterations and every "
+                                       "policy, or one policy's table after 100 iterations")
     k_heading: float = param(2.0, unit="1/s", lo=0.0, doc="path-keeping gain")
     park_gain_db: float = param(3.0, unit="dB", doc="RSSI gain over the running mean at which a stopping robot parks")
     creep_speed: float = param(0.5, unit="m/s", lo=0.0, doc="speed of a stopping robot looking for a better point")

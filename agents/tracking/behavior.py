@@ -22,8 +22,10 @@ measured rates and the table nearest the measured ``rho``; ``table_far`` and
 
 ``policy`` ``rdp`` (default), ``never-stop`` or ``stop-when-buffered`` (the two naive
 policies of the comparison). Other group params: ``rate_bps``, ``v_ref``, ``omega_amp``,
-``omega_freq``, ``controller_policy`` (how a table is derived, see
-:meth:`commflock.agents.tracking.model.TrackingController.from_rdp`; default ``lookahead``), ``k_heading``
+``omega_freq``, ``controller_policy`` (default ``chosen``: the table of least simulated
+closed-loop cost among the iterates 80-150 and every policy,
+:func:`commflock.agents.tracking.choice.chosen_or_load`; or one policy of
+:meth:`commflock.agents.tracking.model.TrackingController.from_rdp` after 100 iterations), ``k_heading``
 (path-keeping gain), ``park_gain_db``, ``creep_speed`` (default 5 cm a tick),
 ``rssi_warmup_ticks`` and ``park_check_ticks``: on a stop the robot creeps until the RSSI
 beats its running mean (of at least ``rssi_warmup_ticks`` samples) by ``park_gain_db``,

@@ -797,8 +797,17 @@ class ControllerBank:
         *,
         policy: str = "lookahead",
     ) -> "ControllerBank":
-        """Synthesise (or load from the cache) a table for each of ``rhos``."""
+        """Synthesise (or load from the cache) a table for each of ``rhos``.
+
+        ``policy`` is a table policy of :data:`POLICIES` (read from ``Pi_k`` after
+        ``base.iterations``), or ``"chosen"``: the table the rule of
+        :mod:`commflock.agents.tracking.choice` picks (``base.iterations`` ignored).
+        """
+        from commflock.agents.tracking.choice import CHOSEN, chosen_or_load
+
         grid = tuple(sorted({round(float(r), 6) for r in rhos}))
+        if policy == CHOSEN:
+            return cls(grid, tuple(chosen_or_load(params_for_rho(r, base), cache_dir) for r in grid))
         return cls(grid, tuple(synthesise_or_load(params_for_rho(r, base), cache_dir, policy=policy) for r in grid))
 
     def nearest(self, rho: float) -> int:

@@ -122,7 +122,7 @@ DOCUMENTED = {
                     tolerance_m=None, point_timeout_s=None),
     "track": dict(rate_bps=2000.0, v_ref=1.0, omega_amp=1.0, omega_freq=0.8, policy="rdp",
                   c_s_expected_bps=None, c_d_expected_bps=None, rate_window_s=10.0, min_rate_samples=20,
-                  rho_tables=2, controller_policy="lookahead", k_heading=2.0, park_gain_db=3.0,
+                  rho_tables=2, controller_policy="chosen", k_heading=2.0, park_gain_db=3.0,
                   creep_speed=0.5, rssi_warmup_ticks=10, park_check_ticks=5, corridor_m=1.5,
                   corridor_behind_m=1.0, corridor_ahead_m=2.0, min_step_m=None, lookahead_m=1.0,
                   waypoint="controller"),
@@ -160,7 +160,7 @@ def test_two_level_and_radio_defaults_match_the_code_they_feed():
     assert StationSettings().spacing_m == DEFAULT_SPACING_M
     assert param_info(StationSettings, "strategy").choices == STRATEGIES
     assert param_info(TrackSettings, "policy").choices == POLICIES
-    assert param_info(TrackSettings, "controller_policy").choices == TABLE_POLICIES
+    assert param_info(TrackSettings, "controller_policy").choices == ("chosen", *TABLE_POLICIES)
     assert param_info(FormationSettings, "rules").choices == RULE_SETS
     assert dataclasses.asdict(RadioSettings()) == {"seed": None, "frame_bytes": 50, "nominal_bps": 19200.0,
                                                     "rssi_noise_db": 0.5}
