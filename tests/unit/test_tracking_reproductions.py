@@ -17,8 +17,10 @@ def quick(monkeypatch, tmp_path):
 
     monkeypatch.setattr(repro, "PARAMS", TrackingParams(iterations=20))
     monkeypatch.setattr(repro, "CACHE_DIR", tmp_path / "cache")
-    monkeypatch.setattr(repro, "_MEMO", {})
-    return repro
+    monkeypatch.setattr(repro, "COUNTS", (10, 15, 20))
+    repro.clear_synthesis_cache()
+    yield repro
+    repro.clear_synthesis_cache()
 
 
 def test_tracking_reproductions_are_registered():
@@ -36,6 +38,8 @@ def test_fig3_12_writes_picture_json_and_csv(quick, tmp_path):
     figures = payload["figures"]
     assert figures["period_s"] > 0.0 and 0.0 < figures["drive_share"] < 1.0
     assert set(figures["naive_policies_80s"]) == {"relaxed_dp", "never_stop", "stop_when_buffered"}
+    assert figures["controller"]["iterations"] in (10, 15, 20)  # the rule's pick among the counts
+    assert set(figures["candidates_from_rest"]) == {"thesis", "sequence", "lookahead"}
     with open(out / "fig3.12.csv") as fh:
         rows = list(csv.reader(fh))
     assert rows[0] == ["t_s", "mode", "delta", "phi", "z"]
@@ -49,3 +53,6 @@ def test_fig3_9_reports_n_k_per_iteration(quick, tmp_path):
     assert result.figures["iterations"] == 20
     assert [int(r[0]) for r in result.csv_rows] == list(range(1, 21))
     assert all(float(r[2]) == 2.0 ** int(r[0]) for r in result.csv_rows)
+    exact = result.figures["criterion_3_10_exact"]
+    assert exact["cap"] == 20 and exact["held_at"] is None and exact["failed"] == 20  # never holds early on
+    assert result.verdict in ("partly", "differs") and "never held up to the cap of k = 20" in result.note

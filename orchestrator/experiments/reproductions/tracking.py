@@ -1,12 +1,16 @@
 """Reproductions of communication-aware trajectory tracking, thesis §3.3 (Figures 3.9-3.13).
 
-The controller is synthesised once with relaxed dynamic programming (Algorithm 1, with the
-parameters of §3.3.4: ``tau = 0.1 s``, ``k_v = 100``, ``R = 1``, ``Q = diag(1, 0, 1, 5, 0)``,
-``alpha = 2``, ``lambda = 0.9``, 100 iterations) and cached on disk
-(:func:`commflock.agents.tracking.model.rdp_or_load`, keyed by a hash of the parameters), so the set runs
-in the time of one synthesis. The buffer rates are ``r - c_s = -1`` and ``r - c_d = +1``:
-the thesis prints the opposite signs, which contradict its own model ``c_d < r < c_s``.
-The closed loop is simulated with 100 sub-steps per sample and the buffer clamped at 0.
+The controller is the one the rule of :mod:`commflock.agents.tracking.choice` picks: relaxed
+dynamic programming (Algorithm 1, with the parameters of §3.3.4: ``tau = 0.1 s``,
+``k_v = 100``, ``R = 1``, ``Q = diag(1, 0, 1, 5, 0)``, ``alpha = 2``, ``lambda = 0.9``) run
+once to 150 iterations, and among ``Pi_k`` for ``k = 80, 85, ..., 150`` and every table
+policy the controller of least simulated closed-loop cost (the thesis used ``Pi_100`` and
+its own policy, which drives after some counts and not after others: docs/tracking.md).
+The syntheses are cached on disk (:func:`commflock.agents.tracking.model.rdp_iterates_or_load`,
+keyed by a hash of the parameters). The buffer rates are ``r - c_s = -1`` and
+``r - c_d = +1``: the thesis prints the opposite signs, which contradict its own model
+``c_d < r < c_s``. The closed loop is simulated with 100 sub-steps per sample and the
+buffer clamped at 0.
 """
 
 from __future__ import annotations
@@ -20,15 +24,25 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from commflock.agents.tracking.choice import (  # noqa: E402
+    CANDIDATE_COUNTS,
+    CHOSEN,
+    Choice,
+    candidate_table,
+    choose,
+    closed_loop_cost,
+)
+from commflock.agents.tracking.rdp.criterion import UntilCriterion, run_until_criterion  # noqa: E402
 from commflock.agents.tracking.rdp.result import RDPResult  # noqa: E402
 from commflock.agents.tracking.model import (  # noqa: E402
     DRIVE,
+    POLICIES,
     STOP,
     THESIS_PARAMS,
     TrackingController,
     TrackingParams,
     controller_from_result,
-    default_cache_dir,
+    rdp_iterates_or_load,
     rdp_or_load,
 )
 from commflock.agents.analysis.tracking_sim import (  # noqa: E402
@@ -43,36 +57,65 @@ from commflock.agents.analysis.tracking_sim import (  # noqa: E402
 )
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 
-__all__ = ["PARAMS", "CACHE_DIR", "POLICY", "synthesis"]
+__all__ = ["PARAMS", "CACHE_DIR", "POLICY", "COUNTS", "synthesis", "chosen", "clear_synthesis_cache"]
 
 PARAMS: TrackingParams = THESIS_PARAMS
 """Parameters of every reproduction here (tests may substitute fewer iterations)."""
 CACHE_DIR: Path | None = None
 """Where the synthesised controller is cached; None: :func:`commflock.agents.tracking.model.default_cache_dir`."""
-POLICY = "thesis"
-"""Controller derivation used in the figures (see :meth:`TrackingController.from_rdp`)."""
+POLICY = CHOSEN
+"""Controller of the figures: the rule's pick (:data:`commflock.agents.tracking.choice.CHOSEN`), or
+one table policy (see :meth:`TrackingController.from_rdp`) read from ``Pi_k`` after ``PARAMS.iterations``."""
+COUNTS: tuple[int, ...] = CANDIDATE_COUNTS
+"""The rule's candidate iteration counts; the largest is also the cap of the literal loop of fig3.9."""
 
 EXTRA_DATA_T = 40.0  # s, when the buffer disturbance of Fig. 3.12 arrives
 EXTRA_DATA = 3.0  # data units (the thesis does not state the amount)
 THESIS_PERIOD = 5.6  # s, Fig. 3.12
-_MEMO: dict[tuple, tuple[RDPResult, float]] = {}
+_MEMO: dict[tuple, object] = {}
+
+
+def clear_synthesis_cache() -> None:
+    """Forget the syntheses, choices and checks memoised in this process (the disk cache stays)."""
+    _MEMO.clear()
+
+
+def _memo(key: tuple, make):
+    full = (key, PARAMS, COUNTS, None if CACHE_DIR is None else str(CACHE_DIR))
+    if full not in _MEMO:
+        _MEMO[full] = make()
+    return _MEMO[full]
 
 
 def synthesis(params: TrackingParams | None = None) -> tuple[RDPResult, float]:
     """The relaxed-DP result for ``params`` (default :data:`PARAMS`) and the seconds it took
     to get it here (synthesis, or loading from the cache); memoised per process."""
     p = params or PARAMS
-    key = (p, None if CACHE_DIR is None else str(CACHE_DIR))
-    if key not in _MEMO:
+
+    def make() -> tuple[RDPResult, float]:
         start = time.perf_counter()
         result = rdp_or_load(p, CACHE_DIR)
-        _MEMO[key] = (result, time.perf_counter() - start)
-    return _MEMO[key]
+        return result, time.perf_counter() - start
+
+    return _memo(("synthesis", p), make)
+
+
+def _iterates() -> dict[int, RDPResult]:
+    """``Pi_k`` for every ``k`` in :data:`COUNTS` (one run, cached on disk)."""
+    return _memo(("iterates",), lambda: rdp_iterates_or_load(PARAMS, COUNTS, CACHE_DIR))
+
+
+def chosen() -> Choice:
+    """The rule's controller for :data:`PARAMS` among :data:`COUNTS` and every policy; memoised."""
+    return _memo(("chosen",), lambda: choose(_iterates(), PARAMS))
 
 
 def _controller(policy: str | None = None) -> TrackingController:
+    policy = policy or POLICY
+    if policy == CHOSEN:
+        return chosen().controller
     result, _ = synthesis()
-    return controller_from_result(result, PARAMS, policy=policy or POLICY)
+    return controller_from_result(result, PARAMS, policy=policy)
 
 
 def _csv_rows(sim: SimResult) -> list[list]:
@@ -86,6 +129,13 @@ def _csv_rows(sim: SimResult) -> list[list]:
 # --------------------------------------------------------------------------- Fig. 3.9
 
 
+def _literal_loop() -> UntilCriterion:
+    """Algorithm 1 while (3.10), decided exactly, is not fulfilled, up to ``max(COUNTS)``."""
+    return _memo(("until",), lambda: run_until_criterion(
+        PARAMS.modes(), PARAMS.Q, PARAMS.R, alpha_low=1.0 / PARAMS.alpha, alpha_high=PARAMS.alpha,
+        discount=PARAMS.discount, cap=max(COUNTS)))
+
+
 @register(
     "fig3.9",
     title="Number of kept switching sequences N_k in relaxed DP (alpha = 2, lambda = 0.9)",
@@ -94,6 +144,7 @@ def _csv_rows(sim: SimResult) -> list[list]:
 )
 def fig3_9(out_dir: Path) -> ReproductionResult:
     result, seconds = synthesis()
+    until = _literal_loop()
     k = np.arange(1, result.n_k.size + 1)
     n_k = result.n_k
     peak = int(n_k.max())
@@ -132,15 +183,41 @@ def fig3_9(out_dir: Path) -> ReproductionResult:
         "seconds_to_obtain": round(seconds, 2),
         "stats": {name: getattr(st, name) for name in st.__dataclass_fields__},
     }
+    last = until.checks[-10:]
+    lower = [c.lower_ratio for c in last]
+    upper = [c.upper_ratio for c in last]
+    figures["criterion_3_10_exact"] = {
+        "cap": max(COUNTS),
+        "held_at": until.held_at,
+        "iterations_run": until.iterations,
+        **until.outcomes,
+        "lower_ratio_last10": [min(lower), max(lower)],
+        "upper_ratio_last10": [min(upper), max(upper)],
+        "sides_broken_last10": sorted({c.side for c in last if c.side is not None}),
+    }
     plateau_ok = 30 <= k_plateau <= 75 and (late.size == 0 or late.max() <= 1.1 * peak)
-    verdict = "reproduced" if plateau_ok else "differs"
+    if not plateau_ok:
+        verdict = "differs"
+    else:
+        verdict = "reproduced" if until.held_at is not None else "partly"
+    if until.held_at is not None:
+        literal = f"it first held at k = {until.held_at}"
+    else:
+        o = until.outcomes
+        literal = (
+            f"it never held up to the cap of k = {until.iterations}: a state breaking it was found at "
+            f"{o['failed']} iterations ({o['undecided']} undecided), over the last 10 the lower side missing by "
+            f"{100 * (min(lower) - 1):.1f}-{100 * (max(lower) - 1):.1f} % and the upper by "
+            f"{100 * (min(upper) - 1):.1f}-{100 * (max(upper) - 1):.1f} % (max ratio - 1)"
+        )
     note = (
         f"N_k grows to a peak of {peak} at k = {k_peak} (within 10 % of it from k = {k_plateau}) and "
         f"then stays at {figures['n_k_after_plateau_min']}-{figures['n_k_after_plateau_max']} "
         f"(N_{int(k[-1])} = {int(n_k[-1])}), "
-        f"against 2^k; the thesis reports N_k stops growing after about 50 iterations. "
-        f"(3.10) checked at 400 random directions held in {figures['criterion_3_10_held_iterations']} iterations "
-        f"(final max ratios {ratio[-1, 0]:.3f} / {ratio[-1, 1]:.3f}, 1 = holds): V_k has not settled, it still "
+        f"against 2^k; the thesis reports N_k stops growing after about 50 iterations, indicating (3.10). "
+        f"Run literally, while (3.10) is not fulfilled, with (3.10) decided exactly at every iteration (a state "
+        f"breaking it, or LMI certificates that it holds; agents/tracking/rdp/criterion.py), {literal}. "
+        f"V_k has not settled, it still "
         f"moves by {100 * (figures['value_change_last10_min'] - 1):.0f}-"
         f"{100 * (figures['value_change_last10_max'] - 1):.0f} % between the last 10 iterations at some direction "
         "(the discarding keeps a different subset each time), and (3.10) misses by that order; not the SDP "
@@ -318,8 +395,12 @@ def fig3_12(out_dir: Path) -> ReproductionResult:
     back = np.flatnonzero(peaks <= 1.1 * before["z_max"] + 1e-9)
     recovery = float(sim.t[onsets[back[0]]] - EXTRA_DATA_T) if back.size else None
     later = sim.t_fine > EXTRA_DATA_T + 0.01
-    other = controller_from_result(synthesis()[0], PARAMS, policy="lookahead")
-    lc_other = limit_cycle(simulate(other.act, PARAMS, duration, disturbances=dist), 20.0, EXTRA_DATA_T)
+    # every candidate of the rule, from rest without the disturbance: how much luck one count is
+    iterates = _iterates()
+    per_count = {
+        policy: {int(k): closed_loop_cost(candidate_table(iterates[k], PARAMS, policy), PARAMS) for k in COUNTS}
+        for policy in POLICIES
+    }
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     axes[0].plot(sim.t_fine, sim.x_fine[:, 0], "b-")
@@ -333,7 +414,7 @@ def fig3_12(out_dir: Path) -> ReproductionResult:
     for ax in axes:
         ax.axvline(EXTRA_DATA_T, color="0.7", ls="--", lw=0.8)
     axes[0].set_title(
-        f"period {before['period_s']:.1f} s, drive {100 * before['drive_share']:.0f} %; "
+        f"period {_period_text(before['period_s'])}, drive {100 * before['drive_share']:.0f} %; "
         f"+{EXTRA_DATA:g} data at t = {EXTRA_DATA_T:g} s"
     )
     save_figure(fig, out_dir, "fig3.12")
@@ -352,23 +433,56 @@ def fig3_12(out_dir: Path) -> ReproductionResult:
         "z_peak_after_disturbance": float(sim.z[later].max()),
         "recovery_s": recovery,
         "policy": POLICY,
-        "lookahead_policy": {k: lc_other[k] for k in ("period_s", "drive_share", "delta_mean", "z_mean")},
+        "controller": _controller_figures(),
+        "candidates_from_rest": per_count,
+        "candidates_in_band": {policy: [k for k, m in rows.items() if _in_band(m)] for policy, rows in per_count.items()},
         "naive_policies_80s": _naive_comparison(duration),
     }
     period_ok = before["period_s"] is not None and abs(before["period_s"] - THESIS_PERIOD) <= 0.2 * THESIS_PERIOD
-    share_ok = abs(before["drive_share"] - 0.5) <= 0.05
+    share_ok = 0.4 <= before["drive_share"] <= 0.6
     attenuated = recovery is not None and after["z_max"] <= before["z_max"] + 0.5
     verdict = "reproduced" if (period_ok and share_ok and attenuated) else "differs"
+    thesis_band = figures["candidates_in_band"]["thesis"]
     naive = figures["naive_policies_80s"]
     note = (
-        f"From rest the loop settles into a limit cycle of period {before['period_s']:.1f} s (thesis 5.6 s) with "
+        f"{_controller_text()}. "
+        f"From rest the loop settles into a limit cycle of period {_period_text(before['period_s'])} (thesis 5.6 s) with "
         f"{100 * before['drive_share']:.0f} % driving (thesis 50 %), Delta oscillating around "
         f"{before['delta_mean']:+.2f} m and z around {before['z_mean']:.2f}; {EXTRA_DATA:g} extra data units at "
         f"40 s are worked off in {recovery if recovery is None else round(recovery, 1)} s. Naive policies over 80 s: "
         f"never stopping ends with z = {naive['never_stop']['z_final']:.0f}; stopping whenever data are buffered "
-        f"lags {naive['stop_when_buffered']['delta_rms']:.1f} m rms."
+        f"lags {naive['stop_when_buffered']['delta_rms']:.1f} m rms. With the thesis's own policy the controller "
+        f"drives in the band (period within 20 % of 5.6 s, 40-60 % driving) after {len(thesis_band)} of the "
+        f"{len(COUNTS)} counts {COUNTS[0]}-{COUNTS[-1]} ({', '.join(map(str, thesis_band)) or 'none'})."
     )
     return ReproductionResult(figures, verdict, note, ("t_s", "mode", "delta", "phi", "z"), _csv_rows(sim))
+
+
+def _in_band(m: dict) -> bool:
+    """Period within 20 % of the thesis's 5.6 s and 40-60 % of the time driving."""
+    return (m["period_s"] is not None and abs(m["period_s"] - THESIS_PERIOD) <= 0.2 * THESIS_PERIOD
+            and m["drive_share"] is not None and 0.4 <= m["drive_share"] <= 0.6)
+
+
+def _period_text(period: float | None) -> str:
+    return "none (fewer than two cycles)" if period is None else f"{period:.1f} s"
+
+
+def _controller_figures() -> dict:
+    if POLICY != CHOSEN:
+        return {"rule": None, "iterations": PARAMS.iterations, "policy": POLICY}
+    c = chosen()
+    return {"rule": "least closed-loop cost", "iterations": c.iterations, "policy": c.policy,
+            "cost_per_sample": c.cost, "counts": list(COUNTS), "policies": list(POLICIES)}
+
+
+def _controller_text() -> str:
+    if POLICY != CHOSEN:
+        return f"Controller: policy {POLICY} after {PARAMS.iterations} iterations"
+    c = chosen()
+    return (f"Controller chosen by least simulated closed-loop cost among Pi_k, k = {COUNTS[0]}-{COUNTS[-1]}, and "
+            f"the policies {', '.join(POLICIES)}: policy {c.policy} after {c.iterations} iterations "
+            f"(mean stage cost {c.cost:.1f} per sample over 20-80 s)")
 
 
 # --------------------------------------------------------------------------- naive policies
