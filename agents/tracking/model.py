@@ -23,7 +23,10 @@ quadratic forms, modes and feedback gains derived from the matrices kept by rela
 dynamic programming (:mod:`commflock.agents.tracking.rdp`), saved to and loaded from ``.npz`` so that an
 agent process does not synthesise at start-up. :func:`synthesise_or_load` caches the
 synthesis on disk under a hash of every parameter. ``policy`` chooses how the table is
-derived: the thesis's (3.9), or the one-step look-ahead on ``V_k`` (``"lookahead"``).
+derived: the thesis's (3.9), or the one-step look-ahead on ``V_k`` (``"lookahead"``);
+which table a robot uses is chosen in :mod:`commflock.agents.tracking.choice`. The discount
+enters as in (3.6), ``V_{k+1} = min l + lambda V_k(f)``: the printed (3.8) applied to
+``lambda P``, not ``R_eff = lambda R`` (tests/unit/test_tracking_rule.py).
 """
 
 from __future__ import annotations

@@ -77,7 +77,10 @@ Modules
 ``result``     what the iteration returns, saved as ``.npz``
 ``sdp``        the small SDPs of step 8
 ``pruning``    step 8: which candidates are kept
-``iteration``  :func:`~commflock.agents.tracking.rdp.iteration.relaxed_value_iteration`
+``iteration``  :func:`~commflock.agents.tracking.rdp.iteration.relaxed_value_iteration`, and
+               ``relaxed_value_iterates``, which yields ``Pi_k`` after every iteration
+``criterion``  (3.10) decided with a certificate either way (a breaking state, or LMI weights),
+               and Algorithm 1 run while it is not fulfilled
 
 The offline checks (exact values by enumeration, how far (3.10) holds) are in
 :mod:`commflock.agents.analysis.rdp_checks`.

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from commflock.agents.tracking.rdp.iteration import relaxed_value_iterates
-from commflock.agents.tracking.rdp.riccati import Mode, _as_r, _check_discount, _check_mode, _prop
+from commflock.agents.tracking.rdp.riccati import Mode, _as_r, _check_discount, _check_mode, _outer, _prop
 
 __all__ = ["MARGIN", "CriterionCheck", "check_criterion", "UntilCriterion", "run_until_criterion"]
 
@@ -76,7 +76,7 @@ def _directions(matrices: NDArray[np.float64], count: int, rng: np.random.Genera
 
 def _forms(matrices: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
     """``x^T M x`` for every matrix (rows) and state (columns)."""
-    return np.einsum("mi,kij,mj->km", x, matrices, x)
+    return matrices.reshape(matrices.shape[0], -1) @ _outer(x).T
 
 
 def _covering_weights(c: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64] | None:
