@@ -6,9 +6,9 @@ to the largest iteration count gives ``Pi_k`` at every count (they are the itera
 loop); for every count and every table policy the closed loop is simulated from rest
 (:func:`commflock.agents.analysis.tracking_sim.simulate`, 80 s) and the limit cycle is
 measured over 20-80 s: period [s], drive share, the mean stage cost ``x^T Q x + R u^2``
-per sample with the thesis's ``Q`` and ``R`` (the closed-loop cost
+per sample with the setting's ``Q`` and ``R`` (the closed-loop cost
 :func:`commflock.agents.tracking.choice.closed_loop_cost` uses), and whether the robot drives at all.
-The rule's pick (:func:`commflock.agents.tracking.choice.choose`) is marked.
+The rule's pick (:func:`commflock.agents.tracking.choice.choose`) within each setting is marked.
 
 Usage::
 
