@@ -9,6 +9,7 @@ import pytest
 
 from commflock.agents.tracking.choice import (
     CANDIDATE_COUNTS,
+    candidate_table,
     choose,
     chosen_or_load,
     closed_loop_cost,
@@ -62,7 +63,7 @@ def test_iterates_are_cached_as_runs_of_their_count(tmp_path):
 
 def _cost_of_3_6(modes, sequence, q, r, lam, x0, r_weight_on_u):
     """min over u of sum_{n<k} lam^n (x^T Q x + r_weight_on_u u^2) for a fixed mode sequence,
-    by least squares over the stacked inputs (terminal cost zero)."""
+    by least squares over the stacked inputs (terminal cost zero; ``q`` diagonal)."""
     n, k = x0.size, len(sequence)
     f, g = np.eye(n), np.zeros((n, k))  # x_j = f x0 + g u
     rows, rhs = [], []
@@ -167,8 +168,6 @@ def test_the_rule_does_not_depend_on_the_iteration_count_and_picks_the_least_cos
     assert (pick.iterations, pick.policy) == (a.meta["chosen"]["iterations"], a.meta["chosen"]["policy"])
     for k in counts:  # nothing cheaper among the candidates
         for policy in ("thesis", "sequence", "lookahead"):
-            from commflock.agents.tracking.choice import candidate_table
-
             cost = closed_loop_cost(candidate_table(results[k], THESIS_PARAMS, policy), THESIS_PARAMS)["cost"]
             assert cost >= pick.cost
 
