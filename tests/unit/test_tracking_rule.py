@@ -61,7 +61,7 @@ def test_iterates_are_cached_as_runs_of_their_count(tmp_path):
 # --- where the discount enters: the printed (3.8) on the discounted problem (3.6) -----------
 
 
-def _cost_of_3_6(modes, sequence, q, r, lam, x0, r_weight_on_u):
+def _cost_of_3_6(modes, sequence, q, lam, x0, r_weight_on_u):
     """min over u of sum_{n<k} lam^n (x^T Q x + r_weight_on_u u^2) for a fixed mode sequence,
     by least squares over the stacked inputs (terminal cost zero; ``q`` diagonal)."""
     n, k = x0.size, len(sequence)
@@ -100,10 +100,10 @@ def test_the_discount_placement_is_that_of_3_6_and_r_eff_is_not():
     # the iteration's step: V_{k+1} = min l + lambda V_k(f), i.e. (3.8) on lambda P
     placed = float(x0 @ _backward(modes, sequence, q, 1.0, lam) @ x0)
     r_eff = float(x0 @ _backward(modes, sequence, q, lam * 1.0, lam) @ x0)
-    exact = _cost_of_3_6(modes, sequence, q, 1.0, lam, x0, 1.0)
+    exact = _cost_of_3_6(modes, sequence, q, lam, x0, 1.0)
     assert placed == pytest.approx(exact, rel=1e-9)
     assert abs(r_eff - exact) > 1e-6 * exact  # R_eff = lambda R solves another problem (1e-5 off)...
-    assert r_eff == pytest.approx(_cost_of_3_6(modes, sequence, q, 1.0, lam, x0, lam), rel=1e-9)  # ...this one
+    assert r_eff == pytest.approx(_cost_of_3_6(modes, sequence, q, lam, x0, lam), rel=1e-9)  # ...this one
     # and the printed, undiscounted (3.8) on the scaled system sqrt(lambda) (Phi, Gamma) is the same step
     scaled = [(np.sqrt(lam) * phi, np.sqrt(lam) * gamma) for phi, gamma in modes]
     assert float(x0 @ _backward(scaled, sequence, q, 1.0, 1.0) @ x0) == pytest.approx(placed, rel=1e-12)
