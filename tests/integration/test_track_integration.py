@@ -19,7 +19,8 @@ def test_track_over_the_radio(tmp_path):
     # it runs on the table synthesised nearest the rates it measured.
     assert rdp["c_s_bps"] > rdp["c_d_bps"] > 0
     assert rdp["rates_in_model"] and rdp["rho_measured"] is not None
-    assert abs(rdp["table_rho_final"] - rdp["rho_measured"]) <= 0.1
+    # (or, with the measured rho beyond the synthesised grid, on its edge table, saying so)
+    assert abs(rdp["table_rho_final"] - rdp["rho_measured"]) <= 0.1 or rdp["table_far_final"]
     assert 0.05 < rdp["stop_share"] < 0.95
     assert rdp["buffer_final_bytes"] < never["buffer_final_bytes"]
     # Never stopping tracks the reference (the naive baseline of the comparison).

@@ -56,6 +56,7 @@ def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None, s
         "rho_measured": last.get("rho_measured"), "table_rho_final": last.get("table_rho"),
         "table_switches": int(sum(a != b for a, b in zip(tables[:-1], tables[1:]))),
         "rates_in_model": last.get("rates_in_model"),
+        "table_far_final": bool(last.get("table_far")),
     }
 
 
