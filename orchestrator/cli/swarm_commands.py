@@ -113,7 +113,7 @@ def reproduce_command(args: argparse.Namespace) -> int:
     with ProgressBar("reproducing") as tick:
         for rid in ids:
             result = run_reproduction(reg[rid], args.out)
-            print(f"{rid:12s} {result.verdict:10s} {result.note}")
+            print(f"{rid:12s} {reg[rid].verdict(result)} [{reg[rid].ran_as}]: {result.note}")
             tick(len(ids))
     from commflock.orchestrator.experiments.report import write_report
 

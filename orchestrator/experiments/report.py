@@ -15,21 +15,95 @@ import shutil
 from pathlib import Path
 
 from commflock.orchestrator.experiments.reproduce import Reproduction, registry
+from commflock.orchestrator.experiments.verdict import ABOUT_RELATIVE
 
-__all__ = ["write_report", "report_lines", "update_rows"]
+__all__ = ["COLUMNS", "policy_lines", "report_lines", "row_line", "update_rows", "write_report"]
+
+
+COLUMNS = ("id", "ran as", "the thesis", "part", "thesis value", "ours", "band (its source)", "verdict",
+           "measured here")
+
+
+def policy_lines() -> list[str]:
+    """The verdict policy as a markdown section (the bands of :mod:`...experiments.verdict`)."""
+    return [
+        "## Verdict policy",
+        "",
+        "Every row splits the thesis's claim into parts. Each part sets the thesis's value beside ours with",
+        "a band fixed by how the thesis states that value, not by how close ours came:",
+        "",
+        f"- **about** (\"about\", \"approximately\", ≈): ±{ABOUT_RELATIVE:.0%} of the thesis's value;",
+        "- **printed** (a number with its digits, an exact formula): ± half a unit in its last printed digit;",
+        "- **plot** (read off a thesis figure): ± that figure's resolution, stated in the row;",
+        "- **trials** (a share observed over n trials): the 95 % Agresti–Coull interval of that share at",
+        "  the thesis's n;",
+        "- **bound** (an inequality or a count: \"> 99.9 %\", \"no collisions\"): checked as stated;",
+        "- **qualitative** (no number): a named metric of ours against a bar stated in the row with its reason.",
+        "",
+        "The verdict follows from the parts alone: **reproduced** when every part holds, **differs** when",
+        "none does, **partly** when some do (the row names which hold and which differ); **extension** marks",
+        "a row of the project's own, not a claim of the thesis (its parts are still measured). *ran as*",
+        "says whether the row is a run of the swarm (`processes`: every robot an OS process over zenoh,",
+        "the world in pymunk, the radio a process, measured from the run's log) or library calls",
+        "(`library`).",
+        "",
+    ]
+
+
+def _fmt(x: object) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return str(x)
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    return str(x)
+
+
+def _band(part: dict) -> str:
+    lo, hi = part["lo"], part["hi"]
+    if lo is not None and hi is not None and lo == hi:
+        span = f"= {_fmt(lo)}"
+    elif lo is not None and hi is not None:
+        span = f"[{_fmt(lo)}, {_fmt(hi)}]"
+    elif lo is not None:
+        span = f">= {_fmt(lo)}"
+    else:
+        span = f"<= {_fmt(hi)}"
+    return f"{span} ({part['source']}: {part['tolerance']})"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "/").replace("\n", " ")
+
+
+def row_line(rid: str, rep: Reproduction, data: dict, *, link: str) -> str:
+    """One table row of a reproduction's ``<id>.json``; its parts one per line in their cells."""
+    parts = data["parts"]
+    unit = lambda p: f" {p['unit']}" if p["unit"] and p["unit"] != "share" else ""  # noqa: E731
+    name = "<br>".join(_cell(p["name"] + (f" ({p['metric']})" if p["metric"] else "")) for p in parts)
+    thesis = "<br>".join(_fmt(p["thesis"]) + (unit(p) if p["thesis"] is not None else "") for p in parts)
+    ours = "<br>".join(f"{_fmt(p['ours'])}{unit(p)} {'✓' if p['holds'] else '✗'}" for p in parts)
+    band = "<br>".join(_cell(_band(p)) for p in parts)
+    cells = [link, data["ran_as"], _cell(rep.thesis), name, thesis, ours, band,
+             f"**{_cell(data['verdict_text'])}**", _cell(data["note"])]
+    return "| " + " | ".join(cells) + " |"
 
 
 def report_lines(reg: dict[str, Reproduction], results: Path, *, image_dir: str = "") -> list[str]:
-    lines = ["| id | the thesis | measured here | verdict |", "|---|---|---|---|"]
+    """The table: one row per registered reproduction, ``not run`` where ``results`` has no json."""
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     for rid, rep in reg.items():
         path = results / f"{rid}.json"
         if not path.exists():
-            lines.append(f"| {rid} | {rep.thesis} | not run | — |")
+            empty = ["—"] * (len(COLUMNS) - 4)
+            lines.append("| " + " | ".join([rid, rep.ran_as, _cell(rep.thesis), *empty, "not run"]) + " |")
             continue
         data = json.loads(path.read_text())
         link = f"[{rid}]({image_dir}{rid}.png)" if (results / f"{rid}.png").exists() else rid
-        note = data["note"].replace("|", "/")
-        lines.append(f"| {link} | {rep.thesis} | {note} | **{data['verdict']}** |")
+        lines.append(row_line(rid, rep, data, link=link))
     return lines
 
 
@@ -61,7 +135,7 @@ def update_rows(page: str, new_rows: list[str], order: list[str]) -> str:
 
 def write_report(reg: dict[str, Reproduction], out_dir: Path) -> Path:
     """Write ``out_dir/report.md`` from the ``<id>.json`` files the reproductions left."""
-    lines = ["# Reproduction report", ""] + report_lines(reg, out_dir)
+    lines = ["# Reproduction report", ""] + policy_lines() + report_lines(reg, out_dir)
     out = out_dir / "report.md"
     out.write_text("\n".join(lines) + "\n")
     return out
@@ -86,7 +160,7 @@ def main() -> None:
         rows = report_lines(present, args.results, image_dir=f"{rel.as_posix()}/")[2:]
         args.out.write_text(update_rows(args.out.read_text(), rows, list(reg)))
         return
-    lines = report_lines(reg, args.results, image_dir=f"{rel.as_posix()}/")
+    lines = policy_lines() + report_lines(reg, args.results, image_dir=f"{rel.as_posix()}/")
     args.out.write_text(header + "\n".join(lines) + "\n")
 
 

@@ -1,9 +1,12 @@
 """Registry of reproductions of the thesis's figures and propositions.
 
 A reproduction is a function ``run(out_dir) -> ReproductionResult`` registered under the
-thesis's figure or proposition id (``"fig2.7"``, ``"thm4.4.2"``). It writes
-``out_dir/<id>.png`` itself (see :func:`save_figure`); the registry writes
-``<id>.json`` (the measured figures, the verdict and the note) and, when the result
+thesis's figure or proposition id (``"fig2.7"``, ``"thm4.4.2"``), with the thesis's claim,
+how it runs (``processes`` or ``library``) and whether it is a project ``extension``. Its
+result states the claim's parts (:mod:`commflock.orchestrator.experiments.verdict`), from
+which :func:`commflock.orchestrator.experiments.verdict.judge` computes the verdict. It
+writes ``out_dir/<id>.png`` itself (see :func:`save_figure`); the registry writes
+``<id>.json`` (the parts, the verdict, the figures and the note) and, when the result
 carries a time series, ``<id>.csv``.
 
 Reproductions live in the modules of :mod:`commflock.orchestrator.experiments.reproductions`, one module per
@@ -20,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from commflock.orchestrator.experiments.verdict import RAN_AS, Part, Verdict, judge
+
 __all__ = [
     "Reproduction",
     "ReproductionResult",
@@ -29,9 +34,6 @@ __all__ = [
     "save_figure",
 ]
 
-VERDICTS = ("reproduced", "differs")
-
-
 @dataclass(frozen=True)
 class ReproductionResult:
     """What one reproduction measured.
@@ -40,8 +42,9 @@ class ReproductionResult:
     ----------
     figures : dict
         The numbers it measured (JSON-serialisable), e.g. ``{"n_k_final": 41}``.
-    verdict : str
-        ``"reproduced"`` or ``"differs"``.
+    parts : sequence of Part
+        The thesis's claims checked, each with the thesis's value, ours and the band
+        (:mod:`commflock.orchestrator.experiments.verdict`); at least one.
     note : str
         One or two sentences: what was measured against what the thesis reports, and
         why it differs when it does.
@@ -52,31 +55,43 @@ class ReproductionResult:
     """
 
     figures: dict[str, Any]
-    verdict: str
+    parts: Sequence[Part]
     note: str
     csv_header: Sequence[str] = ()
     csv_rows: Sequence[Sequence[Any]] = field(default=())
 
     def __post_init__(self) -> None:
-        if self.verdict not in VERDICTS:
-            raise ValueError(f"verdict must be one of {VERDICTS}, got {self.verdict!r}")
+        if not self.parts or not all(isinstance(p, Part) for p in self.parts):
+            raise ValueError("a reproduction result needs at least one Part")
 
 
 @dataclass(frozen=True)
 class Reproduction:
-    """A registered reproduction: its id, a title, what the thesis shows, the function."""
+    """A registered reproduction: its id, a title, the thesis's claim, the function, how it runs.
+
+    ``ran_as`` is ``"processes"`` (a run of the swarm over zenoh, measured from its log)
+    or ``"library"`` (the library functions called in-process); ``extension`` marks a
+    row that checks something of the project's, not a claim of the thesis.
+    """
 
     id: str
     title: str
     thesis: str
     run: Callable[[Path], ReproductionResult]
+    ran_as: str = "library"
+    extension: bool = False
+
+    def verdict(self, result: ReproductionResult) -> Verdict:
+        """The verdict of ``result`` under the policy (:func:`judge`)."""
+        return judge(result.parts, extension=self.extension)
 
 
 _REGISTRY: dict[str, Reproduction] = {}
 _LOADED = False
 
 
-def register(repro_id: str, *, title: str, thesis: str) -> Callable:
+def register(repro_id: str, *, title: str, thesis: str, ran_as: str = "library",
+             extension: bool = False) -> Callable:
     """Register ``fn(out_dir) -> ReproductionResult`` under ``repro_id``.
 
     Parameters
@@ -86,13 +101,20 @@ def register(repro_id: str, *, title: str, thesis: str) -> Callable:
     title : str
         A short title for listings and the report.
     thesis : str
-        What the thesis shows or states, in a sentence, for the report's comparison.
+        What the thesis shows or states, in a sentence with its § or figure, for the
+        report's comparison.
+    ran_as : {"library", "processes"}
+        How the reproduction runs.
+    extension : bool, default False
+        The row is the project's addition, not a claim of the thesis.
     """
+    if ran_as not in RAN_AS:
+        raise ValueError(f"reproduction {repro_id!r}: ran_as must be one of {RAN_AS}, got {ran_as!r}")
 
     def decorator(fn: Callable[[Path], ReproductionResult]) -> Callable[[Path], ReproductionResult]:
         if repro_id in _REGISTRY:
             raise ValueError(f"reproduction {repro_id!r} registered twice")
-        _REGISTRY[repro_id] = Reproduction(repro_id, title, thesis, fn)
+        _REGISTRY[repro_id] = Reproduction(repro_id, title, thesis, fn, ran_as, extension)
         return fn
 
     return decorator
@@ -130,11 +152,15 @@ def run_reproduction(repro: Reproduction, out_dir: Path) -> ReproductionResult:
     """Run one reproduction and write its ``.json`` (and ``.csv``) next to its picture."""
     out_dir.mkdir(parents=True, exist_ok=True)
     result = repro.run(out_dir)
+    verdict = repro.verdict(result)
     payload = {
         "id": repro.id,
         "title": repro.title,
         "thesis": repro.thesis,
-        "verdict": result.verdict,
+        "ran_as": repro.ran_as,
+        "verdict": verdict.kind,
+        "verdict_text": str(verdict),
+        "parts": [p.to_json() for p in result.parts],
         "note": result.note,
         "figures": result.figures,
     }
