@@ -8,6 +8,12 @@ from typing import Any
 
 import numpy as np
 
+from commflock.agents.analysis.lattice import (
+    NEIGHBOUR_CUTOFF,
+    best_six_neighbour_count,
+    hexatic_order,
+    six_neighbour_share,
+)
 from commflock.bus.scenario import Scenario
 from commflock.orchestrator.logs.flock_metrics import (
     convergence_tick,
@@ -17,6 +23,7 @@ from commflock.orchestrator.logs.flock_metrics import (
     nearest_neighbour_stats,
 )
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
+from commflock.orchestrator.experiments.verdict import Part, about, bound, qualitative
 
 __all__ = ["run_and_measure"]
 
@@ -71,7 +78,7 @@ def _course(repro_id: str, out_dir: Path, *, against: str | None = None) -> Repr
     m["corridor_nn_mean_m"] = corridor
     _snapshots(m["log"], out_dir, repro_id, f"{repro_id}: k_phi = {scenario.groups[0].settings.behavior.k_phi}")
     safe = m["contacts_agent_agent"] == 0 and m["contacts_agent_obstacle"] == 0
-    ok = safe and m["prop_4_3_3_violations"] == 0 and m["converged_tick"] is not None
+    parts = [_no_contacts(m), bound("Prop. 4.3.3 at every tick (ticks violated)", m["prop_4_3_3_violations"], at_most=0)]
     note = (f"{'no' if safe else 'SOME'} contacts (min gap {m['min_gap_m']:.3f} m); Prop. 4.3.3 held at every "
             f"tick (max spread {m['max_pairwise_m']:.1f} m <= {m['prop_4_3_3_bound_m']:.1f} m)"
             if m["prop_4_3_3_violations"] == 0 else f"Prop. 4.3.3 violated at {m['prop_4_3_3_violations']} ticks")
@@ -94,10 +101,23 @@ def _course(repro_id: str, out_dir: Path, *, against: str | None = None) -> Repr
         m[f"{against}_corridor_nn_mean_m"] = other_corridor
         slower = other_tick is not None and (m["converged_tick"] is None or m["converged_tick"] > other_tick)
         wider = corridor > other_corridor
-        ok = ok and slower and wider
+        ratio = None if other_tick is None or m["converged_tick"] is None else m["converged_tick"] / other_tick
+        parts += [
+            qualitative("much slower than k_phi = 1", f"iterations / {against}'s", ratio, at_least=2.0,
+                        why="'much slower': at least twice the iterations"),
+            qualitative("somewhat wider in the corridor", f"corridor spacing / {against}'s",
+                        corridor / other_corridor, at_least=1.0, why="'somewhat wider': wider at all"),
+        ]
         note += (f" against {other_corridor:.2f} m with {against} ({'wider' if wider else 'NOT wider'}); "
                  f"{m['converged_tick']} iterations against {other_tick} ({'slower' if slower else 'NOT slower'})")
-    return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
+    else:
+        # §4.3.3: about 500 iterations to goal convergence on this course without yielding.
+        parts.append(about("iterations to goal convergence", 500, m["converged_tick"]))
+    return ReproductionResult(figures=m, parts=parts, note=note)
+
+
+def _no_contacts(m: dict[str, Any]) -> Part:
+    return bound("no collisions (contacts)", m["contacts_agent_agent"] + m["contacts_agent_obstacle"], at_most=0)
 
 
 def _corridor_spacing(tr) -> float:
@@ -110,15 +130,17 @@ def _corridor_spacing(tr) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-@register("fig4.7", title="Voronoi flocking around non-convex obstacles, k_phi = 1",
-          thesis="20 agents split and rejoin around obstacles, squeeze through the corridor and gather at the goal; "
-                 "no collisions; fastest convergence (about 500 iterations without yielding, §4.3.3).")
+@register("fig4.7", title="Voronoi flocking around non-convex obstacles, k_phi = 1", ran_as="processes",
+          thesis="Fig. 4.7, §4.3.4: 20 agents split and rejoin around obstacles, squeeze through the corridor and "
+                 "gather at the goal, without collisions (Prop. 4.3.2) and within the bound of Prop. 4.3.3; "
+                 "§4.3.3: about 500 iterations to goal convergence without yielding.")
 def fig4_7(out_dir: Path) -> ReproductionResult:
     return _course("fig4.7", out_dir)
 
 
-@register("fig4.8", title="The same course with k_phi = 0",
-          thesis="Only constraint (4.5) drives the agents: much slower, wider spacing in the corridor.")
+@register("fig4.8", title="The same course with k_phi = 0", ran_as="processes",
+          thesis="Fig. 4.8, §4.3.4: with k_phi = 0 only constraint (4.5) drives the agents: much slower, and "
+                 "the spacing in the corridor somewhat wider.")
 def fig4_8(out_dir: Path) -> ReproductionResult:
     return _course("fig4.8", out_dir, against="fig4.7")
 
@@ -136,39 +158,63 @@ def _field(repro_id: str, out_dir: Path) -> dict[str, Any]:
     m["d_m"] = d
     m["nn_mean_over_d"] = m["final_nn_mean_m"] / d
     m["nn_cv"] = m["final_nn_std_m"] / m["final_nn_mean_m"]
-    m["six_neighbour_share"] = _six_neighbour_share(final, d)
+    n = len(final)
+    m["neighbour_cutoff_m"] = NEIGHBOUR_CUTOFF * d
+    m["psi6"] = hexatic_order(final, d)
+    m["six_neighbour_share"] = six_neighbour_share(final, d)
+    m["best_six_neighbour_share"] = best_six_neighbour_count(n) / n
+    m["agents"] = n
     _snapshots(m["log"], out_dir, repro_id, f"{repro_id}: open field, k_phi = {scenario.groups[0].settings.behavior.k_phi}")
     return m
 
 
-def _six_neighbour_share(points: np.ndarray, d: float) -> float:
-    """Share of agents with six neighbours within 1.25 d (interior of a hexagonal lattice)."""
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(points)
-    counts = np.array([len(tree.query_ball_point(p, 1.25 * d)) - 1 for p in points])
-    return float(np.mean(counts == 6))
+#: "almost perfect" hexagonal order: |psi6| within 10 % of the perfect lattice's 1
+ALMOST_PERFECT_PSI6 = 0.9
 
 
-@register("fig4.9", title="Open field, k_phi = 1: a near-hexagonal lattice",
-          thesis="The group attains an almost perfect hexagonal lattice with inter-agent distance close to d = 2.")
+def _lattice_parts(m: dict[str, Any]) -> list[Part]:
+    best, n = m["best_six_neighbour_share"], m["agents"]
+    return [
+        qualitative("almost perfect hexagonal lattice: order", "hexatic order |psi6|", m["psi6"],
+                    at_least=ALMOST_PERFECT_PSI6, why="'almost perfect': within 10 % of a perfect lattice's 1"),
+        qualitative("almost perfect hexagonal lattice: six-neighbour agents", "six-neighbour share",
+                    m["six_neighbour_share"], at_least=best - 1.0 / n,
+                    why=f"'almost perfect': at most one agent short of the best compact patch of {n} ({best:.2f})"),
+    ]
+
+
+def _field_note(m: dict[str, Any]) -> str:
+    return (f"nearest-neighbour distance {m['final_nn_mean_m']:.2f} ± {m['final_nn_std_m']:.2f} m (d = {m['d_m']}); "
+            f"|psi6| {m['psi6']:.2f}; {m['six_neighbour_share']:.0%} of agents have six neighbours within "
+            f"{m['neighbour_cutoff_m']:.2f} m (best for {m['agents']} agents: {m['best_six_neighbour_share']:.0%}); "
+            f"elongation along the motion {m['elongation_along_motion']:.2f}")
+
+
+@register("fig4.9", title="Open field, k_phi = 1: a near-hexagonal lattice", ran_as="processes",
+          thesis="Fig. 4.9, §4.3.4: the group attains an almost perfect hexagonal lattice; the distance between "
+                 "agents agrees well with the preferred distance d = 2.")
 def fig4_9(out_dir: Path) -> ReproductionResult:
     m = _field("fig4.9", out_dir)
-    ok = abs(m["nn_mean_over_d"] - 1.0) < 0.15 and m["nn_cv"] < 0.15 and m["contacts_agent_agent"] == 0
-    note = (f"nearest-neighbour distance {m['final_nn_mean_m']:.2f} ± {m['final_nn_std_m']:.2f} m "
-            f"(d = {m['d_m']}); {m['six_neighbour_share']:.0%} of agents have six neighbours within 1.25 d; "
-            f"elongation along the motion {m['elongation_along_motion']:.2f}")
-    return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
+    # "Agrees well with d" read as "about d".
+    parts = [about("nearest-neighbour distance", m["d_m"], m["final_nn_mean_m"], unit="m"),
+             *_lattice_parts(m), _no_contacts(m)]
+    return ReproductionResult(figures=m, parts=parts, note=_field_note(m))
 
 
-@register("fig4.10", title="Open field, k_phi = 0: the lattice is disturbed",
-          thesis="Less cohesion: transversal spacing fairly correct, but the flock drifts apart along the motion.")
+@register("fig4.10", title="Open field, k_phi = 0: the lattice is disturbed", ran_as="processes",
+          thesis="Fig. 4.10, §4.3.4: with k_phi = 0 the hexagonal lattice formation is disturbed, the flock "
+                 "drifting apart along its motion.")
 def fig4_10(out_dir: Path) -> ReproductionResult:
     m = _field("fig4.10", out_dir)
-    note = (f"nearest-neighbour distance {m['final_nn_mean_m']:.2f} ± {m['final_nn_std_m']:.2f} m "
-            f"(d = {m['d_m']}); elongation along the motion {m['elongation_along_motion']:.2f}")
-    ok = m["contacts_agent_agent"] == 0 and (m["nn_cv"] > 0.1 or m["elongation_along_motion"] > 1.2)
-    return ReproductionResult(figures=m, verdict="reproduced" if ok else "differs", note=note)
+    parts = [
+        qualitative("lattice disturbed", "hexatic order |psi6|", m["psi6"], at_most=ALMOST_PERFECT_PSI6,
+                    why="below fig4.9's 'almost perfect' bar"),
+        qualitative("drifts apart along the motion", "elongation along / across the motion",
+                    m["elongation_along_motion"], at_least=1.0 + 0.2,
+                    why="longer along the motion than across by more than an 'about' band (20 %)"),
+        _no_contacts(m),
+    ]
+    return ReproductionResult(figures=m, parts=parts, note=_field_note(m))
 
 
 def _with_yielding(scenario: Scenario, flag: bool) -> Scenario:
@@ -176,9 +222,9 @@ def _with_yielding(scenario: Scenario, flag: bool) -> Scenario:
     return replace(scenario, groups=(replace(group, params={**group.params, "yielding": flag}),))
 
 
-@register("fig4.6", title="The blocking of Fig. 4.6a, and the yielding variant giving way",
-          thesis="Two agents whose NF is less than ε above that at the corner both stop moving (Fig. 4.6a); "
-                 "with the yielding variant one gives way and both pass.")
+@register("fig4.6", title="The blocking of Fig. 4.6a, and the yielding variant giving way", ran_as="processes",
+          thesis="Fig. 4.6a, §4.3.3: two agents whose NF is less than ε above that at the corner both stop "
+                 "moving; with the yielding variant one gives way and both pass.")
 def fig4_6(out_dir: Path) -> ReproductionResult:
     from commflock.orchestrator.scenarios import resolve_scenario
 
@@ -195,21 +241,29 @@ def fig4_6(out_dir: Path) -> ReproductionResult:
     _snapshots(figures["on"]["log"], out_dir, "fig4.6", "fig4.6: two agents before a gap one body wide, yielding on")
     off, on = figures["off"], figures["on"]
     safe = all(v["contacts_agent_agent"] == 0 and v["contacts_agent_obstacle"] == 0 for v in figures.values())
-    blocked = off["through_at_end"] == 0 and off["converged_tick"] is None and off["moved_last_half_m"] < 1e-3
-    resolved = on["through_at_end"] == base.agent_count and on["converged_tick"] is not None
     note = (f"without yielding both stop before the gap for good ({off['through_at_end']} of {base.agent_count} "
             f"through after {base.ticks} iterations, largest move in the second half "
             f"{off['moved_last_half_m']:.1e} m); with yielding the higher id steps back and gives way: "
             f"{on['through_at_end']} through, all at the goal after {on['converged_tick']} iterations; "
             f"{'no contacts' if safe else 'CONTACTS'}")
+    parts = [
+        bound("without yielding: agents through the gap", off["through_at_end"], at_most=0),
+        qualitative("without yielding: both stop moving", "largest move over the run's second half",
+                    off["moved_last_half_m"], at_most=1e-3, unit="m", why="'stop': under 1 mm in half the run"),
+        bound("with yielding: agents through the gap", on["through_at_end"], at_least=base.agent_count),
+        bound("no collisions (contacts, both runs)",
+              sum(v["contacts_agent_agent"] + v["contacts_agent_obstacle"] for v in figures.values()), at_most=0),
+    ]
     return ReproductionResult(figures={k: {kk: v[kk] for kk in ("converged_tick", "through_at_end", "moved_last_half_m",
                                                                 "contacts_agent_agent", "contacts_agent_obstacle")}
                                        for k, v in figures.items()},
-                              verdict="reproduced" if blocked and resolved and safe else "differs", note=note)
+                              parts=parts, note=note)
 
 
 @register("yielding", title="Deadlock yielding (§4.3.3): iterations to goal convergence with and without",
-          thesis="On the Fig. 4.7 course, yielding cut the iterations to goal convergence from about 500 to 200.")
+          ran_as="processes",
+          thesis="§4.3.3: on the Fig. 4.7 course, yielding decreased the iterations required for goal convergence "
+                 "approximately from 500 to 200.")
 def yielding(out_dir: Path) -> ReproductionResult:
     import matplotlib
 
@@ -240,9 +294,14 @@ def yielding(out_dir: Path) -> ReproductionResult:
                                           "min_gap_m")} for k, v in results.items()}
     off, on = results["fig4.7_off"]["converged_tick"], results["fig4.7_on"]["converged_tick"]
     safe = all(v["contacts_agent_agent"] == 0 and v["contacts_agent_obstacle"] == 0 for v in results.values())
-    faster = off is not None and on is not None and on < off
     note = (f"fig4.7 course: {off} iterations without yielding, {on} with (thesis ~500 -> ~200); passage: "
             f"{results['passage_off']['converged_tick']} -> {results['passage_on']['converged_tick']}; "
             f"{'no contacts' if safe else 'CONTACTS'}. Where agents block each other for good (fig4.6) "
             "yielding is what lets them through")
-    return ReproductionResult(figures=figures, verdict="reproduced" if faster and safe else "differs", note=note)
+    parts = [
+        about("fig4.7 course, iterations without yielding", 500, off),
+        about("fig4.7 course, iterations with yielding", 200, on),
+        bound("no collisions (contacts, all runs)",
+              sum(v["contacts_agent_agent"] + v["contacts_agent_obstacle"] for v in results.values()), at_most=0),
+    ]
+    return ReproductionResult(figures=figures, parts=parts, note=note)
