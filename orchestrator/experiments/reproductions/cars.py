@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,7 @@ import numpy as np
 from commflock.orchestrator.logs.checks import footprint_report
 from commflock.orchestrator.logs.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
+from commflock.orchestrator.experiments.verdict import Part, about, bound, printed, qualitative
 
 __all__ = ["run_cars", "car_figures"]
 
@@ -55,10 +57,6 @@ def _contacts(m: dict) -> int:
     return m["contacts_agent_agent"] + m["contacts_agent_obstacle"]
 
 
-def _safe(m: dict) -> bool:
-    return _contacts(m) == 0 and m["footprint_violations"] == 0
-
-
 def _safety_note(m: dict) -> str:
     """Contacts (the world's count) and footprint checks, each said for what it is."""
     contacts = (f"{m['contacts_agent_agent']} car-car and {m['contacts_agent_obstacle']} car-obstacle contacts"
@@ -75,14 +73,10 @@ def _arrival_note(m: dict, thesis_s: float) -> str:
     return f"all at the goal after {t:.0f} s (thesis {thesis_s:.0f} s, x{t / thesis_s:.2f})"
 
 
-#: a completion time within this factor of the thesis's counts as reproduced
-TIME_FACTOR = 2.0
-
-
-def _arrival_verdict(m: dict, thesis_s: float) -> str:
-    t = m["goal_reached_s"]
-    ok = _safe(m) and t is not None and t <= TIME_FACTOR * thesis_s
-    return "reproduced" if ok else "differs"
+def _safety_parts(m: dict, label: str = "") -> list[Part]:
+    """No collisions, and every footprint inside its car's safe region (§4.4.4's two levels)."""
+    return [bound(f"{label}no collisions (contacts)", _contacts(m), at_most=0),
+            bound(f"{label}footprints outside the safe region (checks)", m["footprint_violations"], at_most=0)]
 
 
 def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
@@ -92,54 +86,67 @@ def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
 
 
 @register("fig4.16", title="13 kinematic cars in formation through a labyrinth (two-level control)",
-          thesis="Steered by the linear weight (4.14), d = 5 m, at most 1 m/s, with waypoint noise; the cars "
-                 "sometimes park to turn inside their regions; about 2.5 min.")
+          ran_as="processes",
+          thesis="Fig. 4.16, §4.4.4: steered by the linear weight (4.14), d = 5 m, at most 1 m/s, with waypoint "
+                 "noise, the cars sometimes park to turn inside their regions; the trajectory takes about 2.5 min.")
 def fig4_16(out_dir: Path) -> ReproductionResult:
-    return _arrival_run("fig4.16", out_dir, 150.0, "{arrival} (the goal: the labyrinth's exit)")
+    return _arrival_run("fig4.16", out_dir, about("time to the exit", 150.0, None, unit="s"),
+                        "{arrival} (the goal: the labyrinth's exit)")
 
 
-def _arrival_run(rid: str, out_dir: Path, thesis_s: float, arrival: str) -> ReproductionResult:
-    """One seeded run of scenario ``rid``, judged by its arrival time against ``thesis_s`` [s]
-    and its safety; ``arrival`` frames the arrival note (``{arrival}``)."""
+def _arrival_run(rid: str, out_dir: Path, time_part: Part, arrival: str) -> ReproductionResult:
+    """One seeded run of scenario ``rid``, judged by its arrival time against ``time_part``
+    (its ``ours`` filled in here) and its safety; ``arrival`` frames the arrival note."""
     m = run_cars(rid, out_dir / f"{rid}-run")
     _snap(m, out_dir, rid, rid)
-    note = f"{arrival.format(arrival=_arrival_note(m, thesis_s))}; {_safety_note(m)}"
-    return ReproductionResult(figures=m, verdict=_arrival_verdict(m, thesis_s), note=note)
+    note = f"{arrival.format(arrival=_arrival_note(m, time_part.thesis))}; {_safety_note(m)}"
+    parts = [replace(time_part, ours=m["goal_reached_s"]), *_safety_parts(m)]
+    return ReproductionResult(figures=m, parts=parts, note=note)
 
 
-@register("fig4.20", title="10 dynamic cars over a narrow bridge to the goal (yielding on)",
-          thesis="Ten cars from start A cross the bridge at C and reach the goal after 2 min 45 s, no collisions.")
+@register("fig4.20", title="10 dynamic cars over a narrow bridge to the goal (yielding on)", ran_as="processes",
+          thesis="Fig. 4.20, §4.5.2: ten cars from start A cross the bridge at C and reach the goal after "
+                 "2 min 45 s, no collisions, never all standing still.")
 def fig4_20(out_dir: Path) -> ReproductionResult:
     m = run_cars("fig4.20", out_dir / "fig4.20-run")
     off = run_cars("fig4.20-noyield", out_dir / "fig4.20-noyield")
     _snap(m, out_dir, "fig4.20", "fig4.20")
     note = (f"yielding on: {_arrival_note(m, 165.0)}; {_safety_note(m)}. Yielding off: {_arrival_note(off, 165.0)}; "
             f"{_safety_note(off)}")
-    verdict = "reproduced" if _arrival_verdict(m, 165.0) == "reproduced" and _safe(off) else "differs"
-    return ReproductionResult(figures={"yielding": m, "no_yielding": off}, verdict=verdict, note=note)
+    # "2 min 45 s" is printed to the second.
+    parts = [printed("yielding on: time to the goal", "165", m["goal_reached_s"], unit="s"),
+             *_safety_parts(m, "yielding on: "), *_safety_parts(off, "yielding off: ")]
+    return ReproductionResult(figures={"yielding": m, "no_yielding": off}, parts=parts, note=note)
 
 
 @register("fig4.20-ground", title="fig4.20 on uneven ground: cars designed for the ground they drive on (§4.5.2)",
-          thesis="The Fenix surface is modelled as uneven ground, which adds noise to each car's position and "
-                 "heading (§4.5.2); on it the ten cars of Fig. 4.20 reach the goal after 2 min 45 s, no collisions.")
+          ran_as="processes",
+          thesis="§4.5.2: the Fenix surface is modelled as uneven ground, which adds noise to each car's position "
+                 "and heading; on it the ten cars of Fig. 4.20 reach the goal after 2 min 45 s, no collisions.")
 def fig4_20_ground(out_dir: Path) -> ReproductionResult:
-    return _arrival_run("fig4.20-ground", out_dir, 165.0,
+    return _arrival_run("fig4.20-ground", out_dir, printed("time to the goal", "165", None, unit="s"),
                         "ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {arrival}")
 
 
 @register("fig4.21", title="20 dynamic cars in loose formation: long vs short planning period (§4.5.3)",
-          thesis="With long planning intervals the cars reach their waypoints and stay well collected; short "
-                 "intervals smooth the motion but disturb the formation.")
+          ran_as="processes",
+          thesis="Fig. 4.21, §4.5.3: with long planning intervals the cars reach their waypoints and stay well "
+                 "collected; short intervals smooth the motion but disturb the formation.")
 def fig4_21(out_dir: Path) -> ReproductionResult:
     long = run_cars("fig4.21", out_dir / "fig4.21-long")
     short = run_cars("fig4.21-short", out_dir / "fig4.21-short")
     _snap(long, out_dir, "fig4.21", "fig4.21")
     figures = {"long_4s": long, "short_0.5s": short}
     spread = short["final_nn_std_m"] > long["final_nn_std_m"]
-    ok = _safe(long) and _safe(short) and spread
+    parts = [
+        qualitative("short intervals disturb the formation", "spacing std, 0.5 s / 4 s planning",
+                    short["final_nn_std_m"] / long["final_nn_std_m"], at_least=1.0 + 0.2,
+                    why="more spread than with 4 s by more than an 'about' band (20 %)"),
+        *_safety_parts(long, "4 s: "), *_safety_parts(short, "0.5 s: "),
+    ]
     note = (f"nearest-neighbour spacing {long['final_nn_mean_m']:.1f} ± {long['final_nn_std_m']:.1f} m with 4 s "
             f"planning vs {short['final_nn_mean_m']:.1f} ± {short['final_nn_std_m']:.1f} m with 0.5 s "
             f"({'the short period disturbs the formation' if spread else 'the short period does not disturb it more'}"
             "); "
             f"4 s: {_safety_note(long)}; 0.5 s: {_safety_note(short)}")
-    return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)
+    return ReproductionResult(figures=figures, parts=parts, note=note)

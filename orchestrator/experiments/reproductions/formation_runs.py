@@ -10,6 +10,7 @@ from scipy.spatial.distance import pdist
 from commflock.agents.formation.control import hexagonal_lattice_defects
 from commflock.orchestrator.logs.flock_metrics import load_trajectories
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
+from commflock.orchestrator.experiments.verdict import bound, qualitative
 
 __all__ = ["run_formation"]
 
@@ -39,9 +40,10 @@ def run_formation(name: str, out_dir: Path, **overrides) -> dict:
     }
 
 
-@register("fig4.14", title="29 agents in formation steered around obstacles (multi-process run)",
-          thesis="The linear weight (4.14), its slope turned over time, steers a 29-agent formation around "
-                 "obstacles in about 160 iterations, with control noise (4.15); no collisions (Thm. 4.4.1).")
+@register("fig4.14", title="29 agents in formation steered around obstacles (multi-process run)", ran_as="processes",
+          thesis="Fig. 4.14, §4.4.4: the linear weight (4.14), its slope turned over time, steers a 29-agent "
+                 "formation around obstacles in 160 iterations, with control noise (4.15); no collisions "
+                 "(Thm. 4.4.1).")
 def fig4_14(out_dir: Path) -> ReproductionResult:
     from commflock.orchestrator.views.navigation import navigation_for_log  # noqa: F401  (no goal: no contours)
     from commflock.orchestrator.views.render import render_snapshots
@@ -54,4 +56,10 @@ def fig4_14(out_dir: Path) -> ReproductionResult:
     note = (f"{m['iterations']} iterations, travelled {m['travel_m']:.1f} m around both blocks; "
             f"{'no' if safe else 'SOME'} contacts (smallest centre distance {m['min_center_distance_m']:.2f} m); "
             f"{m['final_lattice_defects']} agents off the hexagonal lattice at the end (noise on)")
-    return ReproductionResult(figures=m, verdict="reproduced" if safe else "differs", note=note)
+    parts = [
+        bound("no collisions (contacts)", m["contacts_agent_agent"] + m["contacts_agent_obstacle"], at_most=0),
+        qualitative("the formation is kept", "agents off the hexagonal lattice at the end (Def. 5, tol 0.2 d)",
+                    m["final_lattice_defects"], at_most=0,
+                    why="'the formation being steered': a hexagonal lattice formation at the end"),
+    ]
+    return ReproductionResult(figures=m, parts=parts, note=note)

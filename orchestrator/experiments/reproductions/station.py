@@ -19,6 +19,7 @@ from commflock.bus.log import read_log
 from commflock.bus.messages import Link
 from commflock.bus.scenario import Scenario, parse_scenario
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure
+from commflock.orchestrator.experiments.verdict import bound, trials
 
 __all__ = ["station_scenario", "station_experiment"]
 
@@ -89,9 +90,10 @@ def station_experiment(out_dir: Path, *, trials: int = 20, seed: int = 11) -> di
     return results
 
 
-@register("fig3.14", title="Stationary positioning experiment (§3.4) over the radio process",
-          thesis="Sampling 9 points 5 cm apart and going to the best: predicted >= 3 dB over the local average "
-                 "in 95 % of trials, observed 80 %, none below average; staying put: 7/20 below average.")
+@register("fig3.14", title="Stationary positioning experiment (§3.4) over the radio process", ran_as="processes",
+          thesis="Fig. 3.14, §3.4: sampling 9 points 5 cm apart and going to the best gave >= 3 dB over the local "
+                 "average in 80 % of 20 trials (95 % predicted), none below average; staying put: 7 of 20 "
+                 "below average, one by 15 dB.")
 def fig3_14(out_dir: Path) -> ReproductionResult:
     import matplotlib
 
@@ -121,9 +123,18 @@ def fig3_14(out_dir: Path) -> ReproductionResult:
         "series2_min_gain_db": float(np.nanmin(s2)),
         "collisions": res["station"]["summary"]["collisions"],
     }
-    ok = figures["series1_fraction_ge_3db"] >= 0.7 and figures["series1_fraction_below_average"] <= 0.05
+    n = figures["trials"]
+    # The thesis's measurement (20 trials each) is what is compared; its prediction (95 %)
+    # is Prop. 3.2.1's, reproduced by fig3.4.
+    parts = [
+        trials("series 1: share >= 3 dB over the local average", 0.80, figures["series1_fraction_ge_3db"], n=20),
+        trials("series 1: share below the local average", 0.0, figures["series1_fraction_below_average"], n=20),
+        trials("series 2: share below the local average", 7 / 20, figures["series2_fraction_below_average"], n=20),
+        bound("no collisions (world contacts)", sum(figures["collisions"].values()), at_most=0),
+    ]
     note = (f"series 1: {figures['series1_fraction_ge_3db']:.0%} of trials >= 3 dB, "
             f"{figures['series1_fraction_below_average']:.0%} below average (thesis 80 %, 0 %); series 2: "
             f"{figures['series2_fraction_below_average']:.0%} below average, worst "
             f"{figures['series2_min_gain_db']:.1f} dB (thesis 35 %, -15 dB)")
-    return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)
+    note += f" ({n} trials per series)"
+    return ReproductionResult(figures=figures, parts=parts, note=note)

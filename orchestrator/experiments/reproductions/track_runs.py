@@ -15,8 +15,9 @@ import numpy as np
 from commflock.bus.log import read_log
 from commflock.bus.messages import BaseReceived, Status
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure
+from commflock.orchestrator.experiments.verdict import Part, qualitative
 
-__all__ = ["run_policy", "verdict"]
+__all__ = ["claim_parts", "run_policy", "verdict"]
 
 
 def run_policy(policy: str, out_dir: Path, *, duration_s: float | None = None, scenario: str = "track") -> dict:
@@ -83,8 +84,32 @@ def verdict(figures: dict, rate_bps: float) -> tuple[bool, dict[str, bool]]:
     return all(checks.values()), checks
 
 
+def claim_parts(figures: dict, rate_bps: float) -> list[Part]:
+    """The claims of :func:`verdict` as parts, each with its measured value and bar."""
+    rdp, never, eager = figures["rdp"], figures["never-stop"], figures["stop-when-buffered"]
+    five_s = 5.0 * rate_bps / 8.0
+    return [
+        qualitative("rdp: buffer bounded", "second-half buffer max / max(first-half max, 5 s of data)",
+                    rdp["buffer_max_second_half_bytes"] / max(rdp["buffer_max_first_half_bytes"], five_s), at_most=1.0,
+                    why="no higher in the second half than in the first"),
+        qualitative("rdp: buffer far below never-stop's", "final buffer / never-stop's",
+                    rdp["buffer_final_bytes"] / max(never["buffer_final_bytes"], 1.0), at_most=0.25,
+                    why="a quarter of never-stop's at most"),
+        qualitative("rdp: lag around zero", "|mean lag| over the second half", abs(rdp["lag_mean_second_half_m"]),
+                    at_most=1.0, unit="m", why="within 1 m, about a robot length"),
+        qualitative("rdp: stops for a share", "share of time stopped", rdp["stop_share"], at_least=0.2, at_most=0.8,
+                    why="neither never nor always"),
+        qualitative("never-stop: buffer grows", "final buffer above rdp's [bytes]",
+                    never["buffer_final_bytes"] - rdp["buffer_final_bytes"], at_least=five_s, unit="B",
+                    why="by 5 s of data at least"),
+        qualitative("stop-when-buffered: loses the reference", "mean lag", eager["lag_mean_m"], at_most=-5.0,
+                    unit="m", why="5 m behind on average"),
+    ]
+
+
 @register("track-radio", title="Communication-aware tracking over the radio process vs naive policies",
-          thesis="Stopping at good points with the RDP controller keeps the buffer bounded and the lag oscillating "
+          ran_as="processes", extension=True,
+          thesis="(The project's: §3.3's controller over the radio process, against naive policies.) Stopping at good points with the RDP controller keeps the buffer bounded and the lag oscillating "
                  "around zero; never stopping lets the buffer grow, stopping whenever data wait loses the reference.")
 def track_radio(out_dir: Path) -> ReproductionResult:
     import matplotlib
@@ -122,4 +147,4 @@ def track_radio(out_dir: Path) -> ReproductionResult:
             f"lag rms {never['lag_rms_m']:.2f} m; stop-when-buffered: lag mean {eager['lag_mean_m']:.1f} m, buffer ends "
             f"at {eager['buffer_final_bytes'] / 1000:.1f} kB"
             + (f". Failed: {', '.join(failed)}" if failed else ""))
-    return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)
+    return ReproductionResult(figures=figures, parts=claim_parts(figures, rate_bps), note=note)
