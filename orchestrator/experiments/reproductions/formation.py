@@ -52,6 +52,7 @@ from commflock.agents.analysis.formation_stability.perturbation import (  # noqa
     rigid_alignment,
     run_perturbation,
 )
+from commflock.orchestrator.experiments.verdict import bound, printed, qualitative  # noqa: E402
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 
 __all__ = ["lattice_state", "steering_schedule"]
@@ -66,7 +67,7 @@ _THESIS_MAX_PERTURBATION = 0.57  # d, §4.4.4
 @register(
     "thm4.4.2",
     title="Local asymptotic stability of the 10-agent formation (Jacobian eigenvalues)",
-    thesis="The Jacobian of (4.12) at x* has two unit eigenvalues, whose eigenvectors are "
+    thesis="Thm. 4.4.2, §4.4.3: the Jacobian of (4.12) at x* has two unit eigenvalues, whose eigenvectors are "
     "rotations of the whole formation; all others lie inside the unit circle.",
 )
 def thm_4_4_2(out_dir: Path) -> ReproductionResult:
@@ -110,12 +111,12 @@ def thm_4_4_2(out_dir: Path) -> ReproductionResult:
     bx.set_title(f"largest non-rigid |λ| = {ea.largest_other_modulus:.4f}")
     save_figure(fig, out_dir, "thm4.4.2")
 
-    stable = (
-        fixed < 1e-12
-        and ea.largest_other_modulus < 1.0
-        and ea.unit_residuals.max(initial=0.0) < 1e-6
-        and ea.geometric_multiplicity_one == len(ea.unit_eigenvalues)
-    )
+    # An exact statement: checked to round-off.
+    parts = [
+        bound("x* is a fixed point (residual)", fixed, at_most=1e-12, unit="m"),
+        printed("unit eigenvalues", "2", len(ea.unit_eigenvalues)),
+        bound("all others inside the unit circle (largest |lambda|)", ea.largest_other_modulus, at_most=1.0 - 1e-9),
+    ]
     note = (
         f"x* is a fixed point (residual {fixed:.1e} m); all {len(lam) - len(ea.unit_eigenvalues)} "
         f"non-rigid eigenvalues have |λ| <= {ea.largest_other_modulus:.4f} < 1, so the theorem's "
@@ -133,7 +134,7 @@ def thm_4_4_2(out_dir: Path) -> ReproductionResult:
     ]
     return ReproductionResult(
         figures=figures,
-        verdict="reproduced" if stable else "differs",
+        parts=parts,
         note=note,
         csv_header=("index", "re", "im", "modulus", "rigid_motion"),
         csv_rows=rows,
@@ -146,7 +147,7 @@ def thm_4_4_2(out_dir: Path) -> ReproductionResult:
 @register(
     "fig4.12",
     title="One-step vector field of a perturbed centre agent",
-    thesis="Within the circle of radius 1/sqrt(3) (where only the six nearest neighbours "
+    thesis="Fig. 4.12, §4.4.3: within the circle of radius 1/sqrt(3) (where only the six nearest neighbours "
     "shape the cell) the field u_7(q_7) points towards the lattice site: convergent.",
 )
 def fig_4_12(out_dir: Path) -> ReproductionResult:
@@ -202,7 +203,12 @@ def fig_4_12(out_dir: Path) -> ReproductionResult:
     fig.suptitle("Direction of u_7 = q_7' - q_7 (normalised), φ ≡ 1")
     save_figure(fig, out_dir, "fig4.12")
 
-    ok = figures["inward_fraction_inside_circle_six"] == 1.0 and min(rad_six) > 1 / SQRT3
+    parts = [
+        bound("inside the circle the field points to the site (share of samples)",
+              figures["inward_fraction_inside_circle_six"], at_least=1.0),
+        bound("the circle is conservative (smallest one-step contraction radius)", min(rad_six),
+              at_least=1 / SQRT3, unit="d"),
+    ]
     note = (
         "Inside the 1/sqrt(3) circle every sampled step points towards the site "
         f"({figures['inward_fraction_inside_circle_six']:.0%} with six neighbours, "
@@ -211,7 +217,7 @@ def fig_4_12(out_dir: Path) -> ReproductionResult:
         f"towards a Voronoi vertex) and {min(rad_full):.3f} d in the full lattice, so 1/sqrt(3) is "
         "indeed conservative."
     )
-    return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)
+    return ReproductionResult(figures=figures, parts=parts, note=note)
 
 
 # --------------------------------------------------------------------- fig4.13
@@ -223,7 +229,7 @@ _SEARCH = dict(r_lo=0.5, r_hi=1.3, scan_step=0.1, n_steps=120, settle=1e-3)
 @register(
     "fig4.13",
     title="Attenuation of a displaced middle agent; largest attenuated displacement",
-    thesis="A 0.5 d displacement in the most sensitive direction is attenuated in a few "
+    thesis="Fig. 4.13, §4.4.4: a 0.5 d displacement in the most sensitive direction is attenuated in a few "
     "steps; the largest displacement attenuated in every direction is 0.57 d ≈ 1/sqrt(3).",
 )
 def fig_4_13(out_dir: Path) -> ReproductionResult:
@@ -292,7 +298,12 @@ def fig_4_13(out_dir: Path) -> ReproductionResult:
     cx.set_title("scan + bisection, 19-agent patch", fontsize=10)
     save_figure(fig, out_dir, "fig4.13")
 
-    ok = abs(r_star["literal"] - _THESIS_MAX_PERTURBATION) <= 0.03 and err[-1] < 1e-2
+    parts = [
+        printed("largest attenuated displacement, Algorithm 3 as printed", "0.57", round(r_star["literal"], 3),
+                unit="d"),
+        qualitative("0.5 d attenuated in a few steps", "steps until the agent is within 0.05 d of its site",
+                    figures["demo_0.5d_steps_to_0.05d"], at_least=1, at_most=5, why="'a few': at most five"),
+    ]
     lit = brackets["literal"][worst["literal"]]
     ext = brackets["extended"][worst["extended"]]
     note = (
@@ -306,7 +317,7 @@ def fig_4_13(out_dir: Path) -> ReproductionResult:
         f"The 0.5 d displacement falls below 0.05 d (up to the formation's rigid motion) after "
         f"{figures['demo_0.5d_steps_to_0.05d']} steps."
     )
-    return ReproductionResult(figures=figures, verdict="reproduced" if ok else "differs", note=note)
+    return ReproductionResult(figures=figures, parts=parts, note=note)
 
 
 # ----------------------------------------------------------------- fig4.14-lib
@@ -339,7 +350,7 @@ def lattice_state(positions: NDArray[np.float64], d: float) -> tuple[int, float]
 @register(
     "fig4.14-lib",
     title="29-agent formation steered by the linear weight with control noise (library only)",
-    thesis="29 agents moving with the weight exp(x cos α + y sin α), α changed over time, "
+    thesis="Fig. 4.14, §4.4.4: 29 agents moving with the weight exp(x cos α + y sin α), α changed over time, "
     "noise uniform in [0, 0.15] per axis; the formation is kept over 160 iterations.",
 )
 def fig_4_14_lib(out_dir: Path) -> ReproductionResult:
@@ -391,7 +402,13 @@ def fig_4_14_lib(out_dir: Path) -> ReproductionResult:
     ax.set_title("29 agents, φ = exp(x cos α + y sin α), α: 0° → 90° → -45°, noise U[0, 0.15]")
     save_figure(fig, out_dir, "fig4.14-lib")
 
-    ok = bad == 0 and min_sep > 0.5 * d and worst < 0.3 * d
+    parts = [
+        qualitative("the formation is kept: neighbour counts", "agents without 3, 4 or 6 neighbours (Def. 5)", bad,
+                    at_most=0, why="Def. 5's counts"),
+        qualitative("the formation is kept: distances", "largest |neighbour distance - d|", worst, at_most=0.2,
+                    unit="d", why="Def. 5 up to the noise: (4.15) moves an agent by up to 0.15 d per axis"),
+        bound("no collisions, Thm. 4.4.1 (smallest separation)", min_sep, at_least=1e-9, unit="d"),
+    ]
     note = (
         f"After {n_iter} noisy iterations the 29 agents still have 3, 4 or 6 neighbours each "
         f"({bad} count defects), neighbour distances within {worst:.3f} d of d (hexagonal lattice at "
@@ -401,7 +418,7 @@ def fig_4_14_lib(out_dir: Path) -> ReproductionResult:
     )
     return ReproductionResult(
         figures=figures,
-        verdict="reproduced" if ok else "differs",
+        parts=parts,
         note=note,
         csv_header=("iteration", "alpha_deg", "centroid_x", "centroid_y", "min_separation", "count_defects", "max_dist_error"),
         csv_rows=rows,

@@ -23,6 +23,7 @@ from commflock.agents.vehicles.lowlevel.state import LowLevelParams, Segment, in
 from commflock.agents.vehicles.models.bodies import DynamicCar
 from commflock.agents.vehicles.models.footprint import footprint_margin, swept_violation
 from commflock.agents.vehicles.models.poses import PoseState
+from commflock.orchestrator.experiments.verdict import bound
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure
 
 __all__ = ["CAR", "SCENARIOS", "simulate", "direct_turn", "run"]
@@ -133,7 +134,7 @@ def _draw(ax, name: str, run: dict, start: PoseState, waypoint, region: Polygon,
 @register(
     "fig4.18",
     title="Three representative trajectories of the low-level car controller",
-    thesis=("From any pose the car turns towards the waypoint at minimum radius and then "
+    thesis=("Fig. 4.18, §4.5.1: from any pose the car turns towards the waypoint at minimum radius and then "
             "drives straight; when the safe region is too tight or the waypoint too close "
             "it manoeuvres (parallel parking / reversing) without leaving the safe region."),
 )
@@ -150,7 +151,6 @@ def run(out_dir: Path) -> ReproductionResult:
                 "dt_s": DT},
     }
     rows = []
-    ok = True
     for ax, (name, (start, waypoint, region, caption)) in zip(axes, SCENARIOS.items()):
         res = simulate(start, waypoint, region)
         _draw(ax, name, res, start, waypoint, region, caption)
@@ -164,16 +164,24 @@ def run(out_dir: Path) -> ReproductionResult:
             "mode": res["mode"],
             "max_abs_accel_m_s2": round(res["max_abs_accel"], 4),
         }
-        ok &= res["mode"] == "arrived" and res["min_margin"] >= 0.0
-        ok &= res["max_abs_accel"] <= CAR.a_max + 1e-12
         for i, p in enumerate(res["poses"][::SUBSTEPS]):
             rows.append([name, round(i * DT, 3), round(p.x, 4), round(p.y, 4), round(p.theta, 4),
                          round(p.speed, 4)])
-    ok &= not figures["a"]["reversed"] and figures["a"]["direct_turn_stays_in_W"]
-    ok &= figures["b"]["reversed"] and not figures["b"]["direct_turn_stays_in_W"]
-    ok &= figures["c"]["reversed"] and figures["c"]["inside_turning_circle"]
     save_figure(fig, out_dir, "fig4.18")
     margins = [figures[k]["min_margin_m"] for k in "abc"]
+    parts = [
+        bound("a: turn then straight, no reversing (reversed)", int(figures["a"]["reversed"]), at_most=0),
+        bound("b: the direct turn would leave the region (stays in W)",
+              int(figures["b"]["direct_turn_stays_in_W"]), at_most=0),
+        bound("b: region too tight, manoeuvres (reversed)", int(figures["b"]["reversed"]), at_least=1),
+        bound("c: waypoint inside the turning circle", int(figures["c"]["inside_turning_circle"]), at_least=1),
+        bound("c: waypoint too close, manoeuvres (reversed)", int(figures["c"]["reversed"]), at_least=1),
+        bound("never leaves the safe region (smallest margin)", min(margins), at_least=0.0, unit="m"),
+        bound("reaches every waypoint (cases arrived)", sum(figures[k]["mode"] == "arrived" for k in "abc"),
+              at_least=3),
+        bound("acceleration within the car's a_max (largest)", max(figures[k]["max_abs_accel_m_s2"] for k in "abc"),
+              at_most=CAR.a_max + 1e-4, unit="m/s2"),
+    ]
     note = (
         f"a: turn then straight, {figures['a']['path_length_m']} m in {figures['a']['time_s']} s "
         f"without reversing; b: the direct turn would leave W, so the car manoeuvres inside "
@@ -186,7 +194,7 @@ def run(out_dir: Path) -> ReproductionResult:
     )
     return ReproductionResult(
         figures=figures,
-        verdict="reproduced" if ok else "differs",
+        parts=parts,
         note=note,
         csv_header=("scenario", "t_s", "x_m", "y_m", "theta_rad", "speed_m_s"),
         csv_rows=rows,
