@@ -105,7 +105,7 @@ def _arrival_run(rid: str, out_dir: Path, time_part: Part, arrival: str) -> Repr
 
 
 @register("fig4.20", title="10 dynamic cars over a narrow bridge to the goal (yielding on)", ran_as="processes",
-          thesis="Fig. 4.20, §4.5.2: ten cars from start A cross the bridge at C and reach the goal after "
+          thesis="Fig. 4.20, §4.5.3: ten cars from start A cross the bridge at C and reach the goal after "
                  "2 min 45 s, no collisions, never all standing still.")
 def fig4_20(out_dir: Path) -> ReproductionResult:
     m = run_cars("fig4.20", out_dir / "fig4.20-run")
@@ -121,7 +121,7 @@ def fig4_20(out_dir: Path) -> ReproductionResult:
 
 @register("fig4.20-ground", title="fig4.20 on uneven ground: cars designed for the ground they drive on (§4.5.2)",
           ran_as="processes",
-          thesis="§4.5.2: the Fenix surface is modelled as uneven ground, which adds noise to each car's position "
+          thesis="§4.5.2-4.5.3: the Fenix surface is modelled as uneven ground, which adds noise to each car's position "
                  "and heading; on it the ten cars of Fig. 4.20 reach the goal after 2 min 45 s, no collisions.")
 def fig4_20_ground(out_dir: Path) -> ReproductionResult:
     return _arrival_run("fig4.20-ground", out_dir, printed("time to the goal", "165", None, unit="s"),

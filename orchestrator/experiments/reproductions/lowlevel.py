@@ -134,7 +134,7 @@ def _draw(ax, name: str, run: dict, start: PoseState, waypoint, region: Polygon,
 @register(
     "fig4.18",
     title="Three representative trajectories of the low-level car controller",
-    thesis=("Fig. 4.18, §4.5.1: from any pose the car turns towards the waypoint at minimum radius and then "
+    thesis=("Fig. 4.18, §4.5.2: from any pose the car turns towards the waypoint at minimum radius and then "
             "drives straight; when the safe region is too tight or the waypoint too close "
             "it manoeuvres (parallel parking / reversing) without leaving the safe region."),
 )

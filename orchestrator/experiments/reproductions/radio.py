@@ -29,6 +29,7 @@ import numpy as np  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from commflock.orchestrator.experiments.verdict import Part, bound, plot, printed, qualitative  # noqa: E402
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 from commflock.radio.channel import (  # noqa: E402
     GainField,
@@ -191,7 +192,7 @@ def _rms(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
 @register(
     "fig2.7",
     title="Packet reception ratio and effective rate vs SNR (MICA2)",
-    thesis="PRR = (1 - BER)^(8f), f = 50; SNR 7 dB gives 1.8 % (350 bit/s), 10 dB 17.7 kbit/s; "
+    thesis="Fig. 2.7, §2.4.1: PRR = (1 - BER)^(8f), f = 50; SNR 7 dB gives 1.8 % (350 bit/s), 10 dB 17.7 kbit/s; "
     "+4 dB at 7 dB multiplies the rate by 54, at 11 dB by 1.01.",
 )
 def fig2_7(out_dir: Path) -> ReproductionResult:
@@ -216,12 +217,13 @@ def fig2_7(out_dir: Path) -> ReproductionResult:
     ax.grid(alpha=0.3)
     save_figure(fig, out_dir, "fig2.7")
 
-    ok = (
-        abs(r7 - 350) <= 10
-        and abs(r10 - 17700) <= 100
-        and abs(gain7 - 54) <= 1.5
-        and abs(gain11 - 1.01) <= 0.005
-    )
+    parts = [
+        printed("PRR at 7 dB", "1.8", 100.0 * prr7, unit="%"),
+        printed("rate at 7 dB", "350", r7, unit="bit/s"),
+        printed("rate at 10 dB", "17.7", r10 / 1000.0, unit="kbit/s"),
+        printed("rate factor for +4 dB at 7 dB", "54", gain7),
+        printed("rate gain for +4 dB at 11 dB", "1", 100.0 * (gain11 - 1.0), unit="%"),
+    ]
     figures = {
         "prr_at_7db": round(prr7, 5),
         "rate_bps_at_7db": round(r7, 1),
@@ -235,9 +237,7 @@ def fig2_7(out_dir: Path) -> ReproductionResult:
         f"at 11 dB: x{gain11:.3f} (thesis 1 %)."
     )
     rows = [(round(float(a), 3), float(b), float(c)) for a, b, c in zip(snr[::10], prr[::10], rate[::10])]
-    return ReproductionResult(
-        figures, "reproduced" if ok else "differs", note, ("snr_db", "prr", "rate_bps"), rows
-    )
+    return ReproductionResult(figures, parts, note, ("snr_db", "prr", "rate_bps"), rows)
 
 
 # ------------------------------------------------------------------------- Fig 2.8
@@ -246,7 +246,7 @@ def fig2_7(out_dir: Path) -> ReproductionResult:
 @register(
     "fig2.8",
     title="Simulated Rayleigh fading along a 3 m line and its dB pdf",
-    thesis="Static Rayleigh fading at 2.4 GHz sampled every cm over 3 m; the dB power follows (2.2).",
+    thesis="Fig. 2.8, §2.4.2: static Rayleigh fading at 2.4 GHz sampled every cm over 3 m; the dB power follows (2.2).",
 )
 def fig2_8(out_dir: Path) -> ReproductionResult:
     field = MultipathField(_LAMBDA, seed=28)
@@ -274,12 +274,7 @@ def fig2_8(out_dir: Path) -> ReproductionResult:
     b.set_title("b: dB pdf")
     save_figure(fig, out_dir, "fig2.8")
 
-    ok = (
-        ks.pvalue > 0.01
-        and abs(mean_lin - 1.0) < 0.05
-        and abs(frac_above - math.exp(-1)) < 0.02
-        and abs(std_db - _RAYLEIGH_DB_STD) < 0.5
-    )
+    parts = [_ks_part("the dB power follows (2.2)", float(ks.pvalue))]
     figures = {
         "ks_pvalue": round(float(ks.pvalue), 4),
         "ks_statistic": round(float(ks.statistic), 4),
@@ -295,8 +290,7 @@ def fig2_8(out_dir: Path) -> ReproductionResult:
         f"{std_db:.2f} dB (5.57)."
     )
     rows = [(round(100 * float(a_), 1), round(float(b_), 3)) for a_, b_ in zip(s, line_db)]
-    verdict = "reproduced" if ok else "differs"
-    return ReproductionResult(figures, verdict, note, ("position_cm", "gain_db"), rows)
+    return ReproductionResult(figures, parts, note, ("position_cm", "gain_db"), rows)
 
 
 # ------------------------------------------------------------------------- Fig 2.9
@@ -305,7 +299,7 @@ def fig2_8(out_dir: Path) -> ReproductionResult:
 @register(
     "fig2.9",
     title="Spatial autocorrelation of Rayleigh fading vs J0^2",
-    thesis="R(delta) = k J0^2(2 pi delta / lambda); first zero at 0.38 lambda (4.75 cm at 2.4 GHz).",
+    thesis="Fig. 2.9, §2.4.2: R(delta) = k J0^2(2 pi delta / lambda); first zero at 0.38 lambda (4.75 cm at 2.4 GHz).",
 )
 def fig2_9(out_dir: Path) -> ReproductionResult:
     field = MultipathField(_LAMBDA, seed=29)
@@ -332,7 +326,11 @@ def fig2_9(out_dir: Path) -> ReproductionResult:
     ax.set_title("Fig 2.9: spatial power autocorrelation")
     save_figure(fig, out_dir, "fig2.9")
 
-    ok = max_err < 0.05 and abs(first_zero - 0.3827) <= 0.03
+    parts = [
+        printed("first zero of the autocorrelation (on a 0.02 lambda grid)", "0.38", first_zero, unit="lambda"),
+        qualitative("the autocorrelation follows J0^2", "largest |estimate - J0^2|", max_err, at_most=0.05,
+                    why=f"the sampling error of {m} pairs, about 3/sqrt({m})"),
+    ]
     figures = {
         "first_zero_wavelengths": round(first_zero, 3),
         "first_zero_theory_wavelengths": 0.383,
@@ -347,9 +345,7 @@ def fig2_9(out_dir: Path) -> ReproductionResult:
     rows = [
         (round(float(a), 3), round(float(b), 4), round(float(c), 4)) for a, b, c in zip(lags, est, theory)
     ]
-    return ReproductionResult(
-        figures, "reproduced" if ok else "differs", note, ("lag_wavelengths", "estimate", "j0_squared"), rows
-    )
+    return ReproductionResult(figures, parts, note, ("lag_wavelengths", "estimate", "j0_squared"), rows)
 
 
 # --------------------------------------------------- lab and corridor measurements
@@ -430,15 +426,34 @@ def _series_figure(env: str, repro_id: str, out_dir: Path) -> ReproductionResult
         "slow_variation_std_db": round(float(slow.std()), 2),
         "series_decorrelation_cm": lags_each[pick],
     }
-    ok = 20.0 <= span <= 45.0
+    if env == "lab":
+        # Fig. 2.11: "varies over 30 dB", and a deep fade where the connection was lost.
+        parts = [bound("RSSI range along 200 cm", span, at_least=30.0, unit="dB"),
+                 bound("a deep fade to the noise floor (samples)", lost, at_least=1)]
+    else:
+        lab_slow = _slow_std(_autocorrelation_series("lab")[0][0])
+        figures["lab_slow_variation_std_db"] = round(lab_slow, 2)
+        parts = [qualitative("fluctuates also over longer distances, like shadowing",
+                             "25 cm running-mean std, corridor / lab", float(slow.std()) / lab_slow,
+                             at_least=1.0 + 0.2, why="more slow variation than the lab by more than an 'about' "
+                                                     "band (20 %)")]
     thesis = "30 dB in the lab" if env == "lab" else "fast fading on top of a slower, shadowing-like variation"
     note = (
         f"Simulated {env} series: the RSSI spans {span:.1f} dB (thesis: {thesis}); "
         f"25 cm running mean varies with std {slow.std():.1f} dB; {lost} samples at the noise floor."
     )
     rows = [(int(a), float(b)) for a, b in zip(s_cm, z)]
-    verdict = "reproduced" if ok else "differs"
-    return ReproductionResult(figures, verdict, note, ("position_cm", "rssi_dbm"), rows)
+    return ReproductionResult(figures, parts, note, ("position_cm", "rssi_dbm"), rows)
+
+
+def _slow_std(z: NDArray[np.float64]) -> float:
+    """Standard deviation [dB] of the 25 cm running mean of a 1 cm series."""
+    return float(np.convolve(z, np.ones(25) / 25, mode="valid").std())
+
+
+def _ks_part(name: str, pvalue: float) -> Part:
+    return qualitative(name, "Kolmogorov-Smirnov p against (2.2)", pvalue, at_least=0.05,
+                       why="not rejected at the 5 % level")
 
 
 def _autocorrelation_figure(env: str, repro_id: str, out_dir: Path, thesis_cm: float) -> ReproductionResult:
@@ -464,10 +479,11 @@ def _autocorrelation_figure(env: str, repro_id: str, out_dir: Path, thesis_cm: f
     ax.set_title(f"Fig {repro_id[3:]}: {env}, {len(rho)} series, Delta = {delta} cm")
     save_figure(fig, out_dir, repro_id)
 
-    # Delta from one set of series is a noisy statistic (the slowest of 5 or 8 series), so
-    # the verdict asks whether the thesis's value is a typical outcome of the model: inside
-    # the interquartile range of Delta over independent sets of series.
-    ok = p25 <= thesis_cm <= p75
+    # Delta from one set of series is a noisy statistic (the slowest of 5 or 8 series): the
+    # model's typical Delta (the median over independent sets) is compared, to the 1 cm
+    # lag step on which the thesis's estimates are plotted.
+    parts = [plot(f"Delta (median over {ensemble.size} sets of series)", thesis_cm, float(p50), resolution=1.0,
+                  unit="cm", where=f"Fig. {repro_id[3:]}'s 1 cm lags")]
     figures = {
         "decorrelation_cm": delta,
         "decorrelation_cm_per_series": lags_each,
@@ -485,7 +501,7 @@ def _autocorrelation_figure(env: str, repro_id: str, out_dir: Path, thesis_cm: f
     )
     rows = [(int(i), *(round(float(v), 4) for v in rho[:, i])) for i in k]
     header = ("lag_cm", *(f"series_{j + 1}" for j in range(len(rho))))
-    return ReproductionResult(figures, "reproduced" if ok else "differs", note, header, rows)
+    return ReproductionResult(figures, parts, note, header, rows)
 
 
 def _histogram_figure(env: str, repro_id: str, out_dir: Path, spacing_m: float) -> ReproductionResult:
@@ -511,7 +527,8 @@ def _histogram_figure(env: str, repro_id: str, out_dir: Path, spacing_m: float) 
     ax.set_title(f"Fig {repro_id[3:]}: {env}, samples {100 * spacing_m:.0f} cm apart")
     save_figure(fig, out_dir, repro_id)
 
-    ok = ks.pvalue > 0.05
+    parts = [_ks_part(f"the histogram {'closely resembles' if env == 'lab' else 'is similar to'} (2.2)",
+                      float(ks.pvalue))]
     figures = {
         "n_samples": int(x.size),
         "spacing_cm": round(100 * spacing_m, 1),
@@ -528,13 +545,14 @@ def _histogram_figure(env: str, repro_id: str, out_dir: Path, spacing_m: float) 
         f"KS p = {ks.pvalue:.2f} against the Rayleigh dB pdf (2.2), std {x.std():.2f} dB "
         f"(Rayleigh 5.57); thesis: the histogram {resembles} (2.2)."
     )
-    return ReproductionResult(figures, "reproduced" if ok else "differs", note)
+    return ReproductionResult(figures, parts, note)
 
 
 @register(
     "fig2.11",
     title="Lab room: RSSI along 200 cm",
-    thesis="The lab RSSI varies over 30 dB along 200 cm, with deep fades.",
+    thesis="Fig. 2.11, §2.4.3: the lab RSSI varies over 30 dB along 200 cm, with a deep fade where the connection "
+    "was temporarily lost.",
 )
 def fig2_11(out_dir: Path) -> ReproductionResult:
     return _series_figure("lab", "fig2.11", out_dir)
@@ -543,7 +561,7 @@ def fig2_11(out_dir: Path) -> ReproductionResult:
 @register(
     "fig2.12",
     title="Lab room: autocorrelation estimates of five series",
-    thesis="The estimates reach the noise floor at Delta = 6 cm in all series (lambda/2 = 6.25 cm).",
+    thesis="Fig. 2.12, §2.4.3: the estimates reach the noise floor at Delta = 6 cm in all series (lambda/2 = 6.25 cm).",
 )
 def fig2_12(out_dir: Path) -> ReproductionResult:
     return _autocorrelation_figure("lab", "fig2.12", out_dir, 6.0)
@@ -552,7 +570,7 @@ def fig2_12(out_dir: Path) -> ReproductionResult:
 @register(
     "fig2.13",
     title="Lab room: histogram of 400 samples 10 cm apart",
-    thesis="The histogram closely resembles the Rayleigh dB pdf (2.2).",
+    thesis="Fig. 2.13, §2.4.3: the histogram closely resembles the Rayleigh dB pdf (2.2).",
 )
 def fig2_13(out_dir: Path) -> ReproductionResult:
     return _histogram_figure("lab", "fig2.13", out_dir, PRESETS["lab"].sample_spacing_m)
@@ -561,7 +579,8 @@ def fig2_13(out_dir: Path) -> ReproductionResult:
 @register(
     "fig2.14",
     title="Corridor: RSSI along 200 cm (slowest-decaying series)",
-    thesis="Multipath fading superimposed on a shadowing-like slow variation.",
+    thesis="Fig. 2.14, §2.4.3: the corridor RSS fluctuates as in the lab, but also over longer distances, much "
+    "like shadowing.",
 )
 def fig2_14(out_dir: Path) -> ReproductionResult:
     return _series_figure("corridor", "fig2.14", out_dir)
@@ -570,7 +589,7 @@ def fig2_14(out_dir: Path) -> ReproductionResult:
 @register(
     "fig2.15",
     title="Corridor: autocorrelation estimates of eight series",
-    thesis="All estimates have reached the noise floor at Delta = 15 cm; some decay slowly.",
+    thesis="Fig. 2.15, §2.4.3: at Delta = 15 cm all estimates seem to have reached the noise floor.",
 )
 def fig2_15(out_dir: Path) -> ReproductionResult:
     return _autocorrelation_figure("corridor", "fig2.15", out_dir, 15.0)
@@ -579,7 +598,7 @@ def fig2_15(out_dir: Path) -> ReproductionResult:
 @register(
     "fig2.16",
     title="Corridor: histogram of 400 samples 15 cm apart",
-    thesis="The distribution is similar to the Rayleigh dB pdf (2.2).",
+    thesis="Fig. 2.16, §2.4.3: the distribution is similar to the Rayleigh dB pdf (2.2).",
 )
 def fig2_16(out_dir: Path) -> ReproductionResult:
     return _histogram_figure("corridor", "fig2.16", out_dir, PRESETS["corridor"].sample_spacing_m)
@@ -593,7 +612,8 @@ _POSITION_ERROR_M = 0.002
 @register(
     "fig2.17",
     title="Static fading: forward and back along the same 100 cm line",
-    thesis="The two series nearly coincide; RMS deviation 1.2 dB, within the measurement accuracy.",
+    thesis="Fig. 2.17, §2.4.3: two series along the same trajectory nearly coincide; RMS deviation 1.2 dB, "
+    "within the measurement accuracy.",
 )
 def fig2_17(out_dir: Path) -> ReproductionResult:
     field = make_field("lab", seed=217)
@@ -615,7 +635,12 @@ def fig2_17(out_dir: Path) -> ReproductionResult:
     ax.set_title(f"Fig 2.17: forward and back, RMS difference {rms:.2f} dB")
     save_figure(fig, out_dir, "fig2.17")
 
-    ok = 0.5 <= rms <= 2.0 and rms < 0.3 * rms_other
+    parts = [
+        printed("forward/back RMS deviation", "1.2", rms, unit="dB"),
+        qualitative("a function of position, not of time", "RMS deviation / that of a line 1 m away",
+                    rms / rms_other, at_most=0.3, why="'clearly a function of the position': under a third of "
+                                                      "an unrelated line's"),
+    ]
     figures = {
         "rms_difference_db": round(rms, 3),
         "thesis_rms_difference_db": 1.2,
@@ -629,6 +654,4 @@ def fig2_17(out_dir: Path) -> ReproductionResult:
         f"{rms:.2f} dB (thesis 1.2 dB), against {rms_other:.1f} dB for a line 1 m away."
     )
     rows = [(round(100 * float(a), 1), float(b), float(c)) for a, b, c in zip(s, fwd, back)]
-    return ReproductionResult(
-        figures, "reproduced" if ok else "differs", note, ("position_cm", "forward_dbm", "back_dbm"), rows
-    )
+    return ReproductionResult(figures, parts, note, ("position_cm", "forward_dbm", "back_dbm"), rows)

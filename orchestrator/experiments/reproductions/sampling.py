@@ -33,6 +33,7 @@ from commflock.agents.station.sampling import (  # noqa: E402
     probability_of_gain,
     samples_needed,
 )
+from commflock.orchestrator.experiments.verdict import about, bound, printed  # noqa: E402
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 from commflock.radio.environments import make_field  # noqa: E402
 from commflock.radio.link import effective_rate_bps  # noqa: E402
@@ -143,8 +144,11 @@ def _environment(
         "circle_radius_m_for_n_at_5cm": circle_radius(n_needed, 0.05),
         "n_for_gain_at_95pct": {g: cdf.samples_needed(g, _TARGET_P) for g in _GAINS_DB},
     }
-    close = abs(n_needed - thesis_n) <= 1
-    verdict = "reproduced" if close and p_avg_thesis_n > 0.999 else "differs"
+    parts = [
+        about("independent samples for +3 dB with 95 %", thesis_n, n_needed),
+        bound(f"P(at least the local average) with {thesis_n} samples", p_avg_thesis_n, at_least=0.999),
+    ]
+    close = parts[0].holds
     note = (
         f"{environment}: {n_needed} independent samples reach +3 dB over the local average (mean of dB) "
         f"with 95 % (per 400-sample realisation {min(n_per_seed)}-{max(n_per_seed)}; thesis {thesis_n}); "
@@ -162,14 +166,14 @@ def _environment(
     header = ["n"] + [f"prob_g{g}db" for g in _GAINS_DB] + ["rayleigh_3db_nominal", "rayleigh_3db_db_mean"]
     table = np.column_stack([ns] + [curves[g] for g in _GAINS_DB] + [rayleigh_nominal, rayleigh_local])
     rows = [[int(row[0])] + [float(v) for v in row[1:]] for row in table]
-    return ReproductionResult(figures, verdict, note, header, rows)
+    return ReproductionResult(figures, parts, note, header, rows)
 
 
 @register(
     "fig3.4",
     title="Lab room: samples needed for a gain over the local average",
-    thesis="About 9 independent samples give a 95 % chance of +3 dB over the local average in the lab, "
-    "and a > 99.9 % chance of at least the local average.",
+    thesis="Fig. 3.4, §3.2.3: approximately 9 independent samples give a 95 % chance of +3 dB over the local "
+    "average in the lab, and a > 99.9 % chance of at least the local average.",
 )
 def fig3_4(out_dir: Path) -> ReproductionResult:
     """Prob(G, N) for the ``lab`` environment, samples 10 cm apart."""
@@ -179,7 +183,8 @@ def fig3_4(out_dir: Path) -> ReproductionResult:
 @register(
     "fig3.5",
     title="Corridor: samples needed for a gain over the local average",
-    thesis="About 14 independent samples give a 95 % chance of +3 dB over the local average in the corridor.",
+    thesis="Fig. 3.5, §3.2.3: approximately 14 independent samples give a 95 % chance of +3 dB over the local "
+    "average in the corridor, and a > 99.9 % chance of at least the local average.",
 )
 def fig3_5(out_dir: Path) -> ReproductionResult:
     """Prob(G, N) for the ``corridor`` environment, samples 15 cm apart."""
@@ -192,7 +197,7 @@ _IMAGE_BITS = 10_000 * 8  # a 10 kbyte camera image
 @register(
     "fig3.15",
     title="MICA2 link capacity against SNR: what 3 dB buys",
-    thesis="At SNR 7 dB a MICA2 gets 1.8 % of its packets, 350 bit/s: a 10 kbyte image takes 3 min 49 s; "
+    thesis="Fig. 3.15, §3.4: at SNR 7 dB a MICA2 gets 1.8 % of its packets, 350 bit/s: a 10 kbyte image takes 3 min 49 s; "
     "3 dB more gives 17.7 kbit/s and 4.5 s.",
 )
 def fig3_15(out_dir: Path) -> ReproductionResult:
@@ -220,12 +225,13 @@ def fig3_15(out_dir: Path) -> ReproductionResult:
         "image_seconds_at_10db": t_high,
         "rate_ratio": high / low,
     }
-    ok = (
-        abs(low - 350.0) / 350.0 < 0.02
-        and abs(high - 17700.0) / 17700.0 < 0.02
-        and abs(t_low - 229.0) < 3.0
-        and abs(t_high - 4.5) < 0.1
-    )
+    parts = [
+        printed("PRR at 7 dB", "1.8", 100.0 * low / 19200.0, unit="%"),
+        printed("rate at 7 dB", "350", low, unit="bit/s"),
+        printed("10 kbyte image at 7 dB", "229", t_low, unit="s"),
+        printed("rate at 10 dB", "17.7", high / 1000.0, unit="kbit/s"),
+        printed("10 kbyte image at 10 dB", "4.5", t_high, unit="s"),
+    ]
     minutes, seconds = divmod(round(t_low), 60)
     note = (
         f"7 dB: {low:.0f} bit/s (PRR {low / 19200.0:.3f}), a 10 kbyte image in {minutes} min {seconds} s; "
@@ -234,4 +240,4 @@ def fig3_15(out_dir: Path) -> ReproductionResult:
     )
     header = ["snr_db", "rate_bps"]
     rows = [[float(s), float(r)] for s, r in zip(snr, rate)]
-    return ReproductionResult(figures, "reproduced" if ok else "differs", note, header, rows)
+    return ReproductionResult(figures, parts, note, header, rows)
