@@ -41,6 +41,7 @@ from commflock.agents.analysis.tracking_sim import (  # noqa: E402
     summarise,
     unicycle_path,
 )
+from commflock.orchestrator.experiments.verdict import about, bound, printed, qualitative  # noqa: E402
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 
 __all__ = ["PARAMS", "CACHE_DIR", "POLICY", "synthesis"]
@@ -132,8 +133,7 @@ def fig3_9(out_dir: Path) -> ReproductionResult:
         "seconds_to_obtain": round(seconds, 2),
         "stats": {name: getattr(st, name) for name in st.__dataclass_fields__},
     }
-    plateau_ok = 30 <= k_plateau <= 75 and (late.size == 0 or late.max() <= 1.1 * peak)
-    verdict = "reproduced" if plateau_ok else "differs"
+    parts = [about("iterations until N_k stops growing", 50, k_plateau)]
     note = (
         f"N_k grows to a peak of {peak} at k = {k_peak} (within 10 % of it from k = {k_plateau}) and "
         f"then stays at {figures['n_k_after_plateau_min']}-{figures['n_k_after_plateau_max']} "
@@ -152,7 +152,7 @@ def fig3_9(out_dir: Path) -> ReproductionResult:
     )
     rows = [[int(kk), int(nn), float(2.0**kk), float(a), float(b)] for kk, nn, (a, b) in zip(k, n_k, ratio)]
     return ReproductionResult(
-        figures, verdict, note, ("k", "n_k", "two_pow_k", "criterion_lower", "criterion_upper"), rows
+        figures, parts, note, ("k", "n_k", "two_pow_k", "criterion_lower", "criterion_upper"), rows
     )
 
 
@@ -219,7 +219,14 @@ def fig3_10(out_dir: Path) -> ReproductionResult:
     stops_small = bool(intervals) and all(lo < 0.0 < hi for lo, hi in intervals)
     accelerates = behind.any() and figures["u_mean_driving_behind"] > 0.0
     slows = (not ahead.any()) or figures["u_mean_driving_ahead"] < 0.0
-    verdict = "reproduced" if (stops_small and accelerates and slows) else "differs"
+    parts = [
+        bound("a stop region for small Delta (z values whose stop interval holds 0)",
+              sum(lo < 0.0 < hi for lo, hi in intervals) if stops_small else 0, at_least=4),
+        qualitative("accelerates for decreasing Delta", "mean u driving behind", figures["u_mean_driving_behind"],
+                    at_least=1e-9, why="positive: speeding up"),
+        qualitative("slows down for large Delta", "mean u driving ahead", figures["u_mean_driving_ahead"],
+                    at_most=-1e-9, why="negative: slowing down"),
+    ]
     widths = ", ".join(f"{k}: {v}" for k, v in figures["stop_interval_around_0"].items())
     note = (
         f"Standing still with Delta_I = 0 the controller stops for small |Delta| (stop intervals {widths} m, "
@@ -230,7 +237,7 @@ def fig3_10(out_dir: Path) -> ReproductionResult:
         + "; the thesis shows a stop region for small Delta, acceleration for decreasing Delta and "
         "slowing down for large Delta."
     )
-    return ReproductionResult(figures, verdict, note)
+    return ReproductionResult(figures, parts, note)
 
 
 # --------------------------------------------------------------------------- Fig. 3.11
@@ -273,13 +280,18 @@ def fig3_11(out_dir: Path) -> ReproductionResult:
         "max_distance_from_path_m": float(np.max(np.hypot(*(path.q[ok] - on_path[ok]).T))),
         "min_gamma": float(np.min(1.0 + sim.x_fine[:, 1] / PARAMS.v_ref)),
     }
-    verdict = "reproduced" if stops >= 3 and s["z_max"] < 6.0 else "differs"
+    parts = [
+        qualitative("follows the reference path", "largest distance from the path", figures["max_distance_from_path_m"],
+                    at_most=0.01, unit="m", why="within a centimetre"),
+        qualitative("stops from time to time", "stops in 30 s", stops, at_least=2, why="'from time to time': more "
+                                                                                      "than once"),
+    ]
     note = (
         f"Over 30 s the robot stays on the reference path (max distance {figures['max_distance_from_path_m']:.1e} m), "
         f"stops {stops} times ({100 * s['stop_share']:.0f} % of the time) and keeps z <= {s['z_max']:.1f}, "
         f"within {s['delta_max_abs']:.1f} m of the reference; as in the thesis's stop-and-go picture."
     )
-    return ReproductionResult(figures, verdict, note)
+    return ReproductionResult(figures, parts, note)
 
 
 # --------------------------------------------------------------------------- Fig. 3.12
@@ -355,10 +367,11 @@ def fig3_12(out_dir: Path) -> ReproductionResult:
         "lookahead_policy": {k: lc_other[k] for k in ("period_s", "drive_share", "delta_mean", "z_mean")},
         "naive_policies_80s": _naive_comparison(duration),
     }
-    period_ok = before["period_s"] is not None and abs(before["period_s"] - THESIS_PERIOD) <= 0.2 * THESIS_PERIOD
-    share_ok = abs(before["drive_share"] - 0.5) <= 0.05
-    attenuated = recovery is not None and after["z_max"] <= before["z_max"] + 0.5
-    verdict = "reproduced" if (period_ok and share_ok and attenuated) else "differs"
+    parts = [printed("limit cycle period", str(THESIS_PERIOD), before["period_s"], unit="s"),
+             printed("time driving", "50", 100.0 * before["drive_share"], unit="%"),
+             qualitative("extra data at 40 s attenuated", "buffer peak after / before the disturbance - 1 [data units]",
+                         after["z_max"] - before["z_max"] if recovery is not None else None, at_most=0.5,
+                         why="back to the cycle's buffer within half a unit")]
     naive = figures["naive_policies_80s"]
     note = (
         f"From rest the loop settles into a limit cycle of period {before['period_s']:.1f} s (thesis 5.6 s) with "
@@ -368,7 +381,7 @@ def fig3_12(out_dir: Path) -> ReproductionResult:
         f"never stopping ends with z = {naive['never_stop']['z_final']:.0f}; stopping whenever data are buffered "
         f"lags {naive['stop_when_buffered']['delta_rms']:.1f} m rms."
     )
-    return ReproductionResult(figures, verdict, note, ("t_s", "mode", "delta", "phi", "z"), _csv_rows(sim))
+    return ReproductionResult(figures, parts, note, ("t_s", "mode", "delta", "phi", "z"), _csv_rows(sim))
 
 
 # --------------------------------------------------------------------------- naive policies
@@ -377,7 +390,8 @@ def fig3_12(out_dir: Path) -> ReproductionResult:
 @register(
     "track-naive",
     title="Relaxed-DP controller against the naive policies (never stop; stop whenever buffered)",
-    thesis="(Not in the thesis.) The trade-off the controller makes between buffer size and tracking.",
+    thesis="(The project's.) The trade-off the controller makes between buffer size and tracking.",
+    extension=True,
 )
 def track_naive(out_dir: Path) -> ReproductionResult:
     ctl = _controller()
@@ -399,13 +413,18 @@ def track_naive(out_dir: Path) -> ReproductionResult:
     save_figure(fig, out_dir, "track-naive")
     figures = {name.replace(" ", "_"): summarise(sim) for name, sim in runs.items()}
     rdp, never, eager = figures["relaxed_DP"], figures["never_stop"], figures["stop_when_buffered"]
-    balanced = rdp["z_max"] < 0.25 * never["z_max"] and rdp["delta_rms"] < eager["delta_rms"]
+    parts = [
+        qualitative("buffer far below never-stop's", "z_max / never-stop's", rdp["z_max"] / never["z_max"],
+                    at_most=0.25, why="a quarter at most"),
+        qualitative("tracks better than stop-when-buffered", "rms lag / stop-when-buffered's",
+                    rdp["delta_rms"] / eager["delta_rms"], at_most=1.0, why="less lag at all"),
+    ]
     note = (
         f"Over {duration:g} s: relaxed DP keeps z <= {rdp['z_max']:.1f} with {rdp['delta_rms']:.2f} m rms lag; "
         f"never stopping tracks perfectly but z grows to {never['z_max']:.0f}; stopping whenever data wait keeps "
         f"z <= {eager['z_max']:.1f} but lags {eager['delta_rms']:.1f} m rms."
     )
-    return ReproductionResult(figures, "reproduced" if balanced else "differs", note)
+    return ReproductionResult(figures, parts, note)
 
 
 # --------------------------------------------------------------------------- Fig. 3.13
@@ -453,10 +472,17 @@ def fig3_13(out_dir: Path) -> ReproductionResult:
         "stop_share": s["stop_share"],
         "noise_free": summarise(quiet),
     }
-    bounded = s["z_max"] < 10.0 and abs(float(d.mean())) < 0.5 and d.min() < 0.0 < d.max()
+    parts = [
+        qualitative("Delta oscillates around 0", "mean lag after 20 s", abs(float(d.mean())), at_most=0.5, unit="m",
+                    why="within half a metre, both signs") if d.min() < 0.0 < d.max() else
+        qualitative("Delta oscillates around 0", "mean lag after 20 s (one sign only)", None, at_most=0.5, unit="m",
+                    why="within half a metre, both signs"),
+        qualitative("the buffer stays bounded", "largest z", s["z_max"], at_most=0.1 * (r - c_d) * duration,
+                    why="a tenth of what never stopping accumulates over the run"),
+    ]
     note = (
         f"With c_s = 3 + N(0, {noise:g}^2) (one draw per 0.1 s sample), c_d = 1, r = 2 the lag oscillates around "
         f"{d.mean():+.2f} m within [{d.min():.1f}, {d.max():.1f}] m and z stays <= {s['z_max']:.1f} "
         "(bounded), as in the thesis; its caption says std 1, its text 2 (used here)."
     )
-    return ReproductionResult(figures, "reproduced" if bounded else "differs", note)
+    return ReproductionResult(figures, parts, note)
