@@ -72,7 +72,7 @@ def _band(part: dict) -> str:
         span = f">= {_fmt(lo)}"
     else:
         span = f"<= {_fmt(hi)}"
-    return f"{span} ({part['source']}: {part['tolerance']})"
+    return f"{span} ({part['tolerance']})"
 
 
 def _cell(text: str) -> str:

@@ -127,7 +127,7 @@ def about(name: str, thesis: float, ours: float | None, *, unit: str = "") -> Pa
     """
     half = ABOUT_RELATIVE * abs(thesis)
     return Part(name, Source.ABOUT, ours, thesis - half, thesis + half, thesis,
-                f"about: ±{ABOUT_RELATIVE:.0%}", unit)
+                f"about: ±{100 * ABOUT_RELATIVE:.0f} %", unit)
 
 
 def printed(name: str, thesis: str, ours: float | None, *, unit: str = "") -> Part:
@@ -148,7 +148,7 @@ def plot(name: str, thesis: float, ours: float | None, *, resolution: float, uni
     """A value read off a thesis figure (``where``): band ± the figure's ``resolution``."""
     if resolution <= 0:
         raise ValueError(f"a plot's resolution must be positive, got {resolution!r}")
-    text = f"read off {where or 'the plot'}: ±{resolution:g}{(' ' + unit) if unit else ''}"
+    text = f"plot, read off {where or 'the figure'}: ±{resolution:g}{(' ' + unit) if unit else ''}"
     return Part(name, Source.PLOT, ours, thesis - resolution, thesis + resolution, thesis, text, unit)
 
 
@@ -170,7 +170,7 @@ def trials(name: str, thesis_share: float, ours: float | None, *, n: int) -> Par
     p = (k + 2.0) / (n + 4.0)
     half = z * math.sqrt(p * (1.0 - p) / (n + 4.0))
     return Part(name, Source.TRIALS, ours, max(0.0, p - half), min(1.0, p + half), thesis_share,
-                f"{n} trials: 95 % interval", "share")
+                f"trials: 95 % interval at n = {n}", "share")
 
 
 def bound(name: str, ours: float | None, *, at_least: float = -math.inf, at_most: float = math.inf,
@@ -181,7 +181,7 @@ def bound(name: str, ours: float | None, *, at_least: float = -math.inf, at_most
     text = ("= " + f"{at_least:g}" if at_least == at_most else
             " and ".join(s for s in (f">= {at_least:g}" if at_least > -math.inf else "",
                                      f"<= {at_most:g}" if at_most < math.inf else "") if s))
-    return Part(name, Source.BOUND, ours, at_least, at_most, thesis, f"as stated: {text}", unit)
+    return Part(name, Source.BOUND, ours, at_least, at_most, thesis, f"bound as stated: {text}", unit)
 
 
 def qualitative(name: str, metric: str, ours: float | None, *, at_least: float = -math.inf,
@@ -193,7 +193,7 @@ def qualitative(name: str, metric: str, ours: float | None, *, at_least: float =
         raise ValueError(f"qualitative part {name!r} must say why its bar is where it is")
     bar = " and ".join(s for s in (f">= {at_least:g}" if at_least > -math.inf else "",
                                    f"<= {at_most:g}" if at_most < math.inf else "") if s)
-    return Part(name, Source.QUALITATIVE, ours, at_least, at_most, None, f"bar {bar}: {why}", unit, metric)
+    return Part(name, Source.QUALITATIVE, ours, at_least, at_most, None, f"qualitative, bar {bar}: {why}", unit, metric)
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,9 @@ def test_thm_4_4_2_eigenvalues(tmp_path):
     result = run_reproduction(registry()["thm4.4.2"], tmp_path)
     assert (tmp_path / "thm4.4.2.png").stat().st_size > 0
     payload = json.loads((tmp_path / "thm4.4.2.json").read_text())
-    assert payload["verdict"] == result.verdict == "reproduced"
+    # Stable (every other |lambda| < 1) but with three unit eigenvalues, not the thesis's two.
+    assert payload["verdict"] == registry()["thm4.4.2"].verdict(result).kind == "partly"
+    assert {part["name"]: part["holds"] for part in payload["parts"]}["unit eigenvalues"] is False
     fig = payload["figures"]
     assert fig["fixed_point_residual_m"] < 1e-12
     assert fig["n_unit"] == 3 and fig["unit_residual_max"] < 1e-6

@@ -288,7 +288,7 @@ def test_fig4_18_reproduction(tmp_path):
     from commflock.orchestrator.experiments.reproduce import registry, run_reproduction
 
     result = run_reproduction(registry()["fig4.18"], tmp_path)
-    assert result.verdict == "reproduced", result.note
+    assert registry()["fig4.18"].verdict(result).kind == "reproduced", result.note
     for name in "abc":
         fig = result.figures[name]
         assert fig["min_margin_m"] >= 0.0 and fig["mode"] == "arrived"

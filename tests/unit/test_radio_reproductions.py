@@ -32,7 +32,8 @@ def _run(rid: str, tmp_path):
     result = run_reproduction(registry()[rid], tmp_path)
     assert (tmp_path / f"{rid}.png").stat().st_size > 0
     payload = json.loads((tmp_path / f"{rid}.json").read_text())
-    assert payload["verdict"] == result.verdict
+    assert payload["verdict"] == registry()[rid].verdict(result).kind
+    assert payload["parts"] and all("holds" in part for part in payload["parts"])
     return payload
 
 
@@ -59,7 +60,9 @@ def test_fig2_12_lab_decorrelation(tmp_path):
 def test_fig2_17_static_fading(tmp_path):
     p = _run("fig2.17", tmp_path)
     f = p["figures"]
-    assert p["verdict"] == "reproduced"
+    # Position, not time, sets the signal (holds); the RMS deviation is not the printed 1.2 dB.
+    assert p["verdict"] == "partly"
+    assert [part["holds"] for part in p["parts"]] == [False, True]
     assert 0.5 <= f["rms_difference_db"] <= 2.0  # thesis 1.2 dB
     assert f["rms_difference_unrelated_line_db"] > 3 * f["rms_difference_db"]
 

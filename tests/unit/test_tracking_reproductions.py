@@ -32,7 +32,8 @@ def test_fig3_12_writes_picture_json_and_csv(quick, tmp_path):
     result = run_reproduction(registry()["fig3.12"], out)
     assert (out / "fig3.12.png").stat().st_size > 0
     payload = json.loads((out / "fig3.12.json").read_text())
-    assert payload["verdict"] in ("reproduced", "differs")
+    assert payload["verdict"] in ("reproduced", "partly", "differs")
+    assert [part["name"] for part in payload["parts"]][:2] == ["limit cycle period", "time driving"]
     figures = payload["figures"]
     assert figures["period_s"] > 0.0 and 0.0 < figures["drive_share"] < 1.0
     assert set(figures["naive_policies_80s"]) == {"relaxed_dp", "never_stop", "stop_when_buffered"}

@@ -1,0 +1,83 @@
+"""The report lists every registered row with every column; no row widens its own band."""
+
+from __future__ import annotations
+
+import ast
+import json
+import pkgutil
+from pathlib import Path
+
+from commflock.orchestrator.experiments import reproductions
+from commflock.orchestrator.experiments.report import COLUMNS, policy_lines, report_lines
+from commflock.orchestrator.experiments.reproduce import ReproductionResult, registry
+from commflock.orchestrator.experiments.verdict import RAN_AS, about, qualitative
+
+_MODULES = [Path(reproductions.__path__[0]) / f"{m.name}.py" for m in pkgutil.iter_modules(reproductions.__path__)]
+
+
+def _write(results: Path, rid: str, result: ReproductionResult) -> None:
+    rep = registry()[rid]
+    verdict = rep.verdict(result)
+    payload = {"id": rid, "ran_as": rep.ran_as, "verdict": verdict.kind, "verdict_text": str(verdict),
+               "parts": [p.to_json() for p in result.parts], "note": result.note, "figures": {}}
+    (results / f"{rid}.json").write_text(json.dumps(payload))
+
+
+def test_report_lists_every_row_with_all_columns(tmp_path):
+    reg = registry()
+    for rid in reg:
+        parts = [about("iterations", 500, 360),
+                 qualitative("lattice", "hexatic order |psi6|", 0.95, at_least=0.9, why="almost perfect")]
+        _write(tmp_path, rid, ReproductionResult({}, parts, "measured | something"))
+    lines = report_lines(reg, tmp_path)
+    header, rows = lines[0], lines[2:]
+    assert header == "| " + " | ".join(COLUMNS) + " |"
+    assert len(rows) == len(reg)
+    for rid, row in zip(reg, rows):
+        cells = row[2:-2].split(" | ")
+        assert len(cells) == len(COLUMNS), row
+        assert cells[0] == rid and cells[1] in RAN_AS
+        assert "iterations<br>lattice (hexatic order /psi6/)" == cells[3]
+        assert cells[4] == "500<br>—"  # the qualitative part has no thesis value
+        assert "about: ±20 %" in cells[6] and "qualitative, bar >= 0.9: almost perfect" in cells[6]
+        expected = "extension" if reg[rid].extension else "partly (holds: lattice; differs: iterations)"
+        assert cells[7] == f"**{expected}**"
+
+
+def test_rows_not_run_are_listed():
+    reg = registry()
+    rows = report_lines(reg, Path("/nonexistent"))[2:]
+    assert len(rows) == len(reg) and all(r.endswith("| not run |") for r in rows)
+
+
+def test_policy_section_states_every_source():
+    text = "\n".join(policy_lines())
+    for source in ("about", "printed", "plot", "trials", "bound", "qualitative"):
+        assert f"**{source}**" in text
+    for verdict in ("reproduced", "partly", "differs", "extension"):
+        assert f"**{verdict}**" in text
+
+
+def test_extensions_are_the_projects_rows():
+    reg = registry()
+    assert {rid for rid, rep in reg.items() if rep.extension} == {"track-naive", "track-radio"}
+    assert all(rep.ran_as in RAN_AS for rep in reg.values())
+
+
+def test_no_reproduction_sets_its_own_band():
+    """Bands come only from the policy's constructors: no Part built by hand, no lo/hi passed,
+    no module-level factor or tolerance that could widen them."""
+    for path in _MODULES:
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call):
+                name = getattr(node.func, "id", getattr(node.func, "attr", ""))
+                assert name != "Part", f"{path.name}:{node.lineno} builds a Part by hand"
+                assert not {k.arg for k in node.keywords} & {"lo", "hi", "tolerance"}, \
+                    f"{path.name}:{node.lineno} sets a band by hand"
+        for node in tree.body:
+            targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
+            for t in targets:
+                name = getattr(t, "id", "")
+                assert not any(w in name.upper() for w in ("FACTOR", "TOLERANCE", "_TOL")), \
+                    f"{path.name}:{node.lineno} defines {name}"
