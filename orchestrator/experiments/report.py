@@ -148,6 +148,10 @@ def main() -> None:
     parser.add_argument("--images", type=Path, required=True)
     parser.add_argument("--header", type=Path, help="markdown to put above the table")
     parser.add_argument("--update", action="store_true", help="replace only the rows of the results found")
+    parser.add_argument("--umax", type=Path, nargs="*", default=[],
+                        help="umax.json files of experiments.umax_sweep: a u_max section below the table")
+    parser.add_argument("--umax-command", default="python -m commflock.orchestrator.experiments.umax_sweep ...",
+                        help="the command that made the --umax files, quoted in the section")
     args = parser.parse_args()
     args.images.mkdir(parents=True, exist_ok=True)
     for png in args.results.glob("*.png"):
@@ -161,6 +165,12 @@ def main() -> None:
         args.out.write_text(update_rows(args.out.read_text(), rows, list(reg)))
         return
     lines = policy_lines() + report_lines(reg, args.results, image_dir=f"{rel.as_posix()}/")
+    if args.umax:
+        from commflock.orchestrator.experiments.umax_sweep import umax_lines
+
+        rows = [row for path in args.umax for row in json.loads(path.read_text())]
+        rows.sort(key=lambda r: (r["scenario"], r["u_max_m"]))
+        lines += [""] + umax_lines(rows, command=args.umax_command)
     args.out.write_text(header + "\n".join(lines) + "\n")
 
 

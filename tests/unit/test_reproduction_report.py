@@ -81,3 +81,26 @@ def test_no_reproduction_sets_its_own_band():
                 name = getattr(t, "id", "")
                 assert not any(w in name.upper() for w in ("FACTOR", "TOLERANCE", "_TOL")), \
                     f"{path.name}:{node.lineno} defines {name}"
+
+
+def test_with_u_max_sets_the_step_and_the_speed_together():
+    from commflock.orchestrator.experiments.umax_sweep import with_u_max
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    base = resolve_scenario("fig4.9")
+    swept = with_u_max(base, 0.5)
+    assert swept.groups[0].settings.behavior.u_max == 0.5
+    assert swept.groups[0].v_max * base.dt_s == 0.5
+    assert base.groups[0].settings.behavior.u_max is None  # the scenario itself is untouched
+
+
+def test_umax_section_has_one_table_per_scenario():
+    from commflock.orchestrator.experiments.umax_sweep import umax_lines
+
+    row = {"scenario": "fig4.7", "u_max_m": 0.1, "u_max_over_d": 0.1, "converged_tick": 360, "nn_mean_over_d": 0.3,
+           "psi6": 0.2, "six_neighbour_share": 0.0, "best_six_neighbour_share": 0.35, "contacts": 0}
+    lines = umax_lines([row, {**row, "scenario": "fig4.9", "converged_tick": None}], command="CMD")
+    text = "\n".join(lines)
+    assert "`CMD`" in text and "**fig4.7**" in text and "**fig4.9**" in text
+    assert "| 0.1 | 0.10 | 360 | 0.300 | 0.20 | 0.00 (0.35) | 0 |" in lines
+    assert any("not within the run" in line for line in lines)
