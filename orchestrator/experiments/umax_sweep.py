@@ -72,7 +72,8 @@ def umax_lines(rows: Sequence[dict[str, Any]], *, command: str) -> list[str]:
         if not mine:
             continue
         lines += [f"**{name}**: {what}", "",
-                  "| u_max [m] | u_max / d | iterations to the goal | nn spacing / d | ψ6 | six-neighbour share (best) | contacts |",
+                  "| u_max [m] | u_max / d | iterations to the goal | final nn spacing / d | ψ6 | six-neighbour share "
+                  "(best) | contacts |",
                   "|---|---|---|---|---|---|---|"]
         for r in mine:
             tick = "not within the run" if r["converged_tick"] is None else str(r["converged_tick"])
@@ -80,6 +81,18 @@ def umax_lines(rows: Sequence[dict[str, Any]], *, command: str) -> list[str]:
                          f"{r['psi6']:.2f} | {r['six_neighbour_share']:.2f} ({r['best_six_neighbour_share']:.2f}) | "
                          f"{r['contacts']} |")
         lines.append("")
+        if name == "fig4.7":
+            band = [r["u_max_m"] for r in mine if r["converged_tick"] is not None
+                    and 400 <= r["converged_tick"] <= 600]
+            lines += [f"In the thesis's band (about 500: 400 to 600 iterations): "
+                      f"{', '.join(f'u_max = {u:g} m' for u in band) or 'none of these u_max'}. The spacing and "
+                      "order are those of the group gathered at the goal.", ""]
+        else:
+            same = [(a["u_max_m"], b["u_max_m"]) for a, b in zip(mine, mine[1:])
+                    if (a["final_nn_mean_m"], a["psi6"]) == (b["final_nn_mean_m"], b["psi6"])]
+            lines += ["The goal lies beyond the run (200 s): the figures are the group's at the end of its "
+                      "open-field motion." + "".join(f" u_max = {a:g} m and {b:g} m give the same figures to "
+                                                     "every digit." for a, b in same), ""]
     return lines
 
 
