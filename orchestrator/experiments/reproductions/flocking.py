@@ -206,15 +206,22 @@ def fig4_9(out_dir: Path) -> ReproductionResult:
                  "drifting apart along its motion.")
 def fig4_10(out_dir: Path) -> ReproductionResult:
     m = _field("fig4.10", out_dir)
+    # "Disturbed" is relative to fig4.9's lattice; its run is reused when `reproduce all` made it.
+    k1_log = out_dir / "fig4.9-run" / "log.mcap"
+    if not k1_log.exists():
+        from commflock.orchestrator.scenarios import resolve_scenario
+
+        run_and_measure(resolve_scenario("fig4.9"), out_dir / "fig4.9-run")
+    m["fig4.9_psi6"] = hexatic_order(load_trajectories(k1_log).positions[-1], m["d_m"])
     parts = [
-        qualitative("lattice disturbed", "hexatic order |psi6|", m["psi6"], at_most=ALMOST_PERFECT_PSI6,
-                    why="below fig4.9's 'almost perfect' bar"),
+        qualitative("lattice disturbed", "|psi6| / fig4.9's", m["psi6"] / m["fig4.9_psi6"], at_most=1.0,
+                    why="'disturbed': less hexatic order than with k_phi = 1"),
         qualitative("drifts apart along the motion", "elongation along / across the motion",
                     m["elongation_along_motion"], at_least=1.0 + 0.2,
                     why="longer along the motion than across by more than an 'about' band (20 %)"),
         _no_contacts(m),
     ]
-    return ReproductionResult(figures=m, parts=parts, note=_field_note(m))
+    return ReproductionResult(figures=m, parts=parts, note=f"{_field_note(m)}; fig4.9's |psi6| {m['fig4.9_psi6']:.2f}")
 
 
 def _with_yielding(scenario: Scenario, flag: bool) -> Scenario:
