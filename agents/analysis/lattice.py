@@ -117,7 +117,7 @@ def compact_hexagonal_patch(n: int, d: float) -> NDArray[np.float64]:
     From one site, the patch grows one lattice point at a time, always the free point
     with the most neighbours already in the patch (ties: nearest the first site, then
     by angle). Its six-neighbour count equals :func:`best_six_neighbour_count` (checked
-    for n <= 150 in the tests).
+    for n <= 100 in the tests).
 
     Parameters
     ----------

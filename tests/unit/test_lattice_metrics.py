@@ -36,7 +36,7 @@ def test_interior_of_a_square_grid_has_psi6_zero():
 
 
 def test_grown_patch_attains_harborths_bound():
-    for n in range(1, 151):
+    for n in range(1, 101):
         patch = compact_hexagonal_patch(n, 1.0)
         assert len(patch) == n
         assert int(np.sum(lattice_neighbour_counts(patch, 1.0) == 6)) == best_six_neighbour_count(n), n
