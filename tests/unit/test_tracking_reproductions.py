@@ -34,7 +34,8 @@ def test_fig3_12_writes_picture_json_and_csv(quick, tmp_path):
     result = run_reproduction(registry()["fig3.12"], out)
     assert (out / "fig3.12.png").stat().st_size > 0
     payload = json.loads((out / "fig3.12.json").read_text())
-    assert payload["verdict"] in ("reproduced", "differs")
+    assert payload["verdict"] in ("reproduced", "partly", "differs")
+    assert [part["name"] for part in payload["parts"]][:2] == ["limit cycle period", "time driving"]
     figures = payload["figures"]
     assert figures["period_s"] > 0.0 and 0.0 < figures["drive_share"] < 1.0
     assert set(figures["naive_policies_80s"]) == {"relaxed_dp", "never_stop", "stop_when_buffered"}
@@ -55,4 +56,5 @@ def test_fig3_9_reports_n_k_per_iteration(quick, tmp_path):
     assert all(float(r[2]) == 2.0 ** int(r[0]) for r in result.csv_rows)
     exact = result.figures["criterion_3_10_exact"]
     assert exact["cap"] == 20 and exact["held_at"] is None and exact["failed"] == 20  # never holds early on
-    assert result.verdict in ("partly", "differs") and "never held up to the cap of k = 20" in result.note
+    assert registry()["fig3.9"].verdict(result).kind in ("partly", "differs")
+    assert "never held up to the cap of k = 20" in result.note
