@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -259,3 +260,49 @@ count = 3
 behavior = "goto"
 start = { kind = "line", origin = [-2.0, 0.0], spacing_m = 1.0 }
 """
+
+
+def write_synthetic_log(path: Path, *, agents: int = 3, ticks: int = 4, run_name: str = "synth") -> Scenario:
+    """A log as a run writes one, built with the project's own writer and messages: per tick a
+    clock, a world state, and per agent a sense, a status and a link; a launch and an end event.
+
+    Agent i sits at (i, -i) turning at 0.1 rad per tick; agent 1 has no link at odd ticks and
+    no waypoint. Publish times are the ticks' simulated times, as the recorder stamps them.
+    """
+    from commflock.bus.log import LogWriter
+    from commflock.bus.messages import Event, Link, Sense, Status, WorldState, encode
+
+    scenario = small_scenario("synth", agents=agents, ticks=ticks)
+    dt = scenario.dt_s
+    ids = tuple(range(agents))
+    with LogWriter(path, metadata={"scenario_json": json.dumps(scenario.to_dict()), "run": run_name}) as log:
+        def put(key: str, message, k: int) -> None:
+            t_ns = int(round(k * dt * 1e9))
+            log.write(key, encode(message), log_time_ns=10**18 + t_ns, publish_time_ns=t_ns, sequence=k)
+
+        put(keys.events(run_name), Event(seq=0, wall_s=0.0, k=0, kind="launch", target="run", detail={"agents": agents}), 0)
+        for k in range(ticks):
+            t = k * dt
+            poses = tuple((float(i), float(-i), 0.1 * k) for i in ids)
+            put(keys.clock(run_name), Clock(seq=k, k=k, t=t, dt=dt), k)
+            put(keys.world_state(run_name), WorldState(
+                seq=k, k=k, t=t, ids=ids, poses=poses, velocities=tuple((0.5, 0.0, 0.1) for _ in ids),
+                alive=tuple(True for _ in ids), contacts_agent_agent=0, contacts_agent_obstacle=0,
+                min_gap_m=0.6, deadline_misses=0), k)
+            for i in ids:
+                others = [j for j in ids if j != i]
+                put(keys.sense(run_name, i), Sense(
+                    seq=k, k=k, t=t, id=i, pose=poses[i], velocity=(0.5, 0.0, 0.1), neighbor_ids=tuple(others),
+                    neighbor_positions=tuple(poses[j][:2] for j in others), neighbor_radii=tuple(0.2 for _ in others),
+                    neighbor_yielding=tuple(j == 0 for j in others), neighbor_silent=tuple(False for _ in others)), k)
+                put(keys.status(run_name, i), Status(
+                    seq=k, k=k, t=t, id=i, cmd_kind="velocity", u=(0.5, 0.0), yield_until=-1, offered_bytes=10 * i,
+                    behavior="hold", mode=f"mode{k % 2}", waypoint=None if i == 1 else (i + 0.5, -i + 0.25),
+                    safe_region=((i - 0.3, -i - 0.3), (i + 0.3, -i - 0.3), (i, -i + 0.3)), buffer_bytes=100 * k + i,
+                    lag_m=0.01 * k), k)
+                put(keys.link(run_name, i), Link(
+                    seq=k, k=k, t=t, id=i, rssi_dbm=None if (i == 1 and k % 2) else -60 - i, snr_db=30.0 - i,
+                    prr=0.9, capacity_bps=19200.0, delivered_bytes=5 * k), k)
+        put(keys.events(run_name), Event(seq=1, wall_s=1.5, k=ticks - 1, kind="end", target="run",
+                                         detail={"reason": "completed"}), ticks - 1)
+    return scenario

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from commflock.orchestrator.cli.progress import ProgressBar
 
-__all__ = ["inspect_command", "summarize_command", "replay_command", "render_command", "export_command"]
+__all__ = ["inspect_command", "summarize_command", "replay_command", "render_command", "export_command",
+           "export_ros_and_tables"]
 
 
 def inspect_command(args: argparse.Namespace) -> int:
@@ -103,10 +104,36 @@ def _navigation_for(log: Path):
 
 
 def export_command(args: argparse.Namespace) -> int:
-    """``commflock export LOG --foxglove OUT``: the run as a Foxglove scene in MCAP."""
+    """``commflock export LOG --foxglove OUT``: the run as a Foxglove scene in MCAP
+    (and/or ``--rosbag2 DIR``, ``--parquet DIR``, ``--csv DIR``: :func:`export_ros_and_tables`)."""
     from commflock.orchestrator.views.foxglove import export_foxglove
+
+    if args.foxglove is None:
+        return export_ros_and_tables(args)
 
     result = export_foxglove(args.log, args.foxglove)
     print(f"wrote {result.out}: {result.ticks} ticks of {result.agents} agents as foxglove.SceneUpdate on "
           f"{', '.join(f'{t} ({n})' for t, n in result.messages.items())}")
+    return export_ros_and_tables(args)
+
+
+def export_ros_and_tables(args: argparse.Namespace) -> int:
+    """``commflock export LOG --rosbag2 DIR --parquet DIR --csv DIR``: whichever are given."""
+    from commflock.bus.errors import CommflockError
+
+    if args.foxglove is None and args.rosbag2 is None and args.parquet is None and args.csv is None:
+        raise CommflockError("export: say what to write: --foxglove OUT.mcap, --rosbag2 DIR, --parquet DIR "
+                             "or --csv DIR")
+    if args.rosbag2 is not None:
+        from commflock.orchestrator.export.rosbag import export_rosbag2
+
+        bag = export_rosbag2(args.log, args.rosbag2)
+        print(f"wrote the ROS 2 bag {bag.out}: {bag.ticks} ticks of {bag.agents} agents, "
+              f"{sum(bag.messages.values())} messages on {len(bag.messages)} topics")
+    from commflock.orchestrator.export.tables import export_tables
+
+    for fmt, folder in (("parquet", args.parquet), ("csv", args.csv)):
+        if folder is not None:
+            files = export_tables(args.log, folder, fmt)
+            print(f"wrote {len(files)} {fmt} tables into {folder}: {', '.join(files)}")
     return 0

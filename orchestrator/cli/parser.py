@@ -154,8 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  commflock export runs/crossing/log.mcap --foxglove crossing-scene.mcap",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", type=Path, help="a run's log.mcap")
-    p.add_argument("--foxglove", type=Path, required=True, metavar="OUT.mcap",
+    p.add_argument("--foxglove", type=Path, required=False, metavar="OUT.mcap",
                    help="write the Foxglove scene to this .mcap file")
+    add_table_export_args(p)
 
     p = sub.add_parser("watch", help="watch a live run: a window, or a self-refreshing PNG and HTML page",
                        description="Subscribe to a live run's world/state and agent statuses and redraw the "
@@ -265,6 +266,18 @@ def build_parser() -> argparse.ArgumentParser:
                         "tables (duration_s=60, world.ground_noise.position_std=0.02); repeat for a cross product")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     return parser
+
+
+def add_table_export_args(p: argparse.ArgumentParser) -> None:
+    """``export``'s ROS 2 bag and table options (docs/ecosystem.md)."""
+    g = p.add_argument_group("ROS 2 and tables (docs/ecosystem.md)")
+    g.add_argument("--rosbag2", type=Path, metavar="DIR",
+                   help="write a ROS 2 bag (MCAP storage, CDR) into the new folder DIR: /clock, /tf, "
+                        "/agent_<id>/odom|status|link, /markers/obstacles|goal|regions")
+    g.add_argument("--parquet", type=Path, metavar="DIR",
+                   help="write one Parquet table per message family into DIR: poses, statuses, senses, "
+                        "links, events (needs pyarrow: pip install 'commflock[tables]')")
+    g.add_argument("--csv", type=Path, metavar="DIR", help="the same tables as CSV files (no extra dependency)")
 
 
 def add_security_args(p: argparse.ArgumentParser, *, router: bool) -> None:
