@@ -150,7 +150,7 @@ def sweep_command(args: argparse.Namespace) -> int:
         write_sweep(args.out, meta, done)  # a sweep stopped half-way keeps the table of its finished runs
 
     rows, interrupted = run_sweep(runs, args.out, on_run=on_run)
-    json_path, md_path = write_sweep(args.out, meta, rows)
+    written = write_sweep(args.out, meta, rows)
     out = Table(title=f"sweep of {meta['scenario']}")
     for name in table_header(keys):
         out.add_column(name)
@@ -162,7 +162,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     console.print(out)
     summary = sweep_summary(rows)
     console.print(summary_line(summary), highlight=False)
-    print(f"wrote {json_path} and {md_path}")
+    print(f"wrote {', '.join(map(str, written))}")
     if interrupted:
         return 130
     return 1 if summary["failed"] else 0

@@ -1,7 +1,10 @@
-"""A sweep's results as a table: cells, a summary, ``sweep.json`` and ``sweep.md``.
+"""A sweep's results as a table: cells, a summary, ``sweep.json``, ``sweep.md`` and a tidy table.
 
 The rows are those of :func:`commflock.orchestrator.experiments.sweep.run_sweep`. The same cells feed the
-markdown file and the table printed at the end of ``commflock sweep``.
+markdown file and the table printed at the end of ``commflock sweep``. The tidy table
+(:func:`sweep_table`: a row per run, a typed column per swept key and figure, units in the
+names) is written as ``sweep.csv``, and as ``sweep.parquet`` where pyarrow is installed,
+as ``commflock export --csv/--parquet`` writes a log's tables.
 """
 
 from __future__ import annotations
@@ -11,7 +14,24 @@ import statistics
 from pathlib import Path
 from typing import Any, Sequence
 
-__all__ = ["table_header", "table_cells", "sweep_summary", "summary_line", "write_sweep"]
+from commflock.orchestrator.export.table_files import Column, Table, parquet_available, write_table
+
+__all__ = ["table_header", "table_cells", "sweep_summary", "summary_line", "sweep_table", "write_sweep"]
+
+#: the figures of a run's row, after its label, seed and swept values
+_FIGURES = (
+    Column("status", "str", "ok | failed"), Column("error", "str", "why a failed run failed"),
+    Column("agents", "int"), Column("contacts_agent_agent", "int", "the world's count"),
+    Column("contacts_agent_obstacle", "int", "the world's count"), Column("min_gap_m", "float", "smallest surface gap [m]"),
+    Column("footprint_checks", "int", "footprints checked against their safe regions"),
+    Column("footprint_violations", "int", "footprints outside their safe regions"),
+    Column("footprint_worst_margin_m", "float", "worst margin of a footprint inside its region [m]"),
+    Column("goal_reached_s", "float", "simulated time the goal was reached [s] (null: never)"),
+    Column("at_goal_at_end", "int", "agents at the goal at the end"),
+    Column("final_nn_mean_m", "float", "mean nearest-neighbour distance at the end [m]"),
+    Column("travel_m", "float", "distance the swarm's centroid travelled [m]"),
+    Column("real_time_factor", "float", "simulated over wall time"), Column("wall_time_s", "float", "wall time [s]"),
+)
 
 
 def table_header(keys: Sequence[str]) -> list[str]:
@@ -68,8 +88,39 @@ def summary_line(s: dict) -> str:
     return f"{runs}{failed}; {s['with_contact']} with a contact; {outside}; {goal}."
 
 
-def write_sweep(out_dir: Path, meta: dict, rows: Sequence[dict]) -> tuple[Path, Path]:
-    """Write ``out_dir/sweep.json`` (``meta``, the rows, the summary) and ``out_dir/sweep.md``."""
+def sweep_table(meta: dict, rows: Sequence[dict]) -> Table:
+    """The sweep as a tidy table named ``sweep``: a row per run; null where a failed run has no figure.
+
+    A swept key's column is an integer, float or boolean column when all its values are,
+    else text (lists and tables as JSON).
+    """
+    keys = list(meta["settings"])
+    swept = tuple(Column(key, _kind([r["values"][key] for r in rows]), "swept value") for key in keys)
+    table = Table("sweep", (Column("run", "str", "the run's folder"), Column("seed", "int"), *swept, *_FIGURES))
+    for r in rows:
+        values = [r["values"][c.name] if c.kind != "str" else _text(r["values"][c.name]) for c in swept]
+        figures = [r.get(c.name) for c in _FIGURES]
+        table.append(r["label"], r["seed"], *values, *figures)
+    return table
+
+
+def _kind(values: list[Any]) -> str:
+    if values and all(isinstance(v, bool) for v in values):
+        return "bool"
+    if values and all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return "int"
+    if values and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return "float"
+    return "str"
+
+
+def _text(v: Any) -> str:
+    return v if isinstance(v, str) else json.dumps(v)
+
+
+def write_sweep(out_dir: Path, meta: dict, rows: Sequence[dict]) -> tuple[Path, ...]:
+    """Write ``out_dir/sweep.json`` (``meta``, the rows, the summary), ``sweep.md``, ``sweep.csv``
+    and, where pyarrow is installed, ``sweep.parquet``; their paths in that order."""
     keys = list(meta["settings"])
     summary = sweep_summary(rows)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -81,7 +132,9 @@ def write_sweep(out_dir: Path, meta: dict, rows: Sequence[dict]) -> tuple[Path, 
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in table_cells(r, keys)) + " |" for r in rows]
     lines += ["", summary_line(summary)]
     md_path.write_text("\n".join(lines) + "\n")
-    return json_path, md_path
+    table = sweep_table(meta, rows)
+    tables = [write_table(table, out_dir, fmt) for fmt in ("csv", "parquet") if fmt == "csv" or parquet_available()]
+    return (json_path, md_path, *tables)
 
 
 def _plain(value: Any) -> Any:

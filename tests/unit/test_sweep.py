@@ -110,3 +110,14 @@ def test_a_run_that_fails_to_start_is_reported_and_exits_1(cars_file, tmp_path, 
                                 "footprint_checked": 2, "goal_reached": 0, "goal_s_min": None,
                                 "goal_s_median": None, "goal_s_max": None}
     assert "3 runs (1 failed); 2 with a contact" in (out / "sweep.md").read_text()
+    # the same rows as a tidy table: typed columns, null where a failed run has no figure
+    import pandas as pd
+
+    frame = pd.read_parquet(out / "sweep.parquet")
+    assert list(frame["run"]) == [r["label"] for r in sweep["runs"]] and list(frame["seed"]) == [1, 2, 3]
+    assert list(frame["status"]) == ["ok", "failed", "ok"]
+    assert frame["contacts_agent_agent"].tolist()[::2] == [1, 1] and pd.isna(frame["contacts_agent_agent"][1])
+    assert frame["footprint_worst_margin_m"].isna().all() and frame["goal_reached_s"].isna().all()
+    assert frame["real_time_factor"].tolist()[::2] == [2.0, 2.0]
+    csv_frame = pd.read_csv(out / "sweep.csv")
+    assert list(csv_frame.columns) == list(frame.columns) and csv_frame["seed"].tolist() == [1, 2, 3]
