@@ -2,8 +2,9 @@
 
 For N agent processes flocking (or another behavior) in an open field in lock-step, one
 planning round per tick (dt = 0.1 s), this prints the real-time factor (median over
-repeats), the launch time until every agent's token is present, memory (peak total RSS
-of the run and the agents' PSS at mid-run of one more, untimed run), where a round's time goes (the world's
+repeats), the launch time until every agent's token is present, memory (the largest sum
+of the processes' RSS, the largest total PSS of them all, the agents' PSS at mid-run),
+where a round's time goes (the world's
 publishing and physics, the slowest agent's step, the rest of the wait: the bus), the CPU
 each role used per tick (from the processes' own reports: robust on a loaded machine),
 and a same-process baseline: the same N with a behavior that computes nothing (``hold``),
@@ -89,28 +90,25 @@ def measure(n: int, behavior: str, duration_s: float, repeats: int, pin: bool = 
             radio: bool = False) -> dict[str, float]:
     """Medians over ``repeats`` runs of N agents with ``behavior`` (and the radio process).
 
-    The agents' PSS comes from one more run, not from the timed ones: reading every
-    agent's ``smaps`` mid-run costs the orchestrator about 3 ms of CPU and 15 ms of
-    wall time per agent (measured with 33 agents running), against the 1.3 s that 10
-    simulated seconds of 20 agents last; the real-time factor counted it.
+    Every run reads its processes' PSS on a thread of the orchestrator's at the lowest CPU
+    priority (at N = 100 a sample costs 0.6 s of CPU: ``pss_cost.py``), once half-way and
+    every 30 s, so the figures come from the timed runs themselves.
     """
-    rtfs, launches, rss, parts, cpus = [], [], [], [], []
+    rtfs, launches, rss, pss, agents_pss, parts, cpus = [], [], [], [], [], [], []
     for r in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
             s = run_scenario(open_field(n, behavior, duration_s, seed=r, radio=radio),
                              RunOptions(out_dir=Path(tmp), quiet=True, pin_agents=pin)).summary
             rtfs.append(s["real_time_factor"])
             launches.append(s["launch_s"])
-            rss.append(s["peak_memory_mb"])
+            rss.append(s["rss_sum_mb"])
+            pss.append(s["peak_memory_mb"] if s["peak_memory_mb"] is not None else float("nan"))
+            agents_pss.append(s["agents_pss_mb"] if s["agents_pss_mb"] is not None else float("nan"))
             parts.append(breakdown(Path(tmp) / "log.mcap"))
             cpus.append(_cpu_per_tick(s))
-    with tempfile.TemporaryDirectory() as tmp:
-        s = run_scenario(open_field(n, behavior, duration_s, seed=0, radio=radio),
-                         RunOptions(out_dir=Path(tmp), quiet=True, measure_pss=True, pin_agents=pin)).summary
-        pss = s["agents_pss_mb"] or float("nan")
     out = {k: statistics.median(p[k] for p in parts) for k in parts[0]}
     out.update(rtf=statistics.median(rtfs), launch_s=statistics.median(launches), rss_mb=statistics.median(rss),
-               pss_mb=pss)
+               total_pss_mb=statistics.median(pss), pss_mb=statistics.median(agents_pss))
     for role in ("agent", "world", "recorder", "orchestrator", "radio"):
         out[f"cpu_{role}"] = statistics.median(c.get(role, float("nan")) for c in cpus)
     return out
@@ -132,14 +130,14 @@ def main() -> None:
     print(f"behavior {args.behavior} (baseline {args.baseline}), dt 0.1 s, {args.duration} s simulated, "
           f"{args.repeats} repeats; medians; agents {'free' if args.no_pin else 'pinned round-robin'}; "
           f"radio {'on' if args.radio else 'off'}")
-    print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'PSS MB':>8} {'PSS/ag':>7} "
+    print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'all PSS':>8} {'PSS MB':>8} {'PSS/ag':>7} "
           f"{'publish':>8} {'physics':>8} {'slowest':>8} {'bus':>8} | CPU ms/tick: {'agents':>7} {'/agent':>7} "
           f"{'step':>6} {'world':>6} {'rec':>6} {'orch':>6} {'radio':>6}")
     for n in args.sizes:
         m = measure(n, args.behavior, args.duration, args.repeats, pin=not args.no_pin, radio=args.radio)
         base = measure(n, args.baseline, args.duration, args.repeats, pin=not args.no_pin, radio=args.radio)
         print(f"{n:5d} {m['rtf']:7.2f} {base['rtf']:8.2f} {base['rtf'] / m['rtf']:6.2f} {m['launch_s']:9.2f} "
-              f"{m['rss_mb']:8.0f} {m['pss_mb']:8.0f} {m['pss_mb'] / n:7.1f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
+              f"{m['rss_mb']:8.0f} {m['total_pss_mb']:8.0f} {m['pss_mb']:8.0f} {m['pss_mb'] / n:7.1f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
               f"{m['slowest_agent_ms']:8.2f} {m['bus_ms']:8.2f} | {'':13}{m['cpu_agent']:7.1f} "
               f"{m['cpu_agent'] / n:7.2f} {m['step_cpu_ms']:6.2f} {m['cpu_world']:6.1f} {m['cpu_recorder']:6.1f} "
               f"{m['cpu_orchestrator']:6.1f} {m['cpu_radio']:6.1f}",
@@ -147,8 +145,9 @@ def main() -> None:
     print("ratio: baseline RTF / behavior RTF (what the behavior's computation costs over the messaging floor)")
     print("step: median CPU of one agent's planning step inside the run (its thread's CPU time); /agent less "
           "step is what the messaging costs an agent per tick")
-    print("RSS MB: the run's peak total resident memory (shared pages counted in every process); PSS MB: the "
-          "agents' proportional set at mid-run, PSS/ag the same per agent process")
+    print("RSS MB: rss_sum_mb, the largest sum of the processes' resident sets (a shared page counted in every "
+          "process that maps it); PSS MB: agents_pss_mb, the agents' proportional set at mid-run, PSS/ag the same "
+          "per agent process; all PSS: peak_memory_mb, the largest total PSS of all the run's processes")
     print("targets: N=20 RTF >= 10, N=100 RTF >= 1, N=200 RTF >= 0.5, 100 agents alive < 3 s, 100 agents < 2 GB PSS")
 
 

@@ -153,6 +153,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "spawn_s": timings.get("spawn_s"),
         "prelaunch_s": timings.get("prelaunch_s"),
         "peak_memory_mb": timings.get("peak_memory_mb"),
+        "rss_sum_mb": timings.get("rss_sum_mb"),
         "agents_pss_mb": timings.get("agents_pss_mb"),
         "agent_transport": timings.get("agent_transport"),
         "bus": timings.get("bus"),
@@ -282,7 +283,8 @@ def rebuild_outputs(log_path: Path, out_dir: Path | None = None) -> dict[str, An
         "truncated": log.truncated,
         "problem": log.problem,
         "corrupt_chunks": [chunk.describe() for chunk in log.corrupt],
-        "not_in_log": ["launch_s", "spawn_s", "prelaunch_s", "peak_memory_mb", "agents_pss_mb", "agent_transport", "bus",
+        "not_in_log": ["launch_s", "spawn_s", "prelaunch_s", "peak_memory_mb", "rss_sum_mb", "agents_pss_mb",
+                       "agent_transport", "bus",
                        "orchestrator cpu", "interrupted"],
     }
     out_dir.mkdir(parents=True, exist_ok=True)

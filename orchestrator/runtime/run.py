@@ -71,7 +71,6 @@ class RunOptions:
     run_name: str | None = None
     launch_timeout_s: float = 120.0
     progress: Callable[[dict], None] | None = None
-    measure_pss: bool = False
     remote_agents: tuple[int, ...] = ()
     pin_agents: bool = True
     #: the local agents' links to the router on zenoh's low-latency transport
@@ -199,7 +198,7 @@ class Run:
         self.last_state_payload: bytes | None = None
         self.launcher = Launcher(self.run, on_exit=lambda child: self.supervisor.on_exit(child))
         self.supervisor = Supervisor(scenario, self.launcher, events=None, t_start=self.t_start, plan=list(self.plan),
-                                     world_restore=self.last_state, measure_pss=options.measure_pss)
+                                     world_restore=self.last_state)
         self.progress: _Progress | None = None
         self.live: LiveRun | None = None
         self.listen: tuple[str, ...] = ()  # the router's endpoints, once open
@@ -244,7 +243,8 @@ class Run:
         try:
             with self.open_bus() as bus:
                 self.launch(bus)
-                self.supervise()
+                with self.supervisor.pss:
+                    self.supervise()
                 self.stop(bus)
             self.timings["wall_s"] = time.monotonic() - self.progress.wall0
             self.timings["orchestrator_cpu_s"] = time.process_time() - self.cpu_start
@@ -447,9 +447,11 @@ class Run:
         self.progress.update(supervisor.count_present("agent"))
         supervisor.settle()
         self.alive_at_end = supervisor.count_present("agent")
-        self.timings["peak_memory_mb"] = max(supervisor.peak_memory_mb, supervisor.memory_mb())
-        if supervisor.pss_mb is not None:
-            self.timings["agents_pss_mb"] = supervisor.pss_mb
+        self.timings["rss_sum_mb"] = max(supervisor.peak_rss_sum_mb, supervisor.rss_sum_mb())
+        if supervisor.pss.agents_mb is None:  # it ended before its half-way sample: take it now
+            supervisor.pss.sample(agents=True)
+        self.timings["peak_memory_mb"] = supervisor.pss.peak_mb
+        self.timings["agents_pss_mb"] = supervisor.pss.agents_mb
         for record in supervisor.summary():
             bus.events.put("fault_summary", record.pop("target"), **record)
         self.ending = self._how_it_ended()

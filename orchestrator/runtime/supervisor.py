@@ -11,7 +11,10 @@ acts when something came in or a deadline fell due:
 - every vanished token becomes an ``exit`` (status 0) or ``death`` event with its
   detection delay, once the process's exit code is known or its grace is over;
 - processes are restarted by their role's policy after the back-off;
-- the memory of the run's processes is sampled once a second.
+- the memory of the run's processes is sampled: the sum of their resident sets once a
+  second; their total proportional set (PSS) by :attr:`Supervisor.pss`, a
+  :class:`~commflock.orchestrator.runtime.memory.PssSampler` on its own thread, asked for
+  the agents' PSS once half-way (see :mod:`commflock.orchestrator.runtime.memory`).
 
 Some things end the run instead (:attr:`Supervisor.failure`): any child that exits while
 the run is launching; a process that dies again after ``max_restarts`` restarts within
@@ -40,6 +43,7 @@ from commflock.bus.proc import EXIT_DISK_FULL
 from commflock.bus.scenario import Scenario
 from commflock.orchestrator.runtime.faults import SIGNALS, PlannedFault
 from commflock.orchestrator.runtime.launcher import Child, Launcher
+from commflock.orchestrator.runtime.memory import PssSampler, rss_sum_mb
 
 __all__ = ["Supervisor", "FaultRecord", "Failure", "describe_exit", "EXIT_GRACE_S", "MEMORY_PERIOD_S"]
 
@@ -50,7 +54,8 @@ __all__ = ["Supervisor", "FaultRecord", "Failure", "describe_exit", "EXIT_GRACE_
 #: token goes; a frozen one is still there after the grace.
 EXIT_GRACE_S = 2.0
 
-#: How often the run's memory is sampled [s].
+#: How often the sum of the run's resident sets is sampled [s] (a read of /proc/PID/statm
+#: each: 2.5 ms of CPU for 101 processes).
 MEMORY_PERIOD_S = 1.0
 
 #: How long a fault's barrier waits for its effect (a token gone, or back) [s].
@@ -125,7 +130,6 @@ class Supervisor:
     plan: list[PlannedFault] = field(default_factory=list)
     world_restore: Callable[[], dict | None] = lambda: None
     resume: Callable[[int, set[int]], None] = lambda k, dead: None
-    measure_pss: bool = False
     k: int = 0
     faults: list[FaultRecord] = field(default_factory=list)
     restarts_due: dict[str, float] = field(default_factory=dict)
@@ -133,17 +137,22 @@ class Supervisor:
     stop_requested: bool = False
     launching: bool = True
     failure: Failure | None = None
-    peak_memory_mb: float = 0.0
-    pss_mb: float | None = None
+    #: the largest sum of the processes' resident sets [MB]: a page shared by n processes counts n times
+    peak_rss_sum_mb: float = 0.0
+    pss: PssSampler = field(init=False)
     cond: threading.Condition = field(default_factory=threading.Condition)
     _present: dict[str, bool] = field(default_factory=dict)
     _changes: list[tuple[str, bool, float]] = field(default_factory=list)  # (name, present, when)
     _live: list[tuple[str, str]] = field(default_factory=list)
     _exited: bool = False  # a child exited since the last step
     _next_memory: float = 0.0
+    _agents_pss_asked: bool = False
     _open_faults: dict[str, FaultRecord] = field(default_factory=dict)
     _vanished: dict[str, _Vanished] = field(default_factory=dict)
     _restarted_at: dict[str, list[float]] = field(default_factory=dict)  # unplanned restarts, per process
+
+    def __post_init__(self) -> None:
+        self.pss = PssSampler(self.pids)
 
     # -- inputs (any thread) ------------------------------------------------------------
     def on_token(self, sample: zenoh.Sample) -> None:
@@ -258,9 +267,10 @@ class Supervisor:
                     self._restart(name)
         if now >= self._next_memory:
             self._next_memory = now + MEMORY_PERIOD_S
-            self.peak_memory_mb = max(self.peak_memory_mb, self.memory_mb())
-        if self.measure_pss and self.pss_mb is None and k >= self.scenario.ticks // 2:
-            self.pss_mb = self.memory_mb(pss=True, roles=("agent",))
+            self.peak_rss_sum_mb = max(self.peak_rss_sum_mb, self.rss_sum_mb())
+        if not self._agents_pss_asked and k >= self.scenario.ticks // 2:
+            self._agents_pss_asked = True
+            self.pss.request()
 
     def settle(self) -> None:
         """As the run stops: report every token gone so far, waiting out their graces."""
@@ -423,17 +433,14 @@ class Supervisor:
         self.launcher.start(child)
         self.events.put("restart", name, pid=child.pid, starts=child.starts)
 
-    def memory_mb(self, *, pss: bool = False, roles: tuple[str, ...] | None = None) -> float:
-        """Total resident (or proportional, ``pss``) memory [MB] of the run's live processes."""
-        total = 0
-        for child in self.launcher.children.values():
-            if child.alive() and child.pid and (roles is None or child.role in roles):
-                try:
-                    proc = psutil.Process(child.pid)
-                    total += proc.memory_full_info().pss if pss else proc.memory_info().rss
-                except psutil.Error:
-                    continue
-        return total / 2**20
+    def pids(self, roles: tuple[str, ...] | None = None) -> list[int]:
+        """The pids of the run's live processes of ``roles`` (None: all of them)."""
+        return [child.pid for child in list(self.launcher.children.values())  # a snapshot: any thread calls this
+                if child.alive() and child.pid and (roles is None or child.role in roles)]
+
+    def rss_sum_mb(self) -> float:
+        """Sum of the resident sets [MB] of the run's live processes (shared pages once in each)."""
+        return rss_sum_mb(self.pids())
 
     def summary(self) -> list[dict[str, Any]]:
         return [{"target": f.target, **f.as_detail()} for f in self.faults]
