@@ -91,7 +91,7 @@ def measure(n: int, behavior: str, duration_s: float, repeats: int, pin: bool = 
     """Medians over ``repeats`` runs of N agents with ``behavior`` (and the radio process).
 
     Every run reads its processes' PSS on a thread of the orchestrator's at the lowest CPU
-    priority (at N = 100 a sample costs 0.6 s of CPU: ``pss_cost.py``), once half-way and
+    priority (at N = 100 a sample costs about 0.5 s of CPU: ``pss_cost.py``), once half-way and
     every 30 s, so the figures come from the timed runs themselves.
     """
     rtfs, launches, rss, pss, agents_pss, parts, cpus = [], [], [], [], [], [], []

@@ -7,11 +7,12 @@ The proportional set size (PSS) splits each shared page among the processes that
 so :func:`pss_total_mb` is what the run holds.
 
 PSS costs much more to read: the kernel walks every mapping of a process to answer
-/proc/PID/smaps_rollup. Measured with ``bench/pss_cost.py`` at N = 100 (101 processes,
-a loaded machine): one RSS sum 2.5 ms of CPU, one PSS total 613 ms of CPU and 3.3 s of
-wall time. So :class:`PssSampler` reads PSS on a thread of its own at the lowest CPU
-priority, every :data:`PSS_PERIOD_S` and when asked (half-way through the run), never on
-the supervisor's thread, which the fault barriers wait on.
+/proc/PID/smaps_rollup. Measured with ``bench/pss_cost.py`` at N = 100 (about 100
+processes, a loaded machine, bench/README.md): one RSS sum 2.5 ms of CPU, one PSS total
+0.45 to 0.61 s of CPU and 3 to 4 s of wall time. So :class:`PssSampler` reads PSS on a
+thread of its own at the lowest CPU priority, every :data:`PSS_PERIOD_S` and when asked
+(half-way through the run), never on the supervisor's thread, which the fault barriers
+wait on.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import psutil
 
 __all__ = ["rss_sum_mb", "pss_total_mb", "PssSampler", "PSS_PERIOD_S"]
 
-#: How often the sampler reads the run's total PSS [s]: about 2 % of one core at N = 100.
+#: How often the sampler reads the run's total PSS [s]: under 2 % of one core at N = 100.
 PSS_PERIOD_S = 30.0
 
 
