@@ -90,6 +90,7 @@ def export_rosbag2(log_path: Path, out: Path) -> BagSummary:
         If ``out`` exists, or the log cannot be read, is corrupt or has no scenario.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
     log_path, out = Path(log_path), Path(out)
     if out.exists():
@@ -104,6 +105,8 @@ def export_rosbag2(log_path: Path, out: Path) -> BagSummary:
     counts: dict[str, int] = {}
     out.parent.mkdir(parents=True, exist_ok=True)
     writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
+    # zstd chunks inside the MCAP file, which its readers decompress themselves (fig4.7: 2.8 MB, not 21)
+    writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     for key, value in log.metadata.items():
         writer.set_custom_data(f"commflock.{key}", str(value))
     store = typestore()
