@@ -158,18 +158,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", help="also write time series as PNGs beside OUT: a comma list of "
                                    "buffer,lag,mode,rssi,distances")
 
-    p = sub.add_parser("export", help="convert a log for other tools: --foxglove writes a Foxglove scene",
-                       description="Write the run recorded in LOG for Foxglove, through the Foxglove SDK: an "
-                                   "MCAP file with the scene (foxglove.SceneUpdate on /scene/map, /scene/bodies, "
-                                   "/scene/regions; foxglove.FrameTransforms on /tf) and the plots (JSON with "
-                                   "JSON schemas: /plots/swarm, /plots/agent/<i>/status and /link), stamped "
-                                   "with the simulated time of each tick. Open it in Foxglove and add a 3D "
-                                   "panel and Plot panels.",
-                       epilog="example:\n  commflock export runs/crossing/log.mcap --foxglove crossing-scene.mcap",
+    p = sub.add_parser("export", help="convert a log for other tools: Foxglove, a ROS 2 bag, tables",
+                       description="Write the run recorded in LOG for other tools (docs/ecosystem.md), one or "
+                                   "more of: --foxglove, an MCAP file for Foxglove written through its SDK (the "
+                                   "scene as foxglove.SceneUpdate and FrameTransforms, plots as JSON with JSON "
+                                   "schemas); --rosbag2, a ROS 2 bag (MCAP storage, CDR); --parquet or --csv, "
+                                   "one tidy table per message family. Times are the simulated time of each tick.",
+                       epilog="examples:\n  commflock export runs/crossing/log.mcap --foxglove crossing-scene.mcap\n"
+                              "  commflock export runs/crossing/log.mcap --rosbag2 crossing-bag --csv crossing-tables",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", type=Path, help="a run's log.mcap")
-    p.add_argument("--foxglove", type=Path, required=True, metavar="OUT.mcap",
+    p.add_argument("--foxglove", type=Path, required=False, metavar="OUT.mcap",
                    help="write the Foxglove scene to this .mcap file")
+    add_table_export_args(p)
 
     p = sub.add_parser("watch", help="watch a live run: a window, or a self-refreshing PNG and HTML page",
                        description="Subscribe to a live run's world/state and agent statuses and redraw the "
@@ -279,6 +280,18 @@ def build_parser() -> argparse.ArgumentParser:
                         "tables (duration_s=60, world.ground_noise.position_std=0.02); repeat for a cross product")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     return parser
+
+
+def add_table_export_args(p: argparse.ArgumentParser) -> None:
+    """``export``'s ROS 2 bag and table options (docs/ecosystem.md)."""
+    g = p.add_argument_group("ROS 2 and tables (docs/ecosystem.md)")
+    g.add_argument("--rosbag2", type=Path, metavar="DIR",
+                   help="write a ROS 2 bag (MCAP storage, CDR) into the new folder DIR: /clock, /tf, "
+                        "/agent_<id>/odom|status|link, /markers/obstacles|goal|regions")
+    g.add_argument("--parquet", type=Path, metavar="DIR",
+                   help="write one Parquet table per message family into DIR: poses, statuses, senses, "
+                        "links, events (needs pyarrow: pip install 'commflock[tables]')")
+    g.add_argument("--csv", type=Path, metavar="DIR", help="the same tables as CSV files (no extra dependency)")
 
 
 def add_security_args(p: argparse.ArgumentParser, *, router: bool) -> None:
