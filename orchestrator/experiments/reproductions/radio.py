@@ -9,6 +9,17 @@ of §2.4.3 over 200-sample series at 1 cm, the decorrelation distance where the 
 reach the noise floor, histograms of widely spaced samples normalised by the local
 average and compared with the Rayleigh dB pdf (2.2).
 
+The reference level
+-------------------
+Every radio and sampling row takes the *local average* as the arithmetic mean of the dB
+readings (:func:`commflock.agents.station.sampling.local_average`, ``scale="db"``): the
+thesis averages RSSI readings in dBm (§2.4.3), and with that reference its sample counts
+(9 in the lab, > 99.9 % of at least the average) follow from Rayleigh fading, where a
+linear-mean reference would need 21. A histogram is compared with (2.2) at a *fitted*
+nominal power: the maximum-likelihood ``P_r`` of exponential power, the mean of the
+linear values relative to the local average (about +2.5 dB for Rayleigh fading), and a
+Kolmogorov-Smirnov test against (2.2) at that ``P_r``.
+
 The noise floor of a normalised autocorrelation estimate is taken as ``2/sqrt(N)``
 (the 95 % band of an uncorrelated series); a series' decorrelation lag is the first lag
 at which its estimate falls to that floor, and the environment's ``Delta`` is the
@@ -29,6 +40,7 @@ import numpy as np  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from commflock.agents.station.sampling import RAYLEIGH_DB_MEAN_OFFSET_DB  # noqa: E402
 from commflock.orchestrator.experiments.verdict import Part, bound, plot, printed, qualitative  # noqa: E402
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure  # noqa: E402
 from commflock.radio.channel import (  # noqa: E402
@@ -45,6 +57,7 @@ from commflock.radio.receiver import Receiver  # noqa: E402
 
 __all__ = [
     "decorrelation_lag",
+    "fitted_rayleigh_ks",
     "local_average_normalise",
     "measure_line",
     "unbiased_autocorrelation",
@@ -110,8 +123,8 @@ def decorrelation_lag(rho: ArrayLike, n_samples: int) -> int:
 def local_average_normalise(z_dbm: ArrayLike, half_window: int = 10) -> NDArray[np.float64]:
     """Signal strength relative to its local average, dB (the thesis's nominal estimate).
 
-    The local average is the mean *linear* power over ``2 half_window + 1`` samples
-    (truncated at the ends), so the result is comparable with (2.2) at ``P_r = 1``.
+    The local average is the mean of the dB values over ``2 half_window + 1`` samples
+    (truncated at the ends): the reference level of every radio row (module docstring).
 
     Parameters
     ----------
@@ -119,14 +132,51 @@ def local_average_normalise(z_dbm: ArrayLike, half_window: int = 10) -> NDArray[
         Samples along one line, dBm.
     half_window : int, default 10
         Half width of the averaging window, samples.
+
+    Returns
+    -------
+    (N,) ndarray
+        Each sample minus its local average, dB.
+
+    Examples
+    --------
+    >>> local_average_normalise([-60.0, -70.0, -60.0], half_window=1).round(2)
+    array([ 5.  , -6.67,  5.  ])
     """
     z = np.asarray(z_dbm, dtype=float).reshape(-1)
-    lin = np.power(10.0, z / 10.0)
-    c = np.concatenate([[0.0], np.cumsum(lin)])
+    c = np.concatenate([[0.0], np.cumsum(z)])
     idx = np.arange(z.size)
     lo = np.maximum(idx - half_window, 0)
     hi = np.minimum(idx + half_window + 1, z.size)
-    return z - 10.0 * np.log10((c[hi] - c[lo]) / (hi - lo))
+    return z - (c[hi] - c[lo]) / (hi - lo)
+
+
+def fitted_rayleigh_ks(gains_db: ArrayLike) -> tuple[float, float, float]:
+    """Kolmogorov-Smirnov test of dB gains against (2.2) at a fitted nominal power.
+
+    Parameters
+    ----------
+    gains_db : (M,) array_like
+        Samples relative to their local average, dB.
+
+    Returns
+    -------
+    (float, float, float)
+        The fitted ``P_r`` relative to the local average [dB] (the maximum-likelihood
+        mean of the linear power), the KS statistic and its p-value.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g = 10 * np.log10(np.random.default_rng(1).exponential(size=4000))
+    >>> offset, d, p = fitted_rayleigh_ks(g - g.mean())
+    >>> round(offset, 1), p > 0.05
+    (2.5, True)
+    """
+    g = np.asarray(gains_db, dtype=float).reshape(-1)
+    mean_power = float(np.mean(np.power(10.0, g / 10.0)))
+    ks = stats.kstest(g, lambda y: rayleigh_db_cdf(y, mean_power=mean_power))
+    return 10.0 * math.log10(mean_power), float(ks.statistic), float(ks.pvalue)
 
 
 def measure_line(
@@ -514,36 +564,40 @@ def _histogram_figure(env: str, repro_id: str, out_dir: Path, spacing_m: float) 
         _, z = measure_line(field, start, direction, per_line, spacing_m, rng)
         rel.append(local_average_normalise(z, half_window=half))
     x = np.concatenate(rel)
-    ks = stats.kstest(x, rayleigh_db_cdf)
+    offset_db, ks_d, ks_p = fitted_rayleigh_ks(x)
+    mean_power = 10.0 ** (offset_db / 10.0)
     edges = np.arange(-35.0, 11.0, 2.5)
 
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.hist(x, bins=edges, color="0.75", edgecolor="0.4", label=f"{x.size} samples")
     y = np.linspace(-35, 10, 300)
-    ax.plot(y, x.size * (edges[1] - edges[0]) * rayleigh_db_pdf(y), "r-", label="Rayleigh pdf (2.2)")
-    ax.set_xlabel("signal strength relative to local average [dB]")
+    ax.plot(y, x.size * (edges[1] - edges[0]) * rayleigh_db_pdf(y, mean_power=mean_power), "r-",
+            label=f"(2.2), fitted P_r = {offset_db:+.1f} dB")
+    ax.set_xlabel("signal strength relative to local average (dB mean) [dB]")
     ax.set_ylabel("count")
     ax.legend()
     ax.set_title(f"Fig {repro_id[3:]}: {env}, samples {100 * spacing_m:.0f} cm apart")
     save_figure(fig, out_dir, repro_id)
 
-    parts = [_ks_part(f"the histogram {'closely resembles' if env == 'lab' else 'is similar to'} (2.2)",
-                      float(ks.pvalue))]
+    parts = [_ks_part(f"the histogram {'closely resembles' if env == 'lab' else 'is similar to'} (2.2)", ks_p)]
     figures = {
         "n_samples": int(x.size),
         "spacing_cm": round(100 * spacing_m, 1),
-        "ks_pvalue": round(float(ks.pvalue), 4),
-        "ks_statistic": round(float(ks.statistic), 4),
+        "reference_level": "mean of dB",
+        "fitted_nominal_over_local_average_db": round(offset_db, 3),
+        "rayleigh_nominal_over_db_mean_db": round(-RAYLEIGH_DB_MEAN_OFFSET_DB, 3),
+        "ks_pvalue": round(ks_p, 4),
+        "ks_statistic": round(ks_d, 4),
         "std_db": round(float(x.std()), 3),
         "std_db_rayleigh": round(_RAYLEIGH_DB_STD, 3),
         "local_average_samples": 2 * half + 1,
     }
     resembles = "closely resembles" if env == "lab" else "is similar to"
     note = (
-        f"{x.size} samples {100 * spacing_m:.0f} cm apart, relative to the local average over "
-        f"{2 * half + 1} samples (+-{_HIST_HALF_WINDOW_M:g} m): "
-        f"KS p = {ks.pvalue:.2f} against the Rayleigh dB pdf (2.2), std {x.std():.2f} dB "
-        f"(Rayleigh 5.57); thesis: the histogram {resembles} (2.2)."
+        f"{x.size} samples {100 * spacing_m:.0f} cm apart, relative to the local average (mean of dB over "
+        f"{2 * half + 1} samples, +-{_HIST_HALF_WINDOW_M:g} m): fitted P_r {offset_db:+.2f} dB over it "
+        f"(Rayleigh {-RAYLEIGH_DB_MEAN_OFFSET_DB:+.2f}), KS p = {ks_p:.2f} against (2.2) at that P_r, std "
+        f"{x.std():.2f} dB (Rayleigh 5.57); thesis: the histogram {resembles} (2.2)."
     )
     return ReproductionResult(figures, parts, note)
 
