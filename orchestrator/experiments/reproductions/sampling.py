@@ -9,6 +9,12 @@ patches of 400 points at the thesis's spacing, ten realisations per environment;
 patch's gains are taken over its own local average (the mean of its dB values, see
 :mod:`commflock.agents.station.sampling`) and the ten patches pooled into one Ĉ.
 
+The corridor's 14 samples: the ``corridor`` preset's near-Rayleigh marginal needs about 8.
+No parameter set reaches 14 while the Fig. 2.16 histogram stays similar to (2.2); what
+fig3.5 reports instead is the measured trade-off over a Ricean K factor added to the
+preset (:func:`corridor_tradeoff`): a line-of-sight wave lightens the upper tail (more
+samples needed) and pulls the histogram away from (2.2) (a larger KS distance).
+
 Figure 3.15: the MICA2 effective rate against the SNR (:func:`commflock.radio.link.effective_rate_bps`)
 with the thesis's example of a 10 kbyte (80,000 bit) camera image at 7 dB and at 10 dB.
 """
@@ -35,10 +41,16 @@ from commflock.agents.station.sampling import (  # noqa: E402
 )
 from commflock.orchestrator.experiments.verdict import about, bound, printed  # noqa: E402
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure  # noqa: E402
-from commflock.radio.environments import make_field  # noqa: E402
+from dataclasses import replace  # noqa: E402
+
+from commflock.orchestrator.experiments.reproductions.radio import fitted_rayleigh_ks  # noqa: E402
+from commflock.radio.environments import PRESETS, make_field  # noqa: E402
 from commflock.radio.link import effective_rate_bps  # noqa: E402
 
-__all__ = ["environment_gains_db"]
+__all__ = ["corridor_tradeoff", "environment_gains_db"]
+
+#: Ricean K factors (linear) of the corridor trade-off
+TRADEOFF_K = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
 
 _GAINS_DB = tuple(range(8))  # 0..7 dB, the thesis's curves
 _N_MAX = 40
@@ -82,6 +94,37 @@ def environment_gains_db(
         g = make_field(environment, seed=seed).power_gain_db(points)
         out.append(g - local_average(g))
     return out
+
+
+def corridor_tradeoff(k_factors: tuple[float, ...] = TRADEOFF_K) -> list[dict[str, float]]:
+    """Samples needed (+3 dB, 95 %) against the distance of the histogram from (2.2), over K.
+
+    Parameters
+    ----------
+    k_factors : tuple of float
+        Ricean K factors (linear) added to the ``corridor`` preset.
+
+    Returns
+    -------
+    list of dict
+        Per K: ``k_factor``, ``n_for_3db_95pct`` (pooled over the ten realisations),
+        ``ks_statistic_median`` and ``ks_pvalue_median`` of the ten 400-sample sets
+        against (2.2) at a fitted ``P_r`` (the Fig. 2.16 test).
+    """
+    points = _patch("corridor", PRESETS["corridor"].sample_spacing_m)
+    table = []
+    for k in k_factors:
+        env = replace(PRESETS["corridor"], k_factor=float(k))
+        gains = []
+        for seed in _SEEDS:
+            g = env.make_field(seed=seed).power_gain_db(points)
+            gains.append(g - local_average(g))
+        ks = np.array([fitted_rayleigh_ks(g)[1:] for g in gains])
+        n = empirical_gain_cdf(np.concatenate(gains), local_average_db=0.0).samples_needed(_TARGET_GAIN_DB, _TARGET_P)
+        table.append({"k_factor": float(k), "n_for_3db_95pct": int(n),
+                      "ks_statistic_median": round(float(np.median(ks[:, 0])), 4),
+                      "ks_pvalue_median": round(float(np.median(ks[:, 1])), 4)})
+    return table
 
 
 def _environment(
@@ -163,6 +206,16 @@ def _environment(
             f"Rayleigh fading; the thesis's N implies only {1.0 - implied:.2f} did in its measurements, "
             "a lighter upper tail than the modelled field's near-Rayleigh marginal."
         )
+    if environment == "corridor":
+        tradeoff = corridor_tradeoff()
+        figures["tradeoff_over_ricean_k"] = tradeoff
+        ok = [row for row in tradeoff if row["ks_pvalue_median"] >= 0.05]
+        most = max(ok, key=lambda row: row["n_for_3db_95pct"]) if ok else None
+        note += (" Trade-off over a Ricean K added to the preset (samples needed / median KS p against (2.2)): "
+                 + ", ".join(f"K {row['k_factor']:g}: {row['n_for_3db_95pct']} / {row['ks_pvalue_median']:.2f}"
+                             for row in tradeoff)
+                 + (f"; the most samples with the histogram in tolerance (p >= 0.05) is {most['n_for_3db_95pct']} "
+                    f"(K = {most['k_factor']:g}), short of 14." if most else "."))
     header = ["n"] + [f"prob_g{g}db" for g in _GAINS_DB] + ["rayleigh_3db_nominal", "rayleigh_3db_db_mean"]
     table = np.column_stack([ns] + [curves[g] for g in _GAINS_DB] + [rayleigh_nominal, rayleigh_local])
     rows = [[int(row[0])] + [float(v) for v in row[1:]] for row in table]
