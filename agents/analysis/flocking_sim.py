@@ -3,19 +3,26 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
+
+from commflock.agents.flocking.behavior import group_flocking_params
 
 from commflock.agents.flocking.step.params import FlockingParams
 from commflock.agents.flocking.step.waypoint import flocking_step, yield_decision
 from commflock.agents.flocking.yielding import YieldState, next_yield_state
 from commflock.agents.geometry.navigation import NavigationFunction
+from commflock.agents.geometry.navigation_cache import scenario_navigation
 from commflock.agents.geometry.visibility import ObstacleMap, as_obstacle_map
+from commflock.bus.scenario import Scenario
+from commflock.bus.starts import start_positions
 
-__all__ = ["SimulationResult", "simulate_flocking"]
+__all__ = ["SimulationResult", "convergence_iteration", "simulate_flocking", "simulate_scenario"]
 
 
 @dataclass(frozen=True)
@@ -130,3 +137,45 @@ def simulate_flocking(
         nf=nfv,
         yielding=np.stack(yflags),
     )
+
+
+def simulate_scenario(scenario: Scenario, *, iterations: int | None = None, **changes: Any) -> SimulationResult:
+    """:func:`simulate_flocking` of a one-group ``flocking`` scenario, as its agents would step.
+
+    The parameters are the group's (:func:`~commflock.agents.flocking.behavior.group_flocking_params`,
+    planning every tick), the navigation function the agents load, the scenario's starts,
+    map and bounds, and the yield period ``yield_ticks``. Bodies move exactly to their
+    waypoints: there is no physics, so a run of the swarm differs by its tracking errors.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With one group whose behavior is ``flocking``.
+    iterations : int, optional
+        Default: the scenario's ticks.
+    **changes
+        Fields of :class:`FlockingParams` to replace, e.g. ``yielding=True, yield_on_stall=False``.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    if len(scenario.groups) != 1 or scenario.groups[0].behavior != "flocking":
+        raise ValueError(f"{scenario.name}: expected one flocking group")
+    group = scenario.groups[0]
+    settings = group.settings.behavior
+    params = replace(group_flocking_params(group, scenario.dt_s), **changes)
+    goal = scenario.agent_goal(0)
+    nav = scenario_navigation(scenario, goal, settings.xi_m)
+    obstacles = ObstacleMap.from_geometries([Polygon(o.polygon) for o in scenario.world.obstacles])
+    return simulate_flocking(start_positions(scenario), nav, params,
+                             iterations=scenario.ticks if iterations is None else iterations,
+                             obstacles=obstacles, bounds=scenario.world.bounds, yield_period=settings.yield_ticks)
+
+
+def convergence_iteration(result: SimulationResult, goal: ArrayLike, radius: float) -> int | None:
+    """First iteration at which every agent is within ``radius`` [m] of ``goal`` [m], or None."""
+    g = np.asarray(goal, dtype=float).reshape(2)
+    dist = np.hypot(result.positions[..., 0] - g[0], result.positions[..., 1] - g[1])
+    hits = np.flatnonzero(np.all(dist <= radius, axis=1))
+    return int(hits[0]) if hits.size else None

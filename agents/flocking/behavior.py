@@ -40,9 +40,10 @@ from commflock.agents.geometry.navigation_cache import cached_navigation, scenar
 from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.agents.flocking.yielding import YieldState, next_yield_state
+from commflock.bus.scenario import GroupSpec
 from commflock.bus.settings import FlockingSettings
 
-__all__ = ["Flocking", "FlockingMemory", "polygon_vertices", "region_vertices", "remembered_silent"]
+__all__ = ["Flocking", "FlockingMemory", "group_flocking_params", "polygon_vertices", "region_vertices", "remembered_silent"]
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,37 @@ def region_vertices(sr: SafeRegion, *, shrunk: bool, limit: int = 96) -> tuple[t
     return polygon_vertices(sr.shrunk if shrunk else sr.region, limit=limit)
 
 
+def group_flocking_params(group: GroupSpec, plan_period: float) -> FlockingParams:
+    """The step parameters of a ``flocking`` group, its defaults resolved.
+
+    Parameters
+    ----------
+    group : GroupSpec
+        The group; its ``params`` table is read as :class:`~commflock.bus.settings.FlockingSettings`.
+    plan_period : float
+        How often the agent plans [s]; the default step bound is ``v_max · plan_period``.
+
+    Returns
+    -------
+    FlockingParams
+        ε defaults to 0.01 d, ``u_max`` to ``v_max · plan_period`` [m], the margin to 0.05 d.
+    """
+    p: FlockingSettings = group.settings.behavior
+    d = p.d
+    return FlockingParams(
+        d=d,
+        r_max=group.r_max_m,
+        k_phi=p.k_phi,
+        epsilon=p.epsilon if p.epsilon is not None else 0.01 * d,
+        u_max=p.u_max if p.u_max is not None else group.v_max * plan_period,
+        body_radius=group.radius_m,
+        margin=p.margin_m if p.margin_m is not None else 0.05 * d,
+        yielding=p.yielding,
+        yield_share=p.yield_share,
+        yield_on_stall=p.yield_on_stall,
+    )
+
+
 class Flocking:
     """Algorithm 2 of the thesis as an agent behavior (see the module docstring)."""
 
@@ -116,20 +148,8 @@ class Flocking:
             raise ValueError(f"agent {ctx.agent_id}: behavior 'flocking' needs a goal")
         p: FlockingSettings = ctx.group.settings.behavior
         g = ctx.group
-        d = p.d
         self.ctx = ctx
-        self.params = FlockingParams(
-            d=d,
-            r_max=g.r_max_m,
-            k_phi=p.k_phi,
-            epsilon=p.epsilon if p.epsilon is not None else 0.01 * d,
-            u_max=p.u_max if p.u_max is not None else g.v_max * ctx.plan_period,
-            body_radius=g.radius_m,
-            margin=p.margin_m if p.margin_m is not None else 0.05 * d,
-            yielding=p.yielding,
-            yield_share=p.yield_share,
-            yield_on_stall=p.yield_on_stall,
-        )
+        self.params = group_flocking_params(g, ctx.plan_period)
         self.yield_ticks = p.yield_ticks
         self.xi = p.xi_m
         self.nav = scenario_navigation(ctx.scenario, ctx.goal, self.xi, ctx.cache_dir)

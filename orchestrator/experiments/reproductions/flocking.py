@@ -1,4 +1,4 @@
-"""Figs. 4.7–4.10 and deadlock yielding (§4.3): real multi-process runs, measured from their logs."""
+"""Figs. 4.6–4.10 (§4.3): real multi-process runs, measured from their logs."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from commflock.orchestrator.logs.flock_metrics import (
 )
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
 
-__all__ = ["run_and_measure"]
+__all__ = ["measure_run", "run_and_measure"]
 
 
 def _run(scenario: Scenario, out_dir: Path) -> Path:
@@ -30,7 +30,11 @@ def _run(scenario: Scenario, out_dir: Path) -> Path:
 
 def run_and_measure(scenario: Scenario, out_dir: Path) -> dict[str, Any]:
     """Run ``scenario`` and measure safety, Prop. 4.3.3, goal convergence and spacing."""
-    log = _run(scenario, out_dir)
+    return measure_run(scenario, _run(scenario, out_dir))
+
+
+def measure_run(scenario: Scenario, log: Path) -> dict[str, Any]:
+    """What :func:`run_and_measure` measures, from the log of a run of ``scenario``."""
     tr = load_trajectories(log)
     goal = scenario.agent_goal(0)
     violations, worst, bound = flocking_bound_violations(tr)
@@ -206,43 +210,3 @@ def fig4_6(out_dir: Path) -> ReproductionResult:
                                                                 "contacts_agent_agent", "contacts_agent_obstacle")}
                                        for k, v in figures.items()},
                               verdict="reproduced" if blocked and resolved and safe else "differs", note=note)
-
-
-@register("yielding", title="Deadlock yielding (§4.3.3): iterations to goal convergence with and without",
-          thesis="On the Fig. 4.7 course, yielding cut the iterations to goal convergence from about 500 to 200.")
-def yielding(out_dir: Path) -> ReproductionResult:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from commflock.orchestrator.experiments.reproduce import save_figure
-    from commflock.orchestrator.scenarios import resolve_scenario
-
-    results = {}
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    for name in ("fig4.7", "passage"):
-        base = resolve_scenario(name)
-        for flag in (False, True):
-            scenario = _with_yielding(base, flag)
-            m = run_and_measure(scenario, out_dir / f"yielding-{name}-{'on' if flag else 'off'}")
-            results[f"{name}_{'on' if flag else 'off'}"] = m
-            tr = load_trajectories(Path(m["log"]))
-            goal = scenario.agent_goal(0)
-            inside = (np.hypot(tr.positions[..., 0] - goal[0], tr.positions[..., 1] - goal[1])
-                      <= scenario.goal.radius_m).sum(axis=1)
-            ax.plot(tr.ticks, inside, label=f"{name}, yielding {'on' if flag else 'off'}")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("agents within the goal radius")
-    ax.legend(fontsize=8)
-    save_figure(fig, out_dir, "yielding")
-    figures = {k: {kk: v[kk] for kk in ("converged_tick", "contacts_agent_agent", "contacts_agent_obstacle",
-                                          "min_gap_m")} for k, v in results.items()}
-    off, on = results["fig4.7_off"]["converged_tick"], results["fig4.7_on"]["converged_tick"]
-    safe = all(v["contacts_agent_agent"] == 0 and v["contacts_agent_obstacle"] == 0 for v in results.values())
-    faster = off is not None and on is not None and on < off
-    note = (f"fig4.7 course: {off} iterations without yielding, {on} with (thesis ~500 -> ~200); passage: "
-            f"{results['passage_off']['converged_tick']} -> {results['passage_on']['converged_tick']}; "
-            f"{'no contacts' if safe else 'CONTACTS'}. Where agents block each other for good (fig4.6) "
-            "yielding is what lets them through")
-    return ReproductionResult(figures=figures, verdict="reproduced" if faster and safe else "differs", note=note)

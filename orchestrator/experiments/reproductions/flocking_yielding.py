@@ -1,0 +1,109 @@
+"""Deadlock yielding (§4.3.3) on a course where agents block each other: runs of the swarm.
+
+The course is ``yield-gap``: twelve agents before a gap one body wide. Three runs of it
+are compared: without yielding, with the thesis's trigger alone (a step that raises NF
+while a lower id is in range, ``yield_on_stall = false``) and with the project's stall
+trigger as well (a blocked agent yields too, the default ``yield_on_stall = true``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from commflock.bus.scenario import Scenario
+from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
+from commflock.orchestrator.experiments.reproductions.flocking import measure_run, run_and_measure
+from commflock.orchestrator.logs.flock_metrics import load_trajectories
+
+__all__ = ["YIELD_COURSE", "yield_variant"]
+
+#: the built-in scenario both yielding rows run
+YIELD_COURSE = "yield-gap"
+
+#: the thesis's iterations to goal convergence without and with yielding (§4.3.3, "approximately")
+THESIS_OFF, THESIS_ON = 500, 200
+
+_VARIANTS = {
+    "off": {"yielding": False},
+    "thesis": {"yielding": True, "yield_on_stall": False},
+    "stall": {"yielding": True, "yield_on_stall": True},
+}
+
+
+def yield_variant(scenario: Scenario, variant: str) -> Scenario:
+    """``scenario`` with yielding ``"off"``, the ``"thesis"`` trigger alone, or the ``"stall"`` trigger too."""
+    group = scenario.groups[0]
+    return replace(scenario, groups=(replace(group, params={**group.params, **_VARIANTS[variant]}),))
+
+
+def _measure(variant: str, out_dir: Path) -> dict[str, Any]:
+    """Run the course in ``variant`` (reusing a run already in ``out_dir``) and measure it."""
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    base = resolve_scenario(YIELD_COURSE)
+    run_dir = out_dir / f"{YIELD_COURSE}-{variant}"
+    scenario = yield_variant(base, variant)
+    log = run_dir / "log.mcap"
+    m = measure_run(scenario, log) if log.exists() else run_and_measure(scenario, run_dir)
+    tr = load_trajectories(Path(m["log"]))
+    wall_east = max(x for o in base.world.obstacles for x, _ in o.polygon)
+    m["through_at_end"] = int((tr.positions[-1][:, 0] > wall_east).sum())
+    m["moved_last_half_m"] = float(np.abs(tr.positions[-1] - tr.positions[len(tr.positions) // 2]).max())
+    m["ticks"] = base.ticks
+    m["agents"] = base.agent_count
+    return m
+
+
+def _counts(off: dict[str, Any], on: dict[str, Any]) -> tuple[str, float | None]:
+    """The two counts as text and their ratio (None when either run never converged)."""
+    a, b = off["converged_tick"], on["converged_tick"]
+    text_a = str(a) if a is not None else f"never within {off['ticks']} ({off['through_at_end']} of {off['agents']} through)"
+    text_b = str(b) if b is not None else f"never within {on['ticks']}"
+    return f"{text_a} -> {text_b}", (a / b if a is not None and b is not None else None)
+
+
+_KEEP = ("converged_tick", "through_at_end", "moved_last_half_m", "contacts_agent_agent", "contacts_agent_obstacle",
+         "min_gap_m")
+
+
+@register("yielding", title="Deadlock yielding with the thesis's trigger (§4.3.3): iterations with and without",
+          thesis="A step that raises NF near a lower-id neighbour makes the agent stand still for an iteration "
+                 "while the others take 95 % towards it; yielding decreased the iterations to goal convergence "
+                 "approximately from 500 to 200.")
+def yielding(out_dir: Path) -> ReproductionResult:
+    off, on = _measure("off", out_dir), _measure("thesis", out_dir)
+    counts, ratio = _counts(off, on)
+    safe = all(v["contacts_agent_agent"] + v["contacts_agent_obstacle"] == 0 for v in (off, on))
+    blocked = off["converged_tick"] is None and off["moved_last_half_m"] < 1e-3
+    figures = {"off": {k: off[k] for k in _KEEP}, "thesis_trigger": {k: on[k] for k in _KEEP},
+               "ratio_off_over_on": ratio, "thesis_ratio": THESIS_OFF / THESIS_ON}
+    # 'approximately': within 20 % of each of the thesis's counts
+    close = (off["converged_tick"] is not None and on["converged_tick"] is not None
+             and abs(off["converged_tick"] / THESIS_OFF - 1) <= 0.2 and abs(on["converged_tick"] / THESIS_ON - 1) <= 0.2)
+    note = (f"{YIELD_COURSE}: {counts} iterations without / with yielding (thesis ~{THESIS_OFF} -> ~{THESIS_ON}, "
+            f"ratio {THESIS_OFF / THESIS_ON:.1f}; ours {'undefined' if ratio is None else f'{ratio:.2f}'}); "
+            + ("without yielding two agents block the gap's mouth for good (nobody moves in the run's second half), "
+               "so the blocking is permanent where the thesis's resolved slowly; " if blocked else "")
+            + f"{'no contacts' if safe else 'CONTACTS'}")
+    return ReproductionResult(figures=figures, verdict="reproduced" if close and safe else "differs", note=note)
+
+
+@register("yielding-stall", title="Deadlock yielding with the project's stall trigger too (extension of §4.3.3)",
+          thesis="Not in the thesis: a blocked agent (a step under u_max/10 that fails to lower NF by ε) also "
+                 "yields, stepping back first; it resolves blockings the thesis's trigger cannot see, as in "
+                 "Fig. 4.6a nobody moves.")
+def yielding_stall(out_dir: Path) -> ReproductionResult:
+    off, thesis, stall = _measure("off", out_dir), _measure("thesis", out_dir), _measure("stall", out_dir)
+    counts, ratio = _counts(off, stall)
+    safe = all(v["contacts_agent_agent"] + v["contacts_agent_obstacle"] == 0 for v in (off, thesis, stall))
+    resolved = stall["converged_tick"] is not None and stall["through_at_end"] == stall["agents"]
+    figures = {"off": {k: off[k] for k in _KEEP}, "stall_trigger": {k: stall[k] for k in _KEEP},
+               "thesis_trigger_converged_tick": thesis["converged_tick"], "ratio_off_over_on": ratio}
+    note = (f"{YIELD_COURSE}: {counts} iterations without / with the stall trigger (thesis's trigger alone: "
+            f"{thesis['converged_tick']}); {'no contacts' if safe else 'CONTACTS'}; row fig4.6 has the two-agent "
+            "blocking that only this trigger resolves")
+    return ReproductionResult(figures=figures, verdict="reproduced" if resolved and safe else "differs", note=note)

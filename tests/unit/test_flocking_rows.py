@@ -1,0 +1,62 @@
+"""The measured flocking rows' library parts: NF descent (Fig. 4.3), blockings, the yielding course."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from shapely.geometry import box
+
+from commflock.agents.analysis.flocking_sim import convergence_iteration, simulate_scenario
+from commflock.agents.analysis.navigation_checks import check_descent, nodes_without_descent
+from commflock.agents.geometry.navigation import NavigationFunction
+from commflock.orchestrator.experiments.reproductions.flocking_props import _gap_course, blocked_iterations
+from commflock.orchestrator.experiments.reproductions.flocking_yielding import YIELD_COURSE, yield_variant
+from commflock.orchestrator.scenarios import resolve_scenario
+
+
+def test_descent_holds_around_obstacles():
+    nav = NavigationFunction.build([box(1.2, 1.2, 2.8, 2.8), box(3.1, 0.0, 3.4, 3.0)], (0, 0, 5, 4), (4.5, 0.5), 0.25)
+    c = check_descent(nav)
+    assert c.free_nodes > 100 and c.samples > 1000
+    assert (c.nodes_without_descent, c.sample_minima) == (0, 0)
+
+
+def test_descent_check_finds_a_pit():
+    nav = NavigationFunction.build(None, (0, 0, 4, 4), (1.0, 1.0), 0.5)
+    arrays = nav.to_arrays()
+    arrays["values"][6, 6] -= 2.0  # node (6, 6), at (3, 3), below all its neighbours
+    pit = NavigationFunction.from_arrays(arrays)
+    assert nodes_without_descent(pit).tolist() == [[6, 6]]
+    c = check_descent(pit)  # the pit is a node: interior samples of its cells still have lower points
+    assert c.nodes_without_descent == 1
+
+
+def test_blocked_iterations_counts_runs_of_stuck_agents():
+    # agent 0 walks to the goal; agent 1, far from it, stands still in iterations 2-4
+    steps = [[0.1, 0.1], [0.1, 0.1], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.1, 0.1]]
+    pos = np.zeros((7, 2, 2))
+    pos[1:, 1] = np.cumsum(steps, axis=0)
+    pos[:, 0] = [[9.0, 9.0]] * 7
+    assert blocked_iterations(pos, (9.0, 9.0), 0.5, 0.1) == (3, 3)
+
+
+def test_gap_course_copy_has_the_width_asked():
+    sc = _gap_course(0.55)
+    south, north = sc.world.obstacles
+    top = max(y for _, y in south.polygon)
+    assert min(y for _, y in north.polygon) - top == pytest.approx(0.55)
+    assert resolve_scenario(YIELD_COURSE).world.obstacles != sc.world.obstacles
+
+
+def test_yield_course_blocks_without_yielding():
+    """Without yielding two agents block the gap's mouth: the rest never get through."""
+    sc = resolve_scenario(YIELD_COURSE)
+    res = simulate_scenario(yield_variant(sc, "off"), iterations=360)
+    wall_east = max(x for o in sc.world.obstacles for x, _ in o.polygon)
+    through = int((res.positions[-1][:, 0] > wall_east).sum())
+    assert 0 < through < sc.agent_count
+    assert convergence_iteration(res, sc.agent_goal(0), sc.goal.radius_m) is None
+    # stuck, not slow: nobody before the wall moves over the last 60 iterations
+    before = res.positions[-1][:, 0] < wall_east
+    assert np.abs(res.positions[-1][before] - res.positions[-61][before]).max() < 1e-9
+    assert res.min_separation.min() >= 2 * sc.groups[0].radius_m
