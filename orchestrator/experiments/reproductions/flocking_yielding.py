@@ -1,0 +1,132 @@
+"""Deadlock yielding (§4.3.3) on a course where agents block each other: runs of the swarm.
+
+The course is ``yield-gap``: twelve agents before a gap one body wide. Three runs of it
+are compared: without yielding, with the thesis's trigger alone (a step that raises NF
+while a lower id is in range, ``yield_on_stall = false``) and with the project's stall
+trigger as well (a blocked agent yields too, the default ``yield_on_stall = true``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from commflock.bus.scenario import Scenario
+from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
+from commflock.orchestrator.experiments.reproductions.flocking import measure_run, run_and_measure
+from commflock.orchestrator.experiments.verdict import about, bound, qualitative
+from commflock.orchestrator.logs.flock_metrics import load_trajectories
+
+__all__ = ["YIELD_COURSE", "yield_variant"]
+
+#: the built-in scenario both yielding rows run
+YIELD_COURSE = "yield-gap"
+
+#: the thesis's iterations to goal convergence without and with yielding (§4.3.3, "approximately")
+THESIS_OFF, THESIS_ON = 500, 200
+
+_VARIANTS = {
+    "off": {"yielding": False},
+    "thesis": {"yielding": True, "yield_on_stall": False},
+    "stall": {"yielding": True, "yield_on_stall": True},
+}
+
+
+def yield_variant(scenario: Scenario, variant: str) -> Scenario:
+    """``scenario`` with yielding ``"off"``, the ``"thesis"`` trigger alone, or the ``"stall"`` trigger too."""
+    group = scenario.groups[0]
+    return replace(scenario, groups=(replace(group, params={**group.params, **_VARIANTS[variant]}),))
+
+
+def _measure(variant: str, out_dir: Path) -> dict[str, Any]:
+    """Run the course in ``variant`` (reusing a run already in ``out_dir``) and measure it."""
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    base = resolve_scenario(YIELD_COURSE)
+    run_dir = out_dir / f"{YIELD_COURSE}-{variant}"
+    scenario = yield_variant(base, variant)
+    log = run_dir / "log.mcap"
+    m = measure_run(scenario, log) if log.exists() else run_and_measure(scenario, run_dir)
+    tr = load_trajectories(Path(m["log"]))
+    wall_east = max(x for o in base.world.obstacles for x, _ in o.polygon)
+    m["through_at_end"] = int((tr.positions[-1][:, 0] > wall_east).sum())
+    m["moved_last_half_m"] = float(np.abs(tr.positions[-1] - tr.positions[len(tr.positions) // 2]).max())
+    m["ticks"] = base.ticks
+    m["agents"] = base.agent_count
+    return m
+
+
+def _counts(off: dict[str, Any], on: dict[str, Any]) -> tuple[str, float | None]:
+    """The two counts as text and their ratio (None when either run never converged)."""
+    a, b = off["converged_tick"], on["converged_tick"]
+    text_a = str(a) if a is not None else f"never within {off['ticks']} ({off['through_at_end']} of {off['agents']} through)"
+    text_b = str(b) if b is not None else f"never within {on['ticks']}"
+    return f"{text_a} -> {text_b}", (a / b if a is not None and b is not None else None)
+
+
+_KEEP = ("converged_tick", "through_at_end", "moved_last_half_m", "contacts_agent_agent", "contacts_agent_obstacle",
+         "min_gap_m")
+
+
+def _saved(off: dict[str, Any], on: dict[str, Any]) -> int | None:
+    """Iterations ``on`` saved over ``off``; a run that never converged counts as its length (a lower bound)."""
+    if on["converged_tick"] is None:
+        return None
+    return (off["converged_tick"] if off["converged_tick"] is not None else off["ticks"]) - on["converged_tick"]
+
+
+def _contacts(*runs: dict[str, Any]) -> int:
+    return sum(v["contacts_agent_agent"] + v["contacts_agent_obstacle"] for v in runs)
+
+
+@register("yielding", title="Deadlock yielding with the thesis's trigger (§4.3.3): iterations with and without",
+          ran_as="processes",
+          thesis="§4.3.3: a step that raises NF near a lower-id neighbour makes the agent stand still while the "
+                 "others take 95 % towards it; under the conditions of Fig. 4.7 yielding decreased the iterations "
+                 "to goal convergence approximately from 500 to 200 (run here on the yield-gap course).")
+def yielding(out_dir: Path) -> ReproductionResult:
+    off, on = _measure("off", out_dir), _measure("thesis", out_dir)
+    counts, ratio = _counts(off, on)
+    blocked = off["converged_tick"] is None and off["moved_last_half_m"] < 1e-3
+    figures = {"off": {k: off[k] for k in _KEEP}, "thesis_trigger": {k: on[k] for k in _KEEP},
+               "ratio_off_over_on": ratio, "thesis_ratio": THESIS_OFF / THESIS_ON}
+    a, b = off["converged_tick"], on["converged_tick"]
+    parts = [
+        about("iterations to goal convergence without yielding", THESIS_OFF, a),
+        about("iterations to goal convergence with yielding", THESIS_ON, b),
+        # "decreased": at least one iteration fewer with yielding, as stated
+        bound("yielding decreases the iterations (iterations saved)", _saved(off, on), at_least=1,
+              thesis=THESIS_OFF - THESIS_ON),
+        bound("no collisions (contacts, both runs)", _contacts(off, on), at_most=0),
+    ]
+    note = (f"{YIELD_COURSE}: {counts} iterations without / with yielding (thesis ~{THESIS_OFF} -> ~{THESIS_ON}, "
+            f"ratio {THESIS_OFF / THESIS_ON:.1f}; ours {'undefined' if ratio is None else f'{ratio:.2f}'}); "
+            + ("without yielding two agents block the gap's mouth for good (nobody moves in the run's second half), "
+               "so the blocking is permanent where the thesis's resolved slowly; " if blocked else "")
+            + f"{'no contacts' if _contacts(off, on) == 0 else 'CONTACTS'}")
+    return ReproductionResult(figures=figures, parts=parts, note=note)
+
+
+@register("yielding-stall", title="Deadlock yielding with the project's stall trigger too (extension of §4.3.3)",
+          ran_as="processes", extension=True,
+          thesis="Not in the thesis: a blocked agent (a step under u_max/10 that fails to lower NF by ε) also "
+                 "yields, stepping back first; it resolves blockings the thesis's trigger cannot see, as in "
+                 "Fig. 4.6a nobody moves.")
+def yielding_stall(out_dir: Path) -> ReproductionResult:
+    off, thesis, stall = _measure("off", out_dir), _measure("thesis", out_dir), _measure("stall", out_dir)
+    counts, ratio = _counts(off, stall)
+    figures = {"off": {k: off[k] for k in _KEEP}, "stall_trigger": {k: stall[k] for k in _KEEP},
+               "thesis_trigger_converged_tick": thesis["converged_tick"], "ratio_off_over_on": ratio}
+    parts = [
+        bound("stall trigger: agents through the gap", stall["through_at_end"], at_least=stall["agents"]),
+        qualitative("stall trigger: faster than without yielding", "iterations saved over no yielding",
+                    _saved(off, stall), at_least=1, why="resolving a blocking saves iterations"),
+        bound("no collisions (contacts, three runs)", _contacts(off, thesis, stall), at_most=0),
+    ]
+    note = (f"{YIELD_COURSE}: {counts} iterations without / with the stall trigger (thesis's trigger alone: "
+            f"{thesis['converged_tick']}); {'no contacts' if _contacts(off, thesis, stall) == 0 else 'CONTACTS'}; "
+            "row fig4.6 has the two-agent blocking that only this trigger resolves")
+    return ReproductionResult(figures=figures, parts=parts, note=note)
