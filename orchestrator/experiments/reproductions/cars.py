@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from commflock.orchestrator.logs.car_pace import car_pace, scenario_route_m
 from commflock.orchestrator.logs.checks import footprint_report
 from commflock.orchestrator.logs.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
@@ -18,7 +19,9 @@ def run_cars(name: str, out_dir: Path, **overrides) -> dict:
 
     ``footprint_violations`` counts every footprint check outside the last published
     region (not only the first few reported); ``goal_reached_s`` is the first time every
-    car is within the goal radius, None when that never happened in the run.
+    car is within the goal radius, None when that never happened in the run; ``route_m``
+    is the map's route from the starts to the goal and ``mean_speed_m_s`` the cars' mean
+    speed to the goal (:mod:`commflock.orchestrator.logs.car_pace`).
     """
     from commflock.orchestrator.runtime.run import RunOptions, run_scenario
     from commflock.orchestrator.scenarios import resolve_scenario
@@ -38,8 +41,11 @@ def car_figures(scenario, out_dir: Path, summary: dict) -> dict:
     at_goal = 0
     if goal:
         at_goal = int(np.sum(np.hypot(*(tr.positions[-1][:, :2] - np.asarray(goal)).T) <= scenario.goal.radius_m))
+    pace = car_pace(tr.positions, scenario.dt_s, goal, scenario.goal.radius_m) if goal else None
     return {
         "log": str(out_dir / "log.mcap"), "duration_s": scenario.duration_s,
+        "route_m": scenario_route_m(scenario) if goal else None,
+        "mean_speed_m_s": pace.mean_speed_m_s if pace else None,
         "contacts_agent_agent": tr.contacts[0], "contacts_agent_obstacle": tr.contacts[1],
         "min_gap_m": tr.min_gap_m, "footprint_checks": report.checks, "footprint_violations": report.violations,
         "footprint_worst_margin_m": report.worst_m,
