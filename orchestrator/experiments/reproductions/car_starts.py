@@ -17,6 +17,7 @@ from typing import Any
 
 from commflock.bus.scenario import Scenario
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
+from commflock.orchestrator.experiments.verdict import bound, qualitative
 from commflock.orchestrator.logs.car_pace import scenario_route_m
 
 __all__ = ["START_SETS", "START_TABLE_HEADER", "start_set_scenario", "start_table_row", "run_start_sets"]
@@ -73,17 +74,24 @@ def run_start_sets(out_dir: Path, *, base: str = "fig4.20", names: tuple[str, ..
 
 
 @register("sec4.5.3-starts", title="fig4.20's ten cars from five start sets around the world (§4.5.3)",
+          ran_as="processes",
           thesis="Started from different positions around the world the obstacle avoidance worked well, except "
                  "for rare cases of cars waiting long for their turn at a narrow bridge.")
 def sec4_5_3_starts(out_dir: Path) -> ReproductionResult:
     rows = run_start_sets(out_dir)
-    safe = all(r[8] == 0 and r[9] == 0 for r in rows)
     through = [r for r in rows if r[4]]
     note = (f"{len(through)} of {len(rows)} start sets all at the goal "
             f"({', '.join(f'{r[0]} {r[6]:.0f} s' for r in through) or 'none'}); "
             f"{sum(r[8] for r in rows)} contacts and {sum(r[9] for r in rows)} footprints outside their region "
             f"over all runs")
-    verdict = "reproduced" if safe and len(through) == len(rows) else "differs"
+    n = len(rows)
+    parts = [
+        qualitative("worked well from every side", "share of start sets with every car at the goal",
+                    len(through) / n, at_least=(n - 1) / n,
+                    why=f"'worked well, except for some rare cases': at most one of the {n} start sets short"),
+        bound("no collisions (contacts, all start sets)", sum(r[8] for r in rows), at_most=0),
+        bound("footprints outside the safe region (checks, all start sets)", sum(r[9] for r in rows), at_most=0),
+    ]
     figures = {"rows": [dict(zip(START_TABLE_HEADER, r)) for r in rows]}
-    return ReproductionResult(figures=figures, verdict=verdict, note=note, csv_header=START_TABLE_HEADER,
+    return ReproductionResult(figures=figures, parts=parts, note=note, csv_header=START_TABLE_HEADER,
                               csv_rows=rows)
