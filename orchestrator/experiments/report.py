@@ -3,8 +3,9 @@
 ``python -m commflock.orchestrator.experiments.report RESULTS_DIR docs/reproduction.md --images docs/img/repro``
 turns a ``commflock reproduce all`` folder into the table kept in the docs, copying the
 pictures beside it. With ``--update`` only the rows of the reproductions found in
-RESULTS_DIR are replaced (or added, in registry order); the rest of the page stays, so a
-partial rerun (``commflock reproduce fig4.7 fig4.8 --out DIR``) can refresh its rows.
+RESULTS_DIR are replaced (or added, in registry order), and a registered reproduction the
+page lacks is added as ``not run``; the rest of the page stays, so a partial rerun
+(``commflock reproduce fig4.7 fig4.8 --out DIR``) can refresh its rows.
 """
 
 from __future__ import annotations
@@ -133,6 +134,14 @@ def update_rows(page: str, new_rows: list[str], order: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def update_page(page: str, reg: dict[str, Reproduction], results: Path, *, image_dir: str = "") -> str:
+    """``page`` with the rows of the reproductions ``results`` holds replaced or added, and a
+    ``not run`` row added for every registered reproduction the page lacks."""
+    on_page = {_row_id(line) for line in page.split("\n")}
+    wanted = {rid: rep for rid, rep in reg.items() if (results / f"{rid}.json").exists() or rid not in on_page}
+    return update_rows(page, report_lines(wanted, results, image_dir=image_dir)[2:], list(reg))
+
+
 def write_report(reg: dict[str, Reproduction], out_dir: Path) -> Path:
     """Write ``out_dir/report.md`` from the ``<id>.json`` files the reproductions left."""
     lines = ["# Reproduction report", ""] + policy_lines() + report_lines(reg, out_dir)
@@ -160,9 +169,7 @@ def main() -> None:
     header = args.header.read_text().rstrip() + "\n\n" if args.header else ""
     reg = registry()
     if args.update:
-        present = {rid: rep for rid, rep in reg.items() if (args.results / f"{rid}.json").exists()}
-        rows = report_lines(present, args.results, image_dir=f"{rel.as_posix()}/")[2:]
-        args.out.write_text(update_rows(args.out.read_text(), rows, list(reg)))
+        args.out.write_text(update_page(args.out.read_text(), reg, args.results, image_dir=f"{rel.as_posix()}/"))
         return
     lines = policy_lines() + report_lines(reg, args.results, image_dir=f"{rel.as_posix()}/")
     if args.umax:

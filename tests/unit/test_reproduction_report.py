@@ -8,7 +8,7 @@ import pkgutil
 from pathlib import Path
 
 from commflock.orchestrator.experiments import reproductions
-from commflock.orchestrator.experiments.report import COLUMNS, policy_lines, report_lines
+from commflock.orchestrator.experiments.report import COLUMNS, policy_lines, report_lines, update_page
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, registry
 from commflock.orchestrator.experiments.verdict import RAN_AS, about, qualitative
 
@@ -48,6 +48,22 @@ def test_rows_not_run_are_listed():
     reg = registry()
     rows = report_lines(reg, Path("/nonexistent"))[2:]
     assert len(rows) == len(reg) and all(r.endswith("| not run |") for r in rows)
+
+
+def test_update_replaces_rows_run_keeps_the_others_and_adds_missing_ones_as_not_run(tmp_path):
+    reg = registry()
+    first, second, third, *_ = reg
+    _write(tmp_path, second, ReproductionResult({}, [about("iterations", 500, 480)], "measured"))
+    old = [f"| {first} | library | kept | — | — | — | — | **reproduced** | old |",
+           f"| {second} | library | stale | — | — | — | — | **differs** | old |"]
+    page = "\n".join(["intro", "", "| " + " | ".join(COLUMNS) + " |", "|---|", *old, "", "outro"]) + "\n"
+    lines = update_page(page, reg, tmp_path).split("\n")
+    assert old[0] in lines and old[1] not in lines
+    row = next(line for line in lines if line.startswith(f"| {second} |"))
+    assert "**reproduced**" in row
+    added = next(line for line in lines if line.startswith(f"| {third} |"))
+    assert added.endswith("| not run |") and lines.index(added) == lines.index(row) + 1
+    assert lines[0] == "intro" and "outro" in lines
 
 
 def test_policy_section_states_every_source():
