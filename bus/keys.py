@@ -14,6 +14,7 @@ __all__ = [
     "all_keys",
     "clock",
     "world_state",
+    "unresponsive",
     "sense",
     "link",
     "uplink",
@@ -58,6 +59,11 @@ def clock(run: str) -> str:
 
 def world_state(run: str) -> str:
     return f"{ROOT}/{run}/world/state"
+
+
+def unresponsive(run: str) -> str:
+    """The world's verdict on agents that stopped answering (:class:`commflock.bus.messages.Unresponsive`)."""
+    return f"{ROOT}/{run}/world/unresponsive"
 
 
 def sense(run: str, agent_id: int | str) -> str:

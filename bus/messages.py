@@ -40,6 +40,7 @@ __all__ = [
     "BaseReceived",
     "Control",
     "ProcessStats",
+    "Unresponsive",
     "MESSAGE_TYPES",
     "CMD_KINDS",
     "encode",
@@ -261,8 +262,27 @@ class ProcessStats(Message, tag="process_stats", kw_only=True):
     cpu_ticking_s: Real = 0.0
 
 
+class Unresponsive(Message, tag="unresponsive", kw_only=True):
+    """The world's verdict on agents that stopped answering, sent when it changes.
+
+    An agent that missed its command's deadline ``[supervision] freeze_after_misses``
+    ticks in a row, having sent nothing for ``freeze_after_s`` of wall time, is taken for
+    frozen: silent and braked, as if its token had gone, until it answers again.
+    """
+
+    DOC: ClassVar[str] = (
+        "tick k; the agents taken for frozen at it (they missed their deadlines freeze_after_misses ticks "
+        "in a row, sending nothing) and how long each had been silent [s, wall time]; the agents taken "
+        "for frozen earlier that answered again (back)"
+    )
+    k: int
+    frozen: tuple[int, ...] = ()
+    silent_s: tuple[Real, ...] = ()
+    back: tuple[int, ...] = ()
+
+
 _ALL = (Clock, WorldState, Sense, Link, Uplink, Status, Event, YieldNotice, FormationHeading, BaseReceived,
-        Control, ProcessStats)
+        Control, ProcessStats, Unresponsive)
 for _cls in _ALL:  # the tag and the version default, as plain class attributes
     _cls.TYPE = _cls.__struct_config__.tag
     _cls.VERSION = next(f.default for f in msgspec.structs.fields(_cls) if f.name == "_v")

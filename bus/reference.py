@@ -15,6 +15,7 @@ __all__ = ["KEY_TABLE", "message_reference"]
 KEY_TABLE = [
     (keys.clock("<run>"), "clock", "world -> all"),
     (keys.world_state("<run>"), "world_state", "world -> radio, recorder, orchestrator"),
+    (keys.unresponsive("<run>"), "unresponsive", "world -> orchestrator, recorder"),
     (keys.sense("<run>", "<id>"), "sense", "world -> agent"),
     (keys.link("<run>", "<id>"), "link", "radio -> agent"),
     (keys.uplink("<run>", "<id>"), "uplink", "agent -> radio"),

@@ -256,7 +256,7 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
               ("put", "liveliness_token", "declare_queryable", "query", "reply"), (f"{p}/**",)),
         _rule("members-query", "allow", ("ingress",), ("query",), (f"{p}/radio/**",)),
         _rule("world-put", "allow", ("ingress",), ("put",),
-              (keys.clock(run), keys.world_state(run), f"{p}/agent/*/sense")),
+              (keys.clock(run), keys.world_state(run), keys.unresponsive(run), f"{p}/agent/*/sense")),
         _rule("radio-put", "allow", ("ingress",), ("put",), (f"{p}/agent/*/link", f"{p}/radio/**")),
         _rule("radio-serve", "allow", ("ingress",), ("declare_queryable", "reply"), (f"{p}/radio/**",)),
         _rule("orchestrator-put", "allow", ("ingress",), ("put",),

@@ -12,6 +12,7 @@ from commflock.bus.messages import (
     Sense, Status,
     Uplink, WorldState, YieldNotice, decode, decode_as, encode,
 )
+from commflock.bus.messages import Unresponsive
 
 EXAMPLES = [
     Clock(seq=1, k=3, t=0.3, dt=0.1),
@@ -34,6 +35,7 @@ EXAMPLES = [
     BaseReceived(seq=0, k=1, ids=(0, 1), total_bytes=(10, 20)),
     Control(seq=0, command="stop"),
     ProcessStats(seq=0, role="agent", ident="3", rejected=2, by_reason={"sense": 2.0}),
+    Unresponsive(seq=0, k=12, frozen=(2,), silent_s=(1.05,), back=(4,)),
 ]
 
 
