@@ -210,7 +210,9 @@ RESTART_POLICIES = ("never", "on-failure")
 class SupervisionSpec:
     """Restart policy per role (``never`` or ``on-failure``), the back-off [s] and the
     restart limit: a process restarted ``max_restarts`` times within ``restart_window_s``
-    [s] that dies again ends the run."""
+    [s] that dies again ends the run. An agent is taken for frozen when it has missed its
+    deadline ``freeze_after_misses`` ticks in a row and sent nothing for ``freeze_after_s``
+    [s] of wall time (or when its session's lease runs out, whichever comes first)."""
 
     agent: str = "never"
     world: str = "on-failure"
@@ -219,6 +221,8 @@ class SupervisionSpec:
     backoff_s: float = 0.5
     max_restarts: int = 3
     restart_window_s: float = 30.0
+    freeze_after_s: float = 1.0
+    freeze_after_misses: int = 1
 
     def policy(self, role: str) -> str:
         return getattr(self, role, "never")
@@ -563,6 +567,8 @@ def _supervision(f: _Fields) -> SupervisionSpec:
         backoff_s=f.number("backoff_s", 0.5, lo=0.0),
         max_restarts=f.integer("max_restarts", 3, lo=0, hi=1000),
         restart_window_s=f.number("restart_window_s", 30.0, lo=0.0, strict_lo=True, hi=86400.0),
+        freeze_after_s=f.number("freeze_after_s", 1.0, lo=0.0, hi=86400.0),
+        freeze_after_misses=f.integer("freeze_after_misses", 1, lo=1, hi=1_000_000),
     )
     f.done()
     return spec

@@ -8,6 +8,11 @@ published (and still is), up to ``deadline_s`` of wall time; then it integrates 
 Real time: ticks are paced to the wall clock; the world never waits and integrates each
 agent's newest command.
 
+In both, an agent that keeps missing its commands while sending nothing is taken for
+frozen (:mod:`commflock.world.responsiveness`): silent and braked like one whose token
+went, until it answers again; each change of that verdict goes out on
+``world/unresponsive`` for the orchestrator.
+
 What to publish and how to integrate are the pure steps' (:func:`commflock.world.step.publish`,
 :func:`commflock.world.step.integrate`); this loop only receives (zenoh's callbacks keep
 each agent's newest status, the statuses heard since the last publication and the tokens
@@ -23,12 +28,13 @@ import time
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import Clock, Control, MessageError, RejectCounter, Status
+from commflock.bus.messages import Clock, Control, MessageError, RejectCounter, Status, Unresponsive
 from commflock.bus.proc import become_process, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario, scenario_from_dict
 from commflock.bus.session import BusConfig, zenoh_config
 from commflock.world import step as world_step
+from commflock.world.responsiveness import FreezeRule, Responsiveness
 from commflock.world.step import STALE_TICKS, TickMessages, WorldStepState
 
 __all__ = ["main", "WorldLoop", "STALE_TICKS"]
@@ -75,6 +81,11 @@ class WorldLoop:
         self.awaited_k = -1
         self.awaited: set[int] = set()
         self.published_k = -1  # the latest tick whose senses went out
+        sup = scenario.supervision
+        self.responsive = Responsiveness(self.n, FreezeRule(sup.freeze_after_s, sup.freeze_after_misses),
+                                         time.monotonic())
+        self.back: list[int] = []  # agents taken for frozen that answered since the last verdict went out
+        self.unresponsive_key = keys.unresponsive(run)
 
     # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
     def on_status(self, sample: zenoh.Sample) -> None:
@@ -92,6 +103,8 @@ class WorldLoop:
                 self.rejected.reject(MessageError(f"future tick: status for tick {msg.k}, "
                                                   f"tick {self.published_k} is the latest published"))
                 return
+            if self.responsive.heard(msg.id, time.monotonic()):
+                self.back.append(msg.id)
             prev = self.latest.get(msg.id)
             if prev is None or msg.k >= prev.k:
                 self.latest[msg.id] = msg
@@ -110,6 +123,8 @@ class WorldLoop:
         with self.cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self.alive.add(agent_id)
+                if 0 <= agent_id < self.n and self.responsive.came_up(agent_id, time.monotonic()):
+                    self.back.append(agent_id)
             else:
                 self.alive.discard(agent_id)
                 self.awaited.discard(agent_id)  # a dead agent is not waited for
@@ -179,7 +194,7 @@ class WorldLoop:
     def publish_tick(self, *, clock: bool = True) -> None:
         """Step :func:`commflock.world.step.publish` with what was received, and publish its messages."""
         with self.cond:
-            alive = [i in self.alive for i in range(self.n)]
+            alive = self._alive()
             heard, self.heard = self.heard, []
         self.state, out = world_step.publish(self.state, alive, heard, self.timing)
         with self.cond:
@@ -199,8 +214,26 @@ class WorldLoop:
         """Step :func:`commflock.world.step.integrate` with the newest status held from each agent."""
         with self.cond:
             held = [self.latest.get(i) for i in range(self.n)]
-            now = [i in self.alive for i in range(self.n)]
+            now = self._alive()
+            verdict = self._judge(world_step.missed(self.state, held, now))
+        if verdict is not None:
+            self.publishers.put_message(self.unresponsive_key, verdict)
         self.state = world_step.integrate(self.state, held, now)
+
+    def _alive(self) -> list[bool]:
+        """Per agent: its token is present and it is not taken for frozen (under the lock)."""
+        frozen = self.responsive.frozen
+        return [i in self.alive and i not in frozen for i in range(self.n)]
+
+    def _judge(self, missed: tuple[int, ...]) -> Unresponsive | None:
+        """Count the tick's missed commands: who is newly frozen, or back (None: no change; under the lock)."""
+        expected = [i for i, up in enumerate(self.state.published_alive) if up]
+        frozen = self.responsive.judge(missed, expected, time.monotonic())
+        back, self.back = self.back, []
+        if not (frozen or back):
+            return None
+        return Unresponsive(seq=0, k=self.state.k, frozen=tuple(i for i, _ in frozen),
+                            silent_s=tuple(s for _, s in frozen), back=tuple(sorted(set(back))))
 
     def run_ticks(self) -> None:
         ticks = self.scenario.ticks

@@ -40,7 +40,7 @@ from commflock.world.physics import CMD_BRAKE, World
 from commflock.world.sensing import neighbor_lists
 
 __all__ = ["STALE_TICKS", "WorldSetup", "WorldStepState", "TickMessages", "initial_state", "publish",
-           "integrate", "step", "yielding_at"]
+           "integrate", "step", "yielding_at", "missed"]
 
 #: real time: a command more than this many ticks old means brake
 STALE_TICKS = 2
@@ -245,8 +245,7 @@ def commands(state: WorldStepState, held: Sequence[Status | None],
     misses = state.deadline_misses
     for i in range(setup.n):
         cmd = held[i]
-        fresh = cmd is not None and expected[i] and (cmd.k == k if setup.lockstep else k - cmd.k <= STALE_TICKS)
-        if fresh:
+        if _fresh(setup, k, cmd, expected[i]):
             out.append((cmd.cmd_kind, cmd.u))
             offered.append(max(0, cmd.offered_bytes))
             applied.append(cmd.seq)
@@ -257,6 +256,19 @@ def commands(state: WorldStepState, held: Sequence[Status | None],
             if expected[i] and (setup.lockstep or now[i]):
                 misses += 1
     return out, replace(state, deadline_misses=misses, offered=tuple(offered), applied=tuple(applied))
+
+
+def _fresh(setup: WorldSetup, k: int, cmd: Status | None, expected: bool) -> bool:
+    """Whether ``cmd`` is a command the world integrates at tick k (see :func:`commands`)."""
+    return cmd is not None and expected and (cmd.k == k if setup.lockstep else k - cmd.k <= STALE_TICKS)
+
+
+def missed(state: WorldStepState, held: Sequence[Status | None], alive_now: Sequence[bool]) -> tuple[int, ...]:
+    """The agents that missed their command of tick ``state.k``: expected, alive now, and
+    braked by :func:`commands` for want of a fresh command (ids, ascending)."""
+    setup, k, expected = state.setup, state.k, state.published_alive
+    return tuple(i for i in range(setup.n)
+                 if expected[i] and alive_now[i] and not _fresh(setup, k, held[i], expected[i]))
 
 
 def integrate(state: WorldStepState, held: Sequence[Status | None],
