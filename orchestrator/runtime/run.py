@@ -33,7 +33,7 @@ from typing import Any, Callable, Iterator
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import Clock, Control, Event, RejectCounter, WorldState, decode_as, encode
+from commflock.bus.messages import Clock, Control, Event, RejectCounter, Unresponsive, WorldState, decode_as, encode
 from commflock.bus.proc import run_cpus
 from commflock.bus.scenario import FAULT_ACTIONS
 from commflock.bus.scenario import Scenario
@@ -310,6 +310,7 @@ class Run:
                                                                         history=True))
             stack.enter_context(session.declare_subscriber(keys.clock(run), self._on_clock))
             stack.enter_context(session.declare_subscriber(keys.world_state(run), self._on_state))
+            stack.enter_context(session.declare_subscriber(keys.unresponsive(run), self._on_unresponsive))
             stack.enter_context(session.declare_subscriber(keys.control(run), self._on_control))
             control = stack.enter_context(session.declare_publisher(keys.control(run), congestion_control=BLOCK))
             self.supervisor.resume = lambda k, dead: control.put(encode(Control(
@@ -327,6 +328,14 @@ class Run:
             return
         self.supervisor.events.k = msg.k
         self.supervisor.on_clock(msg.k)
+
+    def _on_unresponsive(self, sample: zenoh.Sample) -> None:
+        try:
+            msg = decode_as(sample.payload.to_bytes(), Unresponsive)
+        except Exception as exc:  # counted, never raised on zenoh's thread
+            self.rejected.reject(exc)
+            return
+        self.supervisor.world_verdict([f"agent/{i}" for i in msg.frozen], [f"agent/{i}" for i in msg.back])
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         self.last_state_payload = sample.payload.to_bytes()  # decoded only if the world dies

@@ -8,8 +8,12 @@ acts when something came in or a deadline fell due:
 
 - the fault plan when the clock reaches each fault's tick, and live fault commands sent
   with ``commflock kill|freeze|thaw|restart RUN TARGET``;
-- every vanished token becomes an ``exit`` (status 0) or ``death`` event with its
-  detection delay, once the process's exit code is known or its grace is over;
+- every vanished token, and every agent the world takes for frozen (it kept missing its
+  deadlines: ``world/unresponsive``), becomes an ``exit`` (status 0) or ``death`` event
+  with its detection delay and what found it (``detected_by``: ``lease`` for the token,
+  ``deadline`` for the world's verdict), once the process's exit code is known or its
+  grace is over; a process that exited is timed from its exit (a pidfd's), a planned
+  fault from its signal;
 - processes are restarted by their role's policy after the back-off;
 - the memory of the run's processes is sampled once a second.
 
@@ -68,12 +72,14 @@ class FaultRecord:
     wall: float
     pid: int | None = None
     detected_after_s: float | None = None
+    detected_by: str | None = None
     back_after_s: float | None = None
 
     def as_detail(self) -> dict[str, Any]:
         return {
             "at_s": self.at_s, "tick": self.tick, "action": self.action, "pid": self.pid,
-            "detected_after_s": self.detected_after_s, "back_after_s": self.back_after_s,
+            "detected_after_s": self.detected_after_s, "detected_by": self.detected_by,
+            "back_after_s": self.back_after_s,
         }
 
 
@@ -100,11 +106,13 @@ def describe_exit(exitcode: int | None) -> str:
 
 @dataclass
 class _Vanished:
-    """A process whose token went: when, until when it may still exit, which instance."""
+    """A process whose token went (or that the world took for frozen): when, until when it
+    may still exit, which instance, and what found it (``lease`` or ``deadline``)."""
 
     when: float
     grace_ends: float
     process: Any
+    by: str = "lease"
 
 
 @dataclass(eq=False)
@@ -112,7 +120,7 @@ class Supervisor:
     """The supervision state of one run (see module docstring).
 
     Inputs, callable from any thread: :meth:`on_token` / :meth:`token_changed`,
-    :meth:`on_clock`, :meth:`on_exit`, :meth:`request_fault`, :meth:`request_stop`,
+    :meth:`world_verdict`, :meth:`on_clock`, :meth:`on_exit`, :meth:`request_fault`, :meth:`request_stop`,
     :meth:`fail`. The orchestrator's thread calls :meth:`wait_present` while launching
     (``launching`` true: any exit is a failure), then :meth:`step` until :meth:`finished`,
     then :meth:`settle` as it stops.
@@ -136,8 +144,10 @@ class Supervisor:
     peak_memory_mb: float = 0.0
     pss_mb: float | None = None
     cond: threading.Condition = field(default_factory=threading.Condition)
-    _present: dict[str, bool] = field(default_factory=dict)
-    _changes: list[tuple[str, bool, float]] = field(default_factory=list)  # (name, present, when)
+    _present: dict[str, bool] = field(default_factory=dict)  # token present and not taken for frozen
+    _token: dict[str, bool] = field(default_factory=dict)
+    _silenced: set[str] = field(default_factory=set)  # agents the world takes for frozen
+    _changes: list[tuple[str, bool, float, str]] = field(default_factory=list)  # (name, present, when, by)
     _live: list[tuple[str, str]] = field(default_factory=list)
     _exited: bool = False  # a child exited since the last step
     _next_memory: float = 0.0
@@ -157,9 +167,31 @@ class Supervisor:
     def token_changed(self, name: str, present: bool) -> None:
         """The token of ``name`` (``agent/3``) appeared (``present``) or vanished, now."""
         with self.cond:
-            self._present[name] = present
-            self._changes.append((name, present, time.monotonic()))
-            self.cond.notify_all()
+            self._token[name] = present
+            if present:
+                self._silenced.discard(name)  # a token that comes is a live instance
+            self._update(name, "lease")
+
+    def world_verdict(self, frozen: list[str], back: list[str]) -> None:
+        """The world took the agents ``frozen`` (``agent/3``) for frozen, and those ``back``
+        answered again, now (``world/unresponsive``)."""
+        with self.cond:
+            for name in frozen:
+                self._silenced.add(name)
+                self._update(name, "deadline")
+            for name in back:
+                self._silenced.discard(name)
+                self._update(name, "deadline")
+
+    def _update(self, name: str, by: str) -> None:
+        """Note a change of ``name``'s presence, if any (under the lock): a death found by
+        its lease and by the world's deadline counts once."""
+        present = self._token.get(name, False) and name not in self._silenced
+        if name in self._present and self._present[name] == present:
+            return
+        self._present[name] = present
+        self._changes.append((name, present, time.monotonic(), by))
+        self.cond.notify_all()
 
     def on_clock(self, k: int) -> None:
         """The world's clock reached tick ``k``; wakes the supervisor only if a fault is due."""
@@ -343,13 +375,13 @@ class Supervisor:
         their faults: a restarted process's death is told before its return."""
         with self.cond:
             changes, self._changes = self._changes, []
-        for name, present, when in changes:
+        for name, present, when, by in changes:
             if not present:
                 child = self.launcher.children.get(name)
                 self._vanished[name] = _Vanished(when, time.monotonic() + EXIT_GRACE_S,
-                                                 child.process if child is not None else None)
+                                                 child.process if child is not None else None, by)
         self._settle_vanished(time.monotonic())
-        for name, present, when in changes:
+        for name, present, when, _ in changes:
             if present:
                 self._appeared(name, when)
 
@@ -372,13 +404,17 @@ class Supervisor:
             if exitcode is None and process is not None and now < gone.grace_ends and not (frozen or certain):
                 continue  # still exiting, perhaps
             del self._vanished[name]
-            detail: dict[str, Any] = {"at_s": gone.when - self.t_start}
+            detail: dict[str, Any] = {"at_s": gone.when - self.t_start, "detected_by": gone.by}
             if exitcode is not None:
                 detail["exitcode"] = exitcode
             if record is not None and record.detected_after_s is None:
                 record.detected_after_s = gone.when - record.wall
+                record.detected_by = gone.by
                 detail["detected_after_s"] = record.detected_after_s
                 detail["fault"] = record.action
+            elif record is None and exitcode is not None and getattr(process, "exited_at", None) is not None:
+                # killed from outside (or crashed): timed from its exit, as a planned kill from its signal
+                detail["detected_after_s"] = gone.when - process.exited_at
             normal = exitcode == 0
             self.events.put("exit" if normal else "death", name, **detail)
             child = self.launcher.children.get(name)
