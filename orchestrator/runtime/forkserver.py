@@ -31,9 +31,12 @@ import struct
 import subprocess
 import sys
 import threading
+import time
 import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable, NoReturn
+
+from commflock.orchestrator.runtime.exit_watch import shared_watch
 
 __all__ = ["PRELOAD", "SINGLE_THREADED_BLAS", "ChildProcess", "ForkServer", "ForkServerGone", "Spawn",
            "shared_server", "main"]
@@ -92,15 +95,19 @@ class ChildProcess:
     """A child of the fork server as the orchestrator sees it: pid, exit, exit code.
 
     ``exitcode`` follows :mod:`multiprocessing`: None while running, the status it
-    exited with, or ``-N`` for death by signal N. ``on_exit`` is called on the server's
-    reader thread as soon as the exit is known.
+    exited with, or ``-N`` for death by signal N. ``exited_at`` is when it exited [s,
+    ``time.monotonic()``]: from its pidfd (:mod:`commflock.orchestrator.runtime.exit_watch`),
+    or when the exit was relayed if that came first. ``on_exit`` is called on the server's
+    reader thread as soon as the exit code is known.
     """
 
     def __init__(self, on_exit: Callable[["ChildProcess"], None] | None = None) -> None:
         self.on_exit = on_exit
         self._pid: int | None = None
         self.exitcode: int | None = None
+        self.exited_at: float | None = None
         self.problem: str | None = None
+        self._stamp_lock = threading.Lock()
         self._started = threading.Event()
         self._exited = threading.Event()
 
@@ -123,7 +130,14 @@ class ChildProcess:
         if pid is None:
             self._set_exited(None)
 
+    def _stamp_exit(self, when: float) -> None:
+        """The first evidence of the exit wins (the pidfd's, or the relay's)."""
+        with self._stamp_lock:
+            if self.exited_at is None:
+                self.exited_at = when
+
     def _set_exited(self, exitcode: int | None) -> None:
+        self._stamp_exit(time.monotonic())
         self.exitcode = exitcode
         self._started.set()
         self._exited.set()
@@ -209,6 +223,7 @@ class ForkServer:
                 else:
                     child = self._running.pop(a)
             if kind == _STARTED:
+                shared_watch().watch(b, child._stamp_exit)
                 child._set_started(b)
             elif kind == _FAILED:
                 child._set_started(None, f"fork failed: {os.strerror(b)}")
