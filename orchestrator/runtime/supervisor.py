@@ -335,8 +335,11 @@ class Supervisor:
                 self.restarts_due.pop(fault.target, None)
                 self._wait_token(fault.target, True, deadline)
         self._take_changes()
+        # the agents these faults killed; a thawed agent the world took for frozen is back
+        # when the world hears from it, which the world sees before we do
         dead = {int(f.target.split("/")[1]) for f in due
-                if f.target.startswith("agent/") and not self.present(f.target)}
+                if f.target.startswith("agent/") and f.action in ("kill", "term", "restart")
+                and not self.present(f.target)}
         self.resume(k, dead)
 
     def _wait_token(self, name: str, present: bool, deadline: float) -> None:
@@ -412,8 +415,9 @@ class Supervisor:
                 record.detected_by = gone.by
                 detail["detected_after_s"] = record.detected_after_s
                 detail["fault"] = record.action
-            elif record is None and exitcode is not None and getattr(process, "exited_at", None) is not None:
-                # killed from outside (or crashed): timed from its exit, as a planned kill from its signal
+            elif record is None and exitcode is not None and exitcode < 0 and process.exited_at is not None:
+                # killed by a signal from outside: timed from its exit, as a planned kill from its
+                # signal (a process exiting by itself undeclares its token first)
                 detail["detected_after_s"] = gone.when - process.exited_at
             normal = exitcode == 0
             self.events.put("exit" if normal else "death", name, **detail)

@@ -41,7 +41,9 @@ def test_fault_plan(tmp_path):
     assert faults[("agent/1", "kill")]["detected_after_s"] < 1.0
     assert faults[("world/0", "kill")]["detected_after_s"] < 1.0
     assert faults[("world/0", "kill")]["back_after_s"] is not None
-    # A frozen agent is only noticed after its session's lease (1 s), then comes back on thaw.
+    # A frozen agent is found by its missed deadline (deadline_s = 1 s here, well within its
+    # session's lease), then comes back on thaw.
+    assert faults[("agent/2", "freeze")]["detected_by"] == "deadline"
     assert faults[("agent/2", "freeze")]["detected_after_s"] < 1.5
     assert faults[("agent/2", "freeze")]["back_after_s"] is not None
     assert faults[("agent/1", "restart")]["back_after_s"] is not None

@@ -77,6 +77,6 @@ def test_a_crash_is_a_death_with_its_exit_code():
         supervisor.token_changed("world/0", False)
         supervisor.step(timeout_s=0.0)
         assert events.put_events == [("death", "world/0", {"at_s": events.put_events[0][2]["at_s"],
-                                                             "exitcode": 3})]
+                                                             "detected_by": "lease", "exitcode": 3})]
     finally:
         launcher.stop_all(timeout_s=2.0)
