@@ -9,7 +9,12 @@ then forks every child from there, so a child starts with the stack already load
 Both ends of its socket live here. The orchestrator side, :class:`ForkServer`, sends a
 request per child (a ``"module:function"`` target, its pickled arguments, a process
 title) and gets back, in order on the same stream, the child's pid and later its exit
-code: the server is the children's parent, reaps them and relays what ``waitpid`` said.
+code: the server is the children's parent, reaps them and relays what ``waitpid`` said,
+and when it said it. The server is idle but for that, so it wakes at once on SIGCHLD and
+its stamp is the exit's moment (to a fraction of a millisecond), even while the
+orchestrator's threads are busy: a process killed from outside (``kill -9``) has its
+death timed from its exit, as a planned kill is from its signal. (CLOCK_MONOTONIC, which
+``time.monotonic`` reads, is one clock for every process of the machine.)
 Each child asks the kernel to kill it when the server dies, and the server exits when
 its socket reaches end-of-file, which the kernel brings about as soon as the
 orchestrator dies, however it dies: no child outlives its orchestrator. (The server does
@@ -35,8 +40,6 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable, NoReturn
-
-from commflock.orchestrator.runtime.exit_watch import shared_watch
 
 __all__ = ["PRELOAD", "SINGLE_THREADED_BLAS", "ChildProcess", "ForkServer", "ForkServerGone", "Spawn",
            "shared_server", "main"]
@@ -72,9 +75,10 @@ SINGLE_THREADED_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MK
 # Orchestrator to server: a header (request id, length of what follows) and the request,
 # pickled; request 0 is the hello (sys.path and the preload list).
 _REQUEST = struct.Struct("!II")
-# Server to orchestrator: (kind, a, b), fixed size.
-_REPLY = struct.Struct("!Bii")
-_STARTED, _FAILED, _EXITED = 1, 2, 3  # (request id, pid), (request id, errno), (pid, exit code)
+# Server to orchestrator: (kind, a, b, when), fixed size; ``when`` is an exit's
+# time.monotonic_ns(), 0 for the others.
+_REPLY = struct.Struct("!Biiq")
+_STARTED, _FAILED, _EXITED = 1, 2, 3  # (request id, pid), (request id, errno), (pid, exit code, when)
 
 
 @dataclass(frozen=True)
@@ -95,10 +99,9 @@ class ChildProcess:
     """A child of the fork server as the orchestrator sees it: pid, exit, exit code.
 
     ``exitcode`` follows :mod:`multiprocessing`: None while running, the status it
-    exited with, or ``-N`` for death by signal N. ``exited_at`` is when it exited [s,
-    ``time.monotonic()``]: from its pidfd (:mod:`commflock.orchestrator.runtime.exit_watch`),
-    or when the exit was relayed if that came first. ``on_exit`` is called on the server's
-    reader thread as soon as the exit code is known.
+    exited with, or ``-N`` for death by signal N; ``exited_at`` when it exited [s,
+    ``time.monotonic()``], as the server reaped it (None if it never ran). ``on_exit`` is
+    called on the server's reader thread as soon as the exit is known.
     """
 
     def __init__(self, on_exit: Callable[["ChildProcess"], None] | None = None) -> None:
@@ -107,7 +110,6 @@ class ChildProcess:
         self.exitcode: int | None = None
         self.exited_at: float | None = None
         self.problem: str | None = None
-        self._stamp_lock = threading.Lock()
         self._started = threading.Event()
         self._exited = threading.Event()
 
@@ -130,15 +132,9 @@ class ChildProcess:
         if pid is None:
             self._set_exited(None)
 
-    def _stamp_exit(self, when: float) -> None:
-        """The first evidence of the exit wins (the pidfd's, or the relay's)."""
-        with self._stamp_lock:
-            if self.exited_at is None:
-                self.exited_at = when
-
-    def _set_exited(self, exitcode: int | None) -> None:
-        self._stamp_exit(time.monotonic())
+    def _set_exited(self, exitcode: int | None, exited_at: float | None = None) -> None:
         self.exitcode = exitcode
+        self.exited_at = exited_at
         self._started.set()
         self._exited.set()
         if self.on_exit is not None:
@@ -213,7 +209,7 @@ class ForkServer:
             frame = reader.read(_REPLY.size)
             if len(frame) < _REPLY.size:
                 break
-            kind, a, b = _REPLY.unpack(frame)
+            kind, a, b, when_ns = _REPLY.unpack(frame)
             with self._lock:
                 if kind == _STARTED:
                     child = self._waiting.pop(a)
@@ -223,12 +219,11 @@ class ForkServer:
                 else:
                     child = self._running.pop(a)
             if kind == _STARTED:
-                shared_watch().watch(b, child._stamp_exit)
                 child._set_started(b)
             elif kind == _FAILED:
                 child._set_started(None, f"fork failed: {os.strerror(b)}")
             else:
-                child._set_exited(b)
+                child._set_exited(b, when_ns / 1e9)
         with self._lock:
             self.closed.set()
             left = [*self._waiting.values(), *self._running.values()]
@@ -236,7 +231,7 @@ class ForkServer:
             self._running.clear()
         for child in left:  # each was killed with the server (PR_SET_PDEATHSIG)
             if child._started.is_set():
-                child._set_exited(-signal.SIGKILL)
+                child._set_exited(-signal.SIGKILL, time.monotonic())
             else:
                 child._set_started(None, "the fork server exited")
 
@@ -297,7 +292,7 @@ def _serve(sock: socket.socket, frames: "_Frames") -> None:
             try:
                 pid = os.fork()
             except OSError as exc:
-                sock.sendall(_REPLY.pack(_FAILED, request, exc.errno or 0))
+                sock.sendall(_REPLY.pack(_FAILED, request, exc.errno or 0, 0))
                 continue
             if pid == 0:
                 selector.close()
@@ -305,7 +300,7 @@ def _serve(sock: socket.socket, frames: "_Frames") -> None:
                     os.close(fd)
                 sock.close()
                 _child(blob, me)
-            sock.sendall(_REPLY.pack(_STARTED, request, pid))
+            sock.sendall(_REPLY.pack(_STARTED, request, pid, 0))
         pending = []
         for key, _ in selector.select():
             if key.fileobj is sock:
@@ -331,7 +326,7 @@ def _reap(sock: socket.socket) -> None:
             return
         if pid == 0:
             return
-        sock.sendall(_REPLY.pack(_EXITED, pid, os.waitstatus_to_exitcode(status)))
+        sock.sendall(_REPLY.pack(_EXITED, pid, os.waitstatus_to_exitcode(status), time.monotonic_ns()))
 
 
 def _child(blob: bytes, server: int) -> NoReturn:

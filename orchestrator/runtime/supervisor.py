@@ -12,8 +12,8 @@ acts when something came in or a deadline fell due:
   deadlines: ``world/unresponsive``), becomes an ``exit`` (status 0) or ``death`` event
   with its detection delay and what found it (``detected_by``: ``lease`` for the token,
   ``deadline`` for the world's verdict), once the process's exit code is known or its
-  grace is over; a process that exited is timed from its exit (a pidfd's), a planned
-  fault from its signal;
+  grace is over; a planned fault is timed from its signal, a process killed from outside
+  from its exit (as the fork server reaped it);
 - processes are restarted by their role's policy after the back-off;
 - the memory of the run's processes is sampled once a second.
 
@@ -416,9 +416,11 @@ class Supervisor:
                 detail["detected_after_s"] = record.detected_after_s
                 detail["fault"] = record.action
             elif record is None and exitcode is not None and exitcode < 0 and process.exited_at is not None:
-                # killed by a signal from outside: timed from its exit, as a planned kill from its
-                # signal (a process exiting by itself undeclares its token first)
-                detail["detected_after_s"] = gone.when - process.exited_at
+                # Killed by a signal from outside: timed from its exit, as a planned kill is from
+                # its signal (a process exiting by itself undeclares its token first). The kernel
+                # closes a dying process's sockets a moment before it reports the exit, so the
+                # token can go first: then it was found at its exit (0).
+                detail["detected_after_s"] = max(0.0, gone.when - process.exited_at)
             normal = exitcode == 0
             self.events.put("exit" if normal else "death", name, **detail)
             child = self.launcher.children.get(name)

@@ -48,8 +48,8 @@ def test_outside_kill_minus_nine_is_detected(tmp_path):
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     deaths = summary["unplanned_deaths"]
     assert [d["target"] for d in deaths] == ["agent/2"]
-    # timed from the process's exit (its pidfd), as a planned kill is from its signal
-    assert math.isfinite(deaths[0]["detected_after_s"]) and deaths[0]["detected_after_s"] > 0
+    # timed from the process's exit (as its parent reaped it), as a planned kill is from its signal
+    assert math.isfinite(deaths[0]["detected_after_s"]) and 0.0 <= deaths[0]["detected_after_s"] < 1.0
     assert deaths[0]["detected_by"] == "lease" and deaths[0]["exitcode"] == -signal.SIGKILL
     assert summary["agents"]["alive_at_end"] == 3 and summary["ticks"] == 80
     assert processes_of_run(run_name) == []
