@@ -126,7 +126,7 @@ class Sense(Message, tag="sense", kw_only=True):
         "of the bodies within r_max, whether each is yielding (its yield notice of an "
         "earlier tick covers this one), their headings [rad] (a car's extent is seen) and "
         "whether each is silent: its robot's liveliness token was gone when the tick was "
-        "published (dead, or frozen past the lease), so its body will not move; a dynamic "
+        "published (dead, or frozen: past its lease or its deadlines), so its body will not move; a dynamic "
         "car's own wheel speed [m/s] (odometry: the ground's drift is not in it)"
     )
     k: int

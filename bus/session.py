@@ -1,12 +1,13 @@
 """Zenoh session setup shared by every process.
 
 Loopback by default, multicast scouting off, shared-memory transport off (a SIGKILLed
-publisher leaks its shared-memory segment in the router), and a short lease so that a
-frozen process is noticed in about a second (the lease is how long a silent session is
-kept alive; the default 10 s would hide a SIGSTOPped agent for 10 s).
-``$COMMFLOCK_LEASE_MS`` sets it for every process of a run: on a machine shared with
-other work, where a process can be starved of CPU for a second, a longer lease keeps a
-starved robot from being taken for a frozen one (see docs/architecture.md).
+publisher leaks its shared-memory segment in the router), and a lease of 5 s (how long a
+silent session is kept alive). The lease need not be short: a frozen agent is found in
+about a second by its missed deadlines (:mod:`commflock.world.responsiveness`), and a
+killed process's sockets close at once. It must be long enough that a process starved of
+CPU on a loaded machine is not dropped, which 0.8 s was not (a live agent counted dead
+while two busy loops held both cores); a frozen world, radio or recorder is found by the
+lease alone. ``$COMMFLOCK_LEASE_MS`` sets it for every process of a run.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ __all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK", "LOW_
            "low_latency"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
-DEFAULT_LEASE_MS = 800
+DEFAULT_LEASE_MS = 5000
 LEASE_ENV = "COMMFLOCK_LEASE_MS"
 
 

@@ -82,8 +82,7 @@ class WorldLoop:
         self.awaited: set[int] = set()
         self.published_k = -1  # the latest tick whose senses went out
         sup = scenario.supervision
-        self.responsive = Responsiveness(self.n, FreezeRule(sup.freeze_after_s, sup.freeze_after_misses),
-                                         time.monotonic())
+        self.responsive = Responsiveness(self.n, FreezeRule(sup.freeze_after_s, sup.freeze_after_misses))
         self.back: list[int] = []  # agents taken for frozen that answered since the last verdict went out
         self.unresponsive_key = keys.unresponsive(run)
 
@@ -196,6 +195,7 @@ class WorldLoop:
         with self.cond:
             alive = self._alive()
             heard, self.heard = self.heard, []
+            self.responsive.asked([i for i, up in enumerate(alive) if up], time.monotonic())
         self.state, out = world_step.publish(self.state, alive, heard, self.timing)
         with self.cond:
             self.published_k = out.state.k  # before the senses go out: replies to them follow

@@ -2,7 +2,8 @@
 
 The world waits each tick for every alive agent's command, up to the scenario's
 ``deadline_s``. An agent that missed its deadline ``freeze_after_misses`` ticks in a row
-and sent nothing at all for ``freeze_after_s`` of wall time is taken for frozen (a
+and sent nothing at all for ``freeze_after_s`` of wall time since it was first asked (the
+first tick it was expected in after its last status) is taken for frozen (a
 SIGSTOPped process, a hung interpreter): the world then treats it as it treats an agent
 whose liveliness token went, silent in every sense and braked, and stops waiting for it.
 An agent that is merely slow still answers, late, and every status heard restarts its
@@ -48,14 +49,16 @@ class Responsiveness:
         Number of agents.
     rule : FreezeRule
         When a silent agent is taken for frozen.
-    now : float
-        The wall time [s] silence counts from, until an agent is heard or its token comes.
 
     Examples
     --------
-    >>> r = Responsiveness(2, FreezeRule(after_s=1.0, after_misses=1), now=0.0)
+    >>> r = Responsiveness(2, FreezeRule(after_s=1.0, after_misses=1))
+    >>> r.asked({0, 1}, now=0.0)  # tick 0 goes out
+    >>> r.heard(0, now=0.1)
+    False
     >>> r.judge(missed={1}, expected={0, 1}, now=0.5)  # silent for 0.5 s only
     []
+    >>> r.asked({0, 1}, now=0.5)  # tick 1
     >>> r.judge(missed={1}, expected={0, 1}, now=1.2)
     [(1, 1.2)]
     >>> r.frozen
@@ -64,15 +67,21 @@ class Responsiveness:
     True
     """
 
-    def __init__(self, n: int, rule: FreezeRule, now: float) -> None:
+    def __init__(self, n: int, rule: FreezeRule) -> None:
         self.rule = rule
-        self.last_heard = [now] * n
+        self.owing_since: list[float | None] = [None] * n  # asked, and silent since [s]
         self.misses = [0] * n
         self.frozen: set[int] = set()
 
+    def asked(self, expected: Iterable[int], now: float) -> None:
+        """A tick went out at ``now`` [s] awaiting the commands of ``expected``."""
+        for i in expected:
+            if self.owing_since[i] is None:
+                self.owing_since[i] = now
+
     def heard(self, agent_id: int, now: float) -> bool:
         """A status came from ``agent_id`` at ``now`` [s]; True if it was frozen (it is back)."""
-        self.last_heard[agent_id] = now
+        self.owing_since[agent_id] = None
         self.misses[agent_id] = 0
         return self._thaw(agent_id)
 
@@ -80,11 +89,9 @@ class Responsiveness:
         """The agent's liveliness token appeared at ``now`` [s]; True if it was frozen.
 
         A token that comes is a new instance or a session that reconnected: either lives,
-        and its silence counts from now.
+        and it owes nothing until the next tick asks it.
         """
-        self.last_heard[agent_id] = now
-        self.misses[agent_id] = 0
-        return self._thaw(agent_id)
+        return self.heard(agent_id, now)
 
     def judge(self, missed: Iterable[int], expected: Iterable[int], now: float) -> list[tuple[int, float]]:
         """Count one tick's deadlines and return the agents newly taken for frozen.
@@ -108,7 +115,8 @@ class Responsiveness:
         out = []
         for i in range(len(self.misses)):
             self.misses[i] = self.misses[i] + 1 if i in missed and i in expected else 0
-            silent_s = now - self.last_heard[i]
+            since = self.owing_since[i]
+            silent_s = 0.0 if since is None else now - since
             if (self.misses[i] >= self.rule.after_misses and silent_s >= self.rule.after_s
                     and i not in self.frozen):
                 self.frozen.add(i)
