@@ -11,7 +11,10 @@ unplanned, and the agents alive at the end are those expected. Prints one line p
 and the count that passed.
 
     python bench/under_load.py --runs 10
-    COMMFLOCK_LEASE_MS=800 python bench/under_load.py --runs 10 --scenario fault-plan
+    COMMFLOCK_LEASE_MS=800 python bench/under_load.py --runs 3 --scenario fault-plan --hogs 0 --deadline 2
+
+``--deadline`` sets the fault plan's ``deadline_s`` [s] (1 s as the test has it): a frozen
+agent is found after about ``max(deadline_s, freeze_after_s)``, or by its lease if sooner.
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 from commflock.bus.scenario import Scenario, parse_scenario
 from commflock.orchestrator.runtime.run import RunOptions, run_scenario
@@ -53,8 +57,7 @@ def fault_plan_scenario() -> Scenario:
     }, source="bench:fault-plan")
 
 
-@dataclass(frozen=True)
-class Case:
+class Case(NamedTuple):
     """A scenario and the agents alive at its end when every fault went as planned."""
 
     name: str
@@ -62,10 +65,11 @@ class Case:
     alive_at_end: int
 
 
-def cases(which: str) -> list[Case]:
+def cases(which: str, deadline_s: float | None = None) -> list[Case]:
     out = []
     if which in ("fault-plan", "both"):
-        out.append(Case("fault-plan", fault_plan_scenario(), 6))
+        plan = fault_plan_scenario()
+        out.append(Case("fault-plan", plan if deadline_s is None else replace(plan, deadline_s=deadline_s), 6))
     if which in ("faults", "both"):
         out.append(Case("faults", resolve_scenario("faults"), 14))
     return out
@@ -109,8 +113,9 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--hogs", type=int, default=os.cpu_count() or 2, help="busy loops (default: one per core)")
     parser.add_argument("--scenario", choices=("fault-plan", "faults", "both"), default="both")
+    parser.add_argument("--deadline", type=float, default=None, help="the fault plan's deadline_s [s]")
     args = parser.parse_args()
-    chosen = cases(args.scenario)
+    chosen = cases(args.scenario, args.deadline)
     lease = os.environ.get("COMMFLOCK_LEASE_MS", "default")
     print(f"{args.hogs} busy loops, {args.runs} runs of {', '.join(c.name for c in chosen)}, lease {lease}",
           flush=True)

@@ -2,6 +2,7 @@
 measures nothing)."""
 
 import importlib.util
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -21,3 +22,14 @@ def _bench(name: str):
 def test_scale_open_field_parses(behavior, radio):
     scenario = _bench("scale").open_field(9, behavior, 3.0, 1, radio=radio)
     assert scenario.agent_count == 9 and scenario.groups[0].behavior == behavior
+
+
+def test_the_under_load_bench_runs_the_fault_tests_scenario(monkeypatch):
+    tests = Path(__file__).resolve().parents[1]
+    monkeypatch.syspath_prepend(str(tests))
+    path = tests / "integration" / "test_faults_integration.py"
+    spec = importlib.util.spec_from_file_location("faults_integration", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    bench = _bench("under_load").fault_plan_scenario()
+    assert replace(bench, source="") == replace(module._scenario(), source="")
