@@ -48,6 +48,7 @@ __all__ = [
     "Resume",
     "FaultRequest",
     "ProcessStats",
+    "Unresponsive",
     "MESSAGE_TYPES",
     "RETIRED_TYPES",
     "RetiredMessage",
@@ -135,7 +136,7 @@ class Sense(Message, tag="sense", kw_only=True):
         "of the bodies within r_max, whether each is yielding (the yield_until of its "
         "status of an earlier tick covers this one), their headings [rad] (a car's extent is seen) and "
         "whether each is silent: its robot's liveliness token was gone when the tick was "
-        "published (dead, or frozen past the lease), so its body will not move; a dynamic "
+        "published (dead, or frozen: past its lease or its deadlines), so its body will not move; a dynamic "
         "car's own wheel speed [m/s] (odometry: the ground's drift is not in it)"
     )
     k: int
@@ -284,8 +285,27 @@ class ProcessStats(Message, tag="process_stats", kw_only=True):
     cpu_ticking_s: Real = 0.0
 
 
+class Unresponsive(Message, tag="unresponsive", kw_only=True):
+    """The world's verdict on agents that stopped answering, sent when it changes.
+
+    An agent that missed its command's deadline ``[supervision] freeze_after_misses``
+    ticks in a row, having sent nothing for ``freeze_after_s`` of wall time, is taken for
+    frozen: silent and braked, as if its token had gone, until it answers again.
+    """
+
+    DOC: ClassVar[str] = (
+        "tick k; the agents taken for frozen at it (they missed their deadlines freeze_after_misses ticks "
+        "in a row, sending nothing) and how long each had been silent [s, wall time]; the agents taken "
+        "for frozen earlier that answered again (back)"
+    )
+    k: int
+    frozen: tuple[int, ...] = ()
+    silent_s: tuple[Real, ...] = ()
+    back: tuple[int, ...] = ()
+
+
 _ALL = (Clock, WorldState, Sense, Link, Status, Event, FormationHeading, BaseReceived,
-        Stop, StopRecorder, Resume, FaultRequest, ProcessStats)
+        Stop, StopRecorder, Resume, FaultRequest, ProcessStats, Unresponsive)
 for _cls in _ALL:  # the tag and the version default, as plain class attributes
     _cls.TYPE = _cls.__struct_config__.tag
     _cls.VERSION = next(f.default for f in msgspec.structs.fields(_cls) if f.name == "_v")

@@ -210,7 +210,10 @@ RESTART_POLICIES = ("never", "on-failure")
 class SupervisionSpec:
     """Restart policy per role (``never`` or ``on-failure``), the back-off [s], the
     restart limit (a process restarted ``max_restarts`` times within ``restart_window_s``
-    [s] that dies again ends the run) and the launch's stall limit [s]."""
+    [s] that dies again ends the run) and the launch's stall limit [s]. An agent is taken
+    for frozen when it has missed its deadline ``freeze_after_misses`` ticks in a row and
+    sent nothing for ``freeze_after_s`` [s] of wall time (or when its session's lease runs
+    out, whichever comes first)."""
 
     agent: str = "never"
     world: str = "on-failure"
@@ -221,6 +224,8 @@ class SupervisionSpec:
     restart_window_s: float = 30.0
     #: a launch whose local agents are not all up this long [s] after the last came up ends the run
     launch_stall_s: float = 30.0
+    freeze_after_s: float = 1.0
+    freeze_after_misses: int = 1
 
     def policy(self, role: str) -> str:
         return getattr(self, role, "never")
@@ -566,6 +571,8 @@ def _supervision(f: _Fields) -> SupervisionSpec:
         max_restarts=f.integer("max_restarts", 3, lo=0, hi=1000),
         restart_window_s=f.number("restart_window_s", 30.0, lo=0.0, strict_lo=True, hi=86400.0),
         launch_stall_s=f.number("launch_stall_s", 30.0, lo=0.0, strict_lo=True, hi=86400.0),
+        freeze_after_s=f.number("freeze_after_s", 1.0, lo=0.0, hi=86400.0),
+        freeze_after_misses=f.integer("freeze_after_misses", 1, lo=1, hi=1_000_000),
     )
     f.done()
     return spec

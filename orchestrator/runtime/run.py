@@ -33,8 +33,8 @@ from typing import Any, Callable, Iterator
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import (Clock, Event, FaultRequest, RejectCounter, Resume, Stop, StopRecorder, WorldState,
-                                    decode_as)
+from commflock.bus.messages import (Clock, Event, FaultRequest, RejectCounter, Resume, Stop, StopRecorder, Unresponsive,
+                                    WorldState, decode_as)
 from commflock.bus.proc import run_cpus
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario
@@ -324,6 +324,7 @@ class Run:
             stack.enter_context(session.declare_subscriber(keys.clock(run), self._on_clock))
             stack.enter_context(session.declare_subscriber(keys.world_state(run), self._on_state))
             stack.enter_context(session.declare_subscriber(keys.operator_fault(run), self._on_fault_request))
+            stack.enter_context(session.declare_subscriber(keys.unresponsive(run), self._on_unresponsive))
             self.supervisor.resume = lambda k, dead: publishers.put(keys.control_resume(run), Resume, k=k,
                                                                     dead=tuple(sorted(dead)))
             self.listen = listen
@@ -339,6 +340,14 @@ class Run:
             return
         self.supervisor.events.k = msg.k
         self.supervisor.on_clock(msg.k)
+
+    def _on_unresponsive(self, sample: zenoh.Sample) -> None:
+        try:
+            msg = decode_as(sample.payload.to_bytes(), Unresponsive)
+        except Exception as exc:  # counted, never raised on zenoh's thread
+            self.rejected.reject(exc)
+            return
+        self.supervisor.world_verdict([f"agent/{i}" for i in msg.frozen], [f"agent/{i}" for i in msg.back])
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         self.last_state_payload = sample.payload.to_bytes()  # decoded only if the world dies

@@ -11,6 +11,7 @@ from commflock.bus.messages import (
     MESSAGE_TYPES, RETIRED_TYPES, BaseReceived, Clock, Event, FaultRequest, FormationHeading, Link, ProcessStats,
     RejectCounter, Resume, RetiredMessage, Sense, Status, Stop, StopRecorder, WorldState, decode, decode_as, encode,
 )
+from commflock.bus.messages import Unresponsive
 
 EXAMPLES = [
     Clock(seq=1, k=3, t=0.3, dt=0.1),
@@ -36,6 +37,7 @@ EXAMPLES = [
     FaultRequest(seq=0, action="freeze", target="agent/12"),
     FaultRequest(seq=2, action="restart", target="world/0"),
     ProcessStats(seq=0, role="agent", ident="3", rejected=2, by_reason={"sense": 2.0}),
+    Unresponsive(seq=0, k=12, frozen=(2,), silent_s=(1.05,), back=(4,)),
 ]
 
 
