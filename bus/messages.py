@@ -252,13 +252,16 @@ class Resume(Message, tag="resume", kw_only=True):
     """Orchestrator -> world: the faults of lock-step tick ``k`` are applied, go on.
 
     ``dead`` lists the agents the orchestrator saw die at the barrier, so the world stops
-    waiting for them at this very tick (``commflock.world.process.WorldLoop.wait_at_barrier``).
+    waiting for them at this very tick, and ``back`` those it restarted there, whose tokens
+    the world waits to see (``commflock.world.process.WorldLoop.wait_at_barrier``).
     """
 
     DOC: ClassVar[str] = ("orchestrator -> world at a lock-step fault barrier: the faults of tick k "
-                          "are applied; dead: the agents they took down (not waited for from tick k)")
+                          "are applied; dead: the agents they took down (not waited for from tick k); "
+                          "back: the agents restarted there, whose new tokens the world waits to see")
     k: int
     dead: tuple[int, ...] = ()
+    back: tuple[int, ...] = ()
 
 
 class FaultRequest(Message, tag="fault_request", kw_only=True):

@@ -72,7 +72,7 @@ class WorldLoop:
         self.stop = False
         self.barriers = barriers
         self.timing: dict[str, float] = {}
-        self.resumed: dict[int, set[int]] = {}
+        self.resumed: dict[int, tuple[set[int], set[int]]] = {}
         self.publishers = publishers
         self.sense_keys = [keys.sense(run, i) for i in range(self.n)]
         self.state_key, self.clock_key = keys.world_state(run), keys.clock(run)
@@ -142,7 +142,7 @@ class WorldLoop:
         if msg is None:
             return
         with self.cond:
-            self.resumed[msg.k] = set(msg.dead)
+            self.resumed[msg.k] = (set(msg.dead), set(msg.back))
             self.cond.notify_all()
 
     # -- waiting ------------------------------------------------------------------------
@@ -150,18 +150,21 @@ class WorldLoop:
         """Lock-step fault barrier: let the orchestrator apply tick k's faults first.
 
         The clock of tick k goes out, and the world waits for the :class:`Resume` of tick k,
-        which carries the agents the orchestrator has seen die, so a planned kill lands at exactly this tick
-        in every run of the scenario.
+        which carries the agents the orchestrator has seen die (a planned kill lands at exactly this tick
+        in every run of the scenario) and those it has seen come back (a restarted agent is alive at
+        this tick in every run).
         """
         self.publishers.put(self.clock_key, Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
         deadline = time.monotonic() + timeout_s
         with self.cond:
-            while not self.stop and k not in self.resumed:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    return
-                self.cond.wait(remaining)
-            self.alive -= self.resumed.get(k, set())
+            if not self.cond.wait_for(lambda: self.stop or k in self.resumed, max(0.0, deadline - time.monotonic())):
+                return
+            dead, back = self.resumed.get(k, (set(), set()))
+            # The orchestrator saw these agents' new tokens: wait until this process has too,
+            # or the restarted agent is published silent at this tick in some runs (a race
+            # of liveliness against the resume, under load) and the run diverges.
+            self.cond.wait_for(lambda: self.stop or back <= self.alive, max(0.0, deadline - time.monotonic()))
+            self.alive -= dead
 
     def wait_for_commands(self, k: int) -> None:
         """Lock-step: block until every expected, still-alive agent sent its status k, or the deadline."""

@@ -325,8 +325,8 @@ class Run:
             stack.enter_context(session.declare_subscriber(keys.world_state(run), self._on_state))
             stack.enter_context(session.declare_subscriber(keys.operator_fault(run), self._on_fault_request))
             stack.enter_context(session.declare_subscriber(keys.unresponsive(run), self._on_unresponsive))
-            self.supervisor.resume = lambda k, dead: publishers.put(keys.control_resume(run), Resume, k=k,
-                                                                    dead=tuple(sorted(dead)))
+            self.supervisor.resume = lambda k, dead, back: publishers.put(
+                keys.control_resume(run), Resume, k=k, dead=tuple(sorted(dead)), back=tuple(sorted(back)))
             self.listen = listen
             self._list_pids(force=True)  # the endpoints (and logins) at once: live commands reach a launching run
             yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events,

@@ -137,7 +137,7 @@ class Supervisor:
     t_start: float
     plan: list[PlannedFault] = field(default_factory=list)
     world_restore: Callable[[], dict | None] = lambda: None
-    resume: Callable[[int, set[int]], None] = lambda k, dead: None
+    resume: Callable[[int, set[int], set[int]], None] = lambda k, dead, back: None
     k: int = 0
     faults: list[FaultRecord] = field(default_factory=list)
     restarts_due: dict[str, float] = field(default_factory=dict)
@@ -376,7 +376,9 @@ class Supervisor:
         dead = {int(f.target.split("/")[1]) for f in due
                 if f.target.startswith("agent/") and f.action in ("kill", "term", "restart")
                 and not self.present(f.target)}
-        self.resume(k, dead)
+        back = {int(f.target.split("/")[1]) for f in due
+                if f.action == "restart" and f.target.startswith("agent/") and self.present(f.target)}
+        self.resume(k, dead, back)
 
     def _wait_token(self, name: str, present: bool, deadline: float) -> None:
         with self.cond:
