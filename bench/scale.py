@@ -11,12 +11,21 @@ and a same-process baseline: the same N with a behavior that computes nothing (`
 so the ratio of the two real-time factors is what the control computation costs.
 
     python bench/scale.py --sizes 10 20 50 100 --repeats 3 --duration 30
+
+``--two-hosts`` (root, where network namespaces can be made) runs each N once on one host
+and once split over two namespaces joined by a veth pair (tests/twohosts.py: agents
+N/2..N-1 on host B behind a router with mTLS, logins and access control) and prints the
+real-time factors side by side:
+
+    sudo python bench/scale.py --two-hosts --sizes 20 --repeats 2 --duration 10
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import sys
 import tempfile
 from pathlib import Path
 
@@ -28,13 +37,13 @@ from commflock.bus.scenario import parse_scenario
 from commflock.orchestrator.runtime.run import RunOptions, run_scenario
 
 
-def open_field(n: int, behavior: str, duration_s: float, seed: int, radio: bool = False):
-    """An open field of n agents on a 2 m grid; ``radio``: a base station and the radio process."""
+def open_field_table(n: int, behavior: str, duration_s: float, seed: int, radio: bool = False) -> dict:
+    """The scenario table of an open field of n agents on a 2 m grid; ``radio``: a base station."""
     side = int(np.ceil(np.sqrt(n)))
     spacing = 2.0
     half = side * spacing
     extra = {"radio": {"environment": "lab", "base_stations": [{"position": [0.0, 0.0]}]}} if radio else {}
-    return parse_scenario({**extra,
+    return {**extra,
         "name": f"scale-{n}", "seed": seed, "duration_s": duration_s, "dt_s": 0.1, "deadline_s": 5.0,
         "world": {"bounds": [-half - 40, -half - 40, half + 60, half + 60]},
         "goal": {"position": [half + 50, half + 50], "radius_m": 2.0},
@@ -43,7 +52,38 @@ def open_field(n: int, behavior: str, duration_s: float, seed: int, radio: bool 
                               "columns": side},
                     # flocking's own parameters; hold takes none (an unknown key is refused)
                     "params": {"d": 2.0, "k_phi": 1.0} if behavior == "flocking" else {}}],
-    }, source="bench:scale")
+    }
+
+
+def open_field(n: int, behavior: str, duration_s: float, seed: int, radio: bool = False):
+    """An open field of n agents on a 2 m grid; ``radio``: a base station and the radio process."""
+    return parse_scenario(open_field_table(n, behavior, duration_s, seed, radio), source="bench:scale")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a TOML basic string
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+def scenario_toml(table: dict) -> str:
+    """A scenario table as TOML text: its tables as sections, lists of tables as ``[[...]]``."""
+    head = [f"{k} = {_toml_value(v)}" for k, v in table.items() if not isinstance(v, (dict, list))
+            or (isinstance(v, list) and not any(isinstance(x, dict) for x in v))]
+    body = []
+    for k, v in table.items():
+        if isinstance(v, dict):
+            body += ["", f"[{k}]", *(f"{a} = {_toml_value(b)}" for a, b in v.items())]
+        elif isinstance(v, list) and any(isinstance(x, dict) for x in v):
+            for item in v:
+                body += ["", f"[[{k}]]", *(f"{a} = {_toml_value(b)}" for a, b in item.items())]
+    return "\n".join(head + body) + "\n"
 
 
 def breakdown(log_path: Path) -> dict[str, float]:
@@ -114,6 +154,65 @@ def measure(n: int, behavior: str, duration_s: float, repeats: int, pin: bool = 
     return out
 
 
+def measure_two_hosts(n: int, behavior: str, duration_s: float, repeats: int) -> dict[str, float]:
+    """Medians over ``repeats`` of the same field on one host and over two namespaces.
+
+    One host: ``run_scenario`` as in :func:`measure` (closed bus, agents pinned). Two hosts:
+    the commands of docs/multi-machine.md through ``tests/twohosts.py``, agents
+    n//2..n-1 on host B (``commflock agent``, not pinned), TLS + logins + access control on
+    the link; the figures are host A's summary.
+    """
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from twohosts import HostPair, security_init, start_two_hosts, unavailable_reason
+
+    reason = unavailable_reason()
+    if reason:
+        raise SystemExit(f"bench/scale.py --two-hosts: {reason}")
+    remote = tuple(range(n // 2, n))
+    rows: dict[str, list[float]] = {}
+
+    def note(prefix: str, summary: dict, log: Path) -> None:
+        for key, value in (("rtf", summary["real_time_factor"]), ("launch_s", summary["launch_s"]),
+                           ("bus_ms", breakdown(log)["bus_ms"]), ("alive", summary["agents"]["alive_at_end"]),
+                           ("misses", summary["deadline_misses"])):
+            rows.setdefault(f"{prefix}_{key}", []).append(float(value))
+
+    with tempfile.TemporaryDirectory() as tmp, HostPair() as pair:
+        work = Path(tmp)
+        secrets = security_init(work / "secrets", remote, pair)
+        for r in range(repeats):
+            one = work / f"one-{r}"
+            note("one", run_scenario(open_field(n, behavior, duration_s, seed=r),
+                                     RunOptions(out_dir=one, quiet=True)).summary, one / "log.mcap")
+            path = work / f"field-{r}.toml"
+            path.write_text(scenario_toml(open_field_table(n, behavior, duration_s, seed=r)))
+            two = work / f"two-{r}"
+            swarm = start_two_hosts(pair, path, f"scale2-{n}-{r}", remote, two, work, secrets=secrets)
+            try:
+                status = swarm.wait_run(600.0)
+            finally:
+                swarm.stop()
+            if status != 0:
+                raise SystemExit(f"two-host run of {n} agents failed: {swarm.outputs['run'][1][-2000:]}")
+            note("two", json.loads((two / "summary.json").read_text()), two / "log.mcap")
+    return {k: statistics.median(v) for k, v in rows.items()}
+
+
+def main_two_hosts(args: argparse.Namespace) -> None:
+    """The ``--two-hosts`` table: RTF on one host against the same run split over two."""
+    print(f"behavior {args.behavior}, dt 0.1 s, {args.duration} s simulated, {args.repeats} repeats; medians; "
+          "two hosts: network namespaces on this machine, agents N/2..N-1 on host B over mTLS")
+    print(f"{'N':>5} {'RTF one':>8} {'RTF two':>8} {'two/one':>8} {'bus one':>8} {'bus two':>8} "
+          f"{'launch one':>10} {'launch two':>10} {'alive two':>9} {'misses two':>10}")
+    for n in args.sizes:
+        m = measure_two_hosts(n, args.behavior, args.duration, args.repeats)
+        print(f"{n:5d} {m['one_rtf']:8.2f} {m['two_rtf']:8.2f} {m['two_rtf'] / m['one_rtf']:8.2f} "
+              f"{m['one_bus_ms']:8.2f} {m['two_bus_ms']:8.2f} {m['one_launch_s']:10.2f} {m['two_launch_s']:10.2f} "
+              f"{m['two_alive']:9.0f} {m['two_misses']:10.0f}", flush=True)
+    print("bus: median per tick of the world's wait less the slowest agent's step [ms]; launch: until every "
+          "agent's token was present [s]")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 50, 100])
@@ -126,7 +225,12 @@ def main() -> None:
     parser.add_argument("--no-pin", action="store_true", help="agents not kept on one CPU each (RunOptions.pin_agents)")
     parser.add_argument("--radio", action="store_true",
                         help="a base station in the field: the radio process computes every link each tick")
+    parser.add_argument("--two-hosts", action="store_true",
+                        help="each N on one host and split over two network namespaces (needs root)")
     args = parser.parse_args()
+    if args.two_hosts:
+        main_two_hosts(args)
+        return
     print(f"behavior {args.behavior} (baseline {args.baseline}), dt 0.1 s, {args.duration} s simulated, "
           f"{args.repeats} repeats; medians; agents {'free' if args.no_pin else 'pinned round-robin'}; "
           f"radio {'on' if args.radio else 'off'}")
