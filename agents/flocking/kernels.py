@@ -30,15 +30,18 @@ specification (``FlockingParams(compiled=False)`` runs it):
 They follow the references operation by operation, so they agree to round-off (sums of
 many terms are taken in a fixed order, where numpy may use BLAS); ``tests/
 test_flocking_kernels.py`` compares both on random configurations. Compiled code is
-cached on disk (numba's ``cache=True``) and the fork server compiles it once before it
-forks any agent (:func:`warm_up`, called on import).
+cached on disk (numba's ``cache=True``) and the fork server compiles it once, in two
+processes, before it forks any agent (:func:`warm_up`, called on import).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
+import threading
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -835,30 +838,87 @@ def _cache_is_cold() -> bool:
     return not any(folder.glob(f"{Path(__file__).stem}.*.nbi"))
 
 
+_UNIT = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], axis=1)
+_Q = np.array([0.5, 0.5])
+_NBRS = np.array([[1.5, 0.5], [0.5, 1.5], [-0.5, 0.2]])
+_CELLS = np.zeros((1, 4))
+_GAUSS = np.array([0.25, 0.75])
+
+
+def _warm_cells() -> None:
+    """Compile :func:`open_cells` (and its clipping helpers): about half the compile work."""
+    open_cells(_Q, _NBRS, np.full(3, 0.5), 1.0, np.array([-5.0, -5.0, 5.0, 5.0]), 1.0, 0.1, _UNIT,
+               math.cos(math.pi / 8))
+
+
+def _warm_rest() -> None:
+    """Compile every public kernel but :func:`open_cells` and :func:`open_step`.
+
+    The polygons are typed as :func:`open_cells` returns them ((K, 2) C-ordered float64),
+    so this needs no result of it and can run beside :func:`_warm_cells`. (A helper that
+    :func:`open_cells` calls cannot be moved here: both halves would compile it.)
+    """
+    region = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    shrunk = np.array([[0.1, 0.1], [0.9, 0.1], [0.9, 0.9], [0.1, 0.9]])
+    fan_centroid(region, 0.2, _GAUSS, _GAUSS, _GAUSS, 1.0, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+    triangles_centroid(np.zeros((1, 3, 2)), 0.2, _GAUSS, _GAUSS, _GAUSS, 1.0, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+    nf_points(region, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+    disc_projection(shrunk, _Q, 0.3, np.array([2.0, 2.0]))
+    disc_search(shrunk, _Q, 0.3, np.array([2.0, 2.0]), _Q.copy(), 1.0, 0.03, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+    nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+
+
+def _warm_open_step() -> None:
+    """Compile :func:`open_step`, which calls the kernels of both halves (so it comes last)."""
+    open_step(_Q, _NBRS, np.array([-5.0, -5.0, 5.0, 5.0]), _UNIT, _GAUSS, _GAUSS, _GAUSS,
+              np.ones((1, 1), dtype=np.bool_), np.array([-10.0, -10.0, 10.0, 10.0]), _CELLS, 2, 2,
+              np.array([1.0, 1.0, 0.1, math.cos(math.pi / 8), 0.2, 1.0, 0.3, 0.01, 0.0, 0.03, -10.0, -10.0, 20.0]))
+
+
+def _fork_helper(work: Callable[[], None]) -> int | None:
+    """Run ``work`` in a forked child, which exits after it; its pid, or None when not forked.
+
+    Forked only from a single-threaded process on more than one core: a fork beside other
+    threads could inherit a lock one of them holds, and on one core it gains nothing.
+    """
+    if len(os.sched_getaffinity(0)) < 2 or threading.active_count() > 1:
+        return None
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            work()
+            code = 0
+        finally:
+            os._exit(code)
+    return pid
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types a step uses.
 
-    The first time after an install this compiles for some seconds; a terminal is told
-    so, rather than left wondering why a run has not started.
+    The first time after an install this compiles, on two cores where there are: a
+    forked child compiles :func:`_warm_rest` (about 8 s of CPU) into numba's on-disk cache
+    while this process compiles :func:`_warm_cells` (about 11 s), then this process loads
+    the child's half from the cache and compiles :func:`open_step` (about 3 s) on top. The
+    machine code is the same either way (a later run loads it all from the cache). A child
+    that fails only leaves its half for this process to compile. A terminal is told of the
+    compile, rather than left wondering why a run has not started.
     """
-    if sys.stderr.isatty() and _cache_is_cold():
-        print("commflock: compiling the flocking kernels (once; numba caches them)...", file=sys.stderr, flush=True)
-    unit = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], axis=1)
-    q = np.array([0.5, 0.5])
-    nbrs = np.array([[1.5, 0.5], [0.5, 1.5], [-0.5, 0.2]])
-    region, shrunk, _, _ = open_cells(q, nbrs, np.full(3, 0.5), 1.0, np.array([-5.0, -5.0, 5.0, 5.0]), 1.0, 0.1,
-                                      unit, math.cos(math.pi / 8))
-    cells = np.zeros((1, 4))
-    gauss = np.array([0.25, 0.75])
-    fan_centroid(region, 0.2, gauss, gauss, gauss, 1.0, -10.0, -10.0, 20.0, 2, 2, cells)
-    triangles_centroid(np.zeros((1, 3, 2)), 0.2, gauss, gauss, gauss, 1.0, -10.0, -10.0, 20.0, 2, 2, cells)
-    nf_points(region, -10.0, -10.0, 20.0, 2, 2, cells)
-    disc_projection(shrunk, q, 0.3, np.array([2.0, 2.0]))
-    disc_search(shrunk, q, 0.3, np.array([2.0, 2.0]), q.copy(), 1.0, 0.03, -10.0, -10.0, 20.0, 2, 2, cells)
-    nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, cells)
-    open_step(q, nbrs, np.array([-5.0, -5.0, 5.0, 5.0]), unit, gauss, gauss, gauss, np.ones((1, 1), dtype=np.bool_),
-              np.array([-10.0, -10.0, 10.0, 10.0]), cells, 2, 2,
-              np.array([1.0, 1.0, 0.1, math.cos(math.pi / 8), 0.2, 1.0, 0.3, 0.01, 0.0, 0.03, -10.0, -10.0, 20.0]))
+    helper = None
+    if _cache_is_cold():
+        if sys.stderr.isatty():
+            print("commflock: compiling the flocking kernels (once; numba caches them)...", file=sys.stderr,
+                  flush=True)
+        helper = _fork_helper(_warm_rest)
+    _warm_cells()
+    if helper is not None:
+        try:
+            os.waitpid(helper, 0)
+        except ChildProcessError:  # reaped by someone else: its half is in the cache or compiled below
+            pass
+    _warm_rest()
+    _warm_open_step()
     # No compiling behind a robot's back: an argument of another type (a non-contiguous
     # array, say) is a TypeError in the tests, not seconds of compilation mid-run.
     for kernel in (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points,
