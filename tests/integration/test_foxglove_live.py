@@ -181,7 +181,9 @@ def test_run_serves_its_scene_and_plots_live(tmp_path):
 
 def test_replay_waits_for_a_client_then_serves(tmp_path):
     run(small_scenario("fox-replay", agents=4, ticks=40), tmp_path / "run")
-    proc = _command("replay", str(tmp_path / "run" / "log.mcap"), "--foxglove", "127.0.0.1:0",
+    # a tenth of the recorded pace: the run went by in well under a second of wall time, and
+    # the server forwards at most 20 messages a second per key
+    proc = _command("replay", str(tmp_path / "run" / "log.mcap"), "--foxglove", "127.0.0.1:0", "--rate", "0.1",
                     env_dir=tmp_path / "state")
     lines: list[str] = []
     try:
