@@ -113,6 +113,12 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True):
         ``neighbor_yielding`` (the world relays the ``yield_until`` of earlier statuses).
     heading : float or None
         The operator's formation heading alpha [rad], if one was sent.
+    told_heading : (float, int) or None
+        With ``robot_to_robot = "radio"``: the newest formation heading another robot told
+        this one by radio (alpha [rad], the tick its leader set it); None if none arrived.
+    relayed : dict
+        With ``robot_to_robot = "radio"``: sender id -> bytes relayed to this robot that
+        arrived for tick k.
     neighbor_headings : (M,) ndarray or None
         Their headings [rad], when the world sends them.
     neighbor_silent : (M,) bool ndarray
@@ -133,6 +139,8 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True):
     link: Link | None = None
     yielding: dict[int, int] = {}
     heading: float | None = None
+    told_heading: tuple[float, int] | None = None
+    relayed: dict[int, int] = {}
     neighbor_headings: np.ndarray | None = None
     neighbor_silent: np.ndarray = msgspec.field(default_factory=_no_ids)
     wheel_speed: float | None = None
@@ -155,6 +163,10 @@ class Action(msgspec.Struct, frozen=True):
     uplink_bytes: int | None = None
     yield_until: int | None = None
     extra_region: tuple[tuple[float, float], ...] = ()
+    #: robot-to-robot, ``robot_to_robot = "radio"`` only: the heading (alpha [rad], tick set)
+    #: it tells its neighbours, and data it relays (receiver id, bytes)
+    tell_heading: tuple[float, int] | None = None
+    relay: tuple[int, int] | None = None
 
 
 class Behavior(Protocol):

@@ -24,7 +24,7 @@ import zenoh
 import commflock.agents.flocking.kernels  # noqa: F401
 from commflock.agents.behavior import Action, AgentContext, Observation, behavior_class
 from commflock.bus import keys
-from commflock.bus.messages import FormationHeading, Link, RejectCounter, Sense, Status, Stop
+from commflock.bus.messages import FormationHeading, Inbox, Link, RejectCounter, Sense, Status, Stop
 from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import scenario_from_dict
@@ -70,14 +70,26 @@ def safe_step(behavior: Any, state: Any, obs: Observation, vehicle: str) -> tupl
         return state, Action(kind, u, mode="error", extra={"error": f"{type(exc).__name__}: {exc}"[:200]})
 
 
-def observation_from(sense: Sense, link: Link | None, heading: float | None) -> Observation:
+def observation_from(sense: Sense, link: Link | None, heading: float | None,
+                     inbox: Inbox | None = None) -> Observation:
     """The observation of tick ``sense.k`` from the messages that carry it.
 
     Which neighbours yield comes with the sense: the world relays the announcements that
     rode on the commands of earlier ticks (see :func:`commflock.world.step.publish`), so
-    the same inputs give the same observation in the run and in its replay.
+    the same inputs give the same observation in the run and in its replay. With
+    ``robot_to_robot = "radio"`` it comes with the radio's ``inbox`` instead (only the
+    notices that arrived; a sensed neighbour whose notice was lost is not yielding), as do
+    the heading other robots told and the data relayed to this one.
     """
-    flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)
+    if inbox is None:
+        flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)
+        yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag}
+        told, relayed = None, {}
+    else:
+        heard = {s for s, _ in inbox.yielding}
+        yielding = {i: sense.k for i in sense.neighbor_ids if i in heard}
+        told = None if inbox.heading is None else (float(inbox.heading[0]), int(inbox.heading[1]))
+        relayed = dict(inbox.relayed)
     return Observation(
         k=sense.k,
         t=sense.t,
@@ -87,22 +99,35 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None) -> 
         neighbor_positions=np.array(sense.neighbor_positions, dtype=float).reshape(-1, 2),
         neighbor_radii=np.array(sense.neighbor_radii, dtype=float),
         link=link,
-        yielding={i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag},
+        yielding=yielding,
         heading=heading,
+        told_heading=told,
+        relayed=relayed,
         neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
         neighbor_silent=np.array(sense.neighbor_silent or (False,) * len(sense.neighbor_ids), dtype=bool),
         wheel_speed=sense.wheel_speed,
     )
 
 
+def _told(action: Action) -> dict[str, Any]:
+    """The status fields of what the robot tells others (left out when it tells nothing)."""
+    out: dict[str, Any] = {}
+    if action.tell_heading is not None:
+        out["heading_out"] = (float(action.tell_heading[0]), int(action.tell_heading[1]))
+    if action.relay is not None:
+        out["relay"] = (int(action.relay[0]), int(action.relay[1]))
+    return out
+
+
 class AgentIO:
     """The agent's subscriptions and publishers; callbacks queue, the main thread works."""
 
     def __init__(self, run: str, agent_id: int, session: zenoh.Session, *, radio: bool = True,
-                 heading: bool = True) -> None:
+                 heading: bool = True, inbox: bool = False) -> None:
         """Publishers and subscriptions of one agent; ``radio`` and ``heading`` say whether
         its behavior reads links and the operator's heading (each a subscription less if
-        not: fewer declarations for the router to handle as a hundred agents come up)."""
+        not: fewer declarations for the router to handle as a hundred agents come up);
+        ``inbox``: robot-to-robot messages come by radio (``robot_to_robot = "radio"``)."""
         self.run = run
         self.id = agent_id
         self.session = session
@@ -111,11 +136,13 @@ class AgentIO:
         self.senses: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
         self.cond = threading.Condition()
         self.links: dict[int, Link] = {}
+        self.inboxes: dict[int, Inbox] = {}
         self.heading: float | None = None
         self.radio_alive = False
         # what this agent subscribed to: a tick skips the lock and lookups of the others
         self.reads_links = radio
         self.reads_heading = heading
+        self.reads_inbox = inbox
         self.stop = False
         self.publishers = SequencedPublishers(session)
         self.status_key = keys.status(run, agent_id)
@@ -125,20 +152,29 @@ class AgentIO:
             session.declare_subscriber(keys.control_stop(run), self._on_stop),
         ]
         if radio:
-            self.subs += [
-                session.declare_subscriber(keys.link(run, agent_id), self._on_link),
-                session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio, history=True),
-            ]
+            self.subs.append(session.declare_subscriber(keys.link(run, agent_id), self._on_link))
+        if inbox:
+            self.subs.append(session.declare_subscriber(keys.inbox(run, agent_id), self._on_inbox))
+        if radio or inbox:
+            self.subs.append(session.liveliness().declare_subscriber(keys.alive_role(run, "radio"), self._on_radio,
+                                                                     history=True))
         if heading:
             self.subs.append(session.declare_subscriber(keys.operator_heading(run), self._on_heading))
 
     def _on_link(self, sample: zenoh.Sample) -> None:
-        msg = self.rejected.decode(sample.payload.to_bytes(), Link)
+        self._keep(self.links, self.rejected.decode(sample.payload.to_bytes(), Link))
+
+    def _on_inbox(self, sample: zenoh.Sample) -> None:
+        msg = self.rejected.decode(sample.payload.to_bytes(), Inbox)
+        self._keep(self.inboxes, msg if msg is not None and msg.id == self.id else None)
+
+    def _keep(self, store: dict, msg: Link | Inbox | None) -> None:
+        """Keep the radio's message of its tick (the last ten ticks) and wake a waiting tick."""
         if msg is not None:
             with self.cond:
-                self.links[msg.k] = msg
-                for old in [k for k in self.links if k < msg.k - 10]:
-                    del self.links[old]
+                store[msg.k] = msg
+                for old in [k for k in store if k < msg.k - 10]:
+                    del store[old]
                 self.cond.notify_all()
 
     def _on_heading(self, sample: zenoh.Sample) -> None:
@@ -169,14 +205,26 @@ class AgentIO:
         (None at once without the radio's subscription)."""
         if not self.reads_links:
             return None
+        return self._radio_message(self.links, k, wait)
+
+    def inbox_for(self, sense: Sense) -> Inbox | None:
+        """The robot-to-robot inbox of the sense's tick, given the radio a moment to send it
+        (an empty one if none came: nothing arrived); None at once when messages between
+        robots do not go by radio."""
+        if not self.reads_inbox:
+            return None
+        got = self._radio_message(self.inboxes, sense.k, True)
+        return got if got is not None else Inbox(seq=0, k=sense.k, t=sense.t, id=self.id)
+
+    def _radio_message(self, store: dict, k: int, wait: bool) -> Link | Inbox | None:
         deadline = time.monotonic() + LINK_WAIT_S
         with self.cond:
-            while wait and self.radio_alive and k not in self.links and not self.stop:
+            while wait and self.radio_alive and k not in store and not self.stop:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
                 self.cond.wait(remaining)
-            return self.links.get(k)
+            return store.get(k)
 
     def next_sense(self, timeout_s: float) -> Sense | None:
         """The newest valid sense queued (older ones are skipped: act on the newest data).
@@ -211,6 +259,7 @@ class AgentIO:
             waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
             lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms,
                                               **({"heading_in": heading} if heading is not None else {})},
+            **_told(action),
         )
 
     def close(self) -> None:
@@ -256,7 +305,7 @@ class Planner:
         io.rejected.mark_first_tick()
         heading = io.heading_now()
         link = io.link_for(sense.k, wait=self.behavior.needs_radio)
-        obs = observation_from(sense, link, heading)
+        obs = observation_from(sense, link, heading, io.inbox_for(sense))
         started, started_cpu = time.perf_counter(), time.thread_time()
         self.state, action = safe_step(self.behavior, self.state, obs, self.vehicle)
         # Wall time and this thread's CPU time of the step: on a shared machine the
@@ -270,10 +319,11 @@ def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache
     become_process("agent", agent_id, run)
     pin_to_cpu(cpu)
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
-    vehicle = scenario_from_dict(scenario_dict).agent_group(agent_id).vehicle
+    scenario = scenario_from_dict(scenario_dict)
+    vehicle = scenario.agent_group(agent_id).vehicle
     with zenoh.open(zenoh_config(bus)) as session:
         io = AgentIO(run, agent_id, session, radio=behavior.needs_radio,
-                     heading=bool(getattr(behavior, "steerable", False)))
+                     heading=bool(getattr(behavior, "steerable", False)), inbox=scenario.radio.r2r_by_radio)
         planner = Planner(behavior, vehicle, io)
         # The token comes last: whoever sees it may rely on our subscriptions existing.
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))

@@ -17,12 +17,14 @@ __all__ = [
     "unresponsive",
     "sense",
     "link",
+    "inbox",
     "status",
     "events",
     "operator_heading",
     "operator_fault",
     "radio_rssi",
     "base_received",
+    "radio_r2r",
     "control_stop",
     "control_stop_recorder",
     "control_resume",
@@ -77,6 +79,11 @@ def link(run: str, agent_id: int | str) -> str:
     return f"{ROOT}/{run}/agent/{agent_id}/link"
 
 
+def inbox(run: str, agent_id: int | str) -> str:
+    """Radio -> agent: the robot-to-robot frames that reached it (``robot_to_robot = "radio"``)."""
+    return f"{ROOT}/{run}/agent/{agent_id}/inbox"
+
+
 def status(run: str, agent_id: int | str) -> str:
     """An agent's decision each tick: its command and the state behind it (the world reads it)."""
     return f"{ROOT}/{run}/agent/{agent_id}/status"
@@ -109,6 +116,11 @@ def radio_rssi(run: str) -> str:
 def base_received(run: str) -> str:
     """The base station's received byte totals per agent."""
     return f"{ROOT}/{run}/radio/base"
+
+
+def radio_r2r(run: str) -> str:
+    """The radio's robot-to-robot frames of a tick and its counts (what was sent, delivered, lost)."""
+    return f"{ROOT}/{run}/radio/r2r"
 
 
 def control_stop(run: str) -> str:

@@ -40,6 +40,10 @@ __all__ = [
     "Sense",
     "Link",
     "Status",
+    "R2RFrame",
+    "R2R_FAMILIES",
+    "Inbox",
+    "R2RFrames",
     "Event",
     "FormationHeading",
     "BaseReceived",
@@ -68,6 +72,12 @@ Scalar = Union[Real, bool, str, None]
 Scalars = dict[str, Scalar]
 
 CMD_KINDS = ("velocity", "unicycle", "car", "accel")
+#: the robot-to-robot message families (docs/messages.md, "Robot-to-robot messages")
+R2R_FAMILIES = ("yield", "heading", "relay")
+R2RFamily = Literal["yield", "heading", "relay"]
+#: a field left out of the payload unless set (``msgspec.UNSET``): an ``ideal`` run's bytes
+#: are those of a run without robot-to-robot radio
+Unset = msgspec.UnsetType
 CmdKind = Literal["velocity", "unicycle", "car", "accel"]
 
 
@@ -126,6 +136,25 @@ class WorldState(Message, tag="world_state", kw_only=True):
     # it) leaves two statuses of one k in the log, and only this tells them apart. Optional,
     # so logs written before it still decode.
     applied: tuple[int, ...] = ()
+    # robot_to_robot = "radio" only: the frames the statuses of tick k - 1 offered, sender from its key
+    frames: "tuple[R2RFrame, ...] | Unset" = msgspec.UNSET
+
+
+class R2RFrame(msgspec.Struct, frozen=True, array_like=True):
+    """One robot-to-robot frame offered during a tick (relayed by the world to the radio).
+
+    ``sender`` is the agent whose key the status came on (never a payload field); ``to``
+    is -1 for a broadcast to the sender's neighbours (within its ``r_max_m``), else one
+    agent. ``value`` and ``stamp`` read by family: ``yield`` (the last tick yielding, the
+    tick announced), ``heading`` (alpha [rad], the tick the leader set it), ``relay``
+    (bytes, 0).
+    """
+
+    family: R2RFamily
+    sender: int
+    to: int
+    value: Real
+    stamp: int
 
 
 class Sense(Message, tag="sense", kw_only=True):
@@ -204,6 +233,46 @@ class Status(Message, tag="status", kw_only=True):
     buffer_bytes: int
     lag_m: Real
     extra: Scalars = {}
+    # robot_to_robot = "radio" only (absent otherwise): the formation heading (alpha [rad],
+    # the tick its leader set it) this robot tells its neighbours, and data it relays (to, bytes)
+    heading_out: "tuple[Real, int] | Unset" = msgspec.UNSET
+    relay: "tuple[int, int] | Unset" = msgspec.UNSET
+
+
+class Inbox(Message, tag="inbox", kw_only=True):
+    """What robot ``id`` received from other robots by radio for tick k (``robot_to_robot = "radio"``)."""
+
+    DOC: ClassVar[str] = (
+        "radio -> agent, robot_to_robot = radio: the yield notices it holds that cover tick k (sender, last "
+        "tick yielding), the newest formation heading it heard (alpha [rad], tick set) and from whom (-1: none), "
+        "and the relayed bytes that arrived for tick k (sender, bytes); senders are the keys the statuses came on"
+    )
+    k: int
+    t: Real
+    id: int
+    yielding: tuple[tuple[int, int], ...] = ()
+    heading: tuple[Real, int] | None = None
+    heading_from: int = -1
+    relayed: tuple[tuple[int, int], ...] = ()
+
+
+class R2RFrames(Message, tag="r2r_frames", kw_only=True):
+    """The radio's robot-to-robot frames decided at tick k, and its counts so far."""
+
+    DOC: ClassVar[str] = (
+        "radio -> recorder, robot_to_robot = radio: each frame sent to one receiver during tick k - 1 "
+        "(family, sender, receiver, the packet reception ratio of their link, the tick it arrives or -1 if "
+        "lost), then per family the cumulative counts of frames sent, delivered and lost"
+    )
+    k: int
+    family: tuple[R2RFamily, ...] = ()
+    sender: tuple[int, ...] = ()
+    receiver: tuple[int, ...] = ()
+    prr: tuple[Real, ...] = ()
+    arrival: tuple[int, ...] = ()
+    sent: dict[str, int] = {}
+    delivered: dict[str, int] = {}
+    lost: dict[str, int] = {}
 
 
 class Event(Message, tag="event", kw_only=True):
@@ -307,7 +376,7 @@ class Unresponsive(Message, tag="unresponsive", kw_only=True):
     back: tuple[int, ...] = ()
 
 
-_ALL = (Clock, WorldState, Sense, Link, Status, Event, FormationHeading, BaseReceived,
+_ALL = (Clock, WorldState, Sense, Link, Status, Inbox, R2RFrames, Event, FormationHeading, BaseReceived,
         Stop, StopRecorder, Resume, FaultRequest, ProcessStats, Unresponsive)
 for _cls in _ALL:  # the tag and the version default, as plain class attributes
     _cls.TYPE = _cls.__struct_config__.tag

@@ -184,6 +184,14 @@ class RadioSpec:
     pl0_db: float = 40.0
     noise_floor_dbm: float = -95.0
     params: dict[str, Any] = field(default_factory=dict)
+    #: how robot-to-robot messages travel (docs/messages.md): "ideal" (the world relays them
+    #: to every neighbour) or "radio" (each frame through the radio's link model)
+    robot_to_robot: str = "ideal"
+
+    @property
+    def r2r_by_radio(self) -> bool:
+        """Whether robot-to-robot frames go through the radio (``robot_to_robot = "radio"``)."""
+        return self.enabled and self.robot_to_robot == "radio"
 
     @cached_property
     def settings(self) -> RadioSettings:
@@ -204,6 +212,8 @@ class FaultSpec:
 
 
 RESTART_POLICIES = ("never", "on-failure")
+#: ``[radio] robot_to_robot``: how robot-to-robot messages are delivered
+ROBOT_TO_ROBOT = ("ideal", "radio")
 
 
 @dataclass(frozen=True)
@@ -537,10 +547,14 @@ def _radio(f: _Fields) -> RadioSpec:
         pl0_db=f.number("pl0_db", 40.0, lo=0.0),
         noise_floor_dbm=f.number("noise_floor_dbm", -95.0),
         params=dict(params),
+        robot_to_robot=f.text("robot_to_robot", "ideal", choices=ROBOT_TO_ROBOT),
     )
     f.done()
-    if spec.enabled and not spec.base_stations:
-        raise f.error("base_stations", "an enabled radio needs at least one base station")
+    if spec.robot_to_robot == "radio" and not spec.enabled:
+        raise f.error("robot_to_robot", "'radio' needs the radio process: remove enabled = false")
+    if spec.enabled and not spec.base_stations and spec.robot_to_robot != "radio":
+        raise f.error("base_stations", "an enabled radio needs at least one base station "
+                                       "(or robot_to_robot = 'radio' for robot-to-robot links alone)")
     return spec
 
 
@@ -688,6 +702,7 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
             pl0_db=radio["pl0_db"],
             noise_floor_dbm=radio["noise_floor_dbm"],
             params=dict(radio["params"]),
+            robot_to_robot=radio.get("robot_to_robot", "ideal"),  # logs recorded before it: ideal
         ),
         faults=tuple(FaultSpec(**f) for f in data["faults"]),
         supervision=SupervisionSpec(**data["supervision"]),

@@ -267,7 +267,7 @@ def access_control_policy(run: str, agent_ids: Iterable[int], roles: RoleIdentit
         _rule("members-query", "allow", ("ingress",), ("query",), (f"{p}/radio/**",)),
         _rule("world-put", "allow", ("ingress",), ("put",),
               (keys.clock(run), keys.world_state(run), keys.unresponsive(run), f"{p}/agent/*/sense")),
-        _rule("radio-put", "allow", ("ingress",), ("put",), (f"{p}/agent/*/link", f"{p}/radio/**")),
+        _rule("radio-put", "allow", ("ingress",), ("put",), (f"{p}/agent/*/link", f"{p}/agent/*/inbox", f"{p}/radio/**")),
         _rule("radio-serve", "allow", ("ingress",), ("declare_queryable", "reply"), (f"{p}/radio/**",)),
         _rule("orchestrator-put", "allow", ("ingress",), ("put",), (keys.events(run), keys.control_all(run))),
         _rule("operator-put", "allow", ("ingress",), ("put",), (keys.operator_all(run),)),

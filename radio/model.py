@@ -8,13 +8,16 @@ the radio process, in a restarted one, in ``replay --check`` and in the plots.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
 from commflock.bus.scenario import RadioSpec, Scenario
 from commflock.radio.environments import make_field
 from commflock.radio.link import LinkBudget
-from commflock.radio.receiver import Receiver
+from commflock.radio.r2r import R2RConfig
+from commflock.radio.receiver import CC2420_MAX_TX_POWER_DBM, Receiver
+from commflock.radio.robot_links import RobotLinks
 
 __all__ = ["RadioModel"]
 
@@ -38,9 +41,23 @@ class RadioModel:
         ]
         self.receiver = Receiver(noise_floor_dbm=spec.noise_floor_dbm,
                                  noise_std_db=settings.rssi_noise_db)
+        # robots transmit at the CC2420's full power, as the thesis's motes do
+        self.r2r = R2RConfig(
+            links=RobotLinks(field, tx_power_dbm=CC2420_MAX_TX_POWER_DBM, pl0_db=spec.pl0_db,
+                             exponent=spec.path_loss_exponent, noise_floor_dbm=spec.noise_floor_dbm,
+                             frame_bytes=self.frame_bytes),
+            seed=self.seed, r_max_m=np.array([g.r_max_m for g in scenario.groups for _ in range(g.count)]),
+            dt_s=scenario.dt_s, frame_bytes=self.frame_bytes, nominal_bps=self.nominal_bps,
+        ) if spec.r2r_by_radio else None
 
     def link_figures(self, positions: np.ndarray, k: int) -> dict[str, np.ndarray]:
-        """Best base station per agent: true power, measured RSSI, SNR, PRR, capacity."""
+        """Best base station per agent: true power, measured RSSI, SNR, PRR, capacity
+        (none heard, PRR 0, without a base station)."""
+        if not self.budgets:
+            m = len(positions)
+            none = np.full(m, -np.inf)
+            return {"power_dbm": none, "rssi_dbm": np.zeros(m, dtype=np.int64), "heard": np.zeros(m, dtype=bool),
+                    "snr_db": np.full(m, -sys.float_info.max), "prr": np.zeros(m), "capacity_bps": np.zeros(m)}
         states = [b.evaluate(positions) for b in self.budgets]
         best = np.argmax(np.stack([s.snr_db for s in states]), axis=0)
         pick = lambda name: np.choose(best, [getattr(s, name) for s in states])  # noqa: E731
@@ -66,4 +83,6 @@ class RadioModel:
 
     def rssi_at(self, points: np.ndarray) -> np.ndarray:
         """True received power [dBm] at points (no measurement noise): for maps and tools."""
+        if not self.budgets:
+            return np.full(len(points), -np.inf)
         return np.max(np.stack([b.received_power_dbm(points) for b in self.budgets]), axis=0)

@@ -42,11 +42,13 @@ class RadioLoop:
         self.run = run
         self.model = RadioModel(scenario)
         self.n = scenario.agent_count
-        self.state = radio_step.initial_state(self.n)
+        self.state = radio_step.initial_state(self.n, scenario.radio.r2r_by_radio)
         self.rejected = RejectCounter()
         self.publishers = publishers
         self.link_keys = [keys.link(run, i) for i in range(self.n)]
         self.base_key = keys.base_received(run)
+        self.inbox_keys = [keys.inbox(run, i) for i in range(self.n)]
+        self.r2r_key = keys.radio_r2r(run)
         # world-state payloads, then None once the run stops (SimpleQueue: no Python lock per put)
         self.inbox: "queue.SimpleQueue[bytes | None]" = queue.SimpleQueue()
 
@@ -82,6 +84,10 @@ class RadioLoop:
         for key, link in zip(self.link_keys, out.links):
             put(key, link)
         put(self.base_key, out.base)
+        for key, inbox in zip(self.inbox_keys, out.inboxes):
+            put(key, inbox)
+        if out.r2r is not None:
+            put(self.r2r_key, out.r2r)
 
     def serve(self) -> None:
         """Handle world states as they come, until the :class:`Stop`."""

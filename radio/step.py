@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from commflock.bus.messages import BaseReceived, Link, WorldState
+from commflock.bus.messages import BaseReceived, Inbox, Link, R2RFrames, WorldState
+from commflock.radio import r2r
 from commflock.radio.model import RadioModel
 
 __all__ = ["RadioState", "RadioMessages", "initial_state", "step"]
@@ -33,10 +34,13 @@ class RadioState:
         Bytes each agent has delivered to the base station so far [B] (never written to).
     last_prr : (N,) ndarray
         Each agent's packet reception ratio at the last world state (never written to).
+    r2r : R2RState or None
+        Robot-to-robot frames on the air and received (``robot_to_robot = "radio"`` only).
     """
 
     totals: np.ndarray
     last_prr: np.ndarray
+    r2r: r2r.R2RState | None = None
 
 
 @dataclass(frozen=True)
@@ -45,11 +49,15 @@ class RadioMessages:
 
     links: tuple[Link, ...]
     base: BaseReceived
+    inboxes: tuple[Inbox, ...] = ()
+    r2r: R2RFrames | None = None
 
 
-def initial_state(n: int) -> RadioState:
-    """The radio of ``n`` agents before its first world state: nothing delivered, no link."""
-    return RadioState(totals=np.zeros(n, dtype=np.int64), last_prr=np.zeros(n))
+def initial_state(n: int, robot_to_robot: bool = False) -> RadioState:
+    """The radio of ``n`` agents before its first world state: nothing delivered, no link
+    (and nothing on the air between robots, with ``robot_to_robot``)."""
+    return RadioState(totals=np.zeros(n, dtype=np.int64), last_prr=np.zeros(n),
+                      r2r=r2r.initial_state(n) if robot_to_robot else None)
 
 
 def step(model: RadioModel, state: RadioState, world: WorldState) -> tuple[RadioState, RadioMessages | None]:
@@ -84,4 +92,8 @@ def step(model: RadioModel, state: RadioState, world: WorldState) -> tuple[Radio
                        snr_db=float(snr[i]), prr=float(prr[i]), capacity_bps=float(capacity[i]),
                        delivered_bytes=int(delivered[i])) for i in range(n))
     base = BaseReceived(seq=0, k=k, ids=tuple(range(n)), total_bytes=tuple(int(x) for x in totals))
-    return RadioState(totals=totals, last_prr=prr), RadioMessages(links=links, base=base)
+    if model.r2r is None or state.r2r is None:
+        return RadioState(totals=totals, last_prr=prr), RadioMessages(links=links, base=base)
+    r2r_state, inboxes, record = r2r.deliver(model.r2r, state.r2r, world)
+    return (RadioState(totals=totals, last_prr=prr, r2r=r2r_state),
+            RadioMessages(links=links, base=base, inboxes=inboxes, r2r=record))

@@ -83,3 +83,24 @@ class HangsAtStart:
 
     def step(self, state, obs):
         return state, Action("velocity", (0.0, 0.0))
+
+
+class Announcer:
+    """Stands still; agent 0 announces every tick that it yields through the next one, and
+    every agent reports in ``extra["heard"]`` the neighbours it observes yielding (what
+    reached it: the sense's flags, or by radio its inbox)."""
+
+    name: ClassVar[str] = "announcer"
+    needs_radio: ClassVar[bool] = False
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+
+    def initial_state(self):
+        return None
+
+    def step(self, state, obs):
+        heard = ",".join(str(i) for i in sorted(obs.yielding))
+        return state, Action("velocity", (0.0, 0.0), mode="announcing" if self.ctx.agent_id == 0 else "listening",
+                             extra={"heard": heard},
+                             yield_until=obs.k + 1 if self.ctx.agent_id == 0 else None)

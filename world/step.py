@@ -34,7 +34,9 @@ from typing import Mapping, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from commflock.bus.messages import Sense, Status, WorldState
+import msgspec
+
+from commflock.bus.messages import R2RFrame, Sense, Status, WorldState
 from commflock.bus.scenario import Scenario, start_positions
 from commflock.world.physics import CMD_BRAKE, World
 from commflock.world.sensing import neighbor_lists
@@ -53,7 +55,9 @@ class WorldSetup:
     """What the scenario fixes for the whole run: the constants of every step.
 
     ``r_max`` [m] is each agent's sensing radius, ``radii`` [m] each body's radius (a
-    car's circumradius), ``dt`` [s] the tick.
+    car's circumradius), ``dt`` [s] the tick. With ``r2r_by_radio`` the robot-to-robot
+    messages (yield notices, headings, relays) go to the radio as frames in ``world/state``
+    and no sense relays a yield (receivers learn it from their inbox).
     """
 
     n: int
@@ -61,6 +65,7 @@ class WorldSetup:
     lockstep: bool
     r_max: np.ndarray
     radii: tuple[float, ...]
+    r2r_by_radio: bool = False
 
 
 @dataclass(frozen=True)
@@ -128,7 +133,8 @@ def initial_state(scenario: Scenario, restore: Mapping | None = None) -> WorldSt
         k0, misses = int(restore["k"]), int(restore["deadline_misses"])
     setup = WorldSetup(n=n, dt=scenario.dt_s, lockstep=scenario.mode == "lockstep",
                        r_max=np.array([scenario.agent_group(i).r_max_m for i in range(n)]),
-                       radii=tuple(float(s.radius) for s in physics.specs))
+                       radii=tuple(float(s.radius) for s in physics.specs),
+                       r2r_by_radio=scenario.radio.r2r_by_radio)
     return WorldStepState(setup=setup, physics=physics, k=k0, deadline_misses=misses, yields=(_NO_NOTICE,) * n,
                           offered=(0,) * n, applied=(-1,) * n, published_alive=(False,) * n)
 
@@ -162,6 +168,29 @@ def _heard(yields: tuple[tuple[int, int], ...], notices: Sequence[Status]) -> tu
     for st in announced:
         out[st.id] = (st.k, st.yield_until)
     return tuple(out)
+
+
+def r2r_frames(notices: Sequence[Status], n: int) -> tuple[R2RFrame, ...]:
+    """The robot-to-robot frames the statuses heard offer, by sender and family.
+
+    A status's ``id`` is the agent whose key it came on (the world process refuses any
+    other), so a frame's sender is never a payload's claim. Sorted, so the order in which
+    the statuses arrived does not change the radio's draws.
+    """
+    frames = []
+    for st in notices:
+        if not 0 <= st.id < n:
+            continue
+        if st.yield_until >= 0:
+            frames.append(R2RFrame(family="yield", sender=st.id, to=-1, value=float(st.yield_until), stamp=st.k))
+        if isinstance(st.heading_out, tuple):
+            frames.append(R2RFrame(family="heading", sender=st.id, to=-1, value=float(st.heading_out[0]),
+                                   stamp=int(st.heading_out[1])))
+        if isinstance(st.relay, tuple) and st.relay[1] > 0:
+            frames.append(R2RFrame(family="relay", sender=st.id, to=int(st.relay[0]), value=float(st.relay[1]),
+                                   stamp=0))
+    order = {"yield": 0, "heading": 1, "relay": 2}
+    return tuple(sorted(frames, key=lambda f: (f.sender, order[f.family], f.stamp, f.to)))
 
 
 def publish(state: WorldStepState, alive: Sequence[bool], notices: Sequence[Status] = (),
@@ -201,8 +230,9 @@ def publish(state: WorldStepState, alive: Sequence[bool], notices: Sequence[Stat
         seq=0, k=k, t=t, ids=tuple(range(n)), poses=pose_rows, velocities=vel_rows, alive=alive_flags,
         contacts_agent_agent=world.contacts_agent_agent, contacts_agent_obstacle=world.contacts_agent_obstacle,
         min_gap_m=world.min_gap(poses, tree), deadline_misses=state.deadline_misses,
-        timing=dict(timing or {}), offered_bytes=state.offered, wheel_speeds=speeds, applied=state.applied)
-    yielding = [announced < k <= until for announced, until in yields]
+        timing=dict(timing or {}), offered_bytes=state.offered, wheel_speeds=speeds, applied=state.applied,
+        frames=r2r_frames(notices, n) if setup.r2r_by_radio else msgspec.UNSET)
+    yielding = [False if setup.r2r_by_radio else announced < k <= until for announced, until in yields]
     # What a sense lists of body j, one row per body, so that a sense gathers its
     # neighbours' rows once and splits them (tuples and lists pack to the same bytes).
     rows = [(row[:2], radius, flag, row[2], not up) for row, radius, flag, up

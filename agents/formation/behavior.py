@@ -91,6 +91,11 @@ def steering(settings: FormationSettings) -> tuple[tuple[tuple[float, float], ..
     return parse_schedule(schedule), None
 
 
+def _first_of_group(ctx: AgentContext) -> int:
+    """The id of the first agent of ``ctx``'s group."""
+    return sum(g.count for g in ctx.scenario.groups[:ctx.group_index])
+
+
 def heading_at(schedule: Sequence[tuple[float, float]], t: float) -> float:
     """The heading α [rad] of a piecewise-constant schedule ``[(t_s, alpha), ...]`` at time t."""
     alpha = schedule[0][1] if schedule else 0.0
@@ -172,6 +177,11 @@ class Formation:
                                      body_radius=g.radius_m, margin=margin)
         self.obstacles = ObstacleMap.from_geometries([Polygon(o.polygon) for o in ctx.scenario.world.obstacles])
         self.bounds = ctx.scenario.world.bounds
+        # With robot-to-robot radio a scheduled linear heading is the leader's (the group's
+        # first agent) to know; the others steer by what they hear and tell it on.
+        told = ctx.scenario.radio.r2r_by_radio and self.kind == "linear" and self.legs is None
+        self.relays_heading = told
+        self.leads = told and ctx.agent_id == _first_of_group(ctx)
 
     @staticmethod
     def prepare(ctx: AgentContext) -> None:
@@ -208,6 +218,8 @@ class Formation:
             return self.weight_nf, None
         if obs.heading is not None:     # the operator overrides any schedule
             alpha = obs.heading
+        elif self.relays_heading and not self.leads:  # the leader's heading as last heard (its first before)
+            alpha = obs.told_heading[0] if obs.told_heading is not None else heading_at(self.schedule, 0.0)
         elif self.legs is not None:
             alpha = self.legs[leg].alpha
             if alpha is None:           # a hold leg: φ ≡ 1
@@ -249,4 +261,13 @@ class Formation:
         return state, Action("velocity", (float(step[0]), float(step[1])), mode=str(res.mirror_rule),
                              waypoint=(float(waypoint[0]), float(waypoint[1])),
                              safe_region=polygon_vertices(sr.shrunk), extra=extra,
-                             extra_region=polygon_vertices(sr.region))
+                             extra_region=polygon_vertices(sr.region), tell_heading=self._told(obs, alpha))
+
+    def _told(self, obs: Observation, alpha: float | None) -> tuple[float, int] | None:
+        """The heading this robot tells its neighbours: the leader its own, stamped now; the
+        others the newest they heard, with its stamp (None: nothing to tell)."""
+        if not self.relays_heading:
+            return None
+        if self.leads:
+            return None if alpha is None else (float(alpha), int(obs.k))
+        return obs.told_heading

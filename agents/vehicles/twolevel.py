@@ -748,7 +748,9 @@ class TwoLevel:
                         waypoint=state.waypoint, safe_region=state.region, extra=extra,
                         yield_until=plan.yield_until if (plan and replan) else None,
                         uplink_bytes=plan.uplink_bytes if plan else None,
-                        buffer_bytes=plan.buffer_bytes if plan else 0, lag_m=plan.lag_m if plan else 0.0)
+                        buffer_bytes=plan.buffer_bytes if plan else 0, lag_m=plan.lag_m if plan else 0.0,
+                        tell_heading=plan.tell_heading if (plan and replan) else None,
+                        relay=plan.relay if (plan and replan) else None)
         headings = obs.neighbor_headings
         seen = tuple((int(nid), float(pos[0]), float(pos[1]),
                       float(headings[j]) if headings is not None and j < len(headings) else 0.0)

@@ -34,7 +34,8 @@ from typing import Any, Callable
 
 from commflock.bus.errors import LogError
 from commflock.bus.log import LogContents, key_matches, read_log
-from commflock.bus.messages import Link, Sense, Status
+from commflock.bus.messages import Inbox, Link, Sense, Status
+from commflock.bus.scenario import scenario_from_dict
 from commflock.bus.vehicles import VehicleKind
 
 __all__ = ["Mismatch", "CheckReport", "check_log", "replay_log"]
@@ -162,6 +163,8 @@ def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observat
     for s in _decoded(log, f"{prefix}/sense", Sense):
         senses.setdefault(s.k, []).append(s)
     links = {m.k: m for m in _decoded(log, f"{prefix}/link", Link)}
+    by_radio = scenario_from_dict(scenario_dict).radio.r2r_by_radio
+    inboxes = {m.k: m for m in _decoded(log, f"{prefix}/inbox", Inbox) if m.id == agent}
     statuses = _decoded(log, f"{prefix}/status", Status)
     behavior = state = None
     used: dict[int, int] = {}
@@ -170,7 +173,9 @@ def _check_agent(log, run, agent, scenario_dict, report, make_behavior, observat
     def run_step(state_in: Any, sense: Sense, st: Status | None) -> tuple[Any, Any]:
         # the operator's heading the agent had is in its status; a lost status took it along
         heading = float(st.extra["heading_in"]) if st is not None and "heading_in" in st.extra else None
-        obs = observation_from(sense, links.get(sense.k) if behavior.needs_radio else None, heading)
+        # with robot-to-robot radio, no inbox recorded is an empty one, as the agent took it
+        inbox = (inboxes.get(sense.k) or Inbox(seq=0, k=sense.k, t=sense.t, id=agent)) if by_radio else None
+        obs = observation_from(sense, links.get(sense.k) if behavior.needs_radio else None, heading, inbox)
         return step(behavior, state_in, obs)
 
     for st in statuses:

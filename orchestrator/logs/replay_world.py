@@ -42,8 +42,8 @@ import msgspec
 from msgspec.structs import replace
 
 from commflock.bus.log import LogContents, LogRecord
-from commflock.bus.messages import BaseReceived, Link, Message, MessageError, Sense, Status, WorldState, decode_as, \
-    encode
+from commflock.bus.messages import BaseReceived, Inbox, Link, Message, MessageError, R2RFrames, Sense, Status, \
+    WorldState, decode_as, encode
 from commflock.bus.scenario import scenario_from_dict
 
 __all__ = ["RoleCheck", "check_world", "check_radio", "first_difference"]
@@ -233,6 +233,8 @@ def check_radio(log: LogContents, run: str, scenario_dict: dict) -> RoleCheck:
             of_tick.setdefault(st.k, []).append(st)
     used: dict[int, int] = {}                      # per tick, how many of its states were answered
     links: dict[int, tuple[LogRecord, Link]] = {}  # each agent's newest link (the radio's order is kept)
+    # robot-to-robot: they follow the tick's radio/base, so they are gathered first (by tick)
+    told = _radio_told(log, prefix, n)
     model = state = None
     last_seq = -1
     for rec in log.records:
@@ -250,7 +252,7 @@ def check_radio(log: LogContents, run: str, scenario_dict: dict) -> RoleCheck:
         if model is None:
             model = RadioModel(scenario)
         if state is None or base.seq <= last_seq:
-            state = radio_step.initial_state(n)
+            state = radio_step.initial_state(n, scenario.radio.r2r_by_radio)
             result.incarnations += 1
         elif base.seq != last_seq + 1:
             result.skipped.append(f"radio incarnation {result.incarnations}: from tick {base.k} on: "
@@ -267,7 +269,7 @@ def check_radio(log: LogContents, run: str, scenario_dict: dict) -> RoleCheck:
         first = None
         for index, world in enumerate(candidates):
             after, out = radio_step.step(model, state, world)
-            diff = _radio_difference(rec, base, out, links)
+            diff = _radio_difference(rec, base, out, links) or _told_difference(out, told)
             if diff is None:
                 break
             first = first or diff
@@ -279,6 +281,39 @@ def check_radio(log: LogContents, run: str, scenario_dict: dict) -> RoleCheck:
         state = after
         result.steps += 1
     return result
+
+
+def _radio_told(log: LogContents, prefix: str, n: int) -> dict[tuple[str, int, int], list]:
+    """The recorded inboxes (by agent and tick) and robot-to-robot records (agent -1), each as
+    the (record, message) pairs of that tick."""
+    keys = {prefix + f"agent/{i}/inbox": i for i in range(n)}
+    r2r_key = prefix + "radio/r2r"
+    out: dict[tuple[str, int, int], list] = {}
+    for rec in log.records:
+        if rec.key in keys:
+            msg = _decode(rec, Inbox)
+            if msg is not None:
+                out.setdefault(("inbox", msg.id, msg.k), []).append((rec, msg))
+        elif rec.key == r2r_key:
+            msg = _decode(rec, R2RFrames)
+            if msg is not None:
+                out.setdefault(("r2r", -1, msg.k), []).append((rec, msg))
+    return out
+
+
+def _told_difference(out: Any, told: dict[tuple[str, int, int], list]) -> tuple[str, Any, Any] | None:
+    """Where the recomputed inboxes and robot-to-robot record differ from every recorded one
+    of their tick (none recorded: lost in transport, not compared)."""
+    if out is None:
+        return None
+    computed = [(("inbox", m.id, m.k), m, f"inbox of agent {m.id}") for m in out.inboxes]
+    if out.r2r is not None:
+        computed.append((("r2r", -1, out.r2r.k), out.r2r, "radio/r2r"))
+    for key, message, what in computed:
+        diffs = [_same_bytes(rec, msg, message, what) for rec, msg in told.get(key, [])]
+        if diffs and all(d is not None for d in diffs):
+            return diffs[0]
+    return None
 
 
 def _radio_difference(rec: LogRecord, base: BaseReceived, out: Any,

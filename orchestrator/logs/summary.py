@@ -25,8 +25,8 @@ from commflock.bus.errors import CommflockError, LogError, ScenarioError
 from commflock.bus.log import LogContents, read_log
 import msgpack
 
-from commflock.bus.messages import (BaseReceived, Event, MessageError, ProcessStats, RetiredMessage, Status, WorldState,
-                                    decode, decode_as)
+from commflock.bus.messages import (R2R_FAMILIES, BaseReceived, Event, MessageError, ProcessStats, R2RFrames,
+                                    RetiredMessage, Status, WorldState, decode, decode_as)
 from commflock.bus.scenario import Scenario, scenario_from_dict
 
 __all__ = ["write_outputs", "rebuild_outputs", "summarize", "world_states", "EndOfRun"]
@@ -137,6 +137,10 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
     base_totals: dict[str, int] = {}
     for base in log.decoded("commflock/*/radio/base", BaseReceived):
         base_totals = {str(i): int(b) for i, b in zip(base.ids, base.total_bytes)}
+    r2r_counts = None
+    for frames in log.decoded("commflock/*/radio/r2r", R2RFrames):  # cumulative: the last one counts
+        r2r_counts = {f: {"sent": frames.sent.get(f, 0), "delivered": frames.delivered.get(f, 0),
+                          "lost": frames.lost.get(f, 0)} for f in R2R_FAMILIES}
     key_counts = log.keys()
     process_rejected, rejected_by_process, cpu_by_role, cpu_ticking = _process_stats(log)
     if "recorder_cpu_s" in recorder_stats:
@@ -191,7 +195,8 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
             "by_key_family": _families(key_counts),
         },
         "log": {"truncated": log.truncated, "problem": log.problem},
-        "radio": {"base_received_bytes": base_totals},
+        "radio": {"base_received_bytes": base_totals,
+                  "robot_to_robot": {"delivery": scenario.radio.robot_to_robot, "frames": r2r_counts}},
         "faults": faults,
         "unplanned_deaths": unplanned_deaths,
     }

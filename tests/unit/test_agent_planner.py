@@ -26,6 +26,9 @@ class FakeIO:
     def link_for(self, k, wait):
         return None
 
+    def inbox_for(self, sense):
+        return None
+
     def publish(self, sense, action, behavior_name, compute_ms=0.0, heading=None, compute_cpu_ms=0.0):
         self.published.append((sense.k, action, behavior_name, compute_cpu_ms))
 

@@ -8,8 +8,8 @@ from hypothesis import given, settings, strategies as st
 
 from commflock.bus.errors import MessageError
 from commflock.bus.messages import (
-    MESSAGE_TYPES, RETIRED_TYPES, BaseReceived, Clock, Event, FaultRequest, FormationHeading, Link, ProcessStats,
-    RejectCounter, Resume, RetiredMessage, Sense, Status, Stop, StopRecorder, WorldState, decode, decode_as, encode,
+    MESSAGE_TYPES, RETIRED_TYPES, BaseReceived, Clock, Event, FaultRequest, FormationHeading, Inbox, Link, ProcessStats,
+    R2RFrame, R2RFrames, RejectCounter, Resume, RetiredMessage, Sense, Status, Stop, StopRecorder, WorldState, decode, decode_as, encode,
 )
 from commflock.bus.messages import Unresponsive
 
@@ -30,6 +30,13 @@ EXAMPLES = [
     Event(seq=0, wall_s=1.5, k=10, kind="death", target="agent/3", detail={"at_s": 1.4}),
     FormationHeading(seq=0, alpha=1.2),
     BaseReceived(seq=0, k=1, ids=(0, 1), total_bytes=(10, 20)),
+    Inbox(seq=2, k=4, t=0.4, id=1, yielding=((0, 5),), heading=(1.5, 3), heading_from=0, relayed=((2, 50),)),
+    R2RFrames(seq=1, k=4, family=("yield", "relay"), sender=(0, 2), receiver=(1, 1), prr=(0.5, 0.9), arrival=(4, -1),
+              sent={"yield": 1, "heading": 0, "relay": 1}, delivered={"yield": 1, "heading": 0, "relay": 0},
+              lost={"yield": 0, "heading": 0, "relay": 1}),
+    WorldState(seq=1, k=3, t=0.3, ids=(0,), poses=((0.0, 1.0, 0.5),), velocities=((0.1, 0.0, 0.0),), alive=(True,),
+               contacts_agent_agent=0, contacts_agent_obstacle=0, min_gap_m=1.0, deadline_misses=0,
+               frames=(R2RFrame(family="yield", sender=0, to=-1, value=4.0, stamp=2),)),
     Stop(seq=0),
     StopRecorder(seq=1),
     Resume(seq=3, k=40, dead=(2, 5)),
@@ -62,6 +69,8 @@ def test_missing_field_rejected(message):
             continue
         name = f.name
         raw = _wire(message)
+        if name not in raw:  # a field left unset (msgspec.UNSET) is not on the wire
+            continue
         del raw[name]
         if not f.required:
             # A field added later with a default: older payloads without it decode to the default.
