@@ -34,6 +34,37 @@ KEY_TABLE = [
 ]
 
 
+#: which messages are robot-to-robot, and how ``[radio] robot_to_robot`` delivers them
+R2R_CONTRACT = [
+    "## Robot-to-robot messages",
+    "",
+    "What one robot tells another (never the operator's or the world's own messages):",
+    "",
+    "| family | carried by (sender's status) | to | what a receiver gets |",
+    "|---|---|---|---|",
+    "| `yield` | `yield_until` (§4.3.3) | its neighbours | the sender yields through that tick |",
+    "| `heading` | `heading_out` (alpha [rad], tick set) | its neighbours | the formation's steering heading |",
+    "| `relay` | `relay` (to, bytes) | one robot | relayed data, `ceil(bytes / frame_bytes)` frames |",
+    "",
+    "The sender of every frame is the agent whose key its status came on (the world refuses a",
+    "status whose `id` is another's), never a payload field. With `[radio] robot_to_robot =",
+    "\"ideal\"` (the default, the thesis's figures) the world relays yield notices in the next",
+    "`sense.neighbor_yielding` of every robot sensing the sender, and `heading_out`/`relay` are",
+    "not sent. With `\"radio\"` the world relays the frames of tick k - 1 in `world_state.frames`",
+    "and no sense carries a yield; the radio (`radio/r2r.py`) sends each to the robots alive",
+    "within the sender's `r_max_m` (a relay: to its receiver), each (frame, receiver) arriving",
+    "with the PRR of their link at tick k: path loss, the static multipath gain at both ends",
+    "(added in dB: two unit-mean gains multiply) and the mean of the shadowing at the two ends,",
+    "reciprocal (`radio/robot_links.py`), robots at 0 dBm, one uniform draw each from a",
+    "generator seeded by (radio seed, k, sender). A sender's frames of a tick go out back to",
+    "back, `T_f = 8 frame_bytes / nominal_bps` each (20.8 ms at 50 B and 19.2 kbit/s): the",
+    "i-th (from 0) is in the receivers' `inbox` of tick `k + floor((i + 1) T_f / dt)`, the",
+    "ideal delivery's tick when they fit in one tick. No collisions, no retries. Every frame",
+    "decided is in `radio/r2r` (sender, receiver, PRR, arrival or -1) with the counts per family",
+    "that `summary.json` gives (`radio.robot_to_robot.frames`: sent, delivered, lost).",
+]
+
+
 def message_reference() -> str:
     lines = [
         "# Message reference",
@@ -55,7 +86,7 @@ def message_reference() -> str:
               "`commflock.bus.publish.SequencedPublishers`): the recorder counts a gap as lost in transport.",
               "", "Logs may also hold messages of retired types (" + ", ".join(f"`{t}`" for t in sorted(RETIRED_TYPES))
               + "): readers of a log skip them and `commflock inspect` counts them by type.",
-              "", "## Message types", ""]
+              "", *R2R_CONTRACT, "", "## Message types", ""]
     for name, cls in MESSAGE_TYPES.items():
         lines += [f"### `{name}` (version {cls.VERSION})", "", cls.DOC.strip() + ".", "", "| field | type |", "|---|---|"]
         for name, annotation in _field_annotations(cls):
