@@ -84,7 +84,8 @@ class RobotLinks:
         multipath, shadowing = _parts(self.field)
         d = np.maximum(np.hypot(*(pa - pb).T), self.min_distance_m)
         nominal = self.tx_power_dbm - path_loss_db(d, pl0_db=self.pl0_db, exponent=self.exponent)
-        return (nominal + _gain_db(multipath, pa) + _gain_db(multipath, pb)
+        # each pair of ends summed first: a + b == b + a exactly, so the link is reciprocal bit for bit
+        return (nominal + (_gain_db(multipath, pa) + _gain_db(multipath, pb))
                 + 0.5 * (_gain_db(shadowing, pa) + _gain_db(shadowing, pb)))
 
     def prr(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
