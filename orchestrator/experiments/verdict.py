@@ -5,7 +5,8 @@ thesis's value (or ``None`` for a qualitative claim), ours, and an accepted band
 width follows from *how the thesis states the value* (:class:`Source`), never from how
 close ours came:
 
-- ``about``: the thesis says "about", "approximately" or "≈": ±20 % of its value;
+- ``about``: the thesis says "about", "approximately" or "≈": ±20 % of its value; a ratio
+  of two such values spans the ratios of their bands' ends;
 - ``printed``: a number printed with its digits or an exact formula: ± half a unit in
   the last printed digit (``"17.7"`` → ±0.05);
 - ``plot``: a value read off one of the thesis's figures: ± that figure's resolution,
@@ -36,6 +37,7 @@ __all__ = [
     "VERDICTS",
     "Verdict",
     "about",
+    "about_ratio",
     "bound",
     "judge",
     "plot",
@@ -128,6 +130,21 @@ def about(name: str, thesis: float, ours: float | None, *, unit: str = "") -> Pa
     half = ABOUT_RELATIVE * abs(thesis)
     return Part(name, Source.ABOUT, ours, thesis - half, thesis + half, thesis,
                 f"about: ±{100 * ABOUT_RELATIVE:.0f} %", unit)
+
+
+def about_ratio(name: str, numerator: float, denominator: float, ours: float | None) -> Part:
+    """The ratio of two values the thesis gives as "about": the band spans the ratios of their bands' ends.
+
+    Both ends move by :data:`ABOUT_RELATIVE`, so the band is ``[(1 - r) / (1 + r), (1 + r) / (1 - r)]``
+    times ``numerator / denominator``.
+
+    >>> p = about_ratio("without / with", 500, 200, 1.7)
+    >>> round(p.lo, 3), round(p.hi, 3), p.holds
+    (1.667, 3.75, True)
+    """
+    r, thesis = ABOUT_RELATIVE, numerator / denominator
+    return Part(name, Source.ABOUT, ours, thesis * (1 - r) / (1 + r), thesis * (1 + r) / (1 - r), thesis,
+                f"about / about: each ±{100 * r:.0f} %", "")
 
 
 def printed(name: str, thesis: str, ours: float | None, *, unit: str = "") -> Part:

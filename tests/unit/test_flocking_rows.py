@@ -49,7 +49,8 @@ def test_gap_course_copy_has_the_width_asked():
 
 
 def test_yield_course_blocks_without_yielding():
-    """Without yielding two agents block the gap's mouth: the rest never get through."""
+    """Without yielding two agents block the gap's mouth for good in the library (bodies exactly at their
+    waypoints): the rest never get through. A run of the swarm is measured by the yielding row itself."""
     sc = resolve_scenario(YIELD_COURSE)
     res = simulate_scenario(yield_variant(sc, "off"), iterations=360)
     wall_east = max(x for o in sc.world.obstacles for x, _ in o.polygon)

@@ -14,10 +14,12 @@ from typing import Any
 
 import numpy as np
 
+from commflock.agents.flocking.behavior import group_flocking_params
 from commflock.bus.scenario import Scenario
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
 from commflock.orchestrator.experiments.reproductions.flocking import measure_run, run_and_measure
-from commflock.orchestrator.experiments.verdict import about, bound, qualitative
+from commflock.orchestrator.experiments.reproductions.flocking_props import blocked_iterations
+from commflock.orchestrator.experiments.verdict import about, about_ratio, bound, qualitative
 from commflock.orchestrator.logs.flock_metrics import load_trajectories
 
 __all__ = ["YIELD_COURSE", "yield_variant"]
@@ -54,6 +56,9 @@ def _measure(variant: str, out_dir: Path) -> dict[str, Any]:
     wall_east = max(x for o in base.world.obstacles for x, _ in o.polygon)
     m["through_at_end"] = int((tr.positions[-1][:, 0] > wall_east).sum())
     m["moved_last_half_m"] = float(np.abs(tr.positions[-1] - tr.positions[len(tr.positions) // 2]).max())
+    u_max = group_flocking_params(scenario.groups[0], scenario.dt_s).u_max
+    m["stuck_iterations"], m["longest_stuck"] = blocked_iterations(np.asarray(tr.positions), base.agent_goal(0),
+                                                                   base.goal.radius_m, u_max)
     m["ticks"] = base.ticks
     m["agents"] = base.agent_count
     return m
@@ -67,8 +72,11 @@ def _counts(off: dict[str, Any], on: dict[str, Any]) -> tuple[str, float | None]
     return f"{text_a} -> {text_b}", (a / b if a is not None and b is not None else None)
 
 
-_KEEP = ("converged_tick", "through_at_end", "moved_last_half_m", "contacts_agent_agent", "contacts_agent_obstacle",
-         "min_gap_m")
+_KEEP = ("converged_tick", "through_at_end", "moved_last_half_m", "stuck_iterations", "longest_stuck",
+         "contacts_agent_agent", "contacts_agent_obstacle", "min_gap_m")
+
+#: the blocking yielding removes costs about THESIS_OFF - THESIS_ON iterations; the about band's low end
+_BLOCKING_BAR = (1 - 0.2) * (THESIS_OFF - THESIS_ON)
 
 
 def _saved(off: dict[str, Any], on: dict[str, Any]) -> int | None:
@@ -95,8 +103,13 @@ def yielding(out_dir: Path) -> ReproductionResult:
                "ratio_off_over_on": ratio, "thesis_ratio": THESIS_OFF / THESIS_ON}
     a, b = off["converged_tick"], on["converged_tick"]
     parts = [
+        qualitative("without yielding agents block each other", "iterations with an agent outside the goal stuck "
+                    "(step < u_max/10)", off["stuck_iterations"], at_least=_BLOCKING_BAR,
+                    why=f"the blocking yielding removes costs about {THESIS_OFF} - {THESIS_ON} iterations "
+                        "(the about band's low end)"),
         about("iterations to goal convergence without yielding", THESIS_OFF, a),
         about("iterations to goal convergence with yielding", THESIS_ON, b),
+        about_ratio("iterations without / with yielding", THESIS_OFF, THESIS_ON, ratio),
         # "decreased": at least one iteration fewer with yielding, as stated
         bound("yielding decreases the iterations (iterations saved)", _saved(off, on), at_least=1,
               thesis=THESIS_OFF - THESIS_ON),
@@ -106,6 +119,9 @@ def yielding(out_dir: Path) -> ReproductionResult:
             f"ratio {THESIS_OFF / THESIS_ON:.1f}; ours {'undefined' if ratio is None else f'{ratio:.2f}'}); "
             + ("without yielding two agents block the gap's mouth for good (nobody moves in the run's second half), "
                "so the blocking is permanent where the thesis's resolved slowly; " if blocked else "")
+            + f"stuck (an agent outside the goal stepping under u_max/10) in {off['stuck_iterations']} iterations "
+              f"without yielding (longest run {off['longest_stuck']}), {on['stuck_iterations']} with "
+              f"(longest {on['longest_stuck']}); "
             + f"{'no contacts' if _contacts(off, on) == 0 else 'CONTACTS'}")
     return ReproductionResult(figures=figures, parts=parts, note=note)
 
