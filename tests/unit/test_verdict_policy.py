@@ -8,6 +8,7 @@ from commflock.orchestrator.experiments.verdict import (
     ABOUT_RELATIVE,
     Source,
     about,
+    about_ratio,
     bound,
     judge,
     plot,
@@ -21,6 +22,15 @@ def test_about_gives_the_stated_band():
     p = about("iterations", 500, 400)
     assert (p.lo, p.hi) == (500 * (1 - ABOUT_RELATIVE), 500 * (1 + ABOUT_RELATIVE))
     assert p.holds and p.source is Source.ABOUT
+
+
+def test_about_ratio_spans_the_ratios_of_the_band_ends():
+    # ~500 -> ~200: the slowest pair in the bands (400 / 240) to the fastest (600 / 160)
+    p = about_ratio("without / with", 500, 200, 2.5)
+    assert p.lo == pytest.approx(400 / 240) and p.hi == pytest.approx(600 / 160)
+    assert p.thesis == 2.5 and p.source is Source.ABOUT and p.holds
+    assert not about_ratio("without / with", 500, 200, 400 / 240 - 1e-9).holds
+    assert not about_ratio("without / with", 500, 200, None).holds
 
 
 def test_a_value_just_outside_the_band_differs():

@@ -27,10 +27,11 @@ from commflock.orchestrator.experiments.verdict import bound, printed  # noqa: E
 
 __all__ = ["LATTICE_SUBSETS", "neighbour_counts"]
 
-#: "at the inter-agent distance d", to a hundredth of d: far above round-off, far below a lattice step
-_TOL = 0.01
+#: Definition 5's "at the inter-agent distance d" resolved to a hundredth of d: far above round-off,
+#: far below a lattice step (a property of the metric, not a verdict band)
+_AT_D = 0.01
 
-#: compact-less subsets of the infinite lattice (rows, top first), each with an agent of two neighbours
+#: subsets of the infinite lattice that are not compact (rows, top first), each with an agent of two neighbours
 LATTICE_SUBSETS = {"triangle (1, 2, 3)": (1, 2, 3), "rhombus (1, 2, 1)": (1, 2, 1), "trapezoid (2, 3)": (2, 3)}
 
 
@@ -59,7 +60,7 @@ def neighbour_counts(positions: NDArray[np.float64], d: float = 1.0) -> NDArray[
 
 
 def _judged(positions: NDArray[np.float64]) -> dict[str, Any]:
-    defects = hexagonal_lattice_defects(positions, 1.0, _TOL)
+    defects = hexagonal_lattice_defects(positions, 1.0, _AT_D)
     counts = neighbour_counts(positions)
     return {"agents": int(len(positions)), "neighbour_counts": counts.tolist(),
             "agents_breaking_definition_5": len(defects), "defects": [f"agent {i + 1}: {why}" for i, why in defects]}
@@ -90,7 +91,7 @@ def fig_4_11(out_dir: Path) -> ReproductionResult:
     a, b, c = judged["a"], judged["b"], judged["c"]
     top = int(np.argmax(formations["c"][:, 1]))
     failing_subsets = sum(judged[n]["agents_breaking_definition_5"] > 0 for n in subsets)
-    figures = {"tolerance_d": _TOL, "formations": judged, "c_top_agent_neighbours": c["neighbour_counts"][top],
+    figures = {"tolerance_d": _AT_D, "formations": judged, "c_top_agent_neighbours": c["neighbour_counts"][top],
                "b_neighbour_cardinalities": sorted(set(b["neighbour_counts"]))}
     parts = [
         bound("a: agents breaking Definition 5", a["agents_breaking_definition_5"], at_most=0, thesis=0),
@@ -105,9 +106,9 @@ def fig_4_11(out_dir: Path) -> ReproductionResult:
     fig, axes = plt.subplots(2, 3, figsize=(10, 7.5))
     for ax, (name, x) in zip(axes.ravel(), {**formations, **subsets}.items()):
         _draw(ax, name, x, judged[name])
-    fig.suptitle(f"Definition 5 with d = 1, distances to ±{_TOL} d; numbers: Voronoi neighbours, red: breaks it")
+    fig.suptitle(f"Definition 5 with d = 1, distances to ±{_AT_D} d; numbers: Voronoi neighbours, red: breaks it")
     save_figure(fig, out_dir, "fig4.11")
-    note = (f"Neighbours counted as Delaunay neighbours (touching Voronoi regions), distances to ±{_TOL} d. "
+    note = (f"Neighbours counted as Delaunay neighbours (touching Voronoi regions), distances to ±{_AT_D} d. "
             f"a (rows 2, 3, 2): counts {a['neighbour_counts']}, a lattice formation; b (x* of Thm. 4.4.2, "
             f"rows 3, 4, 3): counts {b['neighbour_counts']}, one; c (rows 1, 2, 3, 2): "
             f"{c['agents_breaking_definition_5']} agent(s) break it ({'; '.join(c['defects'])}). Lattice subsets "
