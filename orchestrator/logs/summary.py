@@ -186,6 +186,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
             "rejected": rejected,
             "rejected_by_processes": process_rejected,
             "rejected_by_process": rejected_by_process,
+            "refused_by_acl": timings.get("refused_by_acl"),
             "lost_in_transport": int(recorder_stats.get("lost_in_transport", 0)),
             "lost_in_recorder": int(recorder_stats.get("lost_in_recorder", 0)),
             "by_key_family": _families(key_counts),
@@ -287,7 +288,7 @@ def rebuild_outputs(log_path: Path, out_dir: Path | None = None) -> dict[str, An
         "problem": log.problem,
         "corrupt_chunks": [chunk.describe() for chunk in log.corrupt],
         "not_in_log": ["launch_s", "spawn_s", "prelaunch_s", "peak_memory_mb", "rss_sum_mb", "agents_pss_mb",
-                       "agent_transport", "bus",
+                       "agent_transport", "bus", "messages.refused_by_acl",
                        "orchestrator cpu", "interrupted"],
     }
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -33,6 +33,7 @@ from typing import Any, Callable, Iterator
 import zenoh
 
 from commflock.bus import keys
+from commflock.bus.acl_trace import AclTraceCounter
 from commflock.bus.messages import (Clock, Event, FaultRequest, RejectCounter, Resume, Stop, StopRecorder, Unresponsive,
                                     WorldState, decode_as)
 from commflock.bus.proc import run_cpus
@@ -46,6 +47,7 @@ from commflock.bus.security import merge_settings
 from commflock.orchestrator.runtime.credentials import LOCAL_ROLES, RunCredentials
 from commflock.orchestrator.runtime.live import LiveRun, RunNameInUse, StateDirError
 from commflock.orchestrator.runtime.out_folder import OutputFolder, is_disk_full
+from commflock.orchestrator.runtime.router_trace import router_trace
 from commflock.orchestrator.runtime.supervisor import Supervisor, describe_exit
 from commflock.orchestrator.validation import validate_for_run
 
@@ -91,6 +93,10 @@ class RunOptions:
     #: (:mod:`commflock.orchestrator.runtime.credentials`); False leaves the local bus open,
     #: for measuring what closing it costs
     closed_bus: bool = True
+    #: on a closed bus, count what the router's access control refuses
+    #: (:mod:`commflock.orchestrator.runtime.router_trace`) into ``summary.json``'s
+    #: ``messages.refused_by_acl``
+    count_acl_refusals: bool = True
     #: ``(host, port)``: serve the run live in Foxglove from a viewer process
     #: (:mod:`commflock.orchestrator.views.foxglove_live`); None: no live server
     foxglove: tuple[str, int] | None = None
@@ -300,9 +306,13 @@ class Run:
         credentials = RunCredentials.create(run, agent_ids) if closed else None
         router_extra = merge_settings(LOW_LATENCY if fast_agents else (),
                                       credentials.router_settings(run, agent_ids) if credentials else ())
+        acl = AclTraceCounter(run) if credentials and self.options.count_acl_refusals else None
+        counting = router_trace().counting(acl) if acl else contextlib.nullcontext()
+        counting.__enter__()  # before the router opens: its first line says the trace is live
         try:
             session, listen = open_router(self.options.listen, router_extra)
         except BaseException:
+            counting.__exit__(None, None, None)
             if credentials:
                 credentials.remove()
             raise
@@ -312,6 +322,8 @@ class Run:
         with session, contextlib.ExitStack() as stack:
             if credentials:
                 stack.callback(credentials.remove)
+            stack.callback(self._acl_counted, acl)  # after every process of the run has stopped
+            stack.push(counting)
             self.credentials = credentials
             publishers = stack.enter_context(SequencedPublishers(session))
             publishers.declare(keys.events(run), keys.control_stop(run), keys.control_stop_recorder(run),
@@ -331,6 +343,11 @@ class Run:
             self._list_pids(force=True)  # the endpoints (and logins) at once: live commands reach a launching run
             yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events,
                        publishers, credentials)
+
+    def _acl_counted(self, acl: AclTraceCounter | None) -> None:
+        """``messages.refused_by_acl``: the counts, or None if not counted (open bus, opted
+        out, or zenoh's tracing was set up by someone else in this process)."""
+        self.timings["refused_by_acl"] = acl.summary() if acl is not None and acl.live else None
 
     def _on_clock(self, sample: zenoh.Sample) -> None:
         try:

@@ -40,9 +40,11 @@ def _start(tmp_path: Path, name: str):
     return proc, endpoint
 
 
-def _finish(proc) -> None:
+def _finish(proc) -> bytes:
+    """The run's stdout, once it has exited 0."""
     out, err = proc.communicate(timeout=180)
     assert proc.returncode == 0, err.decode()[-2000:]
+    return out
 
 
 def _refused(endpoint: str, extra=()) -> bool:
@@ -90,7 +92,7 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
                 token = agent0.liveliness().declare_token(keys.alive(run, "agent", 3))  # not its token
                 wait_tick(operator, run, 60)
                 token.undeclare()
-        _finish(proc)
+        out = _finish(proc)
     finally:
         other.remove()
         if proc.poll() is None:
@@ -106,6 +108,15 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
     # exactly the two forgeries on agent 0's own key (another's id, a future tick): the one
     # on agent 1's key never got past the router
     assert summary["messages"]["rejected_by_process"]["world/0"] == 2
+    # and the router counted each attempt it refused, by login, kind and key family
+    refused = {(r["login"], r["kind"], r["flow"], r["key_family"]): r["count"]
+               for r in summary["messages"]["refused_by_acl"]["rows"]}
+    assert refused == {("agent-0", "put", "ingress", family): 1
+                       for family in ("agent/*/status", "control/stop", "control/resume", "operator/fault",
+                                      "operator/heading", "world/state")} | {
+                      ("agent-0", "liveliness_token", "ingress", "alive/agent/*"): 1}
+    assert summary["messages"]["refused_by_acl"]["total"] == 7
+    assert b"access_control" not in out and b"authorized" not in out, out[-2000:]  # no trace on stdout
     assert processes_of_run(run) == []
 
 
