@@ -81,6 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-pin", action="store_true",
                    help="let the scheduler move agent processes between CPUs (default: each agent is kept on "
                         "one CPU, round-robin, which makes big swarms faster on few cores)")
+    p.add_argument("--count-acl-refusals", action="store_true",
+                   help="count what the run's router refuses by its access control (login, message kind, key) "
+                        "into summary.json's messages.refused_by_acl; costs speed, as zenoh then traces every "
+                        "message it judges")
     _add_foxglove_live(p, "the run")
 
     p = sub.add_parser("validate", help="check a scenario file and print what it resolves to",

@@ -37,7 +37,7 @@ def run_command(args: argparse.Namespace) -> int:
                                                listen=split_endpoints(args.listen), run_name=args.run_name,
                                                remote_agents=_id_list(args.remote_agents, scenario.agent_count),
                                                pin_agents=not args.no_pin, started_at=started,
-                                               foxglove=foxglove))
+                                               foxglove=foxglove, count_acl_refusals=args.count_acl_refusals))
     s = result.summary
     print(f"run {result.run}: {s['ticks']} ticks, {s['sim_time_s']:.1f} s simulated in "
           f"{s['wall_time_s']:.1f} s (RTF {s['real_time_factor'] or 0:.2f}); agents alive "

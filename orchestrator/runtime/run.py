@@ -95,8 +95,9 @@ class RunOptions:
     closed_bus: bool = True
     #: on a closed bus, count what the router's access control refuses
     #: (:mod:`commflock.orchestrator.runtime.router_trace`) into ``summary.json``'s
-    #: ``messages.refused_by_acl``
-    count_acl_refusals: bool = True
+    #: ``messages.refused_by_acl``; off by default, since zenoh then traces every message
+    #: the router judges (bench/README.md, closed_bus.py --compare counting)
+    count_acl_refusals: bool = False
     #: ``(host, port)``: serve the run live in Foxglove from a viewer process
     #: (:mod:`commflock.orchestrator.views.foxglove_live`); None: no live server
     foxglove: tuple[str, int] | None = None

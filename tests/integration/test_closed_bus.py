@@ -29,13 +29,13 @@ SCENARIO = (
     'radius_m = 0.2\nstart = { kind = "grid", origin = [-3.0, -3.0], spacing_m = 1.0, columns = 2 }\n')
 
 
-def _start(tmp_path: Path, name: str):
+def _start(tmp_path: Path, name: str, *flags: str):
     scenario = tmp_path / "s.toml"
     scenario.write_text(SCENARIO)
     endpoint = free_loopback_endpoint()
     env = {**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")}
     proc = subprocess.Popen([sys.executable, "-m", "commflock", "run", str(scenario), "--quiet", "--listen", endpoint,
-                             "--run-name", name, "--out", str(tmp_path / name)],
+                             "--run-name", name, "--out", str(tmp_path / name), *flags],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     return proc, endpoint
 
@@ -60,7 +60,7 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
     quiet, quiet_endpoint = _start(tmp_path, "undisturbed")
     _finish(quiet)
 
-    proc, endpoint = _start(tmp_path, "attacked")
+    proc, endpoint = _start(tmp_path, "attacked", "--count-acl-refusals")
     run = "attacked"
     state = tmp_path / "state"
     other = RunCredentials.create("another-run", range(4))
@@ -100,6 +100,8 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
             proc.communicate(timeout=30)
     calm = (tmp_path / "undisturbed" / "trajectories.csv").read_bytes()
     assert (tmp_path / "attacked" / "trajectories.csv").read_bytes() == calm
+    calm_summary = json.loads((tmp_path / "undisturbed" / "summary.json").read_text())
+    assert calm_summary["messages"]["refused_by_acl"] is None  # not asked for
     summary = json.loads((tmp_path / "attacked" / "summary.json").read_text())
     assert summary["interrupted"] is False and summary["agents"]["alive_at_end"] == 4
     assert summary["unplanned_deaths"] == [] and summary["bus"] == "closed"
