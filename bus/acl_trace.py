@@ -95,6 +95,9 @@ class AclTraceCounter:
 
     def feed(self, line: str) -> None:
         """Take one trace line (ANSI colours allowed)."""
+        # the common line, a message allowed, matters only inside an evaluation: skip it cheaply
+        if not self._evaluating and "unauthorized" not in line and "caching" not in line and "enabled" not in line:
+            return
         text = _ANSI.sub("", line)
         if ACL_TARGET not in text:
             return
