@@ -49,7 +49,8 @@ def one_run(n: int, duration_s: float, seed: int, options: dict) -> dict:
 
 
 def fresh_run(n: int, duration_s: float, seed: int, options: dict) -> dict:
-    """:func:`one_run` in a fresh interpreter: RTF and launch time."""
+    """:func:`one_run` in a fresh interpreter: RTF, launch time, the orchestrator's CPU per tick
+    (the router's threads and the trace's reader are in it: a figure a loaded machine spoils less)."""
     out = subprocess.run([sys.executable, __file__, "--one", json.dumps([n, duration_s, seed, options])],
                          check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
@@ -66,12 +67,13 @@ def main() -> None:
     if args.one:
         n, duration_s, seed, options = json.loads(args.one)
         summary = one_run(n, duration_s, seed, options)
-        print(json.dumps({"rtf": summary["real_time_factor"], "launch_s": summary["launch_s"]}))
+        print(json.dumps({"rtf": summary["real_time_factor"], "launch_s": summary["launch_s"],
+                          "orchestrator_ms_per_tick": 1e3 * summary["cpu_s"]["orchestrator"] / summary["ticks"]}))
         return
     base, measured, base_options, measured_options = SIDES[args.compare]
     print(f"flocking open field, dt 0.1 s, {args.duration} s simulated, {args.repeats} interleaved pairs; medians")
     print(f"{'N':>5} {'RTF ' + base:>11} {'RTF ' + measured:>12} {measured + '/' + base:>15} "
-          f"{'launch ' + base:>14} {'launch ' + measured:>15}  (RTF of each pair, {base}/{measured})")
+          f"{'launch ' + base:>14} {'launch ' + measured:>15} {'orch ms/tick':>13}  (RTF of each pair, {base}/{measured})")
     for n in args.sizes:
         results: dict[bool, list[dict]] = {True: [], False: []}
         for r in range(args.repeats):
@@ -80,9 +82,10 @@ def main() -> None:
         rtf = {c: [s["rtf"] for s in results[c]] for c in results}
         launch = {c: statistics.median(s["launch_s"] for s in results[c]) for c in results}
         med = {c: statistics.median(v) for c, v in rtf.items()}
+        cpu = {c: statistics.median(s["orchestrator_ms_per_tick"] for s in results[c]) for c in results}
         pairs = " ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(rtf[False], rtf[True]))
         print(f"{n:5d} {med[False]:11.2f} {med[True]:12.2f} {med[True] / med[False]:15.3f} {launch[False]:14.2f} "
-              f"{launch[True]:15.2f}  ({pairs})", flush=True)
+              f"{launch[True]:15.2f} {cpu[False]:6.2f}/{cpu[True]:<6.2f}  ({pairs})", flush=True)
     print(f"target: {measured}/{base} RTF within 5 % (>= 0.95)")
 
 
