@@ -29,20 +29,22 @@ SCENARIO = (
     'radius_m = 0.2\nstart = { kind = "grid", origin = [-3.0, -3.0], spacing_m = 1.0, columns = 2 }\n')
 
 
-def _start(tmp_path: Path, name: str):
+def _start(tmp_path: Path, name: str, *flags: str):
     scenario = tmp_path / "s.toml"
     scenario.write_text(SCENARIO)
     endpoint = free_loopback_endpoint()
     env = {**os.environ, "COMMFLOCK_STATE_DIR": str(tmp_path / "state")}
     proc = subprocess.Popen([sys.executable, "-m", "commflock", "run", str(scenario), "--quiet", "--listen", endpoint,
-                             "--run-name", name, "--out", str(tmp_path / name)],
+                             "--run-name", name, "--out", str(tmp_path / name), *flags],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     return proc, endpoint
 
 
-def _finish(proc) -> None:
+def _finish(proc) -> bytes:
+    """The run's stdout, once it has exited 0."""
     out, err = proc.communicate(timeout=180)
     assert proc.returncode == 0, err.decode()[-2000:]
+    return out
 
 
 def _refused(endpoint: str, extra=()) -> bool:
@@ -58,7 +60,7 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
     quiet, quiet_endpoint = _start(tmp_path, "undisturbed")
     _finish(quiet)
 
-    proc, endpoint = _start(tmp_path, "attacked")
+    proc, endpoint = _start(tmp_path, "attacked", "--count-acl-refusals")
     run = "attacked"
     state = tmp_path / "state"
     other = RunCredentials.create("another-run", range(4))
@@ -90,7 +92,7 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
                 token = agent0.liveliness().declare_token(keys.alive(run, "agent", 3))  # not its token
                 wait_tick(operator, run, 60)
                 token.undeclare()
-        _finish(proc)
+        out = _finish(proc)
     finally:
         other.remove()
         if proc.poll() is None:
@@ -98,6 +100,8 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
             proc.communicate(timeout=30)
     calm = (tmp_path / "undisturbed" / "trajectories.csv").read_bytes()
     assert (tmp_path / "attacked" / "trajectories.csv").read_bytes() == calm
+    calm_summary = json.loads((tmp_path / "undisturbed" / "summary.json").read_text())
+    assert calm_summary["messages"]["refused_by_acl"] is None  # not asked for
     summary = json.loads((tmp_path / "attacked" / "summary.json").read_text())
     assert summary["interrupted"] is False and summary["agents"]["alive_at_end"] == 4
     assert summary["unplanned_deaths"] == [] and summary["bus"] == "closed"
@@ -106,6 +110,15 @@ def test_attacks_change_nothing_and_the_world_counts_what_it_dropped(tmp_path):
     # exactly the two forgeries on agent 0's own key (another's id, a future tick): the one
     # on agent 1's key never got past the router
     assert summary["messages"]["rejected_by_process"]["world/0"] == 2
+    # and the router counted each attempt it refused, by login, kind and key family
+    refused = {(r["login"], r["kind"], r["flow"], r["key_family"]): r["count"]
+               for r in summary["messages"]["refused_by_acl"]["rows"]}
+    assert refused == {("agent-0", "put", "ingress", family): 1
+                       for family in ("agent/*/status", "control/stop", "control/resume", "operator/fault",
+                                      "operator/heading", "world/state")} | {
+                      ("agent-0", "liveliness_token", "ingress", "alive/agent/*"): 1}
+    assert summary["messages"]["refused_by_acl"]["total"] == 7
+    assert b"access_control" not in out and b"authorized" not in out, out[-2000:]  # no trace on stdout
     assert processes_of_run(run) == []
 
 
