@@ -118,16 +118,70 @@ def _clip_convex(px, py, hx, hy, hc):
             if d > e:
                 e = d
         excess[k] = e
-    cutting = np.flatnonzero(excess > 0.0)
-    if cutting.shape[0] == 0:
+    order = _deepest_first(excess)
+    if order.shape[0] == 0:
         return px.copy(), py.copy()
-    order = cutting[np.argsort(-excess[cutting], kind="mergesort")]
     return _clip_ordered(px, py, hx, hy, hc, order)
+
+
+@njit(cache=True)
+def _deepest_first(excess):
+    """Indices of the positive entries of ``excess``, largest first, equal ones in index order.
+
+    ``np.argsort(-excess[cut], kind="mergesort")`` over ``cut = np.flatnonzero(excess > 0)``
+    (a stable sort), by insertion: a cell has a few dozen half-planes, and numba's generic
+    sorts cost seconds of compilation.
+    """
+    order = np.empty(excess.shape[0], np.int64)
+    m = 0
+    for k in range(excess.shape[0]):
+        e = excess[k]
+        if not e > 0.0:
+            continue
+        i = m
+        while i > 0 and excess[order[i - 1]] < e:  # strictly: an equal one stays ahead
+            order[i] = order[i - 1]
+            i -= 1
+        order[i] = k
+        m += 1
+    return order[:m]
 
 
 @njit(cache=True)
 def _square(qx, qy, r):
     return (np.array([qx - r, qx + r, qx + r, qx - r]), np.array([qy - r, qy - r, qy + r, qy + r]))
+
+
+@njit(cache=True)
+def _disc_polygon(qx, qy, r, unit):
+    """Vertices ``q + r * unit`` of the polygonal disc, as x and y arrays (metres)."""
+    n = unit.shape[0]
+    px, py = np.empty(n), np.empty(n)
+    for i in range(n):
+        px[i] = qx + r * unit[i, 0]
+        py[i] = qy + r * unit[i, 1]
+    return px, py
+
+
+@njit(cache=True)
+def _ring(px, py):
+    """The (K, 2) array of the vertices ``px, py``."""
+    out = np.empty((px.shape[0], 2))
+    for i in range(px.shape[0]):
+        out[i, 0] = px[i]
+        out[i, 1] = py[i]
+    return out
+
+
+@njit(cache=True)
+def _columns(poly):
+    """The x and y columns of a (K, 2) polygon as contiguous arrays."""
+    n = poly.shape[0]
+    px, py = np.empty(n), np.empty(n)
+    for i in range(n):
+        px[i] = poly[i, 0]
+        py[i] = poly[i, 1]
+    return px, py
 
 
 @njit(cache=True)
@@ -168,12 +222,16 @@ def _square_cell(qx, qy, r, unit, cos_half, hx, hy, hc):
     if hx.shape[0] > _FEW_HALFPLANES:
         px, py = _clip_convex(sx, sy, hx, hy, hc)
     else:
-        px, py = _clip_ordered(sx, sy, hx, hy, hc, np.arange(hx.shape[0]))
+        every = np.empty(hx.shape[0], np.int64)
+        for k in range(hx.shape[0]):
+            every[k] = k
+        px, py = _clip_ordered(sx, sy, hx, hy, hc, every)
     if px.shape[0] < 3:
         return np.empty(0), np.empty(0)
     if _inside_disc(px, py, qx, qy, r * cos_half):
         return px, py
-    return _clip_convex(qx + r * unit[:, 0], qy + r * unit[:, 1], hx, hy, hc)
+    dx, dy = _disc_polygon(qx, qy, r, unit)
+    return _clip_convex(dx, dy, hx, hy, hc)
 
 
 @njit(cache=True)
@@ -188,7 +246,14 @@ def _in_convex_hull(qx, qy, nbrs):
             m += 1
     if m < 3:
         return False
-    a = np.sort(ang[:m])
+    a = ang[:m]
+    for i in range(1, m):  # insertion sort, NaN last as np.sort (m is a few neighbours)
+        v = a[i]
+        k = i
+        while k > 0 and (v < a[k - 1] or (a[k - 1] != a[k - 1] and v == v)):
+            a[k] = a[k - 1]
+            k -= 1
+        a[k] = v
     gap = a[0] + 2.0 * math.pi - a[m - 1]
     for k in range(m - 1):
         if a[k + 1] - a[k] > gap:
@@ -265,25 +330,23 @@ def open_cells(q, nbrs, shares, d, bounds, radius, delta, unit, cos_half):
     if px.shape[0] < 3:
         return np.empty((0, 2)), np.empty((0, 2)), mirrored, OK
     # The half-planes W's square cell has a vertex on bound W_δ (see _disc_cells).
-    touching = np.zeros(count, dtype=np.bool_)
+    tx, ty, tc = np.empty(count), np.empty(count), np.empty(count)
+    t = 0
     for h in range(count):
         e = -np.inf
         for i in range(px.shape[0]):
             v = px[i] * hx[h] + py[i] * hy[h] - hc[h]
             if v > e:
                 e = v
-        touching[h] = e >= -_TOUCH_TOL
-    sel = np.flatnonzero(touching)
-    tx, ty, tc = hx[sel], hy[sel], hc[sel] - delta
-    shx, shy = _square_cell(qx, qy, radius - delta, unit, cos_half, tx, ty, tc)
+        if e >= -_TOUCH_TOL:
+            tx[t], ty[t], tc[t] = hx[h], hy[h], hc[h] - delta
+            t += 1
+    shx, shy = _square_cell(qx, qy, radius - delta, unit, cos_half, tx[:t], ty[:t], tc[:t])
     if not _inside_disc(px, py, qx, qy, radius * cos_half):
         ex, ey, ec = _edge_halfplanes(px, py)
-        px, py = _clip_convex(qx + radius * unit[:, 0], qy + radius * unit[:, 1], ex, ey, ec)
-    region = np.empty((px.shape[0], 2))
-    region[:, 0], region[:, 1] = px, py
-    shrunk = np.empty((shx.shape[0], 2))
-    shrunk[:, 0], shrunk[:, 1] = shx, shy
-    return region, shrunk, mirrored, OK
+        dx, dy = _disc_polygon(qx, qy, radius, unit)
+        px, py = _clip_convex(dx, dy, ex, ey, ec)
+    return _ring(px, py), _ring(shx, shy), mirrored, OK
 
 
 # ------------------------------------------------------- navigation function
@@ -547,7 +610,7 @@ def disc_projection(poly, q, r, c):
     x, y : float
         The projection (meaningless when ``empty``), metres.
     """
-    hx, hy, hc = _edge_halfplanes(poly[:, 0].copy(), poly[:, 1].copy())
+    hx, hy, hc = _edge_halfplanes(*_columns(poly))
     qx, qy = q[0], q[1]
     rr = (r + _INSIDE_TOL) * (r + _INSIDE_TOL)
     if _in_poly(hx, hy, hc, qx, qy):
@@ -592,7 +655,10 @@ def _ring_samples(poly, spacing):
     for i in range(n):
         j = i + 1 if i + 1 < n else 0
         counts[i] = max(1, int(math.ceil(math.hypot(poly[j, 0] - poly[i, 0], poly[j, 1] - poly[i, 1]) / spacing)))
-    out = np.empty((counts.sum(), 2))
+    total = 0
+    for i in range(n):
+        total += counts[i]
+    out = np.empty((total, 2))
     m = 0
     for i in range(n):
         j = i + 1 if i + 1 < n else 0
@@ -633,10 +699,13 @@ def _crossings(poly, qx, qy, r):
 def _boundary_paths(poly, hx, hy, hc, qx, qy, r, rr, spacing):
     """``_PolygonDiscSet.boundary_paths``: P's edges inside the disc, the arc inside P, crossings."""
     edge = _ring_samples(poly, spacing)
-    keep = np.zeros(edge.shape[0], np.bool_)
+    inside = np.empty((edge.shape[0], 2))
+    m = 0
     for i in range(edge.shape[0]):
-        keep[i] = _sq(edge[i, 0] - qx, edge[i, 1] - qy) <= rr
-    edge = edge[keep]
+        if _sq(edge[i, 0] - qx, edge[i, 1] - qy) <= rr:
+            inside[m, 0], inside[m, 1] = edge[i, 0], edge[i, 1]
+            m += 1
+    edge = inside[:m].copy()
     k = max(8, int(math.ceil(2.0 * np.pi * r / spacing)))
     arc = np.empty((k, 2))
     m = 0
@@ -647,6 +716,25 @@ def _boundary_paths(poly, hx, hy, hc, qx, qy, r, rr, spacing):
             arc[m, 0], arc[m, 1] = x, y
             m += 1
     return edge, arc[:m].copy(), _crossings(poly, qx, qy, r)
+
+
+@njit(cache=True)
+def _extreme(poly, column, sign):
+    """Largest (``sign`` 1) or smallest (-1) entry of a column of ``poly``: NaN if any is NaN.
+
+    As numba's ``ndarray.max``/``.min``, whose generic reductions cost a second of
+    compilation.
+    """
+    if poly.shape[0] == 0:
+        raise ValueError("zero-size array to reduction operation which has no identity")
+    best = poly[0, column]
+    for i in range(poly.shape[0]):
+        v = poly[i, column]
+        if v != v:
+            return v
+        if sign * v > sign * best:
+            best = v
+    return best
 
 
 @njit(cache=True)
@@ -665,11 +753,11 @@ def disc_search(poly, q, r, c, p0, bound, h, ox, oy, xi, nx, ny, cells):
     x, y : float
         The best feasible sample, metres.
     """
-    hx, hy, hc = _edge_halfplanes(poly[:, 0].copy(), poly[:, 1].copy())
+    hx, hy, hc = _edge_halfplanes(*_columns(poly))
     qx, qy, cx, cy = q[0], q[1], c[0], c[1]
     rr = (r + _INSIDE_TOL) * (r + _INSIDE_TOL)
-    x0, y0 = max(poly[:, 0].min(), qx - r), max(poly[:, 1].min(), qy - r)
-    x1, y1 = min(poly[:, 0].max(), qx + r), min(poly[:, 1].max(), qy + r)
+    x0, y0 = max(_extreme(poly, 0, -1.0), qx - r), max(_extreme(poly, 1, -1.0), qy - r)
+    x1, y1 = min(_extreme(poly, 0, 1.0), qx + r), min(_extreme(poly, 1, 1.0), qy + r)
     best = np.array([np.inf, 0.0, 0.0])  # squared distance, x, y
 
     def consider(x, y, best):
@@ -793,7 +881,9 @@ def open_step(q, nbrs, bounds, unit, ga, gb, gw, usable, gbounds, cells, nx, ny,
     d, radius, delta, cos_half, panel, k_phi, u_eff, epsilon = consts[0], consts[1], consts[2], consts[3], \
         consts[4], consts[5], consts[6], consts[7]
     yielding, h, ox, oy, xi = consts[8] != 0.0, consts[9], consts[10], consts[11], consts[12]
-    shares = np.full(nbrs.shape[0], 0.5)
+    shares = np.empty(nbrs.shape[0])
+    for j in range(nbrs.shape[0]):
+        shares[j] = 0.5
     finite = math.isfinite(q[0]) and math.isfinite(q[1])
     for j in range(nbrs.shape[0]):
         finite = finite and math.isfinite(nbrs[j, 0]) and math.isfinite(nbrs[j, 1])
