@@ -933,28 +933,31 @@ _Q = np.array([0.5, 0.5])
 _NBRS = np.array([[1.5, 0.5], [0.5, 1.5], [-0.5, 0.2]])
 _CELLS = np.zeros((1, 4))
 _GAUSS = np.array([0.25, 0.75])
+_REGION = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+_SHRUNK = np.array([[0.1, 0.1], [0.9, 0.1], [0.9, 0.9], [0.1, 0.9]])
 
 
 def _warm_cells() -> None:
-    """Compile :func:`open_cells` (and its clipping helpers): about half the compile work."""
+    """Compile :func:`open_cells` (with its clipping helpers) and :func:`disc_projection`.
+
+    About half the compile work; the other half is :func:`_warm_rest`.
+    """
     open_cells(_Q, _NBRS, np.full(3, 0.5), 1.0, np.array([-5.0, -5.0, 5.0, 5.0]), 1.0, 0.1, _UNIT,
                math.cos(math.pi / 8))
+    disc_projection(_SHRUNK, _Q, 0.3, np.array([2.0, 2.0]))
 
 
 def _warm_rest() -> None:
-    """Compile every public kernel but :func:`open_cells` and :func:`open_step`.
+    """Compile the public kernels that :func:`_warm_cells` and :func:`_warm_open_step` do not.
 
     The polygons are typed as :func:`open_cells` returns them ((K, 2) C-ordered float64),
     so this needs no result of it and can run beside :func:`_warm_cells`. (A helper that
-    :func:`open_cells` calls cannot be moved here: both halves would compile it.)
+    both halves call is compiled by both: it is small.)
     """
-    region = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    shrunk = np.array([[0.1, 0.1], [0.9, 0.1], [0.9, 0.9], [0.1, 0.9]])
-    fan_centroid(region, 0.2, _GAUSS, _GAUSS, _GAUSS, 1.0, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+    fan_centroid(_REGION, 0.2, _GAUSS, _GAUSS, _GAUSS, 1.0, -10.0, -10.0, 20.0, 2, 2, _CELLS)
     triangles_centroid(np.zeros((1, 3, 2)), 0.2, _GAUSS, _GAUSS, _GAUSS, 1.0, -10.0, -10.0, 20.0, 2, 2, _CELLS)
-    nf_points(region, -10.0, -10.0, 20.0, 2, 2, _CELLS)
-    disc_projection(shrunk, _Q, 0.3, np.array([2.0, 2.0]))
-    disc_search(shrunk, _Q, 0.3, np.array([2.0, 2.0]), _Q.copy(), 1.0, 0.03, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+    nf_points(_REGION, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+    disc_search(_SHRUNK, _Q, 0.3, np.array([2.0, 2.0]), _Q.copy(), 1.0, 0.03, -10.0, -10.0, 20.0, 2, 2, _CELLS)
     nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, _CELLS)
 
 
@@ -988,12 +991,13 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types a step uses.
 
     The first time after an install this compiles, on two cores where there are: a
-    forked child compiles :func:`_warm_rest` (about 8 s of CPU) into numba's on-disk cache
-    while this process compiles :func:`_warm_cells` (about 11 s), then this process loads
-    the child's half from the cache and compiles :func:`open_step` (about 3 s) on top. The
-    machine code is the same either way (a later run loads it all from the cache). A child
-    that fails only leaves its half for this process to compile. A terminal is told of the
-    compile, rather than left wondering why a run has not started.
+    forked child compiles :func:`_warm_rest` into numba's on-disk cache while this process
+    compiles :func:`_warm_cells` (halves of about equal CPU), then this process loads the
+    child's half from the cache and compiles :func:`open_step` on top (bench/README.md
+    has the figures). The machine code is the same either way (a later run loads it all
+    from the cache). A child that fails only leaves its half for this process to compile.
+    A terminal is told of the compile, rather than left wondering why a run has not
+    started.
     """
     helper = None
     if _cache_is_cold():
