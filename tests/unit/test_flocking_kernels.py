@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -271,3 +272,35 @@ def test_the_one_call_step_leaves_obstacles_in_view_to_the_general_path(walled_n
     want = _unfused_step(q, nbrs, walled_nav, params, obstacles=wall)
     assert not got.regions.convex
     np.testing.assert_array_equal(got.waypoint, want.waypoint)
+
+
+def test_the_clipping_order_is_numpys_stable_sort_ties_included() -> None:
+    """The kernels' own sorts (numba's generic ones cost seconds of compilation) order as
+    ``np.argsort(kind="mergesort")`` does, equal depths in index order; the angles of the
+    hull test come out as ``np.sort`` gives them, NaN last."""
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        n = int(rng.integers(0, 40))
+        excess = rng.choice([-1.0, 0.0, 0.25, 0.5, 1.0, np.inf], n) if rng.random() < 0.5 else rng.normal(size=n)
+        cut = np.flatnonzero(excess > 0.0)
+        expected = cut[np.argsort(-excess[cut], kind="mergesort")]
+        np.testing.assert_array_equal(kernels._deepest_first(excess), expected)
+    for _ in range(300):
+        m = int(rng.integers(0, 9))
+        nbrs = 0.5 + rng.choice([-1.0, 0.0, 1.0], (m, 2)) * rng.choice([1.0, 2.0], (m, 1))  # equal angles
+        if rng.random() < 0.2 and m:
+            nbrs[int(rng.integers(m))] = np.nan
+        assert kernels._in_convex_hull(0.5, 0.5, nbrs) == _hull_by_np_sort(0.5, 0.5, nbrs)
+
+
+def _hull_by_np_sort(qx: float, qy: float, nbrs: np.ndarray) -> bool:
+    """The kernel's angular hull test with ``np.sort``: no angular gap of π or more."""
+    ang = np.array([math.atan2(y - qy, x - qx) for x, y in nbrs.tolist() if x != qx or y != qy])
+    if ang.shape[0] < 3:
+        return False
+    a = np.sort(ang)
+    gap = a[0] + 2.0 * np.pi - a[-1]
+    for k in range(a.shape[0] - 1):
+        if a[k + 1] - a[k] > gap:
+            gap = a[k + 1] - a[k]
+    return bool(gap < np.pi - 1e-12)
