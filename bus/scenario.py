@@ -25,6 +25,7 @@ from typing import Any
 from commflock.bus.errors import ScenarioError
 from commflock.bus.faults import FAULT_ACTIONS, SINGLE_ROLES
 from commflock.bus.params import parse_record
+from commflock.bus.grow import grown_scenario
 from commflock.bus.scenario_checks import MAX_AGENTS, check_scenario
 from commflock.bus.starts import start_positions
 from commflock.bus.settings import (GroupSettings, RadioSettings, TwoLevelSettings, behavior_settings_type,
@@ -280,7 +281,8 @@ class Scenario:
         self, *, seed: int | None = None, agents: int | None = None, duration_s: float | None = None,
         mode: str | None = None,
     ) -> "Scenario":
-        """The same scenario with CLI overrides applied (``agents`` rescales the groups)."""
+        """The same scenario with CLI overrides applied (``agents`` rescales the groups and grows
+        their starts and the map as :mod:`commflock.bus.grow` says)."""
         out = self
         if seed is not None:
             out = replace(out, seed=int(seed))  # seeded starts (random, jittered) move with the seed
@@ -294,7 +296,8 @@ class Scenario:
             if not 1 <= agents <= MAX_AGENTS:
                 raise ScenarioError(self.source, "groups", f"--agents must be 1 to {MAX_AGENTS} (MAX_AGENTS: one OS "
                                                            f"process each), got {agents}")
-            out = replace(out, groups=_rescale_groups(out.groups, agents, self.source))
+            # more agents than written: their starts (and the map, if they leave it) grow (bus/grow.py)
+            out = grown_scenario(out, _rescale_groups(out.groups, agents, self.source))
         if out is not self:
             check_scenario(out)  # more agents may not fit where the scenario starts them, and so on
         return out

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from commflock.bus.errors import CommflockError
+from commflock.bus.grow import growth_notes
 from commflock.orchestrator.cli.progress import ProgressBar
 
 __all__ = ["run_command", "validate_command", "scenarios_command", "reproduce_command", "sweep_command"]
@@ -19,10 +20,12 @@ def run_command(args: argparse.Namespace) -> int:
     from commflock.orchestrator.scenarios import resolve_scenario
 
     started = command_started()
-    scenario = resolve_scenario(args.scenario).with_overrides(
-        seed=args.seed, agents=args.agents, duration_s=args.duration,
-        mode="realtime" if args.realtime else None,
-    )
+    written = resolve_scenario(args.scenario)
+    scenario = written.with_overrides(seed=args.seed, agents=args.agents, duration_s=args.duration,
+                                      mode="realtime" if args.realtime else None)
+    if not args.quiet:
+        for note in growth_notes(written, scenario):
+            print(f"--agents {scenario.agent_count} grew {note}", file=sys.stderr)
     out = args.out or Path("runs") / scenario.name
     from commflock.bus.session import split_endpoints
 
@@ -83,12 +86,14 @@ def validate_command(args: argparse.Namespace) -> int:
     from commflock.orchestrator.scenarios import resolve_scenario
     from commflock.orchestrator.validation import validate_for_run
 
-    scenario = resolve_scenario(args.scenario).with_overrides(seed=args.seed, agents=args.agents,
-                                                              duration_s=args.duration)
+    written = resolve_scenario(args.scenario)
+    scenario = written.with_overrides(seed=args.seed, agents=args.agents, duration_s=args.duration)
     validate_for_run(scenario)
     print(f"{scenario.source}: ok — scenario '{scenario.name}', {scenario.agent_count} agents in "
           f"{len(scenario.groups)} group(s), {scenario.ticks} ticks of {scenario.dt_s} s ({scenario.mode}), "
           f"{len(scenario.world.obstacles)} obstacle(s), seed {scenario.seed}")
+    for note in growth_notes(written, scenario):
+        print(f"--agents {scenario.agent_count} grew {note}")
     first = start_positions(scenario)[:3]
     print("first start positions:", json.dumps([[round(x, 3), round(y, 3)] for x, y in first]))
     return 0
