@@ -7,8 +7,8 @@ import os
 import signal
 import sys
 
-__all__ = ["EXIT_DISK_FULL", "become_process", "die_with_parent", "pin_to_cpu", "process_title", "publish_stats", "run_cpus",
-           "set_title"]
+__all__ = ["EXIT_DISK_FULL", "become_process", "die_with_parent", "pin_to_cpu", "process_title", "publish_stats",
+           "raise_open_files", "run_cpus", "set_title"]
 
 PR_SET_PDEATHSIG = 1
 
@@ -36,6 +36,34 @@ except ImportError:  # the title is a convenience: ps still lists the process
 def process_title(role: str, ident: int | str, run: str) -> str:
     """``commflock agent 7 run=<run>``: what ``ps`` and ``top`` show for the process."""
     return f"commflock {role} {ident} run={run}"
+
+
+def raise_open_files(needed: int | None = None) -> int:
+    """Raise this process's soft limit of open files (RLIMIT_NOFILE) to ``needed``, or to the
+    hard limit (``None``); the soft limit it leaves.
+
+    A router holds a socket per session, and many shells' soft limit is 1024: a run of a
+    thousand agents would be refused its last connections. The limit is never lowered,
+    and a process forked later inherits it.
+
+    Raises
+    ------
+    CommflockError
+        If the hard limit is below ``needed`` (only root may raise it: ``ulimit -Hn``).
+    """
+    import resource
+
+    from commflock.bus.errors import CommflockError
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    target = hard if needed is None else int(needed)
+    if hard != resource.RLIM_INFINITY and target > hard:
+        raise CommflockError(f"open files: this run needs {target} (a socket per process on its router) but the hard "
+                             f"limit is {hard}; raise it (ulimit -Hn, or nofile in /etc/security/limits.conf)")
+    if soft != resource.RLIM_INFINITY and target > soft:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+        return target
+    return soft
 
 
 def run_cpus() -> list[int]:

@@ -23,7 +23,7 @@ import zenoh
 from commflock.bus.errors import CommflockError
 
 __all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK", "LOW_LATENCY", "LOW_LATENCY_MAX_AGENTS",
-           "low_latency"]
+           "low_latency", "router_limits"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
 DEFAULT_LEASE_MS = 5000
@@ -45,6 +45,33 @@ LOW_LATENCY = (("transport/unicast/lowlatency", "true"), ("transport/unicast/qos
 #: messages grow with its neighbours (a sense lists each, about 45 bytes), so runs of
 #: more agents than this keep the ordinary transport (a sense of 999 neighbours: ~45 KB).
 LOW_LATENCY_MAX_AGENTS = 1000
+
+
+#: Sessions a router holds beyond its run's own processes: operators' commands (``kill``,
+#: ``watch``, ``steer``), a restarted process whose old session is not yet gone, sites.
+ROUTER_SPARE_SESSIONS = 64
+
+#: How long a router gives a connection to finish its handshake [ms] (zenoh's default is
+#: 10 s): with a thousand processes starting on two cores a client's half can wait for
+#: the CPU that long; a start-up that truly hangs is named by the run's ``launch_stall_s``.
+ROUTER_ACCEPT_TIMEOUT_MS = 60_000
+
+
+def router_limits(clients: int) -> tuple[tuple[str, str], ...]:
+    """A router's ``transport/unicast`` limits for ``clients`` sessions, all starting at once.
+
+    zenoh's router admits 1000 sessions, 100 of them in their handshake at a time, each
+    within 10 s. A run of N agents holds N + 3 sessions (world, recorder, radio) and
+    opens them together, so both counts grow with ``clients`` (never below zenoh's own).
+
+    Examples
+    --------
+    >>> dict(router_limits(1003))["transport/unicast/max_sessions"]
+    '1067'
+    """
+    sessions = max(1000, int(clients) + ROUTER_SPARE_SESSIONS)
+    return (("transport/unicast/max_sessions", str(sessions)), ("transport/unicast/accept_pending", str(sessions)),
+            ("transport/unicast/accept_timeout", str(ROUTER_ACCEPT_TIMEOUT_MS)))
 
 
 def low_latency(bus: "BusConfig") -> "BusConfig":

@@ -17,13 +17,19 @@ def router_command(args: argparse.Namespace) -> int:
 
     import zenoh
 
-    from commflock.bus.session import BusConfig, split_endpoints, zenoh_config
+    from commflock.bus.proc import raise_open_files
+    from commflock.bus.scenario_checks import MAX_AGENTS
+    from commflock.bus.security import merge_settings
+    from commflock.bus.session import BusConfig, router_limits, split_endpoints, zenoh_config
 
     from commflock.orchestrator.runtime.security_options import router_setup
 
     listen, connect = split_endpoints(args.listen), split_endpoints(args.connect)
     setup = router_setup(security_options(args), listen, connect)
-    conf = BusConfig(mode="router", listen=listen, connect=connect, extra=setup.extra)
+    # a site does not know how many agents will join it: as many as a run may have
+    conf = BusConfig(mode="router", listen=listen, connect=connect,
+                     extra=merge_settings(router_limits(MAX_AGENTS), setup.extra))
+    raise_open_files()
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *a: done.set())
     signal.signal(signal.SIGINT, lambda *a: done.set())

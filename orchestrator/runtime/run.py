@@ -35,11 +35,11 @@ import zenoh
 from commflock.bus import keys
 from commflock.bus.messages import (Clock, Event, FaultRequest, RejectCounter, Resume, Stop, StopRecorder, Unresponsive,
                                     WorldState, decode_as)
-from commflock.bus.proc import run_cpus
+from commflock.bus.proc import raise_open_files, run_cpus
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario
 from commflock.bus.session import (LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
-                         zenoh_config)
+                                   router_limits, zenoh_config)
 from commflock.orchestrator.runtime.faults import resolve_faults
 from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
 from commflock.bus.security import merge_settings
@@ -172,6 +172,12 @@ def _run_name(scenario: Scenario, given: str | None) -> str:
     return f"{safe}-{secrets.token_hex(3)}"
 
 
+#: The run's processes other than agents that hold a session: world, recorder, radio, viewer.
+ROUTER_ROLES = 4
+#: Files the orchestrator holds besides its router's sockets (the fork server's socket,
+#: the log's and events' files, zenoh's own epoll and event descriptors), with room to spare.
+OWN_FILES = 256
+
 #: How often the progress line is refreshed [s].
 PROGRESS_PERIOD_S = 0.25
 
@@ -298,9 +304,12 @@ class Run:
         # logins, access control: docs/security.md), so their run's router stays open to them.
         closed = self.options.closed_bus and not self.options.remote_agents
         credentials = RunCredentials.create(run, agent_ids) if closed else None
-        router_extra = merge_settings(LOW_LATENCY if fast_agents else (),
+        # every process of the run is one session (and socket) of its router
+        clients = self.scenario.agent_count + ROUTER_ROLES
+        router_extra = merge_settings(router_limits(clients), LOW_LATENCY if fast_agents else (),
                                       credentials.router_settings(run, agent_ids) if credentials else ())
         try:
+            raise_open_files(2 * clients + OWN_FILES)
             session, listen = open_router(self.options.listen, router_extra)
         except BaseException:
             if credentials:
