@@ -167,8 +167,17 @@ class WorldLoop:
             self.alive -= dead
 
     def wait_for_commands(self, k: int) -> None:
-        """Lock-step: block until every expected, still-alive agent sent its status k, or the deadline."""
-        deadline = time.monotonic() + self.scenario.deadline_s
+        """Lock-step: block until every expected, still-alive agent sent its status k, or the deadline.
+
+        Tick 0 waits up to the launch's stall window instead when that is longer: its step
+        is each agent's first (first decode, first calls, caches cold), part of a start-up
+        rather than of the control loop; 500 agents on a loaded machine took 12.7 s over it,
+        and a deadline that takes them for frozen then brings the whole swarm down.
+        """
+        wait_s = self.scenario.deadline_s
+        if k == 0:
+            wait_s = max(wait_s, self.scenario.supervision.launch_stall_s)
+        deadline = time.monotonic() + wait_s
         expected = self.state.published_alive
         with self.cond:
             self.awaited_k = k
