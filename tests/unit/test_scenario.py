@@ -73,9 +73,11 @@ def test_overrides():
     assert (s.seed, s.agent_count, s.duration_s) == (7, 8, 3.0)
 
 
-def test_more_agents_than_fit_is_a_clear_error():
-    with pytest.raises(ScenarioError, match="outside world.bounds"):
-        resolve_scenario("hold").with_overrides(agents=20)
+def test_more_agents_than_the_start_holds_grow_it_and_a_start_grown_into_an_obstacle_is_a_clear_error():
+    grown = resolve_scenario("hold").with_overrides(agents=20)  # 3 columns of 7 rows would leave the map
+    assert grown.groups[0].start.columns == 6 and grown.world.bounds == resolve_scenario("hold").world.bounds
+    with pytest.raises(ScenarioError, match="inside obstacle"):
+        resolve_scenario("fig4.7").with_overrides(agents=1000)
 
 
 def test_start_jitter_is_seeded_and_bounded():
