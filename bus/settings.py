@@ -221,6 +221,8 @@ class TwoLevelSettings:
     carry_speed: bool = param(True, doc="a dynamic car keeps its speed past a waypoint where W lets it brake")
     turn_speed: float = param(0.4, lo=0.0, hi=1.0, lo_open=True,
                               doc="speed of the minimum-radius turns, a fraction of v_max")
+    reverse_speed: float = param(0.25, lo=0.0, hi=1.0, lo_open=True,
+                                 doc="speed when reversing, a fraction of v_max")
     gentle_turns: bool = param(True, doc="the low level prefers turns gentler than the steering limit")
     ground_position_std: float = param(0.0, unit="m/√m", lo=0.0,
                                        doc="position drift of the ground the car is designed for")

@@ -548,10 +548,12 @@ class TwoLevel:
         self.drive_accel = ctx.group.vehicle_spec.drive_accel
         # how close to its waypoint the reference point stops (group param goal_tol_m);
         # turn_speed: the speed of the minimum-radius turns, a fraction of v_max (a car
-        # tracking a curved path must turn at least at the path's speed)
+        # tracking a curved path must turn at least at the path's speed); reverse_speed:
+        # that of reversing
         self.low_params = LowLevelParams(goal_tol=goal_tolerance(settings),
                                          carry_speed=settings.carry_speed,
                                          turn_speed=settings.turn_speed,
+                                         reverse_speed=settings.reverse_speed,
                                          gentle_turns=settings.gentle_turns,
                                          reverse_budget=budget,
                                          ground=self.ground.noise, ground_sigmas=self.ground.sigmas,

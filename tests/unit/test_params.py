@@ -153,6 +153,7 @@ def test_two_level_and_radio_defaults_match_the_code_they_feed():
     two = TwoLevelSettings()
     assert two.goal_tol_m == LowLevelParams.goal_tol
     assert two.turn_speed == LowLevelParams.turn_speed
+    assert two.reverse_speed == LowLevelParams.reverse_speed
     assert two.reverse_budget == LowLevelParams.reverse_budget == math.inf
     assert (two.footprint_margin_m, two.carry_speed, two.gentle_turns) == (0.05, True, True)
     assert (two.ground_position_std, two.ground_heading_std, two.ground_sigmas) == (0.0, 0.0, 3.0)
