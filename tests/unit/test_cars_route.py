@@ -61,3 +61,29 @@ def test_car_pace_speed_is_the_path_to_the_goal_over_the_arrival_time():
     assert pace.arrival_s[:2].tolist() == [8.0, 0.0] and math.isnan(pace.arrival_s[2])
     assert pace.driven_m.tolist() == [16.0, 0.0, 0.0]
     assert pace.mean_speed_m_s == 2.0
+
+
+def test_fig4_16_cars_turn_and_reverse_at_their_top_speed():
+    """The kinematic car (4.16) does not slip: fig4.16's low level turns and reverses at v_max,
+    and the group's settings reach the low level of every car."""
+    from commflock.agents.behavior import AgentContext
+    from commflock.agents.formation.behavior import Formation
+    from commflock.agents.vehicles.twolevel import TwoLevel
+
+    scenario = resolve_scenario("fig4.16")
+    ctx = AgentContext(0, scenario, scenario.agent_group(0))
+    car = TwoLevel(ctx, Formation(ctx))
+    assert (car.low_params.turn_speed, car.low_params.reverse_speed) == (1.0, 1.0)
+
+
+@pytest.mark.parametrize("reverse_speed", [0.25, 1.0])
+def test_a_car_reverses_to_a_waypoint_behind_it_at_its_reverse_speed(reverse_speed):
+    from commflock.agents.vehicles.lowlevel.controller import lowlevel_step
+    from commflock.agents.vehicles.lowlevel.state import LowLevelParams, initial_state
+    from commflock.agents.vehicles.models.bodies import KinematicCar
+    from commflock.agents.vehicles.models.poses import PoseState
+
+    car = KinematicCar(length=1.6, width=0.8, wheelbase=1.0, delta_max=0.6, v_max=1.0)
+    state = initial_state(car, LowLevelParams(reverse_speed=reverse_speed))
+    _, (v, steer) = lowlevel_step(state, PoseState(0.0, 0.0, 0.0), (-1.0, 0.0), box(-3, -3, 3, 3), 0.1)
+    assert (v, steer) == (-reverse_speed * car.v_max, 0.0)

@@ -11,9 +11,9 @@ from commflock.orchestrator.logs.car_pace import car_pace, scenario_route_m
 from commflock.orchestrator.logs.checks import footprint_report
 from commflock.orchestrator.logs.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
-from commflock.orchestrator.experiments.verdict import Part, about, bound, printed, qualitative
+from commflock.orchestrator.experiments.verdict import Part, Source, about, bound, printed, qualitative
 
-__all__ = ["run_cars", "car_figures"]
+__all__ = ["run_cars", "car_figures", "implied_speed"]
 
 
 def run_cars(name: str, out_dir: Path, **overrides) -> dict:
@@ -85,6 +85,28 @@ def _safety_parts(m: dict, label: str = "") -> list[Part]:
             bound(f"{label}footprints outside the safe region (checks)", m["footprint_violations"], at_most=0)]
 
 
+def implied_speed(name: str, route_m: float, thesis_s: str, ours: float | None) -> Part:
+    """The speed a printed time implies over our route: ``route_m / thesis_s`` [m/s].
+
+    The thesis gives the time (``thesis_s`` seconds, printed to its last digit), not a
+    speed; the band is the route over the time's band (± half its last digit).
+
+    >>> p = implied_speed("mean speed", 873.0, "165", 5.0)
+    >>> round(p.thesis, 3), round(p.lo, 3), round(p.hi, 3), p.holds
+    (5.291, 5.275, 5.307, False)
+    """
+    t = printed("time", thesis_s, None)
+    return Part(name, Source.PRINTED, ours, route_m / t.hi, route_m / t.lo, route_m / t.thesis,
+                f"printed {thesis_s} s over the route {route_m:.0f} m: ±{t.thesis - t.lo:g} s", "m/s")
+
+
+def _pace_note(m: dict, thesis_s: float) -> str:
+    if m["route_m"] is None or m["mean_speed_m_s"] is None or not np.isfinite(m["mean_speed_m_s"]):
+        return "no car reached the goal"
+    return (f"mean speed {m['mean_speed_m_s']:.2f} m/s over the {m['route_m']:.0f} m route (the thesis's "
+            f"{thesis_s:.0f} s imply {m['route_m'] / thesis_s:.2f} m/s)")
+
+
 def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
     from commflock.orchestrator.views.render import render_log
 
@@ -100,13 +122,22 @@ def fig4_16(out_dir: Path) -> ReproductionResult:
                         "{arrival} (the goal: the labyrinth's exit)")
 
 
-def _arrival_run(rid: str, out_dir: Path, time_part: Part, arrival: str) -> ReproductionResult:
+def _arrival_run(rid: str, out_dir: Path, time_part: Part, arrival: str, *, speed_from: str | None = None,
+                 ) -> ReproductionResult:
     """One seeded run of scenario ``rid``, judged by its arrival time against ``time_part``
-    (its ``ours`` filled in here) and its safety; ``arrival`` frames the arrival note."""
+    (its ``ours`` filled in here) and its safety; ``arrival`` frames the arrival note.
+    With ``speed_from`` (the thesis's printed time [s]) the cars' mean speed is also
+    judged against what that time implies over the route (:func:`implied_speed`)."""
     m = run_cars(rid, out_dir / f"{rid}-run")
     _snap(m, out_dir, rid, rid)
-    note = f"{arrival.format(arrival=_arrival_note(m, time_part.thesis))}; {_safety_note(m)}"
-    parts = [replace(time_part, ours=m["goal_reached_s"]), *_safety_parts(m)]
+    arrived = _arrival_note(m, time_part.thesis)
+    if speed_from is not None:
+        arrived = f"{arrived}, {_pace_note(m, float(speed_from))}"
+    note = f"{arrival.format(arrival=arrived)}; {_safety_note(m)}"
+    parts = [replace(time_part, ours=m["goal_reached_s"])]
+    if speed_from is not None:
+        parts.append(implied_speed("mean speed to the goal", m["route_m"], speed_from, m["mean_speed_m_s"]))
+    parts += _safety_parts(m)
     return ReproductionResult(figures=m, parts=parts, note=note)
 
 
@@ -117,10 +148,11 @@ def fig4_20(out_dir: Path) -> ReproductionResult:
     m = run_cars("fig4.20", out_dir / "fig4.20-run")
     off = run_cars("fig4.20-noyield", out_dir / "fig4.20-noyield")
     _snap(m, out_dir, "fig4.20", "fig4.20")
-    note = (f"yielding on: {_arrival_note(m, 165.0)}; {_safety_note(m)}. Yielding off: {_arrival_note(off, 165.0)}; "
-            f"{_safety_note(off)}")
+    note = (f"yielding on: {_arrival_note(m, 165.0)}, {_pace_note(m, 165.0)}; {_safety_note(m)}. Yielding off: "
+            f"{_arrival_note(off, 165.0)}, {_pace_note(off, 165.0)}; {_safety_note(off)}")
     # "2 min 45 s" is printed to the second.
     parts = [printed("yielding on: time to the goal", "165", m["goal_reached_s"], unit="s"),
+             implied_speed("yielding on: mean speed to the goal", m["route_m"], "165", m["mean_speed_m_s"]),
              *_safety_parts(m, "yielding on: "), *_safety_parts(off, "yielding off: ")]
     return ReproductionResult(figures={"yielding": m, "no_yielding": off}, parts=parts, note=note)
 
@@ -131,7 +163,8 @@ def fig4_20(out_dir: Path) -> ReproductionResult:
                  "and heading; on it the ten cars of Fig. 4.20 reach the goal after 2 min 45 s, no collisions.")
 def fig4_20_ground(out_dir: Path) -> ReproductionResult:
     return _arrival_run("fig4.20-ground", out_dir, printed("time to the goal", "165", None, unit="s"),
-                        "ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {arrival}")
+                        "ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {arrival}",
+                        speed_from="165")
 
 
 @register("fig4.21", title="20 dynamic cars in loose formation: long vs short planning period (§4.5.3)",
