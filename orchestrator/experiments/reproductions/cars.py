@@ -48,6 +48,7 @@ def car_figures(scenario, out_dir: Path, summary: dict) -> dict:
         "log": str(out_dir / "log.mcap"), "duration_s": scenario.duration_s,
         "route_m": scenario_route_m(scenario) if goal else None,
         "mean_speed_m_s": pace.mean_speed_m_s if pace else None,
+        "arrival_s": [None if np.isnan(a) else round(float(a), 1) for a in pace.arrival_s] if pace else None,
         "contacts_agent_agent": tr.contacts[0], "contacts_agent_obstacle": tr.contacts[1],
         "min_gap_m": tr.min_gap_m, "footprint_checks": report.checks, "footprint_violations": report.violations,
         "footprint_worst_margin_m": report.worst_m,
@@ -71,12 +72,21 @@ def _safety_note(m: dict) -> str:
             f"safe region")
 
 
-def _arrival_note(m: dict, thesis_s: float) -> str:
+def _arrival_note(m: dict, thesis_s: float, band_s: float | None = None) -> str:
+    """When the cars arrived; with ``band_s`` [s] also the first, the median and how many
+    cars arrived within it (the part's upper bound)."""
     t = m["goal_reached_s"]
     if t is None:
-        return (f"{m['at_goal_at_end']} of {m['agents']} at the goal at the end of the {m['duration_s']:.0f} s "
+        note = (f"{m['at_goal_at_end']} of {m['agents']} at the goal at the end of the {m['duration_s']:.0f} s "
                 f"run, not all (thesis: all after {thesis_s:.0f} s)")
-    return f"all at the goal after {t:.0f} s (thesis {thesis_s:.0f} s, x{t / thesis_s:.2f})"
+    else:
+        note = f"all at the goal after {t:.0f} s (thesis {thesis_s:.0f} s, x{t / thesis_s:.2f})"
+    arrivals = [a for a in (m.get("arrival_s") or []) if a is not None]
+    if band_s is not None and arrivals:
+        within = sum(a <= band_s for a in arrivals)
+        note += (f"; the first car after {min(arrivals):.0f} s, the median {np.median(arrivals):.0f} s, "
+                 f"{within} of {m['agents']} within {band_s:.0f} s")
+    return note
 
 
 def _safety_parts(m: dict, label: str = "") -> list[Part]:
@@ -130,7 +140,7 @@ def _arrival_run(rid: str, out_dir: Path, time_part: Part, arrival: str, *, spee
     judged against what that time implies over the route (:func:`implied_speed`)."""
     m = run_cars(rid, out_dir / f"{rid}-run")
     _snap(m, out_dir, rid, rid)
-    arrived = _arrival_note(m, time_part.thesis)
+    arrived = _arrival_note(m, time_part.thesis, time_part.hi)
     if speed_from is not None:
         arrived = f"{arrived}, {_pace_note(m, float(speed_from))}"
     note = f"{arrival.format(arrival=arrived)}; {_safety_note(m)}"
