@@ -11,9 +11,9 @@ from commflock.orchestrator.logs.car_pace import car_pace, scenario_route_m
 from commflock.orchestrator.logs.checks import footprint_report
 from commflock.orchestrator.logs.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
-from commflock.orchestrator.experiments.verdict import Part, about, bound, printed, qualitative
+from commflock.orchestrator.experiments.verdict import Part, Source, about, bound, printed, qualitative
 
-__all__ = ["run_cars", "car_figures"]
+__all__ = ["run_cars", "car_figures", "implied_speed"]
 
 
 def run_cars(name: str, out_dir: Path, **overrides) -> dict:
@@ -48,6 +48,7 @@ def car_figures(scenario, out_dir: Path, summary: dict) -> dict:
         "log": str(out_dir / "log.mcap"), "duration_s": scenario.duration_s,
         "route_m": scenario_route_m(scenario) if goal else None,
         "mean_speed_m_s": pace.mean_speed_m_s if pace else None,
+        "arrival_s": [None if np.isnan(a) else round(float(a), 1) for a in pace.arrival_s] if pace else None,
         "contacts_agent_agent": tr.contacts[0], "contacts_agent_obstacle": tr.contacts[1],
         "min_gap_m": tr.min_gap_m, "footprint_checks": report.checks, "footprint_violations": report.violations,
         "footprint_worst_margin_m": report.worst_m,
@@ -71,18 +72,49 @@ def _safety_note(m: dict) -> str:
             f"safe region")
 
 
-def _arrival_note(m: dict, thesis_s: float) -> str:
+def _arrival_note(m: dict, thesis_s: float, band_s: float | None = None) -> str:
+    """When the cars arrived; with ``band_s`` [s] also the first, the median and how many
+    cars arrived within it (the part's upper bound)."""
     t = m["goal_reached_s"]
     if t is None:
-        return (f"{m['at_goal_at_end']} of {m['agents']} at the goal at the end of the {m['duration_s']:.0f} s "
+        note = (f"{m['at_goal_at_end']} of {m['agents']} at the goal at the end of the {m['duration_s']:.0f} s "
                 f"run, not all (thesis: all after {thesis_s:.0f} s)")
-    return f"all at the goal after {t:.0f} s (thesis {thesis_s:.0f} s, x{t / thesis_s:.2f})"
+    else:
+        note = f"all at the goal after {t:.0f} s (thesis {thesis_s:.0f} s, x{t / thesis_s:.2f})"
+    arrivals = [a for a in (m.get("arrival_s") or []) if a is not None]
+    if band_s is not None and arrivals:
+        within = sum(a <= band_s for a in arrivals)
+        note += (f"; the first car after {min(arrivals):.0f} s, the median {np.median(arrivals):.0f} s, "
+                 f"{within} of {m['agents']} within {band_s:.0f} s")
+    return note
 
 
 def _safety_parts(m: dict, label: str = "") -> list[Part]:
     """No collisions, and every footprint inside its car's safe region (§4.4.4's two levels)."""
     return [bound(f"{label}no collisions (contacts)", _contacts(m), at_most=0),
             bound(f"{label}footprints outside the safe region (checks)", m["footprint_violations"], at_most=0)]
+
+
+def implied_speed(name: str, route_m: float, thesis_s: str, ours: float | None) -> Part:
+    """The speed a printed time implies over our route: ``route_m / thesis_s`` [m/s].
+
+    The thesis gives the time (``thesis_s`` seconds, printed to its last digit), not a
+    speed; the band is the route over the time's band (± half its last digit).
+
+    >>> p = implied_speed("mean speed", 873.0, "165", 5.0)
+    >>> round(p.thesis, 3), round(p.lo, 3), round(p.hi, 3), p.holds
+    (5.291, 5.275, 5.307, False)
+    """
+    t = printed("time", thesis_s, None)
+    return Part(name, Source.PRINTED, ours, route_m / t.hi, route_m / t.lo, route_m / t.thesis,
+                f"printed {thesis_s} s over the route {route_m:.0f} m: ±{t.thesis - t.lo:g} s", "m/s")
+
+
+def _pace_note(m: dict, thesis_s: float) -> str:
+    if m["route_m"] is None or m["mean_speed_m_s"] is None or not np.isfinite(m["mean_speed_m_s"]):
+        return "no car reached the goal"
+    return (f"mean speed {m['mean_speed_m_s']:.2f} m/s over the {m['route_m']:.0f} m route (the thesis's "
+            f"{thesis_s:.0f} s imply {m['route_m'] / thesis_s:.2f} m/s)")
 
 
 def _snap(m: dict, out_dir: Path, rid: str, title: str) -> None:
@@ -100,13 +132,22 @@ def fig4_16(out_dir: Path) -> ReproductionResult:
                         "{arrival} (the goal: the labyrinth's exit)")
 
 
-def _arrival_run(rid: str, out_dir: Path, time_part: Part, arrival: str) -> ReproductionResult:
+def _arrival_run(rid: str, out_dir: Path, time_part: Part, arrival: str, *, speed_from: str | None = None,
+                 ) -> ReproductionResult:
     """One seeded run of scenario ``rid``, judged by its arrival time against ``time_part``
-    (its ``ours`` filled in here) and its safety; ``arrival`` frames the arrival note."""
+    (its ``ours`` filled in here) and its safety; ``arrival`` frames the arrival note.
+    With ``speed_from`` (the thesis's printed time [s]) the cars' mean speed is also
+    judged against what that time implies over the route (:func:`implied_speed`)."""
     m = run_cars(rid, out_dir / f"{rid}-run")
     _snap(m, out_dir, rid, rid)
-    note = f"{arrival.format(arrival=_arrival_note(m, time_part.thesis))}; {_safety_note(m)}"
-    parts = [replace(time_part, ours=m["goal_reached_s"]), *_safety_parts(m)]
+    arrived = _arrival_note(m, time_part.thesis, time_part.hi)
+    if speed_from is not None:
+        arrived = f"{arrived}, {_pace_note(m, float(speed_from))}"
+    note = f"{arrival.format(arrival=arrived)}; {_safety_note(m)}"
+    parts = [replace(time_part, ours=m["goal_reached_s"])]
+    if speed_from is not None:
+        parts.append(implied_speed("mean speed to the goal", m["route_m"], speed_from, m["mean_speed_m_s"]))
+    parts += _safety_parts(m)
     return ReproductionResult(figures=m, parts=parts, note=note)
 
 
@@ -117,10 +158,11 @@ def fig4_20(out_dir: Path) -> ReproductionResult:
     m = run_cars("fig4.20", out_dir / "fig4.20-run")
     off = run_cars("fig4.20-noyield", out_dir / "fig4.20-noyield")
     _snap(m, out_dir, "fig4.20", "fig4.20")
-    note = (f"yielding on: {_arrival_note(m, 165.0)}; {_safety_note(m)}. Yielding off: {_arrival_note(off, 165.0)}; "
-            f"{_safety_note(off)}")
+    note = (f"yielding on: {_arrival_note(m, 165.0)}, {_pace_note(m, 165.0)}; {_safety_note(m)}. Yielding off: "
+            f"{_arrival_note(off, 165.0)}, {_pace_note(off, 165.0)}; {_safety_note(off)}")
     # "2 min 45 s" is printed to the second.
     parts = [printed("yielding on: time to the goal", "165", m["goal_reached_s"], unit="s"),
+             implied_speed("yielding on: mean speed to the goal", m["route_m"], "165", m["mean_speed_m_s"]),
              *_safety_parts(m, "yielding on: "), *_safety_parts(off, "yielding off: ")]
     return ReproductionResult(figures={"yielding": m, "no_yielding": off}, parts=parts, note=note)
 
@@ -131,7 +173,8 @@ def fig4_20(out_dir: Path) -> ReproductionResult:
                  "and heading; on it the ten cars of Fig. 4.20 reach the goal after 2 min 45 s, no collisions.")
 def fig4_20_ground(out_dir: Path) -> ReproductionResult:
     return _arrival_run("fig4.20-ground", out_dir, printed("time to the goal", "165", None, unit="s"),
-                        "ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {arrival}")
+                        "ground noise 0.02 m and 0.005 rad per sqrt(m) driven, seed 2: {arrival}",
+                        speed_from="165")
 
 
 @register("fig4.21", title="20 dynamic cars in loose formation: long vs short planning period (§4.5.3)",
