@@ -7,10 +7,9 @@ from commflock.agents.behavior import Action
 from commflock.bus.params import param
 
 
-class Boom:
-    """Drives east, and raises from tick 5 on: the agent must brake, not die."""
+class _Plain:
+    """What a behavior without settings or state needs: its context, no initial state."""
 
-    name: ClassVar[str] = "boom"
     needs_radio: ClassVar[bool] = False
 
     def __init__(self, ctx):
@@ -18,6 +17,12 @@ class Boom:
 
     def initial_state(self):
         return None
+
+
+class Boom(_Plain):
+    """Drives east, and raises from tick 5 on: the agent must brake, not die."""
+
+    name: ClassVar[str] = "boom"
 
     def step(self, state, obs):
         if obs.k >= 5:
@@ -85,19 +90,12 @@ class HangsAtStart:
         return state, Action("velocity", (0.0, 0.0))
 
 
-class Announcer:
+class Announcer(_Plain):
     """Stands still; agent 0 announces every tick that it yields through the next one, and
     every agent reports in ``extra["heard"]`` the neighbours it observes yielding (what
     reached it: the sense's flags, or by radio its inbox)."""
 
     name: ClassVar[str] = "announcer"
-    needs_radio: ClassVar[bool] = False
-
-    def __init__(self, ctx):
-        self.ctx = ctx
-
-    def initial_state(self):
-        return None
 
     def step(self, state, obs):
         heard = ",".join(str(i) for i in sorted(obs.yielding))
