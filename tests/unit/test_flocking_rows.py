@@ -45,19 +45,29 @@ def test_gap_course_copy_has_the_width_asked():
     south, north = sc.world.obstacles
     top = max(y for _, y in south.polygon)
     assert min(y for _, y in north.polygon) - top == pytest.approx(0.55)
-    assert resolve_scenario(YIELD_COURSE).world.obstacles != sc.world.obstacles
+    assert resolve_scenario("yield-gap").world.obstacles != sc.world.obstacles
+
+
+def _wall_top(sc) -> float:
+    return max(y for o in sc.world.obstacles for _, y in o.polygon)
 
 
 def test_yield_course_blocks_without_yielding():
-    """Without yielding two agents block the gap's mouth for good in the library (bodies exactly at their
-    waypoints): the rest never get through. A run of the swarm is measured by the yielding row itself."""
+    """Without yielding the front pair blocks the gap's mouth for good in the library (bodies exactly at their
+    waypoints) and nobody gets through. Runs of the swarm are measured by the yielding row itself."""
     sc = resolve_scenario(YIELD_COURSE)
-    res = simulate_scenario(yield_variant(sc, "off"), iterations=360)
-    wall_east = max(x for o in sc.world.obstacles for x, _ in o.polygon)
-    through = int((res.positions[-1][:, 0] > wall_east).sum())
-    assert 0 < through < sc.agent_count
+    res = simulate_scenario(yield_variant(sc, "off"), iterations=300)
+    assert (res.positions[-1][:, 1] < _wall_top(sc)).all()
     assert convergence_iteration(res, sc.agent_goal(0), sc.goal.radius_m) is None
-    # stuck, not slow: nobody before the wall moves over the last 60 iterations
-    before = res.positions[-1][:, 0] < wall_east
-    assert np.abs(res.positions[-1][before] - res.positions[-61][before]).max() < 1e-9
+    # stuck, not slow: nobody moves over the last 100 iterations
+    assert np.abs(res.positions[-1] - res.positions[-101]).max() < 1e-9
+    assert res.min_separation.min() >= 2 * sc.groups[0].radius_m
+
+
+def test_yield_course_thesis_trigger_resolves_the_blocking():
+    """With the thesis's trigger alone (a step that raises NF near a lower id) all pass the gap in the library."""
+    sc = resolve_scenario(YIELD_COURSE)
+    res = simulate_scenario(yield_variant(sc, "thesis"), iterations=300)
+    assert (res.positions[-1][:, 1] > _wall_top(sc)).all()
+    assert convergence_iteration(res, sc.agent_goal(0), sc.goal.radius_m) is not None
     assert res.min_separation.min() >= 2 * sc.groups[0].radius_m

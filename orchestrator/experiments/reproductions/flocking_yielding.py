@@ -1,6 +1,7 @@
 """Deadlock yielding (§4.3.3) on a course where agents block each other: runs of the swarm.
 
-The course is ``yield-gap``: twelve agents before a gap one body wide. Three runs of it
+The course is ``yield-pairs``: six agents in three pairs abreast, mirrored about a gap one
+body wide, so that the front pair blocks its mouth as in Fig. 4.6a. Three runs of it
 are compared: without yielding, with the thesis's trigger alone (a step that raises NF
 while a lower id is in range, ``yield_on_stall = false``) and with the project's stall
 trigger as well (a blocked agent yields too, the default ``yield_on_stall = true``).
@@ -25,7 +26,7 @@ from commflock.orchestrator.logs.flock_metrics import load_trajectories
 __all__ = ["YIELD_COURSE", "yield_variant"]
 
 #: the built-in scenario both yielding rows run
-YIELD_COURSE = "yield-gap"
+YIELD_COURSE = "yield-pairs"
 
 #: the thesis's iterations to goal convergence without and with yielding (§4.3.3, "approximately")
 THESIS_OFF, THESIS_ON = 500, 200
@@ -53,8 +54,8 @@ def _measure(variant: str, out_dir: Path) -> dict[str, Any]:
     log = run_dir / "log.mcap"
     m = measure_run(scenario, log) if log.exists() else run_and_measure(scenario, run_dir)
     tr = load_trajectories(Path(m["log"]))
-    wall_east = max(x for o in base.world.obstacles for x, _ in o.polygon)
-    m["through_at_end"] = int((tr.positions[-1][:, 0] > wall_east).sum())
+    goal = np.asarray(base.agent_goal(0))
+    m["through_at_end"] = int((np.hypot(*(tr.positions[-1] - goal).T) <= base.goal.radius_m).sum())
     m["moved_last_half_m"] = float(np.abs(tr.positions[-1] - tr.positions[len(tr.positions) // 2]).max())
     u_max = group_flocking_params(scenario.groups[0], scenario.dt_s).u_max
     m["stuck_iterations"], m["longest_stuck"] = blocked_iterations(np.asarray(tr.positions), base.agent_goal(0),
@@ -67,7 +68,7 @@ def _measure(variant: str, out_dir: Path) -> dict[str, Any]:
 def _counts(off: dict[str, Any], on: dict[str, Any]) -> tuple[str, float | None]:
     """The two counts as text and their ratio (None when either run never converged)."""
     a, b = off["converged_tick"], on["converged_tick"]
-    text_a = str(a) if a is not None else f"never within {off['ticks']} ({off['through_at_end']} of {off['agents']} through)"
+    text_a = str(a) if a is not None else f"never within {off['ticks']} ({off['through_at_end']} of {off['agents']} at the goal)"
     text_b = str(b) if b is not None else f"never within {on['ticks']}"
     return f"{text_a} -> {text_b}", (a / b if a is not None and b is not None else None)
 
@@ -94,7 +95,7 @@ def _contacts(*runs: dict[str, Any]) -> int:
           ran_as="processes",
           thesis="§4.3.3: a step that raises NF near a lower-id neighbour makes the agent stand still while the "
                  "others take 95 % towards it; under the conditions of Fig. 4.7 yielding decreased the iterations "
-                 "to goal convergence approximately from 500 to 200 (run here on the yield-gap course).")
+                 f"to goal convergence approximately from 500 to 200 (run here on the {YIELD_COURSE} course).")
 def yielding(out_dir: Path) -> ReproductionResult:
     off, on = _measure("off", out_dir), _measure("thesis", out_dir)
     counts, ratio = _counts(off, on)
@@ -137,7 +138,7 @@ def yielding_stall(out_dir: Path) -> ReproductionResult:
     figures = {"off": {k: off[k] for k in _KEEP}, "stall_trigger": {k: stall[k] for k in _KEEP},
                "thesis_trigger_converged_tick": thesis["converged_tick"], "ratio_off_over_on": ratio}
     parts = [
-        bound("stall trigger: agents through the gap", stall["through_at_end"], at_least=stall["agents"]),
+        bound("stall trigger: agents at the goal at the end", stall["through_at_end"], at_least=stall["agents"]),
         qualitative("stall trigger: faster than without yielding", "iterations saved over no yielding",
                     _saved(off, stall), at_least=1, why="resolving a blocking saves iterations"),
         bound("no collisions (contacts, three runs)", _contacts(off, thesis, stall), at_most=0),
