@@ -85,3 +85,17 @@ def test_fig4_6_blocking_and_yielding_giving_way(tmp_path):
     assert (blocked[-1][:, 1] < 6.0).all()  # nobody past the wall ...
     assert abs(blocked[-1] - blocked[len(blocked) // 2]).max() < 1e-3  # ... and nobody moving any more
     assert (yielding[-1][:, 1] > 6.4).all()  # both through the gap
+
+
+def test_yield_course_blocks_the_swarm_without_yielding(tmp_path):
+    """yield-pairs as processes, without yielding: the front pair blocks the gap for good (§4.3.3, Fig. 4.6a),
+    the bodies' tracking errors notwithstanding, and nobody gets through."""
+    from commflock.orchestrator.experiments.reproductions.flocking_yielding import YIELD_COURSE, yield_variant
+
+    scenario = yield_variant(resolve_scenario(YIELD_COURSE), "off").with_overrides(duration_s=20.0)
+    result = run(scenario, tmp_path)
+    assert result.summary["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}
+    positions = load_trajectories(tmp_path / "log.mcap").positions
+    wall_top = max(y for o in scenario.world.obstacles for _, y in o.polygon)
+    assert (positions[-1][:, 1] < wall_top).all()  # nobody through ...
+    assert abs(positions[-1] - positions[len(positions) // 2]).max() < 1e-3  # ... and nobody moving any more
