@@ -161,6 +161,21 @@ def printed(name: str, thesis: str, ours: float | None, *, unit: str = "") -> Pa
                 value, f"printed {thesis}: ±{half:g}", unit)
 
 
+def printed_over(name: str, amount: float, thesis: str, ours: float | None, *, what: str, unit: str = "") -> Part:
+    """A rate implied by a printed quantity: ``amount / thesis``, the band ``amount`` over
+    the printed value's own band (± half its last digit).
+
+    The thesis prints a time, say, and the row compares a speed over a known distance.
+
+    >>> p = printed_over("mean speed", 873.0, "165", 5.0, what="s over the route 873 m", unit="m/s")
+    >>> round(p.thesis, 3), round(p.lo, 3), round(p.hi, 3), p.holds
+    (5.291, 5.275, 5.307, False)
+    """
+    base = printed(name, thesis, None)
+    return Part(name, Source.PRINTED, ours, amount / base.hi, amount / base.lo, amount / base.thesis,
+                f"printed {thesis} {what}: ±{base.thesis - base.lo:g}", unit)
+
+
 def plot(name: str, thesis: float, ours: float | None, *, resolution: float, unit: str = "", where: str = "") -> Part:
     """A value read off a thesis figure (``where``): band ± the figure's ``resolution``."""
     if resolution <= 0:

@@ -11,7 +11,7 @@ from commflock.orchestrator.logs.car_pace import car_pace, scenario_route_m
 from commflock.orchestrator.logs.checks import footprint_report
 from commflock.orchestrator.logs.flock_metrics import convergence_tick, load_trajectories, nearest_neighbour_stats
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
-from commflock.orchestrator.experiments.verdict import Part, Source, about, bound, printed, qualitative
+from commflock.orchestrator.experiments.verdict import Part, about, bound, printed, printed_over, qualitative
 
 __all__ = ["run_cars", "car_figures", "implied_speed"]
 
@@ -105,9 +105,7 @@ def implied_speed(name: str, route_m: float, thesis_s: str, ours: float | None) 
     >>> round(p.thesis, 3), round(p.lo, 3), round(p.hi, 3), p.holds
     (5.291, 5.275, 5.307, False)
     """
-    t = printed("time", thesis_s, None)
-    return Part(name, Source.PRINTED, ours, route_m / t.hi, route_m / t.lo, route_m / t.thesis,
-                f"printed {thesis_s} s over the route {route_m:.0f} m: ±{t.thesis - t.lo:g} s", "m/s")
+    return printed_over(name, route_m, thesis_s, ours, what=f"s over the route {route_m:.0f} m", unit="m/s")
 
 
 def _pace_note(m: dict, thesis_s: float) -> str:
