@@ -51,6 +51,23 @@ def test_fig4_16_labyrinth_route_fits_the_thesis_pace():
     assert route > 1.3 * math.dist(start, scenario.goal.position)
 
 
+def test_fig4_16_last_leg_runs_over_the_goal_and_holds_there():
+    """The formation parks over the goal: the last heading from where the formation's centre
+    turns onto it passes within d of the goal, and the hold line lies at most d short of it
+    (the cars stack behind the first ones holding)."""
+    from commflock.agents.formation.legs import parse_legs
+
+    scenario = resolve_scenario("fig4.16")
+    settings = scenario.groups[0].settings.behavior
+    *_, turn, last, hold = parse_legs(settings.heading_legs)
+    assert hold.alpha is None
+    heading = np.array([math.cos(last.alpha), math.sin(last.alpha)])
+    to_goal = np.asarray(scenario.goal.position) - np.asarray(turn.past)
+    assert abs(heading[0] * to_goal[1] - heading[1] * to_goal[0]) <= settings.d
+    short_of_goal = float((np.asarray(scenario.goal.position) - np.asarray(last.past)) @ heading)
+    assert 0.0 <= short_of_goal <= settings.d
+
+
 def test_car_pace_speed_is_the_path_to_the_goal_over_the_arrival_time():
     t = np.arange(0.0, 11.0)
     # car 0 drives east at 2 m/s and arrives at x = 16 (t = 8 s); car 1 starts in the goal;
