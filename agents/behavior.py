@@ -119,6 +119,9 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True):
     relayed : dict
         With ``robot_to_robot = "radio"``: sender id -> bytes relayed to this robot that
         arrived for tick k.
+    reports : dict
+        With ``robot_to_robot = "radio"``: sender id -> (SNR to the base station [dB], tick
+        measured) of the newest SNR report that robot told this one by radio.
     neighbor_headings : (M,) ndarray or None
         Their headings [rad], when the world sends them.
     neighbor_silent : (M,) bool ndarray
@@ -141,6 +144,7 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True):
     heading: float | None = None
     told_heading: tuple[float, int] | None = None
     relayed: dict[int, int] = {}
+    reports: dict[int, tuple[float, int]] = {}
     neighbor_headings: np.ndarray | None = None
     neighbor_silent: np.ndarray = msgspec.field(default_factory=_no_ids)
     wheel_speed: float | None = None
@@ -164,9 +168,11 @@ class Action(msgspec.Struct, frozen=True):
     yield_until: int | None = None
     extra_region: tuple[tuple[float, float], ...] = ()
     #: robot-to-robot, ``robot_to_robot = "radio"`` only: the heading (alpha [rad], tick set)
-    #: it tells its neighbours, and data it relays (receiver id, bytes)
+    #: it tells its neighbours, data it relays (receiver id, bytes) and the SNR to the base
+    #: station it reports to its neighbours (SNR [dB], tick measured)
     tell_heading: tuple[float, int] | None = None
     relay: tuple[int, int] | None = None
+    tell_snr: tuple[float, int] | None = None
 
 
 class Behavior(Protocol):

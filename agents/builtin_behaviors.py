@@ -16,6 +16,7 @@ BUILTIN = {
     "flocking": "commflock.agents.flocking.behavior:Flocking",
     "formation": "commflock.agents.formation.behavior:Formation",
     "track": "commflock.agents.tracking.behavior:Track",
+    "diversity": "commflock.agents.diversity.behavior:Diversity",
 }
 
 

@@ -84,12 +84,13 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
     if inbox is None:
         flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)
         yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag}
-        told, relayed = None, {}
+        told, relayed, reports = None, {}, {}
     else:
         heard = {s for s, _ in inbox.yielding}
         yielding = {i: sense.k for i in sense.neighbor_ids if i in heard}
         told = None if inbox.heading is None else (float(inbox.heading[0]), int(inbox.heading[1]))
         relayed = dict(inbox.relayed)
+        reports = {int(s): (float(v), int(st)) for s, v, st in inbox.snr}
     return Observation(
         k=sense.k,
         t=sense.t,
@@ -103,6 +104,7 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         heading=heading,
         told_heading=told,
         relayed=relayed,
+        reports=reports,
         neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
         neighbor_silent=np.array(sense.neighbor_silent or (False,) * len(sense.neighbor_ids), dtype=bool),
         wheel_speed=sense.wheel_speed,
@@ -116,6 +118,8 @@ def _told(action: Action) -> dict[str, Any]:
         out["heading_out"] = (float(action.tell_heading[0]), int(action.tell_heading[1]))
     if action.relay is not None:
         out["relay"] = (int(action.relay[0]), int(action.relay[1]))
+    if action.tell_snr is not None:
+        out["snr_out"] = (float(action.tell_snr[0]), int(action.tell_snr[1]))
     return out
 
 

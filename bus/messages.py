@@ -73,8 +73,8 @@ Scalars = dict[str, Scalar]
 
 CMD_KINDS = ("velocity", "unicycle", "car", "accel")
 #: the robot-to-robot message families (docs/messages.md, "Robot-to-robot messages")
-R2R_FAMILIES = ("yield", "heading", "relay")
-R2RFamily = Literal["yield", "heading", "relay"]
+R2R_FAMILIES = ("yield", "heading", "relay", "snr")
+R2RFamily = Literal["yield", "heading", "relay", "snr"]
 #: a field left out of the payload unless set (``msgspec.UNSET``): an ``ideal`` run's bytes
 #: are those of a run without robot-to-robot radio
 Unset = msgspec.UnsetType
@@ -234,9 +234,11 @@ class Status(Message, tag="status", kw_only=True):
     lag_m: Real
     extra: Scalars = {}
     # robot_to_robot = "radio" only (absent otherwise): the formation heading (alpha [rad],
-    # the tick its leader set it) this robot tells its neighbours, and data it relays (to, bytes)
+    # the tick its leader set it) this robot tells its neighbours, data it relays (to, bytes)
+    # and its SNR to the base station it reports (SNR [dB], the tick measured)
     heading_out: "tuple[Real, int] | Unset" = msgspec.UNSET
     relay: "tuple[int, int] | Unset" = msgspec.UNSET
+    snr_out: "tuple[Real, int] | Unset" = msgspec.UNSET
 
 
 class Inbox(Message, tag="inbox", kw_only=True):
@@ -245,7 +247,8 @@ class Inbox(Message, tag="inbox", kw_only=True):
     DOC: ClassVar[str] = (
         "radio -> agent, robot_to_robot = radio: the yield notices it holds that cover tick k (sender, last "
         "tick yielding), the newest formation heading it heard (alpha [rad], tick set) and from whom (-1: none), "
-        "and the relayed bytes that arrived for tick k (sender, bytes); senders are the keys the statuses came on"
+        "the relayed bytes that arrived for tick k (sender, bytes) and the newest SNR report it holds of each "
+        "sender (sender, SNR [dB], tick measured); senders are the keys the statuses came on"
     )
     k: int
     t: Real
@@ -254,6 +257,7 @@ class Inbox(Message, tag="inbox", kw_only=True):
     heading: tuple[Real, int] | None = None
     heading_from: int = -1
     relayed: tuple[tuple[int, int], ...] = ()
+    snr: tuple[tuple[int, Real, int], ...] = ()
 
 
 class R2RFrames(Message, tag="r2r_frames", kw_only=True):

@@ -29,6 +29,7 @@ __all__ = [
     "FormationSettings",
     "StationSettings",
     "TrackSettings",
+    "DiversitySettings",
     "TwoLevelSettings",
     "RadioSettings",
     "BEHAVIOR_SETTINGS",
@@ -232,6 +233,21 @@ class TwoLevelSettings:
 
 
 @dataclass(frozen=True)
+class DiversitySettings:
+    """``diversity``: a hexagonal lattice whose best-connected member carries the group's
+    traffic (selection diversity, §3.2.4). Needs ``[radio] robot_to_robot = "radio"``."""
+
+    spacing_m: float = param(0.0625, unit="m", lo=0.0, lo_open=True,
+                             doc="side of the hexagonal lattice (λ/2 at 2.4 GHz)")
+    hop_m: float = param(0.125, unit="m", lo=0.0, doc="how far the lattice moves along its orbit per hop")
+    dwell_ticks: int = param(1, lo=0, doc="ticks the lattice stands at each stop after a hop")
+    orbit_centre: Point | None = param(None, unit="m", default_doc="the first base station",
+                                       doc="centre of the circle the lattice moves on [x, y]")
+    data_rate_bps: float = param(800.0, unit="bit/s", lo=0.0, doc="data each member generates")
+    outage_snr_db: float = param(9.0, unit="dB", doc="the group is in outage when its best SNR is below this")
+
+
+@dataclass(frozen=True)
 class RadioSettings:
     """The radio's ``[radio.params]``: its random field and frames."""
 
@@ -249,6 +265,7 @@ BEHAVIOR_SETTINGS: dict[str, type] = {
     "formation": FormationSettings,
     "station": StationSettings,
     "track": TrackSettings,
+    "diversity": DiversitySettings,
 }
 
 

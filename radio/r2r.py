@@ -21,7 +21,7 @@ Rules (docs/messages.md, "Robot-to-robot messages"):
   ``ceil(B / frame_bytes)`` frames;
 * **what a receiver holds**: the newest yield notice of each sender (shown while it covers
   the tick), the heading with the latest stamp (the tick its leader set it), the relayed
-  bytes that arrived this tick.
+  bytes that arrived this tick, the newest SNR report of each sender.
 
 Collisions between senders and acknowledgements are not modelled: each frame is one try.
 """
@@ -67,19 +67,21 @@ class R2RState:
 
     ``pending``: frames on the air, by arrival tick; ``yields[r]``: sender -> (last tick
     yielding, tick announced) of the notices r received; ``headings[r]``: (alpha, stamp,
-    sender) or None; ``counts``: family -> [sent, delivered, lost].
+    sender) or None; ``counts``: family -> [sent, delivered, lost]; ``reports[r]``: sender ->
+    (SNR [dB], tick measured) of the newest SNR report r received (empty: none).
     """
 
     pending: tuple[_Arrival, ...]
     yields: tuple[dict[int, tuple[int, int]], ...]
     headings: tuple[tuple[float, int, int] | None, ...]
     counts: dict[str, tuple[int, int, int]] = field(default_factory=dict)
+    reports: tuple[dict[int, tuple[float, int]], ...] = ()
 
 
 def initial_state(n: int) -> R2RState:
     """Nothing on the air, nothing received, nothing counted, for ``n`` agents."""
     return R2RState(pending=(), yields=tuple({} for _ in range(n)), headings=(None,) * n,
-                    counts={f: (0, 0, 0) for f in R2R_FAMILIES})
+                    counts={f: (0, 0, 0) for f in R2R_FAMILIES}, reports=tuple({} for _ in range(n)))
 
 
 def _receivers(frame: R2RFrame, positions: np.ndarray, alive: np.ndarray, r_max: float) -> list[int]:
@@ -152,6 +154,7 @@ def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RStat
                     pending.append(_Arrival(at, frame.family, sender, j, frame.value, frame.stamp))
     yields = [dict(y) for y in state.yields]
     headings = list(state.headings)
+    reports = [dict(r) for r in state.reports] if state.reports else [{} for _ in range(n)]
     relayed: list[dict[int, int]] = [{} for _ in range(n)]
     for a in (a for a in pending if a.k <= k):
         if a.family == "yield":
@@ -161,6 +164,9 @@ def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RStat
             held = headings[a.receiver]
             if held is None or held[1] < a.stamp:
                 headings[a.receiver] = (a.value, a.stamp, a.sender)
+        elif a.family == "snr":
+            if a.sender not in reports[a.receiver] or reports[a.receiver][a.sender][1] <= a.stamp:
+                reports[a.receiver][a.sender] = (a.value, a.stamp)
         else:
             relayed[a.receiver][a.sender] = relayed[a.receiver].get(a.sender, 0) + int(a.value)
     for y in yields:  # a notice that no longer covers a tick is of no use
@@ -171,12 +177,13 @@ def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RStat
               yielding=tuple((s, until) for s, (until, _) in sorted(yields[r].items())),
               heading=None if headings[r] is None else (headings[r][0], headings[r][1]),
               heading_from=-1 if headings[r] is None else headings[r][2],
-              relayed=tuple(sorted(relayed[r].items())))
+              relayed=tuple(sorted(relayed[r].items())),
+              snr=tuple((s, v, st) for s, (v, st) in sorted(reports[r].items())))
         for r in range(n))
     record = R2RFrames(seq=0, k=k, family=tuple(rec["family"]), sender=tuple(rec["sender"]),
                        receiver=tuple(rec["receiver"]), prr=tuple(rec["prr"]), arrival=tuple(rec["arrival"]),
                        sent={f: c[0] for f, c in counts.items()}, delivered={f: c[1] for f, c in counts.items()},
                        lost={f: c[2] for f, c in counts.items()})
     out = R2RState(pending=tuple(a for a in pending if a.k > k), yields=tuple(yields), headings=tuple(headings),
-                   counts={f: tuple(c) for f, c in counts.items()})
+                   counts={f: tuple(c) for f, c in counts.items()}, reports=tuple(reports))
     return out, inboxes, record

@@ -186,10 +186,14 @@ def r2r_frames(notices: Sequence[Status], n: int) -> tuple[R2RFrame, ...]:
         if isinstance(st.heading_out, tuple):
             frames.append(R2RFrame(family="heading", sender=st.id, to=-1, value=float(st.heading_out[0]),
                                    stamp=int(st.heading_out[1])))
+        if isinstance(st.snr_out, tuple):
+            frames.append(R2RFrame(family="snr", sender=st.id, to=-1, value=float(st.snr_out[0]),
+                                   stamp=int(st.snr_out[1])))
         if isinstance(st.relay, tuple) and st.relay[1] > 0:
             frames.append(R2RFrame(family="relay", sender=st.id, to=int(st.relay[0]), value=float(st.relay[1]),
                                    stamp=0))
-    order = {"yield": 0, "heading": 1, "relay": 2}
+    # a report goes on the air before relayed data, so it arrives in the tick it was sent
+    order = {"yield": 0, "heading": 1, "snr": 2, "relay": 3}
     return tuple(sorted(frames, key=lambda f: (f.sender, order[f.family], f.stamp, f.to)))
 
 

@@ -28,6 +28,7 @@ import msgpack
 from commflock.bus.messages import (R2R_FAMILIES, BaseReceived, Event, MessageError, ProcessStats, R2RFrames,
                                     RetiredMessage, Status, WorldState, decode, decode_as)
 from commflock.bus.scenario import Scenario, scenario_from_dict
+from commflock.orchestrator.logs.diversity_log import diversity_summary
 
 __all__ = ["write_outputs", "rebuild_outputs", "summarize", "world_states", "EndOfRun"]
 
@@ -198,6 +199,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "log": {"truncated": log.truncated, "problem": log.problem},
         "radio": {"base_received_bytes": base_totals,
                   "robot_to_robot": {"delivery": scenario.radio.robot_to_robot, "frames": r2r_counts}},
+        "diversity": diversity_summary(scenario, log),
         "faults": faults,
         "unplanned_deaths": unplanned_deaths,
     }
