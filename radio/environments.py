@@ -19,6 +19,10 @@ draws one static realisation of it from a seed:
     noise floor about 15 cm away (Figures 2.14-2.16).
 ``free-space``
     No fading and no shadowing: only the path loss remains.
+``shadowed``
+    Log-normal shadowing alone (6 dB, decorrelated over 2 m: obstructions of a building's
+    scale), no multipath fading: the slow part of the field, to be measured apart from the
+    fast one (the diversity rows of docs/reproduction.md).
 
 Variants are made with :func:`dataclasses.replace`, e.g. slow temporal variation
 (people moving) with ``replace(PRESETS["lab"], doppler_hz=0.5).make_field(seed=1)``.
@@ -191,6 +195,13 @@ PRESETS: dict[str, Environment] = {
         description="no fading and no shadowing: path loss only",
         n_waves=0,
     ),
+    "shadowed": Environment(
+        name="shadowed",
+        description="log-normal shadowing alone (6 dB over 2 m), no multipath fading",
+        n_waves=0,
+        shadowing_std_db=6.0,
+        shadowing_decorrelation_m=2.0,
+    ),
 }
 """The presets, by name."""
 
@@ -201,7 +212,7 @@ def make_field(name: str, *, seed: int) -> GainField:
     Parameters
     ----------
     name : str
-        ``"lab"``, ``"corridor"`` or ``"free-space"`` (see :data:`PRESETS`).
+        ``"lab"``, ``"corridor"``, ``"free-space"`` or ``"shadowed"`` (see :data:`PRESETS`).
     seed : int
         Seed of the realisation (same seed: same field).
 

@@ -15,7 +15,9 @@ close ours came:
   that share at the thesis's ``n``;
 - ``bound``: an inequality or a count the thesis states ("> 99.9 %", "no collisions"):
   checked as stated;
-- ``qualitative``: no number in the thesis: a named metric of ours against a stated bar.
+- ``qualitative``: no number in the thesis: a named metric of ours against a stated bar;
+- ``sampled``: a share an exact formula predicts, measured over ``n`` samples of ours:
+  the formula's value ± 1.96 binomial standard errors at our ``n``.
 
 :func:`judge` turns the parts into the row's verdict: ``reproduced`` when every part
 holds, ``differs`` when none does, ``partly`` (naming the parts that hold and those
@@ -43,6 +45,7 @@ __all__ = [
     "plot",
     "printed",
     "qualitative",
+    "sampled",
     "trials",
 ]
 
@@ -64,6 +67,7 @@ class Source(str, Enum):
     TRIALS = "trials"
     BOUND = "bound"
     QUALITATIVE = "qualitative"
+    SAMPLED = "sampled"
 
 
 @dataclass(frozen=True)
@@ -203,6 +207,25 @@ def trials(name: str, thesis_share: float, ours: float | None, *, n: int) -> Par
     half = z * math.sqrt(p * (1.0 - p) / (n + 4.0))
     return Part(name, Source.TRIALS, ours, max(0.0, p - half), min(1.0, p + half), thesis_share,
                 f"trials: 95 % interval at n = {n}", "share")
+
+
+def sampled(name: str, expected: float, ours: float | None, *, n: int, formula: str) -> Part:
+    """A share the exact ``formula`` predicts as ``expected``, measured by us over ``n`` samples.
+
+    The band is ``expected ± 1.96 sqrt(expected (1 - expected) / n)``, clipped to [0, 1]:
+    how far ``n`` independent samples of a share ``expected`` stray, 95 % of the time.
+
+    >>> p = sampled("outage", 0.25, 0.27, n=400, formula="(1 - e^-1)^3")
+    >>> round(p.lo, 4), round(p.hi, 4), p.holds
+    (0.2076, 0.2924, True)
+    """
+    if n < 1:
+        raise ValueError(f"sampled needs n >= 1, got {n!r}")
+    if not 0.0 <= expected <= 1.0:
+        raise ValueError(f"a share must lie in [0, 1], got {expected!r}")
+    half = 1.96 * math.sqrt(expected * (1.0 - expected) / n)
+    return Part(name, Source.SAMPLED, ours, max(0.0, expected - half), min(1.0, expected + half), expected,
+                f"sampled: {formula} ± 1.96 binomial s.e. at n = {n}", "share")
 
 
 def bound(name: str, ours: float | None, *, at_least: float = -math.inf, at_most: float = math.inf,
