@@ -59,3 +59,15 @@ def test_the_link_is_reciprocal_in_a_faded_field():
     rng = np.random.default_rng(0)
     a, b = rng.uniform(0, 10, (50, 2)), rng.uniform(0, 10, (50, 2))
     assert np.array_equal(links.power_dbm(a, b), links.power_dbm(b, a))
+
+
+def test_snr_reports_reach_the_neighbours_and_the_newest_of_each_sender_is_held():
+    cfg = config()
+    reports = [R2RFrame(family="snr", sender=0, to=-1, value=12.5, stamp=3),
+               R2RFrame(family="snr", sender=1, to=-1, value=7.0, stamp=3)]
+    state, inboxes, record = r2r.deliver(cfg, r2r.initial_state(3), world(4, [0.0, 1.0, 2.0], reports))
+    assert inboxes[2].snr == ((0, 12.5, 3), (1, 7.0, 3)) and inboxes[0].snr == ((1, 7.0, 3),)
+    assert record.sent["snr"] == 4 and record.delivered["snr"] == 4
+    newer = R2RFrame(family="snr", sender=0, to=-1, value=-1.0, stamp=4)
+    _, inboxes, _ = r2r.deliver(cfg, state, world(5, [0.0, 1.0, 2.0], [newer]))
+    assert inboxes[2].snr == ((0, -1.0, 4), (1, 7.0, 3))

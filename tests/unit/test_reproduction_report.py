@@ -76,7 +76,8 @@ def test_policy_section_states_every_source():
 
 def test_extensions_are_the_projects_rows():
     reg = registry()
-    assert {rid for rid, rep in reg.items() if rep.extension} == {"track-naive", "track-radio", "yielding-stall"}
+    assert {rid for rid, rep in reg.items() if rep.extension} == {"track-naive", "track-radio", "yielding-stall",
+                                                                        "sec3.2.4-indep", "sec3.2.4-corr", "sec3.2.4-shadow"}
     assert all(rep.ran_as in RAN_AS for rep in reg.values())
 
 

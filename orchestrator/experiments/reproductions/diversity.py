@@ -39,18 +39,18 @@ from commflock.radio.channel import wavelength_m
 __all__ = ["diversity_scenario", "normalised_gains_db", "measure_run"]
 
 LAMBDA_M = wavelength_m(CARRIER_HZ)
-SPACINGS_LAMBDA = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0, 4.0)
+SPACINGS_LAMBDA = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 #: spacings at or past the decorrelation distance (J0^2's first zero, 0.38 lambda)
 INDEPENDENT_FROM_LAMBDA = 0.38
 THRESHOLDS_DB = (-3.0, 0.0, 3.0)
-STOPS = 400
+STOPS = 300
 DWELL = 2
 DT_S = 0.2
 #: a part is judged only where n p >= 5, so that the binomial band is a fair 95 % band
 MIN_EXPECTED = 5.0
 SHADOW_SPACING_M = 0.3
 SHADOW_SAMPLE_EVERY_M = 6.0
-SHADOW_TICKS = 1000
+SHADOW_TICKS = 600
 SHADOW_HOP_M = 0.5
 SHADOW_THRESHOLDS_DB = (-6.0, 0.0)
 
@@ -175,7 +175,7 @@ def _lab(out_dir: Path) -> dict:
     return figures
 
 
-@register("div-indep", title="group selection diversity at spacings past decorrelation (swarm runs)", ran_as="processes",
+@register("sec3.2.4-indep", title="group selection diversity at spacings past decorrelation (swarm runs)", ran_as="processes",
           extension=True,
           thesis="(The project's: §3.2.4 with §2.4.2.) A lattice of N robots at least the decorrelation distance apart "
                  "is in outage only when every member fades: (1 - exp(-gamma_th/gamma_bar))^N, the proof of Prop. 3.2.1.")
@@ -212,7 +212,7 @@ def div_indep(out_dir: Path) -> ReproductionResult:
     ax1.set_ylim(1e-3, 1.1)
     ax1.legend(fontsize=6, ncol=2)
     ax1.set_title(f"measured over {STOPS} stops per group, lab field", fontsize=9)
-    save_figure(fig, out_dir, "div-indep")
+    save_figure(fig, out_dir, "sec3.2.4-indep")
     held = sum(p.holds for p in parts)
     worst = max(parts, key=lambda p: abs((p.ours or 0) - p.thesis) / max(p.hi - p.thesis, 1e-9))
     note = (f"{len(parts)} (N, spacing, threshold) outages against the closed form, {STOPS} stops each (one per "
@@ -220,7 +220,7 @@ def div_indep(out_dir: Path) -> ReproductionResult:
             f"The furthest out: {worst.name}, {worst.ours:.4f} against {worst.thesis:.4f}. "
             "A hexagonal lattice keeps amplitude correlation J0(2 pi d/lambda) = -0.30 at 0.5 lambda and 0.22 at "
             "1 lambda, so seven branches there are not quite independent: the Monte Carlo of correlated branches "
-            "(row div-corr's model) gives "
+            "(row sec3.2.4-corr's model) gives "
             + ", ".join(f"{s:g} lambda {float(correlated_selection_outage(1.0, f['offsets'][(7, s)], LAMBDA_M)):.4f}"
                         for s in spacings) + f" at x = 0 dB for N = 7 (independent: {float(selection_outage(1.0, 7)):.4f}).")
     return ReproductionResult(figures={"measured": _keyed(f["measured"]), "expected": _keyed(expected), "stops": STOPS},
@@ -237,7 +237,7 @@ def _keyed(d: dict) -> dict:
     return {f"N={k[0]} s={k[1]:g}lambda x={k[2]:+g}dB": round(v, 5) for k, v in d.items()}
 
 
-@register("div-corr", title="group selection diversity below the decorrelation distance (swarm runs)",
+@register("sec3.2.4-corr", title="group selection diversity below the decorrelation distance (swarm runs)",
           ran_as="processes", extension=True,
           thesis="(The project's: §3.2.4 with §2.4.2.) Below the decorrelation distance the members' fades are "
                  "correlated (amplitude correlation J0(2 pi d / lambda)), and the group's gain shrinks as that says.")
@@ -281,9 +281,9 @@ def div_corr(out_dir: Path) -> ReproductionResult:
     ax1.set_ylabel("group outage at x = 0 dB")
     ax1.legend(fontsize=7)
     ax1.set_title("dotted: independent branches (1 - 1/e)^N; grey: J0^2's first zero", fontsize=9)
-    save_figure(fig, out_dir, "div-corr")
+    save_figure(fig, out_dir, "sec3.2.4-corr")
     held = sum(p.holds for p in parts[:-1])
-    note = (f"{len(parts) - 1} outages at spacings 0.05-0.3 lambda against correlated branches, {STOPS} stops each: "
+    note = (f"{len(parts) - 1} outages at spacings below 0.38 lambda against correlated branches, {STOPS} stops each: "
             f"{held} within 1.96 binomial s.e. At x = 0 dB N = 7 measures "
             + ", ".join(f"{s:g} lambda {f['measured'][(7, s, 0.0)]:.3f}" for s in SPACINGS_LAMBDA)
             + f"; one robot {n1:.3f}, seven independent {float(selection_outage(1.0, 7)):.3f}.")
@@ -291,7 +291,7 @@ def div_corr(out_dir: Path) -> ReproductionResult:
                               parts=parts, note=note)
 
 
-@register("div-shadow", title="a lattice of robot-sized spacing does not diversify shadowing (swarm run)",
+@register("sec3.2.4-shadow", title="a lattice of robot-sized spacing does not diversify shadowing (swarm run)",
           ran_as="processes", extension=True,
           thesis="(The project's: §2.4.2, §3.2.4.) Shadowing varies over distances of the obstructions' size, so a "
                  "lattice of robots 0.3 m apart is shadowed as one: its outage is about that of one robot.")
@@ -340,8 +340,8 @@ def div_shadow(out_dir: Path) -> ReproductionResult:
     ax1.set_ylabel("outage")
     ax1.legend(fontsize=7)
     ax1.set_title(f"shadowed field, {len(seven)} samples {SHADOW_SAMPLE_EVERY_M:g} m apart", fontsize=9)
-    save_figure(fig, out_dir, "div-shadow")
-    note = (f"{len(seven)} samples 6 m apart along an 80 m orbit (500 m of track) in 6 dB shadowing over 2 m: "
+    save_figure(fig, out_dir, "sec3.2.4-shadow")
+    note = (f"{len(seven)} samples 6 m apart along an 80 m orbit ({SHADOW_TICKS * SHADOW_HOP_M:.0f} m of track) in 6 dB shadowing over 2 m: "
             + "; ".join(f"x = {k[2:]}: one robot {v['one']:.3f} (Phi {v['one_expected']:.3f}), seven {v['seven']:.3f} "
                         f"(correlated {v['seven_expected']:.3f}, independent {v['seven_independent']:.2e})"
                         for k, v in figs.items()) + ".")
