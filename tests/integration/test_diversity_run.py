@@ -43,7 +43,8 @@ def test_the_best_member_carries_and_relayed_data_reach_it(tmp_path):
     log, by_tick = statuses(result, tmp_path)
     group = result.summary["diversity"][0]
     assert group["members"] == [0, 1, 2] and group["ticks"] >= TICKS
-    assert group["agreed_ticks"] == group["ticks"]  # no report lost a metre apart: all name the same carrier
+    # tick 0 has no reports (each carries its own); then no report is lost centimetres apart and all agree
+    assert group["agreed_ticks"] == group["ticks"] - 1
     # from the second tick on the carrier is the member whose report of the tick before was highest
     for k in range(2, TICKS):
         named = {s.extra["carrier"] for s in by_tick[k].values()}
