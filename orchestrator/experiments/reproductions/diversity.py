@@ -114,6 +114,16 @@ def _lab_runs(out_dir: Path) -> dict[float, list[tuple[DiversityTicks, np.ndarra
     return runs
 
 
+def _pyplot():
+    """matplotlib's pyplot on the file backend (no display on the machines rows run on)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def _outage(gains_db: np.ndarray, x_db: float) -> float:
     return float(np.mean(gains_db.max(axis=1) < x_db))
 
@@ -180,11 +190,7 @@ def _lab(out_dir: Path) -> dict:
           thesis="(The project's: §3.2.4 with §2.4.2.) A lattice of N robots at least the decorrelation distance apart "
                  "is in outage only when every member fades: (1 - exp(-gamma_th/gamma_bar))^N, the proof of Prop. 3.2.1.")
 def div_indep(out_dir: Path) -> ReproductionResult:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     f = _lab(out_dir)
     spacings = [s for s in SPACINGS_LAMBDA if s >= INDEPENDENT_FROM_LAMBDA]
     expected = {}
@@ -242,11 +248,7 @@ def _keyed(d: dict) -> dict:
           thesis="(The project's: §3.2.4 with §2.4.2.) Below the decorrelation distance the members' fades are "
                  "correlated (amplitude correlation J0(2 pi d / lambda)), and the group's gain shrinks as that says.")
 def div_corr(out_dir: Path) -> ReproductionResult:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     f = _lab(out_dir)
     expected = {}
     for n in (3, 7):
@@ -296,12 +298,9 @@ def div_corr(out_dir: Path) -> ReproductionResult:
           thesis="(The project's: §2.4.2, §3.2.4.) Shadowing varies over distances of the obstructions' size, so a "
                  "lattice of robots 0.3 m apart is shadowed as one: its outage is about that of one robot.")
 def div_shadow(out_dir: Path) -> ReproductionResult:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from scipy.stats import norm
 
+    plt = _pyplot()
     env = PRESETS["shadowed"]
     sc = diversity_scenario(environment="shadowed", spacing_m=SHADOW_SPACING_M, sizes={1: 80.0, 7: 81.0},
                             hop_m=SHADOW_HOP_M, dwell=0, ticks=SHADOW_TICKS, radius_m=0.1, v_max=3.0,
