@@ -343,5 +343,9 @@ def div_shadow(out_dir: Path) -> ReproductionResult:
     note = (f"{len(seven)} samples 6 m apart along an 80 m orbit ({SHADOW_TICKS * SHADOW_HOP_M:.0f} m of track) in 6 dB shadowing over 2 m: "
             + "; ".join(f"x = {k[2:]}: one robot {v['one']:.3f} (Phi {v['one_expected']:.3f}), seven {v['seven']:.3f} "
                         f"(correlated {v['seven_expected']:.3f}, independent {v['seven_independent']:.2e})"
-                        for k, v in figs.items()) + ".")
+                        for k, v in figs.items())
+            + ". The model's correlation exp(-d/d_c) falls linearly from d = 0: 0.3 m apart it is "
+            f"{math.exp(-SHADOW_SPACING_M / env.shadowing_decorrelation_m):.2f}, so each member keeps a part of its own "
+            "(about sqrt(1 - 0.86) sigma, 2.2 dB) and the best of seven gains about 3 dB: robot-sized spacing "
+            "diversifies the modelled shadowing in part, far less than independence would.")
     return ReproductionResult(figures=figs, parts=parts, note=note)
