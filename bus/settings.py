@@ -69,6 +69,30 @@ class FlockingSettings:
     yield_on_stall: bool = param(True, doc="a blocked agent yields too, stepping back first "
                                            "(false: only a step that raises NF)")
     silent_as_obstacles: bool = param(True, doc="bodies reported silent are obstacles, not flockmates")
+    los_pairs: Points | None = param(None, unit="agent ids", default_doc="none",
+                                     doc="pairs of agents of the group that keep line of sight: [[i, j], ...] "
+                                         "(docs/behaviors.md, Line of sight between pairs)")
+
+    def __post_init__(self) -> None:
+        seen: set[tuple[int, int]] = set()
+        for n, (i, j) in enumerate(self.los_pairs or ()):
+            if not (i.is_integer() and j.is_integer() and i >= 0 and j >= 0):
+                raise InvalidParam(f"los_pairs[{n}]", f"expected two agent ids (integers >= 0), got [{i:g}, {j:g}]")
+            if i == j:
+                raise InvalidParam(f"los_pairs[{n}]", f"pairs agent {i:g} with itself")
+            key = (int(min(i, j)), int(max(i, j)))
+            if key in seen:
+                raise InvalidParam(f"los_pairs[{n}]", f"pair [{i:g}, {j:g}] listed twice")
+            seen.add(key)
+
+    @property
+    def los_partners(self) -> dict[int, tuple[int, ...]]:
+        """Each paired agent's partners (ascending ids), from ``los_pairs``."""
+        out: dict[int, list[int]] = {}
+        for i, j in self.los_pairs or ():
+            out.setdefault(int(i), []).append(int(j))
+            out.setdefault(int(j), []).append(int(i))
+        return {k: tuple(sorted(v)) for k, v in sorted(out.items())}
 
     @property
     def xi_m(self) -> float:
@@ -239,6 +263,8 @@ class RadioSettings:
     frame_bytes: int = param(50, unit="B", lo=1, doc="bytes per frame")
     nominal_bps: float = param(19200.0, unit="bit/s", lo=0.0, lo_open=True, doc="nominal data rate")
     rssi_noise_db: float = param(0.5, unit="dB", lo=0.0, doc="standard deviation of an RSSI reading")
+    wall_loss_db: float = param(0.0, unit="dB", lo=0.0, doc="robot-to-robot links: loss per obstacle wall the "
+                                                          "path crosses (multi-wall model; 0: none)")
 
 
 #: the parameter record of each built-in behavior (commflock.agents.builtin_behaviors names the classes)

@@ -21,6 +21,12 @@ and the region, and of its radius plus the agent's clearance in a navigation fun
 the map plus the silent bodies, rebuilt whenever the set changes and cached on disk by
 content. ``silent_as_obstacles = false`` keeps the thesis's plain Algorithm 2 (the dead
 stay neighbours). Why, and why it is safe: docs/architecture.md, Silent robots.
+
+``los_pairs`` (agent ids of the group) name partners that keep line of sight: each
+partner it senses alive and sees cuts the agent's safe region to the convex region the
+two share (:func:`commflock.agents.geometry.pair_sight.shared_sight_region`, computed
+from the map and the two sensed positions, so both get the same set); see
+docs/behaviors.md, Line of sight between pairs.
 """
 
 from __future__ import annotations
@@ -38,8 +44,12 @@ from commflock.agents.flocking.step.params import FlockingParams, SafeRegion
 from commflock.agents.flocking.step.waypoint import flocking_step, yield_decision
 from commflock.agents.geometry.navigation_cache import cached_navigation, scenario_navigation
 from commflock.agents.geometry.navigation import NavigationFunction
+from commflock.agents.geometry.pair_sight import shared_sight_region
 from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.agents.flocking.yielding import YieldState, next_yield_state
+from commflock.agents.geometry.voronoi import clip_convex
+from commflock.agents.flocking.step.polygons import _edge_halfplanes
+from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import GroupSpec
 from commflock.bus.settings import FlockingSettings
 
@@ -159,6 +169,7 @@ class Flocking:
         self._surroundings: dict[tuple, tuple[NavigationFunction, ObstacleMap]] = {(): (self.nav, self.obstacles)}
         self.bounds = ctx.scenario.world.bounds
         self.v_max = g.v_max
+        self.partners = p.los_partners.get(ctx.agent_id, ())
 
     @staticmethod
     def prepare(ctx: AgentContext) -> None:
@@ -172,6 +183,12 @@ class Flocking:
         """
         nav = scenario_navigation(ctx.scenario, ctx.goal, ctx.group.settings.behavior.xi_m, ctx.cache_dir)
         require_reachable_goal(ctx, nav)
+        first, last = ctx.agent_id, ctx.agent_id + ctx.group.count - 1
+        for n, pair in enumerate(ctx.group.settings.behavior.los_pairs or ()):
+            outside = [int(i) for i in pair if not first <= i <= last]
+            if outside:
+                raise ScenarioError(ctx.scenario.source, f"groups[{ctx.group_index}].params.los_pairs[{n}]",
+                                    f"agent {outside[0]} is not in this group (its agents are {first} to {last})")
 
     def initial_state(self) -> FlockingMemory:
         return FlockingMemory()
@@ -200,6 +217,28 @@ class Flocking:
             return self.nav, omap
         return nav, omap
 
+    def sight_region(self, q: np.ndarray, ids: np.ndarray,
+                     positions: np.ndarray) -> tuple[np.ndarray | None, int, int]:
+        """The convex region this agent's step is kept in to keep sight of its partners.
+
+        For each partner among the live neighbours ``ids`` (at ``positions`` [m]) that it
+        sees, the region the two share (computed from the map's obstacles alone, which
+        both know); their intersection. Returns it (None when no partner constrains the
+        step), how many partners it holds and how many are sensed but out of sight.
+        """
+        region, held, blocked = None, 0, 0
+        for j, pos in zip(ids.tolist(), positions):
+            if j not in self.partners:
+                continue
+            shared = shared_sight_region(q, pos, self.obstacles, clearance=self.params.clearance,
+                                         radius=0.5 * self.params.r_max, segments=int(self.params.disc_segments))
+            if shared is None:
+                blocked += 1
+                continue
+            held += 1
+            region = shared if region is None else clip_convex(region, *_edge_halfplanes(shared))
+        return region, held, blocked
+
     def step(self, state: FlockingMemory, obs: Observation) -> tuple[FlockingMemory, Action]:
         q = obs.pose[:2]
         any_silent = True in obs.neighbor_silent.tolist()  # a Python scan: numpy's any() is ~8x slower here
@@ -219,8 +258,9 @@ class Flocking:
         yielding_mask = None
         if self.params.yielding and obs.yielding:
             yielding_mask = np.array([int(i) in obs.yielding for i in ids], dtype=bool)
+        keep_in, held, blocked = self.sight_region(q, ids, positions) if self.partners else (None, 0, 0)
         res = flocking_step(q, positions, nav, self.params, obstacles=obstacles,
-                            bounds=self.bounds, yielding_neighbors=yielding_mask)
+                            bounds=self.bounds, yielding_neighbors=yielding_mask, keep_in=keep_in)
         decided, res = yield_decision(self.ctx.agent_id, ids, q, res, nav, self.params)
         nxt = next_yield_state(state.yield_state, decided=decided, period=self.yield_ticks)
         # in Python floats (the same IEEE operations numpy does on the 2-vectors, without
@@ -235,6 +275,8 @@ class Flocking:
         sr = res.regions
         extra: dict[str, Any] = {"nf": float(res.nf_before), "nf_next": float(res.nf_after),
                                  "method": res.method, "silent": len(silent)}
+        if self.partners:
+            extra |= {"los_held": held, "los_blocked": blocked}
         return FlockingMemory(nxt, silent), Action(
             "velocity", (vx, vy), mode=mode,
             waypoint=(wx, wy),

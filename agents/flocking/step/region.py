@@ -13,10 +13,10 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 from commflock.agents.flocking.step.params import FlockingParams, SafeRegion
-from commflock.agents.flocking.step.polygons import _box_halfplanes, _disc_cells, _part_near
+from commflock.agents.flocking.step.polygons import _box_halfplanes, _disc_cells, _edge_halfplanes, _part_near
 from commflock.agents.flocking.yielding import yield_shares
 from commflock.agents.geometry.visibility import ObstacleMap, as_obstacle_map, visible_part
-from commflock.agents.geometry.voronoi import bisector_halfplanes, mirror_if_outside, regular_polygon
+from commflock.agents.geometry.voronoi import bisector_halfplanes, clip_convex, mirror_if_outside, regular_polygon
 from commflock.agents.lazy import lazy_module
 
 __all__ = ["safe_region"]
@@ -79,6 +79,7 @@ def safe_region(
     bounds: ArrayLike,
     obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None = None,
     yielding_neighbors: ArrayLike | None = None,
+    keep_in: ArrayLike | None = None,
 ) -> SafeRegion:
     """Safe region ``W = V_i ∩ L_i ∩ S_i`` and its body-shrunk version (Alg. 2, l. 6–11).
 
@@ -96,6 +97,11 @@ def safe_region(
     yielding_neighbors : (M,) array_like of bool, optional
         Neighbours currently yielding (§4.3.3); boundaries towards them are placed at
         ``yield_share`` of the distance, keeping δ clear of their bodies.
+    keep_in : (K, 2) array_like, optional
+        A convex polygon (counter-clockwise, metres) that both W and W_δ are cut to,
+        e.g. the region a line-of-sight pair shares
+        (:func:`commflock.agents.geometry.pair_sight.shared_sight_region`); cutting only
+        shrinks the region, so the safety of Prop. 4.3.1 holds.
 
     Returns
     -------
@@ -125,6 +131,13 @@ def safe_region(
         region_xy, shrunk_xy, mirrored = _reference_cells(q, nbrs, shares, box, r_s, delta, params)
     else:
         region_xy, shrunk_xy, mirrored = cells
+    if keep_in is not None:
+        keep = np.asarray(keep_in, dtype=float).reshape(-1, 2)
+        if keep.shape[0] < 3:  # an empty polygon cuts everything away
+            region_xy = shrunk_xy = np.empty((0, 2))
+        else:
+            normals, offsets = _edge_halfplanes(keep)
+            region_xy, shrunk_xy = clip_convex(region_xy, normals, offsets), clip_convex(shrunk_xy, normals, offsets)
 
     omap = as_obstacle_map(obstacles)
     grown = omap.dilated(delta)

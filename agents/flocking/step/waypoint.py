@@ -35,6 +35,7 @@ def flocking_step(
     obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None = None,
     bounds: ArrayLike | None = None,
     yielding_neighbors: ArrayLike | None = None,
+    keep_in: ArrayLike | None = None,
 ) -> FlockingStep:
     """One iteration of Algorithm 2: waypoint from the constrained problem (4.4)–(4.9).
 
@@ -74,6 +75,9 @@ def flocking_step(
         World rectangle, metres; default ``nav.bounds``.
     yielding_neighbors : (M,) array_like of bool, optional
         Neighbours currently yielding (§4.3.3).
+    keep_in : (K, 2) array_like, optional
+        A convex polygon the safe region is cut to (:func:`safe_region`): with it the
+        waypoint, or ``q`` when the agent stays, lies in it.
 
     Returns
     -------
@@ -89,11 +93,12 @@ def flocking_step(
     """
     q = np.asarray(position, dtype=float).reshape(-1)
     b = nav.bounds if bounds is None else bounds
-    if params.compiled and yielding_neighbors is None:
+    if params.compiled and yielding_neighbors is None and keep_in is None:
         fast = open_field_step(q, neighbors, nav, params, b, obstacles)
         if fast is not None:
             return fast
-    sr = safe_region(q, neighbors, params, bounds=b, obstacles=obstacles, yielding_neighbors=yielding_neighbors)
+    sr = safe_region(q, neighbors, params, bounds=b, obstacles=obstacles, yielding_neighbors=yielding_neighbors,
+                     keep_in=keep_in)
     return constrained_waypoint(q, sr, region_centroid(sr, nav, params), nav, params)
 
 
