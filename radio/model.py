@@ -45,7 +45,8 @@ class RadioModel:
         self.r2r = R2RConfig(
             links=RobotLinks(field, tx_power_dbm=CC2420_MAX_TX_POWER_DBM, pl0_db=spec.pl0_db,
                              exponent=spec.path_loss_exponent, noise_floor_dbm=spec.noise_floor_dbm,
-                             frame_bytes=self.frame_bytes),
+                             frame_bytes=self.frame_bytes, walls=tuple(o.polygon for o in scenario.world.obstacles),
+                             wall_loss_db=settings.wall_loss_db),
             seed=self.seed, r_max_m=np.array([g.r_max_m for g in scenario.groups for _ in range(g.count)]),
             dt_s=scenario.dt_s, frame_bytes=self.frame_bytes, nominal_bps=self.nominal_bps,
         ) if spec.r2r_by_radio else None

@@ -15,6 +15,13 @@ attenuation of obstructions along the path, correlated over metres, so the path 
 mean of its two ends. Both are symmetric in a and b (reciprocity, §2.4.2). SNR, PRR and
 rate then follow the MICA2 link model of §2.4.1 (:mod:`commflock.radio.link`).
 
+Obstruction (opt-in, ``[radio.params] wall_loss_db``): the wall term of the multi-wall
+model, ``- L_w · n_w(a, b)`` dB, with ``n_w`` the number of obstacle walls (boundary
+crossings of the map's obstacles) the segment from a to b passes: a path through one
+solid obstacle crosses two. The shadowing field models obstructions statistically; this
+term puts the map's own obstacles on the path, so a link that loses line of sight loses
+``2 L_w`` or more. With ``L_w = 0`` (the default) it is not computed.
+
 Examples
 --------
 >>> from commflock.radio.channel import NoFading
@@ -28,6 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from commflock.radio.channel import CompositeField, GainField, MultipathField, _as_points, path_loss_db
@@ -68,6 +76,10 @@ class RobotLinks:
         Frame length, bytes (the PRR is that of whole frames).
     min_distance_m : float, default 0.1
         Distances below this are clamped (far-field law).
+    walls : tuple of polygons, default ()
+        The map's obstacles, each a tuple of (x, y) vertices [m], for the wall term.
+    wall_loss_db : float, default 0
+        L_w, the loss per wall crossed [dB]; 0 leaves the budget without a wall term.
     """
 
     field: GainField
@@ -77,6 +89,22 @@ class RobotLinks:
     noise_floor_dbm: float
     frame_bytes: int = 50
     min_distance_m: float = 0.1
+    walls: tuple[tuple[tuple[float, float], ...], ...] = ()
+    wall_loss_db: float = 0.0
+
+    def walls_crossed(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.int64]:
+        """n_w: obstacle walls the segment a[i]–b[i] [m] crosses, row by row (symmetric in a and b)."""
+        pa, pb = _as_points(a), _as_points(b)
+        if not self.walls or len(pa) == 0:
+            return np.zeros(len(pa), dtype=np.int64)
+        # each segment from its lexicographically smaller end, so that a–b and b–a are the same geometry
+        swap = (pb[:, 0] < pa[:, 0]) | ((pb[:, 0] == pa[:, 0]) & (pb[:, 1] < pa[:, 1]))
+        lo, hi = np.where(swap[:, None], pb, pa), np.where(swap[:, None], pa, pb)
+        paths = shapely.linestrings(np.stack([lo, hi], axis=1))
+        rings = shapely.boundary(shapely.polygons([list(w) for w in self.walls]))
+        crossings = shapely.intersection(paths[:, None], rings[None, :])
+        # a crossing is a point; a path along a wall counts its two ends
+        return shapely.get_num_coordinates(crossings).sum(axis=1).astype(np.int64)
 
     def power_dbm(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         """True received power [dBm] of the links between ``(M, 2)`` positions a and b [m], row by row."""
@@ -85,8 +113,11 @@ class RobotLinks:
         d = np.maximum(np.hypot(*(pa - pb).T), self.min_distance_m)
         nominal = self.tx_power_dbm - path_loss_db(d, pl0_db=self.pl0_db, exponent=self.exponent)
         # each pair of ends summed first: a + b == b + a exactly, so the link is reciprocal bit for bit
-        return (nominal + (_gain_db(multipath, pa) + _gain_db(multipath, pb))
-                + 0.5 * (_gain_db(shadowing, pa) + _gain_db(shadowing, pb)))
+        power = (nominal + (_gain_db(multipath, pa) + _gain_db(multipath, pb))
+                 + 0.5 * (_gain_db(shadowing, pa) + _gain_db(shadowing, pb)))
+        if self.wall_loss_db > 0.0:
+            power = power - self.wall_loss_db * self.walls_crossed(pa, pb)
+        return power
 
     def prr(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         """Packet reception ratio of a frame on each link (a[i], b[i]) (§2.4.1)."""
