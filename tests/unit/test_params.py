@@ -114,7 +114,7 @@ def test_every_shipped_scenario_validates(name):
 #: every default that is a number, bool or string (derived defaults are None here)
 DOCUMENTED = {
     "flocking": dict(d=1.0, k_phi=1.0, epsilon=None, u_max=None, margin_m=None, xi=None, yielding=False,
-                     yield_share=0.95, yield_ticks=1, yield_on_stall=True, silent_as_obstacles=True),
+                     yield_share=0.95, yield_ticks=1, yield_on_stall=True, silent_as_obstacles=True, los_pairs=None),
     "formation": dict(d=1.0, weight="linear", k_phi=1.0, xi=None, heading_schedule=None, heading_legs=None,
                       slope=1.0, noise=None, u_max=None, margin_m=None, rules="extended", step_clip="segment"),
     "station": dict(station=None, allowed_deviation_m=0.1, n_samples=None, gain_db=3.0, probability=0.95,
@@ -164,7 +164,7 @@ def test_two_level_and_radio_defaults_match_the_code_they_feed():
     assert param_info(TrackSettings, "controller_policy").choices == ("chosen", *TABLE_POLICIES)
     assert param_info(FormationSettings, "rules").choices == RULE_SETS
     assert dataclasses.asdict(RadioSettings()) == {"seed": None, "frame_bytes": 50, "nominal_bps": 19200.0,
-                                                    "rssi_noise_db": 0.5}
+                                                    "rssi_noise_db": 0.5, "wall_loss_db": 0.0}
     body = {f.name: f.default for f in dataclasses.fields(BodySpec)}
     spec = VehicleSpec(VehicleKind.DISC, 0.1, 1.0)
     assert spec.drive_accel == DRIVE_ACCEL == body["drive_accel"]

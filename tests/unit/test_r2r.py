@@ -59,3 +59,14 @@ def test_the_link_is_reciprocal_in_a_faded_field():
     rng = np.random.default_rng(0)
     a, b = rng.uniform(0, 10, (50, 2)), rng.uniform(0, 10, (50, 2))
     assert np.array_equal(links.power_dbm(a, b), links.power_dbm(b, a))
+
+
+def test_the_wall_term_charges_each_wall_crossed_reciprocally_and_is_off_by_default():
+    wall = ((1.0, -1.0), (2.0, -1.0), (2.0, 1.0), (1.0, 1.0))
+    plain = RobotLinks(NoFading(), tx_power_dbm=0.0, pl0_db=40.0, exponent=2.0, noise_floor_dbm=-95.0, walls=(wall,))
+    walled = RobotLinks(NoFading(), tx_power_dbm=0.0, pl0_db=40.0, exponent=2.0, noise_floor_dbm=-95.0, walls=(wall,),
+                        wall_loss_db=6.0)
+    a, b = np.array([[0.0, 0.0], [0.0, 2.0], [1.5, 0.0]]), np.array([[3.0, 0.0], [3.0, 2.0], [3.0, 0.0]])
+    assert walled.walls_crossed(a, b).tolist() == [2, 0, 1] == walled.walls_crossed(b, a).tolist()
+    np.testing.assert_array_equal(plain.power_dbm(a, b) - walled.power_dbm(a, b), [12.0, 0.0, 6.0])
+    assert np.array_equal(walled.power_dbm(a, b), walled.power_dbm(b, a))

@@ -76,7 +76,7 @@ def test_policy_section_states_every_source():
 
 def test_extensions_are_the_projects_rows():
     reg = registry()
-    assert {rid for rid, rep in reg.items() if rep.extension} == {"track-naive", "track-radio", "yielding-stall"}
+    assert {rid for rid, rep in reg.items() if rep.extension} == {"los-pairs", "track-naive", "track-radio", "yielding-stall"}
     assert all(rep.ran_as in RAN_AS for rep in reg.values())
 
 
