@@ -30,17 +30,18 @@ specification (``FlockingParams(compiled=False)`` runs it):
 They follow the references operation by operation, so they agree to round-off (sums of
 many terms are taken in a fixed order, where numpy may use BLAS); ``tests/
 test_flocking_kernels.py`` compares both on random configurations. Compiled code is
-cached on disk (numba's ``cache=True``) and the fork server compiles it once, in two
-processes, before it forks any agent (:func:`warm_up`, called on import).
+cached on disk (numba's ``cache=True``): the first time, two processes forked by the fork
+server compile it, and the server loads it from the cache before it forks any agent
+(:func:`warm_up`, called on import).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
 import threading
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -923,9 +924,16 @@ def open_step(q, nbrs, bounds, unit, ga, gb, gw, usable, gbounds, cells, nx, ny,
 
 
 def _cache_is_cold() -> bool:
-    """No compiled kernel in numba's in-tree cache yet (the first import after an install)."""
-    folder = Path(__file__).with_name("__pycache__")
-    return not any(folder.glob(f"{Path(__file__).stem}.*.nbi"))
+    """Some public kernel has no entry in numba's cache for this source (as numba judges it).
+
+    Numba keys its index on ``kernels.py``'s modification time and size, so an entry left
+    by an earlier install of other code does not count. When the index cannot be read
+    (numba's internals differ) the cache counts as cold: the helpers then load, not compile.
+    """
+    try:
+        return not all(kernel._cache._cache_file._load_index() for kernel in _PUBLIC)
+    except (AttributeError, OSError, EOFError, ValueError):
+        return True
 
 
 _UNIT = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], axis=1)
@@ -971,8 +979,9 @@ def _warm_open_step() -> None:
 def _fork_helper(work: Callable[[], None]) -> int | None:
     """Run ``work`` in a forked child, which exits after it; its pid, or None when not forked.
 
-    Forked only from a single-threaded process on more than one core: a fork beside other
-    threads could inherit a lock one of them holds, and on one core it gains nothing.
+    Forked only from a single-threaded
+    process on more than one core: a fork beside other threads could inherit a lock one
+    of them holds, and on one core it gains nothing.
     """
     if len(os.sched_getaffinity(0)) < 2 or threading.active_count() > 1:
         return None
@@ -987,37 +996,65 @@ def _fork_helper(work: Callable[[], None]) -> int | None:
     return pid
 
 
+def _cells_then_open_step(after: int) -> None:
+    """:func:`_warm_cells`, then, once the other helper has exited, :func:`_warm_open_step`.
+
+    ``after`` is the read end of a pipe whose write end only the other helper holds, so
+    its end of file is that helper's exit: its kernels are then in the cache, and
+    :func:`open_step` loads them rather than compiling them a second time.
+    """
+    _warm_cells()
+    while os.read(after, 512):
+        pass
+    _warm_open_step()
+
+
+def _compile_in_helpers() -> None:
+    """Compile every kernel into numba's cache in two forked helpers, and wait for them.
+
+    One compiles :func:`_warm_rest`, the other :func:`_warm_cells` and then
+    :func:`open_step` on top of both (halves of about equal CPU). This process compiles
+    nothing, so the fork server that calls it holds the kernels as a later run loads
+    them from the cache: a compile leaves some 80 MB and 90 000 objects behind, which
+    every agent forked from it would inherit and its garbage collector walk.
+    """
+    done_r, done_w = os.pipe()
+    rest = _fork_helper(_warm_rest)
+    os.close(done_w)  # now held by the rest's helper alone
+    cells = None if rest is None else _fork_helper(functools.partial(_cells_then_open_step, done_r))
+    os.close(done_r)
+    for pid in (rest, cells):
+        if pid is None:
+            continue
+        try:
+            os.waitpid(pid, 0)
+        except ChildProcessError:  # reaped by someone else: its part is in the cache or compiled below
+            pass
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types a step uses.
 
-    The first time after an install this compiles, on two cores where there are: a
-    forked child compiles :func:`_warm_rest` into numba's on-disk cache while this process
-    compiles :func:`_warm_cells` (halves of about equal CPU), then this process loads the
-    child's half from the cache and compiles :func:`open_step` on top (bench/README.md
-    has the figures). The machine code is the same either way (a later run loads it all
-    from the cache). A child that fails only leaves its half for this process to compile.
-    A terminal is told of the compile, rather than left wondering why a run has not
-    started.
+    The first time after an install the kernels compile in two forked helpers on two
+    cores where there are (:func:`_compile_in_helpers`; bench/README.md has the
+    figures), then this process loads them all from the cache, as every later run does.
+    Whatever a helper did not leave in the cache (it failed, the cache is not writable,
+    one core) this process compiles itself; the machine code is the same either way. A
+    terminal is told of the compile, rather than left wondering why a run has not started.
     """
-    helper = None
     if _cache_is_cold():
         if sys.stderr.isatty():
             print("commflock: compiling the flocking kernels (once; numba caches them)...", file=sys.stderr,
                   flush=True)
-        helper = _fork_helper(_warm_rest)
+        _compile_in_helpers()
     _warm_cells()
-    if helper is not None:
-        try:
-            os.waitpid(helper, 0)
-        except ChildProcessError:  # reaped by someone else: its half is in the cache or compiled below
-            pass
     _warm_rest()
     _warm_open_step()
     # No compiling behind a robot's back: an argument of another type (a non-contiguous
     # array, say) is a TypeError in the tests, not seconds of compilation mid-run.
-    for kernel in (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points,
-                   open_step):
+    for kernel in _PUBLIC:
         kernel.disable_compile()
 
 
+_PUBLIC = (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points, open_step)
 warm_up()
