@@ -979,9 +979,8 @@ def _warm_open_step() -> None:
 def _fork_helper(work: Callable[[], None]) -> int | None:
     """Run ``work`` in a forked child, which exits after it; its pid, or None when not forked.
 
-    Forked only from a single-threaded
-    process on more than one core: a fork beside other threads could inherit a lock one
-    of them holds, and on one core it gains nothing.
+    Forked only from a single-threaded process on more than one core: a fork beside other
+    threads could inherit a lock one of them holds, and on one core it gains nothing.
     """
     if len(os.sched_getaffinity(0)) < 2 or threading.active_count() > 1:
         return None
@@ -1015,8 +1014,9 @@ def _compile_in_helpers() -> None:
     One compiles :func:`_warm_rest`, the other :func:`_warm_cells` and then
     :func:`open_step` on top of both (halves of about equal CPU). This process compiles
     nothing, so the fork server that calls it holds the kernels as a later run loads
-    them from the cache: a compile leaves some 80 MB and 90 000 objects behind, which
-    every agent forked from it would inherit and its garbage collector walk.
+    them from the cache: a compile leaves 56–81 MB and 70 000–95 000 objects behind
+    (bench/README.md), which every agent forked from it would inherit and its garbage
+    collector walk.
     """
     done_r, done_w = os.pipe()
     rest = _fork_helper(_warm_rest)
