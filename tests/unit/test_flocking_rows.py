@@ -10,7 +10,12 @@ from commflock.agents.analysis.flocking_sim import convergence_iteration, simula
 from commflock.agents.analysis.navigation_checks import check_descent, nodes_without_descent
 from commflock.agents.geometry.navigation import NavigationFunction
 from commflock.orchestrator.experiments.reproductions.flocking_props import _gap_course, blocked_iterations
-from commflock.orchestrator.experiments.reproductions.flocking_yielding import YIELD_COURSE, yield_variant
+from commflock.orchestrator.experiments.reproductions.flocking_yielding import (
+    EPSILON_STEPS,
+    YIELD_COURSE,
+    _transition_text,
+    yield_variant,
+)
 from commflock.orchestrator.scenarios import resolve_scenario
 
 
@@ -71,3 +76,31 @@ def test_yield_course_thesis_trigger_resolves_the_blocking():
     assert (res.positions[-1][:, 1] > _wall_top(sc)).all()
     assert convergence_iteration(res, sc.agent_goal(0), sc.goal.radius_m) is not None
     assert res.min_separation.min() >= 2 * sc.groups[0].radius_m
+
+
+def test_yield_variant_sets_epsilon_and_keeps_the_rest():
+    sc = resolve_scenario(YIELD_COURSE)
+    params = yield_variant(sc, "thesis", epsilon=0.011).groups[0].params
+    assert params["epsilon"] == 0.011 and params["yielding"] and not params["yield_on_stall"]
+    assert {k: v for k, v in params.items() if k not in ("epsilon", "yielding", "yield_on_stall")} == \
+        {k: v for k, v in sc.groups[0].params.items() if k not in ("epsilon", "yielding", "yield_on_stall")}
+    assert yield_variant(sc, "off").groups[0].params["epsilon"] == sc.groups[0].params["epsilon"]
+
+
+def test_yield_course_blocks_in_the_library_at_every_epsilon_of_the_row():
+    """The smaller ε the yielding row measures still give the library's permanent blocking (bodies exactly at their
+    waypoints): whatever frees the swarm's front pair there is the bodies' tracking error, not the course."""
+    sc = resolve_scenario(YIELD_COURSE)
+    for eps in EPSILON_STEPS:
+        res = simulate_scenario(yield_variant(sc, "off", epsilon=eps), iterations=200)
+        assert (res.positions[-1][:, 1] < _wall_top(sc)).all(), eps
+        assert np.abs(res.positions[-1] - res.positions[-51]).max() < 1e-9, eps
+
+
+def test_transition_text_names_the_jump_and_a_count_near_500():
+    rows = [{"epsilon_m": 0.01, "off": 130, "thesis": 120}, {"epsilon_m": 0.011, "off": None, "thesis": 150},
+            {"epsilon_m": 0.03, "off": None, "thesis": 172}]
+    text = _transition_text(rows)
+    assert "jumps from 130 at ε 0.01 m to never at 0.011 m" in text and "none of these ε" in text
+    rows[0]["off"] = 480
+    assert "ε 0.01 m gives 480, near the thesis's ~500" in _transition_text(rows)

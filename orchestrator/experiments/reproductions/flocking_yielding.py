@@ -5,6 +5,8 @@ body wide, so that the front pair blocks its mouth as in Fig. 4.6a. Three runs o
 are compared: without yielding, with the thesis's trigger alone (a step that raises NF
 while a lower id is in range, ``yield_on_stall = false``) and with the project's stall
 trigger as well (a blocked agent yields too, the default ``yield_on_stall = true``).
+The yielding row also runs the course at the smaller ε of :data:`EPSILON_STEPS`, without
+yielding and with the thesis's trigger, to show where its no-yield blocking sets in.
 """
 
 from __future__ import annotations
@@ -20,16 +22,20 @@ from commflock.bus.scenario import Scenario
 from commflock.orchestrator.experiments.reproduce import ReproductionResult, register
 from commflock.orchestrator.experiments.reproductions.flocking import measure_run, run_and_measure
 from commflock.orchestrator.experiments.reproductions.flocking_props import blocked_iterations
-from commflock.orchestrator.experiments.verdict import about, about_ratio, bound, qualitative
+from commflock.orchestrator.experiments.verdict import ABOUT_RELATIVE, about, about_ratio, bound, qualitative
 from commflock.orchestrator.logs.flock_metrics import load_trajectories
 
-__all__ = ["YIELD_COURSE", "yield_variant"]
+__all__ = ["EPSILON_STEPS", "YIELD_COURSE", "epsilon_table_text", "yield_variant"]
 
 #: the built-in scenario both yielding rows run
 YIELD_COURSE = "yield-pairs"
 
 #: the thesis's iterations to goal convergence without and with yielding (§4.3.3, "approximately")
 THESIS_OFF, THESIS_ON = 500, 200
+
+#: ε below the course's own at which the yielding row measures both counts [m]: about the
+#: tracking errors' size the blocking sets in (0.010 m passes, 0.011 m blocks)
+EPSILON_STEPS = (0.010, 0.0105, 0.011)
 
 _VARIANTS = {
     "off": {"yielding": False},
@@ -38,19 +44,23 @@ _VARIANTS = {
 }
 
 
-def yield_variant(scenario: Scenario, variant: str) -> Scenario:
-    """``scenario`` with yielding ``"off"``, the ``"thesis"`` trigger alone, or the ``"stall"`` trigger too."""
+def yield_variant(scenario: Scenario, variant: str, *, epsilon: float | None = None) -> Scenario:
+    """``scenario`` with yielding ``"off"``, the ``"thesis"`` trigger alone, or the ``"stall"`` trigger too.
+
+    ``epsilon`` [m], when given, replaces the group's ε of constraint (4.5).
+    """
     group = scenario.groups[0]
-    return replace(scenario, groups=(replace(group, params={**group.params, **_VARIANTS[variant]}),))
+    eps = {} if epsilon is None else {"epsilon": float(epsilon)}
+    return replace(scenario, groups=(replace(group, params={**group.params, **_VARIANTS[variant], **eps}),))
 
 
-def _measure(variant: str, out_dir: Path) -> dict[str, Any]:
+def _measure(variant: str, out_dir: Path, *, epsilon: float | None = None) -> dict[str, Any]:
     """Run the course in ``variant`` (reusing a run already in ``out_dir``) and measure it."""
     from commflock.orchestrator.scenarios import resolve_scenario
 
     base = resolve_scenario(YIELD_COURSE)
-    run_dir = out_dir / f"{YIELD_COURSE}-{variant}"
-    scenario = yield_variant(base, variant)
+    run_dir = out_dir / (f"{YIELD_COURSE}-{variant}" if epsilon is None else f"{YIELD_COURSE}-{variant}-eps{epsilon:g}")
+    scenario = yield_variant(base, variant, epsilon=epsilon)
     log = run_dir / "log.mcap"
     m = measure_run(scenario, log) if log.exists() else run_and_measure(scenario, run_dir)
     tr = load_trajectories(Path(m["log"]))
@@ -62,7 +72,49 @@ def _measure(variant: str, out_dir: Path) -> dict[str, Any]:
                                                                    base.goal.radius_m, u_max)
     m["ticks"] = base.ticks
     m["agents"] = base.agent_count
+    m["epsilon_m"] = group_flocking_params(scenario.groups[0], scenario.dt_s).epsilon
     return m
+
+
+def epsilon_table_text(rows: list[dict[str, Any]]) -> str:
+    """``rows`` (``epsilon_m``, ``off``, ``thesis``: converged ticks or None) as one line of text.
+
+    Examples
+    --------
+    >>> epsilon_table_text([{"epsilon_m": 0.01, "off": 130, "thesis": 120}, {"epsilon_m": 0.03, "off": None, "thesis": 172}])
+    'ε 0.01 m: 130 / 120, ε 0.03 m: never / 172'
+    """
+    def tick(k: int | None) -> str:
+        return "never" if k is None else str(k)
+
+    return ", ".join(f"ε {r['epsilon_m']:g} m: {tick(r['off'])} / {tick(r['thesis'])}" for r in rows)
+
+
+def _transition_text(rows: list[dict[str, Any]]) -> str:
+    """Where along ``rows`` (ascending ε) the no-yield count turns into 'never', and whether one is near ~500."""
+    lo, hi = (1 - ABOUT_RELATIVE) * THESIS_OFF, (1 + ABOUT_RELATIVE) * THESIS_OFF
+    near = [r for r in rows if r["off"] is not None and lo <= r["off"] <= hi]
+    first_never = next((i for i, r in enumerate(rows) if r["off"] is None), None)
+    if first_never is None or first_never == 0:
+        jump = "no jump to 'never' among these ε"
+    else:
+        a, b = rows[first_never - 1], rows[first_never]
+        jump = (f"the no-yield count jumps from {a['off']} at ε {a['epsilon_m']:g} m to never at "
+                f"{b['epsilon_m']:g} m")
+    return jump + ("; none of these ε gives a blocking that resolves near the thesis's ~500" if not near else
+                   f"; ε {near[0]['epsilon_m']:g} m gives {near[0]['off']}, near the thesis's ~500")
+
+
+def _epsilon_table(out_dir: Path, off: dict[str, Any], on: dict[str, Any]) -> list[dict[str, Any]]:
+    """Both counts at each ε of :data:`EPSILON_STEPS` and at the course's own (the runs ``off``, ``on``)."""
+    rows = []
+    for eps in EPSILON_STEPS:
+        a, b = _measure("off", out_dir, epsilon=eps), _measure("thesis", out_dir, epsilon=eps)
+        rows.append({"epsilon_m": eps, "off": a["converged_tick"], "thesis": b["converged_tick"],
+                     "off_moved_last_half_m": a["moved_last_half_m"]})
+    rows.append({"epsilon_m": off["epsilon_m"], "off": off["converged_tick"], "thesis": on["converged_tick"],
+                 "off_moved_last_half_m": off["moved_last_half_m"]})
+    return rows
 
 
 def _counts(off: dict[str, Any], on: dict[str, Any]) -> tuple[str, float | None]:
@@ -100,8 +152,9 @@ def yielding(out_dir: Path) -> ReproductionResult:
     off, on = _measure("off", out_dir), _measure("thesis", out_dir)
     counts, ratio = _counts(off, on)
     blocked = off["converged_tick"] is None and off["moved_last_half_m"] < 1e-3
+    table = _epsilon_table(out_dir, off, on)
     figures = {"off": {k: off[k] for k in _KEEP}, "thesis_trigger": {k: on[k] for k in _KEEP},
-               "ratio_off_over_on": ratio, "thesis_ratio": THESIS_OFF / THESIS_ON}
+               "ratio_off_over_on": ratio, "thesis_ratio": THESIS_OFF / THESIS_ON, "epsilon_table": table}
     a, b = off["converged_tick"], on["converged_tick"]
     parts = [
         qualitative("without yielding agents block each other", "iterations with an agent outside the goal stuck "
@@ -123,7 +176,11 @@ def yielding(out_dir: Path) -> ReproductionResult:
             + f"stuck (an agent outside the goal stepping under u_max/10) in {off['stuck_iterations']} iterations "
               f"without yielding (longest run {off['longest_stuck']}), {on['stuck_iterations']} with "
               f"(longest {on['longest_stuck']}); "
-            + f"{'no contacts' if _contacts(off, on) == 0 else 'CONTACTS'}")
+            + f"{'no contacts' if _contacts(off, on) == 0 else 'CONTACTS'}; "
+            + f"iterations without / with the thesis's trigger over ε: {epsilon_table_text(table)} "
+              "(no-yield 'never': nobody moves in the run's second half"
+            + ("" if all(r["off"] is not None or r["off_moved_last_half_m"] < 1e-3 for r in table) else ", BUT SOME DO")
+            + "); " + _transition_text(table))
     return ReproductionResult(figures=figures, parts=parts, note=note)
 
 
