@@ -180,7 +180,9 @@ def yielding(out_dir: Path) -> ReproductionResult:
             + f"iterations without / with the thesis's trigger over ε: {epsilon_table_text(table)} "
               "(no-yield 'never': nobody moves in the run's second half"
             + ("" if all(r["off"] is not None or r["off_moved_last_half_m"] < 1e-3 for r in table) else ", BUT SOME DO")
-            + "); " + _transition_text(table))
+            + "); " + _transition_text(table)
+            + (f"; yielding drops (4.5), so ε does not enter the thesis-trigger run: {table[0]['thesis']} at every ε"
+               if len({r["thesis"] for r in table}) == 1 else ""))
     return ReproductionResult(figures=figures, parts=parts, note=note)
 
 
