@@ -99,3 +99,21 @@ def test_yield_course_blocks_the_swarm_without_yielding(tmp_path):
     wall_top = max(y for o in scenario.world.obstacles for _, y in o.polygon)
     assert (positions[-1][:, 1] < wall_top).all()  # nobody through ...
     assert abs(positions[-1] - positions[len(positions) // 2]).max() < 1e-3  # ... and nobody moving any more
+
+
+def test_yield_course_no_yield_blocking_sets_in_between_the_rows_epsilons(tmp_path):
+    """yield-pairs as processes, without yielding: at ε 0.0105 m the bodies' tracking errors free the front pair
+    and all reach the goal; at 0.011 m nobody gets through and the bodies come to rest (the yielding row's table)."""
+    from commflock.orchestrator.experiments.reproductions.flocking_yielding import YIELD_COURSE, yield_variant
+
+    base = resolve_scenario(YIELD_COURSE)
+    passes = yield_variant(base, "off", epsilon=0.0105).with_overrides(duration_s=20.0)
+    blocks = yield_variant(base, "off", epsilon=0.011).with_overrides(duration_s=30.0)
+    run(passes, tmp_path / "passes")
+    run(blocks, tmp_path / "blocks")
+    wall_top = max(y for o in base.world.obstacles for _, y in o.polygon)
+    through = load_trajectories(tmp_path / "passes" / "log.mcap")
+    assert convergence_tick(through, base.goal.radius_m, base.agent_goal(0)) is not None
+    held = load_trajectories(tmp_path / "blocks" / "log.mcap").positions
+    assert (held[-1][:, 1] < wall_top).all()
+    assert abs(held[-1] - held[len(held) // 2]).max() < 1e-3
