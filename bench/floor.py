@@ -1,82 +1,179 @@
-"""The floor under a lock-step swarm of Python processes on zenoh, against commflock's own.
+"""The floor under a lock-step swarm of Python processes on zenoh, and designs that lower it.
 
 A bare lock-step loop with nothing in it but messages: a world process publishes one
 sense-sized payload to each of N agent processes per tick; each agent answers with one
-command-sized payload; the world waits for all N, then ticks again. Every process is a
-zenoh client of a router in this process, as in a run. ``--recorder`` adds a process
-that subscribes to everything, as commflock's recorder does (it only counts). The
-real-time factor at dt = 0.1 s is ticks per second over ten.
+command-sized payload; the world waits for all N, then ticks again. The real-time factor
+at dt = 0.1 s is ticks per second over ten.
 
-In the same process, commflock runs the same N with the ``hold`` behavior (its messaging
-floor: a sense and a status carrying the command per agent and tick, the recorder writing every
-message to the log), so the ratio says what commflock's messaging costs over the bare
-minimum of one process per robot on this machine. Medians over repeats, interleaved.
+Each :class:`Design` carries that round another way: ``commflock-like`` is commflock's own
+path in skeleton form (every process a client of a router in this process, agents on the
+low-latency transport, an agent's sense handed from zenoh-python's callback thread to its
+main thread through a queue, a recorder process receiving every message); the others
+change one thing from it (where the agent answers, one batched sense message, the world's
+session as the router, the recording subscriber inside the router), ``combined`` all of
+them; ``bare`` is the least: no recorder, the answer in the callback, ordinary transport.
+All designs run interleaved in one sitting; the ratios are against the first given, of
+the real-time factor and of the CPU per tick all the processes used (this one's router
+included; on a loaded machine the CPU is the figure to read).
+``--hold`` adds commflock's own ``hold`` run at the same N.
 
-    python bench/floor.py --sizes 20 100 --ticks 300 --repeats 3
+    python bench/floor.py --sizes 20 100 --ticks 300 --repeats 3 --hold
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import statistics
 import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 SENSE_BYTES = 400  # a sense with a handful of neighbours
 CMD_BYTES = 80
 
 
-def _client(endpoint: str):
+@dataclass(frozen=True)
+class Design:
+    """One way of carrying the lock-step round (each field one choice of the data path).
+
+    Attributes
+    ----------
+    name : str
+        The row's label.
+    handoff : str
+        Where an agent answers its sense: ``queue`` (zenoh-python's callback thread puts
+        the payload on a SimpleQueue, the main thread answers: commflock's agent),
+        ``callback`` (in zenoh-python's callback thread), ``direct`` (in zenoh's own rx
+        thread: ``Callback(indirect=False)``), ``recv`` (the main thread takes the sample
+        from a FIFO channel handler: no Python callback).
+    batched : bool
+        The world puts one message a tick holding every agent's sense; each agent
+        subscribes to it and keeps its own slice.
+    world_router : bool
+        The world's session is the router (agents and recorder its clients): a sense and a
+        status take one hop instead of two, and no other process relays them.
+    low_latency : bool
+        Agents (and the router) on zenoh's low-latency transport, as in a commflock run.
+    recorder : str
+        ``none``, ``process`` (a client receiving every message, as commflock's recorder)
+        or ``router`` (a subscriber in the router's own session: no socket hop).
+    """
+
+    name: str
+    handoff: str = "queue"
+    batched: bool = False
+    world_router: bool = False
+    low_latency: bool = True
+    recorder: str = "process"
+
+
+#: commflock's data path in skeleton form, then each design changed from it alone, then together
+DESIGNS = {d.name: d for d in (
+    Design("commflock-like"),
+    Design("bare", handoff="callback", low_latency=False, recorder="none"),
+    Design("callback", handoff="callback"),
+    Design("direct", handoff="direct"),
+    Design("recv", handoff="recv"),
+    Design("batched", batched=True),
+    Design("world-router", world_router=True),
+    Design("rec-in-router", recorder="router"),
+    Design("combined", handoff="direct", batched=True, world_router=True, recorder="router"),
+)}
+
+
+def _client(endpoint: str, low_latency: bool = False):
     import zenoh
 
-    from commflock.bus.session import BusConfig, zenoh_config
+    from commflock.bus.session import BusConfig, LOW_LATENCY, zenoh_config
 
-    return zenoh.open(zenoh_config(BusConfig(mode="client", connect=(endpoint,))))
+    extra = LOW_LATENCY if low_latency else ()
+    return zenoh.open(zenoh_config(BusConfig(mode="client", connect=(endpoint,), extra=extra)))
 
 
-def _agent(endpoint: str, ident: int, ready, stop) -> None:
+def _sense_key(design: Design, ident: int) -> str:
+    return "floor/senses" if design.batched else f"floor/sense/{ident}"
+
+
+def _agent(endpoint: str, ident: int, design: Design, ready) -> None:
+    import queue
+
     import zenoh
 
     from commflock.bus.session import BLOCK
 
-    with _client(endpoint) as session:
+    lo, hi = ident * SENSE_BYTES, (ident + 1) * SENSE_BYTES
+    done = threading.Event()
+    with _client(endpoint, design.low_latency) as session:
         pub = session.declare_publisher(f"floor/cmd/{ident}", congestion_control=BLOCK)
         reply = bytes(CMD_BYTES)
+        key = _sense_key(design, ident)
 
-        def on_sense(sample: zenoh.Sample) -> None:
-            sample.payload.to_bytes()
+        def answer(payload: bytes) -> bool:
+            if not payload:  # the world's last message: the end
+                done.set()
+                return False
+            payload[lo:hi] if design.batched else payload  # noqa: B018 - an agent keeps its slice
             pub.put(reply)
+            return True
 
-        sub = session.declare_subscriber(f"floor/sense/{ident}", on_sense)
-        ready.release()
-        stop.wait()
+        if design.handoff == "recv":
+            sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(16))
+            ready.release()
+            while answer(sub.recv().payload.to_bytes()):
+                pass
+        elif design.handoff == "queue":
+            senses: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
+            sub = session.declare_subscriber(key, lambda s: senses.put(s.payload.to_bytes()))
+            ready.release()
+            while answer(senses.get()):
+                pass
+        else:
+            handler = zenoh.handlers.Callback(lambda s: answer(s.payload.to_bytes()),
+                                              indirect=design.handoff == "callback")
+            sub = session.declare_subscriber(key, handler)
+            ready.release()
+            done.wait()
         sub.undeclare()
 
 
+def _counting(session):
+    """A subscriber to every floor message that only counts (what a recorder must at least do)."""
+    seen = [0]
+
+    def on_any(sample) -> None:
+        sample.payload.to_bytes()
+        seen[0] += 1
+
+    return session.declare_subscriber("floor/**", on_any), seen
+
+
 def _recorder(endpoint: str, ready, stop, counted) -> None:
-    import zenoh
-
     with _client(endpoint) as session:
-        seen = [0]
-
-        def on_any(sample: zenoh.Sample) -> None:
-            sample.payload.to_bytes()
-            seen[0] += 1
-
-        sub = session.declare_subscriber("floor/**", on_any)
+        sub, seen = _counting(session)
         ready.release()
         stop.wait()
         sub.undeclare()
         counted.value = seen[0]
 
 
-def _world(endpoint: str, n: int, ticks: int, ready, go, result) -> None:
-    from commflock.bus.session import BLOCK
+def _world(endpoint: str, n: int, ticks: int, design: Design, up, ready, go, result, finished, release) -> None:
+    import zenoh
 
-    with _client(endpoint) as session:
+    from commflock.bus.session import BLOCK, LOW_LATENCY, BusConfig, router_limits, zenoh_config
+
+    if design.world_router:
+        extra = router_limits(n + 4) + (LOW_LATENCY if design.low_latency else ())
+        conf = zenoh_config(BusConfig(mode="router", listen=(endpoint,), extra=extra))
+    else:
+        conf = zenoh_config(BusConfig(mode="client", connect=(endpoint,)))
+    with zenoh.open(conf) as session:
+        recording = _counting(session)[0] if design.recorder == "router" and design.world_router else None
+        up.set()
         cond = threading.Condition()
         answered = [0]
 
@@ -88,8 +185,9 @@ def _world(endpoint: str, n: int, ticks: int, ready, go, result) -> None:
                     cond.notify()
 
         sub = session.declare_subscriber("floor/cmd/*", on_cmd)
-        pubs = [session.declare_publisher(f"floor/sense/{i}", congestion_control=BLOCK) for i in range(n)]
-        payload = bytes(SENSE_BYTES)
+        keys = ["floor/senses"] if design.batched else [f"floor/sense/{i}" for i in range(n)]
+        pubs = [session.declare_publisher(k, congestion_control=BLOCK) for k in keys]
+        payload = bytes(SENSE_BYTES * (n if design.batched else 1))
         ready.release()
         go.wait()
         time.sleep(0.5)  # the agents' subscriptions have reached the router
@@ -103,14 +201,23 @@ def _world(endpoint: str, n: int, ticks: int, ready, go, result) -> None:
                 if not cond.wait_for(lambda: answered[0] >= n, timeout=10.0):
                     raise RuntimeError(f"only {answered[0]} of {n} commands in 10 s")
         result.value = time.monotonic() - started
+        finished.set()
+        release.wait(30)  # the bench reads every process's CPU first
+        for pub in pubs:
+            pub.put(b"")  # the end, for the agents
+        time.sleep(0.2)
         sub.undeclare()
+        if recording is not None:
+            recording.undeclare()
 
 
-def floor_rtf(n: int, ticks: int, recorder: bool) -> float:
-    """Real-time factor at dt = 0.1 s of the bare lock-step loop with n agent processes."""
+def floor_run(n: int, ticks: int, design: Design) -> tuple[float, float]:
+    """The real-time factor at dt = 0.1 s of ``design``'s lock-step loop with n agent processes,
+    and the CPU per tick [ms] of all its processes (the router in this one included)."""
+    from round_time import cpu_seconds
     import zenoh
 
-    from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config
+    from commflock.bus.session import BusConfig, LOW_LATENCY, free_loopback_endpoint, router_limits, zenoh_config
     import multiprocessing as mp
 
     from commflock.orchestrator.runtime.forkserver import PRELOAD
@@ -120,29 +227,46 @@ def floor_rtf(n: int, ticks: int, recorder: bool) -> float:
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(list(PRELOAD))
     endpoint = free_loopback_endpoint()
-    with zenoh.open(zenoh_config(BusConfig(mode="router", listen=(endpoint,)))):
-        ready, stop, go = ctx.Semaphore(0), ctx.Event(), ctx.Event()
+    with contextlib.ExitStack() as stack:
+        if not design.world_router:
+            extra = router_limits(n + 4) + (LOW_LATENCY if design.low_latency else ())
+            router = stack.enter_context(zenoh.open(zenoh_config(BusConfig(mode="router", listen=(endpoint,),
+                                                                           extra=extra))))
+            if design.recorder == "router":
+                stack.callback(_counting(router)[0].undeclare)
+        ready, stop, go, up = ctx.Semaphore(0), ctx.Event(), ctx.Event(), ctx.Event()
+        finished, release = ctx.Event(), ctx.Event()
         wall, counted = ctx.Value("d", 0.0), ctx.Value("q", 0)
-        procs = [ctx.Process(target=_agent, args=(endpoint, i, ready, stop)) for i in range(n)]
-        if recorder:
+        world = ctx.Process(target=_world, args=(endpoint, n, ticks, design, up, ready, go, wall, finished, release))
+        world.start()
+        if not up.wait(60):
+            raise RuntimeError("the floor's world did not open its session")
+        procs = [ctx.Process(target=_agent, args=(endpoint, i, design, ready)) for i in range(n)]
+        if design.recorder == "process":
             procs.append(ctx.Process(target=_recorder, args=(endpoint, ready, stop, counted)))
-        world = ctx.Process(target=_world, args=(endpoint, n, ticks, ready, go, wall))
-        for p in procs + [world]:
+        for p in procs:
             p.start()
         for _ in procs + [world]:
             ready.acquire()
+        cpu0 = cpu_seconds()
         go.set()
+        finished.wait()
+        cpu1 = cpu_seconds()
+        release.set()
         world.join()
         stop.set()
         for p in procs:
             p.join(10)
+            if p.is_alive():
+                p.kill()
         if world.exitcode != 0 or wall.value <= 0:
             raise RuntimeError("the floor's world failed")
-    return ticks / wall.value / 10.0
+    return ticks / wall.value / 10.0, 1e3 * (cpu1 - cpu0) / ticks
 
 
-def commflock_hold_rtf(n: int, ticks: int) -> float:
-    """commflock's own real-time factor for n ``hold`` agents (bench/scale.py's open field)."""
+def commflock_hold(n: int, ticks: int) -> tuple[float, float]:
+    """commflock's own real-time factor for n ``hold`` agents (bench/scale.py's open field) and
+    its CPU per tick [ms], all processes (the orchestrator's whole run, the others' ticking)."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from scale import open_field
 
@@ -151,7 +275,8 @@ def commflock_hold_rtf(n: int, ticks: int) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_scenario(open_field(n, "hold", ticks * 0.1, seed=1),
                                RunOptions(out_dir=Path(tmp), quiet=True)).summary
-    return float(summary["real_time_factor"])
+    cpu = {**summary.get("cpu_s", {}), **summary.get("cpu_ticking_s", {})}
+    return float(summary["real_time_factor"]), 1e3 * sum(cpu.values()) / max(1, int(summary["ticks"]))
 
 
 def main() -> None:
@@ -159,20 +284,34 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[20, 100])
     parser.add_argument("--ticks", type=int, default=300)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--designs", nargs="+", default=list(DESIGNS), choices=list(DESIGNS),
+                        help="the skeleton's data paths to run (interleaved; ratios against the first)")
+    parser.add_argument("--hold", action="store_true", help="also run commflock's own hold at each N")
     args = parser.parse_args()
+    designs = [DESIGNS[d] for d in args.designs]
     print(f"lock-step floor: {args.ticks} ticks, dt 0.1 s, sense {SENSE_BYTES} B, cmd {CMD_BYTES} B; "
-          f"medians of {args.repeats}, interleaved")
-    print(f"{'N':>5} {'floor RTF':>10} {'+recorder':>10} {'commflock hold':>15} {'hold/floor+rec':>15}")
+          f"medians of {args.repeats}, interleaved; load {os.getloadavg()[0]:.1f}")
     for n in args.sizes:
-        bare, recorded, ours = [], [], []
+        rtfs: dict[str, list[float]] = {d.name: [] for d in designs}
+        cpus: dict[str, list[float]] = {d.name: [] for d in designs}
+        if args.hold:
+            rtfs["commflock hold"], cpus["commflock hold"] = [], []
         for _ in range(args.repeats):
-            bare.append(floor_rtf(n, args.ticks, recorder=False))
-            recorded.append(floor_rtf(n, args.ticks, recorder=True))
-            ours.append(commflock_hold_rtf(n, args.ticks))
-        b, r, o = (statistics.median(v) for v in (bare, recorded, ours))
-        print(f"{n:5d} {b:10.2f} {r:10.2f} {o:15.2f} {o / r:15.2f}", flush=True)
-    print("floor: one sense out and one command back per agent and tick, nothing computed, nothing logged; "
-          "+recorder: a process also receives every message")
+            for d in designs:
+                rtf, cpu = floor_run(n, args.ticks, d)
+                rtfs[d.name].append(rtf)
+                cpus[d.name].append(cpu)
+            if args.hold:
+                rtf, cpu = commflock_hold(n, args.ticks)
+                rtfs["commflock hold"].append(rtf)
+                cpus["commflock hold"].append(cpu)
+        base_rtf, base_cpu = (statistics.median(v[designs[0].name]) for v in (rtfs, cpus))
+        print(f"N = {n}   {'design':16} {'RTF':>7} {'x RTF':>7} {'CPU ms/tick':>12} {'1 / x CPU':>10}   RTF of each run")
+        for name, values in rtfs.items():
+            m, c = statistics.median(values), statistics.median(cpus[name])
+            print(f"         {name:16} {m:7.2f} {m / base_rtf:7.2f} {c:12.2f} {base_cpu / c:10.2f}   "
+                  f"{' '.join(f'{v:.2f}' for v in values)}", flush=True)
+    print(f"load at the end {os.getloadavg()[0]:.1f}; designs: see Design in bench/floor.py")
 
 
 if __name__ == "__main__":
