@@ -10,12 +10,12 @@ path in skeleton form (every process a client of a router in this process, agent
 low-latency transport, an agent's sense handed from zenoh-python's callback thread to its
 main thread through a queue, a recorder process receiving every message); the others
 change one thing from it (where the agent answers, one batched sense message, the world's
-session as the router, the recording subscriber inside the router), ``combined`` all of
-them; ``bare`` is the least: no recorder, the answer in the callback, ordinary transport.
-All designs run interleaved in one sitting; the ratios are against the first given, of
-the real-time factor and of the CPU per tick all the processes used (this one's router
-included; on a loaded machine the CPU is the figure to read).
-``--hold`` adds commflock's own ``hold`` run at the same N.
+session as the router, the recording subscriber inside the router), ``one-hop`` the last
+two together, ``combined`` all of them; ``bare`` is the least: no recorder, the answer in
+the callback, ordinary transport. All designs run interleaved in one sitting; the ratios
+are against the first given, of the real-time factor and of the CPU per tick all the
+processes used (this one's router included; on a loaded machine the CPU is the figure to
+read). ``--hold`` adds commflock's own ``hold`` run at the same N.
 
     python bench/floor.py --sizes 20 100 --ticks 300 --repeats 3 --hold
 """
@@ -82,6 +82,7 @@ DESIGNS = {d.name: d for d in (
     Design("batched", batched=True),
     Design("world-router", world_router=True),
     Design("rec-in-router", recorder="router"),
+    Design("one-hop", world_router=True, recorder="router"),
     Design("combined", handoff="direct", batched=True, world_router=True, recorder="router"),
 )}
 
@@ -214,7 +215,7 @@ def _world(endpoint: str, n: int, ticks: int, design: Design, up, ready, go, res
 def floor_run(n: int, ticks: int, design: Design) -> tuple[float, float]:
     """The real-time factor at dt = 0.1 s of ``design``'s lock-step loop with n agent processes,
     and the CPU per tick [ms] of all its processes (the router in this one included)."""
-    from round_time import cpu_seconds
+    from round_time import cpu_between, cpu_snapshot
     import zenoh
 
     from commflock.bus.session import BusConfig, LOW_LATENCY, free_loopback_endpoint, router_limits, zenoh_config
@@ -248,10 +249,10 @@ def floor_run(n: int, ticks: int, design: Design) -> tuple[float, float]:
             p.start()
         for _ in procs + [world]:
             ready.acquire()
-        cpu0 = cpu_seconds()
+        cpu0 = cpu_snapshot()
         go.set()
         finished.wait()
-        cpu1 = cpu_seconds()
+        cpu1 = cpu_snapshot()
         release.set()
         world.join()
         stop.set()
@@ -261,7 +262,7 @@ def floor_run(n: int, ticks: int, design: Design) -> tuple[float, float]:
                 p.kill()
         if world.exitcode != 0 or wall.value <= 0:
             raise RuntimeError("the floor's world failed")
-    return ticks / wall.value / 10.0, 1e3 * (cpu1 - cpu0) / ticks
+    return ticks / wall.value / 10.0, 1e3 * cpu_between(cpu0, cpu1) / ticks
 
 
 def commflock_hold(n: int, ticks: int) -> tuple[float, float]:

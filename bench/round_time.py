@@ -121,9 +121,15 @@ def snapshot(pids: list[int], skip_tids: set[int]) -> dict[tuple[int, int], tupl
     return out
 
 
-def cpu_seconds(root: int | None = None) -> float:
-    """CPU time [s] of every thread of ``root`` (default: this process) and its descendants."""
-    return sum(c for _, _, c, _, _ in snapshot(_descendants(os.getpid() if root is None else root), set()).values())
+def cpu_snapshot() -> dict[tuple[int, int], float]:
+    """CPU time [s] of every thread of this process and its descendants, per (pid, tid)."""
+    return {key: got[2] for key, got in snapshot(_descendants(os.getpid()), set()).items()}
+
+
+def cpu_between(a: dict[tuple[int, int], float], b: dict[tuple[int, int], float]) -> float:
+    """CPU [s] used between two :func:`cpu_snapshot` s by the threads alive at the second
+    (a thread that ended in between is left out, not subtracted)."""
+    return sum(cpu - a.get(key, 0.0) for key, cpu in b.items())
 
 
 def _code_kind(dso: str) -> str:
