@@ -11,8 +11,8 @@ low-latency transport, an agent's sense handed from zenoh-python's callback thre
 main thread through a queue, a recorder process receiving every message); the others
 change one thing from it (where the agent answers, one batched sense message, the world's
 session as the router, the recording subscriber inside the router), ``one-hop`` the last
-two together, ``combined`` all of them; ``bare`` is the least: no recorder, the answer in
-the callback, ordinary transport. All designs run interleaved in one sitting; the ratios
+two together (``one-hop-recv`` with ``recv``), ``combined`` all of them; ``bare`` is the
+least: no recorder, the answer in the callback, ordinary transport. All designs run interleaved in one sitting; the ratios
 are against the first given, of the real-time factor and of the CPU per tick all the
 processes used (this one's router included; on a loaded machine the CPU is the figure to
 read). ``--hold`` adds commflock's own ``hold`` run at the same N.
@@ -83,6 +83,7 @@ DESIGNS = {d.name: d for d in (
     Design("world-router", world_router=True),
     Design("rec-in-router", recorder="router"),
     Design("one-hop", world_router=True, recorder="router"),
+    Design("one-hop-recv", handoff="recv", world_router=True, recorder="router"),
     Design("combined", handoff="direct", batched=True, world_router=True, recorder="router"),
 )}
 
