@@ -12,10 +12,11 @@ main thread through a queue, a recorder process receiving every message); the ot
 change one thing from it (where the agent answers, one batched sense message, the world's
 session as the router, the recording subscriber inside the router), ``one-hop`` the last
 two together (``one-hop-recv`` with ``recv``), ``combined`` all of them; ``bare`` is the
-least: no recorder, the answer in the callback, ordinary transport. All designs run interleaved in one sitting; the ratios
-are against the first given, of the real-time factor and of the CPU per tick all the
-processes used (this one's router included; on a loaded machine the CPU is the figure to
-read). ``--hold`` adds commflock's own ``hold`` run at the same N.
+least: no recorder, the answer in the callback, ordinary transport. All designs run
+interleaved in one sitting; the ratios are against the first given, of the real-time
+factor and of the CPU per tick all the processes used (this one's router included; on a
+loaded machine the CPU is the figure to read). ``--hold`` adds commflock's own ``hold``
+run at the same N.
 
     python bench/floor.py --sizes 20 100 --ticks 300 --repeats 3 --hold
 """
