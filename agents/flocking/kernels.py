@@ -924,15 +924,18 @@ def open_step(q, nbrs, bounds, unit, ga, gb, gw, usable, gbounds, cells, nx, ny,
 
 
 def _cache_is_cold() -> bool:
-    """Some public kernel has no entry in numba's cache for this source (as numba judges it).
+    """Some public kernel has no entry in numba's cache for this source and machine.
 
-    Numba keys its index on ``kernels.py``'s modification time and size, so an entry left
-    by an earlier install of other code does not count. When the index cannot be read
-    (numba's internals differ) the cache counts as cold: the helpers then load, not compile.
+    Numba keys its index on the SHA-256 of ``kernels.py``'s bytes and its own version, and
+    each entry on the CPU it was compiled for, so neither an entry from other code nor one
+    built for another CPU (a wheel's, say) counts. When the index cannot be read (numba's
+    internals differ) the cache counts as cold: the helpers then load, not compile.
     """
     try:
-        return not all(kernel._cache._cache_file._load_index() for kernel in _PUBLIC)
-    except (AttributeError, OSError, EOFError, ValueError):
+        machine = open_cells.targetctx.codegen().magic_tuple()
+        return not all(any(key[1] == machine for key in kernel._cache._cache_file._load_index())
+                       for kernel in _PUBLIC)
+    except (AttributeError, OSError, EOFError, ValueError, TypeError, IndexError):
         return True
 
 
