@@ -1,9 +1,10 @@
 """The first `commflock run` after an install against later runs, for installs side by side.
 
-Each install is a non-editable venv (``pip install`` of a ``git archive``). A first run
-is made by removing numba's cache beside the installed ``kernels.py`` and giving the run
-an empty ``COMMFLOCK_CACHE_DIR``; later runs keep both. The installs take turns, run by
-run, so that a machine shared with others loads them alike:
+Each install is a non-editable venv (``pip install`` of a ``git archive``), given to this
+script as the install left it. A first run is made by putting numba's cache beside the
+installed ``kernels.py`` back as the install left it (what the wheel carried, if anything)
+and giving the run an empty ``COMMFLOCK_CACHE_DIR``; later runs keep both. The installs
+take turns, run by run, so that a machine shared with others loads them alike:
 
     python bench/first_run.py /tmp/v-main /tmp/v-branch --repeats 3 --later 2
 
@@ -26,10 +27,17 @@ from pathlib import Path
 SITE_KERNELS = "lib/python3.11/site-packages/commflock/agents/flocking/__pycache__"
 
 
-def _clear_numba_cache(venv: Path) -> None:
-    """Remove the compiled kernels that numba cached beside the installed source."""
-    for path in (venv / SITE_KERNELS).glob("kernels.*.nb?"):
+def _kernel_cache(venv: Path) -> list[Path]:
+    """numba's cache files beside the installed ``kernels.py``."""
+    return sorted((venv / SITE_KERNELS).glob("kernels.*.nb?"))
+
+
+def _as_installed(venv: Path, installed: dict[str, bytes]) -> None:
+    """Put numba's cache beside the installed source back to ``installed`` (name -> bytes)."""
+    for path in _kernel_cache(venv):
         path.unlink()
+    for name, data in installed.items():
+        (venv / SITE_KERNELS / name).write_bytes(data)
 
 
 def one_run(venv: Path, cache_dir: str, scenario: str) -> dict[str, float]:
@@ -53,13 +61,16 @@ def main() -> None:
     parser.add_argument("--scenario", default="fig4.7")
     args = parser.parse_args()
     rows: dict[tuple[Path, str], list[dict[str, float]]] = {}
+    installed = {venv: {path.name: path.read_bytes() for path in _kernel_cache(venv)} for venv in args.venvs}
+    for venv in args.venvs:
+        print(f"{str(venv)[-28:]:28s} installed with {len(installed[venv])} numba cache files")
     print(f"{'install':28s} {'run':5s} {'wall':>6s} {'launch':>6s} {'sim':>6s} {'RTF':>5s} {'load':>5s}")
     for _ in range(args.repeats):
         caches = {venv: tempfile.mkdtemp(prefix="commflock-cache-") for venv in args.venvs}
         for kind in ["first"] + ["later"] * args.later:
             for venv in args.venvs:
                 if kind == "first":
-                    _clear_numba_cache(venv)
+                    _as_installed(venv, installed[venv])
                 row = one_run(venv, caches[venv], args.scenario)
                 rows.setdefault((venv, kind), []).append(row)
                 print(f"{str(venv)[-28:]:28s} {kind:5s} {row['wall']:6.1f} {row['launch']:6.1f} "

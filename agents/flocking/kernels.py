@@ -30,9 +30,10 @@ specification (``FlockingParams(compiled=False)`` runs it):
 They follow the references operation by operation, so they agree to round-off (sums of
 many terms are taken in a fixed order, where numpy may use BLAS); ``tests/
 test_flocking_kernels.py`` compares both on random configurations. Compiled code is
-cached on disk (numba's ``cache=True``): the first time, two processes forked by the fork
-server compile it, and the server loads it from the cache before it forks any agent
-(:func:`warm_up`, called on import).
+cached on disk (numba's ``cache=True``) beside this file, and a wheel's build compiles it
+there (``setup.py``), so an install on the machine that built it starts warm. Where the
+cache is cold, two processes forked by the fork server compile it the first time, and the
+server loads it from the cache before it forks any agent (:func:`warm_up`, called on import).
 """
 
 from __future__ import annotations
