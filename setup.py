@@ -19,10 +19,16 @@ from pathlib import Path
 from setuptools import setup
 from setuptools.command.build_py import build_py
 
-# Imports the kernels from the build folder (argv[1]) and exits 0 only when numba's
-# cache there holds every public kernel for this machine.
-_COMPILE = ("import sys; sys.path.insert(0, sys.argv[1]); "
-            "from commflock.agents.flocking import kernels; sys.exit(int(kernels._cache_is_cold()))")
+# Imports the kernels from the build folder (argv[1]), not an installed commflock, and
+# exits 0 only when numba's cache there holds every public kernel for this machine.
+_COMPILE = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+from commflock.agents.flocking import kernels
+if not os.path.realpath(kernels.__file__).startswith(os.path.realpath(sys.argv[1]) + os.sep):
+    sys.exit(f"imported {kernels.__file__}, not the build's kernels.py")
+sys.exit(int(kernels._cache_is_cold()))
+"""
 _COMPILE_TIMEOUT_S = 1800.0
 
 
