@@ -119,20 +119,36 @@ def _row_id(line: str) -> str | None:
     return cell[1:cell.index("]")] if cell.startswith("[") and "]" in cell else cell
 
 
+def _main_table(lines: list[str]) -> range:
+    """The line numbers of the rows of the page's reproduction table (after its ``| id |`` header).
+
+    Other tables of the page (an extension's measurements, say) may start their rows with a
+    reproduction's id too; only this one is the registry's.
+    """
+    head = next((i for i, line in enumerate(lines) if line.startswith("| id |")), None)
+    if head is None:
+        return range(len(lines), len(lines))
+    end = head + 1
+    while end < len(lines) and lines[end].startswith("|"):
+        end += 1
+    return range(head + 2, end)  # past the header and its |---| line
+
+
 def update_rows(page: str, new_rows: list[str], order: list[str]) -> str:
-    """Replace the table rows of ``page`` whose ids have a new row; add the others in ``order``."""
+    """Replace the rows of ``page``'s reproduction table whose ids have a new row; add the others in ``order``."""
     fresh = {_row_id(r): r for r in new_rows if _row_id(r)}
     lines = page.rstrip("\n").split("\n")
     seen = set()
-    for i, line in enumerate(lines):
-        rid = _row_id(line)
+    for i in _main_table(lines):
+        rid = _row_id(lines[i])
         if rid in fresh:
             lines[i] = fresh[rid]
             seen.add(rid)
     for rid in [r for r in order if r in fresh and r not in seen]:
         rank = order.index(rid)
-        # After the last row whose id comes earlier in the registry.
-        at = max((i for i, line in enumerate(lines) if _row_id(line) in order[:rank]), default=len(lines) - 1)
+        table = _main_table(lines)
+        # After the last row whose id comes earlier in the registry, else at the table's top.
+        at = max((i for i in table if _row_id(lines[i]) in order[:rank]), default=table.start - 1)
         lines.insert(at + 1, fresh[rid])
     return "\n".join(lines) + "\n"
 

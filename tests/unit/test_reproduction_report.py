@@ -121,3 +121,16 @@ def test_umax_section_has_one_table_per_scenario():
     assert "`CMD`" in text and "**fig4.7**" in text and "**fig4.9**" in text
     assert "| 0.1 | 0.10 | 360 | 0.300 | 0.20 | 0.00 (0.35) | 0 |" in lines
     assert any("not within the run" in line for line in lines)
+
+
+def test_update_leaves_other_tables_whose_rows_start_with_an_id_alone(tmp_path):
+    reg = registry()
+    first, second, *_ = reg
+    _write(tmp_path, first, ReproductionResult({}, [about("iterations", 500, 480)], "measured"))
+    table = ["| " + " | ".join(COLUMNS) + " |", "|---|", f"| {second} | library | kept | — | — | — | — | **reproduced** | old |"]
+    extension = ["| figure | delivery |", "|---|---|", f"| {first} | ideal |", f"| {second} | radio |"]
+    page = "\n".join(["intro", "", *table, "", "## Extension", "", *extension, ""]) + "\n"
+    lines = update_page(page, reg, tmp_path).split("\n")
+    assert lines[lines.index("## Extension") + 2:][:4] == extension
+    added = next(line for line in lines if line.startswith(f"| {first} | library"))
+    assert lines.index(added) == 4  # the first of the registry, at the top of its own table
