@@ -18,7 +18,7 @@ sample every 6 m (three decorrelation distances).
 
 from __future__ import annotations
 
-import json
+import functools
 import math
 from pathlib import Path
 
@@ -179,10 +179,13 @@ def _lab_figures(out_dir: Path) -> dict:
 
 
 def _lab(out_dir: Path) -> dict:
-    cache = out_dir / "diversity-runs" / "lab-measured.json"
-    figures = _lab_figures(out_dir)
-    cache.write_text(json.dumps({f"{k}": v for k, v in figures["measured"].items()}, indent=1))
-    return figures
+    """The lab runs' figures, read once per folder: the indep and corr rows share them."""
+    return _lab_read(out_dir.resolve())
+
+
+@functools.lru_cache(maxsize=4)
+def _lab_read(out_dir: Path) -> dict:
+    return _lab_figures(out_dir)
 
 
 @register("sec3.2.4-indep", title="group selection diversity at spacings past decorrelation (swarm runs)", ran_as="processes",
