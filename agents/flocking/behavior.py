@@ -32,6 +32,7 @@ docs/behaviors.md, Line of sight between pairs.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -53,7 +54,14 @@ from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import GroupSpec
 from commflock.bus.settings import FlockingSettings
 
-__all__ = ["Flocking", "FlockingMemory", "group_flocking_params", "polygon_vertices", "region_vertices", "remembered_silent"]
+__all__ = ["Flocking", "FlockingMemory", "group_flocking_params", "polygon_vertices", "region_vertices", "remembered_silent",
+           "SURROUNDINGS_KEPT"]
+
+SURROUNDINGS_KEPT = 8
+"""How many sets of silent bodies an agent keeps the navigation function of (the latest
+used). Each is a grid over the whole field (1-2.5 MB kept at N = 1000's 228 m field): a
+set that only grows, tick by tick, as neighbours are taken for frozen would otherwise keep
+one per tick."""
 
 
 @dataclass(frozen=True)
@@ -166,7 +174,7 @@ class Flocking:
         self.silent_as_obstacles = p.silent_as_obstacles
         self.map_obstacles = [Polygon(o.polygon) for o in ctx.scenario.world.obstacles]
         self.obstacles = ObstacleMap.from_geometries(self.map_obstacles)
-        self._surroundings: dict[tuple, tuple[NavigationFunction, ObstacleMap]] = {(): (self.nav, self.obstacles)}
+        self._surroundings: OrderedDict[tuple, tuple[NavigationFunction, ObstacleMap]] = OrderedDict()
         self.bounds = ctx.scenario.world.bounds
         self.v_max = g.v_max
         self.partners = p.los_partners.get(ctx.agent_id, ())
@@ -204,16 +212,22 @@ class Flocking:
         function is used: standing still behind them would be no better.
         """
         discs = tuple((x, y, r) for _, x, y, r in silent) if self.silent_as_obstacles else ()
+        if not discs:
+            return self.nav, self.obstacles
         hit = self._surroundings.get(discs)
-        if hit is None:
+        if hit is not None:
+            self._surroundings.move_to_end(discs)
+        else:
             bodies = [Point(x, y).buffer(r, quad_segs=8) for x, y, r in discs]
             grown = [Point(x, y).buffer(r + self.params.clearance, quad_segs=8) for x, y, r in discs]
             nav = cached_navigation(self.map_obstacles + grown, self.bounds, self.ctx.goal, self.xi,
                                     self.ctx.cache_dir)
             hit = (nav, ObstacleMap.from_geometries(self.map_obstacles + bodies))
             self._surroundings[discs] = hit
+            if len(self._surroundings) > SURROUNDINGS_KEPT:
+                self._surroundings.popitem(last=False)
         nav, omap = hit
-        if discs and not np.isfinite(nav(q.reshape(1, 2))[0]):
+        if not np.isfinite(nav(q.reshape(1, 2))[0]):
             return self.nav, omap
         return nav, omap
 

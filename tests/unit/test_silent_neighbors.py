@@ -117,3 +117,23 @@ def test_the_world_brakes_an_agent_that_was_not_alive_at_publication(tmp_path):
     assert cmds[0] == ("velocity", (0.5, 0.0)) and cmds[2] == ("velocity", (0.5, 0.0))
     assert cmds[1] == CMD_BRAKE
     assert after.deadline_misses == 0  # not expected: not a missed deadline
+
+def test_the_navigation_functions_of_silent_sets_are_bounded_and_rebuilt_the_same(tmp_path):
+    from commflock.agents.flocking.behavior import SURROUNDINGS_KEPT
+
+    agent = make_behavior(0, _scenario(tmp_path).to_dict(), cache_dir=str(tmp_path))
+    q = np.array([5.0, 3.0])
+    first = ((1, 2.0, 2.0, 0.1),)
+    probe = np.array([[2.0, 2.3], [6.0, 6.0], [8.0, 2.0]])
+    before = agent.surroundings(first, q)[0](probe)
+    # a set growing one body a tick, as neighbours are taken for frozen one by one
+    grown = first
+    for j in range(2, SURROUNDINGS_KEPT + 6):
+        grown = grown + ((j, 1.0 + 0.5 * j, 1.0, 0.1),)
+        agent.surroundings(grown, q)
+    assert len(agent._surroundings) == SURROUNDINGS_KEPT
+    assert ((2.0, 2.0, 0.1),) not in agent._surroundings  # keyed by the discs
+    # evicted, then rebuilt: the same function
+    assert np.array_equal(agent.surroundings(first, q)[0](probe), before)
+    # no silent body: the map's own navigation function, never evicted
+    assert agent.surroundings((), q)[0] is agent.nav
