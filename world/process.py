@@ -81,6 +81,7 @@ class WorldLoop:
         self.awaited_k = -1
         self.awaited: set[int] = set()
         self.published_k = -1  # the latest tick whose senses went out
+        self.heard_at = 0.0  # when the latest awaited status came [s, monotonic]
         sup = scenario.supervision
         self.responsive = Responsiveness(self.n, FreezeRule(sup.freeze_after_s, sup.freeze_after_misses))
         self.back: list[int] = []  # agents taken for frozen that answered since the last verdict went out
@@ -110,6 +111,7 @@ class WorldLoop:
             self.heard.append(msg)
             if msg.k == self.awaited_k and msg.id in self.awaited:
                 self.awaited.discard(msg.id)
+                self.heard_at = time.monotonic()
                 if not self.awaited:
                     self.cond.notify_all()
 
@@ -169,20 +171,24 @@ class WorldLoop:
     def wait_for_commands(self, k: int) -> None:
         """Lock-step: block until every expected, still-alive agent sent its status k, or the deadline.
 
-        Tick 0 waits up to the launch's stall window instead when that is longer: its step
-        is each agent's first (first decode, first calls, caches cold), part of a start-up
-        rather than of the control loop; 500 agents on a loaded machine took 12.7 s over it,
-        and a deadline that takes them for frozen then brings the whole swarm down.
+        Tick 0 is each agent's first step (first decode, first calls, caches cold), the end
+        of its start-up rather than part of the control loop: it waits as long as first
+        statuses keep coming, giving up only after ``launch_stall_s`` with none (as the
+        launch does for tokens). 1000 agents on a loaded machine took over 30 s over it, and a
+        fixed window that takes the late ones for frozen brings the whole swarm down.
         """
-        wait_s = self.scenario.deadline_s
-        if k == 0:
-            wait_s = max(wait_s, self.scenario.supervision.launch_stall_s)
-        deadline = time.monotonic() + wait_s
+        first = k == 0
+        wait_s = max(self.scenario.deadline_s, self.scenario.supervision.launch_stall_s) if first \
+            else self.scenario.deadline_s
         expected = self.state.published_alive
         with self.cond:
+            self.heard_at = time.monotonic()
             self.awaited_k = k
             self.awaited = {i for i in range(self.n) if expected[i] and i in self.alive and not self._has(i, k)}
+            deadline = self.heard_at + wait_s
             while not self.stop and self.awaited:
+                if first:  # each status heard opens a new window
+                    deadline = self.heard_at + wait_s
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break

@@ -1,6 +1,8 @@
-"""Tick 0 is the agents' start-up: the world waits for it up to launch_stall_s, later ticks up to deadline_s."""
+"""Tick 0 is the agents' start-up: the world waits for it while first statuses keep coming (giving up after
+launch_stall_s with none), later ticks up to deadline_s."""
 
 import threading
+import time
 from dataclasses import replace
 
 from commflock.bus import keys
@@ -42,3 +44,24 @@ def test_tick_0_waits_past_the_deadline_for_the_first_statuses_and_tick_1_does_n
     later.start()
     later.join(10.0)
     assert not later.is_alive() and all(loop.latest[i].k == 0 for i in range(loop.n))
+
+
+def test_tick_0_waits_while_first_statuses_keep_coming_and_gives_up_after_a_stall_window_without_one():
+    crossing = resolve_scenario("crossing")
+    stall_s, gap_s = 0.6, 0.15
+    scenario = replace(crossing, deadline_s=0.05, supervision=replace(crossing.supervision, launch_stall_s=stall_s))
+    loop = WorldLoop("first", scenario, _AllPublishers(), barriers=frozenset())
+    for i in range(loop.n):
+        loop.on_alive(_Sample(keys.alive("first", "agent", i)))
+    loop.publish_tick()
+    waiting = threading.Thread(target=loop.wait_for_commands, args=(0,))
+    waiting.start()
+    hung = loop.n - 1  # never answers
+    for i in range(hung):  # the statuses trickle in over more than one stall window
+        time.sleep(gap_s)
+        loop.on_status(_Sample(keys.status("first", i), _status(0, i)))
+    assert gap_s * hung > stall_s
+    assert waiting.is_alive(), "tick 0 gave up while first statuses were still coming"
+    waiting.join(10.0)  # then one window without a status: it gives up on the hung agent
+    assert not waiting.is_alive()
+    assert hung not in loop.latest and all(loop.latest[i].k == 0 for i in range(hung))
