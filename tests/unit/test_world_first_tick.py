@@ -24,15 +24,21 @@ def _status(k: int, agent: int) -> bytes:
                          buffer_bytes=0, lag_m=0.0, extra={}))
 
 
-def test_tick_0_waits_past_the_deadline_for_the_first_statuses_and_tick_1_does_not():
-    hold = resolve_scenario("hold")
-    scenario = replace(hold, deadline_s=0.05, supervision=replace(hold.supervision, launch_stall_s=60.0))
+def _waiting_for_tick_0(scenario) -> tuple[WorldLoop, threading.Thread]:
+    """A world with every agent's token present, its tick 0 out, and a thread waiting for its statuses."""
     loop = WorldLoop("first", scenario, _AllPublishers(), barriers=frozenset())
     for i in range(loop.n):
         loop.on_alive(_Sample(keys.alive("first", "agent", i)))
     loop.publish_tick()
     waiting = threading.Thread(target=loop.wait_for_commands, args=(0,))
     waiting.start()
+    return loop, waiting
+
+
+def test_tick_0_waits_past_the_deadline_for_the_first_statuses_and_tick_1_does_not():
+    hold = resolve_scenario("hold")
+    scenario = replace(hold, deadline_s=0.05, supervision=replace(hold.supervision, launch_stall_s=60.0))
+    loop, waiting = _waiting_for_tick_0(scenario)
     waiting.join(0.5)  # ten deadlines
     assert waiting.is_alive(), "tick 0 gave up on the agents' first statuses at deadline_s"
     for i in range(loop.n):
@@ -50,12 +56,7 @@ def test_tick_0_waits_while_first_statuses_keep_coming_and_gives_up_after_a_stal
     crossing = resolve_scenario("crossing")
     stall_s, gap_s = 0.6, 0.15
     scenario = replace(crossing, deadline_s=0.05, supervision=replace(crossing.supervision, launch_stall_s=stall_s))
-    loop = WorldLoop("first", scenario, _AllPublishers(), barriers=frozenset())
-    for i in range(loop.n):
-        loop.on_alive(_Sample(keys.alive("first", "agent", i)))
-    loop.publish_tick()
-    waiting = threading.Thread(target=loop.wait_for_commands, args=(0,))
-    waiting.start()
+    loop, waiting = _waiting_for_tick_0(scenario)
     hung = loop.n - 1  # never answers
     for i in range(hung):  # the statuses trickle in over more than one stall window
         time.sleep(gap_s)
