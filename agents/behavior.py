@@ -122,6 +122,12 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True):
     reports : dict
         With ``robot_to_robot = "radio"``: sender id -> (SNR to the base station [dB], tick
         measured) of the newest SNR report that robot told this one by radio.
+    beacons : tuple of (int, int, float, float)
+        With ``robot_to_robot = "radio"``: the beacon frames that arrived for tick k
+        (sender, destination, the sender's route metric to it or -1, RSSI [dBm]).
+    data_in : tuple of (int, int, int)
+        With ``robot_to_robot = "radio"``: the routed data that arrived for tick k (sender,
+        destination, bytes).
     neighbor_headings : (M,) ndarray or None
         Their headings [rad], when the world sends them.
     neighbor_silent : (M,) bool ndarray
@@ -145,6 +151,8 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True):
     told_heading: tuple[float, int] | None = None
     relayed: dict[int, int] = {}
     reports: dict[int, tuple[float, int]] = {}
+    beacons: tuple[tuple[int, int, float, float], ...] = ()
+    data_in: tuple[tuple[int, int, int], ...] = ()
     neighbor_headings: np.ndarray | None = None
     neighbor_silent: np.ndarray = msgspec.field(default_factory=_no_ids)
     wheel_speed: float | None = None
@@ -169,10 +177,13 @@ class Action(msgspec.Struct, frozen=True):
     extra_region: tuple[tuple[float, float], ...] = ()
     #: robot-to-robot, ``robot_to_robot = "radio"`` only: the heading (alpha [rad], tick set)
     #: it tells its neighbours, data it relays (receiver id, bytes) and the SNR to the base
-    #: station it reports to its neighbours (SNR [dB], tick measured)
+    #: station it reports to its neighbours (SNR [dB], tick measured); a routing node's beacon
+    #: (destination, route metric or -1) and the data it forwards (next hop, destination, bytes)
     tell_heading: tuple[float, int] | None = None
     relay: tuple[int, int] | None = None
     tell_snr: tuple[float, int] | None = None
+    beacon: tuple[tuple[int, float], ...] | None = None
+    data_out: tuple[tuple[int, int, int], ...] | None = None
 
 
 class Behavior(Protocol):

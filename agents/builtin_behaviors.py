@@ -17,6 +17,8 @@ BUILTIN = {
     "formation": "commflock.agents.formation.behavior:Formation",
     "track": "commflock.agents.tracking.behavior:Track",
     "diversity": "commflock.agents.diversity.behavior:Diversity",
+    "sensor": "commflock.agents.tunnel.behavior:Sensor",
+    "relay": "commflock.agents.tunnel.behavior:Relay",
 }
 
 

@@ -84,13 +84,15 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
     if inbox is None:
         flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)
         yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag}
-        told, relayed, reports = None, {}, {}
+        told, relayed, reports, beacons, data_in = None, {}, {}, (), ()
     else:
         heard = {s for s, _ in inbox.yielding}
         yielding = {i: sense.k for i in sense.neighbor_ids if i in heard}
         told = None if inbox.heading is None else (float(inbox.heading[0]), int(inbox.heading[1]))
         relayed = dict(inbox.relayed)
         reports = {int(s): (float(v), int(st)) for s, v, st in inbox.snr}
+        beacons = tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons)
+        data_in = tuple((int(s), int(d), int(b)) for s, d, b in inbox.data)
     return Observation(
         k=sense.k,
         t=sense.t,
@@ -105,6 +107,8 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         told_heading=told,
         relayed=relayed,
         reports=reports,
+        beacons=beacons,
+        data_in=data_in,
         neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
         neighbor_silent=np.array(sense.neighbor_silent or (False,) * len(sense.neighbor_ids), dtype=bool),
         wheel_speed=sense.wheel_speed,
@@ -120,6 +124,10 @@ def _told(action: Action) -> dict[str, Any]:
         out["relay"] = (int(action.relay[0]), int(action.relay[1]))
     if action.tell_snr is not None:
         out["snr_out"] = (float(action.tell_snr[0]), int(action.tell_snr[1]))
+    if action.beacon is not None:
+        out["beacon_out"] = tuple((int(d), float(m)) for d, m in action.beacon)
+    if action.data_out is not None:
+        out["data_out"] = tuple((int(h), int(d), int(b)) for h, d, b in action.data_out)
     return out
 
 

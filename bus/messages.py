@@ -73,8 +73,8 @@ Scalars = dict[str, Scalar]
 
 CMD_KINDS = ("velocity", "unicycle", "car", "accel")
 #: the robot-to-robot message families (docs/messages.md, "Robot-to-robot messages")
-R2R_FAMILIES = ("yield", "heading", "relay", "snr")
-R2RFamily = Literal["yield", "heading", "relay", "snr"]
+R2R_FAMILIES = ("yield", "heading", "relay", "snr", "beacon", "data")
+R2RFamily = Literal["yield", "heading", "relay", "snr", "beacon", "data"]
 #: a field left out of the payload unless set (``msgspec.UNSET``): an ``ideal`` run's bytes
 #: are those of a run without robot-to-robot radio
 Unset = msgspec.UnsetType
@@ -147,7 +147,9 @@ class R2RFrame(msgspec.Struct, frozen=True, array_like=True):
     is -1 for a broadcast to the sender's neighbours (within its ``r_max_m``), else one
     agent. ``value`` and ``stamp`` read by family: ``yield`` (the last tick yielding, the
     tick announced), ``heading`` (alpha [rad], the tick the leader set it), ``relay``
-    (bytes, 0).
+    (bytes, 0), ``snr`` (SNR [dB], the tick measured), ``beacon`` (the sender's route
+    metric to a destination, that destination's id; -1: no route) and ``data`` (bytes,
+    their destination's id).
     """
 
     family: R2RFamily
@@ -235,10 +237,14 @@ class Status(Message, tag="status", kw_only=True):
     extra: Scalars = {}
     # robot_to_robot = "radio" only (absent otherwise): the formation heading (alpha [rad],
     # the tick its leader set it) this robot tells its neighbours, data it relays (to, bytes)
-    # and its SNR to the base station it reports (SNR [dB], the tick measured)
+    # and its SNR to the base station it reports (SNR [dB], the tick measured); a routing
+    # node's beacon (destination, route metric; -1: no route) and the data it forwards
+    # (next hop, destination, bytes)
     heading_out: "tuple[Real, int] | Unset" = msgspec.UNSET
     relay: "tuple[int, int] | Unset" = msgspec.UNSET
     snr_out: "tuple[Real, int] | Unset" = msgspec.UNSET
+    beacon_out: "tuple[tuple[int, Real], ...] | Unset" = msgspec.UNSET
+    data_out: "tuple[tuple[int, int, int], ...] | Unset" = msgspec.UNSET
 
 
 class Inbox(Message, tag="inbox", kw_only=True):
@@ -248,7 +254,9 @@ class Inbox(Message, tag="inbox", kw_only=True):
         "radio -> agent, robot_to_robot = radio: the yield notices it holds that cover tick k (sender, last "
         "tick yielding), the newest formation heading it heard (alpha [rad], tick set) and from whom (-1: none), "
         "the relayed bytes that arrived for tick k (sender, bytes) and the newest SNR report it holds of each "
-        "sender (sender, SNR [dB], tick measured); senders are the keys the statuses came on"
+        "sender (sender, SNR [dB], tick measured), the beacon frames that arrived for tick k (sender, "
+        "destination, route metric, RSSI [dBm, whole dB]) and the routed data that arrived (sender, "
+        "destination, bytes); senders are the keys the statuses came on"
     )
     k: int
     t: Real
@@ -258,6 +266,8 @@ class Inbox(Message, tag="inbox", kw_only=True):
     heading_from: int = -1
     relayed: tuple[tuple[int, int], ...] = ()
     snr: tuple[tuple[int, Real, int], ...] = ()
+    beacons: tuple[tuple[int, int, Real, Real], ...] = ()
+    data: tuple[tuple[int, int, int], ...] = ()
 
 
 class R2RFrames(Message, tag="r2r_frames", kw_only=True):

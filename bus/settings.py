@@ -30,6 +30,8 @@ __all__ = [
     "StationSettings",
     "TrackSettings",
     "DiversitySettings",
+    "SensorSettings",
+    "RelaySettings",
     "TwoLevelSettings",
     "RadioSettings",
     "BEHAVIOR_SETTINGS",
@@ -272,6 +274,44 @@ class DiversitySettings:
 
 
 @dataclass(frozen=True)
+class RoutingFields:
+    """The routing and queue constants of a tunnel node (sensor or relay robot); docs/behaviors.md."""
+
+    beacon_period_ticks: int = param(1, lo=1, doc="a beacon round every this many ticks")
+    window_ticks: int = param(20, lo=1, doc="window of the PRR estimate and lifetime of an advert, ticks")
+    min_prr: float = param(0.2, lo=0.0, hi=1.0, lo_open=True, doc="links with an estimated PRR below this are not used")
+    max_etx: float = param(30.0, lo=1.0, doc="a route metric above this is no route")
+    queue_bytes: int = param(2000, unit="B", lo=0, doc="the most a node's queue holds")
+
+
+@dataclass(frozen=True)
+class SensorSettings(RoutingFields):
+    """``sensor``: a static node that generates data for a sink and forwards others' hop by hop.
+    Needs ``[radio] robot_to_robot = "radio"``."""
+
+    sink: int | None = param(None, lo=0, default_doc="none: it generates nothing",
+                             doc="agent id of the sink its data is addressed to")
+    data_rate_Bps: float = param(20.0, unit="B/s", lo=0.0, doc="data it generates")
+
+
+@dataclass(frozen=True)
+class RelaySettings(RoutingFields):
+    """``relay``: a robot that places itself in the gap between two groups of ``sensor`` nodes
+    and forwards their data. Needs ``[radio] robot_to_robot = "radio"``."""
+
+    n_samples: int = param(9, lo=1, doc="points sampled on a circle at its slot (§3.2; Prop. 3.2.1: 9 reach "
+                                        "3 dB over the local mean with probability 0.95)")
+    spacing_m: float = param(0.15, unit="m", lo=0.0, lo_open=True,
+                             doc="distance between sample points (the corridor's decorrelation distance)")
+    dwell_ticks: int = param(2, lo=1, doc="ticks at a sample point, reading the beacons of its route neighbours")
+    tolerance_m: float = param(0.03, unit="m", lo=0.0, lo_open=True, doc="how close to a point counts as there")
+    replan_m: float = param(0.5, unit="m", lo=0.0, doc="a slot moved farther than this is driven to and sampled again")
+    margin_m: float = param(0.1, unit="m", lo=0.0, doc="clearance kept beyond the body radius (safe step)")
+    lane_offset_m: float = param(0.0, unit="m", doc="slots lie this far left of the line from group A's end "
+                                                   "to group B's (clear of the nodes)")
+
+
+@dataclass(frozen=True)
 class RadioSettings:
     """The radio's ``[radio.params]``: its random field and frames."""
 
@@ -292,6 +332,8 @@ BEHAVIOR_SETTINGS: dict[str, type] = {
     "station": StationSettings,
     "track": TrackSettings,
     "diversity": DiversitySettings,
+    "sensor": SensorSettings,
+    "relay": RelaySettings,
 }
 
 

@@ -21,7 +21,9 @@ Rules (docs/messages.md, "Robot-to-robot messages"):
   ``ceil(B / frame_bytes)`` frames;
 * **what a receiver holds**: the newest yield notice of each sender (shown while it covers
   the tick), the heading with the latest stamp (the tick its leader set it), the relayed
-  bytes that arrived this tick, the newest SNR report of each sender.
+  bytes that arrived this tick, the newest SNR report of each sender, the beacons that
+  arrived this tick with the RSSI of each (the link's power in whole dB, as the CC2420
+  reports it) and the routed data that arrived this tick, by sender and destination.
 
 Collisions between senders and acknowledgements are not modelled: each frame is one try.
 """
@@ -59,6 +61,7 @@ class _Arrival:
     receiver: int
     value: float
     stamp: int
+    rssi_dbm: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -94,12 +97,14 @@ def _receivers(frame: R2RFrame, positions: np.ndarray, alive: np.ndarray, r_max:
 
 
 def _split(frame: R2RFrame, frame_bytes: int) -> list[R2RFrame]:
-    """A relay as the frames it takes (each carrying its bytes); any other frame is one."""
-    if frame.family != "relay":
+    """A relay or routed data as the frames it takes (each carrying its bytes and the
+    destination stamp); any other frame is one."""
+    if frame.family not in ("relay", "data"):
         return [frame]
     total = max(0, int(frame.value))
     sizes = [min(frame_bytes, total - i) for i in range(0, total, frame_bytes)]
-    return [R2RFrame(family="relay", sender=frame.sender, to=frame.to, value=float(b), stamp=0) for b in sizes]
+    return [R2RFrame(family=frame.family, sender=frame.sender, to=frame.to, value=float(b), stamp=frame.stamp)
+            for b in sizes]
 
 
 def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RState, tuple[Inbox, ...], R2RFrames]:
@@ -137,10 +142,12 @@ def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RStat
             to = _receivers(frame, positions, alive, float(cfg.r_max_m[sender]))
             if not to:
                 continue
-            prr = cfg.links.prr(np.repeat(positions[[sender]], len(to), axis=0), positions[to])
+            ends = np.repeat(positions[[sender]], len(to), axis=0)
+            prr = cfg.links.prr(ends, positions[to])
             arrives = rng.random(len(to)) < prr
+            rssi = np.rint(cfg.links.power_dbm(ends, positions[to])) if frame.family == "beacon" else np.zeros(len(to))
             at = k + math.floor((i + 1) * airtime_s / cfg.dt_s)
-            for j, p, ok in zip(to, prr, arrives):
+            for j, p, ok, r in zip(to, prr, arrives, rssi):
                 ok = bool(ok and alive[j])
                 rec["family"].append(frame.family)
                 rec["sender"].append(sender)
@@ -151,11 +158,13 @@ def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RStat
                 c[0] += 1
                 c[1 if ok else 2] += 1
                 if ok:
-                    pending.append(_Arrival(at, frame.family, sender, j, frame.value, frame.stamp))
+                    pending.append(_Arrival(at, frame.family, sender, j, frame.value, frame.stamp, float(r)))
     yields = [dict(y) for y in state.yields]
     headings = list(state.headings)
     reports = [dict(r) for r in state.reports] if state.reports else [{} for _ in range(n)]
     relayed: list[dict[int, int]] = [{} for _ in range(n)]
+    beacons: list[list[tuple[int, int, float, float]]] = [[] for _ in range(n)]
+    data: list[dict[tuple[int, int], int]] = [{} for _ in range(n)]
     for a in (a for a in pending if a.k <= k):
         if a.family == "yield":
             if a.sender not in yields[a.receiver] or yields[a.receiver][a.sender][1] <= a.stamp:
@@ -167,6 +176,11 @@ def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RStat
         elif a.family == "snr":
             if a.sender not in reports[a.receiver] or reports[a.receiver][a.sender][1] <= a.stamp:
                 reports[a.receiver][a.sender] = (a.value, a.stamp)
+        elif a.family == "beacon":
+            beacons[a.receiver].append((a.sender, a.stamp, a.value, a.rssi_dbm))
+        elif a.family == "data":
+            key = (a.sender, a.stamp)
+            data[a.receiver][key] = data[a.receiver].get(key, 0) + int(a.value)
         else:
             relayed[a.receiver][a.sender] = relayed[a.receiver].get(a.sender, 0) + int(a.value)
     for y in yields:  # a notice that no longer covers a tick is of no use
@@ -178,7 +192,9 @@ def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RStat
               heading=None if headings[r] is None else (headings[r][0], headings[r][1]),
               heading_from=-1 if headings[r] is None else headings[r][2],
               relayed=tuple(sorted(relayed[r].items())),
-              snr=tuple((s, v, st) for s, (v, st) in sorted(reports[r].items())))
+              snr=tuple((s, v, st) for s, (v, st) in sorted(reports[r].items())),
+              beacons=tuple(sorted(beacons[r])),
+              data=tuple((s, d, b) for (s, d), b in sorted(data[r].items())))
         for r in range(n))
     record = R2RFrames(seq=0, k=k, family=tuple(rec["family"]), sender=tuple(rec["sender"]),
                        receiver=tuple(rec["receiver"]), prr=tuple(rec["prr"]), arrival=tuple(rec["arrival"]),

@@ -192,8 +192,14 @@ def r2r_frames(notices: Sequence[Status], n: int) -> tuple[R2RFrame, ...]:
         if isinstance(st.relay, tuple) and st.relay[1] > 0:
             frames.append(R2RFrame(family="relay", sender=st.id, to=int(st.relay[0]), value=float(st.relay[1]),
                                    stamp=0))
-    # a report goes on the air before relayed data, so it arrives in the tick it was sent
-    order = {"yield": 0, "heading": 1, "snr": 2, "relay": 3}
+        if isinstance(st.beacon_out, tuple):
+            frames.extend(R2RFrame(family="beacon", sender=st.id, to=-1, value=float(metric), stamp=int(dest))
+                          for dest, metric in st.beacon_out)
+        if isinstance(st.data_out, tuple):
+            frames.extend(R2RFrame(family="data", sender=st.id, to=int(hop), value=float(b), stamp=int(dest))
+                          for hop, dest, b in st.data_out if b > 0)
+    # a report or beacon goes on the air before relayed data, so it arrives in the tick it was sent
+    order = {"yield": 0, "heading": 1, "snr": 2, "beacon": 3, "relay": 4, "data": 5}
     return tuple(sorted(frames, key=lambda f: (f.sender, order[f.family], f.stamp, f.to)))
 
 

@@ -1,0 +1,136 @@
+"""Where relay robots stand: the gap between two groups of nodes, slots along it, the safe step.
+
+Rule (docs/behaviors.md, "Relays in a tunnel"):
+
+1. **the gap** (:func:`gap_ends`): of each group's nodes not known to have failed, the one
+   nearest the other group's live nodes (their centroid) is that group's end;
+2. **slots** (:func:`slots`): ``m`` relays stand evenly spaced on the segment between the
+   two ends, the relay of rank r (0 nearest group A) at ``a + (r + 1) / (m + 1) (b - a)``.
+   Under the log-distance path loss of §2.4 the mean SNR of a hop falls with its length,
+   so equal hops maximise the weakest hop's planned SNR (:func:`planned_hop_snr_db`, with
+   the shadowing's margin); the real field, multipath at both ends, is then sampled
+   there (§3.2, :mod:`commflock.agents.station.sampling`);
+3. **the safe step** (:func:`safe_step`): a step is cut short so that the robot stays in
+   its Voronoi cell shrunk by its radius and a margin (the bisector with every sensed
+   body, the flocking safe region of §4.2 without the obstacles term): two robots that
+   each keep to their own cell never touch, and static nodes never move out of theirs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["gap_ends", "slots", "planned_hop_snr_db", "relays_needed", "safe_step", "best_sample"]
+
+
+def gap_ends(group_a: dict[int, tuple[float, float]], group_b: dict[int, tuple[float, float]],
+             failed: set[int]) -> tuple[int, int] | None:
+    """The ids of the last live node of each group towards the other (None if a group has none).
+
+    Ties go to the smaller id.
+
+    >>> a = {0: (2.0, 0.0), 1: (8.0, 0.0), 2: (14.0, 0.0)}
+    >>> b = {3: (20.0, 0.0), 4: (26.0, 0.0)}
+    >>> gap_ends(a, b, failed={2, 3})
+    (1, 4)
+    """
+    live_a = {i: p for i, p in group_a.items() if i not in failed}
+    live_b = {i: p for i, p in group_b.items() if i not in failed}
+    if not live_a or not live_b:
+        return None
+
+    def nearest(own: dict[int, tuple[float, float]], other: dict[int, tuple[float, float]]) -> int:
+        c = np.mean(np.array(list(other.values())), axis=0)
+        return min(own, key=lambda i: (math.hypot(own[i][0] - c[0], own[i][1] - c[1]), i))
+
+    return nearest(live_a, live_b), nearest(live_b, live_a)
+
+
+def slots(a: ArrayLike, b: ArrayLike, m: int) -> NDArray[np.float64]:
+    """``(m, 2)`` evenly spaced points strictly between a and b [m], rank 0 nearest a.
+
+    >>> slots((0.0, 0.0), (9.0, 0.0), 2).tolist()
+    [[3.0, 0.0], [6.0, 0.0]]
+    """
+    pa, pb = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    f = np.arange(1, m + 1, dtype=float)[:, None] / (m + 1)
+    return pa + f * (pb - pa)
+
+
+def planned_hop_snr_db(hop_m: float, *, tx_power_dbm: float, pl0_db: float, exponent: float,
+                       noise_floor_dbm: float, shadowing_std_db: float = 0.0, margin_sigmas: float = 1.0) -> float:
+    """The SNR [dB] a hop of ``hop_m`` metres is planned with: log-distance path loss (§2.4.1)
+    less ``margin_sigmas`` shadowing standard deviations (a path's shadowing is the mean of
+    its two ends', so its deviation is ``sigma / sqrt(2)`` for ends decorrelated).
+
+    >>> round(planned_hop_snr_db(10.0, tx_power_dbm=0.0, pl0_db=40.0, exponent=4.0, noise_floor_dbm=-95.0), 6)
+    15.0
+    """
+    d = max(hop_m, 0.1)
+    return (tx_power_dbm - pl0_db - 10.0 * exponent * math.log10(d) - noise_floor_dbm
+            - margin_sigmas * shadowing_std_db / math.sqrt(2.0))
+
+
+def relays_needed(gap_m: float, required_snr_db: float, *, max_relays: int = 10, **budget: float) -> int | None:
+    """The fewest relays whose equal hops over ``gap_m`` [m] all plan an SNR of at least
+    ``required_snr_db`` (:func:`planned_hop_snr_db`; ``budget`` its keywords); None beyond ``max_relays``.
+
+    >>> relays_needed(24.0, 15.0, tx_power_dbm=0.0, pl0_db=40.0, exponent=4.0, noise_floor_dbm=-95.0)
+    2
+    """
+    for m in range(0, max_relays + 1):
+        if planned_hop_snr_db(gap_m / (m + 1), **budget) >= required_snr_db:
+            return m
+    return None
+
+
+def safe_step(position: ArrayLike, step: ArrayLike, others: ArrayLike, *, radius_m: float,
+              margin_m: float) -> NDArray[np.float64]:
+    """The longest part ``alpha * step`` (alpha in [0, 1]) that keeps the robot in its shrunk Voronoi cell.
+
+    The cell's constraint for a body at q: ``(x - (p + q) / 2) · n <= -(radius_m + margin_m)``
+    with ``n = (q - p) / |q - p|``. A robot already closer than that does not move towards q.
+
+    Parameters
+    ----------
+    position : (2,) array_like
+        The robot's position p [m].
+    step : (2,) array_like
+        The step it wants [m].
+    others : (M, 2) array_like
+        Sensed bodies' positions [m].
+    radius_m, margin_m : float
+        The robot's radius and the clearance kept beyond it [m].
+
+    Examples
+    --------
+    >>> safe_step((0.0, 0.0), (2.0, 0.0), [[2.0, 0.0]], radius_m=0.1, margin_m=0.0).tolist()
+    [0.9, 0.0]
+    """
+    p, u = np.asarray(position, dtype=float), np.asarray(step, dtype=float)
+    q = np.asarray(others, dtype=float).reshape(-1, 2)
+    alpha = 1.0
+    for qi in q:
+        gap = qi - p
+        dist = float(np.hypot(*gap))
+        if dist < 1e-12:
+            continue
+        n = gap / dist
+        towards = float(u @ n)
+        if towards <= 0.0:
+            continue
+        room = dist / 2.0 - (radius_m + margin_m)
+        alpha = min(alpha, max(0.0, room) / towards)
+    return alpha * u
+
+
+def best_sample(readings: list[float]) -> int:
+    """Index of the best reading (the first of equals): the §3.2 'best' strategy.
+
+    >>> best_sample([-80.0, -70.0, -70.0])
+    1
+    """
+    return int(np.argmax(np.asarray(readings, dtype=float)))
