@@ -29,6 +29,7 @@ from commflock.bus.messages import (R2R_FAMILIES, BaseReceived, Event, MessageEr
                                     RetiredMessage, Status, WorldState, decode, decode_as)
 from commflock.bus.scenario import Scenario, scenario_from_dict
 from commflock.orchestrator.logs.diversity_log import diversity_summary
+from commflock.orchestrator.logs.tunnel_log import tunnel_summary
 
 __all__ = ["write_outputs", "rebuild_outputs", "summarize", "world_states", "EndOfRun"]
 
@@ -200,6 +201,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "radio": {"base_received_bytes": base_totals,
                   "robot_to_robot": {"delivery": scenario.radio.robot_to_robot, "frames": r2r_counts}},
         "diversity": diversity_summary(scenario, log),
+        "tunnel": tunnel_summary(scenario, log, faults),
         "faults": faults,
         "unplanned_deaths": unplanned_deaths,
     }
