@@ -35,11 +35,14 @@ class PairSight:
         Line of sight at each logged tick.
     power_dbm : (T,) ndarray
         Received power of the pair's link [dBm], NaN without a robot-to-robot radio.
+    prr : (T,) ndarray
+        Packet reception ratio of a frame on that link (§2.4.1), NaN without a robot-to-robot radio.
     """
 
     pair: tuple[int, int]
     clear: np.ndarray
     power_dbm: np.ndarray
+    prr: np.ndarray
 
     @property
     def sight_share(self) -> float:
@@ -79,6 +82,8 @@ def pair_sight(log: Path | Trajectories, pairs: list[tuple[int, int]]) -> list[P
     for i, j in pairs:
         a, b = tr.positions[:, i], tr.positions[:, j]
         clear = np.array([segment_clear(p, q, omap) for p, q in zip(a, b)], dtype=bool)
-        power = links.links.power_dbm(a, b) if links is not None else np.full(len(a), np.nan)
-        out.append(PairSight((int(i), int(j)), clear, np.asarray(power, dtype=float)))
+        none = np.full(len(a), np.nan)
+        power = links.links.power_dbm(a, b) if links is not None else none
+        prr = links.links.prr(a, b) if links is not None else none
+        out.append(PairSight((int(i), int(j)), clear, np.asarray(power, dtype=float), np.asarray(prr, dtype=float)))
     return out

@@ -139,28 +139,32 @@ def _parts_against(expected: dict, measured: dict, formula: str, n_of: dict) -> 
 
 
 def _snapshot(ax, log_path: Path, g: DiversityTicks, gains: np.ndarray, k: int) -> None:
-    """The lattice at tick ``k``: members coloured by gain, relays drawn with their PRR, the best starred."""
+    """The lattice at tick ``k``: members coloured by gain, the relays of tick k drawn by PRR, the carrier starred."""
     import matplotlib.pyplot as plt
+
+    from commflock.orchestrator.views.links import draw_links, frame_links, prr_colorbar
 
     row = int(np.flatnonzero(g.ticks == k)[0])
     pos = g.positions[row]
     frames = next((f for f in read_log(log_path).decoded("commflock/*/radio/r2r", R2RFrames) if f.k == k + 1), None)
-    cmap = plt.get_cmap("viridis")
     if frames is not None:
-        for fam, s, r, prr in zip(frames.family, frames.sender, frames.receiver, frames.prr):
-            if fam == "relay" and s in g.members and r in g.members:
-                a, b = pos[g.members.index(s)], pos[g.members.index(r)]
-                ax.annotate("", xy=b, xytext=a, arrowprops={"arrowstyle": "->", "color": cmap(prr), "lw": 1.5})
-                mid = (a + b) / 2
-                ax.text(mid[0], mid[1], f"{prr:.3f}", fontsize=6, color="0.3")
+        by_id = np.zeros((max(g.members) + 1, 2))
+        by_id[list(g.members)] = pos
+        links = frame_links(frames, by_id, families=("relay",), members=g.members)
+        prr_colorbar(ax.figure, draw_links(ax, links, arrows=True), ax, what="relay frame PRR")
+        for a, b, prr in zip(links.a, links.b, links.prr):
+            mid = (a + b) / 2
+            ax.text(mid[0], mid[1], f"{prr:.3f}", fontsize=6, color="0.3")
     sc = ax.scatter(pos[:, 0], pos[:, 1], c=gains[row], cmap="coolwarm_r", s=220, edgecolors="k", zorder=3)
-    best = int(np.argmax(g.snr_db[row]))
-    ax.plot(*pos[best], marker="*", color="gold", ms=22, mec="k", zorder=4, label="best member (carrier)")
+    # the carrier is the relays' receiver (named from the reports of the tick before); with no relay, the best now
+    to = [r for fam, r in zip(frames.family, frames.receiver) if fam == "relay" and r in g.members] if frames else []
+    best = g.members.index(max(set(to), key=to.count)) if to else int(np.argmax(g.snr_db[row]))
+    ax.plot(*pos[best], marker="*", color="gold", ms=22, mec="k", zorder=4, label="best member (carrier, relays to it)")
     for j, p in enumerate(pos):
         ax.text(p[0], p[1], str(g.members[j]), ha="center", va="center", fontsize=7, zorder=5)
     plt.colorbar(sc, ax=ax, label="gain over the local mean [dB]")
     ax.set_aspect("equal")
-    ax.set_title(f"tick {k}: relays to the carrier, arrows coloured by PRR", fontsize=9)
+    ax.set_title(f"tick {k}: relays to the carrier, arrows coloured and sized by PRR", fontsize=9)
     ax.legend(loc="lower left", fontsize=7)
     ax.margins(0.3)
 

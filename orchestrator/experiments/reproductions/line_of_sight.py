@@ -65,26 +65,49 @@ def _measure(tr: Trajectories, pairs: list[tuple[int, int]]) -> dict[str, Any]:
 
 
 def _picture(tr: Trajectories, off: Trajectories, pairs: list[tuple[int, int]], out_dir: Path, repro_id: str) -> None:
-    """Both runs side by side: each pair's segment every 5 ticks, red where it was blocked."""
+    """Both runs side by side: each pair's segment every 5 ticks, red where it was blocked, and at the tick
+    of the weakest pair link of the run without the pairs both runs' pair links drawn by PRR; below, the
+    pairs' PRR over time."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from commflock.orchestrator.views.links import Links, draw_links, prr_colorbar
     from commflock.orchestrator.views.render import draw_map
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 6))
-    for ax, run, title in ((axes[0], tr, "with los_pairs"), (axes[1], off, "without")):
+    sights = {"with los_pairs": pair_sight(tr, pairs), "without": pair_sight(off, pairs)}
+    weakest = np.nanmin(np.stack([s.prr for s in sights["without"]]), axis=0)
+    k = int(off.ticks[int(np.nanargmin(weakest))])
+    fig = plt.figure(figsize=(13, 10))
+    grid = fig.add_gridspec(2, 2, height_ratios=[1.6, 1])
+    trend = fig.add_subplot(grid[1, :])
+    for col, (run, (title, sight)) in enumerate(zip((tr, off), sights.items())):
+        ax = fig.add_subplot(grid[0, col])
         draw_map(ax, run.scenario)
-        for n, s in enumerate(pair_sight(run, pairs)):
+        for n, s in enumerate(sight):
             i, j = s.pair
             for t in range(0, len(run.ticks), 5):
                 a, b = run.positions[t, i], run.positions[t, j]
                 ax.plot([a[0], b[0]], [a[1], b[1]], color=f"C{n}" if s.clear[t] else "red",
-                        lw=0.6 if s.clear[t] else 1.2, alpha=0.6)
+                        lw=0.6 if s.clear[t] else 1.2, alpha=0.35)
+            trend.plot(run.ticks * run.scenario.dt_s, s.prr, color=f"C{n}", ls="-" if col == 0 else "--", lw=0.9,
+                       label=f"pair {i}-{j}, {title}")
+        t = min(int(np.searchsorted(run.ticks, k)), len(run.ticks) - 1)
+        ends = np.array([[run.positions[t, s.pair[0]], run.positions[t, s.pair[1]]] for s in sight])
+        links = Links(ends[:, 0], ends[:, 1], np.array([s.prr[t] for s in sight]), np.zeros(len(sight), dtype=bool))
+        prr_colorbar(fig, draw_links(ax, links, width=1.5), ax, what="pair link PRR (the radio's budget)")
         ax.plot(*run.positions[0].T, "k.", ms=5)
+        ax.plot(*run.positions[t].T, "ko", ms=4, mfc="none")
         ax.plot(*run.positions[-1].T, "k*", ms=7)
-        ax.set_title(f"{run.scenario.name}: pair segments every 5 ticks {title} (red: blocked)", fontsize=9)
+        ax.set_title(f"{run.scenario.name} {title}: pair segments every 5 ticks (red: blocked); "
+                     f"tick {k}: pair links by PRR (circles)", fontsize=8)
+    trend.axvline(k * off.scenario.dt_s, color="0.5", lw=0.8)
+    trend.set_xlabel("time [s]")
+    trend.set_ylabel("pair link PRR")
+    trend.legend(fontsize=7, ncol=2)
+    trend.set_title("the pairs' link PRR over the runs (solid: with los_pairs, dashed: without; grey: the tick drawn); "
+                    "no relays in this mission", fontsize=8)
     save_figure(fig, out_dir, repro_id)
 
 

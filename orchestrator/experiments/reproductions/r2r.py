@@ -124,13 +124,13 @@ def _picture(name: str, m: dict[str, Any], out_dir: Path, repro_id: str) -> None
             top.plot(*ideal.positions[:, i].T, color="0.6", lw=0.6, ls="--")
             top.plot(*tr.positions[:, i].T, color=f"C{i % 10}", lw=0.8)
         top.plot(*tr.positions[t].T, "k.", ms=4)
-        _box(top, tr.positions[t])
+        lo, hi = _window(tr.positions[t])
+        top.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], color="k", lw=0.7, ls=":")
         top.set_title(f"{name}, radio in the {env} field (dashed grey: ideal delivery); box: tick {k}", fontsize=9)
         draw_map(zoom, tr.scenario)
         links = frame_links(next(r for r in records if r.k == k), tr.positions[t])
         mappable = draw_links(zoom, links)
         zoom.plot(*tr.positions[t].T, "o", color="k", ms=5, zorder=5)
-        lo, hi = tr.positions[t].min(axis=0) - 1.0, tr.positions[t].max(axis=0) + 1.0
         zoom.set_xlim(lo[0], hi[0])
         zoom.set_ylim(lo[1], hi[1])
         prr_colorbar(fig, mappable, zoom)
@@ -141,9 +141,11 @@ def _picture(name: str, m: dict[str, Any], out_dir: Path, repro_id: str) -> None
     save_figure(fig, out_dir, repro_id)
 
 
-def _box(ax: Any, pts: np.ndarray) -> None:
-    lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
-    ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], color="k", lw=0.7, ls=":")
+def _window(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A square about ``pts`` [m] with a metre to spare: the zoomed map's corners."""
+    centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
+    half = float(np.ptp(pts, axis=0).max()) / 2 + 1.0
+    return centre - half, centre + half
 
 
 def _runs_note(m: dict[str, Any], behaviour: str) -> str:
