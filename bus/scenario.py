@@ -544,7 +544,8 @@ def _radio(f: _Fields) -> RadioSpec:
     parse_record(RadioSettings, params, source=f.source, path=f.name("params"), what="radio.params takes")
     spec = RadioSpec(
         enabled=f.flag("enabled", True),
-        environment=f.text("environment", "lab", choices=("lab", "corridor", "free-space", "shadowed")),
+        environment=f.text("environment", "lab", choices=("lab", "corridor", "free-space", "shadowed",
+                                                                  "shadowed-multipath")),
         base_stations=tuple(stations),
         path_loss_exponent=f.number("path_loss_exponent", 2.5, lo=1.0, hi=6.0),
         pl0_db=f.number("pl0_db", 40.0, lo=0.0),

@@ -13,7 +13,9 @@ amplitudes of a Rayleigh field have correlation ``J0(2 pi d / lambda)`` at dista
 (its square is the power correlation of §2.4.2), and :func:`correlated_selection_outage`
 draws correlated circular complex Gaussians with that covariance. Log-normal shadowing
 (:class:`commflock.radio.channel.ShadowingField`) is Gaussian in dB with covariance
-``sigma^2 exp(-d / d_c)``; :func:`shadowing_selection_outage` draws it the same way.
+``sigma^2 exp(-d / d_c)``; :func:`shadowing_selection_outage` draws it the same way, and
+:func:`composite_selection_outage` adds independent Rayleigh branches on top (a field of
+both parts, the branches past the multipath's decorrelation distance).
 
 Examples
 --------
@@ -30,7 +32,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import special
 from scipy.spatial.distance import cdist
 
-__all__ = ["correlated_selection_outage", "selection_outage", "shadowing_selection_outage"]
+__all__ = ["composite_selection_outage", "correlated_selection_outage", "selection_outage",
+           "shadowing_selection_outage"]
 
 
 def selection_outage(threshold: ArrayLike, n: int) -> NDArray[np.float64]:
@@ -145,11 +148,54 @@ def shadowing_selection_outage(threshold_db: ArrayLike, offsets_m: ArrayLike, st
     >>> abs(float(p) - 0.5) < 0.01   # two branches in one place are one branch
     True
     """
+    best = np.max(_shadowing_db(offsets_m, std_db, decorrelation_m, draws, np.random.default_rng(seed)), axis=1)
+    x = np.asarray(threshold_db, dtype=float)
+    return np.mean(best[:, None] < x.reshape(1, -1), axis=0).reshape(x.shape)
+
+
+def _shadowing_db(offsets_m: ArrayLike, std_db: float, decorrelation_m: float, draws: int,
+                  rng: np.random.Generator) -> NDArray[np.float64]:
+    """``(draws, M)`` shadowing draws [dB] at the branches, covariance ``std_db^2 exp(-d / d_c)``."""
     pts = _offsets(offsets_m)
     if not (std_db > 0 and decorrelation_m > 0):
         raise ValueError("std_db and decorrelation_m must be positive")
     lower = _factor(std_db**2 * np.exp(-cdist(pts, pts) / decorrelation_m))
+    return rng.standard_normal((draws, len(pts))) @ lower.T
+
+
+def composite_selection_outage(threshold_db: ArrayLike, offsets_m: ArrayLike, std_db: float, decorrelation_m: float,
+                               *, draws: int = 200_000, seed: int = 0) -> NDArray[np.float64]:
+    """Outage of the best of branches under shadowing and Rayleigh fading together (Monte Carlo).
+
+    Each branch's gain [dB] over the path-loss mean is its shadowing, drawn as in
+    :func:`shadowing_selection_outage`, plus ``10 log10 |h|^2`` of its own Rayleigh fading
+    (``|h|^2`` exponential with unit mean, independent between branches: they stand past
+    the multipath's decorrelation distance, and the fast part is independent of the slow).
+
+    Parameters
+    ----------
+    threshold_db : array_like
+        Threshold over the path-loss mean, dB.
+    offsets_m : (M, 2) array_like
+        The branches' positions, metres.
+    std_db, decorrelation_m : float
+        The shadowing's standard deviation [dB] and decorrelation distance [m].
+    draws, seed : int
+        Monte Carlo draws and their seed.
+
+    Returns
+    -------
+    ndarray
+        Probability that every branch's gain is below the threshold.
+
+    Examples
+    --------
+    >>> one = float(composite_selection_outage(0.0, [[0.0, 0.0]], 1e-6, 2.0, draws=200_000, seed=1))
+    >>> abs(one - float(selection_outage(1.0, 1))) < 0.005   # no shadowing: one Rayleigh branch
+    True
+    """
     rng = np.random.default_rng(seed)
-    best = np.max(rng.standard_normal((draws, len(pts))) @ lower.T, axis=1)
+    slow = _shadowing_db(offsets_m, std_db, decorrelation_m, draws, rng)
+    best = np.max(slow + 10.0 * np.log10(rng.exponential(size=slow.shape)), axis=1)
     x = np.asarray(threshold_db, dtype=float)
     return np.mean(best[:, None] < x.reshape(1, -1), axis=0).reshape(x.shape)

@@ -23,6 +23,10 @@ draws one static realisation of it from a seed:
     Log-normal shadowing alone (6 dB, decorrelated over 2 m: obstructions of a building's
     scale), no multipath fading: the slow part of the field, to be measured apart from the
     fast one (the diversity rows of docs/reproduction.md).
+``shadowed-multipath``
+    Both parts: the ``shadowed`` shadowing with the ``lab``'s Rayleigh fading on top. With
+    the same seed its shadowing is that of ``shadowed`` (the two parts draw from streams
+    spawned apart), so the two fields differ by the multipath alone.
 
 Variants are made with :func:`dataclasses.replace`, e.g. slow temporal variation
 (people moving) with ``replace(PRESETS["lab"], doppler_hz=0.5).make_field(seed=1)``.
@@ -202,6 +206,15 @@ PRESETS: dict[str, Environment] = {
         shadowing_std_db=6.0,
         shadowing_decorrelation_m=2.0,
     ),
+    "shadowed-multipath": Environment(
+        name="shadowed-multipath",
+        description="the shadowed preset's shadowing (6 dB over 2 m) with the lab's isotropic Rayleigh fading on top",
+        n_waves=128,
+        shadowing_std_db=6.0,
+        shadowing_decorrelation_m=2.0,
+        decorrelation_m=0.06,
+        sample_spacing_m=0.10,
+    ),
 }
 """The presets, by name."""
 
@@ -212,7 +225,8 @@ def make_field(name: str, *, seed: int) -> GainField:
     Parameters
     ----------
     name : str
-        ``"lab"``, ``"corridor"``, ``"free-space"`` or ``"shadowed"`` (see :data:`PRESETS`).
+        ``"lab"``, ``"corridor"``, ``"free-space"``, ``"shadowed"`` or ``"shadowed-multipath"``
+        (see :data:`PRESETS`).
     seed : int
         Seed of the realisation (same seed: same field).
 

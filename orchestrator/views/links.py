@@ -108,6 +108,7 @@ def draw_links(ax: Any, links: Links, *, arrows: bool = False, width: float = 1.
     return ScalarMappable(norm=norm, cmap=cmap)
 
 
-def prr_colorbar(fig: Any, mappable: Any, ax: Any, *, what: str = "link PRR") -> Any:
-    """The colour bar of a :func:`draw_links` scale beside ``ax``."""
-    return fig.colorbar(mappable, ax=ax, label=what, fraction=0.046, pad=0.02)
+def prr_colorbar(fig: Any, mappable: Any, ax: Any, *, what: str = "link PRR", orientation: str = "vertical") -> Any:
+    """The colour bar of a :func:`draw_links` scale beside ``ax`` (``orientation="horizontal"``: below it)."""
+    return fig.colorbar(mappable, ax=ax, label=what, fraction=0.046, pad=0.02 if orientation == "vertical" else 0.12,
+                        orientation=orientation)

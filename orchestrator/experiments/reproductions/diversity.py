@@ -151,10 +151,11 @@ def _snapshot(ax, log_path: Path, g: DiversityTicks, gains: np.ndarray, k: int) 
         by_id = np.zeros((max(g.members) + 1, 2))
         by_id[list(g.members)] = pos
         links = frame_links(frames, by_id, families=("relay",), members=g.members)
-        prr_colorbar(ax.figure, draw_links(ax, links, arrows=True), ax, what="relay frame PRR")
-        for a, b, prr in zip(links.a, links.b, links.prr):
-            mid = (a + b) / 2
-            ax.text(mid[0], mid[1], f"{prr:.3f}", fontsize=6, color="0.3")
+        prr_colorbar(ax.figure, draw_links(ax, links, arrows=True), ax, what="relay frame PRR", orientation="horizontal")
+        # a relay of several frames is one label
+        for key in {(tuple(a), tuple(b), float(prr)) for a, b, prr in zip(links.a, links.b, links.prr)}:
+            mid = (np.array(key[0]) + np.array(key[1])) / 2
+            ax.text(mid[0], mid[1], f"{key[2]:.3f}", fontsize=6, color="0.3")
     sc = ax.scatter(pos[:, 0], pos[:, 1], c=gains[row], cmap="coolwarm_r", s=220, edgecolors="k", zorder=3)
     # the carrier is the relays' receiver (named from the reports of the tick before); with no relay, the best now
     to = [r for fam, r in zip(frames.family, frames.receiver) if fam == "relay" and r in g.members] if frames else []
