@@ -94,3 +94,29 @@ def test_a_report_goes_on_the_air_before_the_relayed_data():
     frames = r2r_frames([_status(1, relay=(0, 120), snr_out=(12.5, 5)), _status(0, snr_out=(8.0, 5))], 3)
     assert [(f.sender, f.family) for f in frames] == [(0, "snr"), (1, "snr"), (1, "relay")]
     assert frames[1] == R2RFrame(family="snr", sender=1, to=-1, value=12.5, stamp=5)
+
+
+def test_composite_outage_is_rayleigh_without_shadowing_and_one_branch_when_the_shadowing_is_shared():
+    from commflock.radio.diversity import composite_selection_outage
+
+    x = np.array([-6.0, 0.0, 3.0])
+    far = [[0.0, 0.0], [1e3, 0.0], [0.0, 1e3]]
+    # (nearly) no shadowing: independent Rayleigh branches, the closed form
+    p = composite_selection_outage(x, far, 1e-6, 2.0, draws=200_000, seed=3)
+    np.testing.assert_allclose(p, selection_outage(10 ** (x / 10), 3), atol=0.005)
+    # all branches in one place share one shadowing draw, and their fast parts stay independent:
+    # the mean over that draw of the closed form at the threshold it leaves
+    s = np.random.default_rng(4).normal(0.0, 6.0, 200_000)
+    shared = [selection_outage(10 ** ((xi - s) / 10), 3).mean() for xi in x]
+    p = composite_selection_outage(x, [[0.0, 0.0]] * 3, 6.0, 2.0, draws=200_000, seed=5)
+    np.testing.assert_allclose(p, shared, atol=0.005)
+
+
+def test_the_combined_field_shares_its_shadowing_with_the_shadowed_preset():
+    from commflock.radio.environments import make_field
+
+    pts = np.random.default_rng(0).uniform(-50, 50, (20, 2))
+    both = make_field("shadowed-multipath", seed=7)
+    slow = [c for c in both.components if c.__class__.__name__ == "ShadowingField"]
+    np.testing.assert_array_equal(slow[0].power_gain_db(pts), make_field("shadowed", seed=7).power_gain_db(pts))
+    assert not np.allclose(both.power_gain_db(pts), make_field("shadowed", seed=7).power_gain_db(pts))

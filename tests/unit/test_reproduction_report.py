@@ -77,7 +77,8 @@ def test_policy_section_states_every_source():
 def test_extensions_are_the_projects_rows():
     reg = registry()
     assert {rid for rid, rep in reg.items() if rep.extension} == {"los-pairs", "track-naive", "track-radio", "yielding-stall",
-                                                                        "sec3.2.4-indep", "sec3.2.4-corr", "sec3.2.4-shadow"}
+                                                                        "sec3.2.4-indep", "sec3.2.4-corr", "sec3.2.4-shadow",
+                                                                        "sec3.2.4-combined", "r2r-fig4.7", "r2r-fig4.14"}
     assert all(rep.ran_as in RAN_AS for rep in reg.values())
 
 
