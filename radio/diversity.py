@@ -172,21 +172,9 @@ def composite_selection_outage(threshold_db: ArrayLike, offsets_m: ArrayLike, st
     (``|h|^2`` exponential with unit mean, independent between branches: they stand past
     the multipath's decorrelation distance, and the fast part is independent of the slow).
 
-    Parameters
-    ----------
-    threshold_db : array_like
-        Threshold over the path-loss mean, dB.
-    offsets_m : (M, 2) array_like
-        The branches' positions, metres.
-    std_db, decorrelation_m : float
-        The shadowing's standard deviation [dB] and decorrelation distance [m].
-    draws, seed : int
-        Monte Carlo draws and their seed.
-
-    Returns
-    -------
-    ndarray
-        Probability that every branch's gain is below the threshold.
+    The parameters are those of :func:`shadowing_selection_outage`; the result is the
+    probability that every branch's gain (both parts) is below the threshold, with the
+    shape of ``threshold_db``.
 
     Examples
     --------
