@@ -164,6 +164,7 @@ def _snapshot(ax, log_path: Path, g: DiversityTicks, gains: np.ndarray, k: int) 
     for j, p in enumerate(pos):
         ax.text(p[0], p[1], str(g.members[j]), ha="center", va="center", fontsize=7, zorder=5)
     plt.colorbar(sc, ax=ax, label="gain over the local mean [dB]")
+    ax.figure.subplots_adjust(wspace=0.45)  # room for the gain bar's label beside the next panel
     ax.set_aspect("equal")
     ax.set_title(f"tick {k}: relays to the carrier, arrows coloured and sized by PRR", fontsize=9)
     ax.legend(loc="lower left", fontsize=7)
