@@ -23,6 +23,10 @@ specification (``FlockingParams(compiled=False)`` runs it):
 - :func:`nf_value` and :func:`nf_points`: the navigation function at one point and at an
   (M, 2) array; ``NavigationFunction`` evaluates with them, its ``numpy_values`` is the
   reference;
+- :func:`nf_grid`: the breadth-first solve of ``NavigationFunction.build`` (which uses
+  scipy's Dijkstra on unit edges) and the usable mask and corner table of its constructor,
+  for :mod:`commflock.agents.geometry.navigation_added` (equal to the bit: hop counts are
+  integers);
 - :func:`open_step`: the whole step with no obstacle in view, the kernels above called in
   the order :func:`commflock.agents.flocking.step.waypoint.flocking_step` calls them with Python in between (the
   same results to the bit).
@@ -49,7 +53,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["open_cells", "fan_centroid", "triangles_centroid", "disc_projection", "disc_search", "nf_value",
-           "nf_points", "open_step", "warm_up"]
+           "nf_points", "nf_grid", "open_step", "warm_up"]
 
 _SNAP = 1e-9  # grid units: as commflock.agents.geometry.navigation._SNAP
 _INSIDE_TOL = 1e-10  # metres: as commflock.agents.flocking.step.polygons._INSIDE_TOL
@@ -426,6 +430,65 @@ def nf_value(x, y, ox, oy, xi, nx, ny, cells):
             if not math.isinf(cells[row, 0]):
                 best = min(best, _blend(cells[row, 0], cells[row, 1], cells[row, 2], cells[row, 3], s, t))
     return best
+
+
+@njit(cache=True)
+def nf_grid(free, goal_node, xi):
+    """``NavigationFunction.build`` from its free-cell mask: node values, usable cells, corner table.
+
+    ``free``: (nx-1, ny-1) bool, the cells whose closed square meets no obstacle;
+    ``goal_node``: the snapped goal's node ``i ny + j``; ``xi``: spacing (m). Breadth-first
+    hop counts over the sides of free cells, so ``values`` is ``hops * xi`` (m), inf where
+    unreachable: what Dijkstra on unit edges gives, to the bit. ``ok`` and ``cells`` are
+    the usable mask and the corner table ``(v00, v10, v01, v11)`` of
+    ``NavigationFunction.__post_init__`` (inf rows where unusable).
+    """
+    mx, my = free.shape
+    nx, ny = mx + 1, my + 1
+    hops = np.full((nx, ny), np.inf)
+    queue = np.empty(nx * ny, dtype=np.int32)
+    hops[goal_node // ny, goal_node % ny] = 0.0
+    queue[0] = goal_node
+    head, tail = 0, 1
+    while head < tail:
+        node = queue[head]
+        head += 1
+        i, j = node // ny, node % ny
+        h = hops[i, j] + 1.0
+        # A side is an edge when a free cell borders it: cells (i-1 or i, j) for the side
+        # to (i, j+1), cells (i, j-1 or j) for the side to (i+1, j).
+        if i + 1 < nx and hops[i + 1, j] == np.inf and ((j < my and free[i, j]) or (j > 0 and free[i, j - 1])):
+            hops[i + 1, j] = h
+            queue[tail] = node + ny
+            tail += 1
+        if i > 0 and hops[i - 1, j] == np.inf and ((j < my and free[i - 1, j]) or (j > 0 and free[i - 1, j - 1])):
+            hops[i - 1, j] = h
+            queue[tail] = node - ny
+            tail += 1
+        if j + 1 < ny and hops[i, j + 1] == np.inf and ((i < mx and free[i, j]) or (i > 0 and free[i - 1, j])):
+            hops[i, j + 1] = h
+            queue[tail] = node + 1
+            tail += 1
+        if j > 0 and hops[i, j - 1] == np.inf and ((i < mx and free[i, j - 1]) or (i > 0 and free[i - 1, j - 1])):
+            hops[i, j - 1] = h
+            queue[tail] = node - 1
+            tail += 1
+    for i in range(nx):
+        for j in range(ny):
+            hops[i, j] *= xi
+    ok = np.zeros((mx, my), dtype=np.bool_)
+    cells = np.full((mx * my, 4), np.inf)
+    for i in range(mx):
+        for j in range(my):
+            c00, c10, c01, c11 = hops[i, j], hops[i + 1, j], hops[i, j + 1], hops[i + 1, j + 1]
+            if free[i, j] and c00 < np.inf and c10 < np.inf and c01 < np.inf and c11 < np.inf:
+                ok[i, j] = True
+                row = i * my + j
+                cells[row, 0] = c00
+                cells[row, 1] = c10
+                cells[row, 2] = c01
+                cells[row, 3] = c11
+    return hops, ok, cells
 
 
 # ------------------------------------------------------------------ centroid
@@ -971,6 +1034,7 @@ def _warm_rest() -> None:
     nf_points(_REGION, -10.0, -10.0, 20.0, 2, 2, _CELLS)
     disc_search(_SHRUNK, _Q, 0.3, np.array([2.0, 2.0]), _Q.copy(), 1.0, 0.03, -10.0, -10.0, 20.0, 2, 2, _CELLS)
     nf_value(0.5, 0.5, -10.0, -10.0, 20.0, 2, 2, _CELLS)
+    nf_grid(np.ones((1, 1), dtype=np.bool_), 0, 20.0)
 
 
 def _warm_open_step() -> None:
@@ -1060,5 +1124,6 @@ def warm_up() -> None:
         kernel.disable_compile()
 
 
-_PUBLIC = (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points, open_step)
+_PUBLIC = (open_cells, fan_centroid, triangles_centroid, disc_projection, disc_search, nf_value, nf_points, nf_grid,
+           open_step)
 warm_up()

@@ -32,8 +32,10 @@ __all__ = [
     "Bounds",
     "NavigationFunction",
     "cache_key",
+    "cells_hit",
     "local_minima_mask",
     "obstacle_parts",
+    "snap_goal",
 ]
 
 Bounds = tuple[float, float, float, float]
@@ -73,6 +75,63 @@ def obstacle_parts(obstacles: BaseGeometry | Iterable[BaseGeometry] | None) -> l
                 raise ValueError(f"obstacles: expected polygons, got {part.geom_type}")
             parts.append(part)
     return parts
+
+
+def cells_hit(parts: list[BaseGeometry], origin: NDArray[np.float64], xi: float, ii: NDArray[np.intp],
+              jj: NDArray[np.intp]) -> NDArray[np.bool_]:
+    """Which grid cells' closed squares intersect (or touch) an obstacle.
+
+    Parameters
+    ----------
+    parts : list of Polygon
+        Obstacles (:func:`obstacle_parts`), metres; not empty.
+    origin : (2,) ndarray
+        Node ``(0, 0)``, metres.
+    xi : float
+        Grid spacing ξ, metres.
+    ii, jj : (K,) ndarray of int
+        Cell indices; cell ``(i, j)`` is the square from node ``(i, j)`` to ``(i+1, j+1)``.
+
+    Returns
+    -------
+    (K,) ndarray of bool
+        True where cell ``(ii[k], jj[k])`` meets an obstacle.
+    """
+    x0 = origin[0] + ii * xi
+    y0 = origin[1] + jj * xi
+    boxes = shapely.box(x0, y0, x0 + xi, y0 + xi)
+    hit_boxes, _ = shapely.STRtree(parts).query(boxes, predicate="intersects")
+    hit = np.zeros(ii.size, dtype=bool)
+    hit[hit_boxes] = True
+    return hit
+
+
+def snap_goal(has_edge: NDArray[np.bool_], origin: NDArray[np.float64], ny: int, xi: float,
+              goal: NDArray[np.float64]) -> int:
+    """The node nearest to ``goal`` among those with an edge (the lowest index of a tie).
+
+    Parameters
+    ----------
+    has_edge : (nx ny,) ndarray of bool
+        Nodes ``i ny + j`` that are a corner of a free cell.
+    origin : (2,) ndarray
+        Node ``(0, 0)``, metres.
+    ny : int
+        Nodes per grid column.
+    xi : float
+        Grid spacing ξ, metres.
+    goal : (2,) ndarray
+        Requested goal, metres.
+
+    Returns
+    -------
+    int
+        The goal node's index ``i ny + j``.
+    """
+    cand = np.flatnonzero(has_edge)
+    cx = origin[0] + (cand // ny) * xi
+    cy = origin[1] + (cand % ny) * xi
+    return int(cand[np.argmin((cx - goal[0]) ** 2 + (cy - goal[1]) ** 2)])
 
 
 def _check_bounds(bounds: ArrayLike) -> NDArray[np.float64]:
@@ -279,14 +338,8 @@ class NavigationFunction:
         free = np.ones((nx - 1, ny - 1), dtype=bool)
         parts = obstacle_parts(obstacles)
         if parts:
-            tree = shapely.STRtree(parts)
             ii, jj = np.meshgrid(np.arange(nx - 1), np.arange(ny - 1), indexing="ij")
-            x0 = origin[0] + ii.ravel() * xi
-            y0 = origin[1] + jj.ravel() * xi
-            boxes = shapely.box(x0, y0, x0 + xi, y0 + xi)
-            hit_boxes, _ = tree.query(boxes, predicate="intersects")
-            flat = free.reshape(-1)
-            flat[np.unique(hit_boxes)] = False
+            free.reshape(-1)[cells_hit(parts, origin, xi, ii.ravel(), jj.ravel())] = False
 
         # Edges: sides of free cells (horizontal between (i,j)-(i+1,j), vertical (i,j)-(i,j+1)).
         hor = np.zeros((nx - 1, ny), dtype=bool)
@@ -306,11 +359,7 @@ class NavigationFunction:
         has_edge[src] = True
         has_edge[dst] = True
 
-        # Snap the goal to the nearest node that has an edge.
-        cand = np.flatnonzero(has_edge)
-        cx = origin[0] + (cand // ny) * xi
-        cy = origin[1] + (cand % ny) * xi
-        gnode = int(cand[np.argmin((cx - g[0]) ** 2 + (cy - g[1]) ** 2)])
+        gnode = snap_goal(has_edge, origin, ny, xi, g)
 
         graph = coo_matrix(
             (np.ones(src.size), (src, dst)), shape=(nx * ny, nx * ny)
