@@ -18,9 +18,10 @@ the body radius its ``radius_m``.
 Silent neighbours (the world reports a body *silent* when its robot's liveliness token
 is gone) are obstacles, not flockmates: a disc of the body's radius for the line of sight
 and the region, and of its radius plus the agent's clearance in a navigation function of
-the map plus the silent bodies, rebuilt whenever the set changes and cached on disk by
-content. ``silent_as_obstacles = false`` keeps the thesis's plain Algorithm 2 (the dead
-stay neighbours). Why, and why it is safe: docs/architecture.md, Silent robots.
+the map plus the silent bodies, rebuilt from the map's whenever the set changes
+(:mod:`commflock.agents.geometry.navigation_added`) and cached on disk by content.
+``silent_as_obstacles = false`` keeps the thesis's plain Algorithm 2 (the dead stay
+neighbours). Why, and why it is safe: docs/architecture.md, Silent robots.
 
 ``los_pairs`` (agent ids of the group) name partners that keep line of sight: each
 partner it senses alive and sees cuts the agent's safe region to the convex region the
@@ -45,6 +46,7 @@ from commflock.agents.flocking.step.params import FlockingParams, SafeRegion
 from commflock.agents.flocking.step.waypoint import flocking_step, yield_decision
 from commflock.agents.geometry.navigation_cache import cached_navigation, scenario_navigation
 from commflock.agents.geometry.navigation import NavigationFunction
+from commflock.agents.geometry.navigation_added import AddedObstacles
 from commflock.agents.geometry.pair_sight import shared_sight_region
 from commflock.agents.geometry.visibility import ObstacleMap
 from commflock.agents.flocking.yielding import YieldState, next_yield_state
@@ -174,8 +176,9 @@ class Flocking:
         self.silent_as_obstacles = p.silent_as_obstacles
         self.map_obstacles = [Polygon(o.polygon) for o in ctx.scenario.world.obstacles]
         self.obstacles = ObstacleMap.from_geometries(self.map_obstacles)
-        self._surroundings: OrderedDict[tuple, tuple[NavigationFunction, ObstacleMap]] = OrderedDict()
         self.bounds = ctx.scenario.world.bounds
+        self.added = AddedObstacles(self.nav, self.map_obstacles, self.bounds)
+        self._surroundings: OrderedDict[tuple, tuple[NavigationFunction, ObstacleMap]] = OrderedDict()
         self.v_max = g.v_max
         self.partners = p.los_partners.get(ctx.agent_id, ())
 
@@ -220,8 +223,11 @@ class Flocking:
         else:
             bodies = [Point(x, y).buffer(r, quad_segs=8) for x, y, r in discs]
             grown = [Point(x, y).buffer(r + self.params.clearance, quad_segs=8) for x, y, r in discs]
+            # Built from the map's function (the same function as a full build, ~80x
+            # cheaper); stored as a cache entry so the kept functions are mapped file
+            # pages, not private arrays (bench/README.md, silent_nf.py).
             nav = cached_navigation(self.map_obstacles + grown, self.bounds, self.ctx.goal, self.xi,
-                                    self.ctx.cache_dir)
+                                    self.ctx.cache_dir, build=lambda: self.added.build(grown))
             hit = (nav, ObstacleMap.from_geometries(self.map_obstacles + bodies))
             self._surroundings[discs] = hit
             if len(self._surroundings) > SURROUNDINGS_KEPT:

@@ -27,6 +27,7 @@ import json
 import os
 import shutil
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -150,7 +151,8 @@ def _discard(entry: Path) -> None:
 
 
 def cached_navigation(obstacles: list[Polygon], bounds: tuple[float, float, float, float],
-                      goal: tuple[float, float], xi: float, cache_dir: str | Path | None = None) -> NavigationFunction:
+                      goal: tuple[float, float], xi: float, cache_dir: str | Path | None = None, *,
+                      build: Callable[[], NavigationFunction] | None = None) -> NavigationFunction:
     """Load the navigation function for (map, goal, ξ [m]) from the cache, or build and store it.
 
     Parameters
@@ -165,6 +167,10 @@ def cached_navigation(obstacles: list[Polygon], bounds: tuple[float, float, floa
         Grid spacing ξ, metres.
     cache_dir : str or Path, optional
         Cache folder; default :func:`default_cache_dir`.
+    build : callable, optional
+        Makes the function on a miss; it must return exactly what
+        ``NavigationFunction.build(obstacles, bounds, goal, xi)`` does (the default), such as
+        :meth:`commflock.agents.geometry.navigation_added.AddedObstacles.build`.
 
     Returns
     -------
@@ -179,7 +185,7 @@ def cached_navigation(obstacles: list[Polygon], bounds: tuple[float, float, floa
             return read_entry(entry)
         except _DAMAGED:
             _discard(entry)  # a damaged entry is rebuilt
-    nav = NavigationFunction.build(obstacles, bounds, goal, xi)
+    nav = build() if build is not None else NavigationFunction.build(obstacles, bounds, goal, xi)
     write_entry(nav, entry)  # False: another process stored it first, theirs is used
     try:
         # Mapped from the entry (ours or theirs) rather than the arrays just built: the

@@ -96,6 +96,20 @@ def test_a_warm_entry_is_loaded_not_rebuilt(built, tmp_path, counted_builds):
     assert not np.shares_memory(a.values, b.values)  # two mappings of the same file
 
 
+def test_a_given_build_makes_the_entry_on_a_miss_only(built, tmp_path, counted_builds):
+    made: list[int] = []
+
+    def build() -> NavigationFunction:
+        made.append(1)
+        return built
+
+    first = navcache.cached_navigation(OBSTACLES, BOUNDS, GOAL, XI, tmp_path, build=build)
+    again = navcache.cached_navigation(OBSTACLES, BOUNDS, GOAL, XI, tmp_path, build=build)
+    assert (len(made), len(counted_builds)) == (1, 0)
+    assert_same(first, built)
+    assert_same(again, built)
+
+
 def _truncate(path: Path, keep: int) -> None:
     path.write_bytes(path.read_bytes()[:keep])
 

@@ -9,7 +9,7 @@ from shapely.geometry import Point, Polygon, box
 from commflock.agents.geometry.navigation import NavigationFunction, cells_hit
 from commflock.agents.geometry.navigation_added import AddedObstacles
 from commflock.orchestrator.scenarios import resolve_scenario
-from tests.common import BOUNDS, GOAL, OBSTACLES, XI, assert_same
+from common import BOUNDS, GOAL, OBSTACLES, XI, assert_same
 
 
 def _fig47():

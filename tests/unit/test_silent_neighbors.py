@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-from shapely.geometry import Point, box
+from shapely.geometry import Point, Polygon, box
 
 from commflock.agents.behavior import Observation
 from commflock.agents.flocking.step.params import FlockingParams
@@ -137,3 +137,16 @@ def test_the_navigation_functions_of_silent_sets_are_bounded_and_rebuilt_the_sam
     assert np.array_equal(agent.surroundings(first, q)[0](probe), before)
     # no silent body: the map's own navigation function, never evicted
     assert agent.surroundings((), q)[0] is agent.nav
+
+
+def test_the_silent_sets_function_is_the_full_build_of_map_and_grown_discs(tmp_path):
+    scenario = _scenario(tmp_path)
+    agent = make_behavior(0, scenario.to_dict(), cache_dir=str(tmp_path))
+    silent = ((1, 4.5, 4.3, 0.1), (2, 0.05, 9.9, 0.1), (3, 5.0, 9.0, 0.1))  # beside the gap, in a corner, on the goal
+    nav, _ = agent.surroundings(silent, np.array([5.0, 3.0]))
+    grown = [Point(x, y).buffer(r + agent.params.clearance, quad_segs=8) for _, x, y, r in silent]
+    full = NavigationFunction.build([Polygon(w) for w in WALLS] + grown,
+                                    scenario.world.bounds, scenario.goal.position, agent.xi)
+    for name in ("values", "cell_ok", "goal"):
+        assert np.array_equal(getattr(nav, name), getattr(full, name)), name
+    assert not np.array_equal(full.goal, agent.nav.goal)  # the goal's disc moved it
