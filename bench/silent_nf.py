@@ -19,6 +19,8 @@ peak RSS (``ru_maxrss``) and of its anonymous RSS over the first rebuild (the re
 kept), the Python heap's peak over a rebuild (tracemalloc), the median CPU and wall time
 of ``--repeats`` more (each on a fresh cache folder where an entry is written), and for
 ``added`` the CPU of the map's free-cell mask, made once per agent before its first rebuild.
+A last table gives the resident memory of the 8 functions an agent keeps
+(``SURROUNDINGS_KEPT``, successive sets) as private arrays and as mapped cache entries.
 
     python bench/silent_nf.py --repeats 7
 """
@@ -27,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import resource
 import shutil
 import statistics
@@ -122,6 +123,38 @@ def child(name: str, bodies: int, way: str, repeats: int, cache: str) -> dict:
     return out
 
 
+def _rss_mb() -> tuple[float, float]:
+    """The process's anonymous and file-backed resident memory, MB."""
+    with open("/proc/self/status") as fh:
+        rows = {line.split(":")[0]: int(line.split()[1]) / 1024 for line in fh if line.startswith(("RssAnon", "RssFile"))}
+    return rows["RssAnon"], rows["RssFile"]
+
+
+def kept_child(name: str, way: str, cache: str) -> dict:
+    """Resident memory of ``SURROUNDINGS_KEPT`` functions of successive sets kept, each
+    evaluated near the agent, as private arrays (``added``) or mapped entries (``added+entry``)."""
+    from commflock.agents.flocking.behavior import SURROUNDINGS_KEPT
+
+    sc = _scenario(name)
+    agent = make_behavior(0, sc.to_dict(), cache)
+    added = AddedObstacles(agent.nav, agent.map_obstacles, agent.bounds)
+    work = Path(tempfile.mkdtemp(dir=cache))
+    near = np.array([[0.0, 0.0], [1.0, 1.0]])
+    anon0, file0 = _rss_mb()
+    kept = []
+    for k in range(SURROUNDINGS_KEPT):
+        nav = added.build([Point(2.0 * m, 2.0 * k).buffer(0.3) for m in range(k + 1)])
+        if way == "added+entry":
+            write_entry(nav, work / f"{k}.nf1")
+            del nav
+            nav = read_entry(work / f"{k}.nf1")
+        nav(near)
+        kept.append(nav)
+    anon1, file1 = _rss_mb()
+    shutil.rmtree(work, ignore_errors=True)
+    return {"kept": len(kept), "anon_mb": anon1 - anon0, "file_mb": file1 - file0}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7, help="timed rebuilds per case (median)")
@@ -130,9 +163,16 @@ def main() -> None:
     args = ap.parse_args()
     if args.child:
         name, bodies, way, cache = args.child
-        print(json.dumps(child(name, int(bodies), way, args.repeats, cache)))
+        one = kept_child(name, way, cache) if bodies == "kept" else child(name, int(bodies), way, args.repeats, cache)
+        print(json.dumps(one))
         return
     cache = tempfile.mkdtemp(prefix="silent-nf-")
+
+    def run_child(name: str, bodies: str, way: str) -> dict:
+        done = subprocess.run([sys.executable, __file__, "--repeats", str(args.repeats), "--child", name, bodies, way,
+                               cache], capture_output=True, text=True, check=True)
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
     try:
         print(f"{'map':7} {'grid':>9} {'bodies':>6} {'way':>12} {'CPU ms':>8} {'wall ms':>8} "
               f"{'heap peak MB':>12} {'peak RSS +MB':>12} {'anon kept MB':>12} {'map free ms':>11}")
@@ -141,15 +181,17 @@ def main() -> None:
             make_behavior(0, sc.to_dict(), cache)  # the map's entry, before any child
             for bodies in BODIES:
                 for way in WAYS:
-                    done = subprocess.run([sys.executable, __file__, "--repeats", str(args.repeats), "--child",
-                                           name, str(bodies), way, cache], capture_output=True, text=True,
-                                          check=True, env={**os.environ, "PYTHONHASHSEED": "0"})
-                    r = json.loads(done.stdout.strip().splitlines()[-1])
+                    r = run_child(name, str(bodies), way)
                     grid = "x".join(map(str, r["grid"]))
                     print(f"{name:7} {grid:>9} {bodies:>6} {way:>12} {r['cpu_ms']:8.2f} {r['wall_ms']:8.2f} "
                           f"{r['heap_peak_mb']:12.2f} {r['peak_rss_mb']:12.1f} {r['anon_kept_mb']:12.1f} "
                           f"{r['map_free_ms'] if way.startswith('added') else float('nan'):11.2f}",
                           flush=True)
+        print(f"\n{'map':7} {'kept as':>12} {'functions':>9} {'anon +MB':>9} {'file-backed +MB':>15}")
+        for name in args.maps:
+            for way in ("added", "added+entry"):
+                r = run_child(name, "kept", way)
+                print(f"{name:7} {way:>12} {r['kept']:9} {r['anon_mb']:9.1f} {r['file_mb']:15.1f}", flush=True)
     finally:
         shutil.rmtree(cache, ignore_errors=True)
 
