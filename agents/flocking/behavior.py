@@ -223,9 +223,9 @@ class Flocking:
         else:
             bodies = [Point(x, y).buffer(r, quad_segs=8) for x, y, r in discs]
             grown = [Point(x, y).buffer(r + self.params.clearance, quad_segs=8) for x, y, r in discs]
-            # Built from the map's function (the same function as a full build, ~80x
-            # cheaper); stored as a cache entry so the kept functions are mapped file
-            # pages, not private arrays (bench/README.md, silent_nf.py).
+            # Built from the map's function (the full build's function, 60-80x cheaper);
+            # stored as a cache entry so the kept functions are mapped file pages, not
+            # private arrays (bench/README.md, silent_nf.py).
             nav = cached_navigation(self.map_obstacles + grown, self.bounds, self.ctx.goal, self.xi,
                                     self.ctx.cache_dir, build=lambda: self.added.build(grown))
             hit = (nav, ObstacleMap.from_geometries(self.map_obstacles + bodies))
