@@ -280,7 +280,10 @@ class RoutingFields:
     beacon_period_ticks: int = param(1, lo=1, doc="a beacon round every this many ticks")
     window_ticks: int = param(20, lo=1, doc="window of the PRR estimate and lifetime of an advert, ticks")
     min_prr: float = param(0.2, lo=0.0, hi=1.0, lo_open=True, doc="links with an estimated PRR below this are not used")
-    max_etx: float = param(30.0, lo=1.0, doc="a route metric above this is no route")
+    max_metric: float = param(30.0, lo=0.0, lo_open=True, doc="a route metric (sum of -ln PRR + hop_cost) above "
+                                                              "this is no route")
+    hop_cost: float = param(0.1, lo=0.0, lo_open=True, doc="what a hop adds to the route metric besides -ln PRR: "
+                                                           "an extra hop must lift delivery by about this share")
     queue_bytes: int = param(2000, unit="B", lo=0, doc="the most a node's queue holds")
 
 

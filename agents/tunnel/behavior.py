@@ -2,7 +2,7 @@
 
 A scenario has two groups of ``sensor`` nodes (A, the first, and B) that never move: each
 generates ``data_rate_Bps`` for its ``sink`` and forwards the data of others hop by hop
-(:mod:`commflock.agents.tunnel.forwarding`) along the least-ETX routes it learns from
+(:mod:`commflock.agents.tunnel.forwarding`) along the most-delivering routes it learns from
 beacons (:mod:`commflock.agents.tunnel.routing`). ``relay`` robots run the same node and
 place themselves in the gap between the two groups' last live nodes
 (:mod:`commflock.agents.tunnel.placement`):
@@ -109,7 +109,8 @@ class _Node:
         self.me, self.dt = ctx.agent_id, ctx.dt
         self.layout = tunnel_layout(ctx.scenario)
         self.params = RoutingParams(destinations=self.layout.destinations, beacon_period_ticks=s.beacon_period_ticks,
-                                    window_ticks=s.window_ticks, min_prr=s.min_prr, max_etx=s.max_etx)
+                                    window_ticks=s.window_ticks, min_prr=s.min_prr, max_metric=s.max_metric,
+                                    hop_cost=s.hop_cost)
         radio = ctx.scenario.radio.settings
         self.frame_bytes = radio.frame_bytes
         self.air_frames = max(1, math.floor(ctx.dt / (8.0 * radio.frame_bytes / radio.nominal_bps)))
@@ -131,7 +132,8 @@ class _Node:
                                            generated=made, routes=routing.routes, air_frames=max(0, frames),
                                            frame_bytes=self.frame_bytes, capacity=self.capacity)
         extra: dict[str, Any] = {"generated_bytes": counts.generated, "delivered_bytes": counts.delivered,
-                                 "forwarded_bytes": counts.forwarded, "dropped_queue_bytes": counts.dropped_queue,
+                                 "forwarded_bytes": counts.forwarded, "received_bytes": counts.received,
+                                 "dropped_queue_bytes": counts.dropped_queue,
                                  "first_delivery_k": counts.first_delivery_k, "neighbours": len(routing.heard)}
         for d in self.params.destinations:
             metric, hop = routing.routes.get(d, (-1.0, -1))

@@ -36,12 +36,13 @@ class NodeQueues:
 @dataclass(frozen=True)
 class NodeCounts:
     """A node's cumulative data counts [B]: generated, delivered to it as sink, forwarded
-    (sent on the air, own and others'), dropped at a full queue; and the first tick data
-    reached it as a sink (-1: never)."""
+    (sent on the air, own and others'), received (arrived in data frames, its own and to
+    pass on), dropped at a full queue; and the first tick data reached it as a sink (-1: never)."""
 
     generated: int = 0
     delivered: int = 0
     forwarded: int = 0
+    received: int = 0
     dropped_queue: int = 0
     first_delivery_k: int = -1
 
@@ -117,6 +118,7 @@ def forward_step(queues: NodeQueues, counts: NodeCounts, *, k: int, me: int,
     first = counts.first_delivery_k if counts.first_delivery_k >= 0 or delivered == 0 else k
     return (NodeQueues(queue),
             NodeCounts(generated=counts.generated + made, delivered=counts.delivered + delivered,
-                       forwarded=counts.forwarded + sent, dropped_queue=counts.dropped_queue + dropped,
+                       forwarded=counts.forwarded + sent, received=counts.received + sum(b for _, _, b in arrived),
+                       dropped_queue=counts.dropped_queue + dropped,
                        first_delivery_k=first),
             tuple(out))

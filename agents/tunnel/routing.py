@@ -1,29 +1,39 @@
-"""Hop-by-hop routing over measured links: beacons, PRR estimates, least-ETX distance vectors.
+"""Hop-by-hop routing over measured links: beacons, PRR estimates, most-delivering distance vectors.
 
 Every node (a static sensor or a relay robot) broadcasts a beacon every
 ``beacon_period_ticks``: one frame per destination, carrying its route metric to it (-1:
 no route). A node estimates the packet reception ratio of each neighbour's link from the
 beacon frames it heard over the last ``window_ticks``,
 
-``PRR_j = frames heard from j / (D × beacon rounds in the window)``,
+``PRR_j = frames heard from j / (D × beacon rounds in the window)``:
 
-and takes the link's expected transmission count as ``ETX_j = 1 / PRR_j``: the PRR of
-frames *from* j, which by reciprocity of the channel (§2.4.2, the link budget is symmetric
-in its two ends) is the PRR of frames *to* j in expectation, so no reverse report is
-needed. Links below ``min_prr`` are not used.
+the PRR of frames *from* j, which by reciprocity of the channel (§2.4.2, the link budget
+is symmetric in its two ends) is the PRR of frames *to* j in expectation, so no reverse
+report is needed. Links below ``min_prr`` are not used.
+
+Link cost: ``c_j = -ln PRR_j + hop_cost``. Data frames get one try (no acknowledgement),
+so a route delivers the product of its hops' PRRs; the sum of ``-ln PRR`` is minus the log
+of that product, and the least sum is the most-delivering route. ``hop_cost`` (0.1 by
+default, ``-ln 0.905``) makes every hop cost something: an extra hop is taken only when it
+lifts the route's delivery by about 10 %, and metrics grow by at least that along a route,
+which the loop rule below needs. It is also the slack that rule leaves a next hop's metric
+to rise by estimation noise before the route is refused (a 40-frame window resolves a PRR
+to 0.025, so a clean link's ``-ln PRR`` wanders by about 0.05). (ETX, ``1 / PRR``, counts
+the tries a retrying link spends; without retries it prefers one long lossy hop to two
+clean ones.)
 
 Route metric (distance vector, Bellman–Ford): ``m(d) = 0`` at d itself, else
-``min_j ETX_j + m_j(d)`` over the neighbours whose advert for d is fresh (heard within the
+``min_j c_j + m_j(d)`` over the neighbours whose advert for d is fresh (heard within the
 window); the tie rule is the smaller metric, then the smaller neighbour id, so every run
-picks the same route. A metric above ``max_etx`` is no route (it bounds counting to
+picks the same route. A metric above ``max_metric`` is no route (it bounds counting to
 infinity).
 
 Loops: a neighbour is a *feasible* next hop only if its advertised metric is strictly
 below the node's feasibility distance FD(d), the smallest metric it advertised since it
 last had no route for d (Babel's feasibility condition, RFC 8966 §2.4): with stale adverts
 a node cannot pick a neighbour that routes through it, since that neighbour's metric is at
-least the node's own plus one. A node that has had no route for d for a whole window
-resets FD(d) to infinity and accepts any route again.
+least the node's own plus ``hop_cost``. A node that has had no route for d for a whole
+window resets FD(d) to infinity and accepts any route again.
 """
 
 from __future__ import annotations
@@ -31,7 +41,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-__all__ = ["RoutingParams", "RoutingState", "prr_estimates", "etx", "update_routes", "beacon_due", "beacon"]
+__all__ = ["RoutingParams", "RoutingState", "prr_estimates", "link_cost", "update_routes", "beacon_due", "beacon"]
 
 _INF = math.inf
 
@@ -50,15 +60,18 @@ class RoutingParams:
         The PRR estimate's window and an advert's lifetime, ticks.
     min_prr : float
         Links with an estimated PRR below this are not used.
-    max_etx : float
+    max_metric : float
         A route metric above this counts as no route.
+    hop_cost : float
+        What every hop adds to the metric besides ``-ln PRR`` (> 0).
     """
 
     destinations: tuple[int, ...]
     beacon_period_ticks: int = 1
     window_ticks: int = 25
     min_prr: float = 0.2
-    max_etx: float = 30.0
+    max_metric: float = 30.0
+    hop_cost: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -106,13 +119,13 @@ def prr_estimates(state: RoutingState, k: int, params: RoutingParams) -> dict[in
             for j, ts in sorted(state.heard.items())}
 
 
-def etx(prr: float) -> float:
-    """Expected transmissions of a frame over a link of packet reception ratio ``prr`` (inf at 0).
+def link_cost(prr: float, hop_cost: float) -> float:
+    """A link's cost in the route metric: ``-ln prr + hop_cost`` (inf at a PRR of 0).
 
-    >>> etx(0.5)
-    2.0
+    >>> round(link_cost(0.5, 0.1), 6)
+    0.793147
     """
-    return 1.0 / prr if prr > 0.0 else _INF
+    return -math.log(prr) + hop_cost if prr > 0.0 else _INF
 
 
 def update_routes(state: RoutingState, k: int, me: int, beacons: tuple[tuple[int, int, float, float], ...],
@@ -162,8 +175,8 @@ def update_routes(state: RoutingState, k: int, me: int, beacons: tuple[tuple[int
             p = prr.get(j, 0.0)
             if dest != d or metric < 0.0 or p < params.min_prr or not metric < bound:
                 continue
-            cost = etx(p) + metric
-            if cost <= params.max_etx and (best is None or (cost, j) < best):
+            cost = link_cost(p, params.hop_cost) + metric
+            if cost <= params.max_metric and (best is None or (cost, j) < best):
                 best = (cost, j)
         if best is None:
             lost.setdefault(d, k)

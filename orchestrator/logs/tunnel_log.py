@@ -11,10 +11,15 @@ a dead node keeps its last counts), and :func:`tunnel_summary` turns them into t
   sink);
 * ``reconnected_s``: the first time the delivery ratio over the trailing window
   (``window_s``: delivered over generated there) reached ``ratio_threshold``;
-* ``delivery_ratio_after``: delivered over generated from ``reconnected_s`` to the end;
+* ``delivery_ratio_after``: from ``reconnected_s`` to the end, the bytes delivered over the
+  bytes that ended their journey there (delivered, lost on the air, dropped at a full
+  queue). Bytes lost on the air up to tick k are those sent up to k - 1 (``forwarded``)
+  less those that arrived up to k (``received``), as a frame sent in one tick arrives in
+  the next. The backlog made before the chain existed counts where it ends, so the ratio
+  is the share of the span's journeys the routes completed, at most 1;
   ``throughput_Bps``: the bytes delivered per second over that span;
-* drops by cause: ``queue_full`` (nodes' queues) and ``air`` (data frames the radio lost,
-  from ``r2r_frames``), and the bytes still queued at the end.
+* drops by cause [B]: ``queue_full`` (nodes' queues) and ``air`` (as above); the data frames
+  the radio sent and lost (``data_frames``, from ``r2r_frames``); the bytes still queued at the end.
 
 With a relay killed (a fault on a ``relay`` agent after reconnecting), ``recovered_s`` is
 the first time after the kill the windowed ratio is back at the threshold, and
@@ -42,13 +47,15 @@ RATIO_THRESHOLD = 0.5
 
 @dataclass(frozen=True)
 class TunnelTicks:
-    """Cumulative byte counts per tick [B], summed over the nodes (``ticks`` (T,), the rest (T,))."""
+    """Cumulative byte counts per tick [B], summed over the nodes (``ticks`` (T,), the rest (T,));
+    ``lost_air``: bytes lost on the air up to the tick."""
 
     ticks: np.ndarray
     generated: np.ndarray
     delivered: np.ndarray
     dropped_queue: np.ndarray
     queued: np.ndarray
+    lost_air: np.ndarray
 
 
 def _nodes(scenario: Scenario, behaviors: tuple[str, ...]) -> list[int]:
@@ -65,22 +72,23 @@ def tunnel_ticks(scenario: Scenario, log: LogContents) -> TunnelTicks | None:
     nodes = _nodes(scenario, ("sensor", "relay"))
     if not _nodes(scenario, ("sensor",)):
         return None
-    rows: dict[int, dict[int, tuple[int, int, int, int]]] = {}
+    names = ("generated_bytes", "delivered_bytes", "dropped_queue_bytes", "forwarded_bytes", "received_bytes")
+    rows: dict[int, dict[int, tuple[int, ...]]] = {}
     for st in log.decoded("commflock/*/agent/*/status", Status):
         if st.id in nodes:
             e = st.extra
-            rows.setdefault(st.k, {})[st.id] = (int(e.get("generated_bytes", 0) or 0), int(e.get("delivered_bytes", 0) or 0),
-                                                 int(e.get("dropped_queue_bytes", 0) or 0), int(st.buffer_bytes))
+            rows.setdefault(st.k, {})[st.id] = tuple(int(e.get(n, 0) or 0) for n in names) + (int(st.buffer_bytes),)
     if not rows:
         return None
     ticks = sorted(rows)
-    last: dict[int, tuple[int, int, int, int]] = {}
+    last: dict[int, tuple[int, ...]] = {}
     sums = []
     for k in ticks:
         last.update(rows[k])
         sums.append(np.sum(list(last.values()), axis=0))
-    a = np.array(sums, dtype=np.int64).reshape(len(ticks), 4)
-    return TunnelTicks(np.array(ticks), a[:, 0], a[:, 1], a[:, 2], a[:, 3])
+    a = np.array(sums, dtype=np.int64).reshape(len(ticks), 6)
+    sent_before = np.concatenate([[0], a[:-1, 3]])  # forwarded up to the tick before
+    return TunnelTicks(np.array(ticks), a[:, 0], a[:, 1], a[:, 2], a[:, 5], sent_before - a[:, 4])
 
 
 def _windowed_ratio(t: TunnelTicks, w: int) -> np.ndarray:
@@ -116,17 +124,17 @@ def tunnel_summary(scenario: Scenario, log: LogContents, faults: list[dict[str, 
         "delivery_ratio": round(float(t.delivered[-1] / max(1, t.generated[-1])), 6),
         "first_delivery_s": first, "reconnected_s": recon,
         "delivery_ratio_after": None, "throughput_Bps": None,
-        "dropped_bytes": {"queue_full": int(t.dropped_queue[-1])},
+        "dropped_bytes": {"queue_full": int(t.dropped_queue[-1]), "air": int(t.lost_air[-1])},
         "data_frames": air, "queued_at_end_bytes": int(t.queued[-1]),
         "windowed_ratio_min_after": None, "relay_killed_s": None, "recovered_s": None, "recovery_s": None,
     }
     if recon is not None:
         k0 = round(recon / dt)
         i0 = int(np.searchsorted(t.ticks, k0))
-        gen = t.generated[-1] - t.generated[i0]
         dlv = t.delivered[-1] - t.delivered[i0]
+        ended = dlv + (t.lost_air[-1] - t.lost_air[i0]) + (t.dropped_queue[-1] - t.dropped_queue[i0])
         span = (t.ticks[-1] - t.ticks[i0]) * dt
-        out["delivery_ratio_after"] = round(float(dlv / max(1, gen)), 6)
+        out["delivery_ratio_after"] = round(float(dlv / max(1, ended)), 6)
         out["throughput_Bps"] = round(float(dlv / span), 3) if span > 0 else None
     relays = {f"agent/{i}" for i in _nodes(scenario, ("relay",))}
     kills = sorted(int(f["tick"]) for f in (faults or []) if f.get("target") in relays

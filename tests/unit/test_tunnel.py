@@ -1,14 +1,15 @@
-"""Routing (PRR estimates, ETX, tie rule, loops avoided), forwarding and relay placement of the tunnel."""
+"""Routing (PRR estimates, the -ln PRR metric, tie rule, loops avoided), forwarding and relay placement of the tunnel."""
 
 import math
 
 import numpy as np
+import pytest
 
 from commflock.agents.tunnel.forwarding import NodeCounts, NodeQueues, forward_step
 from commflock.agents.tunnel.placement import best_sample, gap_ends, relays_needed, safe_step, slots
-from commflock.agents.tunnel.routing import RoutingParams, RoutingState, etx, prr_estimates, update_routes
+from commflock.agents.tunnel.routing import RoutingParams, RoutingState, link_cost, prr_estimates, update_routes
 
-P = RoutingParams(destinations=(0,), beacon_period_ticks=1, window_ticks=10, min_prr=0.2, max_etx=30.0)
+P = RoutingParams(destinations=(0,), beacon_period_ticks=1, window_ticks=10, min_prr=0.2, max_metric=30.0, hop_cost=0.1)
 
 
 def heard_for(state, me, k0, k1, adverts, drop=()):
@@ -24,16 +25,20 @@ def test_the_prr_estimate_counts_the_frames_heard_in_the_window():
     assert prr_estimates(st, 10, P) == {1: 1.0, 2: 0.5}
 
 
-def test_etx_is_the_inverse_prr_and_the_route_is_the_least_etx_sum():
-    assert etx(0.25) == 4.0 and math.isinf(etx(0.0))
-    # via 1: 1/1 + 2.5 = 3.5; via 2: 1/0.5 + 0 = 2 (2 is the destination's neighbour)
-    st = heard_for(RoutingState(), 5, 1, 10, {1: 2.5, 2: 0.0}, drop={(k, 2) for k in range(1, 11) if k % 2})
-    assert st.routes[0] == (2.0, 2)
+def test_the_route_delivers_most_not_fewest_hops():
+    assert link_cost(1.0, 0.1) == 0.1 and math.isinf(link_cost(0.0, 0.1))
+    # two clean hops deliver more than one of PRR 0.8, and cost less (ETX, 2 against 1.25, would not)
+    assert 2 * link_cost(1.0, 0.1) < link_cost(0.8, 0.1)
+    # via 1 (PRR 1, advert 0.1: a clean hop beyond it): 0.2; via 2 (PRR 0.8, the destination's
+    # neighbour): -ln 0.8 + 0.1 = 0.323
+    st = heard_for(RoutingState(), 5, 1, 10, {1: 0.1, 2: 0.0}, drop={(1, 2), (6, 2)})
+    assert prr_estimates(st, 10, P)[2] == 0.8
+    assert st.routes[0] == (pytest.approx(0.2), 1)
 
 
 def test_equal_metrics_go_to_the_smaller_id():
     st = heard_for(RoutingState(), 5, 1, 10, {4: 1.0, 3: 1.0})
-    assert st.routes[0] == (2.0, 3)
+    assert st.routes[0] == (pytest.approx(1.1), 3)
 
 
 def test_links_below_min_prr_and_stale_adverts_are_not_used():
@@ -47,17 +52,17 @@ def test_links_below_min_prr_and_stale_adverts_are_not_used():
 def test_no_loop_forms_from_a_stale_advert():
     # chain 0 - 1 - 2: node 1 routes to 0 directly, node 2 through 1 (metric 2)
     one = heard_for(RoutingState(), 1, 1, 10, {0: 0.0, 2: 2.0})
-    assert one.routes[0] == (1.0, 0)
+    assert one.routes[0] == (0.1, 0)
     # the link 0 - 1 breaks; node 2 still advertises its old metric 2 (through 1)
     for k in range(11, 30):
         one = update_routes(one, k, 1, ((2, 0, 2.0, -70.0),), P)
-        # 2's metric is not below 1's feasibility distance (1.0): 1 never routes back through 2;
+        # 2's metric is not below 1's feasibility distance (0.1): 1 never routes back through 2;
         # it keeps the fading direct link while the window still holds its frames, then has none
         assert one.routes.get(0, (0.0, 0))[1] == 0
     assert 0 not in one.routes
     # once 1 has had no route for a window, its feasibility distance resets: a real new route is taken
     one = heard_for(one, 1, 30, 45, {3: 1.0})
-    assert one.routes[0] == (2.0, 3)
+    assert one.routes[0] == (pytest.approx(1.1), 3)
 
 
 def test_forwarding_delivers_to_the_sink_queues_without_route_and_drops_at_capacity():
