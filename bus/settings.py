@@ -311,7 +311,14 @@ class RelaySettings(RoutingFields):
     replan_m: float = param(0.5, unit="m", lo=0.0, doc="a slot moved farther than this is driven to and sampled again")
     margin_m: float = param(0.1, unit="m", lo=0.0, doc="clearance kept beyond the body radius (safe step)")
     lane_offset_m: float = param(0.0, unit="m", doc="slots lie this far left of the line from group A's end "
-                                                   "to group B's (clear of the nodes)")
+                                                   "to group B's (clear of the nodes); not used with a path")
+    path: Points | None = param(None, unit="m", default_doc="none: the straight line between the gap's ends",
+                                doc="the bore's centre line [[x, y], ...] from group A's side to B's: slots are "
+                                    "planned on it with the map's walls and the relays drive along it")
+    plan_step_m: float = param(0.5, unit="m", lo=0.0, lo_open=True, doc="spacing of the candidate slots on the path")
+    plan_clearance_m: float = param(0.5, unit="m", lo=0.0, doc="the path's planning counts a wall crossed by a hop "
+                                                              "that passes this close to it (the first Fresnel zone "
+                                                              "of a 10 m hop at 2.4 GHz is 0.56 m)")
 
 
 @dataclass(frozen=True)

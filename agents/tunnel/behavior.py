@@ -8,7 +8,8 @@ place themselves in the gap between the two groups' last live nodes
 (:mod:`commflock.agents.tunnel.placement`):
 
 1. **transit** to its slot (rank r among the live relays, ordered by how far along A → B
-   they start);
+   they start; with a ``path``, slots planned on the bore's centre line with its walls,
+   driven to along it);
 2. **sampling**: N points on a circle about the slot (Prop. 3.2.2 radius for spacing Δ),
    ``dwell_ticks`` at each, reading the RSSI of the beacons of its two route neighbours
    (the node or relay on each side); a point's reading is the weaker side's;
@@ -27,17 +28,23 @@ from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
+import shapely
 
 from commflock.agents.behavior import Action, AgentContext, Observation
 from commflock.agents.station.sampling import circle_points, circle_radius
 from commflock.agents.tunnel.forwarding import NodeCounts, NodeQueues, forward_step
-from commflock.agents.tunnel.placement import best_sample, gap_ends, safe_step, slots
+from commflock.agents.tunnel.placement import (HopSnr, best_sample, gap_ends, path_slots, path_waypoint, safe_step,
+                                                slots)
 from commflock.agents.tunnel.routing import RoutingParams, RoutingState, beacon, beacon_due, update_routes
 from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import Scenario
 from commflock.bus.starts import start_positions
+from commflock.radio.channel import NoFading
+from commflock.radio.environments import PRESETS
+from commflock.radio.receiver import CC2420_MAX_TX_POWER_DBM
+from commflock.radio.robot_links import RobotLinks
 
-__all__ = ["Sensor", "Relay", "NodeMemory", "RelayMemory", "TunnelLayout", "tunnel_layout"]
+__all__ = ["Sensor", "Relay", "NodeMemory", "RelayMemory", "TunnelLayout", "tunnel_layout", "planned_snr"]
 
 #: a sample point where a route neighbour was not heard reads this [dBm]
 _UNHEARD_DBM = -200.0
@@ -74,6 +81,22 @@ def tunnel_layout(scenario: Scenario) -> TunnelLayout:
     sinks = sorted({int(g.settings.behavior.sink) for g in scenario.groups
                     if g.behavior == "sensor" and g.settings.behavior.sink is not None})
     return TunnelLayout(a, b, tuple(relays), tuple(sinks))
+
+
+def planned_snr(scenario: Scenario, clearance_m: float = 0.0) -> HopSnr:
+    """The SNR [dB] a relay plans a hop with: the scenario's path loss and walls (``wall_loss_db``
+    per wall of the map, grown by ``clearance_m`` [m], crossed), no fading, less one shadowing
+    standard deviation of a path (``sigma / sqrt(2)``, as
+    :func:`~commflock.agents.tunnel.placement.planned_hop_snr_db`)."""
+    spec = scenario.radio
+    walls = tuple(tuple(map(tuple, shapely.get_coordinates(shapely.buffer(shapely.Polygon(o.polygon), clearance_m))))
+                  if clearance_m > 0.0 else o.polygon for o in scenario.world.obstacles)
+    links = RobotLinks(NoFading(), tx_power_dbm=CC2420_MAX_TX_POWER_DBM, pl0_db=spec.pl0_db,
+                       exponent=spec.path_loss_exponent, noise_floor_dbm=spec.noise_floor_dbm,
+                       walls=walls, wall_loss_db=spec.settings.wall_loss_db)
+    env = PRESETS.get(spec.environment)
+    margin = (env.shadowing_std_db if env is not None else 0.0) / math.sqrt(2.0)
+    return lambda pa, pb: links.power_dbm(pa, pb) - spec.noise_floor_dbm - margin
 
 
 def _check(ctx: AgentContext) -> None:
@@ -199,6 +222,8 @@ class Relay:
         self.node = _Node(ctx)
         self.layout = self.node.layout
         self.radius = circle_radius(self.s.n_samples, self.s.spacing_m) if self.s.n_samples > 1 else 0.0
+        self.snr_db = planned_snr(ctx.scenario, self.s.plan_clearance_m) if self.s.path else None
+        self._plans: dict[tuple[int, int, int], np.ndarray] = {}
 
     @staticmethod
     def prepare(ctx: AgentContext) -> None:
@@ -216,9 +241,15 @@ class Relay:
             return None, -1, -1
         a, b = np.array(self.layout.group_a[ends[0]]), np.array(self.layout.group_b[ends[1]])
         rank, m = live.index(self.ctx.agent_id), len(live)
-        axis = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
-        lane = np.array([-axis[1], axis[0]]) * self.s.lane_offset_m
-        slot = slots(a + lane, b + lane, m)[rank]
+        if self.s.path:
+            key = (ends[0], ends[1], m)
+            if key not in self._plans:  # the plan depends only on the ends and the count: every relay finds the same
+                self._plans[key] = path_slots(self.s.path, a, b, m, snr_db=self.snr_db, step_m=self.s.plan_step_m)
+            slot = self._plans[key][rank]
+        else:
+            axis = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
+            lane = np.array([-axis[1], axis[0]]) * self.s.lane_offset_m
+            slot = slots(a + lane, b + lane, m)[rank]
         left = ends[0] if rank == 0 else live[rank - 1]
         right = ends[1] if rank == m - 1 else live[rank + 1]
         return (float(slot[0]), float(slot[1])), left, right
@@ -235,7 +266,10 @@ class Relay:
         elif mem.slot is None or math.dist(slot, mem.slot) > s.replan_m:
             mem = replace(mem, mode="transit", slot=slot, target=slot, points=(), readings=())
         mem = self._advance(mem, obs, pos, left, right)
-        step = np.subtract(mem.target, pos)
+        aim = mem.target
+        if self.s.path and mem.mode == "transit":  # along the bore, not through its walls
+            aim = path_waypoint(self.s.path, pos, mem.target, tolerance_m=s.tolerance_m)
+        step = np.subtract(aim, pos)
         reach = self.ctx.group.v_max * dt
         dist = float(np.hypot(*step))
         if dist > reach:

@@ -10,6 +10,13 @@ Rule (docs/behaviors.md, "Relays in a tunnel"):
    so equal hops maximise the weakest hop's planned SNR (:func:`planned_hop_snr_db`, with
    the shadowing's margin); the real field, multipath at both ends, is then sampled
    there (§3.2, :mod:`commflock.agents.station.sampling`);
+   In a bore that bends (a relay's ``path``, the bore's centre line), the slots are chosen
+   on that line instead (:func:`path_slots`): of the points every ``step_m`` along it
+   between the two ends, the m that minimise the sum over the hops of ``1 / SNR`` planned
+   with the map's walls (the total transmit power that gives every hop the same SNR): on a
+   straight line this is even spacing again (``d^n`` is convex), round a corner it puts a
+   relay where both legs are in sight, since a hop through the rock pays ``wall_loss_db``
+   per wall;
 3. **the safe step** (:func:`safe_step`): a step is cut short so that the robot stays in
    its Voronoi cell shrunk by its radius and a margin (the bisector with every sensed
    body, the flocking safe region of §4.2 without the obstacles term): two robots that
@@ -19,11 +26,17 @@ Rule (docs/behaviors.md, "Relays in a tunnel"):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
+import shapely
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["gap_ends", "slots", "planned_hop_snr_db", "relays_needed", "safe_step", "best_sample"]
+__all__ = ["gap_ends", "slots", "planned_hop_snr_db", "relays_needed", "path_slots", "path_relays_needed",
+           "path_waypoint", "safe_step", "best_sample"]
+
+#: a planned-SNR function: rows of end points (M, 2), (M, 2) [m] -> planned SNR (M,) [dB]
+HopSnr = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
 
 
 def gap_ends(group_a: dict[int, tuple[float, float]], group_b: dict[int, tuple[float, float]],
@@ -85,6 +98,85 @@ def relays_needed(gap_m: float, required_snr_db: float, *, max_relays: int = 10,
         if planned_hop_snr_db(gap_m / (m + 1), **budget) >= required_snr_db:
             return m
     return None
+
+
+def _path_points(path: ArrayLike, a: ArrayLike, b: ArrayLike, step_m: float) -> NDArray[np.float64]:
+    """a, the points every ``step_m`` (or less) along ``path`` between a's and b's projections, then b."""
+    line = shapely.LineString(np.asarray(path, dtype=float))
+    sa, sb = line.project(shapely.Point(a)), line.project(shapely.Point(b))
+    n = max(2, math.ceil(abs(sb - sa) / step_m))
+    inner = [line.interpolate(sa + (sb - sa) * i / n) for i in range(1, n)]
+    return np.array([tuple(map(float, a))] + [(q.x, q.y) for q in inner] + [tuple(map(float, b))])
+
+
+def _best_chain(pts: NDArray[np.float64], m: int, snr_db: HopSnr) -> tuple[list[int], float]:
+    """Indices of the m intermediate points minimising the sum of 1 / SNR over the m + 1 hops
+    (dynamic programming over ordered points), and the weakest hop's planned SNR [dB]."""
+    n = len(pts)
+    i, j = np.triu_indices(n, k=1)
+    snr = np.full((n, n), -np.inf)
+    snr[i, j] = snr_db(pts[i], pts[j])
+    inv = 10.0 ** (-snr / 10.0)
+    cost = np.full((m + 2, n), np.inf)
+    back = np.zeros((m + 2, n), dtype=int)
+    cost[0, 0] = 0.0
+    for h in range(1, m + 2):
+        for q in range(1, n):
+            total = cost[h - 1, :q] + inv[:q, q]
+            back[h, q] = int(np.argmin(total))
+            cost[h, q] = total[back[h, q]]
+    chain = [n - 1]
+    for h in range(m + 1, 0, -1):
+        chain.append(back[h, chain[-1]])
+    chain.reverse()
+    weakest = min(float(snr[u, v]) for u, v in zip(chain[:-1], chain[1:]))
+    return chain[1:-1], weakest
+
+
+def path_slots(path: ArrayLike, a: ArrayLike, b: ArrayLike, m: int, *, snr_db: HopSnr,
+               step_m: float = 0.5) -> NDArray[np.float64]:
+    """``(m, 2)`` slots [m] on ``path`` between the gap's ends a and b, rank 0 nearest a.
+
+    Of the points every ``step_m`` along the path, the m that minimise the sum over the
+    m + 1 hops (a, slots, b) of ``10^(-SNR/10)``, SNR planned by ``snr_db``.
+
+    >>> flat = lambda p, q: 55.0 - 40.0 * np.log10(np.maximum(np.hypot(*(p - q).T), 0.1))
+    >>> path_slots([[0.0, 1.5], [30.0, 1.5]], (0.0, 0.6), (24.0, 0.6), 2, snr_db=flat).tolist()
+    [[8.0, 1.5], [16.0, 1.5]]
+    """
+    pts = _path_points(path, a, b, step_m)
+    chain, _ = _best_chain(pts, m, snr_db)
+    return pts[chain]
+
+
+def path_relays_needed(path: ArrayLike, a: ArrayLike, b: ArrayLike, required_snr_db: float, *, snr_db: HopSnr,
+                       max_relays: int = 6, step_m: float = 0.5) -> int | None:
+    """The fewest relays whose :func:`path_slots` plan gives every hop at least ``required_snr_db``
+    (None beyond ``max_relays``): :func:`relays_needed` for a bore with walls and bends."""
+    pts = _path_points(path, a, b, step_m)
+    for m in range(0, max_relays + 1):
+        if _best_chain(pts, m, snr_db)[1] >= required_snr_db:
+            return m
+    return None
+
+
+def path_waypoint(path: ArrayLike, position: ArrayLike, goal: ArrayLike, *, tolerance_m: float) -> tuple[float, float]:
+    """Where to head for next [m] to reach ``goal`` along ``path``: its first vertex between the
+    robot's and the goal's projections (farther than ``tolerance_m``), else the goal itself.
+
+    >>> path_waypoint([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]], (2.0, 0.0), (10.0, 6.0), tolerance_m=0.1)
+    (10.0, 0.0)
+    """
+    pts = np.asarray(path, dtype=float)
+    line = shapely.LineString(pts)
+    s0, s1 = line.project(shapely.Point(position)), line.project(shapely.Point(goal))
+    arcs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    ahead = [k for k in range(len(pts)) if min(s0, s1) < arcs[k] < max(s0, s1)]
+    if ahead:
+        k = ahead[0] if s1 > s0 else ahead[-1]
+        if math.dist(pts[k], position) > tolerance_m:
+            return float(pts[k][0]), float(pts[k][1])
+    return float(goal[0]), float(goal[1])
 
 
 def safe_step(position: ArrayLike, step: ArrayLike, others: ArrayLike, *, radius_m: float,
