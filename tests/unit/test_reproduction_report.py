@@ -76,7 +76,7 @@ def test_policy_section_states_every_source():
 
 def test_extensions_are_the_projects_rows():
     reg = registry()
-    assert {rid for rid, rep in reg.items() if rep.extension} == {"los-pairs", "track-naive", "track-radio", "yielding-stall",
+    assert {rid for rid, rep in reg.items() if rep.extension} == {"los-pairs", "track-naive", "track-radio", "yielding-stall", "fig1.6-tunnel",
                                                                         "sec3.2.4-indep", "sec3.2.4-corr", "sec3.2.4-shadow"}
     assert all(rep.ran_as in RAN_AS for rep in reg.values())
 
@@ -132,5 +132,5 @@ def test_update_leaves_other_tables_whose_rows_start_with_an_id_alone(tmp_path):
     page = "\n".join(["intro", "", *table, "", "## Extension", "", *extension, ""]) + "\n"
     lines = update_page(page, reg, tmp_path).split("\n")
     assert lines[lines.index("## Extension") + 2:][:4] == extension
-    added = next(line for line in lines if line.startswith(f"| {first} | library"))
+    added = next(line for line in lines if line.startswith(f"| {first} | {reg[first].ran_as}"))
     assert lines.index(added) == 4  # the first of the registry, at the top of its own table

@@ -112,3 +112,37 @@ def test_the_safe_step_keeps_the_shrunk_voronoi_cell():
 
 def test_the_best_sample_is_the_first_of_the_highest():
     assert best_sample([-90.0, -60.0, -75.0, -60.0]) == 1
+
+
+def _bend():
+    from commflock.agents.tunnel.behavior import planned_snr, tunnel_layout
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    sc = resolve_scenario("tunnel-bend")
+    relay = next(g for g in sc.groups if g.behavior == "relay").settings.behavior
+    return sc, tunnel_layout(sc), relay, planned_snr(sc, relay.plan_clearance_m)
+
+
+def test_round_the_bend_one_relay_stands_in_sight_of_both_legs_and_wider_gaps_need_more():
+    from commflock.agents.tunnel.placement import path_relays_needed, path_slots
+    from commflock.orchestrator.experiments.reproductions.tunnel import GAPS
+
+    sc, layout, relay, snr = _bend()
+    needed = []
+    for failed in GAPS.values():
+        i, j = gap_ends(layout.group_a, layout.group_b, set(failed))
+        a, b = np.array(layout.group_a[i]), np.array(layout.group_b[j])
+        assert snr(a[None], b[None])[0] < 0.0  # the direct link goes through the rock
+        needed.append(path_relays_needed(relay.path, a, b, 15.0, snr_db=snr))
+        slot = path_slots(relay.path, a, b, 1, snr_db=snr)
+        assert 29.5 <= slot[0, 0] <= 31.5 and slot[0, 1] == 1.5  # at the corner
+    assert needed == sorted(needed) and needed[0] < needed[-1]
+
+
+def test_a_relay_drives_round_the_corner_not_through_the_rock():
+    from commflock.agents.tunnel.placement import path_waypoint
+
+    _, _, relay, _ = _bend()
+    assert path_waypoint(relay.path, (5.0, 1.5), (31.5, 9.5), tolerance_m=0.03) == (31.5, 1.5)
+    assert path_waypoint(relay.path, (31.5, 1.52), (31.5, 9.5), tolerance_m=0.03) == (31.5, 9.5)
+    assert path_waypoint(relay.path, (31.5, 9.5), (10.0, 1.5), tolerance_m=0.03) == (31.5, 1.5)
