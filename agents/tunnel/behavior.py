@@ -142,10 +142,16 @@ class _Node:
         rate = float(getattr(s, "data_rate_Bps", 0.0))
         self.sink, self.per_tick = (int(sink), rate * ctx.dt) if sink is not None and sink != self.me else (None, 0.0)
 
-    def tick(self, mem: NodeMemory, obs: Observation) -> tuple[NodeMemory, dict[str, Any]]:
-        """The routing and data plane of tick k: the next memory and the status fields to send."""
+    def tick(self, mem: NodeMemory, obs: Observation, *, silent: bool = False) -> tuple[NodeMemory, dict[str, Any]]:
+        """The routing and data plane of tick k: the next memory and the status fields to send.
+
+        ``silent``: the node keeps no route (it hears beacons, advertises none, holds its data)
+        and forgets its feasibility distances, so that it starts afresh once it speaks again."""
         k = obs.k
         routing = update_routes(mem.routing, k, self.me, obs.beacons, self.params)
+        if silent:
+            routing = replace(routing, routes={d: routing.routes[d] for d in routing.routes if d == self.me},
+                              fd={}, lost_since={})
         made = None
         if self.sink is not None:
             made = (self.sink, math.floor(self.per_tick * (k + 1)) - math.floor(self.per_tick * k))
@@ -197,7 +203,8 @@ class Sensor:
 class RelayMemory:
     """A relay's node memory and placement: mode (transit, sampling, hold), the failed ids it
     sensed, its slot [m], the sample points [m], the point it is at, ticks there, the best
-    RSSI per route neighbour heard there [dBm], the readings so far [dBm] and its target [m]."""
+    RSSI per route neighbour heard there [dBm], the readings so far [dBm], its target [m] and
+    the tick it last left its slot (it routes once holding and a routing window after that)."""
 
     node: NodeMemory = field(default_factory=NodeMemory)
     mode: str = "transit"
@@ -209,6 +216,7 @@ class RelayMemory:
     heard: tuple[float, float] = (_UNHEARD_DBM, _UNHEARD_DBM)
     readings: tuple[float, ...] = ()
     target: tuple[float, float] | None = None
+    quiet_from: int = 0
 
 
 class Relay:
@@ -257,14 +265,17 @@ class Relay:
     def step(self, state: RelayMemory, obs: Observation) -> tuple[RelayMemory, Action]:
         s, dt = self.s, self.ctx.dt
         failed = state.failed | {int(i) for i, silent in zip(obs.neighbor_ids, obs.neighbor_silent) if silent}
-        node, told = self.node.tick(state.node, obs)
+        # a moving relay does not route: its adverts from elsewhere would outlive the links they
+        # describe, and its feasibility distances from a lucky spot would refuse the routes of its slot
+        silent = state.mode != "hold" or obs.k - state.quiet_from < self.node.params.window_ticks
+        node, told = self.node.tick(state.node, obs, silent=silent)
         mem = replace(state, node=node, failed=failed)
         slot, left, right = self._plan(failed)
         pos = obs.pose[:2]
         if slot is None:
             mem = replace(mem, mode="hold", target=(float(pos[0]), float(pos[1])))
         elif mem.slot is None or math.dist(slot, mem.slot) > s.replan_m:
-            mem = replace(mem, mode="transit", slot=slot, target=slot, points=(), readings=())
+            mem = replace(mem, mode="transit", slot=slot, target=slot, points=(), readings=(), quiet_from=obs.k)
         mem = self._advance(mem, obs, pos, left, right)
         aim = mem.target
         if self.s.path and mem.mode == "transit":  # along the bore, not through its walls

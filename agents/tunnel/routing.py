@@ -32,8 +32,11 @@ Loops: a neighbour is a *feasible* next hop only if its advertised metric is str
 below the node's feasibility distance FD(d), the smallest metric it advertised since it
 last had no route for d (Babel's feasibility condition, RFC 8966 §2.4): with stale adverts
 a node cannot pick a neighbour that routes through it, since that neighbour's metric is at
-least the node's own plus ``hop_cost``. A node that has had no route for d for a whole
-window resets FD(d) to infinity and accepts any route again.
+least the node's own plus ``hop_cost``. The current next hop's adverts are taken whatever
+their metric (the route follows its successor): a loop needs a switch to a neighbour, and
+every switch is checked, while FD stays at most every metric the node advertised. A node
+that has had no route for d for a whole window resets FD(d) to infinity and accepts any
+route again.
 """
 
 from __future__ import annotations
@@ -170,10 +173,11 @@ def update_routes(state: RoutingState, k: int, me: int, beacons: tuple[tuple[int
             routes[d] = (0.0, me)
             continue
         bound = fd.get(d, _INF)
+        successor = state.routes.get(d, (0.0, -1))[1]
         best: tuple[float, int] | None = None
         for (j, dest), (metric, _) in sorted(adverts.items()):
             p = prr.get(j, 0.0)
-            if dest != d or metric < 0.0 or p < params.min_prr or not metric < bound:
+            if dest != d or metric < 0.0 or p < params.min_prr or not (metric < bound or j == successor):
                 continue
             cost = link_cost(p, params.hop_cost) + metric
             if cost <= params.max_metric and (best is None or (cost, j) < best):
