@@ -319,6 +319,8 @@ class RelaySettings(RoutingFields):
     plan_clearance_m: float = param(0.5, unit="m", lo=0.0, doc="the path's planning counts a wall crossed by a hop "
                                                               "that passes this close to it (the first Fresnel zone "
                                                               "of a 10 m hop at 2.4 GHz is 0.56 m)")
+    plan_margin_db: float = param(1.4, unit="dB", lo=0.0, doc="taken off every planned hop's SNR (the corridor "
+                                                             "preset's shadowing on a path, 2 dB / sqrt(2))")
 
 
 @dataclass(frozen=True)

@@ -35,9 +35,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import shapely
 from numpy.typing import ArrayLike, NDArray
 
+from commflock.bus.walls import walls_crossed
 from commflock.radio.channel import CompositeField, GainField, MultipathField, _as_points, path_loss_db
 from commflock.radio.link import packet_reception_ratio
 
@@ -94,17 +94,7 @@ class RobotLinks:
 
     def walls_crossed(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.int64]:
         """n_w: obstacle walls the segment a[i]–b[i] [m] crosses, row by row (symmetric in a and b)."""
-        pa, pb = _as_points(a), _as_points(b)
-        if not self.walls or len(pa) == 0:
-            return np.zeros(len(pa), dtype=np.int64)
-        # each segment from its lexicographically smaller end, so that a–b and b–a are the same geometry
-        swap = (pb[:, 0] < pa[:, 0]) | ((pb[:, 0] == pa[:, 0]) & (pb[:, 1] < pa[:, 1]))
-        lo, hi = np.where(swap[:, None], pb, pa), np.where(swap[:, None], pa, pb)
-        paths = shapely.linestrings(np.stack([lo, hi], axis=1))
-        rings = shapely.boundary(shapely.polygons([list(w) for w in self.walls]))
-        crossings = shapely.intersection(paths[:, None], rings[None, :])
-        # a crossing is a point; a path along a wall counts its two ends
-        return shapely.get_num_coordinates(crossings).sum(axis=1).astype(np.int64)
+        return walls_crossed(_as_points(a), _as_points(b), self.walls)
 
     def power_dbm(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         """True received power [dBm] of the links between ``(M, 2)`` positions a and b [m], row by row."""

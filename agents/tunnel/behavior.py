@@ -23,6 +23,7 @@ frames lost with their link's PRR.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
@@ -33,16 +34,12 @@ import shapely
 from commflock.agents.behavior import Action, AgentContext, Observation
 from commflock.agents.station.sampling import circle_points, circle_radius
 from commflock.agents.tunnel.forwarding import NodeCounts, NodeQueues, forward_step
-from commflock.agents.tunnel.placement import (HopSnr, best_sample, gap_ends, path_slots, path_waypoint, safe_step,
+from commflock.agents.tunnel.placement import (HopSnr, best_sample, gap_ends, hop_snr_db, path_slots, path_waypoint, safe_step,
                                                 slots)
 from commflock.agents.tunnel.routing import RoutingParams, RoutingState, beacon, beacon_due, update_routes
 from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import Scenario
 from commflock.bus.starts import start_positions
-from commflock.radio.channel import NoFading
-from commflock.radio.environments import PRESETS
-from commflock.radio.receiver import CC2420_MAX_TX_POWER_DBM
-from commflock.radio.robot_links import RobotLinks
 
 __all__ = ["Sensor", "Relay", "NodeMemory", "RelayMemory", "TunnelLayout", "tunnel_layout", "planned_snr"]
 
@@ -83,20 +80,16 @@ def tunnel_layout(scenario: Scenario) -> TunnelLayout:
     return TunnelLayout(a, b, tuple(relays), tuple(sinks))
 
 
-def planned_snr(scenario: Scenario, clearance_m: float = 0.0) -> HopSnr:
-    """The SNR [dB] a relay plans a hop with: the scenario's path loss and walls (``wall_loss_db``
-    per wall of the map, grown by ``clearance_m`` [m], crossed), no fading, less one shadowing
-    standard deviation of a path (``sigma / sqrt(2)``, as
-    :func:`~commflock.agents.tunnel.placement.planned_hop_snr_db`)."""
+def planned_snr(scenario: Scenario, *, clearance_m: float = 0.0, margin_db: float = 0.0) -> HopSnr:
+    """The SNR [dB] a relay plans a hop with (:func:`~commflock.agents.tunnel.placement.hop_snr_db`):
+    the scenario's path loss, ``wall_loss_db`` per wall of the map grown by ``clearance_m`` [m],
+    less ``margin_db``."""
     spec = scenario.radio
     walls = tuple(tuple(map(tuple, shapely.get_coordinates(shapely.buffer(shapely.Polygon(o.polygon), clearance_m))))
                   if clearance_m > 0.0 else o.polygon for o in scenario.world.obstacles)
-    links = RobotLinks(NoFading(), tx_power_dbm=CC2420_MAX_TX_POWER_DBM, pl0_db=spec.pl0_db,
-                       exponent=spec.path_loss_exponent, noise_floor_dbm=spec.noise_floor_dbm,
-                       walls=walls, wall_loss_db=spec.settings.wall_loss_db)
-    env = PRESETS.get(spec.environment)
-    margin = (env.shadowing_std_db if env is not None else 0.0) / math.sqrt(2.0)
-    return lambda pa, pb: links.power_dbm(pa, pb) - spec.noise_floor_dbm - margin
+    return functools.partial(hop_snr_db, pl0_db=spec.pl0_db, exponent=spec.path_loss_exponent,
+                             noise_floor_dbm=spec.noise_floor_dbm, margin_db=margin_db, walls=walls,
+                             wall_loss_db=spec.settings.wall_loss_db)
 
 
 def _check(ctx: AgentContext) -> None:
@@ -230,7 +223,8 @@ class Relay:
         self.node = _Node(ctx)
         self.layout = self.node.layout
         self.radius = circle_radius(self.s.n_samples, self.s.spacing_m) if self.s.n_samples > 1 else 0.0
-        self.snr_db = planned_snr(ctx.scenario, self.s.plan_clearance_m) if self.s.path else None
+        self.snr_db = (planned_snr(ctx.scenario, clearance_m=self.s.plan_clearance_m, margin_db=self.s.plan_margin_db)
+                       if self.s.path else None)
         self._plans: dict[tuple[int, int, int], np.ndarray] = {}
 
     @staticmethod

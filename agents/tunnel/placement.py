@@ -32,8 +32,13 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["gap_ends", "slots", "planned_hop_snr_db", "relays_needed", "path_slots", "path_relays_needed",
+from commflock.bus.walls import walls_crossed
+
+__all__ = ["ROBOT_TX_POWER_DBM", "gap_ends", "slots", "planned_hop_snr_db", "hop_snr_db", "relays_needed", "path_slots", "path_relays_needed",
            "path_waypoint", "safe_step", "best_sample"]
+
+#: a robot's transmit power [dBm]: the radio's robot-to-robot links send at the CC2420's full power
+ROBOT_TX_POWER_DBM = 0.0
 
 #: a planned-SNR function: rows of end points (M, 2), (M, 2) [m] -> planned SNR (M,) [dB]
 HopSnr = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
@@ -85,6 +90,23 @@ def planned_hop_snr_db(hop_m: float, *, tx_power_dbm: float, pl0_db: float, expo
     d = max(hop_m, 0.1)
     return (tx_power_dbm - pl0_db - 10.0 * exponent * math.log10(d) - noise_floor_dbm
             - margin_sigmas * shadowing_std_db / math.sqrt(2.0))
+
+
+def hop_snr_db(pa: ArrayLike, pb: ArrayLike, *, pl0_db: float, exponent: float, noise_floor_dbm: float,
+               margin_db: float = 0.0, walls: tuple = (), wall_loss_db: float = 0.0,
+               tx_power_dbm: float = ROBOT_TX_POWER_DBM) -> NDArray[np.float64]:
+    """The planned SNR [dB] of hops a[i]–b[i] [m]: log-distance path loss (§2.4.1) less
+    ``wall_loss_db`` per wall of ``walls`` crossed (multi-wall model) and ``margin_db``.
+
+    >>> hop_snr_db([[0.0, 0.0]], [[10.0, 0.0]], pl0_db=40.0, exponent=4.0, noise_floor_dbm=-95.0).tolist()
+    [15.0]
+    """
+    a, b = np.asarray(pa, dtype=float).reshape(-1, 2), np.asarray(pb, dtype=float).reshape(-1, 2)
+    d = np.maximum(np.hypot(*(a - b).T), 0.1)
+    snr = tx_power_dbm - pl0_db - 10.0 * exponent * np.log10(d) - noise_floor_dbm - margin_db
+    if wall_loss_db > 0.0:
+        snr = snr - wall_loss_db * walls_crossed(a, b, walls)
+    return snr
 
 
 def relays_needed(gap_m: float, required_snr_db: float, *, max_relays: int = 10, **budget: float) -> int | None:

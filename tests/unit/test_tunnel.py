@@ -120,7 +120,8 @@ def _bend():
 
     sc = resolve_scenario("tunnel-bend")
     relay = next(g for g in sc.groups if g.behavior == "relay").settings.behavior
-    return sc, tunnel_layout(sc), relay, planned_snr(sc, relay.plan_clearance_m)
+    return sc, tunnel_layout(sc), relay, planned_snr(sc, clearance_m=relay.plan_clearance_m,
+                                                    margin_db=relay.plan_margin_db)
 
 
 def test_round_the_bend_one_relay_stands_in_sight_of_both_legs_and_wider_gaps_need_more():

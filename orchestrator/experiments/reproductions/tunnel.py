@@ -76,7 +76,8 @@ def planned_relays(scenario: Scenario, failed: tuple[int, ...]) -> tuple[int | N
     a, b = layout.group_a[ends[0]], layout.group_b[ends[1]]
     line = shapely.LineString(path)
     length = abs(line.project(shapely.Point(b)) - line.project(shapely.Point(a)))
-    need = path_relays_needed(path, a, b, REQUIRED_SNR_DB, snr_db=planned_snr(scenario, s.plan_clearance_m),
+    need = path_relays_needed(path, a, b, REQUIRED_SNR_DB, snr_db=planned_snr(scenario, clearance_m=s.plan_clearance_m,
+                                                                                margin_db=s.plan_margin_db),
                               step_m=s.plan_step_m)
     return need, round(float(length), 2)
 
@@ -113,7 +114,7 @@ def _recovery_bound_s(scenario: Scenario, failed: tuple[int, ...], relays: int) 
     s = g.settings.behavior
     ends = gap_ends(layout.group_a, layout.group_b, set(failed))
     a, b = layout.group_a[ends[0]], layout.group_b[ends[1]]
-    snr = planned_snr(scenario, s.plan_clearance_m)
+    snr = planned_snr(scenario, clearance_m=s.plan_clearance_m, margin_db=s.plan_margin_db)
     before = path_slots(s.path, a, b, relays, snr_db=snr, step_m=s.plan_step_m)
     after = path_slots(s.path, a, b, relays - 1, snr_db=snr, step_m=s.plan_step_m)
     survivors = [r for r in range(relays) if r != relays // 2]
