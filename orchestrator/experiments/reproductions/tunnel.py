@@ -2,16 +2,18 @@
 
 The course is ``tunnel-bend``: an L-shaped bore whose rock between the legs costs
 ``wall_loss_db`` a wall, eleven sensor nodes along it, one in the corner. Three gaps are
-opened by failing nodes at tick 1 (the corner node; the corner and one node each side;
-the corner and two each side), and for each the row runs one, then two, then three relay
-robots, stopping at the first count that reconnects (the windowed delivery ratio of
-``summary.json``'s ``tunnel`` reaches 0.5): the least robots that reconnect that gap. One
-robot is the thesis's single-robot positioning (its slot, the §3.2 sampling there, no
-chain). The least count is set beside the planning figure
+opened by failing nodes at tick 1 (the corner node; the corner and two nodes each side;
+the corner and three each side), and for each the row runs one relay robot, then two, up
+to four, stopping at the first count that reconnects: the windowed delivery ratio of
+``summary.json``'s ``tunnel`` reaches 0.5 and the delivery ratio from then on is at least
+``DELIVERY_BAR`` (the windowed ratio alone reaches 0.5 when the backlog made before the
+chain existed arrives, even over a chain that then loses half its bytes). That count is
+the least robots that reconnect the gap. One robot is the thesis's single-robot
+positioning (its slot, the §3.2 sampling there, no chain). The least count is set beside the planning figure
 (:func:`~commflock.agents.tunnel.placement.path_relays_needed`: the fewest relays whose
 planned hops, path loss, walls and a shadowing margin, all reach 15 dB). A fault run
 kills the middle of three relays in the middle gap once the chain delivers. The picture
-is the widest gap's reconnecting run at its end: links coloured by PRR, the routes in use.
+is the widest gap's last run (its least reconnecting count) at its end: links coloured by PRR, the routes in use.
 """
 
 from __future__ import annotations
@@ -33,14 +35,18 @@ __all__ = ["BEND_COURSE", "GAPS", "bend_variant", "planned_relays"]
 #: the built-in scenario the row runs
 BEND_COURSE = "tunnel-bend"
 #: the gaps: name -> the nodes failed at tick 1 (5 is the corner node)
-GAPS: dict[str, tuple[int, ...]] = {"corner": (5,), "corner ±1": (4, 5, 6), "corner ±2": (3, 4, 5, 6, 7)}
+GAPS: dict[str, tuple[int, ...]] = {"corner": (5,), "corner ±2": (3, 4, 5, 6, 7), "corner ±3": (2, 3, 4, 5, 6, 7, 8)}
 #: the SNR every planned hop must reach for the planning figure [dB] (a 50-byte frame's PRR is 0.999 there)
 REQUIRED_SNR_DB = 15.0
-MAX_RELAYS = 3
-#: the fault run: its gap, and the tick the middle relay is killed (after the chain delivers)
-FAULT_GAP = "corner ±1"
-FAULT_TICK = 250
-FAULT_DURATION_S = 80.0
+MAX_RELAYS = 4
+#: the delivery ratio after reconnecting a count must reach to reconnect the gap: a route of
+#: seven hops at the PRR 0.97 the sampled slots aim for delivers 0.81
+DELIVERY_BAR = 0.8
+#: the fault run: its gap, its relays, and the tick the middle one is killed (after the chain delivers)
+FAULT_GAP = "corner ±2"
+FAULT_RELAYS = 3
+FAULT_TICK = 300
+FAULT_DURATION_S = 90.0
 
 
 def _relay_group(scenario: Scenario) -> int:
@@ -99,6 +105,10 @@ def _figures(summary: dict[str, Any]) -> dict[str, Any]:
             "dropped_bytes": t["dropped_bytes"], "contacts": int(c["agent_agent"]) + int(c["agent_obstacle"]),
             "recovery_s": t["recovery_s"], "relay_killed_s": t["relay_killed_s"],
             "windowed_ratio_min_after": t["windowed_ratio_min_after"]}
+
+
+def _reconnects(run: dict[str, Any]) -> bool:
+    return run["reconnected_s"] is not None and run["delivery_ratio_after"] >= DELIVERY_BAR
 
 
 def _recovery_bound_s(scenario: Scenario, failed: tuple[int, ...], relays: int) -> float:
@@ -205,29 +215,30 @@ def fig1_6_tunnel(out_dir: Path) -> ReproductionResult:
         for m in range(1, MAX_RELAYS + 1):
             folder = out_dir / "tunnel-runs" / f"{'-'.join(map(str, failed))}-m{m}"
             runs[name][m] = _figures(_run(bend_variant(base, failed, m), folder))
-            if runs[name][m]["reconnected_s"] is not None:
+            if _reconnects(runs[name][m]):
                 least[name] = m
                 break
     failed = GAPS[FAULT_GAP]
-    fault = _figures(_run(bend_variant(base, failed, MAX_RELAYS, kill_middle_at=FAULT_TICK),
-                          out_dir / "tunnel-runs" / f"{'-'.join(map(str, failed))}-m{MAX_RELAYS}-kill"))
-    recovery_bar = _recovery_bound_s(base, failed, MAX_RELAYS)
+    fault = _figures(_run(bend_variant(base, failed, FAULT_RELAYS, kill_middle_at=FAULT_TICK),
+                          out_dir / "tunnel-runs" / f"{'-'.join(map(str, failed))}-m{FAULT_RELAYS}-kill"))
+    recovery_bar = _recovery_bound_s(base, failed, FAULT_RELAYS)
     widest = list(GAPS)[-1]
-    if least[widest] is not None:
-        _picture(out_dir / "tunnel-runs" / f"{'-'.join(map(str, GAPS[widest]))}-m{least[widest]}", out_dir,
-                 "fig1.6-tunnel", f"{BEND_COURSE}, gap '{widest}' ({lengths[widest]} m along the bore): "
-                                  f"{least[widest]} relays, at the run's end")
-    reconnecting = [r for g in runs.values() for r in g.values() if r["reconnected_s"] is not None]
+    shown = max(runs[widest])  # the least count that reconnects, or the most tried
+    _picture(out_dir / "tunnel-runs" / f"{'-'.join(map(str, GAPS[widest]))}-m{shown}", out_dir,
+             "fig1.6-tunnel", f"{BEND_COURSE}, gap '{widest}' ({lengths[widest]} m along the bore): "
+                              f"{shown} relays, at the run's end")
     ordered = [least[g] if least[g] is not None else MAX_RELAYS + 1 for g in GAPS]
+    single = runs[widest][1]
     parts = [bound(f"least robots that reconnect, gap '{g}' ({lengths[g]} m), at most the planned {planned[g]}",
                    least[g], at_most=planned[g] if planned[g] is not None else MAX_RELAYS) for g in GAPS]
     parts += [
         qualitative("robots needed rise with the gap", "least robots, widest gap less narrowest",
                     ordered[-1] - ordered[0], at_least=1,
-                    why="round the bend a gap one node wider on each side lengthens two hops by 6 m"),
-        qualitative("delivery once reconnected", "least delivery ratio after reconnecting, reconnecting runs",
-                    min((r["delivery_ratio_after"] for r in reconnecting), default=None), at_least=0.8,
-                    why="a route of seven hops at the PRR 0.97 the sampled slots aim for delivers 0.81"),
+                    why="round the bend a gap wider by a node on each side lengthens two hops by 6 m"),
+        qualitative("the single robot (the thesis's positioning) does not reconnect the widest gap",
+                    "its delivery ratio after reconnecting (0: never reconnected)",
+                    single["delivery_ratio_after"] if single["reconnected_s"] is not None else 0.0,
+                    at_most=DELIVERY_BAR, why="the bar a count must pass to reconnect"),
         bound("no collisions (contacts, every run)", sum(r["contacts"] for g in runs.values() for r in g.values())
               + fault["contacts"], at_most=0),
         qualitative("the rest re-plan after a relay dies", "recovery after the kill [s]", fault["recovery_s"],
@@ -238,13 +249,15 @@ def fig1_6_tunnel(out_dir: Path) -> ReproductionResult:
     rows = "; ".join(
         f"gap '{g}' ({lengths[g]} m, planned {planned[g]}): "
         + ", ".join(f"{m} relay{'s' if m > 1 else ''} "
-                    + (f"reconnect at {r['reconnected_s']} s, delivery {r['delivery_ratio_after']:.3f}, "
-                       f"{r['throughput_Bps']:.0f} B/s" if r["reconnected_s"] is not None else "do not reconnect")
+                    + (f"windowed ratio 0.5 at {r['reconnected_s']} s, delivery after {r['delivery_ratio_after']:.3f}, "
+                       f"{r['throughput_Bps']:.0f} B/s" if r["reconnected_s"] is not None else "never 0.5")
                     for m, r in runs[g].items())
         for g in GAPS)
-    note = (f"{BEND_COURSE}: {rows}. The single robot (the thesis's positioning, §3.2 sampling at its slot) "
-            f"reconnects {sum(1 for g in GAPS if 1 in runs[g] and runs[g][1]['reconnected_s'] is not None)} "
-            f"of {len(GAPS)} gaps. Fault (gap '{FAULT_GAP}', {MAX_RELAYS} relays, the middle one killed at "
+    note = (f"{BEND_COURSE}: {rows}. A count reconnects when its delivery after the windowed ratio reached 0.5 "
+            f"is at least {DELIVERY_BAR}: least robots " + ", ".join(f"'{g}' {least[g]}" for g in GAPS)
+            + f". The single robot (the thesis's positioning, §3.2 sampling at its slot) reconnects "
+            f"{sum(1 for g in GAPS if _reconnects(runs[g][1]))} of {len(GAPS)} gaps. Fault (gap '{FAULT_GAP}', "
+            f"{FAULT_RELAYS} relays, the middle one killed at "
             f"{fault['relay_killed_s']} s): windowed ratio down to {fault['windowed_ratio_min_after']}, recovered "
             f"in {fault['recovery_s']} s (bar {recovery_bar} s)")
     figures = {"gaps": {g: {"failed": list(GAPS[g]), "length_m": lengths[g], "planned": planned[g],
