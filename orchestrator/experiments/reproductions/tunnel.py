@@ -3,8 +3,9 @@
 The course is ``tunnel-bend``: an L-shaped bore whose rock between the legs costs
 ``wall_loss_db`` a wall, eleven sensor nodes along it, one in the corner. Three gaps are
 opened by failing nodes at tick 1 (the corner node; the corner and two nodes each side;
-the corner and three each side), and for each the row runs one relay robot, then two, up
-to four, stopping at the first count that reconnects: the windowed delivery ratio of
+the corner and three each side), and for each the row runs one relay robot, then from the
+narrower gap's least count (a wider gap needs no fewer) up to the planning figure, stopping
+at the first count that reconnects: the windowed delivery ratio of
 ``summary.json``'s ``tunnel`` reaches 0.5 and the delivery ratio from then on is at least
 ``DELIVERY_BAR`` (the windowed ratio alone reaches 0.5 when the backlog made before the
 chain existed arrives, even over a chain that then loses half its bytes). That count is
@@ -12,7 +13,8 @@ the least robots that reconnect the gap. One robot is the thesis's single-robot
 positioning (its slot, the §3.2 sampling there, no chain). The least count is set beside the planning figure
 (:func:`~commflock.agents.tunnel.placement.path_relays_needed`: the fewest relays whose
 planned hops, path loss, walls and a shadowing margin, all reach 15 dB). A fault run
-kills the middle of three relays in the middle gap once the chain delivers. The picture
+kills the middle one of four relays in the middle gap once the chain delivers (three
+reconnect that gap). The picture
 is the widest gap's last run (its least reconnecting count) at its end: links coloured by PRR, the routes in use.
 """
 
@@ -38,13 +40,14 @@ BEND_COURSE = "tunnel-bend"
 GAPS: dict[str, tuple[int, ...]] = {"corner": (5,), "corner ±2": (3, 4, 5, 6, 7), "corner ±3": (2, 3, 4, 5, 6, 7, 8)}
 #: the SNR every planned hop must reach for the planning figure [dB] (a 50-byte frame's PRR is 0.999 there)
 REQUIRED_SNR_DB = 15.0
+#: the most relays tried where the planning gives no figure
 MAX_RELAYS = 4
 #: the delivery ratio after reconnecting a count must reach to reconnect the gap: a route of
 #: seven hops at the PRR 0.97 the sampled slots aim for delivers 0.81
 DELIVERY_BAR = 0.8
 #: the fault run: its gap, its relays, and the tick the middle one is killed (after the chain delivers)
 FAULT_GAP = "corner ±2"
-FAULT_RELAYS = 3
+FAULT_RELAYS = 4
 FAULT_TICK = 300
 FAULT_DURATION_S = 90.0
 
@@ -208,15 +211,17 @@ def fig1_6_tunnel(out_dir: Path) -> ReproductionResult:
     least: dict[str, int | None] = {}
     planned: dict[str, int | None] = {}
     lengths: dict[str, float] = {}
+    floor = 1
     for name, failed in GAPS.items():
         planned[name], lengths[name] = planned_relays(base, failed)
         least[name] = None
         runs[name] = {}
-        for m in range(1, MAX_RELAYS + 1):
+        # one robot (the baseline) always; then from the narrower gap's least count up to the planned one
+        for m in [1] + list(range(max(2, floor), (planned[name] or MAX_RELAYS) + 1)):
             folder = out_dir / "tunnel-runs" / f"{'-'.join(map(str, failed))}-m{m}"
             runs[name][m] = _figures(_run(bend_variant(base, failed, m), folder))
             if _reconnects(runs[name][m]):
-                least[name] = m
+                least[name] = floor = m
                 break
     failed = GAPS[FAULT_GAP]
     fault = _figures(_run(bend_variant(base, failed, FAULT_RELAYS, kill_middle_at=FAULT_TICK),
@@ -227,7 +232,7 @@ def fig1_6_tunnel(out_dir: Path) -> ReproductionResult:
     _picture(out_dir / "tunnel-runs" / f"{'-'.join(map(str, GAPS[widest]))}-m{shown}", out_dir,
              "fig1.6-tunnel", f"{BEND_COURSE}, gap '{widest}' ({lengths[widest]} m along the bore): "
                               f"{shown} relays, at the run's end")
-    ordered = [least[g] if least[g] is not None else MAX_RELAYS + 1 for g in GAPS]
+    ordered = [least[g] if least[g] is not None else (planned[g] or MAX_RELAYS) + 1 for g in GAPS]
     single = runs[widest][1]
     parts = [bound(f"least robots that reconnect, gap '{g}' ({lengths[g]} m), at most the planned {planned[g]}",
                    least[g], at_most=planned[g] if planned[g] is not None else MAX_RELAYS) for g in GAPS]
