@@ -168,23 +168,25 @@ def _picture(folder: Path, out_dir: Path, repro_id: str, title: str) -> None:
     fig, ax = plt.subplots(figsize=(8, 8))
     draw_map(ax, sc)
     segs = LineCollection(np.stack([a[keep], b[keep]], axis=1), cmap="viridis", norm=plt.Normalize(0.0, 1.0),
-                          linewidths=1.2, alpha=0.8)
+                          linewidths=3.0, alpha=0.85, zorder=1)
     segs.set_array(prr[keep])
     ax.add_collection(segs)
     fig.colorbar(segs, ax=ax, shrink=0.7, label="link PRR (50-byte frame) at the run's end")
     from commflock.agents.tunnel.behavior import tunnel_layout
 
-    for dest, colour in zip(tunnel_layout(sc).destinations, ("crimson", "darkorange")):
+    # the two directions bowed apart, so that a hop used both ways shows both arrows
+    for dest, colour, bow in zip(tunnel_layout(sc).destinations, ("crimson", "darkorange"), (0.25, -0.25)):
         key = f"next_hop_to_{dest}"
         for node in live:
             nh = hops.get(node, {}).get(key, -1)
             if nh >= 0 and nh != node and alive[nh]:
                 ax.annotate("", xy=final[nh], xytext=final[node],
-                            arrowprops=dict(arrowstyle="->", color=colour, lw=2.0, alpha=0.9))
+                            arrowprops=dict(arrowstyle="->", color=colour, lw=1.3, alpha=0.9,
+                                            connectionstyle=f"arc3,rad={bow}"), zorder=3)
         ax.plot([], [], color=colour, lw=2, label=f"next hops in use towards sink {dest}")
     for k in range(len(final)):
         if kinds[k] == "relay":
-            ax.plot(*tr.positions[:, k].T, color="tab:blue", lw=0.8, alpha=0.6)
+            ax.plot(*tr.positions[:, k].T, color="tab:blue", lw=0.8, alpha=0.6, ls=":")
             ax.plot(*final[k], "s", color="tab:blue" if alive[k] else "grey", ms=7)
         else:
             ax.plot(*final[k], "o", color="k" if alive[k] else "grey", ms=5)
@@ -192,7 +194,7 @@ def _picture(folder: Path, out_dir: Path, repro_id: str, title: str) -> None:
                 ax.plot(*final[k], "x", color="red", ms=10, mew=2)
     ax.plot([], [], "o", color="k", label="sensor node")
     ax.plot([], [], "x", color="red", mew=2, label="failed node")
-    ax.plot([], [], "s", color="tab:blue", label="relay robot (line: its path)")
+    ax.plot([], [], "s", color="tab:blue", label="relay robot (dotted: its path)")
     ax.legend(loc="upper left", fontsize=8)
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
