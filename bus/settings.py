@@ -280,7 +280,10 @@ class RoutingFields:
     beacon_period_ticks: int = param(1, lo=1, doc="a beacon round every this many ticks")
     window_ticks: int = param(20, lo=1, doc="window of the PRR estimate and lifetime of an advert, ticks")
     min_prr: float = param(0.2, lo=0.0, hi=1.0, lo_open=True, doc="links with an estimated PRR below this are not used")
-    max_etx: float = param(30.0, lo=1.0, doc="a route metric above this is no route")
+    max_metric: float = param(30.0, lo=0.0, lo_open=True, doc="a route metric (sum of -ln PRR + hop_cost) above "
+                                                              "this is no route")
+    hop_cost: float = param(0.1, lo=0.0, lo_open=True, doc="what a hop adds to the route metric besides -ln PRR: "
+                                                           "an extra hop must lift delivery by about this share")
     queue_bytes: int = param(2000, unit="B", lo=0, doc="the most a node's queue holds")
 
 
@@ -308,7 +311,16 @@ class RelaySettings(RoutingFields):
     replan_m: float = param(0.5, unit="m", lo=0.0, doc="a slot moved farther than this is driven to and sampled again")
     margin_m: float = param(0.1, unit="m", lo=0.0, doc="clearance kept beyond the body radius (safe step)")
     lane_offset_m: float = param(0.0, unit="m", doc="slots lie this far left of the line from group A's end "
-                                                   "to group B's (clear of the nodes)")
+                                                   "to group B's (clear of the nodes); not used with a path")
+    path: Points | None = param(None, unit="m", default_doc="none: the straight line between the gap's ends",
+                                doc="the bore's centre line [[x, y], ...] from group A's side to B's: slots are "
+                                    "planned on it with the map's walls and the relays drive along it")
+    plan_step_m: float = param(0.5, unit="m", lo=0.0, lo_open=True, doc="spacing of the candidate slots on the path")
+    plan_clearance_m: float = param(0.5, unit="m", lo=0.0, doc="the path's planning counts a wall crossed by a hop "
+                                                              "that passes this close to it (the first Fresnel zone "
+                                                              "of a 10 m hop at 2.4 GHz is 0.56 m)")
+    plan_margin_db: float = param(1.4, unit="dB", lo=0.0, doc="taken off every planned hop's SNR (the corridor "
+                                                             "preset's shadowing on a path, 2 dB / sqrt(2))")
 
 
 @dataclass(frozen=True)

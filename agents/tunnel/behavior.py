@@ -2,13 +2,14 @@
 
 A scenario has two groups of ``sensor`` nodes (A, the first, and B) that never move: each
 generates ``data_rate_Bps`` for its ``sink`` and forwards the data of others hop by hop
-(:mod:`commflock.agents.tunnel.forwarding`) along the least-ETX routes it learns from
+(:mod:`commflock.agents.tunnel.forwarding`) along the most-delivering routes it learns from
 beacons (:mod:`commflock.agents.tunnel.routing`). ``relay`` robots run the same node and
 place themselves in the gap between the two groups' last live nodes
 (:mod:`commflock.agents.tunnel.placement`):
 
 1. **transit** to its slot (rank r among the live relays, ordered by how far along A → B
-   they start);
+   they start; with a ``path``, slots planned on the bore's centre line with its walls,
+   driven to along it);
 2. **sampling**: N points on a circle about the slot (Prop. 3.2.2 radius for spacing Δ),
    ``dwell_ticks`` at each, reading the RSSI of the beacons of its two route neighbours
    (the node or relay on each side); a point's reading is the weaker side's;
@@ -22,22 +23,25 @@ frames lost with their link's PRR.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
+import shapely
 
 from commflock.agents.behavior import Action, AgentContext, Observation
 from commflock.agents.station.sampling import circle_points, circle_radius
 from commflock.agents.tunnel.forwarding import NodeCounts, NodeQueues, forward_step
-from commflock.agents.tunnel.placement import best_sample, gap_ends, safe_step, slots
+from commflock.agents.tunnel.placement import (HopSnr, best_sample, gap_ends, hop_snr_db, path_slots, path_waypoint, safe_step,
+                                                slots)
 from commflock.agents.tunnel.routing import RoutingParams, RoutingState, beacon, beacon_due, update_routes
 from commflock.bus.errors import ScenarioError
 from commflock.bus.scenario import Scenario
 from commflock.bus.starts import start_positions
 
-__all__ = ["Sensor", "Relay", "NodeMemory", "RelayMemory", "TunnelLayout", "tunnel_layout"]
+__all__ = ["Sensor", "Relay", "NodeMemory", "RelayMemory", "TunnelLayout", "tunnel_layout", "planned_snr"]
 
 #: a sample point where a route neighbour was not heard reads this [dBm]
 _UNHEARD_DBM = -200.0
@@ -76,6 +80,18 @@ def tunnel_layout(scenario: Scenario) -> TunnelLayout:
     return TunnelLayout(a, b, tuple(relays), tuple(sinks))
 
 
+def planned_snr(scenario: Scenario, *, clearance_m: float = 0.0, margin_db: float = 0.0) -> HopSnr:
+    """The SNR [dB] a relay plans a hop with (:func:`~commflock.agents.tunnel.placement.hop_snr_db`):
+    the scenario's path loss, ``wall_loss_db`` per wall of the map grown by ``clearance_m`` [m],
+    less ``margin_db``."""
+    spec = scenario.radio
+    walls = tuple(tuple(map(tuple, shapely.get_coordinates(shapely.buffer(shapely.Polygon(o.polygon), clearance_m))))
+                  if clearance_m > 0.0 else o.polygon for o in scenario.world.obstacles)
+    return functools.partial(hop_snr_db, pl0_db=spec.pl0_db, exponent=spec.path_loss_exponent,
+                             noise_floor_dbm=spec.noise_floor_dbm, margin_db=margin_db, walls=walls,
+                             wall_loss_db=spec.settings.wall_loss_db)
+
+
 def _check(ctx: AgentContext) -> None:
     """Refuse a scenario the tunnel nodes cannot run in (ScenarioError naming the field)."""
     index, source, scenario = ctx.group_index, ctx.scenario.source, ctx.scenario
@@ -109,7 +125,8 @@ class _Node:
         self.me, self.dt = ctx.agent_id, ctx.dt
         self.layout = tunnel_layout(ctx.scenario)
         self.params = RoutingParams(destinations=self.layout.destinations, beacon_period_ticks=s.beacon_period_ticks,
-                                    window_ticks=s.window_ticks, min_prr=s.min_prr, max_etx=s.max_etx)
+                                    window_ticks=s.window_ticks, min_prr=s.min_prr, max_metric=s.max_metric,
+                                    hop_cost=s.hop_cost)
         radio = ctx.scenario.radio.settings
         self.frame_bytes = radio.frame_bytes
         self.air_frames = max(1, math.floor(ctx.dt / (8.0 * radio.frame_bytes / radio.nominal_bps)))
@@ -118,10 +135,16 @@ class _Node:
         rate = float(getattr(s, "data_rate_Bps", 0.0))
         self.sink, self.per_tick = (int(sink), rate * ctx.dt) if sink is not None and sink != self.me else (None, 0.0)
 
-    def tick(self, mem: NodeMemory, obs: Observation) -> tuple[NodeMemory, dict[str, Any]]:
-        """The routing and data plane of tick k: the next memory and the status fields to send."""
+    def tick(self, mem: NodeMemory, obs: Observation, *, silent: bool = False) -> tuple[NodeMemory, dict[str, Any]]:
+        """The routing and data plane of tick k: the next memory and the status fields to send.
+
+        ``silent``: the node keeps no route (it hears beacons, advertises none, holds its data)
+        and forgets its feasibility distances, so that it starts afresh once it speaks again."""
         k = obs.k
         routing = update_routes(mem.routing, k, self.me, obs.beacons, self.params)
+        if silent:
+            routing = replace(routing, routes={d: routing.routes[d] for d in routing.routes if d == self.me},
+                              fd={}, lost_since={})
         made = None
         if self.sink is not None:
             made = (self.sink, math.floor(self.per_tick * (k + 1)) - math.floor(self.per_tick * k))
@@ -131,7 +154,8 @@ class _Node:
                                            generated=made, routes=routing.routes, air_frames=max(0, frames),
                                            frame_bytes=self.frame_bytes, capacity=self.capacity)
         extra: dict[str, Any] = {"generated_bytes": counts.generated, "delivered_bytes": counts.delivered,
-                                 "forwarded_bytes": counts.forwarded, "dropped_queue_bytes": counts.dropped_queue,
+                                 "forwarded_bytes": counts.forwarded, "received_bytes": counts.received,
+                                 "dropped_queue_bytes": counts.dropped_queue,
                                  "first_delivery_k": counts.first_delivery_k, "neighbours": len(routing.heard)}
         for d in self.params.destinations:
             metric, hop = routing.routes.get(d, (-1.0, -1))
@@ -172,7 +196,8 @@ class Sensor:
 class RelayMemory:
     """A relay's node memory and placement: mode (transit, sampling, hold), the failed ids it
     sensed, its slot [m], the sample points [m], the point it is at, ticks there, the best
-    RSSI per route neighbour heard there [dBm], the readings so far [dBm] and its target [m]."""
+    RSSI per route neighbour heard there [dBm], the readings so far [dBm], its target [m] and
+    the tick it last left its slot (it routes once holding and a routing window after that)."""
 
     node: NodeMemory = field(default_factory=NodeMemory)
     mode: str = "transit"
@@ -184,6 +209,7 @@ class RelayMemory:
     heard: tuple[float, float] = (_UNHEARD_DBM, _UNHEARD_DBM)
     readings: tuple[float, ...] = ()
     target: tuple[float, float] | None = None
+    quiet_from: int = 0
 
 
 class Relay:
@@ -197,6 +223,9 @@ class Relay:
         self.node = _Node(ctx)
         self.layout = self.node.layout
         self.radius = circle_radius(self.s.n_samples, self.s.spacing_m) if self.s.n_samples > 1 else 0.0
+        self.snr_db = (planned_snr(ctx.scenario, clearance_m=self.s.plan_clearance_m, margin_db=self.s.plan_margin_db)
+                       if self.s.path else None)
+        self._plans: dict[tuple[int, int, int], np.ndarray] = {}
 
     @staticmethod
     def prepare(ctx: AgentContext) -> None:
@@ -214,9 +243,15 @@ class Relay:
             return None, -1, -1
         a, b = np.array(self.layout.group_a[ends[0]]), np.array(self.layout.group_b[ends[1]])
         rank, m = live.index(self.ctx.agent_id), len(live)
-        axis = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
-        lane = np.array([-axis[1], axis[0]]) * self.s.lane_offset_m
-        slot = slots(a + lane, b + lane, m)[rank]
+        if self.s.path:
+            key = (ends[0], ends[1], m)
+            if key not in self._plans:  # the plan depends only on the ends and the count: every relay finds the same
+                self._plans[key] = path_slots(self.s.path, a, b, m, snr_db=self.snr_db, step_m=self.s.plan_step_m)
+            slot = self._plans[key][rank]
+        else:
+            axis = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
+            lane = np.array([-axis[1], axis[0]]) * self.s.lane_offset_m
+            slot = slots(a + lane, b + lane, m)[rank]
         left = ends[0] if rank == 0 else live[rank - 1]
         right = ends[1] if rank == m - 1 else live[rank + 1]
         return (float(slot[0]), float(slot[1])), left, right
@@ -224,16 +259,22 @@ class Relay:
     def step(self, state: RelayMemory, obs: Observation) -> tuple[RelayMemory, Action]:
         s, dt = self.s, self.ctx.dt
         failed = state.failed | {int(i) for i, silent in zip(obs.neighbor_ids, obs.neighbor_silent) if silent}
-        node, told = self.node.tick(state.node, obs)
+        # a moving relay does not route: its adverts from elsewhere would outlive the links they
+        # describe, and its feasibility distances from a lucky spot would refuse the routes of its slot
+        silent = state.mode != "hold" or obs.k - state.quiet_from < self.node.params.window_ticks
+        node, told = self.node.tick(state.node, obs, silent=silent)
         mem = replace(state, node=node, failed=failed)
         slot, left, right = self._plan(failed)
         pos = obs.pose[:2]
         if slot is None:
             mem = replace(mem, mode="hold", target=(float(pos[0]), float(pos[1])))
         elif mem.slot is None or math.dist(slot, mem.slot) > s.replan_m:
-            mem = replace(mem, mode="transit", slot=slot, target=slot, points=(), readings=())
+            mem = replace(mem, mode="transit", slot=slot, target=slot, points=(), readings=(), quiet_from=obs.k)
         mem = self._advance(mem, obs, pos, left, right)
-        step = np.subtract(mem.target, pos)
+        aim = mem.target
+        if self.s.path and mem.mode == "transit":  # along the bore, not through its walls
+            aim = path_waypoint(self.s.path, pos, mem.target, tolerance_m=s.tolerance_m)
+        step = np.subtract(aim, pos)
         reach = self.ctx.group.v_max * dt
         dist = float(np.hypot(*step))
         if dist > reach:
