@@ -1,4 +1,4 @@
-"""Missions under faults: a third of the flock SIGKILLed at random ticks (issue: fault injection)."""
+"""Missions under faults: a third of the flock SIGKILLed at random ticks."""
 
 import json
 import os

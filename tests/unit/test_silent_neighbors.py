@@ -1,4 +1,4 @@
-"""Silent neighbours (dead robots) become obstacles for the flocking agents (issue: faults)."""
+"""Silent neighbours (dead robots) become obstacles for the flocking agents."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Robot-to-robot messages by radio (issue 26, the project's extension): fig4.7 and fig4.14 as rows.
+"""Robot-to-robot messages by radio (the project's extension): fig4.7 and fig4.14 as rows.
 
 Each row runs its built-in scenario three times, lock-step
 (:mod:`commflock.orchestrator.experiments.r2r_rows`): robot-to-robot messages ``ideal`` (the
@@ -163,7 +163,7 @@ def _runs_note(m: dict[str, Any], behaviour: str) -> str:
 
 @register("r2r-fig4.7", title="fig4.7 with yielding, yield notices by radio (lab, corridor) against ideal", ran_as="processes",
           extension=True,
-          thesis="(The project's: issue 26 with §4.3.3 and Thm. 4.4.1.) Yield notices sent through the radio, each frame "
+          thesis="(The project's: robot-to-robot radio with §4.3.3 and Thm. 4.4.1.) Yield notices sent through the radio, each frame "
                  "delivered with the PRR of its link (§2.4.1): frames are lost, the flock stays collision-free and "
                  "reaches the goal in about as many iterations as with ideal delivery.")
 def r2r_fig4_7(out_dir: Path) -> ReproductionResult:
@@ -180,7 +180,7 @@ def r2r_fig4_7(out_dir: Path) -> ReproductionResult:
 
 @register("r2r-fig4.14", title="fig4.14's steering heading flooded by radio (lab, corridor) against ideal", ran_as="processes",
           extension=True,
-          thesis="(The project's: issue 26 with §4.4.4 and Thm. 4.4.1.) The formation's heading told by its leader and "
+          thesis="(The project's: robot-to-robot radio with §4.4.4 and Thm. 4.4.1.) The formation's heading told by its leader and "
                  "flooded hop by hop through the radio, each frame delivered with the PRR of its link: frames are lost, "
                  "the formation stays collision-free and keeps its spacing about as with ideal delivery.")
 def r2r_fig4_14(out_dir: Path) -> ReproductionResult:
