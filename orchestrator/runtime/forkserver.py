@@ -26,6 +26,7 @@ second, before it sees the end-of-file.)
 
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 import pickle
@@ -270,6 +271,11 @@ def main(fd: int) -> None:
             importlib.import_module(name)
         except ImportError:  # a child that needs it reports the error in its own traceback
             pass
+    # The preload's objects to the collector's permanent generation: a child's collections
+    # then never walk them, nor write their headers, which would copy every page they lie on
+    # (in a thousand children: seconds of page faults and a private copy of each page).
+    gc.collect()
+    gc.freeze()
     try:
         _serve(sock, frames)
     except (BrokenPipeError, ConnectionResetError):
