@@ -37,7 +37,7 @@ from commflock.world import step as world_step
 from commflock.world.responsiveness import FreezeRule, Responsiveness
 from commflock.world.step import STALE_TICKS, TickMessages, WorldStepState
 
-__all__ = ["main", "WorldLoop", "STALE_TICKS"]
+__all__ = ["main", "WorldLoop", "STALE_TICKS", "declare_arrivals"]
 
 
 class WorldLoop:
@@ -285,6 +285,19 @@ class WorldLoop:
         self.publish_tick()
 
 
+def declare_arrivals(session: zenoh.Session, stack: contextlib.ExitStack, arriving: list[str]) -> None:
+    """Declare each key that messages arrive on, so that zenoh routes each from a cached route.
+
+    A message on a key the session has no resource for is matched afresh against every
+    resource the session holds, which in the world are its N sense publishers: O(N) a
+    status, O(N²) a tick (1000 statuses cost its receiving threads about 200 ms of CPU,
+    9 ms with the keys declared; bench/README.md, N = 1000). Undeclared as ``stack`` unwinds.
+    """
+    for key in arriving:
+        declared = session.declare_keyexpr(key)
+        stack.callback(session.undeclare, declared)
+
+
 def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float = 120.0,
          restore: dict | None = None, barriers: tuple[int, ...] = ()) -> None:
     """Run the world process until the scenario's last tick or a stop command."""
@@ -295,6 +308,8 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
         publishers = stack.enter_context(SequencedPublishers(session))
         loop = WorldLoop(run, scenario, publishers, restore=restore, barriers=frozenset(barriers))
         stack.enter_context(session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/status", loop.on_status))
+        declare_arrivals(session, stack, [keys.status(run, i) for i in range(loop.n)])
+        publishers.declare(*loop.sense_keys)  # before the token, so tick 0 does not pay for them
         stack.enter_context(session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive,
                                                                     history=True))
         stack.enter_context(session.declare_subscriber(keys.control_stop(run), loop.on_stop))
