@@ -32,6 +32,16 @@ def report_loaded(path: str) -> None:
     }))
 
 
+def report_frozen(path: str) -> None:
+    """In the child: how many objects lie in the collector's permanent generation, and
+    whether a full collection's walk reaches a module the fork server loaded."""
+    import gc
+
+    Path(path).write_text(json.dumps({"frozen": gc.get_freeze_count(),
+                                      "numpy_walked": any(o is sys.modules["numpy"].__dict__
+                                                          for o in gc.get_objects())}))
+
+
 def exit_with(code: int) -> None:
     raise SystemExit(code)
 
@@ -65,6 +75,20 @@ def test_a_child_started_by_name_finds_the_kernels_loaded(tmp_path):
     seen = json.loads((tmp_path / "seen.json").read_text())
     assert seen == {"kernels_loaded": True, "numba": True, "world": True, "lazy_class": "module"}
     assert child.process.exitcode == 0
+
+
+def test_a_childs_collections_leave_the_preloaded_objects_alone(tmp_path):
+    """The preload is frozen before the first fork: a child's collector never walks (and
+    so never writes to, copying its pages) what the fork server loaded."""
+    launcher = Launcher("probe-run")
+    child = launcher.add(Child("probe", 0, "test_launcher:report_frozen", (str(tmp_path / "gc.json"),)))
+    launcher.start(child)
+    try:
+        assert child.process.join(30.0)
+    finally:
+        launcher.stop_all(timeout_s=2.0)
+    seen = json.loads((tmp_path / "gc.json").read_text())
+    assert seen["frozen"] > 10_000 and not seen["numpy_walked"]
 
 
 def test_exit_codes_and_deaths_by_signal_reach_the_orchestrator(tmp_path):
