@@ -74,12 +74,34 @@ def run_processes(run: str) -> list[int]:
     return found
 
 
+def cpu_by_role(run: str) -> dict[str, float]:
+    """CPU time [s] used so far by the run's processes, summed by role, and by this one
+    (the orchestrator, with the router it hosts)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+
+    def used(pid: int | str) -> float:
+        fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / tick
+
+    for pid in run_processes(run):
+        try:
+            role = open(f"/proc/{pid}/cmdline", "rb").read().split()[1].decode()
+            out[role] = out.get(role, 0.0) + used(pid)
+        except (OSError, IndexError, UnicodeDecodeError):
+            continue
+    out["orchestrator"] = used(os.getpid())
+    return out
+
+
 class Watcher(threading.Thread):
     """Samples the agents present and the memory in use; stops the run past the limit."""
 
-    def __init__(self, run: Run, started_at: float, period_s: float, limit_gb: float) -> None:
+    def __init__(self, run: Run, started_at: float, period_s: float, limit_gb: float, skip: int) -> None:
         super().__init__(name="thousand-watcher", daemon=True)
         self.swarm, self.started_at, self.period_s, self.limit_gb = run, started_at, period_s, limit_gb
+        self.window = (skip, max(skip + 1, run.scenario.ticks - 5))  # ticks between the two CPU readings
+        self.cpu_at: dict[int, tuple[int, dict[str, float]]] = {}  # window end: (tick read, CPU by role)
         self.curve: list[tuple[float, int]] = []
         self.peak_used_gb = 0.0
         self.own_pss_mb: float | None = None  # orchestrator + fork server, half-way
@@ -94,7 +116,11 @@ class Watcher(threading.Thread):
             self.curve.append((now, self.swarm.supervisor.count_present("agent")))
             used = mem_used_gb()
             self.peak_used_gb = max(self.peak_used_gb, used)
-            if self.own_pss_mb is None and self.swarm.supervisor.k >= half > 0:
+            k = self.swarm.supervisor.k
+            for edge in self.window:
+                if edge not in self.cpu_at and k >= edge:
+                    self.cpu_at[edge] = (k, cpu_by_role(self.swarm.run))
+            if self.own_pss_mb is None and k >= half > 0:
                 self.own_pss_mb = pss_mb(os.getpid()) + pss_mb(shared_server().pid)
             if used > self.limit_gb and tripped_at is None:
                 print(f"memory guard: {used:.1f} GB in use > {self.limit_gb:g} GB: stopping the run", flush=True)
@@ -146,7 +172,7 @@ def main() -> None:
     out = args.out or Path(tempfile.mkdtemp(prefix=f"thousand-{args.agents}-"))
     scenario = open_field(args.agents, args.behavior, args.duration, seed=0)
     run = Run(scenario, RunOptions(out_dir=out, quiet=True, started_at=started_at))
-    watcher = Watcher(run, started_at, args.sample, args.memory_limit_gb)
+    watcher = Watcher(run, started_at, args.sample, args.memory_limit_gb, args.skip)
     watcher.start()
     try:
         result = run.execute()
@@ -192,9 +218,14 @@ def main() -> None:
     print(f"{mark(losses == 0 and log_whole)} losses {losses} (transport {msgs['lost_in_transport']}, recorder "
           f"{msgs['lost_in_recorder']}); log whole {log_whole}; {msgs['count']} messages")
     print(f"{mark(not left)} processes of the run left: {len(left)} {left[:10]}")
-    cpu = {**s.get("cpu_s", {}), **s.get("cpu_ticking_s", {})}
-    per_tick = {role: f"{1e3 * v / max(1, s['ticks']):.1f}" for role, v in sorted(cpu.items())}
-    print(f"CPU per tick [ms] (agents and world from tick 0, the others their whole run): {per_tick}")
+    if len(watcher.cpu_at) == 2:
+        (k0, cpu0), (k1, cpu1) = (watcher.cpu_at[e] for e in watcher.window)
+        per_tick = {role: 1e3 * (cpu1[role] - cpu0.get(role, 0.0)) / max(1, k1 - k0) for role in sorted(cpu1)}
+        total = sum(per_tick.values())
+        print(f"CPU per tick [ms] over ticks {k0}..{k1} (from /proc): "
+              + ", ".join(f"{role} {v:.1f}" for role, v in per_tick.items())
+              + f"; all {total:.0f} ({total / n:.2f} per agent): RTF {scenario.dt_s / (total / 2e3):.3f} "
+              f"if the run had both cores to itself")
 
 
 if __name__ == "__main__":
