@@ -276,13 +276,32 @@ def main(fd: int) -> None:
     # (in a thousand children: seconds of page faults and a private copy of each page).
     gc.collect()
     gc.freeze()
+    own_nice = _raise_priority()
     try:
-        _serve(sock, frames)
+        _serve(sock, frames, own_nice)
     except (BrokenPipeError, ConnectionResetError):
         pass  # the orchestrator died between a request and our answer; each child dies with us
 
 
-def _serve(sock: socket.socket, frames: "_Frames") -> None:
+#: The server's nice value while it serves, where the system permits it (root or
+#: CAP_SYS_NICE): one process forking in turn would otherwise get the same share of the
+#: CPU as each of the dozens of children starting up beside it (the orchestrator keeps
+#: those to :data:`commflock.orchestrator.runtime.run.LAUNCH_WINDOW`). Each child goes
+#: back to the nice value the server started with.
+SERVER_NICE = -10
+
+
+def _raise_priority() -> int:
+    """Take :data:`SERVER_NICE` if permitted; return the nice value the children get."""
+    own = os.getpriority(os.PRIO_PROCESS, 0)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, min(own, SERVER_NICE))
+    except OSError:  # not permitted: serve at the priority we have
+        pass
+    return own
+
+
+def _serve(sock: socket.socket, frames: "_Frames", child_nice: int) -> None:
     wake_r, wake_w = os.pipe()
     os.set_blocking(wake_r, False)
     os.set_blocking(wake_w, False)
@@ -305,7 +324,7 @@ def _serve(sock: socket.socket, frames: "_Frames") -> None:
                 for fd in (wake_r, wake_w):
                     os.close(fd)
                 sock.close()
-                _child(blob, me)
+                _child(blob, me, child_nice)
             sock.sendall(_REPLY.pack(_STARTED, request, pid, 0))
         pending = []
         for key, _ in selector.select():
@@ -335,8 +354,10 @@ def _reap(sock: socket.socket) -> None:
         sock.sendall(_REPLY.pack(_EXITED, pid, os.waitstatus_to_exitcode(status), time.monotonic_ns()))
 
 
-def _child(blob: bytes, server: int) -> NoReturn:
+def _child(blob: bytes, server: int, nice: int) -> NoReturn:
     """In a freshly forked child: become the process asked for, run it, exit with its status."""
+    if os.getpriority(os.PRIO_PROCESS, 0) != nice:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)  # raising one's nice value is always permitted
     signal.set_wakeup_fd(-1)
     signal.signal(signal.SIGCHLD, signal.SIG_DFL)
     code = 1

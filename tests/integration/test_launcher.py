@@ -42,6 +42,12 @@ def report_frozen(path: str) -> None:
                                                           for o in gc.get_objects())}))
 
 
+def report_nice(path: str) -> None:
+    """In the child: its nice value and its parent's (the fork server's)."""
+    Path(path).write_text(json.dumps({"child": os.getpriority(os.PRIO_PROCESS, 0),
+                                      "server": os.getpriority(os.PRIO_PROCESS, os.getppid())}))
+
+
 def exit_with(code: int) -> None:
     raise SystemExit(code)
 
@@ -89,6 +95,20 @@ def test_a_childs_collections_leave_the_preloaded_objects_alone(tmp_path):
         launcher.stop_all(timeout_s=2.0)
     seen = json.loads((tmp_path / "gc.json").read_text())
     assert seen["frozen"] > 10_000 and not seen["numpy_walked"]
+
+
+def test_children_run_at_the_orchestrators_priority_whatever_the_server_took(tmp_path):
+    """The fork server serves at a higher priority where permitted; its children never keep it."""
+    launcher = Launcher("probe-run")
+    child = launcher.add(Child("probe", 0, "test_launcher:report_nice", (str(tmp_path / "nice.json"),)))
+    launcher.start(child)
+    try:
+        assert child.process.join(30.0)
+    finally:
+        launcher.stop_all(timeout_s=2.0)
+    seen = json.loads((tmp_path / "nice.json").read_text())
+    ours = os.getpriority(os.PRIO_PROCESS, 0)
+    assert seen["child"] == ours and seen["server"] <= ours
 
 
 def test_exit_codes_and_deaths_by_signal_reach_the_orchestrator(tmp_path):
