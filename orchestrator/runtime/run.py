@@ -70,6 +70,12 @@ def _names(names: list[str], shown: int = 5) -> str:
     return head if len(names) <= shown else f"{head} and {len(names) - shown} more"
 
 
+def _stalled(missing: list[str], stall_s: float) -> str:
+    """The launch timeout's line: who did not come up, and the stall window that ran out [s]."""
+    return (f"{_names(missing)} did not come up: no agent came up in the last {stall_s:g} s "
+            "([supervision] launch_stall_s; hanging in its start-up?)")
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """How to run: output folder, progress display, bus endpoints."""
@@ -184,6 +190,14 @@ ROUTER_ROLES = 4
 #: Files the orchestrator holds besides its router's sockets (the fork server's socket,
 #: the log's and events' files, zenoh's own epoll and event descriptors), with room to spare.
 OWN_FILES = 256
+
+#: Agents forked at once that have not yet declared their token. Started all together,
+#: a thousand start-ups share the two cores with the fork server and reach the router's
+#: handshakes at once: agents were forked at 25-60 a second, slower as more ran, and with
+#: the fork server at a higher priority half of them had not come up after 27 s (some
+#: refused: "Unable to connect"). A window of 48 keeps the forks ahead of the start-ups and
+#: the router's handshakes to a few at a time (bench/README.md, N = 1000).
+LAUNCH_WINDOW = 48
 
 #: How often the progress line is refreshed [s].
 PROGRESS_PERIOD_S = 0.25
@@ -424,11 +438,16 @@ class Run:
                                               {"host": host, "port": port})))
         agents = []
         cpus = run_cpus() if options.pin_agents else []
+        stall_s = scenario.supervision.launch_stall_s
         for i in range(scenario.agent_count):
             if supervisor.ending():
                 return False
             if i in options.remote_agents:
                 continue  # joins from elsewhere with 'commflock agent'
+            if not supervisor.wait_starting_below("agent", len(agents), LAUNCH_WINDOW, stall_s):
+                supervisor.fail("launch timeout", _stalled([c.name for c in agents if not supervisor.present(c.name)],
+                                                           stall_s))
+                return False
             # Round-robin over our CPUs (commflock.bus.proc.pin_to_cpu says why); a restart keeps it.
             pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
             child = launcher.add(Child("agent", i, "commflock.agents.process:main",
@@ -449,11 +468,9 @@ class Run:
         # starts only when both are there, so nothing goes out unrecorded.
         if not self._wait_up(["recorder/0"]):
             return False
-        stall_s = scenario.supervision.launch_stall_s
         missing = supervisor.wait_launched([c.name for c in agents], options.launch_timeout_s, stall_s)
         if missing:
-            supervisor.fail("launch timeout", f"{_names(missing)} did not come up: no agent came up in the last "
-                                              f"{stall_s:g} s ([supervision] launch_stall_s; hanging in its start-up?)")
+            supervisor.fail("launch timeout", _stalled(missing, stall_s))
         # a remote agent that never joins is braked by the world: its site may be late or gone
         supervisor.wait_present([f"agent/{i}" for i in options.remote_agents], options.launch_timeout_s)
         if supervisor.ending():

@@ -259,6 +259,12 @@ class Supervisor:
                 lambda: self.ending() or all(self._present.get(n, False) for n in names),
                 timeout_s) and not self.ending()
 
+    def wait_starting_below(self, role: str, started: int, limit: int, timeout_s: float) -> bool:
+        """Wait until fewer than ``limit`` of the ``started`` processes of ``role`` lack their
+        token [s]; True then, or once the run is ending; False if ``timeout_s`` passed first."""
+        with self.cond:
+            return self.cond.wait_for(lambda: self.ending() or started - self.count_present(role) < limit, timeout_s)
+
     def wait_launched(self, names: list[str], timeout_s: float, stall_s: float) -> list[str]:
         """Wait until every token in ``names`` is present: at most ``timeout_s`` [s], and at most
         ``stall_s`` [s] after the last of them came up (or the wait began).
