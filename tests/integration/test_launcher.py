@@ -68,45 +68,37 @@ def read_to_eof(fifo: str) -> None:
         pipe.read()
 
 
-def test_a_child_started_by_name_finds_the_kernels_loaded(tmp_path):
+def _probe(tmp_path: Path, target: str) -> dict:
+    """Run ``test_launcher:<target>`` in a child of the fork server; what it wrote, once it exited 0."""
     launcher = Launcher("probe-run")
-    child = launcher.add(Child("probe", 0, "test_launcher:report_loaded", (str(tmp_path / "seen.json"),)))
+    out = tmp_path / f"{target}.json"
+    child = launcher.add(Child("probe", 0, f"test_launcher:{target}", (str(out),)))
     launcher.start(child)
     try:
         assert child.process.join(30.0)
     finally:
         launcher.stop_all(timeout_s=2.0)
+    assert child.process.exitcode == 0
+    return json.loads(out.read_text())
+
+
+def test_a_child_started_by_name_finds_the_kernels_loaded(tmp_path):
     # The kernels' users import them lazily (commflock.agents.lazy); the fork server must
     # still have loaded them before forking, or every agent would load numba on its first step.
-    seen = json.loads((tmp_path / "seen.json").read_text())
+    seen = _probe(tmp_path, "report_loaded")
     assert seen == {"kernels_loaded": True, "numba": True, "world": True, "lazy_class": "module"}
-    assert child.process.exitcode == 0
 
 
 def test_a_childs_collections_leave_the_preloaded_objects_alone(tmp_path):
     """The preload is frozen before the first fork: a child's collector never walks (and
     so never writes to, copying its pages) what the fork server loaded."""
-    launcher = Launcher("probe-run")
-    child = launcher.add(Child("probe", 0, "test_launcher:report_frozen", (str(tmp_path / "gc.json"),)))
-    launcher.start(child)
-    try:
-        assert child.process.join(30.0)
-    finally:
-        launcher.stop_all(timeout_s=2.0)
-    seen = json.loads((tmp_path / "gc.json").read_text())
+    seen = _probe(tmp_path, "report_frozen")
     assert seen["frozen"] > 10_000 and not seen["numpy_walked"]
 
 
 def test_children_run_at_the_orchestrators_priority_whatever_the_server_took(tmp_path):
     """The fork server serves at a higher priority where permitted; its children never keep it."""
-    launcher = Launcher("probe-run")
-    child = launcher.add(Child("probe", 0, "test_launcher:report_nice", (str(tmp_path / "nice.json"),)))
-    launcher.start(child)
-    try:
-        assert child.process.join(30.0)
-    finally:
-        launcher.stop_all(timeout_s=2.0)
-    seen = json.loads((tmp_path / "nice.json").read_text())
+    seen = _probe(tmp_path, "report_nice")
     ours = os.getpriority(os.PRIO_PROCESS, 0)
     assert seen["child"] == ours and seen["server"] <= ours
 
