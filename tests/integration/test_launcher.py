@@ -32,6 +32,22 @@ def report_loaded(path: str) -> None:
     }))
 
 
+def report_frozen(path: str) -> None:
+    """In the child: how many objects lie in the collector's permanent generation, and
+    whether a full collection's walk reaches a module the fork server loaded."""
+    import gc
+
+    Path(path).write_text(json.dumps({"frozen": gc.get_freeze_count(),
+                                      "numpy_walked": any(o is sys.modules["numpy"].__dict__
+                                                          for o in gc.get_objects())}))
+
+
+def report_nice(path: str) -> None:
+    """In the child: its nice value and its parent's (the fork server's)."""
+    Path(path).write_text(json.dumps({"child": os.getpriority(os.PRIO_PROCESS, 0),
+                                      "server": os.getpriority(os.PRIO_PROCESS, os.getppid())}))
+
+
 def exit_with(code: int) -> None:
     raise SystemExit(code)
 
@@ -52,19 +68,39 @@ def read_to_eof(fifo: str) -> None:
         pipe.read()
 
 
-def test_a_child_started_by_name_finds_the_kernels_loaded(tmp_path):
+def _probe(tmp_path: Path, target: str) -> dict:
+    """Run ``test_launcher:<target>`` in a child of the fork server; what it wrote, once it exited 0."""
     launcher = Launcher("probe-run")
-    child = launcher.add(Child("probe", 0, "test_launcher:report_loaded", (str(tmp_path / "seen.json"),)))
+    out = tmp_path / f"{target}.json"
+    child = launcher.add(Child("probe", 0, f"test_launcher:{target}", (str(out),)))
     launcher.start(child)
     try:
         assert child.process.join(30.0)
     finally:
         launcher.stop_all(timeout_s=2.0)
+    assert child.process.exitcode == 0
+    return json.loads(out.read_text())
+
+
+def test_a_child_started_by_name_finds_the_kernels_loaded(tmp_path):
     # The kernels' users import them lazily (commflock.agents.lazy); the fork server must
     # still have loaded them before forking, or every agent would load numba on its first step.
-    seen = json.loads((tmp_path / "seen.json").read_text())
+    seen = _probe(tmp_path, "report_loaded")
     assert seen == {"kernels_loaded": True, "numba": True, "world": True, "lazy_class": "module"}
-    assert child.process.exitcode == 0
+
+
+def test_a_childs_collections_leave_the_preloaded_objects_alone(tmp_path):
+    """The preload is frozen before the first fork: a child's collector never walks (and
+    so never writes to, copying its pages) what the fork server loaded."""
+    seen = _probe(tmp_path, "report_frozen")
+    assert seen["frozen"] > 10_000 and not seen["numpy_walked"]
+
+
+def test_children_run_at_the_orchestrators_priority_whatever_the_server_took(tmp_path):
+    """The fork server serves at a higher priority where permitted; its children never keep it."""
+    seen = _probe(tmp_path, "report_nice")
+    ours = os.getpriority(os.PRIO_PROCESS, 0)
+    assert seen["child"] == ours and seen["server"] <= ours
 
 
 def test_exit_codes_and_deaths_by_signal_reach_the_orchestrator(tmp_path):
