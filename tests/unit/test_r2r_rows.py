@@ -49,3 +49,14 @@ def test_the_table_has_a_line_per_run_and_counts_frames_per_family():
     assert len(lines) == 4
     assert lines[2] == "| fig4.7 (yielding) | radio, lab | 0, 0 | 0.050 | 447 | -0.460 (0.060) | yield 100 / 97 / 3 (2.5) |"
     assert lines[3].endswith("| 600 ticks run | -0.460 (0.060) | — |")
+
+
+def test_the_builtin_radio_scenarios_are_the_rows_lab_variants():
+    import dataclasses
+
+    from commflock.orchestrator.scenarios import resolve_scenario
+
+    for name in r2r_rows.FIGURES:
+        builtin = resolve_scenario(f"{name}-radio")
+        row = r2r_rows.variant(name, "radio", "lab")
+        assert dataclasses.replace(builtin, name=row.name, description=row.description, source=row.source) == row
