@@ -1,4 +1,4 @@
-"""N = 1000 robot processes: every criterion of issue 25's first point, checked and printed.
+"""N = 1000 robot processes: every criterion of a thousand-robot run, checked and printed.
 
 One open-field run (``scale.py``'s field, flocking, lock-step, dt = 0.1 s) of N agents,
 timed from this process's creation as ``commflock run`` is. While it runs, a thread of
@@ -39,7 +39,7 @@ from commflock.orchestrator.runtime.run import Run, RunOptions, command_started
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scale import open_field  # noqa: E402  (bench/ is not a package)
 
-#: issue 25, point 1
+#: the targets of a thousand-robot run on the two-core machine (bench/README.md)
 ALIVE_WITHIN_S, MIN_RTF, MAX_PSS_MB = 30.0, 0.2, 12_000.0
 
 
