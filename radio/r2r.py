@@ -142,10 +142,10 @@ def deliver(cfg: R2RConfig, state: R2RState, world: WorldState) -> tuple[R2RStat
             to = _receivers(frame, positions, alive, float(cfg.r_max_m[sender]))
             if not to:
                 continue
-            ends = np.repeat(positions[[sender]], len(to), axis=0)
-            prr = cfg.links.prr(ends, positions[to])
+            power = cfg.links.power_dbm(np.repeat(positions[[sender]], len(to), axis=0), positions[to])
+            prr = cfg.links.prr_at(power)
             arrives = rng.random(len(to)) < prr
-            rssi = np.rint(cfg.links.power_dbm(ends, positions[to])) if frame.family == "beacon" else np.zeros(len(to))
+            rssi = np.rint(power) if frame.family == "beacon" else np.zeros(len(to))
             at = k + math.floor((i + 1) * airtime_s / cfg.dt_s)
             for j, p, ok, r in zip(to, prr, arrives, rssi):
                 ok = bool(ok and alive[j])

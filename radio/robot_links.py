@@ -111,4 +111,8 @@ class RobotLinks:
 
     def prr(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         """Packet reception ratio of a frame on each link (a[i], b[i]) (§2.4.1)."""
-        return packet_reception_ratio(self.power_dbm(a, b) - self.noise_floor_dbm, self.frame_bytes)
+        return self.prr_at(self.power_dbm(a, b))
+
+    def prr_at(self, power_dbm: ArrayLike) -> NDArray[np.float64]:
+        """Packet reception ratio of a frame received at ``power_dbm`` [dBm] (§2.4.1)."""
+        return packet_reception_ratio(np.asarray(power_dbm, dtype=float) - self.noise_floor_dbm, self.frame_bytes)
