@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import shapely
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon, box
 
@@ -119,12 +119,15 @@ def _reference_regions(q, nbrs, params, bounds, shares):
 def _same_polygon(a, b, tol=1e-9):
     if a.is_empty or b.is_empty:
         return a.area < tol and b.area < tol
-    return shapely.hausdorff_distance(a, b) < tol and a.symmetric_difference(b).area < tol
+    # Vertex sets within tol and equal areas: GEOS's overlay (symmetric_difference) can
+    # return a whole triangle's area for two copies that differ by 1e-16 in one vertex.
+    return shapely.hausdorff_distance(a, b) < tol and abs(a.area - b.area) < tol
 
 
 @settings(max_examples=150, deadline=None)
 @given(xy, st.lists(st.tuples(st.floats(0.0, 2 * np.pi), st.floats(0.05, 2.9), st.booleans()), max_size=20),
        st.tuples(st.floats(0.0, 3.0), st.floats(0.0, 3.0)), st.sampled_from([16, 64]))
+@example(qt=(0.5, 0.5), offs=[(0.8203125, 0.8203125, True)], wall=(0.0, 0.0), segments=64)
 def test_fused_regions_match_two_separate_clips(qt, offs, wall, segments):
     """W_δ is cut by W's bounding half-planes only (erosion distributes over intersection): same sets."""
     q = np.array(qt)
