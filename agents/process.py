@@ -4,13 +4,14 @@ It subscribes its ``sense`` (and ``link`` when its behavior uses the radio), bui
 :class:`commflock.agents.behavior.Observation`, calls the behavior's pure ``step`` and publishes
 its ``status``, which carries the command the world integrates and, when the behavior
 asks, the bytes it offers the radio and the tick it yields until (the world relays both).
-Zenoh's callbacks only queue payloads; all decoding and planning happens on the main thread.
+The sense is taken by the main thread from a zenoh ring channel (no Python callback and no
+queue hand-off between threads on the per-tick path); the other subscriptions' callbacks
+only keep what they received. All decoding and planning happens on the main thread.
 """
 
 from __future__ import annotations
 
 import os
-import queue
 import threading
 import time
 from typing import Any
@@ -34,6 +35,9 @@ from commflock.bus.session import BusConfig, zenoh_config
 __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner"]
 
 LINK_WAIT_S = 0.5
+#: senses the ring channel holds before it drops the oldest (only an agent that fell this
+#: many ticks behind loses one: it acts on the newest anyway)
+SENSE_RING = 64
 
 
 def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = None):
@@ -132,7 +136,8 @@ def _told(action: Action) -> dict[str, Any]:
 
 
 class AgentIO:
-    """The agent's subscriptions and publishers; callbacks queue, the main thread works."""
+    """The agent's subscriptions and publishers; the main thread takes its senses from a
+    ring channel and works, the other callbacks keep what they received."""
 
     def __init__(self, run: str, agent_id: int, session: zenoh.Session, *, radio: bool = True,
                  heading: bool = True, inbox: bool = False) -> None:
@@ -144,8 +149,6 @@ class AgentIO:
         self.id = agent_id
         self.session = session
         self.rejected = RejectCounter()
-        # SimpleQueue: C-implemented, a fraction of Queue's Python-level locking per sense.
-        self.senses: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
         self.cond = threading.Condition()
         self.links: dict[int, Link] = {}
         self.inboxes: dict[int, Inbox] = {}
@@ -159,10 +162,12 @@ class AgentIO:
         self.publishers = SequencedPublishers(session)
         self.status_key = keys.status(run, agent_id)
         self.publishers.declare(self.status_key)
-        self.subs = [
-            session.declare_subscriber(keys.sense(run, agent_id), lambda s: self.senses.put(s.payload.to_bytes())),
-            session.declare_subscriber(keys.control_stop(run), self._on_stop),
-        ]
+        self.sense_key = keys.sense(run, agent_id)
+        # recv on the main thread: zenoh's rx thread hands the sample over in Rust, where a
+        # Python callback would take the GIL on a thread of its own and queue it
+        # (bench/README.md, "An agent's receive path").
+        self.sense_sub = session.declare_subscriber(self.sense_key, zenoh.handlers.RingChannel(SENSE_RING))
+        self.subs = [self.sense_sub, session.declare_subscriber(keys.control_stop(run), self._on_stop)]
         if radio:
             self.subs.append(session.declare_subscriber(keys.link(run, agent_id), self._on_link))
         if inbox:
@@ -198,7 +203,8 @@ class AgentIO:
     def _on_stop(self, sample: zenoh.Sample) -> None:
         if self.rejected.decode(sample.payload.to_bytes(), Stop) is not None:
             self.stop = True
-            self.senses.put(b"")
+            # wake the main thread's recv with an empty sense that never leaves this session
+            self.session.put(self.sense_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
 
     def _on_radio(self, sample: zenoh.Sample) -> None:
         with self.cond:
@@ -238,20 +244,21 @@ class AgentIO:
                 self.cond.wait(remaining)
             return store.get(k)
 
-    def next_sense(self, timeout_s: float) -> Sense | None:
-        """The newest valid sense queued (older ones are skipped: act on the newest data).
+    def next_sense(self) -> Sense | None:
+        """The newest valid sense received (older ones are skipped: act on the newest data);
+        waits for one. None when only the stop marker or invalid payloads came.
 
-        Every queued payload is decoded, so a malformed one is counted and can never hide
-        the valid sense that came before it.
+        Every received payload is decoded, so a malformed one is counted and can never hide
+        the valid sense that came before it. SIGTERM still ends the wait (zenoh's ``recv``
+        checks for signals).
         """
-        try:
-            payloads = [self.senses.get(timeout=timeout_s)]
-        except queue.Empty:
-            return None
-        while not self.senses.empty():  # one consumer: not empty means a get succeeds
-            payloads.append(self.senses.get_nowait())
+        sub = self.sense_sub
+        samples = [sub.recv()]
+        while (more := sub.try_recv()) is not None:
+            samples.append(more)
         newest: Sense | None = None
-        for payload in payloads:
+        for sample in samples:
+            payload = sample.payload.to_bytes()
             if not payload:  # the stop marker
                 continue
             sense = self.rejected.decode(payload, Sense)
@@ -341,7 +348,7 @@ def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
         try:
             while not io.stop:
-                sense = io.next_sense(0.5)
+                sense = io.next_sense()
                 if sense is not None:
                     planner.plan(sense)
         finally:
