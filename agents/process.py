@@ -159,6 +159,7 @@ class AgentIO:
         self.reads_heading = heading
         self.reads_inbox = inbox
         self.stop = False
+        self.closed = False
         self.publishers = SequencedPublishers(session)
         self.status_key = keys.status(run, agent_id)
         self.publishers.declare(self.status_key)
@@ -201,7 +202,13 @@ class AgentIO:
                 self.heading = msg.alpha
 
     def _on_stop(self, sample: zenoh.Sample) -> None:
-        if self.rejected.decode(sample.payload.to_bytes(), Stop) is not None:
+        if self.rejected.decode(sample.payload.to_bytes(), Stop) is None:
+            return
+        # Under the lock, which close() takes: the session must not close while this put is
+        # in flight (zenoh-python refuses to, "Already borrowed").
+        with self.cond:
+            if self.closed:
+                return
             self.stop = True
             # wake the main thread's recv with an empty sense that never leaves this session
             self.session.put(self.sense_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
@@ -282,6 +289,8 @@ class AgentIO:
         )
 
     def close(self) -> None:
+        with self.cond:
+            self.closed = True
         for sub in self.subs:
             sub.undeclare()
         self.publishers.__exit__()
