@@ -86,8 +86,9 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
     the heading other robots told and the data relayed to this one.
     """
     if inbox is None:
-        flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)
-        yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag}
+        flags = sense.neighbor_yielding
+        # most ticks nobody yields: no per-neighbour loop then
+        yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag} if True in flags else {}
         told, relayed, reports, beacons, data_in = None, {}, {}, (), ()
     else:
         heard = {s for s, _ in inbox.yielding}
@@ -97,11 +98,13 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         reports = {int(s): (float(v), int(st)) for s, v, st in inbox.snr}
         beacons = tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons)
         data_in = tuple((int(s), int(d), int(b)) for s, d, b in inbox.data)
+    # pose and velocity: two views of one array (one allocation fewer per tick)
+    own = np.array((*sense.pose, *sense.velocity), dtype=float)
     return Observation(
         k=sense.k,
         t=sense.t,
-        pose=np.array(sense.pose, dtype=float),
-        velocity=np.array(sense.velocity, dtype=float),
+        pose=own[:3],
+        velocity=own[3:],
         neighbor_ids=np.array(sense.neighbor_ids, dtype=int),
         neighbor_positions=np.array(sense.neighbor_positions, dtype=float).reshape(-1, 2),
         neighbor_radii=np.array(sense.neighbor_radii, dtype=float),
@@ -277,8 +280,10 @@ class AgentIO:
                 heading: float | None = None, compute_cpu_ms: float = 0.0) -> None:
         """The status of tick ``sense.k``: the command (the world moves on once it has it),
         the bytes offered the radio, the yield, and the state behind them; one put a tick."""
-        self.publishers.put(
-            self.status_key, Status, k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
+        # the message built in one call (its seq set by the publishers): the fields are
+        # not repacked as keyword arguments on their way to msgspec
+        self.publishers.put_message(self.status_key, Status(
+            seq=0, k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
             u=(float(action.u[0]), float(action.u[1])),
             yield_until=-1 if action.yield_until is None else int(action.yield_until),
             offered_bytes=int(action.uplink_bytes or 0), behavior=behavior_name, mode=action.mode,
@@ -286,7 +291,7 @@ class AgentIO:
             lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms,
                                               **({"heading_in": heading} if heading is not None else {})},
             **_told(action),
-        )
+        ))
 
     def close(self) -> None:
         with self.cond:
