@@ -263,17 +263,15 @@ class AgentIO:
         checks for signals).
         """
         sub = self.sense_sub
-        samples = [sub.recv()]
-        while (more := sub.try_recv()) is not None:
-            samples.append(more)
+        sample = sub.recv()
         newest: Sense | None = None
-        for sample in samples:
+        while sample is not None:  # usually once: one sense a tick
             payload = sample.payload.to_bytes()
-            if not payload:  # the stop marker
-                continue
-            sense = self.rejected.decode(payload, Sense)
-            if sense is not None and sense.id == self.id and (newest is None or sense.k >= newest.k):
-                newest = sense
+            if payload:  # (empty: the stop marker)
+                sense = self.rejected.decode(payload, Sense)
+                if sense is not None and sense.id == self.id and (newest is None or sense.k >= newest.k):
+                    newest = sense
+            sample = sub.try_recv()
         return newest
 
     def publish(self, sense: Sense, action: Action, behavior_name: str, compute_ms: float = 0.0,

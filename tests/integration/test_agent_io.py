@@ -35,3 +35,42 @@ def test_an_agent_hears_links_and_headings_only_if_its_behavior_reads_them():
         assert deaf.heading is None and deaf.link_for(last, wait=False) is None and deaf.links == {}
         deaf.close()
         hearing.close()
+
+
+def _sense(agent_id, k):
+    from commflock.bus.messages import Sense
+
+    return Sense(seq=k, k=k, t=0.1 * k, id=agent_id, pose=(1.0, 2.0, 0.0), velocity=(0.0, 0.0, 0.0),
+                 neighbor_ids=(), neighbor_positions=(), neighbor_radii=())
+
+
+def test_an_agent_takes_the_newest_valid_sense_received_and_a_stop_ends_its_wait():
+    """Senses received together: the newest valid one is planned, a malformed one counted;
+    a Stop wakes an agent waiting for its next sense (the main thread's ``recv``)."""
+    import threading
+
+    import zenoh
+
+    from commflock.agents.process import AgentIO
+    from commflock.bus import keys
+    from commflock.bus.messages import Stop, encode
+    from commflock.bus.session import BusConfig, zenoh_config
+
+    # one peer session, nothing to connect to: its own puts reach its subscribers at once
+    with zenoh.open(zenoh_config(BusConfig(mode="peer"))) as session:
+        io = AgentIO("io-test", 3, session, radio=False, heading=False)
+        key = keys.sense("io-test", 3)
+        for payload in (encode(_sense(3, 5)), b"\x93not a sense", encode(_sense(3, 7)), encode(_sense(4, 9)),
+                        encode(_sense(3, 6))):
+            session.put(key, payload)
+        newest = io.next_sense()
+        assert newest is not None and newest.k == 7
+        assert io.rejected.total == 1  # the malformed one; agent 4's sense is only skipped
+
+        got = []
+        waiting = threading.Thread(target=lambda: got.append(io.next_sense()))
+        waiting.start()
+        session.put(keys.control_stop("io-test"), encode(Stop(seq=0)))
+        waiting.join(30.0)
+        assert not waiting.is_alive() and got == [None] and io.stop
+        io.close()
