@@ -1,16 +1,13 @@
 """The recorder process: every message on ``commflock/<run>/**`` into ``log.mcap``.
 
-The samples wait in a zenoh ring channel (no Python callback: zenoh's own thread hands
-them over); the main thread writes, in batches: it wakes every ``DRAIN_EVERY_S`` and takes
-what has come, instead of waking for each of the hundred messages of a tick (a log needs
-no low latency, and every wake-up is a context switch on a machine whose cores the swarm
-shares). A message's wall time is the router's timestamp of it (zenoh's routers stamp
-what they route), so batching does not delay it; the recorder's clock where a sample
-has none. Loss is counted, never silent (as rosbag2 does): a gap in a publisher's ``seq``
-is a message lost before the writer (in transport, or dropped from a full ring:
-``RING_CAPACITY`` samples behind); a payload the recorder took but could not write is
-lost in the recorder. Both counts go into the log's last ``events`` message and are read
-back by the summary.
+Zenoh's callback only stamps the wall time and queues the payload; the main thread
+writes, in batches: it wakes every ``DRAIN_EVERY_S`` and writes what has come, instead
+of waking for each of the hundred messages of a tick (a log needs no low latency, and
+every wake-up is a context switch on a machine whose cores the swarm shares). Loss is
+counted, never silent (as rosbag2 does): a gap in a publisher's ``seq`` is a message
+lost in transport; a payload the recorder could not queue or write is lost
+in the recorder. Both counts go into the log's last ``events`` message and are read back
+by the summary.
 
 A full disk ends the recorder at once: the log is cut back to its last complete chunk
 and the process exits with :data:`commflock.bus.proc.EXIT_DISK_FULL`, on which the
@@ -19,6 +16,7 @@ orchestrator ends the run (a run that went on unrecorded would report nothing tr
 
 from __future__ import annotations
 
+import queue
 import sys
 import time
 from pathlib import Path
@@ -34,9 +32,9 @@ from commflock.bus.proc import EXIT_DISK_FULL, become_process
 from commflock.bus.session import BusConfig, zenoh_config
 from commflock.orchestrator.runtime.out_folder import is_disk_full
 
-__all__ = ["main", "SequenceTracker", "payload_times", "checked_times", "wall_ns"]
+__all__ = ["main", "SequenceTracker", "payload_times", "checked_times"]
 
-RING_CAPACITY = 200_000
+QUEUE_LIMIT = 200_000
 DRAIN_EVERY_S = 0.01
 
 
@@ -111,11 +109,14 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
     words (e.g. their reject counts) are in the log.
     """
     become_process("recorder", 0, run)
+    # SimpleQueue: C-implemented, no Python-level lock or wake-up per message
+    pending: "queue.SimpleQueue[tuple[str, bytes, int]]" = queue.SimpleQueue()
+    dropped = [0]
     seqs = SequenceTracker()
     with zenoh.open(zenoh_config(bus)) as session:
         try:
             with LogWriter(Path(out_path), metadata=metadata) as log:
-                _record(run, session, log, seqs, dt_s)
+                _record(run, session, log, pending, seqs, dropped, dt_s)
         except OSError as exc:
             if not is_disk_full(exc):
                 raise
@@ -124,35 +125,36 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
             raise SystemExit(EXIT_DISK_FULL) from None
 
 
-def _record(run: str, session: zenoh.Session, log: LogWriter, seqs: SequenceTracker, dt_s: float) -> None:
+def _record(run: str, session: zenoh.Session, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
+            seqs: SequenceTracker, dropped: list[int], dt_s: float) -> None:
     """Record until a :class:`StopRecorder`, then write the final counts.
 
     An ``OSError`` of the log (its disk is full) propagates at once and nothing more is
     written; any other end (SIGTERM's ``SystemExit`` included) still writes the counts.
     """
-    sub = session.declare_subscriber(keys.all_keys(run), zenoh.handlers.RingChannel(RING_CAPACITY))
+    sub = session.declare_subscriber(keys.all_keys(run), lambda sample: _queue(sample, pending, dropped))
     token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
     try:
         try:
-            _drain(keys.control_stop_recorder(run), log, sub, seqs, dt_s)
+            _drain(keys.control_stop_recorder(run), log, pending, seqs, dt_s)
         except OSError:
             raise
         except BaseException:
-            _final_counts(run, log, sub, seqs)
+            _final_counts(run, log, pending, seqs, dropped)
             raise
-        _final_counts(run, log, sub, seqs)
+        _final_counts(run, log, pending, seqs, dropped)
     finally:
         sub.undeclare()
         token.undeclare()
 
 
-def _drain(stop_key: str, log: LogWriter, sub: zenoh.Subscriber, seqs: SequenceTracker, dt_s: float) -> None:
+def _drain(stop_key: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
+           seqs: SequenceTracker, dt_s: float) -> None:
     stopping = False
     stop_seen_at = None
     idle_since = time.monotonic()
     while True:
-        sample = sub.try_recv()
-        if sample is None:
+        if pending.empty():
             if time.monotonic() - idle_since >= 0.2:
                 log.flush()
                 if stopping:
@@ -161,31 +163,19 @@ def _drain(stop_key: str, log: LogWriter, sub: zenoh.Subscriber, seqs: SequenceT
             time.sleep(DRAIN_EVERY_S)
             continue
         idle_since = time.monotonic()
-        while sample is not None:
-            key = _write(sample, log, seqs, dt_s)
-            if key == stop_key and not stopping and _is_stop(sample.payload.to_bytes()):
+        while not pending.empty():
+            key, payload, wall_ns = pending.get_nowait()
+            seq, k, t_ns = payload_times(payload)
+            if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
+                t_ns = int(round(k * dt_s * 1e9))
+            if seq >= 0:
+                seqs.see(key, seq)
+            log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
+            if key == stop_key and not stopping and _is_stop(payload):
                 stopping = True
                 stop_seen_at = time.monotonic()
-            sample = sub.try_recv()
         if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
             return
-
-
-def _write(sample: zenoh.Sample, log: LogWriter, seqs: SequenceTracker, dt_s: float) -> str:
-    """Write one sample to the log (its seq seen); return its key."""
-    key, payload = str(sample.key_expr), sample.payload.to_bytes()
-    seq, k, t_ns = payload_times(payload)
-    if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
-        t_ns = int(round(k * dt_s * 1e9))
-    if seq >= 0:
-        seqs.see(key, seq)
-    log.write(key, payload, log_time_ns=wall_ns(sample.timestamp), publish_time_ns=t_ns, sequence=max(seq, 0))
-    return key
-
-
-def wall_ns(stamp: zenoh.Timestamp | None) -> int:
-    """A zenoh timestamp as Unix time in integer nanoseconds (now, if None)."""
-    return time.time_ns() if stamp is None else stamp.get_time_as_ntp64().as_nanos()
 
 
 def _is_stop(payload: bytes) -> bool:
@@ -197,11 +187,16 @@ def _is_stop(payload: bytes) -> bool:
     return True
 
 
-def _final_counts(run: str, log: LogWriter, sub: zenoh.Subscriber, seqs: SequenceTracker) -> None:
-    left = 0  # taken from the bus but not written (the end came first)
-    while sub.try_recv() is not None:
-        left += 1
+def _final_counts(run: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
+                  seqs: SequenceTracker, dropped: list[int]) -> None:
     final = Event(seq=0, wall_s=0.0, k=-1, kind="recorder_stats", target="recorder",
-                  detail={"lost_in_transport": seqs.lost, "lost_in_recorder": left,
+                  detail={"lost_in_transport": seqs.lost, "lost_in_recorder": dropped[0] + pending.qsize(),
                           "recorded": log.count, "recorder_cpu_s": time.process_time()})
     log.write(keys.events(run), encode(final), log_time_ns=time.time_ns(), publish_time_ns=0)
+
+
+def _queue(sample: zenoh.Sample, pending: "queue.SimpleQueue[tuple[str, bytes, int]]", dropped: list[int]) -> None:
+    if pending.qsize() >= QUEUE_LIMIT:  # a writer that cannot keep up: count, never grow unbounded
+        dropped[0] += 1
+        return
+    pending.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
