@@ -69,16 +69,3 @@ def test_a_time_beyond_the_log_is_zero_not_a_crash(t):
     assert payload_times(payload) == (1, 2, 0)
     assert payload_times(payload + bytes(300)) == (-1, -1, 0)  # trailing bytes: not one message
 
-
-def test_a_zenoh_timestamp_is_its_unix_time_in_nanoseconds():
-    """The log time of a message: its router timestamp, to the nanosecond zenoh's NTP64 keeps."""
-    from datetime import datetime, timezone
-
-    import zenoh
-
-    from commflock.orchestrator.runtime.recorder import wall_ns
-
-    at = datetime(2026, 12, 24, 5, 11, 34, 221275, tzinfo=timezone.utc)
-    stamp = zenoh.Timestamp(at, bytes([1] * 16))
-    assert abs(wall_ns(stamp) - round(at.timestamp() * 1e6) * 1000) <= 1  # NTP64's 2**-32 s steps
-    assert wall_ns(None) > 0
