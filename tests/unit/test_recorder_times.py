@@ -68,4 +68,3 @@ def test_a_time_beyond_the_log_is_zero_not_a_crash(t):
     payload = msgpack.packb({"_t": "sense", "_v": 1, "seq": 1, "k": 2, "t": t})
     assert payload_times(payload) == (1, 2, 0)
     assert payload_times(payload + bytes(300)) == (-1, -1, 0)  # trailing bytes: not one message
-
