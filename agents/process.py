@@ -4,13 +4,14 @@ It subscribes its ``sense`` (and ``link`` when its behavior uses the radio), bui
 :class:`commflock.agents.behavior.Observation`, calls the behavior's pure ``step`` and publishes
 its ``status``, which carries the command the world integrates and, when the behavior
 asks, the bytes it offers the radio and the tick it yields until (the world relays both).
-Zenoh's callbacks only queue payloads; all decoding and planning happens on the main thread.
+The sense is taken by the main thread from a zenoh ring channel (no Python callback and no
+queue hand-off between threads on the per-tick path); the other subscriptions' callbacks
+only keep what they received. All decoding and planning happens on the main thread.
 """
 
 from __future__ import annotations
 
 import os
-import queue
 import threading
 import time
 from typing import Any
@@ -34,6 +35,9 @@ from commflock.bus.session import BusConfig, zenoh_config
 __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner"]
 
 LINK_WAIT_S = 0.5
+#: senses the ring channel holds before it drops the oldest (only an agent that fell this
+#: many ticks behind loses one: it acts on the newest anyway)
+SENSE_RING = 64
 
 
 def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = None):
@@ -82,8 +86,9 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
     the heading other robots told and the data relayed to this one.
     """
     if inbox is None:
-        flags = sense.neighbor_yielding or (False,) * len(sense.neighbor_ids)
-        yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag}
+        flags = sense.neighbor_yielding
+        # most ticks nobody yields: no per-neighbour loop then
+        yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag} if True in flags else {}
         told, relayed, reports, beacons, data_in = None, {}, {}, (), ()
     else:
         heard = {s for s, _ in inbox.yielding}
@@ -93,11 +98,13 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         reports = {int(s): (float(v), int(st)) for s, v, st in inbox.snr}
         beacons = tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons)
         data_in = tuple((int(s), int(d), int(b)) for s, d, b in inbox.data)
+    # pose and velocity: two views of one array (one allocation fewer per tick)
+    own = np.array((*sense.pose, *sense.velocity), dtype=float)
     return Observation(
         k=sense.k,
         t=sense.t,
-        pose=np.array(sense.pose, dtype=float),
-        velocity=np.array(sense.velocity, dtype=float),
+        pose=own[:3],
+        velocity=own[3:],
         neighbor_ids=np.array(sense.neighbor_ids, dtype=int),
         neighbor_positions=np.array(sense.neighbor_positions, dtype=float).reshape(-1, 2),
         neighbor_radii=np.array(sense.neighbor_radii, dtype=float),
@@ -132,7 +139,8 @@ def _told(action: Action) -> dict[str, Any]:
 
 
 class AgentIO:
-    """The agent's subscriptions and publishers; callbacks queue, the main thread works."""
+    """The agent's subscriptions and publishers; the main thread takes its senses from a
+    ring channel and works, the other callbacks keep what they received."""
 
     def __init__(self, run: str, agent_id: int, session: zenoh.Session, *, radio: bool = True,
                  heading: bool = True, inbox: bool = False) -> None:
@@ -144,8 +152,6 @@ class AgentIO:
         self.id = agent_id
         self.session = session
         self.rejected = RejectCounter()
-        # SimpleQueue: C-implemented, a fraction of Queue's Python-level locking per sense.
-        self.senses: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
         self.cond = threading.Condition()
         self.links: dict[int, Link] = {}
         self.inboxes: dict[int, Inbox] = {}
@@ -156,13 +162,16 @@ class AgentIO:
         self.reads_heading = heading
         self.reads_inbox = inbox
         self.stop = False
+        self.closed = False
         self.publishers = SequencedPublishers(session)
         self.status_key = keys.status(run, agent_id)
         self.publishers.declare(self.status_key)
-        self.subs = [
-            session.declare_subscriber(keys.sense(run, agent_id), lambda s: self.senses.put(s.payload.to_bytes())),
-            session.declare_subscriber(keys.control_stop(run), self._on_stop),
-        ]
+        self.sense_key = keys.sense(run, agent_id)
+        # recv on the main thread: zenoh's rx thread hands the sample over in Rust, where a
+        # Python callback would take the GIL on a thread of its own and queue it
+        # (bench/README.md, "An agent's receive path").
+        self.sense_sub = session.declare_subscriber(self.sense_key, zenoh.handlers.RingChannel(SENSE_RING))
+        self.subs = [self.sense_sub, session.declare_subscriber(keys.control_stop(run), self._on_stop)]
         if radio:
             self.subs.append(session.declare_subscriber(keys.link(run, agent_id), self._on_link))
         if inbox:
@@ -196,9 +205,16 @@ class AgentIO:
                 self.heading = msg.alpha
 
     def _on_stop(self, sample: zenoh.Sample) -> None:
-        if self.rejected.decode(sample.payload.to_bytes(), Stop) is not None:
+        if self.rejected.decode(sample.payload.to_bytes(), Stop) is None:
+            return
+        # Under the lock, which close() takes: the session must not close while this put is
+        # in flight (zenoh-python refuses to, "Already borrowed").
+        with self.cond:
+            if self.closed:
+                return
             self.stop = True
-            self.senses.put(b"")
+            # wake the main thread's recv with an empty sense that never leaves this session
+            self.session.put(self.sense_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
 
     def _on_radio(self, sample: zenoh.Sample) -> None:
         with self.cond:
@@ -238,33 +254,34 @@ class AgentIO:
                 self.cond.wait(remaining)
             return store.get(k)
 
-    def next_sense(self, timeout_s: float) -> Sense | None:
-        """The newest valid sense queued (older ones are skipped: act on the newest data).
+    def next_sense(self) -> Sense | None:
+        """The newest valid sense received (older ones are skipped: act on the newest data);
+        waits for one. None when only the stop marker or invalid payloads came.
 
-        Every queued payload is decoded, so a malformed one is counted and can never hide
-        the valid sense that came before it.
+        Every received payload is decoded, so a malformed one is counted and can never hide
+        the valid sense that came before it. SIGTERM still ends the wait (zenoh's ``recv``
+        checks for signals).
         """
-        try:
-            payloads = [self.senses.get(timeout=timeout_s)]
-        except queue.Empty:
-            return None
-        while not self.senses.empty():  # one consumer: not empty means a get succeeds
-            payloads.append(self.senses.get_nowait())
+        sub = self.sense_sub
+        sample = sub.recv()
         newest: Sense | None = None
-        for payload in payloads:
-            if not payload:  # the stop marker
-                continue
-            sense = self.rejected.decode(payload, Sense)
-            if sense is not None and sense.id == self.id and (newest is None or sense.k >= newest.k):
-                newest = sense
+        while sample is not None:  # usually once: one sense a tick
+            payload = sample.payload.to_bytes()
+            if payload:  # (empty: the stop marker)
+                sense = self.rejected.decode(payload, Sense)
+                if sense is not None and sense.id == self.id and (newest is None or sense.k >= newest.k):
+                    newest = sense
+            sample = sub.try_recv()
         return newest
 
     def publish(self, sense: Sense, action: Action, behavior_name: str, compute_ms: float = 0.0,
                 heading: float | None = None, compute_cpu_ms: float = 0.0) -> None:
         """The status of tick ``sense.k``: the command (the world moves on once it has it),
         the bytes offered the radio, the yield, and the state behind them; one put a tick."""
-        self.publishers.put(
-            self.status_key, Status, k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
+        # the message built in one call (its seq set by the publishers): the fields are
+        # not repacked as keyword arguments on their way to msgspec
+        self.publishers.put_message(self.status_key, Status(
+            seq=0, k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
             u=(float(action.u[0]), float(action.u[1])),
             yield_until=-1 if action.yield_until is None else int(action.yield_until),
             offered_bytes=int(action.uplink_bytes or 0), behavior=behavior_name, mode=action.mode,
@@ -272,9 +289,11 @@ class AgentIO:
             lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms,
                                               **({"heading_in": heading} if heading is not None else {})},
             **_told(action),
-        )
+        ))
 
     def close(self) -> None:
+        with self.cond:
+            self.closed = True
         for sub in self.subs:
             sub.undeclare()
         self.publishers.__exit__()
@@ -341,7 +360,7 @@ def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
         try:
             while not io.stop:
-                sense = io.next_sense(0.5)
+                sense = io.next_sense()
                 if sense is not None:
                     planner.plan(sense)
         finally:
