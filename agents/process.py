@@ -30,7 +30,7 @@ from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import scenario_from_dict
 from commflock.bus.vehicles import VehicleKind
-from commflock.bus.session import BusConfig, zenoh_config
+from commflock.bus.session import BusConfig, one_runtime, zenoh_config
 
 __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner"]
 
@@ -352,6 +352,7 @@ def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
     scenario = scenario_from_dict(scenario_dict)
     vehicle = scenario.agent_group(agent_id).vehicle
+    one_runtime()
     with zenoh.open(zenoh_config(bus)) as session:
         io = AgentIO(run, agent_id, session, radio=behavior.needs_radio,
                      heading=bool(getattr(behavior, "steerable", False)), inbox=scenario.radio.r2r_by_radio)

@@ -23,7 +23,7 @@ import zenoh
 from commflock.bus.errors import CommflockError
 
 __all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK", "LOW_LATENCY", "LOW_LATENCY_MAX_AGENTS",
-           "low_latency", "router_limits"]
+           "ONE_RUNTIME", "RUNTIME_ENV", "low_latency", "one_runtime", "router_limits"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
 DEFAULT_LEASE_MS = 5000
@@ -45,6 +45,27 @@ LOW_LATENCY = (("transport/unicast/lowlatency", "true"), ("transport/unicast/qos
 #: messages grow with its neighbours (a sense lists each, about 45 bytes), so runs of
 #: more agents than this keep the ordinary transport (a sense of 999 neighbours: ~45 KB).
 LOW_LATENCY_MAX_AGENTS = 1000
+
+
+#: zenoh's runtimes (ZENOH_RUNTIME, RON) for a process of one session and one message a tick
+#: each way: every runtime handed over to ``rx``, which has one worker thread. zenoh's
+#: default is five runtimes, ``rx`` with two workers, and one sense read wakes both rx
+#: workers and an app thread (tokio wakes an idle worker to steal the task), two more
+#: context switches a tick than the one read and one put need. Measured per round
+#: (bench/README.md, "An agent's zenoh threads"): a client answering a router's 400-byte
+#: message with 80 bytes on the low-latency transport, 111 -> 70 us of CPU.
+ONE_RUNTIME = ("(rx: (worker_threads: 1), tx: (handover: rx), app: (handover: rx), net: (handover: rx), "
+               "acc: (handover: rx))")
+RUNTIME_ENV = "ZENOH_RUNTIME"
+
+
+def one_runtime() -> None:
+    """Give this process :data:`ONE_RUNTIME` unless ``$ZENOH_RUNTIME`` says otherwise.
+
+    zenoh reads the variable as its runtimes start, at the process's first session, so
+    this must run before ``zenoh.open`` (a forked child whose parent opened none: the
+    fork server's children)."""
+    os.environ.setdefault(RUNTIME_ENV, ONE_RUNTIME)
 
 
 #: Sessions a router holds beyond its run's own processes: operators' commands (``kill``,
