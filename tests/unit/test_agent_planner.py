@@ -50,3 +50,21 @@ def test_each_sense_is_answered_with_the_behaviors_action_and_the_start_up_is_ma
     assert all(cpu >= 0.0 for _, _, _, cpu in io.published)
     report = io.rejected.report("agent", 1)
     assert 0.0 < report.cpu_ticking_s <= report.cpu_s
+
+
+def test_the_observation_holds_the_senses_numbers_with_or_without_neighbours():
+    import numpy as np
+
+    from commflock.agents.process import observation_from
+
+    sense = Sense(seq=0, k=4, t=0.4, id=2, pose=(1.0, 2.0, 0.5), velocity=(0.1, -0.2, 0.0), neighbor_ids=(5, 9),
+                  neighbor_positions=((3.0, 4.0), (-1.5, 0.25)), neighbor_radii=(0.2, 0.3),
+                  neighbor_yielding=(False, True))
+    obs = observation_from(sense, None, None)
+    assert obs.pose.tolist() == [1.0, 2.0, 0.5] and obs.velocity.tolist() == [0.1, -0.2, 0.0]
+    assert obs.neighbor_positions.tolist() == [[3.0, 4.0], [-1.5, 0.25]] and obs.neighbor_radii.tolist() == [0.2, 0.3]
+    assert obs.neighbor_ids.tolist() == [5, 9] and obs.yielding == {9: 4}
+    alone = observation_from(Sense(seq=0, k=0, t=0.0, id=2, pose=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
+                                   neighbor_ids=(), neighbor_positions=(), neighbor_radii=()), None, None)
+    assert alone.neighbor_positions.shape == (0, 2) and alone.neighbor_radii.shape == (0,)
+    assert alone.neighbor_positions.dtype == np.float64 and alone.neighbor_silent.shape == (0,)

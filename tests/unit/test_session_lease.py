@@ -1,5 +1,8 @@
-"""The session lease: a default, $COMMFLOCK_LEASE_MS for machines shared with other work."""
+"""The session lease: a default, $COMMFLOCK_LEASE_MS for machines shared with other work; an
+agent's zenoh runtimes."""
 
+
+import os
 
 import pytest
 
@@ -22,3 +25,14 @@ def test_a_bad_lease_is_named(monkeypatch, text, problem):
     monkeypatch.setenv("COMMFLOCK_LEASE_MS", text)
     with pytest.raises(CommflockError, match=problem):
         default_lease_ms()
+
+
+def test_an_agent_process_gets_one_zenoh_runtime_unless_the_environment_names_one(monkeypatch):
+    from commflock.bus.session import ONE_RUNTIME, RUNTIME_ENV, one_runtime
+
+    monkeypatch.delenv(RUNTIME_ENV, raising=False)
+    one_runtime()
+    assert os.environ[RUNTIME_ENV] == ONE_RUNTIME
+    monkeypatch.setenv(RUNTIME_ENV, "(rx: (worker_threads: 2))")
+    one_runtime()
+    assert os.environ[RUNTIME_ENV] == "(rx: (worker_threads: 2))"
