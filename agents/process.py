@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import threading
 import time
-from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -99,19 +98,16 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         reports = {int(s): (float(v), int(st)) for s, v, st in inbox.snr}
         beacons = tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons)
         data_in = tuple((int(s), int(d), int(b)) for s, d, b in inbox.data)
-    # pose, velocity, the neighbours' positions and radii: views of one array (a tick's
-    # cost is mostly cold caches, and each numpy.array call walks its own code)
-    m = len(sense.neighbor_positions)
-    floats = np.array((*sense.pose, *sense.velocity, *chain.from_iterable(sense.neighbor_positions),
-                       *sense.neighbor_radii), dtype=float)
+    # pose and velocity: two views of one array (one allocation fewer per tick)
+    own = np.array((*sense.pose, *sense.velocity), dtype=float)
     return Observation(
         k=sense.k,
         t=sense.t,
-        pose=floats[:3],
-        velocity=floats[3:6],
+        pose=own[:3],
+        velocity=own[3:],
         neighbor_ids=np.array(sense.neighbor_ids, dtype=int),
-        neighbor_positions=floats[6:6 + 2 * m].reshape(m, 2),
-        neighbor_radii=floats[6 + 2 * m:],
+        neighbor_positions=np.array(sense.neighbor_positions, dtype=float).reshape(-1, 2),
+        neighbor_radii=np.array(sense.neighbor_radii, dtype=float),
         link=link,
         yielding=yielding,
         heading=heading,
