@@ -89,15 +89,18 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         flags = sense.neighbor_yielding
         # most ticks nobody yields: no per-neighbour loop then
         yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag} if True in flags else {}
-        told, relayed, reports, beacons, data_in = None, {}, {}, (), ()
+        # the radio's fields keep their defaults (each argument given costs the cold tick)
+        by_radio: dict[str, Any] = {}
     else:
         heard = {s for s, _ in inbox.yielding}
         yielding = {i: sense.k for i in sense.neighbor_ids if i in heard}
-        told = None if inbox.heading is None else (float(inbox.heading[0]), int(inbox.heading[1]))
-        relayed = dict(inbox.relayed)
-        reports = {int(s): (float(v), int(st)) for s, v, st in inbox.snr}
-        beacons = tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons)
-        data_in = tuple((int(s), int(d), int(b)) for s, d, b in inbox.data)
+        by_radio = {
+            "told_heading": None if inbox.heading is None else (float(inbox.heading[0]), int(inbox.heading[1])),
+            "relayed": dict(inbox.relayed),
+            "reports": {int(s): (float(v), int(st)) for s, v, st in inbox.snr},
+            "beacons": tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons),
+            "data_in": tuple((int(s), int(d), int(b)) for s, d, b in inbox.data),
+        }
     # pose and velocity: two views of one array (one allocation fewer per tick)
     own = np.array((*sense.pose, *sense.velocity), dtype=float)
     return Observation(
@@ -111,14 +114,10 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         link=link,
         yielding=yielding,
         heading=heading,
-        told_heading=told,
-        relayed=relayed,
-        reports=reports,
-        beacons=beacons,
-        data_in=data_in,
         neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
         neighbor_silent=np.array(sense.neighbor_silent or (False,) * len(sense.neighbor_ids), dtype=bool),
         wheel_speed=sense.wheel_speed,
+        **by_radio,
     )
 
 
