@@ -277,10 +277,11 @@ class AgentIO:
                 heading: float | None = None, compute_cpu_ms: float = 0.0) -> None:
         """The status of tick ``sense.k``: the command (the world moves on once it has it),
         the bytes offered the radio, the yield, and the state behind them; one put a tick."""
-        # the message built in one call (its seq set by the publishers): the fields are
-        # not repacked as keyword arguments on their way to msgspec
-        self.publishers.put_message(self.status_key, Status(
-            seq=0, k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
+        # the message built in one call with its seq (sent as built, not copied to set it):
+        # the fields are not repacked as keyword arguments on their way to msgspec
+        key = self.status_key
+        self.publishers.put_message(key, Status(
+            seq=self.publishers.next_seq(key), k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
             u=(float(action.u[0]), float(action.u[1])),
             yield_until=-1 if action.yield_until is None else int(action.yield_until),
             offered_bytes=int(action.uplink_bytes or 0), behavior=behavior_name, mode=action.mode,

@@ -71,11 +71,17 @@ class SequencedPublishers:
             self._seq[key] = seq + 1
         return seq
 
+    def next_seq(self, key: str) -> int:
+        """The ``seq`` the next message on ``key`` gets (a message built with it is sent as
+        it is by :meth:`put_message`, not copied)."""
+        return self._seq.get(key, 0)
+
     def put_message(self, key: str, message: Message) -> Message:
         """Publish ``message`` on ``key`` with the key's next ``seq`` in place of its own;
         return the message as sent."""
         with self._lock:
-            sent = replace(message, seq=self._seq.get(key, 0))
+            seq = self._seq.get(key, 0)
+            sent = message if message.seq == seq else replace(message, seq=seq)
             self._publisher(key).put(encode(sent))
             self._seq[key] = sent.seq + 1
         return sent

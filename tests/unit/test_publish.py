@@ -38,6 +38,8 @@ def _publish(session: _Session) -> None:
         pubs.put(keys.operator_fault(RUN), FaultRequest, action="kill", target="agent/2")
         sent = pubs.put_message(keys.events(RUN), Event(seq=99, wall_s=0.0, k=0, kind="launch", target="world/0"))
         assert sent.seq == 0  # the key's number, not the one given
+        ahead = Event(seq=pubs.next_seq(keys.events(RUN)), wall_s=0.0, k=0, kind="launch", target="world/1")
+        assert ahead.seq == 1 and pubs.put_message(keys.events(RUN), ahead) is ahead  # built with its number: as is
         pubs.put(keys.control_stop(RUN), Stop)
 
 
@@ -48,7 +50,7 @@ def test_each_key_is_numbered_from_zero_by_its_publisher():
     for key, payload in session.sent:
         by_key.setdefault(key, []).append(decode(payload).seq)
     assert by_key == {keys.control_resume(RUN): [0, 1, 2], keys.operator_fault(RUN): [0],
-                      keys.events(RUN): [0], keys.control_stop(RUN): [0]}
+                      keys.events(RUN): [0, 1], keys.control_stop(RUN): [0]}
     assert sorted(session.undeclared) == sorted(by_key)  # every publisher, the one declared ahead included
 
 
