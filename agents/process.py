@@ -330,13 +330,20 @@ class Planner:
         self.vehicle = vehicle
         self.io = io
         self.state: Any = behavior.initial_state()
+        # subscribed to nothing but its senses (hold, goto, open-field flocking): a tick
+        # then makes none of the lookups of links, headings and inboxes
+        self.sense_only = not (io.reads_links or io.reads_heading or io.reads_inbox)
 
     def plan(self, sense: Sense) -> None:
         io = self.io
         io.rejected.mark_first_tick()
-        heading = io.heading_now()
-        link = io.link_for(sense.k, wait=self.behavior.needs_radio)
-        obs = observation_from(sense, link, heading, io.inbox_for(sense))
+        if self.sense_only:
+            heading = None
+            obs = observation_from(sense, None, None)
+        else:
+            heading = io.heading_now()
+            link = io.link_for(sense.k, wait=self.behavior.needs_radio)
+            obs = observation_from(sense, link, heading, io.inbox_for(sense))
         started, started_cpu = time.perf_counter(), time.thread_time()
         self.state, action = safe_step(self.behavior, self.state, obs, self.vehicle)
         # Wall time and this thread's CPU time of the step: on a shared machine the

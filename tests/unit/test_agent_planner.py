@@ -12,6 +12,9 @@ from common import small_scenario
 class FakeIO:
     """The parts of AgentIO a Planner uses, recording what would be published."""
 
+    reads_links = reads_inbox = False
+    reads_heading = True
+
     def __init__(self, agent_id):
         self.id = agent_id
         self.cond = threading.Condition()
@@ -50,6 +53,25 @@ def test_each_sense_is_answered_with_the_behaviors_action_and_the_start_up_is_ma
     assert all(cpu >= 0.0 for _, _, _, cpu in io.published)
     report = io.rejected.report("agent", 1)
     assert 0.0 < report.cpu_ticking_s <= report.cpu_s
+
+
+class SenseOnlyIO(FakeIO):
+    """An agent subscribed to its senses only: asked for nothing else."""
+
+    reads_heading = False
+
+    def heading_now(self, *args, **kwargs):
+        raise AssertionError("asked for what it does not subscribe to")
+
+    link_for = inbox_for = heading_now
+
+
+def test_an_agent_that_reads_only_its_senses_looks_up_nothing_else():
+    io = SenseOnlyIO(1)
+    scenario = small_scenario("planner", agents=2, ticks=5, behavior="hold")
+    planner = Planner(Hold(AgentContext(agent_id=1, scenario=scenario, group=scenario.agent_group(1))), "disc", io)
+    planner.plan(sense(1, 0))
+    assert [(k, name) for k, _, name, _ in io.published] == [(0, "hold")]
 
 
 def test_the_observation_holds_the_senses_numbers_with_or_without_neighbours():
