@@ -23,8 +23,9 @@ __all__ = ["check_scenario", "MAX_AGENTS"]
 
 #: The most agents a run takes, all groups together. Each agent is an OS process of
 #: about 8.3 MB PSS (bench/README.md: 1657 MB at N = 200), so 2000 agents fill 17 GB, and
-#: with its zenoh client's threads (7 measured) they take 14 000 of Linux's default 32 768
-#: task ids; the world's state and every sense list all bodies, so a tick grows with N too.
+#: with its threads (4 measured: zenoh runs one runtime in an agent, bus/session.py) they
+#: take 8000 of Linux's default 32 768 task ids; the world's state and every sense list
+#: all bodies, so a tick grows with N too.
 MAX_AGENTS = 2000
 
 #: A scenario's name names its output folder (``runs/<name>``) and its runs on the bus:
