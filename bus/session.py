@@ -51,9 +51,9 @@ LOW_LATENCY_MAX_AGENTS = 1000
 #: each way: every runtime handed over to ``rx``, which has one worker thread. zenoh's
 #: default is five runtimes, ``rx`` with two workers, and one sense read wakes both rx
 #: workers and an app thread (tokio wakes an idle worker to steal the task), two more
-#: context switches a tick than the one read and one put need. Measured per round
-#: (bench/README.md, "An agent's zenoh threads"): a client answering a router's 400-byte
-#: message with 80 bytes on the low-latency transport, 111 -> 70 us of CPU.
+#: context switches a tick than the one read and one put need (bench/README.md, "An
+#: agent's zenoh threads"): a client answering a router's 400-byte message, 111 -> 94 us of
+#: CPU a round; 100 agents holding, 25.1 -> 22.6 ms of the agents' CPU a tick.
 ONE_RUNTIME = ("(rx: (worker_threads: 1), tx: (handover: rx), app: (handover: rx), net: (handover: rx), "
                "acc: (handover: rx))")
 RUNTIME_ENV = "ZENOH_RUNTIME"
