@@ -30,7 +30,7 @@ from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import scenario_from_dict
 from commflock.bus.vehicles import VehicleKind
-from commflock.bus.session import BusConfig, zenoh_config
+from commflock.bus.session import BusConfig, one_runtime, zenoh_config
 
 __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", "Planner"]
 
@@ -89,15 +89,18 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         flags = sense.neighbor_yielding
         # most ticks nobody yields: no per-neighbour loop then
         yielding = {i: sense.k for i, flag in zip(sense.neighbor_ids, flags) if flag} if True in flags else {}
-        told, relayed, reports, beacons, data_in = None, {}, {}, (), ()
+        # the radio's fields keep their defaults (each argument given costs the cold tick)
+        by_radio: dict[str, Any] = {}
     else:
         heard = {s for s, _ in inbox.yielding}
         yielding = {i: sense.k for i in sense.neighbor_ids if i in heard}
-        told = None if inbox.heading is None else (float(inbox.heading[0]), int(inbox.heading[1]))
-        relayed = dict(inbox.relayed)
-        reports = {int(s): (float(v), int(st)) for s, v, st in inbox.snr}
-        beacons = tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons)
-        data_in = tuple((int(s), int(d), int(b)) for s, d, b in inbox.data)
+        by_radio = {
+            "told_heading": None if inbox.heading is None else (float(inbox.heading[0]), int(inbox.heading[1])),
+            "relayed": dict(inbox.relayed),
+            "reports": {int(s): (float(v), int(st)) for s, v, st in inbox.snr},
+            "beacons": tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons),
+            "data_in": tuple((int(s), int(d), int(b)) for s, d, b in inbox.data),
+        }
     # pose and velocity: two views of one array (one allocation fewer per tick)
     own = np.array((*sense.pose, *sense.velocity), dtype=float)
     return Observation(
@@ -111,14 +114,10 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
         link=link,
         yielding=yielding,
         heading=heading,
-        told_heading=told,
-        relayed=relayed,
-        reports=reports,
-        beacons=beacons,
-        data_in=data_in,
         neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
         neighbor_silent=np.array(sense.neighbor_silent or (False,) * len(sense.neighbor_ids), dtype=bool),
         wheel_speed=sense.wheel_speed,
+        **by_radio,
     )
 
 
@@ -278,10 +277,11 @@ class AgentIO:
                 heading: float | None = None, compute_cpu_ms: float = 0.0) -> None:
         """The status of tick ``sense.k``: the command (the world moves on once it has it),
         the bytes offered the radio, the yield, and the state behind them; one put a tick."""
-        # the message built in one call (its seq set by the publishers): the fields are
-        # not repacked as keyword arguments on their way to msgspec
-        self.publishers.put_message(self.status_key, Status(
-            seq=0, k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
+        # the message built in one call with its seq (sent as built, not copied to set it):
+        # the fields are not repacked as keyword arguments on their way to msgspec
+        key = self.status_key
+        self.publishers.put_message(key, Status(
+            seq=self.publishers.next_seq(key), k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
             u=(float(action.u[0]), float(action.u[1])),
             yield_until=-1 if action.yield_until is None else int(action.yield_until),
             offered_bytes=int(action.uplink_bytes or 0), behavior=behavior_name, mode=action.mode,
@@ -330,13 +330,20 @@ class Planner:
         self.vehicle = vehicle
         self.io = io
         self.state: Any = behavior.initial_state()
+        # subscribed to nothing but its senses (hold, goto, open-field flocking): a tick
+        # then makes none of the lookups of links, headings and inboxes
+        self.sense_only = not (io.reads_links or io.reads_heading or io.reads_inbox)
 
     def plan(self, sense: Sense) -> None:
         io = self.io
         io.rejected.mark_first_tick()
-        heading = io.heading_now()
-        link = io.link_for(sense.k, wait=self.behavior.needs_radio)
-        obs = observation_from(sense, link, heading, io.inbox_for(sense))
+        if self.sense_only:
+            heading = None
+            obs = observation_from(sense, None, None)
+        else:
+            heading = io.heading_now()
+            link = io.link_for(sense.k, wait=self.behavior.needs_radio)
+            obs = observation_from(sense, link, heading, io.inbox_for(sense))
         started, started_cpu = time.perf_counter(), time.thread_time()
         self.state, action = safe_step(self.behavior, self.state, obs, self.vehicle)
         # Wall time and this thread's CPU time of the step: on a shared machine the
@@ -352,6 +359,7 @@ def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
     scenario = scenario_from_dict(scenario_dict)
     vehicle = scenario.agent_group(agent_id).vehicle
+    one_runtime()
     with zenoh.open(zenoh_config(bus)) as session:
         io = AgentIO(run, agent_id, session, radio=behavior.needs_radio,
                      heading=bool(getattr(behavior, "steerable", False)), inbox=scenario.radio.r2r_by_radio)
