@@ -23,7 +23,7 @@ import zenoh
 from commflock.bus.errors import CommflockError
 
 __all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK", "LOW_LATENCY", "LOW_LATENCY_MAX_AGENTS",
-           "low_latency", "router_limits"]
+           "low_latency", "router_limits", "router_lease_ms"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
 DEFAULT_LEASE_MS = 5000
@@ -45,6 +45,16 @@ LOW_LATENCY = (("transport/unicast/lowlatency", "true"), ("transport/unicast/qos
 #: messages grow with its neighbours (a sense lists each, about 45 bytes), so runs of
 #: more agents than this keep the ordinary transport (a sense of 999 neighbours: ~45 KB).
 LOW_LATENCY_MAX_AGENTS = 1000
+
+
+#: The lease a run's router declares to its clients [ms]: how long they keep it while it
+#: is silent. Each side of a low-latency link sends a keep-alive every quarter of its own
+#: lease whether or not data flows (the ordinary transport only when idle), so a 5 s lease
+#: had the router write 0.8 keep-alives a second to every agent: 480 a tick at N = 1000
+#: (0.6 s a tick), each a wake-up of the agent's receiving thread. The router's own silence
+#: is all this lease times (a killed router's sockets close at once), and each client's
+#: lease, which times the client's silence, is the client's own.
+ROUTER_LEASE_MS = 60_000
 
 
 #: Sessions a router holds beyond its run's own processes: operators' commands (``kill``,
@@ -77,6 +87,11 @@ def router_limits(clients: int) -> tuple[tuple[str, str], ...]:
 def low_latency(bus: "BusConfig") -> "BusConfig":
     """``bus`` with :data:`LOW_LATENCY` added to its settings."""
     return replace(bus, extra=(*bus.extra, *LOW_LATENCY))
+
+
+def router_lease_ms() -> int:
+    """The lease of a run's router [ms]: :data:`ROUTER_LEASE_MS`, or $COMMFLOCK_LEASE_MS if longer."""
+    return max(ROUTER_LEASE_MS, default_lease_ms())
 
 
 def default_lease_ms() -> int:

@@ -28,19 +28,26 @@ __all__ = ["rss_sum_mb", "pss_total_mb", "PssSampler", "PSS_PERIOD_S"]
 #: How often the sampler reads the run's total PSS [s]: under 2 % of one core at N = 100.
 PSS_PERIOD_S = 30.0
 
+#: bytes of a memory page (/proc/PID/statm counts pages)
+PAGE_BYTES = os.sysconf("SC_PAGE_SIZE")
+
 
 def rss_sum_mb(pids: Iterable[int]) -> float:
     """Sum of the resident sets [MB] of the processes ``pids`` (those gone are skipped).
 
-    A page mapped by several processes counts once in each.
+    A page mapped by several processes counts once in each. Read from /proc/PID/statm, one
+    read a process: the supervisor sums a thousand of them once a second, and psutil's
+    ``Process(pid).memory_info()`` reads two files and builds an object for each (about 6x
+    the CPU; bench/README.md, N = 1000).
     """
-    total = 0
+    pages = 0
     for pid in pids:
         try:
-            total += psutil.Process(pid).memory_info().rss
-        except psutil.Error:
+            with open(f"/proc/{pid}/statm", "rb") as f:
+                pages += int(f.read().split()[1])
+        except (OSError, IndexError, ValueError):
             continue
-    return total / 2**20
+    return pages * PAGE_BYTES / 2**20
 
 
 def pss_total_mb(pids: Iterable[int]) -> float | None:

@@ -40,7 +40,7 @@ from commflock.bus.proc import raise_open_files, run_cpus
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario
 from commflock.bus.session import (LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
-                                   router_limits, zenoh_config)
+                                   router_lease_ms, router_limits, zenoh_config)
 from commflock.orchestrator.runtime.faults import resolve_faults
 from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
 from commflock.bus.security import merge_settings
@@ -622,16 +622,16 @@ def open_router(listen: tuple[str, ...], extra: tuple[tuple[str, str], ...] = ()
     the user named are never replaced.
     """
     if listen:
-        return zenoh.open(zenoh_config(BusConfig(mode="router", listen=listen, extra=extra))), listen
+        return zenoh.open(zenoh_config(BusConfig(mode="router", listen=listen, lease_ms=router_lease_ms(), extra=extra))), listen
     for _ in range(ROUTER_PORT_TRIES - 1):
         endpoint = (free_loopback_endpoint(),)
         try:
-            return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint, extra=extra))), endpoint
+            return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint, lease_ms=router_lease_ms(), extra=extra))), endpoint
         except zenoh.ZError as exc:
             if "Address already in use" not in str(exc):
                 raise
     endpoint = (free_loopback_endpoint(),)
-    return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint, extra=extra))), endpoint
+    return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint, lease_ms=router_lease_ms(), extra=extra))), endpoint
 
 
 def _connectable(endpoint: str) -> str:
