@@ -23,7 +23,8 @@ import zenoh
 from commflock.bus.errors import CommflockError
 
 __all__ = ["BusConfig", "zenoh_config", "free_loopback_endpoint", "BLOCK", "LOW_LATENCY", "LOW_LATENCY_MAX_AGENTS",
-           "low_latency", "router_limits", "router_lease_ms"]
+           "low_latency", "router_limits", "router_lease_ms", "default_lease_ms",
+           "LOW_LATENCY_LEASE_MS"]
 
 BLOCK = zenoh.CongestionControl.BLOCK
 DEFAULT_LEASE_MS = 5000
@@ -47,16 +48,16 @@ LOW_LATENCY = (("transport/unicast/lowlatency", "true"), ("transport/unicast/qos
 LOW_LATENCY_MAX_AGENTS = 1000
 
 
-#: The lease a run's router declares to its clients [ms]: how long they keep it while it
-#: is silent. Each side of a low-latency link sends a keep-alive every quarter of its own
-#: lease whether or not data flows (the ordinary transport only when idle), so a 5 s lease
-#: had the router write 0.8 keep-alives a second to every agent: 480 a tick at N = 1000
-#: (0.6 s a tick), each a wake-up of the agent's receiving thread. The router's own silence
-#: is all this lease times (a killed router's sockets close at once), and each client's
-#: lease, which times the client's silence, is the client's own.
-ROUTER_LEASE_MS = 60_000
-
-
+#: The lease of a session on the low-latency transport [ms], an agent's and the run's
+#: router's: how long the other end keeps it while it is silent. That transport sends a
+#: keep-alive every quarter of its own lease whether or not data flows (the ordinary one
+#: only when idle), so a 5 s lease had every agent and the router write 0.8 a second on
+#: each agent's link: at N = 1000 (0.6 s a tick) about 480 each way a tick, each waking a
+#: zenoh thread of the agent (bench/README.md, "Many agents"). A killed process's sockets
+#: close at once, and a frozen agent is found by its missed deadlines
+#: (:mod:`commflock.world.responsiveness`), so only a frozen agent's token outlives it
+#: longer; the world, recorder and radio keep the ordinary lease, which times their freezes.
+LOW_LATENCY_LEASE_MS = 60_000
 #: Sessions a router holds beyond its run's own processes: operators' commands (``kill``,
 #: ``watch``, ``steer``), a restarted process whose old session is not yet gone, sites.
 ROUTER_SPARE_SESSIONS = 64
@@ -85,13 +86,15 @@ def router_limits(clients: int) -> tuple[tuple[str, str], ...]:
 
 
 def low_latency(bus: "BusConfig") -> "BusConfig":
-    """``bus`` with :data:`LOW_LATENCY` added to its settings."""
-    return replace(bus, extra=(*bus.extra, *LOW_LATENCY))
+    """``bus`` with :data:`LOW_LATENCY` added to its settings and a lease of at least
+    :data:`LOW_LATENCY_LEASE_MS` (that transport sends a keep-alive every quarter lease)."""
+    return replace(bus, extra=(*bus.extra, *LOW_LATENCY), lease_ms=max(bus.lease_ms, LOW_LATENCY_LEASE_MS))
 
 
-def router_lease_ms() -> int:
-    """The lease of a run's router [ms]: :data:`ROUTER_LEASE_MS`, or $COMMFLOCK_LEASE_MS if longer."""
-    return max(ROUTER_LEASE_MS, default_lease_ms())
+def router_lease_ms(low_latency_agents: bool) -> int:
+    """The lease of a run's router [ms]: :data:`LOW_LATENCY_LEASE_MS` if its agents use the
+    low-latency transport, $COMMFLOCK_LEASE_MS if longer or if they do not."""
+    return max(LOW_LATENCY_LEASE_MS if low_latency_agents else 0, default_lease_ms())
 
 
 def default_lease_ms() -> int:

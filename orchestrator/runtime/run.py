@@ -40,7 +40,7 @@ from commflock.bus.proc import raise_open_files, run_cpus
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario
 from commflock.bus.session import (LOW_LATENCY, LOW_LATENCY_MAX_AGENTS, BusConfig, free_loopback_endpoint, low_latency,
-                                   router_lease_ms, router_limits, zenoh_config)
+                                   default_lease_ms, router_lease_ms, router_limits, zenoh_config)
 from commflock.orchestrator.runtime.faults import resolve_faults
 from commflock.orchestrator.runtime.launcher import Child, Launcher, warm_up
 from commflock.bus.security import merge_settings
@@ -334,7 +334,7 @@ class Run:
         counting.__enter__()  # before the router opens: its first line says the trace is live
         try:
             raise_open_files(2 * clients + OWN_FILES)
-            session, listen = open_router(self.options.listen, router_extra)
+            session, listen = open_router(self.options.listen, router_extra, router_lease_ms(fast_agents))
         except BaseException:
             counting.__exit__(None, None, None)
             if credentials:
@@ -613,25 +613,31 @@ def command_started() -> float:
 ROUTER_PORT_TRIES = 5
 
 
-def open_router(listen: tuple[str, ...], extra: tuple[tuple[str, str], ...] = ()) -> tuple[Any, tuple[str, ...]]:
-    """The run's router session and the endpoints it listens on (``extra``: further settings).
+def open_router(listen: tuple[str, ...], extra: tuple[tuple[str, str], ...] = (),
+                lease_ms: int | None = None) -> tuple[Any, tuple[str, ...]]:
+    """The run's router session and the endpoints it listens on (``extra``: further settings;
+    ``lease_ms``: the lease it declares to its clients, by default the session default).
 
     With no ``listen`` given it takes a free loopback port. A port found free can be taken
     before the router binds it (by a client's outgoing connection, say: both come from
     the ephemeral range); then another is tried, up to :data:`ROUTER_PORT_TRIES`. Ports
     the user named are never replaced.
     """
+    def config(endpoints: tuple[str, ...]) -> zenoh.Config:
+        return zenoh_config(BusConfig(mode="router", listen=endpoints, extra=extra,
+                                      lease_ms=default_lease_ms() if lease_ms is None else lease_ms))
+
     if listen:
-        return zenoh.open(zenoh_config(BusConfig(mode="router", listen=listen, lease_ms=router_lease_ms(), extra=extra))), listen
+        return zenoh.open(config(listen)), listen
     for _ in range(ROUTER_PORT_TRIES - 1):
         endpoint = (free_loopback_endpoint(),)
         try:
-            return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint, lease_ms=router_lease_ms(), extra=extra))), endpoint
+            return zenoh.open(config(endpoint)), endpoint
         except zenoh.ZError as exc:
             if "Address already in use" not in str(exc):
                 raise
     endpoint = (free_loopback_endpoint(),)
-    return zenoh.open(zenoh_config(BusConfig(mode="router", listen=endpoint, lease_ms=router_lease_ms(), extra=extra))), endpoint
+    return zenoh.open(config(endpoint)), endpoint
 
 
 def _connectable(endpoint: str) -> str:
