@@ -7,7 +7,9 @@ about a second by its missed deadlines (:mod:`commflock.world.responsiveness`), 
 killed process's sockets close at once. It must be long enough that a process starved of
 CPU on a loaded machine is not dropped, which 0.8 s was not (a live agent counted dead
 while two busy loops held both cores); a frozen world, radio or recorder is found by the
-lease alone. ``$COMMFLOCK_LEASE_MS`` sets it for every process of a run.
+lease alone. ``$COMMFLOCK_LEASE_MS`` sets it for every process of a run; sessions on the
+low-latency transport (the local agents and their router) take at least
+:data:`LOW_LATENCY_LEASE_MS`, as that transport keeps alive on a timer.
 """
 
 from __future__ import annotations

@@ -4,7 +4,8 @@
 import pytest
 
 from commflock.bus.errors import CommflockError
-from commflock.bus.session import DEFAULT_LEASE_MS, BusConfig, default_lease_ms, zenoh_config
+from commflock.bus.session import (DEFAULT_LEASE_MS, LOW_LATENCY_LEASE_MS, BusConfig, default_lease_ms, low_latency,
+                                   router_lease_ms, zenoh_config)
 
 
 def test_the_default_lease_and_the_environment(monkeypatch):
@@ -15,6 +16,19 @@ def test_the_default_lease_and_the_environment(monkeypatch):
     assert bus.lease_ms == 3000
     assert zenoh_config(bus).get_json("transport/link/tx/lease") == "3000"
     assert BusConfig(mode="router", lease_ms=500).lease_ms == 500  # an explicit value wins
+
+
+def test_low_latency_sessions_keep_alive_rarely(monkeypatch):
+    """The agents' low-latency sessions and their router take the long lease; the others
+    (world, recorder, radio, a router of ordinary links) keep the session default."""
+    monkeypatch.delenv("COMMFLOCK_LEASE_MS", raising=False)
+    agent = low_latency(BusConfig(mode="client", connect=("tcp/127.0.0.1:7447",)))
+    assert agent.lease_ms == LOW_LATENCY_LEASE_MS > DEFAULT_LEASE_MS
+    assert zenoh_config(agent).get_json("transport/link/tx/lease") == str(LOW_LATENCY_LEASE_MS)
+    assert (router_lease_ms(True), router_lease_ms(False)) == (LOW_LATENCY_LEASE_MS, DEFAULT_LEASE_MS)
+    monkeypatch.setenv("COMMFLOCK_LEASE_MS", str(2 * LOW_LATENCY_LEASE_MS))  # a longer one wins
+    assert router_lease_ms(True) == low_latency(BusConfig(mode="client", connect=("tcp/127.0.0.1:7447",))).lease_ms \
+        == 2 * LOW_LATENCY_LEASE_MS
 
 
 @pytest.mark.parametrize("text, problem", [("soon", "whole number"), ("50", "from 100"), ("1e3", "whole number")])
