@@ -8,8 +8,8 @@ so :func:`pss_total_mb` is what the run holds.
 
 PSS costs much more to read: the kernel walks every mapping of a process to answer
 /proc/PID/smaps_rollup. Measured with ``bench/pss_cost.py`` at N = 100 (about 100
-processes, a loaded machine, bench/README.md): one RSS sum 2.5 ms of CPU (by psutil; a
-sixth of that from statm), one PSS total
+processes, a loaded machine, bench/README.md): one RSS sum 2.5 ms of CPU (psutil's; a
+quarter of that from statm alone: ``bench/rss_sum.py``), one PSS total
 0.45 to 0.61 s of CPU and 3 to 4 s of wall time. So :class:`PssSampler` reads PSS on a
 thread of its own at the lowest CPU priority, every :data:`PSS_PERIOD_S` and when asked
 (half-way through the run), never on the supervisor's thread, which the fault barriers
@@ -38,8 +38,8 @@ def rss_sum_mb(pids: Iterable[int]) -> float:
 
     A page mapped by several processes counts once in each. Read from /proc/PID/statm, one
     read a process: the supervisor sums a thousand of them once a second, and psutil's
-    ``Process(pid).memory_info()`` reads two files and builds an object for each (about 6x
-    the CPU; bench/README.md, N = 1000).
+    ``Process(pid).memory_info()`` reads two files and builds an object for each (4-6x the
+    CPU: ``bench/rss_sum.py``).
     """
     pages = 0
     for pid in pids:
