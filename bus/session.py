@@ -60,6 +60,7 @@ LOW_LATENCY_MAX_AGENTS = 1000
 #: (:mod:`commflock.world.responsiveness`), so only a frozen agent's token outlives it
 #: longer; the world, recorder and radio keep the ordinary lease, which times their freezes.
 LOW_LATENCY_LEASE_MS = 60_000
+
 #: Sessions a router holds beyond its run's own processes: operators' commands (``kill``,
 #: ``watch``, ``steer``), a restarted process whose old session is not yet gone, sites.
 ROUTER_SPARE_SESSIONS = 64
