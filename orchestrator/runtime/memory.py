@@ -8,7 +8,8 @@ so :func:`pss_total_mb` is what the run holds.
 
 PSS costs much more to read: the kernel walks every mapping of a process to answer
 /proc/PID/smaps_rollup. Measured with ``bench/pss_cost.py`` at N = 100 (about 100
-processes, a loaded machine, bench/README.md): one RSS sum 2.5 ms of CPU, one PSS total
+processes, a loaded machine, bench/README.md): one RSS sum 2.5 ms of CPU (psutil's; a
+quarter of that from statm alone: ``bench/rss_sum.py``), one PSS total
 0.45 to 0.61 s of CPU and 3 to 4 s of wall time. So :class:`PssSampler` reads PSS on a
 thread of its own at the lowest CPU priority, every :data:`PSS_PERIOD_S` and when asked
 (half-way through the run), never on the supervisor's thread, which the fault barriers
@@ -28,19 +29,26 @@ __all__ = ["rss_sum_mb", "pss_total_mb", "PssSampler", "PSS_PERIOD_S"]
 #: How often the sampler reads the run's total PSS [s]: under 2 % of one core at N = 100.
 PSS_PERIOD_S = 30.0
 
+#: bytes of a memory page (/proc/PID/statm counts pages)
+PAGE_BYTES = os.sysconf("SC_PAGE_SIZE")
+
 
 def rss_sum_mb(pids: Iterable[int]) -> float:
     """Sum of the resident sets [MB] of the processes ``pids`` (those gone are skipped).
 
-    A page mapped by several processes counts once in each.
+    A page mapped by several processes counts once in each. Read from /proc/PID/statm, one
+    read a process: the supervisor sums a thousand of them once a second, and psutil's
+    ``Process(pid).memory_info()`` reads two files and builds an object for each (4-6x the
+    CPU: ``bench/rss_sum.py``).
     """
-    total = 0
+    pages = 0
     for pid in pids:
         try:
-            total += psutil.Process(pid).memory_info().rss
-        except psutil.Error:
+            with open(f"/proc/{pid}/statm", "rb") as f:
+                pages += int(f.read().split()[1])
+        except (OSError, IndexError, ValueError):
             continue
-    return total / 2**20
+    return pages * PAGE_BYTES / 2**20
 
 
 def pss_total_mb(pids: Iterable[int]) -> float | None:
