@@ -15,7 +15,8 @@ The received power at a point is the transmit power, minus the distance-dependen
   ``J0^2(2 pi delta / lambda)``. Optional: a Ricean line-of-sight wave (K factor),
   clustered arrival directions (a few strong reflectors), slow temporal variation
   (moving people) and a directional antenna (dependence on heading).
-* :class:`CompositeField` and :class:`NoFading` -- sums of the above, and none.
+* :class:`CompositeField` and :class:`NoFading` -- sums of the above, and none;
+  :func:`split_multipath` parts a field into its fast (multipath) and slow components.
 
 Every field is *static*: it is a deterministic function of position (and of ``t`` and
 ``heading`` when those options are on), drawn once from a seeded
@@ -65,6 +66,7 @@ __all__ = [
     "rayleigh_db_cdf",
     "rayleigh_db_pdf",
     "received_power_dbm",
+    "split_multipath",
     "wavelength_m",
 ]
 
@@ -775,3 +777,35 @@ class MultipathField:
             f"k_factor={self.k_factor}, cluster_angles_rad={self.cluster_angles_rad}, "
             f"doppler_hz={self.doppler_hz}, orientation_depth={self.orientation_depth})"
         )
+
+
+# ------------------------------------------------------------------ fast and slow parts
+
+
+def split_multipath(field: GainField) -> tuple[list[GainField], list[GainField]]:
+    """A field's fast part and slow part: its :class:`MultipathField` components and the others.
+
+    A :class:`CompositeField` is split by component; any other field is one component.
+    The slow part is what varies over metres (shadowing); the fast part fades over a
+    fraction of a wavelength (§2.4.2).
+
+    Parameters
+    ----------
+    field : GainField
+        The field to split.
+
+    Returns
+    -------
+    multipath, others : list of GainField
+        The multipath components and the remaining ones, each in the field's order (either
+        may be empty).
+
+    Examples
+    --------
+    >>> fast, slow = split_multipath(CompositeField([MultipathField(0.125, seed=1), ShadowingField(6.0, 2.0, seed=2)]))
+    >>> [type(p).__name__ for p in fast], [type(p).__name__ for p in slow]
+    (['MultipathField'], ['ShadowingField'])
+    """
+    parts = list(field.components) if isinstance(field, CompositeField) else [field]
+    multipath = [p for p in parts if isinstance(p, MultipathField)]
+    return multipath, [p for p in parts if not isinstance(p, MultipathField)]

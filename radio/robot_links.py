@@ -38,17 +38,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from commflock.bus.walls import walls_crossed
-from commflock.radio.channel import CompositeField, GainField, MultipathField, _as_points, path_loss_db
+from commflock.radio.channel import GainField, _as_points, path_loss_db, split_multipath
 from commflock.radio.link import packet_reception_ratio
 
 __all__ = ["RobotLinks"]
-
-
-def _parts(field: GainField) -> tuple[list[GainField], list[GainField]]:
-    """The field's multipath components and its other (shadowing) components."""
-    parts = list(field.components) if isinstance(field, CompositeField) else [field]
-    multipath = [p for p in parts if isinstance(p, MultipathField)]
-    return multipath, [p for p in parts if not isinstance(p, MultipathField)]
 
 
 def _gain_db(parts: list[GainField], pts: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -99,7 +92,7 @@ class RobotLinks:
     def power_dbm(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         """True received power [dBm] of the links between ``(M, 2)`` positions a and b [m], row by row."""
         pa, pb = _as_points(a), _as_points(b)
-        multipath, shadowing = _parts(self.field)
+        multipath, shadowing = split_multipath(self.field)
         d = np.maximum(np.hypot(*(pa - pb).T), self.min_distance_m)
         nominal = self.tx_power_dbm - path_loss_db(d, pl0_db=self.pl0_db, exponent=self.exponent)
         # each pair of ends summed first: a + b == b + a exactly, so the link is reciprocal bit for bit

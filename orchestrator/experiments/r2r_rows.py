@@ -24,6 +24,7 @@ from typing import Any
 from commflock.bus.log import read_log
 from commflock.bus.messages import R2RFrames
 from commflock.bus.scenario import Scenario, parse_scenario
+from commflock.orchestrator.experiments.reproduce import run_unless_finished
 from commflock.orchestrator.logs.flock_metrics import load_trajectories, nearest_neighbour_stats
 
 __all__ = ["FIGURES", "VARIANTS", "row", "run_folder", "table_lines", "variant"]
@@ -48,12 +49,8 @@ def run_folder(name: str, delivery: str, environment: str | None, out: Path, *, 
 
     ``again`` runs it a second time into a folder of its own (the reproducibility check).
     """
-    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
-
     folder = out / "r2r-runs" / f"{name}-{delivery}-{environment or 'none'}{'-again' if again else ''}"
-    if not (folder / "summary.json").exists():
-        run_scenario(variant(name, delivery, environment), RunOptions(out_dir=folder, quiet=True))
-    return folder
+    return run_unless_finished(variant(name, delivery, environment), folder)
 
 
 def frame_records(folder: Path) -> list[R2RFrames]:

@@ -28,9 +28,11 @@ from commflock.orchestrator.experiments.verdict import RAN_AS, Part, Verdict, ju
 __all__ = [
     "Reproduction",
     "ReproductionResult",
+    "pyplot",
     "register",
     "registry",
     "run_reproduction",
+    "run_unless_finished",
     "save_figure",
 ]
 
@@ -179,6 +181,29 @@ def _jsonable(value: Any) -> Any:
     if hasattr(value, "item"):
         return value.item()
     raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
+
+
+def pyplot() -> Any:
+    """matplotlib's pyplot on the file backend (no display on the machines rows run on)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def run_unless_finished(scenario: Any, folder: Path) -> Path:
+    """Run ``scenario`` (a :class:`~commflock.bus.scenario.Scenario`) into ``folder`` unless a finished run is there.
+
+    A run is finished when its ``summary.json`` is written; rows that share a run, and a
+    row run again, read the one already there. Returns ``folder``.
+    """
+    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
+
+    if not (folder / "summary.json").exists():
+        run_scenario(scenario, RunOptions(out_dir=folder, quiet=True))
+    return folder
 
 
 def save_figure(fig: Any, out_dir: Path, repro_id: str) -> Path:

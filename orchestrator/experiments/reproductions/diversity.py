@@ -28,7 +28,8 @@ from commflock.bus.log import read_log
 from commflock.bus.messages import R2RFrames
 from commflock.bus.scenario import Scenario, parse_scenario
 from commflock.bus.starts import hex_patch
-from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure
+from commflock.orchestrator.experiments.reproduce import (ReproductionResult, pyplot, register, run_unless_finished,
+                                                          save_figure)
 from commflock.orchestrator.experiments.verdict import qualitative, sampled
 from commflock.orchestrator.logs.diversity_log import DiversityTicks, diversity_groups
 from commflock.radio.channel import path_loss_db
@@ -36,7 +37,8 @@ from commflock.radio.diversity import correlated_selection_outage, selection_out
 from commflock.radio.environments import CARRIER_HZ, PRESETS
 from commflock.radio.channel import wavelength_m
 
-__all__ = ["diversity_scenario", "normalised_gains_db", "measure_run"]
+__all__ = ["all_gains_db", "diversity_scenario", "draw_lattice", "group_outage", "measure_run", "normalised_gains_db",
+           "run_log"]
 
 LAMBDA_M = wavelength_m(CARRIER_HZ)
 SPACINGS_LAMBDA = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
@@ -73,13 +75,9 @@ def diversity_scenario(*, environment: str, spacing_m: float, sizes: dict[int, f
     return parse_scenario(data, source=f"diversity-rows:{name}")
 
 
-def _run(scenario: Scenario, folder: Path) -> Path:
-    """Run ``scenario`` into ``folder`` unless a finished run is there (rows share runs)."""
-    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
-
-    if not (folder / "summary.json").exists():
-        run_scenario(scenario, RunOptions(out_dir=folder, quiet=True))
-    return folder / "log.mcap"
+def run_log(scenario: Scenario, folder: Path) -> Path:
+    """The log of ``scenario`` run into ``folder`` (run unless a finished run is there: rows share runs)."""
+    return run_unless_finished(scenario, folder) / "log.mcap"
 
 
 def normalised_gains_db(scenario: Scenario, g: DiversityTicks) -> np.ndarray:
@@ -89,6 +87,13 @@ def normalised_gains_db(scenario: Scenario, g: DiversityTicks) -> np.ndarray:
     d = np.maximum(np.hypot(g.positions[..., 0] - base.position[0], g.positions[..., 1] - base.position[1]), 0.1)
     nominal = base.tx_power_dbm - path_loss_db(d, pl0_db=spec.pl0_db, exponent=spec.path_loss_exponent)
     return g.snr_db - (nominal - spec.noise_floor_dbm)
+
+
+def all_gains_db(log_path: Path, g: DiversityTicks) -> np.ndarray:
+    """The normalised gains [dB] of group ``g`` at every tick of the run logged at ``log_path``, ``(T, N)``."""
+    from commflock.orchestrator.logs.flock_metrics import load_trajectories
+
+    return normalised_gains_db(load_trajectories(log_path).scenario, g)
 
 
 def measure_run(log_path: Path, every: int, first: int) -> tuple[Scenario, list[tuple[DiversityTicks, np.ndarray]]]:
@@ -109,22 +114,13 @@ def _lab_runs(out_dir: Path) -> dict[float, list[tuple[DiversityTicks, np.ndarra
         sc = diversity_scenario(environment="lab", spacing_m=s * LAMBDA_M, sizes={1: 20.0, 3: 21.0, 7: 22.0},
                                 hop_m=LAMBDA_M, dwell=DWELL, ticks=(DWELL + 1) * STOPS, radius_m=min(0.02, 0.3 * s * LAMBDA_M),
                                 v_max=1.0, name=f"diversity-{s:g}lambda")
-        log = _run(sc, out_dir / "diversity-runs" / f"lab-{s:g}lambda")
+        log = run_log(sc, out_dir / "diversity-runs" / f"lab-{s:g}lambda")
         runs[s] = measure_run(log, DWELL + 1, DWELL)[1]
     return runs
 
 
-def _pyplot():
-    """matplotlib's pyplot on the file backend (no display on the machines rows run on)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _outage(gains_db: np.ndarray, x_db: float) -> float:
+def group_outage(gains_db: np.ndarray, x_db: float) -> float:
+    """The share of samples (rows of ``(T, N)`` gains [dB]) at which the group's best member is below ``x_db`` [dB]."""
     return float(np.mean(gains_db.max(axis=1) < x_db))
 
 
@@ -138,8 +134,8 @@ def _parts_against(expected: dict, measured: dict, formula: str, n_of: dict) -> 
     return parts
 
 
-def _snapshot(ax, log_path: Path, g: DiversityTicks, gains: np.ndarray, k: int) -> None:
-    """The lattice at tick ``k``: members coloured by gain, the relays of tick k drawn by PRR, the carrier starred."""
+def draw_lattice(ax, log_path: Path, g: DiversityTicks, gains: np.ndarray, k: int) -> None:
+    """Draw on ``ax`` the lattice at tick ``k``: members coloured by gain, the relays of tick k drawn by PRR, the carrier starred."""
     import matplotlib.pyplot as plt
 
     from commflock.orchestrator.views.links import draw_links, frame_links, prr_colorbar
@@ -179,7 +175,7 @@ def _lab_figures(out_dir: Path) -> dict:
             n = len(g.members)
             offsets[(n, s)] = hex_patch(n, s * LAMBDA_M, (0.0, 0.0))
             for x in THRESHOLDS_DB:
-                measured[(n, s, x)] = _outage(gains, x)
+                measured[(n, s, x)] = group_outage(gains, x)
                 n_of[(n, s, x)] = len(gains)
     return {"runs": runs, "measured": measured, "n_of": n_of, "offsets": offsets}
 
@@ -199,7 +195,7 @@ def _lab_read(out_dir: Path) -> dict:
           thesis="(The project's: §3.2.4 with §2.4.2.) A lattice of N robots at least the decorrelation distance apart "
                  "is in outage only when every member fades: (1 - exp(-gamma_th/gamma_bar))^N, the proof of Prop. 3.2.1.")
 def div_indep(out_dir: Path) -> ReproductionResult:
-    plt = _pyplot()
+    plt = pyplot()
     f = _lab(out_dir)
     spacings = [s for s in SPACINGS_LAMBDA if s >= INDEPENDENT_FROM_LAMBDA]
     expected = {}
@@ -212,7 +208,7 @@ def div_indep(out_dir: Path) -> ReproductionResult:
     s0 = 0.5
     g7, gains7 = next((g, gn) for g, gn in f["runs"][s0] if len(g.members) == 7)
     log = out_dir / "diversity-runs" / f"lab-{s0:g}lambda" / "log.mcap"
-    _snapshot(ax0, log, g7, _all_gains(log, g7), int(g7.ticks[(DWELL + 1) * 40 + DWELL]))
+    draw_lattice(ax0, log, g7, all_gains_db(log, g7), int(g7.ticks[(DWELL + 1) * 40 + DWELL]))
     xs = np.linspace(-15, 6, 85)
     for c, n in enumerate((1, 3, 7)):
         ax1.semilogy(xs, selection_outage(10 ** (xs / 10), n), color=f"C{c}", lw=1, label=f"(1-e^-x)^{n}")
@@ -220,7 +216,7 @@ def div_indep(out_dir: Path) -> ReproductionResult:
             if n == 1 and s != spacings[0]:
                 continue
             gains = next(gn for g, gn in f["runs"][s] if len(g.members) == n)
-            ax1.semilogy(xs, [_outage(gains, x) for x in xs], marker, color=f"C{c}", ms=3, alpha=0.7,
+            ax1.semilogy(xs, [group_outage(gains, x) for x in xs], marker, color=f"C{c}", ms=3, alpha=0.7,
                          label=f"N = {n}, {s:g} lambda" if n > 1 or s == spacings[0] else None)
     ax1.set_xlabel("threshold x over the mean [dB]")
     ax1.set_ylabel("group outage P(best < x)")
@@ -242,12 +238,6 @@ def div_indep(out_dir: Path) -> ReproductionResult:
                               parts=parts, note=note)
 
 
-def _all_gains(log: Path, g: DiversityTicks) -> np.ndarray:
-    from commflock.orchestrator.logs.flock_metrics import load_trajectories
-
-    return normalised_gains_db(load_trajectories(log).scenario, g)
-
-
 def _keyed(d: dict) -> dict:
     return {f"N={k[0]} s={k[1]:g}lambda x={k[2]:+g}dB": round(v, 5) for k, v in d.items()}
 
@@ -257,7 +247,7 @@ def _keyed(d: dict) -> dict:
           thesis="(The project's: §3.2.4 with §2.4.2.) Below the decorrelation distance the members' fades are "
                  "correlated (amplitude correlation J0(2 pi d / lambda)), and the group's gain shrinks as that says.")
 def div_corr(out_dir: Path) -> ReproductionResult:
-    plt = _pyplot()
+    plt = pyplot()
     f = _lab(out_dir)
     expected = {}
     for n in (3, 7):
@@ -277,7 +267,7 @@ def div_corr(out_dir: Path) -> ReproductionResult:
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.8))
     g7 = next(g for g, _ in f["runs"][0.1] if len(g.members) == 7)
     log = out_dir / "diversity-runs" / "lab-0.1lambda" / "log.mcap"
-    _snapshot(ax0, log, g7, _all_gains(log, g7), int(g7.ticks[(DWELL + 1) * 40 + DWELL]))
+    draw_lattice(ax0, log, g7, all_gains_db(log, g7), int(g7.ticks[(DWELL + 1) * 40 + DWELL]))
     fine = np.geomspace(0.03, 4.5, 40)
     for c, n in enumerate((3, 7)):
         mc = [float(correlated_selection_outage(1.0, hex_patch(n, s * LAMBDA_M, (0.0, 0.0)), LAMBDA_M, draws=50_000))
@@ -309,12 +299,12 @@ def div_corr(out_dir: Path) -> ReproductionResult:
 def div_shadow(out_dir: Path) -> ReproductionResult:
     from scipy.stats import norm
 
-    plt = _pyplot()
+    plt = pyplot()
     env = PRESETS["shadowed"]
     sc = diversity_scenario(environment="shadowed", spacing_m=SHADOW_SPACING_M, sizes={1: 80.0, 7: 81.0},
                             hop_m=SHADOW_HOP_M, dwell=0, ticks=SHADOW_TICKS, radius_m=0.1, v_max=3.0,
                             name="diversity-shadowed")
-    log = _run(sc, out_dir / "diversity-runs" / "shadowed")
+    log = run_log(sc, out_dir / "diversity-runs" / "shadowed")
     every = int(round(SHADOW_SAMPLE_EVERY_M / SHADOW_HOP_M))
     _, groups = measure_run(log, every, 1)
     (g1, one), (g7, seven) = sorted(groups, key=lambda t: len(t[0].members))
@@ -324,7 +314,7 @@ def div_shadow(out_dir: Path) -> ReproductionResult:
         p1 = float(norm.cdf(x / env.shadowing_std_db))
         p7 = float(shadowing_selection_outage(x, offsets, env.shadowing_std_db, env.shadowing_decorrelation_m,
                                               draws=400_000, seed=7))
-        m1, m7 = _outage(one, x), _outage(seven, x)
+        m1, m7 = group_outage(one, x), group_outage(seven, x)
         figs[f"x={x:+g}dB"] = {"one": m1, "seven": m7, "one_expected": p1, "seven_expected": p7,
                                "seven_independent": p1 ** 7}
         parts.append(sampled(f"one robot, x = {x:+g} dB", p1, m1, n=len(one), formula="Phi(x / sigma)"))
@@ -336,14 +326,14 @@ def div_shadow(out_dir: Path) -> ReproductionResult:
                              why="'about that of one robot': at least half of it, where independent robots would have "
                                  f"{figs[f'x={x0:+g}dB']['seven_independent'] / figs[f'x={x0:+g}dB']['one_expected']:.1e} of it"))
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.8))
-    _snapshot(ax0, log, g7, _all_gains(log, g7), int(g7.ticks[5 * every + 1]))
+    draw_lattice(ax0, log, g7, all_gains_db(log, g7), int(g7.ticks[5 * every + 1]))
     xs = np.linspace(-18, 12, 61)
     ax1.plot(xs, norm.cdf(xs / env.shadowing_std_db), "C0-", lw=1, label="one robot: Phi(x/6 dB)")
     ax1.plot(xs, shadowing_selection_outage(xs, offsets, 6.0, 2.0, draws=50_000), "C2-", lw=1,
              label="seven, correlated (Monte Carlo)")
     ax1.plot(xs, norm.cdf(xs / 6.0) ** 7, "C2:", lw=1, label="seven independent")
-    ax1.plot(xs, [_outage(one, x) for x in xs], "C0o", ms=3, label="one robot: measured")
-    ax1.plot(xs, [_outage(seven, x) for x in xs], "C2s", ms=3, label="seven: measured")
+    ax1.plot(xs, [group_outage(one, x) for x in xs], "C0o", ms=3, label="one robot: measured")
+    ax1.plot(xs, [group_outage(seven, x) for x in xs], "C2s", ms=3, label="seven: measured")
     ax1.set_xlabel("threshold x over the path-loss mean [dB]")
     ax1.set_ylabel("outage")
     ax1.legend(fontsize=7)

@@ -23,22 +23,21 @@ from pathlib import Path
 import numpy as np
 
 from commflock.bus.starts import hex_patch
-from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure
+from commflock.orchestrator.experiments.reproduce import ReproductionResult, pyplot, register, save_figure
 from commflock.orchestrator.experiments.reproductions.diversity import (
     MIN_EXPECTED,
     SHADOW_HOP_M,
     SHADOW_SAMPLE_EVERY_M,
     SHADOW_SPACING_M,
-    _all_gains,
-    _outage,
-    _pyplot,
-    _run,
-    _snapshot,
+    all_gains_db,
     diversity_scenario,
+    draw_lattice,
+    group_outage,
     measure_run,
+    run_log,
 )
 from commflock.orchestrator.experiments.verdict import qualitative, sampled
-from commflock.radio.channel import ShadowingField
+from commflock.radio.channel import CompositeField, split_multipath
 from commflock.radio.diversity import composite_selection_outage, shadowing_selection_outage
 from commflock.radio.environments import PRESETS, make_field
 
@@ -55,11 +54,8 @@ def slow_part_db(scenario, positions: np.ndarray) -> np.ndarray:
     """The shadowing component [dB] of the run's field at ``(..., 2)`` positions [m]."""
     spec = scenario.radio
     seed = spec.settings.seed if spec.settings.seed is not None else scenario.seed
-    field = make_field(spec.environment, seed=seed)
-    slow = [p for p in getattr(field, "components", (field,)) if isinstance(p, ShadowingField)]
-    flat = positions.reshape(-1, 2)
-    total = sum(np.asarray(p.power_gain_db(flat), dtype=float) for p in slow)
-    return np.asarray(total, dtype=float).reshape(positions.shape[:-1])
+    _, slow = split_multipath(make_field(spec.environment, seed=seed))
+    return CompositeField(slow).power_gain_db(positions.reshape(-1, 2)).reshape(positions.shape[:-1])
 
 
 @register("sec3.2.4-combined", title="group diversity under shadowing and multipath together (swarm run)",
@@ -68,11 +64,11 @@ def slow_part_db(scenario, positions: np.ndarray) -> np.ndarray:
                  "past the multipath's decorrelation distance removes the fast fading by choosing its best member, "
                  "but not the slow part, which it shares.")
 def div_combined(out_dir: Path) -> ReproductionResult:
-    plt = _pyplot()
+    plt = pyplot()
     env = PRESETS[COMBINED_FIELD]
     sc = diversity_scenario(environment=COMBINED_FIELD, spacing_m=SHADOW_SPACING_M, sizes=SIZES, hop_m=SHADOW_HOP_M,
                             dwell=0, ticks=COMBINED_TICKS, radius_m=0.1, v_max=3.0, name="diversity-combined")
-    log = _run(sc, out_dir / "diversity-runs" / "combined")
+    log = run_log(sc, out_dir / "diversity-runs" / "combined")
     every, first = int(round(SHADOW_SAMPLE_EVERY_M / SHADOW_HOP_M)), 1
     _, groups = measure_run(log, every, first)
     groups = sorted(groups, key=lambda t: len(t[0].members))
@@ -85,8 +81,8 @@ def div_combined(out_dir: Path) -> ReproductionResult:
         offsets = hex_patch(n, SHADOW_SPACING_M, (0.0, 0.0))
         expected = composite_selection_outage(np.array(COMBINED_THRESHOLDS_DB), offsets, std, dc, draws=400_000, seed=n)
         for x, p in zip(COMBINED_THRESHOLDS_DB, expected):
-            m = _outage(gains, x)
-            figs[f"N={n} x={x:+g}dB"] = {"n": n, "x_db": float(x), "measured": m, "expected": float(p), "slow_part_alone": _outage(slow[n], x),
+            m = group_outage(gains, x)
+            figs[f"N={n} x={x:+g}dB"] = {"n": n, "x_db": float(x), "measured": m, "expected": float(p), "slow_part_alone": group_outage(slow[n], x),
                                          "slow_part_expected": float(shadowing_selection_outage(x, offsets, std, dc,
                                                                                                 draws=400_000, seed=n)),
                                          "samples": len(gains)}
@@ -131,7 +127,7 @@ def _picture(plt, log: Path, groups, slow: dict, figs: dict, std: float, dc: flo
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.8))
     g7 = groups[-1][0]
     every = int(round(SHADOW_SAMPLE_EVERY_M / SHADOW_HOP_M))
-    _snapshot(ax0, log, g7, _all_gains(log, g7), int(g7.ticks[5 * every + 1]))
+    draw_lattice(ax0, log, g7, all_gains_db(log, g7), int(g7.ticks[5 * every + 1]))
     xs = np.linspace(-18, 12, 61)
     for c, (g, gains) in enumerate(groups):
         n = len(g.members)
@@ -140,8 +136,8 @@ def _picture(plt, log: Path, groups, slow: dict, figs: dict, std: float, dc: flo
                  label=f"N = {n}: both parts (Monte Carlo)")
         ax1.plot(xs, shadowing_selection_outage(xs, offsets, std, dc, draws=50_000, seed=n), f"C{c}:", lw=1,
                  label=f"N = {n}: the slow part alone (Monte Carlo)")
-        ax1.plot(xs, [_outage(gains, x) for x in xs], f"C{c}o", ms=3, label=f"N = {n}: measured")
-        ax1.plot(xs, [_outage(slow[n], x) for x in xs], f"C{c}x", ms=3, alpha=0.6,
+        ax1.plot(xs, [group_outage(gains, x) for x in xs], f"C{c}o", ms=3, label=f"N = {n}: measured")
+        ax1.plot(xs, [group_outage(slow[n], x) for x in xs], f"C{c}x", ms=3, alpha=0.6,
                  label=f"N = {n}: the slow part at the same stops")
     ax1.set_xlabel("threshold x over the path-loss mean [dB]")
     ax1.set_ylabel("group outage P(best < x)")

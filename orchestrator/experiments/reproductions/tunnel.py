@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from commflock.bus.scenario import FaultSpec, Scenario
-from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, save_figure
+from commflock.orchestrator.experiments.reproduce import ReproductionResult, register, run_unless_finished, save_figure
 from commflock.orchestrator.experiments.verdict import bound, qualitative
 
 __all__ = ["BEND_COURSE", "GAPS", "bend_variant", "planned_relays"]
@@ -93,11 +93,7 @@ def planned_relays(scenario: Scenario, failed: tuple[int, ...]) -> tuple[int | N
 
 def _run(scenario: Scenario, folder: Path) -> dict[str, Any]:
     """Run ``scenario`` into ``folder`` unless a finished run is there; its summary."""
-    from commflock.orchestrator.runtime.run import RunOptions, run_scenario
-
-    if not (folder / "summary.json").exists():
-        run_scenario(scenario, RunOptions(out_dir=folder, quiet=True))
-    return json.loads((folder / "summary.json").read_text())
+    return json.loads((run_unless_finished(scenario, folder) / "summary.json").read_text())
 
 
 def _figures(summary: dict[str, Any]) -> dict[str, Any]:
