@@ -278,7 +278,15 @@ def visibility_polygon(
     if not np.any(facing):
         return disc
     shadows = _shadows(q, a[facing], b[facing], radius)
-    visible = disc.difference(shapely.union_all(shadows))
+    return _part_nearest(disc.difference(shapely.union_all(shadows)), q)
+
+
+def _part_nearest(visible: BaseGeometry, q: NDArray[np.float64]) -> Polygon:
+    """The polygon of ``visible`` nearest ``q`` [m] (an empty one when it has none).
+
+    Cutting shadows out can leave slivers apart from the viewpoint's own piece, and
+    what is seen from ``q`` is one connected polygon.
+    """
     if visible.geom_type == "Polygon":
         return visible
     parts = shapely.get_parts(visible)
@@ -378,11 +386,4 @@ def visible_part(
     if grazing:
         shadows = np.append(shadows, omap.union)
     cover = shadows[0] if shadows.size == 1 else shapely.union_all(shadows)
-    visible = region.difference(cover)
-    if visible.geom_type == "Polygon":
-        return visible
-    parts = shapely.get_parts(visible)
-    parts = parts[shapely.get_type_id(parts) == 3]
-    if parts.size == 0:
-        return Polygon()
-    return parts[int(np.argmin(shapely.distance(parts, shapely.Point(q))))]
+    return _part_nearest(region.difference(cover), q)
