@@ -39,11 +39,11 @@ def test_cars_stay_in_their_regions(tmp_path, vehicle, behavior, params):
 
 
 def _bridge(yielding: bool, seed: int):
-    """Three HMMWV-sized dynamic cars from a line over a 16 m bridge to a goal 100 m away."""
+    """Three HMMWV-sized dynamic cars from a line over a 16 m bridge to a goal 100 m away (all in it by tick 270)."""
     params = {"d": 25.0, "k_phi": 0.2, "xi": 5.0, "epsilon": 0.1, "yielding": yielding, "plan_period_s": 2.0,
               "length_m": 4.6, "width_m": 2.2, "wheelbase_m": 3.3, "delta_max_rad": 0.6, "a_max": 2.0}
     return parse_scenario({
-        "name": "cars-bridge", "seed": seed, "duration_s": 75.0, "dt_s": 0.1,
+        "name": "cars-bridge", "seed": seed, "duration_s": 40.0, "dt_s": 0.1,
         "world": {"bounds": [0.0, 0.0, 160.0, 200.0], "obstacles": [
             {"name": "ditch west", "polygon": [[0.0, 80.0], [70.0, 80.0], [70.0, 92.0], [0.0, 92.0]]},
             {"name": "ditch east", "polygon": [[86.0, 80.0], [160.0, 80.0], [160.0, 92.0], [86.0, 92.0]]}]},

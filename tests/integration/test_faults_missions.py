@@ -54,7 +54,8 @@ def test_a_third_killed_survivors_reach_the_goal(tmp_path, seed):
 
 
 def test_faults_scenario(tmp_path):
-    scenario = resolve_scenario("faults")
+    # the last fault is at tick 250 and the survivors are all in the goal region from tick 496 on
+    scenario = resolve_scenario("faults").with_overrides(duration_s=55.0)
     result = run(scenario, tmp_path)
     s = result.summary
     assert s["collisions"] == {"agent_agent": 0, "agent_obstacle": 0}

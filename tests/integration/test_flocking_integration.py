@@ -20,7 +20,8 @@ pytestmark = pytest.mark.integration
 
 
 def test_fig4_7_is_safe_flocks_and_converges(tmp_path):
-    scenario = resolve_scenario("fig4.7").with_overrides(duration_s=45.0)
+    # all 20 are in the goal region from tick 360 on (deterministic): 400 ticks hold the whole approach
+    scenario = resolve_scenario("fig4.7").with_overrides(duration_s=40.0)
     result = run(scenario, tmp_path)
     tr = load_trajectories(tmp_path / "log.mcap")
     # Proposition 4.3.1: no contacts at all, in the world's own count, with bodies of real size.

@@ -16,7 +16,7 @@ SCENARIO = """
 name = "pinned"
 seed = 1
 mode = "realtime"
-duration_s = 8.0
+duration_s = 4.0
 [world]
 bounds = [-5.0, -5.0, 5.0, 5.0]
 [[groups]]

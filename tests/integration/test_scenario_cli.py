@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 from common import VALID_SCENARIO as VALID
 
@@ -21,8 +22,14 @@ def test_cli_reports_error_without_traceback(tmp_path):
 def test_every_shipped_scenario_validates_and_run_checks_the_same(tmp_path):
     from commflock.orchestrator.scenarios import builtin_names
 
-    for name in builtin_names():  # the behaviors' caches are the user's, as a run's are
-        proc = subprocess.run([sys.executable, "-m", "commflock", "validate", name], capture_output=True, text=True)
+    def validate(name: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "commflock", "validate", name], capture_output=True, text=True)
+
+    # two at a time, one per core; the behaviors' caches are the user's, as a run's are
+    names = builtin_names()
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        done = dict(zip(names, pool.map(validate, names)))
+    for name, proc in done.items():
         assert proc.returncode == 0 and ": ok — scenario" in proc.stdout, f"{name}: {proc.stderr}"
     # run refuses what validate refuses, before it starts anything
     path = tmp_path / "walled.toml"
