@@ -61,7 +61,7 @@ def test_yield_course_blocks_without_yielding():
     """Without yielding the front pair blocks the gap's mouth for good in the library (bodies exactly at their
     waypoints) and nobody gets through. Runs of the swarm are measured by the yielding row itself."""
     sc = resolve_scenario(YIELD_COURSE)
-    res = simulate_scenario(yield_variant(sc, "off"), iterations=300)
+    res = simulate_scenario(yield_variant(sc, "off"), iterations=200)  # at rest from iteration 60 on
     assert (res.positions[-1][:, 1] < _wall_top(sc)).all()
     assert convergence_iteration(res, sc.agent_goal(0), sc.goal.radius_m) is None
     # stuck, not slow: nobody moves over the last 100 iterations
