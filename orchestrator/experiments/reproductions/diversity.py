@@ -135,7 +135,7 @@ def _parts_against(expected: dict, measured: dict, formula: str, n_of: dict) -> 
 
 
 def draw_lattice(ax, log_path: Path, g: DiversityTicks, gains: np.ndarray, k: int) -> None:
-    """Draw on ``ax`` the lattice at tick ``k``: members coloured by gain, the relays of tick k drawn by PRR, the carrier starred."""
+    """Draw on ``ax`` the lattice at tick ``k``: members by gain, the relays of tick k by PRR, the carrier starred."""
     import matplotlib.pyplot as plt
 
     from commflock.orchestrator.views.links import draw_links, frame_links, prr_colorbar
