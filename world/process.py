@@ -14,9 +14,10 @@ went, until it answers again; each change of that verdict goes out on
 ``world/unresponsive`` for the orchestrator.
 
 What to publish and how to integrate are the pure steps' (:func:`commflock.world.step.publish`,
-:func:`commflock.world.step.integrate`); this loop only receives (zenoh's callbacks keep
-each agent's newest status, the statuses heard since the last publication and the tokens
-present), waits, calls the steps and publishes what they return.
+:func:`commflock.world.step.integrate`); this loop only receives (its main thread takes
+the statuses from a zenoh FIFO channel, :mod:`commflock.world.inbox`, and keeps each agent's
+newest and those heard since the last publication; zenoh's callbacks keep the tokens
+present, a stop and a barrier's resume), waits, calls the steps and publishes what they return.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
+from typing import Callable
 
 import zenoh
 
@@ -34,6 +36,7 @@ from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario, scenario_from_dict
 from commflock.bus.session import BusConfig, zenoh_config
 from commflock.world import step as world_step
+from commflock.world.inbox import StatusInbox, StatusSource
 from commflock.world.responsiveness import FreezeRule, Responsiveness
 from commflock.world.step import STALE_TICKS, TickMessages, WorldStepState
 
@@ -51,18 +54,22 @@ class WorldLoop:
         The resolved scenario.
     publishers : SequencedPublishers
         Where the messages go.
+    inbox : callable
+        Given the number of agents, where the statuses come from (:class:`commflock.world.inbox.StatusInbox`).
     restore : dict, optional
         A recorded ``world/state`` to resume from (:func:`commflock.world.step.initial_state`).
     barriers : frozenset of int
         Lock-step ticks at which the orchestrator applies faults before the tick goes out.
     """
 
-    def __init__(self, run: str, scenario: Scenario, publishers: SequencedPublishers, *,
+    def __init__(self, run: str, scenario: Scenario, publishers: SequencedPublishers,
+                 inbox: Callable[[int], StatusSource], *,
                  restore: dict | None = None, barriers: frozenset[int] = frozenset()) -> None:
         self.run = run
         self.scenario = scenario
         self.state: WorldStepState = world_step.initial_state(scenario, restore)
         self.n = self.state.setup.n
+        self.inbox = inbox(self.n)
         self.k0 = self.state.k
         self.rejected = RejectCounter()
         self.cond = threading.Condition()
@@ -87,22 +94,26 @@ class WorldLoop:
         self.back: list[int] = []  # agents taken for frozen that answered since the last verdict went out
         self.unresponsive_key = keys.unresponsive(run)
 
-    # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
-    def on_status(self, sample: zenoh.Sample) -> None:
-        """An agent's status: keep it as the agent's newest and as heard."""
-        msg = self.rejected.decode(sample.payload.to_bytes(), Status)
+    # -- statuses (the main thread's) -----------------------------------------------------
+    def take_status(self, key: str, payload: bytes) -> None:
+        """An agent's status: keep it as the agent's newest and as heard (main thread)."""
+        msg = self.rejected.decode(payload, Status)
         if msg is None:
             return
-        sender = keys.agent_of(str(sample.key_expr))
+        try:
+            sender = keys.agent_of(key)
+        except ValueError as exc:
+            self.rejected.reject(MessageError(f"identity: {exc}"))
+            return
         if msg.id != sender or not (0 <= msg.id < self.n):
             self.rejected.reject(MessageError(f"identity: a status for agent {msg.id} on agent {sender}'s key"))
             return
+        if msg.k > max(self.published_k, self.k0):
+            # an agent plans tick k from the sense of tick k: a later tick is forged
+            self.rejected.reject(MessageError(f"future tick: status for tick {msg.k}, "
+                                              f"tick {self.published_k} is the latest published"))
+            return
         with self.cond:
-            if msg.k > max(self.published_k, self.k0):
-                # an agent plans tick k from the sense of tick k: a later tick is forged
-                self.rejected.reject(MessageError(f"future tick: status for tick {msg.k}, "
-                                                  f"tick {self.published_k} is the latest published"))
-                return
             if self.responsive.heard(msg.id, time.monotonic()):
                 self.back.append(msg.id)
             prev = self.latest.get(msg.id)
@@ -112,9 +123,15 @@ class WorldLoop:
             if msg.k == self.awaited_k and msg.id in self.awaited:
                 self.awaited.discard(msg.id)
                 self.heard_at = time.monotonic()
-                if not self.awaited:
-                    self.cond.notify_all()
 
+    def take_pending(self) -> None:
+        """Every status that has come, without waiting (wake-ups are dropped: their waits are over)."""
+        inbox = self.inbox
+        while (got := inbox.try_recv()) is not False:
+            if got is not None:
+                self.take_status(*got)
+
+    # -- bus callbacks (zenoh's thread: keep short) ---------------------------------------
     def on_alive(self, sample: zenoh.Sample) -> None:
         try:
             _, ident = keys.parse_alive(str(sample.key_expr))
@@ -128,7 +145,9 @@ class WorldLoop:
                     self.back.append(agent_id)
             else:
                 self.alive.discard(agent_id)
-                self.awaited.discard(agent_id)  # a dead agent is not waited for
+                if agent_id in self.awaited:  # a dead agent is not waited for
+                    self.awaited.discard(agent_id)
+                    self.inbox.wake()
             self.cond.notify_all()
 
     def on_stop(self, sample: zenoh.Sample) -> None:
@@ -137,6 +156,7 @@ class WorldLoop:
         with self.cond:
             self.stop = True
             self.cond.notify_all()
+        self.inbox.wake()
 
     def on_resume(self, sample: zenoh.Sample) -> None:
         """The orchestrator applied the faults of a barrier tick: note the agents they took down."""
@@ -185,15 +205,25 @@ class WorldLoop:
             self.heard_at = time.monotonic()
             self.awaited_k = k
             self.awaited = {i for i in range(self.n) if expected[i] and i in self.alive and not self._has(i, k)}
-            deadline = self.heard_at + wait_s
+        deadline = self.heard_at + wait_s
+        inbox = self.inbox
+        inbox.wake_at(deadline)
+        try:
+            # the main thread takes each status as it comes; a wake-up (stop, a dead agent,
+            # the deadline) only makes it look again
             while not self.stop and self.awaited:
-                if first:  # each status heard opens a new window
+                if first and self.heard_at + wait_s > deadline:  # each status heard opens a new window
                     deadline = self.heard_at + wait_s
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
+                    inbox.wake_at(deadline)
+                if time.monotonic() >= deadline:
                     break
-                self.cond.wait(remaining)
-            self.awaited_k, self.awaited = -1, set()
+                got = inbox.recv()
+                if got is not None:
+                    self.take_status(*got)
+        finally:
+            inbox.wake_at(None)
+            with self.cond:
+                self.awaited_k, self.awaited = -1, set()
 
     def _has(self, agent_id: int, k: int) -> bool:
         cmd = self.latest.get(agent_id)
@@ -213,6 +243,7 @@ class WorldLoop:
     # -- the tick -----------------------------------------------------------------------
     def publish_tick(self, *, clock: bool = True) -> None:
         """Step :func:`commflock.world.step.publish` with what was received, and publish its messages."""
+        self.take_pending()
         with self.cond:
             alive = self._alive()
             heard, self.heard = self.heard, []
@@ -233,6 +264,7 @@ class WorldLoop:
 
     def integrate_tick(self) -> None:
         """Step :func:`commflock.world.step.integrate` with the newest status held from each agent."""
+        self.take_pending()
         with self.cond:
             held = [self.latest.get(i) for i in range(self.n)]
             now = self._alive()
@@ -306,8 +338,10 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
     with contextlib.ExitStack() as stack:
         session = stack.enter_context(zenoh.open(zenoh_config(bus)))
         publishers = stack.enter_context(SequencedPublishers(session))
-        loop = WorldLoop(run, scenario, publishers, restore=restore, barriers=frozenset(barriers))
-        stack.enter_context(session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/status", loop.on_status))
+        idle_s = min(0.5, scenario.deadline_s)
+        loop = WorldLoop(run, scenario, publishers, lambda n: StatusInbox(session, run, n, idle_s=idle_s),
+                         restore=restore, barriers=frozenset(barriers))
+        stack.callback(loop.inbox.close)
         declare_arrivals(session, stack, [keys.status(run, i) for i in range(loop.n)])
         publishers.declare(*loop.sense_keys)  # before the token, so tick 0 does not pay for them
         stack.enter_context(session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive,

@@ -1,6 +1,8 @@
 """The world's lock-step fault barrier: dead agents leave at the barrier's tick, restarted ones are waited for."""
 
+import queue
 import threading
+import time
 
 import zenoh
 
@@ -23,6 +25,37 @@ class _Sample:
         self.key_expr, self.payload, self.kind = key, _Payload(payload), kind
 
 
+class _Inbox:
+    """The world's status source in-process: statuses put by the test, wake-ups as None."""
+
+    def __init__(self, n: int) -> None:
+        self.items: queue.SimpleQueue = queue.SimpleQueue()
+        self.at = None
+
+    def put(self, key: str, payload: bytes) -> None:
+        self.items.put((key, payload))
+
+    def recv(self):
+        while True:  # the deadline as the real inbox's watcher gives it
+            try:
+                return self.items.get(timeout=0.01)
+            except queue.Empty:
+                if self.at is not None and time.monotonic() >= self.at:
+                    return None
+
+    def try_recv(self):
+        try:
+            return self.items.get_nowait()
+        except queue.Empty:
+            return False
+
+    def wake(self) -> None:
+        self.items.put(None)
+
+    def wake_at(self, at) -> None:
+        self.at = at
+
+
 class _Publishers:
     def __init__(self) -> None:
         self.sent: list[tuple[str, type, dict]] = []
@@ -33,7 +66,7 @@ class _Publishers:
 
 
 def _loop() -> WorldLoop:
-    loop = WorldLoop("barrier", resolve_scenario("hold"), _Publishers(), barriers=frozenset({5}))
+    loop = WorldLoop("barrier", resolve_scenario("hold"), _Publishers(), _Inbox, barriers=frozenset({5}))
     for i in range(loop.n):
         loop.on_alive(_Sample(keys.alive("barrier", "agent", i)))
     return loop

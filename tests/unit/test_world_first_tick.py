@@ -9,7 +9,7 @@ from commflock.bus import keys
 from commflock.bus.messages import Status, encode
 from commflock.orchestrator.scenarios import resolve_scenario
 from commflock.world.process import WorldLoop
-from test_world_barrier import _Publishers, _Sample
+from test_world_barrier import _Inbox, _Publishers, _Sample
 
 
 class _AllPublishers(_Publishers):
@@ -26,7 +26,7 @@ def _status(k: int, agent: int) -> bytes:
 
 def _waiting_for_tick_0(scenario) -> tuple[WorldLoop, threading.Thread]:
     """A world with every agent's token present, its tick 0 out, and a thread waiting for its statuses."""
-    loop = WorldLoop("first", scenario, _AllPublishers(), barriers=frozenset())
+    loop = WorldLoop("first", scenario, _AllPublishers(), _Inbox, barriers=frozenset())
     for i in range(loop.n):
         loop.on_alive(_Sample(keys.alive("first", "agent", i)))
     loop.publish_tick()
@@ -42,7 +42,7 @@ def test_tick_0_waits_past_the_deadline_for_the_first_statuses_and_tick_1_does_n
     waiting.join(0.5)  # ten deadlines
     assert waiting.is_alive(), "tick 0 gave up on the agents' first statuses at deadline_s"
     for i in range(loop.n):
-        loop.on_status(_Sample(keys.status("first", i), _status(0, i)))
+        loop.inbox.put(keys.status("first", i), _status(0, i))
     waiting.join(10.0)
     assert not waiting.is_alive() and all(loop.latest[i].k == 0 for i in range(loop.n))
     # a later tick waits deadline_s only: with no status it returns, none heard
@@ -60,7 +60,7 @@ def test_tick_0_waits_while_first_statuses_keep_coming_and_gives_up_after_a_stal
     hung = loop.n - 1  # never answers
     for i in range(hung):  # the statuses trickle in over more than one stall window
         time.sleep(gap_s)
-        loop.on_status(_Sample(keys.status("first", i), _status(0, i)))
+        loop.inbox.put(keys.status("first", i), _status(0, i))
     assert gap_s * hung > stall_s
     assert waiting.is_alive(), "tick 0 gave up while first statuses were still coming"
     waiting.join(10.0)  # then one window without a status: it gives up on the hung agent
