@@ -15,6 +15,8 @@ __all__ = [
     "clock",
     "world_state",
     "unresponsive",
+    "world_log",
+    "recorded",
     "sense",
     "link",
     "inbox",
@@ -69,6 +71,20 @@ def world_state(run: str) -> str:
 def unresponsive(run: str) -> str:
     """The world's verdict on agents that stopped answering (:class:`commflock.bus.messages.Unresponsive`)."""
     return f"{ROOT}/{run}/world/unresponsive"
+
+
+def world_log(run: str) -> str:
+    """World -> recorder: the senses it sent and the statuses it received, one message a tick."""
+    return f"{ROOT}/{run}/world/log"
+
+
+def recorded(run: str) -> tuple[str, ...]:
+    """What the recorder subscribes to: every key of the run but the senses and statuses,
+    whose copies come in :func:`world_log` (the router routes each of those to one session).
+    """
+    p = f"{ROOT}/{run}"
+    return (f"{p}/clock", f"{p}/world/**", f"{p}/agent/*/link", f"{p}/agent/*/inbox", f"{p}/events",
+            f"{p}/operator/**", f"{p}/radio/**", f"{p}/control/**", f"{p}/stats/**")
 
 
 def sense(run: str, agent_id: int | str) -> str:

@@ -44,6 +44,8 @@ __all__ = [
     "R2R_FAMILIES",
     "Inbox",
     "R2RFrames",
+    "Logged",
+    "WorldLog",
     "Event",
     "FormationHeading",
     "BaseReceived",
@@ -95,8 +97,8 @@ class Message(msgspec.Struct, frozen=True, kw_only=True, tag_field="_t"):
     seq: int
 
     def to_wire(self) -> dict[str, Any]:
-        """The payload as a plain map (type and version first; arrays as lists)."""
-        return msgspec.to_builtins(self)
+        """The payload as a plain map (type and version first; arrays as lists, bytes as bytes)."""
+        return msgspec.to_builtins(self, builtin_types=(bytes,))
 
 
 class Clock(Message, tag="clock", kw_only=True):
@@ -289,6 +291,27 @@ class R2RFrames(Message, tag="r2r_frames", kw_only=True):
     lost: dict[str, int] = {}
 
 
+class Logged(msgspec.Struct, frozen=True, array_like=True):
+    """One payload the world sent or received, as the recorder logs it."""
+
+    key: str
+    wall_ns: Annotated[int, msgspec.Meta(ge=0)]  # an MCAP log time (msgspec bounds ints to 64 bits)
+    payload: bytes
+
+
+class WorldLog(Message, tag="world_log", kw_only=True):
+    """The recorder's copy of the world's senses and statuses: one message a tick."""
+
+    DOC: ClassVar[str] = (
+        "world -> recorder: each (key, wall time [ns], payload) the world received on an agent's status key "
+        "since its last world_log, valid or not, in the order taken, then each sense of tick k as it was put; "
+        "the recorder logs each payload on its own key"
+    )
+    k: int
+    t: Real
+    entries: tuple[Logged, ...] = ()
+
+
 class Event(Message, tag="event", kw_only=True):
     """Something the orchestrator did or saw: launch, death, kill, restart, end."""
 
@@ -390,7 +413,7 @@ class Unresponsive(Message, tag="unresponsive", kw_only=True):
     back: tuple[int, ...] = ()
 
 
-_ALL = (Clock, WorldState, Sense, Link, Status, Inbox, R2RFrames, Event, FormationHeading, BaseReceived,
+_ALL = (Clock, WorldState, Sense, Link, Status, Inbox, R2RFrames, WorldLog, Event, FormationHeading, BaseReceived,
         Stop, StopRecorder, Resume, FaultRequest, ProcessStats, Unresponsive)
 for _cls in _ALL:  # the tag and the version default, as plain class attributes
     _cls.TYPE = _cls.__struct_config__.tag

@@ -74,8 +74,13 @@ class SequencedPublishers:
     def put_message(self, key: str, message: Message) -> Message:
         """Publish ``message`` on ``key`` with the key's next ``seq`` in place of its own;
         return the message as sent."""
+        return self.put_payload(key, message)[0]
+
+    def put_payload(self, key: str, message: Message) -> tuple[Message, bytes]:
+        """:meth:`put_message`, returning the bytes sent too (the world keeps them for the log)."""
         with self._lock:
             sent = replace(message, seq=self._seq.get(key, 0))
-            self._publisher(key).put(encode(sent))
+            payload = encode(sent)
+            self._publisher(key).put(payload)
             self._seq[key] = sent.seq + 1
-        return sent
+        return sent, payload

@@ -30,7 +30,7 @@ from typing import Callable
 import zenoh
 
 from commflock.bus import keys
-from commflock.bus.messages import Clock, MessageError, RejectCounter, Resume, Status, Stop, Unresponsive
+from commflock.bus.messages import Clock, MessageError, RejectCounter, Resume, Status, Stop, Unresponsive, WorldLog
 from commflock.bus.proc import become_process, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario, scenario_from_dict
@@ -93,10 +93,15 @@ class WorldLoop:
         self.responsive = Responsiveness(self.n, FreezeRule(sup.freeze_after_s, sup.freeze_after_misses))
         self.back: list[int] = []  # agents taken for frozen that answered since the last verdict went out
         self.unresponsive_key = keys.unresponsive(run)
+        # the recorder's copy: what came on the status keys since the last world_log, as
+        # (key, wall time [ns], payload); the tick's senses join it as they go out
+        self.log_key = keys.world_log(run)
+        self.unlogged: list[tuple[str, int, bytes]] = []
 
     # -- statuses (the main thread's) -----------------------------------------------------
     def take_status(self, key: str, payload: bytes) -> None:
         """An agent's status: keep it as the agent's newest and as heard (main thread)."""
+        self.unlogged.append((key, time.time_ns(), payload))  # valid or not: the log has every payload
         msg = self.rejected.decode(payload, Status)
         if msg is None:
             return
@@ -257,10 +262,33 @@ class WorldLoop:
         self._put(out)
 
     def _put(self, out: TickMessages) -> None:
-        put = self.publishers.put_message
-        put(self.state_key, out.state)
+        pubs = self.publishers
+        pubs.put_message(self.state_key, out.state)
+        put, logged, clock_ns = pubs.put_payload, self.unlogged, time.time_ns
         for key, sense in zip(self.sense_keys, out.senses):
-            put(key, sense)
+            logged.append((key, clock_ns(), put(key, sense)[1]))
+        self.flush_log()
+
+    def flush_log(self) -> None:
+        """Send the recorder what came and went since the last :class:`WorldLog` (if anything did)."""
+        if not self.unlogged:
+            return
+        entries, self.unlogged = self.unlogged, []
+        k = max(self.published_k, self.k0)
+        # plain (key, ns, payload) tuples: msgspec packs them as the entries' arrays
+        self.publishers.put_message(self.log_key, WorldLog(seq=0, k=k, t=k * self.scenario.dt_s,
+                                                           entries=entries))  # type: ignore[arg-type]
+
+    def finish(self) -> None:
+        """After the last tick: wait (as for a tick) for the statuses of its senses, and log them."""
+        if not self.stop and self.published_k >= 0:
+            self.wait_for_commands(self.published_k)
+        self.log_rest()
+
+    def log_rest(self) -> None:
+        """Log every status that has come and is not logged yet."""
+        self.take_pending()
+        self.flush_log()
 
     def integrate_tick(self) -> None:
         """Step :func:`commflock.world.step.integrate` with the newest status held from each agent."""
@@ -315,6 +343,7 @@ class WorldLoop:
             self.timing = {"publish_ms": 1e3 * (t1 - t0), "wait_ms": 1e3 * (t2 - t1),
                            "physics_ms": 1e3 * (time.perf_counter() - t2)}
         self.publish_tick()
+        self.finish()
 
 
 def declare_arrivals(session: zenoh.Session, stack: contextlib.ExitStack, arriving: list[str]) -> None:
@@ -343,7 +372,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
                          restore=restore, barriers=frozenset(barriers))
         stack.callback(loop.inbox.close)
         declare_arrivals(session, stack, [keys.status(run, i) for i in range(loop.n)])
-        publishers.declare(*loop.sense_keys)  # before the token, so tick 0 does not pay for them
+        publishers.declare(*loop.sense_keys, loop.log_key)  # before the token, so tick 0 does not pay for them
         stack.enter_context(session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive,
                                                                     history=True))
         stack.enter_context(session.declare_subscriber(keys.control_stop(run), loop.on_stop))
@@ -351,6 +380,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
         stack.enter_context(session.liveliness().declare_token(keys.alive(run, "world", 0)))
         # the stats go out while the session and the token are still there (the stack unwinds after)
         stack.callback(lambda: publish_stats(publishers, run, "world", 0, loop.rejected))
+        stack.callback(loop.log_rest)  # before the stats: what a stop or an error left unlogged
         # Best effort: an agent that never shows up is braked and counted, not waited on.
         loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 1.0)
         loop.run_ticks()

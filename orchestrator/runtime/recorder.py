@@ -1,5 +1,10 @@
 """The recorder process: every message on ``commflock/<run>/**`` into ``log.mcap``.
 
+The senses and statuses come in the world's one :class:`commflock.bus.messages.WorldLog`
+a tick rather than from the router (2N messages a tick fewer through it and here); each
+payload it carries is logged on its own key with the world's wall time
+(docs/architecture.md, "The log"), and the ``world/log`` message itself is not.
+
 Zenoh's callback only stamps the wall time and queues the payload; the main thread
 writes, in batches: it wakes every ``DRAIN_EVERY_S`` and writes what has come, instead
 of waking for each of the hundred messages of a tick (a log needs no low latency, and
@@ -27,7 +32,7 @@ import zenoh
 
 from commflock.bus import keys
 from commflock.bus.log import LogWriter
-from commflock.bus.messages import Event, MessageError, StopRecorder, decode_as, encode
+from commflock.bus.messages import Event, MessageError, StopRecorder, WorldLog, decode_as, encode
 from commflock.bus.proc import EXIT_DISK_FULL, become_process
 from commflock.bus.session import BusConfig, zenoh_config
 from commflock.orchestrator.runtime.out_folder import is_disk_full
@@ -132,11 +137,12 @@ def _record(run: str, session: zenoh.Session, log: LogWriter, pending: "queue.Si
     An ``OSError`` of the log (its disk is full) propagates at once and nothing more is
     written; any other end (SIGTERM's ``SystemExit`` included) still writes the counts.
     """
-    sub = session.declare_subscriber(keys.all_keys(run), lambda sample: _queue(sample, pending, dropped))
+    subs = [session.declare_subscriber(key, lambda sample: _queue(sample, pending, dropped))
+            for key in keys.recorded(run)]
     token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
     try:
         try:
-            _drain(keys.control_stop_recorder(run), log, pending, seqs, dt_s)
+            _drain(run, log, pending, seqs, dt_s)
         except OSError:
             raise
         except BaseException:
@@ -144,12 +150,14 @@ def _record(run: str, session: zenoh.Session, log: LogWriter, pending: "queue.Si
             raise
         _final_counts(run, log, pending, seqs, dropped)
     finally:
-        sub.undeclare()
+        for sub in subs:
+            sub.undeclare()
         token.undeclare()
 
 
-def _drain(stop_key: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
+def _drain(run: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
            seqs: SequenceTracker, dt_s: float) -> None:
+    stop_key, log_key = keys.control_stop_recorder(run), keys.world_log(run)
     stopping = False
     stop_seen_at = None
     idle_since = time.monotonic()
@@ -165,17 +173,40 @@ def _drain(stop_key: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str,
         idle_since = time.monotonic()
         while not pending.empty():
             key, payload, wall_ns = pending.get_nowait()
-            seq, k, t_ns = payload_times(payload)
-            if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
-                t_ns = int(round(k * dt_s * 1e9))
-            if seq >= 0:
-                seqs.see(key, seq)
-            log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
+            if key == log_key and _write_world_log(key, payload, log, seqs, dt_s):
+                continue
+            _write(key, payload, wall_ns, log, seqs, dt_s)
             if key == stop_key and not stopping and _is_stop(payload):
                 stopping = True
                 stop_seen_at = time.monotonic()
         if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
             return
+
+
+def _write(key: str, payload: bytes, wall_ns: int, log: LogWriter, seqs: SequenceTracker, dt_s: float) -> None:
+    """One payload into the log, its times from its header (a tick's time from ``k`` if it has no ``t``)."""
+    seq, k, t_ns = payload_times(payload)
+    if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
+        t_ns = int(round(k * dt_s * 1e9))
+    if seq >= 0:
+        seqs.see(key, seq)
+    log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
+
+
+_world_log = msgspec.msgpack.Decoder(WorldLog)
+
+
+def _write_world_log(key: str, payload: bytes, log: LogWriter, seqs: SequenceTracker, dt_s: float) -> bool:
+    """Each payload of a :class:`WorldLog` on its own key; False if it is none (then it is
+    logged as it came, like any payload)."""
+    try:
+        bundle = _world_log.decode(payload)
+    except msgspec.DecodeError:  # also a ValidationError
+        return False
+    seqs.see(key, bundle.seq)  # a world_log lost in transport is a gap here
+    for entry in bundle.entries:
+        _write(entry.key, entry.payload, entry.wall_ns, log, seqs, dt_s)
+    return True
 
 
 def _is_stop(payload: bytes) -> bool:

@@ -11,7 +11,7 @@ from commflock.bus.messages import (
     MESSAGE_TYPES, RETIRED_TYPES, BaseReceived, Clock, Event, FaultRequest, FormationHeading, Inbox, Link, ProcessStats,
     R2RFrame, R2RFrames, RejectCounter, Resume, RetiredMessage, Sense, Status, Stop, StopRecorder, WorldState, decode, decode_as, encode,
 )
-from commflock.bus.messages import Unresponsive
+from commflock.bus.messages import Logged, Unresponsive, WorldLog
 
 EXAMPLES = [
     Clock(seq=1, k=3, t=0.3, dt=0.1),
@@ -45,6 +45,8 @@ EXAMPLES = [
     FaultRequest(seq=2, action="restart", target="world/0"),
     ProcessStats(seq=0, role="agent", ident="3", rejected=2, by_reason={"sense": 2.0}),
     Unresponsive(seq=0, k=12, frozen=(2,), silent_s=(1.05,), back=(4,)),
+    WorldLog(seq=4, k=4, t=0.4, entries=(Logged(key="commflock/r/agent/0/status", wall_ns=10**18, payload=b"\x80"),
+                                         Logged(key="commflock/r/agent/0/sense", wall_ns=10**18 + 5, payload=b""))),
 ]
 
 

@@ -64,6 +64,10 @@ class _Publishers:
         self.sent.append((key, message_type, fields))
         return len(self.sent) - 1
 
+    def put_payload(self, key, message):
+        self.sent.append((key, type(message), {}))
+        return message, b""
+
 
 def _loop() -> WorldLoop:
     loop = WorldLoop("barrier", resolve_scenario("hold"), _Publishers(), _Inbox, barriers=frozenset({5}))
