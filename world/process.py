@@ -181,6 +181,7 @@ class WorldLoop:
         in every run of the scenario) and those it has seen come back (a restarted agent is alive at
         this tick in every run).
         """
+        self.log_rest()  # a world killed at the barrier takes nothing unlogged with it
         self.publishers.put(self.clock_key, Clock, k=k, t=k * self.scenario.dt_s, dt=self.scenario.dt_s)
         deadline = time.monotonic() + timeout_s
         with self.cond:
@@ -262,19 +263,22 @@ class WorldLoop:
         self._put(out)
 
     def _put(self, out: TickMessages) -> None:
+        # The statuses this publication heard reach the log before its world/state (one
+        # session, one ordered stream), as replay --check reads them; the senses wait for
+        # the next world_log.
+        self.flush_log(out.state.k)
         pubs = self.publishers
         pubs.put_message(self.state_key, out.state)
         put, logged, clock_ns = pubs.put_payload, self.unlogged, time.time_ns
         for key, sense in zip(self.sense_keys, out.senses):
             logged.append((key, clock_ns(), put(key, sense)[1]))
-        self.flush_log()
 
-    def flush_log(self) -> None:
-        """Send the recorder what came and went since the last :class:`WorldLog` (if anything did)."""
+    def flush_log(self, k: int) -> None:
+        """Send the recorder what came and went since the last :class:`WorldLog` (if anything
+        did), before the ``world/state`` of tick ``k``."""
         if not self.unlogged:
             return
         entries, self.unlogged = self.unlogged, []
-        k = max(self.published_k, self.k0)
         # plain (key, ns, payload) tuples: msgspec packs them as the entries' arrays
         self.publishers.put_message(self.log_key, WorldLog(seq=0, k=k, t=k * self.scenario.dt_s,
                                                            entries=entries))  # type: ignore[arg-type]
@@ -286,9 +290,9 @@ class WorldLoop:
         self.log_rest()
 
     def log_rest(self) -> None:
-        """Log every status that has come and is not logged yet."""
+        """Log every status that has come and every sense sent that is not logged yet."""
         self.take_pending()
-        self.flush_log()
+        self.flush_log(max(self.published_k, self.k0) + 1)
 
     def integrate_tick(self) -> None:
         """Step :func:`commflock.world.step.integrate` with the newest status held from each agent."""

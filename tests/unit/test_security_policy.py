@@ -17,6 +17,7 @@ from commflock.bus.security import (
     tls_connect_settings,
     tls_listen_settings,
 )
+from commflock.world.inbox import wake_key
 from commflock.orchestrator.runtime.security_options import SecurityOptions, client_setup, router_setup
 
 RUN = "sec-1"
@@ -62,6 +63,8 @@ def _may_put(policy: dict, key: str) -> set[str]:
     (keys.events(RUN), {"role-orchestrator"}),
     (keys.operator_fault(RUN), {"role-operator"}),
     (keys.operator_heading(RUN), {"role-operator"}),
+    (keys.world_log(RUN), {"role-world"}),  # the recorder's copy of the senses and statuses
+    (wake_key(RUN), set()),  # the world's own wake-ups (session-local): no agent's key
     (f"commflock/{RUN}/agent/3/uplink", set()),  # retired: nobody publishes them
     (f"commflock/{RUN}/agent/3/yield", set()),
     (f"commflock/{RUN}/control", set()),
