@@ -300,12 +300,12 @@ class Logged(msgspec.Struct, frozen=True, array_like=True):
 
 
 class WorldLog(Message, tag="world_log", kw_only=True):
-    """The recorder's copy of the world's senses and statuses: one message a tick."""
+    """The recorder's copy of the world's senses and statuses: one message a tick (and one before a fault barrier)."""
 
     DOC: ClassVar[str] = (
-        "world -> recorder: each (key, wall time [ns], payload) the world received on an agent's status key "
-        "since its last world_log, valid or not, in the order taken, then each sense of tick k as it was put; "
-        "the recorder logs each payload on its own key"
+        "world -> recorder, just before the world_state of tick k: each (key, wall time [ns], payload) of the "
+        "senses the world put since its last world_log, then of every payload it took on an agent's status "
+        "key since then, valid or not, in the order taken; the recorder logs each payload on its own key"
     )
     k: int
     t: Real
