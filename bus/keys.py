@@ -56,7 +56,7 @@ def run_prefix(run: str) -> str:
 
 
 def all_keys(run: str) -> str:
-    """Everything a run publishes (what the recorder subscribes to)."""
+    """Everything a run publishes (the recorder takes part of it from the world: :func:`recorded`)."""
     return f"{ROOT}/{run}/**"
 
 
