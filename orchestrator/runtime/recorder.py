@@ -137,8 +137,12 @@ def _record(run: str, session: zenoh.Session, log: LogWriter, pending: "queue.Si
     An ``OSError`` of the log (its disk is full) propagates at once and nothing more is
     written; any other end (SIGTERM's ``SystemExit`` included) still writes the counts.
     """
-    subs = [session.declare_subscriber(key, lambda sample: _queue(sample, pending, dropped))
-            for key in keys.recorded(run)]
+    # Called on zenoh's own rx thread (indirect=False): its subscribers then queue in the
+    # order their link delivered, so a publisher's messages on different keys (the radio's
+    # links, then its radio/base) keep their order in the log. zenoh-python's default gives
+    # each subscriber a callback thread of its own, which interleave as they are scheduled.
+    queue_it = zenoh.handlers.Callback(lambda sample: _queue(sample, pending, dropped), indirect=False)
+    subs = [session.declare_subscriber(key, queue_it) for key in keys.recorded(run)]
     token = session.liveliness().declare_token(keys.alive(run, "recorder", 0))
     try:
         try:

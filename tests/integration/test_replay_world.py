@@ -10,7 +10,7 @@ import pytest
 from msgspec.structs import replace
 
 from commflock.bus.log import LogWriter, read_log
-from commflock.bus.messages import Link, WorldState, decode_as, encode
+from commflock.bus.messages import BaseReceived, Link, WorldState, decode_as, encode
 from commflock.bus.scenario import parse_scenario
 from commflock.orchestrator.logs.replay import check_log
 from common import run
@@ -66,6 +66,21 @@ def test_a_clean_log_with_a_restarted_world_passes(restarted_run):
     assert report.world_ticks >= 31 and report.radio_ticks >= 31 and not report.skipped
     proc = _cli(restarted_run)
     assert proc.returncode == 0 and "2 process(es)" in proc.stdout
+
+
+def test_the_radios_links_are_logged_before_its_totals_of_the_tick(restarted_run):
+    """The recorder keeps a publisher's order across keys: the radio puts an answer's links,
+    then its radio/base (what replay --check pairs them by), so the next radio/base after a
+    link is of the link's tick."""
+    next_base, links = None, 0
+    for rec in reversed(read_log(restarted_run).records):
+        if rec.key.endswith("/radio/base"):
+            next_base = decode_as(rec.payload, BaseReceived).k
+        elif rec.key.endswith("/link") and next_base is not None:
+            link = decode_as(rec.payload, Link)
+            assert link.k == next_base, (rec.key, link.k, next_base)
+            links += 1
+    assert links >= 6 * 30
 
 
 def test_a_moved_body_in_one_world_state_is_caught(restarted_run, tmp_path):
