@@ -2,7 +2,8 @@
 
 Writing: :class:`LogWriter` is a context manager; :meth:`LogWriter.write` takes the raw
 payload as it came off the bus with the wall time it was received (``log_time``) and the
-simulated time of its tick (``publish_time``), both integer nanoseconds. The writer
+simulated time of its tick (``publish_time``), both integer nanoseconds;
+:meth:`LogWriter.write_many` takes a batch of them (a tick's bundle) in one call. The writer
 finishes a chunk and flushes the file at least every ``flush_every_s`` seconds, so a
 SIGKILL of the recorder loses at most that much. A writer whose disk is full
 (:meth:`LogWriter.write` or :meth:`LogWriter.flush` raised ``OSError``) is
@@ -23,7 +24,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Iterable, Iterator, Sequence
 
 from mcap.records import Channel, Chunk, Footer, Message as McapMessage, MessageIndex, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -134,18 +135,31 @@ class LogWriter:
 
     def write(self, key: str, payload: bytes, *, log_time_ns: int, publish_time_ns: int, sequence: int = 0) -> None:
         """Append one message received on ``key``."""
-        if self._writer is None:
+        self.write_many(((key, payload, log_time_ns, publish_time_ns, sequence),))
+
+    def write_many(self, messages: Iterable[tuple[str, bytes, int, int, int]]) -> None:
+        """Append messages in order, each ``(key, payload, log time [ns], publish time [ns],
+        sequence)``; the flush deadline is checked once, after the last."""
+        writer, sink = self._writer, self._file
+        if writer is None or sink is None:
             raise LogError("LogWriter used outside its 'with' block")
-        channel = self._channels.get(key)
-        if channel is None:
-            channel = self._writer.register_channel(key, MESSAGE_ENCODING, 0)
-            self._channels[key] = channel
-        self._writer.add_message(channel, log_time_ns, payload, publish_time_ns, sequence=sequence & 0xFFFFFFFF)
-        self._complete = self._file.tell()  # type: ignore[union-attr]  # whole records only: a chunk that filled went out whole
-        self.count += 1
-        self.bytes += len(payload)
-        now = time.monotonic()
-        if now - self._last_flush >= self.flush_every_s:
+        channels, add = self._channels, writer.add_message
+        complete, count, size = self._complete, 0, 0
+        try:
+            for key, payload, log_time_ns, publish_time_ns, sequence in messages:
+                channel = channels.get(key)
+                if channel is None:
+                    channel = channels[key] = writer.register_channel(key, MESSAGE_ENCODING, 0)
+                add(channel, log_time_ns, payload, publish_time_ns, sequence & 0xFFFFFFFF)
+                # whole records only: a chunk that filled went out whole
+                complete = sink.pos
+                count += 1
+                size += len(payload)
+        finally:
+            self._complete = complete
+            self.count += count
+            self.bytes += size
+        if time.monotonic() - self._last_flush >= self.flush_every_s:
             self.flush()
 
     def flush(self) -> None:

@@ -25,19 +25,19 @@ import queue
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Iterable
 
 import msgspec
 import zenoh
 
 from commflock.bus import keys
 from commflock.bus.log import LogWriter
-from commflock.bus.messages import Event, MessageError, StopRecorder, WorldLog, decode_as, encode
+from commflock.bus.messages import Event, Logged, MessageError, StopRecorder, WorldLog, decode_as, encode
 from commflock.bus.proc import EXIT_DISK_FULL, become_process
 from commflock.bus.session import BusConfig, zenoh_config
 from commflock.orchestrator.runtime.out_folder import is_disk_full
 
-__all__ = ["main", "SequenceTracker", "payload_times", "checked_times"]
+__all__ = ["main", "SequenceTracker", "payload_times", "checked_times", "timed_rows"]
 
 QUEUE_LIMIT = 200_000
 DRAIN_EVERY_S = 0.01
@@ -189,12 +189,47 @@ def _drain(run: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, byte
 
 def _write(key: str, payload: bytes, wall_ns: int, log: LogWriter, seqs: SequenceTracker, dt_s: float) -> None:
     """One payload into the log, its times from its header (a tick's time from ``k`` if it has no ``t``)."""
-    seq, k, t_ns = payload_times(payload)
-    if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
-        t_ns = int(round(k * dt_s * 1e9))
-    if seq >= 0:
-        seqs.see(key, seq)
-    log.write(key, payload, log_time_ns=wall_ns, publish_time_ns=t_ns, sequence=max(seq, 0))
+    log.write_many(timed_rows((Logged(key, wall_ns, payload),), seqs, dt_s))
+
+
+class _Times(msgspec.Struct):
+    """The header of a payload whose ``seq``, ``k`` and ``t`` are as :func:`checked_times` keeps them."""
+
+    seq: int = -1
+    k: int = -1
+    t: Annotated[float, msgspec.Meta(ge=0, lt=_MAX_T_S)] | None = None
+
+
+_times = msgspec.msgpack.Decoder(_Times)
+
+
+def timed_rows(entries: Iterable[Logged], seqs: SequenceTracker, dt_s: float) -> list[tuple[str, bytes, int, int, int]]:
+    """Each payload as :meth:`LogWriter.write_many` takes it: ``(key, payload, log time [ns],
+    publish time [ns], sequence)``, the times from its header (the tick's time from ``k``
+    when it has no ``t``); each ``seq`` counted by ``seqs``.
+
+    A bundle's payloads in one loop, as the per-payload Python is the recorder's own share
+    of a write. The typed header decode takes a well-formed header in C; a payload it
+    refuses goes through :func:`payload_times`, so every payload gets the same numbers as
+    from :func:`payload_times` alone (tests/unit/test_recorder_times.py).
+    """
+    rows = []
+    see = seqs.see
+    for entry in entries:
+        key, payload = entry.key, entry.payload
+        try:
+            head = _times.decode(payload)
+        except msgspec.DecodeError:
+            seq, k, t_ns = payload_times(payload)
+        else:
+            seq, k, t = head.seq, head.k, head.t
+            t_ns = 0 if t is None else round(t * 1e9)
+        if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
+            t_ns = int(round(k * dt_s * 1e9))
+        if seq >= 0:
+            see(key, seq)
+        rows.append((key, payload, entry.wall_ns, t_ns, max(seq, 0)))
+    return rows
 
 
 _world_log = msgspec.msgpack.Decoder(WorldLog)
@@ -208,8 +243,7 @@ def _write_world_log(key: str, payload: bytes, log: LogWriter, seqs: SequenceTra
     except msgspec.DecodeError:  # also a ValidationError
         return False
     seqs.see(key, bundle.seq)  # a world_log lost in transport is a gap here
-    for entry in bundle.entries:
-        _write(entry.key, entry.payload, entry.wall_ns, log, seqs, dt_s)
+    log.write_many(timed_rows(bundle.entries, seqs, dt_s))
     return True
 
 

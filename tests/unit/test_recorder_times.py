@@ -5,8 +5,8 @@ import msgspec
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from commflock.bus.messages import Sense, WorldState, encode
-from commflock.orchestrator.runtime.recorder import checked_times, payload_times
+from commflock.bus.messages import Logged, Sense, WorldState, encode
+from commflock.orchestrator.runtime.recorder import _MAX_T_S, SequenceTracker, checked_times, payload_times, timed_rows
 from test_messages import EXAMPLES
 
 
@@ -68,3 +68,29 @@ def test_a_time_beyond_the_log_is_zero_not_a_crash(t):
     payload = msgpack.packb({"_t": "sense", "_v": 1, "seq": 1, "k": 2, "t": t})
     assert payload_times(payload) == (1, 2, 0)
     assert payload_times(payload + bytes(300)) == (-1, -1, 0)  # trailing bytes: not one message
+
+
+def _rows_one_by_one(payloads, dt_s):
+    """The reference for :func:`timed_rows`: each payload's times from :func:`payload_times`."""
+    seqs, rows = SequenceTracker(), []
+    for i, payload in enumerate(payloads):
+        seq, k, t_ns = payload_times(payload)
+        if t_ns == 0 and 0 <= k * dt_s < _MAX_T_S:
+            t_ns = int(round(k * dt_s * 1e9))
+        if seq >= 0:
+            seqs.see(f"a/{i % 3}", seq)
+        rows.append((f"a/{i % 3}", payload, i, t_ns, max(seq, 0)))
+    return rows, seqs.lost
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.dictionaries(st.sampled_from(["seq", "k", "t", "_t", "x"]),
+                                st.none() | st.booleans() | st.integers(-2**63, 2**64 - 1) | st.floats()
+                                | st.text(max_size=20), max_size=5)
+                | st.binary(max_size=40), max_size=8))
+def test_a_bundles_rows_match_each_payloads_times(values):
+    payloads = [v if isinstance(v, bytes) else msgpack.packb(v) for v in values]
+    seqs = SequenceTracker()
+    rows = timed_rows([Logged(f"a/{i % 3}", i, p) for i, p in enumerate(payloads)], seqs, 0.1)
+    assert (rows, seqs.lost) == _rows_one_by_one(payloads, 0.1)
+    assert all(type(v) is int for row in rows for v in row[2:])
