@@ -34,7 +34,7 @@ from commflock.bus import keys
 from commflock.bus.log import LogWriter
 from commflock.bus.messages import Event, Logged, MessageError, StopRecorder, WorldLog, decode_as, encode
 from commflock.bus.proc import EXIT_DISK_FULL, become_process
-from commflock.bus.session import BusConfig, zenoh_config
+from commflock.bus.session import BusConfig, one_runtime, zenoh_config
 from commflock.orchestrator.runtime.out_folder import is_disk_full
 
 __all__ = ["main", "SequenceTracker", "payload_times", "checked_times", "timed_rows"]
@@ -118,6 +118,7 @@ def main(run: str, out_path: str, bus: BusConfig, *, dt_s: float, metadata: dict
     pending: "queue.SimpleQueue[tuple[str, bytes, int]]" = queue.SimpleQueue()
     dropped = [0]
     seqs = SequenceTracker()
+    one_runtime()  # one session, a few messages a tick: one zenoh worker thread is enough
     with zenoh.open(zenoh_config(bus)) as session:
         try:
             with LogWriter(Path(out_path), metadata=metadata) as log:
