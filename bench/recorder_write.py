@@ -9,24 +9,27 @@ per logged message [µs of process CPU], medians over ``--repeats``:
 
 - ``recorder``: the whole path (bundle decode, header times, loss count, the MCAP write,
   the log's finish);
-- ``add_message``: mcap's ``Writer.add_message`` alone on the same records, per
-  compression (so the library's own share and what compression costs);
+- ``add_message``: mcap's ``Writer.add_message`` alone on the same records, with the
+  log's options and others (``WRITER_OPTIONS``: what compression, the message indexes,
+  statistics and CRCs cost);
 
-and the log's size. Run it from each side's venv in one sitting to compare two commits::
+and the log's size. Run it from each side's venv in one sitting to compare two commits
+(``--keep`` saves the log written, whose records two sides must have alike)::
 
-    python bench/recorder_write.py --log OUT/log.mcap --repeats 5
+    python bench/recorder_write.py --log OUT/log.mcap --repeats 5 --keep /tmp/side.mcap
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from commflock.bus import keys
 from commflock.bus.log import LogWriter, read_log
@@ -76,10 +79,10 @@ def _recorder_once(run: str, ticks: list, dt_s: float, out: Path) -> tuple[float
     return time.process_time() - start, count, out.stat().st_size
 
 
-def _add_message_once(records: list, compression: CompressionType, out: Path) -> tuple[float, int]:
+def _add_message_once(records: list, options: dict, out: Path) -> tuple[float, int]:
     """CPU [s] of mcap's writer alone on the log's records (channels registered first), the file's bytes."""
     with open(out, "wb") as fh:
-        writer = Writer(fh, chunk_size=256 * 1024, compression=compression)
+        writer = Writer(fh, chunk_size=256 * 1024, **options)
         writer.start(profile="commflock", library="bench")
         channels = {}
         for rec in records:
@@ -95,6 +98,18 @@ def _add_message_once(records: list, compression: CompressionType, out: Path) ->
     return spent, out.stat().st_size
 
 
+#: the writer's options compared by ``--parts``: the log's (LZ4, every index) first
+WRITER_OPTIONS = {
+    "lz4": {"compression": CompressionType.LZ4},
+    "lz4, no message indexes": {"compression": CompressionType.LZ4,
+                                "index_types": IndexType.ALL & ~IndexType.MESSAGE},
+    "lz4, no statistics, no CRCs": {"compression": CompressionType.LZ4, "use_statistics": False,
+                                    "enable_crcs": False},
+    "zstd": {"compression": CompressionType.ZSTD},
+    "none": {"compression": CompressionType.NONE},
+}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--log", type=Path, required=True, help="a run's log.mcap")
@@ -102,6 +117,7 @@ def main() -> None:
     parser.add_argument("--ticks", type=int, default=10_000, help="at most this many ticks")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--parts", action="store_true", help="also mcap's add_message alone per compression")
+    parser.add_argument("--keep", type=Path, help="copy the recorder's last log here (to compare two sides' logs)")
     args = parser.parse_args()
     if not args.log.is_file():
         sys.exit(f"--log: {args.log}: no such file")
@@ -115,18 +131,19 @@ def main() -> None:
             cpu, count, size = _recorder_once(run, ticks, args.dt, out)
             spent.append(cpu)
             sizes.append(size)
+        if args.keep:
+            shutil.copyfile(out, args.keep)
         per = [1e6 * s / count for s in spent]
         print(f"recorder: {len(ticks)} ticks, {count} messages, {count / len(ticks):.1f} a tick; "
               f"{statistics.median(per):.2f} µs a message (min {min(per):.2f}, max {max(per):.2f}); "
               f"{1e3 * statistics.median(spent) / len(ticks):.3f} ms a tick; log {sizes[-1] / 1e6:.2f} MB")
         if args.parts:
             records = read_log(out).records
-            for compression in (CompressionType.LZ4, CompressionType.ZSTD, CompressionType.NONE):
-                runs = [_add_message_once(records, compression, out) for _ in range(args.repeats)]
+            for name, options in WRITER_OPTIONS.items():
+                runs = [_add_message_once(records, options, out) for _ in range(args.repeats)]
                 per = [1e6 * cpu / len(records) for cpu, _ in runs]
-                print(f"add_message {compression.name}: {statistics.median(per):.2f} µs a message "
+                print(f"add_message, {name}: {statistics.median(per):.2f} µs a message "
                       f"(min {min(per):.2f}, max {max(per):.2f}); log {runs[-1][1] / 1e6:.2f} MB")
-
 
 if __name__ == "__main__":
     main()
