@@ -28,6 +28,20 @@ def test_round_trip_and_filters(tmp_path):
     assert log.keys()["commflock/r/clock"][0] == 50
 
 
+def test_a_batch_is_logged_as_its_messages_one_by_one(tmp_path):
+    rows = [(f"commflock/r/agent/{i % 4}/status", bytes([0x80 + i % 16]) * 200, 5000 + i, i * 100, 2**32 + i)
+            for i in range(3000)]  # 600 kB: over two chunks; sequences beyond 32 bits wrap as one by one
+    with LogWriter(tmp_path / "batch.mcap") as log:
+        log.write_many(rows[:1000])
+        log.write_many(iter(rows[1000:]))
+        batch_count, batch_bytes = log.count, log.bytes
+    with LogWriter(tmp_path / "single.mcap") as log:
+        for key, payload, log_time_ns, publish_time_ns, sequence in rows:
+            log.write(key, payload, log_time_ns=log_time_ns, publish_time_ns=publish_time_ns, sequence=sequence)
+        assert (log.count, log.bytes) == (batch_count, batch_bytes) == (3000, 600_000)
+    assert read_log(tmp_path / "batch.mcap").records == read_log(tmp_path / "single.mcap").records
+
+
 def test_key_matching():
     assert key_matches("commflock/r/agent/3/cmd", "commflock/*/agent/*/cmd")
     assert key_matches("commflock/r/agent/3/cmd", "commflock/**")
