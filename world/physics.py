@@ -140,7 +140,6 @@ class World:
         self.speed = np.zeros(len(starts))  # dynamic-car speed state [m/s]
         self.ground = scenario.world.ground_noise
         self.k = 0                            # the tick the next step integrates
-        self._slip = np.zeros((len(starts), 3))  # this tick's ground disturbance: vx, vy [m/s], omega [rad/s]
         for spec, (x, y) in zip(self.specs, starts):
             self.bodies.append(self._add_agent(spec, x, y, scenario.agent_group(len(self.bodies)).start.heading_rad))
         self._body_ids = np.array([b.id for b in self.bodies], dtype=np.int64)
@@ -208,7 +207,9 @@ class World:
         """
         if k is not None:
             self.k = int(k)
-        self._slip = self.ground_slip(self.k, commands)
+        # The disturbance as plain floats: the same sums as with the array's scalars, without
+        # a numpy scalar per term (a disc's command is then a few float operations).
+        slips = self.ground_slip(self.k, commands).tolist()
         self.k += 1
         h = self.dt / self.substeps
         # A velocity command (a disc) sets its drive's velocity and the body's spin to the
@@ -217,14 +218,15 @@ class World:
         # at a tenth of the Python calls. Heading-steered commands turn with the body and
         # the dynamic car's speed integrates, so those are set every substep.
         steered = []
-        for i, (body, spec, (kind, u)) in enumerate(zip(self.bodies, self.specs, commands)):
+        for i, (body, drive, spec, (kind, u), slip) in enumerate(zip(self.bodies, self.drives, self.specs, commands,
+                                                                     slips)):
             if kind == "velocity":
-                self._apply(i, body, self.drives[i], spec, kind, u, h)
+                _drive_velocity(body, drive, spec.v_max, u, slip)
             else:
-                steered.append((i, body, self.drives[i], spec, kind, u))
+                steered.append((i, body, drive, spec, kind, u, slip))
         for _ in range(self.substeps):
-            for i, body, drive, spec, kind, u in steered:
-                self._apply(i, body, drive, spec, kind, u, h)
+            for i, body, drive, spec, kind, u, slip in steered:
+                self._apply(i, body, drive, spec, kind, u, h, slip)
             self.space.step(h)
 
     def ground_slip(self, k: int, commands: list[tuple[str, tuple[float, float]]] | None = None) -> np.ndarray:
@@ -270,17 +272,10 @@ class World:
         return out
 
     def _apply(self, i: int, body: pymunk.Body, drive: pymunk.Body, spec: BodySpec, kind: str,
-               u: tuple[float, float], h: float) -> None:
+               u: tuple[float, float], h: float, slip: list[float]) -> None:
+        """Set agent i's drive for one substep of ``h`` [s] under a heading-steered command;
+        ``slip`` is its ground disturbance (vx, vy [m/s], omega [rad/s])."""
         theta = body.angle
-        slip = self._slip[i]
-        if kind == "velocity":
-            vx, vy = u
-            speed = math.hypot(vx, vy)
-            if speed > spec.v_max:
-                vx, vy = vx * spec.v_max / speed, vy * spec.v_max / speed
-            _set_velocity(drive, (vx + slip[0], vy + slip[1]))
-            _set_angular_velocity(body, slip[2])
-            return
         if kind == "unicycle":
             v = _clip(u[0], spec.v_max)
             omega = _clip(u[1], spec.omega_max)
@@ -389,6 +384,18 @@ class World:
             if self._frame is not None:
                 gap = min(gap, float(shape.exterior.distance(self._frame)))
         return gap
+
+
+def _drive_velocity(body: pymunk.Body, drive: pymunk.Body, v_max: float, u: tuple[float, float],
+                    slip: list[float]) -> None:
+    """A disc's velocity command ``u`` (vx, vy [m/s], within ``v_max``) on its drive, with
+    its ground disturbance ``slip`` (vx, vy [m/s], omega [rad/s])."""
+    vx, vy = u
+    speed = math.hypot(vx, vy)
+    if speed > v_max:
+        vx, vy = vx * v_max / speed, vy * v_max / speed
+    _set_velocity(drive, (vx + slip[0], vy + slip[1]))
+    _set_angular_velocity(body, slip[2])
 
 
 def _clip(value: float, limit: float) -> float:
