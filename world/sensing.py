@@ -37,5 +37,10 @@ def neighbors_within(positions: np.ndarray, r_max: np.ndarray) -> list[np.ndarra
 def neighbor_lists(tree: cKDTree, r_max: np.ndarray) -> list[list[int]]:
     """:func:`neighbors_within` as plain lists, from a k-d tree of the positions the
     caller has built already (the world builds one per tick for sensing and gaps)."""
-    found = tree.query_ball_point(tree.data, np.asarray(r_max, dtype=float), return_sorted=True)
-    return [[j for j in near if j != i] for i, near in enumerate(found)]
+    found = tree.query_ball_point(tree.data, np.asarray(r_max, dtype=float), return_sorted=True).tolist()
+    for i, near in enumerate(found):
+        try:
+            near.remove(i)  # a body is in its own ball (one C call, not a filtered copy)
+        except ValueError:  # a negative radius: an empty ball
+            pass
+    return found

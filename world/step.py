@@ -29,6 +29,7 @@ restore) and given the same inputs publish the same bytes.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from operator import itemgetter
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -243,18 +244,29 @@ def publish(state: WorldStepState, alive: Sequence[bool], notices: Sequence[Stat
         timing=dict(timing or {}), offered_bytes=state.offered, wheel_speeds=speeds, applied=state.applied,
         frames=r2r_frames(notices, n) if setup.r2r_by_radio else msgspec.UNSET)
     yielding = [False if setup.r2r_by_radio else announced < k <= until for announced, until in yields]
-    # What a sense lists of body j, one row per body, so that a sense gathers its
-    # neighbours' rows once and splits them (tuples and lists pack to the same bytes).
-    rows = [(row[:2], radius, flag, row[2], not up) for row, radius, flag, up
-            in zip(pose_rows, setup.radii, yielding, alive_flags)]
+    # What a sense lists of body j, one list per field, so that a sense takes its
+    # neighbours' values of each in one C call (tuples and lists pack to the same bytes).
+    columns = ([row[:2] for row in pose_rows], setup.radii, yielding, [row[2] for row in pose_rows],
+               [not up for up in alive_flags])
     senses = []
     for i, ids in enumerate(neighbor_lists(tree, setup.r_max) if tree is not None else ()):
-        positions, radii, flags, headings, silent = zip(*[rows[j] for j in ids]) if ids else _NO_NEIGHBOURS
+        positions, radii, flags, headings, silent = _gather(columns, ids)
         senses.append(Sense(seq=0, k=k, t=t, id=i, pose=pose_rows[i], velocity=vel_rows[i], neighbor_ids=ids,
                             neighbor_positions=positions, neighbor_radii=radii, neighbor_yielding=flags,
                             neighbor_headings=headings, neighbor_silent=silent, wheel_speed=float(speeds[i])))
     out = replace(state, yields=yields, published_alive=alive_flags)
     return out, TickMessages(state=world_state, senses=tuple(senses))
+
+
+def _gather(columns: tuple[Sequence, ...], ids: list[int]) -> tuple[tuple, ...]:
+    """Each column's values at ``ids``, as one tuple per column."""
+    if len(ids) > 1:
+        take = itemgetter(*ids)
+        return tuple(map(take, columns))
+    if ids:
+        j = ids[0]
+        return tuple((column[j],) for column in columns)
+    return _NO_NEIGHBOURS
 
 
 def commands(state: WorldStepState, held: Sequence[Status | None],
