@@ -82,6 +82,7 @@ class WorldLoop:
         self.resumed: dict[int, tuple[set[int], set[int]]] = {}
         self.publishers = publishers
         self.sense_keys = [keys.sense(run, i) for i in range(self.n)]
+        self.status_ids = {keys.status(run, i): i for i in range(self.n)}  # who sent a status, by its key
         self.state_key, self.clock_key = keys.world_state(run), keys.clock(run)
         # Lock-step: the agents whose command of tick ``awaited_k`` has not come yet. The
         # callbacks shrink it and wake the main thread only when it empties, not per command.
@@ -105,11 +106,13 @@ class WorldLoop:
         msg = self.rejected.decode(payload, Status)
         if msg is None:
             return
-        try:
-            sender = keys.agent_of(key)
-        except ValueError as exc:
-            self.rejected.reject(MessageError(f"identity: {exc}"))
-            return
+        sender = self.status_ids.get(key)
+        if sender is None:
+            try:
+                sender = keys.agent_of(key)
+            except ValueError as exc:
+                self.rejected.reject(MessageError(f"identity: {exc}"))
+                return
         if msg.id != sender or not (0 <= msg.id < self.n):
             self.rejected.reject(MessageError(f"identity: a status for agent {msg.id} on agent {sender}'s key"))
             return
@@ -118,8 +121,9 @@ class WorldLoop:
             self.rejected.reject(MessageError(f"future tick: status for tick {msg.k}, "
                                               f"tick {self.published_k} is the latest published"))
             return
+        now = time.monotonic()
         with self.cond:
-            if self.responsive.heard(msg.id, time.monotonic()):
+            if self.responsive.heard(msg.id, now):
                 self.back.append(msg.id)
             prev = self.latest.get(msg.id)
             if prev is None or msg.k >= prev.k:
@@ -127,7 +131,7 @@ class WorldLoop:
             self.heard.append(msg)
             if msg.k == self.awaited_k and msg.id in self.awaited:
                 self.awaited.discard(msg.id)
-                self.heard_at = time.monotonic()
+                self.heard_at = now
 
     def take_pending(self) -> None:
         """Every status that has come, without waiting (wake-ups are dropped: their waits are over)."""
