@@ -72,7 +72,9 @@ class WorldLoop:
         self.inbox = inbox(self.n)
         self.k0 = self.state.k
         self.rejected = RejectCounter()
-        self.cond = threading.Condition()
+        # the condition's own lock, taken bare where nobody is notified (Condition's with is a Python call)
+        self.lock = threading.Lock()
+        self.cond = threading.Condition(self.lock)
         self.alive: set[int] = set()
         self.latest: dict[int, Status] = {}  # each agent's newest status: the command it carries
         self.heard: list[Status] = []        # statuses since the last publication, in arrival order
@@ -122,7 +124,7 @@ class WorldLoop:
                                               f"tick {self.published_k} is the latest published"))
             return
         now = time.monotonic()
-        with self.cond:
+        with self.lock:
             if self.responsive.heard(msg.id, now):
                 self.back.append(msg.id)
             prev = self.latest.get(msg.id)
