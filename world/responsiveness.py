@@ -111,6 +111,9 @@ class Responsiveness:
             Each newly frozen agent and how long it had been silent [s], by id.
         """
         missed = set(missed)
+        if not missed and self.rule.after_misses >= 1:  # nobody missed: no count grows, nobody freezes
+            self.misses = [0] * len(self.misses)
+            return []
         expected = set(expected)
         out = []
         for i in range(len(self.misses)):
