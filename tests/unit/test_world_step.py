@@ -7,12 +7,15 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from commflock.bus.messages import Status, encode
 from commflock.bus.scenario import parse_scenario
 from commflock.world import step as world_step
 from commflock.world.physics import CMD_BRAKE
+from commflock.world.sensing import neighbor_lists
 
 
 def _scenario(mode: str = "lockstep"):
@@ -106,3 +109,21 @@ def test_silent_flags_follow_the_tokens_at_publication(alive):
     _, out = world_step.publish(world_step.initial_state(_scenario()), alive)
     assert out.state.alive == tuple(alive)
     assert out.senses[0].neighbor_silent == (not alive[1],)
+
+
+def test_each_agent_senses_the_bodies_within_its_own_radius_and_not_itself():
+    rng = np.random.default_rng(7)
+    positions, r_max = rng.uniform(-4.0, 4.0, (60, 2)), rng.uniform(0.5, 3.0, 60)
+    found = neighbor_lists(cKDTree(positions), r_max)
+    gaps = np.linalg.norm(positions[:, None] - positions[None], axis=2)
+    assert found == [[j for j in range(60) if j != i and gaps[i, j] <= r_max[i]] for i in range(60)]
+
+
+def test_a_sense_lists_each_neighbours_fields_in_id_order():
+    # agents 0 and 1 see each other only (one neighbour each); agent 2 sees nobody
+    _, out = world_step.publish(world_step.initial_state(_scenario()), [True, False, True])
+    first, second, alone = out.senses
+    assert (first.neighbor_ids, first.neighbor_positions, first.neighbor_radii, first.neighbor_silent) == \
+        ([1], ([1.0, 0.0],), (0.2,), (True,))
+    assert second.neighbor_ids == [0] and second.neighbor_silent == (False,) and second.neighbor_yielding == (False,)
+    assert alone.neighbor_ids == [] and alone.neighbor_positions == ()
