@@ -41,6 +41,6 @@ def neighbor_lists(tree: cKDTree, r_max: np.ndarray) -> list[list[int]]:
     for i, near in enumerate(found):
         try:
             near.remove(i)  # a body is in its own ball (one C call, not a filtered copy)
-        except ValueError:  # a negative radius: an empty ball
+        except ValueError:  # not in its own ball: a negative radius
             pass
     return found
