@@ -62,6 +62,8 @@ __all__ = [
     "encode",
     "decode",
     "decode_as",
+    "decoder_of",
+    "refusal",
     "RejectCounter",
 ]
 
@@ -459,8 +461,9 @@ def encode_fields(cls: type[Message], **values: Any) -> bytes:
 _AT = re.compile(r" - at `\$\.?([^`]*)`$")
 
 
-def _refusal(exc: Exception, payload: bytes, expected: type[Message] | None) -> MessageError:
-    """Our wording of msgspec's complaint: the message type, the field, the problem."""
+def refusal(exc: Exception, payload: bytes, expected: type[Message] | None) -> MessageError:
+    """Our wording of msgspec's complaint (a ``msgspec.DecodeError`` of ``payload``, decoded as
+    ``expected`` or any type): the message type, the field, the problem."""
     if not isinstance(exc, msgspec.ValidationError):  # (a ValidationError is a DecodeError too)
         return MessageError(f"not msgpack: {exc}")
     text = str(exc)
@@ -510,7 +513,14 @@ def decode(payload: bytes) -> Message:
     try:
         return _any_decoder.decode(payload)
     except msgspec.DecodeError as exc:  # ValidationError included
-        raise _refusal(exc, payload, None) from None
+        raise refusal(exc, payload, None) from None
+
+
+def decoder_of(cls: type[Message]) -> msgspec.msgpack.Decoder:
+    """The msgspec decoder of ``cls`` (what :func:`decode_as` calls): a loop that decodes one
+    type every tick calls its ``decode`` itself and words a ``msgspec.DecodeError`` with
+    :func:`refusal`."""
+    return _decoders[cls]
 
 
 def decode_as(payload: bytes, cls: type[Message]) -> Message:
@@ -518,7 +528,7 @@ def decode_as(payload: bytes, cls: type[Message]) -> Message:
     try:
         return _decoders[cls].decode(payload)
     except msgspec.DecodeError as exc:  # ValidationError included
-        raise _refusal(exc, payload, cls) from None
+        raise refusal(exc, payload, cls) from None
 
 
 class RejectCounter:

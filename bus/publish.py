@@ -79,7 +79,13 @@ class SequencedPublishers:
     def put_message(self, key: str, message: Message) -> Message:
         """Publish ``message`` on ``key`` with the key's next ``seq`` in place of its own;
         return the message as sent."""
-        return self.put_payload(key, message)[0]
+        with self._lock:
+            seq = self._seq.get(key, 0)
+            if message.seq != seq:
+                message = replace(message, seq=seq)
+            self._publisher(key).put(encode(message))
+            self._seq[key] = seq + 1
+        return message
 
     def put_payload(self, key: str, message: Message) -> tuple[Message, bytes]:
         """:meth:`put_message`, returning the bytes sent too (the world keeps them for the log)."""
