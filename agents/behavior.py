@@ -22,7 +22,7 @@ import msgspec
 import numpy as np
 
 from commflock.bus.errors import ScenarioError
-from commflock.bus.messages import Link
+from commflock.bus.messages import Link, Sense
 from commflock.bus.scenario import GroupSpec, Scenario, start_positions
 
 if TYPE_CHECKING:
@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 __all__ = [
     "AgentContext",
     "Observation",
+    "SensedObservation",
     "Action",
     "Behavior",
     "register_behavior",
@@ -156,6 +157,54 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True):
     neighbor_headings: np.ndarray | None = None
     neighbor_silent: np.ndarray = msgspec.field(default_factory=_no_ids)
     wheel_speed: float | None = None
+
+
+#: The value a :class:`SensedObservation` holds in an array field it has not built yet.
+UNBUILT: Any = object()
+
+
+def _built_on_read(name: str, build: Callable[[Sense], Any]) -> property:
+    """A read-only field of :class:`SensedObservation` built from its sense on first read.
+
+    The value goes into the field's own slot of :class:`Observation` (written through the
+    slot's descriptor, as the frozen struct refuses ``setattr``), so later reads find it.
+    """
+    slot = Observation.__dict__[name]
+
+    def read(self: "SensedObservation") -> Any:
+        value = slot.__get__(self, None)
+        if value is UNBUILT:
+            value = build(self.sense)
+            slot.__set__(self, value)
+        return value
+
+    read.__doc__ = f"``{name}``, built from the sense on first read."
+    return property(read)
+
+
+class SensedObservation(Observation, frozen=True, kw_only=True):
+    """An :class:`Observation` built from a sense that makes its arrays only when read.
+
+    Each field that would be a ``numpy.array`` of the sense's tuples (pose, velocity and
+    the neighbour arrays) is made on its first read and kept: a step reads a few of them
+    (``hold`` its pose, open-field flocking its pose and neighbours' ids, positions and
+    silence), and from cold caches each array costs several microseconds a tick. The values
+    are those :func:`commflock.agents.process.observation_from` gives; a field not read yet
+    shows as :data:`UNBUILT` in the struct's ``repr``, ``asdict`` and encoding.
+    """
+
+    sense: Sense
+
+    pose = _built_on_read("pose", lambda s: np.array(s.pose, dtype=float))
+    velocity = _built_on_read("velocity", lambda s: np.array(s.velocity, dtype=float))
+    neighbor_ids = _built_on_read("neighbor_ids", lambda s: np.array(s.neighbor_ids, dtype=int))
+    neighbor_positions = _built_on_read(
+        "neighbor_positions", lambda s: np.array(s.neighbor_positions, dtype=float).reshape(-1, 2))
+    neighbor_radii = _built_on_read("neighbor_radii", lambda s: np.array(s.neighbor_radii, dtype=float))
+    neighbor_headings = _built_on_read(
+        "neighbor_headings", lambda s: np.array(s.neighbor_headings, dtype=float) if s.neighbor_headings else None)
+    neighbor_silent = _built_on_read(
+        "neighbor_silent", lambda s: np.array(s.neighbor_silent or (False,) * len(s.neighbor_ids), dtype=bool))
 
 
 class Action(msgspec.Struct, frozen=True):

@@ -16,6 +16,7 @@ import threading
 import time
 from typing import Any
 
+import msgspec
 import numpy as np
 import zenoh
 
@@ -23,9 +24,10 @@ import zenoh
 # is started from: its users import it lazily (commflock.agents.lazy), and a first step that paid
 # for it would miss its deadline.
 import commflock.agents.flocking.kernels  # noqa: F401
-from commflock.agents.behavior import Action, AgentContext, Observation, behavior_class
+from commflock.agents.behavior import UNBUILT, Action, AgentContext, Observation, SensedObservation, behavior_class
 from commflock.bus import keys
-from commflock.bus.messages import FormationHeading, Inbox, Link, RejectCounter, Sense, Status, Stop
+from commflock.bus.messages import (FormationHeading, Inbox, Link, RejectCounter, Sense, Status, Stop, decoder_of,
+                                    refusal)
 from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import scenario_from_dict
@@ -38,6 +40,9 @@ LINK_WAIT_S = 0.5
 #: senses the ring channel holds before it drops the oldest (only an agent that fell this
 #: many ticks behind loses one: it acts on the newest anyway)
 SENSE_RING = 64
+#: the sense's decoder, called in :meth:`AgentIO.next_sense` without
+#: :meth:`RejectCounter.decode` around it (one Python call less a tick; rejects still counted)
+_SENSE_DECODER = decoder_of(Sense)
 
 
 def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = None):
@@ -101,21 +106,21 @@ def observation_from(sense: Sense, link: Link | None, heading: float | None,
             "beacons": tuple((int(s), int(d), float(m), float(r)) for s, d, m, r in inbox.beacons),
             "data_in": tuple((int(s), int(d), int(b)) for s, d, b in inbox.data),
         }
-    # pose and velocity: two views of one array (one allocation fewer per tick)
-    own = np.array((*sense.pose, *sense.velocity), dtype=float)
-    return Observation(
+    # the arrays are made as the step reads them (hold reads its pose only)
+    return SensedObservation(
         k=sense.k,
         t=sense.t,
-        pose=own[:3],
-        velocity=own[3:],
-        neighbor_ids=np.array(sense.neighbor_ids, dtype=int),
-        neighbor_positions=np.array(sense.neighbor_positions, dtype=float).reshape(-1, 2),
-        neighbor_radii=np.array(sense.neighbor_radii, dtype=float),
+        pose=UNBUILT,
+        velocity=UNBUILT,
+        neighbor_ids=UNBUILT,
+        neighbor_positions=UNBUILT,
+        neighbor_radii=UNBUILT,
+        neighbor_headings=UNBUILT,
+        neighbor_silent=UNBUILT,
+        sense=sense,
         link=link,
         yielding=yielding,
         heading=heading,
-        neighbor_headings=np.array(sense.neighbor_headings, dtype=float) if sense.neighbor_headings else None,
-        neighbor_silent=np.array(sense.neighbor_silent or (False,) * len(sense.neighbor_ids), dtype=bool),
         wheel_speed=sense.wheel_speed,
         **by_radio,
     )
@@ -267,9 +272,13 @@ class AgentIO:
         while sample is not None:  # usually once: one sense a tick
             payload = sample.payload.to_bytes()
             if payload:  # (empty: the stop marker)
-                sense = self.rejected.decode(payload, Sense)
-                if sense is not None and sense.id == self.id and (newest is None or sense.k >= newest.k):
-                    newest = sense
+                try:
+                    sense = _SENSE_DECODER.decode(payload)
+                except msgspec.DecodeError as exc:
+                    self.rejected.reject(refusal(exc, payload, Sense))
+                else:
+                    if sense.id == self.id and (newest is None or sense.k >= newest.k):
+                        newest = sense
             sample = sub.try_recv()
         return newest
 
@@ -280,15 +289,16 @@ class AgentIO:
         # the message built in one call with its seq (sent as built, not copied to set it):
         # the fields are not repacked as keyword arguments on their way to msgspec
         key = self.status_key
+        extra = {**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms}
+        if heading is not None:
+            extra["heading_in"] = heading
         self.publishers.put_message(key, Status(
             seq=self.publishers.next_seq(key), k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
             u=(float(action.u[0]), float(action.u[1])),
             yield_until=-1 if action.yield_until is None else int(action.yield_until),
             offered_bytes=int(action.uplink_bytes or 0), behavior=behavior_name, mode=action.mode,
             waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
-            lag_m=float(action.lag_m), extra={**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms,
-                                              **({"heading_in": heading} if heading is not None else {})},
-            **_told(action),
+            lag_m=float(action.lag_m), extra=extra, **_told(action),
         ))
 
     def close(self) -> None:
