@@ -90,3 +90,27 @@ def test_the_observation_holds_the_senses_numbers_with_or_without_neighbours():
                                    neighbor_ids=(), neighbor_positions=(), neighbor_radii=()), None, None)
     assert alone.neighbor_positions.shape == (0, 2) and alone.neighbor_radii.shape == (0,)
     assert alone.neighbor_positions.dtype == np.float64 and alone.neighbor_silent.shape == (0,)
+
+
+def test_the_sensed_observation_makes_each_array_once_with_the_eager_types():
+    import numpy as np
+
+    from commflock.agents.process import observation_from
+
+    sense = Sense(seq=0, k=1, t=0.1, id=2, pose=(1.0, 2.0, 0.5), velocity=(0.1, -0.2, 0.0), neighbor_ids=(5, 9),
+                  neighbor_positions=((3.0, 4.0), (-1.5, 0.25)), neighbor_radii=(0.2, 0.3),
+                  neighbor_headings=(0.5, -1.0), neighbor_silent=(True, False))
+    obs = observation_from(sense, None, None)
+    assert obs.neighbor_positions is obs.neighbor_positions and obs.pose is obs.pose
+    assert obs.neighbor_ids.dtype == np.int64 and obs.neighbor_silent.dtype == np.bool_
+    assert obs.neighbor_headings.tolist() == [0.5, -1.0] and obs.neighbor_silent.tolist() == [True, False]
+    plain = observation_from(Sense(seq=0, k=0, t=0.0, id=2, pose=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
+                                   neighbor_ids=(7,), neighbor_positions=((1.0, 1.0),), neighbor_radii=(0.2,)),
+                             None, None)
+    assert plain.neighbor_headings is None and plain.neighbor_silent.tolist() == [False]
+    try:
+        obs.pose = np.zeros(3)
+    except AttributeError:
+        pass
+    else:
+        raise AssertionError("a sensed observation must stay read-only")
