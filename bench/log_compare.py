@@ -3,7 +3,7 @@
 ``python bench/log_compare.py A/log.mcap B/log.mcap`` reads both in file order and compares
 
 - every key's records, ``(sequence, payload)`` in file order, each payload with its wall-time
-  fields taken out (a status's ``compute_ms``, a ``world/state``'s ``timing``, an event's
+  fields taken out (a status's ``compute_ms`` and ``compute_cpu_ms``, a ``world/state``'s ``timing``, an event's
   ``wall_s`` and ``detail``, a process's CPU, an unresponsive verdict's ``silent_s``);
 - the world's stream in file order (its clock, senses, statuses, ``world/state`` and
   verdicts), each record as its key and sequence, with each run of consecutive statuses
@@ -23,7 +23,7 @@ import msgpack
 
 from commflock.bus.log import read_log
 
-WALL_FIELDS = frozenset({"compute_ms", "timing", "wall_s", "detail", "cpu_s", "cpu_ticking_s", "silent_s"})
+WALL_FIELDS = frozenset({"compute_ms", "compute_cpu_ms", "timing", "wall_s", "detail", "cpu_s", "cpu_ticking_s", "silent_s"})
 WORLD_STREAM = ("/clock", "/sense", "/status", "/world/state", "/world/unresponsive")
 
 
@@ -33,9 +33,15 @@ def _strip(payload: bytes) -> object:
         msg = msgpack.unpackb(payload, raw=False, strict_map_key=False)
     except Exception:  # a malformed payload is compared as its bytes
         return payload
-    if isinstance(msg, dict):
-        return {k: v for k, v in msg.items() if k not in WALL_FIELDS}
-    return msg
+    return _without_wall(msg)
+
+
+def _without_wall(value: object) -> object:
+    if isinstance(value, dict):
+        return {k: _without_wall(v) for k, v in value.items() if k not in WALL_FIELDS}
+    if isinstance(value, list):
+        return [_without_wall(v) for v in value]
+    return value
 
 
 def _key(key: str) -> str:
