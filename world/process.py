@@ -24,6 +24,8 @@ present, a stop and a barrier's resume), waits, calls the steps and publishes wh
 from __future__ import annotations
 
 import contextlib
+import json
+import os
 import threading
 import time
 from typing import Callable
@@ -382,7 +384,13 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
     become_process("world", 0, run)
     scenario = scenario_from_dict(scenario_dict)
     with contextlib.ExitStack() as stack:
-        session = stack.enter_context(zenoh.open(zenoh_config(bus)))
+        conf = zenoh_config(bus)
+        for key, value in json.loads(os.environ.get("COMMFLOCK_BENCH_WORLD_TX", "{}")).items():
+            conf.insert_json5(key, value)
+        if os.environ.get("COMMFLOCK_BENCH_WORLD_TX"):
+            with open("/tmp/worldtick2-txq-applied.txt", "a") as fh:
+                fh.write(conf.get_json("transport/link/tx/queue") + "\n")
+        session = stack.enter_context(zenoh.open(conf))
         publishers = stack.enter_context(SequencedPublishers(session))
         idle_s = min(0.5, scenario.deadline_s)
         loop = WorldLoop(run, scenario, publishers, lambda n: StatusInbox(session, run, n, idle_s=idle_s),
