@@ -1,10 +1,9 @@
 """The world process: a thin loop around :mod:`commflock.world.step` on the bus.
 
-Lock-step (deterministic): at tick k the world publishes ``clock``, every agent's
-``sense`` (first: the agents wait for them), then ``world/log`` and ``world/state``; it
-then waits for the command of tick k (``status k``, which carries it) from every agent
-whose liveliness token was present when tick k was published (and still is), up to
-``deadline_s`` of wall time; then it integrates one tick.
+Lock-step (deterministic): at tick k the world publishes ``clock``, ``world/state`` and
+every agent's ``sense``; it then waits for the command of tick k (``status k``, which
+carries it) from every agent whose liveliness token was present when tick k was
+published (and still is), up to ``deadline_s`` of wall time; then it integrates one tick.
 
 Real time: ticks are paced to the wall clock; the world never waits and integrates each
 agent's newest command.
@@ -24,8 +23,6 @@ present, a stop and a barrier's resume), waits, calls the steps and publishes wh
 from __future__ import annotations
 
 import contextlib
-import json
-import os
 import threading
 import time
 from typing import Callable
@@ -272,21 +269,15 @@ class WorldLoop:
         self._put(out)
 
     def _put(self, out: TickMessages) -> None:
-        # The senses first: the agents wait for them, not for the log or the world/state.
-        # Their entries wait for the next world_log; this one carries what came before
-        # them (the previous senses, the statuses heard), and reaches the log before the
-        # world/state (one session, one ordered stream), as replay --check reads them.
-        # Only this thread appends to the unlogged entries, so none come in between.
+        # The statuses this publication heard reach the log before its world/state (one
+        # session, one ordered stream), as replay --check reads them; the senses wait for
+        # the next world_log.
+        self.flush_log(out.state.k)
         pubs = self.publishers
-        put, clock_ns = pubs.put_payload, time.time_ns
-        sent: list[tuple[str, int, bytes]] = []
-        try:
-            for key, sense in zip(self.sense_keys, out.senses):
-                sent.append((key, clock_ns(), put(key, sense)[1]))
-            self.flush_log(out.state.k)
-            pubs.put_message(self.state_key, out.state)
-        finally:  # a put that fails leaves the senses sent for log_rest
-            self.unlogged.extend(sent)
+        pubs.put_message(self.state_key, out.state)
+        put, logged, clock_ns = pubs.put_payload, self.unlogged, time.time_ns
+        for key, sense in zip(self.sense_keys, out.senses):
+            logged.append((key, clock_ns(), put(key, sense)[1]))
 
     def flush_log(self, k: int) -> None:
         """Send the recorder what came and went since the last :class:`WorldLog` (if anything
@@ -384,13 +375,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
     become_process("world", 0, run)
     scenario = scenario_from_dict(scenario_dict)
     with contextlib.ExitStack() as stack:
-        conf = zenoh_config(bus)
-        for key, value in json.loads(os.environ.get("COMMFLOCK_BENCH_WORLD_TX", "{}")).items():
-            conf.insert_json5(key, value)
-        if os.environ.get("COMMFLOCK_BENCH_WORLD_TX"):
-            with open("/tmp/worldtick2-txq-applied.txt", "a") as fh:
-                fh.write(conf.get_json("transport/link/tx/queue") + "\n")
-        session = stack.enter_context(zenoh.open(conf))
+        session = stack.enter_context(zenoh.open(zenoh_config(bus)))
         publishers = stack.enter_context(SequencedPublishers(session))
         idle_s = min(0.5, scenario.deadline_s)
         loop = WorldLoop(run, scenario, publishers, lambda n: StatusInbox(session, run, n, idle_s=idle_s),

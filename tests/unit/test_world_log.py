@@ -62,9 +62,7 @@ def test_a_world_log_holds_the_senses_sent_then_every_status_payload_received_an
     assert wire.sent[at + 1][0] == keys.world_state(RUN)  # the statuses heard go before the state that heard them
     (logged,) = wire.logs()
     senses = [(k, p) for k, p in wire.sent[:at] if k.endswith("/sense")]
-    assert len(senses) == 2 * loop.n  # tick 1's went out first, right after its clock
-    assert [k for k, _ in wire.sent[at - loop.n - 1:at]] == [keys.clock(RUN)] + [keys.sense(RUN, i) for i in range(loop.n)]
-    assert [(e.key, e.payload) for e in logged.entries[:loop.n]] == senses[:loop.n]  # tick 0's
+    assert len(senses) == loop.n and [(e.key, e.payload) for e in logged.entries[:loop.n]] == senses
     assert [(e.key, e.payload) for e in logged.entries[loop.n:]] == [
         (keys.status(RUN, i), _status(0, i)) for i in range(loop.n)] + [
         (keys.status(RUN, 0), _status(0, 1)), (keys.status(RUN, 2), b"\xc1garbage")]
