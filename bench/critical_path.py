@@ -25,7 +25,7 @@ from pathlib import Path
 
 import msgspec
 
-from commflock.bus.log import read_log
+from commflock.bus.log import LogError, read_log
 from commflock.orchestrator.runtime.run import RunOptions, run_scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -71,7 +71,10 @@ def main() -> None:
     if args.log is not None:
         if not args.log.is_file():
             raise SystemExit(f"critical_path: --log {args.log}: no such file")
-        print(critical_path(args.log))
+        try:
+            print(critical_path(args.log))
+        except (LogError, msgspec.DecodeError, statistics.StatisticsError) as exc:
+            raise SystemExit(f"critical_path: --log {args.log}: not a lock-step run's log ({exc})")
         return
     print(f"{'N':>5} {'RTF':>7} {'to_senses':>10} {'senses':>8}  [ms, medians over the ticks]")
     for n in args.sizes:

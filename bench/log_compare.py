@@ -21,7 +21,7 @@ from pathlib import Path
 
 import msgpack
 
-from commflock.bus.log import read_log
+from commflock.bus.log import LogError, read_log
 
 WALL_FIELDS = frozenset({"compute_ms", "compute_cpu_ms", "timing", "wall_s", "detail", "cpu_s", "cpu_ticking_s", "silent_s"})
 WORLD_STREAM = ("/clock", "/sense", "/status", "/world/state", "/world/unresponsive")
@@ -104,7 +104,11 @@ def main(argv: list[str] | None = None) -> int:
         if not path.is_file():
             print(f"log_compare: {path}: no such file", file=sys.stderr)
             return 2
-    problems, counts = compare(args.a, args.b)
+    try:
+        problems, counts = compare(args.a, args.b)
+    except LogError as exc:
+        print(f"log_compare: {exc}", file=sys.stderr)
+        return 2
     for line in problems[:10]:
         print(line)
     print(f"{'same' if not problems else 'differ'}: {counts[0]} and {counts[1]} records")
