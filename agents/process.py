@@ -345,8 +345,15 @@ class Planner:
         self.sense_only = not (io.reads_links or io.reads_heading or io.reads_inbox)
 
     def plan(self, sense: Sense) -> None:
+        """Plan tick ``sense.k`` and publish its status; the first call also marks the end
+        of start-up (:meth:`RejectCounter.mark_first_tick`), then hands ``plan`` to the
+        round itself, so later ticks make no call for it."""
+        self.io.rejected.mark_first_tick()
+        self.plan = self._round  # type: ignore[method-assign]
+        self._round(sense)
+
+    def _round(self, sense: Sense) -> None:
         io = self.io
-        io.rejected.mark_first_tick()
         if self.sense_only:
             heading = None
             obs = observation_from(sense, None, None)

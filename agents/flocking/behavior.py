@@ -181,6 +181,8 @@ class Flocking:
         self._surroundings: OrderedDict[tuple, tuple[NavigationFunction, ObstacleMap]] = OrderedDict()
         self.v_max = g.v_max
         self.partners = p.los_partners.get(ctx.agent_id, ())
+        # whether a step without silent neighbours reads their ids (yielding, line-of-sight partners)
+        self.reads_ids = self.params.yielding or bool(self.partners)
 
     @staticmethod
     def prepare(ctx: AgentContext) -> None:
@@ -261,7 +263,7 @@ class Flocking:
 
     def step(self, state: FlockingMemory, obs: Observation) -> tuple[FlockingMemory, Action]:
         q = obs.pose[:2]
-        any_silent = True in obs.neighbor_silent.tolist()  # a Python scan: numpy's any() is ~8x slower here
+        any_silent = obs.any_silent
         silent = remembered_silent(state.silent, obs) if state.silent or any_silent else ()
         nav, obstacles = self.surroundings(silent, q)
         if state.yield_state.yielding:
@@ -271,7 +273,9 @@ class Flocking:
                                                waypoint=(float(q[0]), float(q[1])), extra={"nf": nf})
         # Silent bodies are obstacles now, not flockmates: no Voronoi share, no mirror
         # cohesion towards them, and nobody yields to the dead.
-        ids, positions = obs.neighbor_ids, obs.neighbor_positions
+        # the ids are read only by what uses them (the open field's plain step does not)
+        ids = obs.neighbor_ids if self.reads_ids or any_silent else None
+        positions = obs.neighbor_positions
         if self.silent_as_obstacles and any_silent:
             live = ~obs.neighbor_silent
             ids, positions = ids[live], positions[live]
@@ -297,7 +301,9 @@ class Flocking:
                                  "method": res.method, "silent": len(silent)}
         if self.partners:
             extra |= {"los_held": held, "los_blocked": blocked}
-        return FlockingMemory(nxt, silent), Action(
+        # the same memory when nothing in it changed (most ticks: no new record)
+        memory = state if nxt is state.yield_state and silent == state.silent else FlockingMemory(nxt, silent)
+        return memory, Action(
             "velocity", (vx, vy), mode=mode,
             waypoint=(wx, wy),
             safe_region=region_vertices(sr, shrunk=True), extra=extra,

@@ -166,4 +166,6 @@ def next_yield_state(state: YieldState, *, decided: bool, period: int = 1) -> Yi
         raise ValueError(f"period: must be at least 1, got {period!r}")
     if state.remaining > 0:
         return YieldState(state.remaining - 1)
+    if not decided and state.remaining == 0:
+        return state  # the same value: no new record on the ticks nobody yields
     return YieldState(period if decided else 0)

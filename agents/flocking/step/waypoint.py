@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import replace
@@ -124,21 +125,33 @@ def open_field_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
 _METHODS = ("none", "centroid", "search")
 
 
+def _float_tuple(values: ArrayLike) -> tuple[float, ...]:
+    return tuple(np.asarray(values, dtype=float).reshape(-1).tolist())
+
+
+@functools.lru_cache(maxsize=16)
+def _open_box(bounds: tuple) -> NDArray[np.float64] | None:
+    """The world rectangle as the kernel's array (None when it is no rectangle), made once
+    per rectangle: a run's agent steps in the same one every tick. The kernel only reads it."""
+    box = _float_tuple(bounds)
+    return _box_array(box) if len(box) == 4 and box[0] < box[2] and box[1] < box[3] else None
+
+
 def open_field_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunction, params: FlockingParams,
                     bounds: ArrayLike, obstacles: ObstacleMap | BaseGeometry | Iterable[BaseGeometry] | None,
                     ) -> FlockingStep | None:
     """:func:`flocking_step` in one kernel call (:func:`commflock.agents.flocking.kernels.open_step`)
     when no obstacle is in view and nobody yields; None leaves the step to the general
     path (which also raises on bad input). The same results as that path, bit for bit."""
-    box = tuple(np.asarray(bounds, dtype=float).reshape(-1).tolist())
-    if q.shape != (2,) or len(box) != 4 or not (box[0] < box[2] and box[1] < box[3]):
+    box_xy = _open_box(bounds if type(bounds) is tuple else _float_tuple(bounds))
+    if q.shape != (2,) or box_xy is None:
         return None
     r_s = 0.5 * params.r_max
     if not as_obstacle_map(obstacles).dilated(params.clearance).far_from(q, r_s):
         return None
     nbrs = np.ascontiguousarray(neighbors, dtype=float).reshape(-1, 2)
     status, region_xy, shrunk_xy, mirrored, cx, cy, stayed, wx, wy, nf_q, nf_w, method = kernels.open_step(
-        np.ascontiguousarray(q), nbrs, _box_array(box), *open_field_inputs(params, nav))
+        np.ascontiguousarray(q), nbrs, box_xy, *open_field_inputs(params, nav))
     if status != kernels.STEP_OK:
         return None
     sr = SafeRegion(convex=True, region_xy=region_xy, shrunk_xy=shrunk_xy, mirrored=bool(mirrored))
