@@ -114,3 +114,27 @@ def test_the_sensed_observation_makes_each_array_once_with_the_eager_types():
         pass
     else:
         raise AssertionError("a sensed observation must stay read-only")
+
+
+def test_open_field_flocking_steps_on_the_ids_it_needs_and_silence_from_the_sense(tmp_path):
+    import msgspec
+
+    from commflock.agents.behavior import UNBUILT, Observation
+    from commflock.agents.process import make_behavior, observation_from
+
+    scenario = small_scenario("flock", agents=2, ticks=5, behavior="flocking")
+    agent = make_behavior(0, scenario.to_dict(), cache_dir=str(tmp_path))
+    sensed = Sense(seq=0, k=1, t=0.1, id=0, pose=(-3.0, -3.0, 0.0), velocity=(0.0, 0.0, 0.0), neighbor_ids=(1,),
+                   neighbor_positions=((-2.0, -3.0),), neighbor_radii=(0.2,), neighbor_silent=(False,))
+    obs = observation_from(sensed, None, None)
+    assert obs.any_silent is False
+    state = agent.initial_state()
+    after, action = agent.step(state, obs)
+    # no yielding, no partners, nobody silent: the ids are not made, and the memory is the same
+    assert msgspec.structs.asdict(obs)["neighbor_ids"] is UNBUILT and after == state
+    eager = Observation(k=1, t=0.1, pose=obs.pose, velocity=obs.velocity, neighbor_ids=obs.neighbor_ids,
+                        neighbor_positions=obs.neighbor_positions, neighbor_radii=obs.neighbor_radii,
+                        neighbor_silent=obs.neighbor_silent)
+    assert agent.step(state, eager)[1] == action and eager.any_silent is False
+    silent = observation_from(msgspec.structs.replace(sensed, neighbor_silent=(True,)), None, None)
+    assert silent.any_silent is True and agent.step(state, silent)[0].silent == ((1, -2.0, -3.0, 0.2),)
