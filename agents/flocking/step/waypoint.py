@@ -107,17 +107,25 @@ def open_field_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
     """What :func:`commflock.agents.flocking.kernels.open_step` takes besides the position, the
     neighbours and the box, for these parameters and this navigation function: the unit
     disc, the Gauss rule, ``cell_ok`` (C-contiguous), the grid's bounds, cells and node
-    counts, and ``consts`` (kept with the function: one lookup a step)."""
-    def make() -> tuple:
-        unit, cos_half = _unit_disc(int(params.disc_segments))
-        ox, oy, xi, nx, ny, cells = nav.grid()
-        consts = np.array([params.d, 0.5 * params.r_max, params.clearance, cos_half, params.panel, params.k_phi,
-                           params.u_max * (1.0 - 1e-9), params.epsilon, 1.0 if params.yielding else 0.0,
-                           params.search_step, ox, oy, xi], dtype=float)
-        usable = np.ascontiguousarray(nav.cell_ok, dtype=np.bool_)
-        return (unit, *_GAUSS, usable, np.array(nav.bounds, dtype=float), cells, nx, ny, consts)
+    counts, and ``consts`` (kept with the function: one lookup a step).
 
-    return nav.derived(("open_step", params), make)
+    Kept by the parameters' identity (the entry holds them, so the id stays theirs): a
+    step does not hash the parameter record's fields."""
+    by_params = nav.derived("open_step", dict)
+    hit = by_params.get(id(params))
+    if hit is None or hit[0] is not params:
+        hit = by_params[id(params)] = (params, _open_field_inputs(params, nav))
+    return hit[1]
+
+
+def _open_field_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
+    unit, cos_half = _unit_disc(int(params.disc_segments))
+    ox, oy, xi, nx, ny, cells = nav.grid()
+    consts = np.array([params.d, 0.5 * params.r_max, params.clearance, cos_half, params.panel, params.k_phi,
+                       params.u_max * (1.0 - 1e-9), params.epsilon, 1.0 if params.yielding else 0.0,
+                       params.search_step, ox, oy, xi], dtype=float)
+    usable = np.ascontiguousarray(nav.cell_ok, dtype=np.bool_)
+    return (unit, *_GAUSS, usable, np.array(nav.bounds, dtype=float), cells, nx, ny, consts)
 
 
 #: FlockingStep.method by the kernel's METHOD_NONE, METHOD_CENTROID, METHOD_SEARCH (0, 1, 2;
@@ -146,8 +154,9 @@ def open_field_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: Navigatio
     box_xy = _open_box(bounds if type(bounds) is tuple else _float_tuple(bounds))
     if q.shape != (2,) or box_xy is None:
         return None
-    r_s = 0.5 * params.r_max
-    if not as_obstacle_map(obstacles).dilated(params.clearance).far_from(q, r_s):
+    omap = as_obstacle_map(obstacles)
+    # an empty map is far from everything (the clearance is non-negative: FlockingParams)
+    if not omap.empty and not omap.dilated(params.clearance).far_from(q, 0.5 * params.r_max):
         return None
     nbrs = np.ascontiguousarray(neighbors, dtype=float).reshape(-1, 2)
     status, region_xy, shrunk_xy, mirrored, cx, cy, stayed, wx, wy, nf_q, nf_w, method = kernels.open_step(
