@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import replace
@@ -106,22 +107,42 @@ def open_field_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
     """What :func:`commflock.agents.flocking.kernels.open_step` takes besides the position, the
     neighbours and the box, for these parameters and this navigation function: the unit
     disc, the Gauss rule, ``cell_ok`` (C-contiguous), the grid's bounds, cells and node
-    counts, and ``consts`` (kept with the function: one lookup a step)."""
-    def make() -> tuple:
-        unit, cos_half = _unit_disc(int(params.disc_segments))
-        ox, oy, xi, nx, ny, cells = nav.grid()
-        consts = np.array([params.d, 0.5 * params.r_max, params.clearance, cos_half, params.panel, params.k_phi,
-                           params.u_max * (1.0 - 1e-9), params.epsilon, 1.0 if params.yielding else 0.0,
-                           params.search_step, ox, oy, xi], dtype=float)
-        usable = np.ascontiguousarray(nav.cell_ok, dtype=np.bool_)
-        return (unit, *_GAUSS, usable, np.array(nav.bounds, dtype=float), cells, nx, ny, consts)
+    counts, and ``consts`` (kept with the function: one lookup a step).
 
-    return nav.derived(("open_step", params), make)
+    Kept by the parameters' identity (the entry holds them, so the id stays theirs): a
+    step does not hash the parameter record's fields."""
+    by_params = nav.derived("open_step", dict)
+    hit = by_params.get(id(params))
+    if hit is None or hit[0] is not params:
+        hit = by_params[id(params)] = (params, _open_field_inputs(params, nav))
+    return hit[1]
+
+
+def _open_field_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
+    unit, cos_half = _unit_disc(int(params.disc_segments))
+    ox, oy, xi, nx, ny, cells = nav.grid()
+    consts = np.array([params.d, 0.5 * params.r_max, params.clearance, cos_half, params.panel, params.k_phi,
+                       params.u_max * (1.0 - 1e-9), params.epsilon, 1.0 if params.yielding else 0.0,
+                       params.search_step, ox, oy, xi], dtype=float)
+    usable = np.ascontiguousarray(nav.cell_ok, dtype=np.bool_)
+    return (unit, *_GAUSS, usable, np.array(nav.bounds, dtype=float), cells, nx, ny, consts)
 
 
 #: FlockingStep.method by the kernel's METHOD_NONE, METHOD_CENTROID, METHOD_SEARCH (0, 1, 2;
 #: not read from the kernels here, which would load numba on import)
 _METHODS = ("none", "centroid", "search")
+
+
+def _float_tuple(values: ArrayLike) -> tuple[float, ...]:
+    return tuple(np.asarray(values, dtype=float).reshape(-1).tolist())
+
+
+@functools.lru_cache(maxsize=16)
+def _open_box(bounds: tuple) -> NDArray[np.float64] | None:
+    """The world rectangle as the kernel's array (None when it is no rectangle), made once
+    per rectangle: a run's agent steps in the same one every tick. The kernel only reads it."""
+    box = _float_tuple(bounds)
+    return _box_array(box) if len(box) == 4 and box[0] < box[2] and box[1] < box[3] else None
 
 
 def open_field_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: NavigationFunction, params: FlockingParams,
@@ -130,15 +151,16 @@ def open_field_step(q: NDArray[np.float64], neighbors: ArrayLike, nav: Navigatio
     """:func:`flocking_step` in one kernel call (:func:`commflock.agents.flocking.kernels.open_step`)
     when no obstacle is in view and nobody yields; None leaves the step to the general
     path (which also raises on bad input). The same results as that path, bit for bit."""
-    box = tuple(np.asarray(bounds, dtype=float).reshape(-1).tolist())
-    if q.shape != (2,) or len(box) != 4 or not (box[0] < box[2] and box[1] < box[3]):
+    box_xy = _open_box(bounds if type(bounds) is tuple else _float_tuple(bounds))
+    if q.shape != (2,) or box_xy is None:
         return None
-    r_s = 0.5 * params.r_max
-    if not as_obstacle_map(obstacles).dilated(params.clearance).far_from(q, r_s):
+    omap = as_obstacle_map(obstacles)
+    # an empty map is far from everything (the clearance is non-negative: FlockingParams)
+    if not omap.empty and not omap.dilated(params.clearance).far_from(q, 0.5 * params.r_max):
         return None
     nbrs = np.ascontiguousarray(neighbors, dtype=float).reshape(-1, 2)
     status, region_xy, shrunk_xy, mirrored, cx, cy, stayed, wx, wy, nf_q, nf_w, method = kernels.open_step(
-        np.ascontiguousarray(q), nbrs, _box_array(box), *open_field_inputs(params, nav))
+        np.ascontiguousarray(q), nbrs, box_xy, *open_field_inputs(params, nav))
     if status != kernels.STEP_OK:
         return None
     sr = SafeRegion(convex=True, region_xy=region_xy, shrunk_xy=shrunk_xy, mirrored=bool(mirrored))
