@@ -114,8 +114,14 @@ def open_field_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
     by_params = nav.derived("open_step", dict)
     hit = by_params.get(id(params))
     if hit is None or hit[0] is not params:
+        if len(by_params) >= _INPUTS_KEPT:  # a sweep's many parameter records: keep the entries few
+            by_params.clear()
         hit = by_params[id(params)] = (params, _open_field_inputs(params, nav))
     return hit[1]
+
+
+#: parameter records whose kernel inputs one navigation function keeps (an agent has one)
+_INPUTS_KEPT = 16
 
 
 def _open_field_inputs(params: FlockingParams, nav: NavigationFunction) -> tuple:
