@@ -12,7 +12,12 @@ main thread through a queue, a recorder process receiving every message); the ot
 change one thing from it (where the agent answers, one batched sense message, the world's
 session as the router, the recording subscriber inside the router), ``one-hop`` the last
 two together (``one-hop-recv`` with ``recv``), ``combined`` all of them; ``bare`` is the
-least: no recorder, the answer in the callback, ordinary transport. All designs run
+least: no recorder, the answer in the callback, ordinary transport. ``world-peer-recv``
+keeps the router but makes the world and the agents peers with a direct link each (the
+world listens, every agent connects to it and to the router; no gossip, so no mesh among
+the agents), so a sense and a status take one hop while everything else goes through the
+router; ``-norec`` designs have no recorder process, as in a commflock run, whose recorder
+takes its copy of the senses and statuses in the world's one ``world/log`` a tick. All designs run
 interleaved in one sitting; the ratios are against the first given, of the real-time
 factor and of the CPU per tick all the processes used (this one's router included; on a
 loaded machine the CPU is the figure to read). ``--hold`` adds commflock's own ``hold``
@@ -63,6 +68,10 @@ class Design:
     recorder : str
         ``none``, ``process`` (a client receiving every message, as commflock's recorder)
         or ``router`` (a subscriber in the router's own session: no socket hop).
+    world_peer : bool
+        The world and the agents peers of the router with a direct link each (the world
+        listens on a port of its own): a sense and a status take one hop, and the router
+        stays the run's for everything else.
     """
 
     name: str
@@ -71,6 +80,7 @@ class Design:
     world_router: bool = False
     low_latency: bool = True
     recorder: str = "process"
+    world_peer: bool = False
 
 
 #: commflock's data path in skeleton form, then each design changed from it alone, then together
@@ -86,15 +96,27 @@ DESIGNS = {d.name: d for d in (
     Design("one-hop", world_router=True, recorder="router"),
     Design("one-hop-recv", handoff="recv", world_router=True, recorder="router"),
     Design("combined", handoff="direct", batched=True, world_router=True, recorder="router"),
+    Design("world-peer-recv", handoff="recv", world_peer=True),
+    Design("recv-norec", handoff="recv", recorder="none"),
+    Design("world-peer-recv-norec", handoff="recv", world_peer=True, recorder="none"),
 )}
 
 
-def _client(endpoint: str, low_latency: bool = False):
+#: a peer that gossips would connect to every peer it hears of: N agents in a full mesh
+NO_MESH = (("scouting/gossip/enabled", "false"),)
+
+
+def _client(endpoint: str, low_latency: bool = False, world_endpoint: str = ""):
+    """A client of the router at ``endpoint``; with ``world_endpoint``, a peer linked to the
+    router and to the world."""
     import zenoh
 
     from commflock.bus.session import BusConfig, LOW_LATENCY, zenoh_config
 
     extra = LOW_LATENCY if low_latency else ()
+    if world_endpoint:
+        return zenoh.open(zenoh_config(BusConfig(mode="peer", connect=(endpoint, world_endpoint),
+                                                 extra=extra + NO_MESH)))
     return zenoh.open(zenoh_config(BusConfig(mode="client", connect=(endpoint,), extra=extra)))
 
 
@@ -102,7 +124,7 @@ def _sense_key(design: Design, ident: int) -> str:
     return "floor/senses" if design.batched else f"floor/sense/{ident}"
 
 
-def _agent(endpoint: str, ident: int, design: Design, ready) -> None:
+def _agent(endpoint: str, ident: int, design: Design, ready, world_endpoint: str = "") -> None:
     import queue
 
     import zenoh
@@ -111,7 +133,7 @@ def _agent(endpoint: str, ident: int, design: Design, ready) -> None:
 
     lo, hi = ident * SENSE_BYTES, (ident + 1) * SENSE_BYTES
     done = threading.Event()
-    with _client(endpoint, design.low_latency) as session:
+    with _client(endpoint, design.low_latency, world_endpoint) as session:
         pub = session.declare_publisher(f"floor/cmd/{ident}", congestion_control=BLOCK)
         reply = bytes(CMD_BYTES)
         key = _sense_key(design, ident)
@@ -164,7 +186,8 @@ def _recorder(endpoint: str, ready, stop, counted) -> None:
         counted.value = seen[0]
 
 
-def _world(endpoint: str, n: int, ticks: int, design: Design, up, ready, go, result, finished, release) -> None:
+def _world(endpoint: str, n: int, ticks: int, design: Design, up, ready, go, result, finished, release,
+           world_endpoint: str = "") -> None:
     import zenoh
 
     from commflock.bus.session import BLOCK, LOW_LATENCY, BusConfig, router_limits, zenoh_config
@@ -172,6 +195,9 @@ def _world(endpoint: str, n: int, ticks: int, design: Design, up, ready, go, res
     if design.world_router:
         extra = router_limits(n + 4) + (LOW_LATENCY if design.low_latency else ())
         conf = zenoh_config(BusConfig(mode="router", listen=(endpoint,), extra=extra))
+    elif design.world_peer:
+        extra = router_limits(n + 4) + (LOW_LATENCY if design.low_latency else ()) + NO_MESH
+        conf = zenoh_config(BusConfig(mode="peer", connect=(endpoint,), listen=(world_endpoint,), extra=extra))
     else:
         conf = zenoh_config(BusConfig(mode="client", connect=(endpoint,)))
     with zenoh.open(conf) as session:
@@ -240,11 +266,13 @@ def floor_run(n: int, ticks: int, design: Design) -> tuple[float, float]:
         ready, stop, go, up = ctx.Semaphore(0), ctx.Event(), ctx.Event(), ctx.Event()
         finished, release = ctx.Event(), ctx.Event()
         wall, counted = ctx.Value("d", 0.0), ctx.Value("q", 0)
-        world = ctx.Process(target=_world, args=(endpoint, n, ticks, design, up, ready, go, wall, finished, release))
+        world_endpoint = free_loopback_endpoint() if design.world_peer else ""
+        world = ctx.Process(target=_world, args=(endpoint, n, ticks, design, up, ready, go, wall, finished, release,
+                                                 world_endpoint))
         world.start()
         if not up.wait(60):
             raise RuntimeError("the floor's world did not open its session")
-        procs = [ctx.Process(target=_agent, args=(endpoint, i, design, ready)) for i in range(n)]
+        procs = [ctx.Process(target=_agent, args=(endpoint, i, design, ready, world_endpoint)) for i in range(n)]
         if design.recorder == "process":
             procs.append(ctx.Process(target=_recorder, args=(endpoint, ready, stop, counted)))
         for p in procs:
