@@ -179,11 +179,19 @@ def test_run_serves_its_scene_and_plots_live(tmp_path):
     assert summary["ended"]["reason"] == "interrupted"
 
 
+#: how long the replay test's replay lasts [s of wall time]
+REPLAY_S = 10.0
+
+
 def test_replay_waits_for_a_client_then_serves(tmp_path):
     run(small_scenario("fox-replay", agents=4, ticks=40), tmp_path / "run")
-    # a tenth of the recorded pace: the run went by in well under a second of wall time, and
-    # the server forwards at most 20 messages a second per key
-    proc = _command("replay", str(tmp_path / "run" / "log.mcap"), "--foxglove", "127.0.0.1:0", "--rate", "0.1",
+    # The replay is paced by the run's wall time, which a fast machine makes a fraction of a
+    # second: slowed to last about 10 s whatever it was, the client's subscription (late on a
+    # loaded machine) misses few of the 41 ticks, and the server forwards at most 20
+    # messages a second per key.
+    wall_s = json.loads((tmp_path / "run" / "summary.json").read_text())["wall_time_s"]
+    rate = f"{max(wall_s / REPLAY_S, 1e-3):.6f}"
+    proc = _command("replay", str(tmp_path / "run" / "log.mcap"), "--foxglove", "127.0.0.1:0", "--rate", rate,
                     env_dir=tmp_path / "state")
     lines: list[str] = []
     try:
