@@ -161,7 +161,12 @@ def control_all(run: str) -> str:
 
 def stats(run: str, role: str, ident: int | str) -> str:
     """A process's own counts, published when it stops (e.g. payloads it rejected)."""
-    return f"{ROOT}/{run}/stats/{role}/{ident}"
+    return f"{stats_prefix(run)}{role}/{ident}"
+
+
+def stats_prefix(run: str) -> str:
+    """What every :func:`stats` key of ``run`` starts with (its process's name follows)."""
+    return f"{ROOT}/{run}/stats/"
 
 
 def alive(run: str, role: str, ident: int | str) -> str:

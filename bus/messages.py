@@ -22,6 +22,7 @@ decodes that one type; no command string is parsed anywhere.
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 import time
@@ -51,6 +52,7 @@ __all__ = [
     "BaseReceived",
     "Stop",
     "StopRecorder",
+    "STOP_IDLE_S",
     "Resume",
     "FaultRequest",
     "ProcessStats",
@@ -71,6 +73,10 @@ __all__ = [
 #: negative float refuses it (and -inf, which no message has a use for); an integer on
 #: the wire is read as a float, a boolean is refused.
 Real = Annotated[float, msgspec.Meta(ge=-sys.float_info.max)]
+#: a process id (Linux's pid_max is at most 2**22)
+Pid = Annotated[int, msgspec.Meta(ge=0, lt=2**31)]
+#: the most processes one message may name (a run of the largest swarm, with room)
+MAX_PROCESSES = 100_000
 #: the values of the behavior- and event-specific maps (``Status.extra`` ...)
 Scalar = Union[Real, bool, str, None]
 Scalars = dict[str, Scalar]
@@ -349,11 +355,27 @@ class Stop(Message, tag="stop", kw_only=True):
                           "publishes its stats and exits (no fields)")
 
 
+#: After a stop that names no processes, the recorder ends its log once nothing has come
+#: for this long [s]; the orchestrator gives a process that died without its stats as
+#: long, from its death to the stop, for what it sent to arrive.
+STOP_IDLE_S = 0.2
+
+
 class StopRecorder(Message, tag="stop_recorder", kw_only=True):
-    """Orchestrator -> recorder, once every other process has stopped: finish the log."""
+    """Orchestrator -> recorder, once every other process has stopped: finish the log.
+
+    ``stats_due`` names each process that stopped cleanly with the pid of its last
+    instance; each put its :class:`ProcessStats` last, after everything else it sent on
+    the same link, so once the recorder holds those stats it holds all they sent. None
+    when the orchestrator cannot know (agents on other hosts): the recorder then finishes
+    once nothing has come for :data:`STOP_IDLE_S`.
+    """
 
     DOC: ClassVar[str] = ("orchestrator -> recorder, after the others stopped: write what is queued, "
-                          "the final counts, and close the log (no fields)")
+                          "the final counts, and close the log; stats_due: the (process, pid) of each process "
+                          "that stopped cleanly, whose stats end what it sent (null: not known, finish when idle)")
+    stats_due: Annotated[tuple[tuple[Annotated[str, msgspec.Meta(pattern=PROCESS_NAME)], Pid], ...],
+                         msgspec.Meta(max_length=MAX_PROCESSES)] | None = None
 
 
 class Resume(Message, tag="resume", kw_only=True):
@@ -386,14 +408,16 @@ class ProcessStats(Message, tag="process_stats", kw_only=True):
     """What a process counted, sent once as it stops."""
 
     DOC: ClassVar[str] = ("role, id, payloads rejected (did not decode or validate) by reason, "
-                          "the CPU time the process used [s] (all its threads, zenoh's included), and "
-                          "the part of it since its first tick [s] (0 if it never ticked): start-up excluded")
+                          "the CPU time the process used [s] (all its threads, zenoh's included), "
+                          "the part of it since its first tick [s] (0 if it never ticked): start-up excluded, "
+                          "and the process's pid (0: not told)")
     role: str
     ident: str
     rejected: int
     by_reason: Scalars = {}
     cpu_s: Real = 0.0
     cpu_ticking_s: Real = 0.0
+    pid: Pid = 0
 
 
 class Unresponsive(Message, tag="unresponsive", kw_only=True):
@@ -568,7 +592,7 @@ class RejectCounter:
         with self._lock:
             return ProcessStats(seq=0, role=role, ident=str(ident), rejected=self.total,
                                 by_reason=dict(self.by_reason), cpu_s=now,
-                                cpu_ticking_s=0.0 if first is None else now - first)
+                                cpu_ticking_s=0.0 if first is None else now - first, pid=os.getpid())
 
     def decode(self, payload: bytes, cls: type[Message]) -> Message | None:
         """Decode as ``cls``, or count the rejection and return None."""

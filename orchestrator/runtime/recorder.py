@@ -32,7 +32,7 @@ import zenoh
 
 from commflock.bus import keys
 from commflock.bus.log import LogWriter
-from commflock.bus.messages import Event, Logged, MessageError, StopRecorder, WorldLog, decode_as, encode
+from commflock.bus.messages import STOP_IDLE_S, Event, Logged, MessageError, StopRecorder, WorldLog, decode_as, encode
 from commflock.bus.proc import EXIT_DISK_FULL, become_process
 from commflock.bus.session import BusConfig, one_runtime, zenoh_config
 from commflock.orchestrator.runtime.out_folder import is_disk_full
@@ -41,6 +41,11 @@ __all__ = ["main", "SequenceTracker", "payload_times", "checked_times", "timed_r
 
 QUEUE_LIMIT = 200_000
 DRAIN_EVERY_S = 0.01
+#: While idle, the log is flushed this often [s] (after a stop that names no processes, it
+#: then ends: :data:`commflock.bus.messages.STOP_IDLE_S`).
+IDLE_FLUSH_S = STOP_IDLE_S
+#: The longest the recorder writes on after the stop while messages keep coming [s].
+STOP_DRAIN_S = 5.0
 
 
 class SequenceTracker:
@@ -162,13 +167,21 @@ def _record(run: str, session: zenoh.Session, log: LogWriter, pending: "queue.Si
 
 def _drain(run: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",
            seqs: SequenceTracker, dt_s: float) -> None:
-    stop_key, log_key = keys.control_stop_recorder(run), keys.world_log(run)
+    """Write what comes until the stop, then until the log is whole.
+
+    Whole: every process the stop names has its stats in (:class:`StopRecorder`), or,
+    when it names none, nothing has come for :data:`~commflock.bus.messages.STOP_IDLE_S`; at most
+    :data:`STOP_DRAIN_S` after the stop while messages keep coming.
+    """
+    stop_key, log_key, stats_prefix = keys.control_stop_recorder(run), keys.world_log(run), keys.stats_prefix(run)
     stopping = False
     stop_seen_at = None
+    due: set[tuple[str, int]] | None = None
+    stats_seen: set[tuple[str, int]] = set()
     idle_since = time.monotonic()
     while True:
         if pending.empty():
-            if time.monotonic() - idle_since >= 0.2:
+            if time.monotonic() - idle_since >= IDLE_FLUSH_S:
                 log.flush()
                 if stopping:
                     return
@@ -181,10 +194,18 @@ def _drain(run: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, byte
             if key == log_key and _write_world_log(key, payload, log, seqs, dt_s):
                 continue
             _write(key, payload, wall_ns, log, seqs, dt_s)
-            if key == stop_key and not stopping and _is_stop(payload):
-                stopping = True
-                stop_seen_at = time.monotonic()
-        if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > 5.0:
+            if key.startswith(stats_prefix):
+                stats_seen.add((key[len(stats_prefix):], _pid_of(payload)))
+            elif key == stop_key and not stopping:
+                stop = _stop_of(payload)
+                if stop is not None:
+                    stopping = True
+                    stop_seen_at = time.monotonic()
+                    due = None if stop.stats_due is None else {(name, pid) for name, pid in stop.stats_due}
+        if stopping and due is not None and due <= stats_seen:
+            log.flush()
+            return
+        if stopping and stop_seen_at is not None and time.monotonic() - stop_seen_at > STOP_DRAIN_S:
             return
 
 
@@ -248,13 +269,29 @@ def _write_world_log(key: str, payload: bytes, log: LogWriter, seqs: SequenceTra
     return True
 
 
-def _is_stop(payload: bytes) -> bool:
-    """A valid :class:`StopRecorder` (anything else on its key is only recorded)."""
+def _stop_of(payload: bytes) -> StopRecorder | None:
+    """The :class:`StopRecorder` in ``payload``; None if it is none (then it is only recorded)."""
     try:
-        decode_as(payload, StopRecorder)
+        return decode_as(payload, StopRecorder)
     except MessageError:
-        return False
-    return True
+        return None
+
+
+class _StatsPid(msgspec.Struct):
+    """The pid a :class:`ProcessStats` names (-1: none readable)."""
+
+    pid: int = -1
+
+
+_stats_pid = msgspec.msgpack.Decoder(_StatsPid)
+
+
+def _pid_of(payload: bytes) -> int:
+    """The pid of a stats payload, -1 if it has none (it then ends nobody's part of the log)."""
+    try:
+        return _stats_pid.decode(payload).pid
+    except msgspec.DecodeError:
+        return -1
 
 
 def _final_counts(run: str, log: LogWriter, pending: "queue.SimpleQueue[tuple[str, bytes, int]]",

@@ -34,8 +34,8 @@ import zenoh
 
 from commflock.bus import keys
 from commflock.bus.acl_trace import AclTraceCounter
-from commflock.bus.messages import (Clock, Event, FaultRequest, RejectCounter, Resume, Stop, StopRecorder, Unresponsive,
-                                    WorldState, decode_as)
+from commflock.bus.messages import (STOP_IDLE_S, Clock, Event, FaultRequest, RejectCounter, Resume, Stop, StopRecorder,
+                                    Unresponsive, WorldState, decode_as)
 from commflock.bus.proc import raise_open_files, run_cpus
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario
@@ -535,9 +535,33 @@ class Run:
         else:  # some may not listen to 'stop' yet: SIGTERM, which each turns into a clean exit
             launcher.stop_all(timeout_s=2.0, roles=("world", "agent", "radio"))
         if self.launched or supervisor.present("recorder/0"):
-            bus.publishers.put(keys.control_stop_recorder(self.run), StopRecorder)
+            bus.publishers.put(keys.control_stop_recorder(self.run), StopRecorder, stats_due=self._stats_due())
             launcher.join([launcher.children["recorder/0"]], 15.0)
         launcher.stop_all(timeout_s=5.0)
+
+    def _stats_due(self) -> tuple[tuple[str, int], ...] | None:
+        """The processes whose stats end what the log must hold: each that stopped cleanly,
+        with its pid (:class:`StopRecorder`); None with agents on other hosts, which are
+        not ours to see stop.
+
+        A process that died otherwise sends no stats: what it sent before has had
+        :data:`~commflock.bus.messages.STOP_IDLE_S` since its death to reach the recorder
+        (the wait the recorder makes when it is told nothing).
+        """
+        if self.options.remote_agents:
+            return None
+        due, died_at = [], None
+        for child in self.launcher.children.values():
+            process = child.process
+            if child.role in ("recorder", "viewer") or process is None or process.pid is None:
+                continue
+            if process.exitcode == 0:
+                due.append((child.name, process.pid))
+            elif process.exited_at is not None:
+                died_at = process.exited_at if died_at is None else max(died_at, process.exited_at)
+        if died_at is not None:
+            time.sleep(max(0.0, died_at + STOP_IDLE_S - time.monotonic()))
+        return tuple(due)
 
     def _how_it_ended(self) -> tuple[str, str | None]:
         """(reason, one line or None) for ``summary.json``'s ``ended``."""
