@@ -87,14 +87,17 @@ def scenario_toml(table: dict) -> str:
 
 
 def breakdown(log_path: Path) -> dict[str, float]:
-    """Medians per tick [ms]: world publish, physics, wait; slowest agent step; bus; one step's CPU."""
+    """Medians per tick [ms]: world publish, physics, wait; slowest agent step; bus; one step's CPU;
+    and ``ticking_rtf``, the real-time factor of the ticking alone (first to last world state)."""
     log = read_log(log_path)
     world = {"publish_ms": [], "physics_ms": [], "wait_ms": []}
+    received = []  # (the recorder's receipt [ns], simulated time [s]) of each world state
     for rec in log.iter_messages("commflock/*/world/state"):
         try:
             st = decode_as(rec.payload, WorldState)
         except MessageError:
             continue
+        received.append((rec.log_time_ns, st.t))
         for key in world:
             if key in st.timing:
                 world[key].append(st.timing[key])
@@ -111,6 +114,10 @@ def breakdown(log_path: Path) -> dict[str, float]:
     out["slowest_agent_ms"] = statistics.median(slowest.values()) if slowest else float("nan")
     out["step_cpu_ms"] = statistics.median(step_cpu) if step_cpu else float("nan")
     out["bus_ms"] = out["wait_ms"] - out["slowest_agent_ms"]
+    # the ticking alone: from the first world state received to the last
+    (wall0, sim0), (wall1, sim1) = (min(received), max(received)) if received else ((0, 0.0), (0, 0.0))
+    span_s = (wall1 - wall0) / 1e9
+    out["ticking_rtf"] = (sim1 - sim0) / span_s if span_s > 0 else float("nan")
     return out
 
 
@@ -234,19 +241,23 @@ def main() -> None:
     print(f"behavior {args.behavior} (baseline {args.baseline}), dt 0.1 s, {args.duration} s simulated, "
           f"{args.repeats} repeats; medians; agents {'free' if args.no_pin else 'pinned round-robin'}; "
           f"radio {'on' if args.radio else 'off'}")
-    print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'launch s':>9} {'RSS MB':>8} {'all PSS':>8} {'PSS MB':>8} {'PSS/ag':>7} "
+    print(f"{'N':>5} {'RTF':>7} {'base RTF':>8} {'ratio':>6} {'ticking':>8} {'base':>6} {'launch s':>9} {'RSS MB':>8} {'all PSS':>8} {'PSS MB':>8} {'PSS/ag':>7} "
           f"{'publish':>8} {'physics':>8} {'slowest':>8} {'bus':>8} | CPU ms/tick: {'agents':>7} {'/agent':>7} "
           f"{'step':>6} {'world':>6} {'rec':>6} {'orch':>6} {'radio':>6}")
     for n in args.sizes:
         m = measure(n, args.behavior, args.duration, args.repeats, pin=not args.no_pin, radio=args.radio)
         base = measure(n, args.baseline, args.duration, args.repeats, pin=not args.no_pin, radio=args.radio)
-        print(f"{n:5d} {m['rtf']:7.2f} {base['rtf']:8.2f} {base['rtf'] / m['rtf']:6.2f} {m['launch_s']:9.2f} "
+        print(f"{n:5d} {m['rtf']:7.2f} {base['rtf']:8.2f} {base['rtf'] / m['rtf']:6.2f} {m['ticking_rtf']:8.2f} "
+              f"{base['ticking_rtf']:6.2f} {m['launch_s']:9.2f} "
               f"{m['rss_mb']:8.0f} {m['total_pss_mb']:8.0f} {m['pss_mb']:8.0f} {m['pss_mb'] / n:7.1f} {m['publish_ms']:8.2f} {m['physics_ms']:8.2f} "
               f"{m['slowest_agent_ms']:8.2f} {m['bus_ms']:8.2f} | {'':13}{m['cpu_agent']:7.1f} "
               f"{m['cpu_agent'] / n:7.2f} {m['step_cpu_ms']:6.2f} {m['cpu_world']:6.1f} {m['cpu_recorder']:6.1f} "
               f"{m['cpu_orchestrator']:6.1f} {m['cpu_radio']:6.1f}",
               flush=True)
     print("ratio: baseline RTF / behavior RTF (what the behavior's computation costs over the messaging floor)")
+    print("RTF: the run's, simulated over wall time from the first tick's start to the end of the stop (every "
+          "process gone, the log closed); ticking: the ticks alone, from the first world state to the last (base: "
+          "the baseline's)")
     print("step: median CPU of one agent's planning step inside the run (its thread's CPU time); /agent less "
           "step is what the messaging costs an agent per tick")
     print("RSS MB: rss_sum_mb, the largest sum of the processes' resident sets (a shared page counted in every "
