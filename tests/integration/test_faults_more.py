@@ -1,4 +1,4 @@
-"""More faults: an outside kill -9, a killed recorder, a restarted radio, and leak checks."""
+"""More faults: an outside kill -9, a killed recorder, a restarted radio, leak checks, and the last words of a termed agent."""
 
 import json
 import math
@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+import tomllib
 
 import numpy as np
 import psutil
@@ -15,7 +16,7 @@ import pytest
 
 from commflock.bus import keys
 from commflock.bus.log import read_log
-from commflock.bus.messages import Link, decode_as
+from commflock.bus.messages import Link, ProcessStats, StopRecorder, decode_as
 from commflock.bus.scenario import parse_scenario
 from commflock.bus.session import free_loopback_endpoint
 from common import open_client, processes_of_run, run, start_cli_run, wait_tick
@@ -188,3 +189,26 @@ def _as_table(scenario):
                     "start": {"kind": "explicit", "positions": [list(p) for p in g["start"]["positions"]]}}
                    for g in d["groups"]],
     }
+
+
+def test_the_log_ends_with_the_last_words_of_every_instance(tmp_path):
+    """A termed and restarted agent leaves the stats of both instances, a killed one none; the
+    log ends once the stop's named stats are in, and nothing is lost."""
+    extra = "".join(f'[[faults]]\naction = "{a}"\ntarget = "{t}"\nat_tick = {k}\n'
+                    for a, t, k in (("term", "agent/1", 10), ("restart", "agent/1", 20), ("kill", "agent/2", 30)))
+    scenario = parse_scenario(tomllib.loads(HOLD.format(name="last-words", duration=5.0, extra=extra)), source="test")
+    result = run(scenario, tmp_path)
+    assert result.summary["ended"]["reason"] == "completed"
+    assert result.summary["messages"]["lost_in_transport"] == 0
+    assert result.summary["messages"]["lost_in_recorder"] == 0
+    log = read_log(tmp_path / "log.mcap")
+    stats = [(rec.key.split("/stats/")[1], decode_as(rec.payload, ProcessStats).pid)
+             for rec in log.iter_messages("commflock/*/stats/**")]
+    (stop,) = [decode_as(rec.payload, StopRecorder) for rec in log.iter_messages("commflock/*/control/stop-recorder")]
+    due = sorted(stop.stats_due)
+    assert [name for name, _ in due] == ["agent/0", "agent/1", "agent/3", "world/0"]
+    assert set(due) <= set(stats)
+    pids_of_1 = [pid for name, pid in stats if name == "agent/1"]
+    assert len(pids_of_1) == 2 and len(set(pids_of_1)) == 2  # the termed instance's words, then its successor's
+    assert dict(due)["agent/1"] == pids_of_1[-1]
+    assert not [name for name, _ in stats if name == "agent/2"]  # SIGKILL: no last words
