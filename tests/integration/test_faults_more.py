@@ -1,4 +1,4 @@
-"""More faults: an outside kill -9, a killed recorder, a restarted radio, leak checks, and the last words of a termed agent."""
+"""More faults: an outside kill -9, a killed recorder, a restarted radio, leaks, a termed agent's last words."""
 
 import json
 import math
