@@ -17,7 +17,9 @@ keeps the router but makes the world and the agents peers with a direct link eac
 world listens, every agent connects to it and to the router; no gossip, so no mesh among
 the agents), so a sense and a status take one hop while everything else goes through the
 router; ``-norec`` designs have no recorder process, as in a commflock run, whose recorder
-takes its copy of the senses and statuses in the world's one ``world/log`` a tick. All designs run
+takes its copy of the senses and statuses in the world's one ``world/log`` a tick. ``pipes``
+has no zenoh at all: two OS pipes between the world and each agent (the least a
+kernel-mediated local path costs). All designs run
 interleaved in one sitting; the ratios are against the first given, of the real-time
 factor and of the CPU per tick all the processes used (this one's router included; on a
 loaded machine the CPU is the figure to read). ``--hold`` adds commflock's own ``hold``
@@ -38,6 +40,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 SENSE_BYTES = 400  # a sense with a handful of neighbours
 CMD_BYTES = 80
@@ -72,6 +75,11 @@ class Design:
         The world and the agents peers of the router with a direct link each (the world
         listens on a port of its own): a sense and a status take one hop, and the router
         stays the run's for everything else.
+    transport : str
+        ``zenoh``, or ``pipes``: no zenoh at all, each agent joined to the world by two OS
+        pipes of its own (one each way, so a command's sender is its pipe, not a field),
+        the world waiting on all of them with epoll: the least a kernel-mediated local
+        path could cost (the other fields do not apply).
     """
 
     name: str
@@ -81,6 +89,7 @@ class Design:
     low_latency: bool = True
     recorder: str = "process"
     world_peer: bool = False
+    transport: str = "zenoh"
 
 
 #: commflock's data path in skeleton form, then each design changed from it alone, then together
@@ -98,6 +107,7 @@ DESIGNS = {d.name: d for d in (
     Design("combined", handoff="direct", batched=True, world_router=True, recorder="router"),
     Design("world-peer-recv", handoff="recv", world_peer=True),
     Design("recv-norec", handoff="recv", recorder="none"),
+    Design("pipes", recorder="none", transport="pipes"),
     Design("world-peer-recv-norec", handoff="recv", world_peer=True, recorder="none"),
 )}
 
@@ -240,9 +250,85 @@ def _world(endpoint: str, n: int, ticks: int, design: Design, up, ready, go, res
             recording.undeclare()
 
 
+def _pipes_agent(sense_in: int, cmd_out: int) -> None:
+    """An agent of the ``pipes`` design: read a sense, answer with a command, until the end (EOF)."""
+    cmd = bytes(CMD_BYTES)
+    while os.read(sense_in, 65536):
+        os.write(cmd_out, cmd)
+
+
+def _pipes_world(pipes: list, ticks: int, ready: int, go: int) -> None:
+    """The world of the ``pipes`` design: a sense into each agent's pipe, then every command
+    off theirs (epoll), ``ticks`` times; its wall time [s] written to ``ready``."""
+    import select
+
+    poll = select.epoll()
+    for _, (cmd_r, _) in pipes:
+        poll.register(cmd_r, select.EPOLLIN)
+    sense, n = bytes(SENSE_BYTES), len(pipes)
+    os.write(ready, b"r")
+    os.read(go, 1)
+    started = time.monotonic()
+    for _ in range(ticks):
+        for (_, sense_w), _ in pipes:
+            os.write(sense_w, sense)
+        got = 0
+        while got < n:
+            for fd, _ in poll.poll():
+                got += len(os.read(fd, 65536)) // CMD_BYTES
+    os.write(ready, repr(time.monotonic() - started).encode())
+
+
+def _forked(run: Callable[[], None], keep: set[int], fds: list[int]) -> int:
+    """A forked child that closes the ``fds`` not in ``keep``, calls ``run`` and exits; its pid."""
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            for fd in fds:
+                if fd not in keep:
+                    os.close(fd)
+            run()
+            code = 0
+        finally:
+            os._exit(code)
+    return pid
+
+
+def _pipes_run(n: int, ticks: int) -> tuple[float, float]:
+    """:func:`floor_run` of the ``pipes`` design: N forked agents with two pipes each and a
+    forked world; the CPU of all of them."""
+    from round_time import cpu_between, cpu_snapshot
+
+    pipes = [(os.pipe(), os.pipe()) for _ in range(n)]  # ((sense r, sense w), (cmd r, cmd w))
+    (ready_r, ready_w), (go_r, go_w) = os.pipe(), os.pipe()
+    fds = [fd for pair in pipes for ends in pair for fd in ends] + [ready_r, ready_w, go_r, go_w]
+    pids = [_forked(lambda s=sense_r, c=cmd_w: _pipes_agent(s, c), {sense_r, cmd_w}, fds)
+            for (sense_r, _), (_, cmd_w) in pipes]
+    world_keeps = {fd for (_, sense_w), (cmd_r, _) in pipes for fd in (sense_w, cmd_r)} | {ready_w, go_r}
+    pids.append(_forked(lambda: _pipes_world(pipes, ticks, ready_w, go_r), world_keeps, fds))
+    for fd in fds:
+        if fd not in (ready_r, go_w):
+            os.close(fd)
+    os.read(ready_r, 1)
+    cpu0 = cpu_snapshot()
+    os.write(go_w, b"g")
+    reply = os.read(ready_r, 64)
+    cpu1 = cpu_snapshot()
+    os.close(go_w)
+    for pid in pids:  # the world's exit closes the senses' pipes: the agents' end
+        os.waitpid(pid, 0)
+    os.close(ready_r)
+    if not reply:
+        raise RuntimeError("the pipes design's world failed")
+    return ticks / float(reply) / 10.0, 1e3 * cpu_between(cpu0, cpu1) / ticks
+
+
 def floor_run(n: int, ticks: int, design: Design) -> tuple[float, float]:
     """The real-time factor at dt = 0.1 s of ``design``'s lock-step loop with n agent processes,
     and the CPU per tick [ms] of all its processes (the router in this one included)."""
+    if design.transport == "pipes":
+        return _pipes_run(n, ticks)
     from round_time import cpu_between, cpu_snapshot
     import zenoh
 
