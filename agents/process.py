@@ -25,7 +25,9 @@ import zenoh
 # for it would miss its deadline.
 import commflock.agents.flocking.kernels  # noqa: F401
 from commflock.agents.behavior import UNBUILT, Action, AgentContext, Observation, SensedObservation, behavior_class
+from commflock.agents.world_link import WorldLink
 from commflock.bus import keys
+from commflock.bus.local_links import LocalLinkSpec
 from commflock.bus.messages import (FormationHeading, Inbox, Link, RejectCounter, Sense, Status, Stop, decoder_of,
                                     refusal)
 from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
@@ -38,8 +40,10 @@ __all__ = ["main", "observation_from", "make_behavior", "safe_step", "AgentIO", 
 
 LINK_WAIT_S = 0.5
 #: senses the ring channel holds before it drops the oldest (only an agent that fell this
-#: many ticks behind loses one: it acts on the newest anyway)
-SENSE_RING = 64
+#: many ticks behind loses one: it acts on the newest anyway). A linked agent looks at it
+#: once a tick, so it also holds what a buggy peer puts there between two ticks, each then
+#: decoded and counted
+SENSE_RING = 1024
 #: the sense's decoder, called in :meth:`AgentIO.next_sense` without
 #: :meth:`RejectCounter.decode` around it (one Python call less a tick; rejects still counted)
 _SENSE_DECODER = decoder_of(Sense)
@@ -185,6 +189,23 @@ class AgentIO:
                                                                      history=True))
         if heading:
             self.subs.append(session.declare_subscriber(keys.operator_heading(run), self._on_heading))
+        self.link: WorldLink | None = None
+
+    def attach_link(self, spec: LocalLinkSpec) -> None:
+        """Take senses and put statuses on a local link to the world whenever the world is up
+        (:mod:`commflock.agents.world_link`); zenoh's path stays for when it is not."""
+        self.link = WorldLink(spec, self.id)
+        self.subs.append(self.session.liveliness().declare_subscriber(keys.alive(self.run, "world", 0),
+                                                                      self._on_world, history=True))
+
+    def _on_world(self, sample: zenoh.Sample) -> None:
+        up = sample.kind == zenoh.SampleKind.PUT
+        with self.cond:
+            if self.closed or self.link is None:
+                return
+            self.link.world_up = up
+            if up and self.link.sock is None:  # the main thread links at its next look
+                self.session.put(self.sense_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
 
     def _on_link(self, sample: zenoh.Sample) -> None:
         self._keep(self.links, self.rejected.decode(sample.payload.to_bytes(), Link))
@@ -217,6 +238,8 @@ class AgentIO:
             if self.closed:
                 return
             self.stop = True
+            if self.link is not None:
+                self.link.wake()
             # wake the main thread's recv with an empty sense that never leaves this session
             self.session.put(self.sense_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
 
@@ -266,21 +289,48 @@ class AgentIO:
         the valid sense that came before it. SIGTERM still ends the wait (zenoh's ``recv``
         checks for signals).
         """
+        link = self.link
+        if link is not None and not self.stop:
+            fresh = link.sock is None
+            if link.ensure() is not None:
+                # just linked: a sense the world put on zenoh before is still there
+                newest = self._ring_senses(self.sense_sub.try_recv()) if fresh else None
+                return newest if newest is not None else self._linked_sense(link)
+        return self._ring_senses(self.sense_sub.recv())
+
+    def _keep_newer(self, payload: bytes, newest: Sense | None) -> Sense | None:
+        """The newer of ``newest`` and the sense in ``payload`` (a malformed one is counted)."""
+        try:
+            sense = _SENSE_DECODER.decode(payload)
+        except msgspec.DecodeError as exc:
+            self.rejected.reject(refusal(exc, payload, Sense))
+            return newest
+        if sense.id == self.id and (newest is None or sense.k >= newest.k):
+            return sense
+        return newest
+
+    def _ring_senses(self, sample: zenoh.Sample | None, newest: Sense | None = None) -> Sense | None:
+        """The newest of ``newest``, the sense of ``sample`` and the ring channel's others."""
         sub = self.sense_sub
-        sample = sub.recv()
-        newest: Sense | None = None
         while sample is not None:  # usually once: one sense a tick
             payload = sample.payload.to_bytes()
-            if payload:  # (empty: the stop marker)
-                try:
-                    sense = _SENSE_DECODER.decode(payload)
-                except msgspec.DecodeError as exc:
-                    self.rejected.reject(refusal(exc, payload, Sense))
-                else:
-                    if sense.id == self.id and (newest is None or sense.k >= newest.k):
-                        newest = sense
+            if payload:  # (empty: the stop marker, or the world came up)
+                newest = self._keep_newer(payload, newest)
             sample = sub.try_recv()
         return newest
+
+    def _linked_sense(self, link: WorldLink) -> Sense | None:
+        """The newest sense on the link; when it is quiet, zenoh's; None when it broke or stopped."""
+        packet = link.receive()
+        if packet is None:  # quiet: the world may have put this tick's sense on zenoh
+            return self._ring_senses(self.sense_sub.try_recv())
+        newest = None
+        while packet:
+            newest = self._keep_newer(packet, newest)
+            packet = link.newer()
+        # the world puts nothing on zenoh for a linked agent, but whatever came there is
+        # still decoded, so that a malformed payload is counted, not left unread
+        return self._ring_senses(self.sense_sub.try_recv(), newest)
 
     def publish(self, sense: Sense, action: Action, behavior_name: str, compute_ms: float = 0.0,
                 heading: float | None = None, compute_cpu_ms: float = 0.0) -> None:
@@ -292,28 +342,39 @@ class AgentIO:
         extra = {**action.extra, "compute_ms": compute_ms, "compute_cpu_ms": compute_cpu_ms}
         if heading is not None:
             extra["heading_in"] = heading
-        self.publishers.put_message(key, Status(
+        status = Status(
             seq=self.publishers.next_seq(key), k=sense.k, t=sense.t, id=self.id, cmd_kind=action.cmd_kind,
             u=(float(action.u[0]), float(action.u[1])),
             yield_until=-1 if action.yield_until is None else int(action.yield_until),
             offered_bytes=int(action.uplink_bytes or 0), behavior=behavior_name, mode=action.mode,
             waypoint=action.waypoint, safe_region=action.safe_region, buffer_bytes=int(action.buffer_bytes),
             lag_m=float(action.lag_m), extra=extra, **_told(action),
-        ))
+        )
+        link = self.link
+        if link is None or link.sock is None:
+            self.publishers.put_message(key, status)
+            return
+        payload = self.publishers.numbered(key, status)
+        if not link.send(payload):
+            self.publishers.put_bytes(key, payload)
 
     def close(self) -> None:
         with self.cond:
             self.closed = True
         for sub in self.subs:
             sub.undeclare()
+        if self.link is not None:
+            self.link.close()
         self.publishers.__exit__()
 
 
 def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None,
-         cpu: int | None = None) -> None:
+         cpu: int | None = None, local: LocalLinkSpec | None = None) -> None:
     """Run one agent until the run stops (control message, SIGTERM or router loss).
 
     ``cpu`` pins the process to that CPU (:func:`commflock.bus.proc.pin_to_cpu`); None leaves it free.
+    ``local``: the world's local-link socket and this agent's link key (None: senses and
+    statuses on zenoh only).
 
     With ``$COMMFLOCK_PROFILE_DIR`` set, the agent runs under cProfile (CPU time of its
     main thread) and writes ``agent-<id>.prof`` there as it stops: where an agent's time
@@ -321,13 +382,13 @@ def main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_
     """
     folder = os.environ.get("COMMFLOCK_PROFILE_DIR")
     if not folder:
-        _main(run, agent_id, scenario_dict, bus, cache_dir=cache_dir, cpu=cpu)
+        _main(run, agent_id, scenario_dict, bus, cache_dir=cache_dir, cpu=cpu, local=local)
         return
     import cProfile
 
     profiler = cProfile.Profile(time.thread_time)
     try:
-        profiler.runcall(_main, run, agent_id, scenario_dict, bus, cache_dir=cache_dir, cpu=cpu)
+        profiler.runcall(_main, run, agent_id, scenario_dict, bus, cache_dir=cache_dir, cpu=cpu, local=local)
     finally:
         profiler.dump_stats(os.path.join(folder, f"agent-{agent_id}.prof"))
 
@@ -370,7 +431,7 @@ class Planner:
 
 
 def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache_dir: str | None = None,
-          cpu: int | None = None) -> None:
+          cpu: int | None = None, local: LocalLinkSpec | None = None) -> None:
     become_process("agent", agent_id, run)
     pin_to_cpu(cpu)
     behavior = make_behavior(agent_id, scenario_dict, cache_dir)
@@ -383,6 +444,8 @@ def _main(run: str, agent_id: int, scenario_dict: dict, bus: BusConfig, *, cache
         planner = Planner(behavior, vehicle, io)
         # The token comes last: whoever sees it may rely on our subscriptions existing.
         token = session.liveliness().declare_token(keys.alive(run, "agent", agent_id))
+        if local is not None:
+            io.attach_link(local)
         try:
             while not io.stop:
                 sense = io.next_sense()

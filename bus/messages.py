@@ -53,6 +53,7 @@ __all__ = [
     "Stop",
     "StopRecorder",
     "STOP_IDLE_S",
+    "statuses_in_world_log",
     "Resume",
     "FaultRequest",
     "ProcessStats",
@@ -538,6 +539,17 @@ def decode(payload: bytes) -> Message:
         return _any_decoder.decode(payload)
     except msgspec.DecodeError as exc:  # ValidationError included
         raise refusal(exc, payload, None) from None
+
+
+def statuses_in_world_log(payload: bytes) -> list[tuple[str, bytes]]:
+    """The ``(key, payload)`` of each status a :class:`WorldLog` carries, in the world's order
+    (none if the payload is no valid world log): the one way a live viewer sees every status,
+    whether it reached the world on zenoh or on a local link."""
+    try:
+        bundle = _decoders[WorldLog].decode(payload)
+    except msgspec.DecodeError:
+        return []
+    return [(e.key, e.payload) for e in bundle.entries if e.key.endswith("/status")]
 
 
 def decoder_of(cls: type[Message]) -> msgspec.msgpack.Decoder:

@@ -87,6 +87,20 @@ class SequencedPublishers:
             self._seq[key] = seq + 1
         return message
 
+    def numbered(self, key: str, message: Message) -> bytes:
+        """The bytes of ``message`` with the key's next ``seq``, counted as sent: for a path
+        other than this key's publisher (a local link), or :meth:`put_bytes` when it fails."""
+        with self._lock:
+            seq = self._seq.get(key, 0)
+            payload = encode(message if message.seq == seq else replace(message, seq=seq))
+            self._seq[key] = seq + 1
+        return payload
+
+    def put_bytes(self, key: str, payload: bytes) -> None:
+        """Put bytes :meth:`numbered` made on the key's publisher."""
+        with self._lock:
+            self._publisher(key).put(payload)
+
     def put_payload(self, key: str, message: Message) -> tuple[Message, bytes]:
         """:meth:`put_message`, returning the bytes sent too (the world keeps them for the log)."""
         with self._lock:

@@ -66,14 +66,17 @@ class StatusInbox:
     def __init__(self, session: zenoh.Session, run: str, n: int, *, idle_s: float) -> None:
         self.session = session
         self.wake_key = wake_key(run)
-        self.sub = session.declare_subscriber(f"{keys.run_prefix(run)}/agent/*/status",
-                                              zenoh.handlers.FifoChannel(fifo_capacity(n)))
+        self.sub = self._subscribe(f"{keys.run_prefix(run)}/agent/*/status", n)
         self.lock = threading.Lock()
         self.closed = False
         self.at: float | None = None
         self.idle_s = max(1e-3, idle_s)
         self.watcher = threading.Thread(target=self._watch, name="world-deadline", daemon=True)
         self.watcher.start()
+
+    def _subscribe(self, key_expr: str, n: int) -> zenoh.Subscriber:
+        """The status subscription (a FIFO channel the main thread reads)."""
+        return self.session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(fifo_capacity(n)))
 
     def _sample(self, sample: zenoh.Sample) -> tuple[str, bytes] | None:
         key = str(sample.key_expr)

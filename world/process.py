@@ -36,11 +36,17 @@ from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario, scenario_from_dict
 from commflock.bus.session import BusConfig, zenoh_config
 from commflock.world import step as world_step
+from commflock.bus.local_links import LocalLinkSpec
 from commflock.world.inbox import StatusInbox, StatusSource
+from commflock.world.local_links import LinkedInbox, LocalLinks
 from commflock.world.responsiveness import FreezeRule, Responsiveness
 from commflock.world.step import STALE_TICKS, TickMessages, WorldStepState
 
 __all__ = ["main", "WorldLoop", "STALE_TICKS", "declare_arrivals"]
+
+#: How long the world waits for an agent's local link before tick 0 and after a restart [s]
+#: (an agent links as soon as its token is up; one that is late gets its senses on zenoh).
+LINK_WAIT_S = 2.0
 
 
 class WorldLoop:
@@ -60,18 +66,24 @@ class WorldLoop:
         A recorded ``world/state`` to resume from (:func:`commflock.world.step.initial_state`).
     barriers : frozenset of int
         Lock-step ticks at which the orchestrator applies faults before the tick goes out.
+    rejected : RejectCounter, optional
+        The counter of what the world refused (shared with its local links'); a new one if not given.
     """
 
     def __init__(self, run: str, scenario: Scenario, publishers: SequencedPublishers,
                  inbox: Callable[[int], StatusSource], *,
-                 restore: dict | None = None, barriers: frozenset[int] = frozenset()) -> None:
+                 restore: dict | None = None, barriers: frozenset[int] = frozenset(),
+                 rejected: RejectCounter | None = None) -> None:
         self.run = run
         self.scenario = scenario
         self.state: WorldStepState = world_step.initial_state(scenario, restore)
         self.n = self.state.setup.n
+        self.rejected = rejected if rejected is not None else RejectCounter()
         self.inbox = inbox(self.n)
         self.k0 = self.state.k
-        self.rejected = RejectCounter()
+        # the local links and the agents that use them (main sets them; none: all on zenoh)
+        self.links: LocalLinks | None = None
+        self.local_agents: frozenset[int] = frozenset()
         # the condition's own lock, taken bare where nobody is notified (Condition's with is a Python call)
         self.lock = threading.Lock()
         self.cond = threading.Condition(self.lock)
@@ -199,6 +211,7 @@ class WorldLoop:
             # of liveliness against the resume, under load) and the run diverges.
             self.cond.wait_for(lambda: self.stop or back <= self.alive, max(0.0, deadline - time.monotonic()))
             self.alive -= dead
+        self.wait_linked(set(back) & self.local_agents)
 
     def wait_for_commands(self, k: int) -> None:
         """Lock-step: block until every expected, still-alive agent sent its status k, or the deadline.
@@ -241,6 +254,12 @@ class WorldLoop:
         cmd = self.latest.get(agent_id)
         return cmd is not None and cmd.k == k
 
+    def wait_linked(self, ids: set[int]) -> None:
+        """Wait (at most :data:`LINK_WAIT_S`) until these agents' local links are up, so that
+        their senses go that way from this tick on; one that is late gets them on zenoh."""
+        if self.links is not None and ids:
+            self.links.wait_linked(set(ids), LINK_WAIT_S)
+
     def wait_for_agents(self, expected: set[int], timeout_s: float) -> bool:
         """Before the first tick: wait until every expected agent's token is present."""
         deadline = time.monotonic() + timeout_s
@@ -275,9 +294,19 @@ class WorldLoop:
         self.flush_log(out.state.k)
         pubs = self.publishers
         pubs.put_message(self.state_key, out.state)
-        put, logged, clock_ns = pubs.put_payload, self.unlogged, time.time_ns
-        for key, sense in zip(self.sense_keys, out.senses):
-            logged.append((key, clock_ns(), put(key, sense)[1]))
+        logged, clock_ns = self.unlogged, time.time_ns
+        links = self.links
+        if links is None:
+            put = pubs.put_payload
+            for key, sense in zip(self.sense_keys, out.senses):
+                logged.append((key, clock_ns(), put(key, sense)[1]))
+            return
+        numbered, send, put_bytes = pubs.numbered, links.send, pubs.put_bytes
+        for i, (key, sense) in enumerate(zip(self.sense_keys, out.senses)):
+            payload = numbered(key, sense)
+            if not send(i, payload):
+                put_bytes(key, payload)
+            logged.append((key, clock_ns(), payload))
 
     def flush_log(self, k: int) -> None:
         """Send the recorder what came and went since the last :class:`WorldLog` (if anything
@@ -370,17 +399,35 @@ def declare_arrivals(session: zenoh.Session, stack: contextlib.ExitStack, arrivi
 
 
 def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float = 120.0,
-         restore: dict | None = None, barriers: tuple[int, ...] = ()) -> None:
-    """Run the world process until the scenario's last tick or a stop command."""
+         restore: dict | None = None, barriers: tuple[int, ...] = (), local: LocalLinkSpec | None = None,
+         local_agents: tuple[int, ...] = ()) -> None:
+    """Run the world process until the scenario's last tick or a stop command.
+
+    ``local``: the local links' socket and the run's secret (``local_agents``, the agents
+    that link; None: every sense and status on zenoh).
+    """
     become_process("world", 0, run)
     scenario = scenario_from_dict(scenario_dict)
     with contextlib.ExitStack() as stack:
         session = stack.enter_context(zenoh.open(zenoh_config(bus)))
         publishers = stack.enter_context(SequencedPublishers(session))
         idle_s = min(0.5, scenario.deadline_s)
-        loop = WorldLoop(run, scenario, publishers, lambda n: StatusInbox(session, run, n, idle_s=idle_s),
-                         restore=restore, barriers=frozenset(barriers))
+        links: list[LocalLinks] = []
+
+        def inbox(n: int) -> StatusInbox:
+            if local is None:
+                return StatusInbox(session, run, n, idle_s=idle_s)
+            links.append(LocalLinks(local, n, loop_rejects.reject))
+            return LinkedInbox(session, run, n, idle_s=idle_s, links=links[0])
+
+        loop_rejects = RejectCounter()
+        loop = WorldLoop(run, scenario, publishers, inbox, restore=restore, barriers=frozenset(barriers),
+                         rejected=loop_rejects)
+        if links:
+            loop.links, loop.local_agents = links[0], frozenset(local_agents)
         stack.callback(loop.inbox.close)
+        if loop.links is not None:
+            stack.callback(loop.links.close)
         declare_arrivals(session, stack, [keys.status(run, i) for i in range(loop.n)])
         publishers.declare(*loop.sense_keys, loop.log_key)  # before the token, so tick 0 does not pay for them
         stack.enter_context(session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive,
@@ -393,4 +440,5 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
         stack.callback(loop.log_rest)  # before the stats: what a stop or an error left unlogged
         # Best effort: an agent that never shows up is braked and counted, not waited on.
         loop.wait_for_agents(set(range(loop.n)), wait_agents_s if restore is None else 1.0)
+        loop.wait_linked(loop.local_agents & loop.alive)
         loop.run_ticks()

@@ -76,7 +76,7 @@ def replay_command(args: argparse.Namespace) -> int:
             if server is not None:
                 from commflock.orchestrator.views.foxglove_live import subscribe
 
-                subs = subscribe(session, "*", server)  # the replay's own puts reach its own subscribers
+                subs = subscribe(session, "*", server, replay=True)  # the replay's own puts reach its own subscribers
                 print(f"foxglove: replay live on {server.url}; it starts when a client subscribes",
                       file=sys.stderr, flush=True)
                 server.serve_until(server.channels.subscribed, poll_s=0.1)

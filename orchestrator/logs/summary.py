@@ -166,6 +166,7 @@ def summarize(scenario: Scenario, log: LogContents, *, run: str, timings: dict[s
         "agents_pss_mb": timings.get("agents_pss_mb"),
         "agent_transport": timings.get("agent_transport"),
         "bus": timings.get("bus"),
+        "local_links": timings.get("local_links"),
         "cpu_s": {role: round(v, 3) for role, v in sorted(cpu_by_role.items())},
         "cpu_ticking_s": {role: round(v, 3) for role, v in sorted(cpu_ticking.items())},
         "interrupted": interrupted,
@@ -297,7 +298,7 @@ def rebuild_outputs(log_path: Path, out_dir: Path | None = None) -> dict[str, An
         "problem": log.problem,
         "corrupt_chunks": [chunk.describe() for chunk in log.corrupt],
         "not_in_log": ["launch_s", "spawn_s", "prelaunch_s", "peak_memory_mb", "rss_sum_mb", "agents_pss_mb",
-                       "agent_transport", "bus", "messages.refused_by_acl",
+                       "agent_transport", "bus", "local_links", "messages.refused_by_acl",
                        "orchestrator cpu", "interrupted"],
     }
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import secrets
 import signal
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +36,7 @@ import zenoh
 
 from commflock.bus import keys
 from commflock.bus.acl_trace import AclTraceCounter
+from commflock.bus.local_links import LocalLinkSpec, link_key
 from commflock.bus.messages import (STOP_IDLE_S, Clock, Event, FaultRequest, RejectCounter, Resume, Stop, StopRecorder,
                                     Unresponsive, WorldState, decode_as)
 from commflock.bus.proc import raise_open_files, run_cpus
@@ -104,6 +107,9 @@ class RunOptions:
     #: ``messages.refused_by_acl``; off by default, since zenoh then traces every message
     #: the router judges (bench/README.md, closed_bus.py --compare counting)
     count_acl_refusals: bool = False
+    #: the senses and statuses between the world and the local agents on local links
+    #: (:mod:`commflock.bus.local_links`); False: on zenoh, for measuring what the links save
+    local_links: bool = True
     #: ``(host, port)``: serve the run live in Foxglove from a viewer process
     #: (:mod:`commflock.orchestrator.views.foxglove_live`); None: no live server
     foxglove: tuple[str, int] | None = None
@@ -365,8 +371,14 @@ class Run:
                 keys.control_resume(run), Resume, k=k, dead=tuple(sorted(dead)), back=tuple(sorted(back)))
             self.listen = listen
             self._list_pids(force=True)  # the endpoints (and logins) at once: live commands reach a launching run
+            local = None
+            if self.options.local_links:
+                # a folder only this user may enter (mkdtemp: 0700), removed with the run
+                folder = stack.enter_context(tempfile.TemporaryDirectory(prefix="commflock-links-"))
+                local = LocalLinkSpec(os.path.join(folder, "world.sock"), secrets.token_bytes(32))
+            self.timings["local_links"] = local is not None
             yield _Bus(listen, client_bus, low_latency(client_bus) if fast_agents else client_bus, events,
-                       publishers, credentials)
+                       publishers, credentials, local)
 
     def _acl_counted(self, acl: AclTraceCounter | None) -> None:
         """``messages.refused_by_acl``: the counts, or None if not counted (open bus, opted
@@ -451,7 +463,8 @@ class Run:
             # Round-robin over our CPUs (commflock.bus.proc.pin_to_cpu says why); a restart keeps it.
             pin = {"cpu": cpus[len(agents) % len(cpus)]} if len(cpus) > 1 else {}
             child = launcher.add(Child("agent", i, "commflock.agents.process:main",
-                                       (run, i, self.scenario_dict, bus.config("agent", i)), pin))
+                                       (run, i, self.scenario_dict, bus.config("agent", i)),
+                                       {**pin, **bus.local_for(i)}))
             launcher.start(child)
             agents.append(child)
         if scenario.radio.enabled and not supervisor.ending():
@@ -485,8 +498,11 @@ class Run:
                 return False
             bus.events.put("launch", "radio/0", pid=launcher.children["radio/0"].pid)
         barriers = tuple(sorted({f.tick for f in self.plan})) if scenario.mode == "lockstep" else ()
+        linked = {} if bus.local is None else {
+            "local": bus.local,
+            "local_agents": tuple(i for i in range(scenario.agent_count) if i not in options.remote_agents)}
         world = launcher.add(Child("world", 0, "commflock.world.process:main", (run, self.scenario_dict, bus.config("world")),
-                                   {"barriers": barriers}))
+                                   {"barriers": barriers, **linked}))
         launcher.start(world)
         bus.events.put("launch", "world/0", pid=world.pid)
         return self._wait_up(["world/0"])
@@ -611,6 +627,13 @@ class _Bus:
     events: "_EventPublisher"
     publishers: SequencedPublishers  # the orchestrator's: events and control actions
     credentials: RunCredentials | None  # None: an open bus
+    local: LocalLinkSpec | None = None  # the world's local-link socket and the run's secret (None: no links)
+
+    def local_for(self, agent_id: int) -> dict[str, Any]:
+        """The kwargs that link agent ``agent_id`` (its own key only), or none."""
+        if self.local is None:
+            return {}
+        return {"local": LocalLinkSpec(self.local.path, link_key(self.local.secret, agent_id))}
 
     def config(self, role: str, ident: int = 0) -> BusConfig:
         """How process ``role/ident`` joins the bus: its transport and, on a closed bus, its login."""

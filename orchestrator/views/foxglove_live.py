@@ -3,8 +3,9 @@
 :class:`LiveServer` serves the channels of
 :mod:`commflock.orchestrator.views.foxglove_scene` (the same transcription as the file
 export) on the SDK's WebSocket server (:func:`foxglove.start_server`), fed with the
-``world/state``, ``agent/*/status`` and ``agent/*/link`` messages a zenoh subscriber
-receives. Two things keep it from slowing the lock-step, whose processes share the
+``world/state`` and ``agent/*/link`` messages a zenoh subscriber receives, and every
+``agent/*/status`` from the world's ``world/log`` (a status may reach the world on a local
+link, never on zenoh). Two things keep it from slowing the lock-step, whose processes share the
 machine's cores with it: messages are transcribed only while a client is subscribed to
 some channel (a server nobody watches costs the run only the zenoh delivery), and at most
 ``max_rate_hz`` messages a second per key (wall clock), which is more than a screen shows,
@@ -34,6 +35,7 @@ from typing import Any, Callable
 from foxglove.websocket import ServerListener
 
 from commflock.bus import keys
+from commflock.bus.messages import statuses_in_world_log
 from commflock.bus.errors import CommflockError
 from commflock.bus.scenario import Scenario
 
@@ -222,13 +224,23 @@ class _Listener(ServerListener):
         self.map_wanted.set()
 
 
-def subscribe(session: Any, run: str, server: LiveServer) -> list[Any]:
-    """Declare the subscribers that feed ``server`` from ``run``'s bus (``*``: any run)."""
+def subscribe(session: Any, run: str, server: LiveServer, *, replay: bool = False) -> list[Any]:
+    """Declare the subscribers that feed ``server`` from ``run``'s bus (``*``: any run).
+
+    A live run's statuses come in the world's ``world/log`` (a status may reach the world on
+    a local link, never on zenoh); a ``replay`` puts the log's statuses on their own keys.
+    """
     def on_sample(sample: Any) -> None:
         server.feed(str(sample.key_expr), sample.payload.to_bytes())
 
-    return [session.declare_subscriber(key, on_sample)
-            for key in (keys.world_state(run), keys.status(run, "*"), keys.link(run, "*"))]
+    def on_world_log(sample: Any) -> None:  # the statuses, however they reached the world
+        for key, payload in statuses_in_world_log(sample.payload.to_bytes()):
+            server.feed(key, payload)
+
+    statuses = (keys.status(run, "*"), on_sample) if replay else (keys.world_log(run), on_world_log)
+    return [session.declare_subscriber(keys.world_state(run), on_sample),
+            session.declare_subscriber(*statuses),
+            session.declare_subscriber(keys.link(run, "*"), on_sample)]
 
 
 def main(run: str, scenario: dict, bus: Any, *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> None:

@@ -1,7 +1,8 @@
 """``commflock watch RUN``: a live picture of a run while it goes on.
 
 A zenoh **client** of the run's router subscribes to the keys the recorder records for the
-picture (``world/state`` and every ``agent/*/status``), plus ``control`` and the world's
+picture (``world/state``, and ``world/log`` for every agent's status, however it reached
+the world: on zenoh or a local link), plus ``control`` and the world's
 liveliness token to know when the run ends. Payloads that do not decode are counted and
 dropped, as in every other loop. The picture is drawn with the same helpers as
 ``commflock render`` (:func:`commflock.orchestrator.views.render.draw_map`, :func:`~commflock.orchestrator.views.render.draw_state`):
@@ -33,7 +34,7 @@ import numpy as np
 
 from commflock.bus import keys
 from commflock.bus.errors import CommflockError
-from commflock.bus.messages import RejectCounter, Status, Stop, WorldState
+from commflock.bus.messages import RejectCounter, Status, Stop, WorldState, statuses_in_world_log
 from commflock.bus.scenario import Scenario
 
 __all__ = ["WatchOptions", "WatchResult", "Snapshot", "watch_run", "draw_snapshot", "status_line", "write_page"]
@@ -121,9 +122,14 @@ class _Feed:
                 self.version += 1
                 self.cond.notify_all()
 
-    def on_status(self, sample: Any) -> None:
+    def on_world_log(self, sample: Any) -> None:
+        """The statuses the world took since its last ``world/log`` (on zenoh or a local link)."""
+        for _, payload in statuses_in_world_log(sample.payload.to_bytes()):
+            self.on_status_payload(payload)
+
+    def on_status_payload(self, payload: bytes) -> None:
         with self.cond:
-            msg = self.rejects.decode(sample.payload.to_bytes(), Status)
+            msg = self.rejects.decode(payload, Status)
             if msg is not None:
                 old = self.statuses.get(msg.id)
                 if old is None or msg.k >= old.k:
@@ -400,7 +406,7 @@ def watch_run(run: str, options: WatchOptions = WatchOptions()) -> WatchResult:
     with session:
         subs = [
             session.declare_subscriber(keys.world_state(run), feed.on_state),
-            session.declare_subscriber(keys.status(run, "*"), feed.on_status),
+            session.declare_subscriber(keys.world_log(run), feed.on_world_log),
             session.declare_subscriber(keys.control_stop(run), feed.on_stop),
             session.liveliness().declare_subscriber(keys.alive(run, "world", 0), feed.on_world_token, history=True),
         ]
