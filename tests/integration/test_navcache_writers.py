@@ -1,4 +1,4 @@
-"""The navigation cache under concurrent writers: forked processes race to store one entry."""
+"""The navigation cache under concurrent writers: processes race to store one entry."""
 
 from __future__ import annotations
 
@@ -28,7 +28,9 @@ def _race(barrier, folder: str, queue, store_only: bool) -> None:
 
 @pytest.mark.parametrize("store_only", [True, False])
 def test_concurrent_writers_leave_one_valid_entry(built, tmp_path, store_only):
-    ctx = multiprocessing.get_context("fork")
+    # a fresh server forks the writers: forked from this process, a writer would inherit the
+    # locks of the threads the runs before it left here (zenoh's) in whatever state, and can hang on one
+    ctx = multiprocessing.get_context("forkserver")
     n = 4
     barrier, queue = ctx.Barrier(n), ctx.Queue()
     procs = [ctx.Process(target=_race, args=(barrier, str(tmp_path), queue, store_only)) for _ in range(n)]
