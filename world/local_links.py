@@ -220,3 +220,4 @@ class LinkedInbox(StatusInbox):
         super().close()
         self._to_main.close()
         self._from_zenoh.close()
+        self.links.close()

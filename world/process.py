@@ -68,12 +68,14 @@ class WorldLoop:
         Lock-step ticks at which the orchestrator applies faults before the tick goes out.
     rejected : RejectCounter, optional
         The counter of what the world refused (shared with its local links'); a new one if not given.
+    local_agents : frozenset of int
+        The agents that link to the world (with a :class:`LinkedInbox`; otherwise none).
     """
 
     def __init__(self, run: str, scenario: Scenario, publishers: SequencedPublishers,
                  inbox: Callable[[int], StatusSource], *,
                  restore: dict | None = None, barriers: frozenset[int] = frozenset(),
-                 rejected: RejectCounter | None = None) -> None:
+                 rejected: RejectCounter | None = None, local_agents: frozenset[int] = frozenset()) -> None:
         self.run = run
         self.scenario = scenario
         self.state: WorldStepState = world_step.initial_state(scenario, restore)
@@ -81,9 +83,9 @@ class WorldLoop:
         self.rejected = rejected if rejected is not None else RejectCounter()
         self.inbox = inbox(self.n)
         self.k0 = self.state.k
-        # the local links and the agents that use them (main sets them; none: all on zenoh)
-        self.links: LocalLinks | None = None
-        self.local_agents: frozenset[int] = frozenset()
+        # the local links (those of a linked inbox; None: all on zenoh) and the agents that use them
+        self.links: LocalLinks | None = self.inbox.links if isinstance(self.inbox, LinkedInbox) else None
+        self.local_agents = local_agents if self.links is not None else frozenset()
         # the condition's own lock, taken bare where nobody is notified (Condition's with is a Python call)
         self.lock = threading.Lock()
         self.cond = threading.Condition(self.lock)
@@ -294,8 +296,7 @@ class WorldLoop:
         self.flush_log(out.state.k)
         pubs = self.publishers
         pubs.put_message(self.state_key, out.state)
-        logged, clock_ns = self.unlogged, time.time_ns
-        links = self.links
+        logged, clock_ns, links = self.unlogged, time.time_ns, self.links
         if links is None:
             put = pubs.put_payload
             for key, sense in zip(self.sense_keys, out.senses):
@@ -304,7 +305,7 @@ class WorldLoop:
         numbered, send, put_bytes = pubs.numbered, links.send, pubs.put_bytes
         for i, (key, sense) in enumerate(zip(self.sense_keys, out.senses)):
             payload = numbered(key, sense)
-            if not send(i, payload):
+            if not send(i, payload):  # not linked (yet), or the link broke: on zenoh
                 put_bytes(key, payload)
             logged.append((key, clock_ns(), payload))
 
@@ -412,22 +413,16 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
         session = stack.enter_context(zenoh.open(zenoh_config(bus)))
         publishers = stack.enter_context(SequencedPublishers(session))
         idle_s = min(0.5, scenario.deadline_s)
-        links: list[LocalLinks] = []
+        rejected = RejectCounter()
 
         def inbox(n: int) -> StatusInbox:
             if local is None:
                 return StatusInbox(session, run, n, idle_s=idle_s)
-            links.append(LocalLinks(local, n, loop_rejects.reject))
-            return LinkedInbox(session, run, n, idle_s=idle_s, links=links[0])
+            return LinkedInbox(session, run, n, idle_s=idle_s, links=LocalLinks(local, n, rejected.reject))
 
-        loop_rejects = RejectCounter()
         loop = WorldLoop(run, scenario, publishers, inbox, restore=restore, barriers=frozenset(barriers),
-                         rejected=loop_rejects)
-        if links:
-            loop.links, loop.local_agents = links[0], frozenset(local_agents)
-        stack.callback(loop.inbox.close)
-        if loop.links is not None:
-            stack.callback(loop.links.close)
+                         rejected=rejected, local_agents=frozenset(local_agents) if local is not None else frozenset())
+        stack.callback(loop.inbox.close)  # a linked inbox closes its links with it
         declare_arrivals(session, stack, [keys.status(run, i) for i in range(loop.n)])
         publishers.declare(*loop.sense_keys, loop.log_key)  # before the token, so tick 0 does not pay for them
         stack.enter_context(session.liveliness().declare_subscriber(keys.alive_role(run, "agent"), loop.on_alive,

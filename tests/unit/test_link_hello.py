@@ -6,7 +6,7 @@ import pytest
 
 from commflock.bus.local_links import hello, link_key, read_hello
 
-SECRET = secrets.token_bytes(32)
+SECRET = bytes(range(32))  # fixed: the parameters' ids must be the same in every xdist worker
 
 
 def test_an_agents_own_key_proves_its_id():
@@ -19,7 +19,7 @@ def test_an_agents_own_key_proves_its_id():
     (hello(12, link_key(SECRET, 12)), "agent 12: the run has 10"),
     (b"7", "hello of 1 bytes"),
     (hello(7, link_key(SECRET, 7)) + b"\0", "hello of 37 bytes"),
-])
+], ids=["another-agents-key", "another-runs-key", "no-such-agent", "short", "long"])
 def test_a_hello_that_proves_nothing_is_refused_by_name(packet, problem):
     with pytest.raises(ValueError, match=problem):
         read_hello(packet, SECRET, 10)
