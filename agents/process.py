@@ -24,7 +24,8 @@ import zenoh
 # is started from: its users import it lazily (commflock.agents.lazy), and a first step that paid
 # for it would miss its deadline.
 import commflock.agents.flocking.kernels  # noqa: F401
-from commflock.agents.behavior import UNBUILT, Action, AgentContext, Observation, SensedObservation, behavior_class
+from commflock.agents.behavior import (UNBUILT, Action, AgentContext, Observation, SensedObservation, behavior_class,
+                                      behavior_names)
 from commflock.agents.world_link import WorldLink
 from commflock.bus import keys
 from commflock.bus.local_links import LocalLinkSpec
@@ -33,6 +34,7 @@ from commflock.bus.messages import (FormationHeading, Inbox, Link, RejectCounter
 from commflock.bus.proc import become_process, pin_to_cpu, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import scenario_from_dict
+from commflock.bus.settings import resolve_records
 from commflock.bus.vehicles import VehicleKind
 from commflock.bus.session import BusConfig, one_runtime, zenoh_config
 
@@ -59,6 +61,14 @@ def make_behavior(agent_id: int, scenario_dict: dict, cache_dir: str | None = No
 
     drives_itself = getattr(behavior, "drives_itself", False)
     return TwoLevel(ctx, behavior) if needs_two_levels(ctx) and not drives_itself else behavior
+
+
+def warm_up() -> None:
+    """What every agent's start-up computes alike, done once by the fork server before it
+    forks (:data:`commflock.orchestrator.runtime.forkserver.WARM_UP`): the built-in
+    behaviors' table and the fields of every parameter record."""
+    behavior_names()
+    resolve_records()
 
 
 _BRAKE = {VehicleKind.DISC: ("velocity", (0.0, 0.0)), VehicleKind.UNICYCLE: ("unicycle", (0.0, 0.0)),
@@ -204,6 +214,7 @@ class AgentIO:
             if self.closed or self.link is None:
                 return
             self.link.world_up = up
+            self.cond.notify_all()  # a main thread waiting for the world (_wait_for_world)
             if up and self.link.sock is None:  # the main thread links at its next look
                 self.session.put(self.sense_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
 
@@ -238,6 +249,7 @@ class AgentIO:
             if self.closed:
                 return
             self.stop = True
+            self.cond.notify_all()
             if self.link is not None:
                 self.link.wake()
             # wake the main thread's recv with an empty sense that never leaves this session
@@ -292,11 +304,24 @@ class AgentIO:
         link = self.link
         if link is not None and not self.stop:
             fresh = link.sock is None
+            if fresh:
+                self._wait_for_world(link)
             if link.ensure() is not None:
                 # just linked: a sense the world put on zenoh before is still there
                 newest = self._ring_senses(self.sense_sub.try_recv()) if fresh else None
                 return newest if newest is not None else self._linked_sense(link)
         return self._ring_senses(self.sense_sub.recv())
+
+    def _wait_for_world(self, link: WorldLink) -> None:
+        """Sleep until the world's token is up or the run stops; SIGTERM ends it too.
+
+        A zenoh ``recv`` that nothing feeds wakes ten times a second to look for signals
+        (0.9 ms of CPU a second): a thousand agents waiting for the world through their
+        launch would pay half of two cores for it. A condition's wait does not wake.
+        """
+        with self.cond:
+            while not (link.world_up or self.stop or self.closed):
+                self.cond.wait()
 
     def _keep_newer(self, payload: bytes, newest: Sense | None) -> Sense | None:
         """The newer of ``newest`` and the sense in ``payload`` (a malformed one is counted)."""
@@ -361,6 +386,7 @@ class AgentIO:
     def close(self) -> None:
         with self.cond:
             self.closed = True
+            self.cond.notify_all()
         for sub in self.subs:
             sub.undeclare()
         if self.link is not None:
