@@ -88,7 +88,7 @@ def _skeleton(n: int) -> None:
     started = command_started()
     from commflock.orchestrator.runtime.forkserver import ForkServer, Spawn
 
-    server = ForkServer(preload=(*SKELETON_PRELOAD, "launch"))  # this file too: the children's target
+    server = ForkServer(preload=(*SKELETON_PRELOAD, "launch"), warm_up=())  # this file too: the children's target
     import zenoh
 
     from commflock.bus.session import BusConfig, free_loopback_endpoint, zenoh_config

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import types
 import typing
@@ -135,10 +136,15 @@ def param_info(cls: type, name: str) -> ParamInfo:
     return next(f for f in dataclasses.fields(cls) if f.name == name).metadata[_META]
 
 
-def record_params(cls: type) -> list[tuple[str, Any, Any, ParamInfo]]:
-    """(name, type, default, info) of every field of record ``cls``, in declaration order."""
+@functools.cache
+def record_params(cls: type) -> tuple[tuple[str, Any, Any, ParamInfo], ...]:
+    """(name, type, default, info) of every field of record ``cls``, in declaration order.
+
+    Kept per class: resolving the annotations compiles each one, and every agent reads its
+    group's records as it starts (the fork server resolves them once for all its children).
+    """
     hints = typing.get_type_hints(cls)
-    return [(f.name, hints[f.name], f.default, f.metadata[_META]) for f in dataclasses.fields(cls)]
+    return tuple((f.name, hints[f.name], f.default, f.metadata[_META]) for f in dataclasses.fields(cls))
 
 
 def unknown_key(key: str, known: Iterable[str], source: str, field: str, what: str) -> ScenarioError:

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from commflock.bus.errors import ScenarioError
-from commflock.bus.params import InvalidParam, Point, Points, Tables, is_record, param, parse_record, unknown_key
+from commflock.bus.params import (InvalidParam, Point, Points, Tables, is_record, param, parse_record, record_params,
+                                  unknown_key)
 from commflock.bus.vehicles import VEHICLE_SETTINGS, VehicleKind
 
 __all__ = [
@@ -39,6 +40,7 @@ __all__ = [
     "behavior_settings_type",
     "group_param_names",
     "parse_group_settings",
+    "resolve_records",
 ]
 
 
@@ -465,3 +467,11 @@ def _unknown(key: str, kind: VehicleKind, behavior: str, names: dict[str, type],
     if others:
         return ScenarioError(source, field, f"not a parameter of a {kind.value} (it is one of: {', '.join(others)})")
     return unknown_key(key, names, source, field, f"{behavior} on a {kind.value} takes")
+
+
+def resolve_records() -> None:
+    """Resolve the fields of every built-in parameter record now (:func:`record_params`):
+    for a process that forks agents, so that none of them compiles the annotations again."""
+    for cls in (*BEHAVIOR_SETTINGS.values(), *VEHICLE_SETTINGS.values(), TwoLevelSettings, RadioSettings):
+        if cls is not None:
+            record_params(cls)

@@ -42,7 +42,7 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable, NoReturn
 
-__all__ = ["PRELOAD", "SINGLE_THREADED_BLAS", "ChildProcess", "ForkServer", "ForkServerGone", "Spawn",
+__all__ = ["PRELOAD", "WARM_UP", "SINGLE_THREADED_BLAS", "ChildProcess", "ForkServer", "ForkServerGone", "Spawn",
            "shared_server", "main"]
 
 #: What the server imports before it forks anything: the stack every child runs on.
@@ -66,6 +66,11 @@ PRELOAD = (
     "commflock.radio.process",
     "commflock.orchestrator.runtime.recorder",
 )
+
+#: What the server calls after the preload, before it forks anything (``module:function``):
+#: work each child's start-up would otherwise repeat alike (the built-in behaviors' table,
+#: the parameter records' fields; about 4 ms of CPU a flocking agent).
+WARM_UP = ("commflock.agents.process:warm_up",)
 
 #: Single-threaded BLAS in the server and so in every child, unless the user chose: a
 #: robot's linear algebra is a few small matrices a tick, and an OpenBLAS pool that a
@@ -149,7 +154,7 @@ class ForkServer:
     sent meanwhile wait in the socket and are served once it is ready.
     """
 
-    def __init__(self, preload: tuple[str, ...] = PRELOAD) -> None:
+    def __init__(self, preload: tuple[str, ...] = PRELOAD, warm_up: tuple[str, ...] = WARM_UP) -> None:
         ours, theirs = socket.socketpair()
         env = dict(os.environ)
         for name, value in SINGLE_THREADED_BLAS.items():
@@ -165,7 +170,8 @@ class ForkServer:
         self._waiting: dict[int, ChildProcess] = {}  # request id: its child, until the pid comes
         self._running: dict[int, ChildProcess] = {}  # pid: its child, until it exits
         self.closed = threading.Event()
-        self._send(0, pickle.dumps({"sys_path": list(sys.path), "preload": tuple(preload)}))
+        self._send(0, pickle.dumps({"sys_path": list(sys.path), "preload": tuple(preload),
+                                      "warm_up": tuple(warm_up)}))
         threading.Thread(target=self._read, name="commflock-forkserver-reader", daemon=True).start()
 
     @property
@@ -270,6 +276,12 @@ def main(fd: int) -> None:
         try:
             importlib.import_module(name)
         except ImportError:  # a child that needs it reports the error in its own traceback
+            pass
+    for target in settings["warm_up"]:
+        module_name, _, function = target.partition(":")
+        try:
+            getattr(importlib.import_module(module_name), function)()
+        except Exception:  # only work saved: each child then does it, or reports why it cannot
             pass
     # The preload's objects to the collector's permanent generation: a child's collections
     # then never walk them, nor write their headers, which would copy every page they lie on

@@ -151,6 +151,8 @@ class Supervisor:
     cond: threading.Condition = field(default_factory=threading.Condition)
     _present: dict[str, bool] = field(default_factory=dict)  # token present and not taken for frozen
     _token: dict[str, bool] = field(default_factory=dict)
+    # present names by role ("agent"): the launch asks after every token, a thousand times
+    _count: dict[str, int] = field(default_factory=dict)
     _silenced: set[str] = field(default_factory=set)  # agents the world takes for frozen
     _changes: list[tuple[str, bool, float, str]] = field(default_factory=list)  # (name, present, when, by)
     _live: list[tuple[str, str]] = field(default_factory=list)
@@ -196,9 +198,13 @@ class Supervisor:
         """Note a change of ``name``'s presence, if any (under the lock): a death found by
         its lease and by the world's deadline counts once."""
         present = self._token.get(name, False) and name not in self._silenced
-        if name in self._present and self._present[name] == present:
+        was = self._present.get(name)
+        if was is not None and was == present:
             return
         self._present[name] = present
+        if present or was:
+            role = name.partition("/")[0]
+            self._count[role] = self._count.get(role, 0) + (1 if present else -1)
         self._changes.append((name, present, time.monotonic(), by))
         self.cond.notify_all()
 
@@ -250,7 +256,7 @@ class Supervisor:
 
     def count_present(self, role: str) -> int:
         with self.cond:
-            return sum(1 for n, p in self._present.items() if p and n.startswith(role + "/"))
+            return self._count.get(role, 0)
 
     def wait_present(self, names: list[str], timeout_s: float) -> bool:
         """Wait until every token in ``names`` is present [s]; False on timeout, a stop or a failure."""

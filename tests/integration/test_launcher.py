@@ -42,6 +42,19 @@ def report_frozen(path: str) -> None:
                                                           for o in gc.get_objects())}))
 
 
+def report_warmed(path: str) -> None:
+    """In the child: whether the fork server's warm-up left its work behind (and none was redone)."""
+    from commflock.agents.behavior import _BEHAVIORS
+    from commflock.bus.params import record_params
+    from commflock.bus.settings import BEHAVIOR_SETTINGS
+
+    before = record_params.cache_info()
+    record_params(BEHAVIOR_SETTINGS["flocking"])
+    after = record_params.cache_info()
+    Path(path).write_text(json.dumps({"behaviors": sorted(_BEHAVIORS), "resolved": before.currsize,
+                                      "redone": after.misses - before.misses}))
+
+
 def report_nice(path: str) -> None:
     """In the child: its nice value and its parent's (the fork server's)."""
     Path(path).write_text(json.dumps({"child": os.getpriority(os.PRIO_PROCESS, 0),
@@ -94,6 +107,14 @@ def test_a_childs_collections_leave_the_preloaded_objects_alone(tmp_path):
     so never writes to, copying its pages) what the fork server loaded."""
     seen = _probe(tmp_path, "report_frozen")
     assert seen["frozen"] > 10_000 and not seen["numpy_walked"]
+
+
+def test_children_start_with_the_behaviors_table_and_the_parameter_records_resolved(tmp_path):
+    """The fork server's warm-up: a child finds the built-in behaviors registered and every
+    record's fields resolved, and reading its group's record resolves nothing again."""
+    seen = _probe(tmp_path, "report_warmed")
+    assert {"hold", "flocking", "formation", "track"} <= set(seen["behaviors"])
+    assert seen["resolved"] >= 12 and seen["redone"] == 0
 
 
 def test_children_run_at_the_orchestrators_priority_whatever_the_server_took(tmp_path):

@@ -31,3 +31,27 @@ def test_a_window_that_never_frees_times_out_and_a_failing_run_does_not_wait():
     assert not sup.wait_starting_below("agent", 2, 2, 0.05)
     sup.fail("launch timeout", "agent/0 did not come up")
     assert sup.wait_starting_below("agent", 2, 2, 30.0)
+
+
+def test_the_count_of_present_agents_follows_tokens_and_the_worlds_verdicts():
+    """count_present keeps a count per role; it must equal a scan of every name's presence
+    through tokens that come and go and agents the world takes for frozen and back."""
+    import numpy as np
+
+    sup = _supervisor()
+    rng = np.random.default_rng(7)
+    names = [f"agent/{i}" for i in range(12)] + ["world/0", "recorder/0"]
+    for _ in range(400):
+        name = names[rng.integers(len(names))]
+        move = rng.integers(4)
+        if move == 0:
+            sup.token_changed(name, True)
+        elif move == 1:
+            sup.token_changed(name, False)
+        elif move == 2:
+            sup.world_verdict([name], [])
+        else:
+            sup.world_verdict([], [name])
+        for role in ("agent", "world", "recorder", "radio"):
+            scan = sum(1 for n in names if n.startswith(role + "/") and sup.present(n))
+            assert sup.count_present(role) == scan
