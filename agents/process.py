@@ -299,7 +299,7 @@ class AgentIO:
 
         Every received payload is decoded, so a malformed one is counted and can never hide
         the valid sense that came before it. SIGTERM still ends the wait (zenoh's ``recv``
-        checks for signals).
+        checks for signals, and a condition's wait is interrupted by them).
         """
         link = self.link
         if link is not None and not self.stop:

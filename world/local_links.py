@@ -112,7 +112,7 @@ class LocalLinks:
                 del self.by_id[agent_id]
                 self._drop(conn)
 
-    def wait_linked(self, ids: set[int], timeout_s: float) -> bool:
+    def wait_linked(self, ids: set[int] | frozenset[int], timeout_s: float) -> bool:
         """Wait until each agent of ``ids`` is linked, up to ``timeout_s`` [s]."""
         deadline = time.monotonic() + timeout_s
         with self.lock:

@@ -30,13 +30,13 @@ from typing import Callable
 import zenoh
 
 from commflock.bus import keys
+from commflock.bus.local_links import LocalLinkSpec
 from commflock.bus.messages import Clock, MessageError, RejectCounter, Resume, Status, Stop, Unresponsive, WorldLog
 from commflock.bus.proc import become_process, publish_stats
 from commflock.bus.publish import SequencedPublishers
 from commflock.bus.scenario import Scenario, scenario_from_dict
 from commflock.bus.session import BusConfig, zenoh_config
 from commflock.world import step as world_step
-from commflock.bus.local_links import LocalLinkSpec
 from commflock.world.inbox import StatusInbox, StatusSource
 from commflock.world.local_links import LinkedInbox, LocalLinks
 from commflock.world.responsiveness import FreezeRule, Responsiveness
@@ -256,11 +256,11 @@ class WorldLoop:
         cmd = self.latest.get(agent_id)
         return cmd is not None and cmd.k == k
 
-    def wait_linked(self, ids: set[int]) -> None:
+    def wait_linked(self, ids: set[int] | frozenset[int]) -> None:
         """Wait (at most :data:`LINK_WAIT_S`) until these agents' local links are up, so that
         their senses go that way from this tick on; one that is late gets them on zenoh."""
         if self.links is not None and ids:
-            self.links.wait_linked(set(ids), LINK_WAIT_S)
+            self.links.wait_linked(ids, LINK_WAIT_S)
 
     def wait_for_agents(self, expected: set[int], timeout_s: float) -> bool:
         """Before the first tick: wait until every expected agent's token is present."""
@@ -421,7 +421,7 @@ def main(run: str, scenario_dict: dict, bus: BusConfig, *, wait_agents_s: float 
             return LinkedInbox(session, run, n, idle_s=idle_s, links=LocalLinks(local, n, rejected.reject))
 
         loop = WorldLoop(run, scenario, publishers, inbox, restore=restore, barriers=frozenset(barriers),
-                         rejected=rejected, local_agents=frozenset(local_agents) if local is not None else frozenset())
+                         rejected=rejected, local_agents=frozenset(local_agents))
         stack.callback(loop.inbox.close)  # a linked inbox closes its links with it
         declare_arrivals(session, stack, [keys.status(run, i) for i in range(loop.n)])
         publishers.declare(*loop.sense_keys, loop.log_key)  # before the token, so tick 0 does not pay for them

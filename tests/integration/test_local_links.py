@@ -7,36 +7,18 @@ import socket
 import tempfile
 import threading
 import time
-import tomllib
 
 import pytest
 
 from commflock.bus.local_links import ACCEPTED, hello, link_key
-from commflock.bus.scenario import parse_scenario
 from commflock.orchestrator.runtime.run import RunOptions, run_scenario
+from common import small_scenario
 
 pytestmark = pytest.mark.integration
 
-HOLD = """
-name = "links"
-seed = 2
-duration_s = {duration}
-[world]
-bounds = [-6.0, -6.0, 6.0, 6.0]
-[goal]
-position = [4.0, 4.0]
-radius_m = 0.5
-[[groups]]
-count = 4
-behavior = "goto"
-radius_m = 0.2
-v_max = 0.5
-start = {{ kind = "grid", origin = [-2.0, -2.0], spacing_m = 1.0, columns = 2 }}
-"""
-
 
 def _run(tmp, duration, **options):
-    scenario = parse_scenario(tomllib.loads(HOLD.format(duration=duration)), source="test")
+    scenario = small_scenario("links", agents=4, ticks=round(duration / 0.1), behavior="goto")
     return run_scenario(scenario, RunOptions(out_dir=tmp, quiet=True, **options))
 
 
